@@ -1,0 +1,1 @@
+//! Image-space obstacles inflated by a safety margin and swept-polygon edge collision checks.

@@ -1,0 +1,214 @@
+//! [`ImageState`]: the keypoints along the robot body in one camera frame.
+
+use serde::{Deserialize, Serialize};
+
+use crate::TypesError;
+
+/// The pixel positions of N keypoints along the robot body, ordered from the
+/// base to the tip, in one image (OpenCV convention: x right, y down).
+///
+/// **Invariant:** at least 2 keypoints, every coordinate finite. Checked by
+/// every constructor, deserialisation included.
+///
+/// Serialised as `[[x, y], ...]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "Vec<[f64; 2]>", into = "Vec<[f64; 2]>")]
+pub struct ImageState {
+    /// x0, y0, x1, y1, ... in pixels.
+    coords_px: Vec<f64>,
+}
+
+impl ImageState {
+    /// Builds an image state from points in pixels.
+    ///
+    /// # Errors
+    /// [`TypesError::TooFewKeypoints`] below 2 points,
+    /// [`TypesError::NonFinite`] for NaN or infinite coordinates.
+    pub fn new(points_px: &[[f64; 2]]) -> Result<Self, TypesError> {
+        let coords: Vec<f64> = points_px.iter().flat_map(|p| [p[0], p[1]]).collect();
+        Self::from_flat(coords)
+    }
+
+    /// Builds an image state from `[x0, y0, x1, y1, ...]` in pixels.
+    ///
+    /// # Errors
+    /// As [`ImageState::new`], plus [`TypesError::OddCoordinateCount`].
+    pub fn from_flat(coords_px: Vec<f64>) -> Result<Self, TypesError> {
+        if coords_px.len() % 2 != 0 {
+            return Err(TypesError::OddCoordinateCount {
+                found: coords_px.len(),
+            });
+        }
+        if coords_px.len() < 4 {
+            return Err(TypesError::TooFewKeypoints {
+                found: coords_px.len() / 2,
+            });
+        }
+        if let Some((index, &value)) = coords_px.iter().enumerate().find(|(_, v)| !v.is_finite())
+        {
+            return Err(TypesError::NonFinite {
+                what: "image state",
+                index,
+                value,
+            });
+        }
+        Ok(Self { coords_px })
+    }
+
+    /// Like [`ImageState::new`], but also requires exactly `n_keypoints`.
+    ///
+    /// # Errors
+    /// As [`ImageState::new`], plus [`TypesError::KeypointCountMismatch`].
+    pub fn with_count(points_px: &[[f64; 2]], n_keypoints: usize) -> Result<Self, TypesError> {
+        let state = Self::new(points_px)?;
+        state.expect_keypoints(n_keypoints)?;
+        Ok(state)
+    }
+
+    /// Checks the keypoint count.
+    ///
+    /// # Errors
+    /// [`TypesError::KeypointCountMismatch`] when it is not `n_keypoints`.
+    pub fn expect_keypoints(&self, n_keypoints: usize) -> Result<(), TypesError> {
+        if self.n_keypoints() == n_keypoints {
+            Ok(())
+        } else {
+            Err(TypesError::KeypointCountMismatch {
+                expected: n_keypoints,
+                found: self.n_keypoints(),
+            })
+        }
+    }
+
+    /// Number of keypoints N.
+    pub fn n_keypoints(&self) -> usize {
+        self.coords_px.len() / 2
+    }
+
+    /// Keypoint `idx` as `[x, y]` in pixels.
+    ///
+    /// # Panics
+    /// When `idx >= n_keypoints()`.
+    pub fn point(&self, idx: usize) -> [f64; 2] {
+        [self.coords_px[2 * idx], self.coords_px[2 * idx + 1]]
+    }
+
+    /// All keypoints in order.
+    pub fn points(&self) -> impl ExactSizeIterator<Item = [f64; 2]> + '_ {
+        self.coords_px.chunks_exact(2).map(|c| [c[0], c[1]])
+    }
+
+    /// The flat coordinates `[x0, y0, x1, y1, ...]`.
+    pub fn as_flat(&self) -> &[f64] {
+        &self.coords_px
+    }
+
+    /// Euclidean distance in pixels between two states of the same length
+    /// (the paper's eq. 5), or `None` when their keypoint counts differ.
+    pub fn euclidean_px(&self, other: &ImageState) -> Option<f64> {
+        if self.coords_px.len() != other.coords_px.len() {
+            return None;
+        }
+        Some(
+            self.coords_px
+                .iter()
+                .zip(&other.coords_px)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+                .sqrt(),
+        )
+    }
+
+    /// The largest per-keypoint displacement in pixels, or `None` when the
+    /// counts differ.
+    pub fn max_keypoint_shift_px(&self, other: &ImageState) -> Option<f64> {
+        if self.coords_px.len() != other.coords_px.len() {
+            return None;
+        }
+        Some(
+            self.points()
+                .zip(other.points())
+                .map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt())
+                .fold(0.0, f64::max),
+        )
+    }
+}
+
+impl TryFrom<Vec<[f64; 2]>> for ImageState {
+    type Error = TypesError;
+
+    fn try_from(points: Vec<[f64; 2]>) -> Result<Self, Self::Error> {
+        Self::new(&points)
+    }
+}
+
+impl From<ImageState> for Vec<[f64; 2]> {
+    fn from(state: ImageState) -> Self {
+        state.points().collect()
+    }
+}
+
+/// Anything that carries an image state: the state itself, or a roadmap
+/// node that also knows (for benchmarks) its joint angles.
+pub trait AsImageState {
+    /// The image state.
+    fn image_state(&self) -> &ImageState;
+}
+
+impl AsImageState for ImageState {
+    fn image_state(&self) -> &ImageState {
+        self
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rejects_nan_and_short_states() {
+        assert!(matches!(
+            ImageState::new(&[[0.0, 0.0], [f64::NAN, 1.0]]),
+            Err(TypesError::NonFinite { index: 2, .. })
+        ));
+        assert!(matches!(
+            ImageState::new(&[[0.0, 0.0]]),
+            Err(TypesError::TooFewKeypoints { found: 1 })
+        ));
+        assert!(matches!(
+            ImageState::from_flat(vec![1.0, 2.0, 3.0]),
+            Err(TypesError::OddCoordinateCount { found: 3 })
+        ));
+    }
+
+    #[test]
+    fn count_is_checked() {
+        let s = ImageState::new(&[[0.0, 0.0], [1.0, 1.0]]).expect("valid");
+        assert!(s.expect_keypoints(2).is_ok());
+        assert_eq!(
+            s.expect_keypoints(9),
+            Err(TypesError::KeypointCountMismatch {
+                expected: 9,
+                found: 2
+            })
+        );
+    }
+
+    #[test]
+    fn euclidean_matches_hand_computation() {
+        let a = ImageState::new(&[[0.0, 0.0], [0.0, 0.0]]).expect("valid");
+        let b = ImageState::new(&[[3.0, 4.0], [0.0, 0.0]]).expect("valid");
+        assert_eq!(a.euclidean_px(&b), Some(5.0));
+        assert_eq!(a.max_keypoint_shift_px(&b), Some(5.0));
+    }
+
+    #[test]
+    fn json_round_trip_and_validation() {
+        let s = ImageState::new(&[[1.5, 2.0], [3.0, 4.25]]).expect("valid");
+        let text = serde_json::to_string(&s).expect("serialise");
+        assert_eq!(text, "[[1.5,2.0],[3.0,4.25]]");
+        let back: ImageState = serde_json::from_str(&text).expect("parse");
+        assert_eq!(back, s);
+        assert!(serde_json::from_str::<ImageState>("[[1.0,2.0]]").is_err());
+    }
+}

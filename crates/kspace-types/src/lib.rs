@@ -1,0 +1,30 @@
+//! Shared vocabulary of the kspace planner: image states, joint vectors, the
+//! camera model, and the traits the algorithm and hardware crates implement.
+//!
+//! This crate sits at the bottom of the crate graph. It has no native
+//! dependencies (no libtorch, no OpenCV) so every other crate, and users'
+//! own projects, can depend on it cheaply.
+//!
+//! * [`ImageState`]: the N keypoints along the robot body, in pixels.
+//! * [`JointVector`]: joint angles or velocities (ground truth or commands).
+//! * [`CameraModel`]: pinhole intrinsics and `camera_from_world`.
+//! * [`Metric`], [`EdgeChecker`]: what roadmaps are built and queried with.
+//! * [`VelocityRobot`], [`KeypointCamera`]: what a robot and a keypoint
+//!   tracker offer at run time. Neither exposes joint angles.
+
+mod camera;
+mod checksum;
+mod error;
+mod image_state;
+mod joints;
+mod traits;
+
+pub use camera::{CameraModel, Intrinsics};
+pub use checksum::{Fnv1a64, fnv1a64};
+pub use error::TypesError;
+pub use image_state::{AsImageState, ImageState};
+pub use joints::{HasJoints, JointVector, Sample};
+pub use traits::{
+    BoxError, DeviceError, EdgeChecker, KeypointCamera, Metric, MetricError, Observation,
+    VelocityRobot,
+};

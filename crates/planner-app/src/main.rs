@@ -1,0 +1,2 @@
+//! planner-app
+fn main() {}

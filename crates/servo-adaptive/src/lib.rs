@@ -1,0 +1,1 @@
+//! Adaptive visual servoing with an online least-squares Jacobian, and the APF baseline.
