@@ -13,6 +13,7 @@
 //!   tracker offer at run time. Neither exposes joint angles.
 
 mod camera;
+pub mod container;
 mod checksum;
 mod error;
 mod image_state;

@@ -1,0 +1,269 @@
+//! [`Dataset`]: recorded frames, the roadmap nodes chosen among them, and
+//! what is known about how they were recorded.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use hal_panda::KeypointSpec;
+use kspace_types::{CameraModel, Fnv1a64, ImageState, JointVector, Sample, container};
+
+use crate::{CollectConfig, DatasetError};
+
+/// File name of the binary dataset inside a dataset folder.
+pub const DATASET_FILE_NAME: &str = "dataset.kspd";
+
+const MAGIC: &[u8; 8] = b"KSPDSET\0";
+const VERSION: u32 = 1;
+
+/// Where a dataset came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
+pub enum DatasetSource {
+    /// Collected from the simulator with this configuration.
+    Simulator(Box<CollectConfig>),
+    /// Imported from files (KPDataGenerator or our JSON export).
+    Imported {
+        /// The folder or file it came from.
+        from: String,
+    },
+}
+
+/// What is known about the recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetMeta {
+    /// Keypoints per image state.
+    pub n_keypoints: usize,
+    /// Time between consecutive frames, seconds.
+    pub frame_period_secs: f64,
+    /// Indices (0-based) of the joints that moved, in velocity order.
+    pub moving_joints: Vec<usize>,
+    /// The camera, when known.
+    pub camera: Option<CameraModel>,
+    /// The tracked points, when known (simulated data).
+    pub keypoints: Vec<KeypointSpec>,
+    /// How the data was recorded.
+    pub source: DatasetSource,
+}
+
+/// One recorded camera frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Frame {
+    /// Contiguous run this frame belongs to; consecutive frames of one run
+    /// are one frame period apart.
+    pub run: u32,
+    /// Time stamp, seconds since collection started.
+    pub t_secs: f64,
+    /// The keypoints.
+    pub keypoints: ImageState,
+    /// The joint velocities commanded from this frame to the next, rad/s
+    /// (moving joints), when recorded.
+    pub velocities_rad_s: Option<JointVector>,
+    /// All arm joint angles at this frame, rad (benchmark only), when known.
+    pub joints_rad: Option<JointVector>,
+}
+
+/// A validated image-state dataset.
+///
+/// **Invariant:** every frame has `meta.n_keypoints` keypoints, velocities
+/// (when present) of `moving_joints.len()` values, and every node index
+/// names a frame. Checked by [`Dataset::new`] and on every load.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Dataset {
+    meta: DatasetMeta,
+    frames: Vec<Frame>,
+    node_frames: Vec<usize>,
+}
+
+impl Dataset {
+    /// Validates and builds a dataset.
+    ///
+    /// # Errors
+    /// [`DatasetError::Invalid`] naming the first inconsistency.
+    pub fn new(meta: DatasetMeta, frames: Vec<Frame>, node_frames: Vec<usize>) -> Result<Self, DatasetError> {
+        let ds = Self {
+            meta,
+            frames,
+            node_frames,
+        };
+        ds.validate("dataset")?;
+        Ok(ds)
+    }
+
+    fn validate(&self, context: &str) -> Result<(), DatasetError> {
+        let bad = |reason: String| Err(DatasetError::invalid(context, reason));
+        let m = &self.meta;
+        if self.frames.is_empty() {
+            return bad("the dataset has no frames".into());
+        }
+        if m.n_keypoints < 2 {
+            return bad(format!("n_keypoints is {}, at least 2 needed", m.n_keypoints));
+        }
+        if !(m.frame_period_secs.is_finite() && m.frame_period_secs > 0.0) {
+            return bad(format!("frame period {} s must be positive", m.frame_period_secs));
+        }
+        if !m.keypoints.is_empty() && m.keypoints.len() != m.n_keypoints {
+            return bad(format!(
+                "{} keypoint specs for {} keypoints",
+                m.keypoints.len(),
+                m.n_keypoints
+            ));
+        }
+        let n_moving = m.moving_joints.len();
+        let mut last_run = 0u32;
+        for (idx, f) in self.frames.iter().enumerate() {
+            if f.keypoints.n_keypoints() != m.n_keypoints {
+                return bad(format!(
+                    "frame {idx} has {} keypoints, expected {}",
+                    f.keypoints.n_keypoints(),
+                    m.n_keypoints
+                ));
+            }
+            if let Some(v) = &f.velocities_rad_s {
+                if v.len() != n_moving {
+                    return bad(format!(
+                        "frame {idx} has {} velocities, expected {n_moving} (one per moving joint)",
+                        v.len()
+                    ));
+                }
+            }
+            if let Some(q) = &f.joints_rad {
+                if m.moving_joints.iter().any(|&j| j >= q.len()) {
+                    return bad(format!(
+                        "frame {idx} has {} joint angles but moving joints {:?}",
+                        q.len(),
+                        m.moving_joints
+                    ));
+                }
+            }
+            if !f.t_secs.is_finite() {
+                return bad(format!("frame {idx} has time stamp {}", f.t_secs));
+            }
+            if f.run < last_run {
+                return bad(format!("frame {idx} has run {} after run {last_run}", f.run));
+            }
+            last_run = f.run;
+        }
+        if let Some(&i) = self.node_frames.iter().find(|&&i| i >= self.frames.len()) {
+            return bad(format!("node frame index {i} is out of range ({} frames)", self.frames.len()));
+        }
+        Ok(())
+    }
+
+    /// The metadata.
+    pub fn meta(&self) -> &DatasetMeta {
+        &self.meta
+    }
+
+    /// Every frame.
+    pub fn frames(&self) -> &[Frame] {
+        &self.frames
+    }
+
+    /// Indices of the frames used as roadmap nodes.
+    pub fn node_frames(&self) -> &[usize] {
+        &self.node_frames
+    }
+
+    /// The roadmap nodes: each node's image state and (when recorded) its
+    /// moving joints' angles.
+    pub fn node_samples(&self) -> Vec<Sample> {
+        self.node_frames.iter().map(|&i| self.sample(i)).collect()
+    }
+
+    /// Frame `frame_idx` as a [`Sample`] (image state plus moving-joint angles).
+    ///
+    /// # Panics
+    /// When `frame_idx` is out of range.
+    pub fn sample(&self, frame_idx: usize) -> Sample {
+        let f = &self.frames[frame_idx];
+        Sample {
+            image: f.keypoints.clone(),
+            joints_rad: f.joints_rad.as_ref().map(|q| {
+                JointVector::new(self.meta.moving_joints.iter().map(|&j| q.as_slice()[j]).collect())
+                    .expect("joint angles were validated finite")
+            }),
+        }
+    }
+
+    /// A content checksum (FNV-1a 64 of the encoded dataset), stored in
+    /// roadmaps and model cards to tie them to their data.
+    pub fn checksum(&self) -> u64 {
+        let mut h = Fnv1a64::new();
+        h.update(&self.encode_payload());
+        h.finish()
+    }
+
+    fn encode_payload(&self) -> Vec<u8> {
+        bincode::serde::encode_to_vec(self, bincode::config::standard())
+            .expect("a dataset always encodes: it holds only plain data")
+    }
+
+    /// The path of the binary file for `path`: `path` itself when it is a
+    /// file, `path/dataset.kspd` when it is a folder.
+    pub fn resolve(path: &Path) -> PathBuf {
+        if path.is_dir() {
+            path.join(DATASET_FILE_NAME)
+        } else {
+            path.to_owned()
+        }
+    }
+
+    /// Writes the binary format to `path` (a file, or a folder that gets
+    /// `dataset.kspd`), atomically (temp file, then rename).
+    ///
+    /// # Errors
+    /// [`DatasetError::Io`].
+    pub fn save(&self, path: &Path) -> Result<PathBuf, DatasetError> {
+        let file = Self::resolve(path);
+        let bytes = container::encode(MAGIC, VERSION, &self.encode_payload());
+        write_atomic(&file, &bytes)?;
+        Ok(file)
+    }
+
+    /// Reads and validates a dataset file (or folder holding `dataset.kspd`).
+    ///
+    /// # Errors
+    /// [`DatasetError::Io`], [`DatasetError::Container`] (truncated, wrong
+    /// format or version, corrupt), [`DatasetError::Decode`],
+    /// [`DatasetError::Invalid`].
+    pub fn load(path: &Path) -> Result<Self, DatasetError> {
+        let file = Self::resolve(path);
+        let bytes = std::fs::read(&file).map_err(|source| DatasetError::Io {
+            path: file.clone(),
+            source,
+        })?;
+        let payload = container::decode(&bytes, MAGIC, VERSION).map_err(|source| DatasetError::Container {
+            path: file.clone(),
+            source,
+        })?;
+        let (ds, used): (Dataset, usize) = bincode::serde::decode_from_slice(payload, bincode::config::standard())
+            .map_err(|e| DatasetError::Decode {
+                path: file.clone(),
+                reason: e.to_string(),
+            })?;
+        if used != payload.len() {
+            return Err(DatasetError::Decode {
+                path: file,
+                reason: format!("{} trailing bytes after the dataset", payload.len() - used),
+            });
+        }
+        ds.validate(&file.display().to_string())?;
+        Ok(ds)
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename, creating
+/// parent folders, so a crash never leaves a half-written file.
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
+    let io = |source| DatasetError::Io {
+        path: path.to_owned(),
+        source,
+    };
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(io)?;
+    }
+    let tmp = path.with_extension("tmp-write");
+    std::fs::write(&tmp, bytes).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
+}

@@ -1,0 +1,125 @@
+//! Training pairs for the learned distance: consecutive frames, whose joint
+//! displacement is the commanded velocity times the frame period, and
+//! chained pairs (first and last frame of a window of one run), whose
+//! displacement is the sum over the window.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::{Dataset, DatasetError};
+
+/// Which pairs to generate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PairConfig {
+    /// Include every consecutive pair.
+    pub consecutive: bool,
+    /// Chained pairs drawn per frame.
+    pub chains_per_frame: usize,
+    /// Longest chain, in frame steps (>= 2).
+    pub max_chain_steps: usize,
+    /// Also add each pair reversed, with the displacement negated.
+    pub reversed: bool,
+    /// Seed of the chain-length draws.
+    pub seed: u64,
+}
+
+impl Default for PairConfig {
+    fn default() -> Self {
+        Self {
+            consecutive: true,
+            chains_per_frame: 3,
+            max_chain_steps: 60,
+            reversed: true,
+            seed: 42,
+        }
+    }
+}
+
+/// A training example: two frames and the joint displacement between them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainingPair {
+    /// Index of the first frame.
+    pub from: usize,
+    /// Index of the second frame.
+    pub to: usize,
+    /// Joint displacement from `from` to `to`, rad (moving joints).
+    pub displacement_rad: Vec<f64>,
+}
+
+/// Generates training pairs, in a deterministic order for a given seed.
+///
+/// # Errors
+/// [`DatasetError::Invalid`] when the dataset has no recorded velocities,
+/// or the configuration asks for chains shorter than 2 steps.
+pub fn training_pairs(ds: &Dataset, cfg: &PairConfig) -> Result<Vec<TrainingPair>, DatasetError> {
+    if cfg.chains_per_frame > 0 && cfg.max_chain_steps < 2 {
+        return Err(DatasetError::invalid(
+            "pair config",
+            format!("max_chain_steps = {} must be at least 2", cfg.max_chain_steps),
+        ));
+    }
+    let frames = ds.frames();
+    let period = ds.meta().frame_period_secs;
+    let n_joints = ds.meta().moving_joints.len();
+    // step[i] = displacement from frame i to i + 1 when both are one run.
+    let mut step: Vec<Option<Vec<f64>>> = Vec::with_capacity(frames.len());
+    for (i, f) in frames.iter().enumerate() {
+        let next_same_run = frames.get(i + 1).is_some_and(|n| n.run == f.run);
+        step.push(match (&f.velocities_rad_s, next_same_run) {
+            (Some(v), true) => Some(v.as_slice().iter().map(|v| v * period).collect()),
+            _ => None,
+        });
+    }
+    if step.iter().all(Option::is_none) {
+        return Err(DatasetError::invalid(
+            "dataset",
+            "no two consecutive frames with recorded velocities: this dataset cannot make training pairs",
+        ));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut pairs = Vec::new();
+    for i in 0..frames.len() {
+        if step[i].is_none() {
+            continue;
+        }
+        if cfg.consecutive {
+            pairs.push(TrainingPair {
+                from: i,
+                to: i + 1,
+                displacement_rad: step[i].clone().expect("checked above"),
+            });
+        }
+        for _ in 0..cfg.chains_per_frame {
+            let len = rng.random_range(2..=cfg.max_chain_steps);
+            let mut sum = vec![0.0; n_joints];
+            let mut end = i;
+            while end < i + len {
+                match &step[end] {
+                    Some(d) => sum.iter_mut().zip(d).for_each(|(s, d)| *s += d),
+                    None => break,
+                }
+                end += 1;
+            }
+            if end >= i + 2 {
+                pairs.push(TrainingPair {
+                    from: i,
+                    to: end,
+                    displacement_rad: sum,
+                });
+            }
+        }
+    }
+    if cfg.reversed {
+        let reversed: Vec<TrainingPair> = pairs
+            .iter()
+            .map(|p| TrainingPair {
+                from: p.to,
+                to: p.from,
+                displacement_rad: p.displacement_rad.iter().map(|d| -d).collect(),
+            })
+            .collect();
+        pairs.extend(reversed);
+    }
+    Ok(pairs)
+}

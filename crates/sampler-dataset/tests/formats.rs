@@ -1,0 +1,192 @@
+//! The binary and JSON formats: round trips, and clear errors for every
+//! kind of bad file.
+
+use std::path::Path;
+
+use proptest::prelude::*;
+use sampler_dataset::{
+    CollectConfig, Dataset, DatasetError, DatasetMeta, DatasetSource, Frame, PairConfig, collect, json, kpdg,
+    training_pairs,
+};
+use kspace_types::{ImageState, JointVector};
+
+fn small() -> Dataset {
+    let cfg = CollectConfig {
+        n_frames: 400,
+        ..CollectConfig::small()
+    };
+    collect(&cfg, |_, _| {}).expect("collects").0
+}
+
+#[test]
+fn binary_round_trip_in_a_folder() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let ds = small();
+    let file = ds.save(dir.path()).expect("saves");
+    assert_eq!(file, dir.path().join("dataset.kspd"));
+    let back = Dataset::load(dir.path()).expect("loads");
+    assert_eq!(back, ds);
+    assert_eq!(back.checksum(), ds.checksum());
+}
+
+#[test]
+fn truncated_corrupt_and_foreign_files_are_named_errors() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = small().save(&dir.path().join("d.kspd")).expect("saves");
+    let bytes = std::fs::read(&file).expect("read");
+
+    let truncated = dir.path().join("truncated.kspd");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).expect("write");
+    let err = Dataset::load(&truncated).unwrap_err().to_string();
+    assert!(err.contains("truncated.kspd") && err.contains("truncated"), "{err}");
+
+    let corrupt = dir.path().join("corrupt.kspd");
+    let mut flipped = bytes.clone();
+    let mid = flipped.len() / 2;
+    flipped[mid] ^= 0x55;
+    std::fs::write(&corrupt, &flipped).expect("write");
+    let err = Dataset::load(&corrupt).unwrap_err().to_string();
+    assert!(err.contains("corrupt.kspd") && err.contains("checksum"), "{err}");
+
+    let future = dir.path().join("future.kspd");
+    let mut v = bytes.clone();
+    v[8] = 99;
+    std::fs::write(&future, &v).expect("write");
+    let err = Dataset::load(&future).unwrap_err().to_string();
+    assert!(err.contains("version 99"), "{err}");
+
+    let foreign = dir.path().join("foreign.kspd");
+    std::fs::write(&foreign, b"{\"this is\": \"json, not a dataset\"}").expect("write");
+    assert!(matches!(Dataset::load(&foreign), Err(DatasetError::Container { .. })));
+
+    let missing = Dataset::load(Path::new("/no/such/dataset.kspd")).unwrap_err().to_string();
+    assert!(missing.contains("/no/such/dataset.kspd"), "{missing}");
+}
+
+#[test]
+fn json_round_trip_keeps_frames_camera_and_keypoint_links() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let ds = small();
+    let path = dir.path().join("d.json");
+    json::export(&ds, &path).expect("exports");
+    let value: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).expect("read")).expect("json");
+    assert_eq!(value["camera"]["width"], 640);
+    assert_eq!(value["camera"]["camera_from_world"].as_array().map(Vec::len), Some(4));
+    assert_eq!(value["keypoints"][3]["link"], 4);
+    assert_eq!(value["frames"][0]["joints_rad"].as_array().map(Vec::len), Some(7));
+    let back = json::import(&path).expect("imports");
+    assert_eq!(back.frames(), ds.frames());
+    assert_eq!(back.node_frames(), ds.node_frames());
+    assert_eq!(back.meta().camera, ds.meta().camera);
+}
+
+#[test]
+fn json_with_nan_or_wrong_counts_is_rejected() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let ds = small();
+    let path = dir.path().join("d.json");
+    json::export(&ds, &path).expect("exports");
+    let mut value: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).expect("read")).expect("json");
+    value["frames"][5]["keypoints"].as_array_mut().expect("array").pop();
+    std::fs::write(&path, serde_json::to_vec(&value).expect("json")).expect("write");
+    let err = json::import(&path).unwrap_err().to_string();
+    assert!(err.contains("frame 5 has 8 keypoints, expected 9"), "{err}");
+
+    std::fs::write(&path, b"{\"format\": \"kspace-dataset\", \"version\": 1, \"frames\": [").expect("write");
+    assert!(matches!(json::import(&path), Err(DatasetError::Json { .. })));
+}
+
+#[test]
+fn empty_dataset_is_an_error() {
+    let meta = small().meta().clone();
+    assert!(Dataset::new(meta, vec![], vec![]).unwrap_err().to_string().contains("no frames"));
+}
+
+#[test]
+fn kpdatagenerator_folder_imports_with_side_files() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let write = |name: &str, text: String| std::fs::write(dir.path().join(name), text).expect("write");
+    for id in [0u32, 1, 2, 5] {
+        let kps: Vec<String> = (0..10)
+            .map(|k| format!("[[{}, {}, {}]]", 100 + k * 10 + id, 300 - k * 20, u32::from(!(id == 2 && k == 4))))
+            .collect();
+        write(
+            &format!("{id:06}.json"),
+            format!(
+                "{{\"id\": {id}, \"image_rgb\": \"{id:06}.rgb.jpg\", \"bboxes\": [], \"keypoints\": [{}]}}",
+                kps.join(",")
+            ),
+        );
+        write(&format!("{id:06}_vel.json"), "{\"velocity\": [0.1, 0.0, -0.1]}".into());
+    }
+    let (ds, report) = kpdg::import(dir.path(), 1.0 / 15.0, &[1, 3, 5]).expect("imports");
+    assert_eq!(report.files, 4);
+    assert_eq!(report.skipped_invisible, 1);
+    assert_eq!(ds.frames().len(), 3);
+    assert_eq!(ds.meta().n_keypoints, 10);
+    // ids 0, 1 form one run; 5 starts another.
+    assert_eq!(ds.frames().iter().map(|f| f.run).collect::<Vec<_>>(), vec![0, 0, 1]);
+    let pairs = training_pairs(&ds, &PairConfig { reversed: false, ..PairConfig::default() }).expect("pairs");
+    assert_eq!(pairs.len(), 1);
+
+    write("000009.json", "{\"id\": 9, \"keypoints\": [[1, 2, 1], [3, 4, 1]]}".into());
+    let err = kpdg::import(dir.path(), 1.0 / 15.0, &[1, 3, 5]).unwrap_err().to_string();
+    assert!(err.contains("000009.json") && err.contains("2 keypoints"), "{err}");
+}
+
+fn synthetic(velocities: &[Vec<f64>], runs: &[u32]) -> Dataset {
+    let meta = DatasetMeta {
+        n_keypoints: 2,
+        frame_period_secs: 0.1,
+        moving_joints: vec![0, 1],
+        camera: None,
+        keypoints: vec![],
+        source: DatasetSource::Imported { from: "test".into() },
+    };
+    let frames = velocities
+        .iter()
+        .zip(runs)
+        .enumerate()
+        .map(|(i, (v, &run))| Frame {
+            run,
+            t_secs: i as f64 * 0.1,
+            keypoints: ImageState::new(&[[i as f64, 0.0], [i as f64, 1.0]]).expect("valid"),
+            velocities_rad_s: Some(JointVector::new(v.clone()).expect("finite")),
+            joints_rad: None,
+        })
+        .collect();
+    Dataset::new(meta, frames, vec![0]).expect("valid")
+}
+
+proptest! {
+    #[test]
+    fn chained_displacement_is_the_sum_of_its_steps(
+        velocities in prop::collection::vec(prop::collection::vec(-2.0f64..2.0, 2), 3..40),
+        breaks in prop::collection::vec(any::<bool>(), 40),
+        seed in any::<u64>(),
+    ) {
+        let mut run = 0;
+        let runs: Vec<u32> = breaks.iter().take(velocities.len()).map(|&b| { if b { run += 1; } run }).collect();
+        let ds = synthetic(&velocities, &runs);
+        let cfg = PairConfig { consecutive: true, chains_per_frame: 2, max_chain_steps: 8, reversed: true, seed };
+        for p in training_pairs(&ds, &cfg).unwrap_or_default() {
+            let (lo, hi, sign) = if p.from < p.to { (p.from, p.to, 1.0) } else { (p.to, p.from, -1.0) };
+            prop_assert!(runs[lo] == runs[hi], "a pair crossed runs");
+            for k in 0..2 {
+                let sum: f64 = (lo..hi).map(|i| velocities[i][k] * 0.1).sum();
+                prop_assert!((sign * sum - p.displacement_rad[k]).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn binary_format_round_trips(
+        velocities in prop::collection::vec(prop::collection::vec(-2.0f64..2.0, 2), 1..20),
+    ) {
+        let runs = vec![0; velocities.len()];
+        let ds = synthetic(&velocities, &runs);
+        let dir = tempfile::tempdir().expect("tempdir");
+        let file = ds.save(&dir.path().join("p.kspd")).expect("saves");
+        prop_assert_eq!(Dataset::load(&file).expect("loads"), ds);
+    }
+}
