@@ -1,2 +1,141 @@
-//! xtask
-fn main() {}
+//! Project automation, run as `cargo xtask <command>`.
+//!
+//! The xtask stays light (no libtorch, no OpenCV): it provides the native
+//! dependencies, then shells out to cargo and to `planner-app` for the
+//! heavy work. Paths resolve from the project root, wherever it is called.
+//!
+//! ```text
+//! cargo xtask setup                 provide libtorch (PyPI wheel) and OpenCV (Debian)
+//! cargo xtask collect [ARGS]        collect a dataset on the simulator (planner-app dataset collect)
+//! cargo xtask train [ARGS]          train the learned distance (planner-app model train)
+//! cargo xtask test                  fmt check, clippy -D warnings, every test
+//! cargo xtask demo [--out DIR]      the whole pipeline on the simulator, with the report
+//! ```
+
+mod setup;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{Context, Result, bail};
+
+const USAGE: &str = "\
+usage: cargo xtask <command> [args]
+
+commands:
+  setup      provide libtorch (built from the PyPI torch wheel, or $LIBTORCH) and OpenCV (Debian)
+  collect    collect a dataset on the simulator; args go to `planner-app dataset collect`
+             (default: --out data/dataset)
+  train      train the learned distance; args go to `planner-app model train`
+             (default: --dataset data/dataset --out data/model.pt)
+  test       rustfmt check, clippy with warnings denied, the whole workspace's tests
+  demo       collect, train, build the three roadmaps, plan and servo the paper's scenes,
+             write the report (default: --out out/demo); reuses finished steps
+";
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("xtask: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> Result<()> {
+    let mut args = std::env::args().skip(1);
+    let Some(command) = args.next() else {
+        eprint!("{USAGE}");
+        bail!("no command given");
+    };
+    let rest: Vec<String> = args.collect();
+    let root = project_root();
+    std::env::set_current_dir(&root).with_context(|| format!("cannot enter {}", root.display()))?;
+    match command.as_str() {
+        "setup" => setup::all(&root).map(|_| ()),
+        "collect" => {
+            let mut app = vec!["dataset".to_owned(), "collect".to_owned()];
+            if !rest.iter().any(|a| a == "--out") {
+                app.extend(["--out".to_owned(), "data/dataset".to_owned()]);
+            }
+            app.extend(rest);
+            setup::all(&root)?;
+            planner_app(&root, &app)
+        }
+        "train" => {
+            let mut app = vec!["model".to_owned(), "train".to_owned()];
+            if !rest.iter().any(|a| a == "--dataset") {
+                app.extend(["--dataset".to_owned(), "data/dataset".to_owned()]);
+            }
+            if !rest.iter().any(|a| a == "--out") {
+                app.extend(["--out".to_owned(), "data/model.pt".to_owned()]);
+            }
+            app.extend(rest);
+            setup::all(&root)?;
+            planner_app(&root, &app)
+        }
+        "test" => test(&root),
+        "demo" => {
+            let mut app = vec!["demo".to_owned()];
+            if !rest.iter().any(|a| a == "--out") {
+                app.extend(["--out".to_owned(), "out/demo".to_owned()]);
+            }
+            app.extend(rest);
+            setup::all(&root)?;
+            planner_app(&root, &app)
+        }
+        "help" | "--help" | "-h" => {
+            print!("{USAGE}");
+            Ok(())
+        }
+        other => {
+            eprint!("{USAGE}");
+            bail!("unknown command {other:?}")
+        }
+    }
+}
+
+/// The workspace root: the parent of this crate's manifest folder.
+fn project_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask lives one folder below the project root")
+        .to_owned()
+}
+
+fn cargo() -> Command {
+    Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()))
+}
+
+/// Runs a command, failing with its description when it fails.
+fn run_cmd(mut cmd: Command, what: &str) -> Result<()> {
+    eprintln!("xtask: {what}");
+    let status = cmd.status().with_context(|| format!("cannot start: {what}"))?;
+    if !status.success() {
+        bail!("{what} failed ({status})");
+    }
+    Ok(())
+}
+
+/// Builds and runs the release `planner-app` with `args`.
+fn planner_app(root: &Path, args: &[String]) -> Result<()> {
+    let mut build = cargo();
+    build.current_dir(root).args(["build", "--release", "--quiet", "--package", "planner-app"]);
+    run_cmd(build, "cargo build --release --package planner-app")?;
+    let mut app = Command::new(root.join("target/release/planner-app"));
+    app.current_dir(root).args(args);
+    run_cmd(app, &format!("planner-app {}", args.join(" ")))
+}
+
+fn test(root: &Path) -> Result<()> {
+    setup::all(root)?;
+    let mut fmt = cargo();
+    fmt.current_dir(root).args(["fmt", "--all", "--check"]);
+    run_cmd(fmt, "cargo fmt --all --check")?;
+    let mut clippy = cargo();
+    clippy
+        .current_dir(root)
+        .args(["clippy", "--workspace", "--all-targets", "--quiet", "--", "-D", "warnings"]);
+    run_cmd(clippy, "cargo clippy --workspace --all-targets -- -D warnings")?;
+    let mut tests = cargo();
+    tests.current_dir(root).args(["test", "--workspace"]);
+    run_cmd(tests, "cargo test --workspace")
+}

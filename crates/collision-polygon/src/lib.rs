@@ -1,1 +1,61 @@
-//! Image-space obstacles inflated by a safety margin and swept-polygon edge collision checks.
+//! Collision checking in image space, with no robot model: obstacles are
+//! shapes drawn in the image and grown by a safety margin, and the robot is
+//! the chain of segments between its keypoints.
+//!
+//! * [`Scene`]: rectangles (rotated too), circles, triangles and any simple
+//!   polygon, each inflated by a round offset of `margin_px`; JSON in and out.
+//! * [`PolygonChecker`]: implements [`kspace_types::EdgeChecker`]. An edge
+//!   between image states A and B collides when, for some body segment
+//!   `i`, the region swept by `A_i A_i+1` moving to `B_i B_i+1` comes within
+//!   the margin of an obstacle ([`CheckMode::Swept`], conservative), or, in
+//!   the authors' cheaper [`CheckMode::Segments`], when one of the state or
+//!   correspondence segments does.
+//!
+//! # Behaviour
+//! Distances are exact (segment-segment and point-in-polygon predicates on
+//! `f64`), so "within the margin" means exactly the Minkowski sum of the
+//! obstacle and a disc of that radius. Touching counts as collision.
+//!
+//! # Performance
+//! One edge costs `(N - 1) x obstacles` hull-versus-obstacle tests behind a
+//! bounding-box reject; see `docs/benchmarks.md`.
+
+mod checker;
+pub mod geometry;
+mod scene;
+
+pub use checker::{CheckMode, PolygonChecker};
+pub use scene::{Obstacle, Scene, Shape};
+
+/// What can go wrong with scenes and checks.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CollisionError {
+    /// The scene file could not be read.
+    #[error("cannot read scene: {0}")]
+    Io(String),
+    /// The JSON is malformed or names an unknown obstacle type.
+    #[error("cannot parse scene: {0}")]
+    Parse(String),
+    /// A value in the scene is unusable.
+    #[error("invalid scene: {0}")]
+    InvalidScene(String),
+    /// Two states of an edge have different keypoint counts.
+    #[error("edge between states of {from} and {to} keypoints")]
+    KeypointCountMismatch {
+        /// Keypoints of the first state.
+        from: usize,
+        /// Keypoints of the second state.
+        to: usize,
+    },
+}
+
+impl CollisionError {
+    fn in_file(self, path: &std::path::Path) -> Self {
+        match self {
+            Self::Parse(m) => Self::Parse(format!("{}: {m}", path.display())),
+            Self::InvalidScene(m) => Self::InvalidScene(format!("{}: {m}", path.display())),
+            other => other,
+        }
+    }
+}

@@ -1,1 +1,2 @@
-//! The learned distance: TorchScript inference via tch, batched, with exact and fast k-nearest.
+//! The learned distance: predicted joint displacement between image states.
+pub use tch;

@@ -1,0 +1,189 @@
+//! [`PolygonChecker`]: edge and state collision checks against a scene's
+//! inflated obstacles.
+
+use kspace_types::{AsImageState, EdgeChecker, ImageState};
+
+use crate::geometry::{self, P2};
+use crate::{CollisionError, Scene, Shape};
+
+/// How an edge between two image states is tested.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CheckMode {
+    /// The region swept by every body segment (the convex hull of
+    /// `A_i, A_i+1, B_i, B_i+1`, which is the paper's quadrilateral when it
+    /// is convex and contains it otherwise). Conservative: any intermediate
+    /// segment of the straight-line motion that touches an inflated
+    /// obstacle puts the edge in collision.
+    #[default]
+    Swept,
+    /// The authors' cheaper test: only the segments of each state and the
+    /// segments joining corresponding keypoints. **Weaker**: it misses an
+    /// obstacle that lies inside the swept region but touches none of those
+    /// segments.
+    Segments,
+}
+
+#[derive(Debug, Clone)]
+enum Geometry {
+    Circle { center: P2, radius: f64 },
+    Polygon(Vec<P2>),
+}
+
+#[derive(Debug, Clone)]
+struct Inflated {
+    geometry: Geometry,
+    margin_px: f64,
+    /// Bounding box grown by the margin: min x, min y, max x, max y.
+    bbox: [f64; 4],
+}
+
+impl Inflated {
+    /// Distance from the region (boundary points, as in
+    /// [`geometry::region_distance`]) to the obstacle itself.
+    fn distance(&self, region: &[P2]) -> f64 {
+        match &self.geometry {
+            Geometry::Circle { center, radius } => (geometry::point_region_distance(*center, region) - radius).max(0.0),
+            Geometry::Polygon(poly) => geometry::region_distance(region, poly),
+        }
+    }
+
+    fn hits(&self, region: &[P2], extra_margin_px: f64) -> bool {
+        let m = extra_margin_px;
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for p in region {
+            lo = [lo[0].min(p[0]), lo[1].min(p[1])];
+            hi = [hi[0].max(p[0]), hi[1].max(p[1])];
+        }
+        if hi[0] < self.bbox[0] - m || hi[1] < self.bbox[1] - m || lo[0] > self.bbox[2] + m || lo[1] > self.bbox[3] + m {
+            return false;
+        }
+        self.distance(region) <= self.margin_px + m
+    }
+}
+
+/// Checks image states and edges against a scene's obstacles, each grown by
+/// its margin (a round offset). Touching counts as collision.
+#[derive(Debug, Clone)]
+pub struct PolygonChecker {
+    obstacles: Vec<Inflated>,
+    mode: CheckMode,
+}
+
+impl PolygonChecker {
+    /// A checker for a validated scene.
+    ///
+    /// # Errors
+    /// [`CollisionError::InvalidScene`] when the scene does not validate.
+    pub fn new(scene: &Scene, mode: CheckMode) -> Result<Self, CollisionError> {
+        scene.validate()?;
+        let obstacles = scene
+            .obstacles
+            .iter()
+            .enumerate()
+            .map(|(i, o)| {
+                let margin_px = scene.margin_of(i);
+                let (geometry, bbox) = match &o.shape {
+                    Shape::Circle { center, radius } => (
+                        Geometry::Circle { center: *center, radius: *radius },
+                        [center[0] - radius, center[1] - radius, center[0] + radius, center[1] + radius],
+                    ),
+                    other => {
+                        let poly = other.outline().expect("every non-circle shape has an outline");
+                        let bbox = poly.iter().fold([f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY], |b, p| {
+                            [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])]
+                        });
+                        (Geometry::Polygon(poly), bbox)
+                    }
+                };
+                let bbox = [bbox[0] - margin_px, bbox[1] - margin_px, bbox[2] + margin_px, bbox[3] + margin_px];
+                Inflated { geometry, margin_px, bbox }
+            })
+            .collect();
+        Ok(Self { obstacles, mode })
+    }
+
+    /// The edge-test mode.
+    pub fn mode(&self) -> CheckMode {
+        self.mode
+    }
+
+    /// Number of obstacles.
+    pub fn n_obstacles(&self) -> usize {
+        self.obstacles.len()
+    }
+
+    /// Whether the body (the chain of segments) at `state` touches an
+    /// obstacle grown by its margin plus `extra_margin_px` (use a negative
+    /// `-margin` to test against the bare obstacles).
+    pub fn state_hits(&self, state: &ImageState, extra_margin_px: f64) -> bool {
+        let pts: Vec<P2> = state.points().collect();
+        pts.windows(2)
+            .any(|seg| self.obstacles.iter().any(|o| o.hits(seg, extra_margin_px)))
+    }
+
+    /// Whether the body at `state` touches a bare (uninflated) obstacle.
+    pub fn state_hits_bare(&self, state: &ImageState) -> bool {
+        let pts: Vec<P2> = state.points().collect();
+        pts.windows(2)
+            .any(|seg| self.obstacles.iter().any(|o| o.hits(seg, -o.margin_px)))
+    }
+
+    /// The smallest distance from the body at `state` to any bare obstacle,
+    /// pixels (infinite without obstacles).
+    pub fn clearance_px(&self, state: &ImageState) -> f64 {
+        let pts: Vec<P2> = state.points().collect();
+        pts.windows(2)
+            .flat_map(|seg| self.obstacles.iter().map(move |o| o.distance(seg)))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Whether moving from `a` to `b` stays clear (see [`CheckMode`]).
+    ///
+    /// # Errors
+    /// [`CollisionError::KeypointCountMismatch`] when the states differ in length.
+    pub fn edge_clear(&self, a: &ImageState, b: &ImageState) -> Result<bool, CollisionError> {
+        if a.n_keypoints() != b.n_keypoints() {
+            return Err(CollisionError::KeypointCountMismatch {
+                from: a.n_keypoints(),
+                to: b.n_keypoints(),
+            });
+        }
+        if self.obstacles.is_empty() {
+            return Ok(true);
+        }
+        let n = a.n_keypoints();
+        for i in 0..n - 1 {
+            let (a0, a1, b0, b1) = (a.point(i), a.point(i + 1), b.point(i), b.point(i + 1));
+            let hit = match self.mode {
+                CheckMode::Swept => {
+                    let hull = geometry::convex_hull(&[a0, a1, b1, b0]);
+                    self.obstacles.iter().any(|o| o.hits(&hull, 0.0))
+                }
+                CheckMode::Segments => {
+                    let segs: [[P2; 2]; 3] = [[a0, a1], [b0, b1], [a0, b0]];
+                    let last = i + 1 == n - 1;
+                    segs.iter()
+                        .chain(last.then_some([a1, b1]).iter())
+                        .any(|s| self.obstacles.iter().any(|o| o.hits(s, 0.0)))
+                }
+            };
+            if hit {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+}
+
+impl<S: AsImageState> EdgeChecker<S> for PolygonChecker {
+    type Error = CollisionError;
+
+    fn state_free(&self, state: &S) -> Result<bool, CollisionError> {
+        Ok(!self.state_hits(state.image_state(), 0.0))
+    }
+
+    fn edge_free(&self, from: &S, to: &S) -> Result<bool, CollisionError> {
+        self.edge_clear(from.image_state(), to.image_state())
+    }
+}

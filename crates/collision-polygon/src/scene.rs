@@ -1,0 +1,224 @@
+//! Scenes: obstacles drawn in image pixels, each inflated by a safety
+//! margin, read from and written to JSON.
+//!
+//! ```json
+//! {"image_size": [640, 480], "safety_margin_px": 40, "obstacles": [
+//!    {"type": "rectangle", "center": [x, y], "size": [w, h], "angle_deg": 0},
+//!    {"type": "circle", "center": [x, y], "radius": r},
+//!    {"type": "triangle", "points": [[x, y], [x, y], [x, y]]},
+//!    {"type": "polygon", "points": [[x, y], ...], "margin_px": 10}]}
+//! ```
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::CollisionError;
+use crate::geometry::{self, P2};
+
+/// An obstacle's shape, in pixels.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Shape {
+    /// A rectangle, rotated by `angle_deg` about its centre.
+    Rectangle {
+        /// Centre, pixels.
+        center: P2,
+        /// Width and height, pixels.
+        size: [f64; 2],
+        /// Rotation, degrees (image axes, so clockwise on screen).
+        #[serde(default)]
+        angle_deg: f64,
+    },
+    /// A disc.
+    Circle {
+        /// Centre, pixels.
+        center: P2,
+        /// Radius, pixels.
+        radius: f64,
+    },
+    /// A triangle.
+    Triangle {
+        /// The three corners, pixels.
+        points: [P2; 3],
+    },
+    /// Any simple polygon, concave too.
+    Polygon {
+        /// Corners in order, pixels.
+        points: Vec<P2>,
+    },
+}
+
+impl Shape {
+    /// The shape's type name, as in the JSON.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Self::Rectangle { .. } => "rectangle",
+            Self::Circle { .. } => "circle",
+            Self::Triangle { .. } => "triangle",
+            Self::Polygon { .. } => "polygon",
+        }
+    }
+
+    /// The outline as a polygon; `None` for a circle.
+    pub fn outline(&self) -> Option<Vec<P2>> {
+        match self {
+            Self::Rectangle { center, size, angle_deg } => {
+                let (s, c) = angle_deg.to_radians().sin_cos();
+                let (hw, hh) = (size[0] / 2.0, size[1] / 2.0);
+                Some(
+                    [[-hw, -hh], [hw, -hh], [hw, hh], [-hw, hh]]
+                        .iter()
+                        .map(|p| [center[0] + c * p[0] - s * p[1], center[1] + s * p[0] + c * p[1]])
+                        .collect(),
+                )
+            }
+            Self::Circle { .. } => None,
+            Self::Triangle { points } => Some(points.to_vec()),
+            Self::Polygon { points } => Some(points.clone()),
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        match self {
+            Self::Rectangle { center, size, angle_deg } => {
+                if !finite(center) || !finite(size) || !angle_deg.is_finite() {
+                    return Err("has a non-finite value".into());
+                }
+                if size[0] <= 0.0 || size[1] <= 0.0 {
+                    return Err(format!("size {size:?} must be positive"));
+                }
+            }
+            Self::Circle { center, radius } => {
+                if !finite(center) || !radius.is_finite() {
+                    return Err("has a non-finite value".into());
+                }
+                if *radius <= 0.0 {
+                    return Err(format!("radius {radius} must be positive"));
+                }
+            }
+            Self::Triangle { points } => check_polygon(points)?,
+            Self::Polygon { points } => check_polygon(points)?,
+        }
+        Ok(())
+    }
+}
+
+fn check_polygon(points: &[P2]) -> Result<(), String> {
+    if points.len() < 3 {
+        return Err(format!("has {} points, at least 3 needed", points.len()));
+    }
+    if points.iter().any(|p| !p[0].is_finite() || !p[1].is_finite()) {
+        return Err("has a non-finite point".into());
+    }
+    if !geometry::is_simple(points) {
+        return Err("is self-intersecting".into());
+    }
+    if geometry::signed_area2(points).abs() < 1e-9 {
+        return Err("is degenerate (zero area)".into());
+    }
+    Ok(())
+}
+
+/// One obstacle: a shape and, optionally, its own margin.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Obstacle {
+    /// The shape (its `type` tag sits at this level in the JSON).
+    #[serde(flatten)]
+    pub shape: Shape,
+    /// Overrides the scene's safety margin, pixels.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub margin_px: Option<f64>,
+    /// A label for messages and drawings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+}
+
+/// A scene: obstacles in one camera's image.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Width and height of the image the obstacles are drawn in, pixels.
+    pub image_size: [u32; 2],
+    /// Margin every obstacle grows by (a round offset), pixels.
+    pub safety_margin_px: f64,
+    /// The obstacles.
+    pub obstacles: Vec<Obstacle>,
+}
+
+impl Scene {
+    /// A scene without obstacles.
+    pub fn empty(image_size: [u32; 2]) -> Self {
+        Self {
+            image_size,
+            safety_margin_px: 0.0,
+            obstacles: Vec::new(),
+        }
+    }
+
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`CollisionError::InvalidScene`] naming the obstacle (index, type)
+    /// and the problem.
+    pub fn validate(&self) -> Result<(), CollisionError> {
+        if !(self.safety_margin_px.is_finite() && self.safety_margin_px >= 0.0) {
+            return Err(CollisionError::InvalidScene(format!(
+                "safety_margin_px {} must be finite and >= 0",
+                self.safety_margin_px
+            )));
+        }
+        if self.image_size[0] == 0 || self.image_size[1] == 0 {
+            return Err(CollisionError::InvalidScene(format!("image_size {:?} is empty", self.image_size)));
+        }
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let label = match &o.name {
+                Some(n) => format!("obstacle {i} ({}, {n:?})", o.shape.kind()),
+                None => format!("obstacle {i} ({})", o.shape.kind()),
+            };
+            if let Some(m) = o.margin_px {
+                if !(m.is_finite() && m >= 0.0) {
+                    return Err(CollisionError::InvalidScene(format!("{label}: margin_px {m} must be finite and >= 0")));
+                }
+            }
+            o.shape
+                .validate()
+                .map_err(|reason| CollisionError::InvalidScene(format!("{label} {reason}")))?;
+        }
+        Ok(())
+    }
+
+    /// Parses and validates a scene from JSON text.
+    ///
+    /// # Errors
+    /// [`CollisionError::Parse`] for malformed JSON or unknown types,
+    /// [`CollisionError::InvalidScene`] for bad values.
+    pub fn from_json(text: &str) -> Result<Self, CollisionError> {
+        let scene: Scene = serde_json::from_str(text).map_err(|e| CollisionError::Parse(e.to_string()))?;
+        scene.validate()?;
+        Ok(scene)
+    }
+
+    /// Reads and validates a scene file.
+    ///
+    /// # Errors
+    /// As [`Scene::from_json`], with the file named; or an I/O error.
+    pub fn load(path: &Path) -> Result<Self, CollisionError> {
+        let text = std::fs::read_to_string(path).map_err(|e| CollisionError::Io(format!("{}: {e}", path.display())))?;
+        Self::from_json(&text).map_err(|e| e.in_file(path))
+    }
+
+    /// The scene as pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a scene always serialises")
+    }
+
+    /// The margin that applies to obstacle `idx`.
+    ///
+    /// # Panics
+    /// When `idx` is out of range.
+    pub fn margin_of(&self, idx: usize) -> f64 {
+        self.obstacles[idx].margin_px.unwrap_or(self.safety_margin_px)
+    }
+}

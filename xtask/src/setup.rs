@@ -1,0 +1,150 @@
+//! Provides the native dependencies on a fresh machine: libtorch, built
+//! from the PyPI torch wheel (never downloaded from anywhere else), and
+//! OpenCV with libclang, from Debian.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{Context, Result, bail};
+
+use crate::run_cmd;
+
+/// The torch release `tch` 0.26 is built against.
+const TORCH_VERSION: &str = "2.13.0";
+/// CUDA runtime and profiler libraries `libtorch_cpu.so` links (used only
+/// for device probing), at the versions the torch wheel names.
+const CUDA_RUNTIME: &str = "nvidia-cuda-runtime==13.0.96";
+const CUDA_CUPTI: &str = "nvidia-cuda-cupti==13.0.85";
+/// Debian packages for the `opencv` crate.
+const APT_PACKAGES: [&str; 3] = ["libopencv-dev", "clang", "libclang-dev"];
+
+/// Everything the workspace needs to build and run.
+pub fn all(root: &Path) -> Result<PathBuf> {
+    opencv()?;
+    libtorch(root)
+}
+
+fn opencv() -> Result<()> {
+    let have_opencv = Command::new("pkg-config")
+        .args(["--exists", "opencv4"])
+        .status()
+        .is_ok_and(|s| s.success());
+    let have_clang = Path::new("/usr/lib/llvm-14/lib/libclang.so").exists()
+        || Command::new("sh")
+            .args(["-c", "ls /usr/lib/llvm-*/lib/libclang*.so* >/dev/null 2>&1"])
+            .status()
+            .is_ok_and(|s| s.success());
+    if have_opencv && have_clang {
+        return Ok(());
+    }
+    let is_root = Command::new("id").arg("-u").output().is_ok_and(|o| o.stdout.starts_with(b"0"));
+    if !is_root {
+        bail!(
+            "OpenCV and libclang are missing; install them with\n  sudo apt-get install -y --no-install-recommends {}",
+            APT_PACKAGES.join(" ")
+        );
+    }
+    let mut update = Command::new("apt-get");
+    update.args(["update", "-qq"]);
+    run_cmd(update, "apt-get update")?;
+    let mut install = Command::new("apt-get");
+    install
+        .env("DEBIAN_FRONTEND", "noninteractive")
+        .args(["install", "-y", "-qq", "--no-install-recommends"])
+        .args(APT_PACKAGES);
+    run_cmd(install, &format!("apt-get install {}", APT_PACKAGES.join(" ")))
+}
+
+/// The libtorch folder: `$LIBTORCH` (cargo's `[env]` points it at
+/// `.cache/libtorch` unless the user set their own). A user's own libtorch
+/// is used as it is; the project's is built when missing.
+fn libtorch(root: &Path) -> Result<PathBuf> {
+    let default = root.join(".cache/libtorch");
+    let dir = std::env::var_os("LIBTORCH").map_or_else(|| default.clone(), PathBuf::from);
+    let dir = if dir.is_relative() { root.join(dir) } else { dir };
+    if dir.join("lib/libtorch_cpu.so").exists() {
+        return Ok(dir);
+    }
+    if dir != default {
+        bail!(
+            "LIBTORCH={} has no lib/libtorch_cpu.so; unset LIBTORCH to let `cargo xtask setup` build one",
+            dir.display()
+        );
+    }
+    build_libtorch(root, &dir)?;
+    Ok(dir)
+}
+
+fn build_libtorch(root: &Path, dir: &Path) -> Result<()> {
+    let wheels = root.join(".cache/wheels");
+    std::fs::create_dir_all(&wheels).with_context(|| format!("cannot create {}", wheels.display()))?;
+    let torch = format!("torch=={TORCH_VERSION}");
+    let mut pip = Command::new("python3");
+    pip.args(["-m", "pip", "download", "--quiet", "--no-deps", "--only-binary=:all:"])
+        .args(["--python-version", "3.11", "--platform", "manylinux_2_28_x86_64"])
+        .args(["--platform", "manylinux_2_25_x86_64", "--platform", "manylinux_2_17_x86_64"])
+        .arg("-d")
+        .arg(&wheels)
+        .args([torch.as_str(), CUDA_RUNTIME, CUDA_CUPTI]);
+    run_cmd(pip, &format!("pip download {torch} {CUDA_RUNTIME} {CUDA_CUPTI} (about 540 MB)"))?;
+
+    let staging = dir.with_extension("partial");
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).with_context(|| format!("cannot clear {}", staging.display()))?;
+    }
+    std::fs::create_dir_all(staging.join("lib"))?;
+    // Extract only what a CPU build needs: headers, cmake files, the CPU
+    // libraries; and the two CUDA libraries libtorch_cpu.so names.
+    let script = r#"
+import glob, os, shutil, sys, zipfile
+wheels, out = sys.argv[1], sys.argv[2]
+def pick(pattern, keep):
+    path = sorted(glob.glob(os.path.join(wheels, pattern)))[-1]
+    with zipfile.ZipFile(path) as z:
+        for name in z.namelist():
+            target = keep(name)
+            if target is None or name.endswith('/'):
+                continue
+            dest = os.path.join(out, target)
+            os.makedirs(os.path.dirname(dest), exist_ok=True)
+            with z.open(name) as src, open(dest, 'wb') as dst:
+                shutil.copyfileobj(src, dst)
+libs = {'libtorch_cpu.so', 'libc10.so', 'libgomp.so.1'}
+def torch(name):
+    if name.startswith('torch/include/') or name.startswith('torch/share/cmake/'):
+        return name[len('torch/'):]
+    if name.startswith('torch/lib/') and os.path.basename(name) in libs:
+        return 'lib/' + os.path.basename(name)
+    return None
+pick('torch-*.whl', torch)
+cuda = {'libcudart.so.13', 'libcupti.so.13'}
+for w in ('nvidia_cuda_runtime-*.whl', 'nvidia_cuda_cupti-*.whl'):
+    pick(w, lambda n: 'lib/' + os.path.basename(n) if os.path.basename(n) in cuda else None)
+"#;
+    let mut extract = Command::new("python3");
+    extract.arg("-c").arg(script).arg(&wheels).arg(&staging);
+    run_cmd(extract, "extract libtorch (CPU) from the wheels")?;
+
+    // The wheel's libtorch.so needs libtorch_cuda.so; torch-sys links
+    // -ltorch, so provide an empty libtorch.so that pulls in the CPU parts.
+    let stub_c = staging.join("stub.c");
+    std::fs::write(&stub_c, "/* libtorch.so stand-in: the CPU library carries everything */\n")?;
+    let lib = staging.join("lib");
+    let mut cc = Command::new(std::env::var_os("CC").unwrap_or_else(|| "cc".into()));
+    cc.arg("-shared")
+        .arg("-o")
+        .arg(lib.join("libtorch.so"))
+        .arg(&stub_c)
+        .arg("-Wl,--no-as-needed")
+        .arg(format!("-L{}", lib.display()))
+        .args(["-ltorch_cpu", "-lc10", "-Wl,-rpath,$ORIGIN"]);
+    run_cmd(cc, "link the libtorch.so stand-in")?;
+    std::fs::remove_file(&stub_c)?;
+    std::fs::write(staging.join("build-version"), format!("{TORCH_VERSION}+cpu\n"))?;
+    if dir.exists() {
+        std::fs::remove_dir_all(dir)?;
+    }
+    std::fs::rename(&staging, dir).with_context(|| format!("cannot move libtorch into {}", dir.display()))?;
+    eprintln!("xtask: libtorch {TORCH_VERSION} (CPU) ready in {}", dir.display());
+    Ok(())
+}
