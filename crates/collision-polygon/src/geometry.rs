@@ -15,8 +15,9 @@ fn dot(a: P2, b: P2) -> f64 {
     a[0] * b[0] + a[1] * b[1]
 }
 
-/// Signed area of the triangle (a, b, c), times two.
-pub(crate) fn orient(a: P2, b: P2, c: P2) -> f64 {
+/// Signed area of the triangle (a, b, c), times two (positive when
+/// counter-clockwise in a y-up frame).
+pub fn orient(a: P2, b: P2, c: P2) -> f64 {
     cross(sub(b, a), sub(c, a))
 }
 

@@ -112,6 +112,13 @@ fn check_polygon(points: &[P2]) -> Result<(), String> {
     if points.iter().any(|p| !p[0].is_finite() || !p[1].is_finite()) {
         return Err("has a non-finite point".into());
     }
+    let far = points.iter().copied().fold(points[0], |best, p| {
+        let d = |q: P2| (q[0] - points[0][0]).hypot(q[1] - points[0][1]);
+        if d(p) > d(best) { p } else { best }
+    });
+    if points.iter().all(|&p| geometry::orient(points[0], far, p).abs() < 1e-9) {
+        return Err("is degenerate (all points on one line)".into());
+    }
     if !geometry::is_simple(points) {
         return Err("is self-intersecting".into());
     }
