@@ -26,6 +26,6 @@ pub use error::TypesError;
 pub use image_state::{AsImageState, ImageState};
 pub use joints::{HasJoints, JointVector, Sample};
 pub use traits::{
-    BoxError, DeviceError, EdgeChecker, KeypointCamera, Metric, MetricError, Observation,
-    VelocityRobot,
+    BoxError, DeviceError, EdgeChecker, KNearest, KeypointCamera, Metric, MetricError, Observation,
+    VelocityRobot, select_k_smallest,
 };

@@ -64,6 +64,33 @@ pub trait Metric<S> {
     }
 }
 
+/// Finds each node's k nearest other nodes under some metric: the
+/// neighbour search that roadmap building plugs in (exact, HNSW, or a
+/// learned metric's batched search).
+pub trait KNearest<S> {
+    /// For every node `i`, up to `k` pairs `(j, distance(i, j))` with
+    /// `j != i`, ascending by distance, ties broken by index.
+    ///
+    /// # Errors
+    /// When the metric cannot evaluate the nodes.
+    fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError>;
+}
+
+/// Keeps the `k` smallest `(index, distance)` pairs, ascending by distance
+/// then index: the ordering every [`KNearest`] implementation promises.
+/// NaN distances sort last.
+pub fn select_k_smallest(mut candidates: Vec<(usize, f64)>, k: usize) -> Vec<(usize, f64)> {
+    let cmp = |a: &(usize, f64), b: &(usize, f64)| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0));
+    if candidates.len() > k && k > 0 {
+        candidates.select_nth_unstable_by(k - 1, cmp);
+        candidates.truncate(k);
+    } else if k == 0 {
+        candidates.clear();
+    }
+    candidates.sort_by(cmp);
+    candidates
+}
+
 /// Decides whether moving between two states is free of collision.
 pub trait EdgeChecker<S> {
     /// The error for states the checker cannot judge (say, a keypoint
@@ -166,6 +193,14 @@ pub trait KeypointCamera {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn select_k_smallest_orders_by_distance_then_index() {
+        let c = vec![(0, 3.0), (1, 1.0), (2, 2.0), (3, 1.0), (4, f64::NAN)];
+        assert_eq!(select_k_smallest(c.clone(), 3), vec![(1, 1.0), (3, 1.0), (2, 2.0)]);
+        assert_eq!(select_k_smallest(c.clone(), 0), vec![]);
+        assert_eq!(select_k_smallest(c, 10).len(), 5);
+    }
 
     #[test]
     fn observation_with_missing_keypoint_is_incomplete() {
