@@ -5,6 +5,9 @@
 fn main() {
     println!("cargo:rerun-if-env-changed=LIBTORCH");
     if let Some(dir) = std::env::var_os("LIBTORCH") {
-        println!("cargo:rustc-link-arg=-Wl,-rpath,{}/lib", dir.to_string_lossy());
+        println!(
+            "cargo:rustc-link-arg=-Wl,-rpath,{}/lib",
+            dir.to_string_lossy()
+        );
     }
 }

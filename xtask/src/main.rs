@@ -108,7 +108,9 @@ fn cargo() -> Command {
 /// Runs a command, failing with its description when it fails.
 fn run_cmd(mut cmd: Command, what: &str) -> Result<()> {
     eprintln!("xtask: {what}");
-    let status = cmd.status().with_context(|| format!("cannot start: {what}"))?;
+    let status = cmd
+        .status()
+        .with_context(|| format!("cannot start: {what}"))?;
     if !status.success() {
         bail!("{what} failed ({status})");
     }
@@ -118,7 +120,9 @@ fn run_cmd(mut cmd: Command, what: &str) -> Result<()> {
 /// Builds and runs the release `planner-app` with `args`.
 fn planner_app(root: &Path, args: &[String]) -> Result<()> {
     let mut build = cargo();
-    build.current_dir(root).args(["build", "--release", "--quiet", "--package", "planner-app"]);
+    build
+        .current_dir(root)
+        .args(["build", "--release", "--quiet", "--package", "planner-app"]);
     run_cmd(build, "cargo build --release --package planner-app")?;
     let mut app = Command::new(root.join("target/release/planner-app"));
     app.current_dir(root).args(args);
@@ -131,10 +135,19 @@ fn test(root: &Path) -> Result<()> {
     fmt.current_dir(root).args(["fmt", "--all", "--check"]);
     run_cmd(fmt, "cargo fmt --all --check")?;
     let mut clippy = cargo();
-    clippy
-        .current_dir(root)
-        .args(["clippy", "--workspace", "--all-targets", "--quiet", "--", "-D", "warnings"]);
-    run_cmd(clippy, "cargo clippy --workspace --all-targets -- -D warnings")?;
+    clippy.current_dir(root).args([
+        "clippy",
+        "--workspace",
+        "--all-targets",
+        "--quiet",
+        "--",
+        "-D",
+        "warnings",
+    ]);
+    run_cmd(
+        clippy,
+        "cargo clippy --workspace --all-targets -- -D warnings",
+    )?;
     let mut tests = cargo();
     tests.current_dir(root).args(["test", "--workspace"]);
     run_cmd(tests, "cargo test --workspace")

@@ -37,7 +37,10 @@ fn opencv() -> Result<()> {
     if have_opencv && have_clang {
         return Ok(());
     }
-    let is_root = Command::new("id").arg("-u").output().is_ok_and(|o| o.stdout.starts_with(b"0"));
+    let is_root = Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| o.stdout.starts_with(b"0"));
     if !is_root {
         bail!(
             "OpenCV and libclang are missing; install them with\n  sudo apt-get install -y --no-install-recommends {}",
@@ -52,7 +55,10 @@ fn opencv() -> Result<()> {
         .env("DEBIAN_FRONTEND", "noninteractive")
         .args(["install", "-y", "-qq", "--no-install-recommends"])
         .args(APT_PACKAGES);
-    run_cmd(install, &format!("apt-get install {}", APT_PACKAGES.join(" ")))
+    run_cmd(
+        install,
+        &format!("apt-get install {}", APT_PACKAGES.join(" ")),
+    )
 }
 
 /// The libtorch folder: `$LIBTORCH` (cargo's `[env]` points it at
@@ -61,7 +67,11 @@ fn opencv() -> Result<()> {
 fn libtorch(root: &Path) -> Result<PathBuf> {
     let default = root.join(".cache/libtorch");
     let dir = std::env::var_os("LIBTORCH").map_or_else(|| default.clone(), PathBuf::from);
-    let dir = if dir.is_relative() { root.join(dir) } else { dir };
+    let dir = if dir.is_relative() {
+        root.join(dir)
+    } else {
+        dir
+    };
     if dir.join("lib/libtorch_cpu.so").exists() {
         return Ok(dir);
     }
@@ -77,20 +87,42 @@ fn libtorch(root: &Path) -> Result<PathBuf> {
 
 fn build_libtorch(root: &Path, dir: &Path) -> Result<()> {
     let wheels = root.join(".cache/wheels");
-    std::fs::create_dir_all(&wheels).with_context(|| format!("cannot create {}", wheels.display()))?;
+    std::fs::create_dir_all(&wheels)
+        .with_context(|| format!("cannot create {}", wheels.display()))?;
     let torch = format!("torch=={TORCH_VERSION}");
     let mut pip = Command::new("python3");
-    pip.args(["-m", "pip", "download", "--quiet", "--no-deps", "--only-binary=:all:"])
-        .args(["--python-version", "3.11", "--platform", "manylinux_2_28_x86_64"])
-        .args(["--platform", "manylinux_2_25_x86_64", "--platform", "manylinux_2_17_x86_64"])
-        .arg("-d")
-        .arg(&wheels)
-        .args([torch.as_str(), CUDA_RUNTIME, CUDA_CUPTI]);
-    run_cmd(pip, &format!("pip download {torch} {CUDA_RUNTIME} {CUDA_CUPTI} (about 540 MB)"))?;
+    pip.args([
+        "-m",
+        "pip",
+        "download",
+        "--quiet",
+        "--no-deps",
+        "--only-binary=:all:",
+    ])
+    .args([
+        "--python-version",
+        "3.11",
+        "--platform",
+        "manylinux_2_28_x86_64",
+    ])
+    .args([
+        "--platform",
+        "manylinux_2_25_x86_64",
+        "--platform",
+        "manylinux_2_17_x86_64",
+    ])
+    .arg("-d")
+    .arg(&wheels)
+    .args([torch.as_str(), CUDA_RUNTIME, CUDA_CUPTI]);
+    run_cmd(
+        pip,
+        &format!("pip download {torch} {CUDA_RUNTIME} {CUDA_CUPTI} (about 540 MB)"),
+    )?;
 
     let staging = dir.with_extension("partial");
     if staging.exists() {
-        std::fs::remove_dir_all(&staging).with_context(|| format!("cannot clear {}", staging.display()))?;
+        std::fs::remove_dir_all(&staging)
+            .with_context(|| format!("cannot clear {}", staging.display()))?;
     }
     std::fs::create_dir_all(staging.join("lib"))?;
     // Extract only what a CPU build needs: headers, cmake files, the CPU
@@ -128,7 +160,10 @@ for w in ('nvidia_cuda_runtime-*.whl', 'nvidia_cuda_cupti-*.whl'):
     // The wheel's libtorch.so needs libtorch_cuda.so; torch-sys links
     // -ltorch, so provide an empty libtorch.so that pulls in the CPU parts.
     let stub_c = staging.join("stub.c");
-    std::fs::write(&stub_c, "/* libtorch.so stand-in: the CPU library carries everything */\n")?;
+    std::fs::write(
+        &stub_c,
+        "/* libtorch.so stand-in: the CPU library carries everything */\n",
+    )?;
     let lib = staging.join("lib");
     let mut cc = Command::new(std::env::var_os("CC").unwrap_or_else(|| "cc".into()));
     cc.arg("-shared")
@@ -140,11 +175,18 @@ for w in ('nvidia_cuda_runtime-*.whl', 'nvidia_cuda_cupti-*.whl'):
         .args(["-ltorch_cpu", "-lc10", "-Wl,-rpath,$ORIGIN"]);
     run_cmd(cc, "link the libtorch.so stand-in")?;
     std::fs::remove_file(&stub_c)?;
-    std::fs::write(staging.join("build-version"), format!("{TORCH_VERSION}+cpu\n"))?;
+    std::fs::write(
+        staging.join("build-version"),
+        format!("{TORCH_VERSION}+cpu\n"),
+    )?;
     if dir.exists() {
         std::fs::remove_dir_all(dir)?;
     }
-    std::fs::rename(&staging, dir).with_context(|| format!("cannot move libtorch into {}", dir.display()))?;
-    eprintln!("xtask: libtorch {TORCH_VERSION} (CPU) ready in {}", dir.display());
+    std::fs::rename(&staging, dir)
+        .with_context(|| format!("cannot move libtorch into {}", dir.display()))?;
+    eprintln!(
+        "xtask: libtorch {TORCH_VERSION} (CPU) ready in {}",
+        dir.display()
+    );
     Ok(())
 }

@@ -43,7 +43,9 @@ impl Inflated {
     /// [`geometry::region_distance`]) to the obstacle itself.
     fn distance(&self, region: &[P2]) -> f64 {
         match &self.geometry {
-            Geometry::Circle { center, radius } => (geometry::point_region_distance(*center, region) - radius).max(0.0),
+            Geometry::Circle { center, radius } => {
+                (geometry::point_region_distance(*center, region) - radius).max(0.0)
+            }
             Geometry::Polygon(poly) => geometry::region_distance(region, poly),
         }
     }
@@ -55,7 +57,11 @@ impl Inflated {
             lo = [lo[0].min(p[0]), lo[1].min(p[1])];
             hi = [hi[0].max(p[0]), hi[1].max(p[1])];
         }
-        if hi[0] < self.bbox[0] - m || hi[1] < self.bbox[1] - m || lo[0] > self.bbox[2] + m || lo[1] > self.bbox[3] + m {
+        if hi[0] < self.bbox[0] - m
+            || hi[1] < self.bbox[1] - m
+            || lo[0] > self.bbox[2] + m
+            || lo[1] > self.bbox[3] + m
+        {
             return false;
         }
         self.distance(region) <= self.margin_px + m
@@ -85,19 +91,51 @@ impl PolygonChecker {
                 let margin_px = scene.margin_of(i);
                 let (geometry, bbox) = match &o.shape {
                     Shape::Circle { center, radius } => (
-                        Geometry::Circle { center: *center, radius: *radius },
-                        [center[0] - radius, center[1] - radius, center[0] + radius, center[1] + radius],
+                        Geometry::Circle {
+                            center: *center,
+                            radius: *radius,
+                        },
+                        [
+                            center[0] - radius,
+                            center[1] - radius,
+                            center[0] + radius,
+                            center[1] + radius,
+                        ],
                     ),
                     other => {
-                        let poly = other.outline().expect("every non-circle shape has an outline");
-                        let bbox = poly.iter().fold([f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY], |b, p| {
-                            [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])]
-                        });
+                        let poly = other
+                            .outline()
+                            .expect("every non-circle shape has an outline");
+                        let bbox = poly.iter().fold(
+                            [
+                                f64::INFINITY,
+                                f64::INFINITY,
+                                f64::NEG_INFINITY,
+                                f64::NEG_INFINITY,
+                            ],
+                            |b, p| {
+                                [
+                                    b[0].min(p[0]),
+                                    b[1].min(p[1]),
+                                    b[2].max(p[0]),
+                                    b[3].max(p[1]),
+                                ]
+                            },
+                        );
                         (Geometry::Polygon(poly), bbox)
                     }
                 };
-                let bbox = [bbox[0] - margin_px, bbox[1] - margin_px, bbox[2] + margin_px, bbox[3] + margin_px];
-                Inflated { geometry, margin_px, bbox }
+                let bbox = [
+                    bbox[0] - margin_px,
+                    bbox[1] - margin_px,
+                    bbox[2] + margin_px,
+                    bbox[3] + margin_px,
+                ];
+                Inflated {
+                    geometry,
+                    margin_px,
+                    bbox,
+                }
             })
             .collect();
         Ok(Self { obstacles, mode })

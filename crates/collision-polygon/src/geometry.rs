@@ -25,21 +25,30 @@ pub fn orient(a: P2, b: P2, c: P2) -> f64 {
 pub fn point_segment_distance(p: P2, a: P2, b: P2) -> f64 {
     let ab = sub(b, a);
     let len2 = dot(ab, ab);
-    let t = if len2 > 0.0 { (dot(sub(p, a), ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    let t = if len2 > 0.0 {
+        (dot(sub(p, a), ab) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let q = [a[0] + t * ab[0], a[1] + t * ab[1]];
     let d = sub(p, q);
     dot(d, d).sqrt()
 }
 
 fn on_segment(p: P2, a: P2, b: P2) -> bool {
-    p[0] >= a[0].min(b[0]) && p[0] <= a[0].max(b[0]) && p[1] >= a[1].min(b[1]) && p[1] <= a[1].max(b[1])
+    p[0] >= a[0].min(b[0])
+        && p[0] <= a[0].max(b[0])
+        && p[1] >= a[1].min(b[1])
+        && p[1] <= a[1].max(b[1])
 }
 
 /// Whether segments `a`-`b` and `c`-`d` share a point (touching counts).
 pub fn segments_intersect(a: P2, b: P2, c: P2, d: P2) -> bool {
     let (d1, d2) = (orient(c, d, a), orient(c, d, b));
     let (d3, d4) = (orient(a, b, c), orient(a, b, d));
-    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0)) && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0)) {
+    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
+        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+    {
         return true;
     }
     (d1 == 0.0 && on_segment(a, c, d))
@@ -134,9 +143,15 @@ pub fn convex_hull(points: &[P2]) -> Vec<P2> {
     let mut hull: Vec<P2> = Vec::with_capacity(2 * pts.len());
     for pass in 0..2 {
         let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &P2>> = if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
+        let iter: Box<dyn Iterator<Item = &P2>> = if pass == 0 {
+            Box::new(pts.iter())
+        } else {
+            Box::new(pts.iter().rev())
+        };
         for &p in iter {
-            while hull.len() >= start + 2 && orient(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
+            while hull.len() >= start + 2
+                && orient(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            {
                 hull.pop();
             }
             hull.push(p);
@@ -152,7 +167,9 @@ pub fn convex_hull(points: &[P2]) -> Vec<P2> {
 
 /// Twice the signed area of a polygon.
 pub(crate) fn signed_area2(poly: &[P2]) -> f64 {
-    (0..poly.len()).map(|i| cross(poly[i], poly[(i + 1) % poly.len()])).sum()
+    (0..poly.len())
+        .map(|i| cross(poly[i], poly[(i + 1) % poly.len()]))
+        .sum()
 }
 
 /// Whether a polygon's edges meet only at shared vertices of neighbours.
@@ -167,7 +184,9 @@ pub(crate) fn is_simple(poly: &[P2]) -> bool {
                 // Neighbours share one vertex; they must not fold back
                 // onto each other.
                 let (prev, shared, next) = if j == i + 1 { (a, b, d) } else { (c, a, b) };
-                if orient(prev, shared, next) == 0.0 && dot(sub(shared, prev), sub(next, shared)) < 0.0 {
+                if orient(prev, shared, next) == 0.0
+                    && dot(sub(shared, prev), sub(next, shared)) < 0.0
+                {
                     return false;
                 }
             } else if segments_intersect(a, b, c, d) {
@@ -184,18 +203,49 @@ mod tests {
 
     #[test]
     fn segment_distances() {
-        assert_eq!(point_segment_distance([0.0, 1.0], [-1.0, 0.0], [1.0, 0.0]), 1.0);
-        assert_eq!(point_segment_distance([3.0, 4.0], [0.0, 0.0], [0.0, 0.0]), 5.0);
-        assert!(segments_intersect([0.0, 0.0], [2.0, 2.0], [0.0, 2.0], [2.0, 0.0]));
-        assert!(segments_intersect([0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 5.0]), "touching counts");
-        assert!(!segments_intersect([0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]));
-        assert_eq!(segment_segment_distance([0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]), 1.0);
+        assert_eq!(
+            point_segment_distance([0.0, 1.0], [-1.0, 0.0], [1.0, 0.0]),
+            1.0
+        );
+        assert_eq!(
+            point_segment_distance([3.0, 4.0], [0.0, 0.0], [0.0, 0.0]),
+            5.0
+        );
+        assert!(segments_intersect(
+            [0.0, 0.0],
+            [2.0, 2.0],
+            [0.0, 2.0],
+            [2.0, 0.0]
+        ));
+        assert!(
+            segments_intersect([0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 5.0]),
+            "touching counts"
+        );
+        assert!(!segments_intersect(
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [0.0, 1.0],
+            [1.0, 1.0]
+        ));
+        assert_eq!(
+            segment_segment_distance([0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]),
+            1.0
+        );
     }
 
     #[test]
     fn concave_point_in_polygon() {
         // A "U": the notch between the arms is outside.
-        let u = [[0.0, 0.0], [3.0, 0.0], [3.0, 3.0], [2.0, 3.0], [2.0, 1.0], [1.0, 1.0], [1.0, 3.0], [0.0, 3.0]];
+        let u = [
+            [0.0, 0.0],
+            [3.0, 0.0],
+            [3.0, 3.0],
+            [2.0, 3.0],
+            [2.0, 1.0],
+            [1.0, 1.0],
+            [1.0, 3.0],
+            [0.0, 3.0],
+        ];
         assert!(point_in_polygon([0.5, 2.0], &u));
         assert!(!point_in_polygon([1.5, 2.0], &u));
         assert!(point_in_polygon([3.0, 1.5], &u), "boundary counts");
@@ -206,7 +256,10 @@ mod tests {
         let h = convex_hull(&[[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0], [0.5, 0.5]]);
         assert_eq!(h.len(), 4);
         assert_eq!(convex_hull(&[[1.0, 1.0], [1.0, 1.0]]).len(), 1);
-        assert_eq!(convex_hull(&[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]), vec![[0.0, 0.0], [2.0, 2.0]]);
+        assert_eq!(
+            convex_hull(&[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]),
+            vec![[0.0, 0.0], [2.0, 2.0]]
+        );
     }
 
     #[test]
@@ -221,6 +274,9 @@ mod tests {
     #[test]
     fn simplicity() {
         assert!(is_simple(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]));
-        assert!(!is_simple(&[[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]), "bow tie");
+        assert!(
+            !is_simple(&[[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]),
+            "bow tie"
+        );
     }
 }

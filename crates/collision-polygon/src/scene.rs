@@ -63,13 +63,22 @@ impl Shape {
     /// The outline as a polygon; `None` for a circle.
     pub fn outline(&self) -> Option<Vec<P2>> {
         match self {
-            Self::Rectangle { center, size, angle_deg } => {
+            Self::Rectangle {
+                center,
+                size,
+                angle_deg,
+            } => {
                 let (s, c) = angle_deg.to_radians().sin_cos();
                 let (hw, hh) = (size[0] / 2.0, size[1] / 2.0);
                 Some(
                     [[-hw, -hh], [hw, -hh], [hw, hh], [-hw, hh]]
                         .iter()
-                        .map(|p| [center[0] + c * p[0] - s * p[1], center[1] + s * p[0] + c * p[1]])
+                        .map(|p| {
+                            [
+                                center[0] + c * p[0] - s * p[1],
+                                center[1] + s * p[0] + c * p[1],
+                            ]
+                        })
                         .collect(),
                 )
             }
@@ -82,7 +91,11 @@ impl Shape {
     fn validate(&self) -> Result<(), String> {
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
         match self {
-            Self::Rectangle { center, size, angle_deg } => {
+            Self::Rectangle {
+                center,
+                size,
+                angle_deg,
+            } => {
                 if !finite(center) || !finite(size) || !angle_deg.is_finite() {
                     return Err("has a non-finite value".into());
                 }
@@ -109,14 +122,20 @@ fn check_polygon(points: &[P2]) -> Result<(), String> {
     if points.len() < 3 {
         return Err(format!("has {} points, at least 3 needed", points.len()));
     }
-    if points.iter().any(|p| !p[0].is_finite() || !p[1].is_finite()) {
+    if points
+        .iter()
+        .any(|p| !p[0].is_finite() || !p[1].is_finite())
+    {
         return Err("has a non-finite point".into());
     }
     let far = points.iter().copied().fold(points[0], |best, p| {
         let d = |q: P2| (q[0] - points[0][0]).hypot(q[1] - points[0][1]);
         if d(p) > d(best) { p } else { best }
     });
-    if points.iter().all(|&p| geometry::orient(points[0], far, p).abs() < 1e-9) {
+    if points
+        .iter()
+        .all(|&p| geometry::orient(points[0], far, p).abs() < 1e-9)
+    {
         return Err("is degenerate (all points on one line)".into());
     }
     if !geometry::is_simple(points) {
@@ -177,7 +196,10 @@ impl Scene {
             )));
         }
         if self.image_size[0] == 0 || self.image_size[1] == 0 {
-            return Err(CollisionError::InvalidScene(format!("image_size {:?} is empty", self.image_size)));
+            return Err(CollisionError::InvalidScene(format!(
+                "image_size {:?} is empty",
+                self.image_size
+            )));
         }
         for (i, o) in self.obstacles.iter().enumerate() {
             let label = match &o.name {
@@ -186,7 +208,9 @@ impl Scene {
             };
             if let Some(m) = o.margin_px {
                 if !(m.is_finite() && m >= 0.0) {
-                    return Err(CollisionError::InvalidScene(format!("{label}: margin_px {m} must be finite and >= 0")));
+                    return Err(CollisionError::InvalidScene(format!(
+                        "{label}: margin_px {m} must be finite and >= 0"
+                    )));
                 }
             }
             o.shape
@@ -202,7 +226,8 @@ impl Scene {
     /// [`CollisionError::Parse`] for malformed JSON or unknown types,
     /// [`CollisionError::InvalidScene`] for bad values.
     pub fn from_json(text: &str) -> Result<Self, CollisionError> {
-        let scene: Scene = serde_json::from_str(text).map_err(|e| CollisionError::Parse(e.to_string()))?;
+        let scene: Scene =
+            serde_json::from_str(text).map_err(|e| CollisionError::Parse(e.to_string()))?;
         scene.validate()?;
         Ok(scene)
     }
@@ -212,7 +237,8 @@ impl Scene {
     /// # Errors
     /// As [`Scene::from_json`], with the file named; or an I/O error.
     pub fn load(path: &Path) -> Result<Self, CollisionError> {
-        let text = std::fs::read_to_string(path).map_err(|e| CollisionError::Io(format!("{}: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| CollisionError::Io(format!("{}: {e}", path.display())))?;
         Self::from_json(&text).map_err(|e| e.in_file(path))
     }
 
@@ -226,6 +252,8 @@ impl Scene {
     /// # Panics
     /// When `idx` is out of range.
     pub fn margin_of(&self, idx: usize) -> f64 {
-        self.obstacles[idx].margin_px.unwrap_or(self.safety_margin_px)
+        self.obstacles[idx]
+            .margin_px
+            .unwrap_or(self.safety_margin_px)
     }
 }

@@ -14,7 +14,11 @@ fn scene_with(shape: Shape, margin: f64) -> Scene {
     Scene {
         image_size: [640, 480],
         safety_margin_px: margin,
-        obstacles: vec![Obstacle { shape, margin_px: None, name: None }],
+        obstacles: vec![Obstacle {
+            shape,
+            margin_px: None,
+            name: None,
+        }],
     }
 }
 
@@ -25,10 +29,25 @@ fn checker(shape: Shape, margin: f64) -> PolygonChecker {
 fn shift(shape: &Shape, d: [f64; 2]) -> Shape {
     let mv = |p: [f64; 2]| [p[0] + d[0], p[1] + d[1]];
     match shape {
-        Shape::Rectangle { center, size, angle_deg } => Shape::Rectangle { center: mv(*center), size: *size, angle_deg: *angle_deg },
-        Shape::Circle { center, radius } => Shape::Circle { center: mv(*center), radius: *radius },
-        Shape::Triangle { points } => Shape::Triangle { points: points.map(mv) },
-        Shape::Polygon { points } => Shape::Polygon { points: points.iter().copied().map(mv).collect() },
+        Shape::Rectangle {
+            center,
+            size,
+            angle_deg,
+        } => Shape::Rectangle {
+            center: mv(*center),
+            size: *size,
+            angle_deg: *angle_deg,
+        },
+        Shape::Circle { center, radius } => Shape::Circle {
+            center: mv(*center),
+            radius: *radius,
+        },
+        Shape::Triangle { points } => Shape::Triangle {
+            points: points.map(mv),
+        },
+        Shape::Polygon { points } => Shape::Polygon {
+            points: points.iter().copied().map(mv).collect(),
+        },
     }
 }
 
@@ -37,14 +56,24 @@ fn arb_point() -> impl Strategy<Value = [f64; 2]> {
 }
 
 fn arb_states() -> impl Strategy<Value = (Vec<[f64; 2]>, Vec<[f64; 2]>)> {
-    (3usize..6).prop_flat_map(|n| (prop::collection::vec(arb_point(), n), prop::collection::vec(arb_point(), n)))
+    (3usize..6).prop_flat_map(|n| {
+        (
+            prop::collection::vec(arb_point(), n),
+            prop::collection::vec(arb_point(), n),
+        )
+    })
 }
 
 fn arb_shape() -> impl Strategy<Value = Shape> {
     prop_oneof![
         (arb_point(), 5.0f64..80.0).prop_map(|(center, radius)| Shape::Circle { center, radius }),
-        (arb_point(), 5.0f64..120.0, 5.0f64..120.0, -90.0f64..90.0)
-            .prop_map(|(center, w, h, angle_deg)| Shape::Rectangle { center, size: [w, h], angle_deg }),
+        (arb_point(), 5.0f64..120.0, 5.0f64..120.0, -90.0f64..90.0).prop_map(
+            |(center, w, h, angle_deg)| Shape::Rectangle {
+                center,
+                size: [w, h],
+                angle_deg
+            }
+        ),
         (arb_point(), 10.0f64..80.0).prop_map(|(c, r)| Shape::Triangle {
             points: [[c[0] - r, c[1] + r], [c[0] + r, c[1] + r], [c[0], c[1] - r]]
         }),
@@ -58,7 +87,9 @@ fn intermediate_hits(a: &[[f64; 2]], b: &[[f64; 2]], t: f64, shape: &Shape, marg
     (0..a.len() - 1).any(|i| {
         let (p, q) = (lerp(a[i], b[i]), lerp(a[i + 1], b[i + 1]));
         let d = match shape {
-            Shape::Circle { center, radius } => (point_segment_distance(*center, p, q) - radius).max(0.0),
+            Shape::Circle { center, radius } => {
+                (point_segment_distance(*center, p, q) - radius).max(0.0)
+            }
             other => {
                 let poly = other.outline().expect("outline");
                 let inside = collision_polygon::geometry::point_in_polygon(p, &poly);
@@ -66,7 +97,9 @@ fn intermediate_hits(a: &[[f64; 2]], b: &[[f64; 2]], t: f64, shape: &Shape, marg
                     0.0
                 } else {
                     (0..poly.len())
-                        .map(|k| segment_segment_distance(p, q, poly[k], poly[(k + 1) % poly.len()]))
+                        .map(|k| {
+                            segment_segment_distance(p, q, poly[k], poly[(k + 1) % poly.len()])
+                        })
                         .fold(f64::INFINITY, f64::min)
                 }
             }
@@ -128,7 +161,13 @@ fn segments_mode_misses_an_obstacle_inside_the_swept_region() {
     // the middle of the swept rectangle, away from every tested segment.
     let a = state(&[[100.0, 100.0], [100.0, 300.0]]);
     let b = state(&[[300.0, 100.0], [300.0, 300.0]]);
-    let scene = scene_with(Shape::Circle { center: [200.0, 200.0], radius: 10.0 }, 5.0);
+    let scene = scene_with(
+        Shape::Circle {
+            center: [200.0, 200.0],
+            radius: 10.0,
+        },
+        5.0,
+    );
     let swept = PolygonChecker::new(&scene, CheckMode::Swept).expect("valid");
     let segs = PolygonChecker::new(&scene, CheckMode::Segments).expect("valid");
     assert!(!swept.edge_clear(&a, &b).expect("ok"));
@@ -140,7 +179,11 @@ fn margin_is_a_round_offset() {
     // A point-like arm segment near a square's corner: the inflated corner
     // is round, so a point at distance 14.1 from the corner diagonally is
     // clear at margin 14 and hit at margin 14.2.
-    let sq = Shape::Rectangle { center: [100.0, 100.0], size: [20.0, 20.0], angle_deg: 0.0 };
+    let sq = Shape::Rectangle {
+        center: [100.0, 100.0],
+        size: [20.0, 20.0],
+        angle_deg: 0.0,
+    };
     let s = state(&[[120.0, 120.0], [120.0, 120.0]]);
     let d = (10.0f64 * 10.0 * 2.0).sqrt();
     assert!(!checker(sq.clone(), d - 0.1).state_hits(&s, 0.0));
@@ -149,6 +192,18 @@ fn margin_is_a_round_offset() {
 
 #[test]
 fn mismatched_states_are_an_error() {
-    let c = checker(Shape::Circle { center: [0.0, 0.0], radius: 1.0 }, 1.0);
-    assert!(c.edge_clear(&state(&[[0.0, 0.0], [1.0, 1.0]]), &state(&[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]])).is_err());
+    let c = checker(
+        Shape::Circle {
+            center: [0.0, 0.0],
+            radius: 1.0,
+        },
+        1.0,
+    );
+    assert!(
+        c.edge_clear(
+            &state(&[[0.0, 0.0], [1.0, 1.0]]),
+            &state(&[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]])
+        )
+        .is_err()
+    );
 }

@@ -32,19 +32,35 @@ fn err(text: &str) -> String {
 
 #[test]
 fn bad_obstacles_are_named() {
-    let e = err(r#"{"image_size": [640, 480], "safety_margin_px": 40, "obstacles": [{"type": "hexagon", "center": [1, 1]}]}"#);
+    let e = err(
+        r#"{"image_size": [640, 480], "safety_margin_px": 40, "obstacles": [{"type": "hexagon", "center": [1, 1]}]}"#,
+    );
     assert!(e.contains("hexagon"), "{e}");
-    let e = err(r#"{"image_size": [640, 480], "safety_margin_px": 40, "obstacles": [
+    let e = err(
+        r#"{"image_size": [640, 480], "safety_margin_px": 40, "obstacles": [
         {"type": "circle", "center": [1, 1], "radius": 3},
-        {"type": "polygon", "points": [[0, 0], [10, 10], [10, 0], [0, 10]]}]}"#);
-    assert!(e.contains("obstacle 1 (polygon) is self-intersecting"), "{e}");
+        {"type": "polygon", "points": [[0, 0], [10, 10], [10, 0], [0, 10]]}]}"#,
+    );
+    assert!(
+        e.contains("obstacle 1 (polygon) is self-intersecting"),
+        "{e}"
+    );
     let e = err(r#"{"image_size": [640, 480], "safety_margin_px": -1, "obstacles": []}"#);
     assert!(e.contains("safety_margin_px -1"), "{e}");
-    let e = err(r#"{"image_size": [640, 480], "safety_margin_px": 1, "obstacles": [{"type": "circle", "center": [1, 1], "radius": 3, "margin_px": -2}]}"#);
+    let e = err(
+        r#"{"image_size": [640, 480], "safety_margin_px": 1, "obstacles": [{"type": "circle", "center": [1, 1], "radius": 3, "margin_px": -2}]}"#,
+    );
     assert!(e.contains("obstacle 0 (circle): margin_px -2"), "{e}");
-    let e = err(r#"{"image_size": [640, 480], "safety_margin_px": 1, "obstacles": [{"type": "triangle", "points": [[0, 0], [1, 1], [2, 2]]}]}"#);
+    let e = err(
+        r#"{"image_size": [640, 480], "safety_margin_px": 1, "obstacles": [{"type": "triangle", "points": [[0, 0], [1, 1], [2, 2]]}]}"#,
+    );
     assert!(e.contains("obstacle 0 (triangle) is degenerate"), "{e}");
-    let e = err(r#"{"image_size": [640, 480], "safety_margin_px": 1, "obstacles": [{"type": "rectangle", "center": [0, 0], "size": [0, 5]}]}"#);
+    let e = err(
+        r#"{"image_size": [640, 480], "safety_margin_px": 1, "obstacles": [{"type": "rectangle", "center": [0, 0], "size": [0, 5]}]}"#,
+    );
     assert!(e.contains("size"), "{e}");
-    assert!(matches!(Scene::from_json("{\"image_size\": [640,"), Err(CollisionError::Parse(_))));
+    assert!(matches!(
+        Scene::from_json("{\"image_size\": [640,"),
+        Err(CollisionError::Parse(_))
+    ));
 }

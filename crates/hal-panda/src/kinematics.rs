@@ -22,11 +22,14 @@ const MDH: [(f64, f64, f64); 8] = [
 ];
 
 /// Lower joint limits, rad.
-pub const Q_MIN_RAD: [f64; N_JOINTS] = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973];
+pub const Q_MIN_RAD: [f64; N_JOINTS] = [
+    -2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973,
+];
 /// Upper joint limits, rad.
 pub const Q_MAX_RAD: [f64; N_JOINTS] = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973];
 /// Joint velocity limits, rad/s.
-pub const QDOT_MAX_RAD_S: [f64; N_JOINTS] = [2.1750, 2.1750, 2.1750, 2.1750, 2.6100, 2.6100, 2.6100];
+pub const QDOT_MAX_RAD_S: [f64; N_JOINTS] =
+    [2.1750, 2.1750, 2.1750, 2.1750, 2.6100, 2.6100, 2.6100];
 
 fn mdh(a: f64, d: f64, alpha: f64, theta: f64) -> Matrix4<f64> {
     let (sa, ca) = alpha.sin_cos();
@@ -69,7 +72,11 @@ pub fn frames_in_world(q_rad: &[f64; N_JOINTS]) -> [Matrix4<f64>; N_FRAMES] {
 ///
 /// # Panics
 /// When `link >= N_FRAMES`.
-pub fn point_in_world(frames: &[Matrix4<f64>; N_FRAMES], link: usize, offset_m: [f64; 3]) -> Point3<f64> {
+pub fn point_in_world(
+    frames: &[Matrix4<f64>; N_FRAMES],
+    link: usize,
+    offset_m: [f64; 3],
+) -> Point3<f64> {
     let p = frames[link] * Vector3::from(offset_m).push(1.0);
     Point3::new(p.x, p.y, p.z)
 }
@@ -106,8 +113,20 @@ mod tests {
         // Franka's "ready" pose; the flange is at about (0.307, 0, 0.590)
         // (the hand's 0.1034 m then puts the end effector near z = 0.487).
         use std::f64::consts::PI;
-        let q = [0.0, -PI / 4.0, 0.0, -3.0 * PI / 4.0, 0.0, PI / 2.0, PI / 4.0];
-        assert!(close(flange(q), [0.3069, 0.0, 0.5903], 1e-3), "{:?}", flange(q));
+        let q = [
+            0.0,
+            -PI / 4.0,
+            0.0,
+            -3.0 * PI / 4.0,
+            0.0,
+            PI / 2.0,
+            PI / 4.0,
+        ];
+        assert!(
+            close(flange(q), [0.3069, 0.0, 0.5903], 1e-3),
+            "{:?}",
+            flange(q)
+        );
     }
 
     #[test]

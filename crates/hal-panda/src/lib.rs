@@ -12,8 +12,8 @@
 //! [`SimPanda::ground_truth`], whose [`GroundTruth`] type exists for
 //! benchmarks and scoring alone.
 
-pub mod kinematics;
 mod keypoints;
+pub mod kinematics;
 mod sim;
 
 pub use keypoints::{KeypointSpec, default_keypoints};

@@ -9,7 +9,7 @@ use kspace_types::{
     CameraModel, DeviceError, ImageState, Intrinsics, KeypointCamera, Observation, VelocityRobot,
 };
 
-use crate::kinematics::{self, N_JOINTS, QDOT_MAX_RAD_S, Q_MAX_RAD, Q_MIN_RAD};
+use crate::kinematics::{self, N_JOINTS, Q_MAX_RAD, Q_MIN_RAD, QDOT_MAX_RAD_S};
 use crate::{KeypointSpec, default_keypoints};
 
 /// Why a simulator could not be built.
@@ -81,7 +81,9 @@ impl SimConfig {
         let mut seen = [false; N_JOINTS];
         for &j in &self.moving_joints {
             if j >= N_JOINTS || seen[j] {
-                return bad(format!("moving joint index {j} is out of range or repeated"));
+                return bad(format!(
+                    "moving joint index {j} is out of range or repeated"
+                ));
             }
             seen[j] = true;
         }
@@ -92,19 +94,34 @@ impl SimConfig {
             ));
         }
         if self.keypoints.len() < 2 {
-            return bad(format!("{} keypoints; at least 2 needed", self.keypoints.len()));
+            return bad(format!(
+                "{} keypoints; at least 2 needed",
+                self.keypoints.len()
+            ));
         }
         if let Some(k) = self.keypoints.iter().find(|k| !k.is_valid()) {
-            return bad(format!("keypoint {:?} has link {} or a non-finite offset", k.name, k.link));
+            return bad(format!(
+                "keypoint {:?} has link {} or a non-finite offset",
+                k.name, k.link
+            ));
         }
         if !(self.noise_px.is_finite() && self.noise_px >= 0.0) {
-            return bad(format!("noise_px {} must be finite and >= 0", self.noise_px));
+            return bad(format!(
+                "noise_px {} must be finite and >= 0",
+                self.noise_px
+            ));
         }
         if !(0.0..=1.0).contains(&self.dropout_prob) {
-            return bad(format!("dropout_prob {} must be in [0, 1]", self.dropout_prob));
+            return bad(format!(
+                "dropout_prob {} must be in [0, 1]",
+                self.dropout_prob
+            ));
         }
         if !(self.integration_hz.is_finite() && self.integration_hz >= 1.0) {
-            return bad(format!("integration_hz {} must be >= 1", self.integration_hz));
+            return bad(format!(
+                "integration_hz {} must be >= 1",
+                self.integration_hz
+            ));
         }
         Ok(())
     }
@@ -159,7 +176,12 @@ impl SimPanda {
     pub fn ground_truth(&self) -> GroundTruth {
         GroundTruth {
             q_rad: self.q_rad,
-            moving_q_rad: self.config.moving_joints.iter().map(|&j| self.q_rad[j]).collect(),
+            moving_q_rad: self
+                .config
+                .moving_joints
+                .iter()
+                .map(|&j| self.q_rad[j])
+                .collect(),
             t_secs: self.t_secs,
             hit_joint_limit: self.hit_joint_limit,
         }
@@ -183,7 +205,9 @@ impl SimPanda {
             q[j] = v;
         }
         if !kinematics::within_limits(&q) || q.iter().any(|v| !v.is_finite()) {
-            return Err(SimError::InvalidConfig(format!("joint angles {q:?} are outside the limits")));
+            return Err(SimError::InvalidConfig(format!(
+                "joint angles {q:?} are outside the limits"
+            )));
         }
         self.q_rad = q;
         self.hit_joint_limit = false;
@@ -241,10 +265,18 @@ impl VelocityRobot for SimPanda {
     }
 
     fn velocity_limits_rad_s(&self) -> Vec<f64> {
-        self.config.moving_joints.iter().map(|&j| QDOT_MAX_RAD_S[j]).collect()
+        self.config
+            .moving_joints
+            .iter()
+            .map(|&j| QDOT_MAX_RAD_S[j])
+            .collect()
     }
 
-    fn command_velocity(&mut self, qdot_rad_s: &[f64], duration_secs: f64) -> Result<(), DeviceError> {
+    fn command_velocity(
+        &mut self,
+        qdot_rad_s: &[f64],
+        duration_secs: f64,
+    ) -> Result<(), DeviceError> {
         let n = self.n_joints();
         if qdot_rad_s.len() != n {
             return Err(DeviceError::CommandRefused(format!(
@@ -257,7 +289,11 @@ impl VelocityRobot for SimPanda {
                 "duration {duration_secs} s must be finite and >= 0"
             )));
         }
-        for (i, (&v, &j)) in qdot_rad_s.iter().zip(&self.config.moving_joints).enumerate() {
+        for (i, (&v, &j)) in qdot_rad_s
+            .iter()
+            .zip(&self.config.moving_joints)
+            .enumerate()
+        {
             if !v.is_finite() || v.abs() > QDOT_MAX_RAD_S[j] + 1e-12 {
                 return Err(DeviceError::CommandRefused(format!(
                     "velocity {v} rad/s of commanded joint {i} (Panda joint {}) exceeds its limit {} rad/s",
@@ -306,7 +342,8 @@ impl KeypointCamera for SimPanda {
         let clean = self.project_keypoints(&self.q_rad);
         let mut keypoints_px = Vec::with_capacity(clean.len());
         for p in clean {
-            let dropped = self.config.dropout_prob > 0.0 && self.rng.random::<f64>() < self.config.dropout_prob;
+            let dropped = self.config.dropout_prob > 0.0
+                && self.rng.random::<f64>() < self.config.dropout_prob;
             let noisy = match p {
                 Some([x, y]) if self.config.noise_px > 0.0 => {
                     let (nx, ny) = (self.gaussian(), self.gaussian());
@@ -339,7 +376,8 @@ mod tests {
     fn velocity_integrates_and_other_joints_stay() {
         let mut sim = SimPanda::new(SimConfig::default()).expect("valid");
         let before = sim.ground_truth();
-        sim.command_velocity(&[0.1, -0.2, 0.3], 0.5).expect("within limits");
+        sim.command_velocity(&[0.1, -0.2, 0.3], 0.5)
+            .expect("within limits");
         let after = sim.ground_truth();
         let expected = [-0.3 + 0.05, -2.2 - 0.1, 2.0 + 0.15];
         for (a, e) in after.moving_q_rad.iter().zip(expected) {
@@ -358,13 +396,18 @@ mod tests {
         assert!(sim.command_velocity(&[3.0, 0.0, 0.0], 0.1).is_err());
         assert!(sim.command_velocity(&[f64::NAN, 0.0, 0.0], 0.1).is_err());
         assert!(sim.command_velocity(&[0.0, 0.0], 0.1).is_err());
-        assert_eq!(sim.ground_truth(), before, "a refused command must not move the arm");
+        assert_eq!(
+            sim.ground_truth(),
+            before,
+            "a refused command must not move the arm"
+        );
     }
 
     #[test]
     fn joint_limits_clamp_and_are_reported() {
         let mut sim = SimPanda::new(SimConfig::default()).expect("valid");
-        sim.command_velocity(&[0.0, 2.0, 0.0], 2.0).expect("within velocity limits");
+        sim.command_velocity(&[0.0, 2.0, 0.0], 2.0)
+            .expect("within velocity limits");
         let gt = sim.ground_truth();
         assert!(gt.hit_joint_limit);
         assert!((gt.q_rad[3] - Q_MAX_RAD[3]).abs() < 1e-12);
@@ -377,10 +420,19 @@ mod tests {
             seed: 7,
             ..SimConfig::default()
         };
-        let a = SimPanda::new(cfg.clone()).expect("valid").capture().expect("capture");
-        let b = SimPanda::new(cfg).expect("valid").capture().expect("capture");
+        let a = SimPanda::new(cfg.clone())
+            .expect("valid")
+            .capture()
+            .expect("capture");
+        let b = SimPanda::new(cfg)
+            .expect("valid")
+            .capture()
+            .expect("capture");
         assert_eq!(a, b);
-        let clean = SimPanda::new(SimConfig::default()).expect("valid").capture().expect("capture");
+        let clean = SimPanda::new(SimConfig::default())
+            .expect("valid")
+            .capture()
+            .expect("capture");
         assert_ne!(a, clean);
     }
 

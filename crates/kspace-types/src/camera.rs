@@ -99,7 +99,10 @@ impl CameraModel {
     /// # Errors
     /// [`TypesError::InvalidCamera`] for non-positive sizes or focal lengths,
     /// non-finite values, or a pose that is not a proper rigid transform.
-    pub fn new(intrinsics: Intrinsics, camera_from_world: Matrix4<f64>) -> Result<Self, TypesError> {
+    pub fn new(
+        intrinsics: Intrinsics,
+        camera_from_world: Matrix4<f64>,
+    ) -> Result<Self, TypesError> {
         let bad = |reason: String| TypesError::InvalidCamera { reason };
         let i = intrinsics;
         if i.width == 0 || i.height == 0 {
@@ -111,7 +114,10 @@ impl CameraModel {
             }
         }
         if i.fx <= 0.0 || i.fy <= 0.0 {
-            return Err(bad(format!("focal lengths fx = {}, fy = {} must be positive", i.fx, i.fy)));
+            return Err(bad(format!(
+                "focal lengths fx = {}, fy = {} must be positive",
+                i.fx, i.fy
+            )));
         }
         if camera_from_world.iter().any(|v| !v.is_finite()) {
             return Err(bad("camera_from_world has a non-finite entry".into()));
@@ -246,7 +252,11 @@ mod tests {
 
     #[test]
     fn points_behind_are_none() {
-        assert!(side_camera().project(&Point3::new(0.0, -3.0, 0.5)).is_none());
+        assert!(
+            side_camera()
+                .project(&Point3::new(0.0, -3.0, 0.5))
+                .is_none()
+        );
     }
 
     #[test]

@@ -16,7 +16,9 @@ pub const HEADER_LEN: usize = 8 + 4 + 8 + 8;
 #[non_exhaustive]
 pub enum ContainerError {
     /// Shorter than the header.
-    #[error("file is {len} bytes, shorter than the {HEADER_LEN}-byte header (truncated or not a {expected} file)")]
+    #[error(
+        "file is {len} bytes, shorter than the {HEADER_LEN}-byte header (truncated or not a {expected} file)"
+    )]
     TooShort {
         /// Bytes present.
         len: usize,
@@ -32,7 +34,9 @@ pub enum ContainerError {
         found: String,
     },
     /// A version this build does not read.
-    #[error("{format} format version {found} is not supported (this build reads version {supported})")]
+    #[error(
+        "{format} format version {found} is not supported (this build reads version {supported})"
+    )]
     UnsupportedVersion {
         /// The format's name.
         format: String,
@@ -50,7 +54,9 @@ pub enum ContainerError {
         found: u64,
     },
     /// Checksum mismatch.
-    #[error("checksum mismatch (header {expected:#018x}, payload {found:#018x}): the file is corrupt")]
+    #[error(
+        "checksum mismatch (header {expected:#018x}, payload {found:#018x}): the file is corrupt"
+    )]
     ChecksumMismatch {
         /// Checksum in the header.
         expected: u64,
@@ -75,8 +81,14 @@ pub fn encode(magic: &[u8; 8], version: u32, payload: &[u8]) -> Vec<u8> {
 /// # Errors
 /// Every [`ContainerError`] case: short file, wrong magic, unsupported
 /// version, length or checksum mismatch.
-pub fn decode<'a>(bytes: &'a [u8], magic: &[u8; 8], version: u32) -> Result<&'a [u8], ContainerError> {
-    let name = String::from_utf8_lossy(magic).trim_end_matches('\0').to_owned();
+pub fn decode<'a>(
+    bytes: &'a [u8],
+    magic: &[u8; 8],
+    version: u32,
+) -> Result<&'a [u8], ContainerError> {
+    let name = String::from_utf8_lossy(magic)
+        .trim_end_matches('\0')
+        .to_owned();
     if bytes.len() < HEADER_LEN {
         return Err(ContainerError::TooShort {
             len: bytes.len(),
@@ -123,6 +135,20 @@ pub fn decode<'a>(bytes: &'a [u8], magic: &[u8; 8], version: u32) -> Result<&'a 
     Ok(payload)
 }
 
+/// Writes `bytes` to `path` through a temporary file and a rename, creating
+/// parent folders, so a crash never leaves a half-written file.
+///
+/// # Errors
+/// The underlying I/O error.
+pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)?;
+    }
+    let tmp = path.with_extension("tmp-write");
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -138,11 +164,21 @@ mod tests {
     #[test]
     fn every_corruption_is_named() {
         let bytes = encode(MAGIC, 3, b"hello");
-        assert!(matches!(decode(&bytes[..10], MAGIC, 3), Err(ContainerError::TooShort { .. })));
-        assert!(matches!(decode(&bytes, b"OTHERFMT", 3), Err(ContainerError::WrongMagic { .. })));
+        assert!(matches!(
+            decode(&bytes[..10], MAGIC, 3),
+            Err(ContainerError::TooShort { .. })
+        ));
+        assert!(matches!(
+            decode(&bytes, b"OTHERFMT", 3),
+            Err(ContainerError::WrongMagic { .. })
+        ));
         assert!(matches!(
             decode(&bytes, MAGIC, 4),
-            Err(ContainerError::UnsupportedVersion { found: 3, supported: 4, .. })
+            Err(ContainerError::UnsupportedVersion {
+                found: 3,
+                supported: 4,
+                ..
+            })
         ));
         assert!(matches!(
             decode(&bytes[..bytes.len() - 1], MAGIC, 3),
@@ -151,6 +187,9 @@ mod tests {
         let mut flipped = bytes.clone();
         let last = flipped.len() - 1;
         flipped[last] ^= 1;
-        assert!(matches!(decode(&flipped, MAGIC, 3), Err(ContainerError::ChecksumMismatch { .. })));
+        assert!(matches!(
+            decode(&flipped, MAGIC, 3),
+            Err(ContainerError::ChecksumMismatch { .. })
+        ));
     }
 }

@@ -44,8 +44,7 @@ impl ImageState {
                 found: coords_px.len() / 2,
             });
         }
-        if let Some((index, &value)) = coords_px.iter().enumerate().find(|(_, v)| !v.is_finite())
-        {
+        if let Some((index, &value)) = coords_px.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(TypesError::NonFinite {
                 what: "image state",
                 index,
@@ -109,14 +108,7 @@ impl ImageState {
         if self.coords_px.len() != other.coords_px.len() {
             return None;
         }
-        Some(
-            self.coords_px
-                .iter()
-                .zip(&other.coords_px)
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum::<f64>()
-                .sqrt(),
-        )
+        Some(squared_distance(&self.coords_px, &other.coords_px).sqrt())
     }
 
     /// The largest per-keypoint displacement in pixels, or `None` when the
@@ -146,6 +138,32 @@ impl From<ImageState> for Vec<[f64; 2]> {
     fn from(state: ImageState) -> Self {
         state.points().collect()
     }
+}
+
+/// Squared Euclidean distance of two equally long slices (the shorter
+/// length is used otherwise).
+///
+/// Four independent accumulators keep the floating-point additions from
+/// forming one long dependency chain; every distance in the project goes
+/// through this function, so all of them agree to the last bit.
+#[inline]
+pub fn squared_distance(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let mut ca = a.chunks_exact(4);
+    let mut cb = b.chunks_exact(4);
+    for (x, y) in (&mut ca).zip(&mut cb) {
+        for l in 0..4 {
+            let d = x[l] - y[l];
+            acc[l] += d * d;
+        }
+    }
+    let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
+        sum += (x - y) * (x - y);
+    }
+    sum
 }
 
 /// Anything that carries an image state: the state itself, or a roadmap

@@ -48,14 +48,7 @@ impl JointVector {
 
     /// Euclidean distance, or `None` when the lengths differ.
     pub fn distance(&self, other: &JointVector) -> Option<f64> {
-        (self.0.len() == other.0.len()).then(|| {
-            self.0
-                .iter()
-                .zip(&other.0)
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum::<f64>()
-                .sqrt()
-        })
+        (self.0.len() == other.0.len()).then(|| crate::squared_distance(&self.0, &other.0).sqrt())
     }
 }
 

@@ -13,8 +13,8 @@
 //!   tracker offer at run time. Neither exposes joint angles.
 
 mod camera;
-pub mod container;
 mod checksum;
+pub mod container;
 mod error;
 mod image_state;
 mod joints;
@@ -23,9 +23,9 @@ mod traits;
 pub use camera::{CameraModel, Intrinsics};
 pub use checksum::{Fnv1a64, fnv1a64};
 pub use error::TypesError;
-pub use image_state::{AsImageState, ImageState};
+pub use image_state::{AsImageState, ImageState, squared_distance};
 pub use joints::{HasJoints, JointVector, Sample};
 pub use traits::{
     BoxError, DeviceError, EdgeChecker, KNearest, KeypointCamera, Metric, MetricError, Observation,
-    VelocityRobot, select_k_smallest,
+    TopK, VelocityRobot, select_k_smallest,
 };

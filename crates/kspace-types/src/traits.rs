@@ -91,6 +91,82 @@ pub fn select_k_smallest(mut candidates: Vec<(usize, f64)>, k: usize) -> Vec<(us
     candidates
 }
 
+/// Keeps the `k` smallest `(index, distance)` pairs pushed into it, in
+/// O(log k) per accepted candidate and O(1) per rejected one: the bounded
+/// selection every k-nearest scan uses. Ordering as [`select_k_smallest`].
+#[derive(Debug, Clone)]
+pub struct TopK {
+    k: usize,
+    heap: std::collections::BinaryHeap<TopKEntry>,
+    /// The largest kept distance once `k` are kept (else +inf): anything
+    /// farther is rejected with one comparison.
+    threshold: f64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct TopKEntry(f64, usize);
+
+impl PartialEq for TopKEntry {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == std::cmp::Ordering::Equal
+    }
+}
+impl Eq for TopKEntry {}
+impl PartialOrd for TopKEntry {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for TopKEntry {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0).then(self.1.cmp(&other.1))
+    }
+}
+
+impl TopK {
+    /// An empty selection of at most `k`.
+    pub fn new(k: usize) -> Self {
+        Self {
+            k,
+            heap: std::collections::BinaryHeap::with_capacity(k + 1),
+            threshold: f64::INFINITY,
+        }
+    }
+
+    /// Offers a candidate.
+    #[inline]
+    pub fn push(&mut self, idx: usize, distance: f64) {
+        if distance > self.threshold || self.k == 0 {
+            return;
+        }
+        let e = TopKEntry(distance, idx);
+        if self.heap.len() < self.k {
+            self.heap.push(e);
+        } else if let Some(mut worst) = self.heap.peek_mut() {
+            if e < *worst {
+                *worst = e;
+            }
+        }
+        if self.heap.len() == self.k {
+            self.threshold = self.heap.peek().map_or(f64::INFINITY, |w| w.0);
+        }
+    }
+
+    /// The largest kept distance once `k` are kept, else +inf.
+    pub fn threshold(&self) -> f64 {
+        self.threshold
+    }
+
+    /// The kept pairs, ascending by distance then index.
+    pub fn into_sorted(self) -> Vec<(usize, f64)> {
+        self.heap
+            .into_sorted_vec()
+            .into_iter()
+            .map(|e| (e.1, e.0))
+            .collect()
+    }
+}
+
 /// Decides whether moving between two states is free of collision.
 pub trait EdgeChecker<S> {
     /// The error for states the checker cannot judge (say, a keypoint
@@ -141,8 +217,11 @@ pub trait VelocityRobot {
     /// # Errors
     /// [`DeviceError::CommandRefused`] for a wrong length, non-finite or
     /// over-limit command (the robot is then stopped), or a device fault.
-    fn command_velocity(&mut self, qdot_rad_s: &[f64], duration_secs: f64)
-    -> Result<(), DeviceError>;
+    fn command_velocity(
+        &mut self,
+        qdot_rad_s: &[f64],
+        duration_secs: f64,
+    ) -> Result<(), DeviceError>;
 
     /// Commands zero velocity.
     ///
@@ -197,9 +276,22 @@ mod tests {
     #[test]
     fn select_k_smallest_orders_by_distance_then_index() {
         let c = vec![(0, 3.0), (1, 1.0), (2, 2.0), (3, 1.0), (4, f64::NAN)];
-        assert_eq!(select_k_smallest(c.clone(), 3), vec![(1, 1.0), (3, 1.0), (2, 2.0)]);
+        assert_eq!(
+            select_k_smallest(c.clone(), 3),
+            vec![(1, 1.0), (3, 1.0), (2, 2.0)]
+        );
         assert_eq!(select_k_smallest(c.clone(), 0), vec![]);
         assert_eq!(select_k_smallest(c, 10).len(), 5);
+    }
+
+    #[test]
+    fn top_k_equals_select_k_smallest() {
+        let c: Vec<(usize, f64)> = (0..50).map(|i| (i, ((i * 37) % 11) as f64)).collect();
+        let mut t = TopK::new(7);
+        for &(i, d) in &c {
+            t.push(i, d);
+        }
+        assert_eq!(t.into_sorted(), select_k_smallest(c, 7));
     }
 
     #[test]

@@ -1,1 +1,30 @@
-//! A generic lazy PRM on petgraph: k-nearest roadmaps, lazy A* queries, persistence.
+//! A lazy probabilistic roadmap, generic over the state, the metric and the
+//! collision checker, so other projects can reuse it.
+//!
+//! * [`Roadmap::build`]: nodes joined to their k nearest neighbours (any
+//!   [`kspace_types::KNearest`]), weighted by the metric; directed when the
+//!   metric is not symmetric (the learned one).
+//! * [`Roadmap::query`]: the paper's Lazy-PRM. Start and goal are dataset
+//!   nodes or arbitrary states joined to their k nearest nodes; A* (with
+//!   the metric as heuristic when it is a true metric, else Dijkstra)
+//!   finds a path; only its edges are checked; invalid ones are dropped and
+//!   the search repeats. Validity is cached per scene in an [`EdgeCache`],
+//!   so one roadmap serves many queries and scenes without rebuilding.
+//! * Persistence: a versioned, checksummed binary file and a JSON export of
+//!   nodes and weighted edges.
+//!
+//! # Behaviour
+//! The path returned is the shortest collision-free path in the roadmap:
+//! the same cost as checking every edge first and running Dijkstra (tested
+//! on random cases). Ties are broken by node index, so queries are
+//! deterministic.
+
+mod error;
+mod io;
+mod query;
+mod roadmap;
+
+pub use error::{NoPathReason, PrmError};
+pub use io::RoadmapInfo;
+pub use query::{EdgeCache, Endpoint, PathResult, PathStep};
+pub use roadmap::{BuildConfig, Roadmap, RoadmapStats};

@@ -2,7 +2,10 @@
 //! image states, and approximate through HNSW.
 
 use hnsw_rs::prelude::{DistL2, Hnsw};
-use kspace_types::{AsImageState, KNearest, Metric, MetricError, select_k_smallest};
+use kspace_types::{
+    AsImageState, HasJoints, KNearest, Metric, MetricError, TopK, select_k_smallest,
+    squared_distance,
+};
 
 use crate::ImageMetricError;
 
@@ -17,9 +20,13 @@ impl<S, M: Metric<S>> KNearest<S> for ExactKnn<M> {
             .iter()
             .enumerate()
             .map(|(i, node)| {
-                let d = self.0.distances_from(node, nodes)?;
-                let candidates = d.into_iter().enumerate().filter(|&(j, _)| j != i).collect();
-                Ok(select_k_smallest(candidates, k))
+                let mut top = TopK::new(k);
+                for (j, d) in self.0.distances_from(node, nodes)?.into_iter().enumerate() {
+                    if j != i {
+                        top.push(j, d);
+                    }
+                }
+                Ok(top.into_sorted())
             })
             .collect()
     }
@@ -44,26 +51,141 @@ fn flat_states<S: AsImageState>(nodes: &[S]) -> Result<(Vec<f64>, usize), Metric
     Ok((flat, dim))
 }
 
+/// Exact Euclidean k-nearest over the rows of a flat `n x dim` matrix.
+///
+/// Rows are sorted by their projection on the data's principal axis; since
+/// `|proj(a) - proj(b)| <= ||a - b||`, the scan outward from each row stops
+/// as soon as the projection gap exceeds the k-th distance found. The
+/// answer is the brute-force one, typically for a small fraction of its
+/// distance evaluations.
+fn flat_exact_knn(flat: &[f64], dim: usize, k: usize) -> Vec<Vec<(usize, f64)>> {
+    let n = if dim == 0 { 0 } else { flat.len() / dim };
+    let row = |i: usize| &flat[i * dim..(i + 1) * dim];
+    let axis = principal_axis(flat, n, dim);
+    let proj: Vec<f64> = (0..n)
+        .map(|i| row(i).iter().zip(&axis).map(|(x, a)| x * a).sum())
+        .collect();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| proj[a].total_cmp(&proj[b]).then(a.cmp(&b)));
+    let mut pos = vec![0usize; n];
+    for (p, &i) in order.iter().enumerate() {
+        pos[i] = p;
+    }
+    // Rounding in the projections: widen the bound by a relative slack.
+    let scale = proj.iter().fold(0.0f64, |m, p| m.max(p.abs())).max(1.0);
+    let slack = 1e-9 * scale;
+    (0..n)
+        .map(|i| {
+            let a = row(i);
+            let p = pos[i];
+            let mut top = TopK::new(k);
+            let (mut lo, mut hi) = (p, p + 1);
+            loop {
+                let gap_lo = (lo > 0).then(|| proj[i] - proj[order[lo - 1]]);
+                let gap_hi = (hi < n).then(|| proj[order[hi]] - proj[i]);
+                let (j, gap) = match (gap_lo, gap_hi) {
+                    (Some(l), Some(h)) if l <= h => {
+                        lo -= 1;
+                        (order[lo], l)
+                    }
+                    (_, Some(h)) => {
+                        hi += 1;
+                        (order[hi - 1], h)
+                    }
+                    (Some(l), None) => {
+                        lo -= 1;
+                        (order[lo], l)
+                    }
+                    (None, None) => break,
+                };
+                if gap - slack > top.threshold() {
+                    break;
+                }
+                // Select on the roots, exactly as the generic search does,
+                // so ties break the same way.
+                top.push(j, squared_distance(a, row(j)).sqrt());
+            }
+            top.into_sorted()
+        })
+        .collect()
+}
+
+/// The unit direction of largest variance (power iteration on the
+/// covariance, from a fixed start: deterministic).
+fn principal_axis(flat: &[f64], n: usize, dim: usize) -> Vec<f64> {
+    if n == 0 || dim == 0 {
+        return vec![1.0; dim];
+    }
+    let mut mean = vec![0.0; dim];
+    for r in flat.chunks_exact(dim) {
+        mean.iter_mut().zip(r).for_each(|(m, x)| *m += x / n as f64);
+    }
+    let mut cov = vec![0.0; dim * dim];
+    for r in flat.chunks_exact(dim) {
+        for a in 0..dim {
+            let da = r[a] - mean[a];
+            for b in 0..dim {
+                cov[a * dim + b] += da * (r[b] - mean[b]);
+            }
+        }
+    }
+    let mut v = vec![1.0 / (dim as f64).sqrt(); dim];
+    for _ in 0..50 {
+        let w: Vec<f64> = (0..dim)
+            .map(|a| (0..dim).map(|b| cov[a * dim + b] * v[b]).sum())
+            .collect();
+        let norm = w.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if norm == 0.0 || !norm.is_finite() {
+            break;
+        }
+        v = w.into_iter().map(|x| x / norm).collect();
+    }
+    v
+}
+
 /// Exact k-nearest under the image metric on a flat coordinate matrix:
-/// the same answer as `ExactKnn(ImageMetric)`, several times faster.
+/// the same answer as `ExactKnn(ImageMetric)`, much faster (see
+/// `docs/benchmarks.md`).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ImageExactKnn;
 
 impl<S: AsImageState> KNearest<S> for ImageExactKnn {
     fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
         let (flat, dim) = flat_states(nodes)?;
-        let n = nodes.len();
-        let mut out = Vec::with_capacity(n);
-        let mut d = vec![0.0f64; n];
-        for i in 0..n {
-            let a = &flat[i * dim..(i + 1) * dim];
-            for (j, b) in flat.chunks_exact(dim).enumerate() {
-                d[j] = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt();
+        Ok(flat_exact_knn(&flat, dim, k))
+    }
+}
+
+/// Exact k-nearest under the joint metric (benchmark only), on a flat
+/// matrix of the recorded joint angles: the same answer as
+/// `ExactKnn(JointMetric)`, faster.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct JointExactKnn;
+
+impl<S: HasJoints> KNearest<S> for JointExactKnn {
+    fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
+        let err = |e| MetricError::new("joint", e);
+        let dim = match nodes.first() {
+            Some(n) => n
+                .joints_rad()
+                .ok_or_else(|| err(ImageMetricError::NoJoints))?
+                .len(),
+            None => return Ok(Vec::new()),
+        };
+        let mut flat = Vec::with_capacity(dim * nodes.len());
+        for n in nodes {
+            let q = n
+                .joints_rad()
+                .ok_or_else(|| err(ImageMetricError::NoJoints))?;
+            if q.len() != dim {
+                return Err(err(ImageMetricError::JointCountMismatch {
+                    from: dim,
+                    to: q.len(),
+                }));
             }
-            let candidates = d.iter().enumerate().filter(|&(j, _)| j != i).map(|(j, &v)| (j, v)).collect();
-            out.push(select_k_smallest(candidates, k));
+            flat.extend_from_slice(q.as_slice());
         }
-        Ok(out)
+        Ok(flat_exact_knn(&flat, dim, k))
     }
 }
 
@@ -94,7 +216,8 @@ impl Default for HnswKnn {
 impl<S: AsImageState> KNearest<S> for HnswKnn {
     fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
         // hnsw_rs exits the process on some bad parameters: check first.
-        if self.max_nb_connection == 0 || self.max_nb_connection > 256 || self.ef_construction == 0 {
+        if self.max_nb_connection == 0 || self.max_nb_connection > 256 || self.ef_construction == 0
+        {
             return Err(MetricError::new(
                 "image",
                 ImageMetricError::InvalidHnsw(format!(
@@ -108,9 +231,18 @@ impl<S: AsImageState> KNearest<S> for HnswKnn {
         if n == 0 {
             return Ok(Vec::new());
         }
-        let data: Vec<Vec<f32>> = flat.chunks_exact(dim).map(|c| c.iter().map(|&v| v as f32).collect()).collect();
+        let data: Vec<Vec<f32>> = flat
+            .chunks_exact(dim)
+            .map(|c| c.iter().map(|&v| v as f32).collect())
+            .collect();
         let max_layer = 16;
-        let index = Hnsw::<f32, DistL2>::new(self.max_nb_connection, n, max_layer, self.ef_construction, DistL2 {});
+        let index = Hnsw::<f32, DistL2>::new(
+            self.max_nb_connection,
+            n,
+            max_layer,
+            self.ef_construction,
+            DistL2 {},
+        );
         for (i, v) in data.iter().enumerate() {
             index.insert_slice((v.as_slice(), i));
         }
@@ -123,10 +255,7 @@ impl<S: AsImageState> KNearest<S> for HnswKnn {
                 .into_iter()
                 .map(|nb| nb.d_id)
                 .filter(|&j| j != i)
-                .map(|j| {
-                    let b = &flat[j * dim..(j + 1) * dim];
-                    (j, a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt())
-                })
+                .map(|j| (j, squared_distance(a, &flat[j * dim..(j + 1) * dim]).sqrt()))
                 .collect();
             out.push(select_k_smallest(candidates, k));
         }
@@ -143,7 +272,10 @@ mod tests {
     fn grid(n: usize) -> Vec<ImageState> {
         (0..n)
             .map(|i| {
-                let (x, y) = ((i % 13) as f64 * 7.0, (i / 13) as f64 * 5.0 + (i % 3) as f64 * 0.3);
+                let (x, y) = (
+                    (i % 13) as f64 * 7.0,
+                    (i / 13) as f64 * 5.0 + (i % 3) as f64 * 0.3,
+                );
                 ImageState::new(&[[x, y], [x + 1.0, y * 0.5], [2.0 * x, y]]).expect("valid")
             })
             .collect()
@@ -165,9 +297,38 @@ mod tests {
     }
 
     #[test]
+    fn fast_joint_exact_equals_generic_exact() {
+        use crate::JointMetric;
+        use kspace_types::{JointVector, Sample};
+        let nodes: Vec<Sample> = grid(200)
+            .into_iter()
+            .enumerate()
+            .map(|(i, image)| Sample {
+                image,
+                joints_rad: Some(
+                    JointVector::new(vec![
+                        (i % 7) as f64 * 0.3,
+                        (i % 11) as f64 * 0.2,
+                        (i / 17) as f64 * 0.1,
+                    ])
+                    .expect("finite"),
+                ),
+            })
+            .collect();
+        let a = JointExactKnn.k_nearest(&nodes, 12).expect("ok");
+        let b = ExactKnn(JointMetric).k_nearest(&nodes, 12).expect("ok");
+        assert_eq!(a, b);
+    }
+
+    #[test]
     fn neighbours_exclude_self_and_are_sorted() {
         let nodes = grid(60);
-        for (i, list) in ImageExactKnn.k_nearest(&nodes, 5).expect("ok").iter().enumerate() {
+        for (i, list) in ImageExactKnn
+            .k_nearest(&nodes, 5)
+            .expect("ok")
+            .iter()
+            .enumerate()
+        {
             assert_eq!(list.len(), 5);
             assert!(list.iter().all(|p| p.0 != i));
             assert!(list.windows(2).all(|w| w[0].1 <= w[1].1));

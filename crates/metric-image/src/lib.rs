@@ -4,13 +4,14 @@
 //!   keypoint differences, in pixels. Symmetric, a true metric.
 //! * [`JointMetric`]: Euclidean distance of the recorded joint angles.
 //!   **Benchmark only**: it needs encoders, which the planner never has.
-//! * [`ExactKnn`]: exact k-nearest for any [`Metric`]; [`ImageExactKnn`]: the
-//!   same for image states on flat arrays (fast); [`HnswKnn`]: approximate,
+//! * [`ExactKnn`]: exact k-nearest for any [`Metric`]; [`ImageExactKnn`] and
+//!   [`JointExactKnn`]: the same answer on flat arrays with projection
+//!   pruning (fast); [`HnswKnn`]: approximate,
 //!   through `hnsw_rs`, with exact distances on the edges it returns.
 
 mod knn;
 
-pub use knn::{ExactKnn, HnswKnn, ImageExactKnn};
+pub use knn::{ExactKnn, HnswKnn, ImageExactKnn, JointExactKnn};
 
 use kspace_types::{AsImageState, HasJoints, Metric, MetricError};
 
@@ -95,8 +96,10 @@ impl<S: HasJoints> Metric<S> for JointMetric {
     fn distance(&self, from: &S, to: &S) -> Result<f64, MetricError> {
         let err = |e| MetricError::new("joint", e);
         let (a, b) = (
-            from.joints_rad().ok_or_else(|| err(ImageMetricError::NoJoints))?,
-            to.joints_rad().ok_or_else(|| err(ImageMetricError::NoJoints))?,
+            from.joints_rad()
+                .ok_or_else(|| err(ImageMetricError::NoJoints))?,
+            to.joints_rad()
+                .ok_or_else(|| err(ImageMetricError::NoJoints))?,
         );
         a.distance(b).ok_or_else(|| {
             err(ImageMetricError::JointCountMismatch {
@@ -104,6 +107,29 @@ impl<S: HasJoints> Metric<S> for JointMetric {
                 to: b.len(),
             })
         })
+    }
+
+    fn distances_from(&self, from: &S, to: &[S]) -> Result<Vec<f64>, MetricError> {
+        let err = |e| MetricError::new("joint", e);
+        let a = from
+            .joints_rad()
+            .ok_or_else(|| err(ImageMetricError::NoJoints))?
+            .as_slice();
+        to.iter()
+            .map(|t| {
+                let b = t
+                    .joints_rad()
+                    .ok_or_else(|| err(ImageMetricError::NoJoints))?
+                    .as_slice();
+                if a.len() != b.len() {
+                    return Err(err(ImageMetricError::JointCountMismatch {
+                        from: a.len(),
+                        to: b.len(),
+                    }));
+                }
+                Ok(kspace_types::squared_distance(a, b).sqrt())
+            })
+            .collect()
     }
 }
 
@@ -134,6 +160,9 @@ mod tests {
         };
         assert_eq!(JointMetric.distance(&with, &zero).expect("joints"), 5.0);
         let err = JointMetric.distance(&with, &Sample::from(img)).unwrap_err();
-        assert!(err.to_string().contains("no recorded joint angles"), "{err}");
+        assert!(
+            err.to_string().contains("no recorded joint angles"),
+            "{err}"
+        );
     }
 }

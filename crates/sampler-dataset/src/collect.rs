@@ -45,7 +45,12 @@ impl Default for CollectConfig {
         let sweep_ranges_rad = sim
             .moving_joints
             .iter()
-            .map(|&j| [kinematics::Q_MIN_RAD[j] + margin, kinematics::Q_MAX_RAD[j] - margin])
+            .map(|&j| {
+                [
+                    kinematics::Q_MIN_RAD[j] + margin,
+                    kinematics::Q_MAX_RAD[j] - margin,
+                ]
+            })
             .collect();
         Self {
             sim,
@@ -79,7 +84,9 @@ impl CollectConfig {
         self.sweep_ranges_rad
             .iter()
             .zip(&self.res)
-            .map(|(r, &res)| ((r[1] - r[0]) / (f64::from(res) * self.step_secs)).min(self.v_max_rad_s))
+            .map(|(r, &res)| {
+                ((r[1] - r[0]) / (f64::from(res) * self.step_secs)).min(self.v_max_rad_s)
+            })
             .collect()
     }
 
@@ -94,7 +101,13 @@ impl CollectConfig {
                 self.res.len()
             ));
         }
-        for (k, (&j, r)) in self.sim.moving_joints.iter().zip(&self.sweep_ranges_rad).enumerate() {
+        for (k, (&j, r)) in self
+            .sim
+            .moving_joints
+            .iter()
+            .zip(&self.sweep_ranges_rad)
+            .enumerate()
+        {
             let (lo, hi) = (kinematics::Q_MIN_RAD[j], kinematics::Q_MAX_RAD[j]);
             if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1] && r[0] >= lo && r[1] <= hi) {
                 return bad(format!(
@@ -160,14 +173,19 @@ pub struct DropCounts {
 /// [`DatasetError::Config`] for a bad configuration, [`DatasetError::Robot`]
 /// if the simulator refuses a command, [`DatasetError::Invalid`] when no
 /// frame survives the filters.
-pub fn collect(config: &CollectConfig, mut progress: impl FnMut(usize, usize)) -> Result<(Dataset, DropCounts), DatasetError> {
+pub fn collect(
+    config: &CollectConfig,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<(Dataset, DropCounts), DatasetError> {
     config.validate()?;
-    let mut sim = SimPanda::new(config.sim.clone()).map_err(|e| DatasetError::Robot(e.to_string()))?;
+    let mut sim =
+        SimPanda::new(config.sim.clone()).map_err(|e| DatasetError::Robot(e.to_string()))?;
     let speeds = config.sweep_velocities_rad_s();
     let frame_period = 1.0 / config.frame_hz;
     // Start every joint at the low end of its sweep, moving up.
     let start: Vec<f64> = config.sweep_ranges_rad.iter().map(|r| r[0]).collect();
-    sim.set_moving_joints(&start).map_err(|e| DatasetError::Robot(e.to_string()))?;
+    sim.set_moving_joints(&start)
+        .map_err(|e| DatasetError::Robot(e.to_string()))?;
     let mut direction = vec![1.0_f64; speeds.len()];
 
     let mut frames = Vec::new();
@@ -189,13 +207,24 @@ pub fn collect(config: &CollectConfig, mut progress: impl FnMut(usize, usize)) -
                 direction[k] * speeds[k]
             })
             .collect();
-        let obs = sim.capture().map_err(|e| DatasetError::Robot(e.to_string()))?;
-        let keep = match obs.keypoints_px.iter().copied().collect::<Option<Vec<[f64; 2]>>>() {
+        let obs = sim
+            .capture()
+            .map_err(|e| DatasetError::Robot(e.to_string()))?;
+        let keep = match obs
+            .keypoints_px
+            .iter()
+            .copied()
+            .collect::<Option<Vec<[f64; 2]>>>()
+        {
             None => {
                 drops.out_of_view += 1;
                 None
             }
-            Some(points) if points[config.table_from_keypoint..].iter().any(|p| p[1] > config.table_row_px) => {
+            Some(points)
+                if points[config.table_from_keypoint..]
+                    .iter()
+                    .any(|p| p[1] > config.table_row_px) =>
+            {
                 drops.below_table += 1;
                 None
             }
@@ -209,9 +238,16 @@ pub fn collect(config: &CollectConfig, mut progress: impl FnMut(usize, usize)) -
                 frames.push(Frame {
                     run,
                     t_secs: obs.t_secs,
-                    keypoints: ImageState::new(&points).map_err(|e| DatasetError::Robot(e.to_string()))?,
-                    velocities_rad_s: Some(JointVector::new(velocities.clone()).map_err(|e| DatasetError::Robot(e.to_string()))?),
-                    joints_rad: Some(JointVector::new(truth.q_rad.to_vec()).map_err(|e| DatasetError::Robot(e.to_string()))?),
+                    keypoints: ImageState::new(&points)
+                        .map_err(|e| DatasetError::Robot(e.to_string()))?,
+                    velocities_rad_s: Some(
+                        JointVector::new(velocities.clone())
+                            .map_err(|e| DatasetError::Robot(e.to_string()))?,
+                    ),
+                    joints_rad: Some(
+                        JointVector::new(truth.q_rad.to_vec())
+                            .map_err(|e| DatasetError::Robot(e.to_string()))?,
+                    ),
                 });
                 previous_kept = true;
             }

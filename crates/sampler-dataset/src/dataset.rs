@@ -80,7 +80,11 @@ impl Dataset {
     ///
     /// # Errors
     /// [`DatasetError::Invalid`] naming the first inconsistency.
-    pub fn new(meta: DatasetMeta, frames: Vec<Frame>, node_frames: Vec<usize>) -> Result<Self, DatasetError> {
+    pub fn new(
+        meta: DatasetMeta,
+        frames: Vec<Frame>,
+        node_frames: Vec<usize>,
+    ) -> Result<Self, DatasetError> {
         let ds = Self {
             meta,
             frames,
@@ -97,10 +101,16 @@ impl Dataset {
             return bad("the dataset has no frames".into());
         }
         if m.n_keypoints < 2 {
-            return bad(format!("n_keypoints is {}, at least 2 needed", m.n_keypoints));
+            return bad(format!(
+                "n_keypoints is {}, at least 2 needed",
+                m.n_keypoints
+            ));
         }
         if !(m.frame_period_secs.is_finite() && m.frame_period_secs > 0.0) {
-            return bad(format!("frame period {} s must be positive", m.frame_period_secs));
+            return bad(format!(
+                "frame period {} s must be positive",
+                m.frame_period_secs
+            ));
         }
         if !m.keypoints.is_empty() && m.keypoints.len() != m.n_keypoints {
             return bad(format!(
@@ -140,12 +150,18 @@ impl Dataset {
                 return bad(format!("frame {idx} has time stamp {}", f.t_secs));
             }
             if f.run < last_run {
-                return bad(format!("frame {idx} has run {} after run {last_run}", f.run));
+                return bad(format!(
+                    "frame {idx} has run {} after run {last_run}",
+                    f.run
+                ));
             }
             last_run = f.run;
         }
         if let Some(&i) = self.node_frames.iter().find(|&&i| i >= self.frames.len()) {
-            return bad(format!("node frame index {i} is out of range ({} frames)", self.frames.len()));
+            return bad(format!(
+                "node frame index {i} is out of range ({} frames)",
+                self.frames.len()
+            ));
         }
         Ok(())
     }
@@ -180,8 +196,14 @@ impl Dataset {
         Sample {
             image: f.keypoints.clone(),
             joints_rad: f.joints_rad.as_ref().map(|q| {
-                JointVector::new(self.meta.moving_joints.iter().map(|&j| q.as_slice()[j]).collect())
-                    .expect("joint angles were validated finite")
+                JointVector::new(
+                    self.meta
+                        .moving_joints
+                        .iter()
+                        .map(|&j| q.as_slice()[j])
+                        .collect(),
+                )
+                .expect("joint angles were validated finite")
             }),
         }
     }
@@ -233,15 +255,19 @@ impl Dataset {
             path: file.clone(),
             source,
         })?;
-        let payload = container::decode(&bytes, MAGIC, VERSION).map_err(|source| DatasetError::Container {
-            path: file.clone(),
-            source,
-        })?;
-        let (ds, used): (Dataset, usize) = bincode::serde::decode_from_slice(payload, bincode::config::standard())
-            .map_err(|e| DatasetError::Decode {
+        let payload = container::decode(&bytes, MAGIC, VERSION).map_err(|source| {
+            DatasetError::Container {
                 path: file.clone(),
-                reason: e.to_string(),
-            })?;
+                source,
+            }
+        })?;
+        let (ds, used): (Dataset, usize) =
+            bincode::serde::decode_from_slice(payload, bincode::config::standard()).map_err(
+                |e| DatasetError::Decode {
+                    path: file.clone(),
+                    reason: e.to_string(),
+                },
+            )?;
         if used != payload.len() {
             return Err(DatasetError::Decode {
                 path: file,
@@ -253,17 +279,10 @@ impl Dataset {
     }
 }
 
-/// Writes `bytes` to `path` through a temporary file and a rename, creating
-/// parent folders, so a crash never leaves a half-written file.
+/// [`container::write_atomic`] with the error naming the file.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
-    let io = |source| DatasetError::Io {
+    container::write_atomic(path, bytes).map_err(|source| DatasetError::Io {
         path: path.to_owned(),
         source,
-    };
-    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(io)?;
-    }
-    let tmp = path.with_extension("tmp-write");
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    })
 }

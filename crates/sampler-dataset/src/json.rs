@@ -99,7 +99,9 @@ pub fn import(path: &Path) -> Result<Dataset, DatasetError> {
         },
     };
     Dataset::new(meta, doc.frames, node_frames).map_err(|e| match e {
-        DatasetError::Invalid { reason, .. } => DatasetError::invalid(path.display().to_string(), reason),
+        DatasetError::Invalid { reason, .. } => {
+            DatasetError::invalid(path.display().to_string(), reason)
+        }
         other => other,
     })
 }

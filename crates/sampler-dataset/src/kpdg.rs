@@ -66,16 +66,21 @@ fn read_json(path: &Path) -> Result<Value, DatasetError> {
 }
 
 fn side_file(path: &Path, suffix: &str) -> Result<Option<Vec<f64>>, DatasetError> {
-    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+    let stem = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or_default();
     let side = path.with_file_name(format!("{stem}_{suffix}.json"));
     if !side.exists() {
         return Ok(None);
     }
     let value = read_json(&side)?;
-    numbers_in(&value).map(Some).ok_or_else(|| DatasetError::Json {
-        path: side,
-        reason: "expected an array of numbers (or an object holding one)".into(),
-    })
+    numbers_in(&value)
+        .map(Some)
+        .ok_or_else(|| DatasetError::Json {
+            path: side,
+            reason: "expected an array of numbers (or an object holding one)".into(),
+        })
 }
 
 /// Imports a KPDataGenerator folder. `frame_period_secs` is the time
@@ -85,7 +90,11 @@ fn side_file(path: &Path, suffix: &str) -> Result<Option<Vec<f64>>, DatasetError
 /// # Errors
 /// [`DatasetError::Io`], [`DatasetError::Json`] naming the bad file, and
 /// [`DatasetError::Invalid`] for keypoint-count mismatches or an empty result.
-pub fn import(dir: &Path, frame_period_secs: f64, moving_joints: &[usize]) -> Result<(Dataset, ImportReport), DatasetError> {
+pub fn import(
+    dir: &Path,
+    frame_period_secs: f64,
+    moving_joints: &[usize],
+) -> Result<(Dataset, ImportReport), DatasetError> {
     let io = |source| DatasetError::Io {
         path: dir.to_owned(),
         source,
@@ -96,7 +105,9 @@ pub fn import(dir: &Path, frame_period_secs: f64, moving_joints: &[usize]) -> Re
         .collect::<Result<_, _>>()?;
     files.retain(|p| {
         let name = p.file_name().and_then(|n| n.to_str()).unwrap_or_default();
-        name.ends_with(".json") && !name.ends_with("_vel.json") && !name.ends_with("_joint_angles.json")
+        name.ends_with(".json")
+            && !name.ends_with("_vel.json")
+            && !name.ends_with("_joint_angles.json")
     });
     files.sort();
     let mut entries = Vec::new();
@@ -128,7 +139,10 @@ pub fn import(dir: &Path, frame_period_secs: f64, moving_joints: &[usize]) -> Re
             if triple.len() < 2 {
                 return Err(DatasetError::invalid(
                     path.display().to_string(),
-                    format!("keypoint {k} has {} values, expected [x, y, visibility]", triple.len()),
+                    format!(
+                        "keypoint {k} has {} values, expected [x, y, visibility]",
+                        triple.len()
+                    ),
                 ));
             }
             if triple.get(2).is_some_and(|v| *v == 0.0) {
@@ -157,15 +171,23 @@ pub fn import(dir: &Path, frame_period_secs: f64, moving_joints: &[usize]) -> Re
                 if v.len() != moving_joints.len() {
                     return Err(DatasetError::invalid(
                         path.display().to_string(),
-                        format!("velocity file has {} values for {} moving joints", v.len(), moving_joints.len()),
+                        format!(
+                            "velocity file has {} values for {} moving joints",
+                            v.len(),
+                            moving_joints.len()
+                        ),
                     ));
                 }
-                JointVector::new(v).map_err(|e| DatasetError::invalid(path.display().to_string(), e.to_string()))
+                JointVector::new(v)
+                    .map_err(|e| DatasetError::invalid(path.display().to_string(), e.to_string()))
             })
             .transpose()?;
         report.with_velocities += usize::from(vel.is_some());
         let joints = side_file(path, "joint_angles")?
-            .map(|q| JointVector::new(q).map_err(|e| DatasetError::invalid(path.display().to_string(), e.to_string())))
+            .map(|q| {
+                JointVector::new(q)
+                    .map_err(|e| DatasetError::invalid(path.display().to_string(), e.to_string()))
+            })
             .transpose()?;
         entries.push((kp.id, state, vel, joints));
     }
@@ -173,7 +195,10 @@ pub fn import(dir: &Path, frame_period_secs: f64, moving_joints: &[usize]) -> Re
     if entries.is_empty() {
         return Err(DatasetError::invalid(
             dir.display().to_string(),
-            format!("no usable keypoint files ({} read, {} skipped)", report.files, report.skipped_invisible),
+            format!(
+                "no usable keypoint files ({} read, {} skipped)",
+                report.files, report.skipped_invisible
+            ),
         ));
     }
     let mut frames = Vec::with_capacity(entries.len());

@@ -56,7 +56,10 @@ pub fn training_pairs(ds: &Dataset, cfg: &PairConfig) -> Result<Vec<TrainingPair
     if cfg.chains_per_frame > 0 && cfg.max_chain_steps < 2 {
         return Err(DatasetError::invalid(
             "pair config",
-            format!("max_chain_steps = {} must be at least 2", cfg.max_chain_steps),
+            format!(
+                "max_chain_steps = {} must be at least 2",
+                cfg.max_chain_steps
+            ),
         ));
     }
     let frames = ds.frames();

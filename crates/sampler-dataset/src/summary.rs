@@ -50,10 +50,16 @@ impl DatasetSummary {
         let meta = ds.meta();
         let frames = ds.frames();
         let (w, h) = match &meta.camera {
-            Some(c) => (f64::from(c.intrinsics().width), f64::from(c.intrinsics().height)),
-            None => frames.iter().flat_map(|f| f.keypoints.points()).fold((1.0, 1.0), |(w, h), p| {
-                (f64::max(w, p[0] + 1.0), f64::max(h, p[1] + 1.0))
-            }),
+            Some(c) => (
+                f64::from(c.intrinsics().width),
+                f64::from(c.intrinsics().height),
+            ),
+            None => frames
+                .iter()
+                .flat_map(|f| f.keypoints.points())
+                .fold((1.0, 1.0), |(w, h), p| {
+                    (f64::max(w, p[0] + 1.0), f64::max(h, p[1] + 1.0))
+                }),
         };
         let (nx, ny) = ((w / CELL_PX).ceil() as usize, (h / CELL_PX).ceil() as usize);
         let coverage = (0..meta.n_keypoints)
@@ -72,7 +78,10 @@ impl DatasetSummary {
                     cells[cy * nx + cx] = true;
                 }
                 KeypointCoverage {
-                    name: meta.keypoints.get(k).map_or_else(|| format!("kp{k}"), |s| s.name.clone()),
+                    name: meta
+                        .keypoints
+                        .get(k)
+                        .map_or_else(|| format!("kp{k}"), |s| s.name.clone()),
                     min_px: min,
                     max_px: max,
                     cells_visited: cells.iter().filter(|c| **c).count() as f64 / cells.len() as f64,
@@ -107,7 +116,11 @@ impl fmt::Display for DatasetSummary {
             if self.has_velocities { "yes" } else { "no" },
             if self.has_joints { "yes" } else { "no" }
         )?;
-        writeln!(f, "{:<12} {:>17} {:>17} {:>8}", "keypoint", "x range (px)", "y range (px)", "cells")?;
+        writeln!(
+            f,
+            "{:<12} {:>17} {:>17} {:>8}",
+            "keypoint", "x range (px)", "y range (px)", "cells"
+        )?;
         for c in &self.coverage {
             writeln!(
                 f,

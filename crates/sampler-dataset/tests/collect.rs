@@ -9,13 +9,20 @@ fn small_collection_keeps_frames_and_subsamples_nodes() {
     let (ds, drops) = collect(&cfg, |_, _| {}).expect("collects");
     let n = ds.frames().len();
     assert_eq!(n + drops.out_of_view + drops.below_table, cfg.n_frames);
-    assert!(n > cfg.n_frames / 4, "only {n} of {} frames kept", cfg.n_frames);
+    assert!(
+        n > cfg.n_frames / 4,
+        "only {n} of {} frames kept",
+        cfg.n_frames
+    );
     assert_eq!(ds.node_frames().len(), n.div_ceil(cfg.subsample));
     for f in ds.frames() {
         for (k, p) in f.keypoints.points().enumerate() {
             assert!((0.0..640.0).contains(&p[0]) && (0.0..480.0).contains(&p[1]));
             if k >= cfg.table_from_keypoint {
-                assert!(p[1] <= cfg.table_row_px, "keypoint {k} below the table: {p:?}");
+                assert!(
+                    p[1] <= cfg.table_row_px,
+                    "keypoint {k} below the table: {p:?}"
+                );
             }
         }
     }
@@ -31,11 +38,20 @@ fn recorded_velocity_times_period_is_the_true_displacement() {
         if w[0].run != w[1].run {
             continue;
         }
-        let v = w[0].velocities_rad_s.as_ref().expect("simulated data has velocities");
-        let (q0, q1) = (w[0].joints_rad.as_ref().expect("joints"), w[1].joints_rad.as_ref().expect("joints"));
+        let v = w[0]
+            .velocities_rad_s
+            .as_ref()
+            .expect("simulated data has velocities");
+        let (q0, q1) = (
+            w[0].joints_rad.as_ref().expect("joints"),
+            w[1].joints_rad.as_ref().expect("joints"),
+        );
         for (k, &j) in moving.iter().enumerate() {
             let truth = q1.as_slice()[j] - q0.as_slice()[j];
-            assert!((truth - v.as_slice()[k] * period).abs() < 1e-9, "joint {j}: {truth}");
+            assert!(
+                (truth - v.as_slice()[k] * period).abs() < 1e-9,
+                "joint {j}: {truth}"
+            );
         }
         checked += 1;
     }
@@ -80,13 +96,28 @@ fn collection_is_deterministic_and_summarised() {
 fn bad_configs_are_clear_errors() {
     let mut cfg = CollectConfig::small();
     cfg.res = vec![10, 10];
-    assert!(collect(&cfg, |_, _| {}).unwrap_err().to_string().contains("res values"));
+    assert!(
+        collect(&cfg, |_, _| {})
+            .unwrap_err()
+            .to_string()
+            .contains("res values")
+    );
     let mut cfg = CollectConfig::small();
     cfg.sweep_ranges_rad[1] = [0.0, 1.0];
-    assert!(collect(&cfg, |_, _| {}).unwrap_err().to_string().contains("Panda joint 4"));
+    assert!(
+        collect(&cfg, |_, _| {})
+            .unwrap_err()
+            .to_string()
+            .contains("Panda joint 4")
+    );
     let mut cfg = CollectConfig::small();
     cfg.table_row_px = -1.0;
-    assert!(collect(&cfg, |_, _| {}).unwrap_err().to_string().contains("dropped"));
+    assert!(
+        collect(&cfg, |_, _| {})
+            .unwrap_err()
+            .to_string()
+            .contains("dropped")
+    );
 }
 
 #[test]

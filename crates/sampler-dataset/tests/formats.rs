@@ -3,12 +3,12 @@
 
 use std::path::Path;
 
+use kspace_types::{ImageState, JointVector};
 use proptest::prelude::*;
 use sampler_dataset::{
-    CollectConfig, Dataset, DatasetError, DatasetMeta, DatasetSource, Frame, PairConfig, collect, json, kpdg,
-    training_pairs,
+    CollectConfig, Dataset, DatasetError, DatasetMeta, DatasetSource, Frame, PairConfig, collect,
+    json, kpdg, training_pairs,
 };
-use kspace_types::{ImageState, JointVector};
 
 fn small() -> Dataset {
     let cfg = CollectConfig {
@@ -38,7 +38,10 @@ fn truncated_corrupt_and_foreign_files_are_named_errors() {
     let truncated = dir.path().join("truncated.kspd");
     std::fs::write(&truncated, &bytes[..bytes.len() / 2]).expect("write");
     let err = Dataset::load(&truncated).unwrap_err().to_string();
-    assert!(err.contains("truncated.kspd") && err.contains("truncated"), "{err}");
+    assert!(
+        err.contains("truncated.kspd") && err.contains("truncated"),
+        "{err}"
+    );
 
     let corrupt = dir.path().join("corrupt.kspd");
     let mut flipped = bytes.clone();
@@ -46,7 +49,10 @@ fn truncated_corrupt_and_foreign_files_are_named_errors() {
     flipped[mid] ^= 0x55;
     std::fs::write(&corrupt, &flipped).expect("write");
     let err = Dataset::load(&corrupt).unwrap_err().to_string();
-    assert!(err.contains("corrupt.kspd") && err.contains("checksum"), "{err}");
+    assert!(
+        err.contains("corrupt.kspd") && err.contains("checksum"),
+        "{err}"
+    );
 
     let future = dir.path().join("future.kspd");
     let mut v = bytes.clone();
@@ -57,9 +63,14 @@ fn truncated_corrupt_and_foreign_files_are_named_errors() {
 
     let foreign = dir.path().join("foreign.kspd");
     std::fs::write(&foreign, b"{\"this is\": \"json, not a dataset\"}").expect("write");
-    assert!(matches!(Dataset::load(&foreign), Err(DatasetError::Container { .. })));
+    assert!(matches!(
+        Dataset::load(&foreign),
+        Err(DatasetError::Container { .. })
+    ));
 
-    let missing = Dataset::load(Path::new("/no/such/dataset.kspd")).unwrap_err().to_string();
+    let missing = Dataset::load(Path::new("/no/such/dataset.kspd"))
+        .unwrap_err()
+        .to_string();
     assert!(missing.contains("/no/such/dataset.kspd"), "{missing}");
 }
 
@@ -69,11 +80,20 @@ fn json_round_trip_keeps_frames_camera_and_keypoint_links() {
     let ds = small();
     let path = dir.path().join("d.json");
     json::export(&ds, &path).expect("exports");
-    let value: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).expect("read")).expect("json");
+    let value: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).expect("read")).expect("json");
     assert_eq!(value["camera"]["width"], 640);
-    assert_eq!(value["camera"]["camera_from_world"].as_array().map(Vec::len), Some(4));
+    assert_eq!(
+        value["camera"]["camera_from_world"]
+            .as_array()
+            .map(Vec::len),
+        Some(4)
+    );
     assert_eq!(value["keypoints"][3]["link"], 4);
-    assert_eq!(value["frames"][0]["joints_rad"].as_array().map(Vec::len), Some(7));
+    assert_eq!(
+        value["frames"][0]["joints_rad"].as_array().map(Vec::len),
+        Some(7)
+    );
     let back = json::import(&path).expect("imports");
     assert_eq!(back.frames(), ds.frames());
     assert_eq!(back.node_frames(), ds.node_frames());
@@ -86,29 +106,53 @@ fn json_with_nan_or_wrong_counts_is_rejected() {
     let ds = small();
     let path = dir.path().join("d.json");
     json::export(&ds, &path).expect("exports");
-    let mut value: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).expect("read")).expect("json");
-    value["frames"][5]["keypoints"].as_array_mut().expect("array").pop();
+    let mut value: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).expect("read")).expect("json");
+    value["frames"][5]["keypoints"]
+        .as_array_mut()
+        .expect("array")
+        .pop();
     std::fs::write(&path, serde_json::to_vec(&value).expect("json")).expect("write");
     let err = json::import(&path).unwrap_err().to_string();
     assert!(err.contains("frame 5 has 8 keypoints, expected 9"), "{err}");
 
-    std::fs::write(&path, b"{\"format\": \"kspace-dataset\", \"version\": 1, \"frames\": [").expect("write");
-    assert!(matches!(json::import(&path), Err(DatasetError::Json { .. })));
+    std::fs::write(
+        &path,
+        b"{\"format\": \"kspace-dataset\", \"version\": 1, \"frames\": [",
+    )
+    .expect("write");
+    assert!(matches!(
+        json::import(&path),
+        Err(DatasetError::Json { .. })
+    ));
 }
 
 #[test]
 fn empty_dataset_is_an_error() {
     let meta = small().meta().clone();
-    assert!(Dataset::new(meta, vec![], vec![]).unwrap_err().to_string().contains("no frames"));
+    assert!(
+        Dataset::new(meta, vec![], vec![])
+            .unwrap_err()
+            .to_string()
+            .contains("no frames")
+    );
 }
 
 #[test]
 fn kpdatagenerator_folder_imports_with_side_files() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let write = |name: &str, text: String| std::fs::write(dir.path().join(name), text).expect("write");
+    let write =
+        |name: &str, text: String| std::fs::write(dir.path().join(name), text).expect("write");
     for id in [0u32, 1, 2, 5] {
         let kps: Vec<String> = (0..10)
-            .map(|k| format!("[[{}, {}, {}]]", 100 + k * 10 + id, 300 - k * 20, u32::from(!(id == 2 && k == 4))))
+            .map(|k| {
+                format!(
+                    "[[{}, {}, {}]]",
+                    100 + k * 10 + id,
+                    300 - k * 20,
+                    u32::from(!(id == 2 && k == 4))
+                )
+            })
             .collect();
         write(
             &format!("{id:06}.json"),
@@ -117,7 +161,10 @@ fn kpdatagenerator_folder_imports_with_side_files() {
                 kps.join(",")
             ),
         );
-        write(&format!("{id:06}_vel.json"), "{\"velocity\": [0.1, 0.0, -0.1]}".into());
+        write(
+            &format!("{id:06}_vel.json"),
+            "{\"velocity\": [0.1, 0.0, -0.1]}".into(),
+        );
     }
     let (ds, report) = kpdg::import(dir.path(), 1.0 / 15.0, &[1, 3, 5]).expect("imports");
     assert_eq!(report.files, 4);
@@ -125,13 +172,31 @@ fn kpdatagenerator_folder_imports_with_side_files() {
     assert_eq!(ds.frames().len(), 3);
     assert_eq!(ds.meta().n_keypoints, 10);
     // ids 0, 1 form one run; 5 starts another.
-    assert_eq!(ds.frames().iter().map(|f| f.run).collect::<Vec<_>>(), vec![0, 0, 1]);
-    let pairs = training_pairs(&ds, &PairConfig { reversed: false, ..PairConfig::default() }).expect("pairs");
+    assert_eq!(
+        ds.frames().iter().map(|f| f.run).collect::<Vec<_>>(),
+        vec![0, 0, 1]
+    );
+    let pairs = training_pairs(
+        &ds,
+        &PairConfig {
+            reversed: false,
+            ..PairConfig::default()
+        },
+    )
+    .expect("pairs");
     assert_eq!(pairs.len(), 1);
 
-    write("000009.json", "{\"id\": 9, \"keypoints\": [[1, 2, 1], [3, 4, 1]]}".into());
-    let err = kpdg::import(dir.path(), 1.0 / 15.0, &[1, 3, 5]).unwrap_err().to_string();
-    assert!(err.contains("000009.json") && err.contains("2 keypoints"), "{err}");
+    write(
+        "000009.json",
+        "{\"id\": 9, \"keypoints\": [[1, 2, 1], [3, 4, 1]]}".into(),
+    );
+    let err = kpdg::import(dir.path(), 1.0 / 15.0, &[1, 3, 5])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("000009.json") && err.contains("2 keypoints"),
+        "{err}"
+    );
 }
 
 fn synthetic(velocities: &[Vec<f64>], runs: &[u32]) -> Dataset {
@@ -141,7 +206,9 @@ fn synthetic(velocities: &[Vec<f64>], runs: &[u32]) -> Dataset {
         moving_joints: vec![0, 1],
         camera: None,
         keypoints: vec![],
-        source: DatasetSource::Imported { from: "test".into() },
+        source: DatasetSource::Imported {
+            from: "test".into(),
+        },
     };
     let frames = velocities
         .iter()

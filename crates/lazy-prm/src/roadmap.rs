@@ -1,0 +1,277 @@
+//! [`Roadmap`]: the graph of dataset states and their k-nearest edges.
+
+use std::collections::HashSet;
+
+use petgraph::graph::{DiGraph, EdgeIndex, NodeIndex};
+use petgraph::visit::EdgeRef;
+use serde::Serialize;
+
+use kspace_types::{AsImageState, KNearest, Metric};
+
+use crate::PrmError;
+
+/// How to build a roadmap.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BuildConfig {
+    /// Neighbours per node (the paper: 25).
+    pub k: usize,
+    /// For an asymmetric metric: also add the reverse of every k-nearest
+    /// edge, weighted by the metric in that direction, so a node that is
+    /// near others can also be left towards them. (A symmetric metric's
+    /// roadmap is undirected and always has both.)
+    pub bidirectional: bool,
+}
+
+impl Default for BuildConfig {
+    fn default() -> Self {
+        Self {
+            k: 25,
+            bidirectional: true,
+        }
+    }
+}
+
+/// Counts that describe a roadmap.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RoadmapStats {
+    /// Nodes.
+    pub n_nodes: usize,
+    /// Directed edges (an undirected edge counts twice).
+    pub n_directed_edges: usize,
+    /// Mean out-degree.
+    pub mean_out_degree: f64,
+    /// Weakly connected components.
+    pub n_components: usize,
+    /// Smallest, mean and largest edge weight.
+    pub weight_min_mean_max: [f64; 3],
+}
+
+/// A roadmap over states `S`.
+///
+/// Stored as a directed petgraph graph: an undirected roadmap (symmetric
+/// metric) holds both directions of every edge, with equal weights.
+///
+/// **Invariant:** every weight is finite and >= 0, and every node has the
+/// same keypoint count. Checked by [`Roadmap::build`] and on load.
+#[derive(Debug, Clone)]
+pub struct Roadmap<S> {
+    pub(crate) nodes: Vec<S>,
+    pub(crate) graph: DiGraph<(), f64, u32>,
+    pub(crate) metric: String,
+    pub(crate) directed: bool,
+    pub(crate) k: usize,
+    pub(crate) n_keypoints: usize,
+    pub(crate) info: crate::RoadmapInfo,
+}
+
+impl<S: AsImageState + Clone> Roadmap<S> {
+    /// Builds the roadmap: each node joined to the `k` nearest found by
+    /// `knn`, weighted by `metric` (the paper's Algorithm 1, no collision
+    /// checks).
+    ///
+    /// # Errors
+    /// [`PrmError::Build`] for no nodes, `k = 0` or mixed keypoint counts;
+    /// [`PrmError::Metric`] / [`PrmError::BadDistance`] when the metric fails.
+    pub fn build(
+        nodes: Vec<S>,
+        metric: &dyn Metric<S>,
+        knn: &dyn KNearest<S>,
+        cfg: BuildConfig,
+    ) -> Result<Self, PrmError> {
+        if nodes.is_empty() {
+            return Err(PrmError::Build("no nodes".into()));
+        }
+        if cfg.k == 0 {
+            return Err(PrmError::Build("k must be at least 1".into()));
+        }
+        let n_keypoints = nodes[0].image_state().n_keypoints();
+        if let Some(i) = nodes
+            .iter()
+            .position(|s| s.image_state().n_keypoints() != n_keypoints)
+        {
+            return Err(PrmError::Build(format!(
+                "node {i} has {} keypoints, node 0 has {n_keypoints}",
+                nodes[i].image_state().n_keypoints()
+            )));
+        }
+        let neighbours = knn.k_nearest(&nodes, cfg.k)?;
+        if neighbours.len() != nodes.len() {
+            return Err(PrmError::Build(format!(
+                "neighbour search returned {} lists for {} nodes",
+                neighbours.len(),
+                nodes.len()
+            )));
+        }
+        let check = |from: usize, to: usize, value: f64| {
+            if value.is_finite() && value >= 0.0 {
+                Ok(value)
+            } else {
+                Err(PrmError::BadDistance {
+                    metric: metric.name().to_owned(),
+                    value,
+                    from,
+                    to,
+                })
+            }
+        };
+        let directed = !metric.is_symmetric();
+        let mut graph =
+            DiGraph::<(), f64, u32>::with_capacity(nodes.len(), nodes.len() * cfg.k * 2);
+        for _ in 0..nodes.len() {
+            graph.add_node(());
+        }
+        let mut present: HashSet<(u32, u32)> = HashSet::with_capacity(nodes.len() * cfg.k * 2);
+        let add = |graph: &mut DiGraph<(), f64, u32>,
+                   present: &mut HashSet<(u32, u32)>,
+                   a: usize,
+                   b: usize,
+                   w: f64| {
+            if present.insert((a as u32, b as u32)) {
+                graph.add_edge(NodeIndex::new(a), NodeIndex::new(b), w);
+            }
+        };
+        for (i, list) in neighbours.iter().enumerate() {
+            for &(j, d) in list {
+                if j >= nodes.len() || j == i {
+                    return Err(PrmError::Build(format!(
+                        "neighbour search returned node {j} for node {i}"
+                    )));
+                }
+                let w = check(i, j, d)?;
+                add(&mut graph, &mut present, i, j, w);
+                if !directed {
+                    add(&mut graph, &mut present, j, i, w);
+                }
+            }
+        }
+        if directed && cfg.bidirectional {
+            // Reverse weights, one batched metric call per node.
+            let mut wanted: Vec<Vec<usize>> = vec![Vec::new(); nodes.len()];
+            for (i, list) in neighbours.iter().enumerate() {
+                for &(j, _) in list {
+                    if !present.contains(&(j as u32, i as u32)) {
+                        wanted[j].push(i);
+                    }
+                }
+            }
+            for (j, targets) in wanted.iter_mut().enumerate() {
+                targets.sort_unstable();
+                targets.dedup();
+                if targets.is_empty() {
+                    continue;
+                }
+                let states: Vec<S> = targets.iter().map(|&i| nodes[i].clone()).collect();
+                let d = metric.distances_from(&nodes[j], &states)?;
+                for (&i, &w) in targets.iter().zip(&d) {
+                    let w = check(j, i, w)?;
+                    add(&mut graph, &mut present, j, i, w);
+                }
+            }
+        }
+        Ok(Self {
+            nodes,
+            graph,
+            metric: metric.name().to_owned(),
+            directed,
+            k: cfg.k,
+            n_keypoints,
+            info: crate::RoadmapInfo::default(),
+        })
+    }
+}
+
+impl<S> Roadmap<S> {
+    /// The node states.
+    pub fn nodes(&self) -> &[S] {
+        &self.nodes
+    }
+
+    /// Number of nodes.
+    pub fn n_nodes(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Name of the metric it was built with.
+    pub fn metric_name(&self) -> &str {
+        &self.metric
+    }
+
+    /// Whether the roadmap is directed (asymmetric metric).
+    pub fn is_directed(&self) -> bool {
+        self.directed
+    }
+
+    /// Neighbours per node it was built with.
+    pub fn k(&self) -> usize {
+        self.k
+    }
+
+    /// Keypoints per node.
+    pub fn n_keypoints(&self) -> usize {
+        self.n_keypoints
+    }
+
+    /// Provenance (dataset and model checksums).
+    pub fn info(&self) -> &crate::RoadmapInfo {
+        &self.info
+    }
+
+    /// Sets the provenance.
+    pub fn set_info(&mut self, info: crate::RoadmapInfo) {
+        self.info = info;
+    }
+
+    /// Number of directed edges.
+    pub fn n_directed_edges(&self) -> usize {
+        self.graph.edge_count()
+    }
+
+    /// Every directed edge as `(from, to, weight)`, in insertion order.
+    pub fn edges(&self) -> impl Iterator<Item = (usize, usize, f64)> + '_ {
+        self.graph
+            .edge_references()
+            .map(|e| (e.source().index(), e.target().index(), *e.weight()))
+    }
+
+    /// The out-edges of `node` as `(to, weight)`.
+    ///
+    /// # Panics
+    /// When `node` is out of range.
+    pub fn out_edges(&self, node: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
+        self.graph
+            .edges(NodeIndex::new(node))
+            .map(|e| (e.target().index(), *e.weight()))
+    }
+
+    pub(crate) fn reverse_edge(&self, e: EdgeIndex) -> Option<EdgeIndex> {
+        let (a, b) = self.graph.edge_endpoints(e)?;
+        self.graph.find_edge(b, a)
+    }
+
+    /// Node, edge, degree, component and weight counts.
+    pub fn stats(&self) -> RoadmapStats {
+        let weights: Vec<f64> = self.graph.edge_weights().copied().collect();
+        let (mut lo, mut hi, mut sum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+        for &w in &weights {
+            lo = lo.min(w);
+            hi = hi.max(w);
+            sum += w;
+        }
+        let mean = if weights.is_empty() {
+            0.0
+        } else {
+            sum / weights.len() as f64
+        };
+        RoadmapStats {
+            n_nodes: self.nodes.len(),
+            n_directed_edges: weights.len(),
+            mean_out_degree: weights.len() as f64 / self.nodes.len().max(1) as f64,
+            n_components: petgraph::algo::connected_components(&self.graph),
+            weight_min_mean_max: if weights.is_empty() {
+                [0.0; 3]
+            } else {
+                [lo, mean, hi]
+            },
+        }
+    }
+}

@@ -1,0 +1,422 @@
+//! Lazy queries against the eager baseline, endpoints, failure reasons,
+//! persistence.
+
+use collision_polygon::{CheckMode, Obstacle, PolygonChecker, Scene, Shape};
+use kspace_types::{ImageState, JointVector, Metric, MetricError, Sample};
+use lazy_prm::{BuildConfig, Endpoint, NoPathReason, PathStep, PrmError, Roadmap};
+use metric_image::{ExactKnn, ImageExactKnn, ImageMetric};
+use proptest::prelude::*;
+
+/// A planar 2-link arm seen from above: base at (320, 400), links 150 px.
+fn arm(q: [f64; 2]) -> Sample {
+    let base = [320.0, 400.0];
+    let elbow = [base[0] + 150.0 * q[0].cos(), base[1] - 150.0 * q[0].sin()];
+    let tip = [
+        elbow[0] + 120.0 * (q[0] + q[1]).cos(),
+        elbow[1] - 120.0 * (q[0] + q[1]).sin(),
+    ];
+    Sample {
+        image: ImageState::new(&[base, elbow, tip]).expect("finite"),
+        joints_rad: Some(JointVector::new(q.to_vec()).expect("finite")),
+    }
+}
+
+fn grid_nodes(n: usize) -> Vec<Sample> {
+    let mut nodes = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            let q0 = 0.2 + 2.7 * i as f64 / (n - 1) as f64;
+            let q1 = -1.5 + 3.0 * j as f64 / (n - 1) as f64;
+            nodes.push(arm([q0, q1]));
+        }
+    }
+    nodes
+}
+
+fn image_roadmap(nodes: Vec<Sample>, k: usize) -> Roadmap<Sample> {
+    Roadmap::build(
+        nodes,
+        &ImageMetric,
+        &ImageExactKnn,
+        BuildConfig {
+            k,
+            bidirectional: true,
+        },
+    )
+    .expect("builds")
+}
+
+fn circles(centres: &[[f64; 2]], radius: f64, margin: f64) -> PolygonChecker {
+    let scene = Scene {
+        image_size: [640, 480],
+        safety_margin_px: margin,
+        obstacles: centres
+            .iter()
+            .map(|&center| Obstacle {
+                shape: Shape::Circle { center, radius },
+                margin_px: None,
+                name: None,
+            })
+            .collect(),
+    };
+    PolygonChecker::new(&scene, CheckMode::Swept).expect("valid")
+}
+
+/// An asymmetric metric: image distance, with moves that raise the tip
+/// (smaller y) costing 50 % more.
+struct Uphill;
+
+impl Metric<Sample> for Uphill {
+    fn name(&self) -> &str {
+        "uphill"
+    }
+    fn is_symmetric(&self) -> bool {
+        false
+    }
+    fn is_true_metric(&self) -> bool {
+        false
+    }
+    fn distance(&self, from: &Sample, to: &Sample) -> Result<f64, MetricError> {
+        let d = ImageMetric.distance(from, to)?;
+        let up = from.image.point(2)[1] > to.image.point(2)[1];
+        Ok(if up { 1.5 * d } else { d })
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    #[test]
+    fn lazy_cost_equals_eager_dijkstra(
+        obstacles in prop::collection::vec((100.0f64..540.0, 60.0f64..380.0), 0..4),
+        radius in 5.0f64..40.0,
+        start in 0usize..100,
+        goal in 0usize..100,
+        directed in any::<bool>(),
+    ) {
+        let nodes = grid_nodes(10);
+        let rm = if directed {
+            Roadmap::build(nodes, &Uphill, &ExactKnn(Uphill), BuildConfig { k: 8, bidirectional: true }).expect("builds")
+        } else {
+            image_roadmap(nodes, 8)
+        };
+        let metric: &dyn Metric<Sample> = if directed { &Uphill } else { &ImageMetric };
+        let centres: Vec<[f64; 2]> = obstacles.iter().map(|&(x, y)| [x, y]).collect();
+        let checker = circles(&centres, radius, 10.0);
+        let lazy = rm.query(&Endpoint::Node(start), &Endpoint::Node(goal), metric, &checker, &mut rm.edge_cache());
+        let eager = rm.query_eager(&Endpoint::Node(start), &Endpoint::Node(goal), metric, &checker, &mut rm.edge_cache());
+        match (lazy, eager) {
+            (Ok(l), Ok(e)) => {
+                prop_assert!((l.cost - e.cost).abs() < 1e-6, "lazy {} vs eager {}", l.cost, e.cost);
+                prop_assert!(l.edges_checked <= e.edges_checked);
+                for w in l.states.windows(2) {
+                    prop_assert!(checker.edge_clear(&w[0].image, &w[1].image).expect("same length"));
+                }
+            }
+            (Err(PrmError::NoPath { reason: a, .. }), Err(PrmError::NoPath { reason: b, .. })) => prop_assert_eq!(a, b),
+            (l, e) => prop_assert!(false, "lazy {:?} but eager {:?}", l.map(|p| p.cost), e.map(|p| p.cost)),
+        }
+    }
+}
+
+#[test]
+fn arbitrary_start_and_goal_states_connect_to_their_neighbours() {
+    let rm = image_roadmap(grid_nodes(12), 10);
+    let start = arm([0.33, 0.05]);
+    let goal = arm([2.61, -0.7]);
+    let checker = circles(&[], 1.0, 0.0);
+    let path = rm
+        .query(
+            &Endpoint::State(start.clone()),
+            &Endpoint::State(goal.clone()),
+            &ImageMetric,
+            &checker,
+            &mut rm.edge_cache(),
+        )
+        .expect("path");
+    assert_eq!(path.steps.first(), Some(&PathStep::Start));
+    assert_eq!(path.steps.last(), Some(&PathStep::Goal));
+    assert_eq!(path.states[0], start);
+    assert!(path.steps.len() > 3);
+    // The cost is the sum of metric distances along the path.
+    let sum: f64 = path
+        .states
+        .windows(2)
+        .map(|w| ImageMetric.distance(&w[0], &w[1]).expect("ok"))
+        .sum();
+    assert!((sum - path.cost).abs() < 1e-9);
+}
+
+#[test]
+fn an_obstacle_reroutes_and_the_cache_saves_checks() {
+    // Flexing the elbow from one end to the other at the smallest shoulder
+    // angle; an obstacle on the way forces the shoulder to move too.
+    let rm = image_roadmap(grid_nodes(16), 10);
+    let (s, g) = (0, 15);
+    let free = rm
+        .query(
+            &Endpoint::Node(s),
+            &Endpoint::Node(g),
+            &ImageMetric,
+            &circles(&[], 1.0, 0.0),
+            &mut rm.edge_cache(),
+        )
+        .expect("path");
+    // Put an obstacle on the middle of the free path's tip trajectory.
+    let mid = free.states[free.states.len() / 2].image.point(2);
+    let checker = circles(&[mid], 5.0, 3.0);
+    let mut cache = rm.edge_cache();
+    let first = rm
+        .query(
+            &Endpoint::Node(s),
+            &Endpoint::Node(g),
+            &ImageMetric,
+            &checker,
+            &mut cache,
+        )
+        .expect("detour");
+    assert!(first.cost > free.cost);
+    assert!(first.edges_invalidated > 0);
+    let again = rm
+        .query(
+            &Endpoint::Node(s),
+            &Endpoint::Node(g),
+            &ImageMetric,
+            &checker,
+            &mut cache,
+        )
+        .expect("detour");
+    assert_eq!(again.cost, first.cost);
+    assert_eq!(again.edges_checked, 0, "every edge of the path was cached");
+}
+
+#[test]
+fn no_path_reasons_are_told_apart() {
+    let rm = image_roadmap(grid_nodes(8), 6);
+    let cache = || rm.edge_cache();
+    // Start in collision.
+    let start_tip = rm.nodes()[0].image.point(2);
+    let err = rm
+        .query(
+            &Endpoint::Node(0),
+            &Endpoint::Node(63),
+            &ImageMetric,
+            &circles(&[start_tip], 5.0, 5.0),
+            &mut cache(),
+        )
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PrmError::NoPath {
+                reason: NoPathReason::StartInCollision,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    let goal_tip = rm.nodes()[63].image.point(2);
+    let err = rm
+        .query(
+            &Endpoint::Node(0),
+            &Endpoint::Node(63),
+            &ImageMetric,
+            &circles(&[goal_tip], 5.0, 5.0),
+            &mut cache(),
+        )
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PrmError::NoPath {
+                reason: NoPathReason::GoalInCollision,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    // A disc around the elbow's circle blocks every route from the start
+    // (the tip must cross it), without touching start or goal.
+    let mut checker_blocks = None;
+    for r in [60.0, 90.0, 120.0] {
+        let c = circles(
+            &[[
+                320.0 + 150.0 * 1.55f64.cos(),
+                400.0 - 150.0 * 1.55f64.sin() - 100.0,
+            ]],
+            r,
+            0.0,
+        );
+        if rm
+            .query(
+                &Endpoint::Node(0),
+                &Endpoint::Node(63),
+                &ImageMetric,
+                &c,
+                &mut cache(),
+            )
+            .is_err()
+        {
+            checker_blocks = Some(c);
+            break;
+        }
+    }
+    let c = checker_blocks.expect("some radius blocks every route");
+    let err = rm
+        .query(
+            &Endpoint::Node(0),
+            &Endpoint::Node(63),
+            &ImageMetric,
+            &c,
+            &mut cache(),
+        )
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PrmError::NoPath {
+                reason: NoPathReason::Blocked
+                    | NoPathReason::StartInCollision
+                    | NoPathReason::GoalInCollision,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    // Two far clusters with k = 2 are disconnected.
+    let mut nodes: Vec<Sample> = (0..5).map(|i| arm([0.3 + 0.01 * i as f64, 0.0])).collect();
+    nodes.extend((0..5).map(|i| arm([2.5 + 0.01 * i as f64, 0.0])));
+    let rm2 = image_roadmap(nodes, 2);
+    let err = rm2
+        .query(
+            &Endpoint::Node(0),
+            &Endpoint::Node(9),
+            &ImageMetric,
+            &circles(&[], 1.0, 0.0),
+            &mut rm2.edge_cache(),
+        )
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PrmError::NoPath {
+                reason: NoPathReason::Disconnected,
+                ..
+            }
+        ),
+        "{err}"
+    );
+}
+
+#[test]
+fn bad_endpoints_are_errors() {
+    let rm = image_roadmap(grid_nodes(5), 4);
+    let checker = circles(&[], 1.0, 0.0);
+    let err = rm
+        .query(
+            &Endpoint::Node(0),
+            &Endpoint::Node(99),
+            &ImageMetric,
+            &checker,
+            &mut rm.edge_cache(),
+        )
+        .unwrap_err();
+    assert!(err.to_string().contains("node 99 does not exist"), "{err}");
+    let two = Sample::from(ImageState::new(&[[0.0, 0.0], [1.0, 1.0]]).expect("valid"));
+    let err = rm
+        .query(
+            &Endpoint::State(two),
+            &Endpoint::Node(1),
+            &ImageMetric,
+            &checker,
+            &mut rm.edge_cache(),
+        )
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PrmError::KeypointCountMismatch {
+                expected: 3,
+                found: 2
+            }
+        ),
+        "{err}"
+    );
+    let other = image_roadmap(grid_nodes(4), 3);
+    assert!(
+        rm.query(
+            &Endpoint::Node(0),
+            &Endpoint::Node(1),
+            &ImageMetric,
+            &checker,
+            &mut other.edge_cache()
+        )
+        .is_err()
+    );
+}
+
+#[test]
+fn directed_roadmaps_have_asymmetric_weights() {
+    let rm = Roadmap::build(
+        grid_nodes(6),
+        &Uphill,
+        &ExactKnn(Uphill),
+        BuildConfig::default(),
+    )
+    .expect("builds");
+    assert!(rm.is_directed());
+    let mut asym = 0;
+    for (a, b, w) in rm.edges() {
+        let back = rm.out_edges(b).find(|&(t, _)| t == a).map(|(_, w)| w);
+        if let Some(back) = back {
+            asym += usize::from((back - w).abs() > 1e-9);
+        }
+    }
+    assert!(asym > 0);
+    let image = image_roadmap(grid_nodes(6), 5);
+    assert!(!image.is_directed());
+    assert_eq!(image.n_directed_edges() % 2, 0);
+}
+
+#[test]
+fn files_round_trip_and_corruption_is_named() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut rm = image_roadmap(grid_nodes(6), 5);
+    rm.set_info(lazy_prm::RoadmapInfo {
+        dataset_checksum: Some(0xabc),
+        model_checksum: None,
+    });
+    let path = dir.path().join("rm.kspr");
+    rm.save(&path).expect("saves");
+    let back: Roadmap<Sample> = Roadmap::load(&path).expect("loads");
+    assert_eq!(back.nodes(), rm.nodes());
+    assert_eq!(
+        back.edges().collect::<Vec<_>>(),
+        rm.edges().collect::<Vec<_>>()
+    );
+    assert_eq!(back.info().dataset_checksum, Some(0xabc));
+
+    let mut bytes = std::fs::read(&path).expect("read");
+    let n = bytes.len();
+    bytes[n - 3] ^= 0xff;
+    std::fs::write(&path, &bytes).expect("write");
+    let err = Roadmap::<Sample>::load(&path).unwrap_err().to_string();
+    assert!(err.contains("rm.kspr") && err.contains("checksum"), "{err}");
+    std::fs::write(&path, &bytes[..n / 3]).expect("write");
+    assert!(Roadmap::<Sample>::load(&path).is_err());
+
+    let json = dir.path().join("rm.json");
+    rm.export_json(&json).expect("exports");
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&json).expect("read")).expect("json");
+    assert_eq!(v["metric"], "image");
+    assert_eq!(v["directed"], false);
+    assert_eq!(
+        v["nodes"][3]["joints_rad"].as_array().map(Vec::len),
+        Some(2)
+    );
+    assert_eq!(
+        v["edges"].as_array().map(Vec::len),
+        Some(rm.n_directed_edges() / 2)
+    );
+}
