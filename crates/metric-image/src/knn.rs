@@ -51,14 +51,16 @@ fn flat_states<S: AsImageState>(nodes: &[S]) -> Result<(Vec<f64>, usize), Metric
     Ok((flat, dim))
 }
 
-/// Exact Euclidean k-nearest over the rows of a flat `n x dim` matrix.
+/// Exact Euclidean k-nearest over the rows of a flat `n x dim` matrix
+/// (row-major): for each row, up to `k` `(row, distance)` pairs, ascending,
+/// ties by index.
 ///
 /// Rows are sorted by their projection on the data's principal axis; since
 /// `|proj(a) - proj(b)| <= ||a - b||`, the scan outward from each row stops
 /// as soon as the projection gap exceeds the k-th distance found. The
 /// answer is the brute-force one, typically for a small fraction of its
 /// distance evaluations.
-fn flat_exact_knn(flat: &[f64], dim: usize, k: usize) -> Vec<Vec<(usize, f64)>> {
+pub fn exact_knn_flat(flat: &[f64], dim: usize, k: usize) -> Vec<Vec<(usize, f64)>> {
     let n = if dim == 0 { 0 } else { flat.len() / dim };
     let row = |i: usize| &flat[i * dim..(i + 1) * dim];
     let axis = principal_axis(flat, n, dim);
@@ -152,7 +154,7 @@ pub struct ImageExactKnn;
 impl<S: AsImageState> KNearest<S> for ImageExactKnn {
     fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
         let (flat, dim) = flat_states(nodes)?;
-        Ok(flat_exact_knn(&flat, dim, k))
+        Ok(exact_knn_flat(&flat, dim, k))
     }
 }
 
@@ -185,7 +187,7 @@ impl<S: HasJoints> KNearest<S> for JointExactKnn {
             }
             flat.extend_from_slice(q.as_slice());
         }
-        Ok(flat_exact_knn(&flat, dim, k))
+        Ok(exact_knn_flat(&flat, dim, k))
     }
 }
 

@@ -11,7 +11,7 @@
 
 mod knn;
 
-pub use knn::{ExactKnn, HnswKnn, ImageExactKnn, JointExactKnn};
+pub use knn::{ExactKnn, HnswKnn, ImageExactKnn, JointExactKnn, exact_knn_flat};
 
 use kspace_types::{AsImageState, HasJoints, Metric, MetricError};
 

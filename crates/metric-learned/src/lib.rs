@@ -1,2 +1,33 @@
-//! The learned distance: predicted joint displacement between image states.
-pub use tch;
+//! The learned distance of the paper: a network predicts the joint
+//! displacement between two image states, and the distance is its norm.
+//!
+//! * [`train`]: the authors' network (concat of both states -> 512 -> 256 ->
+//!   128 -> joint displacement, BatchNorm, ReLU, dropout), trained with
+//!   MSE and Adam in Rust through `tch`, with the input and output
+//!   normalisation inside the model; exported as TorchScript traced in eval
+//!   mode, plus a [`ModelCard`].
+//! * [`LearnedMetric`]: loads any TorchScript model with the expected
+//!   signature (`[B, 4N]` raw pixels in, `[B, J]` radians out), checks its
+//!   width, and evaluates distances in batches. Not symmetric: roadmaps
+//!   built with it are directed.
+//! * [`LearnedExactKnn`] (all pairs, batched) and [`LearnedFastKnn`]
+//!   (candidates from an embedding and an image-space search, re-ranked by
+//!   the network): the k-nearest searches for roadmap building.
+//!
+//! libtorch comes from `cargo xtask setup` (the PyPI wheel, CPU).
+
+mod error;
+mod knn;
+mod metric;
+pub mod train;
+
+pub use error::LearnedError;
+pub use knn::{LearnedExactKnn, LearnedFastKnn};
+pub use metric::LearnedMetric;
+pub use train::{EpochInfo, ModelCard, TrainConfig, TrainReport, TrainingSet, train};
+
+/// Sets libtorch's intra-op thread count (1 in tests: on a small shared
+/// machine more threads make timing outliers, not speed).
+pub fn set_threads(n: usize) {
+    tch::set_num_threads(i32::try_from(n.max(1)).unwrap_or(1));
+}

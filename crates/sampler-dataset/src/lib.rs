@@ -22,5 +22,5 @@ mod summary;
 pub use collect::{CollectConfig, collect};
 pub use dataset::{DATASET_FILE_NAME, Dataset, DatasetMeta, DatasetSource, Frame};
 pub use error::DatasetError;
-pub use pairs::{PairConfig, TrainingPair, training_pairs};
+pub use pairs::{PairConfig, TrainingPair, flatten_pairs, training_pairs};
 pub use summary::{DatasetSummary, KeypointCoverage};

@@ -126,3 +126,20 @@ pub fn training_pairs(ds: &Dataset, cfg: &PairConfig) -> Result<Vec<TrainingPair
     }
     Ok(pairs)
 }
+
+/// Lays pairs out as a network's training rows: `inputs` holds, per pair,
+/// the `from` state then the `to` state (`4N` values, raw pixels) and
+/// `targets` the displacement (`J` values, radians).
+pub fn flatten_pairs(ds: &Dataset, pairs: &[TrainingPair]) -> (Vec<f32>, Vec<f32>) {
+    let frames = ds.frames();
+    let width = 4 * ds.meta().n_keypoints;
+    let n_joints = ds.meta().moving_joints.len();
+    let mut inputs = Vec::with_capacity(pairs.len() * width);
+    let mut targets = Vec::with_capacity(pairs.len() * n_joints);
+    for p in pairs {
+        let (a, b) = (&frames[p.from].keypoints, &frames[p.to].keypoints);
+        inputs.extend(a.as_flat().iter().chain(b.as_flat()).map(|&v| v as f32));
+        targets.extend(p.displacement_rad.iter().map(|&v| v as f32));
+    }
+    (inputs, targets)
+}

@@ -1,0 +1,167 @@
+//! k-nearest under the learned distance: exact (every pair, batched) and
+//! fast (a candidate set re-ranked by the network).
+
+use kspace_types::{AsImageState, ImageState, KNearest, MetricError, TopK};
+
+use crate::metric::push_pair;
+use crate::{LearnedError, LearnedMetric};
+
+fn metric_err(e: LearnedError) -> MetricError {
+    MetricError::new("learned", e)
+}
+
+/// Rows per network call when scanning all pairs.
+const ROWS_PER_CALL: usize = 65_536;
+
+fn check_all<S: AsImageState>(metric: &LearnedMetric, nodes: &[S]) -> Result<(), MetricError> {
+    nodes
+        .iter()
+        .try_for_each(|n| metric.check(n.image_state()))
+        .map_err(metric_err)
+}
+
+/// Exact k-nearest under the learned distance: the network evaluates every
+/// ordered pair (`n^2`), in blocks of whole rows.
+#[derive(Debug, Clone, Copy)]
+pub struct LearnedExactKnn<'a>(pub &'a LearnedMetric);
+
+impl<S: AsImageState> KNearest<S> for LearnedExactKnn<'_> {
+    fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
+        check_all(self.0, nodes)?;
+        let n = nodes.len();
+        let block = (ROWS_PER_CALL / n.max(1)).max(1);
+        let mut out = Vec::with_capacity(n);
+        let mut inputs = Vec::new();
+        for start in (0..n).step_by(block) {
+            let end = (start + block).min(n);
+            inputs.clear();
+            for i in start..end {
+                for to in nodes {
+                    push_pair(&mut inputs, nodes[i].image_state(), to.image_state());
+                }
+            }
+            let d = self.0.distances_of_rows(&inputs).map_err(metric_err)?;
+            for (r, i) in (start..end).enumerate() {
+                let mut top = TopK::new(k);
+                for (j, &dj) in d[r * n..(r + 1) * n].iter().enumerate() {
+                    if j != i {
+                        top.push(j, dj);
+                    }
+                }
+                out.push(top.into_sorted());
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// Fast k-nearest under the learned distance: each node's candidates are
+/// its nearest nodes in a learned embedding (the predicted displacement
+/// from a central reference state, which behaves like joint coordinates)
+/// and in image space; the network re-ranks only those.
+///
+/// Exact when every true neighbour is a candidate; the recall against
+/// [`LearnedExactKnn`] is measured in the tests and `docs/benchmarks.md`.
+#[derive(Debug, Clone, Copy)]
+pub struct LearnedFastKnn<'a> {
+    /// The metric.
+    pub metric: &'a LearnedMetric,
+    /// Candidates from the embedding.
+    pub embedding_candidates: usize,
+    /// Candidates from image space.
+    pub image_candidates: usize,
+}
+
+impl<'a> LearnedFastKnn<'a> {
+    /// Default candidate counts (64 from the embedding, 32 from image space).
+    pub fn new(metric: &'a LearnedMetric) -> Self {
+        Self {
+            metric,
+            embedding_candidates: 64,
+            image_candidates: 32,
+        }
+    }
+
+    /// The embedding of every node: the predicted displacement from the
+    /// node nearest the mean image state.
+    fn embed(&self, states: &[&ImageState]) -> Result<Vec<f64>, LearnedError> {
+        let dim = states[0].as_flat().len();
+        let mut mean = vec![0.0; dim];
+        for s in states {
+            mean.iter_mut()
+                .zip(s.as_flat())
+                .for_each(|(m, v)| *m += v / states.len() as f64);
+        }
+        let reference = states
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (i, kspace_types::squared_distance(s.as_flat(), &mean)))
+            .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+            .map_or(0, |(i, _)| i);
+        let r = states[reference];
+        let mut inputs = Vec::with_capacity(states.len() * 4 * self.metric.n_keypoints());
+        for s in states {
+            push_pair(&mut inputs, r, s);
+        }
+        Ok(self
+            .metric
+            .run(&inputs)?
+            .into_iter()
+            .map(f64::from)
+            .collect())
+    }
+}
+
+impl<S: AsImageState> KNearest<S> for LearnedFastKnn<'_> {
+    fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
+        check_all(self.metric, nodes)?;
+        let n = nodes.len();
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        let states: Vec<&ImageState> = nodes.iter().map(AsImageState::image_state).collect();
+        let embedding = self.embed(&states).map_err(metric_err)?;
+        let by_embedding = metric_image::exact_knn_flat(
+            &embedding,
+            self.metric.n_joints(),
+            self.embedding_candidates.max(k),
+        );
+        let flat: Vec<f64> = states
+            .iter()
+            .flat_map(|s| s.as_flat().iter().copied())
+            .collect();
+        let by_image =
+            metric_image::exact_knn_flat(&flat, states[0].as_flat().len(), self.image_candidates);
+        let candidates: Vec<Vec<usize>> = by_embedding
+            .iter()
+            .zip(&by_image)
+            .map(|(e, i)| {
+                let mut c: Vec<usize> = e.iter().chain(i).map(|p| p.0).collect();
+                c.sort_unstable();
+                c.dedup();
+                c
+            })
+            .collect();
+        let mut inputs = Vec::with_capacity(
+            candidates.iter().map(Vec::len).sum::<usize>() * 4 * self.metric.n_keypoints(),
+        );
+        for (i, c) in candidates.iter().enumerate() {
+            for &j in c {
+                push_pair(&mut inputs, states[i], states[j]);
+            }
+        }
+        let d = self.metric.distances_of_rows(&inputs).map_err(metric_err)?;
+        let mut at = 0;
+        Ok(candidates
+            .iter()
+            .map(|c| {
+                let mut top = TopK::new(k);
+                for &j in c {
+                    top.push(j, d[at]);
+                    at += 1;
+                }
+                top.into_sorted()
+            })
+            .collect())
+    }
+}

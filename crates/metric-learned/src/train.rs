@@ -1,0 +1,504 @@
+//! Training the authors' network with `tch`, and its TorchScript export.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, ModuleT, OptimizerConfig};
+use tch::{Device, Kind, Tensor};
+
+use crate::LearnedError;
+
+/// Training pairs laid out for the network.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainingSet {
+    /// Keypoints per state (the input width is `4 * n_keypoints`).
+    pub n_keypoints: usize,
+    /// Joints per displacement.
+    pub n_joints: usize,
+    /// Row-major inputs: `from` state then `to` state, raw pixels.
+    pub inputs: Vec<f32>,
+    /// Row-major targets: joint displacement, radians.
+    pub targets: Vec<f32>,
+}
+
+impl TrainingSet {
+    /// Number of pairs.
+    pub fn len(&self) -> usize {
+        self.targets.len() / self.n_joints.max(1)
+    }
+
+    /// True when there are no pairs.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn validate(&self) -> Result<(), LearnedError> {
+        let bad = |m: String| Err(LearnedError::Training(m));
+        if self.n_keypoints < 2 || self.n_joints < 1 {
+            return bad(format!(
+                "{} keypoints and {} joints",
+                self.n_keypoints, self.n_joints
+            ));
+        }
+        let width = 4 * self.n_keypoints;
+        if self.inputs.len() % width != 0 || self.targets.len() % self.n_joints != 0 {
+            return bad("inputs or targets do not divide into rows".into());
+        }
+        if self.inputs.len() / width != self.len() {
+            return bad(format!(
+                "{} input rows but {} target rows",
+                self.inputs.len() / width,
+                self.len()
+            ));
+        }
+        if self.len() < 20 {
+            return bad(format!(
+                "{} pairs are too few to split 80/10/10",
+                self.len()
+            ));
+        }
+        if self
+            .inputs
+            .iter()
+            .chain(&self.targets)
+            .any(|v| !v.is_finite())
+        {
+            return bad("a non-finite input or target".into());
+        }
+        Ok(())
+    }
+}
+
+/// Hyper-parameters. Defaults follow the paper and the authors' code.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Most epochs.
+    pub epochs: usize,
+    /// Mini-batch size.
+    pub batch_size: usize,
+    /// Adam's learning rate.
+    pub learning_rate: f64,
+    /// Stop after this many epochs without a better validation loss.
+    pub patience: usize,
+    /// Seed of the split, the shuffles and the weight initialisation.
+    pub seed: u64,
+    /// Hidden layer widths.
+    pub hidden: Vec<usize>,
+    /// Dropout after the first hidden layers (not the last).
+    pub dropout: f64,
+    /// Fractions for train and validation (the test split is the rest).
+    pub split: [f64; 2],
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            epochs: 400,
+            batch_size: 32,
+            learning_rate: 0.005,
+            patience: 30,
+            seed: 42,
+            hidden: vec![512, 256, 128],
+            dropout: 0.3,
+            split: [0.8, 0.1],
+        }
+    }
+}
+
+/// Held-out accuracy for one joint, radians.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JointScore {
+    /// Root mean squared error.
+    pub rmse: f64,
+    /// Mean absolute error.
+    pub mae: f64,
+    /// Coefficient of determination.
+    pub r2: f64,
+    /// RMSE of predicting the training mean (the constant baseline).
+    pub baseline_rmse: f64,
+}
+
+/// One epoch's losses (MSE on normalised targets).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochLoss {
+    /// Epoch, from 1.
+    pub epoch: usize,
+    /// Mean training loss.
+    pub train: f64,
+    /// Validation loss.
+    pub val: f64,
+}
+
+/// What training did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainReport {
+    /// Epochs run.
+    pub epochs_run: usize,
+    /// Epoch whose weights were kept.
+    pub best_epoch: usize,
+    /// Its validation loss.
+    pub best_val_loss: f64,
+    /// Losses per epoch.
+    pub history: Vec<EpochLoss>,
+    /// Test-split scores per joint.
+    pub test: Vec<JointScore>,
+    /// Pairs in each split.
+    pub n_train: usize,
+    /// Validation pairs.
+    pub n_val: usize,
+    /// Test pairs.
+    pub n_test: usize,
+    /// Largest |difference| between the exported TorchScript and the
+    /// network in Rust on the test inputs, radians.
+    pub torchscript_max_abs_diff: f64,
+    /// Wall time, seconds.
+    pub secs: f64,
+}
+
+/// The model card written next to a model: where it came from and how good it is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelCard {
+    /// Always "kspace-learned-distance".
+    pub format: String,
+    /// The TorchScript file.
+    pub model_file: String,
+    /// FNV-1a 64 of the model file, hex.
+    pub model_checksum: String,
+    /// Checksum of the training dataset, hex.
+    pub dataset_checksum: String,
+    /// Keypoints per state.
+    pub n_keypoints: usize,
+    /// Model input width (4N).
+    pub input_width: usize,
+    /// Joints predicted.
+    pub n_joints: usize,
+    /// Hyper-parameters.
+    pub config: TrainConfig,
+    /// Results.
+    pub report: TrainReport,
+}
+
+impl ModelCard {
+    /// Writes the card as pretty JSON.
+    ///
+    /// # Errors
+    /// [`LearnedError::Write`].
+    pub fn write(&self, path: &Path) -> Result<(), LearnedError> {
+        let text = serde_json::to_string_pretty(self).expect("a model card always serialises");
+        kspace_types::container::write_atomic(path, text.as_bytes()).map_err(|e| {
+            LearnedError::Write {
+                path: path.to_owned(),
+                reason: e.to_string(),
+            }
+        })
+    }
+
+    /// Reads a card.
+    ///
+    /// # Errors
+    /// [`LearnedError::Load`] for a missing or malformed file.
+    pub fn read(path: &Path) -> Result<Self, LearnedError> {
+        let err = |reason: String| LearnedError::Load {
+            path: path.to_owned(),
+            reason,
+        };
+        let text = std::fs::read(path).map_err(|e| err(e.to_string()))?;
+        serde_json::from_slice(&text).map_err(|e| err(e.to_string()))
+    }
+
+    /// The card's path for a model path: `model.pt` -> `model.card.json`.
+    pub fn path_for(model: &Path) -> PathBuf {
+        model.with_extension("card.json")
+    }
+}
+
+/// Progress after each epoch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpochInfo {
+    /// Epoch, from 1.
+    pub epoch: usize,
+    /// Most epochs.
+    pub epochs: usize,
+    /// Its losses.
+    pub loss: EpochLoss,
+    /// Best validation loss so far.
+    pub best_val: f64,
+}
+
+/// Normalisation (inputs and outputs) around the authors' MLP, so the
+/// exported model takes raw pixels and returns radians.
+struct Net {
+    in_mean: Tensor,
+    in_std: Tensor,
+    out_mean: Tensor,
+    out_std: Tensor,
+    body: nn::SequentialT,
+}
+
+impl std::fmt::Debug for Net {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Net")
+    }
+}
+
+impl Net {
+    fn new(p: &nn::Path<'_>, n_in: usize, n_out: usize, cfg: &TrainConfig) -> Self {
+        let mut body = nn::seq_t();
+        let mut width = n_in as i64;
+        for (i, &h) in cfg.hidden.iter().enumerate() {
+            let h = h as i64;
+            body = body
+                .add(nn::linear(
+                    p / format!("fc{i}"),
+                    width,
+                    h,
+                    Default::default(),
+                ))
+                .add(nn::batch_norm1d(
+                    p / format!("bn{i}"),
+                    h,
+                    Default::default(),
+                ))
+                .add_fn(|x| x.relu());
+            if i + 1 < cfg.hidden.len() && cfg.dropout > 0.0 {
+                let rate = cfg.dropout;
+                body = body.add_fn_t(move |x, train| x.dropout(rate, train));
+            }
+            width = h;
+        }
+        body = body.add(nn::linear(
+            p / "out",
+            width,
+            n_out as i64,
+            Default::default(),
+        ));
+        Self {
+            in_mean: p.zeros_no_train("in_mean", &[n_in as i64]),
+            in_std: p.ones_no_train("in_std", &[n_in as i64]),
+            out_mean: p.zeros_no_train("out_mean", &[n_out as i64]),
+            out_std: p.ones_no_train("out_std", &[n_out as i64]),
+            body,
+        }
+    }
+
+    /// The body on normalised inputs: normalised outputs.
+    fn normalised(&self, x: &Tensor, train: bool) -> Tensor {
+        self.body
+            .forward_t(&((x - &self.in_mean) / &self.in_std), train)
+    }
+}
+
+impl ModuleT for Net {
+    fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
+        self.normalised(x, train) * &self.out_std + &self.out_mean
+    }
+}
+
+fn column_stats(t: &Tensor) -> (Tensor, Tensor) {
+    let mean = t.mean_dim(0, false, Kind::Float);
+    // Constant columns (fixed keypoints) get std 1 so they pass unchanged.
+    let std = t.std_dim(0, false, false);
+    let std = std.where_self(&std.gt(1e-6), &Tensor::ones_like(&std));
+    (mean, std)
+}
+
+fn rows(t: &Tensor, idx: &[i64]) -> Tensor {
+    t.index_select(0, &Tensor::from_slice(idx))
+}
+
+/// Trains the network on `set`, writes the TorchScript model to `out`, and
+/// reports held-out scores. `on_epoch` is called after every epoch.
+///
+/// # Errors
+/// [`LearnedError::Training`] for unusable data or configuration,
+/// [`LearnedError::Inference`] for libtorch failures, [`LearnedError::Write`].
+pub fn train(
+    set: &TrainingSet,
+    cfg: &TrainConfig,
+    out: &Path,
+    mut on_epoch: impl FnMut(&EpochInfo),
+) -> Result<TrainReport, LearnedError> {
+    set.validate()?;
+    if cfg.epochs == 0 || cfg.batch_size == 0 || !(cfg.learning_rate > 0.0) || cfg.hidden.is_empty()
+    {
+        return Err(LearnedError::Training(format!(
+            "epochs {}, batch size {}, learning rate {} and hidden {:?} must be positive",
+            cfg.epochs, cfg.batch_size, cfg.learning_rate, cfg.hidden
+        )));
+    }
+    if !(0.0..1.0).contains(&cfg.dropout)
+        || cfg.split.iter().any(|f| !(0.0..1.0).contains(f))
+        || cfg.split[0] + cfg.split[1] >= 1.0
+    {
+        return Err(LearnedError::Training(format!(
+            "dropout {} or split {:?} out of range",
+            cfg.dropout, cfg.split
+        )));
+    }
+    let t0 = Instant::now();
+    tch::manual_seed(cfg.seed as i64);
+    let n = set.len();
+    let (n_in, n_out) = (4 * set.n_keypoints, set.n_joints);
+    let x_all = Tensor::from_slice(&set.inputs).view([n as i64, n_in as i64]);
+    let y_all = Tensor::from_slice(&set.targets).view([n as i64, n_out as i64]);
+
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut order: Vec<i64> = (0..n as i64).collect();
+    order.shuffle(&mut rng);
+    let n_train = ((n as f64) * cfg.split[0]).round() as usize;
+    let n_val = ((n as f64) * cfg.split[1]).round().max(1.0) as usize;
+    let (train_idx, rest) = order.split_at(n_train);
+    let (val_idx, test_idx) = rest.split_at(n_val.min(rest.len() - 1));
+    let (x_train, y_train) = (rows(&x_all, train_idx), rows(&y_all, train_idx));
+    let (x_val, y_val) = (rows(&x_all, val_idx), rows(&y_all, val_idx));
+    let (x_test, y_test) = (rows(&x_all, test_idx), rows(&y_all, test_idx));
+
+    let mut vs = nn::VarStore::new(Device::Cpu);
+    let net = Net::new(&vs.root(), n_in, n_out, cfg);
+    let (in_mean, in_std) = column_stats(&x_train);
+    let (out_mean, out_std) = column_stats(&y_train);
+    tch::no_grad(|| {
+        let mut net_in_mean = net.in_mean.shallow_clone();
+        net_in_mean.copy_(&in_mean);
+        let mut v = net.in_std.shallow_clone();
+        v.copy_(&in_std);
+        let mut v = net.out_mean.shallow_clone();
+        v.copy_(&out_mean);
+        let mut v = net.out_std.shallow_clone();
+        v.copy_(&out_std);
+    });
+    let y_train_n = (&y_train - &out_mean) / &out_std;
+    let y_val_n = (&y_val - &out_mean) / &out_std;
+
+    let mut opt = nn::Adam::default().build(&vs, cfg.learning_rate)?;
+    let mut best_val = f64::INFINITY;
+    let mut best_epoch = 0;
+    let mut best_weights: Vec<(String, Tensor)> = Vec::new();
+    let mut history = Vec::new();
+    let mut train_order: Vec<i64> = (0..n_train as i64).collect();
+    let eval_loss = |net: &Net, x: &Tensor, y_n: &Tensor| -> f64 {
+        tch::no_grad(|| {
+            (net.normalised(x, false) - y_n)
+                .square()
+                .mean(Kind::Float)
+                .double_value(&[])
+        })
+    };
+    for epoch in 1..=cfg.epochs {
+        train_order.shuffle(&mut rng);
+        let mut sum = 0.0;
+        let mut batches = 0usize;
+        for batch in train_order.chunks(cfg.batch_size) {
+            if batch.len() < 2 {
+                continue; // BatchNorm needs two rows
+            }
+            let idx = Tensor::from_slice(batch);
+            let xb = x_train.index_select(0, &idx);
+            let yb = y_train_n.index_select(0, &idx);
+            let loss = (net.normalised(&xb, true) - yb).square().mean(Kind::Float);
+            opt.backward_step(&loss);
+            sum += loss.double_value(&[]);
+            batches += 1;
+        }
+        let loss = EpochLoss {
+            epoch,
+            train: sum / batches.max(1) as f64,
+            val: eval_loss(&net, &x_val, &y_val_n),
+        };
+        if !loss.val.is_finite() {
+            return Err(LearnedError::Training(format!(
+                "validation loss became {} at epoch {epoch}",
+                loss.val
+            )));
+        }
+        if loss.val < best_val * (1.0 - 1e-4) {
+            best_val = loss.val;
+            best_epoch = epoch;
+            best_weights = vs
+                .variables()
+                .into_iter()
+                .map(|(k, v)| (k, v.detach().copy()))
+                .collect();
+        }
+        on_epoch(&EpochInfo {
+            epoch,
+            epochs: cfg.epochs,
+            loss: loss.clone(),
+            best_val,
+        });
+        history.push(loss);
+        if epoch - best_epoch >= cfg.patience {
+            break;
+        }
+    }
+    let vars = vs.variables();
+    tch::no_grad(|| {
+        for (name, saved) in &best_weights {
+            if let Some(v) = vars.get(name) {
+                v.shallow_clone().copy_(saved);
+            }
+        }
+    });
+
+    // Scores on the test split, in radians.
+    let pred = tch::no_grad(|| net.forward_t(&x_test, false));
+    let err = &pred - &y_test;
+    let mut test = Vec::with_capacity(n_out);
+    for j in 0..n_out as i64 {
+        let e = err.select(1, j);
+        let y = y_test.select(1, j);
+        let mse = e.square().mean(Kind::Float).double_value(&[]);
+        let var = (&y - y.mean(Kind::Float))
+            .square()
+            .mean(Kind::Float)
+            .double_value(&[]);
+        let base = (&y - out_mean.double_value(&[j]))
+            .square()
+            .mean(Kind::Float)
+            .double_value(&[]);
+        test.push(JointScore {
+            rmse: mse.sqrt(),
+            mae: e.abs().mean(Kind::Float).double_value(&[]),
+            r2: if var > 0.0 { 1.0 - mse / var } else { 0.0 },
+            baseline_rmse: base.sqrt(),
+        });
+    }
+
+    // Export: freeze, trace in eval mode, save; then read it back and compare.
+    vs.freeze();
+    let example = x_test.narrow(0, 0, x_test.size()[0].min(8));
+    let module =
+        tch::CModule::create_by_tracing("LearnedDistance", "forward", &[example], &mut |xs| {
+            vec![net.forward_t(&xs[0], false)]
+        })?;
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| LearnedError::Write {
+            path: out.to_owned(),
+            reason: e.to_string(),
+        })?;
+    }
+    module.save(out).map_err(|e| LearnedError::Write {
+        path: out.to_owned(),
+        reason: e.to_string(),
+    })?;
+    let reloaded = tch::CModule::load(out)?;
+    let ts = tch::no_grad(|| reloaded.forward_ts(&[&x_test]))?;
+    let torchscript_max_abs_diff = (&ts - &pred).abs().max().double_value(&[]);
+
+    Ok(TrainReport {
+        epochs_run: history.len(),
+        best_epoch,
+        best_val_loss: best_val,
+        history,
+        test,
+        n_train,
+        n_val: val_idx.len(),
+        n_test: test_idx.len(),
+        torchscript_max_abs_diff,
+        secs: t0.elapsed().as_secs_f64(),
+    })
+}
