@@ -1,2 +1,59 @@
-//! planner-app
-fn main() {}
+//! `planner-app`: the command-line front end of the vision-only planner.
+//!
+//! A thin layer over the library crates: it parses arguments, reads and
+//! writes files, draws progress bars and pictures, and prints summaries.
+//! Every command runs on the embedded simulator by default.
+
+mod common;
+mod dataset_cmd;
+mod draw;
+mod model_cmd;
+mod plan_cmd;
+mod roadmap_cmd;
+
+use clap::{Parser, Subcommand};
+
+/// Vision-only motion planning for robot manipulators: image-space
+/// roadmaps, lazy PRM queries, learned distances.
+#[derive(Debug, Parser)]
+#[command(name = "planner-app", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Collect, inspect, export and import image-state datasets.
+    #[command(subcommand)]
+    Dataset(dataset_cmd::DatasetCommand),
+    /// Train and inspect the learned distance.
+    #[command(subcommand)]
+    Model(model_cmd::ModelCommand),
+    /// Build, inspect and export roadmaps.
+    #[command(subcommand)]
+    Roadmap(roadmap_cmd::RoadmapCommand),
+    /// Plan a collision-free path in image space.
+    Plan(plan_cmd::PlanArgs),
+}
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Dataset(c) => dataset_cmd::run(c),
+        Command::Model(c) => model_cmd::run(c),
+        Command::Roadmap(c) => roadmap_cmd::run(c),
+        Command::Plan(a) => plan_cmd::run(&a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

@@ -1,0 +1,115 @@
+//! Shared pieces of the commands: progress bars, metric loading, endpoints.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use kspace_types::{ImageState, Metric, Sample};
+use lazy_prm::{Endpoint, Roadmap};
+use metric_image::{ImageMetric, JointMetric};
+use metric_learned::LearnedMetric;
+
+/// A progress bar on stderr (hidden when stderr is not a terminal is
+/// indicatif's default).
+pub fn bar(len: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len);
+    pb.set_style(
+        ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} ({elapsed}, eta {eta})")
+            .expect("the template is valid")
+            .progress_chars("=> "),
+    );
+    pb.set_message(what.to_owned());
+    pb
+}
+
+/// The metric a roadmap was built with, ready for queries.
+pub enum AnyMetric {
+    /// Eq. 5.
+    Image(ImageMetric),
+    /// Encoders (benchmark only).
+    Joint(JointMetric),
+    /// The network.
+    Learned(Box<LearnedMetric>),
+}
+
+impl AnyMetric {
+    /// As a trait object.
+    pub fn as_dyn(&self) -> &dyn Metric<Sample> {
+        match self {
+            Self::Image(m) => m,
+            Self::Joint(m) => m,
+            Self::Learned(m) => m.as_ref(),
+        }
+    }
+
+    /// The metric of `rm`, loading `model` for a learned roadmap and
+    /// checking that it is the model the roadmap was built with.
+    pub fn for_roadmap(rm: &Roadmap<Sample>, model: Option<&Path>) -> Result<Self> {
+        match rm.metric_name() {
+            "image" => Ok(Self::Image(ImageMetric)),
+            "joint" => Ok(Self::Joint(JointMetric)),
+            "learned" => {
+                let Some(model) = model else {
+                    bail!(
+                        "this roadmap was built with the learned metric: pass its model with --model MODEL.pt"
+                    );
+                };
+                let m = LearnedMetric::load(model, rm.n_keypoints())?;
+                if let Some(expected) = rm.info().model_checksum {
+                    if expected != m.checksum() {
+                        bail!(
+                            "{} is not the model this roadmap was built with (checksum {:016x}, roadmap expects {expected:016x})",
+                            model.display(),
+                            m.checksum()
+                        );
+                    }
+                }
+                Ok(Self::Learned(Box::new(m)))
+            }
+            other => bail!("unknown metric {other:?} in the roadmap"),
+        }
+    }
+}
+
+/// Reads an image state from JSON: `[[x, y], ...]` or `{"keypoints": [[x, y], ...]}`.
+pub fn read_state(path: &Path) -> Result<ImageState> {
+    let text = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let value: serde_json::Value =
+        serde_json::from_slice(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    let points = value.get("keypoints").unwrap_or(&value);
+    let state: ImageState = serde_json::from_value(points.clone()).with_context(|| {
+        format!(
+            "{}: expected [[x, y], ...] or {{\"keypoints\": [[x, y], ...]}}",
+            path.display()
+        )
+    })?;
+    Ok(state)
+}
+
+/// A start or goal argument: a node id, or a JSON file with an image state.
+pub fn endpoint(arg: &str, rm: &Roadmap<Sample>) -> Result<Endpoint<Sample>> {
+    if let Ok(id) = arg.parse::<usize>() {
+        if id >= rm.n_nodes() {
+            bail!(
+                "node {id} does not exist (the roadmap has {} nodes)",
+                rm.n_nodes()
+            );
+        }
+        return Ok(Endpoint::Node(id));
+    }
+    let path = Path::new(arg);
+    if !path.exists() {
+        bail!("{arg:?} is neither a node id nor an existing JSON file");
+    }
+    let state = read_state(path)?;
+    if state.n_keypoints() != rm.n_keypoints() {
+        bail!(
+            "{}: the state has {} keypoints, the roadmap's have {}",
+            path.display(),
+            state.n_keypoints(),
+            rm.n_keypoints()
+        );
+    }
+    Ok(Endpoint::State(Sample::from(state)))
+}

@@ -1,0 +1,177 @@
+//! `planner-app model ...`: train the learned distance, inspect a model.
+
+use std::path::PathBuf;
+
+use anyhow::{Result, bail};
+use clap::{Args, Subcommand};
+
+use metric_learned::{LearnedMetric, ModelCard, TrainConfig, TrainingSet};
+use sampler_dataset::{Dataset, PairConfig, flatten_pairs, training_pairs};
+
+use crate::common::bar;
+
+#[derive(Debug, Subcommand)]
+pub enum ModelCommand {
+    /// Train the learned distance on a dataset's pairs; writes MODEL.pt
+    /// (TorchScript) and MODEL.card.json.
+    Train(TrainArgs),
+    /// Load a model, check it against a keypoint count, print its card.
+    Info {
+        /// The TorchScript model.
+        model: PathBuf,
+        /// Keypoints per state it should take.
+        #[arg(long, default_value_t = 9)]
+        keypoints: usize,
+    },
+}
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Dataset folder (or file).
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// The TorchScript file to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Most epochs (early stopping on the validation loss ends sooner).
+    #[arg(long, default_value_t = 400)]
+    pub epochs: usize,
+    /// Mini-batch size (the paper: 32).
+    #[arg(long, default_value_t = 32)]
+    pub batch_size: usize,
+    /// Adam learning rate.
+    #[arg(long, default_value_t = 0.005)]
+    pub lr: f64,
+    /// Epochs without a better validation loss before stopping.
+    #[arg(long, default_value_t = 30)]
+    pub patience: usize,
+    /// Seed of the split, shuffles and initial weights.
+    #[arg(long, default_value_t = 42)]
+    pub seed: u64,
+    /// Use at most this many pairs (evenly spread); 0 = all.
+    #[arg(long, default_value_t = 0)]
+    pub max_pairs: usize,
+    /// Chained pairs per frame.
+    #[arg(long, default_value_t = 3)]
+    pub chains_per_frame: usize,
+    /// Longest chain, frames.
+    #[arg(long, default_value_t = 60)]
+    pub max_chain_steps: usize,
+    /// libtorch threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+pub fn run(cmd: ModelCommand) -> Result<()> {
+    match cmd {
+        ModelCommand::Train(a) => train(&a).map(|_| ()),
+        ModelCommand::Info { model, keypoints } => {
+            let m = LearnedMetric::load(&model, keypoints)?;
+            println!(
+                "{}: takes [B, {}] (two states of {keypoints} keypoints), returns [B, {}] joint displacements; checksum {:016x}",
+                model.display(),
+                4 * keypoints,
+                m.n_joints(),
+                m.checksum()
+            );
+            let card = ModelCard::path_for(&model);
+            if card.exists() {
+                let c = ModelCard::read(&card)?;
+                println!(
+                    "dataset {}  epochs {} (best {})",
+                    c.dataset_checksum, c.report.epochs_run, c.report.best_epoch
+                );
+                for (j, s) in c.report.test.iter().enumerate() {
+                    println!(
+                        "  joint {j}: RMSE {:.4} rad  MAE {:.4} rad  R^2 {:.4}",
+                        s.rmse, s.mae, s.r2
+                    );
+                }
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Trains and writes the model and its card; returns the card.
+pub fn train(a: &TrainArgs) -> Result<ModelCard> {
+    let ds = Dataset::load(&a.dataset)?;
+    let pair_cfg = PairConfig {
+        chains_per_frame: a.chains_per_frame,
+        max_chain_steps: a.max_chain_steps,
+        seed: a.seed,
+        ..PairConfig::default()
+    };
+    let mut pairs = training_pairs(&ds, &pair_cfg)?;
+    if a.max_pairs > 0 && pairs.len() > a.max_pairs {
+        let step = pairs.len() as f64 / a.max_pairs as f64;
+        pairs = (0..a.max_pairs)
+            .map(|i| pairs[(i as f64 * step) as usize].clone())
+            .collect();
+    }
+    if pairs.is_empty() {
+        bail!("{}: no training pairs", a.dataset.display());
+    }
+    let (inputs, targets) = flatten_pairs(&ds, &pairs);
+    let set = TrainingSet {
+        n_keypoints: ds.meta().n_keypoints,
+        n_joints: ds.meta().moving_joints.len(),
+        inputs,
+        targets,
+    };
+    let cfg = TrainConfig {
+        epochs: a.epochs,
+        batch_size: a.batch_size,
+        learning_rate: a.lr,
+        patience: a.patience,
+        seed: a.seed,
+        ..TrainConfig::default()
+    };
+    metric_learned::set_threads(
+        a.threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+    );
+    eprintln!(
+        "training on {} pairs ({} keypoints, {} joints)",
+        set.len(),
+        set.n_keypoints,
+        set.n_joints
+    );
+    let pb = bar(cfg.epochs as u64, "epochs");
+    let report = metric_learned::train(&set, &cfg, &a.out, |e| {
+        pb.set_position(e.epoch as u64);
+        pb.set_message(format!("val {:.4}", e.loss.val));
+    })?;
+    pb.finish_and_clear();
+    let metric = LearnedMetric::load(&a.out, set.n_keypoints)?;
+    let card = ModelCard {
+        format: "kspace-learned-distance".into(),
+        model_file: a
+            .out
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        model_checksum: format!("{:016x}", metric.checksum()),
+        dataset_checksum: format!("{:016x}", ds.checksum()),
+        n_keypoints: set.n_keypoints,
+        input_width: 4 * set.n_keypoints,
+        n_joints: set.n_joints,
+        config: cfg,
+        report,
+    };
+    let card_path = ModelCard::path_for(&a.out);
+    card.write(&card_path)?;
+    let r = &card.report;
+    println!(
+        "trained {} epochs (best {}) on {} pairs in {:.1} s; TorchScript matches within {:.1e}",
+        r.epochs_run, r.best_epoch, r.n_train, r.secs, r.torchscript_max_abs_diff
+    );
+    for (j, s) in r.test.iter().enumerate() {
+        println!(
+            "  joint {j}: RMSE {:.4} rad  MAE {:.4} rad  R^2 {:.4}  (constant baseline RMSE {:.4})",
+            s.rmse, s.mae, s.r2, s.baseline_rmse
+        );
+    }
+    println!("wrote {} and {}", a.out.display(), card_path.display());
+    Ok(card)
+}

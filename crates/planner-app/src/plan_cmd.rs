@@ -1,0 +1,169 @@
+//! `planner-app plan`: a lazy query on a roadmap in a scene.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::{Args, ValueEnum};
+use serde::Serialize;
+
+use collision_polygon::{CheckMode, PolygonChecker, Scene};
+use kspace_types::Sample;
+use lazy_prm::{PathResult, PathStep, Roadmap};
+
+use crate::common::{AnyMetric, endpoint};
+use crate::draw;
+
+/// The edge test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CheckKind {
+    /// The swept region of every body segment (conservative).
+    Swept,
+    /// The authors' cheaper segment test (weaker).
+    Segments,
+}
+
+impl From<CheckKind> for CheckMode {
+    fn from(k: CheckKind) -> Self {
+        match k {
+            CheckKind::Swept => CheckMode::Swept,
+            CheckKind::Segments => CheckMode::Segments,
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// The roadmap file.
+    #[arg(long)]
+    pub roadmap: PathBuf,
+    /// The scene (obstacles in pixels, JSON).
+    #[arg(long)]
+    pub scene: PathBuf,
+    /// Start: a node id, or a JSON file with an image state.
+    #[arg(long)]
+    pub start: String,
+    /// Goal: a node id, or a JSON file with an image state.
+    #[arg(long)]
+    pub goal: String,
+    /// The path file to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also draw the plan.
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+    /// The learned model, for a learned roadmap.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// The edge test.
+    #[arg(long, value_enum, default_value_t = CheckKind::Swept)]
+    pub check: CheckKind,
+}
+
+/// One waypoint of a path file.
+#[derive(Debug, Serialize)]
+pub struct Waypoint {
+    /// Roadmap node id (null for an arbitrary start or goal).
+    pub node: Option<usize>,
+    /// The image state.
+    pub keypoints: Vec<[f64; 2]>,
+}
+
+/// A path file.
+#[derive(Debug, Serialize)]
+pub struct PathFile {
+    /// The roadmap's metric.
+    pub metric: String,
+    /// Start to goal.
+    pub waypoints: Vec<Waypoint>,
+    /// Path cost in the metric's unit.
+    pub cost: f64,
+    /// Edge checks this query made.
+    pub edges_checked: usize,
+    /// Edges found in collision.
+    pub edges_invalidated: usize,
+    /// Graph searches.
+    pub searches: usize,
+    /// Wall time of the query, seconds.
+    pub planning_secs: f64,
+}
+
+impl PathFile {
+    /// The path file of a query result.
+    pub fn new(metric: &str, path: &PathResult<Sample>, planning_secs: f64) -> Self {
+        Self {
+            metric: metric.to_owned(),
+            waypoints: path
+                .steps
+                .iter()
+                .zip(&path.states)
+                .map(|(step, s)| Waypoint {
+                    node: match step {
+                        PathStep::Node(i) => Some(*i),
+                        _ => None,
+                    },
+                    keypoints: s.image.points().collect(),
+                })
+                .collect(),
+            cost: path.cost,
+            edges_checked: path.edges_checked,
+            edges_invalidated: path.edges_invalidated,
+            searches: path.searches,
+            planning_secs,
+        }
+    }
+
+    /// Writes it as pretty JSON.
+    pub fn write(&self, path: &Path) -> Result<()> {
+        kspace_types::container::write_atomic(path, serde_json::to_string_pretty(self)?.as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))
+    }
+}
+
+pub fn run(a: &PlanArgs) -> Result<()> {
+    let rm = Roadmap::<Sample>::load(&a.roadmap)?;
+    let scene = Scene::load(&a.scene)?;
+    let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
+    let start = endpoint(&a.start, &rm).context("--start")?;
+    let goal = endpoint(&a.goal, &rm).context("--goal")?;
+    let checker = PolygonChecker::new(&scene, a.check.into())?;
+    let t = Instant::now();
+    let path = rm.query(
+        &start,
+        &goal,
+        metric.as_dyn(),
+        &checker,
+        &mut rm.edge_cache(),
+    )?;
+    let secs = t.elapsed().as_secs_f64();
+    let file = PathFile::new(rm.metric_name(), &path, secs);
+    file.write(&a.out)?;
+    println!(
+        "{} waypoints, cost {:.4} ({}), {} edges checked, {} invalidated, {} searches, {:.2} ms",
+        path.states.len(),
+        path.cost,
+        rm.metric_name(),
+        path.edges_checked,
+        path.edges_invalidated,
+        path.searches,
+        secs * 1e3
+    );
+    println!("wrote {}", a.out.display());
+    if let Some(png) = &a.png {
+        let tips: Vec<[f64; 2]> = rm
+            .nodes()
+            .iter()
+            .filter_map(|n| n.image.points().last())
+            .collect();
+        let states: Vec<_> = path.states.iter().map(|s| s.image.clone()).collect();
+        let title = format!(
+            "{} roadmap: {} waypoints, cost {:.3}",
+            rm.metric_name(),
+            states.len(),
+            path.cost
+        );
+        draw::plan_png(png, &scene, &tips, &states, &title)?;
+        println!("wrote {}", png.display());
+    }
+    Ok(())
+}

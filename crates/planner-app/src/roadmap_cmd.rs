@@ -1,0 +1,189 @@
+//! `planner-app roadmap ...`: build, info, export.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Result, bail};
+use clap::{Args, Subcommand, ValueEnum};
+
+use kspace_types::{KNearest, Metric, Sample};
+use lazy_prm::{BuildConfig, Roadmap, RoadmapInfo};
+use metric_image::{HnswKnn, ImageExactKnn, ImageMetric, JointExactKnn, JointMetric};
+use metric_learned::{LearnedExactKnn, LearnedFastKnn, LearnedMetric};
+use sampler_dataset::Dataset;
+
+#[derive(Debug, Subcommand)]
+pub enum RoadmapCommand {
+    /// Build a roadmap over a dataset's nodes.
+    Build(BuildArgs),
+    /// Print a roadmap's counts.
+    Info {
+        /// The roadmap file.
+        roadmap: PathBuf,
+    },
+    /// Export nodes and weighted edges as JSON.
+    Export {
+        /// The roadmap file.
+        roadmap: PathBuf,
+        /// The JSON file to write.
+        #[arg(long)]
+        json: PathBuf,
+    },
+}
+
+/// Which distance weighs the edges.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MetricKind {
+    /// Euclidean distance of the keypoints (eq. 5).
+    Image,
+    /// Euclidean distance of the recorded joint angles (benchmark only).
+    Joint,
+    /// The learned distance (needs --model).
+    Learned,
+}
+
+/// Which neighbour search.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum KnnKind {
+    /// The metric's default: exact for image and joint, fast for learned.
+    Auto,
+    /// Exact (for learned: every pair through the network).
+    Exact,
+    /// HNSW (image metric only).
+    Hnsw,
+    /// Candidates re-ranked by the network (learned metric only).
+    Fast,
+}
+
+#[derive(Debug, Args)]
+pub struct BuildArgs {
+    /// Dataset folder (or file).
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// The metric.
+    #[arg(long, value_enum)]
+    pub metric: MetricKind,
+    /// The learned model (TorchScript), for --metric learned.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Neighbours per node.
+    #[arg(long, default_value_t = 25)]
+    pub k: usize,
+    /// Neighbour search.
+    #[arg(long, value_enum, default_value_t = KnnKind::Auto)]
+    pub knn: KnnKind,
+    /// The roadmap file to write.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn run(cmd: RoadmapCommand) -> Result<()> {
+    match cmd {
+        RoadmapCommand::Build(a) => {
+            let (rm, secs) = build(&a)?;
+            rm.save(&a.out)?;
+            print_info(&rm);
+            println!("built in {secs:.3} s; wrote {}", a.out.display());
+            Ok(())
+        }
+        RoadmapCommand::Info { roadmap } => {
+            print_info(&Roadmap::<Sample>::load(&roadmap)?);
+            Ok(())
+        }
+        RoadmapCommand::Export { roadmap, json } => {
+            let rm = Roadmap::<Sample>::load(&roadmap)?;
+            rm.export_json(&json)?;
+            println!(
+                "wrote {} ({} nodes, {} directed edges)",
+                json.display(),
+                rm.n_nodes(),
+                rm.n_directed_edges()
+            );
+            Ok(())
+        }
+    }
+}
+
+/// Builds the roadmap; returns it with the build time in seconds.
+pub fn build(a: &BuildArgs) -> Result<(Roadmap<Sample>, f64)> {
+    let ds = Dataset::load(&a.dataset)?;
+    build_from(&ds, a.metric, a.model.as_deref(), a.k, a.knn)
+}
+
+/// Builds a roadmap over `ds`'s nodes; the time excludes loading.
+pub fn build_from(
+    ds: &Dataset,
+    metric: MetricKind,
+    model: Option<&Path>,
+    k: usize,
+    knn: KnnKind,
+) -> Result<(Roadmap<Sample>, f64)> {
+    let nodes = ds.node_samples();
+    if metric == MetricKind::Joint && nodes.iter().any(|n| n.joints_rad.is_none()) {
+        bail!("the joint metric needs recorded joint angles, and this dataset has none");
+    }
+    let cfg = BuildConfig {
+        k,
+        bidirectional: true,
+    };
+    let mut info = RoadmapInfo {
+        dataset_checksum: Some(ds.checksum()),
+        model_checksum: None,
+    };
+    let learned;
+    let (m, search): (&dyn Metric<Sample>, Box<dyn KNearest<Sample> + '_>) = match (metric, knn) {
+        (MetricKind::Image, KnnKind::Auto | KnnKind::Exact) => {
+            (&ImageMetric, Box::new(ImageExactKnn))
+        }
+        (MetricKind::Image, KnnKind::Hnsw) => (&ImageMetric, Box::new(HnswKnn::default())),
+        (MetricKind::Joint, KnnKind::Auto | KnnKind::Exact) => {
+            (&JointMetric, Box::new(JointExactKnn))
+        }
+        (MetricKind::Learned, knn @ (KnnKind::Auto | KnnKind::Exact | KnnKind::Fast)) => {
+            let Some(model) = model else {
+                bail!("--metric learned needs --model MODEL.pt");
+            };
+            learned = LearnedMetric::load(model, ds.meta().n_keypoints)?;
+            info.model_checksum = Some(learned.checksum());
+            if knn == KnnKind::Exact {
+                (&learned, Box::new(LearnedExactKnn(&learned)))
+            } else {
+                (&learned, Box::new(LearnedFastKnn::new(&learned)))
+            }
+        }
+        (m, k) => bail!("--knn {k:?} does not apply to the {m:?} metric"),
+    };
+    let t = Instant::now();
+    let mut rm = Roadmap::build(nodes, m, search.as_ref(), cfg)?;
+    let secs = t.elapsed().as_secs_f64();
+    rm.set_info(info);
+    Ok((rm, secs))
+}
+
+fn print_info(rm: &Roadmap<Sample>) {
+    let s = rm.stats();
+    println!(
+        "{} roadmap, {}: {} nodes, {} directed edges (k = {}), mean out-degree {:.1}, {} connected component(s)",
+        rm.metric_name(),
+        if rm.is_directed() {
+            "directed"
+        } else {
+            "undirected"
+        },
+        s.n_nodes,
+        s.n_directed_edges,
+        rm.k(),
+        s.mean_out_degree,
+        s.n_components
+    );
+    println!(
+        "edge weights: min {:.4}  mean {:.4}  max {:.4}",
+        s.weight_min_mean_max[0], s.weight_min_mean_max[1], s.weight_min_mean_max[2]
+    );
+    if let Some(c) = rm.info().dataset_checksum {
+        println!("dataset checksum {c:016x}");
+    }
+    if let Some(c) = rm.info().model_checksum {
+        println!("model checksum {c:016x}");
+    }
+}
