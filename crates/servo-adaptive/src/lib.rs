@@ -1,1 +1,82 @@
-//! Adaptive visual servoing with an online least-squares Jacobian, and the APF baseline.
+//! Model-free visual servoing: the robot follows a path of image states
+//! using only what the camera sees.
+//!
+//! * [`JacobianEstimator`]: the image Jacobian (feature change per joint
+//!   displacement), estimated online by regularised least squares over a
+//!   moving window of commanded joint displacements and observed feature
+//!   changes. No joint angles anywhere.
+//! * [`follow_path`]: the adaptive controller of the paper and its
+//!   authors' code: a short exploratory initialisation, then for each
+//!   waypoint `qdot = pinv(J) diag(K) clip(s - s*, +-sat)`, the window
+//!   flushed at every new waypoint, waypoint and goal thresholds in pixels.
+//! * [`follow_apf`]: the artificial potential field baseline in image space.
+//! * [`score`]: the paper's rise/settling/overshoot/execution metrics.
+//!
+//! # Safety
+//! Anything here that commands a robot stops it (zero velocity) on every
+//! error: lost keypoints, divergence, timeout, an ill-conditioned
+//! Jacobian, a device fault. Commands never exceed the configured speed
+//! or the robot's own limits (property-tested).
+
+mod apf;
+mod config;
+mod control;
+mod jacobian;
+pub mod score;
+
+pub use apf::{ApfConfig, ObstacleField, follow_apf};
+pub use config::ServoConfig;
+pub use control::{RunLog, ServoFailure, StepLog, follow_path, saturate};
+pub use jacobian::JacobianEstimator;
+
+/// Why servoing stopped early. The robot has been commanded to stop.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ServoError {
+    /// Keypoints the controller needs were not detected.
+    #[error("lost tracking of keypoints {missing:?} at t = {t_secs:.1} s")]
+    LostTracking {
+        /// Missing keypoint indices.
+        missing: Vec<usize>,
+        /// When.
+        t_secs: f64,
+    },
+    /// The error kept growing.
+    #[error(
+        "diverged at waypoint {waypoint}: error {error_px:.1} px, best {best_px:.1} px, not improving for {secs:.1} s"
+    )]
+    Diverged {
+        /// Waypoint index.
+        waypoint: usize,
+        /// Current error.
+        error_px: f64,
+        /// Best error on this waypoint.
+        best_px: f64,
+        /// How long without improvement.
+        secs: f64,
+    },
+    /// A waypoint or the whole path took too long.
+    #[error("timed out at waypoint {waypoint} after {secs:.1} s (error {error_px:.1} px)")]
+    Timeout {
+        /// Waypoint index.
+        waypoint: usize,
+        /// Elapsed time.
+        secs: f64,
+        /// Error then.
+        error_px: f64,
+    },
+    /// The Jacobian estimate cannot be inverted reliably.
+    #[error("ill-conditioned Jacobian (condition number {condition:.3e}) at t = {t_secs:.1} s")]
+    IllConditioned {
+        /// Its condition number.
+        condition: f64,
+        /// When.
+        t_secs: f64,
+    },
+    /// The robot or camera failed.
+    #[error("device: {0}")]
+    Device(String),
+    /// A bad configuration or path.
+    #[error("invalid input: {0}")]
+    Invalid(String),
+}

@@ -1,0 +1,125 @@
+//! [`ServoConfig`]: gains, thresholds and safety limits.
+
+use serde::{Deserialize, Serialize};
+
+use crate::ServoError;
+
+/// The controller's settings. Defaults are the authors' simulation values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ServoConfig {
+    /// Keypoints (0-based) whose x, y are the features (the authors': 3, 4, 6, 7, 8).
+    pub feature_keypoints: Vec<usize>,
+    /// Control rate, Hz.
+    pub rate_hz: f64,
+    /// Samples in the Jacobian's moving window.
+    pub window: usize,
+    /// Exploratory steps before the first waypoint.
+    pub init_steps: usize,
+    /// Amplitude of the exploratory sinusoids, rad/s.
+    pub init_amplitude_rad_s: f64,
+    /// Gain per feature coordinate (negative: against the error); shorter
+    /// lists repeat their last value.
+    pub gains: Vec<f64>,
+    /// Per-coordinate error saturation, pixels.
+    pub saturation_px: f64,
+    /// Intermediate waypoint reached below this error norm, pixels.
+    pub waypoint_tolerance_px: f64,
+    /// Final goal reached below this error norm, pixels.
+    pub goal_tolerance_px: f64,
+    /// Largest joint speed commanded, rad/s (also capped by the robot's limits).
+    pub max_speed_rad_s: f64,
+    /// Weight pulling each new Jacobian estimate towards the previous one.
+    pub ridge: f64,
+    /// Stop when the error has not improved for this long, seconds...
+    pub divergence_secs: f64,
+    /// ...and is this many times its best on the waypoint.
+    pub divergence_ratio: f64,
+    /// Most time per waypoint, seconds.
+    pub waypoint_timeout_secs: f64,
+    /// Most time for the whole path, seconds.
+    pub total_timeout_secs: f64,
+    /// Stop when the Jacobian's condition number exceeds this.
+    pub max_condition: f64,
+}
+
+impl Default for ServoConfig {
+    fn default() -> Self {
+        Self {
+            feature_keypoints: vec![3, 4, 6, 7, 8],
+            rate_hz: 10.0,
+            window: 50,
+            init_steps: 50,
+            init_amplitude_rad_s: 0.1,
+            gains: vec![-3.0, -3.0, -3.0, -3.0, -2.5],
+            saturation_px: 25.0,
+            waypoint_tolerance_px: 25.0,
+            goal_tolerance_px: 10.0,
+            max_speed_rad_s: 0.6,
+            ridge: 1e-4,
+            divergence_secs: 15.0,
+            divergence_ratio: 1.5,
+            waypoint_timeout_secs: 60.0,
+            total_timeout_secs: 600.0,
+            max_condition: 1e3,
+        }
+    }
+}
+
+impl ServoConfig {
+    /// Time per control step, seconds.
+    pub fn dt_secs(&self) -> f64 {
+        1.0 / self.rate_hz
+    }
+
+    /// The gain of feature coordinate `i`.
+    pub fn gain(&self, i: usize) -> f64 {
+        self.gains
+            .get(i)
+            .or(self.gains.last())
+            .copied()
+            .unwrap_or(-1.0)
+    }
+
+    /// Checks every value against the number of keypoints observed.
+    ///
+    /// # Errors
+    /// [`ServoError::Invalid`] naming the bad field.
+    pub fn validate(&self, n_keypoints: usize) -> Result<(), ServoError> {
+        let bad = |m: String| Err(ServoError::Invalid(m));
+        if self.feature_keypoints.is_empty() {
+            return bad("no feature keypoints".into());
+        }
+        if let Some(k) = self.feature_keypoints.iter().find(|&&k| k >= n_keypoints) {
+            return bad(format!(
+                "feature keypoint {k} does not exist ({n_keypoints} keypoints)"
+            ));
+        }
+        for (name, v) in [
+            ("rate_hz", self.rate_hz),
+            ("saturation_px", self.saturation_px),
+            ("waypoint_tolerance_px", self.waypoint_tolerance_px),
+            ("goal_tolerance_px", self.goal_tolerance_px),
+            ("max_speed_rad_s", self.max_speed_rad_s),
+            ("divergence_secs", self.divergence_secs),
+            ("divergence_ratio", self.divergence_ratio),
+            ("waypoint_timeout_secs", self.waypoint_timeout_secs),
+            ("total_timeout_secs", self.total_timeout_secs),
+            ("max_condition", self.max_condition),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(format!("{name} = {v} must be positive"));
+            }
+        }
+        if !(self.ridge.is_finite() && self.ridge >= 0.0) || !self.init_amplitude_rad_s.is_finite()
+        {
+            return bad("ridge and init_amplitude_rad_s must be finite, ridge >= 0".into());
+        }
+        if self.window < 2 {
+            return bad(format!("window = {} must be at least 2", self.window));
+        }
+        if self.gains.iter().any(|g| !g.is_finite()) || self.gains.is_empty() {
+            return bad("gains must be finite and non-empty".into());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,372 @@
+//! [`follow_path`]: the adaptive visual servoing loop.
+
+use nalgebra::{DMatrix, DVector};
+use serde::Serialize;
+
+use kspace_types::{ImageState, KeypointCamera, VelocityRobot};
+
+use crate::{JacobianEstimator, ServoConfig, ServoError};
+
+/// One control step.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StepLog {
+    /// Time since the run started, seconds.
+    pub t_secs: f64,
+    /// Target waypoint index (`None` during the exploratory initialisation).
+    pub waypoint: Option<usize>,
+    /// Norm of the feature error to the target, pixels.
+    pub error_px: f64,
+    /// Norm of the end effector's (last feature keypoint's) error, pixels.
+    pub ee_error_px: f64,
+    /// The feature error `s - s*`, pixels.
+    pub error: Vec<f64>,
+    /// The commanded joint velocities, rad/s.
+    pub qdot_rad_s: Vec<f64>,
+    /// The observed image state.
+    pub state: ImageState,
+}
+
+/// Everything a run did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct RunLog {
+    /// Every step, initialisation included.
+    pub steps: Vec<StepLog>,
+    /// Time each waypoint was reached, seconds.
+    pub reached_secs: Vec<f64>,
+    /// Waypoints in the path.
+    pub n_waypoints: usize,
+}
+
+impl RunLog {
+    /// Whether every waypoint, the goal included, was reached.
+    pub fn succeeded(&self) -> bool {
+        self.n_waypoints > 0 && self.reached_secs.len() == self.n_waypoints
+    }
+}
+
+/// A run that stopped early: why, and what it did until then. The robot
+/// was commanded to stop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServoFailure {
+    /// Why.
+    pub error: ServoError,
+    /// The log until then.
+    pub log: RunLog,
+}
+
+impl std::fmt::Display for ServoFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.error.fmt(f)
+    }
+}
+
+impl std::error::Error for ServoFailure {}
+
+/// Scales `qdot` uniformly so no joint exceeds its limit (direction kept).
+///
+/// # Errors
+/// [`ServoError::Invalid`] for a non-finite velocity or mismatched lengths.
+pub fn saturate(qdot: &[f64], limits_rad_s: &[f64]) -> Result<Vec<f64>, ServoError> {
+    if qdot.len() != limits_rad_s.len() {
+        return Err(ServoError::Invalid(format!(
+            "{} velocities for {} limits",
+            qdot.len(),
+            limits_rad_s.len()
+        )));
+    }
+    if qdot.iter().any(|v| !v.is_finite()) {
+        return Err(ServoError::Invalid(format!(
+            "non-finite joint velocity {qdot:?}"
+        )));
+    }
+    let scale = qdot
+        .iter()
+        .zip(limits_rad_s)
+        .map(|(v, l)| {
+            if *l > 0.0 {
+                v.abs() / l
+            } else if *v == 0.0 {
+                0.0
+            } else {
+                f64::INFINITY
+            }
+        })
+        .fold(1.0, f64::max);
+    if !scale.is_finite() {
+        return Ok(vec![0.0; qdot.len()]);
+    }
+    Ok(qdot.iter().map(|v| v / scale).collect())
+}
+
+/// The controller's view of one observation: the feature vector.
+pub(crate) fn features(state: &ImageState, keypoints: &[usize]) -> DVector<f64> {
+    DVector::from_iterator(
+        keypoints.len() * 2,
+        keypoints.iter().flat_map(|&k| state.point(k)),
+    )
+}
+
+/// State shared by the path follower and the APF baseline.
+pub(crate) struct Loop<'r, R> {
+    pub rig: &'r mut R,
+    pub cfg: ServoConfig,
+    pub limits: Vec<f64>,
+    pub est: JacobianEstimator,
+    pub log: RunLog,
+    pub t_secs: f64,
+    prev: Option<(DVector<f64>, DVector<f64>)>,
+}
+
+impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
+    pub fn new(rig: &'r mut R, cfg: &ServoConfig, n_waypoints: usize) -> Result<Self, ServoError> {
+        cfg.validate(rig.n_keypoints())?;
+        let n = rig.n_joints();
+        let limits = rig
+            .velocity_limits_rad_s()
+            .iter()
+            .map(|l| l.min(cfg.max_speed_rad_s))
+            .collect();
+        let m = cfg.feature_keypoints.len() * 2;
+        Ok(Self {
+            est: JacobianEstimator::new(m, n, cfg.window, cfg.ridge),
+            rig,
+            cfg: cfg.clone(),
+            limits,
+            log: RunLog {
+                n_waypoints,
+                ..RunLog::default()
+            },
+            t_secs: 0.0,
+            prev: None,
+        })
+    }
+
+    /// Captures a frame; updates the Jacobian with the last command.
+    pub fn observe(&mut self) -> Result<(ImageState, DVector<f64>), ServoError> {
+        let obs = self
+            .rig
+            .capture()
+            .map_err(|e| ServoError::Device(e.to_string()))?;
+        let Some(state) = obs.complete_state() else {
+            return Err(ServoError::LostTracking {
+                missing: obs.missing(),
+                t_secs: self.t_secs,
+            });
+        };
+        if state.n_keypoints() != self.rig.n_keypoints() {
+            return Err(ServoError::LostTracking {
+                missing: vec![],
+                t_secs: self.t_secs,
+            });
+        }
+        let s = features(&state, &self.cfg.feature_keypoints);
+        if let Some((dq, s_prev)) = self.prev.take() {
+            self.est.push(dq, &s - s_prev);
+        }
+        Ok((state, s))
+    }
+
+    /// Commands `qdot` (saturated) for one period; remembers it for the estimator.
+    pub fn command(&mut self, qdot: &[f64], s: &DVector<f64>) -> Result<Vec<f64>, ServoError> {
+        let q = saturate(qdot, &self.limits)?;
+        let dt = self.cfg.dt_secs();
+        self.rig
+            .command_velocity(&q, dt)
+            .map_err(|e| ServoError::Device(e.to_string()))?;
+        self.prev = Some((
+            DVector::from_iterator(q.len(), q.iter().map(|v| v * dt)),
+            s.clone(),
+        ));
+        self.t_secs += dt;
+        Ok(q)
+    }
+
+    /// The exploratory sinusoids that seed the Jacobian.
+    pub fn initialise(
+        &mut self,
+        on_step: &mut dyn FnMut(&StepLog, &R) -> Result<(), ServoError>,
+    ) -> Result<(), ServoError> {
+        let n = self.rig.n_joints();
+        for k in 0..self.cfg.init_steps {
+            let (state, s) = self.observe()?;
+            let qdot: Vec<f64> = (0..n)
+                .map(|j| {
+                    let period = 12.0 + 7.0 * j as f64;
+                    self.cfg.init_amplitude_rad_s
+                        * (std::f64::consts::TAU * k as f64 / period + j as f64).sin()
+                })
+                .collect();
+            let q = self.command(&qdot, &s)?;
+            let step = StepLog {
+                t_secs: self.t_secs,
+                waypoint: None,
+                error_px: f64::NAN,
+                ee_error_px: f64::NAN,
+                error: vec![],
+                qdot_rad_s: q,
+                state,
+            };
+            on_step(&step, self.rig)?;
+            self.log.steps.push(step);
+        }
+        Ok(())
+    }
+
+    /// `pinv(J)` after the conditioning check.
+    pub fn pinv(&self) -> Result<DMatrix<f64>, ServoError> {
+        let condition = self.est.condition();
+        if !(condition <= self.cfg.max_condition) {
+            return Err(ServoError::IllConditioned {
+                condition,
+                t_secs: self.t_secs,
+            });
+        }
+        self.est
+            .jacobian()
+            .clone()
+            .pseudo_inverse(1e-9)
+            .map_err(|_| ServoError::IllConditioned {
+                condition: f64::INFINITY,
+                t_secs: self.t_secs,
+            })
+    }
+
+    pub fn stop(&mut self) {
+        // Fail safe: the stop is attempted whatever happened before.
+        if let Err(e) = self.rig.stop() {
+            tracing::error!("stopping the robot failed: {e}");
+        }
+    }
+}
+
+/// Follows `path` (image states, start to goal) with adaptive visual
+/// servoing. `on_step` sees every step and the rig (a simulator uses it to
+/// judge collisions from ground truth); an error from it stops the run.
+///
+/// # Errors
+/// [`ServoFailure`] with the reason and the log; the robot is stopped.
+pub fn follow_path<R: VelocityRobot + KeypointCamera>(
+    rig: &mut R,
+    path: &[ImageState],
+    cfg: &ServoConfig,
+    mut on_step: impl FnMut(&StepLog, &R) -> Result<(), ServoError>,
+) -> Result<RunLog, ServoFailure> {
+    let mut lp = match Loop::new(rig, cfg, path.len()) {
+        Ok(lp) => lp,
+        Err(error) => {
+            return Err(ServoFailure {
+                error,
+                log: RunLog::default(),
+            });
+        }
+    };
+    let result = run_path(&mut lp, path, &mut on_step);
+    lp.stop();
+    match result {
+        Ok(()) => Ok(lp.log),
+        Err(error) => Err(ServoFailure { error, log: lp.log }),
+    }
+}
+
+fn run_path<R: VelocityRobot + KeypointCamera>(
+    lp: &mut Loop<'_, R>,
+    path: &[ImageState],
+    on_step: &mut dyn FnMut(&StepLog, &R) -> Result<(), ServoError>,
+) -> Result<(), ServoError> {
+    if path.is_empty() {
+        return Err(ServoError::Invalid("empty path".into()));
+    }
+    let n_kp = lp.rig.n_keypoints();
+    if let Some(i) = path.iter().position(|s| s.n_keypoints() != n_kp) {
+        return Err(ServoError::Invalid(format!(
+            "waypoint {i} has {} keypoints, the camera gives {n_kp}",
+            path[i].n_keypoints()
+        )));
+    }
+    let targets: Vec<DVector<f64>> = path
+        .iter()
+        .map(|s| features(s, &lp.cfg.feature_keypoints))
+        .collect();
+    lp.initialise(on_step)?;
+    let m = targets[0].len();
+    let ee = m - 2..m;
+    let mut w = 0;
+    let (mut wp_start, mut best, mut best_t) = (lp.t_secs, f64::INFINITY, lp.t_secs);
+    loop {
+        let (state, s) = lp.observe()?;
+        let mut e = &s - &targets[w];
+        loop {
+            let last = w + 1 == targets.len();
+            let tol = if last {
+                lp.cfg.goal_tolerance_px
+            } else {
+                lp.cfg.waypoint_tolerance_px
+            };
+            if e.norm() >= tol {
+                break;
+            }
+            lp.log.reached_secs.push(lp.t_secs);
+            if last {
+                let step = StepLog {
+                    t_secs: lp.t_secs,
+                    waypoint: Some(w),
+                    error_px: e.norm(),
+                    ee_error_px: e.rows(ee.start, 2).norm(),
+                    error: e.iter().copied().collect(),
+                    qdot_rad_s: vec![0.0; lp.rig.n_joints()],
+                    state,
+                };
+                on_step(&step, lp.rig)?;
+                lp.log.steps.push(step);
+                return Ok(());
+            }
+            w += 1;
+            lp.est.flush();
+            e = &s - &targets[w];
+            (wp_start, best, best_t) = (lp.t_secs, f64::INFINITY, lp.t_secs);
+        }
+        let en = e.norm();
+        if en < best {
+            (best, best_t) = (en, lp.t_secs);
+        }
+        let since_best = lp.t_secs - best_t;
+        if since_best > lp.cfg.divergence_secs && en > lp.cfg.divergence_ratio * best {
+            return Err(ServoError::Diverged {
+                waypoint: w,
+                error_px: en,
+                best_px: best,
+                secs: since_best,
+            });
+        }
+        if lp.t_secs - wp_start > lp.cfg.waypoint_timeout_secs
+            || lp.t_secs > lp.cfg.total_timeout_secs
+        {
+            return Err(ServoError::Timeout {
+                waypoint: w,
+                secs: lp.t_secs - wp_start,
+                error_px: en,
+            });
+        }
+        let pinv = lp.pinv()?;
+        let sat = lp.cfg.saturation_px;
+        let driven = DVector::from_iterator(
+            m,
+            e.iter()
+                .enumerate()
+                .map(|(i, v)| lp.cfg.gain(i) * v.clamp(-sat, sat)),
+        );
+        let qdot: Vec<f64> = (pinv * driven).iter().copied().collect();
+        let q = lp.command(&qdot, &s)?;
+        let step = StepLog {
+            t_secs: lp.t_secs,
+            waypoint: Some(w),
+            error_px: en,
+            ee_error_px: e.rows(ee.start, 2).norm(),
+            error: e.iter().copied().collect(),
+            qdot_rad_s: q,
+            state,
+        };
+        on_step(&step, lp.rig)?;
+        lp.log.steps.push(step);
+    }
+}
