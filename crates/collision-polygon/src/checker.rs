@@ -25,7 +25,7 @@ pub enum CheckMode {
 }
 
 #[derive(Debug, Clone)]
-enum Geometry {
+pub(crate) enum Geometry {
     Circle { center: P2, radius: f64 },
     Polygon(Vec<P2>),
 }
@@ -174,6 +174,49 @@ impl PolygonChecker {
         pts.windows(2)
             .flat_map(|seg| self.obstacles.iter().map(move |o| o.distance(seg)))
             .fold(f64::INFINITY, f64::min)
+    }
+
+    /// The nearest bare obstacle to `point_px`: its distance (0 inside) and
+    /// the unit direction from the obstacle to the point, for potential
+    /// fields. `None` without obstacles.
+    pub fn nearest_obstacle(&self, point_px: P2) -> Option<(f64, P2)> {
+        let unit = |v: P2| {
+            let n = v[0].hypot(v[1]);
+            if n > 0.0 {
+                [v[0] / n, v[1] / n]
+            } else {
+                [1.0, 0.0]
+            }
+        };
+        self.obstacles
+            .iter()
+            .map(|o| match &o.geometry {
+                Geometry::Circle { center, radius } => {
+                    let v = geometry::sub(point_px, *center);
+                    ((v[0].hypot(v[1]) - radius).max(0.0), unit(v))
+                }
+                Geometry::Polygon(poly) => {
+                    if geometry::point_in_polygon(point_px, poly) {
+                        let n = poly.len() as f64;
+                        let c = poly
+                            .iter()
+                            .fold([0.0, 0.0], |a, p| [a[0] + p[0] / n, a[1] + p[1] / n]);
+                        (0.0, unit(geometry::sub(point_px, c)))
+                    } else {
+                        let q = geometry::edges(poly)
+                            .map(|(a, b)| geometry::closest_point_on_segment(point_px, a, b))
+                            .min_by(|x, y| {
+                                let dx = geometry::sub(point_px, *x);
+                                let dy = geometry::sub(point_px, *y);
+                                dx[0].hypot(dx[1]).total_cmp(&dy[0].hypot(dy[1]))
+                            })
+                            .expect("a polygon has edges");
+                        let v = geometry::sub(point_px, q);
+                        (v[0].hypot(v[1]), unit(v))
+                    }
+                }
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
     }
 
     /// Whether moving from `a` to `b` stays clear (see [`CheckMode`]).

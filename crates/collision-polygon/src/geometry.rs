@@ -3,7 +3,8 @@
 /// A point or vector in pixels.
 pub type P2 = [f64; 2];
 
-pub(crate) fn sub(a: P2, b: P2) -> P2 {
+/// `a - b`.
+pub fn sub(a: P2, b: P2) -> P2 {
     [a[0] - b[0], a[1] - b[1]]
 }
 
@@ -40,6 +41,18 @@ fn on_segment(p: P2, a: P2, b: P2) -> bool {
         && p[0] <= a[0].max(b[0])
         && p[1] >= a[1].min(b[1])
         && p[1] <= a[1].max(b[1])
+}
+
+/// The point of segment `a`-`b` nearest to `p`.
+pub fn closest_point_on_segment(p: P2, a: P2, b: P2) -> P2 {
+    let ab = sub(b, a);
+    let len2 = dot(ab, ab);
+    let t = if len2 > 0.0 {
+        (dot(sub(p, a), ab) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    [a[0] + t * ab[0], a[1] + t * ab[1]]
 }
 
 /// Whether segments `a`-`b` and `c`-`d` share a point (touching counts).

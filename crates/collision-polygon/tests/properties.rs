@@ -207,3 +207,30 @@ fn mismatched_states_are_an_error() {
         .is_err()
     );
 }
+
+#[test]
+fn nearest_obstacle_gives_distance_and_outward_direction() {
+    let c = checker(
+        Shape::Rectangle {
+            center: [100.0, 100.0],
+            size: [20.0, 20.0],
+            angle_deg: 0.0,
+        },
+        5.0,
+    );
+    let (d, n) = c.nearest_obstacle([130.0, 100.0]).expect("one obstacle");
+    assert!((d - 20.0).abs() < 1e-9 && (n[0] - 1.0).abs() < 1e-9 && n[1].abs() < 1e-9);
+    let (d, _) = c.nearest_obstacle([101.0, 99.0]).expect("one obstacle");
+    assert_eq!(d, 0.0);
+    let disc = checker(
+        Shape::Circle {
+            center: [0.0, 0.0],
+            radius: 10.0,
+        },
+        0.0,
+    );
+    let (d, n) = disc.nearest_obstacle([0.0, 30.0]).expect("one obstacle");
+    assert!((d - 20.0).abs() < 1e-9 && (n[1] - 1.0).abs() < 1e-9);
+    let none = PolygonChecker::new(&Scene::empty([640, 480]), CheckMode::Swept).expect("valid");
+    assert!(none.nearest_obstacle([1.0, 1.0]).is_none());
+}

@@ -10,6 +10,8 @@ mod draw;
 mod model_cmd;
 mod plan_cmd;
 mod roadmap_cmd;
+mod run_cmd;
+mod sim_run;
 
 use clap::{Parser, Subcommand};
 
@@ -35,6 +37,8 @@ enum Command {
     Roadmap(roadmap_cmd::RoadmapCommand),
     /// Plan a collision-free path in image space.
     Plan(plan_cmd::PlanArgs),
+    /// Plan and servo the simulated Panda along the path.
+    Run(Box<run_cmd::RunArgs>),
 }
 
 fn main() {
@@ -51,6 +55,7 @@ fn main() {
         Command::Model(c) => model_cmd::run(c),
         Command::Roadmap(c) => roadmap_cmd::run(c),
         Command::Plan(a) => plan_cmd::run(&a),
+        Command::Run(a) => run_cmd::run(&a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -86,7 +86,12 @@ fn reaches_a_goal_through_waypoints_with_noise() {
     for (a, b) in truth.iter().zip(goal) {
         // 10 px of feature error can leave about 0.1 rad: in some poses
         // joints 2, 4 and 6 together move the features very little.
-        assert!((a - b).abs() < 0.15, "joint error {} (truth {truth:?}, goal {goal:?}, final error {} px)", (a - b).abs(), last.error_px);
+        assert!(
+            (a - b).abs() < 0.15,
+            "joint error {} (truth {truth:?}, goal {goal:?}, final error {} px)",
+            (a - b).abs(),
+            last.error_px
+        );
     }
     assert!(
         rig.max_ratio <= 1.0 + 1e-12,

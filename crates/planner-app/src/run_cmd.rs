@@ -1,0 +1,193 @@
+//! `planner-app run`: plan (or read a plan) and servo the simulated Panda.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+
+use collision_polygon::{PolygonChecker, Scene};
+use kspace_types::{ImageState, Sample};
+use lazy_prm::{Endpoint, Roadmap};
+use servo_adaptive::ServoConfig;
+
+use crate::common::AnyMetric;
+use crate::draw::{Canvas, ramp};
+use crate::plan_cmd::CheckKind;
+use crate::sim_run::{Controller, simulate, write_csv};
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The roadmap file.
+    #[arg(long)]
+    pub roadmap: PathBuf,
+    /// The scene (obstacles in pixels, JSON).
+    #[arg(long)]
+    pub scene: PathBuf,
+    /// Start node id (the simulator is placed at its recorded joints).
+    #[arg(long)]
+    pub start: usize,
+    /// Goal node id.
+    #[arg(long)]
+    pub goal: usize,
+    /// Follow this path file (from `plan`) instead of planning.
+    #[arg(long)]
+    pub path: Option<PathBuf>,
+    /// The controller.
+    #[arg(long, value_enum, default_value_t = Controller::Servo)]
+    pub controller: Controller,
+    /// Keypoint noise, pixels (standard deviation).
+    #[arg(long, default_value_t = 0.5)]
+    pub noise_px: f64,
+    /// Seed of the keypoint noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The learned model, for a learned roadmap.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// The edge test used for planning.
+    #[arg(long, value_enum, default_value_t = CheckKind::Swept)]
+    pub check: CheckKind,
+    /// Write the error log (CSV).
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// Write the outcome and metrics (JSON).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Draw the planned and executed keypoint paths.
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+}
+
+fn read_path(path: &std::path::Path) -> Result<Vec<ImageState>> {
+    let text = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_slice(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    let wps = v
+        .get("waypoints")
+        .and_then(|w| w.as_array())
+        .with_context(|| format!("{}: no \"waypoints\" array", path.display()))?;
+    wps.iter()
+        .enumerate()
+        .map(|(i, w)| {
+            serde_json::from_value(w.get("keypoints").cloned().unwrap_or_default()).with_context(
+                || {
+                    format!(
+                        "{}: waypoint {i} has no valid \"keypoints\"",
+                        path.display()
+                    )
+                },
+            )
+        })
+        .collect()
+}
+
+pub fn run(a: &RunArgs) -> Result<()> {
+    let rm = Roadmap::<Sample>::load(&a.roadmap)?;
+    let scene = Scene::load(&a.scene)?;
+    let checker = PolygonChecker::new(&scene, a.check.into())?;
+    for id in [a.start, a.goal] {
+        if id >= rm.n_nodes() {
+            bail!(
+                "node {id} does not exist (the roadmap has {} nodes)",
+                rm.n_nodes()
+            );
+        }
+    }
+    let path: Vec<ImageState> = match &a.path {
+        Some(p) => read_path(p)?,
+        None => {
+            let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
+            let planned = rm.query(
+                &Endpoint::Node(a.start),
+                &Endpoint::Node(a.goal),
+                metric.as_dyn(),
+                &checker,
+                &mut rm.edge_cache(),
+            )?;
+            planned.states.into_iter().map(|s| s.image).collect()
+        }
+    };
+    let cfg = ServoConfig::default();
+    let outcome = simulate(
+        &rm.nodes()[a.start],
+        &path,
+        &checker,
+        a.controller,
+        a.noise_px,
+        a.seed,
+        &cfg,
+    )?;
+    let m = &outcome.metrics;
+    let fmt = |v: Option<f64>| v.map_or_else(|| "n/a".to_owned(), |s| format!("{s:.1} s"));
+    if outcome.success {
+        println!(
+            "success: reached the goal ({} waypoints), final error {:.1} px",
+            outcome.waypoints, outcome.final_error_px
+        );
+    } else {
+        println!(
+            "failure: {} (reached {}/{} waypoints)",
+            outcome.failure.as_deref().unwrap_or("goal not reached"),
+            outcome.waypoints_reached,
+            outcome.waypoints
+        );
+    }
+    println!(
+        "system rise {} settling {}; end effector rise {} settling {}; overshoot {:.2} %; execution {:.1} s; joint motion {:.2} rad",
+        fmt(m.system.rise_secs),
+        fmt(m.system.settling_secs),
+        fmt(m.end_effector.rise_secs),
+        fmt(m.end_effector.settling_secs),
+        m.system.overshoot_pct,
+        m.execution_secs,
+        outcome.executed_joint_rad
+    );
+    if let Some(p) = &a.log {
+        write_csv(p, &outcome.log)?;
+        println!("wrote {}", p.display());
+    }
+    if let Some(p) = &a.json {
+        kspace_types::container::write_atomic(
+            p,
+            serde_json::to_string_pretty(&outcome)?.as_bytes(),
+        )
+        .with_context(|| format!("cannot write {}", p.display()))?;
+        println!("wrote {}", p.display());
+    }
+    if let Some(p) = &a.png {
+        let mut c = Canvas::new(scene.image_size[0], scene.image_size[1])?;
+        c.scene(&scene)?;
+        let n = path.len().max(2) - 1;
+        for (i, s) in path.iter().enumerate() {
+            c.chain(s, ramp(i as f64 / n as f64), 1)?;
+        }
+        let planned: Vec<[f64; 2]> = path.iter().filter_map(|s| s.points().last()).collect();
+        c.polyline(&planned, (30, 150, 30), 2)?;
+        let executed: Vec<[f64; 2]> = outcome
+            .executed
+            .iter()
+            .filter_map(|s| s.points().last())
+            .collect();
+        c.polyline(&executed, (20, 20, 20), 1)?;
+        if let Some(last) = outcome.executed.last() {
+            c.chain(last, (20, 20, 20), 2)?;
+        }
+        c.label(
+            &format!(
+                "{:?} on the {} roadmap: {}",
+                a.controller,
+                rm.metric_name(),
+                if outcome.success {
+                    "success"
+                } else {
+                    "failure"
+                }
+            ),
+            0,
+        )?;
+        c.label("green: planned tool-tip path; black: executed", 1)?;
+        c.save(p)?;
+        println!("wrote {}", p.display());
+    }
+    Ok(())
+}

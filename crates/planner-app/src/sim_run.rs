@@ -1,0 +1,181 @@
+//! Servoing the simulated Panda along a planned path, judged from the
+//! simulator's ground truth (collisions with bare obstacles, joint limits).
+//! The controller itself never sees that truth.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use serde::Serialize;
+
+use collision_polygon::PolygonChecker;
+use hal_panda::{SimConfig, SimPanda};
+use kspace_types::{ImageState, Sample};
+use servo_adaptive::{
+    ApfConfig, ObstacleField, RunLog, ServoConfig, ServoError, follow_apf, follow_path, score,
+};
+
+/// Which controller drives the arm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Controller {
+    /// Adaptive visual servoing along the planned path.
+    Servo,
+    /// The artificial potential field, straight at the goal.
+    Apf,
+}
+
+/// The outcome of one simulated run.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunOutcome {
+    /// Goal reached, no collision with a bare obstacle, joints within limits.
+    pub success: bool,
+    /// Why not, when it failed.
+    pub failure: Option<String>,
+    /// The paper's metrics (meaningful for successes).
+    pub metrics: servo_adaptive::score::ControlMetrics,
+    /// Final feature error, pixels.
+    pub final_error_px: f64,
+    /// Waypoints reached / in the path.
+    pub waypoints_reached: usize,
+    /// Waypoints in the path.
+    pub waypoints: usize,
+    /// Joint motion actually executed (ground truth), rad.
+    pub executed_joint_rad: f64,
+    /// Whether the arm touched a bare obstacle (ground truth).
+    pub collided: bool,
+    /// Whether a joint hit its position limit (ground truth).
+    pub hit_joint_limit: bool,
+    /// The log.
+    #[serde(skip)]
+    pub log: RunLog,
+    /// The true (noise-free) keypoints at every step, for drawings.
+    #[serde(skip)]
+    pub executed: Vec<ImageState>,
+}
+
+struct Field<'a>(&'a PolygonChecker);
+
+impl ObstacleField for Field<'_> {
+    fn nearest(&self, point_px: [f64; 2]) -> Option<(f64, [f64; 2])> {
+        self.0.nearest_obstacle(point_px)
+    }
+}
+
+/// Runs `controller` on a fresh simulator placed at `start`'s recorded
+/// joints, towards `path` (servo) or its last state (APF).
+pub fn simulate(
+    start: &Sample,
+    path: &[ImageState],
+    checker: &PolygonChecker,
+    controller: Controller,
+    noise_px: f64,
+    seed: u64,
+    cfg: &ServoConfig,
+) -> Result<RunOutcome> {
+    let Some(q0) = &start.joints_rad else {
+        bail!("the simulator must start at a roadmap node with recorded joint angles");
+    };
+    let mut sim = SimPanda::new(SimConfig {
+        noise_px,
+        seed,
+        ..SimConfig::default()
+    })?;
+    sim.set_moving_joints(q0.as_slice())
+        .context("placing the simulated arm at the start node")?;
+    let mut executed = Vec::new();
+    let mut collided = false;
+    let mut joint_len = 0.0;
+    let mut last_q = q0.as_slice().to_vec();
+    let mut judge = |_: &servo_adaptive::StepLog, sim: &SimPanda| -> Result<(), ServoError> {
+        let truth = sim.ground_truth();
+        joint_len += truth
+            .moving_q_rad
+            .iter()
+            .zip(&last_q)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        last_q.clone_from(&truth.moving_q_rad);
+        let points: Option<Vec<[f64; 2]>> =
+            sim.project_keypoints(&truth.q_rad).into_iter().collect();
+        if let Some(state) = points.and_then(|p| ImageState::new(&p).ok()) {
+            if checker.state_hits_bare(&state) {
+                collided = true;
+                executed.push(state);
+                return Err(ServoError::Device(
+                    "the arm touched an obstacle (simulator ground truth)".into(),
+                ));
+            }
+            executed.push(state);
+        }
+        if truth.hit_joint_limit {
+            return Err(ServoError::Device(
+                "a joint hit its position limit (simulator ground truth)".into(),
+            ));
+        }
+        Ok(())
+    };
+    let result = match controller {
+        Controller::Servo => follow_path(&mut sim, path, cfg, &mut judge),
+        Controller::Apf => {
+            let goal = path.last().context("empty path")?;
+            follow_apf(
+                &mut sim,
+                goal,
+                &Field(checker),
+                cfg,
+                &ApfConfig::default(),
+                &mut judge,
+            )
+        }
+    };
+    let hit_joint_limit = sim.ground_truth().hit_joint_limit;
+    let (log, failure) = match result {
+        Ok(log) => (log, None),
+        Err(f) => (f.log, Some(f.error.to_string())),
+    };
+    let final_error_px = log
+        .steps
+        .iter()
+        .rev()
+        .find(|s| !s.error.is_empty())
+        .map_or(f64::NAN, |s| s.error_px);
+    Ok(RunOutcome {
+        success: failure.is_none() && log.succeeded() && !collided && !hit_joint_limit,
+        failure,
+        metrics: score::score(&log, cfg.rate_hz),
+        final_error_px,
+        waypoints_reached: log.reached_secs.len(),
+        waypoints: log.n_waypoints,
+        executed_joint_rad: joint_len,
+        collided,
+        hit_joint_limit,
+        log,
+        executed,
+    })
+}
+
+/// Writes the error log as CSV: one row per step.
+pub fn write_csv(path: &Path, log: &RunLog) -> Result<()> {
+    let mut out = String::from("t_secs,waypoint,error_px,ee_error_px");
+    let n_joints = log.steps.first().map_or(0, |s| s.qdot_rad_s.len());
+    for j in 0..n_joints {
+        out.push_str(&format!(",qdot{j}_rad_s"));
+    }
+    out.push('\n');
+    for s in &log.steps {
+        let w = s
+            .waypoint
+            .map_or_else(|| "init".to_owned(), |w| w.to_string());
+        out.push_str(&format!(
+            "{:.2},{w},{:.3},{:.3}",
+            s.t_secs, s.error_px, s.ee_error_px
+        ));
+        for q in &s.qdot_rad_s {
+            out.push_str(&format!(",{q:.5}"));
+        }
+        out.push('\n');
+    }
+    kspace_types::container::write_atomic(path, out.as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))
+}
