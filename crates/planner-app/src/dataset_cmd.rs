@@ -74,6 +74,21 @@ pub struct ImportArgs {
     out: PathBuf,
 }
 
+impl CollectArgs {
+    /// The defaults, writing to `out`.
+    pub fn defaults(out: PathBuf) -> Self {
+        Self {
+            out,
+            small: false,
+            frames: None,
+            subsample: None,
+            noise_px: 0.0,
+            seed: 0,
+            json: false,
+        }
+    }
+}
+
 pub fn run(cmd: DatasetCommand) -> Result<()> {
     match cmd {
         DatasetCommand::Collect(a) => collect_cmd(&a),
@@ -109,7 +124,7 @@ pub fn run(cmd: DatasetCommand) -> Result<()> {
     }
 }
 
-fn collect_cmd(a: &CollectArgs) -> Result<()> {
+pub fn collect_cmd(a: &CollectArgs) -> Result<()> {
     let mut cfg = if a.small {
         CollectConfig::small()
     } else {

@@ -6,9 +6,12 @@
 
 mod common;
 mod dataset_cmd;
+mod demo_cmd;
 mod draw;
+mod experiment_cmd;
 mod model_cmd;
 mod plan_cmd;
+mod report;
 mod roadmap_cmd;
 mod run_cmd;
 mod sim_run;
@@ -39,6 +42,10 @@ enum Command {
     Plan(plan_cmd::PlanArgs),
     /// Plan and servo the simulated Panda along the path.
     Run(Box<run_cmd::RunArgs>),
+    /// Reproduce the paper's study on the simulator (`experiment paper --out DIR`).
+    Experiment(experiment_cmd::ExperimentArgs),
+    /// The whole pipeline on the simulator: collect, train, roadmaps, experiments, report.
+    Demo(demo_cmd::DemoArgs),
 }
 
 fn main() {
@@ -56,6 +63,8 @@ fn main() {
         Command::Roadmap(c) => roadmap_cmd::run(c),
         Command::Plan(a) => plan_cmd::run(&a),
         Command::Run(a) => run_cmd::run(&a),
+        Command::Experiment(a) => experiment_cmd::run(&a),
+        Command::Demo(a) => demo_cmd::run(&a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

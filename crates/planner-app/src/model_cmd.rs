@@ -54,8 +54,8 @@ pub struct TrainArgs {
     /// Chained pairs per frame.
     #[arg(long, default_value_t = 3)]
     pub chains_per_frame: usize,
-    /// Longest chain, frames.
-    #[arg(long, default_value_t = 60)]
+    /// Longest chain, frame periods (lengths are drawn log-uniformly).
+    #[arg(long, default_value_t = 20_000)]
     pub max_chain_steps: usize,
     /// libtorch threads (default: all cores).
     #[arg(long)]

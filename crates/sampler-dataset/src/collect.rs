@@ -187,6 +187,7 @@ pub fn collect(
     sim.set_moving_joints(&start)
         .map_err(|e| DatasetError::Robot(e.to_string()))?;
     let mut direction = vec![1.0_f64; speeds.len()];
+    let mut commanded = vec![0.0_f64; speeds.len()];
 
     let mut frames = Vec::new();
     let mut drops = DropCounts::default();
@@ -235,19 +236,18 @@ pub fn collect(
                 if !previous_kept && !frames.is_empty() {
                     run += 1;
                 }
+                let vector = |v: Vec<f64>| {
+                    JointVector::new(v).map_err(|e| DatasetError::Robot(e.to_string()))
+                };
                 frames.push(Frame {
                     run,
                     t_secs: obs.t_secs,
                     keypoints: ImageState::new(&points)
                         .map_err(|e| DatasetError::Robot(e.to_string()))?,
-                    velocities_rad_s: Some(
-                        JointVector::new(velocities.clone())
-                            .map_err(|e| DatasetError::Robot(e.to_string()))?,
-                    ),
-                    joints_rad: Some(
-                        JointVector::new(truth.q_rad.to_vec())
-                            .map_err(|e| DatasetError::Robot(e.to_string()))?,
-                    ),
+                    velocities_rad_s: Some(vector(velocities.clone())?),
+                    joints_rad: Some(vector(truth.q_rad.to_vec())?),
+                    step: frame_idx as u64,
+                    commanded_rad: Some(vector(commanded.clone())?),
                 });
                 previous_kept = true;
             }
@@ -255,6 +255,10 @@ pub fn collect(
         }
         sim.command_velocity(&velocities, frame_period)
             .map_err(|e| DatasetError::Robot(e.to_string()))?;
+        commanded
+            .iter_mut()
+            .zip(&velocities)
+            .for_each(|(c, v)| *c += v * frame_period);
         if frame_idx % report_every == 0 {
             progress(frame_idx, config.n_frames);
         }

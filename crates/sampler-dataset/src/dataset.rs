@@ -61,6 +61,16 @@ pub struct Frame {
     pub velocities_rad_s: Option<JointVector>,
     /// All arm joint angles at this frame, rad (benchmark only), when known.
     pub joints_rad: Option<JointVector>,
+    /// Index of this frame in the recording's sequence of frame periods
+    /// (dropped frames keep their numbers, so gaps show).
+    #[serde(default)]
+    pub step: u64,
+    /// The commanded joint displacement since the recording began
+    /// (moving joints, rad): the integral of the commanded velocities,
+    /// dead reckoning from commands, not encoders. Lets pairs span any two
+    /// frames of a recording, dropped frames between them included.
+    #[serde(default)]
+    pub commanded_rad: Option<JointVector>,
 }
 
 /// A validated image-state dataset.
@@ -145,6 +155,24 @@ impl Dataset {
                         m.moving_joints
                     ));
                 }
+            }
+            if let Some(c) = &f.commanded_rad {
+                if c.len() != n_moving {
+                    return bad(format!(
+                        "frame {idx} has {} commanded displacements, expected {n_moving}",
+                        c.len()
+                    ));
+                }
+            }
+            if idx > 0
+                && f.step <= self.frames[idx - 1].step
+                && (f.step != 0 || f.commanded_rad.is_some())
+            {
+                return bad(format!(
+                    "frame {idx} has step {} after step {}: steps must increase",
+                    f.step,
+                    self.frames[idx - 1].step
+                ));
             }
             if !f.t_secs.is_finite() {
                 return bad(format!("frame {idx} has time stamp {}", f.t_secs));

@@ -216,6 +216,8 @@ pub fn import(
             keypoints: state,
             velocities_rad_s: vel,
             joints_rad: joints,
+            step: id - first_id,
+            commanded_rad: None,
         });
     }
     let n = n_keypoints.unwrap_or_default();

@@ -16,7 +16,8 @@ pub struct PairConfig {
     pub consecutive: bool,
     /// Chained pairs drawn per frame.
     pub chains_per_frame: usize,
-    /// Longest chain, in frame steps (>= 2).
+    /// Longest chain, in frame periods (>= 2). Chain lengths are drawn
+    /// log-uniformly from 2 to this, so pairs cover every scale of motion.
     pub max_chain_steps: usize,
     /// Also add each pair reversed, with the displacement negated.
     pub reversed: bool,
@@ -29,7 +30,7 @@ impl Default for PairConfig {
         Self {
             consecutive: true,
             chains_per_frame: 3,
-            max_chain_steps: 60,
+            max_chain_steps: 20_000,
             reversed: true,
             seed: 42,
         }
@@ -45,6 +46,25 @@ pub struct TrainingPair {
     pub to: usize,
     /// Joint displacement from `from` to `to`, rad (moving joints).
     pub displacement_rad: Vec<f64>,
+}
+
+/// A chain from frame `i` to the first kept frame at least `len` periods
+/// later, by the recorded commanded displacements (spans dropped frames).
+fn commanded_chain(frames: &[crate::Frame], i: usize, len: u64) -> Option<TrainingPair> {
+    let a = frames[i].commanded_rad.as_ref()?;
+    let target = frames[i].step + len;
+    let j = i + frames[i..].partition_point(|f| f.step < target);
+    let b = frames.get(j)?.commanded_rad.as_ref()?;
+    (frames[j].step - frames[i].step <= 2 * len).then(|| TrainingPair {
+        from: i,
+        to: j,
+        displacement_rad: b
+            .as_slice()
+            .iter()
+            .zip(a.as_slice())
+            .map(|(b, a)| b - a)
+            .collect(),
+    })
 }
 
 /// Generates training pairs, in a deterministic order for a given seed.
@@ -94,7 +114,12 @@ pub fn training_pairs(ds: &Dataset, cfg: &PairConfig) -> Result<Vec<TrainingPair
             });
         }
         for _ in 0..cfg.chains_per_frame {
-            let len = rng.random_range(2..=cfg.max_chain_steps);
+            let log_len = rng.random_range((2.0f64).ln()..=(cfg.max_chain_steps as f64).ln());
+            let len = (log_len.exp().round() as usize).clamp(2, cfg.max_chain_steps);
+            if let Some(pair) = commanded_chain(frames, i, len as u64) {
+                pairs.push(pair);
+                continue;
+            }
             let mut sum = vec![0.0; n_joints];
             let mut end = i;
             while end < i + len {

@@ -74,6 +74,30 @@ fn chained_pairs_match_ground_truth() {
 }
 
 #[test]
+fn chained_pairs_span_every_scale_of_motion() {
+    let (ds, _) = collect(&CollectConfig::default(), |_, _| {}).expect("collects");
+    let pairs = training_pairs(&ds, &PairConfig::default()).expect("pairs");
+    // The slowest joint (Panda joint 2) moves far only across many frames
+    // and dropped stretches: chains must reach across them.
+    let largest = pairs
+        .iter()
+        .map(|p| p.displacement_rad[0].abs())
+        .fold(0.0, f64::max);
+    assert!(largest > 1.0, "largest joint-2 displacement {largest}");
+    let small = pairs
+        .iter()
+        .filter(|p| {
+            p.displacement_rad
+                .iter()
+                .map(|d| d.abs())
+                .fold(0.0, f64::max)
+                < 0.1
+        })
+        .count();
+    assert!(small > pairs.len() / 10, "too few short pairs: {small}");
+}
+
+#[test]
 fn collection_is_deterministic_and_summarised() {
     let cfg = CollectConfig {
         sim: hal_panda::SimConfig {

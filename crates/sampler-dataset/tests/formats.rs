@@ -220,6 +220,8 @@ fn synthetic(velocities: &[Vec<f64>], runs: &[u32]) -> Dataset {
             keypoints: ImageState::new(&[[i as f64, 0.0], [i as f64, 1.0]]).expect("valid"),
             velocities_rad_s: Some(JointVector::new(v.clone()).expect("finite")),
             joints_rad: None,
+            step: i as u64,
+            commanded_rad: None,
         })
         .collect();
     Dataset::new(meta, frames, vec![0]).expect("valid")

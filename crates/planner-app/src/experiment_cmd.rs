@@ -1,0 +1,652 @@
+//! `planner-app experiment paper`: the paper's study on the simulator:
+//! joint-space vs learned vs image-space roadmaps, with fixed seeds.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use serde_json::{Value, json};
+
+use collision_polygon::{CheckMode, PolygonChecker, Scene};
+use hal_panda::{SimConfig, SimPanda};
+use kspace_types::{KNearest, Metric, Sample};
+use lazy_prm::{Endpoint, PathResult, Roadmap};
+use metric_image::{ImageMetric, JointMetric};
+use metric_learned::{LearnedExactKnn, LearnedFastKnn, LearnedMetric};
+use sampler_dataset::Dataset;
+use servo_adaptive::ServoConfig;
+
+use crate::draw::Canvas;
+use crate::roadmap_cmd::{KnnKind, MetricKind, build_from};
+use crate::sim_run::{Controller, RunOutcome, simulate};
+
+#[derive(Debug, Args)]
+pub struct ExperimentArgs {
+    /// Which study (only `paper`).
+    pub which: String,
+    /// Output folder: report.md, results.json, figures, roadmaps.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Dataset folder (or file).
+    #[arg(long, default_value = "data/dataset")]
+    pub dataset: PathBuf,
+    /// The learned model.
+    #[arg(long, default_value = "data/model.pt")]
+    pub model: PathBuf,
+    /// Folder of scene fixtures.
+    #[arg(long, default_value = "fixtures/scenes")]
+    pub scenes: PathBuf,
+    /// Seed of the start/goal draws and the keypoint noise.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Keypoint noise during control, pixels.
+    #[arg(long, default_value_t = 0.5)]
+    pub noise_px: f64,
+    /// Also build the learned roadmap with exact (all-pairs) k-nearest,
+    /// for Table I and the fast search's recall (about a minute).
+    #[arg(long)]
+    pub exact_learned: bool,
+}
+
+const NAMES: [&str; 3] = ["joint", "learned", "image"];
+
+struct Setup {
+    nodes: Vec<Sample>,
+    roadmaps: Vec<Roadmap<Sample>>,
+    learned: LearnedMetric,
+}
+
+impl Setup {
+    fn metric(&self, i: usize) -> &dyn Metric<Sample> {
+        match i {
+            0 => &JointMetric,
+            1 => &self.learned,
+            _ => &ImageMetric,
+        }
+    }
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+fn joint_dist(a: &Sample, b: &Sample) -> f64 {
+    match (&a.joints_rad, &b.joints_rad) {
+        (Some(x), Some(y)) => x.distance(y).unwrap_or(f64::NAN),
+        _ => f64::NAN,
+    }
+}
+
+/// Path statistics of Table III.
+#[derive(Debug, Clone, Default, Serialize)]
+struct PathStats {
+    waypoints: f64,
+    joint_between_waypoints_rad: f64,
+    px_between_waypoints: f64,
+    joint_total_rad: f64,
+    px_total: f64,
+    rad_per_1000_px: f64,
+}
+
+fn path_stats(paths: &[&PathResult<Sample>]) -> PathStats {
+    let mut s = PathStats::default();
+    if paths.is_empty() {
+        return s;
+    }
+    let (mut jw, mut pw, mut jt, mut pt, mut wp) = (vec![], vec![], vec![], vec![], vec![]);
+    for p in paths {
+        let joints: Vec<f64> = p
+            .states
+            .windows(2)
+            .map(|w| joint_dist(&w[0], &w[1]))
+            .collect();
+        let px: Vec<f64> = p
+            .states
+            .windows(2)
+            .map(|w| w[0].image.euclidean_px(&w[1].image).unwrap_or(f64::NAN))
+            .collect();
+        wp.push(p.states.len() as f64);
+        jw.push(mean(&joints));
+        pw.push(mean(&px));
+        jt.push(joints.iter().sum());
+        pt.push(px.iter().sum());
+    }
+    s.waypoints = mean(&wp);
+    s.joint_between_waypoints_rad = mean(&jw);
+    s.px_between_waypoints = mean(&pw);
+    s.joint_total_rad = mean(&jt);
+    s.px_total = mean(&pt);
+    s.rad_per_1000_px = 1000.0 * s.joint_total_rad / s.px_total;
+    s
+}
+
+/// Control statistics of Tables IV-VII.
+#[derive(Debug, Clone, Default, Serialize)]
+struct ControlStats {
+    successes: usize,
+    trials: usize,
+    system_rise_secs: f64,
+    system_settling_secs: f64,
+    ee_rise_secs: f64,
+    ee_settling_secs: f64,
+    overshoot_pct: f64,
+    execution_secs: f64,
+    failures: Vec<String>,
+}
+
+fn control_stats(runs: &[RunOutcome]) -> ControlStats {
+    let ok: Vec<&RunOutcome> = runs.iter().filter(|r| r.success).collect();
+    let pick = |f: &dyn Fn(&RunOutcome) -> Option<f64>| {
+        mean(&ok.iter().filter_map(|r| f(r)).collect::<Vec<_>>())
+    };
+    ControlStats {
+        successes: ok.len(),
+        trials: runs.len(),
+        system_rise_secs: pick(&|r| r.metrics.system.rise_secs),
+        system_settling_secs: pick(&|r| r.metrics.system.settling_secs),
+        ee_rise_secs: pick(&|r| r.metrics.end_effector.rise_secs),
+        ee_settling_secs: pick(&|r| r.metrics.end_effector.settling_secs),
+        overshoot_pct: pick(&|r| Some(r.metrics.system.overshoot_pct)),
+        execution_secs: pick(&|r| Some(r.metrics.execution_secs)),
+        failures: runs
+            .iter()
+            .filter_map(|r| {
+                r.failure
+                    .clone()
+                    .or_else(|| (!r.success).then(|| "goal not reached".into()))
+            })
+            .collect(),
+    }
+}
+
+/// Draws start/goal node pairs: both clear of the (inflated) obstacles and,
+/// when `blocked`, with an obstacle across the straight joint-space motion
+/// between them (judged on the simulator: benchmark set-up only).
+fn pick_pairs(
+    setup: &Setup,
+    checker: &PolygonChecker,
+    n: usize,
+    blocked: bool,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<(usize, usize)>> {
+    let sim = SimPanda::new(SimConfig::default())?;
+    let nodes = &setup.nodes;
+    let mut pairs = Vec::new();
+    for _ in 0..200_000 {
+        if pairs.len() == n {
+            break;
+        }
+        let (s, g) = (
+            rng.random_range(0..nodes.len()),
+            rng.random_range(0..nodes.len()),
+        );
+        if s == g
+            || checker.state_hits(&nodes[s].image, 0.0)
+            || checker.state_hits(&nodes[g].image, 0.0)
+        {
+            continue;
+        }
+        let (Some(qs), Some(qg)) = (&nodes[s].joints_rad, &nodes[g].joints_rad) else {
+            bail!("the experiment needs a dataset with recorded joint angles");
+        };
+        if qs.distance(qg).unwrap_or(0.0) < 1.0 {
+            continue;
+        }
+        if blocked {
+            let in_way = (1..20).any(|k| {
+                let t = f64::from(k) / 20.0;
+                let q: Vec<f64> = qs
+                    .as_slice()
+                    .iter()
+                    .zip(qg.as_slice())
+                    .map(|(a, b)| a + t * (b - a))
+                    .collect();
+                sim.image_state_at(&q)
+                    .is_some_and(|st| checker.state_hits(&st, 0.0))
+            });
+            if !in_way {
+                continue;
+            }
+        }
+        // Every roadmap must be able to connect them without obstacles.
+        let free = PolygonChecker::new(&Scene::empty([640, 480]), CheckMode::Swept)?;
+        let all = (0..3).all(|i| {
+            let rm = &setup.roadmaps[i];
+            rm.query(
+                &Endpoint::Node(s),
+                &Endpoint::Node(g),
+                setup.metric(i),
+                &free,
+                &mut rm.edge_cache(),
+            )
+            .is_ok()
+        });
+        if all {
+            pairs.push((s, g));
+        }
+    }
+    if pairs.len() < n {
+        bail!(
+            "found only {} of {n} suitable start/goal pairs",
+            pairs.len()
+        );
+    }
+    Ok(pairs)
+}
+
+fn load_scene(dir: &Path, name: &str) -> Result<(Scene, PolygonChecker)> {
+    let scene = Scene::load(&dir.join(format!("{name}.json")))?;
+    let checker = PolygonChecker::new(&scene, CheckMode::Swept)?;
+    Ok((scene, checker))
+}
+
+pub fn run(a: &ExperimentArgs) -> Result<()> {
+    if a.which != "paper" {
+        bail!(
+            "unknown experiment {:?}; the one available is `paper`",
+            a.which
+        );
+    }
+    std::fs::create_dir_all(a.out.join("figures"))
+        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    let t_all = Instant::now();
+    let ds = Dataset::load(&a.dataset)?;
+    let learned = LearnedMetric::load(&a.model, ds.meta().n_keypoints)?;
+    let mut results: BTreeMap<&str, Value> = BTreeMap::new();
+
+    // Table I (creation).
+    eprintln!("building the joint, learned and image roadmaps");
+    let mut roadmaps = Vec::new();
+    let mut build_secs = Vec::new();
+    for (kind, knn) in [
+        (MetricKind::Joint, KnnKind::Auto),
+        (MetricKind::Learned, KnnKind::Fast),
+        (MetricKind::Image, KnnKind::Auto),
+    ] {
+        let (rm, secs) = build_from(&ds, kind, Some(&a.model), 25, knn)?;
+        rm.save(&a.out.join(format!("roadmaps/{}.kspr", rm.metric_name())))?;
+        roadmaps.push(rm);
+        build_secs.push(secs);
+    }
+    let nodes = ds.node_samples();
+    let mut exact_learned = Value::Null;
+    if a.exact_learned {
+        eprintln!("timing the exact learned k-nearest (all pairs)");
+        let t = Instant::now();
+        let exact = LearnedExactKnn(&learned).k_nearest(&nodes, 25)?;
+        let exact_secs = t.elapsed().as_secs_f64();
+        let fast = LearnedFastKnn::new(&learned).k_nearest(&nodes, 25)?;
+        let hits: usize = exact
+            .iter()
+            .zip(&fast)
+            .map(|(e, f)| e.iter().filter(|p| f.iter().any(|q| q.0 == p.0)).count())
+            .sum();
+        exact_learned = json!({"knn_secs": exact_secs, "fast_recall_at_25": hits as f64 / (25 * nodes.len()) as f64});
+    }
+    let setup = Setup {
+        nodes,
+        roadmaps,
+        learned,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(a.seed);
+    let cfg = ServoConfig::default();
+
+    // Table II: 100 random pairs, no obstacles.
+    eprintln!("table II: 100 random obstacle-free queries");
+    let (_, free) = load_scene(&a.scenes, "empty")?;
+    let pairs100 = pick_pairs(&setup, &free, 100, false, &mut rng)?;
+    let mut t2 = vec![vec![]; 3];
+    for &(s, g) in &pairs100 {
+        for i in 0..3 {
+            let rm = &setup.roadmaps[i];
+            let p = rm.query(
+                &Endpoint::Node(s),
+                &Endpoint::Node(g),
+                setup.metric(i),
+                &free,
+                &mut rm.edge_cache(),
+            )?;
+            t2[i].push(
+                p.states
+                    .windows(2)
+                    .map(|w| joint_dist(&w[0], &w[1]))
+                    .sum::<f64>(),
+            );
+        }
+    }
+    results.insert(
+        "table2_mean_joint_distance_rad",
+        json!(
+            NAMES
+                .iter()
+                .zip(&t2)
+                .map(|(n, v)| (n.to_string(), mean(v)))
+                .collect::<BTreeMap<_, _>>()
+        ),
+    );
+
+    // Table III-V: 16 obstacle-free and 10 single-obstacle pairs, planned then servoed.
+    eprintln!("tables III-V: 16 obstacle-free and 10 obstacle queries, planned and servoed");
+    let singles = ["rectangle", "triangle", "circle"];
+    let mut trials: Vec<(String, usize, usize)> = pick_pairs(&setup, &free, 16, false, &mut rng)?
+        .into_iter()
+        .map(|(s, g)| ("empty".to_owned(), s, g))
+        .collect();
+    for k in 0..10 {
+        let name = singles[k % 3];
+        let (_, checker) = load_scene(&a.scenes, name)?;
+        let (s, g) = pick_pairs(&setup, &checker, 1, true, &mut rng)?[0];
+        trials.push((name.to_owned(), s, g));
+    }
+    let mut query_secs = vec![vec![]; 3];
+    let mut t3: Vec<Vec<Vec<PathResult<Sample>>>> = vec![vec![vec![]; 3]; 2];
+    let mut t45: Vec<Vec<Vec<RunOutcome>>> = vec![vec![vec![]; 3]; 2];
+    for (idx, (scene_name, s, g)) in trials.iter().enumerate() {
+        let group = usize::from(scene_name != "empty");
+        let (_, checker) = load_scene(&a.scenes, scene_name)?;
+        for i in 0..3 {
+            let rm = &setup.roadmaps[i];
+            let t = Instant::now();
+            let planned = rm.query(
+                &Endpoint::Node(*s),
+                &Endpoint::Node(*g),
+                setup.metric(i),
+                &checker,
+                &mut rm.edge_cache(),
+            );
+            query_secs[i].push(t.elapsed().as_secs_f64());
+            let Ok(p) = planned else {
+                t45[group][i].push(failed_run(&format!(
+                    "planning failed: {}",
+                    planned.err().map(|e| e.to_string()).unwrap_or_default()
+                )));
+                continue;
+            };
+            let path: Vec<_> = p.states.iter().map(|s| s.image.clone()).collect();
+            let outcome = simulate(
+                &setup.nodes[*s],
+                &path,
+                &checker,
+                Controller::Servo,
+                a.noise_px,
+                a.seed + idx as u64,
+                &cfg,
+            )?;
+            t45[group][i].push(outcome);
+            t3[group][i].push(p);
+        }
+    }
+    let mut t1 = BTreeMap::new();
+    for i in 0..3 {
+        t1.insert(
+            NAMES[i].to_string(),
+            json!({"build_secs": build_secs[i], "mean_query_secs": mean(&query_secs[i])}),
+        );
+    }
+    t1.insert("learned_exact_knn".into(), exact_learned);
+    results.insert("table1_times", json!(t1));
+    let groups = ["obstacle_free", "obstacles"];
+    let mut t3j = BTreeMap::new();
+    let mut t45j = BTreeMap::new();
+    for g in 0..2 {
+        let mut per3 = BTreeMap::new();
+        let mut per45 = BTreeMap::new();
+        for i in 0..3 {
+            per3.insert(
+                NAMES[i].to_string(),
+                json!(path_stats(&t3[g][i].iter().collect::<Vec<_>>())),
+            );
+            per45.insert(NAMES[i].to_string(), json!(control_stats(&t45[g][i])));
+        }
+        t3j.insert(groups[g].to_string(), json!(per3));
+        t45j.insert(groups[g].to_string(), json!(per45));
+    }
+    results.insert("table3_paths", json!(t3j));
+    results.insert("table4_5_control", json!(t45j));
+
+    // Table VI: multi-obstacle scenes, learned and image roadmaps and APF.
+    eprintln!("table VI: multi-obstacle scenes with APF");
+    let mut t6: BTreeMap<String, Vec<Value>> = BTreeMap::new();
+    let mut t6_runs: Vec<Vec<RunOutcome>> = vec![vec![]; 3];
+    let mut t6_planned = [0usize; 2];
+    for (k, name) in ["multi-1", "multi-2", "multi-3", "multi-4"]
+        .iter()
+        .enumerate()
+    {
+        let (scene, checker) = load_scene(&a.scenes, name)?;
+        let (s, g) = pick_pairs(&setup, &checker, 1, true, &mut rng)?[0];
+        let mut drawn = Vec::new();
+        for (slot, i) in [(0, 1usize), (1, 2usize)] {
+            let rm = &setup.roadmaps[i];
+            match rm.query(
+                &Endpoint::Node(s),
+                &Endpoint::Node(g),
+                setup.metric(i),
+                &checker,
+                &mut rm.edge_cache(),
+            ) {
+                Ok(p) => {
+                    t6_planned[slot] += 1;
+                    let path: Vec<_> = p.states.iter().map(|s| s.image.clone()).collect();
+                    let o = simulate(
+                        &setup.nodes[s],
+                        &path,
+                        &checker,
+                        Controller::Servo,
+                        a.noise_px,
+                        a.seed + 100 + k as u64,
+                        &cfg,
+                    )?;
+                    t6.entry(NAMES[i].into()).or_default().push(json!({"scene": name, "start": s, "goal": g, "planned": true, "control_success": o.success, "failure": o.failure}));
+                    t6_runs[slot].push(o);
+                    drawn.push((NAMES[i], path));
+                }
+                Err(e) => {
+                    t6.entry(NAMES[i].into()).or_default().push(json!({"scene": name, "start": s, "goal": g, "planned": false, "reason": e.to_string()}));
+                }
+            }
+        }
+        let goal = vec![setup.nodes[g].image.clone()];
+        let o = simulate(
+            &setup.nodes[s],
+            &goal,
+            &checker,
+            Controller::Apf,
+            a.noise_px,
+            a.seed + 200 + k as u64,
+            &cfg,
+        )?;
+        t6.entry("apf".into()).or_default().push(json!({"scene": name, "start": s, "goal": g, "control_success": o.success, "failure": o.failure}));
+        t6_runs[2].push(o);
+        scene_png(
+            &a.out.join(format!("figures/{name}.png")),
+            &scene,
+            &drawn,
+            name,
+        )?;
+    }
+    results.insert(
+        "table6_multi_obstacle",
+        json!({
+            "learned": {"planning_successes": t6_planned[0], "planning_trials": 4, "control": control_stats(&t6_runs[0]), "runs": t6["learned"]},
+            "image": {"planning_successes": t6_planned[1], "planning_trials": 4, "control": control_stats(&t6_runs[1]), "runs": t6["image"]},
+            "apf": {"control": control_stats(&t6_runs[2]), "runs": t6["apf"]},
+        }),
+    );
+
+    // Table VII: the shelf.
+    eprintln!("table VII: the shelf");
+    let (scene, checker) = load_scene(&a.scenes, "shelf")?;
+    let (s, g) = pick_pairs(&setup, &checker, 1, true, &mut rng)?[0];
+    let mut t7 = BTreeMap::new();
+    let mut drawn = Vec::new();
+    for i in [1usize, 2] {
+        let rm = &setup.roadmaps[i];
+        let entry = match rm.query(
+            &Endpoint::Node(s),
+            &Endpoint::Node(g),
+            setup.metric(i),
+            &checker,
+            &mut rm.edge_cache(),
+        ) {
+            Ok(p) => {
+                let path: Vec<_> = p.states.iter().map(|s| s.image.clone()).collect();
+                let o = simulate(
+                    &setup.nodes[s],
+                    &path,
+                    &checker,
+                    Controller::Servo,
+                    a.noise_px,
+                    a.seed + 300,
+                    &cfg,
+                )?;
+                drawn.push((NAMES[i], path));
+                json!({"planning_successes": 1, "control": control_stats(&[o])})
+            }
+            Err(e) => json!({"planning_successes": 0, "reason": e.to_string()}),
+        };
+        t7.insert(NAMES[i].to_string(), entry);
+    }
+    scene_png(&a.out.join("figures/shelf.png"), &scene, &drawn, "shelf")?;
+    results.insert("table7_shelf", json!(t7));
+
+    // Fig. 5: joint displacement along roadmap edges.
+    let hist = edge_histograms(&setup);
+    histogram_png(
+        &a.out.join("figures/fig5_edge_joint_displacement.png"),
+        &hist,
+    )?;
+    results.insert(
+        "fig5_edge_joint_displacement",
+        json!(
+            hist.iter()
+                .map(|(n, h)| (n.to_string(), h.clone()))
+                .collect::<BTreeMap<_, _>>()
+        ),
+    );
+    results.insert("meta", json!({"seed": a.seed, "noise_px": a.noise_px, "nodes": setup.nodes.len(), "k": 25, "dataset_checksum": format!("{:016x}", ds.checksum()), "model_checksum": format!("{:016x}", setup.learned.checksum()), "secs": t_all.elapsed().as_secs_f64()}));
+
+    let results = json!(results);
+    kspace_types::container::write_atomic(
+        &a.out.join("results.json"),
+        serde_json::to_string_pretty(&results)?.as_bytes(),
+    )?;
+    let report = crate::report::markdown(&results);
+    kspace_types::container::write_atomic(&a.out.join("report.md"), report.as_bytes())?;
+    println!("{report}");
+    println!(
+        "wrote {}/report.md and results.json in {:.1} s",
+        a.out.display(),
+        t_all.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn failed_run(reason: &str) -> RunOutcome {
+    RunOutcome {
+        success: false,
+        failure: Some(reason.to_owned()),
+        metrics: servo_adaptive::score::score(&servo_adaptive::RunLog::default(), 10.0),
+        final_error_px: f64::NAN,
+        waypoints_reached: 0,
+        waypoints: 0,
+        executed_joint_rad: 0.0,
+        collided: false,
+        hit_joint_limit: false,
+        log: servo_adaptive::RunLog::default(),
+        executed: vec![],
+    }
+}
+
+/// Bin counts of the true joint displacement along every edge (each
+/// undirected edge once), 30 bins over [0, 1.5) rad.
+fn edge_histograms(setup: &Setup) -> Vec<(&'static str, Vec<usize>)> {
+    NAMES
+        .iter()
+        .zip(&setup.roadmaps)
+        .map(|(name, rm)| {
+            let mut bins = vec![0usize; 30];
+            for (a, b, _) in rm.edges().filter(|&(a, b, _)| rm.is_directed() || a < b) {
+                let d = joint_dist(&setup.nodes[a], &setup.nodes[b]);
+                if d.is_finite() {
+                    bins[((d / 0.05) as usize).min(29)] += 1;
+                }
+            }
+            (*name, bins)
+        })
+        .collect()
+}
+
+fn histogram_png(path: &Path, hist: &[(&str, Vec<usize>)]) -> Result<()> {
+    let mut c = Canvas::new(640, 480)?;
+    let colours = [(60, 160, 60), (200, 80, 40), (40, 60, 210)];
+    let max = hist
+        .iter()
+        .flat_map(|(_, h)| {
+            h.iter()
+                .map(|&v| v as f64 / h.iter().sum::<usize>().max(1) as f64)
+        })
+        .fold(0.0, f64::max);
+    for ((_, h), col) in hist.iter().zip(colours) {
+        let total = h.iter().sum::<usize>().max(1) as f64;
+        let pts: Vec<[f64; 2]> = h
+            .iter()
+            .enumerate()
+            .flat_map(|(i, &v)| {
+                let y = 440.0 - 380.0 * (v as f64 / total) / max.max(1e-9);
+                [
+                    [40.0 + 19.0 * i as f64, y],
+                    [40.0 + 19.0 * (i + 1) as f64, y],
+                ]
+            })
+            .collect();
+        c.polyline(&pts, col, 2)?;
+    }
+    c.polyline(&[[40.0, 440.0], [610.0, 440.0]], (0, 0, 0), 1)?;
+    c.label(
+        "Fig. 5: joint displacement along roadmap edges (0 .. 1.5 rad), share of edges",
+        0,
+    )?;
+    c.label("green: joint space   blue: learned   red: image space", 1)?;
+    c.save(path)
+}
+
+fn scene_png(
+    path: &Path,
+    scene: &Scene,
+    paths: &[(&str, Vec<kspace_types::ImageState>)],
+    name: &str,
+) -> Result<()> {
+    let mut c = Canvas::new(scene.image_size[0], scene.image_size[1])?;
+    c.scene(scene)?;
+    let colours = [(200, 80, 40), (40, 60, 210)];
+    for ((_, p), col) in paths.iter().zip(colours) {
+        for s in p {
+            c.chain(s, col, 1)?;
+        }
+        let tips: Vec<[f64; 2]> = p.iter().filter_map(|s| s.points().last()).collect();
+        c.polyline(&tips, col, 2)?;
+    }
+    c.label(
+        &format!(
+            "{name}: {}",
+            paths
+                .iter()
+                .map(|(n, p)| format!("{n} {} waypoints", p.len()))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        0,
+    )?;
+    c.label("blue: learned roadmap   red: image-space roadmap", 1)?;
+    c.save(path)
+}
