@@ -10,8 +10,9 @@ fn metric_err(e: LearnedError) -> MetricError {
     MetricError::new("learned", e)
 }
 
-/// Rows per network call when scanning all pairs.
-const ROWS_PER_CALL: usize = 65_536;
+/// Rows per network call when scanning all pairs: small batches keep the
+/// activations in cache (2,048 measured fastest on 2 cores).
+const ROWS_PER_CALL: usize = 2_048;
 
 fn check_all<S: AsImageState>(metric: &LearnedMetric, nodes: &[S]) -> Result<(), MetricError> {
     nodes
@@ -73,12 +74,14 @@ pub struct LearnedFastKnn<'a> {
 }
 
 impl<'a> LearnedFastKnn<'a> {
-    /// Default candidate counts (64 from the embedding, 32 from image space).
+    /// Default candidate counts: 48 from the embedding, 16 from image space
+    /// (recall@25 about 0.995 against the exact search at the authors' size;
+    /// see `docs/benchmarks.md`).
     pub fn new(metric: &'a LearnedMetric) -> Self {
         Self {
             metric,
-            embedding_candidates: 64,
-            image_candidates: 32,
+            embedding_candidates: 48,
+            image_candidates: 16,
         }
     }
 

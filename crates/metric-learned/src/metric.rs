@@ -9,8 +9,8 @@ use kspace_types::{AsImageState, ImageState, Metric, MetricError, fnv1a64};
 use crate::LearnedError;
 
 /// Rows per forward pass: large enough to amortise the call, small enough
-/// to stay in cache-friendly memory (~10 MB of inputs at N = 9).
-const BATCH_ROWS: usize = 65_536;
+/// for the activations to stay in cache (measured fastest on 2 cores).
+const BATCH_ROWS: usize = 2_048;
 
 /// The learned distance: `||NN(from, to)||_2`, the norm of the predicted
 /// joint displacement (radians) from one image state to another.

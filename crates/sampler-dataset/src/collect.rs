@@ -29,6 +29,9 @@ pub struct CollectConfig {
     pub frame_hz: f64,
     /// Number of frames to record.
     pub n_frames: usize,
+    /// A frame is dropped when a keypoint lies closer than this to the
+    /// image border, pixels (so servoing near a node keeps it in view).
+    pub border_px: f64,
     /// A frame is dropped when any keypoint from `table_from_keypoint` on
     /// lies below this image row (the table), pixels.
     pub table_row_px: f64,
@@ -41,7 +44,9 @@ pub struct CollectConfig {
 impl Default for CollectConfig {
     fn default() -> Self {
         let sim = SimConfig::default();
-        let margin = 0.05;
+        // Stay clear of the hard limits, as one would on the real arm: a
+        // servo run starting at a node may overshoot it a little.
+        let margin = 0.15;
         let sweep_ranges_rad = sim
             .moving_joints
             .iter()
@@ -60,6 +65,7 @@ impl Default for CollectConfig {
             v_max_rad_s: 1.0,
             frame_hz: 15.0,
             n_frames: 40_000,
+            border_px: 10.0,
             table_row_px: 390.0,
             table_from_keypoint: 2,
             subsample: 10,
@@ -143,6 +149,12 @@ impl CollectConfig {
         if self.n_frames < 2 {
             return bad(format!("n_frames = {} must be at least 2", self.n_frames));
         }
+        if !(self.border_px.is_finite() && self.border_px >= 0.0) {
+            return bad(format!(
+                "border_px = {} must be finite and >= 0",
+                self.border_px
+            ));
+        }
         if self.subsample == 0 {
             return bad("subsample must be at least 1".into());
         }
@@ -157,10 +169,18 @@ impl CollectConfig {
     }
 }
 
+fn inside(p: &[f64; 2], border_px: f64, camera: &kspace_types::CameraModel) -> bool {
+    let i = camera.intrinsics();
+    p[0] >= border_px
+        && p[1] >= border_px
+        && p[0] < f64::from(i.width) - border_px
+        && p[1] < f64::from(i.height) - border_px
+}
+
 /// Why frames were dropped.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct DropCounts {
-    /// A keypoint left the image or went undetected.
+    /// A keypoint left the image (or its border margin) or went undetected.
     pub out_of_view: usize,
     /// A keypoint crossed the table line.
     pub below_table: usize,
@@ -218,6 +238,14 @@ pub fn collect(
             .collect::<Option<Vec<[f64; 2]>>>()
         {
             None => {
+                drops.out_of_view += 1;
+                None
+            }
+            Some(points)
+                if points
+                    .iter()
+                    .any(|p| !inside(p, config.border_px, &config.sim.camera)) =>
+            {
                 drops.out_of_view += 1;
                 None
             }

@@ -1,0 +1,247 @@
+//! The command line end to end on a small simulated dataset: collect,
+//! roadmaps, plan, run; and clear errors for bad input.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn app(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_planner-app"))
+        .args(args)
+        .output()
+        .expect("runs")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = app(args);
+    assert!(
+        out.status.success(),
+        "planner-app {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn fails(args: &[&str]) -> String {
+    let out = app(args);
+    assert!(
+        !out.status.success(),
+        "planner-app {args:?} should have failed"
+    );
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn scene(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fixtures/scenes")
+        .join(format!("{name}.json"))
+        .display()
+        .to_string()
+}
+
+#[test]
+fn collect_build_plan_run_and_export() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    let out = ok(&["dataset", "collect", "--small", "--out", &d("ds"), "--json"]);
+    assert!(
+        out.contains("roadmap nodes") && out.contains("tool_tip"),
+        "{out}"
+    );
+    let info = ok(&["dataset", "info", &d("ds")]);
+    assert!(info.contains("keypoints 9"), "{info}");
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d("ds/dataset.json")).expect("json")).expect("parse");
+    assert_eq!(v["keypoints"].as_array().map(Vec::len), Some(9));
+
+    for metric in ["image", "joint"] {
+        let out = ok(&[
+            "roadmap",
+            "build",
+            "--dataset",
+            &d("ds"),
+            "--metric",
+            metric,
+            "--out",
+            &d(&format!("{metric}.kspr")),
+        ]);
+        assert!(out.contains("1 connected component"), "{out}");
+    }
+    ok(&[
+        "roadmap",
+        "export",
+        &d("image.kspr"),
+        "--json",
+        &d("image.json"),
+    ]);
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d("image.json")).expect("json")).expect("parse");
+    assert_eq!(v["metric"], "image");
+    assert!(v["nodes"][0]["joints_rad"].is_array());
+
+    let out = ok(&[
+        "plan",
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        &scene("rectangle"),
+        "--start",
+        "3",
+        "--goal",
+        "400",
+        "--out",
+        &d("path.json"),
+        "--png",
+        &d("plan.png"),
+    ]);
+    assert!(out.contains("waypoints"), "{out}");
+    let path: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d("path.json")).expect("path")).expect("parse");
+    assert_eq!(path["waypoints"][0]["node"], 3);
+    assert!(path["planning_secs"].as_f64().is_some());
+    assert!(std::fs::metadata(d("plan.png")).expect("png").len() > 1000);
+
+    // A state file as the goal.
+    let goal = serde_json::json!({"keypoints": path["waypoints"].as_array().expect("array").last().expect("last")["keypoints"]});
+    std::fs::write(d("goal.json"), goal.to_string()).expect("write");
+    ok(&[
+        "plan",
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        &scene("empty"),
+        "--start",
+        "3",
+        "--goal",
+        &d("goal.json"),
+        "--out",
+        &d("path2.json"),
+    ]);
+
+    let out = ok(&[
+        "run",
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        &scene("rectangle"),
+        "--start",
+        "3",
+        "--goal",
+        "400",
+        "--log",
+        &d("run.csv"),
+        "--json",
+        &d("run.json"),
+        "--png",
+        &d("run.png"),
+    ]);
+    assert!(out.contains("success") || out.contains("failure"), "{out}");
+    let csv = std::fs::read_to_string(d("run.csv")).expect("csv");
+    assert!(csv.starts_with("t_secs,waypoint,error_px") && csv.lines().count() > 50);
+    let run: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d("run.json")).expect("json")).expect("parse");
+    assert!(run["metrics"]["execution_secs"].as_f64().is_some());
+}
+
+#[test]
+fn bad_input_is_a_clear_error() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    let e = fails(&["dataset", "info", &d("missing")]);
+    assert!(e.contains("missing") && e.starts_with("error:"), "{e}");
+    std::fs::write(d("junk.kspr"), b"KSPRMAP\0garbage").expect("write");
+    let e = fails(&["roadmap", "info", &d("junk.kspr")]);
+    assert!(e.contains("junk.kspr"), "{e}");
+    ok(&[
+        "dataset",
+        "collect",
+        "--small",
+        "--frames",
+        "800",
+        "--out",
+        &d("ds"),
+    ]);
+    ok(&[
+        "roadmap",
+        "build",
+        "--dataset",
+        &d("ds"),
+        "--metric",
+        "image",
+        "--k",
+        "8",
+        "--out",
+        &d("rm.kspr"),
+    ]);
+    let e = fails(&[
+        "plan",
+        "--roadmap",
+        &d("rm.kspr"),
+        "--scene",
+        &scene("rectangle"),
+        "--start",
+        "0",
+        "--goal",
+        "99999",
+        "--out",
+        &d("p.json"),
+    ]);
+    assert!(e.contains("node 99999 does not exist"), "{e}");
+    std::fs::write(
+        d("bad-scene.json"),
+        r#"{"image_size": [640, 480], "safety_margin_px": 5, "obstacles": [{"type": "star"}]}"#,
+    )
+    .expect("write");
+    let e = fails(&[
+        "plan",
+        "--roadmap",
+        &d("rm.kspr"),
+        "--scene",
+        &d("bad-scene.json"),
+        "--start",
+        "0",
+        "--goal",
+        "1",
+        "--out",
+        &d("p.json"),
+    ]);
+    assert!(e.contains("bad-scene.json") && e.contains("star"), "{e}");
+    std::fs::write(d("short.json"), "[[1, 2], [3, 4]]").expect("write");
+    let e = fails(&[
+        "plan",
+        "--roadmap",
+        &d("rm.kspr"),
+        "--scene",
+        &scene("empty"),
+        "--start",
+        &d("short.json"),
+        "--goal",
+        "1",
+        "--out",
+        &d("p.json"),
+    ]);
+    assert!(e.contains("2 keypoints"), "{e}");
+    let e = fails(&[
+        "roadmap",
+        "build",
+        "--dataset",
+        &d("ds"),
+        "--metric",
+        "learned",
+        "--out",
+        &d("l.kspr"),
+    ]);
+    assert!(e.contains("--model"), "{e}");
+    let e = fails(&[
+        "roadmap",
+        "build",
+        "--dataset",
+        &d("ds"),
+        "--metric",
+        "learned",
+        "--model",
+        &d("nope.pt"),
+        "--out",
+        &d("l.kspr"),
+    ]);
+    assert!(e.contains("nope.pt"), "{e}");
+}

@@ -1,0 +1,152 @@
+//! Tidy checks: the crate graph's rules, file headers, the architecture doc.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask sits below the root")
+        .to_owned()
+}
+
+fn crates() -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(root().join("crates"))
+        .expect("crates/ exists")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+/// Direct `[dependencies]` (not dev) of a crate, by name.
+fn dependencies(krate: &str) -> BTreeSet<String> {
+    let text = std::fs::read_to_string(root().join("crates").join(krate).join("Cargo.toml"))
+        .expect("manifest");
+    let mut in_deps = false;
+    let mut deps = BTreeSet::new();
+    for line in text.lines() {
+        let line = line.trim();
+        if line.starts_with('[') {
+            in_deps = line == "[dependencies]";
+            continue;
+        }
+        if in_deps {
+            if let Some(name) = line.split(['.', ' ', '=']).next().filter(|n| !n.is_empty()) {
+                deps.insert(name.to_owned());
+            }
+        }
+    }
+    deps
+}
+
+fn transitive(
+    krate: &str,
+    internal: &BTreeSet<String>,
+    memo: &mut BTreeMap<String, BTreeSet<String>>,
+) -> BTreeSet<String> {
+    if let Some(d) = memo.get(krate) {
+        return d.clone();
+    }
+    let mut all = dependencies(krate);
+    for d in all.clone() {
+        if internal.contains(&d) {
+            all.extend(transitive(&d, internal, memo));
+        }
+    }
+    memo.insert(krate.to_owned(), all.clone());
+    all
+}
+
+#[test]
+fn native_dependencies_stay_in_their_leaf_crates() {
+    let internal: BTreeSet<String> = crates().into_iter().collect();
+    let mut memo = BTreeMap::new();
+    let torch_free = [
+        "kspace-types",
+        "hal-panda",
+        "sampler-dataset",
+        "metric-image",
+        "collision-polygon",
+        "lazy-prm",
+        "servo-adaptive",
+    ];
+    for krate in torch_free {
+        let deps = transitive(krate, &internal, &mut memo);
+        for native in ["tch", "opencv", "metric-learned", "planner-app"] {
+            assert!(!deps.contains(native), "{krate} depends on {native}");
+        }
+    }
+    let learned = transitive("metric-learned", &internal, &mut memo);
+    assert!(
+        !learned.contains("opencv"),
+        "metric-learned depends on opencv"
+    );
+    let xtask = std::fs::read_to_string(root().join("xtask/Cargo.toml")).expect("manifest");
+    assert!(
+        !xtask.contains("tch") && !xtask.contains("opencv"),
+        "xtask must stay light"
+    );
+}
+
+#[test]
+fn kspace_types_is_at_the_bottom() {
+    let deps = dependencies("kspace-types");
+    let internal: BTreeSet<String> = crates().into_iter().collect();
+    assert!(
+        deps.is_disjoint(&internal),
+        "kspace-types depends on {:?}",
+        deps.intersection(&internal).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn every_crate_has_its_section_in_the_architecture_doc() {
+    let doc =
+        std::fs::read_to_string(root().join("docs/architecture.md")).expect("docs/architecture.md");
+    for krate in crates().into_iter().chain(["xtask".to_owned()]) {
+        assert!(
+            doc.contains(&format!("### `{krate}`")),
+            "docs/architecture.md has no section for {krate}"
+        );
+    }
+    assert!(doc.contains("**Invariant:**"));
+}
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).expect("dir") {
+        let p = e.expect("entry").path();
+        if p.is_dir() {
+            rust_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+#[test]
+fn every_rust_file_says_what_it_is_for() {
+    let mut files = Vec::new();
+    rust_files(&root().join("crates"), &mut files);
+    rust_files(&root().join("xtask"), &mut files);
+    for f in files {
+        let text = std::fs::read_to_string(&f).expect("read");
+        assert!(
+            text.starts_with("//!"),
+            "{} does not open with a //! line",
+            f.display()
+        );
+    }
+}
+
+#[test]
+fn every_member_uses_the_workspace_lints() {
+    for krate in crates() {
+        let text = std::fs::read_to_string(root().join("crates").join(&krate).join("Cargo.toml"))
+            .expect("manifest");
+        assert!(
+            text.contains("[lints]\nworkspace = true"),
+            "{krate} does not use the workspace lints"
+        );
+    }
+}
