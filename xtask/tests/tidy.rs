@@ -31,10 +31,9 @@ fn dependencies(krate: &str) -> BTreeSet<String> {
             in_deps = line == "[dependencies]";
             continue;
         }
-        if in_deps {
-            if let Some(name) = line.split(['.', ' ', '=']).next().filter(|n| !n.is_empty()) {
-                deps.insert(name.to_owned());
-            }
+        if in_deps && let Some(name) = line.split(['.', ' ', '=']).next().filter(|n| !n.is_empty())
+        {
+            deps.insert(name.to_owned());
         }
     }
     deps

@@ -206,12 +206,12 @@ impl Scene {
                 Some(n) => format!("obstacle {i} ({}, {n:?})", o.shape.kind()),
                 None => format!("obstacle {i} ({})", o.shape.kind()),
             };
-            if let Some(m) = o.margin_px {
-                if !(m.is_finite() && m >= 0.0) {
-                    return Err(CollisionError::InvalidScene(format!(
-                        "{label}: margin_px {m} must be finite and >= 0"
-                    )));
-                }
+            if let Some(m) = o.margin_px
+                && !(m.is_finite() && m >= 0.0)
+            {
+                return Err(CollisionError::InvalidScene(format!(
+                    "{label}: margin_px {m} must be finite and >= 0"
+                )));
             }
             o.shape
                 .validate()

@@ -27,7 +27,7 @@ fn rectangle_angle_defaults_to_zero() {
 }
 
 fn err(text: &str) -> String {
-    Scene::from_json(text).unwrap_err().to_string()
+    Scene::from_json(text).expect_err("must fail").to_string()
 }
 
 #[test]

@@ -438,14 +438,18 @@ mod tests {
 
     #[test]
     fn bad_configs_are_rejected() {
-        let mut cfg = SimConfig::default();
-        cfg.moving_joints = vec![1, 1];
-        assert!(SimPanda::new(cfg).is_err());
-        let mut cfg = SimConfig::default();
-        cfg.dropout_prob = 2.0;
-        assert!(SimPanda::new(cfg).is_err());
-        let mut cfg = SimConfig::default();
-        cfg.initial_q_rad[3] = 0.0;
-        assert!(SimPanda::new(cfg).is_err());
+        let repeated = SimConfig {
+            moving_joints: vec![1, 1],
+            ..SimConfig::default()
+        };
+        assert!(SimPanda::new(repeated).is_err());
+        let dropout = SimConfig {
+            dropout_prob: 2.0,
+            ..SimConfig::default()
+        };
+        assert!(SimPanda::new(dropout).is_err());
+        let mut outside = SimConfig::default();
+        outside.initial_q_rad[3] = 0.0;
+        assert!(SimPanda::new(outside).is_err());
     }
 }

@@ -34,7 +34,7 @@ impl ImageState {
     /// # Errors
     /// As [`ImageState::new`], plus [`TypesError::OddCoordinateCount`].
     pub fn from_flat(coords_px: Vec<f64>) -> Result<Self, TypesError> {
-        if coords_px.len() % 2 != 0 {
+        if !coords_px.len().is_multiple_of(2) {
             return Err(TypesError::OddCoordinateCount {
                 found: coords_px.len(),
             });

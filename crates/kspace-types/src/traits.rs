@@ -142,10 +142,10 @@ impl TopK {
         let e = TopKEntry(distance, idx);
         if self.heap.len() < self.k {
             self.heap.push(e);
-        } else if let Some(mut worst) = self.heap.peek_mut() {
-            if e < *worst {
-                *worst = e;
-            }
+        } else if let Some(mut worst) = self.heap.peek_mut()
+            && e < *worst
+        {
+            *worst = e;
         }
         if self.heap.len() == self.k {
             self.threshold = self.heap.peek().map_or(f64::INFINITY, |w| w.0);

@@ -1,6 +1,8 @@
 //! Roadmap building and lazy queries at the authors' size: about 2,800
 //! nodes, k = 25 (the paper: 0.28 s image, 0.25 s joint, 2.4 s a query).
 
+#![allow(missing_docs)] // criterion's macros generate undocumented items
+
 use collision_polygon::{CheckMode, Obstacle, PolygonChecker, Scene, Shape};
 use criterion::{Criterion, criterion_group, criterion_main};
 use kspace_types::Sample;

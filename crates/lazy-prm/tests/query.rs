@@ -204,7 +204,7 @@ fn no_path_reasons_are_told_apart() {
             &circles(&[start_tip], 5.0, 5.0),
             &mut cache(),
         )
-        .unwrap_err();
+        .expect_err("must fail");
     assert!(
         matches!(
             err,
@@ -224,7 +224,7 @@ fn no_path_reasons_are_told_apart() {
             &circles(&[goal_tip], 5.0, 5.0),
             &mut cache(),
         )
-        .unwrap_err();
+        .expect_err("must fail");
     assert!(
         matches!(
             err,
@@ -270,7 +270,7 @@ fn no_path_reasons_are_told_apart() {
             &c,
             &mut cache(),
         )
-        .unwrap_err();
+        .expect_err("must fail");
     assert!(
         matches!(
             err,
@@ -295,7 +295,7 @@ fn no_path_reasons_are_told_apart() {
             &circles(&[], 1.0, 0.0),
             &mut rm2.edge_cache(),
         )
-        .unwrap_err();
+        .expect_err("must fail");
     assert!(
         matches!(
             err,
@@ -320,7 +320,7 @@ fn bad_endpoints_are_errors() {
             &checker,
             &mut rm.edge_cache(),
         )
-        .unwrap_err();
+        .expect_err("must fail");
     assert!(err.to_string().contains("node 99 does not exist"), "{err}");
     let two = Sample::from(ImageState::new(&[[0.0, 0.0], [1.0, 1.0]]).expect("valid"));
     let err = rm
@@ -331,7 +331,7 @@ fn bad_endpoints_are_errors() {
             &checker,
             &mut rm.edge_cache(),
         )
-        .unwrap_err();
+        .expect_err("must fail");
     assert!(
         matches!(
             err,
@@ -400,7 +400,9 @@ fn files_round_trip_and_corruption_is_named() {
     let n = bytes.len();
     bytes[n - 3] ^= 0xff;
     std::fs::write(&path, &bytes).expect("write");
-    let err = Roadmap::<Sample>::load(&path).unwrap_err().to_string();
+    let err = Roadmap::<Sample>::load(&path)
+        .expect_err("must fail")
+        .to_string();
     assert!(err.contains("rm.kspr") && err.contains("checksum"), "{err}");
     std::fs::write(&path, &bytes[..n / 3]).expect("write");
     assert!(Roadmap::<Sample>::load(&path).is_err());

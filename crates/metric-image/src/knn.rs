@@ -61,7 +61,7 @@ fn flat_states<S: AsImageState>(nodes: &[S]) -> Result<(Vec<f64>, usize), Metric
 /// answer is the brute-force one, typically for a small fraction of its
 /// distance evaluations.
 pub fn exact_knn_flat(flat: &[f64], dim: usize, k: usize) -> Vec<Vec<(usize, f64)>> {
-    let n = if dim == 0 { 0 } else { flat.len() / dim };
+    let n = flat.len().checked_div(dim).unwrap_or(0);
     let row = |i: usize| &flat[i * dim..(i + 1) * dim];
     let axis = principal_axis(flat, n, dim);
     let proj: Vec<f64> = (0..n)

@@ -159,7 +159,9 @@ mod tests {
             joints_rad: Some(JointVector::zeros(3)),
         };
         assert_eq!(JointMetric.distance(&with, &zero).expect("joints"), 5.0);
-        let err = JointMetric.distance(&with, &Sample::from(img)).unwrap_err();
+        let err = JointMetric
+            .distance(&with, &Sample::from(img))
+            .expect_err("must fail");
         assert!(
             err.to_string().contains("no recorded joint angles"),
             "{err}"

@@ -7,6 +7,8 @@
 //! The exact build (~a minute per iteration) runs only with
 //! `KSPACE_BENCH_EXACT=1`.
 
+#![allow(missing_docs)] // criterion's macros generate undocumented items
+
 use std::path::PathBuf;
 
 use collision_polygon::{CheckMode, PolygonChecker, Scene};

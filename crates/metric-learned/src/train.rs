@@ -45,7 +45,9 @@ impl TrainingSet {
             ));
         }
         let width = 4 * self.n_keypoints;
-        if self.inputs.len() % width != 0 || self.targets.len() % self.n_joints != 0 {
+        if !self.inputs.len().is_multiple_of(width)
+            || !self.targets.len().is_multiple_of(self.n_joints)
+        {
             return bad("inputs or targets do not divide into rows".into());
         }
         if self.inputs.len() / width != self.len() {
@@ -323,7 +325,11 @@ pub fn train(
     mut on_epoch: impl FnMut(&EpochInfo),
 ) -> Result<TrainReport, LearnedError> {
     set.validate()?;
-    if cfg.epochs == 0 || cfg.batch_size == 0 || !(cfg.learning_rate > 0.0) || cfg.hidden.is_empty()
+    if cfg.epochs == 0
+        || cfg.batch_size == 0
+        || cfg.learning_rate.is_nan()
+        || cfg.learning_rate <= 0.0
+        || cfg.hidden.is_empty()
     {
         return Err(LearnedError::Training(format!(
             "epochs {}, batch size {}, learning rate {} and hidden {:?} must be positive",

@@ -174,14 +174,16 @@ fn collision_free() -> collision_polygon::PolygonChecker {
 #[test]
 fn missing_and_wrong_width_models_are_clear_errors() {
     let err = LearnedMetric::load(Path::new("/no/such/model.pt"), 9)
-        .unwrap_err()
+        .expect_err("must fail")
         .to_string();
     assert!(err.contains("/no/such/model.pt"), "{err}");
 
     let dir = tempfile::tempdir().expect("tempdir");
     let junk = dir.path().join("junk.pt");
     std::fs::write(&junk, b"not a torchscript file").expect("write");
-    let err = LearnedMetric::load(&junk, 9).unwrap_err().to_string();
+    let err = LearnedMetric::load(&junk, 9)
+        .expect_err("must fail")
+        .to_string();
     assert!(
         err.contains("junk.pt") && err.contains("cannot read model"),
         "{err}"
@@ -205,7 +207,9 @@ fn missing_and_wrong_width_models_are_clear_errors() {
         ..TrainConfig::default()
     };
     train(&training_set(&ds, 2_000), &cfg, &model, |_| {}).expect("trains");
-    let err = LearnedMetric::load(&model, 5).unwrap_err().to_string();
+    let err = LearnedMetric::load(&model, 5)
+        .expect_err("must fail")
+        .to_string();
     assert!(err.contains("does not accept [B, 20] inputs"), "{err}");
     let ok = LearnedMetric::load(&model, 9).expect("right width");
     let short = kspace_types::ImageState::new(&[[0.0, 0.0], [1.0, 1.0]]).expect("valid");
@@ -221,7 +225,7 @@ fn bad_training_sets_are_refused() {
         targets: vec![0.0; 15],
     };
     let err = train(&set, &quick(), Path::new("/tmp/never.pt"), |_| {})
-        .unwrap_err()
+        .expect_err("must fail")
         .to_string();
     assert!(err.contains("too few"), "{err}");
     let mut set = TrainingSet {
@@ -233,7 +237,7 @@ fn bad_training_sets_are_refused() {
     set.inputs[7] = f32::NAN;
     assert!(
         train(&set, &quick(), Path::new("/tmp/never.pt"), |_| {})
-            .unwrap_err()
+            .expect_err("must fail")
             .to_string()
             .contains("non-finite")
     );

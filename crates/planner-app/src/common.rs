@@ -56,14 +56,14 @@ impl AnyMetric {
                     );
                 };
                 let m = LearnedMetric::load(model, rm.n_keypoints())?;
-                if let Some(expected) = rm.info().model_checksum {
-                    if expected != m.checksum() {
-                        bail!(
-                            "{} is not the model this roadmap was built with (checksum {:016x}, roadmap expects {expected:016x})",
-                            model.display(),
-                            m.checksum()
-                        );
-                    }
+                if let Some(expected) = rm.info().model_checksum
+                    && expected != m.checksum()
+                {
+                    bail!(
+                        "{} is not the model this roadmap was built with (checksum {:016x}, roadmap expects {expected:016x})",
+                        model.display(),
+                        m.checksum()
+                    );
                 }
                 Ok(Self::Learned(Box::new(m)))
             }

@@ -1,6 +1,9 @@
 //! `planner-app experiment paper`: the paper's study on the simulator:
 //! joint-space vs learned vs image-space roadmaps, with fixed seeds.
 
+// The three roadmaps are indexed in parallel arrays throughout.
+#![allow(clippy::needless_range_loop)]
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;

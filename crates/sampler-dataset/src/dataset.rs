@@ -139,30 +139,30 @@ impl Dataset {
                     m.n_keypoints
                 ));
             }
-            if let Some(v) = &f.velocities_rad_s {
-                if v.len() != n_moving {
-                    return bad(format!(
-                        "frame {idx} has {} velocities, expected {n_moving} (one per moving joint)",
-                        v.len()
-                    ));
-                }
+            if let Some(v) = &f.velocities_rad_s
+                && v.len() != n_moving
+            {
+                return bad(format!(
+                    "frame {idx} has {} velocities, expected {n_moving} (one per moving joint)",
+                    v.len()
+                ));
             }
-            if let Some(q) = &f.joints_rad {
-                if m.moving_joints.iter().any(|&j| j >= q.len()) {
-                    return bad(format!(
-                        "frame {idx} has {} joint angles but moving joints {:?}",
-                        q.len(),
-                        m.moving_joints
-                    ));
-                }
+            if let Some(q) = &f.joints_rad
+                && m.moving_joints.iter().any(|&j| j >= q.len())
+            {
+                return bad(format!(
+                    "frame {idx} has {} joint angles but moving joints {:?}",
+                    q.len(),
+                    m.moving_joints
+                ));
             }
-            if let Some(c) = &f.commanded_rad {
-                if c.len() != n_moving {
-                    return bad(format!(
-                        "frame {idx} has {} commanded displacements, expected {n_moving}",
-                        c.len()
-                    ));
-                }
+            if let Some(c) = &f.commanded_rad
+                && c.len() != n_moving
+            {
+                return bad(format!(
+                    "frame {idx} has {} commanded displacements, expected {n_moving}",
+                    c.len()
+                ));
             }
             if idx > 0
                 && f.step <= self.frames[idx - 1].step

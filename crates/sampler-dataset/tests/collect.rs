@@ -122,7 +122,7 @@ fn bad_configs_are_clear_errors() {
     cfg.res = vec![10, 10];
     assert!(
         collect(&cfg, |_, _| {})
-            .unwrap_err()
+            .expect_err("must fail")
             .to_string()
             .contains("res values")
     );
@@ -130,7 +130,7 @@ fn bad_configs_are_clear_errors() {
     cfg.sweep_ranges_rad[1] = [0.0, 1.0];
     assert!(
         collect(&cfg, |_, _| {})
-            .unwrap_err()
+            .expect_err("must fail")
             .to_string()
             .contains("Panda joint 4")
     );
@@ -138,7 +138,7 @@ fn bad_configs_are_clear_errors() {
     cfg.table_row_px = -1.0;
     assert!(
         collect(&cfg, |_, _| {})
-            .unwrap_err()
+            .expect_err("must fail")
             .to_string()
             .contains("dropped")
     );

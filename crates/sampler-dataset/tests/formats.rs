@@ -37,7 +37,9 @@ fn truncated_corrupt_and_foreign_files_are_named_errors() {
 
     let truncated = dir.path().join("truncated.kspd");
     std::fs::write(&truncated, &bytes[..bytes.len() / 2]).expect("write");
-    let err = Dataset::load(&truncated).unwrap_err().to_string();
+    let err = Dataset::load(&truncated)
+        .expect_err("must fail")
+        .to_string();
     assert!(
         err.contains("truncated.kspd") && err.contains("truncated"),
         "{err}"
@@ -48,7 +50,7 @@ fn truncated_corrupt_and_foreign_files_are_named_errors() {
     let mid = flipped.len() / 2;
     flipped[mid] ^= 0x55;
     std::fs::write(&corrupt, &flipped).expect("write");
-    let err = Dataset::load(&corrupt).unwrap_err().to_string();
+    let err = Dataset::load(&corrupt).expect_err("must fail").to_string();
     assert!(
         err.contains("corrupt.kspd") && err.contains("checksum"),
         "{err}"
@@ -58,7 +60,7 @@ fn truncated_corrupt_and_foreign_files_are_named_errors() {
     let mut v = bytes.clone();
     v[8] = 99;
     std::fs::write(&future, &v).expect("write");
-    let err = Dataset::load(&future).unwrap_err().to_string();
+    let err = Dataset::load(&future).expect_err("must fail").to_string();
     assert!(err.contains("version 99"), "{err}");
 
     let foreign = dir.path().join("foreign.kspd");
@@ -69,7 +71,7 @@ fn truncated_corrupt_and_foreign_files_are_named_errors() {
     ));
 
     let missing = Dataset::load(Path::new("/no/such/dataset.kspd"))
-        .unwrap_err()
+        .expect_err("must fail")
         .to_string();
     assert!(missing.contains("/no/such/dataset.kspd"), "{missing}");
 }
@@ -113,7 +115,7 @@ fn json_with_nan_or_wrong_counts_is_rejected() {
         .expect("array")
         .pop();
     std::fs::write(&path, serde_json::to_vec(&value).expect("json")).expect("write");
-    let err = json::import(&path).unwrap_err().to_string();
+    let err = json::import(&path).expect_err("must fail").to_string();
     assert!(err.contains("frame 5 has 8 keypoints, expected 9"), "{err}");
 
     std::fs::write(
@@ -132,7 +134,7 @@ fn empty_dataset_is_an_error() {
     let meta = small().meta().clone();
     assert!(
         Dataset::new(meta, vec![], vec![])
-            .unwrap_err()
+            .expect_err("must fail")
             .to_string()
             .contains("no frames")
     );
@@ -191,7 +193,7 @@ fn kpdatagenerator_folder_imports_with_side_files() {
         "{\"id\": 9, \"keypoints\": [[1, 2, 1], [3, 4, 1]]}".into(),
     );
     let err = kpdg::import(dir.path(), 1.0 / 15.0, &[1, 3, 5])
-        .unwrap_err()
+        .expect_err("must fail")
         .to_string();
     assert!(
         err.contains("000009.json") && err.contains("2 keypoints"),
@@ -241,9 +243,9 @@ proptest! {
         for p in training_pairs(&ds, &cfg).unwrap_or_default() {
             let (lo, hi, sign) = if p.from < p.to { (p.from, p.to, 1.0) } else { (p.to, p.from, -1.0) };
             prop_assert!(runs[lo] == runs[hi], "a pair crossed runs");
-            for k in 0..2 {
-                let sum: f64 = (lo..hi).map(|i| velocities[i][k] * 0.1).sum();
-                prop_assert!((sign * sum - p.displacement_rad[k]).abs() < 1e-9);
+            for (k, d) in p.displacement_rad.iter().enumerate() {
+                let sum: f64 = velocities[lo..hi].iter().map(|v| v[k] * 0.1).sum();
+                prop_assert!((sign * sum - d).abs() < 1e-9);
             }
         }
     }

@@ -135,12 +135,12 @@ fn run_apf<R: VelocityRobot + KeypointCamera>(
             for a in 0..2 {
                 desired[2 * f + a] = -apf.alpha * e[2 * f + a].clamp(-sat, sat);
             }
-            if let Some((d, n)) = field.nearest(p) {
-                if d < apf.safe_distance_px {
-                    let push = apf.beta * (1.0 - d / apf.safe_distance_px) * sat;
-                    desired[2 * f] += push * n[0];
-                    desired[2 * f + 1] += push * n[1];
-                }
+            if let Some((d, n)) = field.nearest(p)
+                && d < apf.safe_distance_px
+            {
+                let push = apf.beta * (1.0 - d / apf.safe_distance_px) * sat;
+                desired[2 * f] += push * n[0];
+                desired[2 * f + 1] += push * n[1];
             }
         }
         let gain = lp.cfg.gain(0).abs();

@@ -110,8 +110,7 @@ impl ServoConfig {
                 return bad(format!("{name} = {v} must be positive"));
             }
         }
-        if !(self.ridge.is_finite() && self.ridge >= 0.0) || !self.init_amplitude_rad_s.is_finite()
-        {
+        if !(self.ridge.is_finite() && self.ridge >= 0.0 && self.init_amplitude_rad_s.is_finite()) {
             return bad("ridge and init_amplitude_rad_s must be finite, ridge >= 0".into());
         }
         if self.window < 2 {

@@ -215,7 +215,7 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
     /// `pinv(J)` after the conditioning check.
     pub fn pinv(&self) -> Result<DMatrix<f64>, ServoError> {
         let condition = self.est.condition();
-        if !(condition <= self.cfg.max_condition) {
+        if condition.is_nan() || condition > self.cfg.max_condition {
             return Err(ServoError::IllConditioned {
                 condition,
                 t_secs: self.t_secs,

@@ -115,7 +115,8 @@ fn lost_keypoints_stop_the_robot() {
     });
     let start = rig.sim.ground_truth().moving_q_rad;
     let goal = target(&rig.sim, &[start[0] + 0.3, start[1], start[2]]);
-    let err = follow_path(&mut rig, &[goal], &ServoConfig::default(), |_, _| Ok(())).unwrap_err();
+    let err = follow_path(&mut rig, &[goal], &ServoConfig::default(), |_, _| Ok(()))
+        .expect_err("must fail");
     assert!(
         matches!(err.error, ServoError::LostTracking { .. }),
         "{err}"
@@ -135,7 +136,7 @@ fn wrong_gain_sign_diverges_and_stops() {
         waypoint_timeout_secs: 20.0,
         ..ServoConfig::default()
     };
-    let err = follow_path(&mut rig, &[goal], &cfg, |_, _| Ok(())).unwrap_err();
+    let err = follow_path(&mut rig, &[goal], &cfg, |_, _| Ok(())).expect_err("must fail");
     assert!(
         matches!(
             err.error,
@@ -155,7 +156,7 @@ fn without_exploration_the_jacobian_is_ill_conditioned() {
         init_amplitude_rad_s: 0.0,
         ..ServoConfig::default()
     };
-    let err = follow_path(&mut rig, &[goal], &cfg, |_, _| Ok(())).unwrap_err();
+    let err = follow_path(&mut rig, &[goal], &cfg, |_, _| Ok(())).expect_err("must fail");
     assert!(
         matches!(err.error, ServoError::IllConditioned { .. }),
         "{err}"
@@ -177,7 +178,7 @@ fn an_observer_error_stops_the_run() {
             Ok(())
         }
     })
-    .unwrap_err();
+    .expect_err("must fail");
     assert!(err.to_string().contains("simulated collision"));
     assert_eq!(rig.stops, 1);
     assert_eq!(err.log.steps.len(), 60);
@@ -188,7 +189,8 @@ fn bad_paths_are_refused() {
     let mut rig = Recorder::new(SimConfig::default());
     assert!(follow_path(&mut rig, &[], &ServoConfig::default(), |_, _| Ok(())).is_err());
     let short = ImageState::new(&[[0.0, 0.0], [1.0, 1.0]]).expect("valid");
-    let err = follow_path(&mut rig, &[short], &ServoConfig::default(), |_, _| Ok(())).unwrap_err();
+    let err = follow_path(&mut rig, &[short], &ServoConfig::default(), |_, _| Ok(()))
+        .expect_err("must fail");
     assert!(err.to_string().contains("keypoints"), "{err}");
     let cfg = ServoConfig {
         feature_keypoints: vec![12],
