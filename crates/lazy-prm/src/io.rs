@@ -124,6 +124,7 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
             k: file.k,
             n_keypoints,
             info: file.info,
+            insertion_candidates: None,
         })
     }
 }

@@ -273,8 +273,18 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         };
         let mut start_out = Vec::new();
         if let Endpoint::State(s) = start {
-            let d = metric.distances_from(s, &self.nodes)?;
-            let mut candidates: Vec<(usize, f64)> = d.into_iter().enumerate().collect();
+            let mut candidates = match self.insertion_candidates(s) {
+                None => metric
+                    .distances_from(s, &self.nodes)?
+                    .into_iter()
+                    .enumerate()
+                    .collect(),
+                Some(ids) => ids
+                    .iter()
+                    .copied()
+                    .zip(metric.distances_from(s, &self.states_of(&ids))?)
+                    .collect::<Vec<_>>(),
+            };
             if let Endpoint::State(g) = goal {
                 candidates.push((n + 1, metric.distance(s, g)?));
             }
@@ -288,8 +298,19 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         }
         let mut goal_in = HashMap::new();
         if let Endpoint::State(g) = goal {
-            let d = metric.distances_to(&self.nodes, g)?;
-            for (u, w) in select_k_smallest(d.into_iter().enumerate().collect(), self.k) {
+            let candidates = match self.insertion_candidates(g) {
+                None => metric
+                    .distances_to(&self.nodes, g)?
+                    .into_iter()
+                    .enumerate()
+                    .collect(),
+                Some(ids) => ids
+                    .iter()
+                    .copied()
+                    .zip(metric.distances_to(&self.states_of(&ids), g)?)
+                    .collect(),
+            };
+            for (u, w) in select_k_smallest(candidates, self.k) {
                 if !(w.is_finite() && w >= 0.0) {
                     return Err(bad(w, u, n + 1));
                 }
@@ -316,6 +337,28 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             virtual_status: HashMap::new(),
             heuristic,
         })
+    }
+
+    /// The nodes an arbitrary start or goal may join: `None` for all of
+    /// them, else the nearest in image space when
+    /// [`Roadmap::set_insertion_candidates`] is set.
+    fn insertion_candidates(&self, s: &S) -> Option<Vec<usize>> {
+        let m = self
+            .insertion_candidates
+            .filter(|&m| m < self.nodes.len())?;
+        let a = s.image_state();
+        let mut top = kspace_types::TopK::new(m);
+        for (i, n) in self.nodes.iter().enumerate() {
+            top.push(
+                i,
+                kspace_types::squared_distance(a.as_flat(), n.image_state().as_flat()),
+            );
+        }
+        Some(top.into_sorted().into_iter().map(|(i, _)| i).collect())
+    }
+
+    fn states_of(&self, ids: &[usize]) -> Vec<S> {
+        ids.iter().map(|&i| self.nodes[i].clone()).collect()
     }
 
     fn check_cache(&self, cache: &EdgeCache) -> Result<(), PrmError> {
@@ -384,8 +427,8 @@ impl<S: AsImageState + Clone> Roadmap<S> {
     }
 
     /// The paper's lazy query (Algorithm 2): search, check the path's
-    /// unchecked edges in order, drop the first that collides, search
-    /// again; until a path is entirely valid.
+    /// unchecked edges, drop those that collide, search again; until a
+    /// path is entirely valid.
     ///
     /// `metric` must be the one the roadmap was built with; it joins
     /// arbitrary start/goal states and gives the A* heuristic.
@@ -421,6 +464,9 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                     edges_invalidated: invalidated,
                 });
             };
+            // Check every unchecked edge of the path (not only up to the
+            // first collision): checks cost microseconds, searches
+            // milliseconds, so fewer searches win.
             let mut all_valid = true;
             for (i, &key) in edges.iter().enumerate() {
                 if ctx.status(cache, key) == VALID {
@@ -434,7 +480,6 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 if !free {
                     invalidated += 1;
                     all_valid = false;
-                    break;
                 }
             }
             if all_valid {

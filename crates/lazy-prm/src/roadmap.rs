@@ -62,6 +62,7 @@ pub struct Roadmap<S> {
     pub(crate) k: usize,
     pub(crate) n_keypoints: usize,
     pub(crate) info: crate::RoadmapInfo,
+    pub(crate) insertion_candidates: Option<usize>,
 }
 
 impl<S: AsImageState + Clone> Roadmap<S> {
@@ -176,6 +177,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             k: cfg.k,
             n_keypoints,
             info: crate::RoadmapInfo::default(),
+            insertion_candidates: None,
         })
     }
 }
@@ -219,6 +221,15 @@ impl<S> Roadmap<S> {
     /// Sets the provenance.
     pub fn set_info(&mut self, info: crate::RoadmapInfo) {
         self.info = info;
+    }
+
+    /// Limits the metric evaluations that join an arbitrary start or goal
+    /// state: only the `n` nodes nearest in image space are candidates for
+    /// its k neighbours (`None`, the default: every node). Worth it for an
+    /// expensive metric such as the learned one, whose neighbours lie among
+    /// the image-space nearest.
+    pub fn set_insertion_candidates(&mut self, n: Option<usize>) {
+        self.insertion_candidates = n;
     }
 
     /// Number of directed edges.

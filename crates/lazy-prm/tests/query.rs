@@ -422,3 +422,33 @@ fn files_round_trip_and_corruption_is_named() {
         Some(rm.n_directed_edges() / 2)
     );
 }
+
+#[test]
+fn insertion_candidates_keep_the_nearest_neighbours() {
+    let mut rm = image_roadmap(grid_nodes(12), 8);
+    let checker = circles(&[], 1.0, 0.0);
+    let start = arm([0.41, 0.12]);
+    let goal = arm([2.2, -0.4]);
+    let all = rm
+        .query(
+            &Endpoint::State(start.clone()),
+            &Endpoint::State(goal.clone()),
+            &ImageMetric,
+            &checker,
+            &mut rm.edge_cache(),
+        )
+        .expect("path");
+    rm.set_insertion_candidates(Some(30));
+    let some = rm
+        .query(
+            &Endpoint::State(start),
+            &Endpoint::State(goal),
+            &ImageMetric,
+            &checker,
+            &mut rm.edge_cache(),
+        )
+        .expect("path");
+    // For the image metric the image-space candidates hold the true neighbours.
+    assert_eq!(all.steps, some.steps);
+    assert!((all.cost - some.cost).abs() < 1e-9);
+}

@@ -72,6 +72,20 @@ impl AnyMetric {
     }
 }
 
+/// Image-space candidates for joining an arbitrary start or goal to a
+/// learned roadmap (its neighbours under the learned distance lie among
+/// them; measured in `docs/benchmarks.md`).
+pub const LEARNED_INSERTION_CANDIDATES: usize = 256;
+
+/// Loads a roadmap, set up for queries.
+pub fn load_roadmap(path: &Path) -> Result<Roadmap<Sample>> {
+    let mut rm = Roadmap::<Sample>::load(path)?;
+    if rm.metric_name() == "learned" {
+        rm.set_insertion_candidates(Some(LEARNED_INSERTION_CANDIDATES));
+    }
+    Ok(rm)
+}
+
 /// Reads an image state from JSON: `[[x, y], ...]` or `{"keypoints": [[x, y], ...]}`.
 pub fn read_state(path: &Path) -> Result<ImageState> {
     let text = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;

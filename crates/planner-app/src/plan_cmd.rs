@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use collision_polygon::{CheckMode, PolygonChecker, Scene};
 use kspace_types::Sample;
-use lazy_prm::{PathResult, PathStep, Roadmap};
+use lazy_prm::{PathResult, PathStep};
 
 use crate::common::{AnyMetric, endpoint};
 use crate::draw;
@@ -121,7 +121,7 @@ impl PathFile {
 }
 
 pub fn run(a: &PlanArgs) -> Result<()> {
-    let rm = Roadmap::<Sample>::load(&a.roadmap)?;
+    let rm = crate::common::load_roadmap(&a.roadmap)?;
     let scene = Scene::load(&a.scene)?;
     let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
     let start = endpoint(&a.start, &rm).context("--start")?;

@@ -6,8 +6,8 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 
 use collision_polygon::{PolygonChecker, Scene};
-use kspace_types::{ImageState, Sample};
-use lazy_prm::{Endpoint, Roadmap};
+use kspace_types::ImageState;
+use lazy_prm::Endpoint;
 use servo_adaptive::ServoConfig;
 
 use crate::common::AnyMetric;
@@ -82,7 +82,7 @@ fn read_path(path: &std::path::Path) -> Result<Vec<ImageState>> {
 }
 
 pub fn run(a: &RunArgs) -> Result<()> {
-    let rm = Roadmap::<Sample>::load(&a.roadmap)?;
+    let rm = crate::common::load_roadmap(&a.roadmap)?;
     let scene = Scene::load(&a.scene)?;
     let checker = PolygonChecker::new(&scene, a.check.into())?;
     for id in [a.start, a.goal] {
