@@ -169,6 +169,26 @@ impl<'a, S> Ctx<'a, S> {
         }
     }
 
+    /// The error when no valid path remains: disconnected when none exists
+    /// even ignoring collisions, else blocked.
+    fn no_path(
+        &self,
+        cache: &EdgeCache,
+        edges_checked: usize,
+        edges_invalidated: usize,
+    ) -> PrmError {
+        let reason = if self.search(cache, false).is_none() {
+            NoPathReason::Disconnected
+        } else {
+            NoPathReason::Blocked
+        };
+        PrmError::NoPath {
+            reason,
+            edges_checked,
+            edges_invalidated,
+        }
+    }
+
     /// A* from `start` to `goal`, skipping edges known invalid when
     /// `respect_invalid`. Returns the vertices, the edges and the cost.
     fn search(
@@ -453,16 +473,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         loop {
             searches += 1;
             let Some((vertices, edges, cost)) = ctx.search(cache, true) else {
-                let reason = if ctx.search(cache, false).is_none() {
-                    NoPathReason::Disconnected
-                } else {
-                    NoPathReason::Blocked
-                };
-                return Err(PrmError::NoPath {
-                    reason,
-                    edges_checked: checked,
-                    edges_invalidated: invalidated,
-                });
+                return Err(ctx.no_path(cache, checked, invalidated));
             };
             // Check every unchecked edge of the path (not only up to the
             // first collision): checks cost microseconds, searches
@@ -558,15 +569,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                     searches: 1,
                 })
             }
-            None => Err(PrmError::NoPath {
-                reason: if ctx.search(cache, false).is_none() {
-                    NoPathReason::Disconnected
-                } else {
-                    NoPathReason::Blocked
-                },
-                edges_checked: checked,
-                edges_invalidated: invalidated,
-            }),
+            None => Err(ctx.no_path(cache, checked, invalidated)),
         }
     }
 }

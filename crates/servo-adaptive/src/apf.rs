@@ -93,21 +93,10 @@ fn run_apf<R: VelocityRobot + KeypointCamera>(
         let (state, s) = lp.observe()?;
         let e = &s - &target;
         let en = e.norm();
-        let ee_error_px = e.rows(m - 2, 2).norm();
         if en < lp.cfg.goal_tolerance_px {
             lp.log.reached_secs.push(lp.t_secs);
-            let step = StepLog {
-                t_secs: lp.t_secs,
-                waypoint: Some(0),
-                error_px: en,
-                ee_error_px,
-                error: e.iter().copied().collect(),
-                qdot_rad_s: vec![0.0; lp.rig.n_joints()],
-                state,
-            };
-            on_step(&step, lp.rig)?;
-            lp.log.steps.push(step);
-            return Ok(());
+            let zero = vec![0.0; lp.rig.n_joints()];
+            return lp.record(Some(0), &e, zero, state, on_step);
         }
         if en < best {
             (best, best_t) = (en, lp.t_secs);
@@ -146,16 +135,6 @@ fn run_apf<R: VelocityRobot + KeypointCamera>(
         let gain = lp.cfg.gain(0).abs();
         let qdot: Vec<f64> = (lp.pinv()? * desired * gain).iter().copied().collect();
         let q = lp.command(&qdot, &s)?;
-        let step = StepLog {
-            t_secs: lp.t_secs,
-            waypoint: Some(0),
-            error_px: en,
-            ee_error_px,
-            error: e.iter().copied().collect(),
-            qdot_rad_s: q,
-            state,
-        };
-        on_step(&step, lp.rig)?;
-        lp.log.steps.push(step);
+        lp.record(Some(0), &e, q, state, on_step)?;
     }
 }

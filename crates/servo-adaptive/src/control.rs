@@ -197,17 +197,7 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
                 })
                 .collect();
             let q = self.command(&qdot, &s)?;
-            let step = StepLog {
-                t_secs: self.t_secs,
-                waypoint: None,
-                error_px: f64::NAN,
-                ee_error_px: f64::NAN,
-                error: vec![],
-                qdot_rad_s: q,
-                state,
-            };
-            on_step(&step, self.rig)?;
-            self.log.steps.push(step);
+            self.record(None, &DVector::zeros(0), q, state, on_step)?;
         }
         Ok(())
     }
@@ -229,6 +219,34 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
                 condition: f64::INFINITY,
                 t_secs: self.t_secs,
             })
+    }
+
+    /// Logs a step (`e` empty during initialisation) and shows it to `on_step`.
+    pub fn record(
+        &mut self,
+        waypoint: Option<usize>,
+        e: &DVector<f64>,
+        qdot_rad_s: Vec<f64>,
+        state: ImageState,
+        on_step: &mut dyn FnMut(&StepLog, &R) -> Result<(), ServoError>,
+    ) -> Result<(), ServoError> {
+        let m = e.len();
+        let step = StepLog {
+            t_secs: self.t_secs,
+            waypoint,
+            error_px: if m == 0 { f64::NAN } else { e.norm() },
+            ee_error_px: if m < 2 {
+                f64::NAN
+            } else {
+                e.rows(m - 2, 2).norm()
+            },
+            error: e.iter().copied().collect(),
+            qdot_rad_s,
+            state,
+        };
+        on_step(&step, self.rig)?;
+        self.log.steps.push(step);
+        Ok(())
     }
 
     pub fn stop(&mut self) {
@@ -289,7 +307,6 @@ fn run_path<R: VelocityRobot + KeypointCamera>(
         .collect();
     lp.initialise(on_step)?;
     let m = targets[0].len();
-    let ee = m - 2..m;
     let mut w = 0;
     let (mut wp_start, mut best, mut best_t) = (lp.t_secs, f64::INFINITY, lp.t_secs);
     loop {
@@ -307,18 +324,8 @@ fn run_path<R: VelocityRobot + KeypointCamera>(
             }
             lp.log.reached_secs.push(lp.t_secs);
             if last {
-                let step = StepLog {
-                    t_secs: lp.t_secs,
-                    waypoint: Some(w),
-                    error_px: e.norm(),
-                    ee_error_px: e.rows(ee.start, 2).norm(),
-                    error: e.iter().copied().collect(),
-                    qdot_rad_s: vec![0.0; lp.rig.n_joints()],
-                    state,
-                };
-                on_step(&step, lp.rig)?;
-                lp.log.steps.push(step);
-                return Ok(());
+                let zero = vec![0.0; lp.rig.n_joints()];
+                return lp.record(Some(w), &e, zero, state, on_step);
             }
             w += 1;
             lp.est.flush();
@@ -357,16 +364,6 @@ fn run_path<R: VelocityRobot + KeypointCamera>(
         );
         let qdot: Vec<f64> = (pinv * driven).iter().copied().collect();
         let q = lp.command(&qdot, &s)?;
-        let step = StepLog {
-            t_secs: lp.t_secs,
-            waypoint: Some(w),
-            error_px: en,
-            ee_error_px: e.rows(ee.start, 2).norm(),
-            error: e.iter().copied().collect(),
-            qdot_rad_s: q,
-            state,
-        };
-        on_step(&step, lp.rig)?;
-        lp.log.steps.push(step);
+        lp.record(Some(w), &e, q, state, on_step)?;
     }
 }
