@@ -181,6 +181,18 @@ fn pick_pairs(
     blocked: bool,
     rng: &mut ChaCha8Rng,
 ) -> Result<Vec<(usize, usize)>> {
+    pick_pairs_where(setup, checker, n, blocked, rng, &|_| true)
+}
+
+/// As [`pick_pairs`], with starts that also satisfy `start_ok`.
+fn pick_pairs_where(
+    setup: &Setup,
+    checker: &PolygonChecker,
+    n: usize,
+    blocked: bool,
+    rng: &mut ChaCha8Rng,
+    start_ok: &dyn Fn(&Sample) -> bool,
+) -> Result<Vec<(usize, usize)>> {
     let sim = SimPanda::new(SimConfig::default())?;
     let nodes = &setup.nodes;
     let mut pairs = Vec::new();
@@ -193,6 +205,7 @@ fn pick_pairs(
             rng.random_range(0..nodes.len()),
         );
         if s == g
+            || !start_ok(&nodes[s])
             || checker.state_hits(&nodes[s].image, 0.0)
             || checker.state_hits(&nodes[g].image, 0.0)
         {
@@ -489,7 +502,21 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     // Table VII: the shelf.
     eprintln!("table VII: the shelf");
     let (scene, checker) = load_scene(&a.scenes, "shelf")?;
-    let (s, g) = pick_pairs(&setup, &checker, 1, true, &mut rng)?[0];
+    // Start with the tool reaching into the shelf (tip right of its front edge).
+    let front_px = scene
+        .obstacles
+        .iter()
+        .filter_map(|o| o.shape.outline())
+        .flatten()
+        .map(|p| p[0])
+        .fold(f64::INFINITY, f64::min);
+    let in_shelf = move |n: &Sample| {
+        n.image
+            .points()
+            .last()
+            .is_some_and(|tip| tip[0] > front_px + 5.0)
+    };
+    let (s, g) = pick_pairs_where(&setup, &checker, 1, true, &mut rng, &in_shelf)?[0];
     let mut t7 = BTreeMap::new();
     let mut drawn = Vec::new();
     for i in [1usize, 2] {
