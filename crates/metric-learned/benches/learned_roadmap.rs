@@ -89,13 +89,15 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
-    let rm = Roadmap::build(
+    let mut rm = Roadmap::build(
         nodes.clone(),
         &metric,
         &LearnedFastKnn::new(&metric),
         BuildConfig::default(),
     )
     .expect("builds");
+    // As planner-app does for learned roadmaps.
+    rm.set_insertion_candidates(Some(512));
     let free = PolygonChecker::new(&Scene::empty([640, 480]), CheckMode::Swept).expect("valid");
     let (start, goal) = (nodes[100].clone(), nodes[2500].clone());
     g.bench_function("query_with_state_endpoints", |b| {

@@ -75,7 +75,7 @@ impl AnyMetric {
 /// Image-space candidates for joining an arbitrary start or goal to a
 /// learned roadmap (its neighbours under the learned distance lie among
 /// them; measured in `docs/benchmarks.md`).
-pub const LEARNED_INSERTION_CANDIDATES: usize = 256;
+pub const LEARNED_INSERTION_CANDIDATES: usize = 512;
 
 /// Loads a roadmap, set up for queries.
 pub fn load_roadmap(path: &Path) -> Result<Roadmap<Sample>> {
