@@ -245,3 +245,119 @@ fn bad_input_is_a_clear_error() {
     ]);
     assert!(e.contains("nope.pt"), "{e}");
 }
+
+#[test]
+fn train_then_the_paper_experiment_end_to_end() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    ok(&["dataset", "collect", "--small", "--out", &d("ds")]);
+    let out = ok(&[
+        "model",
+        "train",
+        "--dataset",
+        &d("ds"),
+        "--out",
+        &d("m.pt"),
+        "--epochs",
+        "4",
+        "--batch-size",
+        "128",
+        "--max-pairs",
+        "4000",
+        "--threads",
+        "1",
+    ]);
+    assert!(out.contains("R^2"), "{out}");
+    let card: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d("m.card.json")).expect("card")).expect("json");
+    assert_eq!(card["input_width"], 36);
+    assert!(ok(&["model", "info", &d("m.pt")]).contains("[B, 36]"));
+    ok(&[
+        "roadmap",
+        "build",
+        "--dataset",
+        &d("ds"),
+        "--metric",
+        "learned",
+        "--model",
+        &d("m.pt"),
+        "--out",
+        &d("l.kspr"),
+    ]);
+    let e = fails(&[
+        "plan",
+        "--roadmap",
+        &d("l.kspr"),
+        "--scene",
+        &scene("empty"),
+        "--start",
+        "0",
+        "--goal",
+        "5",
+        "--out",
+        &d("p.json"),
+    ]);
+    assert!(e.contains("--model"), "{e}");
+    ok(&[
+        "plan",
+        "--roadmap",
+        &d("l.kspr"),
+        "--model",
+        &d("m.pt"),
+        "--scene",
+        &scene("empty"),
+        "--start",
+        "0",
+        "--goal",
+        "5",
+        "--out",
+        &d("p.json"),
+    ]);
+
+    let scenes = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fixtures/scenes")
+        .display()
+        .to_string();
+    let report = ok(&[
+        "experiment",
+        "paper",
+        "--out",
+        &d("exp"),
+        "--dataset",
+        &d("ds"),
+        "--model",
+        &d("m.pt"),
+        "--scenes",
+        &scenes,
+    ]);
+    assert!(report.contains("Table VII"), "{report}");
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d("exp/results.json")).expect("results"))
+            .expect("json");
+    for key in [
+        "table1_times",
+        "table2_mean_joint_distance_rad",
+        "table3_paths",
+        "table4_5_control",
+        "table6_multi_obstacle",
+        "table7_shelf",
+    ] {
+        assert!(!r[key].is_null(), "results.json lacks {key}");
+    }
+    assert_eq!(
+        r["table4_5_control"]["obstacle_free"]["learned"]["trials"],
+        16
+    );
+    assert_eq!(r["table4_5_control"]["obstacles"]["image"]["trials"], 10);
+    assert!(
+        std::fs::metadata(d("exp/figures/fig5_edge_joint_displacement.png"))
+            .expect("fig5")
+            .len()
+            > 1000
+    );
+    assert!(
+        std::fs::read_to_string(d("exp/report.md"))
+            .expect("report")
+            .contains("(766.19)")
+    );
+}
