@@ -146,6 +146,11 @@ pub fn build_from(
             learned = LearnedMetric::load(model, ds.meta().n_keypoints)?;
             info.model_checksum = Some(learned.checksum());
             if knn == KnnKind::Exact {
+                let n = ds.node_frames().len();
+                eprintln!(
+                    "exact learned k-nearest: {} ordered pairs through the network (about 45 s at 2,800 nodes on 2 cores)",
+                    n * n
+                );
                 (&learned, Box::new(LearnedExactKnn(&learned)))
             } else {
                 (&learned, Box::new(LearnedFastKnn::new(&learned)))
