@@ -65,6 +65,24 @@ struct Setup {
 }
 
 impl Setup {
+    /// A lazy query on roadmap `i` between two nodes, with a fresh cache.
+    fn plan(
+        &self,
+        i: usize,
+        start: usize,
+        goal: usize,
+        checker: &PolygonChecker,
+    ) -> Result<PathResult<Sample>, lazy_prm::PrmError> {
+        let rm = &self.roadmaps[i];
+        rm.query(
+            &Endpoint::Node(start),
+            &Endpoint::Node(goal),
+            self.metric(i),
+            checker,
+            &mut rm.edge_cache(),
+        )
+    }
+
     fn metric(&self, i: usize) -> &dyn Metric<Sample> {
         match i {
             0 => &JointMetric,
@@ -235,17 +253,7 @@ fn pick_pairs_where(
         }
         // Every roadmap must be able to connect them without obstacles.
         let free = PolygonChecker::new(&Scene::empty([640, 480]), CheckMode::Swept)?;
-        let all = (0..3).all(|i| {
-            let rm = &setup.roadmaps[i];
-            rm.query(
-                &Endpoint::Node(s),
-                &Endpoint::Node(g),
-                setup.metric(i),
-                &free,
-                &mut rm.edge_cache(),
-            )
-            .is_ok()
-        });
+        let all = (0..3).all(|i| setup.plan(i, s, g, &free).is_ok());
         if all {
             pairs.push((s, g));
         }
@@ -323,14 +331,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     let mut t2 = vec![vec![]; 3];
     for &(s, g) in &pairs100 {
         for i in 0..3 {
-            let rm = &setup.roadmaps[i];
-            let p = rm.query(
-                &Endpoint::Node(s),
-                &Endpoint::Node(g),
-                setup.metric(i),
-                &free,
-                &mut rm.edge_cache(),
-            )?;
+            let p = setup.plan(i, s, g, &free)?;
             t2[i].push(
                 p.states
                     .windows(2)
@@ -370,15 +371,8 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
         let group = usize::from(scene_name != "empty");
         let (_, checker) = load_scene(&a.scenes, scene_name)?;
         for i in 0..3 {
-            let rm = &setup.roadmaps[i];
             let t = Instant::now();
-            let planned = rm.query(
-                &Endpoint::Node(*s),
-                &Endpoint::Node(*g),
-                setup.metric(i),
-                &checker,
-                &mut rm.edge_cache(),
-            );
+            let planned = setup.plan(i, *s, *g, &checker);
             query_secs[i].push(t.elapsed().as_secs_f64());
             let Ok(p) = planned else {
                 t45[group][i].push(failed_run(&format!(
@@ -442,14 +436,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
         let (s, g) = pick_pairs(&setup, &checker, 1, true, &mut rng)?[0];
         let mut drawn = Vec::new();
         for (slot, i) in [(0, 1usize), (1, 2usize)] {
-            let rm = &setup.roadmaps[i];
-            match rm.query(
-                &Endpoint::Node(s),
-                &Endpoint::Node(g),
-                setup.metric(i),
-                &checker,
-                &mut rm.edge_cache(),
-            ) {
+            match setup.plan(i, s, g, &checker) {
                 Ok(p) => {
                     t6_planned[slot] += 1;
                     let path: Vec<_> = p.states.iter().map(|s| s.image.clone()).collect();
@@ -520,14 +507,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     let mut t7 = BTreeMap::new();
     let mut drawn = Vec::new();
     for i in [1usize, 2] {
-        let rm = &setup.roadmaps[i];
-        let entry = match rm.query(
-            &Endpoint::Node(s),
-            &Endpoint::Node(g),
-            setup.metric(i),
-            &checker,
-            &mut rm.edge_cache(),
-        ) {
+        let entry = match setup.plan(i, s, g, &checker) {
             Ok(p) => {
                 let path: Vec<_> = p.states.iter().map(|s| s.image.clone()).collect();
                 let o = simulate(
