@@ -139,6 +139,8 @@ pub struct GroundTruth {
     pub t_secs: f64,
     /// Whether a command ever pushed a joint into its position limit.
     pub hit_joint_limit: bool,
+    /// The first joint (0-based, 0..7) that hit its limit.
+    pub first_limit_joint: Option<usize>,
 }
 
 /// A simulated Panda with a simulated camera and keypoint tracker.
@@ -148,6 +150,7 @@ pub struct SimPanda {
     q_rad: [f64; N_JOINTS],
     t_secs: f64,
     hit_joint_limit: bool,
+    first_limit_joint: Option<usize>,
     rng: ChaCha8Rng,
 }
 
@@ -162,6 +165,7 @@ impl SimPanda {
             q_rad: config.initial_q_rad,
             t_secs: 0.0,
             hit_joint_limit: false,
+            first_limit_joint: None,
             rng: ChaCha8Rng::seed_from_u64(config.seed),
             config,
         })
@@ -184,6 +188,7 @@ impl SimPanda {
                 .collect(),
             t_secs: self.t_secs,
             hit_joint_limit: self.hit_joint_limit,
+            first_limit_joint: self.first_limit_joint,
         }
     }
 
@@ -211,6 +216,7 @@ impl SimPanda {
         }
         self.q_rad = q;
         self.hit_joint_limit = false;
+        self.first_limit_joint = None;
         Ok(())
     }
 
@@ -308,22 +314,23 @@ impl VelocityRobot for SimPanda {
         let n_steps = (duration_secs / h).floor() as u64;
         let rest = duration_secs - n_steps as f64 * h;
         let moving = self.config.moving_joints.clone();
-        let advance = |q: &mut [f64; N_JOINTS], dt: f64, hit: &mut bool| {
+        let advance = |q: &mut [f64; N_JOINTS], dt: f64, first: &mut Option<usize>| {
             for (&j, &v) in moving.iter().zip(qdot_rad_s) {
                 let next = q[j] + v * dt;
                 let clamped = next.clamp(Q_MIN_RAD[j], Q_MAX_RAD[j]);
-                if clamped != next {
-                    *hit = true;
+                if clamped != next && first.is_none() {
+                    *first = Some(j);
                 }
                 q[j] = clamped;
             }
         };
         for _ in 0..n_steps {
-            advance(&mut self.q_rad, h, &mut self.hit_joint_limit);
+            advance(&mut self.q_rad, h, &mut self.first_limit_joint);
         }
         if rest > 0.0 {
-            advance(&mut self.q_rad, rest, &mut self.hit_joint_limit);
+            advance(&mut self.q_rad, rest, &mut self.first_limit_joint);
         }
+        self.hit_joint_limit = self.first_limit_joint.is_some();
         self.t_secs += duration_secs;
         Ok(())
     }
@@ -410,6 +417,7 @@ mod tests {
             .expect("within velocity limits");
         let gt = sim.ground_truth();
         assert!(gt.hit_joint_limit);
+        assert_eq!(gt.first_limit_joint, Some(3));
         assert!((gt.q_rad[3] - Q_MAX_RAD[3]).abs() < 1e-12);
     }
 

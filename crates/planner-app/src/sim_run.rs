@@ -108,10 +108,11 @@ pub fn simulate(
             }
             executed.push(state);
         }
-        if truth.hit_joint_limit {
-            return Err(ServoError::Device(
-                "a joint hit its position limit (simulator ground truth)".into(),
-            ));
+        if let Some(j) = truth.first_limit_joint {
+            return Err(ServoError::Device(format!(
+                "Panda joint {} hit its position limit (simulator ground truth)",
+                j + 1
+            )));
         }
         Ok(())
     };

@@ -40,6 +40,9 @@ pub struct ServoConfig {
     pub total_timeout_secs: f64,
     /// Stop when the Jacobian's condition number exceeds this.
     pub max_condition: f64,
+    /// Damping of the pseudo-inverse, relative to the largest singular
+    /// value (0: the plain pseudo-inverse).
+    pub damping: f64,
 }
 
 impl Default for ServoConfig {
@@ -61,6 +64,7 @@ impl Default for ServoConfig {
             waypoint_timeout_secs: 60.0,
             total_timeout_secs: 600.0,
             max_condition: 1e3,
+            damping: 0.05,
         }
     }
 }
@@ -109,6 +113,12 @@ impl ServoConfig {
             if !(v.is_finite() && v > 0.0) {
                 return bad(format!("{name} = {v} must be positive"));
             }
+        }
+        if !(self.damping.is_finite() && self.damping >= 0.0) {
+            return bad(format!(
+                "damping = {} must be finite and >= 0",
+                self.damping
+            ));
         }
         if !(self.ridge.is_finite() && self.ridge >= 0.0 && self.init_amplitude_rad_s.is_finite()) {
             return bad("ridge and init_amplitude_rad_s must be finite, ridge >= 0".into());

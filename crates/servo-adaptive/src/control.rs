@@ -202,7 +202,10 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
         Ok(())
     }
 
-    /// `pinv(J)` after the conditioning check.
+    /// The damped pseudo-inverse of `J` after the conditioning check:
+    /// `V diag(s / (s^2 + l^2)) U^T` with `l = damping * s_max`, which
+    /// keeps poorly observed joint directions (a wrist that barely moves
+    /// the features) from being driven hard.
     pub fn pinv(&self) -> Result<DMatrix<f64>, ServoError> {
         let condition = self.est.condition();
         if condition.is_nan() || condition > self.cfg.max_condition {
@@ -211,14 +214,19 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
                 t_secs: self.t_secs,
             });
         }
-        self.est
-            .jacobian()
-            .clone()
-            .pseudo_inverse(1e-9)
-            .map_err(|_| ServoError::IllConditioned {
+        let svd = self.est.jacobian().clone().svd(true, true);
+        let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
+            return Err(ServoError::IllConditioned {
                 condition: f64::INFINITY,
                 t_secs: self.t_secs,
-            })
+            });
+        };
+        let s_max = svd.singular_values.max();
+        let l2 = (self.cfg.damping * s_max).powi(2);
+        let inv = svd
+            .singular_values
+            .map(|s| if s > 0.0 { s / (s * s + l2) } else { 0.0 });
+        Ok(v_t.transpose() * DMatrix::from_diagonal(&inv) * u.transpose())
     }
 
     /// Logs a step (`e` empty during initialisation) and shows it to `on_step`.
