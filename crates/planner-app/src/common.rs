@@ -10,8 +10,8 @@ use lazy_prm::{Endpoint, Roadmap};
 use metric_image::{ImageMetric, JointMetric};
 use metric_learned::LearnedMetric;
 
-/// A progress bar on stderr (hidden when stderr is not a terminal is
-/// indicatif's default).
+/// A progress bar on stderr (indicatif hides it when stderr is not a
+/// terminal).
 pub fn bar(len: u64, what: &str) -> ProgressBar {
     let pb = ProgressBar::new(len);
     pb.set_style(
