@@ -24,15 +24,7 @@ pub fn orient(a: P2, b: P2, c: P2) -> f64 {
 
 /// Distance from `p` to the segment `a`-`b` (a point when `a == b`).
 pub fn point_segment_distance(p: P2, a: P2, b: P2) -> f64 {
-    let ab = sub(b, a);
-    let len2 = dot(ab, ab);
-    let t = if len2 > 0.0 {
-        (dot(sub(p, a), ab) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let q = [a[0] + t * ab[0], a[1] + t * ab[1]];
-    let d = sub(p, q);
+    let d = sub(p, closest_point_on_segment(p, a, b));
     dot(d, d).sqrt()
 }
 

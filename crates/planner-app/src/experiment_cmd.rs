@@ -381,12 +381,11 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                 )));
                 continue;
             };
-            let path: Vec<_> = p.states.iter().map(|s| s.image.clone()).collect();
-            let outcome = simulate(
-                &setup.nodes[*s],
-                &path,
+            let (_, outcome) = servo(
+                &setup,
+                *s,
+                &p,
                 &checker,
-                Controller::Servo,
                 a.noise_px,
                 a.seed + idx as u64,
                 &cfg,
@@ -439,12 +438,11 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
             match setup.plan(i, s, g, &checker) {
                 Ok(p) => {
                     t6_planned[slot] += 1;
-                    let path: Vec<_> = p.states.iter().map(|s| s.image.clone()).collect();
-                    let o = simulate(
-                        &setup.nodes[s],
-                        &path,
+                    let (path, o) = servo(
+                        &setup,
+                        s,
+                        &p,
                         &checker,
-                        Controller::Servo,
                         a.noise_px,
                         a.seed + 100 + k as u64,
                         &cfg,
@@ -509,16 +507,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     for i in [1usize, 2] {
         let entry = match setup.plan(i, s, g, &checker) {
             Ok(p) => {
-                let path: Vec<_> = p.states.iter().map(|s| s.image.clone()).collect();
-                let o = simulate(
-                    &setup.nodes[s],
-                    &path,
-                    &checker,
-                    Controller::Servo,
-                    a.noise_px,
-                    a.seed + 300,
-                    &cfg,
-                )?;
+                let (path, o) = servo(&setup, s, &p, &checker, a.noise_px, a.seed + 300, &cfg)?;
                 drawn.push((NAMES[i], path));
                 json!({"planning_successes": 1, "control": control_stats(&[o])})
             }
@@ -559,6 +548,30 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
         t_all.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// Servos the simulator from node `start` along a planned path; returns
+/// the path's image states and the outcome.
+fn servo(
+    setup: &Setup,
+    start: usize,
+    planned: &PathResult<Sample>,
+    checker: &PolygonChecker,
+    noise_px: f64,
+    seed: u64,
+    cfg: &ServoConfig,
+) -> Result<(Vec<kspace_types::ImageState>, RunOutcome)> {
+    let path: Vec<_> = planned.states.iter().map(|s| s.image.clone()).collect();
+    let outcome = simulate(
+        &setup.nodes[start],
+        &path,
+        checker,
+        Controller::Servo,
+        noise_px,
+        seed,
+        cfg,
+    )?;
+    Ok((path, outcome))
 }
 
 fn failed_run(reason: &str) -> RunOutcome {
