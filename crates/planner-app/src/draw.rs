@@ -102,17 +102,7 @@ impl Canvas {
     /// The robot body at `state`: segments and keypoints.
     pub fn chain(&mut self, state: &ImageState, c: Bgr, thickness: i32) -> Result<()> {
         let pts: Vec<[f64; 2]> = state.points().collect();
-        for w in pts.windows(2) {
-            imgproc::line(
-                &mut self.img,
-                pt(w[0]),
-                pt(w[1]),
-                color(c),
-                thickness,
-                imgproc::LINE_AA,
-                0,
-            )?;
-        }
+        self.polyline(&pts, c, thickness)?;
         for p in &pts {
             imgproc::circle(
                 &mut self.img,

@@ -212,6 +212,7 @@ fn pick_pairs_where(
     start_ok: &dyn Fn(&Sample) -> bool,
 ) -> Result<Vec<(usize, usize)>> {
     let sim = SimPanda::new(SimConfig::default())?;
+    let free = PolygonChecker::new(&Scene::empty([640, 480]), CheckMode::Swept)?;
     let nodes = &setup.nodes;
     let mut pairs = Vec::new();
     for _ in 0..200_000 {
@@ -252,7 +253,6 @@ fn pick_pairs_where(
             }
         }
         // Every roadmap must be able to connect them without obstacles.
-        let free = PolygonChecker::new(&Scene::empty([640, 480]), CheckMode::Swept)?;
         let all = (0..3).all(|i| setup.plan(i, s, g, &free).is_ok());
         if all {
             pairs.push((s, g));
