@@ -88,6 +88,69 @@ fn native_dependencies_stay_in_their_leaf_crates() {
     );
 }
 
+/// The layers of docs/architecture.md, bottom to top.
+const ALGORITHM_CRATES: [&str; 6] = [
+    "sampler-dataset",
+    "metric-image",
+    "metric-learned",
+    "collision-polygon",
+    "lazy-prm",
+    "servo-adaptive",
+];
+
+#[test]
+fn the_crate_graph_points_one_way() {
+    let internal: BTreeSet<String> = crates().into_iter().collect();
+    // Algorithm crates build on kspace-types and each other, never on the
+    // hardware layer or the app.
+    for krate in ALGORITHM_CRATES {
+        for dep in dependencies(krate).intersection(&internal) {
+            assert!(
+                dep == "kspace-types" || ALGORITHM_CRATES.contains(&dep.as_str()),
+                "{krate} depends on {dep}: algorithm crates may use only kspace-types and each other"
+            );
+        }
+    }
+    // The hardware layer sits below the app.
+    assert!(
+        !dependencies("hal-panda").contains("planner-app"),
+        "hal-panda depends on planner-app"
+    );
+    // Every crate is in a layer the doc names.
+    for krate in &internal {
+        assert!(
+            ["kspace-types", "hal-panda", "planner-app"].contains(&krate.as_str())
+                || ALGORITHM_CRATES.contains(&krate.as_str()),
+            "{krate} is in no layer of the architecture doc; add it to ALGORITHM_CRATES or the doc"
+        );
+    }
+}
+
+#[test]
+fn nothing_that_plans_or_servos_reads_joint_angles() {
+    // The joint read-out exists for data collection alone.
+    for krate in [
+        "metric-image",
+        "metric-learned",
+        "collision-polygon",
+        "lazy-prm",
+        "servo-adaptive",
+    ] {
+        let mut files = Vec::new();
+        rust_files(&root().join("crates").join(krate).join("src"), &mut files);
+        for f in files {
+            let text = std::fs::read_to_string(&f).expect("read");
+            for name in ["JointReadout", "read_joints_rad", "ground_truth"] {
+                assert!(
+                    !text.contains(name),
+                    "{} mentions {name}: nothing that plans or servos may read joint angles",
+                    f.display()
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn kspace_types_is_at_the_bottom() {
     let deps = dependencies("kspace-types");

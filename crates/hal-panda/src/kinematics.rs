@@ -30,6 +30,24 @@ pub const Q_MAX_RAD: [f64; N_JOINTS] = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973,
 /// Joint velocity limits, rad/s.
 pub const QDOT_MAX_RAD_S: [f64; N_JOINTS] =
     [2.1750, 2.1750, 2.1750, 2.1750, 2.6100, 2.6100, 2.6100];
+/// Joint acceleration limits of libfranka's rate limiter, rad/s^2.
+pub const QDDOT_MAX_RAD_S2: [f64; N_JOINTS] = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0];
+/// Joint jerk limits of libfranka's rate limiter, rad/s^3.
+pub const QDDDOT_MAX_RAD_S3: [f64; N_JOINTS] =
+    [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10_000.0, 10_000.0];
+
+/// Franka's velocity, acceleration and jerk limits of `joints` (0-based).
+///
+/// # Panics
+/// When a joint index is 7 or more (callers validate them first).
+pub fn franka_limits(joints: &[usize]) -> kspace_types::JointLimits {
+    kspace_types::JointLimits::new(
+        joints.iter().map(|&j| QDOT_MAX_RAD_S[j]).collect(),
+        joints.iter().map(|&j| QDDOT_MAX_RAD_S2[j]).collect(),
+        joints.iter().map(|&j| QDDDOT_MAX_RAD_S3[j]).collect(),
+    )
+    .expect("Franka's published limits are positive and finite")
+}
 
 fn mdh(a: f64, d: f64, alpha: f64, theta: f64) -> Matrix4<f64> {
     let (sa, ca) = alpha.sin_cos();

@@ -5,7 +5,11 @@
 //! * [`kinematics`]: Franka's published kinematic chain and joint limits.
 //! * [`KeypointSpec`]: named points on the links, tracked as keypoints.
 //! * [`SimPanda`]: implements [`kspace_types::VelocityRobot`] and
-//!   [`kspace_types::KeypointCamera`]; only joints 2, 4 and 6 move.
+//!   [`kspace_types::KeypointCamera`]; only joints 2, 4 and 6 move. Its
+//!   robot-side loop runs at 1 kHz through [`kspace_types::VelocityStream`]
+//!   (Franka's rate limits, a watchdog), like the real arm's.
+//! * [`SimCollect`]: the paper's collection on the simulator, through the
+//!   same hardware-neutral code a real arm uses.
 //!
 //! The planner and the servo see the simulator only through those two
 //! traits. Its ground truth (joint angles, limit violations) comes out of
@@ -15,6 +19,9 @@
 mod keypoints;
 pub mod kinematics;
 mod sim;
+mod sim_collect;
 
-pub use keypoints::{KeypointSpec, default_keypoints};
-pub use sim::{GroundTruth, SimConfig, SimError, SimPanda, default_camera};
+pub use keypoints::default_keypoints;
+pub use kspace_types::KeypointSpec;
+pub use sim::{Dynamics, GroundTruth, SimConfig, SimError, SimPanda, default_camera};
+pub use sim_collect::{SWEEP_MARGIN_RAD, SimCollect, sweep_ranges};

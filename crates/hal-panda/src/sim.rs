@@ -6,11 +6,24 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use kspace_types::{
-    CameraModel, DeviceError, ImageState, Intrinsics, KeypointCamera, Observation, VelocityRobot,
+    CameraModel, DeviceError, ImageState, Intrinsics, JointLimits, JointReadout, KeypointCamera,
+    KeypointSpec, Observation, StreamConfig, VelocityRobot, VelocityStream,
 };
 
-use crate::kinematics::{self, N_JOINTS, Q_MAX_RAD, Q_MIN_RAD, QDOT_MAX_RAD_S};
-use crate::{KeypointSpec, default_keypoints};
+use crate::default_keypoints;
+use crate::kinematics::{self, N_FRAMES, N_JOINTS, Q_MAX_RAD, Q_MIN_RAD, QDOT_MAX_RAD_S};
+
+/// How the simulated arm responds to velocity targets.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Dynamics {
+    /// Franka's rate limiter: each 1 kHz tick stays within the joint's
+    /// velocity, acceleration and jerk limits (libfranka's values).
+    #[default]
+    Franka,
+    /// Velocity limits only: a step target is followed within one tick.
+    Ideal,
+}
 
 /// Why a simulator could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -37,10 +50,21 @@ pub struct SimConfig {
     pub noise_px: f64,
     /// Probability that a keypoint goes undetected in a frame.
     pub dropout_prob: f64,
-    /// Physics integration rate, Hz.
+    /// Rate of the robot-side loop (rate limiter, watchdog, integration), Hz.
     pub integration_hz: f64,
+    /// How the arm responds to velocity targets.
+    #[serde(default)]
+    pub dynamics: Dynamics,
+    /// With no fresh velocity target for this long, the arm decelerates
+    /// to rest, seconds.
+    #[serde(default = "default_watchdog_secs")]
+    pub watchdog_secs: f64,
     /// Seed of the noise and dropout generator.
     pub seed: u64,
+}
+
+fn default_watchdog_secs() -> f64 {
+    StreamConfig::default().watchdog_secs
 }
 
 /// The default camera: like a RealSense D435i at 640x480 (fx = fy = 615 px),
@@ -67,6 +91,8 @@ impl Default for SimConfig {
             noise_px: 0.0,
             dropout_prob: 0.0,
             integration_hz: 1000.0,
+            dynamics: Dynamics::Franka,
+            watchdog_secs: default_watchdog_secs(),
             seed: 0,
         }
     }
@@ -99,7 +125,7 @@ impl SimConfig {
                 self.keypoints.len()
             ));
         }
-        if let Some(k) = self.keypoints.iter().find(|k| !k.is_valid()) {
+        if let Some(k) = self.keypoints.iter().find(|k| !k.is_valid(N_FRAMES)) {
             return bad(format!(
                 "keypoint {:?} has link {} or a non-finite offset",
                 k.name, k.link
@@ -123,7 +149,38 @@ impl SimConfig {
                 self.integration_hz
             ));
         }
+        if !(self.watchdog_secs.is_finite() && self.watchdog_secs > 0.0) {
+            return bad(format!(
+                "watchdog_secs {} must be finite and positive",
+                self.watchdog_secs
+            ));
+        }
         Ok(())
+    }
+
+    /// The commanded joints' limits under this configuration's dynamics.
+    pub fn limits(&self) -> JointLimits {
+        match self.dynamics {
+            Dynamics::Franka => kinematics::franka_limits(&self.moving_joints),
+            Dynamics::Ideal => JointLimits::velocity_only(
+                self.moving_joints
+                    .iter()
+                    .map(|&j| QDOT_MAX_RAD_S[j])
+                    .collect(),
+            )
+            .expect("Franka's velocity limits are positive and finite"),
+        }
+    }
+
+    fn stream(&self) -> VelocityStream {
+        VelocityStream::new(
+            self.limits(),
+            StreamConfig {
+                tick_secs: 1.0 / self.integration_hz,
+                watchdog_secs: self.watchdog_secs,
+            },
+        )
+        .expect("validated tick and watchdog")
     }
 }
 
@@ -141,6 +198,10 @@ pub struct GroundTruth {
     pub hit_joint_limit: bool,
     /// The first joint (0-based, 0..7) that hit its limit.
     pub first_limit_joint: Option<usize>,
+    /// The moving joints' velocities now, rad/s (what the loop executes).
+    pub moving_qdot_rad_s: Vec<f64>,
+    /// How often the watchdog zeroed a stale velocity target.
+    pub watchdog_trips: u64,
 }
 
 /// A simulated Panda with a simulated camera and keypoint tracker.
@@ -151,6 +212,7 @@ pub struct SimPanda {
     t_secs: f64,
     hit_joint_limit: bool,
     first_limit_joint: Option<usize>,
+    stream: VelocityStream,
     rng: ChaCha8Rng,
 }
 
@@ -166,6 +228,7 @@ impl SimPanda {
             t_secs: 0.0,
             hit_joint_limit: false,
             first_limit_joint: None,
+            stream: config.stream(),
             rng: ChaCha8Rng::seed_from_u64(config.seed),
             config,
         })
@@ -189,11 +252,13 @@ impl SimPanda {
             t_secs: self.t_secs,
             hit_joint_limit: self.hit_joint_limit,
             first_limit_joint: self.first_limit_joint,
+            moving_qdot_rad_s: self.stream.velocity().to_vec(),
+            watchdog_trips: self.stream.watchdog_trips(),
         }
     }
 
-    /// Teleports the moving joints (benchmark set-up only, e.g. to place
-    /// the arm at a trial's start).
+    /// Teleports the moving joints, at rest (benchmark set-up only, e.g.
+    /// to place the arm at a trial's start).
     ///
     /// # Errors
     /// [`SimError::InvalidConfig`] for a wrong length or angles outside the limits.
@@ -217,6 +282,7 @@ impl SimPanda {
         self.q_rad = q;
         self.hit_joint_limit = false;
         self.first_limit_joint = None;
+        self.stream = self.config.stream();
         Ok(())
     }
 
@@ -265,84 +331,96 @@ impl SimPanda {
     }
 }
 
+impl SimPanda {
+    /// One tick of the robot-side loop lasting `dt_secs`: the rate-limited
+    /// velocity, integrated, clamped at the position limits.
+    fn tick(&mut self, dt_secs: f64) {
+        let v = self.stream.tick(dt_secs);
+        for (&j, &qdot) in self.config.moving_joints.iter().zip(v) {
+            let next = self.q_rad[j] + qdot * dt_secs;
+            let clamped = next.clamp(Q_MIN_RAD[j], Q_MAX_RAD[j]);
+            if clamped != next && self.first_limit_joint.is_none() {
+                self.first_limit_joint = Some(j);
+            }
+            self.q_rad[j] = clamped;
+        }
+        self.hit_joint_limit = self.first_limit_joint.is_some();
+        self.t_secs += dt_secs;
+    }
+}
+
+/// Longest simulated time [`VelocityRobot::stop`] waits for rest, seconds.
+const STOP_TIMEOUT_SECS: f64 = 5.0;
+
 impl VelocityRobot for SimPanda {
     fn n_joints(&self) -> usize {
         self.config.moving_joints.len()
     }
 
-    fn velocity_limits_rad_s(&self) -> Vec<f64> {
-        self.config
-            .moving_joints
-            .iter()
-            .map(|&j| QDOT_MAX_RAD_S[j])
-            .collect()
+    fn joint_ids(&self) -> Vec<usize> {
+        self.config.moving_joints.clone()
     }
 
-    fn command_velocity(
-        &mut self,
-        qdot_rad_s: &[f64],
-        duration_secs: f64,
-    ) -> Result<(), DeviceError> {
-        let n = self.n_joints();
-        if qdot_rad_s.len() != n {
-            return Err(DeviceError::CommandRefused(format!(
-                "expected {n} joint velocities, got {}",
-                qdot_rad_s.len()
-            )));
-        }
+    fn limits(&self) -> JointLimits {
+        self.stream.limits().clone()
+    }
+
+    fn set_velocity_target(&mut self, qdot_rad_s: &[f64]) -> Result<(), DeviceError> {
+        self.stream.set_target(qdot_rad_s)
+    }
+
+    fn advance(&mut self, duration_secs: f64) -> Result<(), DeviceError> {
         if !(duration_secs.is_finite() && duration_secs >= 0.0) {
             return Err(DeviceError::CommandRefused(format!(
                 "duration {duration_secs} s must be finite and >= 0"
             )));
         }
-        for (i, (&v, &j)) in qdot_rad_s
-            .iter()
-            .zip(&self.config.moving_joints)
-            .enumerate()
-        {
-            if !v.is_finite() || v.abs() > QDOT_MAX_RAD_S[j] + 1e-12 {
-                return Err(DeviceError::CommandRefused(format!(
-                    "velocity {v} rad/s of commanded joint {i} (Panda joint {}) exceeds its limit {} rad/s",
-                    j + 1,
-                    QDOT_MAX_RAD_S[j]
-                )));
-            }
-        }
         let h = 1.0 / self.config.integration_hz;
-        // Whole integration steps, then the remainder, so the applied time
-        // is exactly `duration_secs`.
-        let n_steps = (duration_secs / h).floor() as u64;
-        let rest = duration_secs - n_steps as f64 * h;
-        let moving = self.config.moving_joints.clone();
-        let advance = |q: &mut [f64; N_JOINTS], dt: f64, first: &mut Option<usize>| {
-            for (&j, &v) in moving.iter().zip(qdot_rad_s) {
-                let next = q[j] + v * dt;
-                let clamped = next.clamp(Q_MIN_RAD[j], Q_MAX_RAD[j]);
-                if clamped != next && first.is_none() {
-                    *first = Some(j);
-                }
-                q[j] = clamped;
-            }
-        };
-        for _ in 0..n_steps {
-            advance(&mut self.q_rad, h, &mut self.first_limit_joint);
+        // Whole ticks, then the remainder, so the simulated time is
+        // exactly `duration_secs`.
+        let n_ticks = (duration_secs / h + 1e-9).floor() as u64;
+        let rest = duration_secs - n_ticks as f64 * h;
+        for _ in 0..n_ticks {
+            self.tick(h);
         }
-        if rest > 0.0 {
-            advance(&mut self.q_rad, rest, &mut self.first_limit_joint);
+        if rest > 1e-12 {
+            self.tick(rest);
         }
-        self.hit_joint_limit = self.first_limit_joint.is_some();
-        self.t_secs += duration_secs;
         Ok(())
     }
 
     fn stop(&mut self) -> Result<(), DeviceError> {
+        self.stream.request_stop();
+        let h = 1.0 / self.config.integration_hz;
+        let mut waited = 0.0;
+        while !self.stream.at_rest() {
+            if waited > STOP_TIMEOUT_SECS {
+                return Err(DeviceError::Fault(format!(
+                    "the simulated arm did not come to rest within {STOP_TIMEOUT_SECS} s"
+                )));
+            }
+            self.tick(h);
+            waited += h;
+        }
         Ok(())
+    }
+}
+
+impl JointReadout for SimPanda {
+    /// The simulated encoders: all seven joint angles (for collection).
+    fn read_joints_rad(&mut self) -> Result<Vec<f64>, DeviceError> {
+        Ok(self.q_rad.to_vec())
     }
 }
 
 impl KeypointCamera for SimPanda {
     fn n_keypoints(&self) -> usize {
         self.config.keypoints.len()
+    }
+
+    fn image_size_px(&self) -> [u32; 2] {
+        let i = self.config.camera.intrinsics();
+        [i.width, i.height]
     }
 
     fn capture(&mut self) -> Result<Observation, DeviceError> {
@@ -381,10 +459,16 @@ mod tests {
 
     #[test]
     fn velocity_integrates_and_other_joints_stay() {
-        let mut sim = SimPanda::new(SimConfig::default()).expect("valid");
+        let mut sim = SimPanda::new(SimConfig {
+            dynamics: Dynamics::Ideal,
+            ..SimConfig::default()
+        })
+        .expect("valid");
         let before = sim.ground_truth();
-        sim.command_velocity(&[0.1, -0.2, 0.3], 0.5)
-            .expect("within limits");
+        for _ in 0..5 {
+            sim.command_velocity(&[0.1, -0.2, 0.3], 0.1)
+                .expect("within limits");
+        }
         let after = sim.ground_truth();
         let expected = [-0.3 + 0.05, -2.2 - 0.1, 2.0 + 0.15];
         for (a, e) in after.moving_q_rad.iter().zip(expected) {
@@ -397,15 +481,66 @@ mod tests {
     }
 
     #[test]
+    fn franka_dynamics_follow_a_step_within_the_acceleration_limit() {
+        let mut sim = SimPanda::new(SimConfig::default()).expect("valid");
+        // Panda joint 2 accelerates at most 7.5 rad/s^2: 0.6 rad/s takes
+        // at least 80 ms, and it moves less than the ideal 0.06 rad in 100 ms.
+        sim.command_velocity(&[0.6, 0.0, 0.0], 0.05)
+            .expect("within limits");
+        assert!(sim.ground_truth().moving_qdot_rad_s[0] < 0.6 * 0.7);
+        sim.command_velocity(&[0.6, 0.0, 0.0], 0.05)
+            .expect("within limits");
+        let gt = sim.ground_truth();
+        let moved = gt.moving_q_rad[0] - (-0.3);
+        assert!(moved > 0.0 && moved < 0.06 - 0.01, "moved {moved} rad");
+        sim.command_velocity(&[0.6, 0.0, 0.0], 0.1)
+            .expect("within limits");
+        assert!((sim.ground_truth().moving_qdot_rad_s[0] - 0.6).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_watchdog_stops_an_arm_whose_controller_went_quiet() {
+        let mut sim = SimPanda::new(SimConfig::default()).expect("valid");
+        sim.command_velocity(&[0.0, 0.5, 0.0], 0.1)
+            .expect("within limits");
+        // No fresh target for a whole second.
+        sim.advance(1.0).expect("valid duration");
+        let gt = sim.ground_truth();
+        assert_eq!(gt.watchdog_trips, 1);
+        assert!(gt.moving_qdot_rad_s.iter().all(|v| *v == 0.0), "{gt:?}");
+    }
+
+    #[test]
+    fn stop_ends_at_rest() {
+        let mut sim = SimPanda::new(SimConfig::default()).expect("valid");
+        sim.command_velocity(&[0.3, -0.5, 0.8], 0.1)
+            .expect("within limits");
+        assert!(
+            sim.ground_truth()
+                .moving_qdot_rad_s
+                .iter()
+                .any(|v| *v != 0.0)
+        );
+        sim.stop().expect("stops");
+        assert!(
+            sim.ground_truth()
+                .moving_qdot_rad_s
+                .iter()
+                .all(|v| *v == 0.0)
+        );
+    }
+
+    #[test]
     fn over_limit_and_nan_commands_are_refused() {
         let mut sim = SimPanda::new(SimConfig::default()).expect("valid");
         let before = sim.ground_truth();
         assert!(sim.command_velocity(&[3.0, 0.0, 0.0], 0.1).is_err());
         assert!(sim.command_velocity(&[f64::NAN, 0.0, 0.0], 0.1).is_err());
         assert!(sim.command_velocity(&[0.0, 0.0], 0.1).is_err());
+        sim.advance(0.2).expect("valid duration");
         assert_eq!(
-            sim.ground_truth(),
-            before,
+            sim.ground_truth().q_rad,
+            before.q_rad,
             "a refused command must not move the arm"
         );
     }
@@ -413,8 +548,10 @@ mod tests {
     #[test]
     fn joint_limits_clamp_and_are_reported() {
         let mut sim = SimPanda::new(SimConfig::default()).expect("valid");
-        sim.command_velocity(&[0.0, 2.0, 0.0], 2.0)
-            .expect("within velocity limits");
+        for _ in 0..20 {
+            sim.command_velocity(&[0.0, 2.0, 0.0], 0.1)
+                .expect("within velocity limits");
+        }
         let gt = sim.ground_truth();
         assert!(gt.hit_joint_limit);
         assert_eq!(gt.first_limit_joint, Some(3));

@@ -10,7 +10,12 @@
 //! * [`CameraModel`]: pinhole intrinsics and `camera_from_world`.
 //! * [`Metric`], [`EdgeChecker`]: what roadmaps are built and queried with.
 //! * [`VelocityRobot`], [`KeypointCamera`]: what a robot and a keypoint
-//!   tracker offer at run time. Neither exposes joint angles.
+//!   tracker offer at run time. Neither exposes joint angles;
+//!   [`JointReadout`] does, for data collection only.
+//! * [`safety`]: the robot side of the streaming velocity interface
+//!   (rate limiter, watchdog) and [`StopGuard`], which brings a robot to
+//!   rest on every exit path.
+//! * [`KeypointSpec`]: named points on a robot's links.
 
 mod camera;
 mod checksum;
@@ -18,6 +23,8 @@ pub mod container;
 mod error;
 mod image_state;
 mod joints;
+mod keypoints;
+pub mod safety;
 mod traits;
 
 pub use camera::{CameraModel, Intrinsics};
@@ -25,7 +32,9 @@ pub use checksum::{Fnv1a64, fnv1a64};
 pub use error::TypesError;
 pub use image_state::{AsImageState, ImageState, squared_distance};
 pub use joints::{HasJoints, JointVector, Sample};
+pub use keypoints::KeypointSpec;
+pub use safety::{JointLimits, StreamConfig, VelocityStream};
 pub use traits::{
-    BoxError, DeviceError, EdgeChecker, KNearest, KeypointCamera, Metric, MetricError, Observation,
-    TopK, VelocityRobot, select_k_smallest,
+    BoxError, DeviceError, EdgeChecker, JointReadout, KNearest, KeypointCamera, Metric,
+    MetricError, Observation, Rig, StopGuard, TopK, VelocityRobot, select_k_smallest,
 };

@@ -1,6 +1,6 @@
 //! The seams between crates: metrics, edge checkers, robots and cameras.
 
-use crate::ImageState;
+use crate::{ImageState, JointLimits};
 
 /// A boxed error from an implementation the trait does not know.
 pub type BoxError = Box<dyn std::error::Error + Send + Sync + 'static>;
@@ -197,37 +197,179 @@ pub enum DeviceError {
     /// The device reported a fault or stopped answering.
     #[error("device fault: {0}")]
     Fault(String),
+    /// The device could not be reached or opened (no such robot or
+    /// camera, a refused connection, a time-out while connecting).
+    #[error("device unavailable: {0}")]
+    Unavailable(String),
+    /// The robot stopped itself (a reflex, a safety function) and said why.
+    #[error("robot reflex: {0}")]
+    Reflex(String),
     /// Any other backend error.
     #[error(transparent)]
     Other(BoxError),
 }
 
-/// A robot driven by joint velocities. No joint positions: vision-only
-/// control has none at run time.
+/// A robot driven by joint-velocity targets: the streaming interface.
+/// No joint positions: vision-only control has none at run time.
+///
+/// The controller calls [`VelocityRobot::set_velocity_target`] at its own
+/// rate; the robot's own loop (1 kHz on a Franka arm, and in the
+/// simulator) tracks the latest target within [`VelocityRobot::limits`]
+/// and decelerates to rest when no fresh target arrives within its
+/// watchdog deadline. [`VelocityRobot::advance`] lets time pass on the
+/// robot's clock: a simulator steps its loop, hardware waits.
+///
+/// Implementations never send a non-finite or over-limit command to the
+/// hardware; a controller that holds one should wrap it in a
+/// [`StopGuard`] so that every exit path, panics included, ends at rest.
 pub trait VelocityRobot {
     /// Number of joints the controller commands.
     fn n_joints(&self) -> usize;
 
-    /// Largest |velocity| each commanded joint accepts, rad/s.
-    fn velocity_limits_rad_s(&self) -> Vec<f64>;
+    /// Which of the arm's joints (0-based) the commands drive, in order.
+    fn joint_ids(&self) -> Vec<usize> {
+        (0..self.n_joints()).collect()
+    }
 
-    /// Applies `qdot_rad_s` for `duration_secs`, then returns. A
-    /// simulator integrates; hardware streams the command for that long.
+    /// Velocity, acceleration and jerk limits of the commanded joints.
+    fn limits(&self) -> JointLimits;
+
+    /// Largest |velocity| each commanded joint accepts, rad/s.
+    fn velocity_limits_rad_s(&self) -> Vec<f64> {
+        self.limits().velocity_rad_s().to_vec()
+    }
+
+    /// Sets the joint-velocity target the robot's loop tracks from now on;
+    /// returns at once.
     ///
     /// # Errors
     /// [`DeviceError::CommandRefused`] for a wrong length, non-finite or
-    /// over-limit command (the robot is then stopped), or a device fault.
+    /// over-limit target (the robot then decelerates to rest), or a device
+    /// fault.
+    fn set_velocity_target(&mut self, qdot_rad_s: &[f64]) -> Result<(), DeviceError>;
+
+    /// Lets `duration_secs` pass on the robot's clock since the previous
+    /// call: a simulator runs its loop for that long, hardware sleeps until
+    /// then. Reports a fault that happened meanwhile.
+    ///
+    /// # Errors
+    /// [`DeviceError::CommandRefused`] for a negative or non-finite
+    /// duration, or a device fault.
+    fn advance(&mut self, duration_secs: f64) -> Result<(), DeviceError>;
+
+    /// Sets the target and lets `duration_secs` pass: one control period.
+    ///
+    /// # Errors
+    /// As [`VelocityRobot::set_velocity_target`] and [`VelocityRobot::advance`].
     fn command_velocity(
         &mut self,
         qdot_rad_s: &[f64],
         duration_secs: f64,
-    ) -> Result<(), DeviceError>;
+    ) -> Result<(), DeviceError> {
+        self.set_velocity_target(qdot_rad_s)?;
+        self.advance(duration_secs)
+    }
 
-    /// Commands zero velocity.
+    /// Brings the robot to rest within its limits and returns once it is
+    /// there (or the fault that prevented it).
     ///
     /// # Errors
     /// A device fault.
     fn stop(&mut self) -> Result<(), DeviceError>;
+}
+
+/// Joint read-out for **data collection only** (the paper collects on the
+/// real robot and may read its encoders there). Nothing that plans or
+/// servos takes this trait.
+pub trait JointReadout {
+    /// All of the arm's joint angles now, rad (not only the commanded ones).
+    ///
+    /// # Errors
+    /// A device fault.
+    fn read_joints_rad(&mut self) -> Result<Vec<f64>, DeviceError>;
+}
+
+/// Holds a robot and brings it to rest when dropped: on a normal return,
+/// an early `?` return and a panic alike. Derefs to the robot.
+pub struct StopGuard<'a, R: VelocityRobot + ?Sized> {
+    robot: &'a mut R,
+}
+
+impl<'a, R: VelocityRobot + ?Sized> StopGuard<'a, R> {
+    /// Guards `robot`.
+    pub fn new(robot: &'a mut R) -> Self {
+        Self { robot }
+    }
+}
+
+impl<R: VelocityRobot + ?Sized> std::ops::Deref for StopGuard<'_, R> {
+    type Target = R;
+    fn deref(&self) -> &R {
+        self.robot
+    }
+}
+
+impl<R: VelocityRobot + ?Sized> std::ops::DerefMut for StopGuard<'_, R> {
+    fn deref_mut(&mut self) -> &mut R {
+        self.robot
+    }
+}
+
+impl<R: VelocityRobot + ?Sized> Drop for StopGuard<'_, R> {
+    fn drop(&mut self) {
+        if let Err(e) = self.robot.stop() {
+            tracing::error!("stopping the robot failed: {e}");
+        }
+    }
+}
+
+/// A robot and a camera that are separate devices, seen as one rig (the
+/// simulator is both at once; a Franka arm and a RealSense camera are not).
+#[derive(Debug)]
+pub struct Rig<R, C> {
+    /// The robot.
+    pub robot: R,
+    /// The camera with its keypoint tracker.
+    pub camera: C,
+}
+
+impl<R: VelocityRobot, C> VelocityRobot for Rig<R, C> {
+    fn n_joints(&self) -> usize {
+        self.robot.n_joints()
+    }
+    fn joint_ids(&self) -> Vec<usize> {
+        self.robot.joint_ids()
+    }
+    fn limits(&self) -> JointLimits {
+        self.robot.limits()
+    }
+    fn set_velocity_target(&mut self, qdot_rad_s: &[f64]) -> Result<(), DeviceError> {
+        self.robot.set_velocity_target(qdot_rad_s)
+    }
+    fn advance(&mut self, duration_secs: f64) -> Result<(), DeviceError> {
+        self.robot.advance(duration_secs)
+    }
+    fn stop(&mut self) -> Result<(), DeviceError> {
+        self.robot.stop()
+    }
+}
+
+impl<R, C: KeypointCamera> KeypointCamera for Rig<R, C> {
+    fn n_keypoints(&self) -> usize {
+        self.camera.n_keypoints()
+    }
+    fn image_size_px(&self) -> [u32; 2] {
+        self.camera.image_size_px()
+    }
+    fn capture(&mut self) -> Result<Observation, DeviceError> {
+        self.camera.capture()
+    }
+}
+
+impl<R: JointReadout, C> JointReadout for Rig<R, C> {
+    fn read_joints_rad(&mut self) -> Result<Vec<f64>, DeviceError> {
+        self.robot.read_joints_rad()
+    }
 }
 
 /// What a keypoint tracker saw in one frame: each keypoint's pixel position,
@@ -262,10 +404,15 @@ pub trait KeypointCamera {
     /// Number of keypoints each observation holds.
     fn n_keypoints(&self) -> usize;
 
-    /// Captures one frame and returns its keypoints.
+    /// Width and height of the camera's images, pixels.
+    fn image_size_px(&self) -> [u32; 2];
+
+    /// Waits for the next frame and returns its keypoints. Capture times
+    /// increase from frame to frame; a controller treats a frame that is
+    /// not newer than the last one as missing.
     ///
     /// # Errors
-    /// A device fault.
+    /// A device fault, or no frame within the camera's timeout.
     fn capture(&mut self) -> Result<Observation, DeviceError>;
 }
 

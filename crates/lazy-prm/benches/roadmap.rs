@@ -8,10 +8,10 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use kspace_types::Sample;
 use lazy_prm::{BuildConfig, Endpoint, Roadmap};
 use metric_image::{ExactKnn, HnswKnn, ImageExactKnn, ImageMetric, JointExactKnn, JointMetric};
-use sampler_dataset::{CollectConfig, collect};
 
 fn nodes() -> Vec<Sample> {
-    collect(&CollectConfig::default(), |_, _| {})
+    hal_panda::SimCollect::default()
+        .run(|_, _| {})
         .expect("collects")
         .0
         .node_samples()

@@ -3,11 +3,12 @@
 
 use kspace_types::KNearest;
 use metric_image::{HnswKnn, ImageExactKnn};
-use sampler_dataset::{CollectConfig, collect};
 
 #[test]
 fn hnsw_recall_at_25_on_authors_size_dataset() {
-    let (ds, _) = collect(&CollectConfig::default(), |_, _| {}).expect("collects");
+    let (ds, _) = hal_panda::SimCollect::default()
+        .run(|_, _| {})
+        .expect("collects");
     let nodes = ds.node_samples();
     assert!(nodes.len() > 2_500, "{} nodes", nodes.len());
     let k = 25;

@@ -18,10 +18,11 @@ use lazy_prm::{BuildConfig, Endpoint, Roadmap};
 use metric_learned::{
     LearnedExactKnn, LearnedFastKnn, LearnedMetric, TrainConfig, TrainingSet, train,
 };
-use sampler_dataset::{CollectConfig, PairConfig, collect, flatten_pairs, training_pairs};
+use sampler_dataset::{PairConfig, flatten_pairs, training_pairs};
 
 fn setup() -> (Vec<Sample>, LearnedMetric) {
-    let ds = collect(&CollectConfig::default(), |_, _| {})
+    let ds = hal_panda::SimCollect::default()
+        .run(|_, _| {})
         .expect("collects")
         .0;
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");

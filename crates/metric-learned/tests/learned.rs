@@ -10,10 +10,11 @@ use metric_image::{ImageExactKnn, ImageMetric};
 use metric_learned::{
     LearnedExactKnn, LearnedFastKnn, LearnedMetric, TrainConfig, TrainingSet, train,
 };
-use sampler_dataset::{CollectConfig, Dataset, PairConfig, collect, flatten_pairs, training_pairs};
+use sampler_dataset::{Dataset, PairConfig, flatten_pairs, training_pairs};
 
 fn dataset() -> Dataset {
-    collect(&CollectConfig::small(), |_, _| {})
+    hal_panda::SimCollect::small()
+        .run(|_, _| {})
         .expect("collects")
         .0
 }
@@ -190,15 +191,9 @@ fn missing_and_wrong_width_models_are_clear_errors() {
     );
 
     metric_learned::set_threads(1);
-    let ds = collect(
-        &CollectConfig {
-            n_frames: 600,
-            ..CollectConfig::small()
-        },
-        |_, _| {},
-    )
-    .expect("collects")
-    .0;
+    let mut sim = hal_panda::SimCollect::small();
+    sim.collect.n_frames = 600;
+    let ds = sim.run(|_, _| {}).expect("collects").0;
     let model = dir.path().join("tiny.pt");
     let cfg = TrainConfig {
         epochs: 1,

@@ -5,10 +5,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 
-use hal_panda::SimConfig;
-use sampler_dataset::{
-    CollectConfig, Dataset, DatasetSummary, PairConfig, collect, json, kpdg, training_pairs,
-};
+use hal_panda::SimCollect;
+use sampler_dataset::{Dataset, DatasetSummary, PairConfig, json, kpdg, training_pairs};
 
 use crate::common::bar;
 
@@ -125,25 +123,23 @@ pub fn run(cmd: DatasetCommand) -> Result<()> {
 }
 
 pub fn collect_cmd(a: &CollectArgs) -> Result<()> {
-    let mut cfg = if a.small {
-        CollectConfig::small()
+    let mut sim = if a.small {
+        SimCollect::small()
     } else {
-        CollectConfig::default()
+        SimCollect::default()
     };
-    cfg.sim = SimConfig {
-        noise_px: a.noise_px,
-        seed: a.seed,
-        ..cfg.sim
-    };
+    sim.sim.noise_px = a.noise_px;
+    sim.sim.seed = a.seed;
     if let Some(f) = a.frames {
-        cfg.n_frames = f;
+        sim.collect.n_frames = f;
     }
     if let Some(s) = a.subsample {
-        cfg.subsample = s;
+        sim.collect.subsample = s;
     }
+    let cfg = &sim.collect;
     let pb = bar(cfg.n_frames as u64, "collecting");
     let t = std::time::Instant::now();
-    let (ds, drops) = collect(&cfg, |done, _| pb.set_position(done as u64))?;
+    let (ds, drops) = sim.run(|done, _| pb.set_position(done as u64))?;
     pb.finish_and_clear();
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;

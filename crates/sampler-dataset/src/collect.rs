@@ -2,21 +2,27 @@
 //! back and forth at `v_j = min(M_j / (res_j * dt), v_max)`, all joints at
 //! once, so the slow joints step through their ranges while the fast ones
 //! sweep theirs (a nested, systematic sweep of the joint box).
+//!
+//! Collection drives any robot and camera behind the `kspace-types`
+//! traits. The joints turn around at the ends of their sweep ranges by the
+//! robot's joint read-out when it has one ([`collect_with_readout`]; the
+//! paper collects on the real arm and may read its encoders there), or by
+//! dead reckoning of the commanded motion from a known start
+//! ([`collect`]).
 
 use serde::{Deserialize, Serialize};
 
-use hal_panda::{SimConfig, SimPanda, kinematics};
-use kspace_types::{ImageState, JointVector, KeypointCamera, VelocityRobot};
+use kspace_types::{
+    CameraModel, DeviceError, ImageState, JointReadout, JointVector, KeypointCamera, KeypointSpec,
+    StopGuard, VelocityRobot,
+};
 
 use crate::{Dataset, DatasetError, DatasetMeta, DatasetSource, Frame};
 
-/// How to collect a dataset. Every field has a default matching the
-/// authors' setup (joints 2, 4, 6; 15 Hz; table at row 390; every 10th
-/// valid frame a node).
+/// How to collect a dataset: the sweep, the camera rate and the filters.
+/// Nothing in it names a robot; the sweep ranges are the robot's own.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CollectConfig {
-    /// The simulator (robot, camera, keypoints, noise).
-    pub sim: SimConfig,
     /// Sweep range `[lo, hi]` of each moving joint, rad (M_j = hi - lo).
     pub sweep_ranges_rad: Vec<[f64; 2]>,
     /// Steps `res_j` to cross each joint's range.
@@ -41,26 +47,16 @@ pub struct CollectConfig {
     pub subsample: usize,
 }
 
-impl Default for CollectConfig {
-    fn default() -> Self {
-        let sim = SimConfig::default();
-        // Stay clear of the hard limits, as one would on the real arm: a
-        // servo run starting at a node may overshoot it a little.
-        let margin = 0.15;
-        let sweep_ranges_rad = sim
-            .moving_joints
-            .iter()
-            .map(|&j| {
-                [
-                    kinematics::Q_MIN_RAD[j] + margin,
-                    kinematics::Q_MAX_RAD[j] - margin,
-                ]
-            })
-            .collect();
+impl CollectConfig {
+    /// The authors' settings (15 Hz, `res` 20,000 / 1,000 / 50 for three
+    /// joints, `v_max` 1 rad/s, table at row 390, every 10th kept frame a
+    /// node, 40,000 frames) over the given sweep ranges.
+    pub fn paper(sweep_ranges_rad: Vec<[f64; 2]>) -> Self {
+        let n = sweep_ranges_rad.len();
+        let res = [20_000, 1_000, 50];
         Self {
-            sim,
+            res: (0..n).map(|k| res[k.min(res.len() - 1)]).collect(),
             sweep_ranges_rad,
-            res: vec![20_000, 1_000, 50],
             step_secs: 1.0 / 15.0,
             v_max_rad_s: 1.0,
             frame_hz: 15.0,
@@ -71,17 +67,17 @@ impl Default for CollectConfig {
             subsample: 10,
         }
     }
-}
 
-impl CollectConfig {
-    /// A small configuration for tests and quick looks: same sweep, fewer
-    /// steps and frames (about 3,000 frames).
-    pub fn small() -> Self {
+    /// A small configuration for tests and quick looks: the same sweep,
+    /// fewer steps and frames (about 3,000 frames).
+    pub fn small(sweep_ranges_rad: Vec<[f64; 2]>) -> Self {
+        let n = sweep_ranges_rad.len();
+        let res = [1_500, 150, 15];
         Self {
-            res: vec![1_500, 150, 15],
+            res: (0..n).map(|k| res[k.min(res.len() - 1)]).collect(),
             n_frames: 3_000,
             subsample: 5,
-            ..Self::default()
+            ..Self::paper(sweep_ranges_rad)
         }
     }
 
@@ -96,29 +92,30 @@ impl CollectConfig {
             .collect()
     }
 
-    fn validate(&self) -> Result<(), DatasetError> {
+    /// Checks the configuration against a rig of `n_joints` commanded
+    /// joints with these velocity limits and `n_keypoints` keypoints.
+    ///
+    /// # Errors
+    /// [`DatasetError::Config`] naming the bad field.
+    pub fn validate(
+        &self,
+        n_joints: usize,
+        velocity_limits_rad_s: &[f64],
+        n_keypoints: usize,
+    ) -> Result<(), DatasetError> {
         let bad = |m: String| Err(DatasetError::Config(m));
-        let n = self.sim.moving_joints.len();
-        if self.sweep_ranges_rad.len() != n || self.res.len() != n {
+        if self.sweep_ranges_rad.len() != n_joints || self.res.len() != n_joints {
             return bad(format!(
-                "{} moving joints but {} sweep ranges and {} res values",
-                n,
+                "the robot commands {} joints but the sweep has {} ranges and {} res values",
+                n_joints,
                 self.sweep_ranges_rad.len(),
                 self.res.len()
             ));
         }
-        for (k, (&j, r)) in self
-            .sim
-            .moving_joints
-            .iter()
-            .zip(&self.sweep_ranges_rad)
-            .enumerate()
-        {
-            let (lo, hi) = (kinematics::Q_MIN_RAD[j], kinematics::Q_MAX_RAD[j]);
-            if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1] && r[0] >= lo && r[1] <= hi) {
+        for (k, r) in self.sweep_ranges_rad.iter().enumerate() {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
                 return bad(format!(
-                    "sweep range {r:?} of moving joint {k} (Panda joint {}) must be increasing and within [{lo}, {hi}]",
-                    j + 1
+                    "sweep range {r:?} of moving joint {k} must be finite and increasing"
                 ));
             }
         }
@@ -134,11 +131,9 @@ impl CollectConfig {
                 return bad(format!("{name} = {v} must be positive"));
             }
         }
-        let vmax_joint = self
-            .sim
-            .moving_joints
+        let vmax_joint = velocity_limits_rad_s
             .iter()
-            .map(|&j| kinematics::QDOT_MAX_RAD_S[j])
+            .copied()
             .fold(f64::INFINITY, f64::min);
         if self.v_max_rad_s > vmax_joint {
             return bad(format!(
@@ -158,23 +153,43 @@ impl CollectConfig {
         if self.subsample == 0 {
             return bad("subsample must be at least 1".into());
         }
-        if self.table_from_keypoint > self.sim.keypoints.len() {
+        if self.table_from_keypoint > n_keypoints {
             return bad(format!(
-                "table_from_keypoint {} is past the {} keypoints",
-                self.table_from_keypoint,
-                self.sim.keypoints.len()
+                "table_from_keypoint {} is past the {n_keypoints} keypoints",
+                self.table_from_keypoint
             ));
         }
         Ok(())
     }
 }
 
-fn inside(p: &[f64; 2], border_px: f64, camera: &kspace_types::CameraModel) -> bool {
-    let i = camera.intrinsics();
+/// What the caller knows about the rig, kept in the dataset's provenance.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RigRecord {
+    /// A description of the robot and camera (free text; the simulator
+    /// writes its configuration here as JSON).
+    pub description: String,
+    /// The calibrated camera, when known.
+    pub camera: Option<CameraModel>,
+    /// The tracked points, when known (empty, or one per keypoint).
+    pub keypoints: Vec<KeypointSpec>,
+}
+
+/// How the joints' turnarounds were found during collection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Turnarounds {
+    /// From the robot's joint read-out (encoders).
+    Readout,
+    /// By dead reckoning of the commanded motion from a known start.
+    DeadReckoning,
+}
+
+fn inside(p: &[f64; 2], border_px: f64, image_size_px: [u32; 2]) -> bool {
     p[0] >= border_px
         && p[1] >= border_px
-        && p[0] < f64::from(i.width) - border_px
-        && p[1] < f64::from(i.height) - border_px
+        && p[0] < f64::from(image_size_px[0]) - border_px
+        && p[1] < f64::from(image_size_px[1]) - border_px
 }
 
 /// Why frames were dropped.
@@ -186,28 +201,137 @@ pub struct DropCounts {
     pub below_table: usize,
 }
 
-/// Collects a dataset from the simulator. `progress(done, total)` is called
-/// now and then; pass `|_, _| {}` to ignore it.
+/// Collects a dataset, turning the joints around by dead reckoning of the
+/// commanded motion from `start_rad` (the commanded joints' angles where
+/// the robot is now; no joint read-out needed). Frames carry no joint
+/// angles. `progress(done, total)` is called now and then.
+///
+/// The robot is brought to rest on every exit path.
 ///
 /// # Errors
-/// [`DatasetError::Config`] for a bad configuration, [`DatasetError::Robot`]
-/// if the simulator refuses a command, [`DatasetError::Invalid`] when no
-/// frame survives the filters.
-pub fn collect(
+/// [`DatasetError::Config`] for a bad configuration or a start outside
+/// the sweep ranges, [`DatasetError::Robot`] if the robot or camera
+/// fails, [`DatasetError::Invalid`] when no frame survives the filters.
+pub fn collect<R: VelocityRobot + KeypointCamera + ?Sized>(
+    rig: &mut R,
+    start_rad: &[f64],
     config: &CollectConfig,
+    record: &RigRecord,
+    progress: impl FnMut(usize, usize),
+) -> Result<(Dataset, DropCounts), DatasetError> {
+    let start = start_rad.to_vec();
+    collect_impl(
+        rig,
+        &mut |_| Ok(None),
+        Some(start),
+        config,
+        record,
+        progress,
+    )
+}
+
+/// Collects a dataset, turning the joints around by the robot's joint
+/// read-out, which every frame also records (benchmark ground truth for
+/// the joint-space roadmap). The sweep starts wherever the robot is.
+///
+/// # Errors
+/// As [`collect`].
+pub fn collect_with_readout<R: VelocityRobot + KeypointCamera + JointReadout + ?Sized>(
+    rig: &mut R,
+    config: &CollectConfig,
+    record: &RigRecord,
+    progress: impl FnMut(usize, usize),
+) -> Result<(Dataset, DropCounts), DatasetError> {
+    collect_impl(
+        rig,
+        &mut |r: &mut R| r.read_joints_rad().map(Some),
+        None,
+        config,
+        record,
+        progress,
+    )
+}
+
+type Readout<'a, R> = dyn FnMut(&mut R) -> Result<Option<Vec<f64>>, DeviceError> + 'a;
+
+fn robot_err(e: impl std::fmt::Display) -> DatasetError {
+    DatasetError::Robot(e.to_string())
+}
+
+fn collect_impl<R: VelocityRobot + KeypointCamera + ?Sized>(
+    rig: &mut R,
+    read: &mut Readout<'_, R>,
+    dead_reckoning_start: Option<Vec<f64>>,
+    config: &CollectConfig,
+    record: &RigRecord,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<(Dataset, DropCounts), DatasetError> {
-    config.validate()?;
-    let mut sim =
-        SimPanda::new(config.sim.clone()).map_err(|e| DatasetError::Robot(e.to_string()))?;
+    let n_joints = rig.n_joints();
+    let n_keypoints = rig.n_keypoints();
+    config.validate(n_joints, &rig.velocity_limits_rad_s(), n_keypoints)?;
+    if !record.keypoints.is_empty() && record.keypoints.len() != n_keypoints {
+        return Err(DatasetError::Config(format!(
+            "{} keypoint specs for a camera that tracks {n_keypoints} keypoints",
+            record.keypoints.len()
+        )));
+    }
+    let joint_ids = rig.joint_ids();
+    let image_size_px = rig.image_size_px();
+    let turnarounds = if dead_reckoning_start.is_some() {
+        Turnarounds::DeadReckoning
+    } else {
+        Turnarounds::Readout
+    };
     let speeds = config.sweep_velocities_rad_s();
     let frame_period = 1.0 / config.frame_hz;
-    // Start every joint at the low end of its sweep, moving up.
-    let start: Vec<f64> = config.sweep_ranges_rad.iter().map(|r| r[0]).collect();
-    sim.set_moving_joints(&start)
-        .map_err(|e| DatasetError::Robot(e.to_string()))?;
-    let mut direction = vec![1.0_f64; speeds.len()];
-    let mut commanded = vec![0.0_f64; speeds.len()];
+    let mut rig = StopGuard::new(rig);
+    // Where the commanded joints are: read out, or dead-reckoned.
+    let mut position =
+        |rig: &mut R, commanded: &[f64]| -> Result<(Vec<f64>, Option<Vec<f64>>), DatasetError> {
+            match &dead_reckoning_start {
+                Some(start) => Ok((
+                    start.iter().zip(commanded).map(|(s, c)| s + c).collect(),
+                    None,
+                )),
+                None => {
+                    let all = read(rig).map_err(robot_err)?.ok_or_else(|| {
+                        DatasetError::Robot("the robot has no joint read-out".into())
+                    })?;
+                    let moving = joint_ids
+                        .iter()
+                        .map(|&j| {
+                            all.get(j).copied().ok_or_else(|| {
+                                DatasetError::Robot(format!(
+                                    "the joint read-out has {} angles, joint {j} is commanded",
+                                    all.len()
+                                ))
+                            })
+                        })
+                        .collect::<Result<Vec<f64>, _>>()?;
+                    if let Some(v) = all.iter().find(|v| !v.is_finite()) {
+                        return Err(DatasetError::Robot(format!("the joint read-out gave {v}")));
+                    }
+                    Ok((moving, Some(all)))
+                }
+            }
+        };
+    let mut commanded = vec![0.0_f64; n_joints];
+    let (start, _) = position(&mut rig, &commanded)?;
+    if start.len() != n_joints {
+        return Err(DatasetError::Config(format!(
+            "{} start angles for {n_joints} commanded joints",
+            start.len()
+        )));
+    }
+    for (k, (q, r)) in start.iter().zip(&config.sweep_ranges_rad).enumerate() {
+        if !(q.is_finite() && *q >= r[0] - 1e-9 && *q <= r[1] + 1e-9) {
+            return Err(DatasetError::Config(format!(
+                "moving joint {k} (arm joint {}) is at {q} rad, outside its sweep range {r:?}: move the robot into the range first",
+                joint_ids.get(k).map_or(k + 1, |j| j + 1)
+            )));
+        }
+    }
+    let mut direction = vec![1.0_f64; n_joints];
 
     let mut frames = Vec::new();
     let mut drops = DropCounts::default();
@@ -215,12 +339,12 @@ pub fn collect(
     let mut previous_kept = false;
     let report_every = (config.n_frames / 100).max(1);
     for frame_idx in 0..config.n_frames {
-        let truth = sim.ground_truth();
+        let (q, joints_rad) = position(&mut rig, &commanded)?;
         // Eq. 1 velocities, turned around before a joint would leave its
-        // sweep range, so every step moves exactly velocity * period.
-        let velocities: Vec<f64> = (0..speeds.len())
+        // sweep range.
+        let velocities: Vec<f64> = (0..n_joints)
             .map(|k| {
-                let next = truth.moving_q_rad[k] + direction[k] * speeds[k] * frame_period;
+                let next = q[k] + direction[k] * speeds[k] * frame_period;
                 let r = config.sweep_ranges_rad[k];
                 if next > r[1] || next < r[0] {
                     direction[k] = -direction[k];
@@ -228,9 +352,13 @@ pub fn collect(
                 direction[k] * speeds[k]
             })
             .collect();
-        let obs = sim
-            .capture()
-            .map_err(|e| DatasetError::Robot(e.to_string()))?;
+        let obs = rig.capture().map_err(robot_err)?;
+        if obs.keypoints_px.len() != n_keypoints {
+            return Err(DatasetError::Robot(format!(
+                "the camera gave {} keypoints, it tracks {n_keypoints}",
+                obs.keypoints_px.len()
+            )));
+        }
         let keep = match obs
             .keypoints_px
             .iter()
@@ -244,7 +372,7 @@ pub fn collect(
             Some(points)
                 if points
                     .iter()
-                    .any(|p| !inside(p, config.border_px, &config.sim.camera)) =>
+                    .any(|p| !inside(p, config.border_px, image_size_px)) =>
             {
                 drops.out_of_view += 1;
                 None
@@ -264,16 +392,13 @@ pub fn collect(
                 if !previous_kept && !frames.is_empty() {
                     run += 1;
                 }
-                let vector = |v: Vec<f64>| {
-                    JointVector::new(v).map_err(|e| DatasetError::Robot(e.to_string()))
-                };
+                let vector = |v: Vec<f64>| JointVector::new(v).map_err(robot_err);
                 frames.push(Frame {
                     run,
                     t_secs: obs.t_secs,
-                    keypoints: ImageState::new(&points)
-                        .map_err(|e| DatasetError::Robot(e.to_string()))?,
+                    keypoints: ImageState::new(&points).map_err(robot_err)?,
                     velocities_rad_s: Some(vector(velocities.clone())?),
-                    joints_rad: Some(vector(truth.q_rad.to_vec())?),
+                    joints_rad: joints_rad.map(vector).transpose()?,
                     step: frame_idx as u64,
                     commanded_rad: Some(vector(commanded.clone())?),
                 });
@@ -281,8 +406,8 @@ pub fn collect(
             }
             None => previous_kept = false,
         }
-        sim.command_velocity(&velocities, frame_period)
-            .map_err(|e| DatasetError::Robot(e.to_string()))?;
+        rig.command_velocity(&velocities, frame_period)
+            .map_err(robot_err)?;
         commanded
             .iter_mut()
             .zip(&velocities)
@@ -291,6 +416,7 @@ pub fn collect(
             progress(frame_idx, config.n_frames);
         }
     }
+    rig.stop().map_err(robot_err)?;
     progress(config.n_frames, config.n_frames);
     if frames.is_empty() {
         return Err(DatasetError::invalid(
@@ -303,12 +429,16 @@ pub fn collect(
     }
     let node_frames = (0..frames.len()).step_by(config.subsample).collect();
     let meta = DatasetMeta {
-        n_keypoints: config.sim.keypoints.len(),
+        n_keypoints,
         frame_period_secs: frame_period,
-        moving_joints: config.sim.moving_joints.clone(),
-        camera: Some(config.sim.camera.clone()),
-        keypoints: config.sim.keypoints.clone(),
-        source: DatasetSource::Simulator(Box::new(config.clone())),
+        moving_joints: joint_ids,
+        camera: record.camera.clone(),
+        keypoints: record.keypoints.clone(),
+        source: DatasetSource::Collected {
+            rig: record.description.clone(),
+            config: config.clone(),
+            turnarounds,
+        },
     };
     Ok((Dataset::new(meta, frames, node_frames)?, drops))
 }

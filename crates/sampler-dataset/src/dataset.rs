@@ -5,23 +5,35 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use hal_panda::KeypointSpec;
-use kspace_types::{CameraModel, Fnv1a64, ImageState, JointVector, Sample, container};
+use kspace_types::{
+    CameraModel, Fnv1a64, ImageState, JointVector, KeypointSpec, Sample, container,
+};
 
-use crate::{CollectConfig, DatasetError};
+use crate::{CollectConfig, DatasetError, Turnarounds};
 
 /// File name of the binary dataset inside a dataset folder.
 pub const DATASET_FILE_NAME: &str = "dataset.kspd";
 
 const MAGIC: &[u8; 8] = b"KSPDSET\0";
-const VERSION: u32 = 1;
+/// Version 2: provenance no longer embeds the simulator's configuration
+/// (version 1 files, written before, are refused with their version named;
+/// collect again or re-import a JSON export).
+const VERSION: u32 = 2;
 
 /// Where a dataset came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[non_exhaustive]
 pub enum DatasetSource {
-    /// Collected from the simulator with this configuration.
-    Simulator(Box<CollectConfig>),
+    /// Collected from a robot and camera with this sweep.
+    Collected {
+        /// What the rig was (free text; the simulator's configuration as
+        /// JSON for simulated data).
+        rig: String,
+        /// The sweep and filters.
+        config: CollectConfig,
+        /// How the joints were turned around.
+        turnarounds: Turnarounds,
+    },
     /// Imported from files (KPDataGenerator or our JSON export).
     Imported {
         /// The folder or file it came from.

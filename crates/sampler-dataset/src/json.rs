@@ -16,8 +16,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use hal_panda::KeypointSpec;
 use kspace_types::CameraModel;
+use kspace_types::KeypointSpec;
 
 use crate::dataset::write_atomic;
 use crate::{Dataset, DatasetError, DatasetMeta, DatasetSource, Frame};

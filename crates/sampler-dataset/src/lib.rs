@@ -1,9 +1,12 @@
-//! Image-state datasets: collection from a robot by the paper's eq. 1,
+//! Image-state datasets: collection from any robot and camera behind the
+//! `kspace-types` traits by the paper's eq. 1,
 //! filtering and subsampling, training pairs for the learned distance, and
 //! the on-disk formats.
 //!
-//! * [`collect`]: sweeps the moving joints with
-//!   `v_j = min(M_j / (res_j * dt), v_max)` and records every frame.
+//! * [`collect`], [`collect_with_readout`]: sweep the moving joints with
+//!   `v_j = min(M_j / (res_j * dt), v_max)` and record every frame; the
+//!   turnarounds come from dead reckoning of the commands or from the
+//!   robot's joint read-out.
 //! * [`Dataset`]: frames, roadmap nodes and metadata; validated on every load.
 //! * [`training_pairs`]: consecutive and chained pairs with their joint
 //!   displacement (velocity × frame period, summed along a chain).
@@ -19,7 +22,9 @@ pub mod kpdg;
 mod pairs;
 mod summary;
 
-pub use collect::{CollectConfig, collect};
+pub use collect::{
+    CollectConfig, DropCounts, RigRecord, Turnarounds, collect, collect_with_readout,
+};
 pub use dataset::{DATASET_FILE_NAME, Dataset, DatasetMeta, DatasetSource, Frame};
 pub use error::DatasetError;
 pub use pairs::{PairConfig, TrainingPair, flatten_pairs, training_pairs};

@@ -6,16 +6,14 @@ use std::path::Path;
 use kspace_types::{ImageState, JointVector};
 use proptest::prelude::*;
 use sampler_dataset::{
-    CollectConfig, Dataset, DatasetError, DatasetMeta, DatasetSource, Frame, PairConfig, collect,
-    json, kpdg, training_pairs,
+    Dataset, DatasetError, DatasetMeta, DatasetSource, Frame, PairConfig, json, kpdg,
+    training_pairs,
 };
 
 fn small() -> Dataset {
-    let cfg = CollectConfig {
-        n_frames: 400,
-        ..CollectConfig::small()
-    };
-    collect(&cfg, |_, _| {}).expect("collects").0
+    let mut sim = hal_panda::SimCollect::small();
+    sim.collect.n_frames = 400;
+    sim.run(|_, _| {}).expect("collects").0
 }
 
 #[test]
@@ -62,6 +60,18 @@ fn truncated_corrupt_and_foreign_files_are_named_errors() {
     std::fs::write(&future, &v).expect("write");
     let err = Dataset::load(&future).expect_err("must fail").to_string();
     assert!(err.contains("version 99"), "{err}");
+
+    // Version 1 files embedded the simulator's configuration; they are
+    // refused with both versions named.
+    let old = dir.path().join("old.kspd");
+    let mut v = bytes.clone();
+    v[8] = 1;
+    std::fs::write(&old, &v).expect("write");
+    let err = Dataset::load(&old).expect_err("must fail").to_string();
+    assert!(
+        err.contains("version 1 ") && err.contains("reads version 2"),
+        "{err}"
+    );
 
     let foreign = dir.path().join("foreign.kspd");
     std::fs::write(&foreign, b"{\"this is\": \"json, not a dataset\"}").expect("write");

@@ -63,12 +63,8 @@ pub fn follow_apf<R: VelocityRobot + KeypointCamera>(
             });
         }
     };
-    let result = run_apf(&mut lp, goal, field, apf, &mut on_step);
-    lp.stop();
-    match result {
-        Ok(()) => Ok(lp.log),
-        Err(error) => Err(ServoFailure { error, log: lp.log }),
-    }
+    let result = run_apf(&mut lp, goal, field, apf, &mut on_step).and_then(|()| lp.stop());
+    lp.finish(result)
 }
 
 fn run_apf<R: VelocityRobot + KeypointCamera>(

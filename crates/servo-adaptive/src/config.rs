@@ -43,6 +43,14 @@ pub struct ServoConfig {
     /// Damping of the pseudo-inverse, relative to the largest singular
     /// value (0: the plain pseudo-inverse).
     pub damping: f64,
+    /// Frames in a row with missing keypoints (or stale time stamps) that
+    /// hold the robot still; one more ends the run.
+    #[serde(default = "default_max_dropout_frames")]
+    pub max_dropout_frames: usize,
+}
+
+fn default_max_dropout_frames() -> usize {
+    5
 }
 
 impl Default for ServoConfig {
@@ -65,6 +73,7 @@ impl Default for ServoConfig {
             total_timeout_secs: 600.0,
             max_condition: 1e3,
             damping: 0.05,
+            max_dropout_frames: default_max_dropout_frames(),
         }
     }
 }

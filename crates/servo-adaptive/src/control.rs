@@ -35,6 +35,9 @@ pub struct RunLog {
     pub reached_secs: Vec<f64>,
     /// Waypoints in the path.
     pub n_waypoints: usize,
+    /// Control periods the robot was held still because keypoints were
+    /// missing or a frame was stale.
+    pub held_frames: usize,
 }
 
 impl RunLog {
@@ -106,8 +109,10 @@ pub(crate) fn features(state: &ImageState, keypoints: &[usize]) -> DVector<f64> 
     )
 }
 
-/// State shared by the path follower and the APF baseline.
-pub(crate) struct Loop<'r, R> {
+/// State shared by the path follower and the APF baseline. Dropping it
+/// brings the robot to rest: every exit path stops the robot, an early
+/// return and a panic included.
+pub(crate) struct Loop<'r, R: VelocityRobot + KeypointCamera> {
     pub rig: &'r mut R,
     pub cfg: ServoConfig,
     pub limits: Vec<f64>,
@@ -115,6 +120,18 @@ pub(crate) struct Loop<'r, R> {
     pub log: RunLog,
     pub t_secs: f64,
     prev: Option<(DVector<f64>, DVector<f64>)>,
+    /// Consecutive frames with missing keypoints or a stale time stamp.
+    dropouts: usize,
+    last_frame_secs: Option<f64>,
+}
+
+impl<R: VelocityRobot + KeypointCamera> Drop for Loop<'_, R> {
+    fn drop(&mut self) {
+        // Fail safe: the stop is attempted whatever happened before.
+        if let Err(e) = self.rig.stop() {
+            tracing::error!("stopping the robot failed: {e}");
+        }
+    }
 }
 
 impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
@@ -138,32 +155,76 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
             },
             t_secs: 0.0,
             prev: None,
+            dropouts: 0,
+            last_frame_secs: None,
         })
     }
 
-    /// Captures a frame; updates the Jacobian with the last command.
+    /// Captures a frame; updates the Jacobian with the last command. A
+    /// frame with missing keypoints, or not newer than the last one, holds
+    /// the robot still for one period; more than `max_dropout_frames` in a
+    /// row end the run.
     pub fn observe(&mut self) -> Result<(ImageState, DVector<f64>), ServoError> {
-        let obs = self
-            .rig
-            .capture()
+        loop {
+            let obs = self
+                .rig
+                .capture()
+                .map_err(|e| ServoError::Device(e.to_string()))?;
+            let n_kp = self.rig.n_keypoints();
+            if obs.keypoints_px.len() != n_kp {
+                return Err(ServoError::Device(format!(
+                    "the camera gave {} keypoints, it tracks {n_kp}",
+                    obs.keypoints_px.len()
+                )));
+            }
+            let fresh =
+                obs.t_secs.is_finite() && self.last_frame_secs.is_none_or(|last| obs.t_secs > last);
+            let state = obs.complete_state().filter(|_| fresh);
+            if let Some(state) = state {
+                self.dropouts = 0;
+                self.last_frame_secs = Some(obs.t_secs);
+                let s = features(&state, &self.cfg.feature_keypoints);
+                if let Some((dq, s_prev)) = self.prev.take() {
+                    self.est.push(dq, &s - s_prev);
+                }
+                return Ok((state, s));
+            }
+            self.dropouts += 1;
+            let missing = obs.missing();
+            if self.dropouts > self.cfg.max_dropout_frames {
+                return Err(ServoError::LostTracking {
+                    missing,
+                    frames: self.dropouts,
+                    t_secs: self.t_secs,
+                });
+            }
+            tracing::warn!(
+                "holding still at t = {:.2} s: {} (frame {} of at most {})",
+                self.t_secs,
+                if fresh {
+                    format!("keypoints {missing:?} missing")
+                } else {
+                    format!("stale frame (t = {} s)", obs.t_secs)
+                },
+                self.dropouts,
+                self.cfg.max_dropout_frames
+            );
+            self.hold()?;
+        }
+    }
+
+    /// Commands zero velocity for one period: the robot decelerates to
+    /// rest. The Jacobian learns nothing from it.
+    fn hold(&mut self) -> Result<(), ServoError> {
+        let n = self.rig.n_joints();
+        let dt = self.cfg.dt_secs();
+        self.rig
+            .command_velocity(&vec![0.0; n], dt)
             .map_err(|e| ServoError::Device(e.to_string()))?;
-        let Some(state) = obs.complete_state() else {
-            return Err(ServoError::LostTracking {
-                missing: obs.missing(),
-                t_secs: self.t_secs,
-            });
-        };
-        if state.n_keypoints() != self.rig.n_keypoints() {
-            return Err(ServoError::LostTracking {
-                missing: vec![],
-                t_secs: self.t_secs,
-            });
-        }
-        let s = features(&state, &self.cfg.feature_keypoints);
-        if let Some((dq, s_prev)) = self.prev.take() {
-            self.est.push(dq, &s - s_prev);
-        }
-        Ok((state, s))
+        self.prev = None;
+        self.t_secs += dt;
+        self.log.held_frames += 1;
+        Ok(())
     }
 
     /// Commands `qdot` (saturated) for one period; remembers it for the estimator.
@@ -257,11 +318,21 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
         Ok(())
     }
 
-    pub fn stop(&mut self) {
-        // Fail safe: the stop is attempted whatever happened before.
-        if let Err(e) = self.rig.stop() {
-            tracing::error!("stopping the robot failed: {e}");
+    /// The run's result with its log.
+    pub fn finish(mut self, result: Result<(), ServoError>) -> Result<RunLog, ServoFailure> {
+        let log = std::mem::take(&mut self.log);
+        match result {
+            Ok(()) => Ok(log),
+            Err(error) => Err(ServoFailure { error, log }),
         }
+    }
+
+    /// Brings the robot to rest now and reports a failure to do so
+    /// (dropping the loop stops it again, harmlessly).
+    pub fn stop(&mut self) -> Result<(), ServoError> {
+        self.rig
+            .stop()
+            .map_err(|e| ServoError::Device(format!("stopping the robot failed: {e}")))
     }
 }
 
@@ -286,12 +357,8 @@ pub fn follow_path<R: VelocityRobot + KeypointCamera>(
             });
         }
     };
-    let result = run_path(&mut lp, path, &mut on_step);
-    lp.stop();
-    match result {
-        Ok(()) => Ok(lp.log),
-        Err(error) => Err(ServoFailure { error, log: lp.log }),
-    }
+    let result = run_path(&mut lp, path, &mut on_step).and_then(|()| lp.stop());
+    lp.finish(result)
 }
 
 fn run_path<R: VelocityRobot + KeypointCamera>(

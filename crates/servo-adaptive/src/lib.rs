@@ -14,8 +14,10 @@
 //!
 //! # Safety
 //! Anything here that commands a robot stops it (zero velocity) on every
-//! error: lost keypoints, divergence, timeout, an ill-conditioned
-//! Jacobian, a device fault. Commands never exceed the configured speed
+//! exit path, panics included: lost keypoints, divergence, timeout, an
+//! ill-conditioned Jacobian, a device fault. Short keypoint dropouts and
+//! stale frames (up to `max_dropout_frames` in a row) hold the robot
+//! still instead of ending the run. Commands never exceed the configured speed
 //! or the robot's own limits (property-tested).
 
 mod apf;
@@ -33,11 +35,16 @@ pub use jacobian::JacobianEstimator;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum ServoError {
-    /// Keypoints the controller needs were not detected.
-    #[error("lost tracking of keypoints {missing:?} at t = {t_secs:.1} s")]
+    /// Keypoints were missing (or frames stale) for more frames in a row
+    /// than the configuration allows.
+    #[error(
+        "lost tracking of keypoints {missing:?} for {frames} frames in a row at t = {t_secs:.1} s"
+    )]
     LostTracking {
-        /// Missing keypoint indices.
+        /// Missing keypoint indices in the last frame (empty: stale frames).
         missing: Vec<usize>,
+        /// Consecutive frames without a usable observation.
+        frames: usize,
         /// When.
         t_secs: f64,
     },

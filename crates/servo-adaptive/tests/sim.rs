@@ -1,16 +1,26 @@
 //! Servoing the simulated Panda: convergence, and every safety stop.
 
 use hal_panda::{SimConfig, SimPanda};
-use kspace_types::{DeviceError, ImageState, KeypointCamera, Observation, VelocityRobot};
+use kspace_types::{
+    DeviceError, ImageState, JointLimits, KeypointCamera, Observation, VelocityRobot,
+};
 use proptest::prelude::*;
 use servo_adaptive::{ServoConfig, ServoError, follow_path, saturate, score};
 
-/// Wraps a rig and records what it was told.
+/// Wraps a rig, records what it was told, and can make its camera fail.
 struct Recorder {
     sim: SimPanda,
     max_ratio: f64,
     stops: usize,
-    last: Vec<f64>,
+    /// Frames captured so far.
+    frames: usize,
+    /// Frames `[from, to)` in which no keypoint is seen.
+    blackout: Option<(usize, usize)>,
+    /// From this frame on, every frame repeats the previous time stamp.
+    stale_from: Option<usize>,
+    /// Targets set while the camera was blacked out.
+    targets_in_blackout: Vec<Vec<f64>>,
+    last_t: f64,
 }
 
 impl Recorder {
@@ -19,8 +29,26 @@ impl Recorder {
             sim: SimPanda::new(cfg).expect("valid"),
             max_ratio: 0.0,
             stops: 0,
-            last: vec![],
+            frames: 0,
+            blackout: None,
+            stale_from: None,
+            targets_in_blackout: vec![],
+            last_t: 0.0,
         }
+    }
+
+    fn in_blackout(&self) -> bool {
+        self.blackout
+            .is_some_and(|(a, b)| (a..b).contains(&self.frames.saturating_sub(1)))
+    }
+
+    /// The simulated arm's executed velocities are all zero.
+    fn at_rest(&self) -> bool {
+        self.sim
+            .ground_truth()
+            .moving_qdot_rad_s
+            .iter()
+            .all(|v| *v == 0.0)
     }
 }
 
@@ -28,20 +56,24 @@ impl VelocityRobot for Recorder {
     fn n_joints(&self) -> usize {
         self.sim.n_joints()
     }
-    fn velocity_limits_rad_s(&self) -> Vec<f64> {
-        self.sim.velocity_limits_rad_s()
+    fn limits(&self) -> JointLimits {
+        self.sim.limits()
     }
-    fn command_velocity(&mut self, q: &[f64], dt: f64) -> Result<(), DeviceError> {
+    fn set_velocity_target(&mut self, q: &[f64]) -> Result<(), DeviceError> {
         let lim = self.sim.velocity_limits_rad_s();
         for (v, l) in q.iter().zip(&lim) {
             self.max_ratio = self.max_ratio.max(v.abs() / l.min(0.6));
         }
-        self.last = q.to_vec();
-        self.sim.command_velocity(q, dt)
+        if self.in_blackout() {
+            self.targets_in_blackout.push(q.to_vec());
+        }
+        self.sim.set_velocity_target(q)
+    }
+    fn advance(&mut self, dt: f64) -> Result<(), DeviceError> {
+        self.sim.advance(dt)
     }
     fn stop(&mut self) -> Result<(), DeviceError> {
         self.stops += 1;
-        self.last = vec![0.0; self.sim.n_joints()];
         self.sim.stop()
     }
 }
@@ -50,8 +82,20 @@ impl KeypointCamera for Recorder {
     fn n_keypoints(&self) -> usize {
         self.sim.n_keypoints()
     }
+    fn image_size_px(&self) -> [u32; 2] {
+        self.sim.image_size_px()
+    }
     fn capture(&mut self) -> Result<Observation, DeviceError> {
-        self.sim.capture()
+        let mut obs = self.sim.capture()?;
+        self.frames += 1;
+        if self.in_blackout() {
+            obs.keypoints_px.iter_mut().for_each(|k| *k = None);
+        }
+        if self.stale_from.is_some_and(|f| self.frames > f) {
+            obs.t_secs = self.last_t;
+        }
+        self.last_t = obs.t_secs;
+        Ok(obs)
     }
 }
 
@@ -98,7 +142,7 @@ fn reaches_a_goal_through_waypoints_with_noise() {
         "speed limit exceeded: {}",
         rig.max_ratio
     );
-    assert_eq!(rig.stops, 1, "the run ends with a stop");
+    assert!(rig.stops >= 1 && rig.at_rest(), "the run ends at rest");
     let m = score::score(&log, 10.0);
     assert!(
         m.execution_secs > 0.0 && m.system.rise_secs.is_some(),
@@ -121,8 +165,7 @@ fn lost_keypoints_stop_the_robot() {
         matches!(err.error, ServoError::LostTracking { .. }),
         "{err}"
     );
-    assert_eq!(rig.stops, 1);
-    assert!(rig.last.iter().all(|v| *v == 0.0));
+    assert!(rig.at_rest(), "{:?}", rig.sim.ground_truth());
 }
 
 #[test]
@@ -144,7 +187,7 @@ fn wrong_gain_sign_diverges_and_stops() {
         ),
         "{err}"
     );
-    assert_eq!(rig.stops, 1);
+    assert!(rig.at_rest());
 }
 
 #[test]
@@ -161,7 +204,7 @@ fn without_exploration_the_jacobian_is_ill_conditioned() {
         matches!(err.error, ServoError::IllConditioned { .. }),
         "{err}"
     );
-    assert_eq!(rig.stops, 1);
+    assert!(rig.at_rest());
 }
 
 #[test]
@@ -180,8 +223,87 @@ fn an_observer_error_stops_the_run() {
     })
     .expect_err("must fail");
     assert!(err.to_string().contains("simulated collision"));
-    assert_eq!(rig.stops, 1);
+    assert!(rig.at_rest());
     assert_eq!(err.log.steps.len(), 60);
+}
+
+fn short_path(rig: &Recorder) -> Vec<ImageState> {
+    let start = rig.sim.ground_truth().moving_q_rad;
+    vec![target(
+        &rig.sim,
+        &[start[0] + 0.2, start[1] - 0.2, start[2]],
+    )]
+}
+
+#[test]
+fn a_short_dropout_holds_the_robot_still_and_the_run_goes_on() {
+    let mut rig = Recorder::new(SimConfig::default());
+    // Frames 53, 54 and 55 (past the 50-step initialisation) see nothing.
+    rig.blackout = Some((53, 56));
+    let path = short_path(&rig);
+    let log = follow_path(&mut rig, &path, &ServoConfig::default(), |_, _| Ok(()))
+        .expect("three missing frames are within the allowed five");
+    assert!(log.succeeded());
+    assert_eq!(log.held_frames, 3);
+    assert_eq!(rig.targets_in_blackout.len(), 3);
+    assert!(
+        rig.targets_in_blackout
+            .iter()
+            .all(|t| t.iter().all(|v| *v == 0.0)),
+        "{:?}",
+        rig.targets_in_blackout
+    );
+}
+
+#[test]
+fn a_long_dropout_stops_the_robot_with_the_reason() {
+    let mut rig = Recorder::new(SimConfig::default());
+    rig.blackout = Some((53, 200));
+    let path = short_path(&rig);
+    let err = follow_path(&mut rig, &path, &ServoConfig::default(), |_, _| Ok(()))
+        .expect_err("more than five missing frames end the run");
+    match &err.error {
+        ServoError::LostTracking {
+            missing, frames, ..
+        } => {
+            assert_eq!(*frames, 6);
+            assert_eq!(missing.len(), 9);
+        }
+        other => panic!("expected lost tracking, got {other}"),
+    }
+    assert!(err.to_string().contains("6 frames in a row"), "{err}");
+    assert!(rig.at_rest());
+}
+
+#[test]
+fn stale_frames_are_not_used_and_end_the_run() {
+    let mut rig = Recorder::new(SimConfig::default());
+    rig.stale_from = Some(53);
+    let path = short_path(&rig);
+    let err = follow_path(&mut rig, &path, &ServoConfig::default(), |_, _| Ok(()))
+        .expect_err("frames that never get newer end the run");
+    assert!(
+        matches!(&err.error, ServoError::LostTracking { missing, .. } if missing.is_empty()),
+        "{err}"
+    );
+    assert!(rig.at_rest());
+}
+
+#[test]
+fn a_panic_inside_the_loop_leaves_the_robot_at_rest() {
+    let mut rig = Recorder::new(SimConfig::default());
+    let path = short_path(&rig);
+    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let mut n = 0;
+        follow_path(&mut rig, &path, &ServoConfig::default(), |_, _| {
+            n += 1;
+            assert!(n < 55, "a bug in the observer");
+            Ok(())
+        })
+    }));
+    assert!(outcome.is_err(), "the observer panicked");
+    assert!(rig.stops >= 1);
+    assert!(rig.at_rest(), "{:?}", rig.sim.ground_truth());
 }
 
 #[test]
