@@ -16,11 +16,15 @@
 //! [`SimPanda::ground_truth`], whose [`GroundTruth`] type exists for
 //! benchmarks and scoring alone.
 
+#[cfg(feature = "franka")]
+mod franka_backend;
 mod keypoints;
 pub mod kinematics;
 mod sim;
 mod sim_collect;
 
+#[cfg(feature = "franka")]
+pub use franka_backend::{FrankaConfig, FrankaRobot};
 pub use keypoints::default_keypoints;
 pub use kspace_types::KeypointSpec;
 pub use sim::{Dynamics, GroundTruth, SimConfig, SimError, SimPanda, default_camera};

@@ -1,0 +1,203 @@
+//! The Franka backend end to end against a real FCI server on the loopback
+//! interface: franka-sim (MuJoCo physics, the FR3's protocol v10, the real
+//! robot's motion-limit checks enforced, so a command over Franka's
+//! velocity, acceleration or jerk limits aborts the motion with a reflex).
+//!
+//! Needs feature `franka` and `KSPACE_FRANKA_SIM_PYTHON` naming a Python
+//! with `franka-sim` installed (`cargo xtask test` makes one); without it
+//! each server test says it was skipped and why.
+
+#![cfg(feature = "franka")]
+
+use std::net::{TcpListener, TcpStream};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use hal_panda::{FrankaConfig, FrankaRobot};
+use kspace_types::{DeviceError, JointReadout, VelocityRobot};
+
+/// A franka-sim server on a free loopback port, killed on drop.
+struct Server {
+    child: Child,
+    port: u16,
+}
+
+/// The server's log goes to `target/franka-sim-TEST.log`, for a look
+/// after a failure.
+fn server_log(test: &str) -> Stdio {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../target");
+    std::fs::File::create(dir.join(format!("franka-sim-{test}.log")))
+        .map_or_else(|_| Stdio::null(), Stdio::from)
+}
+
+impl Server {
+    /// Starts the server, or says why the test is skipped.
+    fn start(test: &str) -> Option<Self> {
+        let Ok(python) = std::env::var("KSPACE_FRANKA_SIM_PYTHON") else {
+            eprintln!(
+                "skipped {test}: KSPACE_FRANKA_SIM_PYTHON is not set (a Python with franka-sim; `cargo xtask test` provides one)"
+            );
+            return None;
+        };
+        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let port = TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .expect("a free loopback port")
+            .port();
+        let child = Command::new(&python)
+            .arg("-u")
+            .arg(root.join("fixtures/franka-sim/serve.py"))
+            .arg(port.to_string())
+            .env("FR3_MJCF", root.join("fixtures/franka-sim/fr3.xml"))
+            .stdout(server_log(test))
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start franka-sim with {python}: {e}"));
+        let mut server = Self { child, port };
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while TcpStream::connect(("127.0.0.1", port)).is_err() {
+            if let Ok(Some(status)) = server.child.try_wait() {
+                panic!("franka-sim exited with {status} before listening");
+            }
+            assert!(
+                Instant::now() < deadline,
+                "franka-sim did not listen within 60 s"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        // The probe connection above used the server's one client slot;
+        // give it a moment to get ready for the next.
+        std::thread::sleep(Duration::from_millis(1500));
+        Some(server)
+    }
+
+    fn host(&self) -> String {
+        format!("127.0.0.1:{}", self.port)
+    }
+
+    fn connect(&self) -> FrankaRobot {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            match FrankaRobot::connect(FrankaConfig::new(&self.host())) {
+                Ok(r) => return r,
+                Err(e) if Instant::now() < deadline => {
+                    eprintln!("retrying the connection: {e}");
+                    std::thread::sleep(Duration::from_millis(500));
+                }
+                Err(e) => panic!("cannot connect to franka-sim: {e}"),
+            }
+        }
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+#[test]
+fn an_unreachable_arm_fails_fast_and_cleanly() {
+    let port = TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port();
+    let t = Instant::now();
+    let err = FrankaRobot::connect(FrankaConfig::new(&format!("127.0.0.1:{port}")))
+        .expect_err("nothing listens there");
+    assert!(matches!(err, DeviceError::Unavailable(_)), "{err}");
+    assert!(err.to_string().contains("cannot connect"), "{err}");
+    assert!(
+        t.elapsed() < Duration::from_secs(5),
+        "took {:?}",
+        t.elapsed()
+    );
+}
+
+#[test]
+fn a_streamed_motion_moves_the_arm_within_the_limits_and_ends_at_rest() {
+    let Some(server) = Server::start("a_streamed_motion") else {
+        return;
+    };
+    let mut robot = server.connect();
+    assert_eq!(
+        robot.server_version(),
+        10,
+        "franka-sim speaks the FR3's protocol"
+    );
+    let q0 = robot.read_joints_rad().expect("state");
+    assert_eq!(q0.len(), 7);
+    // 2 s of targets at 20 Hz: joints 2, 4 and 6 out and back, with steps
+    // the rate limiter must smooth (the server aborts any command over
+    // Franka's limits).
+    let dt = 0.05;
+    for k in 0..40 {
+        let s = if k < 20 { 1.0 } else { -1.0 };
+        robot
+            .command_velocity(&[0.2 * s, -0.3 * s, 0.4 * s], dt)
+            .unwrap_or_else(|e| panic!("step {k}: {e}"));
+    }
+    robot.stop().expect("stops cleanly");
+    let dq = robot.joint_velocities_rad_s();
+    assert!(dq.iter().all(|v| v.abs() < 0.02), "not at rest: {dq:?}");
+    let q1 = robot.read_joints_rad().expect("state");
+    let moved: f64 = [1, 3, 5].iter().map(|&j| (q1[j] - q0[j]).abs()).sum();
+    let peak = robot.peak_velocity_rad_s();
+    assert!(peak[1] > 0.2, "the arm barely moved: peak {peak:?}");
+    assert!(
+        moved < 0.2,
+        "out and back should return near the start: {moved}"
+    );
+    for (p, l) in peak.iter().zip(robot.velocity_limits_rad_s()) {
+        assert!(*p <= l, "peak {p} over the limit {l}");
+    }
+    assert_eq!(robot.watchdog_trips(), 0);
+    // A second motion starts and ends as cleanly.
+    robot.command_velocity(&[0.0, 0.1, 0.0], dt).expect("moves");
+    robot.stop().expect("stops");
+}
+
+#[test]
+fn the_watchdog_brings_a_quiet_controllers_arm_to_rest() {
+    let Some(server) = Server::start("the_watchdog") else {
+        return;
+    };
+    let mut robot = server.connect();
+    robot
+        .command_velocity(&[0.0, 0.3, 0.0], 0.05)
+        .expect("moves");
+    // The controller goes quiet (a hung vision pipeline).
+    std::thread::sleep(Duration::from_millis(600));
+    let dq = robot.joint_velocities_rad_s();
+    assert!(dq[3].abs() < 0.02, "still moving: {dq:?}");
+    assert_eq!(robot.watchdog_trips(), 1);
+    robot.stop().expect("stops");
+}
+
+#[test]
+fn a_connection_lost_mid_motion_is_a_clear_error_not_a_hang() {
+    let Some(mut server) = Server::start("a_connection_lost") else {
+        return;
+    };
+    let mut robot = server.connect();
+    robot
+        .command_velocity(&[0.0, 0.2, 0.0], 0.05)
+        .expect("moves");
+    server.child.kill().expect("kill the server");
+    let t = Instant::now();
+    let mut err = None;
+    while t.elapsed() < Duration::from_secs(5) {
+        if let Err(e) = robot.command_velocity(&[0.0, 0.2, 0.0], 0.05) {
+            err = Some(e);
+            break;
+        }
+    }
+    let err = err.expect("the lost connection must surface within 5 s");
+    assert!(matches!(err, DeviceError::Fault(_)), "{err}");
+    eprintln!("reported: {err}");
+    let t = Instant::now();
+    drop(robot);
+    assert!(t.elapsed() < Duration::from_secs(5), "drop hung");
+}
