@@ -129,26 +129,107 @@ fn planner_app(root: &Path, args: &[String]) -> Result<()> {
     run_cmd(app, &format!("planner-app {}", args.join(" ")))
 }
 
+/// The optional backends `cargo xtask test` builds, lints and tests too.
+const FEATURES: &str = "planner-app/franka";
+
+fn clippy(root: &Path, features: Option<&str>) -> Result<()> {
+    let mut clippy = cargo();
+    clippy
+        .current_dir(root)
+        .args(["clippy", "--workspace", "--all-targets", "--quiet"]);
+    if let Some(f) = features {
+        clippy.args(["--features", f]);
+    }
+    clippy.args(["--", "-D", "warnings"]);
+    let what = match features {
+        Some(f) => format!("cargo clippy --workspace --all-targets --features {f} -- -D warnings"),
+        None => "cargo clippy --workspace --all-targets -- -D warnings".to_owned(),
+    };
+    run_cmd(clippy, &what)
+}
+
 fn test(root: &Path) -> Result<()> {
     setup::all(root)?;
+    let franka_python = setup::franka_sim(root)?;
     let mut fmt = cargo();
     fmt.current_dir(root).args(["fmt", "--all", "--check"]);
     run_cmd(fmt, "cargo fmt --all --check")?;
-    let mut clippy = cargo();
-    clippy.current_dir(root).args([
-        "clippy",
-        "--workspace",
-        "--all-targets",
-        "--quiet",
-        "--",
-        "-D",
-        "warnings",
-    ]);
-    run_cmd(
-        clippy,
-        "cargo clippy --workspace --all-targets -- -D warnings",
-    )?;
+    clippy(root, None)?;
+    clippy(root, Some(FEATURES))?;
     let mut tests = cargo();
-    tests.current_dir(root).args(["test", "--workspace"]);
-    run_cmd(tests, "cargo test --workspace")
+    tests
+        .current_dir(root)
+        .args(["test", "--workspace", "--features", FEATURES])
+        .env("KSPACE_FRANKA_SIM_PYTHON", &franka_python);
+    run_cmd(
+        tests,
+        &format!(
+            "cargo test --workspace --features {FEATURES} (franka-sim for the Franka backend)"
+        ),
+    )?;
+    franka_drive(root, &franka_python)
+}
+
+/// Starts franka-sim on loopback (motion limits enforced) and drives a
+/// short motion through `planner-app robot check --motion`; fails on any
+/// error or on a limit violation in the server's log.
+fn franka_drive(root: &Path, python: &Path) -> Result<()> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .context("no free loopback port")?
+        .port();
+    let log_path = root.join("target/franka-sim-drive.log");
+    let log = std::fs::File::create(&log_path)
+        .with_context(|| format!("cannot create {}", log_path.display()))?;
+    eprintln!(
+        "xtask: franka-sim on 127.0.0.1:{port}, log {}",
+        log_path.display()
+    );
+    let mut server = Command::new(python)
+        .arg("-u")
+        .arg(root.join("fixtures/franka-sim/serve.py"))
+        .arg(port.to_string())
+        .env("FR3_MJCF", root.join("fixtures/franka-sim/fr3.xml"))
+        .stdout(log)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .context("cannot start franka-sim")?;
+    let result = (|| -> Result<()> {
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+        while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+            if std::time::Instant::now() > deadline {
+                bail!("franka-sim did not listen within 60 s");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(200));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(1500));
+        let mut app = cargo();
+        app.current_dir(root).args([
+            "run",
+            "--quiet",
+            "--package",
+            "planner-app",
+            "--features",
+            FEATURES,
+            "--",
+            "robot",
+            "check",
+            "--robot",
+            &format!("franka:127.0.0.1:{port}"),
+            "--motion",
+        ]);
+        run_cmd(
+            app,
+            "planner-app robot check --robot franka:... --motion against franka-sim",
+        )?;
+        let text = std::fs::read_to_string(&log_path).unwrap_or_default();
+        if let Some(line) = text.lines().find(|l| l.contains("motion limit violated")) {
+            bail!("franka-sim reported a limit violation: {line}");
+        }
+        eprintln!("xtask: franka-sim reported no limit violation");
+        Ok(())
+    })();
+    let _ = server.kill();
+    let _ = server.wait();
+    result
 }

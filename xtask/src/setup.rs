@@ -18,6 +18,67 @@ const CUDA_CUPTI: &str = "nvidia-cuda-cupti==13.0.85";
 /// Debian packages for the `opencv` crate.
 const APT_PACKAGES: [&str; 3] = ["libopencv-dev", "clang", "libclang-dev"];
 
+/// The FCI simulation server the Franka backend is tested against.
+const FRANKA_SIM: &str = "franka-sim==1.1.7";
+
+/// franka-sim from PyPI in a virtual environment under `.cache/franka-sim`
+/// (made once): the server the Franka backend's tests drive. Returns its
+/// Python.
+pub fn franka_sim(root: &Path) -> Result<PathBuf> {
+    let venv = root.join(".cache/franka-sim");
+    let python = venv.join("bin/python");
+    let works = |p: &Path| {
+        Command::new(p)
+            .args(["-c", "import franka_sim, mujoco"])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    if works(&python) {
+        return Ok(python);
+    }
+    let has_venv = Command::new("python3")
+        .args(["-c", "import ensurepip, venv"])
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !has_venv {
+        let mut install = Command::new("apt-get");
+        install.env("DEBIAN_FRONTEND", "noninteractive").args([
+            "install",
+            "-y",
+            "-qq",
+            "--no-install-recommends",
+            "python3-venv",
+        ]);
+        run_cmd(install, "apt-get install python3-venv")?;
+    }
+    let mut mk = Command::new("python3");
+    mk.arg("-m").arg("venv").arg("--clear").arg(&venv);
+    run_cmd(mk, &format!("python3 -m venv {}", venv.display()))?;
+    let mut pip = Command::new(&python);
+    pip.args([
+        "-m",
+        "pip",
+        "install",
+        "-q",
+        "--disable-pip-version-check",
+        FRANKA_SIM,
+    ]);
+    run_cmd(
+        pip,
+        &format!("pip install {FRANKA_SIM} (MuJoCo physics, about 60 MB)"),
+    )?;
+    if !works(&python) {
+        bail!(
+            "{FRANKA_SIM} installed into {} but does not import",
+            venv.display()
+        );
+    }
+    Ok(python)
+}
+
 /// Everything the workspace needs to build and run.
 pub fn all(root: &Path) -> Result<PathBuf> {
     opencv()?;

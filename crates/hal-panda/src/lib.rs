@@ -20,6 +20,7 @@
 mod franka_backend;
 mod keypoints;
 pub mod kinematics;
+mod robot_spec;
 mod sim;
 mod sim_collect;
 
@@ -27,5 +28,6 @@ mod sim_collect;
 pub use franka_backend::{FrankaConfig, FrankaRobot};
 pub use keypoints::default_keypoints;
 pub use kspace_types::KeypointSpec;
+pub use robot_spec::{MotionCheck, RobotSpec, check_motion};
 pub use sim::{Dynamics, GroundTruth, SimConfig, SimError, SimPanda, default_camera};
 pub use sim_collect::{SWEEP_MARGIN_RAD, SimCollect, sweep_ranges};

@@ -13,6 +13,7 @@ mod model_cmd;
 mod plan_cmd;
 mod report;
 mod roadmap_cmd;
+mod robot_cmd;
 mod run_cmd;
 mod sim_run;
 
@@ -38,6 +39,9 @@ enum Command {
     /// Build, inspect and export roadmaps.
     #[command(subcommand)]
     Roadmap(roadmap_cmd::RoadmapCommand),
+    /// Check the robot and camera (`robot check [--robot franka:HOST] [--motion]`).
+    #[command(subcommand)]
+    Robot(robot_cmd::RobotCommand),
     /// Plan a collision-free path in image space.
     Plan(plan_cmd::PlanArgs),
     /// Plan and servo the simulated Panda along the path.
@@ -61,6 +65,7 @@ fn main() {
         Command::Dataset(c) => dataset_cmd::run(c),
         Command::Model(c) => model_cmd::run(c),
         Command::Roadmap(c) => roadmap_cmd::run(c),
+        Command::Robot(c) => robot_cmd::run(c),
         Command::Plan(a) => plan_cmd::run(&a),
         Command::Run(a) => run_cmd::run(&a),
         Command::Experiment(a) => experiment_cmd::run(&a),

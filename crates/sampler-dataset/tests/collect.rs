@@ -67,7 +67,7 @@ fn collection_through_the_traits_reproduces_the_simulator_collection() {
     assert_eq!(ds.frames().len(), 2132);
     assert_eq!(ds.node_frames().len(), 427);
     assert_eq!((drops.out_of_view, drops.below_table), (409, 459));
-    assert!((sx - 14_082_092.603_250_191).abs() < 1e-5, "{sx}");
+    assert!((sx - 14_082_092.603_250_19).abs() < 1e-5, "{sx}");
     assert!((sv - -33.755_423_999_999).abs() < 1e-9, "{sv}");
 }
 
