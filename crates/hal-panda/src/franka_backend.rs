@@ -403,11 +403,7 @@ impl VelocityRobot for FrankaRobot {
     }
 
     fn advance(&mut self, duration_secs: f64) -> Result<(), DeviceError> {
-        if !(duration_secs.is_finite() && duration_secs >= 0.0) {
-            return Err(DeviceError::CommandRefused(format!(
-                "duration {duration_secs} s must be finite and >= 0"
-            )));
-        }
+        kspace_types::safety::check_duration(duration_secs)?;
         // Keep a steady period: wake `duration_secs` after the last wake,
         // or from now when the caller fell behind.
         let now = Instant::now();

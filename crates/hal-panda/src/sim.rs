@@ -370,11 +370,7 @@ impl VelocityRobot for SimPanda {
     }
 
     fn advance(&mut self, duration_secs: f64) -> Result<(), DeviceError> {
-        if !(duration_secs.is_finite() && duration_secs >= 0.0) {
-            return Err(DeviceError::CommandRefused(format!(
-                "duration {duration_secs} s must be finite and >= 0"
-            )));
-        }
+        kspace_types::safety::check_duration(duration_secs)?;
         let h = 1.0 / self.config.integration_hz;
         // Whole ticks, then the remainder, so the simulated time is
         // exactly `duration_secs`.

@@ -129,6 +129,20 @@ impl JointLimits {
     }
 }
 
+/// Checks a duration given to [`crate::VelocityRobot::advance`].
+///
+/// # Errors
+/// [`DeviceError::CommandRefused`] for a negative or non-finite duration.
+pub fn check_duration(duration_secs: f64) -> Result<(), DeviceError> {
+    if duration_secs.is_finite() && duration_secs >= 0.0 {
+        Ok(())
+    } else {
+        Err(DeviceError::CommandRefused(format!(
+            "duration {duration_secs} s must be finite and >= 0"
+        )))
+    }
+}
+
 /// Timing of the robot-side loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StreamConfig {
