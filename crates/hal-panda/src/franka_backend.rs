@@ -370,13 +370,9 @@ fn control_loop(robot: &Robot, shared: &Mutex<Shared>, joints: &[usize]) {
     })();
     let mut s = lock(shared);
     s.running = false;
-    // The stream's state belongs to the motion that ended: rest.
-    s.stream.request_stop();
-    let limits = s.stream.limits().clone();
-    let config = *s.stream.config();
-    if let Ok(fresh) = VelocityStream::new(limits, config) {
-        s.stream = fresh;
-    }
+    // The stream's state belongs to the motion that ended: the next one
+    // starts from rest (the robot's own motion start requires it).
+    s.stream.reset_to_rest();
     if let Err(e) = result {
         tracing::error!("{e}");
         s.fault.get_or_insert(e);
@@ -445,8 +441,11 @@ impl VelocityRobot for FrankaRobot {
 
 impl JointReadout for FrankaRobot {
     fn read_joints_rad(&mut self) -> Result<Vec<f64>, DeviceError> {
-        if lock(&self.shared).running {
-            return Ok(lock(&self.shared).q_rad.to_vec());
+        {
+            let s = lock(&self.shared);
+            if s.running {
+                return Ok(s.q_rad.to_vec());
+            }
         }
         let state = self
             .robot

@@ -174,6 +174,7 @@ fn the_watchdog_brings_a_quiet_controllers_arm_to_rest() {
     assert!(dq[3].abs() < 0.02, "still moving: {dq:?}");
     assert_eq!(robot.watchdog_trips(), 1);
     robot.stop().expect("stops");
+    assert_eq!(robot.watchdog_trips(), 1, "the count outlives the motion");
 }
 
 #[test]

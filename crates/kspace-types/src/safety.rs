@@ -243,6 +243,16 @@ impl VelocityStream {
         self.target.iter_mut().for_each(|t| *t = 0.0);
     }
 
+    /// Puts the stream at rest with a zero target, as at the start of a
+    /// new motion; the watchdog's trip count is kept.
+    pub fn reset_to_rest(&mut self) {
+        self.target.iter_mut().for_each(|t| *t = 0.0);
+        self.velocity.iter_mut().for_each(|v| *v = 0.0);
+        self.acceleration.iter_mut().for_each(|a| *a = 0.0);
+        self.target_age_secs = 0.0;
+        self.tripped = false;
+    }
+
     /// The current target, rad/s.
     pub fn target(&self) -> &[f64] {
         &self.target
@@ -417,6 +427,10 @@ mod tests {
         assert!(s.at_rest(), "{:?}", s.velocity());
         s.set_target(&[0.1, 0.0]).expect("within limits");
         assert!(!s.watchdog_tripped(), "a fresh target re-arms it");
+        s.tick(0.001);
+        s.reset_to_rest();
+        assert!(s.at_rest() && s.target() == [0.0, 0.0]);
+        assert_eq!(s.watchdog_trips(), 1, "a reset keeps the count");
     }
 
     #[test]
