@@ -54,17 +54,9 @@ pub fn follow_apf<R: VelocityRobot + KeypointCamera>(
     apf: &ApfConfig,
     mut on_step: impl FnMut(&StepLog, &R) -> Result<(), ServoError>,
 ) -> Result<RunLog, ServoFailure> {
-    let mut lp = match Loop::new(rig, cfg, 1) {
-        Ok(lp) => lp,
-        Err(error) => {
-            return Err(ServoFailure {
-                error,
-                log: RunLog::default(),
-            });
-        }
-    };
-    let result = run_apf(&mut lp, goal, field, apf, &mut on_step).and_then(|()| lp.stop());
-    lp.finish(result)
+    Loop::drive(rig, cfg, 1, |lp| {
+        run_apf(lp, goal, field, apf, &mut on_step)
+    })
 }
 
 fn run_apf<R: VelocityRobot + KeypointCamera>(

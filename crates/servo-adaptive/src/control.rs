@@ -3,7 +3,7 @@
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
-use kspace_types::{ImageState, KeypointCamera, VelocityRobot};
+use kspace_types::{ImageState, KeypointCamera, StopGuard, VelocityRobot};
 
 use crate::{JacobianEstimator, ServoConfig, ServoError};
 
@@ -109,11 +109,11 @@ pub(crate) fn features(state: &ImageState, keypoints: &[usize]) -> DVector<f64> 
     )
 }
 
-/// State shared by the path follower and the APF baseline. Dropping it
-/// brings the robot to rest: every exit path stops the robot, an early
-/// return and a panic included.
+/// State shared by the path follower and the APF baseline. It holds the
+/// rig in a [`StopGuard`], so dropping it brings the robot to rest: every
+/// exit path stops the robot, an early return and a panic included.
 pub(crate) struct Loop<'r, R: VelocityRobot + KeypointCamera> {
-    pub rig: &'r mut R,
+    pub rig: StopGuard<'r, R>,
     pub cfg: ServoConfig,
     pub limits: Vec<f64>,
     pub est: JacobianEstimator,
@@ -123,15 +123,6 @@ pub(crate) struct Loop<'r, R: VelocityRobot + KeypointCamera> {
     /// Consecutive frames with missing keypoints or a stale time stamp.
     dropouts: usize,
     last_frame_secs: Option<f64>,
-}
-
-impl<R: VelocityRobot + KeypointCamera> Drop for Loop<'_, R> {
-    fn drop(&mut self) {
-        // Fail safe: the stop is attempted whatever happened before.
-        if let Err(e) = self.rig.stop() {
-            tracing::error!("stopping the robot failed: {e}");
-        }
-    }
 }
 
 impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
@@ -146,7 +137,7 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
         let m = cfg.feature_keypoints.len() * 2;
         Ok(Self {
             est: JacobianEstimator::new(m, n, cfg.window, cfg.ridge),
-            rig,
+            rig: StopGuard::new(rig),
             cfg: cfg.clone(),
             limits,
             log: RunLog {
@@ -313,14 +304,26 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
             qdot_rad_s,
             state,
         };
-        on_step(&step, self.rig)?;
+        on_step(&step, &self.rig)?;
         self.log.steps.push(step);
         Ok(())
     }
 
-    /// The run's result with its log.
-    pub fn finish(mut self, result: Result<(), ServoError>) -> Result<RunLog, ServoFailure> {
-        let log = std::mem::take(&mut self.log);
+    /// Runs `body` on a loop over `rig`, brings the robot to rest, and
+    /// returns the log, or the first error with the log until then: the
+    /// frame shared by [`follow_path`] and [`crate::follow_apf`].
+    pub fn drive(
+        rig: &'r mut R,
+        cfg: &ServoConfig,
+        n_waypoints: usize,
+        body: impl FnOnce(&mut Self) -> Result<(), ServoError>,
+    ) -> Result<RunLog, ServoFailure> {
+        let mut lp = Self::new(rig, cfg, n_waypoints).map_err(|error| ServoFailure {
+            error,
+            log: RunLog::default(),
+        })?;
+        let result = body(&mut lp).and_then(|()| lp.stop());
+        let log = std::mem::take(&mut lp.log);
         match result {
             Ok(()) => Ok(log),
             Err(error) => Err(ServoFailure { error, log }),
@@ -348,17 +351,7 @@ pub fn follow_path<R: VelocityRobot + KeypointCamera>(
     cfg: &ServoConfig,
     mut on_step: impl FnMut(&StepLog, &R) -> Result<(), ServoError>,
 ) -> Result<RunLog, ServoFailure> {
-    let mut lp = match Loop::new(rig, cfg, path.len()) {
-        Ok(lp) => lp,
-        Err(error) => {
-            return Err(ServoFailure {
-                error,
-                log: RunLog::default(),
-            });
-        }
-    };
-    let result = run_path(&mut lp, path, &mut on_step).and_then(|()| lp.stop());
-    lp.finish(result)
+    Loop::drive(rig, cfg, path.len(), |lp| run_path(lp, path, &mut on_step))
 }
 
 fn run_path<R: VelocityRobot + KeypointCamera>(
