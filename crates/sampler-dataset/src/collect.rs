@@ -219,11 +219,9 @@ pub fn collect<R: VelocityRobot + KeypointCamera + ?Sized>(
     record: &RigRecord,
     progress: impl FnMut(usize, usize),
 ) -> Result<(Dataset, DropCounts), DatasetError> {
-    let start = start_rad.to_vec();
     collect_impl(
         rig,
-        &mut |_| Ok(None),
-        Some(start),
+        Tracking::DeadReckoning(start_rad.to_vec()),
         config,
         record,
         progress,
@@ -244,15 +242,20 @@ pub fn collect_with_readout<R: VelocityRobot + KeypointCamera + JointReadout + ?
 ) -> Result<(Dataset, DropCounts), DatasetError> {
     collect_impl(
         rig,
-        &mut |r: &mut R| r.read_joints_rad().map(Some),
-        None,
+        Tracking::Readout(&mut |r: &mut R| r.read_joints_rad()),
         config,
         record,
         progress,
     )
 }
 
-type Readout<'a, R> = dyn FnMut(&mut R) -> Result<Option<Vec<f64>>, DeviceError> + 'a;
+/// Where the commanded joints are during collection.
+enum Tracking<'a, R: ?Sized> {
+    /// The start plus the integral of the commands.
+    DeadReckoning(Vec<f64>),
+    /// The robot's joint read-out (all of the arm's joints).
+    Readout(&'a mut dyn FnMut(&mut R) -> Result<Vec<f64>, DeviceError>),
+}
 
 fn robot_err(e: impl std::fmt::Display) -> DatasetError {
     DatasetError::Robot(e.to_string())
@@ -260,8 +263,7 @@ fn robot_err(e: impl std::fmt::Display) -> DatasetError {
 
 fn collect_impl<R: VelocityRobot + KeypointCamera + ?Sized>(
     rig: &mut R,
-    read: &mut Readout<'_, R>,
-    dead_reckoning_start: Option<Vec<f64>>,
+    mut tracking: Tracking<'_, R>,
     config: &CollectConfig,
     record: &RigRecord,
     mut progress: impl FnMut(usize, usize),
@@ -277,10 +279,9 @@ fn collect_impl<R: VelocityRobot + KeypointCamera + ?Sized>(
     }
     let joint_ids = rig.joint_ids();
     let image_size_px = rig.image_size_px();
-    let turnarounds = if dead_reckoning_start.is_some() {
-        Turnarounds::DeadReckoning
-    } else {
-        Turnarounds::Readout
+    let turnarounds = match tracking {
+        Tracking::DeadReckoning(_) => Turnarounds::DeadReckoning,
+        Tracking::Readout(_) => Turnarounds::Readout,
     };
     let speeds = config.sweep_velocities_rad_s();
     let frame_period = 1.0 / config.frame_hz;
@@ -288,15 +289,13 @@ fn collect_impl<R: VelocityRobot + KeypointCamera + ?Sized>(
     // Where the commanded joints are: read out, or dead-reckoned.
     let mut position =
         |rig: &mut R, commanded: &[f64]| -> Result<(Vec<f64>, Option<Vec<f64>>), DatasetError> {
-            match &dead_reckoning_start {
-                Some(start) => Ok((
+            match &mut tracking {
+                Tracking::DeadReckoning(start) => Ok((
                     start.iter().zip(commanded).map(|(s, c)| s + c).collect(),
                     None,
                 )),
-                None => {
-                    let all = read(rig).map_err(robot_err)?.ok_or_else(|| {
-                        DatasetError::Robot("the robot has no joint read-out".into())
-                    })?;
+                Tracking::Readout(read) => {
+                    let all = read(rig).map_err(robot_err)?;
                     let moving = joint_ids
                         .iter()
                         .map(|&j| {
