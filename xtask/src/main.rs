@@ -203,10 +203,14 @@ fn franka_drive(root: &Path, python: &Path) -> Result<()> {
             std::thread::sleep(std::time::Duration::from_millis(200));
         }
         std::thread::sleep(std::time::Duration::from_millis(1500));
+        // The test profile: `cargo test` has just built this binary with
+        // it, so nothing is compiled again.
         let mut app = cargo();
         app.current_dir(root).args([
             "run",
             "--quiet",
+            "--profile",
+            "test",
             "--package",
             "planner-app",
             "--features",
