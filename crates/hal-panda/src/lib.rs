@@ -20,6 +20,7 @@
 mod franka_backend;
 mod keypoints;
 pub mod kinematics;
+mod recorded;
 mod robot_spec;
 mod sim;
 mod sim_collect;
@@ -28,6 +29,7 @@ mod sim_collect;
 pub use franka_backend::{FrankaConfig, FrankaRobot};
 pub use keypoints::default_keypoints;
 pub use kspace_types::KeypointSpec;
+pub use recorded::{RecordedCamera, frame_to_bgr, write_video};
 pub use robot_spec::{MotionCheck, RobotSpec, check_motion};
 pub use sim::{Dynamics, GroundTruth, SimConfig, SimError, SimPanda, default_camera};
 pub use sim_collect::{SWEEP_MARGIN_RAD, SimCollect, sweep_ranges};

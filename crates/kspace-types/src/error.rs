@@ -42,6 +42,12 @@ pub enum TypesError {
         /// The count found.
         found: usize,
     },
+    /// A frame's pixels do not match its size, or its time is not finite.
+    #[error("invalid frame: {reason}")]
+    InvalidFrame {
+        /// What is wrong with it.
+        reason: String,
+    },
     /// A camera model is not usable.
     #[error("invalid camera model: {reason}")]
     InvalidCamera {

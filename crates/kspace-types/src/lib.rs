@@ -15,12 +15,15 @@
 //! * [`safety`]: the robot side of the streaming velocity interface
 //!   (rate limiter, watchdog) and [`StopGuard`], which brings a robot to
 //!   rest on every exit path.
+//! * [`FrameSource`], [`KeypointDetector`], [`DetectingCamera`]: cameras
+//!   that give pictures, and what turns pictures into keypoints.
 //! * [`KeypointSpec`]: named points on a robot's links.
 
 mod camera;
 mod checksum;
 pub mod container;
 mod error;
+mod frames;
 mod image_state;
 mod joints;
 mod keypoints;
@@ -30,6 +33,10 @@ mod traits;
 pub use camera::{CameraModel, Intrinsics};
 pub use checksum::{Fnv1a64, fnv1a64};
 pub use error::TypesError;
+pub use frames::{
+    DetectingCamera, Detection, Distortion, Frame, FrameDrops, FrameSource, FrameSourceInfo,
+    KeypointDetector,
+};
 pub use image_state::{AsImageState, ImageState, squared_distance};
 pub use joints::{HasJoints, JointVector, Sample};
 pub use keypoints::KeypointSpec;
