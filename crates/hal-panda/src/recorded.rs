@@ -165,7 +165,7 @@ impl RecordedCamera {
         }
     }
 
-    fn to_frame(&mut self, mat: &Mat, t: f64, what: &str) -> Result<Frame, DeviceError> {
+    fn make_frame(&mut self, mat: &Mat, t: f64, what: &str) -> Result<Frame, DeviceError> {
         let size = mat_size(mat);
         if size != self.size {
             return Err(DeviceError::Fault(format!(
@@ -211,7 +211,7 @@ impl FrameSource for RecordedCamera {
                     }
                 };
                 let t = self.video_time(t);
-                self.to_frame(&mat, t, &what).map(Some)
+                self.make_frame(&mat, t, &what).map(Some)
             }
             Input::Frames { files, times } => {
                 let i = self.seq as usize;
@@ -224,7 +224,7 @@ impl FrameSource for RecordedCamera {
                 let t = times.as_ref().map_or(i as f64 / self.fps, |t| t[i]);
                 let mat = read_image(&file)?;
                 let what = format!("image {}", file.display());
-                self.to_frame(&mat, t, &what).map(Some)
+                self.make_frame(&mat, t, &what).map(Some)
             }
         }
     }

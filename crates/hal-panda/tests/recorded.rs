@@ -1,5 +1,7 @@
 //! The recorded camera replays a video and an image folder made here.
 
+#![allow(clippy::unwrap_used)]
+
 use std::path::Path;
 
 use hal_panda::{RecordedCamera, frame_to_bgr, write_video};

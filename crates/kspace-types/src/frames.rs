@@ -245,16 +245,16 @@ impl<F: FrameSource, D: KeypointDetector> DetectingCamera<F, D> {
             if let Some(seen) = self.last_seq_seen.replace(frame.seq()) {
                 self.drops.skipped_by_source += frame.seq().saturating_sub(seen + 1);
             }
-            if let Some((seq, t)) = self.last {
-                if frame.t_secs() <= t {
-                    self.drops.out_of_order += 1;
-                    tracing::debug!(
-                        "dropped frame {} at {:.4} s: not after frame {seq} at {t:.4} s",
-                        frame.seq(),
-                        frame.t_secs()
-                    );
-                    continue;
-                }
+            if let Some((seq, t)) = self.last
+                && frame.t_secs() <= t
+            {
+                self.drops.out_of_order += 1;
+                tracing::debug!(
+                    "dropped frame {} at {:.4} s: not after frame {seq} at {t:.4} s",
+                    frame.seq(),
+                    frame.t_secs()
+                );
+                continue;
             }
             self.last = Some((frame.seq(), frame.t_secs()));
             return Ok(frame);
