@@ -5,7 +5,8 @@
 //! heavy work. Paths resolve from the project root, wherever it is called.
 //!
 //! ```text
-//! cargo xtask setup                 provide libtorch (PyPI wheel) and OpenCV (Debian)
+//! cargo xtask setup [--realsense]   provide libtorch (PyPI wheel) and OpenCV (Debian);
+//!                                 librealsense2 (pyrealsense2 wheel) for feature realsense
 //! cargo xtask collect [ARGS]        collect a dataset on the simulator (planner-app dataset collect)
 //! cargo xtask train [ARGS]          train the learned distance (planner-app model train)
 //! cargo xtask test                  fmt check, clippy -D warnings, every test
@@ -23,7 +24,8 @@ const USAGE: &str = "\
 usage: cargo xtask <command> [args]
 
 commands:
-  setup      provide libtorch (built from the PyPI torch wheel, or $LIBTORCH) and OpenCV (Debian)
+  setup      provide libtorch (built from the PyPI torch wheel, or $LIBTORCH) and OpenCV (Debian);
+             with --realsense also librealsense2 (from the pyrealsense2 wheel) for feature realsense
   collect    collect a dataset on the simulator; args go to `planner-app dataset collect`
              (default: --out data/dataset)
   train      train the learned distance; args go to `planner-app model train`
@@ -50,7 +52,14 @@ fn run() -> Result<()> {
     let root = project_root();
     std::env::set_current_dir(&root).with_context(|| format!("cannot enter {}", root.display()))?;
     match command.as_str() {
-        "setup" => setup::all(&root).map(|_| ()),
+        "setup" => {
+            setup::all(&root)?;
+            if rest.iter().any(|a| a == "--realsense") {
+                let pc = setup::librealsense(&root)?;
+                pkg_config_path(&pc)?;
+            }
+            Ok(())
+        }
         "collect" => {
             let mut app = vec!["dataset".to_owned(), "collect".to_owned()];
             if !rest.iter().any(|a| a == "--out") {
@@ -130,7 +139,24 @@ fn planner_app(root: &Path, args: &[String]) -> Result<()> {
 }
 
 /// The optional backends `cargo xtask test` builds, lints and tests too.
-const FEATURES: &str = "planner-app/franka";
+const FEATURES: &str = "planner-app/franka,planner-app/realsense";
+
+/// Checks that cargo's builds will find librealsense2's pkg-config file:
+/// `.cargo/config.toml` points PKG_CONFIG_PATH there unless the caller set
+/// their own, which must then include it.
+fn pkg_config_path(pc_dir: &Path) -> Result<()> {
+    let want = pc_dir.canonicalize().unwrap_or_else(|_| pc_dir.to_owned());
+    let set = std::env::var_os("PKG_CONFIG_PATH").unwrap_or_default();
+    let found = std::env::split_paths(&set).any(|p| p.canonicalize().is_ok_and(|p| p == want));
+    if !found {
+        bail!(
+            "PKG_CONFIG_PATH is set to {:?} without {}; add that folder to it (feature `realsense` needs librealsense2's pkg-config file)",
+            set,
+            want.display()
+        );
+    }
+    Ok(())
+}
 
 fn clippy(root: &Path, features: Option<&str>) -> Result<()> {
     let mut clippy = cargo();
@@ -151,6 +177,7 @@ fn clippy(root: &Path, features: Option<&str>) -> Result<()> {
 fn test(root: &Path) -> Result<()> {
     setup::all(root)?;
     let franka_python = setup::franka_sim(root)?;
+    pkg_config_path(&setup::librealsense(root)?)?;
     let mut fmt = cargo();
     fmt.current_dir(root).args(["fmt", "--all", "--check"]);
     run_cmd(fmt, "cargo fmt --all --check")?;
@@ -164,7 +191,7 @@ fn test(root: &Path) -> Result<()> {
     run_cmd(
         tests,
         &format!(
-            "cargo test --workspace --features {FEATURES} (franka-sim for the Franka backend)"
+            "cargo test --workspace --features {FEATURES} (franka-sim for the Franka backend; no RealSense camera here)"
         ),
     )?;
     franka_drive(root, &franka_python)

@@ -251,3 +251,149 @@ for w in ('nvidia_cuda_runtime-*.whl', 'nvidia_cuda_cupti-*.whl'):
     );
     Ok(())
 }
+
+/// librealsense from the PyPI wheel (Debian 12 has none).
+const PYREALSENSE: &str = "pyrealsense2==2.56.5.9235";
+/// patchelf from PyPI (a static binary in the wheel).
+const PATCHELF: &str = "patchelf==0.19.3.0";
+/// The soname `realsense-sys` 2.56 links.
+const REALSENSE_SONAME: &str = "librealsense2.so.2.56";
+
+/// librealsense2 for feature `realsense`, made once under
+/// `.cache/librealsense`: the `pyrealsense2` wheel carries librealsense
+/// statically inside its CPython extension, which also references CPython
+/// symbols it only uses when imported into Python. The extension is copied
+/// as `librealsense2.so.2.56`, a stand-in library defines those symbols
+/// (never called), patchelf names it NEEDED and sets the soname, and a
+/// `realsense2.pc` lets realsense-sys find it. Returns the pkg-config
+/// folder.
+pub fn librealsense(root: &Path) -> Result<PathBuf> {
+    let dir = root.join(".cache/librealsense");
+    let pc_dir = dir.join("lib/pkgconfig");
+    if pc_dir.join("realsense2.pc").exists() && dir.join("lib").join(REALSENSE_SONAME).exists() {
+        return Ok(pc_dir);
+    }
+    let have_libusb = Command::new("sh")
+        .args(["-c", "ldconfig -p | grep -q 'libusb-1.0.so.0 '"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !have_libusb {
+        let mut install = Command::new("apt-get");
+        install.env("DEBIAN_FRONTEND", "noninteractive").args([
+            "install",
+            "-y",
+            "-qq",
+            "--no-install-recommends",
+            "libusb-1.0-0",
+        ]);
+        run_cmd(install, "apt-get install libusb-1.0-0")?;
+    }
+    let wheels = root.join(".cache/wheels");
+    let mut dl = Command::new("python3");
+    dl.args([
+        "-m",
+        "pip",
+        "download",
+        "-q",
+        "--disable-pip-version-check",
+        "--no-deps",
+        "--only-binary=:all:",
+        "--python-version",
+        "3.11",
+        "--platform",
+        "manylinux1_x86_64",
+        "-d",
+    ])
+    .arg(&wheels)
+    .args([PYREALSENSE, PATCHELF]);
+    run_cmd(
+        dl,
+        &format!("pip download {PYREALSENSE} {PATCHELF} (about 12 MB)"),
+    )?;
+
+    let staging = dir.with_extension("partial");
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging)?;
+    }
+    let lib = staging.join("lib");
+    std::fs::create_dir_all(lib.join("pkgconfig"))?;
+    let script = r#"
+import glob, os, shutil, stat, sys, zipfile
+wheels, out = sys.argv[1], sys.argv[2]
+def one(pattern, member, dest, mode):
+    path = sorted(glob.glob(os.path.join(wheels, pattern)))[-1]
+    with zipfile.ZipFile(path) as z:
+        name = [n for n in z.namelist() if n.endswith(member)][0]
+        with z.open(name) as src, open(dest, 'wb') as dst:
+            shutil.copyfileobj(src, dst)
+    os.chmod(dest, mode)
+one('pyrealsense2-*.whl', '/pyrealsense2.cpython-311-x86_64-linux-gnu.so',
+    os.path.join(out, 'lib', 'librealsense2.so.2.56'), 0o755)
+one('patchelf-*.whl', '/scripts/patchelf', os.path.join(out, 'patchelf'), 0o755)
+"#;
+    let mut extract = Command::new("python3");
+    extract.arg("-c").arg(script).arg(&wheels).arg(&staging);
+    run_cmd(extract, "extract librealsense and patchelf from the wheels")?;
+    let so = lib.join(REALSENSE_SONAME);
+
+    // The CPython symbols the extension references.
+    let nm = Command::new("nm")
+        .args(["-D", "--undefined-only"])
+        .arg(&so)
+        .output()
+        .context("running nm (binutils)")?;
+    if !nm.status.success() {
+        bail!("nm -D {} failed", so.display());
+    }
+    let mut symbols: Vec<String> = String::from_utf8_lossy(&nm.stdout)
+        .lines()
+        .filter_map(|l| l.split_whitespace().last())
+        .map(|s| s.split('@').next().unwrap_or(s).to_owned())
+        .filter(|s| s.starts_with("Py") || s.starts_with("_Py"))
+        .collect();
+    symbols.sort();
+    symbols.dedup();
+    let mut stub = String::from(
+        "/* CPython symbols pyrealsense2's extension references; librealsense's\n   C API never touches them. */\n",
+    );
+    for s in &symbols {
+        stub.push_str(&format!("char {s}[64] __attribute__((aligned(16)));\n"));
+    }
+    let stub_c = staging.join("pystub.c");
+    std::fs::write(&stub_c, stub)?;
+    let mut cc = Command::new(std::env::var_os("CC").unwrap_or_else(|| "cc".into()));
+    cc.args(["-shared", "-fPIC", "-Wl,-soname,libkspace_pystub.so", "-o"])
+        .arg(lib.join("libkspace_pystub.so"))
+        .arg(&stub_c);
+    run_cmd(
+        cc,
+        &format!("link the CPython stand-in ({} symbols)", symbols.len()),
+    )?;
+    let patchelf = staging.join("patchelf");
+    for args in [
+        vec!["--set-soname", REALSENSE_SONAME],
+        vec!["--add-needed", "libkspace_pystub.so"],
+        vec!["--set-rpath", "$ORIGIN"],
+    ] {
+        let mut p = Command::new(&patchelf);
+        p.args(&args).arg(&so);
+        run_cmd(p, &format!("patchelf {}", args.join(" ")))?;
+    }
+    std::os::unix::fs::symlink(REALSENSE_SONAME, lib.join("librealsense2.so"))?;
+    std::fs::remove_file(&stub_c)?;
+    std::fs::remove_file(&patchelf)?;
+    std::fs::write(
+        lib.join("pkgconfig/realsense2.pc"),
+        format!(
+            "prefix={}\nlibdir=${{prefix}}/lib\nincludedir=${{prefix}}/include\n\nName: realsense2\nDescription: librealsense 2.56.5 from the {PYREALSENSE} wheel\nVersion: 2.56.5\nLibs: -L${{libdir}} -lrealsense2\nCflags:\n",
+            dir.display()
+        ),
+    )?;
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir)?;
+    }
+    std::fs::rename(&staging, &dir)
+        .with_context(|| format!("cannot move librealsense into {}", dir.display()))?;
+    eprintln!("xtask: librealsense 2.56.5 ready in {}", dir.display());
+    Ok(pc_dir)
+}

@@ -20,6 +20,8 @@
 mod franka_backend;
 mod keypoints;
 pub mod kinematics;
+#[cfg(feature = "realsense")]
+mod realsense_backend;
 mod recorded;
 mod robot_spec;
 mod sim;
@@ -29,6 +31,8 @@ mod sim_collect;
 pub use franka_backend::{FrankaConfig, FrankaRobot};
 pub use keypoints::default_keypoints;
 pub use kspace_types::KeypointSpec;
+#[cfg(feature = "realsense")]
+pub use realsense_backend::{RealSenseCamera, RealSenseConfig};
 pub use recorded::{RecordedCamera, frame_to_bgr, write_video};
 pub use robot_spec::{MotionCheck, RobotSpec, check_motion};
 pub use sim::{Dynamics, GroundTruth, SimConfig, SimError, SimPanda, default_camera};

@@ -22,9 +22,11 @@
 mod camera;
 mod checksum;
 pub mod container;
+mod dry_run;
 mod error;
 mod frames;
 mod image_state;
+mod interrupt;
 mod joints;
 mod keypoints;
 pub mod safety;
@@ -32,12 +34,14 @@ mod traits;
 
 pub use camera::{CameraModel, Intrinsics};
 pub use checksum::{Fnv1a64, fnv1a64};
+pub use dry_run::{DryRun, HeldCommand};
 pub use error::TypesError;
 pub use frames::{
     DetectingCamera, Detection, Distortion, Frame, FrameDrops, FrameSource, FrameSourceInfo,
     KeypointDetector,
 };
 pub use image_state::{AsImageState, ImageState, squared_distance};
+pub use interrupt::{Interrupt, Interruptible};
 pub use joints::{HasJoints, JointVector, Sample};
 pub use keypoints::KeypointSpec;
 pub use safety::{JointLimits, StreamConfig, VelocityStream};

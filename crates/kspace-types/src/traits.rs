@@ -204,6 +204,9 @@ pub enum DeviceError {
     /// The robot stopped itself (a reflex, a safety function) and said why.
     #[error("robot reflex: {0}")]
     Reflex(String),
+    /// The user asked to stop (Ctrl-C, a stop button).
+    #[error("interrupted by the user")]
+    Interrupted,
     /// Any other backend error.
     #[error(transparent)]
     Other(BoxError),
