@@ -65,7 +65,7 @@ impl RealSenseCamera {
     /// # Errors
     /// When librealsense cannot make a context.
     pub fn list() -> Result<Vec<(String, String)>, DeviceError> {
-        let ctx = Context::new().map_err(|e| unavailable(e))?;
+        let ctx = Context::new().map_err(unavailable)?;
         Ok(ctx
             .query_devices(HashSet::new())
             .iter()
@@ -85,7 +85,7 @@ impl RealSenseCamera {
     /// [`DeviceError::Unavailable`] when no camera (or none with that
     /// serial) is attached or it cannot stream the size and rate asked for.
     pub fn open(cfg: &RealSenseConfig) -> Result<Self, DeviceError> {
-        let ctx = Context::new().map_err(|e| unavailable(e))?;
+        let ctx = Context::new().map_err(unavailable)?;
         let devices = Self::list()?;
         let wanted = cfg
             .serial
@@ -111,10 +111,10 @@ impl RealSenseCamera {
             return Err(unavailable(format!("looked for {wanted}; {seen}")));
         };
         let mut config = Config::new();
-        let c_serial = CString::new(serial.clone()).map_err(|e| unavailable(e))?;
+        let c_serial = CString::new(serial.clone()).map_err(unavailable)?;
         config
             .enable_device_from_serial(&c_serial)
-            .map_err(|e| unavailable(e))?
+            .map_err(unavailable)?
             .enable_stream(
                 Rs2StreamKind::Color,
                 None,
@@ -123,9 +123,9 @@ impl RealSenseCamera {
                 Rs2Format::Rgb8,
                 cfg.fps as usize,
             )
-            .map_err(|e| unavailable(e))?;
+            .map_err(unavailable)?;
         let pipeline = InactivePipeline::try_from(&ctx)
-            .map_err(|e| unavailable(e))?
+            .map_err(unavailable)?
             .start(Some(config))
             .map_err(|e| {
                 unavailable(format!(
