@@ -13,14 +13,18 @@
 //! * [`LearnedExactKnn`] (all pairs, batched) and [`LearnedFastKnn`]
 //!   (candidates from an embedding and an image-space search, re-ranked by
 //!   the network): the k-nearest searches for roadmap building.
+//! * [`TorchDetector`]: a keypoint detector that is a TorchScript heatmap
+//!   network (the model contract is in [`detector`]).
 //!
 //! libtorch comes from `cargo xtask setup` (the PyPI wheel, CPU).
 
+pub mod detector;
 mod error;
 mod knn;
 mod metric;
 pub mod train;
 
+pub use detector::TorchDetector;
 pub use error::LearnedError;
 pub use knn::{LearnedExactKnn, LearnedFastKnn};
 pub use metric::LearnedMetric;

@@ -1,0 +1,245 @@
+//! [`TorchDetector`]: a keypoint detector that is a TorchScript heatmap
+//! network, run with tch on the CPU.
+//!
+//! # The model contract
+//! A model any tool can produce (PyTorch's `torch.jit.trace` or `script`,
+//! or tch) works if it:
+//! * takes one `float32` tensor `[1, 3, H, W]`: the camera's RGB frame at
+//!   its own resolution (`H` x `W`, 480 x 640 for the RealSense default),
+//!   channels in R, G, B order, values in 0..1, rows top to bottom;
+//! * returns one `float32` tensor `[1, K, h, w]`: a heatmap per keypoint,
+//!   in order along the arm, on a grid `h = H / s`, `w = W / s` for an
+//!   integer stride `s >= 1`, values in 0..1;
+//! * puts keypoint `k`'s peak at heatmap cell `(i, j)` when the keypoint
+//!   lies in the block of image pixels that cell covers, its height being
+//!   the detector's confidence.
+//!
+//! A keypoint's position is the peak cell refined to subpixel precision by
+//! the weighted centroid of its 3 x 3 neighbourhood, mapped to image pixels
+//! (cell centres at `(j + 0.5) s - 0.5`). Heatmaps use only aten
+//! operations, so any libtorch loads them; the authors' keypoint R-CNN
+//! does not fit this contract (see `docs/detector.md`).
+
+use std::path::{Path, PathBuf};
+
+use kspace_types::{BoxError, Detection, Frame, KeypointDetector, fnv1a64};
+use tch::{CModule, Kind, Tensor};
+
+use crate::LearnedError;
+
+/// A TorchScript heatmap detector. See the [module docs](self).
+pub struct TorchDetector {
+    module: CModule,
+    path: PathBuf,
+    n_keypoints: usize,
+    image_size_px: [u32; 2],
+    stride: u32,
+    checksum: u64,
+}
+
+impl std::fmt::Debug for TorchDetector {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TorchDetector")
+            .field("path", &self.path)
+            .field("n_keypoints", &self.n_keypoints)
+            .field("image_size_px", &self.image_size_px)
+            .field("stride", &self.stride)
+            .finish_non_exhaustive()
+    }
+}
+
+impl TorchDetector {
+    /// Loads a model and checks it against the contract on a blank
+    /// `image_size_px` frame: `n_keypoints` heatmaps on an integer-stride
+    /// grid, finite values.
+    ///
+    /// # Errors
+    /// [`LearnedError::Load`] for a missing or unreadable file,
+    /// [`LearnedError::Signature`] for a model that breaks the contract.
+    pub fn load(
+        path: &Path,
+        n_keypoints: usize,
+        image_size_px: [u32; 2],
+    ) -> Result<Self, LearnedError> {
+        let load_err = |reason: String| LearnedError::Load {
+            path: path.to_owned(),
+            reason,
+        };
+        let sig = |reason: String| LearnedError::Signature {
+            path: path.to_owned(),
+            reason,
+        };
+        let [w, h] = image_size_px;
+        if w == 0 || h == 0 || w > 8192 || h > 8192 {
+            return Err(sig(format!("unusable image size {w}x{h}")));
+        }
+        let bytes = std::fs::read(path).map_err(|e| load_err(e.to_string()))?;
+        let mut module = CModule::load_data(&mut std::io::Cursor::new(&bytes))
+            .map_err(|e| load_err(first_line(&e.to_string())))?;
+        module.set_eval();
+        let probe = Tensor::zeros(
+            [1, 3, i64::from(h), i64::from(w)],
+            (Kind::Float, tch::Device::Cpu),
+        );
+        let out = tch::no_grad(|| module.forward_ts(&[probe])).map_err(|e| {
+            sig(format!(
+                "the model does not take a [1, 3, {h}, {w}] frame: {}",
+                first_line(&e.to_string())
+            ))
+        })?;
+        let size = out.size();
+        if size.len() != 4 || size[0] != 1 || size[1] != n_keypoints as i64 {
+            return Err(sig(format!(
+                "the model returned shape {size:?} for a [1, 3, {h}, {w}] frame, expected [1, {n_keypoints}, h, w] heatmaps"
+            )));
+        }
+        let (hh, ww) = (size[2], size[3]);
+        let stride = if hh > 0 && ww > 0 && i64::from(h) % hh == 0 && i64::from(w) % ww == 0 {
+            let (sy, sx) = (i64::from(h) / hh, i64::from(w) / ww);
+            (sy == sx).then_some(sx)
+        } else {
+            None
+        };
+        let Some(stride) = stride else {
+            return Err(sig(format!(
+                "heatmaps of {ww}x{hh} are not the {w}x{h} frame at one integer stride"
+            )));
+        };
+        Ok(Self {
+            module,
+            path: path.to_owned(),
+            n_keypoints,
+            image_size_px,
+            stride: stride as u32,
+            checksum: fnv1a64(&bytes),
+        })
+    }
+
+    /// The frame size it takes, pixels.
+    pub fn image_size_px(&self) -> [u32; 2] {
+        self.image_size_px
+    }
+
+    /// Image pixels per heatmap cell.
+    pub fn stride(&self) -> u32 {
+        self.stride
+    }
+
+    /// FNV-1a 64 of the model file.
+    pub fn checksum(&self) -> u64 {
+        self.checksum
+    }
+
+    /// The model file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Heatmaps `[K, h, w]` for one frame.
+    fn heatmaps(&self, frame: &Frame) -> Result<Vec<Vec<f32>>, LearnedError> {
+        let [w, h] = self.image_size_px;
+        if [frame.width(), frame.height()] != self.image_size_px {
+            return Err(LearnedError::Inference(format!(
+                "a {}x{} frame for a detector of {w}x{h} frames",
+                frame.width(),
+                frame.height()
+            )));
+        }
+        let x = Tensor::from_slice(frame.rgb())
+            .view([i64::from(h), i64::from(w), 3])
+            .permute([2, 0, 1])
+            .to_kind(Kind::Float)
+            .divide_scalar(255.0)
+            .unsqueeze(0);
+        let y = tch::no_grad(|| self.module.forward_ts(&[x]))?;
+        let size = y.size();
+        let (hh, ww) = (h / self.stride, w / self.stride);
+        if size != [1, self.n_keypoints as i64, i64::from(hh), i64::from(ww)] {
+            return Err(LearnedError::Inference(format!(
+                "the model returned shape {size:?}, at load {:?}",
+                [1, self.n_keypoints as i64, i64::from(hh), i64::from(ww)]
+            )));
+        }
+        let flat: Vec<f32> = Vec::<f32>::try_from(y.to_kind(Kind::Float).contiguous().view([-1]))?;
+        let cells = (hh * ww) as usize;
+        Ok(flat.chunks(cells).map(<[f32]>::to_vec).collect())
+    }
+}
+
+/// The peak of one heatmap, refined and mapped to image pixels.
+fn peak(heat: &[f32], w: usize, h: usize, stride: f64) -> Option<Detection> {
+    let (best, &value) = heat
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.is_finite())
+        .max_by(|a, b| a.1.total_cmp(b.1))?;
+    let (bi, bj) = ((best / w) as i64, (best % w) as i64);
+    let (mut sx, mut sy, mut sw) = (0.0, 0.0, 0.0);
+    for di in -1..=1 {
+        for dj in -1..=1 {
+            let (i, j) = (bi + di, bj + dj);
+            if i < 0 || j < 0 || i >= h as i64 || j >= w as i64 {
+                continue;
+            }
+            let v = f64::from(heat[(i as usize) * w + j as usize]);
+            if v.is_finite() && v > 0.0 {
+                sx += v * j as f64;
+                sy += v * i as f64;
+                sw += v;
+            }
+        }
+    }
+    let (cj, ci) = if sw > 0.0 {
+        (sx / sw, sy / sw)
+    } else {
+        (bj as f64, bi as f64)
+    };
+    Some(Detection {
+        px: [(cj + 0.5) * stride - 0.5, (ci + 0.5) * stride - 0.5],
+        confidence: f64::from(value).clamp(0.0, 1.0),
+    })
+}
+
+impl KeypointDetector for TorchDetector {
+    fn n_keypoints(&self) -> usize {
+        self.n_keypoints
+    }
+
+    fn detect(&mut self, frame: &Frame) -> Result<Vec<Option<Detection>>, BoxError> {
+        let maps = self.heatmaps(frame)?;
+        let [w, h] = self.image_size_px;
+        let (ww, hh) = ((w / self.stride) as usize, (h / self.stride) as usize);
+        Ok(maps
+            .iter()
+            .map(|m| peak(m, ww, hh, f64::from(self.stride)))
+            .collect())
+    }
+}
+
+fn first_line(s: &str) -> String {
+    s.lines().next().unwrap_or_default().to_owned()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_peak_is_refined_and_mapped_to_pixels() {
+        // 4x3 grid, stride 4: a peak at cell (1, 2) with equal neighbours
+        // left and right stays at the cell centre.
+        let mut heat = vec![0.0f32; 12];
+        heat[4 + 2] = 0.9;
+        heat[4 + 1] = 0.3;
+        heat[4 + 3] = 0.3;
+        let d = peak(&heat, 4, 3, 4.0).unwrap();
+        assert_eq!(d.px, [9.5, 5.5]);
+        assert!((d.confidence - 0.9).abs() < 1e-6);
+        // A heavier right neighbour pulls it right.
+        heat[4 + 3] = 0.9;
+        let d = peak(&heat, 4, 3, 4.0).unwrap();
+        assert!(d.px[0] > 9.5 && d.px[0] < 13.5, "{:?}", d.px);
+        // All NaN: nothing found.
+        assert!(peak(&[f32::NAN; 4], 2, 2, 1.0).is_none());
+    }
+}
