@@ -19,8 +19,9 @@ fn crates() -> Vec<String> {
     names
 }
 
-/// Direct `[dependencies]` (not dev) of a crate, by name.
-fn dependencies(krate: &str) -> BTreeSet<String> {
+/// Direct `[dependencies]` (not dev) of a crate, by name; optional ones
+/// (behind a feature) only when `optional` is set.
+fn dependencies_with(krate: &str, optional: bool) -> BTreeSet<String> {
     let text = std::fs::read_to_string(root().join("crates").join(krate).join("Cargo.toml"))
         .expect("manifest");
     let mut in_deps = false;
@@ -31,12 +32,20 @@ fn dependencies(krate: &str) -> BTreeSet<String> {
             in_deps = line == "[dependencies]";
             continue;
         }
+        if line.contains("optional = true") && !optional {
+            continue;
+        }
         if in_deps && let Some(name) = line.split(['.', ' ', '=']).next().filter(|n| !n.is_empty())
         {
             deps.insert(name.to_owned());
         }
     }
     deps
+}
+
+/// Direct non-optional `[dependencies]` of a crate, by name.
+fn dependencies(krate: &str) -> BTreeSet<String> {
+    dependencies_with(krate, false)
 }
 
 fn transitive(
@@ -75,6 +84,15 @@ fn native_dependencies_stay_in_their_leaf_crates() {
         for native in ["tch", "opencv", "metric-learned", "planner-app"] {
             assert!(!deps.contains(native), "{krate} depends on {native}");
         }
+    }
+    // hal-panda's camera backends sit behind features: its default build
+    // stays free of native libraries for projects that reuse it.
+    let optional = dependencies_with("hal-panda", true);
+    for native in ["opencv", "realsense-rust", "franka"] {
+        assert!(
+            optional.contains(native) && !dependencies("hal-panda").contains(native),
+            "hal-panda must keep {native} behind a feature"
+        );
     }
     let learned = transitive("metric-learned", &internal, &mut memo);
     assert!(

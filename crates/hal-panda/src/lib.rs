@@ -16,23 +16,27 @@
 //! [`SimPanda::ground_truth`], whose [`GroundTruth`] type exists for
 //! benchmarks and scoring alone.
 
+mod camera_spec;
 #[cfg(feature = "franka")]
 mod franka_backend;
 mod keypoints;
 pub mod kinematics;
 #[cfg(feature = "realsense")]
 mod realsense_backend;
+#[cfg(feature = "recorded")]
 mod recorded;
 mod robot_spec;
 mod sim;
 mod sim_collect;
 
+pub use camera_spec::CameraSpec;
 #[cfg(feature = "franka")]
 pub use franka_backend::{FrankaConfig, FrankaRobot};
 pub use keypoints::default_keypoints;
 pub use kspace_types::KeypointSpec;
 #[cfg(feature = "realsense")]
 pub use realsense_backend::{RealSenseCamera, RealSenseConfig};
+#[cfg(feature = "recorded")]
 pub use recorded::{RecordedCamera, frame_to_bgr, write_video};
 pub use robot_spec::{MotionCheck, RobotSpec, check_motion};
 pub use sim::{Dynamics, GroundTruth, SimConfig, SimError, SimPanda, default_camera};

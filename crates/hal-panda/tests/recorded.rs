@@ -1,5 +1,6 @@
 //! The recorded camera replays a video and an image folder made here.
 
+#![cfg(feature = "recorded")]
 #![allow(clippy::unwrap_used)]
 
 use std::path::Path;

@@ -10,6 +10,37 @@ use lazy_prm::{Endpoint, Roadmap};
 use metric_image::{ImageMetric, JointMetric};
 use metric_learned::LearnedMetric;
 
+/// The process's stop request: the first Ctrl-C triggers it (a loop that
+/// drives the robot then stops it at once and the command says so); a
+/// second Ctrl-C exits at once. The handler is installed on first use.
+pub fn interrupt() -> kspace_types::Interrupt {
+    static STOP: std::sync::OnceLock<kspace_types::Interrupt> = std::sync::OnceLock::new();
+    STOP.get_or_init(|| {
+        let stop = kspace_types::Interrupt::new();
+        let handler = stop.clone();
+        if let Err(e) = ctrlc::set_handler(move || {
+            if handler.is_triggered() {
+                eprintln!("second Ctrl-C: exiting now");
+                std::process::exit(130);
+            }
+            eprintln!("Ctrl-C: stopping the robot (press again to exit at once)");
+            INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst);
+            handler.trigger();
+        }) {
+            tracing::warn!("cannot install the Ctrl-C handler: {e}");
+        }
+        stop
+    })
+    .clone()
+}
+
+/// Whether Ctrl-C was pressed (false when [`interrupt`] was never used).
+pub fn was_interrupted() -> bool {
+    INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst)
+}
+
+static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
 /// A progress bar on stderr (indicatif hides it when stderr is not a
 /// terminal).
 pub fn bar(len: u64, what: &str) -> ProgressBar {

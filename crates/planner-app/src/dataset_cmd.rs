@@ -9,10 +9,12 @@ use hal_panda::SimCollect;
 use sampler_dataset::{Dataset, DatasetSummary, PairConfig, json, kpdg, training_pairs};
 
 use crate::common::bar;
+use crate::devices::DeviceArgs;
 
 #[derive(Debug, Subcommand)]
 pub enum DatasetCommand {
-    /// Collect a dataset on the simulated Panda (the paper's eq. 1 sweep of joints 2, 4, 6).
+    /// Collect a dataset (the paper's eq. 1 sweep of joints 2, 4, 6): on the
+    /// simulated Panda, or a real arm watched by a camera and a detector.
     Collect(CollectArgs),
     /// Print a dataset's one-screen summary.
     Info {
@@ -54,6 +56,14 @@ pub struct CollectArgs {
     /// Also write a JSON export next to the dataset.
     #[arg(long)]
     json: bool,
+    /// Sweep range of each commanded joint, rad, as `lo:hi,lo:hi,lo:hi`.
+    /// Required on a real arm (start it inside them; keep the swept space
+    /// clear); the simulator's default is each joint's range less 0.15 rad.
+    #[arg(long)]
+    sweep_ranges: Option<String>,
+    /// Robot, camera and keypoint detector.
+    #[command(flatten)]
+    devices: DeviceArgs,
 }
 
 #[derive(Debug, Args)]
@@ -83,6 +93,8 @@ impl CollectArgs {
             noise_px: 0.0,
             seed: 0,
             json: false,
+            sweep_ranges: None,
+            devices: DeviceArgs::default(),
         }
     }
 }
@@ -122,7 +134,40 @@ pub fn run(cmd: DatasetCommand) -> Result<()> {
     }
 }
 
+/// Parses `lo:hi,lo:hi,...`.
+fn parse_ranges(s: &str) -> Result<Vec<[f64; 2]>> {
+    s.split(',')
+        .map(|r| {
+            let (lo, hi) = r
+                .split_once(':')
+                .with_context(|| format!("sweep range {r:?} is not `lo:hi`"))?;
+            let lo: f64 = lo
+                .trim()
+                .parse()
+                .with_context(|| format!("{lo:?} is not a number"))?;
+            let hi: f64 = hi
+                .trim()
+                .parse()
+                .with_context(|| format!("{hi:?} is not a number"))?;
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                bail!("sweep range {r:?} needs finite lo < hi");
+            }
+            Ok([lo, hi])
+        })
+        .collect()
+}
+
 pub fn collect_cmd(a: &CollectArgs) -> Result<()> {
+    let ranges = a.sweep_ranges.as_deref().map(parse_ranges).transpose()?;
+    a.devices.check_pairing(false)?;
+    if !a.devices.is_sim() {
+        let Some(ranges) = ranges else {
+            bail!(
+                "--sweep-ranges lo:hi,lo:hi,lo:hi is required on a real arm: choose ranges whose sweep stays clear of the table and the surroundings"
+            );
+        };
+        return collect_on_devices(a, ranges);
+    }
     let mut sim = if a.small {
         SimCollect::small()
     } else {
@@ -136,21 +181,106 @@ pub fn collect_cmd(a: &CollectArgs) -> Result<()> {
     if let Some(s) = a.subsample {
         sim.collect.subsample = s;
     }
+    if let Some(r) = ranges {
+        sim.collect.sweep_ranges_rad = r;
+    }
     let cfg = &sim.collect;
     let pb = bar(cfg.n_frames as u64, "collecting");
     let t = std::time::Instant::now();
     let (ds, drops) = sim.run(|done, _| pb.set_position(done as u64))?;
     pb.finish_and_clear();
+    write_collected(a, &ds, &drops, cfg.n_frames, t.elapsed().as_secs_f64())
+}
+
+/// Collection on a real arm: joint turnarounds from its encoders (the
+/// paper's collection may read them; runs never do), keypoints from the
+/// camera's detector. Ctrl-C stops the arm and writes nothing.
+#[cfg(feature = "franka")]
+fn collect_on_devices(a: &CollectArgs, ranges: Vec<[f64; 2]>) -> Result<()> {
+    use kspace_types::{FrameSource, Interruptible, Rig, VelocityRobot};
+    use sampler_dataset::{CollectConfig, RigRecord, collect_with_readout};
+    let hal_panda::RobotSpec::Franka(host) = &a.devices.robot else {
+        bail!("collection moves the arm: name it with --robot franka:HOST");
+    };
+    let mut cfg = if a.small {
+        CollectConfig::small(ranges)
+    } else {
+        CollectConfig::paper(ranges)
+    };
+    if let Some(f) = a.frames {
+        cfg.n_frames = f;
+    }
+    if let Some(s) = a.subsample {
+        cfg.subsample = s;
+    }
+    let n_keypoints = hal_panda::default_keypoints().len();
+    let camera = a.devices.keypoint_camera(n_keypoints)?;
+    let robot = hal_panda::FrankaRobot::connect(hal_panda::FrankaConfig::new(host))?;
+    let record = RigRecord {
+        description: format!(
+            "Franka arm at {host} (FCI v{}); camera {} ({}); detector {}",
+            robot.server_version(),
+            a.devices.camera,
+            camera.source().info().description,
+            a.devices
+                .detector
+                .as_ref()
+                .map_or_else(String::new, |p| p.display().to_string())
+        ),
+        camera: None,
+        keypoints: Vec::new(),
+    };
+    let mut rig = Interruptible::new(Rig { robot, camera }, crate::common::interrupt());
+    println!(
+        "collecting {} frames at {} Hz on {host}: the arm sweeps joints {:?} over {:?} rad (Ctrl-C stops it)",
+        cfg.n_frames,
+        cfg.frame_hz,
+        rig.joint_ids().iter().map(|j| j + 1).collect::<Vec<_>>(),
+        cfg.sweep_ranges_rad
+    );
+    let pb = bar(cfg.n_frames as u64, "collecting");
+    let t = std::time::Instant::now();
+    let result = collect_with_readout(&mut rig, &cfg, &record, |done, _| {
+        pb.set_position(done as u64);
+    });
+    pb.finish_and_clear();
+    if crate::common::was_interrupted() {
+        bail!("interrupted by Ctrl-C; the arm was stopped and nothing was written");
+    }
+    let (ds, drops) = result?;
+    write_collected(a, &ds, &drops, cfg.n_frames, t.elapsed().as_secs_f64())
+}
+
+#[cfg(not(feature = "franka"))]
+fn collect_on_devices(a: &CollectArgs, _: Vec<[f64; 2]>) -> Result<()> {
+    match &a.devices.robot {
+        hal_panda::RobotSpec::Sim => bail!(
+            "collection moves the arm the camera watches: with --camera {} name that arm (--robot franka:HOST)",
+            a.devices.camera
+        ),
+        hal_panda::RobotSpec::Franka(host) => bail!(
+            "this planner-app was built without the Franka backend; rebuild with `--features franka` to reach {host}"
+        ),
+    }
+}
+
+fn write_collected(
+    a: &CollectArgs,
+    ds: &Dataset,
+    drops: &sampler_dataset::DropCounts,
+    n_frames: usize,
+    secs: f64,
+) -> Result<()> {
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;
     let file = ds.save(&a.out)?;
-    let summary = DatasetSummary::of(&ds);
-    let n_pairs = training_pairs(&ds, &PairConfig::default()).map_or(0, |p| p.len());
+    let summary = DatasetSummary::of(ds);
+    let n_pairs = training_pairs(ds, &PairConfig::default()).map_or(0, |p| p.len());
     let text = format!(
         "collected {} frames in {:.2} s: kept {}, dropped {} (out of view {}, below the table line {})\n\
          training pairs (consecutive + chained, both directions): {n_pairs}\n{summary}",
-        cfg.n_frames,
-        t.elapsed().as_secs_f64(),
+        n_frames,
+        secs,
         ds.frames().len(),
         drops.out_of_view + drops.below_table,
         drops.out_of_view,
@@ -162,7 +292,7 @@ pub fn collect_cmd(a: &CollectArgs) -> Result<()> {
     println!("wrote {}", file.display());
     if a.json {
         let path = a.out.join("dataset.json");
-        json::export(&ds, &path)?;
+        json::export(ds, &path)?;
         println!("wrote {}", path.display());
     }
     Ok(())

@@ -7,11 +7,13 @@
 mod common;
 mod dataset_cmd;
 mod demo_cmd;
+mod devices;
 mod draw;
 mod experiment_cmd;
 mod model_cmd;
 mod plan_cmd;
 mod report;
+mod rig_run;
 mod roadmap_cmd;
 mod robot_cmd;
 mod run_cmd;
@@ -73,6 +75,6 @@ fn main() {
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
-        std::process::exit(1);
+        std::process::exit(if common::was_interrupted() { 130 } else { 1 });
     }
 }

@@ -4,8 +4,12 @@
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 
-use hal_panda::{RobotSpec, SimConfig, SimPanda, check_motion};
-use kspace_types::{JointReadout, KeypointCamera, VelocityRobot};
+use std::path::PathBuf;
+
+use hal_panda::{CameraSpec, RobotSpec, SimConfig, SimPanda, check_motion};
+use kspace_types::{
+    FrameSource, Interruptible, JointReadout, KeypointCamera, KeypointDetector, VelocityRobot,
+};
 
 #[derive(Debug, Subcommand)]
 pub enum RobotCommand {
@@ -27,6 +31,20 @@ pub struct CheckArgs {
     /// Largest joint speed of the test motion, rad/s.
     #[arg(long, default_value_t = 0.1)]
     pub speed: f64,
+    /// The camera: `sim`, `realsense[:SERIAL]` (feature `realsense`),
+    /// `video:FILE` or `frames:DIR`. Default: `sim` with the simulated
+    /// robot, none with a real one.
+    #[arg(long)]
+    pub camera: Option<CameraSpec>,
+    /// Run this keypoint detector (TorchScript heatmap model) on the frame.
+    #[arg(long)]
+    pub detector: Option<PathBuf>,
+    /// Keypoints the detector reports.
+    #[arg(long, default_value_t = 9)]
+    pub keypoints: usize,
+    /// Save the grabbed frame as an image (PNG, JPEG by extension).
+    #[arg(long)]
+    pub save_frame: Option<PathBuf>,
 }
 
 pub fn run(c: RobotCommand) -> Result<()> {
@@ -66,8 +84,9 @@ fn motion(robot: &mut dyn VelocityRobot, speed: f64) -> Result<()> {
     if !(speed.is_finite() && speed > 0.0) {
         bail!("--speed {speed} must be positive");
     }
-    let m =
-        check_motion(robot, speed, 1.0).context("the test motion failed; the robot was stopped")?;
+    let mut robot = Interruptible::new(robot, crate::common::interrupt());
+    let m = check_motion(&mut robot, speed, 1.0)
+        .context("the test motion failed; the robot was stopped")?;
     println!(
         "test motion: {} control periods in {:.2} s wall time, ended at rest",
         m.n_periods, m.wall_secs
@@ -76,22 +95,39 @@ fn motion(robot: &mut dyn VelocityRobot, speed: f64) -> Result<()> {
 }
 
 fn check(a: &CheckArgs) -> Result<()> {
+    if !(1..=64).contains(&a.keypoints) {
+        bail!("--keypoints {} must lie in 1..=64", a.keypoints);
+    }
+    let sim_camera = match (&a.robot, &a.camera) {
+        (RobotSpec::Sim, None | Some(CameraSpec::Sim)) => true,
+        (RobotSpec::Franka(_), Some(CameraSpec::Sim)) => bail!(
+            "the simulated camera watches the simulated arm, not {}: name the camera that sees it",
+            a.robot
+        ),
+        _ => false,
+    };
+    // The camera first, so a camera problem shows before the arm moves.
+    if let Some(c) = a.camera.as_ref().filter(|c| c.gives_frames()) {
+        frame_camera(c, a)?;
+    }
     match &a.robot {
         RobotSpec::Sim => {
             let mut sim = SimPanda::new(SimConfig::default())?;
             println!("robot: simulated Panda (hal-panda)");
             print_robot(&mut sim)?;
-            let c = *sim.config().camera.intrinsics();
-            println!(
-                "camera: simulated, {}x{} fx {:.1} fy {:.1} cx {:.1} cy {:.1}",
-                c.width, c.height, c.fx, c.fy, c.cx, c.cy
-            );
-            let obs = sim.capture()?;
-            println!(
-                "one frame: {} keypoints, {} seen",
-                obs.keypoints_px.len(),
-                obs.keypoints_px.iter().flatten().count()
-            );
+            if sim_camera {
+                let c = *sim.config().camera.intrinsics();
+                println!(
+                    "camera: simulated, {}x{} fx {:.1} fy {:.1} cx {:.1} cy {:.1}",
+                    c.width, c.height, c.fx, c.fy, c.cx, c.cy
+                );
+                let obs = sim.capture()?;
+                println!(
+                    "one frame: {} keypoints, {} seen",
+                    obs.keypoints_px.len(),
+                    obs.keypoints_px.iter().flatten().count()
+                );
+            }
             if a.motion {
                 motion(&mut sim, a.speed)?;
             }
@@ -99,6 +135,65 @@ fn check(a: &CheckArgs) -> Result<()> {
         }
         RobotSpec::Franka(host) => franka(host, a),
     }
+}
+
+/// Opens a camera that gives pictures, prints what it knows, grabs a frame
+/// (saving it with --save-frame) and runs --detector on it.
+fn frame_camera(spec: &CameraSpec, a: &CheckArgs) -> Result<()> {
+    let mut source = spec
+        .open_frames()
+        .with_context(|| format!("opening camera {spec}"))?;
+    let info = source.info();
+    println!("camera: {}", info.description);
+    println!(
+        "frame size: {}x{}",
+        info.image_size_px[0], info.image_size_px[1]
+    );
+    match &info.intrinsics {
+        Some(c) => println!(
+            "intrinsics: fx {:.2} fy {:.2} cx {:.2} cy {:.2}",
+            c.fx, c.fy, c.cx, c.cy
+        ),
+        None => println!("intrinsics: not known to this source"),
+    }
+    if let Some(d) = &info.distortion {
+        println!("distortion: {} {:?}", d.model, d.coeffs);
+    }
+    let frame = source
+        .next_frame()
+        .context("grabbing a frame")?
+        .context("the recording holds no frame")?;
+    println!(
+        "one frame: #{} at {:.3} s, {}x{}",
+        frame.seq(),
+        frame.t_secs(),
+        frame.width(),
+        frame.height()
+    );
+    if let Some(p) = &a.save_frame {
+        let mat = hal_panda::frame_to_bgr(&frame)?;
+        let name = p.to_str().context("the --save-frame path is not UTF-8")?;
+        if !opencv::imgcodecs::imwrite_def(name, &mat)? {
+            bail!("cannot write {}", p.display());
+        }
+        println!("wrote {}", p.display());
+    }
+    if let Some(model) = &a.detector {
+        let mut d = crate::devices::load_detector(model, a.keypoints, info.image_size_px)?;
+        let found = d
+            .detect(&frame)
+            .map_err(|e| anyhow::anyhow!("keypoint detector: {e}"))?;
+        for (k, det) in found.iter().enumerate() {
+            match det {
+                Some(det) => println!(
+                    "keypoint {k}: ({:.1}, {:.1}) confidence {:.2}",
+                    det.px[0], det.px[1], det.confidence
+                ),
+                None => println!("keypoint {k}: not found"),
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(feature = "franka")]
@@ -109,7 +204,6 @@ fn franka(host: &str, a: &CheckArgs) -> Result<()> {
         robot.server_version()
     );
     print_robot(&mut robot)?;
-    println!("camera: none given");
     if a.motion {
         motion(&mut robot, a.speed)?;
         let peak = robot.peak_velocity_rad_s();

@@ -1,4 +1,8 @@
-//! `planner-app run`: plan (or read a plan) and servo the simulated Panda.
+//! `planner-app run`: plan (or read a plan) and servo the arm: the
+//! simulated Panda by default (judged from its ground truth), or a real arm
+//! watched by a real camera (`--robot`, `--camera`, `--detector`); with
+//! `--dry-run`, the camera, planner and controller run and the commands are
+//! logged, never sent.
 
 use std::path::PathBuf;
 
@@ -11,9 +15,10 @@ use lazy_prm::Endpoint;
 use servo_adaptive::ServoConfig;
 
 use crate::common::AnyMetric;
+use crate::devices::DeviceArgs;
 use crate::draw::{Canvas, ramp};
 use crate::plan_cmd::CheckKind;
-use crate::sim_run::{Controller, simulate, write_csv};
+use crate::sim_run::{Controller, DRY_RUN_ENDED, SimRunOptions, simulate_with, write_csv};
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
@@ -24,8 +29,10 @@ pub struct RunArgs {
     #[arg(long)]
     pub scene: PathBuf,
     /// Start node id (the simulator is placed at its recorded joints).
+    /// Required on the simulator; with a real camera the start is what it
+    /// sees now, and a node id given here is refused.
     #[arg(long)]
-    pub start: usize,
+    pub start: Option<usize>,
     /// Goal node id.
     #[arg(long)]
     pub goal: usize,
@@ -56,9 +63,20 @@ pub struct RunArgs {
     /// Draw the planned and executed keypoint paths.
     #[arg(long)]
     pub png: Option<PathBuf>,
+    /// Robot, camera and keypoint detector.
+    #[command(flatten)]
+    pub devices: DeviceArgs,
+    /// Rehearse: the camera, planning and the controller run live, every
+    /// command is checked against the robot's limits and logged (--log),
+    /// and none is sent; the arm stays at rest.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// How long a dry run lasts, seconds (robot clock).
+    #[arg(long, default_value_t = 10.0)]
+    pub dry_run_secs: f64,
 }
 
-fn read_path(path: &std::path::Path) -> Result<Vec<ImageState>> {
+pub fn read_path(path: &std::path::Path) -> Result<Vec<ImageState>> {
     let text = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
     let v: serde_json::Value =
         serde_json::from_slice(&text).with_context(|| format!("{} is not JSON", path.display()))?;
@@ -82,10 +100,22 @@ fn read_path(path: &std::path::Path) -> Result<Vec<ImageState>> {
 }
 
 pub fn run(a: &RunArgs) -> Result<()> {
+    if a.dry_run
+        && !(a.dry_run_secs.is_finite() && a.dry_run_secs > 0.0 && a.dry_run_secs <= 3600.0)
+    {
+        bail!("--dry-run-secs {} must lie in (0, 3600]", a.dry_run_secs);
+    }
+    a.devices.check_pairing(a.dry_run)?;
+    if !a.devices.is_sim() {
+        return crate::rig_run::run(a);
+    }
+    let Some(start) = a.start else {
+        bail!("--start NODE is required on the simulator (it places the arm at that node)");
+    };
     let rm = crate::common::load_roadmap(&a.roadmap)?;
     let scene = Scene::load(&a.scene)?;
     let checker = PolygonChecker::new(&scene, a.check.into())?;
-    for id in [a.start, a.goal] {
+    for id in [start, a.goal] {
         if id >= rm.n_nodes() {
             bail!(
                 "node {id} does not exist (the roadmap has {} nodes)",
@@ -98,7 +128,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         None => {
             let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
             let planned = rm.query(
-                &Endpoint::Node(a.start),
+                &Endpoint::Node(start),
                 &Endpoint::Node(a.goal),
                 metric.as_dyn(),
                 &checker,
@@ -108,15 +138,37 @@ pub fn run(a: &RunArgs) -> Result<()> {
         }
     };
     let cfg = ServoConfig::default();
-    let outcome = simulate(
-        &rm.nodes()[a.start],
+    let outcome = simulate_with(
+        &rm.nodes()[start],
         &path,
         &checker,
         a.controller,
         a.noise_px,
         a.seed,
         &cfg,
+        &SimRunOptions {
+            dry_run_secs: a.dry_run.then_some(a.dry_run_secs),
+            interrupt: Some(crate::common::interrupt()),
+        },
     )?;
+    if crate::common::was_interrupted() {
+        bail!(
+            "interrupted by Ctrl-C at t = {:.1} s; the arm was stopped",
+            outcome.log.steps.last().map_or(0.0, |s| s.t_secs)
+        );
+    }
+    if a.dry_run {
+        report_dry_run(
+            &outcome.log,
+            outcome.failure.as_deref(),
+            outcome.executed_joint_rad,
+        )?;
+        if let Some(p) = &a.log {
+            write_csv(p, &outcome.log)?;
+            println!("wrote {} (the commands held back)", p.display());
+        }
+        return Ok(());
+    }
     let m = &outcome.metrics;
     let fmt = |v: Option<f64>| v.map_or_else(|| "n/a".to_owned(), |s| format!("{s:.1} s"));
     if outcome.success {
@@ -188,6 +240,36 @@ pub fn run(a: &RunArgs) -> Result<()> {
         c.label("green: planned tool-tip path; black: executed", 1)?;
         c.save(p)?;
         println!("wrote {}", p.display());
+    }
+    Ok(())
+}
+
+/// Prints what a dry run did; fails when the controller stopped for a
+/// reason other than the dry run's end or sent no command.
+pub fn report_dry_run(
+    log: &servo_adaptive::RunLog,
+    failure: Option<&str>,
+    moved_rad: f64,
+) -> Result<()> {
+    let n = log.steps.len();
+    let peak = log
+        .steps
+        .iter()
+        .flat_map(|s| s.qdot_rad_s.iter())
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    println!(
+        "dry run: {n} commands computed and held back over {:.1} s (largest |qdot| {peak:.3} rad/s); the arm moved {moved_rad:.4} rad",
+        log.steps.last().map_or(0.0, |s| s.t_secs)
+    );
+    match failure {
+        Some(f) if f.contains(DRY_RUN_ENDED) => {}
+        Some(f) => println!(
+            "the controller stopped: {f} (expected without motion: it learns its Jacobian from the arm's response)"
+        ),
+        None => println!("the controller finished"),
+    }
+    if n == 0 {
+        bail!("the dry run computed no command");
     }
     Ok(())
 }

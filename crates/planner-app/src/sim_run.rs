@@ -9,7 +9,9 @@ use serde::Serialize;
 
 use collision_polygon::PolygonChecker;
 use hal_panda::{SimConfig, SimPanda};
-use kspace_types::{ImageState, Sample};
+use kspace_types::{
+    DryRun, ImageState, Interrupt, Interruptible, KeypointCamera, Sample, VelocityRobot,
+};
 use servo_adaptive::{
     ApfConfig, ObstacleField, RunLog, ServoConfig, ServoError, follow_apf, follow_path, score,
 };
@@ -53,12 +55,47 @@ pub struct RunOutcome {
     pub executed: Vec<ImageState>,
 }
 
-struct Field<'a>(&'a PolygonChecker);
+pub struct Field<'a>(pub &'a PolygonChecker);
 
 impl ObstacleField for Field<'_> {
     fn nearest(&self, point_px: [f64; 2]) -> Option<(f64, [f64; 2])> {
         self.0.nearest_obstacle(point_px)
     }
+}
+
+/// What reaches the simulator inside the wrappers a run may put around it
+/// (dry run, Ctrl-C), for judging from its ground truth.
+pub trait SimAccess {
+    /// The simulator.
+    fn sim(&self) -> &SimPanda;
+}
+
+impl SimAccess for SimPanda {
+    fn sim(&self) -> &SimPanda {
+        self
+    }
+}
+
+impl<R: SimAccess + VelocityRobot> SimAccess for DryRun<R> {
+    fn sim(&self) -> &SimPanda {
+        self.inner().sim()
+    }
+}
+
+impl<R: SimAccess> SimAccess for Interruptible<R> {
+    fn sim(&self) -> &SimPanda {
+        self.inner().sim()
+    }
+}
+
+/// How a simulated run is driven beyond the controller's own settings.
+#[derive(Debug, Clone, Default)]
+pub struct SimRunOptions {
+    /// Rehearse for this many seconds: commands are checked and logged,
+    /// never sent, so the arm stays at rest.
+    pub dry_run_secs: Option<f64>,
+    /// Stops the run at the next control step when triggered (Ctrl-C).
+    pub interrupt: Option<Interrupt>,
 }
 
 /// Runs `controller` on a fresh simulator placed at `start`'s recorded
@@ -72,6 +109,30 @@ pub fn simulate(
     seed: u64,
     cfg: &ServoConfig,
 ) -> Result<RunOutcome> {
+    simulate_with(
+        start,
+        path,
+        checker,
+        controller,
+        noise_px,
+        seed,
+        cfg,
+        &SimRunOptions::default(),
+    )
+}
+
+/// [`simulate`] with a dry run or an interrupt.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_with(
+    start: &Sample,
+    path: &[ImageState],
+    checker: &PolygonChecker,
+    controller: Controller,
+    noise_px: f64,
+    seed: u64,
+    cfg: &ServoConfig,
+    opts: &SimRunOptions,
+) -> Result<RunOutcome> {
     let Some(q0) = &start.joints_rad else {
         bail!("the simulator must start at a roadmap node with recorded joint angles");
     };
@@ -82,11 +143,44 @@ pub fn simulate(
     })?;
     sim.set_moving_joints(q0.as_slice())
         .context("placing the simulated arm at the start node")?;
+    let interrupt = opts.interrupt.clone().unwrap_or_default();
+    match opts.dry_run_secs {
+        None => drive(
+            &mut Interruptible::new(sim, interrupt),
+            q0.as_slice(),
+            path,
+            checker,
+            controller,
+            cfg,
+            None,
+        ),
+        Some(secs) => drive(
+            &mut Interruptible::new(DryRun::new(sim), interrupt),
+            q0.as_slice(),
+            path,
+            checker,
+            controller,
+            cfg,
+            Some(secs),
+        ),
+    }
+}
+
+fn drive<R: VelocityRobot + KeypointCamera + SimAccess>(
+    rig: &mut R,
+    q0: &[f64],
+    path: &[ImageState],
+    checker: &PolygonChecker,
+    controller: Controller,
+    cfg: &ServoConfig,
+    dry_run_secs: Option<f64>,
+) -> Result<RunOutcome> {
     let mut executed = Vec::new();
     let mut collided = false;
     let mut joint_len = 0.0;
-    let mut last_q = q0.as_slice().to_vec();
-    let mut judge = |_: &servo_adaptive::StepLog, sim: &SimPanda| -> Result<(), ServoError> {
+    let mut last_q = q0.to_vec();
+    let mut judge = |step: &servo_adaptive::StepLog, rig: &R| -> Result<(), ServoError> {
+        let sim = rig.sim();
         let truth = sim.ground_truth();
         joint_len += truth
             .moving_q_rad
@@ -114,14 +208,21 @@ pub fn simulate(
                 j + 1
             )));
         }
+        if let Some(secs) = dry_run_secs
+            && step.t_secs >= secs
+        {
+            return Err(ServoError::Device(format!(
+                "{DRY_RUN_ENDED} after {secs} s"
+            )));
+        }
         Ok(())
     };
     let result = match controller {
-        Controller::Servo => follow_path(&mut sim, path, cfg, &mut judge),
+        Controller::Servo => follow_path(rig, path, cfg, &mut judge),
         Controller::Apf => {
             let goal = path.last().context("empty path")?;
             follow_apf(
-                &mut sim,
+                rig,
                 goal,
                 &Field(checker),
                 cfg,
@@ -130,7 +231,7 @@ pub fn simulate(
             )
         }
     };
-    let hit_joint_limit = sim.ground_truth().hit_joint_limit;
+    let hit_joint_limit = rig.sim().ground_truth().hit_joint_limit;
     let (log, failure) = match result {
         Ok(log) => (log, None),
         Err(f) => (f.log, Some(f.error.to_string())),
@@ -155,6 +256,9 @@ pub fn simulate(
         executed,
     })
 }
+
+/// How a dry run's own end is worded in its failure reason.
+pub const DRY_RUN_ENDED: &str = "the dry run ended";
 
 /// Writes the error log as CSV: one row per step.
 pub fn write_csv(path: &Path, log: &RunLog) -> Result<()> {

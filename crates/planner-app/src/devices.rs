@@ -1,0 +1,119 @@
+//! Opening what `--robot`, `--camera` and `--detector` name.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+
+use hal_panda::{CameraSpec, RobotSpec, SimConfig, SimPanda};
+use kspace_types::{DetectingCamera, FrameSource, VelocityRobot};
+use metric_learned::TorchDetector;
+
+/// The devices a command drives and watches.
+#[derive(Debug, Clone, Args)]
+pub struct DeviceArgs {
+    /// The robot: `sim` or `franka:HOST` (build with feature `franka`).
+    #[arg(long, default_value = "sim")]
+    pub robot: RobotSpec,
+    /// The camera: `sim`, `realsense[:SERIAL]` (feature `realsense`),
+    /// `video:FILE` or `frames:DIR`. All but `sim` give pictures and need
+    /// --detector.
+    #[arg(long, default_value = "sim")]
+    pub camera: CameraSpec,
+    /// The keypoint detector for a camera that gives pictures: a
+    /// TorchScript heatmap model (docs/detector.md).
+    #[arg(long)]
+    pub detector: Option<PathBuf>,
+    /// Detections below this confidence count as missing keypoints.
+    #[arg(long, default_value_t = 0.5)]
+    pub min_confidence: f64,
+}
+
+impl Default for DeviceArgs {
+    fn default() -> Self {
+        Self {
+            robot: RobotSpec::Sim,
+            camera: CameraSpec::Sim,
+            detector: None,
+            min_confidence: 0.5,
+        }
+    }
+}
+
+impl DeviceArgs {
+    /// Whether robot and camera are the simulator's own pair.
+    pub fn is_sim(&self) -> bool {
+        self.robot == RobotSpec::Sim && self.camera == CameraSpec::Sim
+    }
+
+    /// Refuses pairings that cannot watch the arm being driven: the
+    /// simulator's camera with a real arm; a real camera or recording with
+    /// the simulated arm, unless nothing moves (`rehearsal`).
+    pub fn check_pairing(&self, rehearsal: bool) -> Result<()> {
+        match (&self.robot, &self.camera) {
+            (RobotSpec::Franka(_), CameraSpec::Sim) => bail!(
+                "the simulated camera watches the simulated arm, not {}: name the camera that sees it (--camera realsense, ...)",
+                self.robot
+            ),
+            (RobotSpec::Sim, c) if c.gives_frames() && !rehearsal => bail!(
+                "--camera {c} does not watch the simulated arm: drive the arm it sees (--robot franka:HOST), or add --dry-run to rehearse without motion"
+            ),
+            _ => Ok(()),
+        }
+    }
+
+    /// A camera that gives pictures, joined to its keypoint detector.
+    pub fn keypoint_camera(
+        &self,
+        n_keypoints: usize,
+    ) -> Result<DetectingCamera<Box<dyn FrameSource>, TorchDetector>> {
+        if !(0.0..=1.0).contains(&self.min_confidence) {
+            bail!("--min-confidence {} must lie in 0..1", self.min_confidence);
+        }
+        let Some(model) = &self.detector else {
+            bail!(
+                "--camera {} gives pictures: pass the keypoint detector that finds the arm's {n_keypoints} keypoints in them with --detector MODEL.pt (docs/detector.md)",
+                self.camera
+            );
+        };
+        let source = self
+            .camera
+            .open_frames()
+            .with_context(|| format!("opening camera {}", self.camera))?;
+        let size = source.info().image_size_px;
+        let detector = load_detector(model, n_keypoints, size)?;
+        Ok(DetectingCamera::new(source, detector, self.min_confidence))
+    }
+}
+
+/// Loads a detector for `n_keypoints` keypoints on `size` frames.
+pub fn load_detector(model: &Path, n_keypoints: usize, size: [u32; 2]) -> Result<TorchDetector> {
+    TorchDetector::load(model, n_keypoints, size).with_context(|| {
+        format!(
+            "loading the keypoint detector for {n_keypoints} keypoints on {}x{} frames",
+            size[0], size[1]
+        )
+    })
+}
+
+/// The robot `spec` names; the simulator at its default pose.
+pub fn open_robot(spec: &RobotSpec) -> Result<Box<dyn VelocityRobot>> {
+    match spec {
+        RobotSpec::Sim => Ok(Box::new(SimPanda::new(SimConfig::default())?)),
+        RobotSpec::Franka(host) => open_franka(host),
+    }
+}
+
+#[cfg(feature = "franka")]
+fn open_franka(host: &str) -> Result<Box<dyn VelocityRobot>> {
+    Ok(Box::new(hal_panda::FrankaRobot::connect(
+        hal_panda::FrankaConfig::new(host),
+    )?))
+}
+
+#[cfg(not(feature = "franka"))]
+fn open_franka(host: &str) -> Result<Box<dyn VelocityRobot>> {
+    bail!(
+        "this planner-app was built without the Franka backend; rebuild with `--features franka` to reach {host}"
+    )
+}

@@ -1,0 +1,199 @@
+//! `planner-app run` on devices other than the simulator's own pair: a
+//! camera that gives pictures, a keypoint detector, and a real arm (or,
+//! with `--dry-run`, any robot that is never sent a command). The start is
+//! what the camera sees; nothing but the camera judges the run.
+
+use anyhow::{Context, Result, bail};
+
+use collision_polygon::{PolygonChecker, Scene};
+use kspace_types::{DryRun, ImageState, Interruptible, KeypointCamera, Rig, Sample, VelocityRobot};
+use lazy_prm::{Endpoint, Roadmap};
+use servo_adaptive::{ApfConfig, ServoConfig, ServoError, follow_apf, follow_path, score};
+
+use crate::common::AnyMetric;
+use crate::devices::open_robot;
+use crate::run_cmd::{RunArgs, read_path, report_dry_run};
+use crate::sim_run::{Controller, DRY_RUN_ENDED, write_csv};
+
+/// Frames a run waits for one in which every keypoint is seen, at start.
+const START_FRAMES: usize = 30;
+
+pub fn run(a: &RunArgs) -> Result<()> {
+    if a.start.is_some() {
+        bail!(
+            "--start places the simulated arm at a node; with --camera {} the run starts where the camera sees the arm: leave --start out",
+            a.devices.camera
+        );
+    }
+    if a.png.is_some() {
+        bail!(
+            "--png draws simulator runs (it needs the arm's true pose); use --log and --json here"
+        );
+    }
+    let rm = crate::common::load_roadmap(&a.roadmap)?;
+    if rm.metric_name() == "joint" {
+        bail!(
+            "the joint-space roadmap needs joint angles, which a vision-only run does not have: use an image or learned roadmap"
+        );
+    }
+    if a.goal >= rm.n_nodes() {
+        bail!(
+            "node {} does not exist (the roadmap has {} nodes)",
+            a.goal,
+            rm.n_nodes()
+        );
+    }
+    let scene = Scene::load(&a.scene)?;
+    let checker = PolygonChecker::new(&scene, a.check.into())?;
+    let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
+    let camera = a.devices.keypoint_camera(rm.n_keypoints())?;
+    let size = camera.image_size_px();
+    if size != scene.image_size {
+        bail!(
+            "the camera's frames are {}x{}, the scene is drawn on {}x{}",
+            size[0],
+            size[1],
+            scene.image_size[0],
+            scene.image_size[1]
+        );
+    }
+    let robot = open_robot(&a.devices.robot)?;
+    let interrupt = crate::common::interrupt();
+    let plan = Plan {
+        a,
+        rm: &rm,
+        checker: &checker,
+        metric: &metric,
+    };
+    if a.dry_run {
+        let mut rig = Interruptible::new(
+            Rig {
+                robot: DryRun::new(robot),
+                camera,
+            },
+            interrupt,
+        );
+        plan.drive(&mut rig)
+    } else {
+        let mut rig = Interruptible::new(Rig { robot, camera }, interrupt);
+        plan.drive(&mut rig)
+    }
+}
+
+struct Plan<'a> {
+    a: &'a RunArgs,
+    rm: &'a Roadmap<Sample>,
+    checker: &'a PolygonChecker,
+    metric: &'a AnyMetric,
+}
+
+impl Plan<'_> {
+    fn drive<R: VelocityRobot + KeypointCamera>(&self, rig: &mut R) -> Result<()> {
+        let a = self.a;
+        let start = first_complete(rig)?;
+        let path: Vec<ImageState> = match &a.path {
+            Some(p) => read_path(p)?,
+            None => {
+                let planned = self
+                    .rm
+                    .query(
+                        &Endpoint::State(Sample::from(start)),
+                        &Endpoint::Node(a.goal),
+                        self.metric.as_dyn(),
+                        self.checker,
+                        &mut self.rm.edge_cache(),
+                    )
+                    .context("planning from what the camera sees now")?;
+                planned.states.into_iter().map(|s| s.image).collect()
+            }
+        };
+        println!("planned {} waypoints from the observed start", path.len());
+        let cfg = ServoConfig::default();
+        let dry = a.dry_run.then_some(a.dry_run_secs);
+        let mut on_step = |step: &servo_adaptive::StepLog, _: &R| -> Result<(), ServoError> {
+            match dry {
+                Some(secs) if step.t_secs >= secs => Err(ServoError::Device(format!(
+                    "{DRY_RUN_ENDED} after {secs} s"
+                ))),
+                _ => Ok(()),
+            }
+        };
+        let result = match a.controller {
+            Controller::Servo => follow_path(rig, &path, &cfg, &mut on_step),
+            Controller::Apf => {
+                let goal = path.last().context("empty path")?;
+                follow_apf(
+                    rig,
+                    goal,
+                    &crate::sim_run::Field(self.checker),
+                    &cfg,
+                    &ApfConfig::default(),
+                    &mut on_step,
+                )
+            }
+        };
+        let (log, failure) = match result {
+            Ok(log) => (log, None),
+            Err(f) => (f.log, Some(f.error.to_string())),
+        };
+        if crate::common::was_interrupted() {
+            bail!(
+                "interrupted by Ctrl-C at t = {:.1} s; the arm was stopped",
+                log.steps.last().map_or(0.0, |s| s.t_secs)
+            );
+        }
+        if let Some(p) = &a.log {
+            write_csv(p, &log)?;
+            println!("wrote {}", p.display());
+        }
+        if a.dry_run {
+            return report_dry_run(&log, failure.as_deref(), 0.0);
+        }
+        let metrics = score::score(&log, cfg.rate_hz);
+        let success = failure.is_none() && log.succeeded();
+        if success {
+            println!(
+                "success: reached the goal as the camera sees it ({} waypoints) in {:.1} s",
+                log.n_waypoints, metrics.execution_secs
+            );
+        } else {
+            println!(
+                "failure: {} (reached {}/{} waypoints)",
+                failure.as_deref().unwrap_or("goal not reached"),
+                log.reached_secs.len(),
+                log.n_waypoints
+            );
+        }
+        if let Some(p) = &a.json {
+            let v = serde_json::json!({
+                "success": success,
+                "failure": failure,
+                "metrics": metrics,
+                "waypoints_reached": log.reached_secs.len(),
+                "waypoints": log.n_waypoints,
+                "held_frames": log.held_frames,
+                "robot": a.devices.robot.to_string(),
+                "camera": a.devices.camera.to_string(),
+            });
+            kspace_types::container::write_atomic(p, serde_json::to_string_pretty(&v)?.as_bytes())
+                .with_context(|| format!("cannot write {}", p.display()))?;
+            println!("wrote {}", p.display());
+        }
+        Ok(())
+    }
+}
+
+/// The first frame in which every keypoint is seen.
+fn first_complete<R: KeypointCamera>(rig: &mut R) -> Result<ImageState> {
+    let mut last_missing = Vec::new();
+    for _ in 0..START_FRAMES {
+        let obs = rig.capture().context("reading the camera")?;
+        if let Some(s) = obs.complete_state() {
+            return Ok(s);
+        }
+        last_missing = obs.missing();
+    }
+    bail!(
+        "in {START_FRAMES} frames the detector never found every keypoint (last frame missed {last_missing:?}): check the camera's view and --min-confidence"
+    )
+}

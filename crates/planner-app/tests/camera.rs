@@ -1,0 +1,237 @@
+//! `run` on a camera that gives pictures: an image folder made here, each
+//! frame showing the arm's keypoints of a roadmap node as coloured dots,
+//! and a heatmap detector (traced here) that finds each colour. The dry
+//! run plans from what it sees and logs the commands it holds back; bad
+//! pairings and missing pieces are clear errors.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use kspace_types::{Frame, Sample};
+use lazy_prm::Roadmap;
+use tch::{CModule, Kind, Tensor};
+
+const W: u32 = 640;
+const H: u32 = 480;
+
+/// Nine distinct saturated colours, none of them black (the background).
+const PALETTE: [[f64; 3]; 9] = [
+    [1.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0],
+    [0.0, 0.0, 1.0],
+    [1.0, 1.0, 0.0],
+    [1.0, 0.0, 1.0],
+    [0.0, 1.0, 1.0],
+    [1.0, 1.0, 1.0],
+    [0.5, 0.0, 0.0],
+    [0.0, 0.5, 0.0],
+];
+
+fn app(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_planner-app"))
+        .args(args)
+        .output()
+        .expect("runs")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = app(args);
+    assert!(
+        out.status.success(),
+        "planner-app {args:?} failed:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn fails(args: &[&str]) -> String {
+    let out = app(args);
+    assert!(
+        !out.status.success(),
+        "planner-app {args:?} should have failed"
+    );
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// A detector for the palette: per colour, how close each pixel is to it,
+/// pooled 4x4 (stride 4).
+fn palette_detector(path: &Path) {
+    let example = Tensor::zeros(
+        [1, 3, i64::from(H), i64::from(W)],
+        (Kind::Float, tch::Device::Cpu),
+    );
+    // The colours live outside the closure until the module is saved: a
+    // tensor made inside a traced closure is recorded by reference.
+    let colours: Vec<Tensor> = PALETTE
+        .iter()
+        .map(|c| Tensor::from_slice(&[c[0] as f32, c[1] as f32, c[2] as f32]).view([1, 3, 1, 1]))
+        .collect();
+    let m = CModule::create_by_tracing("Palette", "forward", &[example], &mut |xs| {
+        let x = &xs[0];
+        let maps: Vec<Tensor> = colours
+            .iter()
+            .map(|c| {
+                let d2 = (x - c).square().sum_dim_intlist(1, true, Kind::Float);
+                (d2 * -20.0).exp()
+            })
+            .collect();
+        let heat = Tensor::cat(&maps, 1);
+        vec![heat.max_pool2d([4, 4], [4, 4], [0, 0], [1, 1], false)]
+    })
+    .unwrap();
+    m.save(path).unwrap();
+}
+
+/// A node whose keypoints lie at least 10 px apart and 10 px inside.
+fn spread_node(rm: &Roadmap<Sample>) -> usize {
+    (0..rm.n_nodes())
+        .find(|&i| {
+            let p: Vec<[f64; 2]> = rm.nodes()[i].image.points().collect();
+            p.iter()
+                .all(|a| a[0] > 10.0 && a[1] > 10.0 && a[0] < 630.0 && a[1] < 470.0)
+                && p.iter().enumerate().all(|(i, a)| {
+                    p.iter()
+                        .skip(i + 1)
+                        .all(|b| (a[0] - b[0]).hypot(a[1] - b[1]) > 10.0)
+                })
+        })
+        .expect("a node with well-separated keypoints")
+}
+
+/// Dots of radius 3 px at `points`, keypoint k in colour k.
+fn draw(points: &[[f64; 2]]) -> Frame {
+    let mut rgb = vec![0u8; (W * H * 3) as usize];
+    for (k, p) in points.iter().enumerate() {
+        let c = PALETTE[k].map(|v| (v * 255.0) as u8);
+        let (cx, cy) = (p[0].round() as i64, p[1].round() as i64);
+        for y in cy - 3..=cy + 3 {
+            for x in cx - 3..=cx + 3 {
+                if (x - cx).pow(2) + (y - cy).pow(2) <= 9 {
+                    let i = ((y as u32 * W + x as u32) * 3) as usize;
+                    rgb[i..i + 3].copy_from_slice(&c);
+                }
+            }
+        }
+    }
+    Frame::new(0, 0.0, W, H, rgb).unwrap()
+}
+
+fn write_frames(dir: &Path, frame: &Frame, n: usize) {
+    std::fs::create_dir_all(dir).unwrap();
+    let mat = hal_panda::frame_to_bgr(frame).unwrap();
+    for i in 0..n {
+        let p = dir.join(format!("f{i:04}.png"));
+        opencv::imgcodecs::imwrite_def(p.to_str().unwrap(), &mat).unwrap();
+    }
+}
+
+#[test]
+fn a_dry_run_on_recorded_frames_plans_from_what_the_detector_sees() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    ok(&["dataset", "collect", "--small", "--out", &d("ds")]);
+    ok(&[
+        "roadmap",
+        "build",
+        "--dataset",
+        &d("ds"),
+        "--metric",
+        "image",
+        "--out",
+        &d("image.kspr"),
+    ]);
+    let rm = Roadmap::<Sample>::load(Path::new(&d("image.kspr"))).unwrap();
+    let node = spread_node(&rm);
+    let points: Vec<[f64; 2]> = rm.nodes()[node].image.points().collect();
+    write_frames(&dir.path().join("frames"), &draw(&points), 120);
+    let model: PathBuf = dir.path().join("palette.pt");
+    palette_detector(&model);
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/scenes/rectangle.json");
+    let scene = scene.to_str().unwrap();
+    let goal = ((node + rm.n_nodes() / 2) % rm.n_nodes()).to_string();
+    let camera = format!("frames:{}", d("frames"));
+    let base = [
+        "run",
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        scene,
+        "--goal",
+        &goal,
+        "--camera",
+        &camera,
+    ];
+    let with = |extra: &[&str]| -> Vec<String> {
+        base.iter().chain(extra).map(|s| (*s).to_owned()).collect()
+    };
+    let args = with(&[
+        "--detector",
+        model.to_str().unwrap(),
+        "--dry-run",
+        "--dry-run-secs",
+        "2",
+        "--log",
+        &d("dry.csv"),
+    ]);
+    let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+    let out = ok(&argv);
+    assert!(
+        out.contains("planned") && out.contains("held back"),
+        "{out}"
+    );
+    let csv = std::fs::read_to_string(d("dry.csv")).unwrap();
+    assert!(
+        csv.starts_with("t_secs,waypoint") && csv.lines().count() > 5,
+        "{csv}"
+    );
+
+    // Without a detector, without --dry-run on the simulated arm, with a
+    // recording that is not there: refused with the reason.
+    let args = with(&["--dry-run"]);
+    let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+    let e = fails(&argv);
+    assert!(e.contains("--detector"), "{e}");
+    let args = with(&["--detector", model.to_str().unwrap()]);
+    let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+    let e = fails(&argv);
+    assert!(e.contains("--dry-run"), "{e}");
+    let missing = format!("video:{}", d("nope.avi"));
+    let e = fails(&[
+        "run",
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        scene,
+        "--goal",
+        &goal,
+        "--camera",
+        &missing,
+        "--detector",
+        model.to_str().unwrap(),
+        "--dry-run",
+    ]);
+    assert!(e.contains("nope.avi"), "{e}");
+
+    // A detector that sees nothing: the run says so and sends nothing.
+    let blank = dir.path().join("blank");
+    write_frames(&blank, &draw(&[]), 40);
+    let camera = format!("frames:{}", blank.display());
+    let e = fails(&[
+        "run",
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        scene,
+        "--goal",
+        &goal,
+        "--camera",
+        &camera,
+        "--detector",
+        model.to_str().unwrap(),
+        "--dry-run",
+    ]);
+    assert!(e.contains("never found every keypoint"), "{e}");
+}
