@@ -234,4 +234,52 @@ fn a_dry_run_on_recorded_frames_plans_from_what_the_detector_sees() {
         "--dry-run",
     ]);
     assert!(e.contains("never found every keypoint"), "{e}");
+
+    // Ctrl-C mid-run: the command stops the robot and says so (exit 130).
+    // A long recording: one frame, linked 3,000 times.
+    let long = dir.path().join("long");
+    std::fs::create_dir_all(&long).unwrap();
+    let first = dir.path().join("frames/f0000.png");
+    for i in 0..3000 {
+        std::os::unix::fs::symlink(&first, long.join(format!("f{i:05}.png"))).unwrap();
+    }
+    let camera = format!("frames:{}", long.display());
+    let mut child = Command::new(env!("CARGO_BIN_EXE_planner-app"))
+        .args([
+            "run",
+            "--roadmap",
+            &d("image.kspr"),
+            "--scene",
+            scene,
+            "--goal",
+            &goal,
+            "--camera",
+            &camera,
+            "--detector",
+            model.to_str().unwrap(),
+            "--dry-run",
+            "--dry-run-secs",
+            "3000",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait for the control loop to start (the handler is in place by then).
+    let mut stdout = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut stdout, &mut line).unwrap();
+    assert!(line.contains("planned"), "{line}");
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(
+        err.contains("interrupted by Ctrl-C") && err.contains("stopped"),
+        "{err}"
+    );
 }
