@@ -19,6 +19,8 @@
 mod camera_spec;
 #[cfg(feature = "franka")]
 mod franka_backend;
+#[cfg(feature = "franka")]
+mod franka_sim;
 mod keypoints;
 pub mod kinematics;
 #[cfg(feature = "realsense")]
@@ -32,6 +34,8 @@ mod sim_collect;
 pub use camera_spec::CameraSpec;
 #[cfg(feature = "franka")]
 pub use franka_backend::{FrankaConfig, FrankaRobot};
+#[cfg(feature = "franka")]
+pub use franka_sim::{FRANKA_SIM_PYTHON, FrankaSim};
 pub use keypoints::default_keypoints;
 pub use kspace_types::KeypointSpec;
 #[cfg(feature = "realsense")]

@@ -9,93 +9,19 @@
 
 #![cfg(feature = "franka")]
 
-use std::net::{TcpListener, TcpStream};
+use std::net::TcpListener;
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use hal_panda::{FrankaConfig, FrankaRobot};
+use hal_panda::{FrankaConfig, FrankaRobot, FrankaSim};
 use kspace_types::{DeviceError, JointReadout, VelocityRobot};
 
-/// A franka-sim server on a free loopback port, killed on drop.
-struct Server {
-    child: Child,
-    port: u16,
-}
-
-/// The server's log goes to `target/franka-sim-TEST.log`, for a look
-/// after a failure.
-fn server_log(test: &str) -> Stdio {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../target");
-    std::fs::File::create(dir.join(format!("franka-sim-{test}.log")))
-        .map_or_else(|_| Stdio::null(), Stdio::from)
-}
-
-impl Server {
-    /// Starts the server, or says why the test is skipped.
-    fn start(test: &str) -> Option<Self> {
-        let Ok(python) = std::env::var("KSPACE_FRANKA_SIM_PYTHON") else {
-            eprintln!(
-                "skipped {test}: KSPACE_FRANKA_SIM_PYTHON is not set (a Python with franka-sim; `cargo xtask test` provides one)"
-            );
-            return None;
-        };
-        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-        let port = TcpListener::bind("127.0.0.1:0")
-            .and_then(|l| l.local_addr())
-            .expect("a free loopback port")
-            .port();
-        let child = Command::new(&python)
-            .arg("-u")
-            .arg(root.join("fixtures/franka-sim/serve.py"))
-            .arg(port.to_string())
-            .env("FR3_MJCF", root.join("fixtures/franka-sim/fr3.xml"))
-            .stdout(server_log(test))
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap_or_else(|e| panic!("cannot start franka-sim with {python}: {e}"));
-        let mut server = Self { child, port };
-        let deadline = Instant::now() + Duration::from_secs(60);
-        while TcpStream::connect(("127.0.0.1", port)).is_err() {
-            if let Ok(Some(status)) = server.child.try_wait() {
-                panic!("franka-sim exited with {status} before listening");
-            }
-            assert!(
-                Instant::now() < deadline,
-                "franka-sim did not listen within 60 s"
-            );
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        // The probe connection above used the server's one client slot;
-        // give it a moment to get ready for the next.
-        std::thread::sleep(Duration::from_millis(1500));
-        Some(server)
-    }
-
-    fn host(&self) -> String {
-        format!("127.0.0.1:{}", self.port)
-    }
-
-    fn connect(&self) -> FrankaRobot {
-        let deadline = Instant::now() + Duration::from_secs(20);
-        loop {
-            match FrankaRobot::connect(FrankaConfig::new(&self.host())) {
-                Ok(r) => return r,
-                Err(e) if Instant::now() < deadline => {
-                    eprintln!("retrying the connection: {e}");
-                    std::thread::sleep(Duration::from_millis(500));
-                }
-                Err(e) => panic!("cannot connect to franka-sim: {e}"),
-            }
-        }
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
+/// franka-sim for `test`, its log in `target/franka-sim-TEST.log`, or
+/// `None` when the test is skipped.
+fn server(test: &str) -> Option<FrankaSim> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let log = root.join(format!("target/franka-sim-{test}.log"));
+    FrankaSim::from_env(test, &root, &log)
 }
 
 #[test]
@@ -118,10 +44,10 @@ fn an_unreachable_arm_fails_fast_and_cleanly() {
 
 #[test]
 fn a_streamed_motion_moves_the_arm_within_the_limits_and_ends_at_rest() {
-    let Some(server) = Server::start("a_streamed_motion") else {
+    let Some(server) = server("a_streamed_motion") else {
         return;
     };
-    let mut robot = server.connect();
+    let mut robot = server.connect().expect("connect to franka-sim");
     assert_eq!(
         robot.server_version(),
         10,
@@ -161,10 +87,10 @@ fn a_streamed_motion_moves_the_arm_within_the_limits_and_ends_at_rest() {
 
 #[test]
 fn the_watchdog_brings_a_quiet_controllers_arm_to_rest() {
-    let Some(server) = Server::start("the_watchdog") else {
+    let Some(server) = server("the_watchdog") else {
         return;
     };
-    let mut robot = server.connect();
+    let mut robot = server.connect().expect("connect to franka-sim");
     robot
         .command_velocity(&[0.0, 0.3, 0.0], 0.05)
         .expect("moves");
@@ -179,14 +105,14 @@ fn the_watchdog_brings_a_quiet_controllers_arm_to_rest() {
 
 #[test]
 fn a_connection_lost_mid_motion_is_a_clear_error_not_a_hang() {
-    let Some(mut server) = Server::start("a_connection_lost") else {
+    let Some(mut server) = server("a_connection_lost") else {
         return;
     };
-    let mut robot = server.connect();
+    let mut robot = server.connect().expect("connect to franka-sim");
     robot
         .command_velocity(&[0.0, 0.2, 0.0], 0.05)
         .expect("moves");
-    server.child.kill().expect("kill the server");
+    server.kill().expect("kill the server");
     let t = Instant::now();
     let mut err = None;
     while t.elapsed() < Duration::from_secs(5) {

@@ -59,7 +59,7 @@ pub struct CollectArgs {
     /// Sweep range of each commanded joint, rad, as `lo:hi,lo:hi,lo:hi`.
     /// Required on a real arm (start it inside them; keep the swept space
     /// clear); the simulator's default is each joint's range less 0.15 rad.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     sweep_ranges: Option<String>,
     /// Robot, camera and keypoint detector.
     #[command(flatten)]

@@ -283,3 +283,93 @@ fn a_dry_run_on_recorded_frames_plans_from_what_the_detector_sees() {
         "{err}"
     );
 }
+
+/// Collection on a Franka arm (franka-sim) watched by a recorded camera:
+/// the arm sweeps through the streaming interface, the detector gives the
+/// keypoints, the encoders the turnarounds, and the dataset says where it
+/// came from. Needs feature `franka` and `KSPACE_FRANKA_SIM_PYTHON`.
+#[cfg(feature = "franka")]
+#[test]
+fn collection_on_a_franka_arm_with_a_recorded_camera() {
+    use kspace_types::KeypointCamera;
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let log = root.join("target/franka-sim-collect.log");
+    let Some(server) = hal_panda::FrankaSim::from_env("collection_on_a_franka_arm", &root, &log)
+    else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    // What the simulated camera sees at its default pose, as dots.
+    let mut sim = hal_panda::SimPanda::new(hal_panda::SimConfig::default()).unwrap();
+    let points: Vec<[f64; 2]> = sim
+        .capture()
+        .unwrap()
+        .keypoints_px
+        .into_iter()
+        .map(Option::unwrap)
+        .collect();
+    write_frames(&dir.path().join("one"), &draw(&points), 1);
+    let frames = dir.path().join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    for i in 0..200 {
+        std::os::unix::fs::symlink(
+            dir.path().join("one/f0000.png"),
+            frames.join(format!("f{i:04}.png")),
+        )
+        .unwrap();
+    }
+    let model = dir.path().join("palette.pt");
+    palette_detector(&model);
+    let out = dir.path().join("ds");
+    let host = format!("franka:{}", server.host());
+    let camera = format!("frames:{}", frames.display());
+    // franka-sim starts at joints 2, 4, 6 = 0, -1.57, 1.57.
+    let text = ok(&[
+        "dataset",
+        "collect",
+        "--robot",
+        &host,
+        "--camera",
+        &camera,
+        "--detector",
+        model.to_str().unwrap(),
+        "--small",
+        "--frames",
+        "45",
+        "--subsample",
+        "1",
+        "--sweep-ranges",
+        "-0.1:0.3,-1.7:-1.4,1.5:1.8",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(text.contains("collected 45 frames"), "{text}");
+    let info = ok(&["dataset", "info", out.to_str().unwrap()]);
+    assert!(info.contains("keypoints 9"), "{info}");
+    let sum = std::fs::read_to_string(out.join("summary.txt")).unwrap();
+    assert!(sum.contains("kept 45"), "{sum}");
+    // The encoders saw joint 6 sweep its range (0.3 rad/s from 1.57 rad,
+    // turning at 1.5 and 1.8 rad).
+    let json = dir.path().join("ds.json");
+    ok(&[
+        "dataset",
+        "export",
+        out.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let frames = v["frames"].as_array().unwrap();
+    let q6 = |f: &serde_json::Value| f["joints_rad"][5].as_f64().unwrap();
+    let q: Vec<f64> = frames.iter().map(q6).collect();
+    let (lo, hi) = q
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+    assert!((q[0] - 1.57).abs() < 0.01, "joint 6 started at {}", q[0]);
+    assert!(
+        hi - lo > 0.2 && lo > 1.45 && hi < 1.85,
+        "joint 6 swept {lo}..{hi}: {q:?}"
+    );
+    let log = std::fs::read_to_string(&log).unwrap_or_default();
+    assert!(!log.contains("motion limit violated"), "{log}");
+}
