@@ -366,10 +366,17 @@ fn collection_on_a_franka_arm_with_a_recorded_camera() {
         .iter()
         .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
     assert!((q[0] - 1.57).abs() < 0.01, "joint 6 started at {}", q[0]);
+    // A slow detector stretches the control period, and the arm overshoots
+    // the range by up to speed x period before it turns: allow for it.
     assert!(
-        hi - lo > 0.2 && lo > 1.45 && hi < 1.85,
+        hi - lo > 0.2 && lo > 1.3 && hi < 2.0,
         "joint 6 swept {lo}..{hi}: {q:?}"
     );
+    let turns = q
+        .windows(3)
+        .filter(|w| (w[1] - w[0]) * (w[2] - w[1]) < 0.0)
+        .count();
+    assert!(turns >= 2, "joint 6 turned {turns} times: {q:?}");
     let log = std::fs::read_to_string(&log).unwrap_or_default();
     assert!(!log.contains("motion limit violated"), "{log}");
 }
