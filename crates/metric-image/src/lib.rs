@@ -8,10 +8,14 @@
 //!   [`JointExactKnn`]: the same answer on flat arrays with projection
 //!   pruning (fast); [`HnswKnn`]: approximate,
 //!   through `hnsw_rs`, with exact distances on the edges it returns.
+//! * [`Tracker`], [`TrackedCamera`]: keypoint tracking with outlier
+//!   rejection and occluded keypoints filled from the dataset's states.
 
 mod knn;
+pub mod track;
 
 pub use knn::{ExactKnn, HnswKnn, ImageExactKnn, JointExactKnn, exact_knn_flat};
+pub use track::{TrackQuality, TrackedCamera, Tracker, TrackerConfig, TrackerError};
 
 use kspace_types::{AsImageState, HasJoints, Metric, MetricError};
 

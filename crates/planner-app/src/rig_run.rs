@@ -10,6 +10,10 @@ use kspace_types::{DryRun, ImageState, Interruptible, KeypointCamera, Rig, Sampl
 use lazy_prm::{Endpoint, Roadmap};
 use servo_adaptive::{ApfConfig, ServoConfig, ServoError, follow_apf, follow_path, score};
 
+use kspace_types::{DetectingCamera, FrameSource, Observation};
+use metric_image::{TrackedCamera, Tracker, TrackerConfig};
+use metric_learned::TorchDetector;
+
 use crate::common::AnyMetric;
 use crate::devices::open_robot;
 use crate::run_cmd::{RunArgs, read_path, report_dry_run};
@@ -46,7 +50,21 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let scene = Scene::load(&a.scene)?;
     let checker = PolygonChecker::new(&scene, a.check.into())?;
     let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
-    let camera = a.devices.keypoint_camera(rm.n_keypoints())?;
+    let detecting = a.devices.keypoint_camera(rm.n_keypoints())?;
+    // Misses, strays and occlusions: filled from the roadmap's states.
+    let nodes: Vec<ImageState> = rm.nodes().iter().map(|n| n.image.clone()).collect();
+    let tracker = Tracker::new(
+        &nodes,
+        TrackerConfig {
+            min_seen: a.min_seen.min(rm.n_keypoints()),
+            ..TrackerConfig::default()
+        },
+    )?;
+    let camera = if a.no_track {
+        Camera::Raw(detecting)
+    } else {
+        Camera::Tracked(Box::new(TrackedCamera::new(detecting, tracker)?))
+    };
     let size = camera.image_size_px();
     if size != scene.image_size {
         bail!(
@@ -77,6 +95,35 @@ pub fn run(a: &RunArgs) -> Result<()> {
     } else {
         let mut rig = Interruptible::new(Rig { robot, camera }, interrupt);
         plan.drive(&mut rig)
+    }
+}
+
+type Detecting = DetectingCamera<Box<dyn FrameSource>, TorchDetector>;
+
+/// The detector's keypoints as they come, or through the tracker.
+enum Camera {
+    Raw(Detecting),
+    Tracked(Box<TrackedCamera<Detecting>>),
+}
+
+impl KeypointCamera for Camera {
+    fn n_keypoints(&self) -> usize {
+        match self {
+            Self::Raw(c) => c.n_keypoints(),
+            Self::Tracked(c) => c.n_keypoints(),
+        }
+    }
+    fn image_size_px(&self) -> [u32; 2] {
+        match self {
+            Self::Raw(c) => c.image_size_px(),
+            Self::Tracked(c) => c.image_size_px(),
+        }
+    }
+    fn capture(&mut self) -> Result<Observation, kspace_types::DeviceError> {
+        match self {
+            Self::Raw(c) => c.capture(),
+            Self::Tracked(c) => c.capture(),
+        }
     }
 }
 

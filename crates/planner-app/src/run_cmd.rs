@@ -74,6 +74,15 @@ pub struct RunArgs {
     /// How long a dry run lasts, seconds (robot clock).
     #[arg(long, default_value_t = 10.0)]
     pub dry_run_secs: f64,
+    /// With a camera that gives pictures: use the detector's keypoints as
+    /// they come, without the tracker (which rejects strays and fills
+    /// missed or occluded keypoints from the roadmap's states).
+    #[arg(long)]
+    pub no_track: bool,
+    /// The tracker loses a frame (the robot holds still) when fewer
+    /// keypoints than this are seen.
+    #[arg(long, default_value_t = 4)]
+    pub min_seen: usize,
 }
 
 pub fn read_path(path: &std::path::Path) -> Result<Vec<ImageState>> {

@@ -103,8 +103,13 @@ fn spread_node(rm: &Roadmap<Sample>) -> usize {
 
 /// Dots of radius 3 px at `points`, keypoint k in colour k.
 fn draw(points: &[[f64; 2]]) -> Frame {
+    draw_hiding(points, &[])
+}
+
+/// As [`draw`], without the keypoints in `hide` (occluded).
+fn draw_hiding(points: &[[f64; 2]], hide: &[usize]) -> Frame {
     let mut rgb = vec![0u8; (W * H * 3) as usize];
-    for (k, p) in points.iter().enumerate() {
+    for (k, p) in points.iter().enumerate().filter(|(k, _)| !hide.contains(k)) {
         let c = PALETTE[k].map(|v| (v * 255.0) as u8);
         let (cx, cy) = (p[0].round() as i64, p[1].round() as i64);
         for y in cy - 3..=cy + 3 {
@@ -233,6 +238,34 @@ fn a_dry_run_on_recorded_frames_plans_from_what_the_detector_sees() {
         model.to_str().unwrap(),
         "--dry-run",
     ]);
+    assert!(e.contains("never found every keypoint"), "{e}");
+
+    // Two keypoints occluded: the tracker fills them from the roadmap's
+    // states and the run goes on; without it, the run cannot start.
+    let occluded = dir.path().join("occluded");
+    write_frames(&occluded, &draw_hiding(&points, &[4, 7]), 60);
+    let camera = format!("frames:{}", occluded.display());
+    let args = [
+        "run",
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        scene,
+        "--goal",
+        &goal,
+        "--camera",
+        &camera,
+        "--detector",
+        model.to_str().unwrap(),
+        "--dry-run",
+        "--dry-run-secs",
+        "1",
+    ];
+    let out = ok(&args);
+    assert!(out.contains("planned"), "{out}");
+    let mut raw = args.to_vec();
+    raw.push("--no-track");
+    let e = fails(&raw);
     assert!(e.contains("never found every keypoint"), "{e}");
 
     // Ctrl-C mid-run: the command stops the robot and says so (exit 130).

@@ -1,0 +1,510 @@
+//! Keypoint tracking: outlier rejection, filling occluded or missed
+//! keypoints from the dataset's image-state manifold, light temporal
+//! smoothing, and a per-frame quality.
+//!
+//! Each frame, [`Tracker::update`]:
+//! 1. rejects detections that jump farther than `gate_px` from where the
+//!    keypoint was predicted (its last position plus its last velocity);
+//! 2. finds the `k` dataset states nearest on the keypoints still seen,
+//!    rejects the seen keypoints that disagree with them by more than
+//!    `outlier_px` (a swapped or stray detection), and refits;
+//! 3. fills every keypoint not seen from those states (inverse-distance
+//!    weighted, shifted by their mean offset from what is seen);
+//! 4. blends seen keypoints with the prediction (`alpha`; 1 = no
+//!    smoothing, the default, since smoothing adds lag to a servo loop).
+//!
+//! With fewer than `min_seen` keypoints accepted the frame is lost: no
+//! state, and the servo holds the robot still ([`TrackedCamera`] reports
+//! the frame as missing).
+
+use kspace_types::{DeviceError, ImageState, KeypointCamera, Observation};
+
+/// Tuning of a [`Tracker`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackerConfig {
+    /// Dataset states blended to fill a keypoint.
+    pub k: usize,
+    /// A detection farther than this from its prediction is rejected, px.
+    pub gate_px: f64,
+    /// A seen keypoint farther than this from the manifold fit is
+    /// rejected, px.
+    pub outlier_px: f64,
+    /// Fewer accepted keypoints than this and the frame is lost.
+    pub min_seen: usize,
+    /// Weight of the new detection against the prediction (1 = none).
+    pub alpha: f64,
+    /// Frames after a lost one before the motion gate applies again.
+    pub regain_frames: usize,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        Self {
+            k: 4,
+            gate_px: 40.0,
+            outlier_px: 25.0,
+            min_seen: 4,
+            alpha: 1.0,
+            regain_frames: 1,
+        }
+    }
+}
+
+/// How one frame was tracked.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TrackQuality {
+    /// Keypoints the camera reported.
+    pub detected: usize,
+    /// Detections rejected (motion gate or manifold disagreement).
+    pub rejected: usize,
+    /// Keypoints filled from the manifold.
+    pub filled: usize,
+    /// RMS distance of the accepted keypoints from the manifold fit, px.
+    pub fit_rms_px: f64,
+    /// Whether the frame gave a state.
+    pub ok: bool,
+}
+
+/// The tracker. See the [module docs](self).
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    manifold: Vec<Vec<[f64; 2]>>,
+    n: usize,
+    cfg: TrackerConfig,
+    last: Option<(f64, Vec<[f64; 2]>)>,
+    velocity: Option<Vec<[f64; 2]>>,
+    since_lost: usize,
+    quality: TrackQuality,
+}
+
+/// Why a tracker cannot be made.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum TrackerError {
+    /// No dataset states to fill from.
+    #[error("the tracker needs at least one dataset state to fill from")]
+    EmptyManifold,
+    /// Dataset states of different keypoint counts.
+    #[error("dataset state {index} has {found} keypoints, the first has {expected}")]
+    KeypointCountMismatch {
+        /// Which state.
+        index: usize,
+        /// The first state's count.
+        expected: usize,
+        /// This one's.
+        found: usize,
+    },
+    /// A setting out of range.
+    #[error("tracker setting {0}")]
+    Config(String),
+}
+
+impl Tracker {
+    /// A tracker that fills from `states` (the dataset's, or a roadmap's
+    /// nodes).
+    ///
+    /// # Errors
+    /// An empty or inconsistent manifold, or settings out of range.
+    pub fn new(states: &[ImageState], cfg: TrackerConfig) -> Result<Self, TrackerError> {
+        let first = states.first().ok_or(TrackerError::EmptyManifold)?;
+        let n = first.n_keypoints();
+        let mut manifold = Vec::with_capacity(states.len());
+        for (index, s) in states.iter().enumerate() {
+            if s.n_keypoints() != n {
+                return Err(TrackerError::KeypointCountMismatch {
+                    index,
+                    expected: n,
+                    found: s.n_keypoints(),
+                });
+            }
+            manifold.push(s.points().collect());
+        }
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if cfg.k == 0 || !positive(cfg.gate_px) || !positive(cfg.outlier_px) {
+            return Err(TrackerError::Config(format!(
+                "k, gate_px and outlier_px must be positive: {cfg:?}"
+            )));
+        }
+        if !(cfg.alpha > 0.0 && cfg.alpha <= 1.0) {
+            return Err(TrackerError::Config(format!(
+                "alpha {} must lie in (0, 1]",
+                cfg.alpha
+            )));
+        }
+        if cfg.min_seen == 0 || cfg.min_seen > n {
+            return Err(TrackerError::Config(format!(
+                "min_seen {} must lie in 1..={n}",
+                cfg.min_seen
+            )));
+        }
+        Ok(Self {
+            manifold,
+            n,
+            cfg,
+            last: None,
+            velocity: None,
+            since_lost: 0,
+            quality: TrackQuality::default(),
+        })
+    }
+
+    /// Keypoints per state.
+    pub fn n_keypoints(&self) -> usize {
+        self.n
+    }
+
+    /// How the last frame was tracked.
+    pub fn quality(&self) -> &TrackQuality {
+        &self.quality
+    }
+
+    /// Forgets the history (after a jump, a new run).
+    pub fn reset(&mut self) {
+        self.last = None;
+        self.velocity = None;
+    }
+
+    /// The `k` nearest manifold states on the `seen` keypoints of `z`:
+    /// (index, squared distance per seen keypoint).
+    fn nearest(&self, z: &[Option<[f64; 2]>]) -> Vec<(usize, f64)> {
+        let seen: Vec<(usize, [f64; 2])> = z
+            .iter()
+            .enumerate()
+            .filter_map(|(i, p)| p.map(|p| (i, p)))
+            .collect();
+        let mut top = kspace_types::TopK::new(self.cfg.k);
+        for (idx, m) in self.manifold.iter().enumerate() {
+            let mut d = 0.0;
+            for &(i, p) in &seen {
+                d += (m[i][0] - p[0]).powi(2) + (m[i][1] - p[1]).powi(2);
+                if d > top.threshold() {
+                    break;
+                }
+            }
+            top.push(idx, d);
+        }
+        let per = seen.len().max(1) as f64;
+        top.into_sorted()
+            .into_iter()
+            .map(|(i, d)| (i, d / per))
+            .collect()
+    }
+
+    /// The manifold's estimate of every keypoint from the seen ones.
+    fn fit(&self, z: &[Option<[f64; 2]>]) -> Vec<[f64; 2]> {
+        let near = self.nearest(z);
+        let mut est = vec![[0.0; 2]; self.n];
+        let mut wsum = 0.0;
+        for &(idx, d2) in &near {
+            let m = &self.manifold[idx];
+            // Shift the state by its mean offset from what is seen.
+            let (mut ox, mut oy, mut c) = (0.0, 0.0, 0.0);
+            for (i, p) in z.iter().enumerate() {
+                if let Some(p) = p {
+                    ox += p[0] - m[i][0];
+                    oy += p[1] - m[i][1];
+                    c += 1.0;
+                }
+            }
+            let (ox, oy) = if c > 0.0 {
+                (ox / c, oy / c)
+            } else {
+                (0.0, 0.0)
+            };
+            let w = 1.0 / (d2.sqrt() + 0.5);
+            for (e, q) in est.iter_mut().zip(m) {
+                e[0] += w * (q[0] + ox);
+                e[1] += w * (q[1] + oy);
+            }
+            wsum += w;
+        }
+        for e in &mut est {
+            e[0] /= wsum;
+            e[1] /= wsum;
+        }
+        est
+    }
+
+    /// Tracks one observation: the full state, or `None` when the frame is
+    /// lost. [`Tracker::quality`] says how it went.
+    pub fn update(&mut self, obs: &Observation) -> Option<ImageState> {
+        let mut z: Vec<Option<[f64; 2]>> = obs
+            .keypoints_px
+            .iter()
+            .map(|p| p.filter(|p| p[0].is_finite() && p[1].is_finite()))
+            .collect();
+        z.resize(self.n, None);
+        let detected = z.iter().flatten().count();
+        let mut rejected = 0;
+        // 1. The motion gate, against the prediction.
+        let prediction: Option<Vec<[f64; 2]>> = self.last.as_ref().map(|(t, last)| {
+            let dt = (obs.t_secs - t).max(0.0);
+            match &self.velocity {
+                Some(v) => last
+                    .iter()
+                    .zip(v)
+                    .map(|(p, v)| [p[0] + v[0] * dt, p[1] + v[1] * dt])
+                    .collect(),
+                None => last.clone(),
+            }
+        });
+        if let Some(pred) = prediction
+            .as_ref()
+            .filter(|_| self.since_lost >= self.cfg.regain_frames)
+        {
+            for (p, q) in z.iter_mut().zip(pred) {
+                if let Some(v) = p
+                    && (v[0] - q[0]).hypot(v[1] - q[1]) > self.cfg.gate_px
+                {
+                    *p = None;
+                    rejected += 1;
+                }
+            }
+        }
+        // 2. Manifold disagreement: drop the worst seen keypoint while it
+        // is farther than outlier_px from the fit of the others.
+        loop {
+            let seen = z.iter().flatten().count();
+            if seen < self.cfg.min_seen {
+                break;
+            }
+            let est = self.fit(&z);
+            let worst = z
+                .iter()
+                .enumerate()
+                .filter_map(|(i, p)| p.map(|p| (i, (p[0] - est[i][0]).hypot(p[1] - est[i][1]))))
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            match worst {
+                Some((i, r)) if r > self.cfg.outlier_px && seen > self.cfg.min_seen => {
+                    // Judge it against the fit of the others.
+                    let mut without = z.clone();
+                    without[i] = None;
+                    let e2 = self.fit(&without);
+                    let p = z[i].unwrap_or_default();
+                    if (p[0] - e2[i][0]).hypot(p[1] - e2[i][1]) > self.cfg.outlier_px {
+                        z[i] = None;
+                        rejected += 1;
+                        continue;
+                    }
+                    break;
+                }
+                _ => break,
+            }
+        }
+        let seen = z.iter().flatten().count();
+        if seen < self.cfg.min_seen {
+            self.quality = TrackQuality {
+                detected,
+                rejected,
+                filled: 0,
+                fit_rms_px: f64::NAN,
+                ok: false,
+            };
+            self.since_lost = 0;
+            return None;
+        }
+        // 3. Fill, 4. smooth.
+        let est = self.fit(&z);
+        let mut rss = 0.0;
+        let points: Vec<[f64; 2]> = z
+            .iter()
+            .enumerate()
+            .map(|(i, p)| match p {
+                Some(p) => {
+                    rss += (p[0] - est[i][0]).powi(2) + (p[1] - est[i][1]).powi(2);
+                    match &prediction {
+                        Some(pred) if self.cfg.alpha < 1.0 => {
+                            let a = self.cfg.alpha;
+                            [
+                                a * p[0] + (1.0 - a) * pred[i][0],
+                                a * p[1] + (1.0 - a) * pred[i][1],
+                            ]
+                        }
+                        _ => *p,
+                    }
+                }
+                None => est[i],
+            })
+            .collect();
+        if let Some((t, last)) = &self.last {
+            let dt = obs.t_secs - t;
+            if dt > 0.0 {
+                self.velocity = Some(
+                    points
+                        .iter()
+                        .zip(last)
+                        .map(|(p, q)| [(p[0] - q[0]) / dt, (p[1] - q[1]) / dt])
+                        .collect(),
+                );
+            }
+        }
+        self.last = Some((obs.t_secs, points.clone()));
+        self.since_lost += 1;
+        self.quality = TrackQuality {
+            detected,
+            rejected,
+            filled: self.n - seen,
+            fit_rms_px: (rss / seen as f64).sqrt(),
+            ok: true,
+        };
+        ImageState::new(&points).ok()
+    }
+}
+
+/// A [`KeypointCamera`] whose observations went through a [`Tracker`]:
+/// complete when the frame was tracked, every keypoint missing when it was
+/// lost (so the servo holds the robot still, then stops with a reason).
+#[derive(Debug)]
+pub struct TrackedCamera<C> {
+    camera: C,
+    tracker: Tracker,
+}
+
+impl<C: KeypointCamera> TrackedCamera<C> {
+    /// Tracks `camera`'s keypoints with `tracker`.
+    ///
+    /// # Errors
+    /// When the camera and the tracker disagree on the keypoint count.
+    pub fn new(camera: C, tracker: Tracker) -> Result<Self, TrackerError> {
+        if camera.n_keypoints() != tracker.n_keypoints() {
+            return Err(TrackerError::KeypointCountMismatch {
+                index: 0,
+                expected: tracker.n_keypoints(),
+                found: camera.n_keypoints(),
+            });
+        }
+        Ok(Self { camera, tracker })
+    }
+
+    /// How the last frame was tracked.
+    pub fn quality(&self) -> &TrackQuality {
+        self.tracker.quality()
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> &C {
+        &self.camera
+    }
+}
+
+impl<C: KeypointCamera> KeypointCamera for TrackedCamera<C> {
+    fn n_keypoints(&self) -> usize {
+        self.camera.n_keypoints()
+    }
+    fn image_size_px(&self) -> [u32; 2] {
+        self.camera.image_size_px()
+    }
+    fn capture(&mut self) -> Result<Observation, DeviceError> {
+        let obs = self.camera.capture()?;
+        let keypoints_px = match self.tracker.update(&obs) {
+            Some(s) => s.points().map(Some).collect(),
+            None => vec![None; self.camera.n_keypoints()],
+        };
+        Ok(Observation {
+            t_secs: obs.t_secs,
+            keypoints_px,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A two-link planar arm's three keypoints, for angles a, b.
+    fn arm(a: f64, b: f64) -> ImageState {
+        let p0 = [320.0, 400.0];
+        let p1 = [p0[0] + 120.0 * a.cos(), p0[1] - 120.0 * a.sin()];
+        let p2 = [p1[0] + 100.0 * (a + b).cos(), p1[1] - 100.0 * (a + b).sin()];
+        let p3 = [p2[0] + 30.0 * (a + b).cos(), p2[1] - 30.0 * (a + b).sin()];
+        ImageState::new(&[p0, p1, p2, p3]).unwrap()
+    }
+
+    fn manifold() -> Vec<ImageState> {
+        let mut v = Vec::new();
+        for i in 0..60 {
+            for j in 0..60 {
+                v.push(arm(
+                    0.3 + 2.4 * f64::from(i) / 59.0,
+                    -1.5 + 3.0 * f64::from(j) / 59.0,
+                ));
+            }
+        }
+        v
+    }
+
+    fn obs(t: f64, s: &ImageState, hide: &[usize]) -> Observation {
+        Observation {
+            t_secs: t,
+            keypoints_px: s
+                .points()
+                .enumerate()
+                .map(|(i, p)| (!hide.contains(&i)).then_some(p))
+                .collect(),
+        }
+    }
+
+    fn cfg() -> TrackerConfig {
+        TrackerConfig {
+            min_seen: 2,
+            ..TrackerConfig::default()
+        }
+    }
+
+    #[test]
+    fn a_hidden_keypoint_is_filled_near_the_truth() {
+        let mut t = Tracker::new(&manifold(), cfg()).unwrap();
+        let truth = arm(1.234, 0.567); // between the grid's states
+        let s = t.update(&obs(0.0, &truth, &[3])).unwrap();
+        let (a, b) = (s.points().nth(3).unwrap(), truth.points().nth(3).unwrap());
+        let err = (a[0] - b[0]).hypot(a[1] - b[1]);
+        assert!(err < 3.0, "filled {err} px from the truth");
+        assert_eq!(t.quality().filled, 1);
+        assert!(t.quality().ok);
+    }
+
+    #[test]
+    fn a_stray_detection_is_rejected_and_replaced() {
+        let mut t = Tracker::new(&manifold(), cfg()).unwrap();
+        let truth = arm(1.0, 0.4);
+        let mut o = obs(0.0, &truth, &[]);
+        o.keypoints_px[2] = Some([100.0, 100.0]); // a swap or a stray blob
+        let s = t.update(&o).unwrap();
+        let (a, b) = (s.points().nth(2).unwrap(), truth.points().nth(2).unwrap());
+        assert!((a[0] - b[0]).hypot(a[1] - b[1]) < 5.0, "{a:?} vs {b:?}");
+        assert_eq!(t.quality().rejected, 1);
+    }
+
+    #[test]
+    fn a_jump_is_gated_and_too_few_keypoints_lose_the_frame() {
+        let mut t = Tracker::new(&manifold(), cfg()).unwrap();
+        let truth = arm(1.0, 0.4);
+        t.update(&obs(0.0, &truth, &[])).unwrap();
+        let mut o = obs(0.1, &truth, &[]);
+        let p = o.keypoints_px[1].unwrap();
+        o.keypoints_px[1] = Some([p[0] + 80.0, p[1]]);
+        t.update(&o).unwrap();
+        assert_eq!(t.quality().rejected, 1);
+        assert!(t.update(&obs(0.2, &truth, &[0, 1, 2])).is_none());
+        assert!(!t.quality().ok);
+        // NaN from a detector counts as not seen.
+        let mut o = obs(0.3, &truth, &[]);
+        o.keypoints_px[0] = Some([f64::NAN, 1.0]);
+        assert!(t.update(&o).is_some());
+        assert_eq!(t.quality().detected, 3);
+    }
+
+    #[test]
+    fn bad_settings_and_manifolds_are_refused() {
+        assert!(Tracker::new(&[], cfg()).is_err());
+        let mixed = vec![
+            arm(1.0, 0.0),
+            ImageState::new(&[[0.0, 0.0], [1.0, 1.0]]).unwrap(),
+        ];
+        assert!(Tracker::new(&mixed, cfg()).is_err());
+        let bad = TrackerConfig {
+            alpha: 0.0,
+            ..cfg()
+        };
+        assert!(Tracker::new(&manifold(), bad).is_err());
+    }
+}
