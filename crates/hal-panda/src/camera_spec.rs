@@ -12,6 +12,9 @@ pub enum CameraSpec {
     /// The simulator's own camera (keypoints straight from the simulated
     /// arm).
     Sim,
+    /// The simulator's rendered camera: pictures of the simulated arm
+    /// (needs a keypoint detector).
+    SimRgb,
     /// An Intel RealSense camera, optionally by serial number (feature
     /// `realsense`).
     RealSense(Option<String>),
@@ -27,6 +30,7 @@ impl std::str::FromStr for CameraSpec {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s.split_once(':') {
             None if s == "sim" => Ok(Self::Sim),
+            None if s == "sim-rgb" => Ok(Self::SimRgb),
             None if s == "realsense" => Ok(Self::RealSense(None)),
             Some(("realsense", serial)) if !serial.is_empty() => {
                 Ok(Self::RealSense(Some(serial.to_owned())))
@@ -34,7 +38,7 @@ impl std::str::FromStr for CameraSpec {
             Some(("video", file)) if !file.is_empty() => Ok(Self::Video(file.into())),
             Some(("frames", dir)) if !dir.is_empty() => Ok(Self::Frames(dir.into())),
             _ => Err(format!(
-                "unknown camera {s:?}: use `sim`, `realsense`, `realsense:SERIAL`, `video:FILE` or `frames:DIR`"
+                "unknown camera {s:?}: use `sim`, `sim-rgb`, `realsense`, `realsense:SERIAL`, `video:FILE` or `frames:DIR`"
             )),
         }
     }
@@ -44,6 +48,7 @@ impl std::fmt::Display for CameraSpec {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Sim => f.write_str("sim"),
+            Self::SimRgb => f.write_str("sim-rgb"),
             Self::RealSense(None) => f.write_str("realsense"),
             Self::RealSense(Some(s)) => write!(f, "realsense:{s}"),
             Self::Video(p) => write!(f, "video:{}", p.display()),
@@ -68,6 +73,10 @@ impl CameraSpec {
         match self {
             Self::Sim => Err(DeviceError::Unavailable(
                 "the simulated camera gives keypoints, not pictures".into(),
+            )),
+            Self::SimRgb => Err(DeviceError::Unavailable(
+                "the rendered camera belongs to a simulator: open it with render::RenderedSim"
+                    .into(),
             )),
             Self::Video(p) => open_recording(p, true),
             Self::Frames(p) => open_recording(p, false),

@@ -23,10 +23,13 @@ mod franka_backend;
 mod franka_sim;
 mod keypoints;
 pub mod kinematics;
+#[cfg(feature = "recorded")]
+pub mod labels;
 #[cfg(feature = "realsense")]
 mod realsense_backend;
 #[cfg(feature = "recorded")]
 mod recorded;
+pub mod render;
 mod robot_spec;
 mod sim;
 mod sim_collect;
@@ -41,7 +44,7 @@ pub use kspace_types::KeypointSpec;
 #[cfg(feature = "realsense")]
 pub use realsense_backend::{RealSenseCamera, RealSenseConfig};
 #[cfg(feature = "recorded")]
-pub use recorded::{RecordedCamera, frame_to_bgr, write_video};
+pub use recorded::{RecordedCamera, frame_to_bgr, load_image, write_video};
 pub use robot_spec::{MotionCheck, RobotSpec, check_motion};
 pub use sim::{Dynamics, GroundTruth, SimConfig, SimError, SimPanda, default_camera};
 pub use sim_collect::{SWEEP_MARGIN_RAD, SimCollect, sweep_ranges};

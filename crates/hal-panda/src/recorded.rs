@@ -230,6 +230,25 @@ impl FrameSource for RecordedCamera {
     }
 }
 
+/// Reads one image file (anything OpenCV decodes) as a frame.
+///
+/// # Errors
+/// A missing or undecodable file.
+pub fn load_image(path: &Path) -> Result<Frame, DeviceError> {
+    let mat = read_image(path)?;
+    mat_to_frame(&mat, 0, 0.0).map_err(|e| DeviceError::Fault(format!("{}: {e}", path.display())))
+}
+
+/// A decoded OpenCV image (BGR, grey or BGRA) as a frame.
+pub(crate) fn mat_to_frame(mat: &Mat, seq: u64, t_secs: f64) -> Result<Frame, String> {
+    if mat.empty() {
+        return Err("not an image OpenCV can read".into());
+    }
+    let s = mat_size(mat);
+    let rgb = bgr_to_rgb_bytes(mat).map_err(|e| e.to_string())?;
+    Frame::new(seq, t_secs, s[0], s[1], rgb).map_err(|e| e.to_string())
+}
+
 fn mat_size(m: &Mat) -> [u32; 2] {
     [m.cols().max(0) as u32, m.rows().max(0) as u32]
 }

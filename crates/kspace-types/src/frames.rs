@@ -236,6 +236,11 @@ impl<F: FrameSource, D: KeypointDetector> DetectingCamera<F, D> {
         &self.source
     }
 
+    /// The frame source, mutably.
+    pub fn source_mut(&mut self) -> &mut F {
+        &mut self.source
+    }
+
     /// The next frame newer than the previous one.
     fn next_fresh(&mut self) -> Result<Frame, DeviceError> {
         for _ in 0..=self.max_stale {
@@ -307,6 +312,39 @@ impl<F: FrameSource, D: KeypointDetector> KeypointCamera for DetectingCamera<F, 
             t_secs: frame.t_secs() - t0,
             keypoints_px,
         })
+    }
+}
+
+/// A source that is also the robot (a simulator that renders itself) makes
+/// its `DetectingCamera` the robot too.
+impl<F: FrameSource + crate::VelocityRobot, D: KeypointDetector> crate::VelocityRobot
+    for DetectingCamera<F, D>
+{
+    fn n_joints(&self) -> usize {
+        self.source.n_joints()
+    }
+    fn joint_ids(&self) -> Vec<usize> {
+        self.source.joint_ids()
+    }
+    fn limits(&self) -> crate::JointLimits {
+        self.source.limits()
+    }
+    fn set_velocity_target(&mut self, qdot_rad_s: &[f64]) -> Result<(), DeviceError> {
+        self.source.set_velocity_target(qdot_rad_s)
+    }
+    fn advance(&mut self, duration_secs: f64) -> Result<(), DeviceError> {
+        self.source.advance(duration_secs)
+    }
+    fn stop(&mut self) -> Result<(), DeviceError> {
+        self.source.stop()
+    }
+}
+
+impl<F: FrameSource + crate::JointReadout, D: KeypointDetector> crate::JointReadout
+    for DetectingCamera<F, D>
+{
+    fn read_joints_rad(&mut self) -> Result<Vec<f64>, DeviceError> {
+        self.source.read_joints_rad()
     }
 }
 

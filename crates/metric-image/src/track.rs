@@ -384,6 +384,11 @@ impl<C: KeypointCamera> TrackedCamera<C> {
     pub fn camera(&self) -> &C {
         &self.camera
     }
+
+    /// The camera, mutably.
+    pub fn camera_mut(&mut self) -> &mut C {
+        &mut self.camera
+    }
 }
 
 impl<C: KeypointCamera> KeypointCamera for TrackedCamera<C> {
@@ -403,6 +408,30 @@ impl<C: KeypointCamera> KeypointCamera for TrackedCamera<C> {
             t_secs: obs.t_secs,
             keypoints_px,
         })
+    }
+}
+
+/// A camera that is also the robot stays the robot when tracked.
+impl<C: KeypointCamera + kspace_types::VelocityRobot> kspace_types::VelocityRobot
+    for TrackedCamera<C>
+{
+    fn n_joints(&self) -> usize {
+        self.camera.n_joints()
+    }
+    fn joint_ids(&self) -> Vec<usize> {
+        self.camera.joint_ids()
+    }
+    fn limits(&self) -> kspace_types::JointLimits {
+        self.camera.limits()
+    }
+    fn set_velocity_target(&mut self, qdot_rad_s: &[f64]) -> Result<(), DeviceError> {
+        self.camera.set_velocity_target(qdot_rad_s)
+    }
+    fn advance(&mut self, duration_secs: f64) -> Result<(), DeviceError> {
+        self.camera.advance(duration_secs)
+    }
+    fn stop(&mut self) -> Result<(), DeviceError> {
+        self.camera.stop()
     }
 }
 

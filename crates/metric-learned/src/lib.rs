@@ -19,12 +19,14 @@
 //! libtorch comes from `cargo xtask setup` (the PyPI wheel, CPU).
 
 pub mod detector;
+pub mod detector_train;
 mod error;
 mod knn;
 mod metric;
 pub mod train;
 
 pub use detector::TorchDetector;
+pub use detector_train::{DetectorReport, DetectorTrainConfig, train_detector};
 pub use error::LearnedError;
 pub use knn::{LearnedExactKnn, LearnedFastKnn};
 pub use metric::LearnedMetric;

@@ -41,9 +41,10 @@ impl Default for DeviceArgs {
 }
 
 impl DeviceArgs {
-    /// Whether robot and camera are the simulator's own pair.
+    /// Whether robot and camera are the simulator's own pair (its exact
+    /// keypoints, or its rendered camera).
     pub fn is_sim(&self) -> bool {
-        self.robot == RobotSpec::Sim && self.camera == CameraSpec::Sim
+        self.robot == RobotSpec::Sim && matches!(self.camera, CameraSpec::Sim | CameraSpec::SimRgb)
     }
 
     /// Refuses pairings that cannot watch the arm being driven: the
@@ -51,10 +52,11 @@ impl DeviceArgs {
     /// the simulated arm, unless nothing moves (`rehearsal`).
     pub fn check_pairing(&self, rehearsal: bool) -> Result<()> {
         match (&self.robot, &self.camera) {
-            (RobotSpec::Franka(_), CameraSpec::Sim) => bail!(
+            (RobotSpec::Franka(_), CameraSpec::Sim | CameraSpec::SimRgb) => bail!(
                 "the simulated camera watches the simulated arm, not {}: name the camera that sees it (--camera realsense, ...)",
                 self.robot
             ),
+            (RobotSpec::Sim, CameraSpec::SimRgb) => Ok(()),
             (RobotSpec::Sim, c) if c.gives_frames() && !rehearsal => bail!(
                 "--camera {c} does not watch the simulated arm: drive the arm it sees (--robot franka:HOST), or add --dry-run to rehearse without motion"
             ),
@@ -76,14 +78,25 @@ impl DeviceArgs {
                 self.camera
             );
         };
-        let source = self
-            .camera
-            .open_frames()
-            .with_context(|| format!("opening camera {}", self.camera))?;
+        let source = open_frames(&self.camera)?;
         let size = source.info().image_size_px;
         let detector = load_detector(model, n_keypoints, size)?;
         Ok(DetectingCamera::new(source, detector, self.min_confidence))
     }
+}
+
+/// Opens a camera that gives pictures; `sim-rgb` renders a simulator at
+/// its default pose.
+pub fn open_frames(spec: &CameraSpec) -> Result<Box<dyn FrameSource>> {
+    if *spec == CameraSpec::SimRgb {
+        let sim = SimPanda::new(SimConfig::default())?;
+        return Ok(Box::new(hal_panda::render::RenderedSim::new(
+            sim,
+            hal_panda::render::RenderConfig::default(),
+        )?));
+    }
+    spec.open_frames()
+        .with_context(|| format!("opening camera {spec}"))
 }
 
 /// Loads a detector for `n_keypoints` keypoints on `size` frames.

@@ -7,6 +7,7 @@
 mod common;
 mod dataset_cmd;
 mod demo_cmd;
+mod detector_cmd;
 mod devices;
 mod draw;
 mod experiment_cmd;
@@ -35,6 +36,9 @@ enum Command {
     /// Collect, inspect, export and import image-state datasets.
     #[command(subcommand)]
     Dataset(dataset_cmd::DatasetCommand),
+    /// Auto-labelled images, the keypoint detector's training, detection.
+    #[command(subcommand)]
+    Detector(detector_cmd::DetectorCommand),
     /// Train and inspect the learned distance.
     #[command(subcommand)]
     Model(model_cmd::ModelCommand),
@@ -65,6 +69,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Dataset(c) => dataset_cmd::run(c),
+        Command::Detector(c) => detector_cmd::run(c),
         Command::Model(c) => model_cmd::run(c),
         Command::Roadmap(c) => roadmap_cmd::run(c),
         Command::Robot(c) => robot_cmd::run(c),

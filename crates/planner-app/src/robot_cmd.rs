@@ -140,9 +140,7 @@ fn check(a: &CheckArgs) -> Result<()> {
 /// Opens a camera that gives pictures, prints what it knows, grabs a frame
 /// (saving it with --save-frame) and runs --detector on it.
 fn frame_camera(spec: &CameraSpec, a: &CheckArgs) -> Result<()> {
-    let mut source = spec
-        .open_frames()
-        .with_context(|| format!("opening camera {spec}"))?;
+    let mut source = crate::devices::open_frames(spec)?;
     let info = source.info();
     println!("camera: {}", info.description);
     println!(

@@ -158,6 +158,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         &SimRunOptions {
             dry_run_secs: a.dry_run.then_some(a.dry_run_secs),
             interrupt: Some(crate::common::interrupt()),
+            vision: vision(a, &rm)?,
         },
     )?;
     if crate::common::was_interrupted() {
@@ -251,6 +252,30 @@ pub fn run(a: &RunArgs) -> Result<()> {
         println!("wrote {}", p.display());
     }
     Ok(())
+}
+
+/// The rendered camera's pixel path, when `--camera sim-rgb` asks for it.
+fn vision(
+    a: &RunArgs,
+    rm: &lazy_prm::Roadmap<kspace_types::Sample>,
+) -> Result<Option<crate::sim_run::Vision>> {
+    if a.devices.camera != hal_panda::CameraSpec::SimRgb {
+        return Ok(None);
+    }
+    let Some(detector) = &a.devices.detector else {
+        bail!(
+            "--camera sim-rgb gives pictures: pass the keypoint detector with --detector MODEL.pt (`planner-app detector train`)"
+        );
+    };
+    Ok(Some(crate::sim_run::Vision {
+        detector: detector.clone(),
+        min_confidence: a.devices.min_confidence,
+        track_states: (!a.no_track).then(|| rm.nodes().iter().map(|n| n.image.clone()).collect()),
+        render: hal_panda::render::RenderConfig {
+            seed: a.seed,
+            ..hal_panda::render::RenderConfig::default()
+        },
+    }))
 }
 
 /// Prints what a dry run did; fails when the controller stopped for a

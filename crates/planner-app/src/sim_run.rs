@@ -8,10 +8,13 @@ use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
 use collision_polygon::PolygonChecker;
+use hal_panda::render::{RenderConfig, RenderedSim};
 use hal_panda::{SimConfig, SimPanda};
 use kspace_types::{
-    DryRun, ImageState, Interrupt, Interruptible, KeypointCamera, Sample, VelocityRobot,
+    DetectingCamera, DryRun, ImageState, Interrupt, Interruptible, KeypointCamera, Sample,
+    VelocityRobot,
 };
+use metric_image::{TrackedCamera, Tracker, TrackerConfig};
 use servo_adaptive::{
     ApfConfig, ObstacleField, RunLog, ServoConfig, ServoError, follow_apf, follow_path, score,
 };
@@ -82,6 +85,18 @@ impl<R: SimAccess + VelocityRobot> SimAccess for DryRun<R> {
     }
 }
 
+impl<D: kspace_types::KeypointDetector> SimAccess for DetectingCamera<RenderedSim, D> {
+    fn sim(&self) -> &SimPanda {
+        self.source().sim()
+    }
+}
+
+impl<C: SimAccess + KeypointCamera> SimAccess for TrackedCamera<C> {
+    fn sim(&self) -> &SimPanda {
+        self.camera().sim()
+    }
+}
+
 impl<R: SimAccess> SimAccess for Interruptible<R> {
     fn sim(&self) -> &SimPanda {
         self.inner().sim()
@@ -96,6 +111,22 @@ pub struct SimRunOptions {
     pub dry_run_secs: Option<f64>,
     /// Stops the run at the next control step when triggered (Ctrl-C).
     pub interrupt: Option<Interrupt>,
+    /// See through the rendered camera and this detector instead of the
+    /// simulator's exact keypoints.
+    pub vision: Option<Vision>,
+}
+
+/// The pixel path on the simulator: rendered frames, a detector, a tracker.
+#[derive(Debug, Clone)]
+pub struct Vision {
+    /// The TorchScript heatmap detector.
+    pub detector: std::path::PathBuf,
+    /// Detections below this confidence are missing.
+    pub min_confidence: f64,
+    /// States the tracker fills from (`None`: no tracking).
+    pub track_states: Option<Vec<ImageState>>,
+    /// What the frames look like.
+    pub render: RenderConfig,
 }
 
 /// Runs `controller` on a fresh simulator placed at `start`'s recorded
@@ -144,6 +175,41 @@ pub fn simulate_with(
     sim.set_moving_joints(q0.as_slice())
         .context("placing the simulated arm at the start node")?;
     let interrupt = opts.interrupt.clone().unwrap_or_default();
+    if let Some(v) = &opts.vision {
+        if opts.dry_run_secs.is_some() {
+            bail!(
+                "--dry-run with the rendered camera: leave out --dry-run, the simulator moves nothing real"
+            );
+        }
+        let n = sim.n_keypoints();
+        let size = sim.image_size_px();
+        let rendered = RenderedSim::new(sim, v.render.clone())?;
+        let detector = crate::devices::load_detector(&v.detector, n, size)?;
+        let camera = DetectingCamera::new(rendered, detector, v.min_confidence);
+        return match &v.track_states {
+            Some(states) => {
+                let tracker = Tracker::new(states, TrackerConfig::default())?;
+                drive(
+                    &mut Interruptible::new(TrackedCamera::new(camera, tracker)?, interrupt),
+                    q0.as_slice(),
+                    path,
+                    checker,
+                    controller,
+                    cfg,
+                    None,
+                )
+            }
+            None => drive(
+                &mut Interruptible::new(camera, interrupt),
+                q0.as_slice(),
+                path,
+                checker,
+                controller,
+                cfg,
+                None,
+            ),
+        };
+    }
     match opts.dry_run_secs {
         None => drive(
             &mut Interruptible::new(sim, interrupt),

@@ -1,0 +1,91 @@
+//! Auto-labelled frames: labels from the kinematics, hidden keypoints
+//! marked, and the on-disk layout read back as written (or refused).
+
+#![cfg(feature = "recorded")]
+#![allow(clippy::unwrap_used)]
+
+use hal_panda::labels::{LABELS_FILE, read_labelled, write_labelled};
+use hal_panda::render::{LabelConfig, RenderConfig, labelled_frames};
+use hal_panda::{SimConfig, SimPanda, sweep_ranges};
+
+fn cfg(n: usize, occluders: f64) -> LabelConfig {
+    LabelConfig {
+        n_frames: n,
+        ranges_rad: sweep_ranges(&[1, 3, 5]),
+        occluder_prob: occluders,
+        visibility_tolerance_m: 0.2,
+        seed: 5,
+    }
+}
+
+#[test]
+fn labels_are_the_projections_of_the_pose_and_round_trip() {
+    let sim = SimConfig::default();
+    let items = labelled_frames(&sim, &RenderConfig::default(), &cfg(6, 0.0), |_, _| {}).unwrap();
+    assert_eq!(items.len(), 6);
+    // Without occluders every keypoint is seen, inside the picture, on a
+    // pixel of the arm (not the background's grey-blue); the tool tip is a
+    // point between the fingers, so it may show the background.
+    for it in &items {
+        for p in &it.keypoints[..8] {
+            let p = p.unwrap();
+            let c = it.frame.pixel(p[0] as u32, p[1] as u32).unwrap();
+            let blueish = c[2] > c[0] + 12;
+            assert!(!blueish, "a label at {p:?} on background {c:?}");
+        }
+    }
+    let _ = SimPanda::new(sim).unwrap();
+    let dir = std::env::temp_dir().join(format!("kspace-labels-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let names: Vec<String> = (0..9).map(|k| format!("k{k}")).collect();
+    write_labelled(&dir, &items, &names).unwrap();
+    let (back, back_names) = read_labelled(&dir).unwrap();
+    assert_eq!(back_names, names);
+    for (a, b) in items.iter().zip(&back) {
+        assert_eq!(a.frame.rgb(), b.frame.rgb(), "PNG is lossless");
+        assert_eq!(a.keypoints, b.keypoints);
+    }
+
+    // Malformed indexes are refused with the reason.
+    let index = dir.join(LABELS_FILE);
+    let good = std::fs::read_to_string(&index).unwrap();
+    std::fs::write(&index, good.replacen("\"images\"", "\"imagez\"", 1)).unwrap();
+    assert!(read_labelled(&dir).is_err());
+    std::fs::write(
+        &index,
+        good.replacen("images/000001.png", "../../etc/passwd", 1),
+    )
+    .unwrap();
+    let e = read_labelled(&dir).err().unwrap().to_string();
+    assert!(e.contains("leaves the folder"), "{e}");
+    let v: serde_json::Value = serde_json::from_str(&good).unwrap();
+    let mut short = v.clone();
+    short["images"][0]["keypoints"]
+        .as_array_mut()
+        .unwrap()
+        .pop();
+    std::fs::write(&index, serde_json::to_string(&short).unwrap()).unwrap();
+    let e = read_labelled(&dir).err().unwrap().to_string();
+    assert!(e.contains("8 labels for 9 keypoints"), "{e}");
+    std::fs::remove_file(dir.join("images/000002.png")).unwrap();
+    std::fs::write(&index, &good).unwrap();
+    assert!(read_labelled(&dir).is_err());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn occluders_hide_keypoints_in_the_labels() {
+    let items = labelled_frames(
+        &SimConfig::default(),
+        &RenderConfig::default(),
+        &cfg(40, 1.0),
+        |_, _| {},
+    )
+    .unwrap();
+    let hidden: usize = items
+        .iter()
+        .map(|i| i.keypoints.iter().filter(|k| k.is_none()).count())
+        .sum();
+    assert!(hidden > 0, "40 frames with boxes in front hid no keypoint");
+    assert!(hidden < 40 * 9 / 2, "{hidden} of 360 hidden");
+}

@@ -1,0 +1,376 @@
+//! Training the project's keypoint detector with `tch`: a small heatmap
+//! network sized for a 2-core CPU, exported as TorchScript that keeps the
+//! model contract of [`crate::detector`].
+//!
+//! The network: the frame averaged down 4x (640x480 -> 160x120), a 3x3
+//! convolution (16 channels), a stride-2 3x3 convolution (32), three 3x3
+//! convolutions dilated 2, 4 and 8 (a receptive field of about 60 input
+//! cells, 240 image pixels: enough to tell the links apart), nearest
+//! upsampling back to 160x120 joined to the first layer's features, a 1x1
+//! convolution (16) and a 3x3 head with one sigmoid heatmap per keypoint:
+//! stride 4. About 0.2 GMAC a frame. Trained with a weighted squared error
+//! against Gaussian heatmaps (sigma 1 cell) at the labels; a hidden
+//! keypoint's target is all zeros, so the model learns to report it as not
+//! found.
+
+use std::path::Path;
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, Module, OptimizerConfig};
+use tch::{Device, Kind, Tensor};
+
+use kspace_types::{Frame, KeypointDetector};
+
+use crate::{LearnedError, TorchDetector};
+
+/// The output stride of the trained network.
+pub const STRIDE: i64 = 4;
+
+/// Training settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DetectorTrainConfig {
+    /// Passes over the training images.
+    pub epochs: usize,
+    /// Images per step.
+    pub batch_size: usize,
+    /// Adam's learning rate.
+    pub learning_rate: f64,
+    /// Share of the images held out for the report.
+    pub val_fraction: f64,
+    /// A keypoint counts as found at this confidence.
+    pub min_confidence: f64,
+    /// Seed of the split, the order and the initial weights.
+    pub seed: u64,
+}
+
+impl Default for DetectorTrainConfig {
+    fn default() -> Self {
+        Self {
+            epochs: 12,
+            batch_size: 8,
+            learning_rate: 2e-3,
+            val_fraction: 0.1,
+            min_confidence: 0.5,
+            seed: 1,
+        }
+    }
+}
+
+/// What training measured, on the held-out images.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DetectorReport {
+    /// Images trained on / held out.
+    pub n_train: usize,
+    /// Held-out images.
+    pub n_val: usize,
+    /// Mean training loss of each epoch.
+    pub epoch_loss: Vec<f64>,
+    /// Median pixel error of the visible keypoints found.
+    pub median_px: f64,
+    /// 95th percentile pixel error.
+    pub p95_px: f64,
+    /// Share of the visible keypoints found (confidence >= the threshold), %.
+    pub found_pct: f64,
+    /// Hidden keypoints reported as found, % of hidden ones.
+    pub false_found_pct: f64,
+    /// Inference time per frame of the exported model, milliseconds.
+    pub ms_per_frame: f64,
+    /// Training wall time, seconds.
+    pub train_secs: f64,
+}
+
+#[derive(Debug)]
+struct Net {
+    c1: nn::Conv2D,
+    c2: nn::Conv2D,
+    d2: nn::Conv2D,
+    d4: nn::Conv2D,
+    d8: nn::Conv2D,
+    mix: nn::Conv2D,
+    head: nn::Conv2D,
+}
+
+impl Net {
+    fn new(p: &nn::Path<'_>, k: i64) -> Self {
+        let conv = |name: &str, i: i64, o: i64, ks: i64, stride: i64, dil: i64| {
+            nn::conv2d(
+                p / name,
+                i,
+                o,
+                ks,
+                nn::ConvConfig {
+                    stride,
+                    padding: dil * (ks / 2),
+                    dilation: dil,
+                    ..Default::default()
+                },
+            )
+        };
+        Self {
+            c1: conv("c1", 3, 16, 3, 1, 1),
+            c2: conv("c2", 16, 32, 3, 2, 1),
+            d2: conv("d2", 32, 32, 3, 1, 2),
+            d4: conv("d4", 32, 32, 3, 1, 4),
+            d8: conv("d8", 32, 32, 3, 1, 8),
+            mix: conv("mix", 48, 16, 1, 1, 1),
+            head: conv("head", 16, k, 3, 1, 1),
+        }
+    }
+}
+
+impl Module for Net {
+    fn forward(&self, x: &Tensor) -> Tensor {
+        let x = x.avg_pool2d(
+            [STRIDE, STRIDE],
+            [STRIDE, STRIDE],
+            [0, 0],
+            false,
+            true,
+            None::<i64>,
+        );
+        let f1 = x.apply(&self.c1).relu();
+        let f = f1.apply(&self.c2).relu();
+        let f = f.apply(&self.d2).relu();
+        let f = (&f + f.apply(&self.d4).relu()).relu();
+        let f = (&f + f.apply(&self.d8).relu()).relu();
+        let size = f1.size();
+        let up = f.upsample_nearest2d([size[2], size[3]], None, None);
+        Tensor::cat(&[up, f1], 1)
+            .apply(&self.mix)
+            .relu()
+            .apply(&self.head)
+            .sigmoid()
+    }
+}
+
+/// CenterNet's penalty-reduced focal loss: the cells at a label's peak
+/// pull the prediction to 1, the others push it to 0 less near a label.
+fn focal_loss(pred: &Tensor, target: &Tensor) -> Tensor {
+    let pos = target.ge(0.9).to_kind(Kind::Float);
+    let neg: Tensor = pos.neg() + 1.0;
+    let one_minus: Tensor = pred.neg() + 1.0;
+    let far: Tensor = target.neg() + 1.0;
+    let pos_loss = (one_minus.square() * pred.log() * &pos).sum(Kind::Float);
+    let neg_loss =
+        (far.pow_tensor_scalar(4) * pred.square() * one_minus.log() * neg).sum(Kind::Float);
+    let n = pos.sum(Kind::Float).clamp_min(1.0);
+    -(pos_loss + neg_loss) / n
+}
+
+/// A labelled image: the frame and each keypoint's position where seen.
+pub type LabelledImage = (Frame, Vec<Option<[f64; 2]>>);
+
+fn image_tensor(frames: &[&Frame]) -> Tensor {
+    let (w, h) = (i64::from(frames[0].width()), i64::from(frames[0].height()));
+    let mut bytes = Vec::with_capacity(frames.len() * (w * h * 3) as usize);
+    for f in frames {
+        bytes.extend_from_slice(f.rgb());
+    }
+    Tensor::from_slice(&bytes)
+        .view([frames.len() as i64, h, w, 3])
+        .permute([0, 3, 1, 2])
+        .to_kind(Kind::Float)
+        .divide_scalar(255.0)
+}
+
+/// Gaussian heatmaps `[B, K, h, w]` for the labels, on the stride grid.
+fn targets(labels: &[&Vec<Option<[f64; 2]>>], k: usize, gw: i64, gh: i64) -> Tensor {
+    let mut t = vec![0f32; labels.len() * k * (gw * gh) as usize];
+    let cells = (gw * gh) as usize;
+    for (b, l) in labels.iter().enumerate() {
+        for (j, p) in l.iter().enumerate() {
+            let Some(p) = p else { continue };
+            let cx = (p[0] + 0.5) / STRIDE as f64 - 0.5;
+            let cy = (p[1] + 0.5) / STRIDE as f64 - 0.5;
+            let base = (b * k + j) * cells;
+            let (x0, x1) = (
+                (cx - 4.0).floor().max(0.0) as i64,
+                (cx + 4.0).ceil().min(gw as f64 - 1.0) as i64,
+            );
+            let (y0, y1) = (
+                (cy - 4.0).floor().max(0.0) as i64,
+                (cy + 4.0).ceil().min(gh as f64 - 1.0) as i64,
+            );
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    let d2 = (x as f64 - cx).powi(2) + (y as f64 - cy).powi(2);
+                    t[base + (y * gw + x) as usize] = (-d2 / 2.0).exp() as f32;
+                }
+            }
+            // The nearest cell is the peak (the focal loss's positive).
+            let (px, py) = (
+                cx.round().clamp(0.0, gw as f64 - 1.0),
+                cy.round().clamp(0.0, gh as f64 - 1.0),
+            );
+            t[base + (py as i64 * gw + px as i64) as usize] = 1.0;
+        }
+    }
+    Tensor::from_slice(&t).view([labels.len() as i64, k as i64, gh, gw])
+}
+
+/// Trains a detector for `n_keypoints` keypoints on `images`, writes its
+/// TorchScript to `out`, reloads it through [`TorchDetector`] (the
+/// contract) and measures it on the held-out images.
+/// `progress(epoch, mean_loss)` after every epoch.
+///
+/// # Errors
+/// Too few or inconsistent images, a write that fails, libtorch errors.
+pub fn train_detector(
+    images: &[LabelledImage],
+    n_keypoints: usize,
+    cfg: &DetectorTrainConfig,
+    out: &Path,
+    mut progress: impl FnMut(usize, f64),
+) -> Result<DetectorReport, LearnedError> {
+    let bad = |m: String| Err(LearnedError::Training(m));
+    if images.len() < 10 {
+        return bad(format!(
+            "{} labelled images; at least 10 are needed",
+            images.len()
+        ));
+    }
+    let (w, h) = (images[0].0.width(), images[0].0.height());
+    if i64::from(w) % STRIDE != 0 || i64::from(h) % STRIDE != 0 {
+        return bad(format!(
+            "{w}x{h} images do not divide by the stride {STRIDE}"
+        ));
+    }
+    for (i, (f, l)) in images.iter().enumerate() {
+        if [f.width(), f.height()] != [w, h] || l.len() != n_keypoints {
+            return bad(format!(
+                "image {i} is {}x{} with {} labels; the first is {w}x{h}, {n_keypoints} keypoints",
+                f.width(),
+                f.height(),
+                l.len()
+            ));
+        }
+    }
+    if cfg.epochs == 0
+        || cfg.batch_size == 0
+        || !cfg.learning_rate.is_finite()
+        || cfg.learning_rate <= 0.0
+    {
+        return bad(format!(
+            "epochs, batch size and learning rate must be positive: {cfg:?}"
+        ));
+    }
+    tch::manual_seed(cfg.seed as i64);
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut order: Vec<usize> = (0..images.len()).collect();
+    order.shuffle(&mut rng);
+    let n_val =
+        ((images.len() as f64 * cfg.val_fraction).round() as usize).clamp(1, images.len() / 2);
+    let (val, train) = order.split_at(n_val);
+    let mut train = train.to_vec();
+
+    let mut vs = nn::VarStore::new(Device::Cpu);
+    let mut net = Net::new(&vs.root(), n_keypoints as i64);
+    // Start every heatmap near 0.1 so the rare peaks can be learned.
+    if let Some(b) = net.head.bs.as_mut() {
+        tch::no_grad(|| {
+            let _ = b.fill_(-2.19);
+        });
+    }
+    let mut opt = nn::Adam::default().build(&vs, cfg.learning_rate)?;
+    let (gw, gh) = (i64::from(w) / STRIDE, i64::from(h) / STRIDE);
+    let t0 = Instant::now();
+    let mut epoch_loss = Vec::new();
+    for epoch in 0..cfg.epochs {
+        train.shuffle(&mut rng);
+        let (mut sum, mut n) = (0.0, 0);
+        for batch in train.chunks(cfg.batch_size) {
+            let frames: Vec<&Frame> = batch.iter().map(|&i| &images[i].0).collect();
+            let labels: Vec<&Vec<Option<[f64; 2]>>> = batch.iter().map(|&i| &images[i].1).collect();
+            let x = image_tensor(&frames);
+            let y = targets(&labels, n_keypoints, gw, gh);
+            let pred = net.forward(&x).clamp(1e-4, 1.0 - 1e-4);
+            let loss = focal_loss(&pred, &y);
+            opt.backward_step(&loss);
+            sum += loss.double_value(&[]);
+            n += 1;
+        }
+        let mean = sum / f64::from(n.max(1));
+        epoch_loss.push(mean);
+        progress(epoch + 1, mean);
+    }
+    let train_secs = t0.elapsed().as_secs_f64();
+
+    // Export: trace, save, reload through the contract's loader.
+    vs.freeze();
+    let example = Tensor::zeros(
+        [1, 3, i64::from(h), i64::from(w)],
+        (Kind::Float, Device::Cpu),
+    );
+    let module =
+        tch::CModule::create_by_tracing("KeypointHeatmaps", "forward", &[example], &mut |xs| {
+            vec![net.forward(&xs[0])]
+        })?;
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| LearnedError::Write {
+            path: out.to_owned(),
+            reason: e.to_string(),
+        })?;
+    }
+    module.save(out).map_err(|e| LearnedError::Write {
+        path: out.to_owned(),
+        reason: e.to_string(),
+    })?;
+    let mut detector = TorchDetector::load(out, n_keypoints, [w, h])?;
+
+    // Held-out measurement.
+    let (mut errors, mut visible, mut found, mut hidden, mut false_found) =
+        (Vec::new(), 0, 0, 0, 0);
+    let t1 = Instant::now();
+    for &i in val {
+        let (frame, labels) = &images[i];
+        let det = detector
+            .detect(frame)
+            .map_err(|e| LearnedError::Inference(e.to_string()))?;
+        for (d, l) in det.iter().zip(labels) {
+            let seen = d.filter(|d| d.confidence >= cfg.min_confidence);
+            match (l, seen) {
+                (Some(l), Some(d)) => {
+                    visible += 1;
+                    found += 1;
+                    errors.push((d.px[0] - l[0]).hypot(d.px[1] - l[1]));
+                }
+                (Some(_), None) => visible += 1,
+                (None, s) => {
+                    hidden += 1;
+                    false_found += usize::from(s.is_some());
+                }
+            }
+        }
+    }
+    let ms_per_frame = t1.elapsed().as_secs_f64() * 1e3 / val.len() as f64;
+    errors.sort_by(f64::total_cmp);
+    let pct = |a: usize, b: usize| {
+        if b == 0 {
+            0.0
+        } else {
+            100.0 * a as f64 / b as f64
+        }
+    };
+    let quantile = |q: f64| {
+        if errors.is_empty() {
+            f64::NAN
+        } else {
+            errors[((errors.len() - 1) as f64 * q).round() as usize]
+        }
+    };
+    Ok(DetectorReport {
+        n_train: train.len(),
+        n_val: val.len(),
+        epoch_loss,
+        median_px: quantile(0.5),
+        p95_px: quantile(0.95),
+        found_pct: pct(found, visible),
+        false_found_pct: pct(false_found, hidden),
+        ms_per_frame,
+        train_secs,
+    })
+}

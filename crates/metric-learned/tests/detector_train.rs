@@ -1,0 +1,86 @@
+//! Training the heatmap detector: on small synthetic frames (a red and a
+//! green dot) it learns, exports a model that keeps the contract, and
+//! finds the dots; bad training sets are refused.
+
+#![allow(clippy::unwrap_used)]
+
+use kspace_types::{Frame, KeypointDetector};
+use metric_learned::{DetectorTrainConfig, TorchDetector, train_detector};
+use rand::{Rng, SeedableRng};
+
+const W: u32 = 96;
+const H: u32 = 64;
+
+fn image(rng: &mut impl Rng) -> (Frame, Vec<Option<[f64; 2]>>) {
+    let mut rgb = vec![30u8; (W * H * 3) as usize];
+    let mut labels = Vec::new();
+    for ch in 0..2 {
+        let (cx, cy) = (rng.random_range(6..W - 6), rng.random_range(6..H - 6));
+        for y in cy - 2..=cy + 2 {
+            for x in cx - 2..=cx + 2 {
+                let i = ((y * W + x) * 3) as usize;
+                rgb[i..i + 3].copy_from_slice(&[30, 30, 30]);
+                rgb[i + ch] = 250;
+            }
+        }
+        labels.push(Some([f64::from(cx), f64::from(cy)]));
+    }
+    (Frame::new(0, 0.0, W, H, rgb).unwrap(), labels)
+}
+
+#[test]
+fn the_detector_learns_two_dots_and_keeps_the_contract() {
+    metric_learned::set_threads(1);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    let images: Vec<_> = (0..120).map(|_| image(&mut rng)).collect();
+    let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("dots.pt");
+    let cfg = DetectorTrainConfig {
+        epochs: 25,
+        batch_size: 8,
+        ..DetectorTrainConfig::default()
+    };
+    let report = train_detector(&images, 2, &cfg, &out, |_, _| {}).unwrap();
+    eprintln!("{report:?}");
+    let l = &report.epoch_loss;
+    assert!(l[l.len() - 1] < 0.5 * l[0], "the loss did not fall: {l:?}");
+    assert!(report.found_pct > 80.0, "{report:?}");
+    assert!(report.median_px < 2.0, "{report:?}");
+    // The file keeps the contract, and finds a fresh frame's dots.
+    let mut d = TorchDetector::load(&out, 2, [W, H]).unwrap();
+    let (frame, labels) = image(&mut rng);
+    let found = d.detect(&frame).unwrap();
+    for (f, l) in found.iter().zip(&labels) {
+        let (f, l) = (f.unwrap(), l.unwrap());
+        assert!(
+            (f.px[0] - l[0]).hypot(f.px[1] - l[1]) < 3.0,
+            "{f:?} vs {l:?}"
+        );
+    }
+}
+
+#[test]
+fn bad_training_sets_are_refused() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("never.pt");
+    let few: Vec<_> = (0..5).map(|_| image(&mut rng)).collect();
+    let cfg = DetectorTrainConfig::default();
+    assert!(train_detector(&few, 2, &cfg, &out, |_, _| {}).is_err());
+    let mut mixed: Vec<_> = (0..12).map(|_| image(&mut rng)).collect();
+    mixed[3].1.pop();
+    let e = train_detector(&mixed, 2, &cfg, &out, |_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("image 3"), "{e}");
+    let odd: Vec<_> = (0..12)
+        .map(|_| {
+            (
+                Frame::new(0, 0.0, 30, 30, vec![0; 2700]).unwrap(),
+                vec![None, None],
+            )
+        })
+        .collect();
+    let e = train_detector(&odd, 2, &cfg, &out, |_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("stride"), "{e}");
+}
