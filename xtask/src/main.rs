@@ -9,6 +9,7 @@
 //!                                 librealsense2 (pyrealsense2 wheel) for feature realsense
 //! cargo xtask collect [ARGS]        collect a dataset on the simulator (planner-app dataset collect)
 //! cargo xtask train [ARGS]          train the learned distance (planner-app model train)
+//! cargo xtask train-detector [ARGS] render labelled images, train the keypoint detector
 //! cargo xtask test                  fmt check, clippy -D warnings, every test
 //! cargo xtask demo [--out DIR]      the whole pipeline on the simulator, with the report
 //! ```
@@ -30,6 +31,9 @@ commands:
              (default: --out data/dataset)
   train      train the learned distance; args go to `planner-app model train`
              (default: --dataset data/dataset --out data/model.pt)
+  train-detector
+             render labelled images of the simulated arm (data/detector-data, once) and train the
+             keypoint detector; args go to `planner-app detector train` (default: --out data/detector.pt)
   test       rustfmt check, clippy with warnings denied, the whole workspace's tests
   demo       collect, train, build the three roadmaps, plan and servo the paper's scenes,
              write the report (default: --out out/demo); reuses finished steps
@@ -79,6 +83,26 @@ fn run() -> Result<()> {
             }
             app.extend(rest);
             setup::all(&root)?;
+            planner_app(&root, &app)
+        }
+        "train-detector" => {
+            // Labelled images once (kept while present), then training.
+            let data = "data/detector-data";
+            setup::all(&root)?;
+            if !root.join(data).join("labels.json").exists() {
+                planner_app(
+                    &root,
+                    &["detector", "data", "--out", data].map(str::to_owned),
+                )?;
+            }
+            let mut app = vec!["detector".to_owned(), "train".to_owned()];
+            if !rest.iter().any(|a| a == "--data") {
+                app.extend(["--data".to_owned(), data.to_owned()]);
+            }
+            if !rest.iter().any(|a| a == "--out") {
+                app.extend(["--out".to_owned(), "data/detector.pt".to_owned()]);
+            }
+            app.extend(rest);
             planner_app(&root, &app)
         }
         "test" => test(&root),

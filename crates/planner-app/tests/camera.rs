@@ -268,6 +268,44 @@ fn a_dry_run_on_recorded_frames_plans_from_what_the_detector_sees() {
     let e = fails(&raw);
     assert!(e.contains("never found every keypoint"), "{e}");
 
+    // The pixel path on the simulator: rendered frames, the fixture
+    // detector, the tracker, the servo; judged from ground truth. A smoke
+    // run on one pair (success rates are measured in the study, not here).
+    let fixture =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/detector/panda-sim.pt");
+    let out = ok(&[
+        "run",
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        scene,
+        "--start",
+        "50",
+        "--goal",
+        "400",
+        "--camera",
+        "sim-rgb",
+        "--detector",
+        fixture.to_str().unwrap(),
+        "--json",
+        &d("rgb.json"),
+    ]);
+    assert!(out.starts_with("success"), "{out}");
+    let e = fails(&[
+        "run",
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        scene,
+        "--start",
+        "50",
+        "--goal",
+        "400",
+        "--camera",
+        "sim-rgb",
+    ]);
+    assert!(e.contains("--detector"), "{e}");
+
     // Ctrl-C mid-run: the command stops the robot and says so (exit 130).
     // A long recording: one frame, linked 3,000 times.
     let long = dir.path().join("long");
