@@ -77,6 +77,10 @@ pub struct DetectorReport {
     pub found_pct: f64,
     /// Hidden keypoints reported as found, % of hidden ones.
     pub false_found_pct: f64,
+    /// Share of each keypoint's visible instances found, %.
+    pub found_pct_per_keypoint: Vec<f64>,
+    /// Each keypoint's median error, pixels.
+    pub median_px_per_keypoint: Vec<f64>,
     /// Inference time per frame of the exported model, milliseconds.
     pub ms_per_frame: f64,
     /// Training wall time, seconds.
@@ -324,21 +328,29 @@ pub fn train_detector(
     // Held-out measurement.
     let (mut errors, mut visible, mut found, mut hidden, mut false_found) =
         (Vec::new(), 0, 0, 0, 0);
+    let mut per_errors = vec![Vec::new(); n_keypoints];
+    let mut per_visible = vec![0usize; n_keypoints];
     let t1 = Instant::now();
     for &i in val {
         let (frame, labels) = &images[i];
         let det = detector
             .detect(frame)
             .map_err(|e| LearnedError::Inference(e.to_string()))?;
-        for (d, l) in det.iter().zip(labels) {
+        for (k, (d, l)) in det.iter().zip(labels).enumerate() {
             let seen = d.filter(|d| d.confidence >= cfg.min_confidence);
             match (l, seen) {
                 (Some(l), Some(d)) => {
                     visible += 1;
                     found += 1;
-                    errors.push((d.px[0] - l[0]).hypot(d.px[1] - l[1]));
+                    per_visible[k] += 1;
+                    let e = (d.px[0] - l[0]).hypot(d.px[1] - l[1]);
+                    errors.push(e);
+                    per_errors[k].push(e);
                 }
-                (Some(_), None) => visible += 1,
+                (Some(_), None) => {
+                    visible += 1;
+                    per_visible[k] += 1;
+                }
                 (None, s) => {
                     hidden += 1;
                     false_found += usize::from(s.is_some());
@@ -362,7 +374,21 @@ pub fn train_detector(
             errors[((errors.len() - 1) as f64 * q).round() as usize]
         }
     };
+    let found_pct_per_keypoint = per_errors
+        .iter()
+        .zip(&per_visible)
+        .map(|(e, &v)| pct(e.len(), v))
+        .collect();
+    let median_px_per_keypoint = per_errors
+        .iter_mut()
+        .map(|e| {
+            e.sort_by(f64::total_cmp);
+            e.get(e.len() / 2).copied().unwrap_or(f64::NAN)
+        })
+        .collect();
     Ok(DetectorReport {
+        found_pct_per_keypoint,
+        median_px_per_keypoint,
         n_train: train.len(),
         n_val: val.len(),
         epoch_loss,

@@ -165,6 +165,21 @@ fn train(a: &TrainArgs) -> Result<()> {
         report.false_found_pct,
         report.ms_per_frame
     );
+    let fmt = |v: &[f64], unit: &str| {
+        v.iter()
+            .zip(&names)
+            .map(|(x, n)| format!("{n} {x:.1}{unit}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    println!(
+        "found per keypoint: {}",
+        fmt(&report.found_pct_per_keypoint, " %")
+    );
+    println!(
+        "median error per keypoint: {}",
+        fmt(&report.median_px_per_keypoint, " px")
+    );
     let card = a.out.with_extension("report.json");
     kspace_types::container::write_atomic(&card, serde_json::to_string_pretty(&report)?.as_bytes())
         .with_context(|| format!("cannot write {}", card.display()))?;
