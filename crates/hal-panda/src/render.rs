@@ -240,8 +240,9 @@ impl Renderer {
         )
         .normalize();
         let n = self.config.blur_samples.max(1);
-        let mut acc = vec![0.0f64; w * h * 3];
         let mut depth = Vec::new();
+        let mut rgb: Vec<u8> = Vec::new();
+        let mut acc: Vec<u16> = Vec::new();
         for s in 0..n {
             let back = if n > 1 {
                 self.config.exposure_secs * s as f64 / (n - 1) as f64
@@ -253,25 +254,41 @@ impl Renderer {
             if s == 0 {
                 depth = z;
             }
-            for (a, v) in acc.iter_mut().zip(img) {
-                *a += v;
+            if n == 1 {
+                rgb = img;
+            } else {
+                acc.resize(img.len(), 0);
+                for (a, v) in acc.iter_mut().zip(&img) {
+                    *a += u16::from(*v);
+                }
             }
         }
+        if n > 1 {
+            rgb = acc
+                .iter()
+                .map(|&v| (f64::from(v) / n as f64).round() as u8)
+                .collect();
+        }
         let sigma = self.config.noise_levels;
-        let rgb: Vec<u8> = acc
-            .into_iter()
-            .map(|v| {
-                let noise = if sigma > 0.0 {
-                    // Box-Muller is overkill; a sum of uniforms is close.
-                    sigma
-                        * (rng.random::<f64>() + rng.random::<f64>() + rng.random::<f64>() - 1.5)
-                        * 2.0
-                } else {
-                    0.0
-                };
-                (v / n as f64 + noise).round().clamp(0.0, 255.0) as u8
-            })
-            .collect();
+        if sigma > 0.0 {
+            // Near-Gaussian noise: the sum of four uniform bytes (sd 147.8),
+            // two channel values per 64-bit SplitMix64 draw.
+            let mut state = rng.random::<u64>();
+            let scale = sigma / 147.8;
+            for pair in rgb.chunks_mut(2) {
+                state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+                let mut z = state;
+                z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+                z ^= z >> 31;
+                let b = z.to_le_bytes();
+                for (k, v) in pair.iter_mut().enumerate() {
+                    let sum: i32 = b[4 * k..4 * k + 4].iter().map(|&x| i32::from(x)).sum();
+                    let noise = f64::from(sum - 510) * scale;
+                    *v = (f64::from(*v) + noise).round().clamp(0.0, 255.0) as u8;
+                }
+            }
+        }
         let frame = Frame::new(seq, t_secs, w as u32, h as u32, rgb)
             .expect("the buffer matches the camera");
         (frame, depth)
@@ -297,22 +314,22 @@ impl Renderer {
         (z <= d + tolerance_m).then_some(p)
     }
 
-    /// One sharp image, RGB in 0..255 as f64, and its depth.
+    /// One sharp image, RGB, and its depth.
     fn render_once(
         &self,
         q: &[f64; N_JOINTS],
         gain: f64,
         light_world: &Vector3<f64>,
-    ) -> (Vec<f64>, Vec<f64>) {
+    ) -> (Vec<u8>, Vec<f64>) {
         let intr = *self.camera.intrinsics();
         let (w, h) = (intr.width as usize, intr.height as usize);
-        let mut img = vec![0.0f64; w * h * 3];
+        let mut img = vec![0u8; w * h * 3];
         // Background: a vertical grey-blue gradient.
-        for y in 0..h {
+        for (y, row) in img.chunks_mut(w * 3).enumerate() {
             let f = y as f64 / h as f64;
-            let c = [150.0 - 40.0 * f, 160.0 - 40.0 * f, 175.0 - 30.0 * f];
-            for x in 0..w {
-                img[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&c);
+            let c = [150.0 - 40.0 * f, 160.0 - 40.0 * f, 175.0 - 30.0 * f].map(|v| v.round() as u8);
+            for px in row.chunks_mut(3) {
+                px.copy_from_slice(&c);
             }
         }
         let mut zbuf = vec![f64::INFINITY; w * h];
@@ -380,7 +397,7 @@ impl Renderer {
 
 /// The rasteriser's state for one image.
 struct Raster<'a> {
-    img: &'a mut [f64],
+    img: &'a mut [u8],
     zbuf: &'a mut [f64],
     w: usize,
     h: usize,
@@ -414,7 +431,7 @@ impl Raster<'_> {
             n = -n; // two-sided: face the camera
         }
         let shade = self.gain * (0.35 + 0.65 * (-n.dot(&self.light)).max(0.0));
-        let rgb = colour.map(|v| (v * shade * 255.0).min(255.0));
+        let rgb = colour.map(|v| (v * shade * 255.0).round().clamp(0.0, 255.0) as u8);
         let s: [[f64; 3]; 3] = c.map(|v| {
             [
                 self.fx * v.x / v.z + self.cx,

@@ -451,3 +451,83 @@ fn collection_on_a_franka_arm_with_a_recorded_camera() {
     let log = std::fs::read_to_string(&log).unwrap_or_default();
     assert!(!log.contains("motion limit violated"), "{log}");
 }
+
+/// `detector data` writes labelled renders; `detector detect` with the
+/// fixture model finds the labelled keypoints in them.
+#[test]
+fn detector_data_and_detect_agree_with_the_labels() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let out = ok(&[
+        "detector",
+        "data",
+        "--out",
+        data.to_str().unwrap(),
+        "--frames",
+        "4",
+        "--occluders",
+        "0",
+    ]);
+    assert!(out.contains("rendered 4 labelled images"), "{out}");
+    let labels: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(data.join("labels.json")).unwrap()).unwrap();
+    let fixture =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/detector/panda-sim.pt");
+    let json = dir.path().join("found.json");
+    let images: Vec<String> = (0..4)
+        .map(|i| {
+            data.join(format!("images/{i:06}.png"))
+                .display()
+                .to_string()
+        })
+        .collect();
+    let mut args = vec![
+        "detector",
+        "detect",
+        "--model",
+        fixture.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ];
+    args.extend(images.iter().map(String::as_str));
+    ok(&args);
+    let found: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let (mut close, mut total) = (0, 0);
+    for (img, lab) in found
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(labels["images"].as_array().unwrap())
+    {
+        for (f, l) in img["keypoints"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(lab["keypoints"].as_array().unwrap())
+        {
+            total += 1;
+            if let (Some(px), Some(l)) = (f.get("px"), l.as_array()) {
+                let (dx, dy) = (
+                    px[0].as_f64().unwrap() - l[0].as_f64().unwrap(),
+                    px[1].as_f64().unwrap() - l[1].as_f64().unwrap(),
+                );
+                if dx.hypot(dy) < 5.0 {
+                    close += 1;
+                }
+            }
+        }
+    }
+    assert!(
+        close * 10 >= total * 8,
+        "{close} of {total} keypoints found within 5 px"
+    );
+    // A missing image is a clear error.
+    let e = fails(&[
+        "detector",
+        "detect",
+        "--model",
+        fixture.to_str().unwrap(),
+        "/nonexistent.png",
+    ]);
+    assert!(e.contains("nonexistent.png"), "{e}");
+}
