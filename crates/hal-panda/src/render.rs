@@ -5,8 +5,10 @@
 //! the world (which hide what is behind them), flat Lambert shading,
 //! seeded lighting variation and sensor noise, optional motion blur.
 //!
-//! A software z-buffer rasteriser, one thread: about 24,000 triangles a
-//! frame. Deterministic for a given seed and frame number.
+//! A software z-buffer rasteriser, one thread: 23,340 triangles a frame,
+//! about 13 ms a 640x480 frame with noise (8 ms without) on one core of
+//! the 2-core machine (`cargo run --release -p hal-panda --example
+//! render_speed`). Deterministic for a given seed and frame number.
 
 use nalgebra::{Matrix4, Point3, Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
