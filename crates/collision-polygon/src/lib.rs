@@ -21,10 +21,12 @@
 //! bounding-box reject; see `docs/benchmarks.md`.
 
 mod checker;
+pub mod detect;
 pub mod geometry;
 mod scene;
 
 pub use checker::{CheckMode, PolygonChecker};
+pub use detect::{DetectConfig, DetectError, obstacles_from_difference};
 pub use scene::{Obstacle, Scene, Shape};
 
 /// What can go wrong with scenes and checks.

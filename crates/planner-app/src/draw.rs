@@ -37,6 +37,13 @@ impl Canvas {
         Ok(Self { img })
     }
 
+    /// A canvas holding a camera frame.
+    pub fn from_frame(frame: &kspace_types::Frame) -> Result<Self> {
+        Ok(Self {
+            img: hal_panda::frame_to_bgr(frame)?,
+        })
+    }
+
     /// Obstacles filled in yellow, their safety margins in light purple.
     pub fn scene(&mut self, scene: &Scene) -> Result<()> {
         for (i, o) in scene.obstacles.iter().enumerate() {

@@ -18,6 +18,7 @@ mod rig_run;
 mod roadmap_cmd;
 mod robot_cmd;
 mod run_cmd;
+mod scene_cmd;
 mod sim_run;
 
 use clap::{Parser, Subcommand};
@@ -48,6 +49,9 @@ enum Command {
     /// Check the robot and camera (`robot check [--robot franka:HOST] [--motion]`).
     #[command(subcommand)]
     Robot(robot_cmd::RobotCommand),
+    /// Obstacles from camera frames (`scene detect --frame F --empty E --out SCENE.json`).
+    #[command(subcommand)]
+    Scene(scene_cmd::SceneCommand),
     /// Plan a collision-free path in image space.
     Plan(plan_cmd::PlanArgs),
     /// Plan and servo the simulated Panda along the path.
@@ -74,6 +78,7 @@ fn main() {
         Command::Roadmap(c) => roadmap_cmd::run(c),
         Command::Robot(c) => robot_cmd::run(c),
         Command::Plan(a) => plan_cmd::run(&a),
+        Command::Scene(c) => scene_cmd::run(c),
         Command::Run(a) => run_cmd::run(&a),
         Command::Experiment(a) => experiment_cmd::run(&a),
         Command::Demo(a) => demo_cmd::run(&a),

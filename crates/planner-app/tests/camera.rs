@@ -531,3 +531,102 @@ fn detector_data_and_detect_agree_with_the_labels() {
     ]);
     assert!(e.contains("nonexistent.png"), "{e}");
 }
+
+/// `scene detect` on rendered frames: a box in front of the arm becomes a
+/// polygon covering the box's true image region (the hull of its projected
+/// corners) with IoU >= 0.95.
+#[test]
+fn scene_detect_finds_a_rendered_box() {
+    use hal_panda::render::{RenderConfig, Renderer, WorldBox};
+    let dir = tempfile::tempdir().unwrap();
+    let sim = hal_panda::SimPanda::new(hal_panda::SimConfig::default()).unwrap();
+    let q = sim.ground_truth().q_rad;
+    let camera = hal_panda::default_camera();
+    let the_box = WorldBox {
+        center_m: [0.75, -0.4, 0.3],
+        half_extents_m: [0.08, 0.08, 0.1],
+        rgb: [40, 160, 60],
+    };
+    let empty = Renderer::new(camera.clone(), RenderConfig::default()).unwrap();
+    let boxed = empty.with_config(RenderConfig {
+        boxes: vec![the_box.clone()],
+        seed: 9,
+        ..RenderConfig::default()
+    });
+    let save = |f: &Frame, name: &str| {
+        let p = dir.path().join(name);
+        let mat = hal_panda::frame_to_bgr(f).unwrap();
+        opencv::imgcodecs::imwrite_def(p.to_str().unwrap(), &mat).unwrap();
+        p.display().to_string()
+    };
+    let e = save(&empty.render(0, 0.0, &q, &[0.0; 7]), "empty.png");
+    let f = save(&boxed.render(1, 0.0, &q, &[0.0; 7]), "frame.png");
+    let out = dir.path().join("scene.json");
+    // The light differs between the two frames, which shades the arm
+    // differently: the detector finds the arm, and its band is ignored.
+    let fixture =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/detector/panda-sim.pt");
+    let text = ok(&[
+        "scene",
+        "detect",
+        "--frame",
+        &f,
+        "--empty",
+        &e,
+        "--out",
+        out.to_str().unwrap(),
+        "--detector",
+        fixture.to_str().unwrap(),
+    ]);
+    assert!(
+        text.contains("found 1 obstacles"),
+        "{text}{}",
+        std::fs::read_to_string(&out).unwrap_or_default()
+    );
+    let scene = collision_polygon::Scene::load(&out).unwrap();
+    let collision_polygon::Shape::Polygon { points } = &scene.obstacles[0].shape else {
+        panic!("a polygon");
+    };
+    // The truth: the hull of the box's corners, projected.
+    let c = the_box.center_m;
+    let e3 = the_box.half_extents_m;
+    let corners: Vec<[f64; 2]> = (0..8)
+        .map(|i| {
+            let p = nalgebra::Point3::new(
+                c[0] + if i & 1 == 0 { -e3[0] } else { e3[0] },
+                c[1] + if i & 2 == 0 { -e3[1] } else { e3[1] },
+                c[2] + if i & 4 == 0 { -e3[2] } else { e3[2] },
+            );
+            camera.project(&p).unwrap()
+        })
+        .collect();
+    let truth = collision_polygon::geometry::convex_hull(&corners);
+    let inside = |poly: &[[f64; 2]], x: f64, y: f64| {
+        let mut sign = 0.0;
+        for i in 0..poly.len() {
+            let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+            let cross = (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]);
+            if cross.abs() < 1e-12 {
+                continue;
+            }
+            if sign == 0.0 {
+                sign = cross.signum();
+            } else if cross.signum() != sign {
+                return false;
+            }
+        }
+        true
+    };
+    let (mut inter, mut union) = (0, 0);
+    for y in 0..480 {
+        for x in 0..640 {
+            let (px, py) = (f64::from(x) + 0.5, f64::from(y) + 0.5);
+            let (a, b) = (inside(points, px, py), inside(&truth, px, py));
+            inter += usize::from(a && b);
+            union += usize::from(a || b);
+        }
+    }
+    let iou = inter as f64 / union as f64;
+    eprintln!("IoU {iou:.3} over {union} pixels");
+    assert!(iou >= 0.95, "IoU {iou}");
+}
