@@ -57,6 +57,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         &nodes,
         TrackerConfig {
             min_seen: a.min_seen.min(rm.n_keypoints()),
+            alpha: a.track_alpha,
             ..TrackerConfig::default()
         },
     )?;

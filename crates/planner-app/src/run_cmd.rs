@@ -83,6 +83,10 @@ pub struct RunArgs {
     /// keypoints than this are seen.
     #[arg(long, default_value_t = 4)]
     pub min_seen: usize,
+    /// The tracker's smoothing: weight of a new detection against the
+    /// prediction (1 = none; lower is smoother and lags more).
+    #[arg(long, default_value_t = 1.0)]
+    pub track_alpha: f64,
 }
 
 pub fn read_path(path: &std::path::Path) -> Result<Vec<ImageState>> {
@@ -271,6 +275,11 @@ fn vision(
         detector: detector.clone(),
         min_confidence: a.devices.min_confidence,
         track_states: (!a.no_track).then(|| rm.nodes().iter().map(|n| n.image.clone()).collect()),
+        tracker: metric_image::TrackerConfig {
+            alpha: a.track_alpha,
+            min_seen: a.min_seen.min(rm.n_keypoints()),
+            ..metric_image::TrackerConfig::default()
+        },
         render: hal_panda::render::RenderConfig {
             seed: a.seed,
             ..hal_panda::render::RenderConfig::default()

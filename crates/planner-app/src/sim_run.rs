@@ -125,6 +125,8 @@ pub struct Vision {
     pub min_confidence: f64,
     /// States the tracker fills from (`None`: no tracking).
     pub track_states: Option<Vec<ImageState>>,
+    /// The tracker's settings.
+    pub tracker: TrackerConfig,
     /// What the frames look like.
     pub render: RenderConfig,
 }
@@ -188,7 +190,7 @@ pub fn simulate_with(
         let camera = DetectingCamera::new(rendered, detector, v.min_confidence);
         return match &v.track_states {
             Some(states) => {
-                let tracker = Tracker::new(states, TrackerConfig::default())?;
+                let tracker = Tracker::new(states, v.tracker.clone())?;
                 drive(
                     &mut Interruptible::new(TrackedCamera::new(camera, tracker)?, interrupt),
                     q0.as_slice(),
