@@ -281,47 +281,33 @@ pub trait VelocityRobot {
     fn stop(&mut self) -> Result<(), DeviceError>;
 }
 
-impl<R: VelocityRobot + ?Sized> VelocityRobot for Box<R> {
-    fn n_joints(&self) -> usize {
-        (**self).n_joints()
-    }
-    fn joint_ids(&self) -> Vec<usize> {
-        (**self).joint_ids()
-    }
-    fn limits(&self) -> JointLimits {
-        (**self).limits()
-    }
-    fn set_velocity_target(&mut self, qdot_rad_s: &[f64]) -> Result<(), DeviceError> {
-        (**self).set_velocity_target(qdot_rad_s)
-    }
-    fn advance(&mut self, duration_secs: f64) -> Result<(), DeviceError> {
-        (**self).advance(duration_secs)
-    }
-    fn stop(&mut self) -> Result<(), DeviceError> {
-        (**self).stop()
-    }
+/// A box or a mutable reference to a robot is the robot.
+macro_rules! forward_velocity_robot {
+    ($($ty:ty),*) => {$(
+        impl<R: VelocityRobot + ?Sized> VelocityRobot for $ty {
+            fn n_joints(&self) -> usize {
+                (**self).n_joints()
+            }
+            fn joint_ids(&self) -> Vec<usize> {
+                (**self).joint_ids()
+            }
+            fn limits(&self) -> JointLimits {
+                (**self).limits()
+            }
+            fn set_velocity_target(&mut self, qdot_rad_s: &[f64]) -> Result<(), DeviceError> {
+                (**self).set_velocity_target(qdot_rad_s)
+            }
+            fn advance(&mut self, duration_secs: f64) -> Result<(), DeviceError> {
+                (**self).advance(duration_secs)
+            }
+            fn stop(&mut self) -> Result<(), DeviceError> {
+                (**self).stop()
+            }
+        }
+    )*};
 }
 
-impl<R: VelocityRobot + ?Sized> VelocityRobot for &mut R {
-    fn n_joints(&self) -> usize {
-        (**self).n_joints()
-    }
-    fn joint_ids(&self) -> Vec<usize> {
-        (**self).joint_ids()
-    }
-    fn limits(&self) -> JointLimits {
-        (**self).limits()
-    }
-    fn set_velocity_target(&mut self, qdot_rad_s: &[f64]) -> Result<(), DeviceError> {
-        (**self).set_velocity_target(qdot_rad_s)
-    }
-    fn advance(&mut self, duration_secs: f64) -> Result<(), DeviceError> {
-        (**self).advance(duration_secs)
-    }
-    fn stop(&mut self) -> Result<(), DeviceError> {
-        (**self).stop()
-    }
-}
+forward_velocity_robot!(Box<R>, &mut R);
 
 /// Joint read-out for **data collection only** (the paper collects on the
 /// real robot and may read its encoders there). Nothing that plans or
