@@ -151,6 +151,18 @@ pub fn run(a: &RunArgs) -> Result<()> {
         }
     };
     let cfg = ServoConfig::default();
+    let vision = vision(a, &rm)?;
+    if let Some(v) = &vision {
+        println!(
+            "seeing through the rendered camera: detector {}, tracking {}",
+            v.detector.display(),
+            if v.track_states.is_some() {
+                "on"
+            } else {
+                "off"
+            }
+        );
+    }
     let outcome = simulate_with(
         &rm.nodes()[start],
         &path,
@@ -162,7 +174,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         &SimRunOptions {
             dry_run_secs: a.dry_run.then_some(a.dry_run_secs),
             interrupt: Some(crate::common::interrupt()),
-            vision: vision(a, &rm)?,
+            vision,
         },
     )?;
     if crate::common::was_interrupted() {
