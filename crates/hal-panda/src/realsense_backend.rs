@@ -66,17 +66,7 @@ impl RealSenseCamera {
     /// When librealsense cannot make a context.
     pub fn list() -> Result<Vec<(String, String)>, DeviceError> {
         let ctx = Context::new().map_err(unavailable)?;
-        Ok(ctx
-            .query_devices(HashSet::new())
-            .iter()
-            .map(|d| {
-                let get = |i| {
-                    d.info(i)
-                        .map_or_else(|| "?".to_owned(), |s| s.to_string_lossy().into_owned())
-                };
-                (get(Rs2CameraInfo::Name), get(Rs2CameraInfo::SerialNumber))
-            })
-            .collect())
+        Ok(devices(&ctx))
     }
 
     /// Opens the colour stream.
@@ -86,7 +76,7 @@ impl RealSenseCamera {
     /// serial) is attached or it cannot stream the size and rate asked for.
     pub fn open(cfg: &RealSenseConfig) -> Result<Self, DeviceError> {
         let ctx = Context::new().map_err(unavailable)?;
-        let devices = Self::list()?;
+        let devices = devices(&ctx);
         let wanted = cfg
             .serial
             .as_deref()
@@ -184,6 +174,20 @@ impl RealSenseCamera {
         };
         Ok(frames.frames_of_type::<ColorFrame>().into_iter().next())
     }
+}
+
+/// Every device `ctx` sees: (name, serial number).
+fn devices(ctx: &Context) -> Vec<(String, String)> {
+    ctx.query_devices(HashSet::new())
+        .iter()
+        .map(|d| {
+            let get = |i| {
+                d.info(i)
+                    .map_or_else(|| "?".to_owned(), |s| s.to_string_lossy().into_owned())
+            };
+            (get(Rs2CameraInfo::Name), get(Rs2CameraInfo::SerialNumber))
+        })
+        .collect()
 }
 
 impl FrameSource for RealSenseCamera {
