@@ -47,7 +47,7 @@ struct Index {
     images: Vec<Entry>,
 }
 
-#[derive(Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Entry {
     file: String,
@@ -64,21 +64,62 @@ pub fn write_labelled(
     items: &[Labelled],
     names: &[String],
 ) -> Result<PathBuf, LabelError> {
-    let first = items
-        .first()
-        .ok_or_else(|| err(dir, "no images to write"))?;
-    let size = [first.frame.width(), first.frame.height()];
-    std::fs::create_dir_all(dir.join("images")).map_err(|e| err(dir, e))?;
-    let mut images = Vec::with_capacity(items.len());
-    for (i, it) in items.iter().enumerate() {
-        if [it.frame.width(), it.frame.height()] != size || it.keypoints.len() != names.len() {
+    if items.is_empty() {
+        return Err(err(dir, "no images to write"));
+    }
+    let mut w = LabelWriter::new(dir, names)?;
+    for it in items {
+        w.push(it)?;
+    }
+    w.finish()
+}
+
+/// Writes a labelled set one image at a time (nothing is held in memory
+/// but the index); the index is written by [`LabelWriter::finish`].
+#[derive(Debug)]
+pub struct LabelWriter {
+    dir: PathBuf,
+    names: Vec<String>,
+    size: Option<[u32; 2]>,
+    images: Vec<Entry>,
+}
+
+impl LabelWriter {
+    /// Starts a set under `dir` (created) with keypoint `names`.
+    ///
+    /// # Errors
+    /// No names, or a folder that cannot be created.
+    pub fn new(dir: &Path, names: &[String]) -> Result<Self, LabelError> {
+        if names.is_empty() {
+            return Err(err(dir, "no keypoint names"));
+        }
+        std::fs::create_dir_all(dir.join("images")).map_err(|e| err(dir, e))?;
+        Ok(Self {
+            dir: dir.to_owned(),
+            names: names.to_vec(),
+            size: None,
+            images: Vec::new(),
+        })
+    }
+
+    /// Writes one image and keeps its labels for the index.
+    ///
+    /// # Errors
+    /// A size or keypoint count unlike the first image's, a failed write.
+    pub fn push(&mut self, it: &Labelled) -> Result<(), LabelError> {
+        let i = self.images.len();
+        let size = *self
+            .size
+            .get_or_insert([it.frame.width(), it.frame.height()]);
+        if [it.frame.width(), it.frame.height()] != size || it.keypoints.len() != self.names.len()
+        {
             return Err(err(
-                dir,
+                &self.dir,
                 format!("image {i} differs in size or keypoint count"),
             ));
         }
         let file = format!("images/{i:06}.png");
-        let path = dir.join(&file);
+        let path = self.dir.join(&file);
         let mat = crate::frame_to_bgr(&it.frame).map_err(|e| err(&path, e))?;
         let ok = opencv::imgcodecs::imwrite_def(
             path.to_str().ok_or_else(|| err(&path, "not UTF-8"))?,
@@ -88,22 +129,33 @@ pub fn write_labelled(
         if !ok {
             return Err(err(&path, "OpenCV could not write it"));
         }
-        images.push(Entry {
+        self.images.push(Entry {
             file,
             keypoints: it.keypoints.clone(),
         });
+        Ok(())
     }
-    let index = Index {
-        format: FORMAT.into(),
-        version: 1,
-        image_size: size,
-        keypoints: names.to_vec(),
-        images,
-    };
-    let path = dir.join(LABELS_FILE);
-    let text = serde_json::to_vec_pretty(&index).map_err(|e| err(&path, e))?;
-    kspace_types::container::write_atomic(&path, &text).map_err(|e| err(&path, e))?;
-    Ok(path)
+
+    /// Writes the index; returns its path.
+    ///
+    /// # Errors
+    /// No image was pushed, or the write fails.
+    pub fn finish(self) -> Result<PathBuf, LabelError> {
+        let Some(size) = self.size else {
+            return Err(err(&self.dir, "no images to write"));
+        };
+        let index = Index {
+            format: FORMAT.into(),
+            version: 1,
+            image_size: size,
+            keypoints: self.names,
+            images: self.images,
+        };
+        let path = self.dir.join(LABELS_FILE);
+        let text = serde_json::to_vec_pretty(&index).map_err(|e| err(&path, e))?;
+        kspace_types::container::write_atomic(&path, &text).map_err(|e| err(&path, e))?;
+        Ok(path)
+    }
 }
 
 /// Reads a labelled set: the frames (decoded) and their labels, and the
@@ -182,4 +234,64 @@ pub fn read_labelled(dir: &Path) -> Result<(Vec<Labelled>, Vec<String>), LabelEr
         });
     }
     Ok((out, index.keypoints))
+}
+
+/// What [`import_kpdg`] wrote.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct KpdgImport {
+    /// The index file written.
+    pub index: PathBuf,
+    /// Images imported.
+    pub images: usize,
+    /// Keypoints per image.
+    pub keypoints: usize,
+    /// Keypoint labels of visibility 0 (written as `null`).
+    pub hidden: usize,
+}
+
+/// Converts a KPDataGenerator folder (per-image keypoint JSON beside its
+/// images, `sampler_dataset::kpdg`) into the labelled layout under `out`,
+/// so `detector train` can learn from the authors' data. Keypoints are
+/// named `kp0`, `kp1`, ... in the files' order.
+///
+/// # Errors
+/// Malformed or inconsistent keypoint files, a missing or undecodable
+/// image, images of different sizes, a label outside its image.
+pub fn import_kpdg(src: &Path, out: &Path) -> Result<KpdgImport, LabelError> {
+    let files = sampler_dataset::kpdg::read_labelled_images(src).map_err(|e| err(src, e))?;
+    let keypoints = files[0].keypoints.len();
+    let names: Vec<String> = (0..keypoints).map(|k| format!("kp{k}")).collect();
+    let mut writer = LabelWriter::new(out, &names)?;
+    for f in &files {
+        let frame = crate::load_image(&f.image).map_err(|e| err(&f.image, e))?;
+        let (w, h) = (f64::from(frame.width()), f64::from(frame.height()));
+        if let Some(p) = f
+            .keypoints
+            .iter()
+            .flatten()
+            .find(|p| !(0.0..w).contains(&p[0]) || !(0.0..h).contains(&p[1]))
+        {
+            return Err(err(
+                &f.image,
+                format!(
+                    "a keypoint label ({:.1}, {:.1}) lies outside the {w}x{h} image",
+                    p[0], p[1]
+                ),
+            ));
+        }
+        writer.push(&Labelled {
+            frame,
+            keypoints: f.keypoints.clone(),
+        })?;
+    }
+    let hidden = files
+        .iter()
+        .map(|f| f.keypoints.iter().filter(|k| k.is_none()).count())
+        .sum();
+    Ok(KpdgImport {
+        index: writer.finish()?,
+        images: files.len(),
+        keypoints,
+        hidden,
+    })
 }

@@ -89,3 +89,78 @@ fn occluders_hide_keypoints_in_the_labels() {
     assert!(hidden > 0, "40 frames with boxes in front hid no keypoint");
     assert!(hidden < 40 * 9 / 2, "{hidden} of 360 hidden");
 }
+
+#[test]
+fn kpdatagenerator_images_import_into_the_layout() {
+    use hal_panda::labels::import_kpdg;
+    let items = labelled_frames(
+        &SimConfig::default(),
+        &RenderConfig::default(),
+        &cfg(3, 0.0),
+        |_, _| {},
+    )
+    .unwrap();
+    let root = std::env::temp_dir().join(format!("kspace-kpdg-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let src = root.join("kpdg");
+    std::fs::create_dir_all(&src).unwrap();
+    // KPDataGenerator's layout: `<id>.json` beside `<id>.rgb.jpg`; ids out
+    // of name order; the second image hides keypoint 4.
+    for (k, it) in items.iter().enumerate() {
+        let id = 10 - k;
+        let image = format!("{id:06}.rgb.jpg");
+        let mat = hal_panda::frame_to_bgr(&it.frame).unwrap();
+        assert!(
+            opencv::imgcodecs::imwrite_def(src.join(&image).to_str().unwrap(), &mat).unwrap()
+        );
+        let kps: Vec<serde_json::Value> = it
+            .keypoints
+            .iter()
+            .enumerate()
+            .map(|(j, p)| {
+                let p = p.unwrap();
+                let v = if k == 1 && j == 4 { 0 } else { 2 };
+                serde_json::json!([[p[0], p[1], v]])
+            })
+            .collect();
+        let json = serde_json::json!({"id": id, "image_rgb": image, "bboxes": [], "keypoints": kps});
+        std::fs::write(src.join(format!("{id:06}.json")), json.to_string()).unwrap();
+    }
+    let out = root.join("labelled");
+    let r = import_kpdg(&src, &out).unwrap();
+    assert_eq!((r.images, r.keypoints, r.hidden), (3, 9, 1));
+    let (back, names) = read_labelled(&out).unwrap();
+    assert_eq!(names[0], "kp0");
+    // In id order: the last item written (id 8) comes first.
+    for (b, it) in back.iter().zip(items.iter().rev()) {
+        let (w, h) = (it.frame.width(), it.frame.height());
+        assert_eq!((b.frame.width(), b.frame.height()), (w, h));
+        // JPEG: close, not equal.
+        let diff: f64 = b
+            .frame
+            .rgb()
+            .iter()
+            .zip(it.frame.rgb())
+            .map(|(x, y)| f64::from(x.abs_diff(*y)))
+            .sum::<f64>()
+            / f64::from(w * h * 3);
+        assert!(diff < 4.0, "mean difference {diff}");
+    }
+    assert_eq!(back[1].keypoints[4], None);
+    assert_eq!(back[1].keypoints[3], items[1].keypoints[3]);
+    assert_eq!(back[0].keypoints, items[2].keypoints);
+
+    // A missing image and a label outside the picture are refused by name.
+    std::fs::remove_file(src.join("000009.rgb.jpg")).unwrap();
+    let e = import_kpdg(&src, &root.join("x")).unwrap_err().to_string();
+    assert!(e.contains("000009.json") && e.contains("image is missing"), "{e}");
+    let mat = hal_panda::frame_to_bgr(&items[1].frame).unwrap();
+    assert!(
+        opencv::imgcodecs::imwrite_def(src.join("000009.rgb.jpg").to_str().unwrap(), &mat).unwrap()
+    );
+    let bad = serde_json::json!({"id": 9, "image_rgb": "000009.rgb.jpg", "keypoints": vec![serde_json::json!([700.0, 10.0, 2]); 9]});
+    std::fs::write(src.join("000009.json"), bad.to_string()).unwrap();
+    let e = import_kpdg(&src, &root.join("y")).unwrap_err().to_string();
+    assert!(e.contains("outside"), "{e}");
+    let _ = std::fs::remove_dir_all(&root);
+}

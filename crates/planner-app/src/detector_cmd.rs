@@ -23,6 +23,18 @@ pub enum DetectorCommand {
     Train(TrainArgs),
     /// Run a detector on images and print (or write) what it finds.
     Detect(DetectArgs),
+    /// Convert KPDataGenerator's labelled images (per-image keypoint JSON
+    /// beside the images) into the layout `detector train` reads.
+    ImportKpdg(ImportArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    /// The KPDataGenerator folder.
+    pub src: PathBuf,
+    /// Output folder (labels.json and images/).
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -87,7 +99,20 @@ pub fn run(c: DetectorCommand) -> Result<()> {
         DetectorCommand::Data(a) => data(&a),
         DetectorCommand::Train(a) => train(&a),
         DetectorCommand::Detect(a) => detect(&a),
+        DetectorCommand::ImportKpdg(a) => import_kpdg(&a),
     }
+}
+
+fn import_kpdg(a: &ImportArgs) -> Result<()> {
+    let r = hal_panda::labels::import_kpdg(&a.src, &a.out)?;
+    println!(
+        "wrote {}: {} images, {} keypoints each, {} labels hidden (visibility 0)",
+        r.index.display(),
+        r.images,
+        r.keypoints,
+        r.hidden
+    );
+    Ok(())
 }
 
 fn data(a: &DataArgs) -> Result<()> {

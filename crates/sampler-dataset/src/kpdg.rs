@@ -40,7 +40,6 @@ enum KeypointEntry {
 #[derive(Deserialize)]
 struct KpFile {
     id: u64,
-    #[allow(dead_code)]
     #[serde(default)]
     image_rgb: Option<String>,
     keypoints: Vec<KeypointEntry>,
@@ -83,18 +82,9 @@ fn side_file(path: &Path, suffix: &str) -> Result<Option<Vec<f64>>, DatasetError
         })
 }
 
-/// Imports a KPDataGenerator folder. `frame_period_secs` is the time
-/// between consecutive ids (the authors' data: 1/15 s); `moving_joints`
-/// names the joints the velocity files list (the authors': `[1, 3, 5]`).
-///
-/// # Errors
-/// [`DatasetError::Io`], [`DatasetError::Json`] naming the bad file, and
-/// [`DatasetError::Invalid`] for keypoint-count mismatches or an empty result.
-pub fn import(
-    dir: &Path,
-    frame_period_secs: f64,
-    moving_joints: &[usize],
-) -> Result<(Dataset, ImportReport), DatasetError> {
+/// The keypoint files of a KPDataGenerator folder (not the side files),
+/// in name order.
+fn keypoint_files(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     let io = |source| DatasetError::Io {
         path: dir.to_owned(),
         source,
@@ -110,6 +100,163 @@ pub fn import(
             && !name.ends_with("_joint_angles.json")
     });
     files.sort();
+    Ok(files)
+}
+
+/// One keypoint file: its content, the points, whether all are visible.
+/// `n_keypoints` holds the count of the files read before (set by the
+/// first).
+fn parse_keypoint_file(
+    path: &Path,
+    n_keypoints: &mut Option<usize>,
+) -> Result<(KpFile, Vec<[f64; 2]>, bool), DatasetError> {
+    let (kp, points) = parse_with_visibility(path, n_keypoints)?;
+    let visible = points.iter().all(|p| p.1);
+    Ok((kp, points.into_iter().map(|p| p.0).collect(), visible))
+}
+
+/// A keypoint's position and whether it is marked visible.
+type SeenPoint = ([f64; 2], bool);
+
+fn parse_with_visibility(
+    path: &Path,
+    n_keypoints: &mut Option<usize>,
+) -> Result<(KpFile, Vec<SeenPoint>), DatasetError> {
+    let value = read_json(path)?;
+    let kp: KpFile = serde_json::from_value(value).map_err(|e| DatasetError::Json {
+        path: path.to_owned(),
+        reason: format!("not a KPDataGenerator keypoint file: {e}"),
+    })?;
+    let mut points = Vec::with_capacity(kp.keypoints.len());
+    for (k, entry) in kp.keypoints.iter().enumerate() {
+        let triple = match entry {
+            KeypointEntry::Flat(v) => v.as_slice(),
+            KeypointEntry::Wrapped(v) if v.len() == 1 => v[0].as_slice(),
+            KeypointEntry::Wrapped(v) => {
+                return Err(DatasetError::invalid(
+                    path.display().to_string(),
+                    format!("keypoint {k} wraps {} entries, expected 1", v.len()),
+                ));
+            }
+        };
+        if triple.len() < 2 {
+            return Err(DatasetError::invalid(
+                path.display().to_string(),
+                format!(
+                    "keypoint {k} has {} values, expected [x, y, visibility]",
+                    triple.len()
+                ),
+            ));
+        }
+        if !(triple[0].is_finite() && triple[1].is_finite()) {
+            return Err(DatasetError::invalid(
+                path.display().to_string(),
+                format!("keypoint {k} is not finite"),
+            ));
+        }
+        let visible = triple.get(2).is_none_or(|v| *v != 0.0);
+        points.push(([triple[0], triple[1]], visible));
+    }
+    match *n_keypoints {
+        None => *n_keypoints = Some(points.len()),
+        Some(n) if n != points.len() => {
+            return Err(DatasetError::invalid(
+                path.display().to_string(),
+                format!("{} keypoints, but earlier files have {n}", points.len()),
+            ));
+        }
+        Some(_) => {}
+    }
+    Ok((kp, points))
+}
+
+/// One labelled image of a KPDataGenerator folder.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelledImageFile {
+    /// The frame id.
+    pub id: u64,
+    /// The image file: `image_rgb` resolved against the folder, or the
+    /// first of `<stem>.rgb.jpg`, `<stem>.jpg`, `<stem>.png` that exists.
+    pub image: PathBuf,
+    /// Each keypoint's pixel position, `None` where its visibility is 0.
+    pub keypoints: Vec<Option<[f64; 2]>>,
+}
+
+/// Reads the labels of a KPDataGenerator folder for detector training,
+/// ordered by id. Keypoints of visibility 0 are `None` (the frame is kept).
+///
+/// # Errors
+/// As [`import`]; also a file whose image cannot be found, and a folder
+/// with no keypoint files.
+pub fn read_labelled_images(dir: &Path) -> Result<Vec<LabelledImageFile>, DatasetError> {
+    let files = keypoint_files(dir)?;
+    let mut n_keypoints = None;
+    let mut out = Vec::with_capacity(files.len());
+    for path in &files {
+        let (kp, points) = parse_with_visibility(path, &mut n_keypoints)?;
+        let stem = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or_default();
+        let mut candidates = Vec::new();
+        if let Some(name) = &kp.image_rgb {
+            let p = Path::new(name);
+            if p.is_absolute() || name.contains("..") {
+                return Err(DatasetError::invalid(
+                    path.display().to_string(),
+                    format!("image_rgb {name:?} leaves the folder"),
+                ));
+            }
+            candidates.push(dir.join(p));
+            if let Some(file) = p.file_name() {
+                candidates.push(dir.join(file));
+            }
+        }
+        for ext in ["rgb.jpg", "jpg", "png"] {
+            candidates.push(dir.join(format!("{stem}.{ext}")));
+        }
+        let Some(image) = candidates.iter().find(|c| c.is_file()).cloned() else {
+            return Err(DatasetError::invalid(
+                path.display().to_string(),
+                format!(
+                    "its image is missing (looked for {})",
+                    candidates
+                        .iter()
+                        .map(|c| c.display().to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ));
+        };
+        out.push(LabelledImageFile {
+            id: kp.id,
+            image,
+            keypoints: points.into_iter().map(|(p, v)| v.then_some(p)).collect(),
+        });
+    }
+    if out.is_empty() {
+        return Err(DatasetError::invalid(
+            dir.display().to_string(),
+            "no KPDataGenerator keypoint files",
+        ));
+    }
+    out.sort_by_key(|f| f.id);
+    Ok(out)
+}
+
+/// Imports a KPDataGenerator folder. `frame_period_secs` is the time
+/// between consecutive ids (the authors' data: 1/15 s); `moving_joints`
+/// names the joints the velocity files list (the authors': `[1, 3, 5]`).
+///
+/// # Errors
+/// [`DatasetError::Io`], [`DatasetError::Json`] naming the bad file, and
+/// [`DatasetError::Invalid`] for keypoint-count mismatches or an empty result.
+pub fn import(
+    dir: &Path,
+    frame_period_secs: f64,
+    moving_joints: &[usize],
+) -> Result<(Dataset, ImportReport), DatasetError> {
+    let files = keypoint_files(dir)?;
     let mut entries = Vec::new();
     let mut report = ImportReport {
         files: files.len(),
@@ -118,48 +265,7 @@ pub fn import(
     };
     let mut n_keypoints = None;
     for path in &files {
-        let value = read_json(path)?;
-        let kp: KpFile = serde_json::from_value(value).map_err(|e| DatasetError::Json {
-            path: path.clone(),
-            reason: format!("not a KPDataGenerator keypoint file: {e}"),
-        })?;
-        let mut points = Vec::with_capacity(kp.keypoints.len());
-        let mut visible = true;
-        for (k, entry) in kp.keypoints.iter().enumerate() {
-            let triple = match entry {
-                KeypointEntry::Flat(v) => v.as_slice(),
-                KeypointEntry::Wrapped(v) if v.len() == 1 => v[0].as_slice(),
-                KeypointEntry::Wrapped(v) => {
-                    return Err(DatasetError::invalid(
-                        path.display().to_string(),
-                        format!("keypoint {k} wraps {} entries, expected 1", v.len()),
-                    ));
-                }
-            };
-            if triple.len() < 2 {
-                return Err(DatasetError::invalid(
-                    path.display().to_string(),
-                    format!(
-                        "keypoint {k} has {} values, expected [x, y, visibility]",
-                        triple.len()
-                    ),
-                ));
-            }
-            if triple.get(2).is_some_and(|v| *v == 0.0) {
-                visible = false;
-            }
-            points.push([triple[0], triple[1]]);
-        }
-        match n_keypoints {
-            None => n_keypoints = Some(points.len()),
-            Some(n) if n != points.len() => {
-                return Err(DatasetError::invalid(
-                    path.display().to_string(),
-                    format!("{} keypoints, but earlier files have {n}", points.len()),
-                ));
-            }
-            Some(_) => {}
-        }
+        let (kp, points, visible) = parse_keypoint_file(path, &mut n_keypoints)?;
         if !visible {
             report.skipped_invisible += 1;
             continue;
