@@ -111,8 +111,7 @@ impl LabelWriter {
         let size = *self
             .size
             .get_or_insert([it.frame.width(), it.frame.height()]);
-        if [it.frame.width(), it.frame.height()] != size || it.keypoints.len() != self.names.len()
-        {
+        if [it.frame.width(), it.frame.height()] != size || it.keypoints.len() != self.names.len() {
             return Err(err(
                 &self.dir,
                 format!("image {i} differs in size or keypoint count"),

@@ -725,3 +725,35 @@ pub fn labelled_frames(
     progress(out.len(), cfg.n_frames);
     Ok(out)
 }
+
+/// A checksum of what the renderer and the labelling make of a few fixed
+/// poses (three images with occluders, their pixels and labels): it
+/// changes when the meshes, the camera, the shading, the noise, the
+/// kinematics or the labelling change, so a detector trained on rendered
+/// images can say whether it still matches them.
+///
+/// # Errors
+/// As [`labelled_frames`].
+pub fn fingerprint(sim: &crate::SimConfig, render: &RenderConfig) -> Result<u64, crate::SimError> {
+    let cfg = LabelConfig {
+        n_frames: 3,
+        ranges_rad: crate::sweep_ranges(&sim.moving_joints),
+        occluder_prob: 1.0,
+        visibility_tolerance_m: 0.2,
+        seed: 0,
+    };
+    let mut h = kspace_types::Fnv1a64::new();
+    for it in labelled_frames(sim, render, &cfg, |_, _| {})? {
+        h.update(it.frame.rgb());
+        for k in &it.keypoints {
+            match k {
+                Some(p) => {
+                    h.update(&p[0].to_le_bytes());
+                    h.update(&p[1].to_le_bytes());
+                }
+                None => h.update(b"-"),
+            }
+        }
+    }
+    Ok(h.finish())
+}

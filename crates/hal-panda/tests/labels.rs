@@ -110,9 +110,7 @@ fn kpdatagenerator_images_import_into_the_layout() {
         let id = 10 - k;
         let image = format!("{id:06}.rgb.jpg");
         let mat = hal_panda::frame_to_bgr(&it.frame).unwrap();
-        assert!(
-            opencv::imgcodecs::imwrite_def(src.join(&image).to_str().unwrap(), &mat).unwrap()
-        );
+        assert!(opencv::imgcodecs::imwrite_def(src.join(&image).to_str().unwrap(), &mat).unwrap());
         let kps: Vec<serde_json::Value> = it
             .keypoints
             .iter()
@@ -123,7 +121,8 @@ fn kpdatagenerator_images_import_into_the_layout() {
                 serde_json::json!([[p[0], p[1], v]])
             })
             .collect();
-        let json = serde_json::json!({"id": id, "image_rgb": image, "bboxes": [], "keypoints": kps});
+        let json =
+            serde_json::json!({"id": id, "image_rgb": image, "bboxes": [], "keypoints": kps});
         std::fs::write(src.join(format!("{id:06}.json")), json.to_string()).unwrap();
     }
     let out = root.join("labelled");
@@ -153,7 +152,10 @@ fn kpdatagenerator_images_import_into_the_layout() {
     // A missing image and a label outside the picture are refused by name.
     std::fs::remove_file(src.join("000009.rgb.jpg")).unwrap();
     let e = import_kpdg(&src, &root.join("x")).unwrap_err().to_string();
-    assert!(e.contains("000009.json") && e.contains("image is missing"), "{e}");
+    assert!(
+        e.contains("000009.json") && e.contains("image is missing"),
+        "{e}"
+    );
     let mat = hal_panda::frame_to_bgr(&items[1].frame).unwrap();
     assert!(
         opencv::imgcodecs::imwrite_def(src.join("000009.rgb.jpg").to_str().unwrap(), &mat).unwrap()

@@ -9,7 +9,11 @@
 //!    rejects the seen keypoints that disagree with them by more than
 //!    `outlier_px` (a swapped or stray detection), and refits;
 //! 3. fills every keypoint not seen from those states (inverse-distance
-//!    weighted, shifted by their mean offset from what is seen);
+//!    weighted, shifted by their mean offset from what is seen), when they
+//!    agree on it: where their spread exceeds `max_fill_spread_px` the seen
+//!    keypoints do not pin it down (the wrist's three keypoints hidden
+//!    leave joint 6 free), so it coasts on its own prediction if it was
+//!    seen within `coast_frames`, and otherwise the frame is lost;
 //! 4. blends seen keypoints with the prediction (`alpha`; 1 = no
 //!    smoothing, the default, since smoothing adds lag to a servo loop).
 //!
@@ -35,6 +39,12 @@ pub struct TrackerConfig {
     pub alpha: f64,
     /// Frames after a lost one before the motion gate applies again.
     pub regain_frames: usize,
+    /// A keypoint filled from states that spread wider than this (weighted
+    /// RMS about their estimate) is not filled from them, px.
+    pub max_fill_spread_px: f64,
+    /// An unseen keypoint the manifold cannot fill follows its last
+    /// position and velocity for at most this many frames.
+    pub coast_frames: usize,
 }
 
 impl Default for TrackerConfig {
@@ -46,6 +56,8 @@ impl Default for TrackerConfig {
             min_seen: 4,
             alpha: 1.0,
             regain_frames: 1,
+            max_fill_spread_px: 15.0,
+            coast_frames: 3,
         }
     }
 }
@@ -59,6 +71,12 @@ pub struct TrackQuality {
     pub rejected: usize,
     /// Keypoints filled from the manifold.
     pub filled: usize,
+    /// Keypoints the manifold could not pin down that followed their own
+    /// prediction instead.
+    pub coasted: usize,
+    /// Keypoints neither seen, nor pinned down by the manifold, nor
+    /// recently seen (any makes the frame lost).
+    pub unresolved: usize,
     /// RMS distance of the accepted keypoints from the manifold fit, px.
     pub fit_rms_px: f64,
     /// Whether the frame gave a state.
@@ -74,6 +92,8 @@ pub struct Tracker {
     last: Option<(f64, Vec<[f64; 2]>)>,
     velocity: Option<Vec<[f64; 2]>>,
     since_lost: usize,
+    /// Frames since each keypoint was last seen (accepted).
+    unseen_for: Vec<usize>,
     quality: TrackQuality,
 }
 
@@ -119,9 +139,13 @@ impl Tracker {
             manifold.push(s.points().collect());
         }
         let positive = |v: f64| v.is_finite() && v > 0.0;
-        if cfg.k == 0 || !positive(cfg.gate_px) || !positive(cfg.outlier_px) {
+        if cfg.k == 0
+            || !positive(cfg.gate_px)
+            || !positive(cfg.outlier_px)
+            || !positive(cfg.max_fill_spread_px)
+        {
             return Err(TrackerError::Config(format!(
-                "k, gate_px and outlier_px must be positive: {cfg:?}"
+                "k, gate_px, outlier_px and max_fill_spread_px must be positive: {cfg:?}"
             )));
         }
         if !(cfg.alpha > 0.0 && cfg.alpha <= 1.0) {
@@ -143,6 +167,7 @@ impl Tracker {
             last: None,
             velocity: None,
             since_lost: 0,
+            unseen_for: vec![usize::MAX; n],
             quality: TrackQuality::default(),
         })
     }
@@ -161,6 +186,7 @@ impl Tracker {
     pub fn reset(&mut self) {
         self.last = None;
         self.velocity = None;
+        self.unseen_for = vec![usize::MAX; self.n];
     }
 
     /// The `k` nearest manifold states on the `seen` keypoints of `z`:
@@ -191,9 +217,17 @@ impl Tracker {
 
     /// The manifold's estimate of every keypoint from the seen ones.
     fn fit(&self, z: &[Option<[f64; 2]>]) -> Vec<[f64; 2]> {
+        self.fit_with_spread(z).0
+    }
+
+    /// [`Tracker::fit`] and, per keypoint, the weighted RMS distance of the
+    /// blended states from the estimate (how well the seen keypoints pin
+    /// it down).
+    fn fit_with_spread(&self, z: &[Option<[f64; 2]>]) -> (Vec<[f64; 2]>, Vec<f64>) {
         let near = self.nearest(z);
         let mut est = vec![[0.0; 2]; self.n];
         let mut wsum = 0.0;
+        let mut shifted: Vec<(f64, Vec<[f64; 2]>)> = Vec::with_capacity(near.len());
         for &(idx, d2) in &near {
             let m = &self.manifold[idx];
             // Shift the state by its mean offset from what is seen.
@@ -211,17 +245,30 @@ impl Tracker {
                 (0.0, 0.0)
             };
             let w = 1.0 / (d2.sqrt() + 0.5);
-            for (e, q) in est.iter_mut().zip(m) {
-                e[0] += w * (q[0] + ox);
-                e[1] += w * (q[1] + oy);
+            let moved: Vec<[f64; 2]> = m.iter().map(|q| [q[0] + ox, q[1] + oy]).collect();
+            for (e, q) in est.iter_mut().zip(&moved) {
+                e[0] += w * q[0];
+                e[1] += w * q[1];
             }
             wsum += w;
+            shifted.push((w, moved));
         }
         for e in &mut est {
             e[0] /= wsum;
             e[1] /= wsum;
         }
-        est
+        let spread = (0..self.n)
+            .map(|i| {
+                let ss: f64 = shifted
+                    .iter()
+                    .map(|(w, q)| {
+                        w * ((q[i][0] - est[i][0]).powi(2) + (q[i][1] - est[i][1]).powi(2))
+                    })
+                    .sum();
+                (ss / wsum).sqrt()
+            })
+            .collect();
+        (est, spread)
     }
 
     /// Tracks one observation: the full state, or `None` when the frame is
@@ -295,15 +342,41 @@ impl Tracker {
             self.quality = TrackQuality {
                 detected,
                 rejected,
-                filled: 0,
                 fit_rms_px: f64::NAN,
-                ok: false,
+                ..TrackQuality::default()
             };
-            self.since_lost = 0;
+            self.lose(&z);
             return None;
         }
-        // 3. Fill, 4. smooth.
-        let est = self.fit(&z);
+        // 3. Fill (or coast, or lose the frame), 4. smooth.
+        let (est, spread) = self.fit_with_spread(&z);
+        let (mut coasted, mut unresolved) = (0, 0);
+        let mut fill: Vec<[f64; 2]> = est.clone();
+        for (i, p) in z.iter().enumerate() {
+            if p.is_some() || spread[i] <= self.cfg.max_fill_spread_px {
+                continue;
+            }
+            let recent = self.unseen_for[i] < self.cfg.coast_frames;
+            match prediction.as_ref().filter(|_| recent) {
+                Some(pred) => {
+                    fill[i] = pred[i];
+                    coasted += 1;
+                }
+                None => unresolved += 1,
+            }
+        }
+        if unresolved > 0 {
+            self.quality = TrackQuality {
+                detected,
+                rejected,
+                coasted,
+                unresolved,
+                fit_rms_px: f64::NAN,
+                ..TrackQuality::default()
+            };
+            self.lose(&z);
+            return None;
+        }
         let mut rss = 0.0;
         let points: Vec<[f64; 2]> = z
             .iter()
@@ -322,7 +395,7 @@ impl Tracker {
                         _ => *p,
                     }
                 }
-                None => est[i],
+                None => fill[i],
             })
             .collect();
         if let Some((t, last)) = &self.last {
@@ -339,14 +412,30 @@ impl Tracker {
         }
         self.last = Some((obs.t_secs, points.clone()));
         self.since_lost += 1;
+        self.count_unseen(&z);
         self.quality = TrackQuality {
             detected,
             rejected,
-            filled: self.n - seen,
+            filled: self.n - seen - coasted,
+            coasted,
+            unresolved: 0,
             fit_rms_px: (rss / seen as f64).sqrt(),
             ok: true,
         };
         ImageState::new(&points).ok()
+    }
+
+    /// Ages each keypoint's last sighting by a frame (or resets it).
+    fn count_unseen(&mut self, z: &[Option<[f64; 2]>]) {
+        for (u, p) in self.unseen_for.iter_mut().zip(z) {
+            *u = if p.is_some() { 0 } else { u.saturating_add(1) };
+        }
+    }
+
+    /// Marks the frame lost.
+    fn lose(&mut self, z: &[Option<[f64; 2]>]) {
+        self.since_lost = 0;
+        self.count_unseen(z);
     }
 }
 

@@ -93,6 +93,11 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         seed: 7,
         noise_px: 0.5,
         exact_learned: a.exact_learned,
+        vision: false,
+        detector: PathBuf::from("fixtures/detector/panda-sim.pt"),
+        min_confidence: 0.5,
+        workers: 2,
+        jacobian_stride: servo_adaptive::ServoConfig::default().jacobian_stride,
     })?;
     println!(
         "demo finished in {:.1} s; report: {}/report.md",

@@ -23,9 +23,202 @@ pub enum DetectorCommand {
     Train(TrainArgs),
     /// Run a detector on images and print (or write) what it finds.
     Detect(DetectArgs),
+    /// Render labelled images and train on them in one go, writing
+    /// MODEL.recipe.json; reuses MODEL.pt while its recipe (the renderer's
+    /// fingerprint and every setting) is unchanged.
+    Make(MakeArgs),
     /// Convert KPDataGenerator's labelled images (per-image keypoint JSON
     /// beside the images) into the layout `detector train` reads.
     ImportKpdg(ImportArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct MakeArgs {
+    /// The TorchScript file to write.
+    #[arg(long, default_value = "data/detector.pt")]
+    pub out: PathBuf,
+    /// Images to render.
+    #[arg(long, default_value_t = Recipe::SHIPPED.frames)]
+    pub frames: usize,
+    /// Chance that an image gets occluding boxes.
+    #[arg(long, default_value_t = Recipe::SHIPPED.occluders)]
+    pub occluders: f64,
+    /// Seed of the rendered poses, occluders, light and noise.
+    #[arg(long, default_value_t = Recipe::SHIPPED.data_seed)]
+    pub data_seed: u64,
+    /// Passes over the images.
+    #[arg(long, default_value_t = Recipe::SHIPPED.epochs)]
+    pub epochs: usize,
+    /// Images per step.
+    #[arg(long, default_value_t = Recipe::SHIPPED.batch_size)]
+    pub batch_size: usize,
+    /// Adam learning rate.
+    #[arg(long, default_value_t = Recipe::SHIPPED.lr)]
+    pub lr: f64,
+    /// Seed of the split, order and initial weights.
+    #[arg(long, default_value_t = Recipe::SHIPPED.train_seed)]
+    pub seed: u64,
+    /// Train even when MODEL.pt matches its recipe.
+    #[arg(long)]
+    pub force: bool,
+    /// libtorch threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// How a rendered-image detector was made: enough to tell whether it still
+/// matches the renderer and the settings asked for (`MODEL.recipe.json`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Recipe {
+    /// `hal_panda::render::fingerprint` of the default simulator and
+    /// renderer, hex (empty in [`Recipe::SHIPPED`]: filled in when used).
+    pub renderer_fingerprint: String,
+    /// Images rendered.
+    pub frames: usize,
+    /// Chance of occluding boxes.
+    pub occluders: f64,
+    /// Seed of the images.
+    pub data_seed: u64,
+    /// Training epochs.
+    pub epochs: usize,
+    /// Images per step.
+    pub batch_size: usize,
+    /// Learning rate.
+    pub lr: f64,
+    /// Seed of the training.
+    pub train_seed: u64,
+}
+
+impl Recipe {
+    /// The settings of `fixtures/detector/panda-sim.pt`, the defaults.
+    pub const SHIPPED: Recipe = Recipe {
+        renderer_fingerprint: String::new(),
+        frames: 1200,
+        occluders: 0.3,
+        data_seed: 2,
+        epochs: 20,
+        batch_size: 8,
+        lr: 2e-3,
+        train_seed: 1,
+    };
+
+    /// The recipe file beside a model.
+    pub fn path_for(model: &std::path::Path) -> PathBuf {
+        model.with_extension("recipe.json")
+    }
+
+    /// The recipe `a` asks for, with the current renderer's fingerprint.
+    ///
+    /// # Errors
+    /// The renderer cannot draw the default simulator.
+    pub fn wanted(a: &MakeArgs) -> Result<Self> {
+        let fp = hal_panda::render::fingerprint(&SimConfig::default(), &RenderConfig::default())?;
+        Ok(Self {
+            renderer_fingerprint: format!("{fp:016x}"),
+            frames: a.frames,
+            occluders: a.occluders,
+            data_seed: a.data_seed,
+            epochs: a.epochs,
+            batch_size: a.batch_size,
+            lr: a.lr,
+            train_seed: a.seed,
+        })
+    }
+
+    /// Whether `model` exists with a recipe file equal to this one.
+    pub fn matches(&self, model: &std::path::Path) -> bool {
+        model.is_file()
+            && std::fs::read(Self::path_for(model))
+                .ok()
+                .and_then(|b| serde_json::from_slice::<Recipe>(&b).ok())
+                .is_some_and(|r| &r == self)
+    }
+}
+
+/// `detector make`: the model at `a.out`, reused when its recipe matches,
+/// otherwise rendered and trained. Returns the model's path.
+pub fn make(a: &MakeArgs) -> Result<PathBuf> {
+    let recipe = Recipe::wanted(a)?;
+    if !a.force && recipe.matches(&a.out) {
+        eprintln!(
+            "reusing {} (its recipe matches the renderer and these settings)",
+            a.out.display()
+        );
+        return Ok(a.out.clone());
+    }
+    if let Some(t) = a.threads {
+        metric_learned::set_threads(t);
+    }
+    let items = render_labelled(a.frames, a.occluders, a.data_seed)?;
+    let images: Vec<(kspace_types::Frame, Vec<Option<[f64; 2]>>)> = items
+        .into_iter()
+        .map(|Labelled { frame, keypoints }| (frame, keypoints))
+        .collect();
+    let names = keypoint_names();
+    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    // A stale recipe must not vouch for a half-written model.
+    let recipe_path = Recipe::path_for(&a.out);
+    if recipe_path.exists() {
+        std::fs::remove_file(&recipe_path)
+            .with_context(|| format!("cannot remove {}", recipe_path.display()))?;
+    }
+    let cfg = DetectorTrainConfig {
+        epochs: a.epochs,
+        batch_size: a.batch_size,
+        learning_rate: a.lr,
+        seed: a.seed,
+        ..DetectorTrainConfig::default()
+    };
+    train_and_report(&images, &names, &cfg, &a.out)?;
+    kspace_types::container::write_atomic(
+        &recipe_path,
+        serde_json::to_string_pretty(&recipe)?.as_bytes(),
+    )
+    .with_context(|| format!("cannot write {}", recipe_path.display()))?;
+    println!("wrote {}", recipe_path.display());
+    Ok(a.out.clone())
+}
+
+fn keypoint_names() -> Vec<String> {
+    default_keypoints().iter().map(|k| k.name.clone()).collect()
+}
+
+/// Renders `frames` labelled images of the default simulator.
+fn render_labelled(frames: usize, occluders: f64, seed: u64) -> Result<Vec<Labelled>> {
+    if frames == 0 || frames > 1_000_000 {
+        bail!("--frames {frames} must lie in 1..=1000000");
+    }
+    if !(0.0..=1.0).contains(&occluders) {
+        bail!("--occluders {occluders} must lie in 0..1");
+    }
+    let sim = SimConfig::default();
+    let cfg = LabelConfig {
+        n_frames: frames,
+        ranges_rad: sweep_ranges(&sim.moving_joints),
+        occluder_prob: occluders,
+        visibility_tolerance_m: 0.2,
+        seed,
+    };
+    let pb = bar(frames as u64, "rendering");
+    let t = std::time::Instant::now();
+    let items = labelled_frames(&sim, &RenderConfig::default(), &cfg, |d, _| {
+        pb.set_position(d as u64);
+    })?;
+    pb.finish_and_clear();
+    let hidden: usize = items
+        .iter()
+        .map(|i| i.keypoints.iter().filter(|k| k.is_none()).count())
+        .sum();
+    println!(
+        "rendered {} labelled images in {:.1} s ({hidden} of {} keypoints hidden)",
+        items.len(),
+        t.elapsed().as_secs_f64(),
+        items.len() * keypoint_names().len()
+    );
+    Ok(items)
 }
 
 #[derive(Debug, Args)]
@@ -99,6 +292,7 @@ pub fn run(c: DetectorCommand) -> Result<()> {
         DetectorCommand::Data(a) => data(&a),
         DetectorCommand::Train(a) => train(&a),
         DetectorCommand::Detect(a) => detect(&a),
+        DetectorCommand::Make(a) => make(&a).map(|_| ()),
         DetectorCommand::ImportKpdg(a) => import_kpdg(&a),
     }
 }
@@ -116,38 +310,8 @@ fn import_kpdg(a: &ImportArgs) -> Result<()> {
 }
 
 fn data(a: &DataArgs) -> Result<()> {
-    if a.frames == 0 || a.frames > 1_000_000 {
-        bail!("--frames {} must lie in 1..=1000000", a.frames);
-    }
-    if !(0.0..=1.0).contains(&a.occluders) {
-        bail!("--occluders {} must lie in 0..1", a.occluders);
-    }
-    let sim = SimConfig::default();
-    let cfg = LabelConfig {
-        n_frames: a.frames,
-        ranges_rad: sweep_ranges(&sim.moving_joints),
-        occluder_prob: a.occluders,
-        visibility_tolerance_m: 0.2,
-        seed: a.seed,
-    };
-    let pb = bar(a.frames as u64, "rendering");
-    let t = std::time::Instant::now();
-    let items = labelled_frames(&sim, &RenderConfig::default(), &cfg, |d, _| {
-        pb.set_position(d as u64);
-    })?;
-    pb.finish_and_clear();
-    let names: Vec<String> = default_keypoints().iter().map(|k| k.name.clone()).collect();
-    let index = hal_panda::labels::write_labelled(&a.out, &items, &names)?;
-    let hidden: usize = items
-        .iter()
-        .map(|i| i.keypoints.iter().filter(|k| k.is_none()).count())
-        .sum();
-    println!(
-        "rendered {} labelled images in {:.1} s ({hidden} of {} keypoints hidden)",
-        items.len(),
-        t.elapsed().as_secs_f64(),
-        items.len() * names.len()
-    );
+    let items = render_labelled(a.frames, a.occluders, a.seed)?;
+    let index = hal_panda::labels::write_labelled(&a.out, &items, &keypoint_names())?;
     println!("wrote {}", index.display());
     Ok(())
 }
@@ -174,8 +338,18 @@ fn train(a: &TrainArgs) -> Result<()> {
         seed: a.seed,
         ..DetectorTrainConfig::default()
     };
-    let pb = bar(a.epochs as u64, "training");
-    let report = train_detector(&images, names.len(), &cfg, &a.out, |e, loss| {
+    train_and_report(&images, &names, &cfg, &a.out)
+}
+
+/// Trains, prints the held-out figures, writes MODEL.report.json.
+fn train_and_report(
+    images: &[(kspace_types::Frame, Vec<Option<[f64; 2]>>)],
+    names: &[String],
+    cfg: &DetectorTrainConfig,
+    out: &std::path::Path,
+) -> Result<()> {
+    let pb = bar(cfg.epochs as u64, "training");
+    let report = train_detector(images, names.len(), cfg, out, |e, loss| {
         pb.set_position(e as u64);
         pb.set_message(format!("loss {loss:.4}"));
     })?;
@@ -192,7 +366,7 @@ fn train(a: &TrainArgs) -> Result<()> {
     );
     let fmt = |v: &[f64], unit: &str| {
         v.iter()
-            .zip(&names)
+            .zip(names)
             .map(|(x, n)| format!("{n} {x:.1}{unit}"))
             .collect::<Vec<_>>()
             .join(", ")
@@ -205,10 +379,10 @@ fn train(a: &TrainArgs) -> Result<()> {
         "median error per keypoint: {}",
         fmt(&report.median_px_per_keypoint, " px")
     );
-    let card = a.out.with_extension("report.json");
+    let card = out.with_extension("report.json");
     kspace_types::container::write_atomic(&card, serde_json::to_string_pretty(&report)?.as_bytes())
         .with_context(|| format!("cannot write {}", card.display()))?;
-    println!("wrote {} and {}", a.out.display(), card.display());
+    println!("wrote {} and {}", out.display(), card.display());
     Ok(())
 }
 

@@ -54,6 +54,25 @@ pub struct ExperimentArgs {
     /// for Table I and the fast search's recall (about a minute).
     #[arg(long)]
     pub exact_learned: bool,
+    /// Also servo the Table IV-V trials of the learned and image roadmaps
+    /// through the rendered camera and the keypoint detector (tracked),
+    /// beside the same trials with exact keypoints.
+    #[arg(long)]
+    pub vision: bool,
+    /// The keypoint detector of `--vision`.
+    #[arg(long, default_value = "fixtures/detector/panda-sim.pt")]
+    pub detector: PathBuf,
+    /// Detections below this confidence count as missing (`--vision`).
+    #[arg(long, default_value_t = 0.5)]
+    pub min_confidence: f64,
+    /// Simulated runs at once in `--vision` (each renders and detects on
+    /// one core).
+    #[arg(long, default_value_t = 2)]
+    pub workers: usize,
+    /// Control periods each Jacobian sample spans (the servo's
+    /// `jacobian_stride`), for every run.
+    #[arg(long, default_value_t = ServoConfig::default().jacobian_stride)]
+    pub jacobian_stride: usize,
 }
 
 const NAMES: [&str; 3] = ["joint", "learned", "image"];
@@ -322,7 +341,11 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
         learned,
     };
     let mut rng = ChaCha8Rng::seed_from_u64(a.seed);
-    let cfg = ServoConfig::default();
+    let cfg = ServoConfig {
+        jacobian_stride: a.jacobian_stride,
+        ..ServoConfig::default()
+    };
+    cfg.validate(setup.nodes.first().map_or(0, |n| n.image.n_keypoints()))?;
 
     // Table II: 100 random pairs, no obstacles.
     eprintln!("table II: 100 random obstacle-free queries");
@@ -367,6 +390,8 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     let mut query_secs = vec![vec![]; 3];
     let mut t3: Vec<Vec<Vec<PathResult<Sample>>>> = vec![vec![vec![]; 3]; 2];
     let mut t45: Vec<Vec<Vec<RunOutcome>>> = vec![vec![vec![]; 3]; 2];
+    // (trial, roadmap, path, exact outcome) of the learned and image runs.
+    let mut replays: Vec<Replay> = Vec::new();
     for (idx, (scene_name, s, g)) in trials.iter().enumerate() {
         let group = usize::from(scene_name != "empty");
         let (_, checker) = load_scene(&a.scenes, scene_name)?;
@@ -381,7 +406,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                 )));
                 continue;
             };
-            let (_, outcome) = servo(
+            let (path, outcome) = servo(
                 &setup,
                 *s,
                 &p,
@@ -390,6 +415,14 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                 a.seed + idx as u64,
                 &cfg,
             )?;
+            if i > 0 {
+                replays.push(Replay {
+                    trial: idx,
+                    roadmap: i,
+                    path,
+                    exact_success: outcome.success,
+                });
+            }
             t45[group][i].push(outcome);
             t3[group][i].push(p);
         }
@@ -421,6 +454,9 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     }
     results.insert("table3_paths", json!(t3j));
     results.insert("table4_5_control", json!(t45j));
+    if a.vision {
+        results.insert("vision", vision_runs(a, &setup, &trials, &replays, &cfg)?);
+    }
 
     // Table VI: multi-obstacle scenes, learned and image roadmaps and APF.
     eprintln!("table VI: multi-obstacle scenes with APF");
@@ -532,7 +568,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                 .collect::<BTreeMap<_, _>>()
         ),
     );
-    results.insert("meta", json!({"seed": a.seed, "noise_px": a.noise_px, "nodes": setup.nodes.len(), "k": 25, "dataset_checksum": format!("{:016x}", ds.checksum()), "model_checksum": format!("{:016x}", setup.learned.checksum()), "secs": t_all.elapsed().as_secs_f64()}));
+    results.insert("meta", json!({"vision": a.vision, "seed": a.seed, "noise_px": a.noise_px, "nodes": setup.nodes.len(), "k": 25, "dataset_checksum": format!("{:016x}", ds.checksum()), "model_checksum": format!("{:016x}", setup.learned.checksum()), "secs": t_all.elapsed().as_secs_f64()}));
 
     let results = json!(results);
     kspace_types::container::write_atomic(
@@ -548,6 +584,136 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
         t_all.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// A planned trial to servo again through the camera.
+struct Replay {
+    trial: usize,
+    roadmap: usize,
+    path: Vec<kspace_types::ImageState>,
+    exact_success: bool,
+}
+
+/// The Table IV-V runs of the learned and image roadmaps again, through
+/// the rendered camera, the detector and the tracker; each beside its run
+/// on exact keypoints.
+fn vision_runs(
+    a: &ExperimentArgs,
+    setup: &Setup,
+    trials: &[(String, usize, usize)],
+    replays: &[Replay],
+    cfg: &ServoConfig,
+) -> Result<Value> {
+    if !(1..=16).contains(&a.workers) {
+        bail!("--workers {} must lie in 1..=16", a.workers);
+    }
+    let n_kp = setup.nodes.first().map_or(0, |n| n.image.n_keypoints());
+    // Fail early on a detector that does not fit.
+    crate::devices::load_detector(&a.detector, n_kp, [640, 480])?;
+    eprintln!(
+        "vision: {} runs through the rendered camera and {} ({} at once)",
+        replays.len(),
+        a.detector.display(),
+        a.workers
+    );
+    let states: Vec<kspace_types::ImageState> =
+        setup.nodes.iter().map(|n| n.image.clone()).collect();
+    let vision = crate::sim_run::Vision {
+        detector: a.detector.clone(),
+        min_confidence: a.min_confidence,
+        track_states: Some(states),
+        tracker: metric_image::TrackerConfig::default(),
+        render: hal_panda::render::RenderConfig {
+            seed: a.seed,
+            ..hal_panda::render::RenderConfig::default()
+        },
+    };
+    let opts = crate::sim_run::SimRunOptions {
+        vision: Some(vision),
+        ..crate::sim_run::SimRunOptions::default()
+    };
+    if a.workers > 1 {
+        metric_learned::set_threads(1);
+    }
+    let t = Instant::now();
+    let pb = crate::common::bar(replays.len() as u64, "vision runs");
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let outcomes: Vec<std::sync::Mutex<Option<Result<RunOutcome>>>> = replays
+        .iter()
+        .map(|_| std::sync::Mutex::new(None))
+        .collect();
+    std::thread::scope(|scope| {
+        for _ in 0..a.workers.min(replays.len().max(1)) {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    let Some(r) = replays.get(k) else { break };
+                    let (scene, s, _) = &trials[r.trial];
+                    let run = load_scene(&a.scenes, scene).and_then(|(_, checker)| {
+                        crate::sim_run::simulate_with(
+                            &setup.nodes[*s],
+                            &r.path,
+                            &checker,
+                            Controller::Servo,
+                            0.0,
+                            a.seed + r.trial as u64,
+                            cfg,
+                            &opts,
+                        )
+                    });
+                    if let Ok(mut slot) = outcomes[k].lock() {
+                        *slot = Some(run);
+                    }
+                    pb.inc(1);
+                }
+            });
+        }
+    });
+    pb.finish_and_clear();
+    let mut runs = Vec::new();
+    // [roadmap 1|2][group] = (exact successes, vision successes, trials)
+    let mut counts = [[(0usize, 0usize, 0usize); 2]; 2];
+    for (r, slot) in replays.iter().zip(outcomes) {
+        let o = slot
+            .into_inner()
+            .ok()
+            .flatten()
+            .context("a vision run did not finish")??;
+        let (scene, s, g) = &trials[r.trial];
+        let group = usize::from(scene != "empty");
+        let c = &mut counts[r.roadmap - 1][group];
+        c.0 += usize::from(r.exact_success);
+        c.1 += usize::from(o.success);
+        c.2 += 1;
+        runs.push(json!({
+            "roadmap": NAMES[r.roadmap], "scene": scene, "start": s, "goal": g,
+            "exact_success": r.exact_success, "vision_success": o.success,
+            "failure": o.failure.clone().or_else(|| (!o.success).then(|| "goal not reached".to_owned())),
+            "final_error_px": o.final_error_px, "waypoints_reached": o.waypoints_reached, "waypoints": o.waypoints,
+            "seeing": o.seeing,
+        }));
+    }
+    let mut table = BTreeMap::new();
+    for (slot, name) in [(0usize, "learned"), (1, "image")] {
+        let per: BTreeMap<&str, Value> = ["obstacle_free", "obstacles"]
+            .iter()
+            .zip(counts[slot])
+            .map(|(g, (e, v, n))| {
+                (
+                    *g,
+                    json!({"exact_successes": e, "vision_successes": v, "trials": n}),
+                )
+            })
+            .collect();
+        table.insert(name, json!(per));
+    }
+    Ok(json!({
+        "detector": a.detector.display().to_string(),
+        "min_confidence": a.min_confidence,
+        "secs": t.elapsed().as_secs_f64(),
+        "control": table,
+        "runs": runs,
+    }))
 }
 
 /// Servos the simulator from node `start` along a planned path; returns
@@ -585,6 +751,7 @@ fn failed_run(reason: &str) -> RunOutcome {
         executed_joint_rad: 0.0,
         collided: false,
         hit_joint_limit: false,
+        seeing: crate::sim_run::SeeingError::default(),
         log: servo_adaptive::RunLog::default(),
         executed: vec![],
     }

@@ -150,6 +150,52 @@ pub fn markdown(r: &Value) -> String {
         out.push('\n');
     }
 
+    let v = &r["vision"];
+    if !v.is_null() {
+        out.push_str(&format!(
+            "\n## Vision: the Table IV-V trials through the rendered camera\n\n\
+             Each run of the learned and image roadmaps again, seeing through the simulator's rendered \
+             640x480 camera, the keypoint detector `{}` (confidence >= {}) and the tracker, judged from \
+             the simulator's ground truth as every run; {} s.\n\n\
+             | | Learned (free) | Image (free) | Learned (obst.) | Image (obst.) |\n|---|---|---|---|---|\n",
+            v["detector"].as_str().unwrap_or("?"),
+            v["min_confidence"],
+            num(&v["secs"], 0)
+        ));
+        for (label, key) in [
+            ("Successful runs, exact keypoints", "exact_successes"),
+            ("Successful runs, detected keypoints", "vision_successes"),
+        ] {
+            out.push_str(&format!("| {label} |"));
+            for group in ["obstacle_free", "obstacles"] {
+                for n in ["learned", "image"] {
+                    let c = &v["control"][n][group];
+                    out.push_str(&format!(" {}/{} |", c[key], c["trials"]));
+                }
+            }
+            out.push('\n');
+        }
+        let mut reasons: std::collections::BTreeMap<String, usize> =
+            std::collections::BTreeMap::new();
+        for run in v["runs"].as_array().into_iter().flatten() {
+            if run["vision_success"].as_bool() == Some(false) {
+                let f = run["failure"].as_str().unwrap_or("?");
+                *reasons.entry(failure_kind(f)).or_default() += 1;
+            }
+        }
+        if !reasons.is_empty() {
+            out.push_str("\nFailures with detected keypoints: ");
+            out.push_str(
+                &reasons
+                    .iter()
+                    .map(|(k, n)| format!("{k} ({n})"))
+                    .collect::<Vec<_>>()
+                    .join("; "),
+            );
+            out.push_str(".\n");
+        }
+    }
+
     let t6 = &r["table6_multi_obstacle"];
     out.push_str("\n## Table VI: four multi-obstacle scenes\n\n| | Planning | Control | System rise (s) | System settling (s) | Overshoot (%) | Execution (s) |\n|---|---|---|---|---|---|---|\n");
     for (name, label, paper) in [
@@ -193,4 +239,53 @@ pub fn markdown(r: &Value) -> String {
     }
     out.push_str("\n## Fig. 5\n\n`figures/fig5_edge_joint_displacement.png`: the share of roadmap edges by true joint displacement. Scene pictures: `figures/*.png`.\n");
     out
+}
+
+/// A failure reason without its numbers and times, to count alike ones
+/// (a joint's number stays): "diverged at waypoint 3: error 151.9 px ..."
+/// -> "diverged at waypoint #".
+fn failure_kind(f: &str) -> String {
+    let f = f.strip_prefix("device: ").unwrap_or(f);
+    let head = f.split([':', '(', '[']).next().unwrap_or(f);
+    let head = head.split(" at t =").next().unwrap_or(head);
+    let head = head.split(" for ").next().unwrap_or(head);
+    let mut words: Vec<&str> = Vec::new();
+    for w in head.split_whitespace() {
+        let numeric = w
+            .trim_matches(|c: char| !c.is_ascii_digit())
+            .parse::<f64>()
+            .is_ok()
+            && w.chars().any(|c| c.is_ascii_digit());
+        words.push(if numeric && words.last() != Some(&"joint") {
+            "#"
+        } else {
+            w
+        });
+    }
+    words.join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::failure_kind;
+
+    #[test]
+    fn failures_of_a_kind_count_together() {
+        assert_eq!(
+            failure_kind("diverged at waypoint 13: error 65.5 px, best 29.5 px"),
+            "diverged at waypoint #"
+        );
+        assert_eq!(
+            failure_kind("device: Panda joint 6 hit its position limit (simulator ground truth)"),
+            "Panda joint 6 hit its position limit"
+        );
+        assert_eq!(
+            failure_kind("lost tracking of keypoints [0, 1] for 6 frames in a row at t = 1.0 s"),
+            "lost tracking of keypoints"
+        );
+        assert_eq!(
+            failure_kind("timed out at waypoint 18 after 60.1 s (error 26.5 px)"),
+            "timed out at waypoint # after # s"
+        );
+    }
 }

@@ -50,12 +50,71 @@ pub struct RunOutcome {
     pub collided: bool,
     /// Whether a joint hit its position limit (ground truth).
     pub hit_joint_limit: bool,
+    /// How far the states the controller saw lay from the truth (exact
+    /// keypoints with noise, or the detector and tracker), pixels.
+    pub seeing: SeeingError,
     /// The log.
     #[serde(skip)]
     pub log: RunLog,
     /// The true (noise-free) keypoints at every step, for drawings.
     #[serde(skip)]
     pub executed: Vec<ImageState>,
+}
+
+/// The distance between each observed keypoint and its true projection
+/// over a run, pixels (NaN when nothing was compared).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SeeingError {
+    /// Median over all keypoints and steps.
+    pub median_px: f64,
+    /// 95th percentile.
+    pub p95_px: f64,
+    /// Largest.
+    pub max_px: f64,
+    /// Each keypoint's median.
+    pub median_px_per_keypoint: Vec<f64>,
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+impl SeeingError {
+    /// Compares each step's observation with the truth recorded before it
+    /// (the judge sees the truth after a step's command, which is what the
+    /// next step observes).
+    fn of(log: &RunLog, truths: &[Option<ImageState>]) -> Self {
+        let n = log.steps.first().map_or(0, |s| s.state.n_keypoints());
+        let mut per: Vec<Vec<f64>> = vec![Vec::new(); n];
+        for (step, truth) in log.steps.iter().skip(1).zip(truths) {
+            let Some(truth) = truth else { continue };
+            if truth.n_keypoints() != n || step.state.n_keypoints() != n {
+                continue;
+            }
+            for (k, errs) in per.iter_mut().enumerate() {
+                let (a, b) = (step.state.point(k), truth.point(k));
+                errs.push((a[0] - b[0]).hypot(a[1] - b[1]));
+            }
+        }
+        let sort = |v: &mut Vec<f64>| v.sort_by(f64::total_cmp);
+        let mut all: Vec<f64> = per.iter().flatten().copied().collect();
+        sort(&mut all);
+        Self {
+            median_px: quantile(&all, 0.5),
+            p95_px: quantile(&all, 0.95),
+            max_px: all.last().copied().unwrap_or(f64::NAN),
+            median_px_per_keypoint: per
+                .iter_mut()
+                .map(|v| {
+                    sort(v);
+                    quantile(v, 0.5)
+                })
+                .collect(),
+        }
+    }
 }
 
 pub struct Field<'a>(pub &'a PolygonChecker);
@@ -247,6 +306,7 @@ fn drive<R: VelocityRobot + KeypointCamera + SimAccess>(
     let mut collided = false;
     let mut joint_len = 0.0;
     let mut last_q = q0.to_vec();
+    let mut truths: Vec<Option<ImageState>> = Vec::new();
     let mut judge = |step: &servo_adaptive::StepLog, rig: &R| -> Result<(), ServoError> {
         let sim = rig.sim();
         let truth = sim.ground_truth();
@@ -260,7 +320,9 @@ fn drive<R: VelocityRobot + KeypointCamera + SimAccess>(
         last_q.clone_from(&truth.moving_q_rad);
         let points: Option<Vec<[f64; 2]>> =
             sim.project_keypoints(&truth.q_rad).into_iter().collect();
-        if let Some(state) = points.and_then(|p| ImageState::new(&p).ok()) {
+        let state = points.and_then(|p| ImageState::new(&p).ok());
+        truths.push(state.clone());
+        if let Some(state) = state {
             if checker.state_hits_bare(&state) {
                 collided = true;
                 executed.push(state);
@@ -313,6 +375,7 @@ fn drive<R: VelocityRobot + KeypointCamera + SimAccess>(
     Ok(RunOutcome {
         success: failure.is_none() && log.succeeded() && !collided && !hit_joint_limit,
         failure,
+        seeing: SeeingError::of(&log, &truths),
         metrics: score::score(&log, cfg.rate_hz),
         final_error_px,
         waypoints_reached: log.reached_secs.len(),

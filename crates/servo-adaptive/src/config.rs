@@ -47,6 +47,15 @@ pub struct ServoConfig {
     /// hold the robot still; one more ends the run.
     #[serde(default = "default_max_dropout_frames")]
     pub max_dropout_frames: usize,
+    /// Control periods each Jacobian sample spans (1: consecutive frames).
+    /// Longer spans raise the signal against detection noise, at the cost
+    /// of a slower-reacting estimate.
+    #[serde(default = "default_jacobian_stride")]
+    pub jacobian_stride: usize,
+}
+
+fn default_jacobian_stride() -> usize {
+    1
 }
 
 fn default_max_dropout_frames() -> usize {
@@ -74,6 +83,7 @@ impl Default for ServoConfig {
             max_condition: 1e3,
             damping: 0.05,
             max_dropout_frames: default_max_dropout_frames(),
+            jacobian_stride: default_jacobian_stride(),
         }
     }
 }
@@ -122,6 +132,12 @@ impl ServoConfig {
             if !(v.is_finite() && v > 0.0) {
                 return bad(format!("{name} = {v} must be positive"));
             }
+        }
+        if self.jacobian_stride == 0 || self.jacobian_stride > self.window {
+            return bad(format!(
+                "jacobian_stride = {} must lie in 1..=window ({})",
+                self.jacobian_stride, self.window
+            ));
         }
         if !(self.damping.is_finite() && self.damping >= 0.0) {
             return bad(format!(

@@ -101,6 +101,10 @@ pub fn saturate(qdot: &[f64], limits_rad_s: &[f64]) -> Result<Vec<f64>, ServoErr
     Ok(qdot.iter().map(|v| v / scale).collect())
 }
 
+fn step_len(recent: &std::collections::VecDeque<(DVector<f64>, DVector<f64>)>) -> usize {
+    recent.front().map_or(0, |(dq, _)| dq.len())
+}
+
 /// The controller's view of one observation: the feature vector.
 pub(crate) fn features(state: &ImageState, keypoints: &[usize]) -> DVector<f64> {
     DVector::from_iterator(
@@ -120,6 +124,9 @@ pub(crate) struct Loop<'r, R: VelocityRobot + KeypointCamera> {
     pub log: RunLog,
     pub t_secs: f64,
     prev: Option<(DVector<f64>, DVector<f64>)>,
+    /// The last `jacobian_stride` (command, features before it), unbroken
+    /// by a hold.
+    recent: std::collections::VecDeque<(DVector<f64>, DVector<f64>)>,
     /// Consecutive frames with missing keypoints or a stale time stamp.
     dropouts: usize,
     last_frame_secs: Option<f64>,
@@ -146,6 +153,7 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
             },
             t_secs: 0.0,
             prev: None,
+            recent: std::collections::VecDeque::new(),
             dropouts: 0,
             last_frame_secs: None,
         })
@@ -175,8 +183,8 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
                 self.dropouts = 0;
                 self.last_frame_secs = Some(obs.t_secs);
                 let s = features(&state, &self.cfg.feature_keypoints);
-                if let Some((dq, s_prev)) = self.prev.take() {
-                    self.est.push(dq, &s - s_prev);
+                if let Some(step) = self.prev.take() {
+                    self.learn(step, &s);
                 }
                 return Ok((state, s));
             }
@@ -204,6 +212,31 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
         }
     }
 
+    /// Feeds the estimator the motion of the last `jacobian_stride`
+    /// commands against the features' change over them: a longer baseline
+    /// against the same detection noise.
+    fn learn(&mut self, step: (DVector<f64>, DVector<f64>), s: &DVector<f64>) {
+        let stride = self.cfg.jacobian_stride.max(1);
+        self.recent.push_back(step);
+        while self.recent.len() > stride {
+            self.recent.pop_front();
+        }
+        if self.recent.len() < stride {
+            return;
+        }
+        let Some((_, s_start)) = self.recent.front() else {
+            return;
+        };
+        let ds = s - s_start;
+        let dq = self
+            .recent
+            .iter()
+            .fold(DVector::zeros(step_len(&self.recent)), |acc, (dq, _)| {
+                acc + dq
+            });
+        self.est.push(dq, ds);
+    }
+
     /// Commands zero velocity for one period: the robot decelerates to
     /// rest. The Jacobian learns nothing from it.
     fn hold(&mut self) -> Result<(), ServoError> {
@@ -213,6 +246,7 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
             .command_velocity(&vec![0.0; n], dt)
             .map_err(|e| ServoError::Device(e.to_string()))?;
         self.prev = None;
+        self.recent.clear();
         self.t_secs += dt;
         self.log.held_frames += 1;
         Ok(())
