@@ -32,8 +32,8 @@ commands:
   train      train the learned distance; args go to `planner-app model train`
              (default: --dataset data/dataset --out data/model.pt)
   train-detector
-             render labelled images of the simulated arm (data/detector-data, once) and train the
-             keypoint detector; args go to `planner-app detector train` (default: --out data/detector.pt)
+             render labelled images of the simulated arm and train the keypoint detector, unless
+             its recipe is unchanged; args go to `planner-app detector make` (default: --out data/detector.pt)
   test       rustfmt check, clippy with warnings denied, the whole workspace's tests
   demo       collect, train, build the three roadmaps, plan and servo the paper's scenes,
              write the report (default: --out out/demo); reuses finished steps
@@ -86,22 +86,10 @@ fn run() -> Result<()> {
             planner_app(&root, &app)
         }
         "train-detector" => {
-            // Labelled images once (kept while present), then training.
-            let data = "data/detector-data";
+            // Rendered images and training in one step, skipped while the
+            // model's recipe matches the renderer and the settings.
             setup::all(&root)?;
-            if !root.join(data).join("labels.json").exists() {
-                planner_app(
-                    &root,
-                    &["detector", "data", "--out", data].map(str::to_owned),
-                )?;
-            }
-            let mut app = vec!["detector".to_owned(), "train".to_owned()];
-            if !rest.iter().any(|a| a == "--data") {
-                app.extend(["--data".to_owned(), data.to_owned()]);
-            }
-            if !rest.iter().any(|a| a == "--out") {
-                app.extend(["--out".to_owned(), "data/detector.pt".to_owned()]);
-            }
+            let mut app = vec!["detector".to_owned(), "make".to_owned()];
             app.extend(rest);
             planner_app(&root, &app)
         }

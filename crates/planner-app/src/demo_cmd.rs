@@ -11,6 +11,7 @@ use metric_learned::ModelCard;
 use sampler_dataset::Dataset;
 
 use crate::dataset_cmd::{CollectArgs, collect_cmd};
+use crate::detector_cmd::{self, MakeArgs, Recipe};
 use crate::experiment_cmd::{self, ExperimentArgs};
 use crate::model_cmd::{self, TrainArgs};
 
@@ -37,13 +38,64 @@ pub struct DemoArgs {
     /// Also time the exact learned k-nearest (about a minute more).
     #[arg(long)]
     pub exact_learned: bool,
+    /// Leave out the vision runs (the rendered camera and the detector).
+    #[arg(long)]
+    pub no_vision: bool,
+    /// The keypoint detector for the vision runs (default: the shipped
+    /// one while its recipe matches the renderer, else one trained into
+    /// DATA/detector.pt, once).
+    #[arg(long)]
+    pub detector: Option<PathBuf>,
+}
+
+/// The shipped detector of the rendered camera.
+pub const SHIPPED_DETECTOR: &str = "fixtures/detector/panda-sim.pt";
+
+/// The detector the demo sees with: `explicit`, else the first of
+/// `DATA/detector.pt` and the shipped one whose recipe matches the
+/// renderer and the shipped settings, else one made into `DATA/detector.pt`.
+fn detector_for(data: &std::path::Path, explicit: Option<&PathBuf>) -> Result<PathBuf> {
+    if let Some(p) = explicit {
+        return Ok(p.clone());
+    }
+    let trained = data.join("detector.pt");
+    let make = MakeArgs {
+        out: trained.clone(),
+        frames: Recipe::SHIPPED.frames,
+        occluders: Recipe::SHIPPED.occluders,
+        data_seed: Recipe::SHIPPED.data_seed,
+        epochs: Recipe::SHIPPED.epochs,
+        batch_size: Recipe::SHIPPED.batch_size,
+        lr: Recipe::SHIPPED.lr,
+        seed: Recipe::SHIPPED.train_seed,
+        force: false,
+        threads: None,
+    };
+    let wanted = Recipe::wanted(&make)?;
+    for candidate in [trained.clone(), PathBuf::from(SHIPPED_DETECTOR)] {
+        if wanted.matches(&candidate) {
+            eprintln!(
+                "reusing {} (made by the current renderer with these settings)",
+                candidate.display()
+            );
+            return Ok(candidate);
+        }
+    }
+    eprintln!(
+        "no detector matches the renderer: rendering {} images and training one into {} (about {} minutes on 2 cores)",
+        make.frames,
+        trained.display(),
+        make.frames * make.epochs / 2000
+    );
+    detector_cmd::make(&make)
 }
 
 pub fn run(a: &DemoArgs) -> Result<()> {
     let t = Instant::now();
     let dataset = a.data.join("dataset");
     let model = a.data.join("model.pt");
-    eprintln!("[1/3] dataset");
+    let steps = if a.no_vision { 3 } else { 4 };
+    eprintln!("[1/{steps}] dataset");
     let ds = match Dataset::load(&dataset) {
         Ok(ds) => {
             eprintln!(
@@ -58,7 +110,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             Dataset::load(&dataset)?
         }
     };
-    eprintln!("[2/3] learned distance");
+    eprintln!("[2/{steps}] learned distance");
     let checksum = format!("{:016x}", ds.checksum());
     let card = ModelCard::read(&ModelCard::path_for(&model)).ok();
     if !a.retrain
@@ -83,7 +135,13 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             threads: None,
         })?;
     }
-    eprintln!("[3/3] roadmaps, planning and control experiments");
+    let detector = if a.no_vision {
+        PathBuf::from(SHIPPED_DETECTOR)
+    } else {
+        eprintln!("[3/{steps}] keypoint detector");
+        detector_for(&a.data, a.detector.as_ref())?
+    };
+    eprintln!("[{steps}/{steps}] roadmaps, planning and control experiments");
     experiment_cmd::run(&ExperimentArgs {
         which: "paper".into(),
         out: a.out.clone(),
@@ -93,9 +151,9 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         seed: 7,
         noise_px: 0.5,
         exact_learned: a.exact_learned,
-        vision: false,
-        detector: PathBuf::from("fixtures/detector/panda-sim.pt"),
-        min_confidence: 0.5,
+        vision: !a.no_vision,
+        detector,
+        min_confidence: 0.25,
         workers: 2,
         jacobian_stride: servo_adaptive::ServoConfig::default().jacobian_stride,
     })?;

@@ -644,3 +644,51 @@ fn scene_detect_finds_a_rendered_box() {
     eprintln!("IoU {iou:.3} over {union} pixels");
     assert!(iou >= 0.95, "IoU {iou}");
 }
+
+/// `detector make` renders and trains once, writes its recipe, reuses the
+/// model while the recipe matches, and trains again when a setting
+/// changes; the shipped detector's recipe matches the current renderer
+/// (so the demo reuses it, and a renderer change shows here first).
+#[test]
+fn detector_make_reuses_a_model_while_its_recipe_matches() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("d.pt");
+    let m = model.to_str().unwrap();
+    let args = [
+        "detector", "make", "--out", m, "--frames", "12", "--epochs", "1", "--threads", "1",
+    ];
+    let out = ok(&args);
+    assert!(out.contains("rendered 12 labelled images"), "{out}");
+    let recipe = dir.path().join("d.recipe.json");
+    assert!(recipe.exists() && dir.path().join("d.report.json").exists());
+    let stamp = std::fs::metadata(&model).unwrap().modified().unwrap();
+    let again = app(&args);
+    assert!(again.status.success());
+    let said = String::from_utf8_lossy(&again.stderr);
+    assert!(said.contains("reusing"), "{said}");
+    assert_eq!(std::fs::metadata(&model).unwrap().modified().unwrap(), stamp);
+    // Another seed is another recipe.
+    let mut other = args.to_vec();
+    other.extend(["--data-seed", "9"]);
+    let out = ok(&other);
+    assert!(out.contains("rendered 12 labelled images"), "{out}");
+    // A recipe that vouches for another renderer is not trusted.
+    let text = std::fs::read_to_string(&recipe).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let fp = v["renderer_fingerprint"].as_str().unwrap().to_owned();
+    std::fs::write(&recipe, text.replace(&fp, "0000000000000000")).unwrap();
+    let out = ok(&other);
+    assert!(out.contains("rendered 12 labelled images"), "{out}");
+
+    // The shipped detector was made by this renderer.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let shipped: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(root.join("fixtures/detector/panda-sim.recipe.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        shipped["renderer_fingerprint"].as_str().unwrap(),
+        fp,
+        "the renderer changed since fixtures/detector/panda-sim.pt was trained: retrain it (fixtures/detector/README.md)"
+    );
+}
