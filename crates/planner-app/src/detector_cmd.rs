@@ -94,10 +94,10 @@ impl Recipe {
     /// The settings of `fixtures/detector/panda-sim.pt`, the defaults.
     pub const SHIPPED: Recipe = Recipe {
         renderer_fingerprint: String::new(),
-        frames: 1200,
+        frames: 2000,
         occluders: 0.3,
-        data_seed: 2,
-        epochs: 20,
+        data_seed: 3,
+        epochs: 30,
         batch_size: 8,
         lr: 2e-3,
         train_seed: 1,
