@@ -153,7 +153,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         exact_learned: a.exact_learned,
         vision: !a.no_vision,
         detector,
-        min_confidence: 0.25,
+        min_confidence: crate::devices::DEFAULT_MIN_CONFIDENCE,
         workers: 2,
         jacobian_stride: servo_adaptive::ServoConfig::default().jacobian_stride,
     })?;

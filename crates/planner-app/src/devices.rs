@@ -24,10 +24,16 @@ pub struct DeviceArgs {
     /// TorchScript heatmap model (docs/detector.md).
     #[arg(long)]
     pub detector: Option<PathBuf>,
-    /// Detections below this confidence count as missing keypoints.
-    #[arg(long, default_value_t = 0.5)]
+    /// Detections below this confidence count as missing keypoints (the
+    /// tracker rejects the low ones that disagree with the rest).
+    #[arg(long, default_value_t = DEFAULT_MIN_CONFIDENCE)]
     pub min_confidence: f64,
 }
+
+/// The default detection threshold: on the tuning trials (seed 11) the
+/// tracked vision runs reached more goals at 0.25 than at 0.5, the tracker
+/// rejecting the low detections that disagree with the others.
+pub const DEFAULT_MIN_CONFIDENCE: f64 = 0.25;
 
 impl Default for DeviceArgs {
     fn default() -> Self {
@@ -35,7 +41,7 @@ impl Default for DeviceArgs {
             robot: RobotSpec::Sim,
             camera: CameraSpec::Sim,
             detector: None,
-            min_confidence: 0.5,
+            min_confidence: DEFAULT_MIN_CONFIDENCE,
         }
     }
 }

@@ -63,7 +63,7 @@ pub struct ExperimentArgs {
     #[arg(long, default_value = "fixtures/detector/panda-sim.pt")]
     pub detector: PathBuf,
     /// Detections below this confidence count as missing (`--vision`).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = crate::devices::DEFAULT_MIN_CONFIDENCE)]
     pub min_confidence: f64,
     /// Simulated runs at once in `--vision` (each renders and detects on
     /// one core).

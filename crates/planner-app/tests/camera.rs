@@ -655,7 +655,16 @@ fn detector_make_reuses_a_model_while_its_recipe_matches() {
     let model = dir.path().join("d.pt");
     let m = model.to_str().unwrap();
     let args = [
-        "detector", "make", "--out", m, "--frames", "12", "--epochs", "1", "--threads", "1",
+        "detector",
+        "make",
+        "--out",
+        m,
+        "--frames",
+        "12",
+        "--epochs",
+        "1",
+        "--threads",
+        "1",
     ];
     let out = ok(&args);
     assert!(out.contains("rendered 12 labelled images"), "{out}");
@@ -666,7 +675,10 @@ fn detector_make_reuses_a_model_while_its_recipe_matches() {
     assert!(again.status.success());
     let said = String::from_utf8_lossy(&again.stderr);
     assert!(said.contains("reusing"), "{said}");
-    assert_eq!(std::fs::metadata(&model).unwrap().modified().unwrap(), stamp);
+    assert_eq!(
+        std::fs::metadata(&model).unwrap().modified().unwrap(),
+        stamp
+    );
     // Another seed is another recipe.
     let mut other = args.to_vec();
     other.extend(["--data-seed", "9"]);

@@ -47,15 +47,19 @@ pub struct ServoConfig {
     /// hold the robot still; one more ends the run.
     #[serde(default = "default_max_dropout_frames")]
     pub max_dropout_frames: usize,
-    /// Control periods each Jacobian sample spans (1: consecutive frames).
+    /// Control periods each Jacobian sample spans (1: consecutive frames;
+    /// default 3).
     /// Longer spans raise the signal against detection noise, at the cost
     /// of a slower-reacting estimate.
     #[serde(default = "default_jacobian_stride")]
     pub jacobian_stride: usize,
 }
 
+/// Three periods: on the tuning trials (seed 11) this raised the tracked
+/// vision runs' successes from 31 to 40 of 52 and left the exact-keypoint
+/// runs' nearly unchanged (49 and 48 of 52).
 fn default_jacobian_stride() -> usize {
-    1
+    3
 }
 
 fn default_max_dropout_frames() -> usize {
