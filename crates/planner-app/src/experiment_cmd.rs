@@ -754,6 +754,7 @@ fn failed_run(reason: &str) -> RunOutcome {
         seeing: crate::sim_run::SeeingError::default(),
         log: servo_adaptive::RunLog::default(),
         executed: vec![],
+        true_joints_rad: vec![],
     }
 }
 

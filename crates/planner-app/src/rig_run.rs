@@ -191,7 +191,7 @@ impl Plan<'_> {
             );
         }
         if let Some(p) = &a.log {
-            write_csv(p, &log)?;
+            write_csv(p, &log, None)?;
             println!("wrote {}", p.display());
         }
         if a.dry_run {

@@ -190,7 +190,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
             outcome.executed_joint_rad,
         )?;
         if let Some(p) = &a.log {
-            write_csv(p, &outcome.log)?;
+            write_csv(p, &outcome.log, Some(&outcome.true_joints_rad))?;
             println!("wrote {} (the commands held back)", p.display());
         }
         return Ok(());
@@ -221,8 +221,11 @@ pub fn run(a: &RunArgs) -> Result<()> {
         outcome.executed_joint_rad
     );
     if let Some(p) = &a.log {
-        write_csv(p, &outcome.log)?;
-        println!("wrote {}", p.display());
+        write_csv(p, &outcome.log, Some(&outcome.true_joints_rad))?;
+        println!(
+            "wrote {} (true_q columns: the simulator's ground truth)",
+            p.display()
+        );
     }
     if let Some(p) = &a.json {
         kspace_types::container::write_atomic(

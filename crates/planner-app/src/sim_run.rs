@@ -59,6 +59,10 @@ pub struct RunOutcome {
     /// The true (noise-free) keypoints at every step, for drawings.
     #[serde(skip)]
     pub executed: Vec<ImageState>,
+    /// The simulator's true angles of the moving joints after every step
+    /// (ground truth: for judging and outside tools, never the controller).
+    #[serde(skip)]
+    pub true_joints_rad: Vec<Vec<f64>>,
 }
 
 /// The distance between each observed keypoint and its true projection
@@ -307,6 +311,7 @@ fn drive<R: VelocityRobot + KeypointCamera + SimAccess>(
     let mut joint_len = 0.0;
     let mut last_q = q0.to_vec();
     let mut truths: Vec<Option<ImageState>> = Vec::new();
+    let mut true_joints: Vec<Vec<f64>> = Vec::new();
     let mut judge = |step: &servo_adaptive::StepLog, rig: &R| -> Result<(), ServoError> {
         let sim = rig.sim();
         let truth = sim.ground_truth();
@@ -318,6 +323,7 @@ fn drive<R: VelocityRobot + KeypointCamera + SimAccess>(
             .sum::<f64>()
             .sqrt();
         last_q.clone_from(&truth.moving_q_rad);
+        true_joints.push(truth.moving_q_rad.clone());
         let points: Option<Vec<[f64; 2]>> =
             sim.project_keypoints(&truth.q_rad).into_iter().collect();
         let state = points.and_then(|p| ImageState::new(&p).ok());
@@ -385,21 +391,31 @@ fn drive<R: VelocityRobot + KeypointCamera + SimAccess>(
         hit_joint_limit,
         log,
         executed,
+        true_joints_rad: true_joints,
     })
 }
 
 /// How a dry run's own end is worded in its failure reason.
 pub const DRY_RUN_ENDED: &str = "the dry run ended";
 
-/// Writes the error log as CSV: one row per step.
-pub fn write_csv(path: &Path, log: &RunLog) -> Result<()> {
+/// Writes the error log as CSV: one row per step. `true_joints_rad`, when
+/// given (a simulated run), adds the simulator's true joint angles after
+/// each step in columns named `true_q{j}_rad` (ground truth, which the
+/// controller never saw), so outside tools can re-judge the run.
+pub fn write_csv(path: &Path, log: &RunLog, true_joints_rad: Option<&[Vec<f64>]>) -> Result<()> {
     let mut out = String::from("t_secs,waypoint,error_px,ee_error_px");
     let n_joints = log.steps.first().map_or(0, |s| s.qdot_rad_s.len());
     for j in 0..n_joints {
         out.push_str(&format!(",qdot{j}_rad_s"));
     }
+    // A run the judge stopped has one truth more than logged steps.
+    let truth = true_joints_rad.filter(|t| t.len() >= log.steps.len());
+    let n_true = truth.and_then(|t| t.first()).map_or(0, Vec::len);
+    for j in 0..n_true {
+        out.push_str(&format!(",true_q{j}_rad"));
+    }
     out.push('\n');
-    for s in &log.steps {
+    for (k, s) in log.steps.iter().enumerate() {
         let w = s
             .waypoint
             .map_or_else(|| "init".to_owned(), |w| w.to_string());
@@ -409,6 +425,11 @@ pub fn write_csv(path: &Path, log: &RunLog) -> Result<()> {
         ));
         for q in &s.qdot_rad_s {
             out.push_str(&format!(",{q:.5}"));
+        }
+        if let Some(t) = truth {
+            for q in &t[k] {
+                out.push_str(&format!(",{q:.5}"));
+            }
         }
         out.push('\n');
     }

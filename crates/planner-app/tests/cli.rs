@@ -137,6 +137,27 @@ fn collect_build_plan_run_and_export() {
     assert!(out.contains("success") || out.contains("failure"), "{out}");
     let csv = std::fs::read_to_string(d("run.csv")).expect("csv");
     assert!(csv.starts_with("t_secs,waypoint,error_px") && csv.lines().count() > 50);
+    // The simulator's true joint angles ride along, named as ground truth,
+    // and follow the commanded velocities (a step's truth is after its
+    // command).
+    let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let (q0, v0) = (col("true_q0_rad"), col("qdot0_rad_s"));
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    let moved: f64 = rows.windows(2).map(|w| w[1][q0] - w[0][q0]).sum();
+    let commanded: f64 = rows.iter().skip(1).map(|r| r[v0] * 0.1).sum();
+    assert!(
+        (moved - commanded).abs() < 0.05 + 0.1 * commanded.abs(),
+        "joint 0 moved {moved} rad, commanded {commanded} rad"
+    );
     let run: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d("run.json")).expect("json")).expect("parse");
     assert!(run["metrics"]["execution_secs"].as_f64().is_some());
