@@ -156,6 +156,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         min_confidence: crate::devices::DEFAULT_MIN_CONFIDENCE,
         workers: 2,
         jacobian_stride: servo_adaptive::ServoConfig::default().jacobian_stride,
+        densify_px: servo_adaptive::ServoConfig::default().densify_px,
     })?;
     println!(
         "demo finished in {:.1} s; report: {}/report.md",

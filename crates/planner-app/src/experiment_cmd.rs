@@ -73,6 +73,10 @@ pub struct ExperimentArgs {
     /// `jacobian_stride`), for every run.
     #[arg(long, default_value_t = ServoConfig::default().jacobian_stride)]
     pub jacobian_stride: usize,
+    /// Straight-line targets between waypoints wherever a feature keypoint
+    /// would move farther than this (the servo's `densify_px`; 0: none).
+    #[arg(long, default_value_t = ServoConfig::default().densify_px)]
+    pub densify_px: f64,
 }
 
 const NAMES: [&str; 3] = ["joint", "learned", "image"];
@@ -343,6 +347,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     let mut rng = ChaCha8Rng::seed_from_u64(a.seed);
     let cfg = ServoConfig {
         jacobian_stride: a.jacobian_stride,
+        densify_px: a.densify_px,
         ..ServoConfig::default()
     };
     cfg.validate(setup.nodes.first().map_or(0, |n| n.image.n_keypoints()))?;

@@ -53,6 +53,11 @@ pub struct ServoConfig {
     /// of a slower-reacting estimate.
     #[serde(default = "default_jacobian_stride")]
     pub jacobian_stride: usize,
+    /// Intermediate targets on the straight line between two waypoints
+    /// wherever a feature keypoint would move farther than this, pixels
+    /// (0: follow the waypoints as planned).
+    #[serde(default)]
+    pub densify_px: f64,
 }
 
 /// Three periods: on the tuning trials (seed 11) this raised the tracked
@@ -88,6 +93,7 @@ impl Default for ServoConfig {
             damping: 0.05,
             max_dropout_frames: default_max_dropout_frames(),
             jacobian_stride: default_jacobian_stride(),
+            densify_px: 0.0,
         }
     }
 }
@@ -136,6 +142,12 @@ impl ServoConfig {
             if !(v.is_finite() && v > 0.0) {
                 return bad(format!("{name} = {v} must be positive"));
             }
+        }
+        if !(self.densify_px.is_finite() && self.densify_px >= 0.0) {
+            return bad(format!(
+                "densify_px = {} must be finite and >= 0",
+                self.densify_px
+            ));
         }
         if self.jacobian_stride == 0 || self.jacobian_stride > self.window {
             return bad(format!(

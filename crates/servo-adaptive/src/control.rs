@@ -373,6 +373,36 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
     }
 }
 
+/// Feature targets with straight-line steps inserted wherever one feature
+/// keypoint would move more than `max_shift_px` between two (0: none).
+/// The inserted targets lie on the segment between two path states, so
+/// inside the region the planner's swept edge check cleared. Each target
+/// comes with the index of the path state it leads to and whether it is
+/// that state.
+pub fn densify(targets: &[DVector<f64>], max_shift_px: f64) -> Vec<(DVector<f64>, usize, bool)> {
+    let Some(first) = targets.first() else {
+        return Vec::new();
+    };
+    let mut out = vec![(first.clone(), 0, true)];
+    for (i, pair) in targets.windows(2).enumerate() {
+        let d = &pair[1] - &pair[0];
+        let shift = d
+            .as_slice()
+            .chunks(2)
+            .map(|c| c[0].hypot(c.get(1).copied().unwrap_or(0.0)))
+            .fold(0.0, f64::max);
+        let steps = if max_shift_px > 0.0 && shift.is_finite() {
+            ((shift / max_shift_px).ceil() as usize).clamp(1, 1000)
+        } else {
+            1
+        };
+        for k in 1..=steps {
+            out.push((&pair[0] + &d * (k as f64 / steps as f64), i + 1, k == steps));
+        }
+    }
+    out
+}
+
 /// Follows `path` (image states, start to goal) with adaptive visual
 /// servoing. `on_step` sees every step and the rig (a simulator uses it to
 /// judge collisions from ground truth); an error from it stops the run.
@@ -403,17 +433,20 @@ fn run_path<R: VelocityRobot + KeypointCamera>(
             path[i].n_keypoints()
         )));
     }
-    let targets: Vec<DVector<f64>> = path
-        .iter()
-        .map(|s| features(s, &lp.cfg.feature_keypoints))
-        .collect();
+    let targets = densify(
+        &path
+            .iter()
+            .map(|s| features(s, &lp.cfg.feature_keypoints))
+            .collect::<Vec<_>>(),
+        lp.cfg.densify_px,
+    );
     lp.initialise(on_step)?;
-    let m = targets[0].len();
+    let m = targets[0].0.len();
     let mut w = 0;
     let (mut wp_start, mut best, mut best_t) = (lp.t_secs, f64::INFINITY, lp.t_secs);
     loop {
         let (state, s) = lp.observe()?;
-        let mut e = &s - &targets[w];
+        let mut e = &s - &targets[w].0;
         loop {
             let last = w + 1 == targets.len();
             let tol = if last {
@@ -424,14 +457,19 @@ fn run_path<R: VelocityRobot + KeypointCamera>(
             if e.norm() >= tol {
                 break;
             }
-            lp.log.reached_secs.push(lp.t_secs);
+            let (_, original, is_waypoint) = targets[w];
+            if is_waypoint {
+                lp.log.reached_secs.push(lp.t_secs);
+            }
             if last {
                 let zero = vec![0.0; lp.rig.n_joints()];
-                return lp.record(Some(w), &e, zero, state, on_step);
+                return lp.record(Some(original), &e, zero, state, on_step);
             }
             w += 1;
-            lp.est.flush();
-            e = &s - &targets[w];
+            if targets[w].1 != original {
+                lp.est.flush();
+            }
+            e = &s - &targets[w].0;
             (wp_start, best, best_t) = (lp.t_secs, f64::INFINITY, lp.t_secs);
         }
         let en = e.norm();
@@ -441,7 +479,7 @@ fn run_path<R: VelocityRobot + KeypointCamera>(
         let since_best = lp.t_secs - best_t;
         if since_best > lp.cfg.divergence_secs && en > lp.cfg.divergence_ratio * best {
             return Err(ServoError::Diverged {
-                waypoint: w,
+                waypoint: targets[w].1,
                 error_px: en,
                 best_px: best,
                 secs: since_best,
@@ -451,7 +489,7 @@ fn run_path<R: VelocityRobot + KeypointCamera>(
             || lp.t_secs > lp.cfg.total_timeout_secs
         {
             return Err(ServoError::Timeout {
-                waypoint: w,
+                waypoint: targets[w].1,
                 secs: lp.t_secs - wp_start,
                 error_px: en,
             });
@@ -466,6 +504,32 @@ fn run_path<R: VelocityRobot + KeypointCamera>(
         );
         let qdot: Vec<f64> = (pinv * driven).iter().copied().collect();
         let q = lp.command(&qdot, &s)?;
-        lp.record(Some(w), &e, q, state, on_step)?;
+        lp.record(Some(targets[w].1), &e, q, state, on_step)?;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn densify_inserts_straight_steps_and_keeps_the_waypoints() {
+        // Two features' points; the second waypoint moves one by 50 px.
+        let a = DVector::from_vec(vec![0.0, 0.0, 10.0, 10.0]);
+        let b = DVector::from_vec(vec![30.0, 40.0, 10.0, 10.0]);
+        let c = DVector::from_vec(vec![35.0, 40.0, 10.0, 10.0]);
+        let out = densify(&[a.clone(), b.clone(), c.clone()], 20.0);
+        // 50 px in steps of at most 20: three; then 5 px: one.
+        assert_eq!(out.len(), 1 + 3 + 1);
+        let originals: Vec<(usize, bool)> = out.iter().map(|t| (t.1, t.2)).collect();
+        assert_eq!(
+            originals,
+            [(0, true), (1, false), (1, false), (1, true), (2, true)]
+        );
+        assert_eq!(out[3].0, b);
+        assert_eq!(out[4].0, c);
+        assert!((&out[1].0 - DVector::from_vec(vec![10.0, 40.0 / 3.0, 10.0, 10.0])).norm() < 1e-9);
+        // Off: the waypoints as they are.
+        assert_eq!(densify(&[a, b, c], 0.0).len(), 3);
     }
 }
