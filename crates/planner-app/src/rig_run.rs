@@ -212,6 +212,12 @@ impl Plan<'_> {
                 log.n_waypoints
             );
         }
+        if log.held_frames > 0 {
+            println!(
+                "held the arm still for {} control periods (keypoints missing or stale frames; RUST_LOG=debug shows each)",
+                log.held_frames
+            );
+        }
         if let Some(p) = &a.json {
             let v = serde_json::json!({
                 "success": success,

@@ -220,6 +220,12 @@ pub fn run(a: &RunArgs) -> Result<()> {
         m.execution_secs,
         outcome.executed_joint_rad
     );
+    if outcome.log.held_frames > 0 {
+        println!(
+            "held the arm still for {} control periods (keypoints missing or stale frames)",
+            outcome.log.held_frames
+        );
+    }
     if let Some(p) = &a.log {
         write_csv(p, &outcome.log, Some(&outcome.true_joints_rad))?;
         println!(

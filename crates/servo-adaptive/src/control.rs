@@ -197,7 +197,7 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
                     t_secs: self.t_secs,
                 });
             }
-            tracing::warn!(
+            tracing::debug!(
                 "holding still at t = {:.2} s: {} (frame {} of at most {})",
                 self.t_secs,
                 if fresh {
