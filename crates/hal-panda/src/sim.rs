@@ -61,6 +61,110 @@ pub struct SimConfig {
     pub watchdog_secs: f64,
     /// Seed of the noise and dropout generator.
     pub seed: u64,
+    /// First-order lag of the joints' velocity response behind the rate
+    /// limiter's output (the motors and their controllers), seconds; 0:
+    /// none.
+    #[serde(default)]
+    pub lag_secs: f64,
+    /// A frame shows the arm as it was this long before it is delivered
+    /// and carries that time stamp (exposure and transport), seconds.
+    #[serde(default)]
+    pub latency_secs: f64,
+    /// The joints that are not commanded creep at constant rates drawn
+    /// (seeded) from a normal distribution of this deviation, rad/s (a
+    /// real arm's holding controllers are not perfect); 0: they stay.
+    #[serde(default)]
+    pub drift_rad_s: f64,
+    /// Probability that a keypoint is a stray detection, 15 to 60 px from
+    /// where it should be.
+    #[serde(default)]
+    pub outlier_prob: f64,
+    /// Probability that a keypoint swaps places with its successor along
+    /// the arm in a frame (a detector confusing neighbours).
+    #[serde(default)]
+    pub swap_prob: f64,
+}
+
+/// Named sets of the simulator's fidelity settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SimProfile {
+    /// Commands executed within one tick, frames without delay or error:
+    /// for comparison.
+    Ideal,
+    /// Franka's rate limits; frames without delay, noise as asked (the
+    /// simulator's behaviour before profiles existed).
+    #[default]
+    Limits,
+    /// An arm and camera that lag and err like the real ones: Franka's
+    /// rate limits and a 20 ms velocity lag, frames 2 camera periods
+    /// (67 ms) old, 0.5 px noise, 0.5 % missed, 0.5 % stray and 0.2 %
+    /// swapped keypoints, uncommanded joints drifting ~0.002 rad/s.
+    Paper,
+}
+
+impl std::str::FromStr for SimProfile {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "ideal" => Ok(Self::Ideal),
+            "limits" => Ok(Self::Limits),
+            "paper" => Ok(Self::Paper),
+            other => Err(format!(
+                "unknown simulator profile {other:?}: ideal, limits or paper"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for SimProfile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Ideal => "ideal",
+            Self::Limits => "limits",
+            Self::Paper => "paper",
+        })
+    }
+}
+
+impl SimProfile {
+    /// `base` with this profile's fidelity settings (the camera, the
+    /// joints, the seed and the keypoints stay as they are).
+    pub fn apply(self, base: SimConfig) -> SimConfig {
+        match self {
+            SimProfile::Ideal => SimConfig {
+                dynamics: Dynamics::Ideal,
+                noise_px: 0.0,
+                dropout_prob: 0.0,
+                lag_secs: 0.0,
+                latency_secs: 0.0,
+                drift_rad_s: 0.0,
+                outlier_prob: 0.0,
+                swap_prob: 0.0,
+                ..base
+            },
+            SimProfile::Limits => SimConfig {
+                dynamics: Dynamics::Franka,
+                lag_secs: 0.0,
+                latency_secs: 0.0,
+                drift_rad_s: 0.0,
+                outlier_prob: 0.0,
+                swap_prob: 0.0,
+                ..base
+            },
+            SimProfile::Paper => SimConfig {
+                dynamics: Dynamics::Franka,
+                noise_px: 0.5,
+                dropout_prob: 0.005,
+                lag_secs: 0.02,
+                latency_secs: 2.0 / 30.0,
+                drift_rad_s: 0.002,
+                outlier_prob: 0.005,
+                swap_prob: 0.002,
+                ..base
+            },
+        }
+    }
 }
 
 fn default_watchdog_secs() -> f64 {
@@ -94,6 +198,11 @@ impl Default for SimConfig {
             dynamics: Dynamics::Franka,
             watchdog_secs: default_watchdog_secs(),
             seed: 0,
+            lag_secs: 0.0,
+            latency_secs: 0.0,
+            drift_rad_s: 0.0,
+            outlier_prob: 0.0,
+            swap_prob: 0.0,
         }
     }
 }
@@ -137,11 +246,23 @@ impl SimConfig {
                 self.noise_px
             ));
         }
-        if !(0.0..=1.0).contains(&self.dropout_prob) {
-            return bad(format!(
-                "dropout_prob {} must be in [0, 1]",
-                self.dropout_prob
-            ));
+        for (name, p) in [
+            ("dropout_prob", self.dropout_prob),
+            ("outlier_prob", self.outlier_prob),
+            ("swap_prob", self.swap_prob),
+        ] {
+            if !(0.0..=1.0).contains(&p) {
+                return bad(format!("{name} {p} must be in [0, 1]"));
+            }
+        }
+        for (name, v, max) in [
+            ("lag_secs", self.lag_secs, 1.0),
+            ("latency_secs", self.latency_secs, 1.0),
+            ("drift_rad_s", self.drift_rad_s, 0.1),
+        ] {
+            if !(v.is_finite() && (0.0..=max).contains(&v)) {
+                return bad(format!("{name} {v} must lie in [0, {max}]"));
+            }
         }
         if !(self.integration_hz.is_finite() && self.integration_hz >= 1.0) {
             return bad(format!(
@@ -214,6 +335,12 @@ pub struct SimPanda {
     first_limit_joint: Option<usize>,
     stream: VelocityStream,
     rng: ChaCha8Rng,
+    /// The executed velocity of the moving joints (after the lag).
+    qdot_rad_s: Vec<f64>,
+    /// Creep rates of all joints (zero for the moving ones).
+    drift: [f64; N_JOINTS],
+    /// Recent poses with their times, for a camera with latency.
+    past: std::collections::VecDeque<(f64, [f64; N_JOINTS])>,
 }
 
 impl SimPanda {
@@ -223,15 +350,30 @@ impl SimPanda {
     /// [`SimError::InvalidConfig`] for an unusable configuration.
     pub fn new(config: SimConfig) -> Result<Self, SimError> {
         config.validate()?;
-        Ok(Self {
+        let mut sim = Self {
             q_rad: config.initial_q_rad,
             t_secs: 0.0,
             hit_joint_limit: false,
             first_limit_joint: None,
             stream: config.stream(),
             rng: ChaCha8Rng::seed_from_u64(config.seed),
+            qdot_rad_s: vec![0.0; config.moving_joints.len()],
+            drift: [0.0; N_JOINTS],
+            past: std::collections::VecDeque::new(),
             config,
-        })
+        };
+        if sim.config.drift_rad_s > 0.0 {
+            // Its own stream of draws, so drift leaves the noise as it was.
+            let mut rng = ChaCha8Rng::seed_from_u64(sim.config.seed ^ 0xd81f_7a11);
+            for j in 0..N_JOINTS {
+                if !sim.config.moving_joints.contains(&j) {
+                    let (u1, u2): (f64, f64) = (1.0 - rng.random::<f64>(), rng.random());
+                    let g = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+                    sim.drift[j] = sim.config.drift_rad_s * g;
+                }
+            }
+        }
+        Ok(sim)
     }
 
     /// The configuration.
@@ -252,7 +394,7 @@ impl SimPanda {
             t_secs: self.t_secs,
             hit_joint_limit: self.hit_joint_limit,
             first_limit_joint: self.first_limit_joint,
-            moving_qdot_rad_s: self.stream.velocity().to_vec(),
+            moving_qdot_rad_s: self.qdot_rad_s.clone(),
             watchdog_trips: self.stream.watchdog_trips(),
         }
     }
@@ -283,6 +425,8 @@ impl SimPanda {
         self.hit_joint_limit = false;
         self.first_limit_joint = None;
         self.stream = self.config.stream();
+        self.qdot_rad_s.iter_mut().for_each(|v| *v = 0.0);
+        self.past.clear();
         Ok(())
     }
 
@@ -336,7 +480,21 @@ impl SimPanda {
     /// velocity, integrated, clamped at the position limits.
     fn tick(&mut self, dt_secs: f64) {
         let v = self.stream.tick(dt_secs);
-        for (&j, &qdot) in self.config.moving_joints.iter().zip(v) {
+        // The lag, exact for a constant input over the tick.
+        let keep = if self.config.lag_secs > 0.0 {
+            (-dt_secs / self.config.lag_secs).exp()
+        } else {
+            0.0
+        };
+        for (e, &target) in self.qdot_rad_s.iter_mut().zip(v) {
+            *e = keep * *e + (1.0 - keep) * target;
+        }
+        for (j, rate) in self.drift.iter().enumerate() {
+            if *rate != 0.0 {
+                self.q_rad[j] = (self.q_rad[j] + rate * dt_secs).clamp(Q_MIN_RAD[j], Q_MAX_RAD[j]);
+            }
+        }
+        for (&j, &qdot) in self.config.moving_joints.iter().zip(&self.qdot_rad_s) {
             let next = self.q_rad[j] + qdot * dt_secs;
             let clamped = next.clamp(Q_MIN_RAD[j], Q_MAX_RAD[j]);
             if clamped != next && self.first_limit_joint.is_none() {
@@ -346,6 +504,30 @@ impl SimPanda {
         }
         self.hit_joint_limit = self.first_limit_joint.is_some();
         self.t_secs += dt_secs;
+        if self.config.latency_secs > 0.0 {
+            self.past.push_back((self.t_secs, self.q_rad));
+            let keep_after = self.t_secs - self.config.latency_secs - 0.01;
+            while self.past.len() > 2 && self.past[1].0 <= keep_after {
+                self.past.pop_front();
+            }
+        }
+    }
+
+    /// The pose `latency_secs` ago and its time (the initial pose before
+    /// the simulation has run that long).
+    fn seen_pose(&self) -> (f64, [f64; N_JOINTS]) {
+        let lat = self.config.latency_secs;
+        if lat <= 0.0 {
+            return (self.t_secs, self.q_rad);
+        }
+        let when = self.t_secs - lat;
+        let pose = self
+            .past
+            .iter()
+            .rev()
+            .find(|(t, _)| *t <= when + 1e-9)
+            .map_or_else(|| self.past.front().map_or(self.q_rad, |p| p.1), |p| p.1);
+        (when, pose)
     }
 }
 
@@ -389,7 +571,7 @@ impl VelocityRobot for SimPanda {
         self.stream.request_stop();
         let h = 1.0 / self.config.integration_hz;
         let mut waited = 0.0;
-        while !self.stream.at_rest() {
+        while !self.stream.at_rest() || self.qdot_rad_s.iter().any(|v| v.abs() > 1e-6) {
             if waited > STOP_TIMEOUT_SECS {
                 return Err(DeviceError::Fault(format!(
                     "the simulated arm did not come to rest within {STOP_TIMEOUT_SECS} s"
@@ -420,22 +602,39 @@ impl KeypointCamera for SimPanda {
     }
 
     fn capture(&mut self) -> Result<Observation, DeviceError> {
-        let clean = self.project_keypoints(&self.q_rad);
+        let (t_secs, pose) = self.seen_pose();
+        let mut clean = self.project_keypoints(&pose);
+        if self.config.swap_prob > 0.0 {
+            for k in 0..clean.len().saturating_sub(1) {
+                if self.rng.random::<f64>() < self.config.swap_prob {
+                    clean.swap(k, k + 1);
+                }
+            }
+        }
         let mut keypoints_px = Vec::with_capacity(clean.len());
         for p in clean {
             let dropped = self.config.dropout_prob > 0.0
                 && self.rng.random::<f64>() < self.config.dropout_prob;
-            let noisy = match p {
+            let mut noisy = match p {
                 Some([x, y]) if self.config.noise_px > 0.0 => {
                     let (nx, ny) = (self.gaussian(), self.gaussian());
                     Some([x + self.config.noise_px * nx, y + self.config.noise_px * ny])
                 }
                 other => other,
             };
+            if self.config.outlier_prob > 0.0
+                && self.rng.random::<f64>() < self.config.outlier_prob
+                && let Some([x, y]) = noisy
+            {
+                let r = 15.0 + 45.0 * self.rng.random::<f64>();
+                let a = std::f64::consts::TAU * self.rng.random::<f64>();
+                let stray = [x + r * a.cos(), y + r * a.sin()];
+                noisy = Some(stray).filter(|p| self.config.camera.in_image(*p));
+            }
             keypoints_px.push(if dropped { None } else { noisy });
         }
         Ok(Observation {
-            t_secs: self.t_secs,
+            t_secs,
             keypoints_px,
         })
     }
@@ -592,5 +791,135 @@ mod tests {
         let mut outside = SimConfig::default();
         outside.initial_q_rad[3] = 0.0;
         assert!(SimPanda::new(outside).is_err());
+    }
+
+    /// The `paper` profile's velocity lag is what the config says: after a
+    /// step target, the lagged response trails the rate limiter's output
+    /// by exactly `lag_secs` times the final speed (the area between two
+    /// first-order responses), and its limits are Franka's.
+    #[test]
+    fn the_paper_profile_lags_by_its_time_constant() {
+        let run = |profile: SimProfile| {
+            let cfg = profile.apply(SimConfig::default());
+            let mut sim = SimPanda::new(cfg).expect("valid");
+            let mut v = Vec::new();
+            for _ in 0..800 {
+                // Fresh every tick, so the watchdog stays quiet.
+                sim.set_velocity_target(&[0.3, 0.0, 0.0]).expect("ok");
+                sim.advance(0.001).expect("ok");
+                v.push(sim.ground_truth().moving_qdot_rad_s[0]);
+            }
+            (v, sim)
+        };
+        let (limited, _) = run(SimProfile::Limits);
+        let (lagged, sim) = run(SimProfile::Paper);
+        assert_eq!(sim.config().lag_secs, 0.02);
+        assert_eq!(sim.limits(), kinematics::franka_limits(&[1, 3, 5]));
+        let area: f64 = limited
+            .iter()
+            .zip(&lagged)
+            .map(|(a, b)| (a - b) * 0.001)
+            .sum();
+        let want = 0.02 * 0.3;
+        assert!((area - want).abs() < 0.03 * want, "area {area} vs {want}");
+        assert!((lagged[799] - 0.3).abs() < 1e-3, "{}", lagged[799]);
+        // The lag never speeds the arm past the limiter.
+        assert!(lagged.iter().zip(&limited).all(|(b, a)| *b <= *a + 1e-12));
+    }
+
+    /// A frame shows the arm as it was `latency_secs` earlier, with that
+    /// time stamp.
+    #[test]
+    fn frames_arrive_late_by_the_latency() {
+        let cfg = SimConfig {
+            latency_secs: 0.05,
+            dynamics: Dynamics::Ideal,
+            ..SimConfig::default()
+        };
+        let mut sim = SimPanda::new(cfg).expect("valid");
+        let mut poses = Vec::new();
+        for _ in 0..30 {
+            sim.command_velocity(&[0.5, 0.0, 0.0], 0.01).expect("ok");
+            poses.push((sim.ground_truth().t_secs, sim.ground_truth().q_rad));
+        }
+        let obs = sim.capture().expect("capture");
+        let now = sim.ground_truth().t_secs;
+        assert!((obs.t_secs - (now - 0.05)).abs() < 1e-9, "{}", obs.t_secs);
+        let (_, then) = poses
+            .iter()
+            .find(|(t, _)| (t - (now - 0.05)).abs() < 1e-6)
+            .expect("a pose 50 ms ago");
+        let want = sim.project_keypoints(then);
+        assert_eq!(obs.keypoints_px, want);
+        assert_ne!(
+            obs.keypoints_px,
+            sim.project_keypoints(&sim.ground_truth().q_rad)
+        );
+    }
+
+    /// The joints that are not commanded creep at their drawn rates; the
+    /// commanded ones are not affected; the same seed draws the same.
+    #[test]
+    fn uncommanded_joints_drift() {
+        let cfg = SimConfig {
+            drift_rad_s: 0.002,
+            seed: 4,
+            ..SimConfig::default()
+        };
+        let mut sim = SimPanda::new(cfg.clone()).expect("valid");
+        let start = sim.ground_truth().q_rad;
+        for _ in 0..100 {
+            sim.command_velocity(&[0.0, 0.0, 0.0], 0.1).expect("ok");
+        }
+        let end = sim.ground_truth().q_rad;
+        let moved: Vec<f64> = (0..N_JOINTS).map(|j| end[j] - start[j]).collect();
+        for j in [1, 3, 5] {
+            assert!(
+                moved[j].abs() < 1e-12,
+                "commanded joint {j} moved {}",
+                moved[j]
+            );
+        }
+        let creep: f64 = [0, 2, 4, 6].iter().map(|&j| moved[j].abs()).sum::<f64>() / 4.0;
+        assert!(
+            creep > 0.002 && creep < 0.06,
+            "mean creep {creep} rad over 10 s"
+        );
+        assert_eq!(SimPanda::new(cfg).expect("valid").drift, sim.drift);
+    }
+
+    /// Stray and swapped keypoints come at about their configured rates.
+    #[test]
+    fn strays_and_swaps_come_at_their_rates() {
+        let cfg = SimConfig {
+            outlier_prob: 0.05,
+            swap_prob: 0.05,
+            seed: 9,
+            ..SimConfig::default()
+        };
+        let mut sim = SimPanda::new(cfg).expect("valid");
+        let clean = sim.project_keypoints(&sim.ground_truth().q_rad);
+        let (mut far, mut total) = (0, 0);
+        for _ in 0..400 {
+            let obs = sim.capture().expect("capture");
+            for (o, c) in obs.keypoints_px.iter().zip(&clean) {
+                let (Some(o), Some(c)) = (o, c) else { continue };
+                total += 1;
+                if (o[0] - c[0]).hypot(o[1] - c[1]) > 10.0 {
+                    far += 1;
+                }
+            }
+        }
+        // A swap moves two keypoints, a stray one: about 0.05 + 2 * 0.05 * 8 / 9.
+        let rate = f64::from(far) / f64::from(total);
+        assert!(
+            rate > 0.08 && rate < 0.2,
+            "{far} of {total} keypoints far off"
+        );
+        let bad = SimConfig {
+            swap_prob: 1.5,
+            ..SimConfig::default()
+        };
+        assert!(SimPanda::new(bad).is_err());
     }
 }

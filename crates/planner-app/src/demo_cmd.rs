@@ -157,6 +157,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         workers: 2,
         jacobian_stride: servo_adaptive::ServoConfig::default().jacobian_stride,
         densify_px: servo_adaptive::ServoConfig::default().densify_px,
+        sim_profile: hal_panda::SimProfile::Limits,
     })?;
     println!(
         "demo finished in {:.1} s; report: {}/report.md",

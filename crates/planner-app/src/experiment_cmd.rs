@@ -26,7 +26,7 @@ use servo_adaptive::ServoConfig;
 
 use crate::draw::Canvas;
 use crate::roadmap_cmd::{KnnKind, MetricKind, build_from};
-use crate::sim_run::{Controller, RunOutcome, simulate};
+use crate::sim_run::{Controller, RunOutcome, simulate_with};
 
 #[derive(Debug, Args)]
 pub struct ExperimentArgs {
@@ -77,6 +77,10 @@ pub struct ExperimentArgs {
     /// would move farther than this (the servo's `densify_px`; 0: none).
     #[arg(long, default_value_t = ServoConfig::default().densify_px)]
     pub densify_px: f64,
+    /// The simulator's fidelity for every run: ideal, limits or paper
+    /// (`run --help`; `paper` sets its own keypoint noise).
+    #[arg(long, default_value_t = hal_panda::SimProfile::Limits)]
+    pub sim_profile: hal_panda::SimProfile,
 }
 
 const NAMES: [&str; 3] = ["joint", "learned", "image"];
@@ -419,6 +423,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                 a.noise_px,
                 a.seed + idx as u64,
                 &cfg,
+                &profiled(a),
             )?;
             if i > 0 {
                 replays.push(Replay {
@@ -487,6 +492,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                         a.noise_px,
                         a.seed + 100 + k as u64,
                         &cfg,
+                        &profiled(a),
                     )?;
                     t6.entry(NAMES[i].into()).or_default().push(json!({"scene": name, "start": s, "goal": g, "planned": true, "control_success": o.success, "failure": o.failure}));
                     t6_runs[slot].push(o);
@@ -498,7 +504,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
             }
         }
         let goal = vec![setup.nodes[g].image.clone()];
-        let o = simulate(
+        let o = simulate_with(
             &setup.nodes[s],
             &goal,
             &checker,
@@ -506,6 +512,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
             a.noise_px,
             a.seed + 200 + k as u64,
             &cfg,
+            &profiled(a),
         )?;
         t6.entry("apf".into()).or_default().push(json!({"scene": name, "start": s, "goal": g, "control_success": o.success, "failure": o.failure}));
         t6_runs[2].push(o);
@@ -548,7 +555,16 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     for i in [1usize, 2] {
         let entry = match setup.plan(i, s, g, &checker) {
             Ok(p) => {
-                let (path, o) = servo(&setup, s, &p, &checker, a.noise_px, a.seed + 300, &cfg)?;
+                let (path, o) = servo(
+                    &setup,
+                    s,
+                    &p,
+                    &checker,
+                    a.noise_px,
+                    a.seed + 300,
+                    &cfg,
+                    &profiled(a),
+                )?;
                 drawn.push((NAMES[i], path));
                 json!({"planning_successes": 1, "control": control_stats(&[o])})
             }
@@ -573,7 +589,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                 .collect::<BTreeMap<_, _>>()
         ),
     );
-    results.insert("meta", json!({"vision": a.vision, "seed": a.seed, "noise_px": a.noise_px, "nodes": setup.nodes.len(), "k": 25, "dataset_checksum": format!("{:016x}", ds.checksum()), "model_checksum": format!("{:016x}", setup.learned.checksum()), "secs": t_all.elapsed().as_secs_f64()}));
+    results.insert("meta", json!({"sim_profile": a.sim_profile.to_string(), "vision": a.vision, "seed": a.seed, "noise_px": a.noise_px, "nodes": setup.nodes.len(), "k": 25, "dataset_checksum": format!("{:016x}", ds.checksum()), "model_checksum": format!("{:016x}", setup.learned.checksum()), "secs": t_all.elapsed().as_secs_f64()}));
 
     let results = json!(results);
     kspace_types::container::write_atomic(
@@ -589,6 +605,14 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
         t_all.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// The runs' options: the simulator profile of `a`.
+fn profiled(a: &ExperimentArgs) -> crate::sim_run::SimRunOptions {
+    crate::sim_run::SimRunOptions {
+        profile: a.sim_profile,
+        ..crate::sim_run::SimRunOptions::default()
+    }
 }
 
 /// A planned trial to servo again through the camera.
@@ -635,7 +659,7 @@ fn vision_runs(
     };
     let opts = crate::sim_run::SimRunOptions {
         vision: Some(vision),
-        ..crate::sim_run::SimRunOptions::default()
+        ..profiled(a)
     };
     if a.workers > 1 {
         metric_learned::set_threads(1);
@@ -723,6 +747,7 @@ fn vision_runs(
 
 /// Servos the simulator from node `start` along a planned path; returns
 /// the path's image states and the outcome.
+#[allow(clippy::too_many_arguments)]
 fn servo(
     setup: &Setup,
     start: usize,
@@ -731,9 +756,10 @@ fn servo(
     noise_px: f64,
     seed: u64,
     cfg: &ServoConfig,
+    opts: &crate::sim_run::SimRunOptions,
 ) -> Result<(Vec<kspace_types::ImageState>, RunOutcome)> {
     let path: Vec<_> = planned.states.iter().map(|s| s.image.clone()).collect();
-    let outcome = simulate(
+    let outcome = simulate_with(
         &setup.nodes[start],
         &path,
         checker,
@@ -741,6 +767,7 @@ fn servo(
         noise_px,
         seed,
         cfg,
+        opts,
     )?;
     Ok((path, outcome))
 }

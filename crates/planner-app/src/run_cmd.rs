@@ -87,6 +87,12 @@ pub struct RunArgs {
     /// prediction (1 = none; lower is smoother and lags more).
     #[arg(long, default_value_t = 1.0)]
     pub track_alpha: f64,
+    /// The simulator's fidelity: `ideal` (commands executed at once, exact
+    /// frames), `limits` (Franka's rate limits, frames on time; noise from
+    /// --noise-px) or `paper` (a 20 ms velocity lag, frames 67 ms late,
+    /// 0.5 px noise, missed, stray and swapped keypoints, drifting joints).
+    #[arg(long, default_value_t = hal_panda::SimProfile::Limits)]
+    pub sim_profile: hal_panda::SimProfile,
 }
 
 pub fn read_path(path: &std::path::Path) -> Result<Vec<ImageState>> {
@@ -175,6 +181,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
             dry_run_secs: a.dry_run.then_some(a.dry_run_secs),
             interrupt: Some(crate::common::interrupt()),
             vision,
+            profile: a.sim_profile,
         },
     )?;
     if crate::common::was_interrupted() {

@@ -177,6 +177,9 @@ pub struct SimRunOptions {
     /// See through the rendered camera and this detector instead of the
     /// simulator's exact keypoints.
     pub vision: Option<Vision>,
+    /// How faithfully the simulator lags and errs (`paper` sets its own
+    /// keypoint noise; the rendered camera shows the current pose).
+    pub profile: hal_panda::SimProfile,
 }
 
 /// The pixel path on the simulator: rendered frames, a detector, a tracker.
@@ -195,29 +198,8 @@ pub struct Vision {
 }
 
 /// Runs `controller` on a fresh simulator placed at `start`'s recorded
-/// joints, towards `path` (servo) or its last state (APF).
-pub fn simulate(
-    start: &Sample,
-    path: &[ImageState],
-    checker: &PolygonChecker,
-    controller: Controller,
-    noise_px: f64,
-    seed: u64,
-    cfg: &ServoConfig,
-) -> Result<RunOutcome> {
-    simulate_with(
-        start,
-        path,
-        checker,
-        controller,
-        noise_px,
-        seed,
-        cfg,
-        &SimRunOptions::default(),
-    )
-}
-
-/// [`simulate`] with a dry run or an interrupt.
+/// joints, towards `path` (servo) or its last state (APF), with the
+/// options (a dry run, an interrupt, the rendered camera, the profile).
 #[allow(clippy::too_many_arguments)]
 pub fn simulate_with(
     start: &Sample,
@@ -232,11 +214,11 @@ pub fn simulate_with(
     let Some(q0) = &start.joints_rad else {
         bail!("the simulator must start at a roadmap node with recorded joint angles");
     };
-    let mut sim = SimPanda::new(SimConfig {
+    let mut sim = SimPanda::new(opts.profile.apply(SimConfig {
         noise_px,
         seed,
         ..SimConfig::default()
-    })?;
+    }))?;
     sim.set_moving_joints(q0.as_slice())
         .context("placing the simulated arm at the start node")?;
     let interrupt = opts.interrupt.clone().unwrap_or_default();
