@@ -47,4 +47,4 @@ pub use realsense_backend::{RealSenseCamera, RealSenseConfig};
 pub use recorded::{RecordedCamera, frame_to_bgr, load_image, write_video};
 pub use robot_spec::{MotionCheck, RobotSpec, check_motion};
 pub use sim::{Dynamics, GroundTruth, SimConfig, SimError, SimPanda, SimProfile, default_camera};
-pub use sim_collect::{SWEEP_MARGIN_RAD, SimCollect, sweep_ranges};
+pub use sim_collect::{LABEL_MARGIN_RAD, SWEEP_MARGIN_RAD, SimCollect, label_ranges, sweep_ranges};

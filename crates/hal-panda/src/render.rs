@@ -737,7 +737,7 @@ pub fn labelled_frames(
 pub fn fingerprint(sim: &crate::SimConfig, render: &RenderConfig) -> Result<u64, crate::SimError> {
     let cfg = LabelConfig {
         n_frames: 3,
-        ranges_rad: crate::sweep_ranges(&sim.moving_joints),
+        ranges_rad: crate::label_ranges(&sim.moving_joints),
         occluder_prob: 1.0,
         visibility_tolerance_m: 0.2,
         seed: 0,

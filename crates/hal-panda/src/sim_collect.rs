@@ -10,8 +10,17 @@ use crate::kinematics::{Q_MAX_RAD, Q_MIN_RAD};
 use crate::{SimConfig, SimPanda};
 
 /// How far the default sweep keeps from the hard joint limits, rad: a servo
-/// run starting at a node may overshoot it a little.
-pub const SWEEP_MARGIN_RAD: f64 = 0.15;
+/// run between nodes strays from them, most at the wrist. With 0.15 rad,
+/// most failed runs drove joint 6 into its limit; with 0.3 rad, on the
+/// tuning seed 11, every exact-keypoint run of the three roadmaps
+/// succeeded (78 of 78, against 72) and the learned roadmap's vision runs
+/// 25 of 26 (against 23).
+pub const SWEEP_MARGIN_RAD: f64 = 0.3;
+
+/// How far the rendered images the detector learns from keep from the
+/// hard joint limits, rad: less than [`SWEEP_MARGIN_RAD`], so the detector
+/// has seen the poses a run may stray into beyond the dataset's.
+pub const LABEL_MARGIN_RAD: f64 = 0.15;
 
 /// A simulated collection: the simulator and the sweep.
 #[derive(Debug, Clone, PartialEq)]
@@ -37,14 +46,22 @@ impl Default for SimCollect {
 /// # Panics
 /// When a joint index is 7 or more.
 pub fn sweep_ranges(joints: &[usize]) -> Vec<[f64; 2]> {
+    ranges_within(joints, SWEEP_MARGIN_RAD)
+}
+
+/// Each joint's range less [`LABEL_MARGIN_RAD`] at both ends: where the
+/// detector's training images are posed.
+///
+/// # Panics
+/// When a joint index is 7 or more.
+pub fn label_ranges(joints: &[usize]) -> Vec<[f64; 2]> {
+    ranges_within(joints, LABEL_MARGIN_RAD)
+}
+
+fn ranges_within(joints: &[usize], margin: f64) -> Vec<[f64; 2]> {
     joints
         .iter()
-        .map(|&j| {
-            [
-                Q_MIN_RAD[j] + SWEEP_MARGIN_RAD,
-                Q_MAX_RAD[j] - SWEEP_MARGIN_RAD,
-            ]
-        })
+        .map(|&j| [Q_MIN_RAD[j] + margin, Q_MAX_RAD[j] - margin])
         .collect()
 }
 

@@ -6,12 +6,12 @@
 
 use hal_panda::labels::{LABELS_FILE, read_labelled, write_labelled};
 use hal_panda::render::{LabelConfig, RenderConfig, labelled_frames};
-use hal_panda::{SimConfig, SimPanda, sweep_ranges};
+use hal_panda::{SimConfig, SimPanda, label_ranges};
 
 fn cfg(n: usize, occluders: f64) -> LabelConfig {
     LabelConfig {
         n_frames: n,
-        ranges_rad: sweep_ranges(&[1, 3, 5]),
+        ranges_rad: label_ranges(&[1, 3, 5]),
         occluder_prob: occluders,
         visibility_tolerance_m: 0.2,
         seed: 5,

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
 
 use metric_learned::ModelCard;
@@ -90,14 +90,23 @@ fn detector_for(data: &std::path::Path, explicit: Option<&PathBuf>) -> Result<Pa
     detector_cmd::make(&make)
 }
 
+/// Whether `ds` was collected on the simulator with the sweep `wanted`.
+fn collected_with(ds: &Dataset, wanted: &sampler_dataset::CollectConfig) -> bool {
+    matches!(
+        &ds.meta().source,
+        sampler_dataset::DatasetSource::Collected { config, .. } if config == wanted
+    )
+}
+
 pub fn run(a: &DemoArgs) -> Result<()> {
     let t = Instant::now();
     let dataset = a.data.join("dataset");
     let model = a.data.join("model.pt");
     let steps = if a.no_vision { 3 } else { 4 };
     eprintln!("[1/{steps}] dataset");
+    let wanted = hal_panda::SimCollect::default().collect;
     let ds = match Dataset::load(&dataset) {
-        Ok(ds) => {
+        Ok(ds) if collected_with(&ds, &wanted) => {
             eprintln!(
                 "reusing {} ({} frames)",
                 dataset.display(),
@@ -105,7 +114,22 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             );
             ds
         }
-        Err(_) => {
+        found => {
+            if found.is_ok() {
+                // Another sweep (an older default, or the user's): kept aside.
+                let aside = a.data.join("dataset.previous");
+                if aside.exists() {
+                    std::fs::remove_dir_all(&aside)
+                        .with_context(|| format!("cannot remove {}", aside.display()))?;
+                }
+                std::fs::rename(&dataset, &aside)
+                    .with_context(|| format!("cannot move {} aside", dataset.display()))?;
+                eprintln!(
+                    "{} was collected with other settings than the demo's: moved to {}; collecting anew",
+                    dataset.display(),
+                    aside.display()
+                );
+            }
             collect_cmd(&CollectArgs::defaults(dataset.clone()))?;
             Dataset::load(&dataset)?
         }

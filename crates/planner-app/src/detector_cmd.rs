@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 
 use hal_panda::render::{LabelConfig, Labelled, RenderConfig, labelled_frames};
-use hal_panda::{SimConfig, default_keypoints, sweep_ranges};
+use hal_panda::{SimConfig, default_keypoints, label_ranges};
 use kspace_types::KeypointDetector;
 use metric_learned::{DetectorTrainConfig, train_detector};
 
@@ -197,7 +197,7 @@ fn render_labelled(frames: usize, occluders: f64, seed: u64) -> Result<Vec<Label
     let sim = SimConfig::default();
     let cfg = LabelConfig {
         n_frames: frames,
-        ranges_rad: sweep_ranges(&sim.moving_joints),
+        ranges_rad: label_ranges(&sim.moving_joints),
         occluder_prob: occluders,
         visibility_tolerance_m: 0.2,
         seed,

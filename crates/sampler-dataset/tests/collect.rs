@@ -10,9 +10,14 @@ use sampler_dataset::{
     training_pairs,
 };
 
+/// The small sweep on an arm that follows every command exactly, over the
+/// ranges of commit 18e5a62 (each joint's range less 0.15 rad, today's
+/// label margin; the default sweep keeps 0.3 rad since).
 fn ideal() -> SimCollect {
     let mut c = SimCollect::small();
     c.sim.dynamics = Dynamics::Ideal;
+    c.collect.sweep_ranges_rad = hal_panda::label_ranges(&c.sim.moving_joints);
+    assert!((hal_panda::LABEL_MARGIN_RAD - 0.15).abs() < 1e-12);
     c
 }
 
