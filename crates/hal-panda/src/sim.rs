@@ -136,12 +136,7 @@ impl SimProfile {
                 dynamics: Dynamics::Ideal,
                 noise_px: 0.0,
                 dropout_prob: 0.0,
-                lag_secs: 0.0,
-                latency_secs: 0.0,
-                drift_rad_s: 0.0,
-                outlier_prob: 0.0,
-                swap_prob: 0.0,
-                ..base
+                ..SimProfile::Limits.apply(base)
             },
             SimProfile::Limits => SimConfig {
                 dynamics: Dynamics::Franka,

@@ -165,13 +165,7 @@ pub fn make(a: &MakeArgs) -> Result<PathBuf> {
         std::fs::remove_file(&recipe_path)
             .with_context(|| format!("cannot remove {}", recipe_path.display()))?;
     }
-    let cfg = DetectorTrainConfig {
-        epochs: a.epochs,
-        batch_size: a.batch_size,
-        learning_rate: a.lr,
-        seed: a.seed,
-        ..DetectorTrainConfig::default()
-    };
+    let cfg = train_config(a.epochs, a.batch_size, a.lr, a.seed);
     train_and_report(&images, &names, &cfg, &a.out)?;
     kspace_types::container::write_atomic(
         &recipe_path,
@@ -180,6 +174,16 @@ pub fn make(a: &MakeArgs) -> Result<PathBuf> {
     .with_context(|| format!("cannot write {}", recipe_path.display()))?;
     println!("wrote {}", recipe_path.display());
     Ok(a.out.clone())
+}
+
+fn train_config(epochs: usize, batch_size: usize, lr: f64, seed: u64) -> DetectorTrainConfig {
+    DetectorTrainConfig {
+        epochs,
+        batch_size,
+        learning_rate: lr,
+        seed,
+        ..DetectorTrainConfig::default()
+    }
 }
 
 fn keypoint_names() -> Vec<String> {
@@ -331,13 +335,7 @@ fn train(a: &TrainArgs) -> Result<()> {
         images.len(),
         a.data.display()
     );
-    let cfg = DetectorTrainConfig {
-        epochs: a.epochs,
-        batch_size: a.batch_size,
-        learning_rate: a.lr,
-        seed: a.seed,
-        ..DetectorTrainConfig::default()
-    };
+    let cfg = train_config(a.epochs, a.batch_size, a.lr, a.seed);
     train_and_report(&images, &names, &cfg, &a.out)
 }
 
