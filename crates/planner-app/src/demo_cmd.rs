@@ -182,6 +182,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         jacobian_stride: servo_adaptive::ServoConfig::default().jacobian_stride,
         densify_px: servo_adaptive::ServoConfig::default().densify_px,
         sim_profile: hal_panda::SimProfile::Limits,
+        no_track: false,
     })?;
     println!(
         "demo finished in {:.1} s; report: {}/report.md",

@@ -81,6 +81,12 @@ pub struct ExperimentArgs {
     /// (`run --help`; `paper` sets its own keypoint noise).
     #[arg(long, default_value_t = hal_panda::SimProfile::Limits)]
     pub sim_profile: hal_panda::SimProfile,
+    /// Servo on the simulator's keypoints as the camera gives them, not
+    /// through the tracker (which rejects strays and fills misses from the
+    /// roadmap's nodes, as `run` does on a camera and the vision runs
+    /// always do).
+    #[arg(long)]
+    pub no_track: bool,
 }
 
 const NAMES: [&str; 3] = ["joint", "learned", "image"];
@@ -423,7 +429,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                 a.noise_px,
                 a.seed + idx as u64,
                 &cfg,
-                &profiled(a),
+                &profiled(a, &setup),
             )?;
             if i > 0 {
                 replays.push(Replay {
@@ -492,7 +498,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                         a.noise_px,
                         a.seed + 100 + k as u64,
                         &cfg,
-                        &profiled(a),
+                        &profiled(a, &setup),
                     )?;
                     t6.entry(NAMES[i].into()).or_default().push(json!({"scene": name, "start": s, "goal": g, "planned": true, "control_success": o.success, "failure": o.failure}));
                     t6_runs[slot].push(o);
@@ -512,7 +518,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
             a.noise_px,
             a.seed + 200 + k as u64,
             &cfg,
-            &profiled(a),
+            &profiled(a, &setup),
         )?;
         t6.entry("apf".into()).or_default().push(json!({"scene": name, "start": s, "goal": g, "control_success": o.success, "failure": o.failure}));
         t6_runs[2].push(o);
@@ -563,7 +569,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                     a.noise_px,
                     a.seed + 300,
                     &cfg,
-                    &profiled(a),
+                    &profiled(a, &setup),
                 )?;
                 drawn.push((NAMES[i], path));
                 json!({"planning_successes": 1, "control": control_stats(&[o])})
@@ -589,7 +595,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                 .collect::<BTreeMap<_, _>>()
         ),
     );
-    results.insert("meta", json!({"sim_profile": a.sim_profile.to_string(), "vision": a.vision, "seed": a.seed, "noise_px": a.noise_px, "nodes": setup.nodes.len(), "k": 25, "dataset_checksum": format!("{:016x}", ds.checksum()), "model_checksum": format!("{:016x}", setup.learned.checksum()), "secs": t_all.elapsed().as_secs_f64()}));
+    results.insert("meta", json!({"tracked": !a.no_track, "sim_profile": a.sim_profile.to_string(), "vision": a.vision, "seed": a.seed, "noise_px": a.noise_px, "nodes": setup.nodes.len(), "k": 25, "dataset_checksum": format!("{:016x}", ds.checksum()), "model_checksum": format!("{:016x}", setup.learned.checksum()), "secs": t_all.elapsed().as_secs_f64()}));
 
     let results = json!(results);
     kspace_types::container::write_atomic(
@@ -607,10 +613,17 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     Ok(())
 }
 
-/// The runs' options: the simulator profile of `a`.
-fn profiled(a: &ExperimentArgs) -> crate::sim_run::SimRunOptions {
+/// The runs' options: the simulator profile of `a`, and the tracker on
+/// the exact keypoints with `--track` (filling from the roadmap's nodes).
+fn profiled(a: &ExperimentArgs, setup: &Setup) -> crate::sim_run::SimRunOptions {
     crate::sim_run::SimRunOptions {
         profile: a.sim_profile,
+        track_exact: (!a.no_track).then(|| {
+            (
+                setup.nodes.iter().map(|n| n.image.clone()).collect(),
+                metric_image::TrackerConfig::default(),
+            )
+        }),
         ..crate::sim_run::SimRunOptions::default()
     }
 }
@@ -659,7 +672,7 @@ fn vision_runs(
     };
     let opts = crate::sim_run::SimRunOptions {
         vision: Some(vision),
-        ..profiled(a)
+        ..profiled(a, setup)
     };
     if a.workers > 1 {
         metric_learned::set_threads(1);

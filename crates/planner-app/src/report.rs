@@ -25,9 +25,10 @@ pub fn markdown(r: &Value) -> String {
     let meta = &r["meta"];
     out.push_str("# The paper's study on the simulated Panda\n\n");
     out.push_str(&format!(
-        "{} roadmap nodes, k = {}, seed {}, simulator profile `{}`, keypoint noise {} px during control; dataset {}, model {}; {} s in all.\n\
+        "{} roadmap nodes, k = {}, seed {}, simulator profile `{}`, keypoint noise {} px during control{}; dataset {}, model {}; {} s in all.\n\
          Paper figures (real Panda) in parentheses. Definitions: `docs/experiments.md`.\n\n",
-        meta["nodes"], meta["k"], meta["seed"], meta["sim_profile"].as_str().unwrap_or("limits"), meta["noise_px"], meta["dataset_checksum"].as_str().unwrap_or("?"),
+        meta["nodes"], meta["k"], meta["seed"], meta["sim_profile"].as_str().unwrap_or("limits"), meta["noise_px"],
+        if meta["tracked"].as_bool() == Some(false) { ", untracked" } else { ", tracked" }, meta["dataset_checksum"].as_str().unwrap_or("?"),
         meta["model_checksum"].as_str().unwrap_or("?"), num(&meta["secs"], 0)
     ));
 

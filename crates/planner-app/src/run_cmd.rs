@@ -182,6 +182,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
             interrupt: Some(crate::common::interrupt()),
             vision,
             profile: a.sim_profile,
+            track_exact: None,
         },
     )?;
     if crate::common::was_interrupted() {

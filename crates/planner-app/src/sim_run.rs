@@ -180,6 +180,9 @@ pub struct SimRunOptions {
     /// How faithfully the simulator lags and errs (`paper` sets its own
     /// keypoint noise; the rendered camera shows the current pose).
     pub profile: hal_panda::SimProfile,
+    /// Track the simulator's own (noisy, stray, swapped) keypoints too,
+    /// filling from these states; the rendered path always tracks.
+    pub track_exact: Option<(Vec<ImageState>, TrackerConfig)>,
 }
 
 /// The pixel path on the simulator: rendered frames, a detector, a tracker.
@@ -258,6 +261,21 @@ pub fn simulate_with(
         };
     }
     match opts.dry_run_secs {
+        None if opts.track_exact.is_some() => {
+            let Some((states, tcfg)) = &opts.track_exact else {
+                unreachable!("checked by the guard")
+            };
+            let tracked = TrackedCamera::new(sim, Tracker::new(states, tcfg.clone())?)?;
+            drive(
+                &mut Interruptible::new(tracked, interrupt),
+                q0.as_slice(),
+                path,
+                checker,
+                controller,
+                cfg,
+                None,
+            )
+        }
         None => drive(
             &mut Interruptible::new(sim, interrupt),
             q0.as_slice(),
