@@ -233,6 +233,12 @@ impl Plan<'_> {
                 .with_context(|| format!("cannot write {}", p.display()))?;
             println!("wrote {}", p.display());
         }
+        if !success {
+            bail!(
+                "the run failed: {}",
+                failure.as_deref().unwrap_or("goal not reached")
+            );
+        }
         Ok(())
     }
 }

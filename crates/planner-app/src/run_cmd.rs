@@ -284,6 +284,13 @@ pub fn run(a: &RunArgs) -> Result<()> {
         c.save(p)?;
         println!("wrote {}", p.display());
     }
+    if !outcome.success {
+        // The exit code says the job failed; the outputs are written.
+        bail!(
+            "the run failed: {}",
+            outcome.failure.as_deref().unwrap_or("goal not reached")
+        );
+    }
     Ok(())
 }
 

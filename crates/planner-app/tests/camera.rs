@@ -273,7 +273,7 @@ fn a_dry_run_on_recorded_frames_plans_from_what_the_detector_sees() {
     // run on one pair (success rates are measured in the study, not here).
     let fixture =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/detector/panda-sim.pt");
-    let out = ok(&[
+    let run = app(&[
         "run",
         "--roadmap",
         &d("image.kspr"),
@@ -290,6 +290,9 @@ fn a_dry_run_on_recorded_frames_plans_from_what_the_detector_sees() {
         "--json",
         &d("rgb.json"),
     ]);
+    // The exit code says whether the goal was reached.
+    let out = String::from_utf8_lossy(&run.stdout).into_owned();
+    assert_eq!(run.status.success(), out.contains("\nsuccess"), "{out}");
     // Reaching the goal on detected keypoints is not yet reliable (see
     // docs/benchmarks.md); what must hold is that the loop runs on them:
     // an outcome, and waypoints reached on what the detector sees.

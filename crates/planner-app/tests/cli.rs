@@ -161,6 +161,38 @@ fn collect_build_plan_run_and_export() {
     let run: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d("run.json")).expect("json")).expect("parse");
     assert!(run["metrics"]["execution_secs"].as_f64().is_some());
+
+    // A run that fails says so in its exit code, and still writes what it
+    // did: a goal 150 px right of anything the arm can reach.
+    let mut bad = path.clone();
+    let last = bad["waypoints"]
+        .as_array_mut()
+        .expect("waypoints")
+        .last_mut()
+        .expect("a waypoint");
+    for p in last["keypoints"].as_array_mut().expect("keypoints") {
+        p[0] = serde_json::json!(p[0].as_f64().expect("x") + 150.0);
+    }
+    std::fs::write(d("bad_path.json"), bad.to_string()).expect("write");
+    let e = fails(&[
+        "run",
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        &scene("empty"),
+        "--start",
+        "3",
+        "--goal",
+        "400",
+        "--path",
+        &d("bad_path.json"),
+        "--json",
+        &d("bad_run.json"),
+    ]);
+    assert!(e.contains("the run failed"), "{e}");
+    let run: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d("bad_run.json")).expect("json")).expect("parse");
+    assert_eq!(run["success"], false);
 }
 
 #[test]
