@@ -59,18 +59,7 @@ fn detector_for(data: &std::path::Path, explicit: Option<&PathBuf>) -> Result<Pa
         return Ok(p.clone());
     }
     let trained = data.join("detector.pt");
-    let make = MakeArgs {
-        out: trained.clone(),
-        frames: Recipe::SHIPPED.frames,
-        occluders: Recipe::SHIPPED.occluders,
-        data_seed: Recipe::SHIPPED.data_seed,
-        epochs: Recipe::SHIPPED.epochs,
-        batch_size: Recipe::SHIPPED.batch_size,
-        lr: Recipe::SHIPPED.lr,
-        seed: Recipe::SHIPPED.train_seed,
-        force: false,
-        threads: None,
-    };
+    let make = MakeArgs::shipped(trained.clone());
     let wanted = Recipe::wanted(&make)?;
     for candidate in [trained.clone(), PathBuf::from(SHIPPED_DETECTOR)] {
         if wanted.matches(&candidate) {
@@ -82,10 +71,10 @@ fn detector_for(data: &std::path::Path, explicit: Option<&PathBuf>) -> Result<Pa
         }
     }
     eprintln!(
-        "no detector matches the renderer: rendering {} images and training one into {} (about {} minutes on 2 cores)",
+        "no detector matches the renderer: rendering {} images and training one into {} (about {:.0} minutes on 2 cores)",
         make.frames,
         trained.display(),
-        make.frames * make.epochs / 2000
+        make.expected_minutes()
     );
     detector_cmd::make(&make)
 }

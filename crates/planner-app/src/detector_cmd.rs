@@ -66,6 +66,31 @@ pub struct MakeArgs {
     pub threads: Option<usize>,
 }
 
+impl MakeArgs {
+    /// The shipped detector's settings ([`Recipe::SHIPPED`]), writing `out`.
+    pub fn shipped(out: PathBuf) -> Self {
+        let r = Recipe::SHIPPED;
+        Self {
+            out,
+            frames: r.frames,
+            occluders: r.occluders,
+            data_seed: r.data_seed,
+            epochs: r.epochs,
+            batch_size: r.batch_size,
+            lr: r.lr,
+            seed: r.train_seed,
+            force: false,
+            threads: None,
+        }
+    }
+
+    /// Training minutes to expect on 2 cores (the shipped model: 2,551 s
+    /// for 2,000 images x 30 epochs).
+    pub fn expected_minutes(&self) -> f64 {
+        (self.frames * self.epochs) as f64 * 2551.0 / (2000.0 * 30.0) / 60.0
+    }
+}
+
 /// How a rendered-image detector was made: enough to tell whether it still
 /// matches the renderer and the settings asked for (`MODEL.recipe.json`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -211,14 +211,7 @@ fn control_stats(runs: &[RunOutcome]) -> ControlStats {
         ee_settling_secs: pick(&|r| r.metrics.end_effector.settling_secs),
         overshoot_pct: pick(&|r| Some(r.metrics.system.overshoot_pct)),
         execution_secs: pick(&|r| Some(r.metrics.execution_secs)),
-        failures: runs
-            .iter()
-            .filter_map(|r| {
-                r.failure
-                    .clone()
-                    .or_else(|| (!r.success).then(|| "goal not reached".into()))
-            })
-            .collect(),
+        failures: runs.iter().filter_map(RunOutcome::failure_reason).collect(),
     }
 }
 
@@ -361,6 +354,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
         ..ServoConfig::default()
     };
     cfg.validate(setup.nodes.first().map_or(0, |n| n.image.n_keypoints()))?;
+    let opts = profiled(a, &setup);
 
     // Table II: 100 random pairs, no obstacles.
     eprintln!("table II: 100 random obstacle-free queries");
@@ -429,7 +423,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                 a.noise_px,
                 a.seed + idx as u64,
                 &cfg,
-                &profiled(a, &setup),
+                &opts,
             )?;
             if i > 0 {
                 replays.push(Replay {
@@ -471,7 +465,10 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     results.insert("table3_paths", json!(t3j));
     results.insert("table4_5_control", json!(t45j));
     if a.vision {
-        results.insert("vision", vision_runs(a, &setup, &trials, &replays, &cfg)?);
+        results.insert(
+            "vision",
+            vision_runs(a, &setup, &trials, &replays, &cfg, &opts)?,
+        );
     }
 
     // Table VI: multi-obstacle scenes, learned and image roadmaps and APF.
@@ -498,7 +495,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                         a.noise_px,
                         a.seed + 100 + k as u64,
                         &cfg,
-                        &profiled(a, &setup),
+                        &opts,
                     )?;
                     t6.entry(NAMES[i].into()).or_default().push(json!({"scene": name, "start": s, "goal": g, "planned": true, "control_success": o.success, "failure": o.failure}));
                     t6_runs[slot].push(o);
@@ -518,7 +515,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
             a.noise_px,
             a.seed + 200 + k as u64,
             &cfg,
-            &profiled(a, &setup),
+            &opts,
         )?;
         t6.entry("apf".into()).or_default().push(json!({"scene": name, "start": s, "goal": g, "control_success": o.success, "failure": o.failure}));
         t6_runs[2].push(o);
@@ -569,7 +566,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                     a.noise_px,
                     a.seed + 300,
                     &cfg,
-                    &profiled(a, &setup),
+                    &opts,
                 )?;
                 drawn.push((NAMES[i], path));
                 json!({"planning_successes": 1, "control": control_stats(&[o])})
@@ -614,7 +611,8 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
 }
 
 /// The runs' options: the simulator profile of `a`, and the tracker on
-/// the exact keypoints with `--track` (filling from the roadmap's nodes).
+/// the exact keypoints unless `--no-track` (filling from the roadmap's
+/// nodes).
 fn profiled(a: &ExperimentArgs, setup: &Setup) -> crate::sim_run::SimRunOptions {
     crate::sim_run::SimRunOptions {
         profile: a.sim_profile,
@@ -645,6 +643,7 @@ fn vision_runs(
     trials: &[(String, usize, usize)],
     replays: &[Replay],
     cfg: &ServoConfig,
+    base: &crate::sim_run::SimRunOptions,
 ) -> Result<Value> {
     if !(1..=16).contains(&a.workers) {
         bail!("--workers {} must lie in 1..=16", a.workers);
@@ -670,9 +669,14 @@ fn vision_runs(
             ..hal_panda::render::RenderConfig::default()
         },
     };
+    // The rendered path tracks on its own; the exact path's tracker is
+    // not needed here.
     let opts = crate::sim_run::SimRunOptions {
         vision: Some(vision),
-        ..profiled(a, setup)
+        track_exact: None,
+        profile: base.profile,
+        dry_run_secs: base.dry_run_secs,
+        interrupt: base.interrupt.clone(),
     };
     if a.workers > 1 {
         metric_learned::set_threads(1);
@@ -730,7 +734,7 @@ fn vision_runs(
         runs.push(json!({
             "roadmap": NAMES[r.roadmap], "scene": scene, "start": s, "goal": g,
             "exact_success": r.exact_success, "vision_success": o.success,
-            "failure": o.failure.clone().or_else(|| (!o.success).then(|| "goal not reached".to_owned())),
+            "failure": o.failure_reason(),
             "final_error_px": o.final_error_px, "waypoints_reached": o.waypoints_reached, "waypoints": o.waypoints,
             "seeing": o.seeing,
         }));

@@ -121,6 +121,16 @@ impl SeeingError {
     }
 }
 
+impl RunOutcome {
+    /// Why the run failed ("goal not reached" when it stopped without a
+    /// reason short of the goal); `None` for a success.
+    pub fn failure_reason(&self) -> Option<String> {
+        self.failure
+            .clone()
+            .or_else(|| (!self.success).then(|| "goal not reached".to_owned()))
+    }
+}
+
 pub struct Field<'a>(pub &'a PolygonChecker);
 
 impl ObstacleField for Field<'_> {
@@ -260,11 +270,17 @@ pub fn simulate_with(
             ),
         };
     }
-    match opts.dry_run_secs {
-        None if opts.track_exact.is_some() => {
-            let Some((states, tcfg)) = &opts.track_exact else {
-                unreachable!("checked by the guard")
-            };
+    match (opts.dry_run_secs, &opts.track_exact) {
+        (Some(secs), _) => drive(
+            &mut Interruptible::new(DryRun::new(sim), interrupt),
+            q0.as_slice(),
+            path,
+            checker,
+            controller,
+            cfg,
+            Some(secs),
+        ),
+        (None, Some((states, tcfg))) => {
             let tracked = TrackedCamera::new(sim, Tracker::new(states, tcfg.clone())?)?;
             drive(
                 &mut Interruptible::new(tracked, interrupt),
@@ -276,7 +292,7 @@ pub fn simulate_with(
                 None,
             )
         }
-        None => drive(
+        (None, None) => drive(
             &mut Interruptible::new(sim, interrupt),
             q0.as_slice(),
             path,
@@ -284,15 +300,6 @@ pub fn simulate_with(
             controller,
             cfg,
             None,
-        ),
-        Some(secs) => drive(
-            &mut Interruptible::new(DryRun::new(sim), interrupt),
-            q0.as_slice(),
-            path,
-            checker,
-            controller,
-            cfg,
-            Some(secs),
         ),
     }
 }

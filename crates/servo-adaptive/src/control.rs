@@ -101,10 +101,6 @@ pub fn saturate(qdot: &[f64], limits_rad_s: &[f64]) -> Result<Vec<f64>, ServoErr
     Ok(qdot.iter().map(|v| v / scale).collect())
 }
 
-fn step_len(recent: &std::collections::VecDeque<(DVector<f64>, DVector<f64>)>) -> usize {
-    recent.front().map_or(0, |(dq, _)| dq.len())
-}
-
 /// The controller's view of one observation: the feature vector.
 pub(crate) fn features(state: &ImageState, keypoints: &[usize]) -> DVector<f64> {
     DVector::from_iterator(
@@ -224,16 +220,14 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
         if self.recent.len() < stride {
             return;
         }
-        let Some((_, s_start)) = self.recent.front() else {
+        let Some((first, s_start)) = self.recent.front() else {
             return;
         };
         let ds = s - s_start;
-        let dq = self
-            .recent
-            .iter()
-            .fold(DVector::zeros(step_len(&self.recent)), |acc, (dq, _)| {
-                acc + dq
-            });
+        let mut dq = first.clone();
+        for (d, _) in self.recent.iter().skip(1) {
+            dq += d;
+        }
         self.est.push(dq, ds);
     }
 
