@@ -202,6 +202,76 @@ pub(crate) fn is_simple(poly: &[P2]) -> bool {
     true
 }
 
+/// Whether a polygon (either orientation) is convex: every turn the
+/// same way, collinear corners allowed.
+pub fn is_convex(poly: &[P2]) -> bool {
+    let n = poly.len();
+    let (mut pos, mut neg) = (false, false);
+    for i in 0..n {
+        let o = orient(poly[i], poly[(i + 1) % n], poly[(i + 2) % n]);
+        pos |= o > 0.0;
+        neg |= o < 0.0;
+    }
+    !(pos && neg)
+}
+
+/// Splits a simple polygon (either orientation, concave too) into
+/// triangles by ear clipping: `n - 2` of them for `n` corners, covering
+/// exactly the polygon. Collinear corners are dropped first.
+pub fn triangulate(poly: &[P2]) -> Vec<[P2; 3]> {
+    let ccw = signed_area2(poly) > 0.0;
+    let mut idx: Vec<usize> = (0..poly.len()).collect();
+    let turn = |a: P2, b: P2, c: P2| {
+        let o = orient(a, b, c);
+        if ccw { o } else { -o }
+    };
+    let mut out = Vec::new();
+    let mut guard = 0;
+    while idx.len() > 3 && guard < 4 * poly.len() * poly.len() {
+        guard += 1;
+        let n = idx.len();
+        let mut clipped = false;
+        for k in 0..n {
+            let (ia, ib, ic) = (idx[(k + n - 1) % n], idx[k], idx[(k + 1) % n]);
+            let (a, b, c) = (poly[ia], poly[ib], poly[ic]);
+            let t = turn(a, b, c);
+            if t == 0.0 {
+                // A collinear corner adds no area.
+                idx.remove(k);
+                clipped = true;
+                break;
+            }
+            if t < 0.0 {
+                continue;
+            }
+            let inside = idx.iter().any(|&j| {
+                j != ia
+                    && j != ib
+                    && j != ic
+                    && turn(a, b, poly[j]) >= 0.0
+                    && turn(b, c, poly[j]) >= 0.0
+                    && turn(c, a, poly[j]) >= 0.0
+            });
+            if !inside {
+                out.push([a, b, c]);
+                idx.remove(k);
+                clipped = true;
+                break;
+            }
+        }
+        if !clipped {
+            break;
+        }
+    }
+    if idx.len() == 3 {
+        let (a, b, c) = (poly[idx[0]], poly[idx[1]], poly[idx[2]]);
+        if orient(a, b, c) != 0.0 {
+            out.push([a, b, c]);
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -283,5 +353,51 @@ mod tests {
             !is_simple(&[[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]),
             "bow tie"
         );
+    }
+
+    #[test]
+    fn triangles_cover_a_concave_polygon_exactly() {
+        // The shelf's outline: a back panel and three boards (a comb).
+        let shelf: Vec<P2> = vec![
+            [430.0, 60.0],
+            [510.0, 60.0],
+            [510.0, 360.0],
+            [430.0, 360.0],
+            [430.0, 350.0],
+            [500.0, 350.0],
+            [500.0, 250.0],
+            [430.0, 250.0],
+            [430.0, 240.0],
+            [500.0, 240.0],
+            [500.0, 160.0],
+            [430.0, 160.0],
+            [430.0, 150.0],
+            [500.0, 150.0],
+            [500.0, 70.0],
+            [430.0, 70.0],
+        ];
+        assert!(!is_convex(&shelf));
+        for poly in [shelf.clone(), shelf.iter().rev().copied().collect()] {
+            let tris = triangulate(&poly);
+            let area: f64 = tris
+                .iter()
+                .map(|t| orient(t[0], t[1], t[2]).abs() / 2.0)
+                .sum();
+            assert!(
+                (area - signed_area2(&poly).abs() / 2.0).abs() < 1e-6,
+                "area {area}"
+            );
+            // Every triangle's centroid lies in the polygon.
+            for t in &tris {
+                let c = [
+                    (t[0][0] + t[1][0] + t[2][0]) / 3.0,
+                    (t[0][1] + t[1][1] + t[2][1]) / 3.0,
+                ];
+                assert!(point_in_polygon(c, &poly), "{t:?}");
+            }
+        }
+        let square = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        assert!(is_convex(&square));
+        assert_eq!(triangulate(&square).len(), 2);
     }
 }

@@ -60,6 +60,33 @@ impl Shape {
         }
     }
 
+    /// The shape as convex polygons that cover exactly it (a disc: the
+    /// regular 48-gon around it, so a little larger, never smaller; a
+    /// concave polygon: its triangles), for building solid bodies.
+    pub fn convex_pieces(&self) -> Vec<Vec<P2>> {
+        match self {
+            Self::Circle { center, radius } => {
+                let n = 48;
+                let r = radius / (std::f64::consts::PI / f64::from(n)).cos();
+                vec![
+                    (0..n)
+                        .map(|k| {
+                            let a = std::f64::consts::TAU * f64::from(k) / f64::from(n);
+                            [center[0] + r * a.cos(), center[1] + r * a.sin()]
+                        })
+                        .collect(),
+                ]
+            }
+            Self::Polygon { points } if !crate::geometry::is_convex(points) => {
+                crate::geometry::triangulate(points)
+                    .into_iter()
+                    .map(|t| t.to_vec())
+                    .collect()
+            }
+            _ => self.outline().into_iter().collect(),
+        }
+    }
+
     /// The outline as a polygon; `None` for a circle.
     pub fn outline(&self) -> Option<Vec<P2>> {
         match self {

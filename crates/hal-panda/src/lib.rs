@@ -21,6 +21,7 @@ mod camera_spec;
 mod franka_backend;
 #[cfg(feature = "franka")]
 mod franka_sim;
+pub mod judge;
 mod keypoints;
 pub mod kinematics;
 #[cfg(feature = "recorded")]

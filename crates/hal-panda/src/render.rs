@@ -65,12 +65,14 @@ impl Default for RenderConfig {
 
 /// A triangle mesh in one frame of the arm, with one colour per triangle.
 #[derive(Debug, Clone)]
-struct Mesh {
+pub(crate) struct Mesh {
+    /// Its name ("link3", "hand").
+    pub name: String,
     /// Index into [`frames_in_world`]'s frames (0 = base .. 8 = flange).
-    frame: usize,
+    pub frame: usize,
     /// Fixed transform from that frame to the mesh's own frame.
-    offset: Matrix4<f64>,
-    tris: Vec<[Point3<f64>; 3]>,
+    pub offset: Matrix4<f64>,
+    pub tris: Vec<[Point3<f64>; 3]>,
     colours: Vec<[f64; 3]>,
 }
 
@@ -133,6 +135,48 @@ fn load_glb(name: &str, bytes: &[u8]) -> Result<Triangles, MeshError> {
     Ok((tris, colours))
 }
 
+/// The FER's (Panda's) meshes, each on its frame of the chain: links 0-7,
+/// the hand and its two fingers (open 4 cm each).
+pub(crate) fn arm_meshes() -> Result<Vec<Mesh>, MeshError> {
+    let set = franka_description::MeshSet::for_robot(franka_description::Robot::Fer);
+    let mut meshes = Vec::new();
+    for (k, glb) in set.links.iter().enumerate() {
+        let (tris, colours) = load_glb(&format!("link{k}"), glb)?;
+        meshes.push(Mesh {
+            name: format!("link{k}"),
+            frame: k,
+            offset: Matrix4::identity(),
+            tris,
+            colours,
+        });
+    }
+    // The hand: the flange yawed by -45 degrees; the fingers 5.84 cm
+    // along its axis, open 4 cm each, the second turned half a turn.
+    let hand = rot_z(-std::f64::consts::FRAC_PI_4);
+    let (tris, colours) = load_glb("hand", set.hand)?;
+    meshes.push(Mesh {
+        name: "hand".into(),
+        frame: 8,
+        offset: hand,
+        tris,
+        colours,
+    });
+    let (ftris, fcolours) = load_glb("finger", set.finger)?;
+    for (side, turn, name) in [
+        (1.0, 0.0, "left finger"),
+        (-1.0, std::f64::consts::PI, "right finger"),
+    ] {
+        meshes.push(Mesh {
+            name: name.into(),
+            frame: 8,
+            offset: hand * translation(0.0, side * 0.04, 0.0584) * rot_z(turn),
+            tris: ftris.clone(),
+            colours: fcolours.clone(),
+        });
+    }
+    Ok(meshes)
+}
+
 fn translation(x: f64, y: f64, z: f64) -> Matrix4<f64> {
     Matrix4::new_translation(&Vector3::new(x, y, z))
 }
@@ -147,36 +191,7 @@ impl Renderer {
     /// # Errors
     /// When a built-in mesh cannot be parsed (a broken build).
     pub fn new(camera: CameraModel, config: RenderConfig) -> Result<Self, MeshError> {
-        let set = franka_description::MeshSet::for_robot(franka_description::Robot::Fer);
-        let mut meshes = Vec::new();
-        for (k, glb) in set.links.iter().enumerate() {
-            let (tris, colours) = load_glb(&format!("link{k}"), glb)?;
-            meshes.push(Mesh {
-                frame: k,
-                offset: Matrix4::identity(),
-                tris,
-                colours,
-            });
-        }
-        // The hand: the flange yawed by -45 degrees; the fingers 5.84 cm
-        // along its axis, open 4 cm each, the second turned half a turn.
-        let hand = rot_z(-std::f64::consts::FRAC_PI_4);
-        let (tris, colours) = load_glb("hand", set.hand)?;
-        meshes.push(Mesh {
-            frame: 8,
-            offset: hand,
-            tris,
-            colours,
-        });
-        let (ftris, fcolours) = load_glb("finger", set.finger)?;
-        for (side, turn) in [(1.0, 0.0), (-1.0, std::f64::consts::PI)] {
-            meshes.push(Mesh {
-                frame: 8,
-                offset: hand * translation(0.0, side * 0.04, 0.0584) * rot_z(turn),
-                tris: ftris.clone(),
-                colours: fcolours.clone(),
-            });
-        }
+        let meshes = arm_meshes()?;
         Ok(Self {
             camera,
             meshes: std::sync::Arc::new(meshes),

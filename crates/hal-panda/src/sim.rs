@@ -336,6 +336,9 @@ pub struct SimPanda {
     drift: [f64; N_JOINTS],
     /// Recent poses with their times, for a camera with latency.
     past: std::collections::VecDeque<(f64, [f64; N_JOINTS])>,
+    /// Every tick's pose since [`SimPanda::record_trail`] (ground truth,
+    /// for the 3-D judge).
+    trail: Option<Vec<[f64; N_JOINTS]>>,
 }
 
 impl SimPanda {
@@ -355,6 +358,7 @@ impl SimPanda {
             qdot_rad_s: vec![0.0; config.moving_joints.len()],
             drift: [0.0; N_JOINTS],
             past: std::collections::VecDeque::new(),
+            trail: None,
             config,
         };
         if sim.config.drift_rad_s > 0.0 {
@@ -422,7 +426,24 @@ impl SimPanda {
         self.stream = self.config.stream();
         self.qdot_rad_s.iter_mut().for_each(|v| *v = 0.0);
         self.past.clear();
+        if self.trail.is_some() {
+            self.trail = Some(vec![self.q_rad]);
+        }
         Ok(())
+    }
+
+    /// Starts keeping every tick's pose (all seven joints), beginning with
+    /// the current one: ground truth for judging a run continuously
+    /// ([`crate::judge::Judge::sweep`]). About 56 bytes a simulated
+    /// millisecond.
+    pub fn record_trail(&mut self) {
+        self.trail = Some(vec![self.q_rad]);
+    }
+
+    /// The poses kept since [`Self::record_trail`], one a tick (empty when
+    /// not recording).
+    pub fn trail(&self) -> &[[f64; N_JOINTS]] {
+        self.trail.as_deref().unwrap_or(&[])
     }
 
     /// Noise-free keypoints of configuration `q_rad` (all seven joints);
@@ -499,6 +520,9 @@ impl SimPanda {
         }
         self.hit_joint_limit = self.first_limit_joint.is_some();
         self.t_secs += dt_secs;
+        if let Some(trail) = &mut self.trail {
+            trail.push(self.q_rad);
+        }
         if self.config.latency_secs > 0.0 {
             self.past.push_back((self.t_secs, self.q_rad));
             let keep_after = self.t_secs - self.config.latency_secs - 0.01;
@@ -668,6 +692,26 @@ mod tests {
             assert_eq!(after.q_rad[j], before.q_rad[j]);
         }
         assert!((after.t_secs - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_trail_keeps_every_tick_once_asked() {
+        let mut sim = SimPanda::new(SimConfig {
+            dynamics: Dynamics::Ideal,
+            ..SimConfig::default()
+        })
+        .expect("valid");
+        sim.command_velocity(&[0.1, 0.0, 0.0], 0.1).expect("ok");
+        assert!(sim.trail().is_empty(), "off by default");
+        sim.record_trail();
+        let start = sim.ground_truth().q_rad;
+        sim.command_velocity(&[0.1, 0.0, 0.0], 0.1).expect("ok");
+        let trail = sim.trail();
+        // The pose it started from, then one a millisecond.
+        assert_eq!(trail.len(), 101);
+        assert_eq!(trail[0], start);
+        assert_eq!(trail[100], sim.ground_truth().q_rad);
+        assert!((trail[50][1] - start[1] - 0.005).abs() < 1e-9);
     }
 
     #[test]

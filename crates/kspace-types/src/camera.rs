@@ -208,6 +208,27 @@ impl CameraModel {
         Some([i.fx * p.x / p.z + i.cx, i.fy * p.y / p.z + i.cy])
     }
 
+    /// The world point that projects to `point_px` at depth `depth_m`
+    /// along the optical axis (the camera frame's z): the inverse of
+    /// [`Self::project`] for one depth.
+    pub fn back_project(&self, point_px: [f64; 2], depth_m: f64) -> Point3<f64> {
+        let i = &self.intrinsics;
+        let in_camera = Point3::new(
+            (point_px[0] - i.cx) / i.fx * depth_m,
+            (point_px[1] - i.cy) / i.fy * depth_m,
+            depth_m,
+        );
+        // A rigid transform: its inverse is the transposed rotation.
+        let r = self.camera_from_world.fixed_view::<3, 3>(0, 0).transpose();
+        let t = self.camera_from_world.fixed_view::<3, 1>(0, 3);
+        Point3::from(r * (in_camera.coords - t))
+    }
+
+    /// The depth (camera z) of a world point.
+    pub fn depth_of(&self, point_in_world: &Point3<f64>) -> f64 {
+        (self.camera_from_world * point_in_world.to_homogeneous()).z
+    }
+
     /// True when the pixel lies inside the image.
     pub fn in_image(&self, point_px: [f64; 2]) -> bool {
         let i = &self.intrinsics;
@@ -248,6 +269,20 @@ mod tests {
         let up = cam.project(&Point3::new(0.0, 0.0, 0.7)).expect("in front");
         assert!((right[0] - (320.0 + 615.0 * 0.2 / 2.0)).abs() < 1e-9);
         assert!((up[1] - (240.0 - 615.0 * 0.2 / 2.0)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn back_projection_inverts_projection() {
+        let cam = side_camera();
+        for p in [[0.3, 0.1, 0.9], [-0.5, 0.4, 0.0], [0.0, -0.2, 0.5]] {
+            let world = Point3::from(p);
+            let px = cam.project(&world).expect("in front");
+            let depth = cam.depth_of(&world);
+            let back = cam.back_project(px, depth);
+            assert!((back - world).norm() < 1e-9, "{back} vs {world}");
+        }
+        // The camera is 2 m in front of the x-z plane.
+        assert!((cam.depth_of(&Point3::new(0.1, 0.0, 0.2)) - 2.0).abs() < 1e-12);
     }
 
     #[test]

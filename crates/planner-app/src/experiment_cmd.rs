@@ -299,6 +299,19 @@ fn load_scene(dir: &Path, name: &str) -> Result<(Scene, PolygonChecker)> {
     Ok((scene, checker))
 }
 
+/// `opts` with the 3-D judge of scene `name`.
+fn judged(
+    dir: &Path,
+    name: &str,
+    opts: &crate::sim_run::SimRunOptions,
+) -> Result<crate::sim_run::SimRunOptions> {
+    let (scene, _) = load_scene(dir, name)?;
+    Ok(crate::sim_run::SimRunOptions {
+        judge: Some(std::sync::Arc::new(crate::sim_run::judge_of(&scene)?)),
+        ..opts.clone()
+    })
+}
+
 pub fn run(a: &ExperimentArgs) -> Result<()> {
     if a.which != "paper" {
         bail!(
@@ -403,7 +416,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     let mut replays: Vec<Replay> = Vec::new();
     for (idx, (scene_name, s, g)) in trials.iter().enumerate() {
         let group = usize::from(scene_name != "empty");
-        let (_, checker) = load_scene(&a.scenes, scene_name)?;
+        let (scene, checker) = load_scene(&a.scenes, scene_name)?;
         for i in 0..3 {
             let t = Instant::now();
             let planned = setup.plan(i, *s, *g, &checker);
@@ -419,6 +432,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                 &setup,
                 *s,
                 &p,
+                &scene,
                 &checker,
                 a.noise_px,
                 a.seed + idx as u64,
@@ -491,6 +505,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                         &setup,
                         s,
                         &p,
+                        &scene,
                         &checker,
                         a.noise_px,
                         a.seed + 100 + k as u64,
@@ -515,7 +530,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
             a.noise_px,
             a.seed + 200 + k as u64,
             &cfg,
-            &opts,
+            &judged(&a.scenes, name, &opts)?,
         )?;
         t6.entry("apf".into()).or_default().push(json!({"scene": name, "start": s, "goal": g, "control_success": o.success, "failure": o.failure}));
         t6_runs[2].push(o);
@@ -562,6 +577,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
                     &setup,
                     s,
                     &p,
+                    &scene,
                     &checker,
                     a.noise_px,
                     a.seed + 300,
@@ -618,7 +634,12 @@ fn profiled(a: &ExperimentArgs, setup: &Setup) -> crate::sim_run::SimRunOptions 
         profile: a.sim_profile,
         track_exact: (!a.no_track).then(|| {
             (
-                setup.nodes.iter().map(|n| n.image.clone()).collect(),
+                setup
+                    .nodes
+                    .iter()
+                    .map(|n| n.image.clone())
+                    .collect::<Vec<_>>()
+                    .into(),
                 metric_image::TrackerConfig::default(),
             )
         }),
@@ -677,6 +698,7 @@ fn vision_runs(
         profile: base.profile,
         dry_run_secs: base.dry_run_secs,
         interrupt: base.interrupt.clone(),
+        judge: None,
     };
     if a.workers > 1 {
         metric_learned::set_threads(1);
@@ -696,6 +718,7 @@ fn vision_runs(
                     let Some(r) = replays.get(k) else { break };
                     let (scene, s, _) = &trials[r.trial];
                     let run = load_scene(&a.scenes, scene).and_then(|(_, checker)| {
+                        let opts = judged(&a.scenes, scene, &opts)?;
                         crate::sim_run::simulate_with(
                             &setup.nodes[*s],
                             &r.path,
@@ -769,6 +792,7 @@ fn servo(
     setup: &Setup,
     start: usize,
     planned: &PathResult<Sample>,
+    scene: &Scene,
     checker: &PolygonChecker,
     noise_px: f64,
     seed: u64,
@@ -776,6 +800,11 @@ fn servo(
     opts: &crate::sim_run::SimRunOptions,
 ) -> Result<(Vec<kspace_types::ImageState>, RunOutcome)> {
     let path: Vec<_> = planned.states.iter().map(|s| s.image.clone()).collect();
+    let judge = std::sync::Arc::new(crate::sim_run::judge_of(scene)?);
+    let opts = &crate::sim_run::SimRunOptions {
+        judge: Some(judge),
+        ..opts.clone()
+    };
     let outcome = simulate_with(
         &setup.nodes[start],
         &path,
@@ -799,6 +828,8 @@ fn failed_run(reason: &str) -> RunOutcome {
         waypoints: 0,
         executed_joint_rad: 0.0,
         collided: false,
+        min_clearance_m: f64::NAN,
+        nearest: String::new(),
         hit_joint_limit: false,
         seeing: crate::sim_run::SeeingError::default(),
         log: servo_adaptive::RunLog::default(),

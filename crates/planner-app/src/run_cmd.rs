@@ -183,6 +183,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
             vision,
             profile: a.sim_profile,
             track_exact: None,
+            judge: Some(std::sync::Arc::new(crate::sim_run::judge_of(&scene)?)),
         },
     )?;
     if crate::common::was_interrupted() {

@@ -7,7 +7,8 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-use collision_polygon::PolygonChecker;
+use collision_polygon::{PolygonChecker, Scene};
+use hal_panda::judge::{Body, Judge};
 use hal_panda::render::{RenderConfig, RenderedSim};
 use hal_panda::{SimConfig, SimPanda};
 use kspace_types::{
@@ -46,8 +47,15 @@ pub struct RunOutcome {
     pub waypoints: usize,
     /// Joint motion actually executed (ground truth), rad.
     pub executed_joint_rad: f64,
-    /// Whether the arm touched a bare obstacle (ground truth).
+    /// Whether the arm touched a bare obstacle or the table (ground truth:
+    /// the 3-D judge's link hulls, or the keypoint polyline in the image).
     pub collided: bool,
+    /// The 3-D judge's smallest distance between the arm's link hulls and
+    /// the obstacle bodies or the table over the run, metres (0 after a
+    /// contact; NaN when the run had no judge).
+    pub min_clearance_m: f64,
+    /// Which part of the arm came closest to what, e.g. "hand - table".
+    pub nearest: String,
     /// Whether a joint hit its position limit (ground truth).
     pub hit_joint_limit: bool,
     /// How far the states the controller saw lay from the truth (exact
@@ -192,7 +200,38 @@ pub struct SimRunOptions {
     pub profile: hal_panda::SimProfile,
     /// Track the simulator's own (noisy, stray, swapped) keypoints too,
     /// filling from these states; the rendered path always tracks.
-    pub track_exact: Option<(Vec<ImageState>, TrackerConfig)>,
+    pub track_exact: Option<(std::sync::Arc<[ImageState]>, TrackerConfig)>,
+    /// Judge the arm's real link shapes in 3-D against the scene's bodies
+    /// and the table at every 1 kHz tick ([`judge_of`]).
+    pub judge: Option<std::sync::Arc<Judge>>,
+}
+
+/// How far in front of and behind the arm's plane of motion an obstacle's
+/// body reaches, metres (the Panda's links are some 0.1 m either side).
+pub const OBSTACLE_HALF_DEPTH_M: f64 = 0.3;
+
+/// The 3-D judge of `scene` on the default simulator: each obstacle (each
+/// convex piece of it) is the solid its bare outline shows the camera,
+/// within [`OBSTACLE_HALF_DEPTH_M`] of the arm's plane, and the table top
+/// is the plane z = 0 the arm stands on.
+///
+/// # Errors
+/// When an obstacle makes no solid (a degenerate outline).
+pub fn judge_of(scene: &Scene) -> Result<Judge> {
+    let camera = SimConfig::default().camera;
+    let plane = camera.depth_of(&nalgebra::Point3::origin());
+    let depth = [plane - OBSTACLE_HALF_DEPTH_M, plane + OBSTACLE_HALF_DEPTH_M];
+    let mut bodies = Vec::new();
+    for (i, o) in scene.obstacles.iter().enumerate() {
+        let name = o
+            .name
+            .clone()
+            .unwrap_or_else(|| format!("{} {}", o.shape.kind(), i + 1));
+        for piece in o.shape.convex_pieces() {
+            bodies.push(Body::from_outline(&camera, &name, &piece, depth)?);
+        }
+    }
+    Ok(Judge::new(bodies, Some(0.0))?)
 }
 
 /// The pixel path on the simulator: rendered frames, a detector, a tracker.
@@ -234,6 +273,10 @@ pub fn simulate_with(
     }))?;
     sim.set_moving_joints(q0.as_slice())
         .context("placing the simulated arm at the start node")?;
+    if opts.judge.is_some() {
+        sim.record_trail();
+    }
+    let judge = opts.judge.as_deref();
     let interrupt = opts.interrupt.clone().unwrap_or_default();
     if let Some(v) = &opts.vision {
         if opts.dry_run_secs.is_some() {
@@ -257,6 +300,7 @@ pub fn simulate_with(
                     controller,
                     cfg,
                     None,
+                    judge,
                 )
             }
             None => drive(
@@ -267,6 +311,7 @@ pub fn simulate_with(
                 controller,
                 cfg,
                 None,
+                judge,
             ),
         };
     }
@@ -279,6 +324,7 @@ pub fn simulate_with(
             controller,
             cfg,
             Some(secs),
+            judge,
         ),
         (None, Some((states, tcfg))) => {
             let tracked = TrackedCamera::new(sim, Tracker::new(states, tcfg.clone())?)?;
@@ -290,6 +336,7 @@ pub fn simulate_with(
                 controller,
                 cfg,
                 None,
+                judge,
             )
         }
         (None, None) => drive(
@@ -300,6 +347,7 @@ pub fn simulate_with(
             controller,
             cfg,
             None,
+            judge,
         ),
     }
 }
@@ -312,9 +360,15 @@ fn drive<R: VelocityRobot + KeypointCamera + SimAccess>(
     controller: Controller,
     cfg: &ServoConfig,
     dry_run_secs: Option<f64>,
+    judge: Option<&Judge>,
 ) -> Result<RunOutcome> {
     let mut executed = Vec::new();
     let mut collided = false;
+    // The 3-D judge's place in the simulator's trail and its clearance there.
+    let mut judged = 0usize;
+    let mut end_clearance: Option<f64> = None;
+    let mut min_clearance = judge.map_or(f64::NAN, |_| f64::INFINITY);
+    let mut nearest = String::new();
     let mut joint_len = 0.0;
     let mut last_q = q0.to_vec();
     let mut truths: Vec<Option<ImageState>> = Vec::new();
@@ -322,6 +376,36 @@ fn drive<R: VelocityRobot + KeypointCamera + SimAccess>(
     let mut judge = |step: &servo_adaptive::StepLog, rig: &R| -> Result<(), ServoError> {
         let sim = rig.sim();
         let truth = sim.ground_truth();
+        if let Some(judge) = judge {
+            let trail = sim.trail();
+            let from = judged.saturating_sub(1);
+            if trail.len() > from {
+                let sweep = judge.sweep(&trail[from..], end_clearance.filter(|_| judged > 0));
+                judged = trail.len();
+                end_clearance = Some(sweep.end_clearance_m);
+                if sweep.min_clearance.distance_m < min_clearance {
+                    min_clearance = sweep.min_clearance.distance_m;
+                    nearest = format!(
+                        "{} - {}",
+                        sweep.min_clearance.part, sweep.min_clearance.body
+                    );
+                }
+                if let Some(c) = sweep.contact {
+                    collided = true;
+                    min_clearance = 0.0;
+                    nearest = format!("{} - {}", c.part, c.body);
+                    let what = if c.body == "table" {
+                        "the table".to_owned()
+                    } else {
+                        format!("obstacle {:?}", c.body)
+                    };
+                    return Err(ServoError::Device(format!(
+                        "the arm's {} touched {what} (3-D ground truth)",
+                        c.part
+                    )));
+                }
+            }
+        }
         joint_len += truth
             .moving_q_rad
             .iter()
@@ -340,7 +424,7 @@ fn drive<R: VelocityRobot + KeypointCamera + SimAccess>(
                 collided = true;
                 executed.push(state);
                 return Err(ServoError::Device(
-                    "the arm touched an obstacle (simulator ground truth)".into(),
+                    "the arm's keypoint chain touched an obstacle in the image (simulator ground truth)".into(),
                 ));
             }
             executed.push(state);
@@ -395,6 +479,8 @@ fn drive<R: VelocityRobot + KeypointCamera + SimAccess>(
         waypoints: log.n_waypoints,
         executed_joint_rad: joint_len,
         collided,
+        min_clearance_m: min_clearance,
+        nearest,
         hit_joint_limit,
         log,
         executed,
