@@ -26,7 +26,7 @@ use servo_adaptive::ServoConfig;
 
 use crate::draw::Canvas;
 use crate::roadmap_cmd::{KnnKind, MetricKind, build_from};
-use crate::sim_run::{Controller, RunOutcome, simulate_with};
+use kspace_study::sim_run::{Controller, RunOutcome, simulate_with};
 
 #[derive(Debug, Args)]
 pub struct ExperimentArgs {
@@ -303,11 +303,13 @@ fn load_scene(dir: &Path, name: &str) -> Result<(Scene, PolygonChecker)> {
 fn judged(
     dir: &Path,
     name: &str,
-    opts: &crate::sim_run::SimRunOptions,
-) -> Result<crate::sim_run::SimRunOptions> {
+    opts: &kspace_study::sim_run::SimRunOptions,
+) -> Result<kspace_study::sim_run::SimRunOptions> {
     let (scene, _) = load_scene(dir, name)?;
-    Ok(crate::sim_run::SimRunOptions {
-        judge: Some(std::sync::Arc::new(crate::sim_run::judge_of(&scene)?)),
+    Ok(kspace_study::sim_run::SimRunOptions {
+        judge: Some(std::sync::Arc::new(kspace_study::sim_run::judge_of(
+            &scene,
+        )?)),
         ..opts.clone()
     })
 }
@@ -629,8 +631,8 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
 /// The runs' options: the simulator profile of `a`, and the tracker on
 /// the exact keypoints unless `--no-track` (filling from the roadmap's
 /// nodes).
-fn profiled(a: &ExperimentArgs, setup: &Setup) -> crate::sim_run::SimRunOptions {
-    crate::sim_run::SimRunOptions {
+fn profiled(a: &ExperimentArgs, setup: &Setup) -> kspace_study::sim_run::SimRunOptions {
+    kspace_study::sim_run::SimRunOptions {
         profile: a.sim_profile,
         track_exact: (!a.no_track).then(|| {
             (
@@ -643,7 +645,7 @@ fn profiled(a: &ExperimentArgs, setup: &Setup) -> crate::sim_run::SimRunOptions 
                 metric_image::TrackerConfig::default(),
             )
         }),
-        ..crate::sim_run::SimRunOptions::default()
+        ..kspace_study::sim_run::SimRunOptions::default()
     }
 }
 
@@ -664,7 +666,7 @@ fn vision_runs(
     trials: &[(String, usize, usize)],
     replays: &[Replay],
     cfg: &ServoConfig,
-    base: &crate::sim_run::SimRunOptions,
+    base: &kspace_study::sim_run::SimRunOptions,
 ) -> Result<Value> {
     if !(1..=16).contains(&a.workers) {
         bail!("--workers {} must lie in 1..=16", a.workers);
@@ -680,7 +682,7 @@ fn vision_runs(
     );
     let states: Vec<kspace_types::ImageState> =
         setup.nodes.iter().map(|n| n.image.clone()).collect();
-    let vision = crate::sim_run::Vision {
+    let vision = kspace_study::sim_run::Vision {
         detector: a.detector.clone(),
         min_confidence: a.min_confidence,
         track_states: Some(states),
@@ -692,7 +694,7 @@ fn vision_runs(
     };
     // The rendered path tracks on its own; the exact path's tracker is
     // not needed here.
-    let opts = crate::sim_run::SimRunOptions {
+    let opts = kspace_study::sim_run::SimRunOptions {
         vision: Some(vision),
         track_exact: None,
         profile: base.profile,
@@ -719,7 +721,7 @@ fn vision_runs(
                     let (scene, s, _) = &trials[r.trial];
                     let run = load_scene(&a.scenes, scene).and_then(|(_, checker)| {
                         let opts = judged(&a.scenes, scene, &opts)?;
-                        crate::sim_run::simulate_with(
+                        kspace_study::sim_run::simulate_with(
                             &setup.nodes[*s],
                             &r.path,
                             &checker,
@@ -797,11 +799,11 @@ fn servo(
     noise_px: f64,
     seed: u64,
     cfg: &ServoConfig,
-    opts: &crate::sim_run::SimRunOptions,
+    opts: &kspace_study::sim_run::SimRunOptions,
 ) -> Result<(Vec<kspace_types::ImageState>, RunOutcome)> {
     let path: Vec<_> = planned.states.iter().map(|s| s.image.clone()).collect();
-    let judge = std::sync::Arc::new(crate::sim_run::judge_of(scene)?);
-    let opts = &crate::sim_run::SimRunOptions {
+    let judge = std::sync::Arc::new(kspace_study::sim_run::judge_of(scene)?);
+    let opts = &kspace_study::sim_run::SimRunOptions {
         judge: Some(judge),
         ..opts.clone()
     };
@@ -831,7 +833,7 @@ fn failed_run(reason: &str) -> RunOutcome {
         min_clearance_m: f64::NAN,
         nearest: String::new(),
         hit_joint_limit: false,
-        seeing: crate::sim_run::SeeingError::default(),
+        seeing: kspace_study::sim_run::SeeingError::default(),
         log: servo_adaptive::RunLog::default(),
         executed: vec![],
         true_joints_rad: vec![],

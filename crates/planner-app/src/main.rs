@@ -19,7 +19,6 @@ mod roadmap_cmd;
 mod robot_cmd;
 mod run_cmd;
 mod scene_cmd;
-mod sim_run;
 
 use clap::{Parser, Subcommand};
 

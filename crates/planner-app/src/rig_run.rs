@@ -17,7 +17,7 @@ use metric_learned::TorchDetector;
 use crate::common::AnyMetric;
 use crate::devices::open_robot;
 use crate::run_cmd::{RunArgs, read_path, report_dry_run};
-use crate::sim_run::{Controller, DRY_RUN_ENDED, write_csv};
+use kspace_study::sim_run::{Controller, DRY_RUN_ENDED, write_csv};
 
 /// Frames a run waits for one in which every keypoint is seen, at start.
 const START_FRAMES: usize = 30;
@@ -166,14 +166,14 @@ impl Plan<'_> {
                 _ => Ok(()),
             }
         };
-        let result = match a.controller {
+        let result = match Controller::from(a.controller) {
             Controller::Servo => follow_path(rig, &path, &cfg, &mut on_step),
             Controller::Apf => {
                 let goal = path.last().context("empty path")?;
                 follow_apf(
                     rig,
                     goal,
-                    &crate::sim_run::Field(self.checker),
+                    &kspace_study::sim_run::Field(self.checker),
                     &cfg,
                     &ApfConfig::default(),
                     &mut on_step,

@@ -18,7 +18,25 @@ use crate::common::AnyMetric;
 use crate::devices::DeviceArgs;
 use crate::draw::{Canvas, ramp};
 use crate::plan_cmd::CheckKind;
-use crate::sim_run::{Controller, DRY_RUN_ENDED, SimRunOptions, simulate_with, write_csv};
+use kspace_study::sim_run::{Controller, DRY_RUN_ENDED, SimRunOptions, simulate_with, write_csv};
+
+/// Which controller drives the arm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ControllerArg {
+    /// Adaptive visual servoing along the planned path.
+    Servo,
+    /// The artificial potential field, straight at the goal.
+    Apf,
+}
+
+impl From<ControllerArg> for Controller {
+    fn from(c: ControllerArg) -> Self {
+        match c {
+            ControllerArg::Servo => Self::Servo,
+            ControllerArg::Apf => Self::Apf,
+        }
+    }
+}
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
@@ -40,8 +58,8 @@ pub struct RunArgs {
     #[arg(long)]
     pub path: Option<PathBuf>,
     /// The controller.
-    #[arg(long, value_enum, default_value_t = Controller::Servo)]
-    pub controller: Controller,
+    #[arg(long, value_enum, default_value_t = ControllerArg::Servo)]
+    pub controller: ControllerArg,
     /// Keypoint noise, pixels (standard deviation).
     #[arg(long, default_value_t = 0.5)]
     pub noise_px: f64,
@@ -173,7 +191,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         &rm.nodes()[start],
         &path,
         &checker,
-        a.controller,
+        a.controller.into(),
         a.noise_px,
         a.seed,
         &cfg,
@@ -183,7 +201,9 @@ pub fn run(a: &RunArgs) -> Result<()> {
             vision,
             profile: a.sim_profile,
             track_exact: None,
-            judge: Some(std::sync::Arc::new(crate::sim_run::judge_of(&scene)?)),
+            judge: Some(std::sync::Arc::new(kspace_study::sim_run::judge_of(
+                &scene,
+            )?)),
         },
     )?;
     if crate::common::was_interrupted() {
@@ -271,7 +291,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         c.label(
             &format!(
                 "{:?} on the {} roadmap: {}",
-                a.controller,
+                Controller::from(a.controller),
                 rm.metric_name(),
                 if outcome.success {
                     "success"
@@ -299,7 +319,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
 fn vision(
     a: &RunArgs,
     rm: &lazy_prm::Roadmap<kspace_types::Sample>,
-) -> Result<Option<crate::sim_run::Vision>> {
+) -> Result<Option<kspace_study::sim_run::Vision>> {
     if a.devices.camera != hal_panda::CameraSpec::SimRgb {
         return Ok(None);
     }
@@ -308,7 +328,7 @@ fn vision(
             "--camera sim-rgb gives pictures: pass the keypoint detector with --detector MODEL.pt (`planner-app detector train`)"
         );
     };
-    Ok(Some(crate::sim_run::Vision {
+    Ok(Some(kspace_study::sim_run::Vision {
         detector: detector.clone(),
         min_confidence: a.devices.min_confidence,
         track_states: (!a.no_track).then(|| rm.nodes().iter().map(|n| n.image.clone()).collect()),

@@ -21,7 +21,7 @@ use servo_adaptive::{
 };
 
 /// Which controller drives the arm.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Controller {
     /// Adaptive visual servoing along the planned path.
@@ -87,12 +87,7 @@ pub struct SeeingError {
     pub median_px_per_keypoint: Vec<f64>,
 }
 
-fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
-}
+use crate::stats::quantile;
 
 impl SeeingError {
     /// Compares each step's observation with the truth recorded before it
@@ -139,6 +134,7 @@ impl RunOutcome {
     }
 }
 
+/// The scene's obstacles as the APF controller's repulsive field.
 pub struct Field<'a>(pub &'a PolygonChecker);
 
 impl ObstacleField for Field<'_> {
@@ -287,7 +283,13 @@ pub fn simulate_with(
         let n = sim.n_keypoints();
         let size = sim.image_size_px();
         let rendered = RenderedSim::new(sim, v.render.clone())?;
-        let detector = crate::devices::load_detector(&v.detector, n, size)?;
+        let detector =
+            metric_learned::TorchDetector::load(&v.detector, n, size).with_context(|| {
+                format!(
+                    "loading the keypoint detector for {n} keypoints on {}x{} frames",
+                    size[0], size[1]
+                )
+            })?;
         let camera = DetectingCamera::new(rendered, detector, v.min_confidence);
         return match &v.track_states {
             Some(states) => {

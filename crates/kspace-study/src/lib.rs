@@ -1,0 +1,15 @@
+//! The study on the simulated Panda: trials planned on the joint-space,
+//! learned and image-space roadmaps and servoed on the simulator, judged
+//! from its ground truth, with typed results.
+//!
+//! * [`sim_run`]: one simulated run ([`sim_run::simulate_with`]): the
+//!   servo or APF on a fresh simulator, seeing exact keypoints or through
+//!   the rendered camera and a detector, judged in 3-D
+//!   ([`hal_panda::judge`]) at every 1 kHz tick.
+//! * [`stats`]: Wilson intervals, means and quantiles.
+//!
+//! The planner and the servo never see the simulator's truth; only the
+//! judge and the trial set-up (which pairs an obstacle really blocks) do.
+
+pub mod sim_run;
+pub mod stats;
