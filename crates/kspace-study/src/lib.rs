@@ -11,5 +11,7 @@
 //! The planner and the servo never see the simulator's truth; only the
 //! judge and the trial set-up (which pairs an obstacle really blocks) do.
 
+pub mod paper;
+pub mod report;
 pub mod sim_run;
 pub mod stats;

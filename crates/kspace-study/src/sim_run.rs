@@ -354,6 +354,7 @@ pub fn simulate_with(
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn drive<R: VelocityRobot + KeypointCamera + SimAccess>(
     rig: &mut R,
     q0: &[f64],

@@ -162,6 +162,10 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         model,
         scenes: PathBuf::from("fixtures/scenes"),
         seed: 7,
+        seeds: 10,
+        table2_pairs: 100,
+        free_trials: 16,
+        obstacle_trials: 10,
         noise_px: 0.5,
         exact_learned: a.exact_learned,
         vision: !a.no_vision,
@@ -170,7 +174,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         workers: 2,
         jacobian_stride: servo_adaptive::ServoConfig::default().jacobian_stride,
         densify_px: servo_adaptive::ServoConfig::default().densify_px,
-        sim_profile: hal_panda::SimProfile::Limits,
+        sim_profile: hal_panda::SimProfile::Paper,
         no_track: false,
     })?;
     println!(

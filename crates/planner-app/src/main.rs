@@ -13,7 +13,6 @@ mod draw;
 mod experiment_cmd;
 mod model_cmd;
 mod plan_cmd;
-mod report;
 mod rig_run;
 mod roadmap_cmd;
 mod robot_cmd;

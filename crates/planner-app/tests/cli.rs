@@ -382,26 +382,42 @@ fn train_then_the_paper_experiment_end_to_end() {
         &d("m.pt"),
         "--scenes",
         &scenes,
+        "--seeds",
+        "2",
+        "--table2-pairs",
+        "10",
     ]);
     assert!(report.contains("Table VII"), "{report}");
     let r: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d("exp/results.json")).expect("results"))
             .expect("json");
-    for key in [
-        "table1_times",
-        "table2_mean_joint_distance_rad",
-        "table3_paths",
-        "table4_5_control",
-        "table6_multi_obstacle",
-        "table7_shelf",
-    ] {
+    for key in ["meta", "table1", "table2", "cells", "trials"] {
         assert!(!r[key].is_null(), "results.json lacks {key}");
     }
-    assert_eq!(
-        r["table4_5_control"]["obstacle_free"]["learned"]["trials"],
-        16
-    );
-    assert_eq!(r["table4_5_control"]["obstacles"]["image"]["trials"], 10);
+    assert_eq!(r["meta"]["seeds"], serde_json::json!([7, 8]));
+    assert_eq!(r["table2"]["pairs"], 20);
+    // One record per trial and method: per seed 16 + 10 trials on three
+    // roadmaps, four multi-obstacle scenes with three methods, the shelf
+    // with two.
+    let trials = r["trials"].as_array().expect("trials");
+    assert_eq!(trials.len(), 2 * (26 * 3 + 4 * 3 + 2));
+    for t in trials {
+        for key in [
+            "method", "scene", "seed", "start", "goal", "success", "collided",
+        ] {
+            assert!(!t[key].is_null(), "a trial record lacks {key}: {t}");
+        }
+        assert_eq!(t["success"] == true, t["failure"].is_null(), "{t}");
+    }
+    let cell = r["cells"]
+        .as_array()
+        .expect("cells")
+        .iter()
+        .find(|c| c["group"] == "obstacle_free" && c["method"] == "learned")
+        .expect("the learned obstacle-free cell");
+    assert_eq!(cell["trials"], 32);
+    let rate = &cell["control"];
+    assert!(rate["low"].as_f64() <= rate["rate"].as_f64(), "{rate}");
     assert!(
         std::fs::metadata(d("exp/figures/fig5_edge_joint_displacement.png"))
             .expect("fig5")

@@ -1,0 +1,1458 @@
+//! The paper's study (its Tables I-VII and Fig. 5) on the simulator, over
+//! many seeds, with every trial on record.
+//!
+//! # Protocol
+//! For each seed: 100 obstacle-free start/goal pairs are planned on the
+//! three roadmaps (Table II); then 16 obstacle-free and 10 single-obstacle
+//! trials (Tables III-V), one trial in each of the four multi-obstacle
+//! scenes (Table VI, with APF) and one in the shelf (Table VII) are
+//! planned and servoed. A trial's start and goal are roadmap nodes whose
+//! keypoints clear the inflated obstacles and whose arm clears the
+//! obstacle bodies and the table in 3-D, at least 1 rad apart in joint
+//! space; in an obstacle scene the straight joint-space motion between
+//! them must really hit a body (judged in 3-D). Nothing filters on what
+//! the planners can do: a planning failure is a failed trial.
+//!
+//! Every run is judged from the simulator's ground truth
+//! ([`crate::sim_run`]): goal reached, no contact of the arm's link hulls
+//! with a body or the table at any 1 kHz tick, joints within limits.
+//! Success rates come with 95 % Wilson intervals; control means are given
+//! over all runs that moved and over successes alone. Times of motion
+//! are simulated seconds.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use collision_polygon::{CheckMode, PolygonChecker, Scene};
+use hal_panda::judge::Judge;
+use hal_panda::{SimConfig, SimProfile};
+use kspace_types::{ImageState, KNearest, Metric, Sample};
+use lazy_prm::{BuildConfig, Endpoint, PathResult, Roadmap, RoadmapInfo};
+use metric_image::{ImageExactKnn, ImageMetric, JointExactKnn, JointMetric};
+use metric_learned::{LearnedExactKnn, LearnedFastKnn, LearnedMetric};
+use sampler_dataset::Dataset;
+use servo_adaptive::ServoConfig;
+use servo_adaptive::score::ControlMetrics;
+
+use crate::sim_run::{
+    Controller, RunOutcome, SeeingError, SimRunOptions, Vision, judge_of, simulate_with,
+};
+use crate::stats::{Rate, mean};
+
+/// A roadmap's distance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RoadmapKind {
+    /// Joint space (benchmark only: needs the recorded joint angles).
+    Joint,
+    /// The learned distance.
+    Learned,
+    /// Image-space Euclidean distance.
+    Image,
+}
+
+impl RoadmapKind {
+    /// The three, in the paper's order.
+    pub const ALL: [Self; 3] = [Self::Joint, Self::Learned, Self::Image];
+
+    /// "joint", "learned", "image".
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Joint => "joint",
+            Self::Learned => "learned",
+            Self::Image => "image",
+        }
+    }
+}
+
+/// What drives a trial: the servo along a roadmap's path, or APF.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Servo along the joint-space roadmap's path.
+    Joint,
+    /// Servo along the learned roadmap's path.
+    Learned,
+    /// Servo along the image-space roadmap's path.
+    Image,
+    /// The artificial potential field, straight at the goal.
+    Apf,
+}
+
+impl Method {
+    /// The roadmap it plans on (none for APF).
+    pub fn roadmap(self) -> Option<RoadmapKind> {
+        match self {
+            Self::Joint => Some(RoadmapKind::Joint),
+            Self::Learned => Some(RoadmapKind::Learned),
+            Self::Image => Some(RoadmapKind::Image),
+            Self::Apf => None,
+        }
+    }
+
+    /// "joint", "learned", "image", "apf".
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Apf => "apf",
+            m => m.roadmap().map_or("apf", RoadmapKind::name),
+        }
+    }
+}
+
+/// Which table a trial belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Group {
+    /// Tables III-V, no obstacles.
+    ObstacleFree,
+    /// Tables III-V, one obstacle.
+    Obstacles,
+    /// Table VI, the multi-obstacle scenes.
+    Multi,
+    /// Table VII, the shelf.
+    Shelf,
+}
+
+impl Group {
+    /// All, in the paper's order.
+    pub const ALL: [Self; 4] = [
+        Self::ObstacleFree,
+        Self::Obstacles,
+        Self::Multi,
+        Self::Shelf,
+    ];
+
+    /// The methods tried in this group.
+    pub fn methods(self) -> &'static [Method] {
+        match self {
+            Self::ObstacleFree | Self::Obstacles => {
+                &[Method::Joint, Method::Learned, Method::Image]
+            }
+            Self::Multi => &[Method::Learned, Method::Image, Method::Apf],
+            Self::Shelf => &[Method::Learned, Method::Image],
+        }
+    }
+}
+
+/// The single-obstacle scenes, taken in turn.
+const SINGLES: [&str; 3] = ["rectangle", "triangle", "circle"];
+/// The multi-obstacle scenes.
+const MULTIS: [&str; 4] = ["multi-1", "multi-2", "multi-3", "multi-4"];
+
+/// What the study runs.
+#[derive(Debug, Clone)]
+pub struct StudyConfig {
+    /// One full set of trials per seed.
+    pub seeds: Vec<u64>,
+    /// Roadmap neighbours.
+    pub k: usize,
+    /// Table II's obstacle-free pairs per seed.
+    pub table2_pairs: usize,
+    /// Obstacle-free trials per seed (Tables III-V).
+    pub free_trials: usize,
+    /// Single-obstacle trials per seed.
+    pub obstacle_trials: usize,
+    /// Keypoint noise during control, pixels (the `paper` profile sets
+    /// its own).
+    pub noise_px: f64,
+    /// How faithfully the simulator lags and errs.
+    pub profile: SimProfile,
+    /// Servo through the tracker (strays rejected, misses filled from the
+    /// roadmap's nodes), as on a camera.
+    pub tracked: bool,
+    /// The servo's settings.
+    pub servo: ServoConfig,
+    /// Runs at once.
+    pub workers: usize,
+    /// Also time the exact (all-pairs) learned k-nearest and the fast
+    /// search's recall against it.
+    pub exact_learned: bool,
+    /// Also servo the first seed's Tables IV-V trials of the learned and
+    /// image roadmaps through the rendered camera and this detector.
+    pub vision: Option<VisionStudy>,
+}
+
+impl Default for StudyConfig {
+    fn default() -> Self {
+        Self {
+            seeds: (7..17).collect(),
+            k: 25,
+            table2_pairs: 100,
+            free_trials: 16,
+            obstacle_trials: 10,
+            noise_px: 0.5,
+            profile: SimProfile::Paper,
+            tracked: true,
+            servo: ServoConfig::default(),
+            workers: 2,
+            exact_learned: false,
+            vision: None,
+        }
+    }
+}
+
+/// The vision part of the study.
+#[derive(Debug, Clone)]
+pub struct VisionStudy {
+    /// The TorchScript keypoint detector.
+    pub detector: PathBuf,
+    /// Detections below this confidence count as missing.
+    pub min_confidence: f64,
+}
+
+/// What the study reads.
+#[derive(Debug)]
+pub struct Inputs {
+    /// The dataset: roadmap nodes with their recorded joint angles.
+    pub dataset: Dataset,
+    /// The learned distance's TorchScript model.
+    pub model: PathBuf,
+    /// The folder of scene fixtures (`empty.json`, `rectangle.json`, ...).
+    pub scenes: PathBuf,
+}
+
+/// Reports progress of long stages.
+pub trait Progress: Sync {
+    /// A stage of `total` steps begins.
+    fn stage(&self, what: &str, total: usize);
+    /// One step done.
+    fn step(&self);
+}
+
+/// Progress that goes nowhere.
+pub struct Quiet;
+
+impl Progress for Quiet {
+    fn stage(&self, _: &str, _: usize) {}
+    fn step(&self) {}
+}
+
+/// A planned path's measures (Table III).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PathStats {
+    /// Waypoints (states) along it.
+    pub waypoints: usize,
+    /// Joint distance over the path (ground truth), rad.
+    pub joint_total_rad: f64,
+    /// Keypoint distance over the path, px.
+    pub px_total: f64,
+    /// Mean joint distance between waypoints, rad.
+    pub joint_between_waypoints_rad: f64,
+    /// Mean keypoint distance between waypoints, px.
+    pub px_between_waypoints: f64,
+}
+
+impl PathStats {
+    fn of(states: &[Sample]) -> Self {
+        let joints: Vec<f64> = states
+            .windows(2)
+            .map(|w| joint_dist(&w[0], &w[1]))
+            .collect();
+        let px: Vec<f64> = states
+            .windows(2)
+            .map(|w| w[0].image.euclidean_px(&w[1].image).unwrap_or(f64::NAN))
+            .collect();
+        Self {
+            waypoints: states.len(),
+            joint_total_rad: joints.iter().sum(),
+            px_total: px.iter().sum(),
+            joint_between_waypoints_rad: mean(&joints),
+            px_between_waypoints: mean(&px),
+        }
+    }
+}
+
+/// One trial of one method: the per-trial record of `results.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrialRecord {
+    /// The seed whose draw made the trial.
+    pub seed: u64,
+    /// Its table.
+    pub group: Group,
+    /// Its scene.
+    pub scene: String,
+    /// Start node.
+    pub start: usize,
+    /// Goal node.
+    pub goal: usize,
+    /// What drove it.
+    pub method: Method,
+    /// Whether a path was found (APF: always).
+    pub planned: bool,
+    /// The query's wall time, seconds (none for APF).
+    pub plan_secs: Option<f64>,
+    /// The planned path's measures.
+    pub path: Option<PathStats>,
+    /// Goal reached, no true collision, joints within limits.
+    pub success: bool,
+    /// Why not.
+    pub failure: Option<String>,
+    /// The failure with its numbers blanked, for counting alike ones.
+    pub failure_kind: Option<String>,
+    /// Whether the arm touched a body or the table (ground truth).
+    pub collided: bool,
+    /// The arm's least distance to the bodies and the table over the run,
+    /// metres (none when nothing ran).
+    pub min_clearance_m: Option<f64>,
+    /// Which part came closest to what.
+    pub nearest: Option<String>,
+    /// Whether a joint hit its position limit.
+    pub hit_joint_limit: bool,
+    /// The paper's control metrics, simulated seconds (none when nothing
+    /// ran).
+    pub control: Option<ControlMetrics>,
+    /// Final feature error, px.
+    pub final_error_px: Option<f64>,
+    /// Joint motion executed (ground truth), rad.
+    pub executed_joint_rad: Option<f64>,
+}
+
+/// Means of the control metrics over some runs (simulated seconds; each
+/// over the runs that have it).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ControlMeans {
+    /// Runs averaged.
+    pub runs: usize,
+    /// System rise time.
+    pub system_rise_secs: f64,
+    /// System settling time.
+    pub system_settling_secs: f64,
+    /// End-effector rise time.
+    pub ee_rise_secs: f64,
+    /// End-effector settling time.
+    pub ee_settling_secs: f64,
+    /// Overshoot, percent.
+    pub overshoot_pct: f64,
+    /// Execution time.
+    pub execution_secs: f64,
+}
+
+impl ControlMeans {
+    fn of<'a>(runs: impl Iterator<Item = &'a ControlMetrics>) -> Self {
+        let runs: Vec<&ControlMetrics> = runs.collect();
+        let pick = |f: &dyn Fn(&ControlMetrics) -> Option<f64>| {
+            mean(&runs.iter().filter_map(|m| f(m)).collect::<Vec<_>>())
+        };
+        Self {
+            runs: runs.len(),
+            system_rise_secs: pick(&|m| m.system.rise_secs),
+            system_settling_secs: pick(&|m| m.system.settling_secs),
+            ee_rise_secs: pick(&|m| m.end_effector.rise_secs),
+            ee_settling_secs: pick(&|m| m.end_effector.settling_secs),
+            overshoot_pct: pick(&|m| Some(m.system.overshoot_pct)),
+            execution_secs: pick(&|m| Some(m.execution_secs)),
+        }
+    }
+}
+
+/// Means of Table III's path measures over the planned paths.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PathMeans {
+    /// Paths averaged.
+    pub paths: usize,
+    /// Waypoints.
+    pub waypoints: f64,
+    /// Joint distance between waypoints, rad.
+    pub joint_between_waypoints_rad: f64,
+    /// Keypoint distance between waypoints, px.
+    pub px_between_waypoints: f64,
+    /// Joint distance over the path, rad.
+    pub joint_total_rad: f64,
+    /// Keypoint distance over the path, px.
+    pub px_total: f64,
+    /// Joint distance per 1000 px.
+    pub rad_per_1000_px: f64,
+}
+
+impl PathMeans {
+    fn of<'a>(paths: impl Iterator<Item = &'a PathStats>) -> Self {
+        let p: Vec<&PathStats> = paths.collect();
+        let m = |f: &dyn Fn(&PathStats) -> f64| mean(&p.iter().map(|s| f(s)).collect::<Vec<_>>());
+        let (jt, pt) = (m(&|s| s.joint_total_rad), m(&|s| s.px_total));
+        Self {
+            paths: p.len(),
+            waypoints: m(&|s| s.waypoints as f64),
+            joint_between_waypoints_rad: m(&|s| s.joint_between_waypoints_rad),
+            px_between_waypoints: m(&|s| s.px_between_waypoints),
+            joint_total_rad: jt,
+            px_total: pt,
+            rad_per_1000_px: 1000.0 * jt / pt,
+        }
+    }
+}
+
+/// One method in one group, over all seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct Cell {
+    /// The table.
+    pub group: Group,
+    /// The method.
+    pub method: Method,
+    /// Trials in the cell.
+    pub trials: usize,
+    /// Trials a path was found for.
+    pub planning: Rate,
+    /// Successful trials out of all (a planning failure fails its trial).
+    pub control: Rate,
+    /// Successful trials out of those planned.
+    pub control_when_planned: Rate,
+    /// Runs with a true collision.
+    pub collisions: usize,
+    /// The least clearance of any run, metres.
+    pub min_clearance_m: Option<f64>,
+    /// The median over runs of each run's least clearance, metres.
+    pub median_min_clearance_m: Option<f64>,
+    /// Path measures over the planned paths.
+    pub paths: PathMeans,
+    /// Control means over every run that moved.
+    pub all_runs: ControlMeans,
+    /// Control means over the successful runs.
+    pub successes: ControlMeans,
+    /// Failures by kind.
+    pub failures: BTreeMap<String, usize>,
+}
+
+/// Table I: building and querying the roadmaps.
+#[derive(Debug, Clone, Serialize)]
+pub struct Table1 {
+    /// Build time of each roadmap, seconds (wall, this machine).
+    pub build_secs: BTreeMap<RoadmapKind, f64>,
+    /// Mean lazy query time over the study's trials, seconds.
+    pub mean_query_secs: BTreeMap<RoadmapKind, f64>,
+    /// Which k-nearest search built the learned roadmap.
+    pub learned_search: &'static str,
+    /// The exact learned search, when asked for.
+    pub learned_exact: Option<ExactLearned>,
+}
+
+/// The exact learned k-nearest against the fast one.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct ExactLearned {
+    /// Its time, seconds.
+    pub knn_secs: f64,
+    /// The fast search's recall@k against it.
+    pub fast_recall: f64,
+}
+
+/// Table II: path length in joint space of obstacle-free plans.
+#[derive(Debug, Clone, Serialize)]
+pub struct Table2 {
+    /// Pairs drawn (over all seeds).
+    pub pairs: usize,
+    /// Pairs each roadmap connected.
+    pub planned: BTreeMap<RoadmapKind, Rate>,
+    /// Mean joint distance over the pairs all three connected, rad.
+    pub mean_joint_distance_rad: BTreeMap<RoadmapKind, f64>,
+    /// Pairs all three connected.
+    pub common_pairs: usize,
+    /// Learned over joint-space mean.
+    pub learned_over_joint: f64,
+}
+
+/// A vision run beside its run on exact keypoints.
+#[derive(Debug, Clone, Serialize)]
+pub struct VisionRecord {
+    /// The trial.
+    pub seed: u64,
+    /// Its table.
+    pub group: Group,
+    /// Its scene.
+    pub scene: String,
+    /// Start node.
+    pub start: usize,
+    /// Goal node.
+    pub goal: usize,
+    /// The roadmap.
+    pub method: Method,
+    /// The same path on exact keypoints succeeded.
+    pub exact_success: bool,
+    /// Through the camera, it succeeded.
+    pub vision_success: bool,
+    /// Why not.
+    pub failure: Option<String>,
+    /// The failure with its numbers blanked.
+    pub failure_kind: Option<String>,
+    /// Whether it touched something.
+    pub collided: bool,
+    /// Its least clearance, metres.
+    pub min_clearance_m: f64,
+    /// Final feature error, px.
+    pub final_error_px: f64,
+    /// Waypoints reached.
+    pub waypoints_reached: usize,
+    /// Waypoints.
+    pub waypoints: usize,
+    /// How far what the servo saw lay from the truth.
+    pub seeing: SeeingError,
+}
+
+/// The vision part's results.
+#[derive(Debug, Clone, Serialize)]
+pub struct VisionResults {
+    /// The detector.
+    pub detector: String,
+    /// Its confidence threshold.
+    pub min_confidence: f64,
+    /// Wall time, seconds.
+    pub secs: f64,
+    /// Every run.
+    pub runs: Vec<VisionRecord>,
+}
+
+/// A multi-obstacle or shelf scene with the first seed's planned paths,
+/// for drawing.
+#[derive(Debug, Clone)]
+pub struct ScenePaths {
+    /// The scene's name.
+    pub name: String,
+    /// The scene.
+    pub scene: Scene,
+    /// Each roadmap's path, as image states.
+    pub paths: Vec<(RoadmapKind, Vec<ImageState>)>,
+}
+
+/// How the study ran.
+#[derive(Debug, Clone, Serialize)]
+pub struct Meta {
+    /// Seeds.
+    pub seeds: Vec<u64>,
+    /// Roadmap nodes.
+    pub nodes: usize,
+    /// Roadmap neighbours.
+    pub k: usize,
+    /// The simulator profile.
+    pub sim_profile: String,
+    /// Keypoint noise setting, px.
+    pub noise_px: f64,
+    /// Servoed through the tracker.
+    pub tracked: bool,
+    /// The dataset's checksum.
+    pub dataset_checksum: String,
+    /// The model's checksum.
+    pub model_checksum: String,
+    /// Wall time, seconds.
+    pub secs: f64,
+    /// Simulated runs.
+    pub runs: usize,
+}
+
+/// The study's results: `results.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Study {
+    /// How it ran.
+    pub meta: Meta,
+    /// Table I.
+    pub table1: Table1,
+    /// Table II.
+    pub table2: Table2,
+    /// Tables III-VII: each method in each group.
+    pub cells: Vec<Cell>,
+    /// Fig. 5: per roadmap, edges by true joint displacement, 30 bins over
+    /// [0, 1.5) rad.
+    pub fig5_edge_joint_displacement: BTreeMap<RoadmapKind, Vec<usize>>,
+    /// The vision runs.
+    pub vision: Option<VisionResults>,
+    /// Every trial.
+    pub trials: Vec<TrialRecord>,
+    /// The three roadmaps.
+    #[serde(skip)]
+    pub roadmaps: Vec<(RoadmapKind, Roadmap<Sample>)>,
+    /// The first seed's multi-obstacle and shelf scenes with their paths.
+    #[serde(skip)]
+    pub figures: Vec<ScenePaths>,
+}
+
+impl Study {
+    /// The cell of `method` in `group`.
+    pub fn cell(&self, group: Group, method: Method) -> Option<&Cell> {
+        self.cells
+            .iter()
+            .find(|c| c.group == group && c.method == method)
+    }
+}
+
+fn joint_dist(a: &Sample, b: &Sample) -> f64 {
+    match (&a.joints_rad, &b.joints_rad) {
+        (Some(x), Some(y)) => x.distance(y).unwrap_or(f64::NAN),
+        _ => f64::NAN,
+    }
+}
+
+/// A scene with its image-space checker and its 3-D judge.
+struct World {
+    name: String,
+    scene: Scene,
+    checker: PolygonChecker,
+    judge: Arc<Judge>,
+}
+
+impl World {
+    fn load(dir: &Path, name: &str) -> Result<Self> {
+        let path = dir.join(format!("{name}.json"));
+        let scene = Scene::load(&path).with_context(|| format!("scene {}", path.display()))?;
+        let checker = PolygonChecker::new(&scene, CheckMode::Swept)?;
+        let judge = Arc::new(judge_of(&scene)?);
+        Ok(Self {
+            name: name.to_owned(),
+            scene,
+            checker,
+            judge,
+        })
+    }
+}
+
+/// All seven joint angles of the simulator with its moving joints at `q`.
+fn full_q(q: &[f64]) -> [f64; 7] {
+    let cfg = SimConfig::default();
+    let mut full = cfg.initial_q_rad;
+    for (&j, &v) in cfg.moving_joints.iter().zip(q) {
+        full[j] = v;
+    }
+    full
+}
+
+struct Setup<'a> {
+    nodes: &'a [Sample],
+    roadmaps: &'a [(RoadmapKind, Roadmap<Sample>)],
+    learned: &'a LearnedMetric,
+}
+
+impl Setup<'_> {
+    fn plan(
+        &self,
+        kind: RoadmapKind,
+        start: usize,
+        goal: usize,
+        checker: &PolygonChecker,
+    ) -> (
+        std::result::Result<PathResult<Sample>, lazy_prm::PrmError>,
+        f64,
+    ) {
+        let rm = self
+            .roadmaps
+            .iter()
+            .find(|(k, _)| *k == kind)
+            .map(|(_, rm)| rm)
+            .expect("every roadmap kind is built");
+        let metric: &dyn Metric<Sample> = match kind {
+            RoadmapKind::Joint => &JointMetric,
+            RoadmapKind::Learned => self.learned,
+            RoadmapKind::Image => &ImageMetric,
+        };
+        let t = Instant::now();
+        let r = rm.query(
+            &Endpoint::Node(start),
+            &Endpoint::Node(goal),
+            metric,
+            checker,
+            &mut rm.edge_cache(),
+        );
+        (r, t.elapsed().as_secs_f64())
+    }
+
+    /// Draws a start/goal pair for `world`: both clear of the inflated
+    /// obstacles in the image and of the bodies and table in 3-D, at least
+    /// 1 rad apart; when `blocked`, the straight joint-space motion
+    /// between them hits a body.
+    fn pick(
+        &self,
+        world: &World,
+        blocked: bool,
+        rng: &mut ChaCha8Rng,
+        start_ok: &dyn Fn(&Sample) -> bool,
+    ) -> Result<(usize, usize)> {
+        let nodes = self.nodes;
+        for _ in 0..200_000 {
+            let (s, g) = (
+                rng.random_range(0..nodes.len()),
+                rng.random_range(0..nodes.len()),
+            );
+            if s == g
+                || !start_ok(&nodes[s])
+                || world.checker.state_hits(&nodes[s].image, 0.0)
+                || world.checker.state_hits(&nodes[g].image, 0.0)
+            {
+                continue;
+            }
+            let (Some(qs), Some(qg)) = (&nodes[s].joints_rad, &nodes[g].joints_rad) else {
+                bail!("the study needs a dataset with recorded joint angles");
+            };
+            if qs.distance(qg).unwrap_or(0.0) < 1.0 {
+                continue;
+            }
+            let (a, b) = (full_q(qs.as_slice()), full_q(qg.as_slice()));
+            if world.judge.clearance(&a).distance_m <= 0.0
+                || world.judge.clearance(&b).distance_m <= 0.0
+            {
+                continue;
+            }
+            if blocked {
+                let line: Vec<[f64; 7]> = (0..=40)
+                    .map(|k| {
+                        let t = f64::from(k) / 40.0;
+                        std::array::from_fn(|j| a[j] + t * (b[j] - a[j]))
+                    })
+                    .collect();
+                if world.judge.sweep(&line, None).contact.is_none() {
+                    continue;
+                }
+            }
+            return Ok((s, g));
+        }
+        bail!(
+            "found no suitable start/goal pair in scene {:?} in 200000 draws",
+            world.name
+        )
+    }
+}
+
+/// One trial to plan and servo.
+struct Trial {
+    seed: u64,
+    group: Group,
+    world: usize,
+    start: usize,
+    goal: usize,
+}
+
+/// A run to make: a trial's method, its path (APF: the goal alone).
+struct Job {
+    /// Index of its record.
+    trial: usize,
+    /// Index of its scene.
+    world: usize,
+    path: Vec<ImageState>,
+    seed: u64,
+}
+
+/// Runs the study. See the [module docs](self).
+///
+/// # Errors
+/// On unreadable inputs, a dataset without joint angles, a scene where no
+/// trial can be drawn, or a bad configuration; a run's own failure is a
+/// result, not an error.
+pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Result<Study> {
+    if cfg.seeds.is_empty() {
+        bail!("the study needs at least one seed");
+    }
+    if !(1..=16).contains(&cfg.workers) {
+        bail!("workers {} must lie in 1..=16", cfg.workers);
+    }
+    let t_all = Instant::now();
+    let ds = &inputs.dataset;
+    let learned = LearnedMetric::load(&inputs.model, ds.meta().n_keypoints)?;
+    let nodes = ds.node_samples();
+    if nodes.iter().any(|n| n.joints_rad.is_none()) {
+        bail!(
+            "the study needs a dataset with recorded joint angles (the joint-space roadmap and the judge's set-up)"
+        );
+    }
+    cfg.servo
+        .validate(nodes.first().map_or(0, |n| n.image.n_keypoints()))?;
+
+    progress.stage("building the joint, learned and image roadmaps", 3);
+    let mut roadmaps = Vec::new();
+    let mut build_secs = BTreeMap::new();
+    for kind in RoadmapKind::ALL {
+        let (rm, secs) = build(ds, kind, &learned, cfg.k)?;
+        roadmaps.push((kind, rm));
+        build_secs.insert(kind, secs);
+        progress.step();
+    }
+    let learned_exact = if cfg.exact_learned {
+        progress.stage("timing the exact learned k-nearest (all pairs)", 1);
+        let t = Instant::now();
+        let exact = LearnedExactKnn(&learned).k_nearest(&nodes, cfg.k)?;
+        let knn_secs = t.elapsed().as_secs_f64();
+        let fast = LearnedFastKnn::new(&learned).k_nearest(&nodes, cfg.k)?;
+        let hits: usize = exact
+            .iter()
+            .zip(&fast)
+            .map(|(e, f)| e.iter().filter(|p| f.iter().any(|q| q.0 == p.0)).count())
+            .sum();
+        progress.step();
+        Some(ExactLearned {
+            knn_secs,
+            fast_recall: hits as f64 / (cfg.k * nodes.len()) as f64,
+        })
+    } else {
+        None
+    };
+    let setup = Setup {
+        nodes: &nodes,
+        roadmaps: &roadmaps,
+        learned: &learned,
+    };
+
+    let mut worlds = vec![World::load(&inputs.scenes, "empty")?];
+    for name in SINGLES.iter().chain(&MULTIS).chain(&["shelf"]) {
+        worlds.push(World::load(&inputs.scenes, name)?);
+    }
+    let world_of = |name: &str| worlds.iter().position(|w| w.name == name).unwrap_or(0);
+    let shelf = world_of("shelf");
+    // Shelf trials start with the tool reaching into the shelf (the tip
+    // right of the front edge).
+    let front_px = worlds[shelf]
+        .scene
+        .obstacles
+        .iter()
+        .filter_map(|o| o.shape.outline())
+        .flatten()
+        .map(|p| p[0])
+        .fold(f64::INFINITY, f64::min);
+    let in_shelf = move |n: &Sample| {
+        n.image
+            .points()
+            .last()
+            .is_some_and(|tip| tip[0] > front_px + 5.0)
+    };
+
+    // Table II and the trials, seed by seed.
+    progress.stage(
+        "table II: obstacle-free queries",
+        cfg.seeds.len() * cfg.table2_pairs,
+    );
+    let mut t2_lengths: Vec<BTreeMap<RoadmapKind, Option<f64>>> = Vec::new();
+    let mut trials = Vec::new();
+    for &seed in &cfg.seeds {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for _ in 0..cfg.table2_pairs {
+            let (s, g) = setup.pick(&worlds[0], false, &mut rng, &|_| true)?;
+            let mut row = BTreeMap::new();
+            for kind in RoadmapKind::ALL {
+                let (p, _) = setup.plan(kind, s, g, &worlds[0].checker);
+                row.insert(
+                    kind,
+                    p.ok().map(|p| {
+                        p.states
+                            .windows(2)
+                            .map(|w| joint_dist(&w[0], &w[1]))
+                            .sum::<f64>()
+                    }),
+                );
+            }
+            t2_lengths.push(row);
+            progress.step();
+        }
+        let mut add = |group, world: usize, rng: &mut ChaCha8Rng, ok: &dyn Fn(&Sample) -> bool| {
+            let (start, goal) =
+                setup.pick(&worlds[world], group != Group::ObstacleFree, rng, ok)?;
+            trials.push(Trial {
+                seed,
+                group,
+                world,
+                start,
+                goal,
+            });
+            anyhow::Ok(())
+        };
+        for _ in 0..cfg.free_trials {
+            add(Group::ObstacleFree, 0, &mut rng, &|_| true)?;
+        }
+        for k in 0..cfg.obstacle_trials {
+            add(
+                Group::Obstacles,
+                world_of(SINGLES[k % 3]),
+                &mut rng,
+                &|_| true,
+            )?;
+        }
+        for name in MULTIS {
+            add(Group::Multi, world_of(name), &mut rng, &|_| true)?;
+        }
+        add(Group::Shelf, shelf, &mut rng, &in_shelf)?;
+    }
+
+    // Plan every trial (the learned metric runs here, on this thread).
+    let n_plans: usize = trials.iter().map(|t| t.group.methods().len()).sum();
+    progress.stage("planning the trials", n_plans);
+    let mut records: Vec<TrialRecord> = Vec::new();
+    let mut jobs: Vec<Job> = Vec::new();
+    let mut planned_states: Vec<Option<Vec<Sample>>> = Vec::new();
+    let mut query_secs: BTreeMap<RoadmapKind, Vec<f64>> = BTreeMap::new();
+    for (ti, t) in trials.iter().enumerate() {
+        let w = &worlds[t.world];
+        for (mi, &method) in t.group.methods().iter().enumerate() {
+            let mut rec = TrialRecord {
+                seed: t.seed,
+                group: t.group,
+                scene: w.name.clone(),
+                start: t.start,
+                goal: t.goal,
+                method,
+                planned: true,
+                plan_secs: None,
+                path: None,
+                success: false,
+                failure: None,
+                failure_kind: None,
+                collided: false,
+                min_clearance_m: None,
+                nearest: None,
+                hit_joint_limit: false,
+                control: None,
+                final_error_px: None,
+                executed_joint_rad: None,
+            };
+            let run_seed = t
+                .seed
+                .wrapping_mul(1_000_003)
+                .wrapping_add((ti * 4 + mi) as u64);
+            let mut states = None;
+            match method.roadmap() {
+                Some(kind) => {
+                    let (p, secs) = setup.plan(kind, t.start, t.goal, &w.checker);
+                    rec.plan_secs = Some(secs);
+                    query_secs.entry(kind).or_default().push(secs);
+                    match p {
+                        Ok(p) => {
+                            rec.path = Some(PathStats::of(&p.states));
+                            jobs.push(Job {
+                                trial: records.len(),
+                                world: t.world,
+                                path: p.states.iter().map(|s| s.image.clone()).collect(),
+                                seed: run_seed,
+                            });
+                            states = Some(p.states);
+                        }
+                        Err(e) => {
+                            rec.planned = false;
+                            let f = format!("planning failed: {e}");
+                            rec.failure_kind = Some(failure_kind(&f));
+                            rec.failure = Some(f);
+                        }
+                    }
+                }
+                None => jobs.push(Job {
+                    trial: records.len(),
+                    world: t.world,
+                    path: vec![nodes[t.goal].image.clone()],
+                    seed: run_seed,
+                }),
+            }
+            records.push(rec);
+            planned_states.push(states);
+            progress.step();
+        }
+    }
+
+    // Servo every planned trial, `workers` at once.
+    let base = SimRunOptions {
+        profile: cfg.profile,
+        track_exact: cfg.tracked.then(|| {
+            (
+                nodes
+                    .iter()
+                    .map(|n| n.image.clone())
+                    .collect::<Vec<_>>()
+                    .into(),
+                metric_image::TrackerConfig::default(),
+            )
+        }),
+        ..SimRunOptions::default()
+    };
+    progress.stage("servoing the trials on the simulator", jobs.len());
+    let outcomes = parallel(cfg.workers, &jobs, progress, |job| {
+        let rec = &records[job.trial];
+        let w = &worlds[job.world];
+        let opts = SimRunOptions {
+            judge: Some(w.judge.clone()),
+            ..base.clone()
+        };
+        let controller = if rec.method == Method::Apf {
+            Controller::Apf
+        } else {
+            Controller::Servo
+        };
+        simulate_with(
+            &nodes[rec.start],
+            &job.path,
+            &w.checker,
+            controller,
+            cfg.noise_px,
+            job.seed,
+            &cfg.servo,
+            &opts,
+        )
+    })?;
+    let mut exact_success = vec![false; records.len()];
+    for (job, o) in jobs.iter().zip(&outcomes) {
+        let rec = &mut records[job.trial];
+        fill(rec, o);
+        exact_success[job.trial] = o.success;
+    }
+
+    // The first seed's multi-obstacle and shelf paths, for pictures.
+    let mut figures = Vec::new();
+    for t in trials
+        .iter()
+        .filter(|t| t.seed == cfg.seeds[0] && matches!(t.group, Group::Multi | Group::Shelf))
+    {
+        let w = &worlds[t.world];
+        let paths = records
+            .iter()
+            .zip(&planned_states)
+            .filter(|(r, _)| r.seed == t.seed && r.scene == w.name && r.start == t.start)
+            .filter_map(|(r, s)| Some((r.method.roadmap()?, s.as_ref()?)))
+            .map(|(k, s)| (k, s.iter().map(|x| x.image.clone()).collect()))
+            .collect();
+        figures.push(ScenePaths {
+            name: w.name.clone(),
+            scene: w.scene.clone(),
+            paths,
+        });
+    }
+
+    let vision = match &cfg.vision {
+        Some(v) => Some(vision_runs(
+            cfg,
+            v,
+            &nodes,
+            &records,
+            &jobs,
+            &exact_success,
+            &worlds,
+            progress,
+        )?),
+        None => None,
+    };
+
+    let cells = cells(&records);
+    let table2 = table2(&t2_lengths);
+    let fig5 = roadmaps
+        .iter()
+        .map(|(k, rm)| (*k, edge_histogram(rm, &nodes)))
+        .collect();
+    let meta = Meta {
+        seeds: cfg.seeds.clone(),
+        nodes: nodes.len(),
+        k: cfg.k,
+        sim_profile: cfg.profile.to_string(),
+        noise_px: cfg.noise_px,
+        tracked: cfg.tracked,
+        dataset_checksum: format!("{:016x}", ds.checksum()),
+        model_checksum: format!("{:016x}", learned.checksum()),
+        secs: t_all.elapsed().as_secs_f64(),
+        runs: outcomes.len() + vision.as_ref().map_or(0, |v| v.runs.len()),
+    };
+    Ok(Study {
+        meta,
+        table1: Table1 {
+            build_secs,
+            mean_query_secs: query_secs.iter().map(|(k, v)| (*k, mean(v))).collect(),
+            learned_search: "fast: image-space candidates re-ranked by the network",
+            learned_exact,
+        },
+        table2,
+        cells,
+        fig5_edge_joint_displacement: fig5,
+        vision,
+        trials: records,
+        roadmaps,
+        figures,
+    })
+}
+
+fn fill(rec: &mut TrialRecord, o: &RunOutcome) {
+    rec.success = o.success;
+    rec.failure = o.failure_reason();
+    rec.failure_kind = rec.failure.as_deref().map(failure_kind);
+    rec.collided = o.collided;
+    rec.min_clearance_m = o.min_clearance_m.is_finite().then_some(o.min_clearance_m);
+    rec.nearest = (!o.nearest.is_empty()).then(|| o.nearest.clone());
+    rec.hit_joint_limit = o.hit_joint_limit;
+    rec.control = Some(o.metrics);
+    rec.final_error_px = Some(o.final_error_px);
+    rec.executed_joint_rad = Some(o.executed_joint_rad);
+}
+
+fn build(
+    ds: &Dataset,
+    kind: RoadmapKind,
+    learned: &LearnedMetric,
+    k: usize,
+) -> Result<(Roadmap<Sample>, f64)> {
+    let nodes = ds.node_samples();
+    let cfg = BuildConfig {
+        k,
+        bidirectional: true,
+    };
+    let mut info = RoadmapInfo {
+        dataset_checksum: Some(ds.checksum()),
+        model_checksum: None,
+    };
+    let t = Instant::now();
+    let mut rm = match kind {
+        RoadmapKind::Joint => Roadmap::build(nodes, &JointMetric, &JointExactKnn, cfg)?,
+        RoadmapKind::Image => Roadmap::build(nodes, &ImageMetric, &ImageExactKnn, cfg)?,
+        RoadmapKind::Learned => {
+            info.model_checksum = Some(learned.checksum());
+            Roadmap::build(nodes, learned, &LearnedFastKnn::new(learned), cfg)?
+        }
+    };
+    let secs = t.elapsed().as_secs_f64();
+    rm.set_info(info);
+    Ok((rm, secs))
+}
+
+/// Runs `f` on every job, `workers` threads at once, in order.
+fn parallel<J: Sync, T: Send>(
+    workers: usize,
+    jobs: &[J],
+    progress: &dyn Progress,
+    f: impl Fn(&J) -> Result<T> + Sync,
+) -> Result<Vec<T>> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let slots: Vec<std::sync::Mutex<Option<Result<T>>>> =
+        jobs.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..workers.min(jobs.len()).max(1) {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    let Some(job) = jobs.get(k) else { break };
+                    let r = f(job);
+                    if let Ok(mut slot) = slots[k].lock() {
+                        *slot = Some(r);
+                    }
+                    progress.step();
+                }
+            });
+        }
+    });
+    slots
+        .into_iter()
+        .map(|s| {
+            s.into_inner()
+                .ok()
+                .flatten()
+                .context("a run did not finish")?
+        })
+        .collect()
+}
+
+#[allow(clippy::too_many_arguments)]
+fn vision_runs(
+    cfg: &StudyConfig,
+    v: &VisionStudy,
+    nodes: &[Sample],
+    records: &[TrialRecord],
+    jobs: &[Job],
+    exact_success: &[bool],
+    worlds: &[World],
+    progress: &dyn Progress,
+) -> Result<VisionResults> {
+    let n_kp = nodes.first().map_or(0, |n| n.image.n_keypoints());
+    // Fail early on a detector that does not fit.
+    metric_learned::TorchDetector::load(&v.detector, n_kp, [640, 480])
+        .with_context(|| format!("loading the keypoint detector {}", v.detector.display()))?;
+    let picked: Vec<&Job> = jobs
+        .iter()
+        .filter(|j| {
+            let r = &records[j.trial];
+            r.seed == cfg.seeds[0]
+                && matches!(r.group, Group::ObstacleFree | Group::Obstacles)
+                && matches!(r.method, Method::Learned | Method::Image)
+        })
+        .collect();
+    let states: Arc<[ImageState]> = nodes
+        .iter()
+        .map(|n| n.image.clone())
+        .collect::<Vec<_>>()
+        .into();
+    let vision = Vision {
+        detector: v.detector.clone(),
+        min_confidence: v.min_confidence,
+        track_states: Some(states.to_vec()),
+        tracker: metric_image::TrackerConfig::default(),
+        render: hal_panda::render::RenderConfig {
+            seed: cfg.seeds[0],
+            ..hal_panda::render::RenderConfig::default()
+        },
+    };
+    if cfg.workers > 1 {
+        metric_learned::set_threads(1);
+    }
+    let t = Instant::now();
+    progress.stage("vision: servoing through the rendered camera", picked.len());
+    let outcomes = parallel(cfg.workers, &picked, progress, |job| {
+        let rec = &records[job.trial];
+        let w = &worlds[job.world];
+        simulate_with(
+            &nodes[rec.start],
+            &job.path,
+            &w.checker,
+            Controller::Servo,
+            0.0,
+            job.seed,
+            &cfg.servo,
+            &SimRunOptions {
+                vision: Some(vision.clone()),
+                profile: cfg.profile,
+                judge: Some(w.judge.clone()),
+                ..SimRunOptions::default()
+            },
+        )
+    })?;
+    let runs = picked
+        .iter()
+        .zip(outcomes)
+        .map(|(job, o)| {
+            let r = &records[job.trial];
+            let failure = o.failure_reason();
+            VisionRecord {
+                seed: r.seed,
+                group: r.group,
+                scene: r.scene.clone(),
+                start: r.start,
+                goal: r.goal,
+                method: r.method,
+                exact_success: exact_success[job.trial],
+                vision_success: o.success,
+                failure_kind: failure.as_deref().map(failure_kind),
+                failure,
+                collided: o.collided,
+                min_clearance_m: o.min_clearance_m,
+                final_error_px: o.final_error_px,
+                waypoints_reached: o.waypoints_reached,
+                waypoints: o.waypoints,
+                seeing: o.seeing,
+            }
+        })
+        .collect();
+    Ok(VisionResults {
+        detector: v.detector.display().to_string(),
+        min_confidence: v.min_confidence,
+        secs: t.elapsed().as_secs_f64(),
+        runs,
+    })
+}
+
+/// Every (group, method) cell of the records.
+pub fn cells(records: &[TrialRecord]) -> Vec<Cell> {
+    let mut out = Vec::new();
+    for group in Group::ALL {
+        for &method in group.methods() {
+            let rs: Vec<&TrialRecord> = records
+                .iter()
+                .filter(|r| r.group == group && r.method == method)
+                .collect();
+            if rs.is_empty() {
+                continue;
+            }
+            let planned = rs.iter().filter(|r| r.planned).count();
+            let ok = rs.iter().filter(|r| r.success).count();
+            let mut clear: Vec<f64> = rs.iter().filter_map(|r| r.min_clearance_m).collect();
+            clear.sort_by(f64::total_cmp);
+            let mut failures = BTreeMap::new();
+            for r in &rs {
+                if let Some(k) = &r.failure_kind {
+                    *failures.entry(k.clone()).or_default() += 1;
+                }
+            }
+            out.push(Cell {
+                group,
+                method,
+                trials: rs.len(),
+                planning: Rate::wilson(planned, rs.len()),
+                control: Rate::wilson(ok, rs.len()),
+                control_when_planned: Rate::wilson(ok, planned),
+                collisions: rs.iter().filter(|r| r.collided).count(),
+                min_clearance_m: clear.first().copied(),
+                median_min_clearance_m: (!clear.is_empty())
+                    .then(|| crate::stats::quantile(&clear, 0.5)),
+                paths: PathMeans::of(rs.iter().filter_map(|r| r.path.as_ref())),
+                all_runs: ControlMeans::of(rs.iter().filter_map(|r| r.control.as_ref())),
+                successes: ControlMeans::of(
+                    rs.iter()
+                        .filter(|r| r.success)
+                        .filter_map(|r| r.control.as_ref()),
+                ),
+                failures,
+            });
+        }
+    }
+    out
+}
+
+fn table2(rows: &[BTreeMap<RoadmapKind, Option<f64>>]) -> Table2 {
+    let common: Vec<&BTreeMap<RoadmapKind, Option<f64>>> = rows
+        .iter()
+        .filter(|r| r.values().all(Option::is_some))
+        .collect();
+    let mut planned = BTreeMap::new();
+    let mut means = BTreeMap::new();
+    for kind in RoadmapKind::ALL {
+        let n = rows.iter().filter(|r| r[&kind].is_some()).count();
+        planned.insert(kind, Rate::wilson(n, rows.len()));
+        means.insert(
+            kind,
+            mean(&common.iter().filter_map(|r| r[&kind]).collect::<Vec<_>>()),
+        );
+    }
+    Table2 {
+        pairs: rows.len(),
+        learned_over_joint: means[&RoadmapKind::Learned] / means[&RoadmapKind::Joint],
+        planned,
+        mean_joint_distance_rad: means,
+        common_pairs: common.len(),
+    }
+}
+
+/// Bin counts of the true joint displacement along every edge (each
+/// undirected edge once), 30 bins over [0, 1.5) rad.
+fn edge_histogram(rm: &Roadmap<Sample>, nodes: &[Sample]) -> Vec<usize> {
+    let mut bins = vec![0usize; 30];
+    for (a, b, _) in rm.edges().filter(|&(a, b, _)| rm.is_directed() || a < b) {
+        let d = joint_dist(&nodes[a], &nodes[b]);
+        if d.is_finite() {
+            bins[((d / 0.05) as usize).min(29)] += 1;
+        }
+    }
+    bins
+}
+
+/// A failure reason without its numbers and times, to count alike ones
+/// (a joint's number and the names of what was touched stay):
+/// "diverged at waypoint 3: error 151.9 px ..." -> "diverged at waypoint #".
+pub fn failure_kind(f: &str) -> String {
+    let f = f.strip_prefix("device: ").unwrap_or(f);
+    let head = f.split([':', '(', '[']).next().unwrap_or(f);
+    let head = head.split(" at t =").next().unwrap_or(head);
+    let head = head.split(" for ").next().unwrap_or(head);
+    let mut words: Vec<&str> = Vec::new();
+    for w in head.split_whitespace() {
+        // A number is a word that starts with a digit (after a sign or
+        // punctuation): "13:", "-0.5", "151.9"; "link4" is a name.
+        let numeric = w
+            .trim_start_matches(['-', '+', '(', '['])
+            .starts_with(|c: char| c.is_ascii_digit());
+        words.push(if numeric && words.last() != Some(&"joint") {
+            "#"
+        } else {
+            w
+        });
+    }
+    words.join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failures_of_a_kind_count_together() {
+        assert_eq!(
+            failure_kind("diverged at waypoint 13: error 65.5 px, best 29.5 px"),
+            "diverged at waypoint #"
+        );
+        assert_eq!(
+            failure_kind("device: Panda joint 6 hit its position limit (simulator ground truth)"),
+            "Panda joint 6 hit its position limit"
+        );
+        assert_eq!(
+            failure_kind("lost tracking of keypoints [0, 1] for 6 frames in a row at t = 1.0 s"),
+            "lost tracking of keypoints"
+        );
+        assert_eq!(
+            failure_kind("timed out at waypoint 18 after 60.1 s (error 26.5 px)"),
+            "timed out at waypoint # after # s"
+        );
+        assert_eq!(
+            failure_kind(
+                "device: the arm's link4 touched obstacle \"back ball\" (3-D ground truth)"
+            ),
+            "the arm's link4 touched obstacle \"back ball\""
+        );
+        assert_eq!(
+            failure_kind("diverged at waypoint -3"),
+            "diverged at waypoint #"
+        );
+    }
+
+    fn record(group: Group, method: Method, planned: bool, success: bool) -> TrialRecord {
+        TrialRecord {
+            seed: 1,
+            group,
+            scene: "empty".into(),
+            start: 0,
+            goal: 1,
+            method,
+            planned,
+            plan_secs: Some(0.01),
+            path: planned.then_some(PathStats {
+                waypoints: 5,
+                joint_total_rad: 2.0,
+                px_total: 1000.0,
+                joint_between_waypoints_rad: 0.5,
+                px_between_waypoints: 250.0,
+            }),
+            success,
+            failure: (!success).then(|| "goal not reached".into()),
+            failure_kind: (!success).then(|| "goal not reached".into()),
+            collided: false,
+            min_clearance_m: planned.then_some(0.1),
+            nearest: None,
+            hit_joint_limit: false,
+            control: None,
+            final_error_px: None,
+            executed_joint_rad: None,
+        }
+    }
+
+    /// A planning failure fails its trial: it counts in the control rate's
+    /// denominator and among the failures.
+    #[test]
+    fn planning_failures_count_against_control() {
+        let rs = vec![
+            record(Group::Obstacles, Method::Image, true, true),
+            record(Group::Obstacles, Method::Image, true, true),
+            record(Group::Obstacles, Method::Image, false, false),
+            record(Group::Obstacles, Method::Image, true, false),
+        ];
+        let cells = cells(&rs);
+        assert_eq!(cells.len(), 1);
+        let c = &cells[0];
+        assert_eq!((c.control.successes, c.control.trials), (2, 4));
+        assert_eq!((c.planning.successes, c.planning.trials), (3, 4));
+        assert_eq!(
+            (
+                c.control_when_planned.successes,
+                c.control_when_planned.trials
+            ),
+            (2, 3)
+        );
+        assert_eq!(c.failures["goal not reached"], 2);
+        assert_eq!(c.paths.paths, 3);
+        assert!((c.paths.rad_per_1000_px - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn table2_compares_pairs_every_roadmap_connected() {
+        let row = |j: Option<f64>, l: Option<f64>, i: Option<f64>| {
+            BTreeMap::from([
+                (RoadmapKind::Joint, j),
+                (RoadmapKind::Learned, l),
+                (RoadmapKind::Image, i),
+            ])
+        };
+        let t = table2(&[
+            row(Some(1.0), Some(1.2), Some(2.0)),
+            row(Some(3.0), Some(3.0), Some(4.0)),
+            row(Some(1.0), None, Some(9.0)),
+        ]);
+        assert_eq!(t.pairs, 3);
+        assert_eq!(t.common_pairs, 2);
+        assert_eq!(t.planned[&RoadmapKind::Learned].successes, 2);
+        assert!((t.mean_joint_distance_rad[&RoadmapKind::Joint] - 2.0).abs() < 1e-12);
+        assert!((t.mean_joint_distance_rad[&RoadmapKind::Image] - 3.0).abs() < 1e-12);
+        assert!((t.learned_over_joint - 1.05).abs() < 1e-12);
+    }
+}
