@@ -74,6 +74,9 @@ impl Inflated {
 pub struct PolygonChecker {
     obstacles: Vec<Inflated>,
     mode: CheckMode,
+    /// The arm's half-width around each segment of the chain, pixels
+    /// (empty: a chain of zero width).
+    body_radii_px: Vec<f64>,
 }
 
 impl PolygonChecker {
@@ -138,7 +141,39 @@ impl PolygonChecker {
                 }
             })
             .collect();
-        Ok(Self { obstacles, mode })
+        Ok(Self {
+            obstacles,
+            mode,
+            body_radii_px: Vec::new(),
+        })
+    }
+
+    /// The same checker for an arm that is not a thin chain: segment `i`
+    /// (between keypoints `i` and `i + 1`) is a capsule of radius
+    /// `radii_px[i]`, so every obstacle grows by its margin plus that
+    /// radius for that segment. Measure the radii from pictures of the arm
+    /// ([`crate::body_radii_from_mask`]).
+    ///
+    /// # Errors
+    /// [`CollisionError::InvalidScene`] for a negative or non-finite radius.
+    pub fn with_body_radii(mut self, radii_px: Vec<f64>) -> Result<Self, CollisionError> {
+        if let Some(r) = radii_px.iter().find(|r| !(r.is_finite() && **r >= 0.0)) {
+            return Err(CollisionError::InvalidScene(format!(
+                "body radius {r} px: radii must be finite and at least 0"
+            )));
+        }
+        self.body_radii_px = radii_px;
+        Ok(self)
+    }
+
+    /// The body radii (empty for a thin chain).
+    pub fn body_radii_px(&self) -> &[f64] {
+        &self.body_radii_px
+    }
+
+    /// Segment `i`'s radius (0 past the given radii).
+    fn radius(&self, i: usize) -> f64 {
+        self.body_radii_px.get(i).copied().unwrap_or(0.0)
     }
 
     /// The edge-test mode.
@@ -156,8 +191,10 @@ impl PolygonChecker {
     /// `-margin` to test against the bare obstacles).
     pub fn state_hits(&self, state: &ImageState, extra_margin_px: f64) -> bool {
         let pts: Vec<P2> = state.points().collect();
-        pts.windows(2)
-            .any(|seg| self.obstacles.iter().any(|o| o.hits(seg, extra_margin_px)))
+        pts.windows(2).enumerate().any(|(i, seg)| {
+            let m = extra_margin_px + self.radius(i);
+            self.obstacles.iter().any(|o| o.hits(seg, m))
+        })
     }
 
     /// Whether the body at `state` touches a bare (uninflated) obstacle.
@@ -239,14 +276,14 @@ impl PolygonChecker {
             let hit = match self.mode {
                 CheckMode::Swept => {
                     let hull = geometry::convex_hull(&[a0, a1, b1, b0]);
-                    self.obstacles.iter().any(|o| o.hits(&hull, 0.0))
+                    self.obstacles.iter().any(|o| o.hits(&hull, self.radius(i)))
                 }
                 CheckMode::Segments => {
                     let segs: [[P2; 2]; 3] = [[a0, a1], [b0, b1], [a0, b0]];
                     let last = i + 1 == n - 1;
                     segs.iter()
                         .chain(last.then_some([a1, b1]).iter())
-                        .any(|s| self.obstacles.iter().any(|o| o.hits(s, 0.0)))
+                        .any(|s| self.obstacles.iter().any(|o| o.hits(s, self.radius(i))))
                 }
             };
             if hit {

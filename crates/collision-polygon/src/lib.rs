@@ -20,11 +20,13 @@
 //! One edge costs `(N - 1) x obstacles` hull-versus-obstacle tests behind a
 //! bounding-box reject; see `docs/benchmarks.md`.
 
+mod body;
 mod checker;
 pub mod detect;
 pub mod geometry;
 mod scene;
 
+pub use body::body_radii_from_mask;
 pub use checker::{CheckMode, PolygonChecker};
 pub use detect::{DetectConfig, DetectError, obstacles_from_difference};
 pub use scene::{Obstacle, Scene, Shape};

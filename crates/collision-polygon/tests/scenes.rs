@@ -64,3 +64,46 @@ fn bad_obstacles_are_named() {
         Err(CollisionError::Parse(_))
     ));
 }
+
+/// A thick arm: each segment's radius adds to the margin for that segment
+/// only, in states and in swept edges.
+#[test]
+fn body_radii_widen_each_segment_by_its_own_radius() {
+    use collision_polygon::{CheckMode, PolygonChecker};
+    use kspace_types::ImageState;
+    let scene = Scene::from_json(
+        r#"{"image_size": [640, 480], "safety_margin_px": 5, "obstacles": [
+           {"type": "rectangle", "center": [100, 100], "size": [20, 20]}]}"#,
+    )
+    .expect("parses");
+    // Two segments: (0,130)-(100,130) passes 20 px below the box's bottom
+    // edge (y = 110); (100,130)-(200,130) too, but farther along x.
+    let state = ImageState::new(&[[0.0, 130.0], [100.0, 130.0], [200.0, 130.0]]).expect("state");
+    let thin = PolygonChecker::new(&scene, CheckMode::Swept).expect("checker");
+    assert!(!thin.state_hits(&state, 0.0), "20 px > margin 5");
+    let thick_first = thin
+        .clone()
+        .with_body_radii(vec![16.0, 0.0])
+        .expect("radii");
+    assert!(thick_first.state_hits(&state, 0.0), "5 + 16 > 20");
+    let thick_second = thin
+        .clone()
+        .with_body_radii(vec![0.0, 16.0])
+        .expect("radii");
+    // The second segment starts at x = 100, under the box: 20 px away too.
+    assert!(thick_second.state_hits(&state, 0.0));
+    let thin_enough = thin
+        .clone()
+        .with_body_radii(vec![14.0, 14.0])
+        .expect("radii");
+    assert!(!thin_enough.state_hits(&state, 0.0), "5 + 14 < 20");
+    // An edge sliding the chain 10 px further down stays clear of the
+    // thin-enough arm, and one sliding it up into reach does not.
+    let lower = ImageState::new(&[[0.0, 140.0], [100.0, 140.0], [200.0, 140.0]]).expect("state");
+    let upper = ImageState::new(&[[0.0, 125.0], [100.0, 125.0], [200.0, 125.0]]).expect("state");
+    assert!(thin_enough.edge_clear(&state, &lower).expect("edge"));
+    assert!(!thin_enough.edge_clear(&state, &upper).expect("edge"));
+    assert!(thin.edge_clear(&state, &upper).expect("edge"));
+    assert!(thin.clone().with_body_radii(vec![f64::NAN]).is_err());
+    assert!(thin.with_body_radii(vec![-1.0]).is_err());
+}

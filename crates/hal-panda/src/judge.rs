@@ -27,7 +27,7 @@ use std::sync::OnceLock;
 use nalgebra::{Isometry3, Matrix3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion};
 use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::query::{self, PointQuery};
-use parry3d_f64::shape::{ConvexPolyhedron, HalfSpace, Shape};
+use parry3d_f64::shape::{ConvexPolyhedron, HalfSpace, Shape, TriMesh};
 
 use kspace_types::CameraModel;
 
@@ -56,6 +56,8 @@ struct Part {
     frame: usize,
     offset: Isometry3<f64>,
     hull: ConvexPolyhedron,
+    /// The mesh itself, for exact distances near contact.
+    mesh: TriMesh,
     /// Bounding sphere in the frame's coordinates.
     centre: Point3<f64>,
     radius_m: f64,
@@ -94,6 +96,11 @@ fn build_arm_shape() -> Result<ArmShape, JudgeError> {
         let points: Vec<Point3<f64>> = m.tris.iter().flatten().copied().collect();
         let hull = ConvexPolyhedron::from_convex_hull(&points)
             .ok_or_else(|| JudgeError::Meshes(format!("{} has no convex hull", m.name)))?;
+        let indices: Vec<[u32; 3]> = (0..m.tris.len() as u32)
+            .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
+            .collect();
+        let mesh = TriMesh::new(points.clone(), indices)
+            .map_err(|e| JudgeError::Meshes(format!("{}: {e:?}", m.name)))?;
         let in_frame: Vec<Point3<f64>> = hull.points().iter().map(|p| offset * p).collect();
         let (lo, hi) = in_frame.iter().fold(
             (
@@ -113,6 +120,7 @@ fn build_arm_shape() -> Result<ArmShape, JudgeError> {
             frame: m.frame,
             offset,
             hull,
+            mesh,
             centre,
             radius_m,
             far_m,
@@ -264,6 +272,10 @@ pub struct Judge {
     table_z_m: Option<f64>,
 }
 
+/// Below this hull distance the mesh's own distance is computed, metres
+/// (above it the hull's, a lower bound, is exact enough).
+const MESH_BELOW_M: f64 = 0.05;
+
 /// Frames whose parts stand on the table (the base and the first link).
 const ON_TABLE: usize = 2;
 
@@ -308,8 +320,13 @@ impl Judge {
                     return;
                 }
                 // Convex shapes: GJK always answers; a refusal would be a
-                // parry bug, judged as touching (never as clear).
-                let d = query::distance(&pose, &part.hull, at, shape).unwrap_or(0.0);
+                // parry bug, judged as touching (never as clear). The hull
+                // holds the mesh, so its distance is a lower bound; near
+                // contact the mesh's own surface decides.
+                let mut d = query::distance(&pose, &part.hull, at, shape).unwrap_or(0.0);
+                if d < MESH_BELOW_M && d < best.distance_m {
+                    d = query::distance(&pose, &part.mesh, at, shape).unwrap_or(0.0);
+                }
                 if d < best.distance_m {
                     best = Clearance {
                         distance_m: d,

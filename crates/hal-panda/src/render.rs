@@ -235,6 +235,20 @@ impl Renderer {
         self.render_with_depth(seq, t_secs, q_rad, qdot_rad_s).0
     }
 
+    /// The arm's silhouette at `q_rad`: true where the arm covers a pixel
+    /// (row-major), with no table or boxes in front of it. What a
+    /// background difference gives on a real camera.
+    pub fn arm_silhouette(&self, q_rad: &[f64; N_JOINTS]) -> Vec<bool> {
+        let bare = self.with_config(RenderConfig {
+            table: false,
+            boxes: Vec::new(),
+            ..self.config.clone()
+        });
+        let light = Vector3::new(-0.3, -0.5, -0.7).normalize();
+        let (_, depth) = bare.render_once(q_rad, 1.0, &light);
+        depth.iter().map(|z| z.is_finite()).collect()
+    }
+
     /// [`Renderer::render`] and the depth (distance along the optical
     /// axis, metres; +inf where nothing is drawn) of the sharp image at
     /// `q_rad`, row-major.

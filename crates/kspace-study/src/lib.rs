@@ -11,6 +11,7 @@
 //! The planner and the servo never see the simulator's truth; only the
 //! judge and the trial set-up (which pairs an obstacle really blocks) do.
 
+pub mod body;
 pub mod paper;
 pub mod report;
 pub mod sim_run;

@@ -31,8 +31,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use collision_polygon::{CheckMode, PolygonChecker, Scene};
+use hal_panda::SimProfile;
 use hal_panda::judge::Judge;
-use hal_panda::{SimConfig, SimProfile};
 use kspace_types::{ImageState, KNearest, Metric, Sample};
 use lazy_prm::{BuildConfig, Endpoint, PathResult, Roadmap, RoadmapInfo};
 use metric_image::{ImageExactKnn, ImageMetric, JointExactKnn, JointMetric};
@@ -41,6 +41,7 @@ use sampler_dataset::Dataset;
 use servo_adaptive::ServoConfig;
 use servo_adaptive::score::ControlMetrics;
 
+use crate::body::full_q;
 use crate::sim_run::{
     Controller, RunOutcome, SeeingError, SimRunOptions, Vision, judge_of, simulate_with,
 };
@@ -177,6 +178,25 @@ pub struct StudyConfig {
     /// Also servo the first seed's Tables IV-V trials of the learned and
     /// image roadmaps through the rendered camera and this detector.
     pub vision: Option<VisionStudy>,
+    /// How wide the planner takes the arm to be around its chain.
+    pub body: BodyWidth,
+    /// Every obstacle's safety margin beyond the arm's width, pixels,
+    /// replacing the scenes' own (`None`: the scenes' margins, which were
+    /// drawn for a chain of zero width).
+    pub margin_px: Option<f64>,
+}
+
+/// How wide the planner takes the arm around its keypoint chain.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BodyWidth {
+    /// A chain of zero width (the paper's check): only the scene's margin
+    /// keeps the links' volume off the obstacles.
+    Thin,
+    /// Measured from this many pictures of the dataset's poses
+    /// ([`crate::body::measure_body_radii`]).
+    Measured(usize),
+    /// These radii, pixels, one a chain segment.
+    Given(Vec<f64>),
 }
 
 impl Default for StudyConfig {
@@ -194,6 +214,8 @@ impl Default for StudyConfig {
             workers: 2,
             exact_learned: false,
             vision: None,
+            body: BodyWidth::Measured(200),
+            margin_px: Some(10.0),
         }
     }
 }
@@ -312,6 +334,8 @@ pub struct TrialRecord {
     pub final_error_px: Option<f64>,
     /// Joint motion executed (ground truth), rad.
     pub executed_joint_rad: Option<f64>,
+    /// The camera delay the servo estimated, seconds.
+    pub camera_delay_secs: Option<f64>,
 }
 
 /// Means of the control metrics over some runs (simulated seconds; each
@@ -456,6 +480,21 @@ pub struct Table2 {
     pub learned_over_joint: f64,
 }
 
+/// A trial that could not be drawn.
+#[derive(Debug, Clone, Serialize)]
+pub struct Skipped {
+    /// The seed.
+    pub seed: u64,
+    /// Its table.
+    pub group: Group,
+    /// Its scene.
+    pub scene: String,
+    /// Methods it would have run.
+    pub methods: usize,
+    /// Why.
+    pub reason: String,
+}
+
 /// A vision run beside its run on exact keypoints.
 #[derive(Debug, Clone, Serialize)]
 pub struct VisionRecord {
@@ -533,6 +572,11 @@ pub struct Meta {
     pub noise_px: f64,
     /// Servoed through the tracker.
     pub tracked: bool,
+    /// The arm's radius around each chain segment the planner used,
+    /// pixels (empty: a thin chain).
+    pub body_radii_px: Vec<f64>,
+    /// Every obstacle's margin beyond that, pixels (`None`: each scene's).
+    pub margin_px: Option<f64>,
     /// The dataset's checksum.
     pub dataset_checksum: String,
     /// The model's checksum.
@@ -561,6 +605,9 @@ pub struct Study {
     pub vision: Option<VisionResults>,
     /// Every trial.
     pub trials: Vec<TrialRecord>,
+    /// Trials no start/goal pair could be drawn for (a scene too tight for
+    /// the dataset's poses and the arm's width): not run, not counted.
+    pub skipped: Vec<Skipped>,
     /// The three roadmaps.
     #[serde(skip)]
     pub roadmaps: Vec<(RoadmapKind, Roadmap<Sample>)>,
@@ -594,10 +641,17 @@ struct World {
 }
 
 impl World {
-    fn load(dir: &Path, name: &str) -> Result<Self> {
+    fn load(dir: &Path, name: &str, body_radii_px: &[f64], margin_px: Option<f64>) -> Result<Self> {
         let path = dir.join(format!("{name}.json"));
-        let scene = Scene::load(&path).with_context(|| format!("scene {}", path.display()))?;
-        let checker = PolygonChecker::new(&scene, CheckMode::Swept)?;
+        let mut scene = Scene::load(&path).with_context(|| format!("scene {}", path.display()))?;
+        if let Some(m) = margin_px {
+            scene.safety_margin_px = m;
+            for o in &mut scene.obstacles {
+                o.margin_px = None;
+            }
+        }
+        let checker = PolygonChecker::new(&scene, CheckMode::Swept)?
+            .with_body_radii(body_radii_px.to_vec())?;
         let judge = Arc::new(judge_of(&scene)?);
         Ok(Self {
             name: name.to_owned(),
@@ -606,16 +660,6 @@ impl World {
             judge,
         })
     }
-}
-
-/// All seven joint angles of the simulator with its moving joints at `q`.
-fn full_q(q: &[f64]) -> [f64; 7] {
-    let cfg = SimConfig::default();
-    let mut full = cfg.initial_q_rad;
-    for (&j, &v) in cfg.moving_joints.iter().zip(q) {
-        full[j] = v;
-    }
-    full
 }
 
 struct Setup<'a> {
@@ -791,9 +835,29 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
         learned: &learned,
     };
 
-    let mut worlds = vec![World::load(&inputs.scenes, "empty")?];
+    let body_radii_px = match &cfg.body {
+        BodyWidth::Thin => Vec::new(),
+        BodyWidth::Given(r) => r.clone(),
+        BodyWidth::Measured(frames) => {
+            progress.stage("measuring the arm's width from pictures of the nodes", 1);
+            let r = crate::body::measure_body_radii(&nodes, *frames)?;
+            progress.step();
+            r
+        }
+    };
+    let mut worlds = vec![World::load(
+        &inputs.scenes,
+        "empty",
+        &body_radii_px,
+        cfg.margin_px,
+    )?];
     for name in SINGLES.iter().chain(&MULTIS).chain(&["shelf"]) {
-        worlds.push(World::load(&inputs.scenes, name)?);
+        worlds.push(World::load(
+            &inputs.scenes,
+            name,
+            &body_radii_px,
+            cfg.margin_px,
+        )?);
     }
     let world_of = |name: &str| worlds.iter().position(|w| w.name == name).unwrap_or(0);
     let shelf = world_of("shelf");
@@ -821,6 +885,7 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
     );
     let mut t2_lengths: Vec<BTreeMap<RoadmapKind, Option<f64>>> = Vec::new();
     let mut trials = Vec::new();
+    let mut skipped = Vec::new();
     for &seed in &cfg.seeds {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         for _ in 0..cfg.table2_pairs {
@@ -841,18 +906,26 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
             t2_lengths.push(row);
             progress.step();
         }
-        let mut add = |group, world: usize, rng: &mut ChaCha8Rng, ok: &dyn Fn(&Sample) -> bool| {
-            let (start, goal) =
-                setup.pick(&worlds[world], group != Group::ObstacleFree, rng, ok)?;
-            trials.push(Trial {
-                seed,
-                group,
-                world,
-                start,
-                goal,
-            });
-            anyhow::Ok(())
-        };
+        let mut add =
+            |group: Group, world: usize, rng: &mut ChaCha8Rng, ok: &dyn Fn(&Sample) -> bool| {
+                match setup.pick(&worlds[world], group != Group::ObstacleFree, rng, ok) {
+                    Ok((start, goal)) => trials.push(Trial {
+                        seed,
+                        group,
+                        world,
+                        start,
+                        goal,
+                    }),
+                    Err(e) => skipped.push(Skipped {
+                        seed,
+                        group,
+                        scene: worlds[world].name.clone(),
+                        methods: group.methods().len(),
+                        reason: e.to_string(),
+                    }),
+                }
+                anyhow::Ok(())
+            };
         for _ in 0..cfg.free_trials {
             add(Group::ObstacleFree, 0, &mut rng, &|_| true)?;
         }
@@ -900,6 +973,7 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
                 control: None,
                 final_error_px: None,
                 executed_joint_rad: None,
+                camera_delay_secs: None,
             };
             let run_seed = t
                 .seed
@@ -1037,6 +1111,8 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
         sim_profile: cfg.profile.to_string(),
         noise_px: cfg.noise_px,
         tracked: cfg.tracked,
+        body_radii_px,
+        margin_px: cfg.margin_px,
         dataset_checksum: format!("{:016x}", ds.checksum()),
         model_checksum: format!("{:016x}", learned.checksum()),
         secs: t_all.elapsed().as_secs_f64(),
@@ -1055,6 +1131,7 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
         fig5_edge_joint_displacement: fig5,
         vision,
         trials: records,
+        skipped,
         roadmaps,
         figures,
     })
@@ -1071,6 +1148,7 @@ fn fill(rec: &mut TrialRecord, o: &RunOutcome) {
     rec.control = Some(o.metrics);
     rec.final_error_px = Some(o.final_error_px);
     rec.executed_joint_rad = Some(o.executed_joint_rad);
+    rec.camera_delay_secs = Some(o.log.camera_delay_secs);
 }
 
 fn build(
@@ -1404,6 +1482,7 @@ mod tests {
             control: None,
             final_error_px: None,
             executed_joint_rad: None,
+            camera_delay_secs: None,
         }
     }
 

@@ -130,6 +130,7 @@ pub fn markdown(study: &Study) -> String {
         "# The paper's study on the simulated Panda\n\n\
          {} seeds ({}), {} roadmap nodes, k = {}, simulator profile `{}`, keypoint noise {} px{}, \
          {} simulated runs; dataset {}, model {}; {} s in all.\n\n\
+         The planner took the arm as {}.\n\n\
          Every run is judged from the simulator's ground truth: the goal reached, joints within \
          their limits, and no contact of the arm's link hulls (franka-description's meshes) with an \
          obstacle's body or the table at any 1 kHz tick, in 3-D. Success rates carry 95 % Wilson \
@@ -154,7 +155,23 @@ pub fn markdown(study: &Study) -> String {
         m.runs,
         m.dataset_checksum,
         m.model_checksum,
-        num(m.secs, 0)
+        num(m.secs, 0),
+        if m.body_radii_px.is_empty() {
+            "a chain of zero width (only the scenes' margins keep its links off the obstacles)"
+                .to_owned()
+        } else {
+            format!(
+                "capsules around its chain, radii {} px (measured from pictures of the nodes)",
+                m.body_radii_px
+                    .iter()
+                    .map(|r| format!("{r:.0}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        } + &match m.margin_px {
+            Some(px) => format!(", every obstacle grown by {px} px beyond that"),
+            None => ", every obstacle grown by its scene's margin".to_owned(),
+        }
     );
 
     let t1 = &study.table1;
@@ -481,6 +498,19 @@ pub fn markdown(study: &Study) -> String {
             if let Some(c) = study.cell(group, method) {
                 let _ = writeln!(out, "- {}: {}", label(method), failures(c));
             }
+        }
+    }
+    if !study.skipped.is_empty() {
+        out.push_str("\n## Trials not drawn\n\nNo start/goal pair met the conditions (not run, not counted):\n\n");
+        for k in &study.skipped {
+            let _ = writeln!(
+                out,
+                "- seed {}, {} ({}): {}",
+                k.seed,
+                k.scene,
+                group_key(k.group),
+                k.reason
+            );
         }
     }
     out.push_str("\n## Fig. 5\n\n`figures/fig5_edge_joint_displacement.png`: the share of roadmap edges by true joint displacement. Scene pictures (first seed): `figures/*.png`.\n");

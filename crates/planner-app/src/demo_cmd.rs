@@ -176,6 +176,8 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         densify_px: servo_adaptive::ServoConfig::default().densify_px,
         sim_profile: hal_panda::SimProfile::Paper,
         no_track: false,
+        thin_arm: false,
+        margin_px: None,
     })?;
     println!(
         "demo finished in {:.1} s; report: {}/report.md",

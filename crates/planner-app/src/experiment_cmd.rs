@@ -9,7 +9,9 @@ use clap::Args;
 use indicatif::ProgressBar;
 
 use collision_polygon::Scene;
-use kspace_study::paper::{self, Inputs, Progress, RoadmapKind, StudyConfig, VisionStudy};
+use kspace_study::paper::{
+    self, BodyWidth, Inputs, Progress, RoadmapKind, StudyConfig, VisionStudy,
+};
 use sampler_dataset::Dataset;
 use servo_adaptive::ServoConfig;
 
@@ -85,6 +87,15 @@ pub struct ExperimentArgs {
     /// always do).
     #[arg(long)]
     pub no_track: bool,
+    /// Plan with the arm as a chain of zero width (the paper's check), not
+    /// as capsules whose radii are measured from pictures of the nodes.
+    #[arg(long)]
+    pub thin_arm: bool,
+    /// Every obstacle's safety margin beyond the arm's width, pixels,
+    /// replacing the scenes' own (default: 10 with the measured width, the
+    /// scenes' margins with `--thin-arm`).
+    #[arg(long)]
+    pub margin_px: Option<f64>,
 }
 
 /// Progress bars, one a stage.
@@ -151,6 +162,16 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
             detector: a.detector.clone(),
             min_confidence: a.min_confidence,
         }),
+        body: if a.thin_arm {
+            BodyWidth::Thin
+        } else {
+            StudyConfig::default().body
+        },
+        margin_px: match (a.margin_px, a.thin_arm) {
+            (Some(m), _) => Some(m),
+            (None, true) => None,
+            (None, false) => StudyConfig::default().margin_px,
+        },
         ..StudyConfig::default()
     };
     let inputs = Inputs {

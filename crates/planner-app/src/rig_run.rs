@@ -212,6 +212,10 @@ impl Plan<'_> {
                 log.n_waypoints
             );
         }
+        println!(
+            "camera delay {:.0} ms (frame age the servo compensated)",
+            1000.0 * log.camera_delay_secs
+        );
         if log.held_frames > 0 {
             println!(
                 "held the arm still for {} control periods (keypoints missing or stale frames; RUST_LOG=debug shows each)",
@@ -226,6 +230,7 @@ impl Plan<'_> {
                 "waypoints_reached": log.reached_secs.len(),
                 "waypoints": log.n_waypoints,
                 "held_frames": log.held_frames,
+                "camera_delay_secs": log.camera_delay_secs,
                 "robot": a.devices.robot.to_string(),
                 "camera": a.devices.camera.to_string(),
             });

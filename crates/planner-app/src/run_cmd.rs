@@ -249,6 +249,20 @@ pub fn run(a: &RunArgs) -> Result<()> {
         m.execution_secs,
         outcome.executed_joint_rad
     );
+    println!(
+        "camera delay {:.0} ms (frame age the servo compensated); least 3-D clearance {} ({})",
+        1000.0 * outcome.log.camera_delay_secs,
+        if outcome.min_clearance_m.is_finite() {
+            format!("{:.0} mm", 1000.0 * outcome.min_clearance_m)
+        } else {
+            "n/a".into()
+        },
+        if outcome.nearest.is_empty() {
+            "nothing near"
+        } else {
+            &outcome.nearest
+        }
+    );
     if outcome.log.held_frames > 0 {
         println!(
             "held the arm still for {} control periods (keypoints missing or stale frames)",

@@ -399,8 +399,21 @@ fn train_then_the_paper_experiment_end_to_end() {
     // One record per trial and method: per seed 16 + 10 trials on three
     // roadmaps, four multi-obstacle scenes with three methods, the shelf
     // with two.
+    // (A scene too tight for the small dataset's poses is skipped, with
+    // its reason.)
     let trials = r["trials"].as_array().expect("trials");
-    assert_eq!(trials.len(), 2 * (26 * 3 + 4 * 3 + 2));
+    let skipped: u64 = r["skipped"]
+        .as_array()
+        .expect("skipped")
+        .iter()
+        .map(|k| k["methods"].as_u64().expect("methods"))
+        .sum();
+    assert_eq!(trials.len() as u64 + skipped, 2 * (26 * 3 + 4 * 3 + 2));
+    assert!(
+        skipped <= 2 * 2,
+        "only the shelf may be too tight: {}",
+        r["skipped"]
+    );
     for t in trials {
         for key in [
             "method", "scene", "seed", "start", "goal", "success", "collided",
@@ -416,6 +429,10 @@ fn train_then_the_paper_experiment_end_to_end() {
         .find(|c| c["group"] == "obstacle_free" && c["method"] == "learned")
         .expect("the learned obstacle-free cell");
     assert_eq!(cell["trials"], 32);
+    assert!(
+        report.contains("Trials not drawn") == (skipped > 0),
+        "{report}"
+    );
     let rate = &cell["control"];
     assert!(rate["low"].as_f64() <= rate["rate"].as_f64(), "{rate}");
     assert!(

@@ -122,7 +122,7 @@ fn run_apf<R: VelocityRobot + KeypointCamera>(
         }
         let gain = lp.cfg.gain(0).abs();
         let qdot: Vec<f64> = (lp.pinv()? * desired * gain).iter().copied().collect();
-        let q = lp.command(&qdot, &s)?;
+        let q = lp.command(&qdot)?;
         lp.record(Some(0), &e, q, state, on_step)?;
     }
 }

@@ -58,6 +58,15 @@ pub struct ServoConfig {
     /// (0: follow the waypoints as planned).
     #[serde(default)]
     pub densify_px: f64,
+    /// How much older a frame is than its arrival, seconds: the camera's
+    /// latency plus the arm's response lag. The Jacobian pairs each
+    /// frame's change with the commands over the same span of the arm's
+    /// time, and the error is predicted forward over the commands a frame
+    /// cannot show yet. `None` (the default): estimated after the
+    /// initialisation, as the delay (0-250 ms) under which its frames fit
+    /// a Jacobian best.
+    #[serde(default)]
+    pub camera_delay_secs: Option<f64>,
 }
 
 /// Three periods: on the tuning trials (seed 11) this raised the tracked
@@ -94,6 +103,7 @@ impl Default for ServoConfig {
             max_dropout_frames: default_max_dropout_frames(),
             jacobian_stride: default_jacobian_stride(),
             densify_px: 0.0,
+            camera_delay_secs: None,
         }
     }
 }
@@ -163,6 +173,11 @@ impl ServoConfig {
         }
         if !(self.ridge.is_finite() && self.ridge >= 0.0 && self.init_amplitude_rad_s.is_finite()) {
             return bad("ridge and init_amplitude_rad_s must be finite, ridge >= 0".into());
+        }
+        if let Some(d) = self.camera_delay_secs
+            && !(d.is_finite() && (0.0..=1.0).contains(&d))
+        {
+            return bad(format!("camera_delay_secs = {d} must lie in 0..=1"));
         }
         if self.window < 2 {
             return bad(format!("window = {} must be at least 2", self.window));

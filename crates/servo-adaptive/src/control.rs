@@ -38,6 +38,9 @@ pub struct RunLog {
     /// Control periods the robot was held still because keypoints were
     /// missing or a frame was stale.
     pub held_frames: usize,
+    /// The camera's delay the run used (configured, or estimated after
+    /// the initialisation), seconds.
+    pub camera_delay_secs: f64,
 }
 
 impl RunLog {
@@ -119,14 +122,24 @@ pub(crate) struct Loop<'r, R: VelocityRobot + KeypointCamera> {
     pub est: JacobianEstimator,
     pub log: RunLog,
     pub t_secs: f64,
-    prev: Option<(DVector<f64>, DVector<f64>)>,
-    /// The last `jacobian_stride` (command, features before it), unbroken
-    /// by a hold.
-    recent: std::collections::VecDeque<(DVector<f64>, DVector<f64>)>,
+    /// Every period's command: its start (loop time) and joint velocity.
+    commands: Vec<(f64, DVector<f64>)>,
+    /// The last `jacobian_stride + 1` frames (loop time, features),
+    /// unbroken by a hold.
+    seen: std::collections::VecDeque<(f64, DVector<f64>)>,
+    /// The initialisation's frames, for estimating the camera's delay.
+    init_frames: Vec<(f64, DVector<f64>)>,
+    /// How much older a frame is than its arrival: the camera's latency
+    /// plus the arm's response lag, seconds.
+    pub delay_secs: f64,
     /// Consecutive frames with missing keypoints or a stale time stamp.
     dropouts: usize,
     last_frame_secs: Option<f64>,
 }
+
+/// Delays tried when the camera's is estimated: 0 to 250 ms.
+const DELAY_CANDIDATES_SECS: std::ops::RangeInclusive<u32> = 0..=25;
+const DELAY_STEP_SECS: f64 = 0.01;
 
 impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
     pub fn new(rig: &'r mut R, cfg: &ServoConfig, n_waypoints: usize) -> Result<Self, ServoError> {
@@ -148,11 +161,38 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
                 ..RunLog::default()
             },
             t_secs: 0.0,
-            prev: None,
-            recent: std::collections::VecDeque::new(),
+            commands: Vec::new(),
+            seen: std::collections::VecDeque::new(),
+            init_frames: Vec::new(),
+            delay_secs: cfg.camera_delay_secs.unwrap_or(0.0),
             dropouts: 0,
             last_frame_secs: None,
         })
+    }
+
+    /// The joint displacement commanded over `[from, to]` (loop time).
+    fn displacement(&self, from: f64, to: f64) -> DVector<f64> {
+        let dt = self.cfg.dt_secs();
+        let n = self.rig.n_joints();
+        let mut d = DVector::zeros(n);
+        for (t0, qdot) in &self.commands {
+            let overlap = (to.min(t0 + dt) - from.max(*t0)).max(0.0);
+            if overlap > 0.0 {
+                d += qdot * overlap;
+            }
+        }
+        d
+    }
+
+    /// The features as they will be once the commands a frame cannot show
+    /// yet (those of the last `delay_secs`) have acted, through the
+    /// current Jacobian: a Smith predictor, model-free.
+    pub fn predicted(&self, s: &DVector<f64>) -> DVector<f64> {
+        if self.delay_secs <= 0.0 {
+            return s.clone();
+        }
+        let pending = self.displacement(self.t_secs - self.delay_secs, self.t_secs);
+        s + self.est.jacobian() * pending
     }
 
     /// Captures a frame; updates the Jacobian with the last command. A
@@ -179,9 +219,7 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
                 self.dropouts = 0;
                 self.last_frame_secs = Some(obs.t_secs);
                 let s = features(&state, &self.cfg.feature_keypoints);
-                if let Some(step) = self.prev.take() {
-                    self.learn(step, &s);
-                }
+                self.learn(&s);
                 return Ok((state, s));
             }
             self.dropouts += 1;
@@ -208,27 +246,61 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
         }
     }
 
-    /// Feeds the estimator the motion of the last `jacobian_stride`
-    /// commands against the features' change over them: a longer baseline
-    /// against the same detection noise.
-    fn learn(&mut self, step: (DVector<f64>, DVector<f64>), s: &DVector<f64>) {
+    /// Feeds the estimator the features' change over the last
+    /// `jacobian_stride` periods against the joint motion commanded over
+    /// the same span of the arm's time (each frame shows the arm as it was
+    /// `delay_secs` before it arrived): a longer baseline against the same
+    /// detection noise, and commands paired with the motion they caused.
+    fn learn(&mut self, s: &DVector<f64>) {
         let stride = self.cfg.jacobian_stride.max(1);
-        self.recent.push_back(step);
-        while self.recent.len() > stride {
-            self.recent.pop_front();
+        self.seen.push_back((self.t_secs, s.clone()));
+        if self.init_frames.len() < self.cfg.init_steps {
+            self.init_frames.push((self.t_secs, s.clone()));
         }
-        if self.recent.len() < stride {
+        if self.seen.len() <= stride {
             return;
         }
-        let Some((first, s_start)) = self.recent.front() else {
+        let Some((t_start, s_start)) = self.seen.pop_front() else {
             return;
         };
-        let ds = s - s_start;
-        let mut dq = first.clone();
-        for (d, _) in self.recent.iter().skip(1) {
-            dq += d;
-        }
+        let ds = s - &s_start;
+        let dq = self.displacement(t_start - self.delay_secs, self.t_secs - self.delay_secs);
         self.est.push(dq, ds);
+    }
+
+    /// The delay (of [`DELAY_CANDIDATES_SECS`]) under which the
+    /// initialisation's frames fit a Jacobian best (least squared residual
+    /// of `ds = J dq` over its stride samples).
+    fn estimate_delay(&self) -> f64 {
+        let stride = self.cfg.jacobian_stride.max(1);
+        let frames = &self.init_frames;
+        let (m, n) = self.est.jacobian().shape();
+        let mut best = (f64::INFINITY, 0.0);
+        for k in DELAY_CANDIDATES_SECS {
+            let delay = f64::from(k) * DELAY_STEP_SECS;
+            let pairs: Vec<(DVector<f64>, DVector<f64>)> = frames
+                .windows(stride + 1)
+                .map(|w| {
+                    let (a, b) = (&w[0], &w[stride]);
+                    (self.displacement(a.0 - delay, b.0 - delay), &b.1 - &a.1)
+                })
+                .collect();
+            if pairs.len() < n {
+                return self.delay_secs;
+            }
+            let mut est = JacobianEstimator::new(m, n, pairs.len(), self.cfg.ridge);
+            for (dq, ds) in &pairs {
+                est.push(dq.clone(), ds.clone());
+            }
+            let residual: f64 = pairs
+                .iter()
+                .map(|(dq, ds)| (ds - est.jacobian() * dq).norm_squared())
+                .sum();
+            if residual < best.0 {
+                best = (residual, delay);
+            }
+        }
+        best.1
     }
 
     /// Commands zero velocity for one period: the robot decelerates to
@@ -239,24 +311,22 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
         self.rig
             .command_velocity(&vec![0.0; n], dt)
             .map_err(|e| ServoError::Device(e.to_string()))?;
-        self.prev = None;
-        self.recent.clear();
+        self.commands.push((self.t_secs, DVector::zeros(n)));
+        self.seen.clear();
         self.t_secs += dt;
         self.log.held_frames += 1;
         Ok(())
     }
 
     /// Commands `qdot` (saturated) for one period; remembers it for the estimator.
-    pub fn command(&mut self, qdot: &[f64], s: &DVector<f64>) -> Result<Vec<f64>, ServoError> {
+    pub fn command(&mut self, qdot: &[f64]) -> Result<Vec<f64>, ServoError> {
         let q = saturate(qdot, &self.limits)?;
         let dt = self.cfg.dt_secs();
         self.rig
             .command_velocity(&q, dt)
             .map_err(|e| ServoError::Device(e.to_string()))?;
-        self.prev = Some((
-            DVector::from_iterator(q.len(), q.iter().map(|v| v * dt)),
-            s.clone(),
-        ));
+        self.commands
+            .push((self.t_secs, DVector::from_column_slice(&q)));
         self.t_secs += dt;
         Ok(q)
     }
@@ -268,7 +338,7 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
     ) -> Result<(), ServoError> {
         let n = self.rig.n_joints();
         for k in 0..self.cfg.init_steps {
-            let (state, s) = self.observe()?;
+            let (state, _) = self.observe()?;
             let qdot: Vec<f64> = (0..n)
                 .map(|j| {
                     let period = 12.0 + 7.0 * j as f64;
@@ -276,8 +346,28 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
                         * (std::f64::consts::TAU * k as f64 / period + j as f64).sin()
                 })
                 .collect();
-            let q = self.command(&qdot, &s)?;
+            let q = self.command(&qdot)?;
             self.record(None, &DVector::zeros(0), q, state, on_step)?;
+        }
+        if self.cfg.camera_delay_secs.is_none() {
+            // Estimated from the exploration, then the window relearnt
+            // under it.
+            self.delay_secs = self.estimate_delay();
+            tracing::debug!(
+                "camera delay estimated at {:.0} ms",
+                1000.0 * self.delay_secs
+            );
+            let frames = std::mem::take(&mut self.init_frames);
+            self.est.flush();
+            self.seen.clear();
+            for (t, s) in &frames {
+                let now = self.t_secs;
+                self.t_secs = *t;
+                self.learn(s);
+                self.t_secs = now;
+            }
+            self.seen.clear();
+            self.init_frames = frames;
         }
         Ok(())
     }
@@ -351,6 +441,7 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
             log: RunLog::default(),
         })?;
         let result = body(&mut lp).and_then(|()| lp.stop());
+        lp.log.camera_delay_secs = lp.delay_secs;
         let log = std::mem::take(&mut lp.log);
         match result {
             Ok(()) => Ok(log),
@@ -440,6 +531,9 @@ fn run_path<R: VelocityRobot + KeypointCamera>(
     let (mut wp_start, mut best, mut best_t) = (lp.t_secs, f64::INFINITY, lp.t_secs);
     loop {
         let (state, s) = lp.observe()?;
+        // Where the features are headed once the commands in flight have
+        // acted; the goal itself is judged on what is seen.
+        let ahead = lp.predicted(&s);
         let mut e = &s - &targets[w].0;
         loop {
             let last = w + 1 == targets.len();
@@ -448,7 +542,8 @@ fn run_path<R: VelocityRobot + KeypointCamera>(
             } else {
                 lp.cfg.waypoint_tolerance_px
             };
-            if e.norm() >= tol {
+            let judged = if last { &s } else { &ahead };
+            if (judged - &targets[w].0).norm() >= tol {
                 break;
             }
             let (_, original, is_waypoint) = targets[w];
@@ -490,14 +585,16 @@ fn run_path<R: VelocityRobot + KeypointCamera>(
         }
         let pinv = lp.pinv()?;
         let sat = lp.cfg.saturation_px;
+        let e_ahead = &ahead - &targets[w].0;
         let driven = DVector::from_iterator(
             m,
-            e.iter()
+            e_ahead
+                .iter()
                 .enumerate()
                 .map(|(i, v)| lp.cfg.gain(i) * v.clamp(-sat, sat)),
         );
         let qdot: Vec<f64> = (pinv * driven).iter().copied().collect();
-        let q = lp.command(&qdot, &s)?;
+        let q = lp.command(&qdot)?;
         lp.record(Some(targets[w].1), &e, q, state, on_step)?;
     }
 }

@@ -150,6 +150,46 @@ fn reaches_a_goal_through_waypoints_with_noise() {
     );
 }
 
+/// The camera's delay is estimated from the exploration: near the
+/// latency plus the arm's lag on a late camera, near zero on a prompt one.
+#[test]
+fn the_camera_delay_is_estimated_from_the_exploration() {
+    for (latency, lag, lo, hi) in [(0.1, 0.02, 0.08, 0.15), (0.0, 0.0, 0.0, 0.03)] {
+        let mut rig = Recorder::new(SimConfig {
+            noise_px: 0.5,
+            seed: 3,
+            latency_secs: latency,
+            lag_secs: lag,
+            ..SimConfig::default()
+        });
+        let start = rig.sim.ground_truth().moving_q_rad;
+        let path = [target(
+            &rig.sim,
+            &[start[0] + 0.2, start[1] + 0.2, start[2] - 0.2],
+        )];
+        let log = follow_path(&mut rig, &path, &ServoConfig::default(), |_, _| Ok(()))
+            .expect("converges");
+        assert!(
+            (lo..=hi).contains(&log.camera_delay_secs),
+            "latency {latency} s, lag {lag} s: estimated {} s",
+            log.camera_delay_secs
+        );
+    }
+    // A configured delay is used as it is.
+    let mut rig = Recorder::new(SimConfig::default());
+    let start = rig.sim.ground_truth().moving_q_rad;
+    let path = [target(
+        &rig.sim,
+        &[start[0] + 0.2, start[1] + 0.2, start[2] - 0.2],
+    )];
+    let cfg = ServoConfig {
+        camera_delay_secs: Some(0.05),
+        ..ServoConfig::default()
+    };
+    let log = follow_path(&mut rig, &path, &cfg, |_, _| Ok(())).expect("converges");
+    assert_eq!(log.camera_delay_secs, 0.05);
+}
+
 #[test]
 fn lost_keypoints_stop_the_robot() {
     let mut rig = Recorder::new(SimConfig {
