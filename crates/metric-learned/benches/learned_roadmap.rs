@@ -40,6 +40,7 @@ fn setup() -> (Vec<Sample>, LearnedMetric) {
             n_joints: 3,
             inputs,
             targets,
+            frames: pairs.iter().map(|p| [p.from, p.to]).collect(),
         };
         let out = std::env::temp_dir().join("kspace-bench-model.pt");
         train(

@@ -23,6 +23,11 @@ pub struct TrainingSet {
     pub inputs: Vec<f32>,
     /// Row-major targets: joint displacement, radians.
     pub targets: Vec<f32>,
+    /// Each pair's two frame indices in the recording, for a split that
+    /// keeps held-out frames out of training ([`split_by_frames`]); empty
+    /// when unknown (then pairs are split one by one, which leaks: a test
+    /// pair's frames and its mirror land in training).
+    pub frames: Vec<[usize; 2]>,
 }
 
 impl TrainingSet {
@@ -94,6 +99,78 @@ pub struct TrainConfig {
     pub dropout: f64,
     /// Fractions for train and validation (the test split is the rest).
     pub split: [f64; 2],
+    /// Frames per block of the recording in the split: whole blocks go to
+    /// train, validation or test, and a pair whose frames lie in blocks of
+    /// different splits is dropped.
+    #[serde(default = "default_split_block_frames")]
+    pub split_block_frames: usize,
+}
+
+fn default_split_block_frames() -> usize {
+    500
+}
+
+/// At most `block_frames`, and small enough for at least 20 blocks.
+fn effective_block(block_frames: usize, n_frames: usize) -> usize {
+    block_frames.min(n_frames.div_ceil(20)).max(1)
+}
+
+/// Pair indices of each split.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Split {
+    /// Training pairs.
+    pub train: Vec<usize>,
+    /// Validation pairs.
+    pub val: Vec<usize>,
+    /// Test pairs.
+    pub test: Vec<usize>,
+    /// Pairs whose frames lie in blocks of different splits.
+    pub dropped: usize,
+}
+
+/// Splits pairs by the frames they join: the recording's frames, in
+/// blocks of `block_frames` (fewer for a recording of under 20 blocks),
+/// are shuffled (seeded) and dealt to train,
+/// validation and test by `fractions` (train, validation; at least one
+/// block each for validation and test); a pair goes where both its frames
+/// went, or nowhere. No held-out frame is ever in a training pair, and a
+/// pair and its mirror always share a split.
+pub fn split_by_frames(
+    frames: &[[usize; 2]],
+    fractions: [f64; 2],
+    block_frames: usize,
+    seed: u64,
+) -> Split {
+    let n_frames = frames.iter().flatten().max().map_or(0, |&f| f + 1);
+    let block = effective_block(block_frames, n_frames);
+    let n_blocks = n_frames.div_ceil(block);
+    let mut order: Vec<usize> = (0..n_blocks).collect();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ 0x5b17_b10c));
+    let n_val = ((n_blocks as f64 * fractions[1]).round() as usize).max(1);
+    let n_test = n_blocks
+        .saturating_sub(((n_blocks as f64 * fractions[0]).round() as usize).max(1) + n_val)
+        .max(1);
+    // 0 train, 1 validation, 2 test.
+    let mut which = vec![0u8; n_blocks];
+    for (rank, &b) in order.iter().enumerate() {
+        which[b] = if rank < n_test {
+            2
+        } else if rank < n_test + n_val {
+            1
+        } else {
+            0
+        };
+    }
+    let mut split = Split::default();
+    for (i, [a, b]) in frames.iter().enumerate() {
+        match (which[a / block], which[b / block]) {
+            (0, 0) => split.train.push(i),
+            (1, 1) => split.val.push(i),
+            (2, 2) => split.test.push(i),
+            _ => split.dropped += 1,
+        }
+    }
+    split
 }
 
 impl Default for TrainConfig {
@@ -107,6 +184,7 @@ impl Default for TrainConfig {
             hidden: vec![512, 256, 128],
             dropout: 0.3,
             split: [0.8, 0.1],
+            split_block_frames: default_split_block_frames(),
         }
     }
 }
@@ -154,6 +232,13 @@ pub struct TrainReport {
     pub n_val: usize,
     /// Test pairs.
     pub n_test: usize,
+    /// Pairs left out because their frames lay in blocks of different
+    /// splits.
+    #[serde(default)]
+    pub n_dropped: usize,
+    /// How the pairs were split: "frame blocks of N" or "pairs".
+    #[serde(default)]
+    pub split_by: String,
     /// Largest |difference| between the exported TorchScript and the
     /// network in Rust on the test inputs, radians.
     pub torchscript_max_abs_diff: f64,
@@ -300,13 +385,19 @@ impl ModuleT for Net {
     }
 }
 
-fn column_stats(t: &Tensor) -> (Tensor, Tensor) {
+/// Column means and standard deviations, each deviation at least `floor`
+/// (a keypoint that barely moves, such as the base's, is not blown up
+/// into its noise; a constant one passes unscaled).
+fn column_stats(t: &Tensor, floor: f64) -> (Tensor, Tensor) {
     let mean = t.mean_dim(0, false, Kind::Float);
-    // Constant columns (fixed keypoints) get std 1 so they pass unchanged.
-    let std = t.std_dim(0, false, false);
-    let std = std.where_self(&std.gt(1e-6), &Tensor::ones_like(&std));
+    let std = t.std_dim(0, false, false).clamp_min(floor);
     (mean, std)
 }
+
+/// The input deviations' floor, pixels: about the detection noise.
+const INPUT_STD_FLOOR_PX: f64 = 1.0;
+/// The targets' floor, radians.
+const TARGET_STD_FLOOR_RAD: f64 = 1e-6;
 
 fn rows(t: &Tensor, idx: &[i64]) -> Tensor {
     t.index_select(0, &Tensor::from_slice(idx))
@@ -353,20 +444,63 @@ pub fn train(
     let y_all = Tensor::from_slice(&set.targets).view([n as i64, n_out as i64]);
 
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    let mut order: Vec<i64> = (0..n as i64).collect();
-    order.shuffle(&mut rng);
-    let n_train = ((n as f64) * cfg.split[0]).round() as usize;
-    let n_val = ((n as f64) * cfg.split[1]).round().max(1.0) as usize;
-    let (train_idx, rest) = order.split_at(n_train);
-    let (val_idx, test_idx) = rest.split_at(n_val.min(rest.len() - 1));
+    let (train_idx, val_idx, test_idx, n_dropped, split_by) = if set.frames.is_empty() {
+        let mut order: Vec<i64> = (0..n as i64).collect();
+        order.shuffle(&mut rng);
+        let n_train = ((n as f64) * cfg.split[0]).round() as usize;
+        let n_val = ((n as f64) * cfg.split[1]).round().max(1.0) as usize;
+        let (train, rest) = order.split_at(n_train);
+        let (val, test) = rest.split_at(n_val.min(rest.len() - 1));
+        (
+            train.to_vec(),
+            val.to_vec(),
+            test.to_vec(),
+            0,
+            "pairs".to_owned(),
+        )
+    } else {
+        if set.frames.len() != n {
+            return Err(LearnedError::Training(format!(
+                "{} frame pairs for {n} training pairs",
+                set.frames.len()
+            )));
+        }
+        let s = split_by_frames(&set.frames, cfg.split, cfg.split_block_frames, cfg.seed);
+        let idx = |v: Vec<usize>| -> Vec<i64> { v.into_iter().map(|i| i as i64).collect() };
+        if s.train.len() < 2 || s.val.is_empty() || s.test.is_empty() {
+            return Err(LearnedError::Training(format!(
+                "splitting by frame blocks of {} left {} training, {} validation and {} test pairs ({} dropped): record more frames or use smaller blocks",
+                cfg.split_block_frames,
+                s.train.len(),
+                s.val.len(),
+                s.test.len(),
+                s.dropped
+            )));
+        }
+        (
+            idx(s.train),
+            idx(s.val),
+            idx(s.test),
+            s.dropped,
+            format!(
+                "frame blocks of {}",
+                effective_block(
+                    cfg.split_block_frames,
+                    set.frames.iter().flatten().max().map_or(0, |&f| f + 1)
+                )
+            ),
+        )
+    };
+    let n_train = train_idx.len();
+    let (train_idx, val_idx, test_idx) = (&train_idx[..], &val_idx[..], &test_idx[..]);
     let (x_train, y_train) = (rows(&x_all, train_idx), rows(&y_all, train_idx));
     let (x_val, y_val) = (rows(&x_all, val_idx), rows(&y_all, val_idx));
     let (x_test, y_test) = (rows(&x_all, test_idx), rows(&y_all, test_idx));
 
     let mut vs = nn::VarStore::new(Device::Cpu);
     let net = Net::new(&vs.root(), n_in, n_out, cfg);
-    let (in_mean, in_std) = column_stats(&x_train);
-    let (out_mean, out_std) = column_stats(&y_train);
+    let (in_mean, in_std) = column_stats(&x_train, INPUT_STD_FLOOR_PX);
+    let (out_mean, out_std) = column_stats(&y_train, TARGET_STD_FLOOR_RAD);
     tch::no_grad(|| {
         let mut net_in_mean = net.in_mean.shallow_clone();
         net_in_mean.copy_(&in_mean);
@@ -504,7 +638,64 @@ pub fn train(
         n_train,
         n_val: val_idx.len(),
         n_test: test_idx.len(),
+        n_dropped,
+        split_by,
         torchscript_max_abs_diff,
         secs: t0.elapsed().as_secs_f64(),
     })
+}
+
+#[cfg(test)]
+mod split_tests {
+    use super::*;
+
+    /// Consecutive and chained pairs with their mirrors, over 10,000
+    /// frames: no frame of a held-out pair is in any training pair, and
+    /// every pair's mirror shares its split.
+    #[test]
+    fn the_held_out_split_shares_no_frame_or_mirror_with_training() {
+        let mut frames: Vec<[usize; 2]> = Vec::new();
+        for i in 0..9_999 {
+            frames.push([i, i + 1]);
+            frames.push([i, (i * 7 + 13) % 10_000]);
+        }
+        let mirrors: Vec<[usize; 2]> = frames.iter().map(|[a, b]| [*b, *a]).collect();
+        frames.extend(mirrors);
+        let s = split_by_frames(&frames, [0.8, 0.1], 500, 42);
+        assert_eq!(
+            s.train.len() + s.val.len() + s.test.len() + s.dropped,
+            frames.len()
+        );
+        let in_train: std::collections::HashSet<usize> =
+            s.train.iter().flat_map(|&i| frames[i]).collect();
+        for &i in s.test.iter().chain(&s.val) {
+            for f in frames[i] {
+                assert!(!in_train.contains(&f), "held-out frame {f} is in training");
+            }
+        }
+        let split_of = |i: usize| {
+            [&s.train, &s.val, &s.test]
+                .iter()
+                .position(|v| v.contains(&i))
+        };
+        let n = frames.len() / 2;
+        for i in (0..n).step_by(97) {
+            assert_eq!(split_of(i), split_of(i + n), "pair {i} and its mirror");
+        }
+        // Consecutive pairs nearly all survive; the blocks are dealt about
+        // 80/10/10.
+        assert!(
+            s.test.len() > frames.len() / 40,
+            "{} test pairs",
+            s.test.len()
+        );
+        assert!(
+            s.train.len() > frames.len() / 2,
+            "{} training pairs",
+            s.train.len()
+        );
+        // Deterministic for a seed, different for another.
+        assert_eq!(split_by_frames(&frames, [0.8, 0.1], 500, 42), s);
+        assert_ne!(split_by_frames(&frames, [0.8, 0.1], 500, 43).test, s.test);
+    }
 }

@@ -29,6 +29,7 @@ fn training_set(ds: &Dataset, max_pairs: usize) -> TrainingSet {
         n_joints: 3,
         inputs,
         targets,
+        frames: pairs.iter().map(|p| [p.from, p.to]).collect(),
     }
 }
 
@@ -218,6 +219,7 @@ fn bad_training_sets_are_refused() {
         n_joints: 3,
         inputs: vec![0.0; 36 * 5],
         targets: vec![0.0; 15],
+        frames: vec![],
     };
     let err = train(&set, &quick(), Path::new("/tmp/never.pt"), |_| {})
         .expect_err("must fail")
@@ -228,6 +230,7 @@ fn bad_training_sets_are_refused() {
         n_joints: 3,
         inputs: vec![0.0; 36 * 50],
         targets: vec![0.0; 150],
+        frames: vec![],
     };
     set.inputs[7] = f32::NAN;
     assert!(

@@ -128,9 +128,11 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let card = ModelCard::read(&ModelCard::path_for(&model)).ok();
     if !a.retrain
         && model.exists()
-        && card
-            .as_ref()
-            .is_some_and(|c| c.dataset_checksum == checksum)
+        && card.as_ref().is_some_and(|c| {
+            // Cards from before the split by frame blocks scored the model
+            // on pairs whose frames it had trained on: retrain.
+            c.dataset_checksum == checksum && c.report.split_by.starts_with("frame blocks")
+        })
     {
         eprintln!("reusing {} (trained on this dataset)", model.display());
     } else {

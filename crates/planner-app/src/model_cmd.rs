@@ -118,6 +118,7 @@ pub fn train(a: &TrainArgs) -> Result<ModelCard> {
         n_joints: ds.meta().moving_joints.len(),
         inputs,
         targets,
+        frames: pairs.iter().map(|p| [p.from, p.to]).collect(),
     };
     let cfg = TrainConfig {
         epochs: a.epochs,
@@ -165,6 +166,10 @@ pub fn train(a: &TrainArgs) -> Result<ModelCard> {
     println!(
         "trained {} epochs (best {}) on {} pairs in {:.1} s; TorchScript matches within {:.1e}",
         r.epochs_run, r.best_epoch, r.n_train, r.secs, r.torchscript_max_abs_diff
+    );
+    println!(
+        "held out by {}: {} validation and {} test pairs whose frames training never saw ({} pairs across splits left out)",
+        r.split_by, r.n_val, r.n_test, r.n_dropped
     );
     for (j, s) in r.test.iter().enumerate() {
         println!(
