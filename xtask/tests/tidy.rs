@@ -94,11 +94,11 @@ fn native_dependencies_stay_in_their_leaf_crates() {
             "hal-panda must keep {native} behind a feature"
         );
     }
-    let learned = transitive("metric-learned", &internal, &mut memo);
-    assert!(
-        !learned.contains("opencv"),
-        "metric-learned depends on opencv"
-    );
+    // The study's tests and other projects call it without OpenCV.
+    for krate in ["metric-learned", "kspace-study"] {
+        let deps = transitive(krate, &internal, &mut memo);
+        assert!(!deps.contains("opencv"), "{krate} depends on opencv");
+    }
     let xtask = std::fs::read_to_string(root().join("xtask/Cargo.toml")).expect("manifest");
     assert!(
         !xtask.contains("tch") && !xtask.contains("opencv"),
@@ -129,15 +129,21 @@ fn the_crate_graph_points_one_way() {
             );
         }
     }
-    // The hardware layer sits below the app.
+    // The hardware layer sits below the study, the study below the app.
+    for above in ["kspace-study", "planner-app"] {
+        assert!(
+            !dependencies("hal-panda").contains(above),
+            "hal-panda depends on {above}"
+        );
+    }
     assert!(
-        !dependencies("hal-panda").contains("planner-app"),
-        "hal-panda depends on planner-app"
+        !dependencies("kspace-study").contains("planner-app"),
+        "kspace-study depends on planner-app"
     );
     // Every crate is in a layer the doc names.
     for krate in &internal {
         assert!(
-            ["kspace-types", "hal-panda", "planner-app"].contains(&krate.as_str())
+            ["kspace-types", "hal-panda", "kspace-study", "planner-app"].contains(&krate.as_str())
                 || ALGORITHM_CRATES.contains(&krate.as_str()),
             "{krate} is in no layer of the architecture doc; add it to ALGORITHM_CRATES or the doc"
         );

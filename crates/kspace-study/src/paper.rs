@@ -184,6 +184,10 @@ pub struct StudyConfig {
     /// replacing the scenes' own (`None`: the scenes' margins, which were
     /// drawn for a chain of zero width).
     pub margin_px: Option<f64>,
+    /// Keep the joints within the range the collection commanded, widened
+    /// by this, rad, by dead reckoning from the servo's own commands
+    /// ([`servo_adaptive::JointEnvelope`]; `None`: no such guard).
+    pub envelope_slack_rad: Option<f64>,
 }
 
 /// How wide the planner takes the arm around its keypoint chain.
@@ -216,6 +220,7 @@ impl Default for StudyConfig {
             vision: None,
             body: BodyWidth::Measured(200),
             margin_px: Some(10.0),
+            envelope_slack_rad: Some(0.1),
         }
     }
 }
@@ -336,6 +341,8 @@ pub struct TrialRecord {
     pub executed_joint_rad: Option<f64>,
     /// The camera delay the servo estimated, seconds.
     pub camera_delay_secs: Option<f64>,
+    /// Control periods the joint envelope slowed a joint.
+    pub envelope_clamps: Option<usize>,
 }
 
 /// Means of the control metrics over some runs (simulated seconds; each
@@ -577,6 +584,9 @@ pub struct Meta {
     pub body_radii_px: Vec<f64>,
     /// Every obstacle's margin beyond that, pixels (`None`: each scene's).
     pub margin_px: Option<f64>,
+    /// The joint envelope's slack beyond the collection's range, rad
+    /// (`None`: no envelope).
+    pub envelope_slack_rad: Option<f64>,
     /// The dataset's checksum.
     pub dataset_checksum: String,
     /// The model's checksum.
@@ -800,6 +810,32 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
     }
     cfg.servo
         .validate(nodes.first().map_or(0, |n| n.image.n_keypoints()))?;
+    // The range the collection commanded, and each node's place in it.
+    let commanded: Vec<Option<Vec<f64>>> = ds
+        .node_frames()
+        .iter()
+        .map(|&i| {
+            ds.frames()[i]
+                .commanded_rad
+                .as_ref()
+                .map(|q| q.as_slice().to_vec())
+        })
+        .collect();
+    let envelope_range = cfg.envelope_slack_rad.and_then(|slack| {
+        let all: Vec<&[f64]> = ds
+            .frames()
+            .iter()
+            .filter_map(|f| f.commanded_rad.as_ref().map(|q| q.as_slice()))
+            .collect();
+        let n = all.first()?.len();
+        let lo: Vec<f64> = (0..n)
+            .map(|j| all.iter().map(|q| q[j]).fold(f64::INFINITY, f64::min) - slack)
+            .collect();
+        let hi: Vec<f64> = (0..n)
+            .map(|j| all.iter().map(|q| q[j]).fold(f64::NEG_INFINITY, f64::max) + slack)
+            .collect();
+        Some((lo, hi))
+    });
 
     progress.stage("building the joint, learned and image roadmaps", 3);
     let mut roadmaps = Vec::new();
@@ -974,6 +1010,7 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
                 final_error_px: None,
                 executed_joint_rad: None,
                 camera_delay_secs: None,
+                envelope_clamps: None,
             };
             let run_seed = t
                 .seed
@@ -1052,7 +1089,11 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
             controller,
             cfg.noise_px,
             job.seed,
-            &cfg.servo,
+            &guarded(
+                &cfg.servo,
+                envelope_range.as_ref(),
+                commanded[rec.start].as_deref(),
+            ),
             &opts,
         )
     })?;
@@ -1093,6 +1134,7 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
             &jobs,
             &exact_success,
             &worlds,
+            (envelope_range.as_ref(), &commanded),
             progress,
         )?),
         None => None,
@@ -1113,6 +1155,7 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
         tracked: cfg.tracked,
         body_radii_px,
         margin_px: cfg.margin_px,
+        envelope_slack_rad: cfg.envelope_slack_rad,
         dataset_checksum: format!("{:016x}", ds.checksum()),
         model_checksum: format!("{:016x}", learned.checksum()),
         secs: t_all.elapsed().as_secs_f64(),
@@ -1137,6 +1180,27 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
     })
 }
 
+/// The servo's settings with the joint envelope of a run from a node
+/// whose commanded position is `start` (none without a range or a start).
+fn guarded(
+    servo: &ServoConfig,
+    range: Option<&(Vec<f64>, Vec<f64>)>,
+    start: Option<&[f64]>,
+) -> ServoConfig {
+    let envelope = match (range, start) {
+        (Some((lo, hi)), Some(start)) => Some(servo_adaptive::JointEnvelope {
+            low_rad: lo.clone(),
+            high_rad: hi.clone(),
+            start_rad: start.to_vec(),
+        }),
+        _ => None,
+    };
+    ServoConfig {
+        envelope,
+        ..servo.clone()
+    }
+}
+
 fn fill(rec: &mut TrialRecord, o: &RunOutcome) {
     rec.success = o.success;
     rec.failure = o.failure_reason();
@@ -1149,6 +1213,7 @@ fn fill(rec: &mut TrialRecord, o: &RunOutcome) {
     rec.final_error_px = Some(o.final_error_px);
     rec.executed_joint_rad = Some(o.executed_joint_rad);
     rec.camera_delay_secs = Some(o.log.camera_delay_secs);
+    rec.envelope_clamps = Some(o.log.envelope_clamps);
 }
 
 fn build(
@@ -1225,6 +1290,7 @@ fn vision_runs(
     jobs: &[Job],
     exact_success: &[bool],
     worlds: &[World],
+    (envelope, commanded): (Option<&(Vec<f64>, Vec<f64>)>, &[Option<Vec<f64>>]),
     progress: &dyn Progress,
 ) -> Result<VisionResults> {
     let n_kp = nodes.first().map_or(0, |n| n.image.n_keypoints());
@@ -1270,7 +1336,7 @@ fn vision_runs(
             Controller::Servo,
             0.0,
             job.seed,
-            &cfg.servo,
+            &guarded(&cfg.servo, envelope, commanded[rec.start].as_deref()),
             &SimRunOptions {
                 vision: Some(vision.clone()),
                 profile: cfg.profile,
@@ -1483,6 +1549,7 @@ mod tests {
             final_error_px: None,
             executed_joint_rad: None,
             camera_delay_secs: None,
+            envelope_clamps: None,
         }
     }
 

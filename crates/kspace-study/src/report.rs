@@ -171,6 +171,11 @@ pub fn markdown(study: &Study) -> String {
         } + &match m.margin_px {
             Some(px) => format!(", every obstacle grown by {px} px beyond that"),
             None => ", every obstacle grown by its scene's margin".to_owned(),
+        } + &match m.envelope_slack_rad {
+            Some(r) => format!(
+                "; the servo kept the joints within {r} rad of the range the collection commanded (dead reckoning from its commands)"
+            ),
+            None => "; no joint envelope".to_owned(),
         }
     );
 

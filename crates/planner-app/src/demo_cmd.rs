@@ -180,6 +180,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         no_track: false,
         thin_arm: false,
         margin_px: None,
+        no_envelope: false,
     })?;
     println!(
         "demo finished in {:.1} s; report: {}/report.md",

@@ -96,6 +96,11 @@ pub struct ExperimentArgs {
     /// scenes' margins with `--thin-arm`).
     #[arg(long)]
     pub margin_px: Option<f64>,
+    /// Let the servo take the joints past the range the collection
+    /// commanded (by default it keeps them within 0.1 rad of it, by dead
+    /// reckoning from its own commands).
+    #[arg(long)]
+    pub no_envelope: bool,
 }
 
 /// Progress bars, one a stage.
@@ -171,6 +176,11 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
             (Some(m), _) => Some(m),
             (None, true) => None,
             (None, false) => StudyConfig::default().margin_px,
+        },
+        envelope_slack_rad: if a.no_envelope {
+            None
+        } else {
+            StudyConfig::default().envelope_slack_rad
         },
         ..StudyConfig::default()
     };

@@ -67,6 +67,28 @@ pub struct ServoConfig {
     /// a Jacobian best.
     #[serde(default)]
     pub camera_delay_secs: Option<f64>,
+    /// Keep the joints inside the range the dataset was collected over, by
+    /// dead reckoning from the commands (no encoders): see
+    /// [`JointEnvelope`]. `None`: no such guard.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub envelope: Option<JointEnvelope>,
+}
+
+/// Where the joints may go, in the coordinates of the commands: the range
+/// the collection commanded (each frame's integral of its commanded
+/// velocities), and where this run starts in them (the start node's). The
+/// servo integrates its own commands from `start_rad` and slows any joint
+/// that would leave `[low_rad, high_rad]` to stop at the edge: a joint
+/// limit the dataset never approached is never reached, with no encoder
+/// read at run time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JointEnvelope {
+    /// Lowest commanded position, rad, per moving joint.
+    pub low_rad: Vec<f64>,
+    /// Highest, rad.
+    pub high_rad: Vec<f64>,
+    /// The run's start, rad.
+    pub start_rad: Vec<f64>,
 }
 
 /// Three periods: on the tuning trials (seed 11) this raised the tracked
@@ -104,6 +126,7 @@ impl Default for ServoConfig {
             jacobian_stride: default_jacobian_stride(),
             densify_px: 0.0,
             camera_delay_secs: None,
+            envelope: None,
         }
     }
 }
@@ -178,6 +201,23 @@ impl ServoConfig {
             && !(d.is_finite() && (0.0..=1.0).contains(&d))
         {
             return bad(format!("camera_delay_secs = {d} must lie in 0..=1"));
+        }
+        if let Some(e) = &self.envelope {
+            let n = e.start_rad.len();
+            let ok = e.low_rad.len() == n
+                && e.high_rad.len() == n
+                && e.low_rad
+                    .iter()
+                    .zip(&e.high_rad)
+                    .zip(&e.start_rad)
+                    .all(|((lo, hi), s)| {
+                        lo.is_finite() && hi.is_finite() && s.is_finite() && lo < hi
+                    });
+            if !ok {
+                return bad(format!(
+                    "the joint envelope needs finite low < high and a start for each joint: {e:?}"
+                ));
+            }
         }
         if self.window < 2 {
             return bad(format!("window = {} must be at least 2", self.window));

@@ -41,6 +41,8 @@ pub struct RunLog {
     /// The camera's delay the run used (configured, or estimated after
     /// the initialisation), seconds.
     pub camera_delay_secs: f64,
+    /// Control periods in which the joint envelope slowed a joint.
+    pub envelope_clamps: usize,
 }
 
 impl RunLog {
@@ -135,6 +137,8 @@ pub(crate) struct Loop<'r, R: VelocityRobot + KeypointCamera> {
     /// Consecutive frames with missing keypoints or a stale time stamp.
     dropouts: usize,
     last_frame_secs: Option<f64>,
+    /// Where the commands have taken the joints, from the envelope's start.
+    reckoned_rad: Option<Vec<f64>>,
 }
 
 /// Delays tried when the camera's is estimated: 0 to 250 ms.
@@ -145,6 +149,14 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
     pub fn new(rig: &'r mut R, cfg: &ServoConfig, n_waypoints: usize) -> Result<Self, ServoError> {
         cfg.validate(rig.n_keypoints())?;
         let n = rig.n_joints();
+        if let Some(e) = &cfg.envelope
+            && e.start_rad.len() != n
+        {
+            return Err(ServoError::Invalid(format!(
+                "the joint envelope has {} joints, the robot {n}",
+                e.start_rad.len()
+            )));
+        }
         let limits = rig
             .velocity_limits_rad_s()
             .iter()
@@ -167,7 +179,37 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
             delay_secs: cfg.camera_delay_secs.unwrap_or(0.0),
             dropouts: 0,
             last_frame_secs: None,
+            reckoned_rad: cfg.envelope.as_ref().map(|e| e.start_rad.clone()),
         })
+    }
+
+    /// `qdot` slowed, joint by joint, so that dead reckoning stays inside
+    /// the envelope over the next period (a joint already outside may only
+    /// come back).
+    fn within_envelope(&mut self, qdot: Vec<f64>) -> Vec<f64> {
+        let (Some(env), Some(at)) = (&self.cfg.envelope, &self.reckoned_rad) else {
+            return qdot;
+        };
+        let dt = self.cfg.dt_secs();
+        let mut clamped = false;
+        let out = qdot
+            .iter()
+            .enumerate()
+            .map(|(j, &v)| {
+                let (Some(&q), Some(&lo), Some(&hi)) =
+                    (at.get(j), env.low_rad.get(j), env.high_rad.get(j))
+                else {
+                    return v;
+                };
+                let w = v.clamp(((lo - q) / dt).min(0.0), ((hi - q) / dt).max(0.0));
+                clamped |= w != v;
+                w
+            })
+            .collect();
+        if clamped {
+            self.log.envelope_clamps += 1;
+        }
+        out
     }
 
     /// The joint displacement commanded over `[from, to]` (loop time).
@@ -321,7 +363,13 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
     /// Commands `qdot` (saturated) for one period; remembers it for the estimator.
     pub fn command(&mut self, qdot: &[f64]) -> Result<Vec<f64>, ServoError> {
         let q = saturate(qdot, &self.limits)?;
+        let q = self.within_envelope(q);
         let dt = self.cfg.dt_secs();
+        if let Some(at) = &mut self.reckoned_rad {
+            for (a, v) in at.iter_mut().zip(&q) {
+                *a += v * dt;
+            }
+        }
         self.rig
             .command_velocity(&q, dt)
             .map_err(|e| ServoError::Device(e.to_string()))?;

@@ -27,7 +27,7 @@ mod jacobian;
 pub mod score;
 
 pub use apf::{ApfConfig, ObstacleField, follow_apf};
-pub use config::ServoConfig;
+pub use config::{JointEnvelope, ServoConfig};
 pub use control::{RunLog, ServoFailure, StepLog, follow_path, saturate};
 pub use jacobian::JacobianEstimator;
 

@@ -190,6 +190,53 @@ fn the_camera_delay_is_estimated_from_the_exploration() {
     assert_eq!(log.camera_delay_secs, 0.05);
 }
 
+/// A goal past the envelope's edge: the joint stops at the edge (dead
+/// reckoning from the commands), the run does not reach the goal, and the
+/// guard says how often it slowed a joint.
+#[test]
+fn the_joint_envelope_holds_a_joint_at_its_edge() {
+    let mut rig = Recorder::new(SimConfig {
+        noise_px: 0.3,
+        seed: 4,
+        ..SimConfig::default()
+    });
+    let start = rig.sim.ground_truth().moving_q_rad;
+    let path = [target(&rig.sim, &[start[0] + 0.35, start[1], start[2]])];
+    let edge = start[0] + 0.15;
+    let cfg = ServoConfig {
+        envelope: Some(servo_adaptive::JointEnvelope {
+            low_rad: vec![-3.0, -3.0, -1.0],
+            high_rad: vec![edge, 0.0, 4.0],
+            start_rad: start.clone(),
+        }),
+        waypoint_timeout_secs: 20.0,
+        ..ServoConfig::default()
+    };
+    let mut highest = f64::NEG_INFINITY;
+    let run = follow_path(&mut rig, &path, &cfg, |_, r: &Recorder| {
+        highest = highest.max(r.sim.ground_truth().moving_q_rad[0]);
+        Ok(())
+    });
+    let failure = run.expect_err("the goal lies past the edge");
+    assert!(failure.log.envelope_clamps > 0);
+    assert!(
+        highest <= edge + 0.01,
+        "joint 2 reached {highest} past the edge {edge}"
+    );
+    assert!(highest > edge - 0.05, "joint 2 stopped short: {highest}");
+    // An envelope for the wrong number of joints is refused.
+    let bad = ServoConfig {
+        envelope: Some(servo_adaptive::JointEnvelope {
+            low_rad: vec![-1.0],
+            high_rad: vec![1.0],
+            start_rad: vec![0.0],
+        }),
+        ..ServoConfig::default()
+    };
+    let e = follow_path(&mut rig, &path, &bad, |_, _| Ok(())).expect_err("refused");
+    assert!(e.to_string().contains("envelope"), "{e}");
+}
+
 #[test]
 fn lost_keypoints_stop_the_robot() {
     let mut rig = Recorder::new(SimConfig {
