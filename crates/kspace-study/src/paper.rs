@@ -1180,11 +1180,14 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
     })
 }
 
+/// Lowest and highest commanded position of each moving joint, rad.
+type Range = (Vec<f64>, Vec<f64>);
+
 /// The servo's settings with the joint envelope of a run from a node
 /// whose commanded position is `start` (none without a range or a start).
 fn guarded(
     servo: &ServoConfig,
-    range: Option<&(Vec<f64>, Vec<f64>)>,
+    range: Option<&Range>,
     start: Option<&[f64]>,
 ) -> ServoConfig {
     let envelope = match (range, start) {
@@ -1290,7 +1293,7 @@ fn vision_runs(
     jobs: &[Job],
     exact_success: &[bool],
     worlds: &[World],
-    (envelope, commanded): (Option<&(Vec<f64>, Vec<f64>)>, &[Option<Vec<f64>>]),
+    (envelope, commanded): (Option<&Range>, &[Option<Vec<f64>>]),
     progress: &dyn Progress,
 ) -> Result<VisionResults> {
     let n_kp = nodes.first().map_or(0, |n| n.image.n_keypoints());
