@@ -188,6 +188,11 @@ pub struct StudyConfig {
     /// by this, rad, by dead reckoning from the servo's own commands
     /// ([`servo_adaptive::JointEnvelope`]; `None`: no such guard).
     pub envelope_slack_rad: Option<f64>,
+    /// Tell the planner of the table, as a user draws it into a scene:
+    /// the image below the table's edge in the arm's plane, less a notch
+    /// where the base stands ([`table_obstacles`]). The judge knows the
+    /// table either way.
+    pub table_in_scenes: bool,
 }
 
 /// How wide the planner takes the arm around its keypoint chain.
@@ -221,6 +226,7 @@ impl Default for StudyConfig {
             body: BodyWidth::Measured(200),
             margin_px: Some(10.0),
             envelope_slack_rad: Some(0.1),
+            table_in_scenes: true,
         }
     }
 }
@@ -587,6 +593,8 @@ pub struct Meta {
     /// The joint envelope's slack beyond the collection's range, rad
     /// (`None`: no envelope).
     pub envelope_slack_rad: Option<f64>,
+    /// The planner was told of the table.
+    pub table_in_scenes: bool,
     /// The dataset's checksum.
     pub dataset_checksum: String,
     /// The model's checksum.
@@ -651,7 +659,13 @@ struct World {
 }
 
 impl World {
-    fn load(dir: &Path, name: &str, body_radii_px: &[f64], margin_px: Option<f64>) -> Result<Self> {
+    fn load(
+        dir: &Path,
+        name: &str,
+        body_radii_px: &[f64],
+        margin_px: Option<f64>,
+        table: &[collision_polygon::Obstacle],
+    ) -> Result<Self> {
         let path = dir.join(format!("{name}.json"));
         let mut scene = Scene::load(&path).with_context(|| format!("scene {}", path.display()))?;
         if let Some(m) = margin_px {
@@ -660,9 +674,11 @@ impl World {
                 o.margin_px = None;
             }
         }
+        // The judge has the real table; the planner, the one drawn.
+        let judge = Arc::new(judge_of(&scene)?);
+        scene.obstacles.extend(table.iter().cloned());
         let checker = PolygonChecker::new(&scene, CheckMode::Swept)?
             .with_body_radii(body_radii_px.to_vec())?;
-        let judge = Arc::new(judge_of(&scene)?);
         Ok(Self {
             name: name.to_owned(),
             scene,
@@ -670,6 +686,39 @@ impl World {
             judge,
         })
     }
+}
+
+/// The table as a user draws it into a scene of the default camera: the
+/// image below the table top's edge in the arm's plane of motion, less a
+/// notch of half-width `base_clearance_px` (plus 10 px) around the base,
+/// which stands on it. Two rectangles named "table".
+pub fn table_obstacles(base_clearance_px: f64) -> Vec<collision_polygon::Obstacle> {
+    let camera = hal_panda::SimConfig::default().camera;
+    let (Some(edge), Some(base)) = (
+        camera.project(&nalgebra::Point3::new(0.25, 0.0, 0.0)),
+        camera.project(&nalgebra::Point3::origin()),
+    ) else {
+        return Vec::new();
+    };
+    let (w, h) = (
+        f64::from(camera.intrinsics().width),
+        f64::from(camera.intrinsics().height),
+    );
+    let notch = base_clearance_px + 10.0;
+    let (top, bottom) = (edge[1], h + 200.0);
+    [(-200.0, base[0] - notch), (base[0] + notch, w + 200.0)]
+        .into_iter()
+        .filter(|(a, b)| b > a)
+        .map(|(a, b)| collision_polygon::Obstacle {
+            shape: collision_polygon::Shape::Rectangle {
+                center: [(a + b) / 2.0, (top + bottom) / 2.0],
+                size: [b - a, bottom - top],
+                angle_deg: 0.0,
+            },
+            margin_px: None,
+            name: Some("table".into()),
+        })
+        .collect()
 }
 
 struct Setup<'a> {
@@ -881,11 +930,19 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
             r
         }
     };
+    let table = if cfg.table_in_scenes {
+        table_obstacles(
+            body_radii_px.first().copied().unwrap_or(0.0) + cfg.margin_px.unwrap_or(0.0),
+        )
+    } else {
+        Vec::new()
+    };
     let mut worlds = vec![World::load(
         &inputs.scenes,
         "empty",
         &body_radii_px,
         cfg.margin_px,
+        &table,
     )?];
     for name in SINGLES.iter().chain(&MULTIS).chain(&["shelf"]) {
         worlds.push(World::load(
@@ -893,6 +950,7 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
             name,
             &body_radii_px,
             cfg.margin_px,
+            &table,
         )?);
     }
     let world_of = |name: &str| worlds.iter().position(|w| w.name == name).unwrap_or(0);
@@ -1156,6 +1214,7 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
         body_radii_px,
         margin_px: cfg.margin_px,
         envelope_slack_rad: cfg.envelope_slack_rad,
+        table_in_scenes: cfg.table_in_scenes,
         dataset_checksum: format!("{:016x}", ds.checksum()),
         model_checksum: format!("{:016x}", learned.checksum()),
         secs: t_all.elapsed().as_secs_f64(),
@@ -1185,11 +1244,7 @@ type Range = (Vec<f64>, Vec<f64>);
 
 /// The servo's settings with the joint envelope of a run from a node
 /// whose commanded position is `start` (none without a range or a start).
-fn guarded(
-    servo: &ServoConfig,
-    range: Option<&Range>,
-    start: Option<&[f64]>,
-) -> ServoConfig {
+fn guarded(servo: &ServoConfig, range: Option<&Range>, start: Option<&[f64]>) -> ServoConfig {
     let envelope = match (range, start) {
         (Some((lo, hi)), Some(start)) => Some(servo_adaptive::JointEnvelope {
             low_rad: lo.clone(),

@@ -176,6 +176,10 @@ pub fn markdown(study: &Study) -> String {
                 "; the servo kept the joints within {r} rad of the range the collection commanded (dead reckoning from its commands)"
             ),
             None => "; no joint envelope".to_owned(),
+        } + if m.table_in_scenes {
+            "; every scene also holds the table as drawn in the image (below its edge in the arm's plane, less a notch around the base)"
+        } else {
+            "; the planner was not told of the table"
         }
     );
 

@@ -181,6 +181,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         thin_arm: false,
         margin_px: None,
         no_envelope: false,
+        no_table: false,
     })?;
     println!(
         "demo finished in {:.1} s; report: {}/report.md",

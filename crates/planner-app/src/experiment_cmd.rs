@@ -101,6 +101,11 @@ pub struct ExperimentArgs {
     /// reckoning from its own commands).
     #[arg(long)]
     pub no_envelope: bool,
+    /// Leave the table out of the scenes the planner sees (by default each
+    /// holds it as a user draws it: the image below the table's edge, less
+    /// a notch around the base; the judge knows the table either way).
+    #[arg(long)]
+    pub no_table: bool,
 }
 
 /// Progress bars, one a stage.
@@ -177,6 +182,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
             (None, true) => None,
             (None, false) => StudyConfig::default().margin_px,
         },
+        table_in_scenes: !a.no_table,
         envelope_slack_rad: if a.no_envelope {
             None
         } else {
