@@ -1638,6 +1638,29 @@ mod tests {
         assert!((c.paths.rad_per_1000_px - 2.0).abs() < 1e-12);
     }
 
+    /// The drawn table: below row ~405 (the table top in the arm's plane),
+    /// with a notch around the base, which it leaves free.
+    #[test]
+    fn the_table_is_drawn_below_its_edge_around_the_base() {
+        let table = table_obstacles(50.0);
+        assert_eq!(table.len(), 2);
+        let scene = Scene {
+            image_size: [640, 480],
+            safety_margin_px: 0.0,
+            obstacles: table,
+        };
+        let checker = PolygonChecker::new(&scene, CheckMode::Swept).expect("valid");
+        let at = |p: [f64; 2], q: [f64; 2]| {
+            checker.state_hits(&ImageState::new(&[p, q]).expect("state"), 0.0)
+        };
+        // Just above the edge: clear; just below, left and right: the
+        // table; the base's own column: the notch.
+        assert!(!at([20.0, 400.0], [600.0, 400.0]));
+        assert!(at([20.0, 410.0], [30.0, 410.0]));
+        assert!(at([600.0, 410.0], [610.0, 410.0]));
+        assert!(!at([232.0, 470.0], [232.0, 300.0]));
+    }
+
     #[test]
     fn table2_compares_pairs_every_roadmap_connected() {
         let row = |j: Option<f64>, l: Option<f64>, i: Option<f64>| {
