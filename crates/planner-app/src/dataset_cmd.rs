@@ -31,6 +31,17 @@ pub enum DatasetCommand {
     },
     /// Import a dataset from our JSON export or a KPDataGenerator folder.
     Import(ImportArgs),
+    /// Measure the arm's radius around each segment of its keypoint chain
+    /// from silhouettes of the dataset's poses, rendered by the simulator
+    /// (a simulated dataset, with recorded joint angles), for `plan` and
+    /// `run --body-radii-px`.
+    BodyWidth {
+        /// Dataset folder (or file).
+        data: PathBuf,
+        /// Poses to render (evenly spread over the nodes).
+        #[arg(long, default_value_t = 200)]
+        frames: usize,
+    },
 }
 
 #[derive(Debug, Args)]
@@ -102,6 +113,26 @@ impl CollectArgs {
 pub fn run(cmd: DatasetCommand) -> Result<()> {
     match cmd {
         DatasetCommand::Collect(a) => collect_cmd(&a),
+        DatasetCommand::BodyWidth { data, frames } => {
+            let ds = Dataset::load(&data)?;
+            let nodes = ds.node_samples();
+            if nodes.iter().any(|n| n.joints_rad.is_none()) {
+                bail!(
+                    "{}: measuring the arm's width renders its poses, which needs recorded joint angles (a simulated dataset); on a real camera, measure the silhouettes with collision_polygon::body_radii_from_mask",
+                    data.display()
+                );
+            }
+            let radii = kspace_study::body::measure_body_radii(&nodes, frames)?;
+            let list: Vec<String> = radii.iter().map(|r| format!("{r:.0}")).collect();
+            println!(
+                "the arm's radius around each of its {} chain segments, from {} pictures: {} px",
+                radii.len(),
+                frames.min(nodes.len()),
+                list.join(", ")
+            );
+            println!("--body-radii-px {}", list.join(","));
+            Ok(())
+        }
         DatasetCommand::Info { data } => {
             let ds = Dataset::load(&data)?;
             print_summary(&ds);

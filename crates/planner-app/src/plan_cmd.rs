@@ -58,6 +58,13 @@ pub struct PlanArgs {
     /// The edge test.
     #[arg(long, value_enum, default_value_t = CheckKind::Swept)]
     pub check: CheckKind,
+    /// The arm's radius around each segment of its keypoint chain, pixels
+    /// (comma-separated, one a segment; `dataset body-width` measures them):
+    /// every obstacle grows by its margin plus the segment's radius, so the
+    /// whole arm, not only the chain, keeps clear. Default: a chain of zero
+    /// width.
+    #[arg(long, value_delimiter = ',')]
+    pub body_radii_px: Vec<f64>,
 }
 
 /// One waypoint of a path file.
@@ -126,7 +133,8 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
     let start = endpoint(&a.start, &rm).context("--start")?;
     let goal = endpoint(&a.goal, &rm).context("--goal")?;
-    let checker = PolygonChecker::new(&scene, a.check.into())?;
+    let checker =
+        PolygonChecker::new(&scene, a.check.into())?.with_body_radii(a.body_radii_px.clone())?;
     let t = Instant::now();
     let path = rm.query(
         &start,

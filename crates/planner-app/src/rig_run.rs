@@ -48,7 +48,8 @@ pub fn run(a: &RunArgs) -> Result<()> {
         );
     }
     let scene = Scene::load(&a.scene)?;
-    let checker = PolygonChecker::new(&scene, a.check.into())?;
+    let checker =
+        PolygonChecker::new(&scene, a.check.into())?.with_body_radii(a.body_radii_px.clone())?;
     let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
     let detecting = a.devices.keypoint_camera(rm.n_keypoints())?;
     // Misses, strays and occlusions: filled from the roadmap's states.

@@ -72,6 +72,13 @@ pub struct RunArgs {
     /// The edge test used for planning.
     #[arg(long, value_enum, default_value_t = CheckKind::Swept)]
     pub check: CheckKind,
+    /// The arm's radius around each segment of its keypoint chain, pixels
+    /// (comma-separated, one a segment; `dataset body-width` measures them):
+    /// every obstacle grows by its margin plus the segment's radius, so the
+    /// whole arm, not only the chain, keeps clear. Default: a chain of zero
+    /// width.
+    #[arg(long, value_delimiter = ',')]
+    pub body_radii_px: Vec<f64>,
     /// Write the error log (CSV).
     #[arg(long)]
     pub log: Option<PathBuf>,
@@ -151,7 +158,8 @@ pub fn run(a: &RunArgs) -> Result<()> {
     };
     let rm = crate::common::load_roadmap(&a.roadmap)?;
     let scene = Scene::load(&a.scene)?;
-    let checker = PolygonChecker::new(&scene, a.check.into())?;
+    let checker =
+        PolygonChecker::new(&scene, a.check.into())?.with_body_radii(a.body_radii_px.clone())?;
     for id in [start, a.goal] {
         if id >= rm.n_nodes() {
             bail!(

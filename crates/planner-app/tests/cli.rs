@@ -100,6 +100,54 @@ fn collect_build_plan_run_and_export() {
     assert!(path["planning_secs"].as_f64().is_some());
     assert!(std::fs::metadata(d("plan.png")).expect("png").len() > 1000);
 
+    // The arm's width: measured from the small dataset's poses, then the
+    // same plan with a far too wide arm finds the start in collision.
+    let out = ok(&["dataset", "body-width", &d("ds"), "--frames", "20"]);
+    let flag = out
+        .lines()
+        .find_map(|l| l.strip_prefix("--body-radii-px "))
+        .expect("the flag to pass on");
+    assert_eq!(flag.split(',').count(), 8, "{out}");
+    assert!(
+        flag.split(',')
+            .all(|r| r.parse::<f64>().is_ok_and(|r| r > 0.0)),
+        "{out}"
+    );
+    let plan_with = |radii: &str| {
+        let wide = d("wide.json");
+        let rm = d("image.kspr");
+        let sc = scene("rectangle");
+        app(&[
+            "plan",
+            "--roadmap",
+            &rm,
+            "--scene",
+            &sc,
+            "--start",
+            "3",
+            "--goal",
+            "400",
+            "--out",
+            &wide,
+            "--body-radii-px",
+            radii,
+        ])
+    };
+    let measured = plan_with(flag);
+    let wide = plan_with("400,400,400,400,400,400,400,400");
+    assert!(
+        !wide.status.success(),
+        "a 400 px arm cannot clear the box (the measured one: {})",
+        measured.status
+    );
+    let bad = plan_with("5,-1");
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("body radius"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+
     // A state file as the goal.
     let goal = serde_json::json!({"keypoints": path["waypoints"].as_array().expect("array").last().expect("last")["keypoints"]});
     std::fs::write(d("goal.json"), goal.to_string()).expect("write");
