@@ -511,18 +511,9 @@ pub struct Skipped {
 /// A vision run beside its run on exact keypoints.
 #[derive(Debug, Clone, Serialize)]
 pub struct VisionRecord {
-    /// The trial.
-    pub seed: u64,
-    /// Its table.
-    pub group: Group,
-    /// Its scene.
-    pub scene: String,
-    /// Start node.
-    pub start: usize,
-    /// Goal node.
-    pub goal: usize,
-    /// The roadmap.
-    pub method: Method,
+    /// Its trial: the index of the exact-keypoint run in
+    /// [`Study::trials`] (seed, scene, start, goal, roadmap).
+    pub trial: usize,
     /// The same path on exact keypoints succeeded.
     pub exact_success: bool,
     /// Through the camera, it succeeded.
@@ -1407,15 +1398,9 @@ fn vision_runs(
         .iter()
         .zip(outcomes)
         .map(|(job, o)| {
-            let r = &records[job.trial];
             let failure = o.failure_reason();
             VisionRecord {
-                seed: r.seed,
-                group: r.group,
-                scene: r.scene.clone(),
-                start: r.start,
-                goal: r.goal,
-                method: r.method,
+                trial: job.trial,
                 exact_success: exact_success[job.trial],
                 vision_success: o.success,
                 failure_kind: failure.as_deref().map(failure_kind),

@@ -426,7 +426,12 @@ pub fn markdown(study: &Study) -> String {
                     let rs: Vec<_> = v
                         .runs
                         .iter()
-                        .filter(|x| x.group == g && x.method == m)
+                        .filter(|x| {
+                            study
+                                .trials
+                                .get(x.trial)
+                                .is_some_and(|t| t.group == g && t.method == m)
+                        })
                         .collect();
                     let ok = rs
                         .iter()
