@@ -26,7 +26,7 @@ mod control;
 mod jacobian;
 pub mod score;
 
-pub use apf::{ApfConfig, ObstacleField, follow_apf};
+pub use apf::{ApfConfig, ObstacleField, desired_change, follow_apf};
 pub use config::{JointEnvelope, ServoConfig};
 pub use control::{RunLog, ServoFailure, StepLog, follow_path, saturate};
 pub use jacobian::JacobianEstimator;
