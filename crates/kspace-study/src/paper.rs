@@ -1355,15 +1355,10 @@ fn vision_runs(
                 && matches!(r.method, Method::Learned | Method::Image)
         })
         .collect();
-    let states: Arc<[ImageState]> = nodes
-        .iter()
-        .map(|n| n.image.clone())
-        .collect::<Vec<_>>()
-        .into();
     let vision = Vision {
         detector: v.detector.clone(),
         min_confidence: v.min_confidence,
-        track_states: Some(states.to_vec()),
+        track_states: Some(nodes.iter().map(|n| n.image.clone()).collect()),
         tracker: metric_image::TrackerConfig::default(),
         render: hal_panda::render::RenderConfig {
             seed: cfg.seeds[0],

@@ -272,8 +272,16 @@ pub fn simulate_with(
     if opts.judge.is_some() {
         sim.record_trail();
     }
-    let judge = opts.judge.as_deref();
     let interrupt = opts.interrupt.clone().unwrap_or_default();
+    let run = Drive {
+        q0: q0.as_slice(),
+        path,
+        checker,
+        controller,
+        cfg,
+        dry_run_secs: None,
+        judge: opts.judge.as_deref(),
+    };
     if let Some(v) = &opts.vision {
         if opts.dry_run_secs.is_some() {
             bail!(
@@ -294,201 +302,178 @@ pub fn simulate_with(
         return match &v.track_states {
             Some(states) => {
                 let tracker = Tracker::new(states, v.tracker.clone())?;
-                drive(
-                    &mut Interruptible::new(TrackedCamera::new(camera, tracker)?, interrupt),
-                    q0.as_slice(),
-                    path,
-                    checker,
-                    controller,
-                    cfg,
-                    None,
-                    judge,
-                )
+                run.on(&mut Interruptible::new(
+                    TrackedCamera::new(camera, tracker)?,
+                    interrupt,
+                ))
             }
-            None => drive(
-                &mut Interruptible::new(camera, interrupt),
-                q0.as_slice(),
-                path,
-                checker,
-                controller,
-                cfg,
-                None,
-                judge,
-            ),
+            None => run.on(&mut Interruptible::new(camera, interrupt)),
         };
     }
     match (opts.dry_run_secs, &opts.track_exact) {
-        (Some(secs), _) => drive(
-            &mut Interruptible::new(DryRun::new(sim), interrupt),
-            q0.as_slice(),
-            path,
-            checker,
-            controller,
-            cfg,
-            Some(secs),
-            judge,
-        ),
+        (Some(secs), _) => Drive {
+            dry_run_secs: Some(secs),
+            ..run
+        }
+        .on(&mut Interruptible::new(DryRun::new(sim), interrupt)),
         (None, Some((states, tcfg))) => {
             let tracked = TrackedCamera::new(sim, Tracker::new(states, tcfg.clone())?)?;
-            drive(
-                &mut Interruptible::new(tracked, interrupt),
-                q0.as_slice(),
-                path,
-                checker,
-                controller,
-                cfg,
-                None,
-                judge,
-            )
+            run.on(&mut Interruptible::new(tracked, interrupt))
         }
-        (None, None) => drive(
-            &mut Interruptible::new(sim, interrupt),
-            q0.as_slice(),
-            path,
-            checker,
-            controller,
-            cfg,
-            None,
-            judge,
-        ),
+        (None, None) => run.on(&mut Interruptible::new(sim, interrupt)),
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn drive<R: VelocityRobot + KeypointCamera + SimAccess>(
-    rig: &mut R,
-    q0: &[f64],
-    path: &[ImageState],
-    checker: &PolygonChecker,
+/// What a run drives, whichever wrappers stand around the simulator.
+#[derive(Clone, Copy)]
+struct Drive<'a> {
+    q0: &'a [f64],
+    path: &'a [ImageState],
+    checker: &'a PolygonChecker,
     controller: Controller,
-    cfg: &ServoConfig,
+    cfg: &'a ServoConfig,
+    /// Rehearse for this long: commands checked and logged, never sent.
     dry_run_secs: Option<f64>,
-    judge: Option<&Judge>,
-) -> Result<RunOutcome> {
-    let mut executed = Vec::new();
-    let mut collided = false;
-    // The 3-D judge's place in the simulator's trail and its clearance there.
-    let mut judged = 0usize;
-    let mut end_clearance: Option<f64> = None;
-    let mut min_clearance = judge.map_or(f64::NAN, |_| f64::INFINITY);
-    let mut nearest = String::new();
-    let mut joint_len = 0.0;
-    let mut last_q = q0.to_vec();
-    let mut truths: Vec<Option<ImageState>> = Vec::new();
-    let mut true_joints: Vec<Vec<f64>> = Vec::new();
-    let mut judge = |step: &servo_adaptive::StepLog, rig: &R| -> Result<(), ServoError> {
-        let sim = rig.sim();
-        let truth = sim.ground_truth();
-        if let Some(judge) = judge {
-            let trail = sim.trail();
-            let from = judged.saturating_sub(1);
-            if trail.len() > from {
-                let sweep = judge.sweep(&trail[from..], end_clearance.filter(|_| judged > 0));
-                judged = trail.len();
-                end_clearance = Some(sweep.end_clearance_m);
-                if sweep.min_clearance.distance_m < min_clearance {
-                    min_clearance = sweep.min_clearance.distance_m;
-                    nearest = format!(
-                        "{} - {}",
-                        sweep.min_clearance.part, sweep.min_clearance.body
-                    );
-                }
-                if let Some(c) = sweep.contact {
-                    collided = true;
-                    min_clearance = 0.0;
-                    nearest = format!("{} - {}", c.part, c.body);
-                    let what = if c.body == "table" {
-                        "the table".to_owned()
-                    } else {
-                        format!("obstacle {:?}", c.body)
-                    };
-                    return Err(ServoError::Device(format!(
-                        "the arm's {} touched {what} (3-D ground truth)",
-                        c.part
-                    )));
+    judge: Option<&'a Judge>,
+}
+
+impl Drive<'_> {
+    /// Runs the controller on `rig`, judged from the simulator inside it.
+    fn on<R: VelocityRobot + KeypointCamera + SimAccess>(self, rig: &mut R) -> Result<RunOutcome> {
+        let Self {
+            q0,
+            path,
+            checker,
+            controller,
+            cfg,
+            dry_run_secs,
+            judge,
+        } = self;
+        let mut executed = Vec::new();
+        let mut collided = false;
+        // The 3-D judge's place in the simulator's trail and its clearance there.
+        let mut judged = 0usize;
+        let mut end_clearance: Option<f64> = None;
+        let mut min_clearance = judge.map_or(f64::NAN, |_| f64::INFINITY);
+        let mut nearest = String::new();
+        let mut joint_len = 0.0;
+        let mut last_q = q0.to_vec();
+        let mut truths: Vec<Option<ImageState>> = Vec::new();
+        let mut true_joints: Vec<Vec<f64>> = Vec::new();
+        let mut judge = |step: &servo_adaptive::StepLog, rig: &R| -> Result<(), ServoError> {
+            let sim = rig.sim();
+            let truth = sim.ground_truth();
+            if let Some(judge) = judge {
+                let trail = sim.trail();
+                let from = judged.saturating_sub(1);
+                if trail.len() > from {
+                    let sweep = judge.sweep(&trail[from..], end_clearance.filter(|_| judged > 0));
+                    judged = trail.len();
+                    end_clearance = Some(sweep.end_clearance_m);
+                    if sweep.min_clearance.distance_m < min_clearance {
+                        min_clearance = sweep.min_clearance.distance_m;
+                        nearest = format!(
+                            "{} - {}",
+                            sweep.min_clearance.part, sweep.min_clearance.body
+                        );
+                    }
+                    if let Some(c) = sweep.contact {
+                        collided = true;
+                        min_clearance = 0.0;
+                        nearest = format!("{} - {}", c.part, c.body);
+                        let what = if c.body == "table" {
+                            "the table".to_owned()
+                        } else {
+                            format!("obstacle {:?}", c.body)
+                        };
+                        return Err(ServoError::Device(format!(
+                            "the arm's {} touched {what} (3-D ground truth)",
+                            c.part
+                        )));
+                    }
                 }
             }
-        }
-        joint_len += truth
-            .moving_q_rad
-            .iter()
-            .zip(&last_q)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        last_q.clone_from(&truth.moving_q_rad);
-        true_joints.push(truth.moving_q_rad.clone());
-        let points: Option<Vec<[f64; 2]>> =
-            sim.project_keypoints(&truth.q_rad).into_iter().collect();
-        let state = points.and_then(|p| ImageState::new(&p).ok());
-        truths.push(state.clone());
-        if let Some(state) = state {
-            if checker.state_hits_bare(&state) {
-                collided = true;
-                executed.push(state);
-                return Err(ServoError::Device(
+            joint_len += truth
+                .moving_q_rad
+                .iter()
+                .zip(&last_q)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            last_q.clone_from(&truth.moving_q_rad);
+            true_joints.push(truth.moving_q_rad.clone());
+            let points: Option<Vec<[f64; 2]>> =
+                sim.project_keypoints(&truth.q_rad).into_iter().collect();
+            let state = points.and_then(|p| ImageState::new(&p).ok());
+            truths.push(state.clone());
+            if let Some(state) = state {
+                if checker.state_hits_bare(&state) {
+                    collided = true;
+                    executed.push(state);
+                    return Err(ServoError::Device(
                     "the arm's keypoint chain touched an obstacle in the image (simulator ground truth)".into(),
                 ));
+                }
+                executed.push(state);
             }
-            executed.push(state);
-        }
-        if let Some(j) = truth.first_limit_joint {
-            return Err(ServoError::Device(format!(
-                "Panda joint {} hit its position limit (simulator ground truth)",
-                j + 1
-            )));
-        }
-        if let Some(secs) = dry_run_secs
-            && step.t_secs >= secs
-        {
-            return Err(ServoError::Device(format!(
-                "{DRY_RUN_ENDED} after {secs} s"
-            )));
-        }
-        Ok(())
-    };
-    let result = match controller {
-        Controller::Servo => follow_path(rig, path, cfg, &mut judge),
-        Controller::Apf => {
-            let goal = path.last().context("empty path")?;
-            follow_apf(
-                rig,
-                goal,
-                &Field(checker),
-                cfg,
-                &ApfConfig::default(),
-                &mut judge,
-            )
-        }
-    };
-    let hit_joint_limit = rig.sim().ground_truth().hit_joint_limit;
-    let (log, failure) = match result {
-        Ok(log) => (log, None),
-        Err(f) => (f.log, Some(f.error.to_string())),
-    };
-    let final_error_px = log
-        .steps
-        .iter()
-        .rev()
-        .find(|s| !s.error.is_empty())
-        .map_or(f64::NAN, |s| s.error_px);
-    Ok(RunOutcome {
-        success: failure.is_none() && log.succeeded() && !collided && !hit_joint_limit,
-        failure,
-        seeing: SeeingError::of(&log, &truths),
-        metrics: score::score(&log, cfg.rate_hz),
-        final_error_px,
-        waypoints_reached: log.reached_secs.len(),
-        waypoints: log.n_waypoints,
-        executed_joint_rad: joint_len,
-        collided,
-        min_clearance_m: min_clearance,
-        nearest,
-        hit_joint_limit,
-        log,
-        executed,
-        true_joints_rad: true_joints,
-    })
+            if let Some(j) = truth.first_limit_joint {
+                return Err(ServoError::Device(format!(
+                    "Panda joint {} hit its position limit (simulator ground truth)",
+                    j + 1
+                )));
+            }
+            if let Some(secs) = dry_run_secs
+                && step.t_secs >= secs
+            {
+                return Err(ServoError::Device(format!(
+                    "{DRY_RUN_ENDED} after {secs} s"
+                )));
+            }
+            Ok(())
+        };
+        let result = match controller {
+            Controller::Servo => follow_path(rig, path, cfg, &mut judge),
+            Controller::Apf => {
+                let goal = path.last().context("empty path")?;
+                follow_apf(
+                    rig,
+                    goal,
+                    &Field(checker),
+                    cfg,
+                    &ApfConfig::default(),
+                    &mut judge,
+                )
+            }
+        };
+        let hit_joint_limit = rig.sim().ground_truth().hit_joint_limit;
+        let (log, failure) = match result {
+            Ok(log) => (log, None),
+            Err(f) => (f.log, Some(f.error.to_string())),
+        };
+        let final_error_px = log
+            .steps
+            .iter()
+            .rev()
+            .find(|s| !s.error.is_empty())
+            .map_or(f64::NAN, |s| s.error_px);
+        Ok(RunOutcome {
+            success: failure.is_none() && log.succeeded() && !collided && !hit_joint_limit,
+            failure,
+            seeing: SeeingError::of(&log, &truths),
+            metrics: score::score(&log, cfg.rate_hz),
+            final_error_px,
+            waypoints_reached: log.reached_secs.len(),
+            waypoints: log.n_waypoints,
+            executed_joint_rad: joint_len,
+            collided,
+            min_clearance_m: min_clearance,
+            nearest,
+            hit_joint_limit,
+            log,
+            executed,
+            true_joints_rad: true_joints,
+        })
+    }
 }
 
 /// How a dry run's own end is worded in its failure reason.

@@ -126,6 +126,8 @@ pub struct Split {
     pub test: Vec<usize>,
     /// Pairs whose frames lie in blocks of different splits.
     pub dropped: usize,
+    /// Frames per block, as used (fewer than asked for a short recording).
+    pub block_frames: usize,
 }
 
 /// Splits pairs by the frames they join: the recording's frames, in
@@ -161,7 +163,10 @@ pub fn split_by_frames(
             0
         };
     }
-    let mut split = Split::default();
+    let mut split = Split {
+        block_frames: block,
+        ..Split::default()
+    };
     for (i, [a, b]) in frames.iter().enumerate() {
         match (which[a / block], which[b / block]) {
             (0, 0) => split.train.push(i),
@@ -470,26 +475,15 @@ pub fn train(
         if s.train.len() < 2 || s.val.is_empty() || s.test.is_empty() {
             return Err(LearnedError::Training(format!(
                 "splitting by frame blocks of {} left {} training, {} validation and {} test pairs ({} dropped): record more frames or use smaller blocks",
-                cfg.split_block_frames,
+                s.block_frames,
                 s.train.len(),
                 s.val.len(),
                 s.test.len(),
                 s.dropped
             )));
         }
-        (
-            idx(s.train),
-            idx(s.val),
-            idx(s.test),
-            s.dropped,
-            format!(
-                "frame blocks of {}",
-                effective_block(
-                    cfg.split_block_frames,
-                    set.frames.iter().flatten().max().map_or(0, |&f| f + 1)
-                )
-            ),
-        )
+        let split_by = format!("frame blocks of {}", s.block_frames);
+        (idx(s.train), idx(s.val), idx(s.test), s.dropped, split_by)
     };
     let n_train = train_idx.len();
     let (train_idx, val_idx, test_idx) = (&train_idx[..], &val_idx[..], &test_idx[..]);

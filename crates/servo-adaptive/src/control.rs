@@ -217,7 +217,14 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
         let dt = self.cfg.dt_secs();
         let n = self.rig.n_joints();
         let mut d = DVector::zeros(n);
-        for (t0, qdot) in &self.commands {
+        // The commands are in time order and the spans asked for lie near
+        // the end (every frame asks twice): skip those ended before `from`.
+        let first = self
+            .commands
+            .iter()
+            .rposition(|(t0, _)| t0 + dt <= from)
+            .map_or(0, |i| i + 1);
+        for (t0, qdot) in &self.commands[first..] {
             let overlap = (to.min(t0 + dt) - from.max(*t0)).max(0.0);
             if overlap > 0.0 {
                 d += qdot * overlap;
@@ -294,11 +301,16 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
     /// `delay_secs` before it arrived): a longer baseline against the same
     /// detection noise, and commands paired with the motion they caused.
     fn learn(&mut self, s: &DVector<f64>) {
-        let stride = self.cfg.jacobian_stride.max(1);
-        self.seen.push_back((self.t_secs, s.clone()));
         if self.init_frames.len() < self.cfg.init_steps {
             self.init_frames.push((self.t_secs, s.clone()));
         }
+        self.learn_at(self.t_secs, s);
+    }
+
+    /// [`Self::learn`] for a frame that arrived at loop time `t`.
+    fn learn_at(&mut self, t: f64, s: &DVector<f64>) {
+        let stride = self.cfg.jacobian_stride.max(1);
+        self.seen.push_back((t, s.clone()));
         if self.seen.len() <= stride {
             return;
         }
@@ -306,7 +318,7 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
             return;
         };
         let ds = s - &s_start;
-        let dq = self.displacement(t_start - self.delay_secs, self.t_secs - self.delay_secs);
+        let dq = self.displacement(t_start - self.delay_secs, t - self.delay_secs);
         self.est.push(dq, ds);
     }
 
@@ -409,12 +421,10 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
             self.est.flush();
             self.seen.clear();
             for (t, s) in &frames {
-                let now = self.t_secs;
-                self.t_secs = *t;
-                self.learn(s);
-                self.t_secs = now;
+                self.learn_at(*t, s);
             }
             self.seen.clear();
+            // Kept full, so later frames are not taken for exploration.
             self.init_frames = frames;
         }
         Ok(())
