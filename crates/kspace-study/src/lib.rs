@@ -13,6 +13,7 @@
 
 pub mod body;
 pub mod paper;
+pub mod queries;
 pub mod report;
 pub mod sim_run;
 pub mod stats;

@@ -642,11 +642,11 @@ fn joint_dist(a: &Sample, b: &Sample) -> f64 {
 }
 
 /// A scene with its image-space checker and its 3-D judge.
-struct World {
-    name: String,
-    scene: Scene,
-    checker: PolygonChecker,
-    judge: Arc<Judge>,
+pub(crate) struct World {
+    pub(crate) name: String,
+    pub(crate) scene: Scene,
+    pub(crate) checker: PolygonChecker,
+    pub(crate) judge: Arc<Judge>,
 }
 
 impl World {
@@ -808,12 +808,12 @@ impl Setup<'_> {
 }
 
 /// One trial to plan and servo.
-struct Trial {
-    seed: u64,
-    group: Group,
-    world: usize,
-    start: usize,
-    goal: usize,
+pub(crate) struct Trial {
+    pub(crate) seed: u64,
+    pub(crate) group: Group,
+    pub(crate) world: usize,
+    pub(crate) start: usize,
+    pub(crate) goal: usize,
 }
 
 /// A run to make: a trial's method, its path (APF: the goal alone).
@@ -826,20 +826,27 @@ struct Job {
     seed: u64,
 }
 
-/// Runs the study. See the [module docs](self).
-///
-/// # Errors
-/// On unreadable inputs, a dataset without joint angles, a scene where no
-/// trial can be drawn, or a bad configuration; a run's own failure is a
-/// result, not an error.
-pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Result<Study> {
-    if cfg.seeds.is_empty() {
-        bail!("the study needs at least one seed");
-    }
-    if !(1..=16).contains(&cfg.workers) {
-        bail!("workers {} must lie in 1..=16", cfg.workers);
-    }
-    let t_all = Instant::now();
+/// The study's inputs made ready: roadmaps, scenes, pairs and trials.
+pub(crate) struct Prepared {
+    pub(crate) learned: LearnedMetric,
+    pub(crate) nodes: Vec<Sample>,
+    pub(crate) roadmaps: Vec<(RoadmapKind, Roadmap<Sample>)>,
+    pub(crate) build_secs: BTreeMap<RoadmapKind, f64>,
+    pub(crate) learned_exact: Option<ExactLearned>,
+    pub(crate) body_radii_px: Vec<f64>,
+    pub(crate) worlds: Vec<World>,
+    pub(crate) table2_pairs: Vec<(usize, usize)>,
+    pub(crate) trials: Vec<Trial>,
+    pub(crate) skipped: Vec<Skipped>,
+}
+
+/// Builds the study's roadmaps and scenes and draws its pairs and trials:
+/// everything before the first plan.
+pub(crate) fn prepare(
+    cfg: &StudyConfig,
+    inputs: &Inputs,
+    progress: &dyn Progress,
+) -> Result<Prepared> {
     let ds = &inputs.dataset;
     let learned = LearnedMetric::load(&inputs.model, ds.meta().n_keypoints)?;
     let nodes = ds.node_samples();
@@ -850,33 +857,6 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
     }
     cfg.servo
         .validate(nodes.first().map_or(0, |n| n.image.n_keypoints()))?;
-    // The range the collection commanded, and each node's place in it.
-    let commanded: Vec<Option<Vec<f64>>> = ds
-        .node_frames()
-        .iter()
-        .map(|&i| {
-            ds.frames()[i]
-                .commanded_rad
-                .as_ref()
-                .map(|q| q.as_slice().to_vec())
-        })
-        .collect();
-    let envelope_range = cfg.envelope_slack_rad.and_then(|slack| {
-        let all: Vec<&[f64]> = ds
-            .frames()
-            .iter()
-            .filter_map(|f| f.commanded_rad.as_ref().map(|q| q.as_slice()))
-            .collect();
-        let n = all.first()?.len();
-        let lo: Vec<f64> = (0..n)
-            .map(|j| all.iter().map(|q| q[j]).fold(f64::INFINITY, f64::min) - slack)
-            .collect();
-        let hi: Vec<f64> = (0..n)
-            .map(|j| all.iter().map(|q| q[j]).fold(f64::NEG_INFINITY, f64::max) + slack)
-            .collect();
-        Some((lo, hi))
-    });
-
     progress.stage("building the joint, learned and image roadmaps", 3);
     let mut roadmaps = Vec::new();
     let mut build_secs = BTreeMap::new();
@@ -904,11 +884,6 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
         })
     } else {
         None
-    };
-    let setup = Setup {
-        nodes: &nodes,
-        roadmaps: &roadmaps,
-        learned: &learned,
     };
 
     let body_radii_px = match &cfg.body {
@@ -963,33 +938,19 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
             .is_some_and(|tip| tip[0] > front_px + 5.0)
     };
 
-    // Table II and the trials, seed by seed.
-    progress.stage(
-        "table II: obstacle-free queries",
-        cfg.seeds.len() * cfg.table2_pairs,
-    );
-    let mut t2_lengths: Vec<BTreeMap<RoadmapKind, Option<f64>>> = Vec::new();
+    let setup = Setup {
+        nodes: &nodes,
+        roadmaps: &roadmaps,
+        learned: &learned,
+    };
+    // Table II's pairs and the trials, seed by seed.
+    let mut table2_pairs = Vec::new();
     let mut trials = Vec::new();
     let mut skipped = Vec::new();
     for &seed in &cfg.seeds {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         for _ in 0..cfg.table2_pairs {
-            let (s, g) = setup.pick(&worlds[0], false, &mut rng, &|_| true)?;
-            let mut row = BTreeMap::new();
-            for kind in RoadmapKind::ALL {
-                let (p, _) = setup.plan(kind, s, g, &worlds[0].checker);
-                row.insert(
-                    kind,
-                    p.ok().map(|p| {
-                        p.states
-                            .windows(2)
-                            .map(|w| joint_dist(&w[0], &w[1]))
-                            .sum::<f64>()
-                    }),
-                );
-            }
-            t2_lengths.push(row);
-            progress.step();
+            table2_pairs.push(setup.pick(&worlds[0], false, &mut rng, &|_| true)?);
         }
         let mut add =
             |group: Group, world: usize, rng: &mut ChaCha8Rng, ok: &dyn Fn(&Sample) -> bool| {
@@ -1026,6 +987,100 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
             add(Group::Multi, world_of(name), &mut rng, &|_| true)?;
         }
         add(Group::Shelf, shelf, &mut rng, &in_shelf)?;
+    }
+
+    Ok(Prepared {
+        learned,
+        nodes,
+        roadmaps,
+        build_secs,
+        learned_exact,
+        body_radii_px,
+        worlds,
+        table2_pairs,
+        trials,
+        skipped,
+    })
+}
+
+/// Runs the study. See the [module docs](self).
+///
+/// # Errors
+/// On unreadable inputs, a dataset without joint angles, a scene where no
+/// trial can be drawn, or a bad configuration; a run's own failure is a
+/// result, not an error.
+pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Result<Study> {
+    if cfg.seeds.is_empty() {
+        bail!("the study needs at least one seed");
+    }
+    if !(1..=16).contains(&cfg.workers) {
+        bail!("workers {} must lie in 1..=16", cfg.workers);
+    }
+    let t_all = Instant::now();
+    let ds = &inputs.dataset;
+    let Prepared {
+        learned,
+        nodes,
+        roadmaps,
+        build_secs,
+        learned_exact,
+        body_radii_px,
+        worlds,
+        table2_pairs,
+        trials,
+        skipped,
+    } = prepare(cfg, inputs, progress)?;
+    // The range the collection commanded, and each node's place in it.
+    let commanded: Vec<Option<Vec<f64>>> = ds
+        .node_frames()
+        .iter()
+        .map(|&i| {
+            ds.frames()[i]
+                .commanded_rad
+                .as_ref()
+                .map(|q| q.as_slice().to_vec())
+        })
+        .collect();
+    let envelope_range = cfg.envelope_slack_rad.and_then(|slack| {
+        let all: Vec<&[f64]> = ds
+            .frames()
+            .iter()
+            .filter_map(|f| f.commanded_rad.as_ref().map(|q| q.as_slice()))
+            .collect();
+        let n = all.first()?.len();
+        let lo: Vec<f64> = (0..n)
+            .map(|j| all.iter().map(|q| q[j]).fold(f64::INFINITY, f64::min) - slack)
+            .collect();
+        let hi: Vec<f64> = (0..n)
+            .map(|j| all.iter().map(|q| q[j]).fold(f64::NEG_INFINITY, f64::max) + slack)
+            .collect();
+        Some((lo, hi))
+    });
+
+    let setup = Setup {
+        nodes: &nodes,
+        roadmaps: &roadmaps,
+        learned: &learned,
+    };
+
+    progress.stage("table II: obstacle-free queries", table2_pairs.len());
+    let mut t2_lengths: Vec<BTreeMap<RoadmapKind, Option<f64>>> = Vec::new();
+    for &(s, g) in &table2_pairs {
+        let mut row = BTreeMap::new();
+        for kind in RoadmapKind::ALL {
+            let (p, _) = setup.plan(kind, s, g, &worlds[0].checker);
+            row.insert(
+                kind,
+                p.ok().map(|p| {
+                    p.states
+                        .windows(2)
+                        .map(|w| joint_dist(&w[0], &w[1]))
+                        .sum::<f64>()
+                }),
+            );
+        }
+        t2_lengths.push(row);
+        progress.step();
     }
 
     // Plan every trial (the learned metric runs here, on this thread).
@@ -1275,6 +1330,7 @@ fn build(
     let cfg = BuildConfig {
         k,
         bidirectional: true,
+        ..BuildConfig::default()
     };
     let mut info = RoadmapInfo {
         dataset_checksum: Some(ds.checksum()),

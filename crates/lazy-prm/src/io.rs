@@ -18,7 +18,9 @@ use kspace_types::{AsImageState, HasJoints, container};
 use crate::{PrmError, Roadmap};
 
 const MAGIC: &[u8; 8] = b"KSPRMAP\0";
-const VERSION: u32 = 1;
+/// Version 2 added the landmark distances; version 1 files still load
+/// (their landmarks are computed on load).
+const VERSION: u32 = 2;
 
 /// Where a roadmap came from, so a mismatched dataset or model is caught.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -37,6 +39,25 @@ struct RoadmapFile<S> {
     info: RoadmapInfo,
     nodes: Vec<S>,
     edges: Vec<(u32, u32, f64)>,
+    landmarks: Option<LandmarksFile>,
+}
+
+/// Version 1: no landmarks.
+#[derive(Serialize, Deserialize)]
+struct RoadmapFileV1<S> {
+    metric: String,
+    directed: bool,
+    k: usize,
+    info: RoadmapInfo,
+    nodes: Vec<S>,
+    edges: Vec<(u32, u32, f64)>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct LandmarksFile {
+    nodes: Vec<u32>,
+    from: Vec<f64>,
+    to: Option<Vec<f64>>,
 }
 
 impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
@@ -55,6 +76,11 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
                 .edges()
                 .map(|(a, b, w)| (a as u32, b as u32, w))
                 .collect(),
+            landmarks: self.landmarks.as_ref().map(|l| LandmarksFile {
+                nodes: l.nodes.clone(),
+                from: l.from.clone(),
+                to: l.to.clone(),
+            }),
         };
         let payload = bincode::serde::encode_to_vec(&file, bincode::config::standard())
             .expect("a roadmap always encodes: it holds only plain data");
@@ -72,21 +98,31 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
             path: path.to_owned(),
             source,
         })?;
-        let payload =
-            container::decode(&bytes, MAGIC, VERSION).map_err(|source| PrmError::Container {
-                path: path.to_owned(),
-                source,
-            })?;
         let corrupt = |reason: String| PrmError::Corrupt {
             path: path.to_owned(),
             reason,
         };
-        let (file, used): (RoadmapFile<S>, usize) =
-            bincode::serde::decode_from_slice(payload, bincode::config::standard())
-                .map_err(|e| corrupt(e.to_string()))?;
-        if used != payload.len() {
-            return Err(corrupt(format!("{} trailing bytes", payload.len() - used)));
-        }
+        let decode_err = |source| PrmError::Container {
+            path: path.to_owned(),
+            source,
+        };
+        let file: RoadmapFile<S> = match container::decode(&bytes, MAGIC, VERSION) {
+            Ok(payload) => decode_all(payload).map_err(corrupt)?,
+            Err(container::ContainerError::UnsupportedVersion { found: 1, .. }) => {
+                let payload = container::decode(&bytes, MAGIC, 1).map_err(decode_err)?;
+                let v1: RoadmapFileV1<S> = decode_all(payload).map_err(corrupt)?;
+                RoadmapFile {
+                    metric: v1.metric,
+                    directed: v1.directed,
+                    k: v1.k,
+                    info: v1.info,
+                    nodes: v1.nodes,
+                    edges: v1.edges,
+                    landmarks: None,
+                }
+            }
+            Err(source) => return Err(decode_err(source)),
+        };
         let n = file.nodes.len();
         if n == 0 {
             return Err(corrupt("no nodes".into()));
@@ -116,7 +152,16 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
             }
             graph.add_edge(NodeIndex::new(a as usize), NodeIndex::new(b as usize), w);
         }
-        Ok(Self {
+        let landmarks = file.landmarks.map(|l| crate::landmarks::Landmarks {
+            nodes: l.nodes,
+            from: l.from,
+            to: l.to,
+        });
+        if let Some(l) = &landmarks {
+            l.validate(&graph, file.directed)
+                .map_err(|reason| corrupt(format!("landmarks: {reason}")))?;
+        }
+        let mut rm = Self {
             nodes: file.nodes,
             graph,
             metric: file.metric,
@@ -125,8 +170,30 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
             n_keypoints,
             info: file.info,
             insertion_candidates: None,
-        })
+            landmarks,
+        };
+        if rm.landmarks.is_none() && version_of(&bytes) == Some(1) {
+            rm.set_landmarks(crate::DEFAULT_LANDMARKS);
+        }
+        Ok(rm)
     }
+}
+
+/// Decodes a whole bincode payload.
+fn decode_all<T: DeserializeOwned>(payload: &[u8]) -> Result<T, String> {
+    let (value, used): (T, usize) =
+        bincode::serde::decode_from_slice(payload, bincode::config::standard())
+            .map_err(|e| e.to_string())?;
+    if used == payload.len() {
+        Ok(value)
+    } else {
+        Err(format!("{} trailing bytes", payload.len() - used))
+    }
+}
+
+/// The container version written in a file's header.
+fn version_of(bytes: &[u8]) -> Option<u32> {
+    Some(u32::from_le_bytes(bytes.get(8..12)?.try_into().ok()?))
 }
 
 #[derive(Serialize)]
@@ -199,4 +266,171 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), PrmError> {
         path: path.to_owned(),
         source,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use kspace_types::{ImageState, Sample};
+
+    use super::*;
+    use crate::BuildConfig;
+
+    struct Flat;
+
+    impl kspace_types::Metric<Sample> for Flat {
+        fn name(&self) -> &str {
+            "image"
+        }
+        fn is_symmetric(&self) -> bool {
+            true
+        }
+        fn is_true_metric(&self) -> bool {
+            true
+        }
+        fn distance(&self, a: &Sample, b: &Sample) -> Result<f64, kspace_types::MetricError> {
+            Ok(kspace_types::squared_distance(a.image.as_flat(), b.image.as_flat()).sqrt())
+        }
+    }
+
+    struct Brute;
+
+    impl kspace_types::KNearest<Sample> for Brute {
+        fn k_nearest(
+            &self,
+            nodes: &[Sample],
+            k: usize,
+        ) -> Result<Vec<Vec<(usize, f64)>>, kspace_types::MetricError> {
+            Ok((0..nodes.len())
+                .map(|i| {
+                    let d = (0..nodes.len())
+                        .filter(|&j| j != i)
+                        .map(|j| (j, Flat.distance(&nodes[i], &nodes[j]).expect("finite")))
+                        .collect();
+                    kspace_types::select_k_smallest(d, k)
+                })
+                .collect())
+        }
+    }
+
+    use kspace_types::Metric as _;
+
+    fn roadmap() -> Roadmap<Sample> {
+        let nodes = (0..30)
+            .map(|i| {
+                let x = f64::from(i % 6) * 20.0;
+                let y = f64::from(i / 6) * 20.0;
+                Sample {
+                    image: ImageState::new(&[[x, y], [x + 5.0, y + 1.0]]).expect("finite"),
+                    joints_rad: None,
+                }
+            })
+            .collect();
+        Roadmap::build(
+            nodes,
+            &Flat,
+            &Brute,
+            BuildConfig {
+                k: 4,
+                bidirectional: true,
+                landmarks: 4,
+            },
+        )
+        .expect("builds")
+    }
+
+    fn rewrite(path: &Path, edit: impl FnOnce(&mut RoadmapFile<Sample>)) {
+        let bytes = std::fs::read(path).expect("read");
+        let payload = container::decode(&bytes, MAGIC, VERSION).expect("decodes");
+        let mut file: RoadmapFile<Sample> = decode_all(payload).expect("payload");
+        edit(&mut file);
+        let payload =
+            bincode::serde::encode_to_vec(&file, bincode::config::standard()).expect("encodes");
+        std::fs::write(path, container::encode(MAGIC, VERSION, &payload)).expect("write");
+    }
+
+    #[test]
+    fn landmarks_round_trip_and_bad_ones_are_refused() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("rm.kspr");
+        let rm = roadmap();
+        assert_eq!(rm.n_landmarks(), 4);
+        rm.save(&path).expect("saves");
+        let back = Roadmap::<Sample>::load(&path).expect("loads");
+        assert_eq!(back.landmarks, rm.landmarks);
+
+        // A distance too large for an edge would make a bound inadmissible.
+        rewrite(&path, |f| {
+            let l = f.landmarks.as_mut().expect("landmarks");
+            let i = l.from.iter().position(|d| *d > 0.0).expect("a distance");
+            l.from[i] += 1000.0;
+        });
+        let err = Roadmap::<Sample>::load(&path)
+            .expect_err("refused")
+            .to_string();
+        assert!(
+            err.contains("landmarks") && err.contains("do not fit edge"),
+            "{err}"
+        );
+
+        for (edit, what) in [
+            (
+                Box::new(|f: &mut RoadmapFile<Sample>| {
+                    f.landmarks.as_mut().expect("landmarks").from.pop();
+                }) as Box<dyn Fn(&mut RoadmapFile<Sample>)>,
+                "landmark distances",
+            ),
+            (
+                Box::new(|f: &mut RoadmapFile<Sample>| {
+                    f.landmarks.as_mut().expect("landmarks").from[0] = f64::NAN;
+                }),
+                "NaN",
+            ),
+            (
+                Box::new(|f: &mut RoadmapFile<Sample>| {
+                    f.landmarks.as_mut().expect("landmarks").nodes[0] = 99;
+                }),
+                "node 99",
+            ),
+            (
+                Box::new(|f: &mut RoadmapFile<Sample>| {
+                    f.landmarks.as_mut().expect("landmarks").to = Some(vec![0.0; 120]);
+                }),
+                "both directions",
+            ),
+        ] {
+            rm.save(&path).expect("saves");
+            rewrite(&path, edit);
+            let err = Roadmap::<Sample>::load(&path)
+                .expect_err("refused")
+                .to_string();
+            assert!(
+                err.contains("corrupt roadmap") && err.contains(what),
+                "{what}: {err}"
+            );
+        }
+    }
+
+    #[test]
+    fn version_1_files_load_with_landmarks_computed() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("v1.kspr");
+        let rm = roadmap();
+        let v1 = RoadmapFileV1 {
+            metric: rm.metric.clone(),
+            directed: rm.directed,
+            k: rm.k,
+            info: rm.info.clone(),
+            nodes: rm.nodes.clone(),
+            edges: rm
+                .edges()
+                .map(|(a, b, w)| (a as u32, b as u32, w))
+                .collect(),
+        };
+        let payload =
+            bincode::serde::encode_to_vec(&v1, bincode::config::standard()).expect("encodes");
+        std::fs::write(&path, container::encode(MAGIC, 1, &payload)).expect("write");
+        let back = Roadmap::<Sample>::load(&path).expect("loads");
+        assert_eq!(back.n_landmarks(), crate::DEFAULT_LANDMARKS);
+        assert_eq!(back.edges().count(), rm.edges().count());
+    }
 }

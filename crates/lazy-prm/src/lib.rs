@@ -6,9 +6,10 @@
 //!   metric is not symmetric (the learned one).
 //! * [`Roadmap::query`]: the paper's Lazy-PRM. Start and goal are dataset
 //!   nodes or arbitrary states joined to their k nearest nodes; A* (with
-//!   the metric as heuristic when it is a true metric, else Dijkstra)
-//!   finds a path; only its edges are checked; invalid ones are dropped and
-//!   the search repeats. Validity is cached per scene in an [`EdgeCache`],
+//!   landmark lower bounds as heuristic, for any metric, and the metric
+//!   itself when it is a true metric) finds a path; only its nodes and
+//!   edges are checked; a node in collision is dropped with all its
+//!   edges, an invalid edge alone, and the search repeats. Validity is cached per scene in an [`EdgeCache`],
 //!   so one roadmap serves many queries and scenes without rebuilding.
 //! * Persistence: a versioned, checksummed binary file and a JSON export of
 //!   nodes and weighted edges.
@@ -21,10 +22,11 @@
 
 mod error;
 mod io;
+mod landmarks;
 mod query;
 mod roadmap;
 
 pub use error::{NoPathReason, PrmError};
 pub use io::RoadmapInfo;
 pub use query::{EdgeCache, Endpoint, PathResult, PathStep};
-pub use roadmap::{BuildConfig, Roadmap, RoadmapStats};
+pub use roadmap::{BuildConfig, DEFAULT_LANDMARKS, Roadmap, RoadmapStats};

@@ -9,6 +9,7 @@ use petgraph::visit::EdgeRef;
 
 use kspace_types::{AsImageState, EdgeChecker, Metric, select_k_smallest};
 
+use crate::landmarks::GoalBounds;
 use crate::{NoPathReason, PrmError, Roadmap};
 
 /// A query's start or goal: a roadmap node, or any state (joined to its k
@@ -43,6 +44,9 @@ pub struct PathResult<S> {
     pub cost: f64,
     /// Edge collision checks made by this query.
     pub edges_checked: usize,
+    /// Node (state) collision checks made by this query: a node in
+    /// collision drops all its edges at once.
+    pub nodes_checked: usize,
     /// Edges this query found in collision.
     pub edges_invalidated: usize,
     /// Graph searches run.
@@ -59,6 +63,9 @@ const INVALID: u8 = 2;
 #[derive(Debug, Clone)]
 pub struct EdgeCache {
     status: Vec<u8>,
+    nodes: Vec<u8>,
+    /// The search's per-vertex buffers, kept between queries.
+    vertices: Vertices,
 }
 
 impl EdgeCache {
@@ -71,6 +78,11 @@ impl EdgeCache {
     pub fn n_invalid(&self) -> usize {
         self.status.iter().filter(|&&s| s == INVALID).count()
     }
+
+    /// Nodes known to collide (their edges are unusable too).
+    pub fn n_invalid_nodes(&self) -> usize {
+        self.nodes.iter().filter(|&&s| s == INVALID).count()
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -79,6 +91,16 @@ enum EdgeKey {
     FromStart(usize),
     ToGoal(usize),
 }
+
+/// How far from a node found in collision the query goes on checking
+/// nodes, in edges, while they collide too: unbounded, so the whole
+/// colliding region around it is found at once. On the study's scenes
+/// this cut the searches of a query from 53 to 4 on average, and its
+/// worst time from 57 ms to 6 ms (1 and 3 steps: 13 and 8 searches).
+const NEIGHBOUR_DEPTH: usize = usize::MAX;
+
+/// A path found: its vertices, its edges and its cost.
+type Found = (Vec<usize>, Vec<EdgeKey>, f64);
 
 #[derive(Debug, Clone, Copy)]
 struct HeapEntry {
@@ -118,7 +140,52 @@ struct Ctx<'a, S> {
     start_out: Vec<(usize, f64)>,
     goal_in: HashMap<usize, f64>,
     virtual_status: HashMap<EdgeKey, u8>,
-    heuristic: Vec<f64>,
+    /// The metric, when it is a true metric whose distance to the goal
+    /// bounds the path length.
+    metric_bound: Option<&'a dyn Metric<S>>,
+    /// The goal's landmark values, when the roadmap has landmarks.
+    goal_bounds: Option<GoalBounds>,
+}
+
+/// One query's search state, reused by its repeated searches.
+struct Workspace {
+    g: Vec<f64>,
+    parent: Vec<Option<(usize, EdgeKey)>>,
+    stamp: Vec<u32>,
+    generation: u32,
+    /// Each vertex's heuristic, `NaN` until first needed; the goal is
+    /// fixed, so it holds across the query's searches.
+    h: Vec<f64>,
+    heap: BinaryHeap<HeapEntry>,
+    out: Vec<(usize, f64, EdgeKey)>,
+}
+
+impl Workspace {
+    fn new(n_vertices: usize) -> Self {
+        Self {
+            g: vec![f64::INFINITY; n_vertices],
+            parent: vec![None; n_vertices],
+            stamp: vec![0; n_vertices],
+            generation: 0,
+            h: vec![f64::NAN; n_vertices],
+            heap: BinaryHeap::new(),
+            out: Vec::new(),
+        }
+    }
+
+    fn g(&self, v: usize) -> f64 {
+        if self.stamp[v] == self.generation {
+            self.g[v]
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    fn set(&mut self, v: usize, g: f64, parent: Option<(usize, EdgeKey)>) {
+        self.stamp[v] = self.generation;
+        self.g[v] = g;
+        self.parent[v] = parent;
+    }
 }
 
 impl<'a, S> Ctx<'a, S> {
@@ -173,14 +240,15 @@ impl<'a, S> Ctx<'a, S> {
     /// even ignoring collisions, else blocked.
     fn no_path(
         &self,
+        ws: &mut Workspace,
         cache: &EdgeCache,
         edges_checked: usize,
         edges_invalidated: usize,
     ) -> PrmError {
-        let reason = if self.search(cache, false).is_none() {
-            NoPathReason::Disconnected
-        } else {
-            NoPathReason::Blocked
+        let reason = match self.search(ws, cache, false) {
+            Err(e) => return e,
+            Ok(None) => NoPathReason::Disconnected,
+            Ok(Some(_)) => NoPathReason::Blocked,
         };
         PrmError::NoPath {
             reason,
@@ -189,57 +257,111 @@ impl<'a, S> Ctx<'a, S> {
         }
     }
 
-    /// A* from `start` to `goal`, skipping edges known invalid when
-    /// `respect_invalid`. Returns the vertices, the edges and the cost.
+    /// The heuristic of vertex `v`: the largest of the landmark bound and
+    /// the metric's distance to the goal (a true metric only); `+inf`
+    /// when `v` cannot reach the goal.
+    fn heuristic(&self, ws: &mut Workspace, v: usize) -> Result<f64, PrmError> {
+        let cached = ws.h[v];
+        if !cached.is_nan() {
+            return Ok(cached);
+        }
+        let h = self.bound(v)?;
+        ws.h[v] = h;
+        Ok(h)
+    }
+
+    /// [`Ctx::heuristic`] uncached.
+    fn bound(&self, v: usize) -> Result<f64, PrmError> {
+        let mut h = 0.0f64;
+        if v != self.goal && v < self.n() {
+            if let (Some(lm), Some(gb)) = (&self.rm.landmarks, &self.goal_bounds) {
+                h = lm.bound(gb, v);
+            }
+            if let Some(metric) = self.metric_bound.filter(|_| h.is_finite()) {
+                let d = metric.distance(&self.rm.nodes[v], self.goal_state)?;
+                if !(d.is_finite() && d >= 0.0) {
+                    return Err(PrmError::BadDistance {
+                        metric: metric.name().to_owned(),
+                        value: d,
+                        from: v,
+                        to: self.goal,
+                    });
+                }
+                h = h.max(d);
+            }
+        }
+        Ok(h)
+    }
+
+    /// A* from `start` to `goal`, skipping edges and nodes known invalid
+    /// when `respect_invalid`. Returns the vertices, the edges and the cost.
     fn search(
         &self,
+        ws: &mut Workspace,
         cache: &EdgeCache,
         respect_invalid: bool,
-    ) -> Option<(Vec<usize>, Vec<EdgeKey>, f64)> {
-        let n_vertices = self.n() + 2;
-        let mut best_g = vec![f64::INFINITY; n_vertices];
-        let mut parent: Vec<Option<(usize, EdgeKey)>> = vec![None; n_vertices];
-        let mut heap = BinaryHeap::new();
-        best_g[self.start] = 0.0;
-        heap.push(HeapEntry {
-            f: self.heuristic[self.start],
+    ) -> Result<Option<Found>, PrmError> {
+        ws.generation = ws.generation.wrapping_add(1);
+        if ws.generation == 0 {
+            ws.stamp.fill(0);
+            ws.generation = 1;
+        }
+        ws.heap.clear();
+        ws.set(self.start, 0.0, None);
+        let h0 = self.heuristic(ws, self.start)?;
+        if h0.is_infinite() {
+            return Ok(None);
+        }
+        ws.heap.push(HeapEntry {
+            f: h0,
             g: 0.0,
             vertex: self.start,
         });
-        while let Some(HeapEntry { g, vertex: u, .. }) = heap.pop() {
-            if g > best_g[u] {
+        let n = self.n();
+        let mut out = std::mem::take(&mut ws.out);
+        while let Some(HeapEntry { g, vertex: u, .. }) = ws.heap.pop() {
+            if g > ws.g(u) {
                 continue;
             }
             if u == self.goal {
                 let mut vertices = vec![u];
                 let mut edges = Vec::new();
                 let mut cur = u;
-                while let Some((p, key)) = parent[cur] {
+                while let Some((p, key)) = ws.parent[cur] {
                     vertices.push(p);
                     edges.push(key);
                     cur = p;
                 }
                 vertices.reverse();
                 edges.reverse();
-                return Some((vertices, edges, g));
+                ws.out = out;
+                return Ok(Some((vertices, edges, g)));
             }
-            self.for_each_out(u, |v, w, key| {
-                if respect_invalid && self.status(cache, key) == INVALID {
-                    return;
+            out.clear();
+            self.for_each_out(u, |v, w, key| out.push((v, w, key)));
+            for &(v, w, key) in &out {
+                if respect_invalid
+                    && (self.status(cache, key) == INVALID || (v < n && cache.nodes[v] == INVALID))
+                {
+                    continue;
                 }
                 let cand = g + w;
-                if cand < best_g[v] {
-                    best_g[v] = cand;
-                    parent[v] = Some((u, key));
-                    heap.push(HeapEntry {
-                        f: cand + self.heuristic[v],
+                if cand < ws.g(v) {
+                    let h = self.heuristic(ws, v)?;
+                    if h.is_infinite() {
+                        continue;
+                    }
+                    ws.set(v, cand, Some((u, key)));
+                    ws.heap.push(HeapEntry {
+                        f: cand + h,
                         g: cand,
                         vertex: v,
                     });
                 }
-            });
+            }
         }
-        None
+        ws.out = out;
+        Ok(None)
     }
 }
 
@@ -248,6 +370,8 @@ impl<S: AsImageState + Clone> Roadmap<S> {
     pub fn edge_cache(&self) -> EdgeCache {
         EdgeCache {
             status: vec![UNKNOWN; self.graph.edge_count()],
+            nodes: vec![UNKNOWN; self.nodes.len()],
+            vertices: Vertices::default(),
         }
     }
 
@@ -271,7 +395,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         &'a self,
         start: &'a Endpoint<S>,
         goal: &'a Endpoint<S>,
-        metric: &dyn Metric<S>,
+        metric: &'a dyn Metric<S>,
         use_heuristic: bool,
     ) -> Result<Ctx<'a, S>, PrmError> {
         self.check_endpoint(start)?;
@@ -337,15 +461,14 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 goal_in.insert(u, w);
             }
         }
-        let mut heuristic = vec![0.0; n + 2];
-        if use_heuristic && metric.is_true_metric() {
-            let h = metric.distances_to(&self.nodes, goal_state)?;
-            heuristic[..n].copy_from_slice(&h);
-            heuristic[n] = metric.distance(start_state, goal_state)?;
-            if let Some(v) = heuristic.iter().position(|h| !h.is_finite()) {
-                return Err(bad(heuristic[v], v, goal_v));
+        let goal_bounds = match (&self.landmarks, goal) {
+            (Some(lm), _) if !use_heuristic || lm.len() == 0 => None,
+            (Some(lm), Endpoint::Node(g)) => Some(lm.goal_node(*g)),
+            (Some(lm), Endpoint::State(_)) => {
+                Some(lm.goal_state(goal_in.iter().map(|(&u, &w)| (u, w))))
             }
-        }
+            (None, _) => None,
+        };
         Ok(Ctx {
             rm: self,
             start: start_v,
@@ -355,7 +478,8 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             start_out,
             goal_in,
             virtual_status: HashMap::new(),
-            heuristic,
+            metric_bound: (use_heuristic && metric.is_true_metric()).then_some(metric),
+            goal_bounds,
         })
     }
 
@@ -447,8 +571,15 @@ impl<S: AsImageState + Clone> Roadmap<S> {
     }
 
     /// The paper's lazy query (Algorithm 2): search, check the path's
-    /// unchecked edges, drop those that collide, search again; until a
-    /// path is entirely valid.
+    /// unchecked nodes and edges, drop those that collide, search again;
+    /// until a path is entirely valid.
+    ///
+    /// The search is A* under the roadmap's landmark lower bounds
+    /// ([`Roadmap::set_landmarks`]) and, for a true metric, the metric's
+    /// distance to the goal; with neither, Dijkstra. Either way the path
+    /// is the shortest collision-free one. The checker must be
+    /// consistent: an edge from or to a state that is not free is not
+    /// free ([`EdgeChecker`]).
     ///
     /// `metric` must be the one the roadmap was built with; it joins
     /// arbitrary start/goal states and gives the A* heuristic.
@@ -469,38 +600,105 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         self.check_cache(cache)?;
         let mut ctx = self.context(start, goal, metric, true)?;
         self.endpoints_free(&ctx, checker)?;
-        let (mut checked, mut invalidated, mut searches) = (0, 0, 0);
+        let n = ctx.n();
+        for v in [ctx.start, ctx.goal] {
+            if v < n {
+                cache.nodes[v] = VALID;
+            }
+        }
+        let mut lpa = Lpa::new(&ctx, std::mem::take(&mut cache.vertices));
+        lpa.push(&ctx, ctx.start)?;
+        let (mut checked, mut invalidated, mut searches, mut nodes_checked) = (0, 0, 0, 0);
+        let mut changed: Vec<(bool, usize)> = Vec::new();
         loop {
             searches += 1;
-            let Some((vertices, edges, cost)) = ctx.search(cache, true) else {
-                return Err(ctx.no_path(cache, checked, invalidated));
+            let Some((vertices, edges, cost)) = lpa.solve(&ctx, cache)? else {
+                let e = ctx.no_path(&mut Workspace::new(n + 2), cache, checked, invalidated);
+                cache.vertices = lpa.s;
+                return Err(e);
             };
-            // Check every unchecked edge of the path (not only up to the
-            // first collision): checks cost microseconds, searches
-            // milliseconds, so fewer searches win.
+            // Check the path's unchecked nodes, then every unchecked edge
+            // between free nodes (not only up to the first collision):
+            // checks cost microseconds, searches more, so fewer searches
+            // win. A node in collision takes all its edges with it.
             let mut all_valid = true;
+            changed.clear();
+            // A node in collision usually has neighbours in collision:
+            // checking those too (flooding the colliding region it lies
+            // in) saves the searches that would find them one at a time.
+            // Extra checks never change the answer: the path returned is
+            // still the shortest whose every part was checked.
+            let mut frontier: Vec<(usize, usize)> = vertices
+                .iter()
+                .filter(|&&v| v < n)
+                .map(|&v| (v, 0))
+                .collect();
+            while let Some((v, depth)) = frontier.pop() {
+                if cache.nodes[v] != UNKNOWN {
+                    continue;
+                }
+                nodes_checked += 1;
+                let free = checker
+                    .state_free(&self.nodes[v])
+                    .map_err(|e| PrmError::Checker(Box::new(e)))?;
+                cache.nodes[v] = if free { VALID } else { INVALID };
+                if !free {
+                    all_valid = false;
+                    changed.push((true, v));
+                    if depth < NEIGHBOUR_DEPTH {
+                        frontier.extend(
+                            self.out_edges(v)
+                                .map(|(u, _)| (u, depth + 1))
+                                .filter(|&(u, _)| cache.nodes[u] == UNKNOWN),
+                        );
+                    }
+                }
+            }
             for (i, &key) in edges.iter().enumerate() {
-                if ctx.status(cache, key) == VALID {
+                let (a, b) = (vertices[i], vertices[i + 1]);
+                let node_bad = |v: usize| v < n && cache.nodes[v] == INVALID;
+                if ctx.status(cache, key) == VALID || node_bad(a) || node_bad(b) {
                     continue;
                 }
                 checked += 1;
                 let free = checker
-                    .edge_free(ctx.state(vertices[i]), ctx.state(vertices[i + 1]))
+                    .edge_free(ctx.state(a), ctx.state(b))
                     .map_err(|e| PrmError::Checker(Box::new(e)))?;
                 self.set_status(&mut ctx, cache, key, if free { VALID } else { INVALID });
                 if !free {
                     invalidated += 1;
                     all_valid = false;
+                    changed.push((false, b));
+                    if matches!(key, EdgeKey::Real(_)) {
+                        // The reverse edge shares the verdict.
+                        changed.push((false, a));
+                    }
+                }
+            }
+            for &(node, v) in &changed {
+                if node {
+                    lpa.invalidated_node(&ctx, cache, v)?;
+                } else {
+                    lpa.update(&ctx, cache, v)?;
                 }
             }
             if all_valid {
-                tracing::debug!(searches, checked, invalidated, cost, "lazy query done");
+                tracing::debug!(
+                    searches,
+                    checked,
+                    nodes_checked,
+                    invalidated,
+                    cost,
+                    "lazy query done"
+                );
+                cache.vertices = lpa.s;
                 let (steps, states) = Self::finish(&ctx, &vertices);
                 return Ok(PathResult {
                     steps,
                     states,
                     cost,
                     edges_checked: checked,
+                    nodes_checked,
                     edges_invalidated: invalidated,
                     searches,
                 });
@@ -557,7 +755,8 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             invalidated += usize::from(!free);
             self.set_status(&mut ctx, cache, key, if free { VALID } else { INVALID });
         }
-        match ctx.search(cache, true) {
+        let mut ws = Workspace::new(ctx.n() + 2);
+        match ctx.search(&mut ws, cache, true)? {
             Some((vertices, _, cost)) => {
                 let (steps, states) = Self::finish(&ctx, &vertices);
                 Ok(PathResult {
@@ -565,11 +764,351 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                     states,
                     cost,
                     edges_checked: checked,
+                    nodes_checked: 0,
                     edges_invalidated: invalidated,
                     searches: 1,
                 })
             }
-            None => Err(ctx.no_path(cache, checked, invalidated)),
+            None => Err(ctx.no_path(&mut ws, cache, checked, invalidated)),
         }
+    }
+}
+
+/// How far past the goal's key the search goes before it stops, relative:
+/// far more than the landmark bounds' slack and rounding, far less than
+/// any real difference of path lengths.
+const KEY_TOLERANCE: f64 = 1e-7;
+
+/// An LPA* entry: key `(k1, k2)`, then the vertex, smallest first.
+#[derive(Debug, Clone, Copy)]
+struct LpaEntry {
+    k1: f64,
+    k2: f64,
+    vertex: usize,
+}
+
+impl PartialEq for LpaEntry {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+impl Eq for LpaEntry {}
+impl PartialOrd for LpaEntry {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for LpaEntry {
+    /// Reversed, so the max-heap pops the smallest key.
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .k1
+            .total_cmp(&self.k1)
+            .then(other.k2.total_cmp(&self.k2))
+            .then(other.vertex.cmp(&self.vertex))
+    }
+}
+
+/// Lifelong Planning A* (Koenig, Likhachev and Furcy, 2004) over one
+/// query's roadmap: the lazy query's repeated searches, each reusing the
+/// last one's work. Edges are only ever removed (found in collision), and
+/// only the vertices whose distance that changes are searched again.
+struct Lpa {
+    s: Vertices,
+    heap: BinaryHeap<LpaEntry>,
+    /// Weights of the start's edges by target, for in-edge scans.
+    start_in: HashMap<usize, f64>,
+    /// The goal's in-edges, in node order (the map's order is not fixed).
+    goal_in: Vec<(usize, f64)>,
+    scratch: Vec<(usize, f64, EdgeKey)>,
+}
+
+impl Lpa {
+    fn new<S>(ctx: &Ctx<'_, S>, mut s: Vertices) -> Self {
+        s.reset(ctx.n() + 2);
+        let mut goal_in: Vec<(usize, f64)> = ctx.goal_in.iter().map(|(&u, &w)| (u, w)).collect();
+        goal_in.sort_by_key(|&(u, _)| u);
+        let mut lpa = Self {
+            s,
+            heap: BinaryHeap::new(),
+            start_in: ctx.start_out.iter().copied().collect(),
+            goal_in,
+            scratch: Vec::new(),
+        };
+        lpa.s.set_rhs(ctx.start, 0.0);
+        lpa
+    }
+
+    /// Whether the edge `a -> b` may be used.
+    fn usable<S>(ctx: &Ctx<'_, S>, cache: &EdgeCache, a: usize, b: usize, key: EdgeKey) -> bool {
+        let n = ctx.n();
+        ctx.status(cache, key) != INVALID
+            && !(a < n && cache.nodes[a] == INVALID)
+            && !(b < n && cache.nodes[b] == INVALID)
+    }
+
+    /// The heuristic of `v`, cached for the query.
+    fn h<S>(&mut self, ctx: &Ctx<'_, S>, v: usize) -> Result<f64, PrmError> {
+        let cached = self.s.h(v);
+        if !cached.is_nan() {
+            return Ok(cached);
+        }
+        let h = ctx.bound(v)?;
+        self.s.set_h(v, h);
+        Ok(h)
+    }
+
+    /// Queues `v` when it is inconsistent (and can reach the goal).
+    fn push<S>(&mut self, ctx: &Ctx<'_, S>, v: usize) -> Result<(), PrmError> {
+        if self.s.g(v) == self.s.rhs(v) {
+            return Ok(());
+        }
+        let h = self.h(ctx, v)?;
+        if h.is_infinite() {
+            return Ok(());
+        }
+        let k2 = self.s.g(v).min(self.s.rhs(v));
+        self.heap.push(LpaEntry {
+            k1: k2 + h,
+            k2,
+            vertex: v,
+        });
+        Ok(())
+    }
+
+    /// The current key of `v`, when queued.
+    fn key<S>(&mut self, ctx: &Ctx<'_, S>, v: usize) -> Result<(f64, f64), PrmError> {
+        let k2 = self.s.g(v).min(self.s.rhs(v));
+        Ok((k2 + self.h(ctx, v)?, k2))
+    }
+
+    /// Recomputes `rhs(v)` from its usable in-edges, then queues it.
+    fn update<S>(&mut self, ctx: &Ctx<'_, S>, cache: &EdgeCache, v: usize) -> Result<(), PrmError> {
+        if v != ctx.start {
+            let (mut best, mut back) = (f64::INFINITY, None);
+            let mut consider = |p: usize, w: f64, key: EdgeKey, s: &Vertices| {
+                let c = s.g(p) + w;
+                if c < best && Self::usable(ctx, cache, p, v, key) {
+                    best = c;
+                    back = Some((p, key));
+                }
+            };
+            if v == ctx.goal_vertex() {
+                for &(u, w) in &self.goal_in {
+                    consider(u, w, EdgeKey::ToGoal(u), &self.s);
+                }
+            } else if v < ctx.n() {
+                for e in ctx
+                    .rm
+                    .graph
+                    .edges_directed(NodeIndex::new(v), petgraph::Direction::Incoming)
+                {
+                    consider(
+                        e.source().index(),
+                        *e.weight(),
+                        EdgeKey::Real(e.id()),
+                        &self.s,
+                    );
+                }
+            }
+            if ctx.start == ctx.start_vertex()
+                && let Some(&w) = self.start_in.get(&v)
+            {
+                consider(ctx.start, w, EdgeKey::FromStart(v), &self.s);
+            }
+            self.s.set_rhs(v, best);
+            self.s.set_back(v, back);
+        }
+        self.push(ctx, v)
+    }
+
+    /// Brings the goal's distance up to date. Returns the path's vertices,
+    /// edges and cost, or `None` when the goal is unreachable.
+    fn solve<S>(&mut self, ctx: &Ctx<'_, S>, cache: &EdgeCache) -> Result<Option<Found>, PrmError> {
+        let goal = ctx.goal;
+        loop {
+            // Drop stale entries: consistent vertices, or keys since changed.
+            let top = loop {
+                let Some(&top) = self.heap.peek() else {
+                    break None;
+                };
+                let v = top.vertex;
+                if self.s.g(v) != self.s.rhs(v) && self.key(ctx, v)? == (top.k1, top.k2) {
+                    break Some(top);
+                }
+                self.heap.pop();
+            };
+            let goal_key = self.key(ctx, goal)?;
+            let Some(top) = top else { break };
+            // Clearly past the goal's key: with zero-weight edges (equal
+            // states) a vertex on the goal's path can tie with it, and the
+            // bounds' rounding and slack can put it a hair above.
+            let past = top.k1 > goal_key.0 + KEY_TOLERANCE * (1.0 + goal_key.0.abs());
+            if past && self.s.g(goal) == self.s.rhs(goal) {
+                break;
+            }
+            self.heap.pop();
+            let u = top.vertex;
+            let mut out = std::mem::take(&mut self.scratch);
+            out.clear();
+            ctx.for_each_out(u, |v, w, key| out.push((v, w, key)));
+            if self.s.g(u) > self.s.rhs(u) {
+                let gu = self.s.rhs(u);
+                self.s.set_g(u, gu);
+                for &(v, w, key) in &out {
+                    if v != ctx.start
+                        && gu + w < self.s.rhs(v)
+                        && Self::usable(ctx, cache, u, v, key)
+                    {
+                        self.s.set_rhs(v, gu + w);
+                        self.s.set_back(v, Some((u, key)));
+                        self.push(ctx, v)?;
+                    }
+                }
+            } else {
+                self.s.set_g(u, f64::INFINITY);
+                for &(v, _, _) in &out {
+                    if self.s.back(v).is_some_and(|(p, _)| p == u) {
+                        self.update(ctx, cache, v)?;
+                    }
+                }
+                self.update(ctx, cache, u)?;
+            }
+            self.scratch = out;
+        }
+        if !self.s.g(goal).is_finite() {
+            return Ok(None);
+        }
+        // Follow the back pointers; a cycle (possible only through
+        // zero-weight edges) falls back to a fresh A* search.
+        let (mut vertices, mut edges) = (vec![goal], Vec::new());
+        let mut v = goal;
+        while v != ctx.start {
+            match self.s.back(v) {
+                Some((p, key)) if vertices.len() <= ctx.n() + 2 => {
+                    edges.push(key);
+                    vertices.push(p);
+                    v = p;
+                }
+                _ => return ctx.search(&mut Workspace::new(ctx.n() + 2), cache, true),
+            }
+        }
+        vertices.reverse();
+        edges.reverse();
+        Ok(Some((vertices, edges, self.s.g(goal))))
+    }
+
+    /// After the node `node` was found in collision: it and the vertices
+    /// whose `rhs` came through it are updated. (After an edge `a -> b`,
+    /// updating `b` is enough.)
+    fn invalidated_node<S>(
+        &mut self,
+        ctx: &Ctx<'_, S>,
+        cache: &EdgeCache,
+        node: usize,
+    ) -> Result<(), PrmError> {
+        let mut out = std::mem::take(&mut self.scratch);
+        out.clear();
+        ctx.for_each_out(node, |v, w, key| out.push((v, w, key)));
+        for &(v, _, _) in &out {
+            if self.s.back(v).is_some_and(|(p, _)| p == node) {
+                self.update(ctx, cache, v)?;
+            }
+        }
+        self.scratch = out;
+        self.update(ctx, cache, node)
+    }
+}
+
+/// LPA*'s per-vertex values, reset in O(1) between queries by a
+/// generation stamp, so a query costs what it touches, not the roadmap's
+/// size. Kept in the [`EdgeCache`] between queries.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Vertices {
+    g: Vec<f64>,
+    rhs: Vec<f64>,
+    /// The predecessor and edge that give `rhs`.
+    back: Vec<Option<(usize, EdgeKey)>>,
+    h: Vec<f64>,
+    stamp: Vec<u32>,
+    generation: u32,
+}
+
+impl Vertices {
+    /// Forgets every value; sized for `n` vertices.
+    fn reset(&mut self, n: usize) {
+        if self.stamp.len() != n {
+            *self = Self {
+                g: vec![f64::INFINITY; n],
+                rhs: vec![f64::INFINITY; n],
+                back: vec![None; n],
+                h: vec![f64::NAN; n],
+                stamp: vec![0; n],
+                generation: 0,
+            };
+        }
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 {
+            self.stamp.fill(0);
+            self.generation = 1;
+        }
+    }
+
+    fn fresh(&self, v: usize) -> bool {
+        self.stamp[v] == self.generation
+    }
+
+    fn touch(&mut self, v: usize) {
+        if !self.fresh(v) {
+            self.stamp[v] = self.generation;
+            self.g[v] = f64::INFINITY;
+            self.rhs[v] = f64::INFINITY;
+            self.back[v] = None;
+            self.h[v] = f64::NAN;
+        }
+    }
+
+    fn g(&self, v: usize) -> f64 {
+        if self.fresh(v) {
+            self.g[v]
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    fn rhs(&self, v: usize) -> f64 {
+        if self.fresh(v) {
+            self.rhs[v]
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    fn back(&self, v: usize) -> Option<(usize, EdgeKey)> {
+        if self.fresh(v) { self.back[v] } else { None }
+    }
+
+    fn h(&self, v: usize) -> f64 {
+        if self.fresh(v) { self.h[v] } else { f64::NAN }
+    }
+
+    fn set_g(&mut self, v: usize, x: f64) {
+        self.touch(v);
+        self.g[v] = x;
+    }
+
+    fn set_rhs(&mut self, v: usize, x: f64) {
+        self.touch(v);
+        self.rhs[v] = x;
+    }
+
+    fn set_back(&mut self, v: usize, x: Option<(usize, EdgeKey)>) {
+        self.touch(v);
+        self.back[v] = x;
+    }
+
+    fn set_h(&mut self, v: usize, x: f64) {
+        self.touch(v);
+        self.h[v] = x;
     }
 }

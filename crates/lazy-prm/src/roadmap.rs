@@ -20,13 +20,21 @@ pub struct BuildConfig {
     /// near others can also be left towards them. (A symmetric metric's
     /// roadmap is undirected and always has both.)
     pub bidirectional: bool,
+    /// Landmarks for the query's A* lower bounds ([`Roadmap::set_landmarks`];
+    /// 0: none, so queries under a metric that is not a true metric are
+    /// Dijkstra searches).
+    pub landmarks: usize,
 }
+
+/// Landmarks a roadmap gets by default.
+pub const DEFAULT_LANDMARKS: usize = 16;
 
 impl Default for BuildConfig {
     fn default() -> Self {
         Self {
             k: 25,
             bidirectional: true,
+            landmarks: DEFAULT_LANDMARKS,
         }
     }
 }
@@ -42,6 +50,8 @@ pub struct RoadmapStats {
     pub mean_out_degree: f64,
     /// Weakly connected components.
     pub n_components: usize,
+    /// Landmarks of the A* lower bounds.
+    pub n_landmarks: usize,
     /// Smallest, mean and largest edge weight.
     pub weight_min_mean_max: [f64; 3],
 }
@@ -63,6 +73,7 @@ pub struct Roadmap<S> {
     pub(crate) n_keypoints: usize,
     pub(crate) info: crate::RoadmapInfo,
     pub(crate) insertion_candidates: Option<usize>,
+    pub(crate) landmarks: Option<crate::landmarks::Landmarks>,
 }
 
 impl<S: AsImageState + Clone> Roadmap<S> {
@@ -169,7 +180,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 }
             }
         }
-        Ok(Self {
+        let mut rm = Self {
             nodes,
             graph,
             metric: metric.name().to_owned(),
@@ -178,7 +189,10 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             n_keypoints,
             info: crate::RoadmapInfo::default(),
             insertion_candidates: None,
-        })
+            landmarks: None,
+        };
+        rm.set_landmarks(cfg.landmarks);
+        Ok(rm)
     }
 }
 
@@ -232,6 +246,22 @@ impl<S> Roadmap<S> {
         self.insertion_candidates = n;
     }
 
+    /// Chooses `count` landmarks (at most one a node; 0 removes them) and
+    /// computes their roadmap distances, which give every later query an
+    /// admissible A* heuristic whatever the metric: the lower bounds of
+    /// ALT (A*, landmarks, triangle inequality). Costs two Dijkstra
+    /// searches a landmark (one for an undirected roadmap) and
+    /// `2 * count` numbers a node.
+    pub fn set_landmarks(&mut self, count: usize) {
+        self.landmarks = (count > 0)
+            .then(|| crate::landmarks::Landmarks::compute(&self.graph, self.directed, count));
+    }
+
+    /// Landmarks of the A* lower bounds.
+    pub fn n_landmarks(&self) -> usize {
+        self.landmarks.as_ref().map_or(0, |l| l.len())
+    }
+
     /// Number of directed edges.
     pub fn n_directed_edges(&self) -> usize {
         self.graph.edge_count()
@@ -278,6 +308,7 @@ impl<S> Roadmap<S> {
             n_directed_edges: weights.len(),
             mean_out_degree: weights.len() as f64 / self.nodes.len().max(1) as f64,
             n_components: petgraph::algo::connected_components(&self.graph),
+            n_landmarks: self.n_landmarks(),
             weight_min_mean_max: if weights.is_empty() {
                 [0.0; 3]
             } else {

@@ -41,6 +41,7 @@ fn image_roadmap(nodes: Vec<Sample>, k: usize) -> Roadmap<Sample> {
         BuildConfig {
             k,
             bidirectional: true,
+            ..BuildConfig::default()
         },
     )
     .expect("builds")
@@ -84,27 +85,37 @@ impl Metric<Sample> for Uphill {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
     #[test]
     fn lazy_cost_equals_eager_dijkstra(
-        obstacles in prop::collection::vec((100.0f64..540.0, 60.0f64..380.0), 0..4),
+        obstacles in prop::collection::vec((100.0f64..540.0, 60.0f64..380.0), 0..7),
         radius in 5.0f64..40.0,
         start in 0usize..100,
         goal in 0usize..100,
+        start_q in prop::option::of((0.2f64..2.9, -1.5f64..1.5)),
+        goal_q in prop::option::of((0.2f64..2.9, -1.5f64..1.5)),
+        landmarks in prop::sample::select(vec![0usize, 1, 3, 8]),
         directed in any::<bool>(),
     ) {
         let nodes = grid_nodes(10);
+        let cfg = BuildConfig { k: 8, bidirectional: true, landmarks };
         let rm = if directed {
-            Roadmap::build(nodes, &Uphill, &ExactKnn(Uphill), BuildConfig { k: 8, bidirectional: true }).expect("builds")
+            Roadmap::build(nodes, &Uphill, &ExactKnn(Uphill), cfg).expect("builds")
         } else {
-            image_roadmap(nodes, 8)
+            Roadmap::build(nodes, &ImageMetric, &ImageExactKnn, cfg).expect("builds")
         };
+        prop_assert_eq!(rm.n_landmarks(), landmarks);
         let metric: &dyn Metric<Sample> = if directed { &Uphill } else { &ImageMetric };
         let centres: Vec<[f64; 2]> = obstacles.iter().map(|&(x, y)| [x, y]).collect();
         let checker = circles(&centres, radius, 10.0);
-        let lazy = rm.query(&Endpoint::Node(start), &Endpoint::Node(goal), metric, &checker, &mut rm.edge_cache());
-        let eager = rm.query_eager(&Endpoint::Node(start), &Endpoint::Node(goal), metric, &checker, &mut rm.edge_cache());
+        let endpoint = |node: usize, q: Option<(f64, f64)>| match q {
+            Some((a, b)) => Endpoint::State(arm([a, b])),
+            None => Endpoint::Node(node),
+        };
+        let (s, g) = (endpoint(start, start_q), endpoint(goal, goal_q));
+        let lazy = rm.query(&s, &g, metric, &checker, &mut rm.edge_cache());
+        let eager = rm.query_eager(&s, &g, metric, &checker, &mut rm.edge_cache());
         match (lazy, eager) {
             (Ok(l), Ok(e)) => {
                 prop_assert!((l.cost - e.cost).abs() < 1e-6, "lazy {} vs eager {}", l.cost, e.cost);
@@ -112,6 +123,8 @@ proptest! {
                 for w in l.states.windows(2) {
                     prop_assert!(checker.edge_clear(&w[0].image, &w[1].image).expect("same length"));
                 }
+                let sum: f64 = l.states.windows(2).map(|w| metric.distance(&w[0], &w[1]).expect("finite")).sum();
+                prop_assert!((sum - l.cost).abs() < 1e-6, "cost {} but edges sum to {}", l.cost, sum);
             }
             (Err(PrmError::NoPath { reason: a, .. }), Err(PrmError::NoPath { reason: b, .. })) => prop_assert_eq!(a, b),
             (l, e) => prop_assert!(false, "lazy {:?} but eager {:?}", l.map(|p| p.cost), e.map(|p| p.cost)),

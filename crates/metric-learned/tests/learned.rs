@@ -103,6 +103,7 @@ fn small_model_learns_exports_and_builds_a_better_roadmap() {
         BuildConfig {
             k: 10,
             bidirectional: true,
+            ..BuildConfig::default()
         },
     )
     .expect("builds");
@@ -113,6 +114,7 @@ fn small_model_learns_exports_and_builds_a_better_roadmap() {
         BuildConfig {
             k: 10,
             bidirectional: true,
+            ..BuildConfig::default()
         },
     )
     .expect("builds");

@@ -125,6 +125,7 @@ pub fn build_from(
     let cfg = BuildConfig {
         k,
         bidirectional: true,
+        ..BuildConfig::default()
     };
     let mut info = RoadmapInfo {
         dataset_checksum: Some(ds.checksum()),
