@@ -21,6 +21,8 @@ const MAGIC: &[u8; 8] = b"KSPRMAP\0";
 /// Version 2 added the landmark distances; version 1 files still load
 /// (their landmarks are computed on load).
 const VERSION: u32 = 2;
+/// The JSON export's own version (it has no landmarks).
+const JSON_VERSION: u32 = 1;
 
 /// Where a roadmap came from, so a mismatched dataset or model is caught.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -232,7 +234,7 @@ impl<S: AsImageState + HasJoints> Roadmap<S> {
     pub fn export_json(&self, path: &Path) -> Result<(), PrmError> {
         let doc = RoadmapJson {
             format: "kspace-roadmap",
-            version: VERSION,
+            version: JSON_VERSION,
             metric: &self.metric,
             directed: self.directed,
             k: self.k,

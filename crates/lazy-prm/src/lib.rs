@@ -29,4 +29,6 @@ mod roadmap;
 pub use error::{NoPathReason, PrmError};
 pub use io::RoadmapInfo;
 pub use query::{EdgeCache, Endpoint, PathResult, PathStep};
-pub use roadmap::{BuildConfig, DEFAULT_LANDMARKS, Roadmap, RoadmapStats};
+pub use roadmap::{
+    BuildConfig, DEFAULT_LANDMARKS, MAX_LANDMARKS, Roadmap, RoadmapStats, estimated_build_bytes,
+};

@@ -29,6 +29,39 @@ pub struct BuildConfig {
 /// Landmarks a roadmap gets by default.
 pub const DEFAULT_LANDMARKS: usize = 16;
 
+/// The most landmarks a roadmap may have.
+pub const MAX_LANDMARKS: usize = 256;
+
+/// About how many bytes building a roadmap takes at its peak: the
+/// neighbour lists, the graph with both directions of every edge and the
+/// set that deduplicates them, the nodes and the landmark distances.
+pub fn estimated_build_bytes(
+    n_nodes: usize,
+    n_keypoints: usize,
+    k: usize,
+    landmarks: usize,
+) -> u64 {
+    let (n, k) = (n_nodes as u64, k as u64);
+    let edges = 2 * n * k;
+    let per_edge = 24 + 16 + 16; // petgraph edge, dedup set entry, neighbour list
+    let per_node = 16 * n_keypoints as u64 + 96 + 16 * landmarks as u64 + 16;
+    edges * per_edge + n * per_node
+}
+
+/// The memory the system says is available (Linux's `MemAvailable`);
+/// `None` where it cannot tell.
+fn available_memory_bytes() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let kb: u64 = info
+        .lines()
+        .find(|l| l.starts_with("MemAvailable:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    Some(kb * 1024)
+}
+
 impl Default for BuildConfig {
     fn default() -> Self {
         Self {
@@ -96,6 +129,19 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         if cfg.k == 0 {
             return Err(PrmError::Build("k must be at least 1".into()));
         }
+        if cfg.k >= nodes.len() {
+            return Err(PrmError::Build(format!(
+                "k = {} needs more than {} nodes: each node's k neighbours are other nodes",
+                cfg.k,
+                nodes.len()
+            )));
+        }
+        if cfg.landmarks > MAX_LANDMARKS {
+            return Err(PrmError::Build(format!(
+                "{} landmarks is over the limit of {MAX_LANDMARKS}",
+                cfg.landmarks
+            )));
+        }
         let n_keypoints = nodes[0].image_state().n_keypoints();
         if let Some(i) = nodes
             .iter()
@@ -104,6 +150,18 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             return Err(PrmError::Build(format!(
                 "node {i} has {} keypoints, node 0 has {n_keypoints}",
                 nodes[i].image_state().n_keypoints()
+            )));
+        }
+        let need = estimated_build_bytes(nodes.len(), n_keypoints, cfg.k, cfg.landmarks);
+        if let Some(have) = available_memory_bytes()
+            && need > have
+        {
+            return Err(PrmError::Build(format!(
+                "{} nodes with k = {} need about {:.1} GB to build, and this machine has {:.1} GB available: use fewer nodes (subsample the dataset) or a smaller k",
+                nodes.len(),
+                cfg.k,
+                need as f64 / 1e9,
+                have as f64 / 1e9
             )));
         }
         let neighbours = knn.k_nearest(&nodes, cfg.k)?;

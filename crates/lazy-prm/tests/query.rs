@@ -465,3 +465,34 @@ fn insertion_candidates_keep_the_nearest_neighbours() {
     assert_eq!(all.steps, some.steps);
     assert!((all.cost - some.cost).abs() < 1e-9);
 }
+
+#[test]
+fn build_parameters_are_bounded_with_clear_errors() {
+    let build = |n: usize, k: usize, landmarks: usize| {
+        Roadmap::build(
+            grid_nodes(n),
+            &ImageMetric,
+            &ImageExactKnn,
+            BuildConfig {
+                k,
+                bidirectional: true,
+                landmarks,
+            },
+        )
+        .map(|rm| rm.n_landmarks())
+    };
+    // 3 x 3 = 9 nodes: k must stay below 9.
+    let err = build(3, 9, 4).expect_err("k too large").to_string();
+    assert!(err.contains("k = 9") && err.contains("9 nodes"), "{err}");
+    assert_eq!(build(3, 8, 4).expect("k = n - 1 builds"), 4);
+    // More landmarks than nodes: one a node.
+    assert_eq!(build(3, 4, 20).expect("builds"), 9);
+    let err = build(3, 4, lazy_prm::MAX_LANDMARKS + 1)
+        .expect_err("too many")
+        .to_string();
+    assert!(err.contains("landmarks"), "{err}");
+    // A roadmap far beyond this machine's memory (about 560 GB) is refused
+    // up front, with the estimate, before the neighbour search allocates.
+    let err = build(317, 50_000, 0).expect_err("too large").to_string();
+    assert!(err.contains("GB") && err.contains("available"), "{err}");
+}

@@ -62,6 +62,172 @@ fn flat_states<S: AsImageState>(nodes: &[S]) -> Result<(Vec<f64>, usize), Metric
 /// distance evaluations.
 pub fn exact_knn_flat(flat: &[f64], dim: usize, k: usize) -> Vec<Vec<(usize, f64)>> {
     let n = flat.len().checked_div(dim).unwrap_or(0);
+    if n >= KD_TREE_FROM {
+        return kd_knn(flat, dim, k);
+    }
+    projection_knn(flat, dim, k)
+}
+
+/// From this many rows on, [`exact_knn_flat`] searches a k-d tree: the
+/// projection scan's window grows with the data (29,500 nodes: 1.2 s,
+/// 88,600: 6.8 s, 295,000: 60 s on 2 cores).
+const KD_TREE_FROM: usize = 10_000;
+
+/// Splits the rows among the cores, in order, so the answer is the same
+/// however many there are.
+fn per_row<F>(n: usize, search: F) -> Vec<Vec<(usize, f64)>>
+where
+    F: Fn(usize) -> Vec<(usize, f64)> + Sync,
+{
+    let threads = std::thread::available_parallelism()
+        .map_or(1, std::num::NonZero::get)
+        .min(8)
+        .min(n / 2_000 + 1);
+    if threads <= 1 {
+        return (0..n).map(search).collect();
+    }
+    let chunk = n.div_ceil(threads);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|t| {
+                let search = &search;
+                scope.spawn(move || {
+                    (t * chunk..((t + 1) * chunk).min(n))
+                        .map(search)
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("a k-nearest worker does not panic"))
+            .collect()
+    })
+}
+
+/// A k-d tree node over `idx[lo..hi]`: a leaf, or split on `dim` at
+/// `split` into two children.
+struct KdNode {
+    lo: u32,
+    hi: u32,
+    dim: u32,
+    split: f64,
+    children: Option<(u32, u32)>,
+}
+
+const KD_LEAF: usize = 12;
+
+/// Exact k-nearest through a k-d tree (splits on the widest coordinate at
+/// the median). The data lie near a low-dimensional manifold (a few
+/// joints), where such trees prune well however many coordinates there
+/// are. Pruning is strict, so ties break by index as in brute force.
+fn kd_knn(flat: &[f64], dim: usize, k: usize) -> Vec<Vec<(usize, f64)>> {
+    let n = flat.len() / dim.max(1);
+    let row = |i: usize| &flat[i * dim..(i + 1) * dim];
+    let mut idx: Vec<u32> = (0..n as u32).collect();
+    let mut nodes: Vec<KdNode> = Vec::with_capacity(2 * n / KD_LEAF + 1);
+    // Build iteratively: (node, lo, hi).
+    nodes.push(KdNode {
+        lo: 0,
+        hi: n as u32,
+        dim: 0,
+        split: 0.0,
+        children: None,
+    });
+    let mut stack = vec![0usize];
+    while let Some(at) = stack.pop() {
+        let (lo, hi) = (nodes[at].lo as usize, nodes[at].hi as usize);
+        if hi - lo <= KD_LEAF {
+            continue;
+        }
+        let (mut best_dim, mut best_spread) = (0, -1.0);
+        for d in 0..dim {
+            let (mut a, mut b) = (f64::INFINITY, f64::NEG_INFINITY);
+            for &i in &idx[lo..hi] {
+                let x = flat[i as usize * dim + d];
+                a = a.min(x);
+                b = b.max(x);
+            }
+            if b - a > best_spread {
+                (best_dim, best_spread) = (d, b - a);
+            }
+        }
+        if best_spread <= 0.0 {
+            continue; // all equal: a leaf
+        }
+        let mid = lo + (hi - lo) / 2;
+        idx[lo..hi].select_nth_unstable_by(mid - lo, |&a, &b| {
+            let (x, y) = (
+                flat[a as usize * dim + best_dim],
+                flat[b as usize * dim + best_dim],
+            );
+            x.total_cmp(&y).then(a.cmp(&b))
+        });
+        let split = flat[idx[mid] as usize * dim + best_dim];
+        let left = nodes.len();
+        nodes.push(KdNode {
+            lo: lo as u32,
+            hi: mid as u32,
+            dim: 0,
+            split: 0.0,
+            children: None,
+        });
+        nodes.push(KdNode {
+            lo: mid as u32,
+            hi: hi as u32,
+            dim: 0,
+            split: 0.0,
+            children: None,
+        });
+        nodes[at].dim = best_dim as u32;
+        nodes[at].split = split;
+        nodes[at].children = Some((left as u32, left as u32 + 1));
+        stack.push(left);
+        stack.push(left + 1);
+    }
+    let scale = flat.iter().fold(0.0f64, |m, x| m.max(x.abs())).max(1.0);
+    let slack = 1e-9 * scale;
+    per_row(n, |i| {
+        let a = row(i);
+        let mut top = TopK::new(k);
+        // Depth-first, nearer side first; (node, lower bound on distance).
+        let mut todo: Vec<(usize, f64)> = vec![(0, 0.0)];
+        while let Some((at, bound)) = todo.pop() {
+            if bound - slack > top.threshold() {
+                continue;
+            }
+            let node = &nodes[at];
+            match node.children {
+                None => {
+                    for &j in &idx[node.lo as usize..node.hi as usize] {
+                        let j = j as usize;
+                        if j == i {
+                            continue;
+                        }
+                        let threshold = top.threshold();
+                        let limit = threshold * threshold * (1.0 + 1e-12);
+                        if !exceeds(a, row(j), limit) {
+                            top.push(j, squared_distance(a, row(j)).sqrt());
+                        }
+                    }
+                }
+                Some((l, r)) => {
+                    let gap = a[node.dim as usize] - node.split;
+                    // Rows equal to the split lie on both sides of the
+                    // median, so the far side's bound is the plane's gap.
+                    let (near, far) = if gap < 0.0 { (l, r) } else { (r, l) };
+                    todo.push((far as usize, bound.max(gap.abs())));
+                    todo.push((near as usize, bound));
+                }
+            }
+        }
+        top.into_sorted()
+    })
+}
+
+/// The projection scan of [`exact_knn_flat`], for smaller sets.
+fn projection_knn(flat: &[f64], dim: usize, k: usize) -> Vec<Vec<(usize, f64)>> {
+    let n = flat.len().checked_div(dim).unwrap_or(0);
     let row = |i: usize| &flat[i * dim..(i + 1) * dim];
     let axis = principal_axis(flat, n, dim);
     let proj: Vec<f64> = (0..n)
@@ -76,40 +242,62 @@ pub fn exact_knn_flat(flat: &[f64], dim: usize, k: usize) -> Vec<Vec<(usize, f64
     // Rounding in the projections: widen the bound by a relative slack.
     let scale = proj.iter().fold(0.0f64, |m, p| m.max(p.abs())).max(1.0);
     let slack = 1e-9 * scale;
-    (0..n)
-        .map(|i| {
-            let a = row(i);
-            let p = pos[i];
-            let mut top = TopK::new(k);
-            let (mut lo, mut hi) = (p, p + 1);
-            loop {
-                let gap_lo = (lo > 0).then(|| proj[i] - proj[order[lo - 1]]);
-                let gap_hi = (hi < n).then(|| proj[order[hi]] - proj[i]);
-                let (j, gap) = match (gap_lo, gap_hi) {
-                    (Some(l), Some(h)) if l <= h => {
-                        lo -= 1;
-                        (order[lo], l)
-                    }
-                    (_, Some(h)) => {
-                        hi += 1;
-                        (order[hi - 1], h)
-                    }
-                    (Some(l), None) => {
-                        lo -= 1;
-                        (order[lo], l)
-                    }
-                    (None, None) => break,
-                };
-                if gap - slack > top.threshold() {
-                    break;
+    let search = |i: usize| {
+        let a = row(i);
+        let p = pos[i];
+        let mut top = TopK::new(k);
+        let (mut lo, mut hi) = (p, p + 1);
+        loop {
+            let gap_lo = (lo > 0).then(|| proj[i] - proj[order[lo - 1]]);
+            let gap_hi = (hi < n).then(|| proj[order[hi]] - proj[i]);
+            let (j, gap) = match (gap_lo, gap_hi) {
+                (Some(l), Some(h)) if l <= h => {
+                    lo -= 1;
+                    (order[lo], l)
                 }
-                // Select on the roots, exactly as the generic search does,
-                // so ties break the same way.
+                (_, Some(h)) => {
+                    hi += 1;
+                    (order[hi - 1], h)
+                }
+                (Some(l), None) => {
+                    lo -= 1;
+                    (order[lo], l)
+                }
+                (None, None) => break,
+            };
+            let threshold = top.threshold();
+            if gap - slack > threshold {
+                break;
+            }
+            // Stop summing once past the k-th distance (with a margin for
+            // rounding: such a row would be refused anyway). Select on the
+            // roots, exactly as the generic search does, so ties break the
+            // same way.
+            let limit = threshold * threshold * (1.0 + 1e-12);
+            if !exceeds(a, row(j), limit) {
                 top.push(j, squared_distance(a, row(j)).sqrt());
             }
-            top.into_sorted()
-        })
-        .collect()
+        }
+        top.into_sorted()
+    };
+    per_row(n, search)
+}
+
+/// Whether the squared distance of `a` and `b` exceeds `limit`, summed
+/// four coordinates at a time so most far rows stop early. (The caller
+/// recomputes survivors with [`squared_distance`], whose summation order
+/// the other searches share, and gives `limit` a margin for rounding.)
+fn exceeds(a: &[f64], b: &[f64], limit: f64) -> bool {
+    let mut sum = 0.0;
+    for (ca, cb) in a.chunks(4).zip(b.chunks(4)) {
+        for (x, y) in ca.iter().zip(cb) {
+            sum += (x - y) * (x - y);
+        }
+        if sum > limit {
+            return true;
+        }
+    }
+    false
 }
 
 /// The unit direction of largest variance (power iteration on the
@@ -270,6 +458,31 @@ mod tests {
     use super::*;
     use crate::ImageMetric;
     use kspace_types::ImageState;
+
+    #[test]
+    fn kd_tree_equals_projection_scan_ties_and_duplicates_included() {
+        // A 3-parameter family embedded in 12 coordinates, on a lattice
+        // (many equal distances), with exact duplicates.
+        let mut flat = Vec::new();
+        for i in 0..3_000u32 {
+            let (a, b, c) = (
+                f64::from(i % 17),
+                f64::from((i / 17) % 13),
+                f64::from(i / 221),
+            );
+            let i = f64::from(i % 500);
+            let dup = if i < 40.0 { 0.0 } else { i * 1e-3 };
+            for w in 0..4 {
+                let w = f64::from(w);
+                flat.extend([a * (1.0 + w), b - w * a, c * 2.0 + dup]);
+            }
+        }
+        for k in [1, 7, 25] {
+            let kd = kd_knn(&flat, 12, k);
+            let scan = projection_knn(&flat, 12, k);
+            assert_eq!(kd, scan, "k = {k}");
+        }
+    }
 
     fn grid(n: usize) -> Vec<ImageState> {
         (0..n)

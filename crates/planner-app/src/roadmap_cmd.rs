@@ -1,6 +1,6 @@
 //! `planner-app roadmap ...`: build, info, export.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Result, bail};
@@ -66,12 +66,24 @@ pub struct BuildArgs {
     /// The learned model (TorchScript), for --metric learned.
     #[arg(long)]
     pub model: Option<PathBuf>,
-    /// Neighbours per node.
-    #[arg(long, default_value_t = 25)]
+    /// Neighbours per node (below the node count).
+    #[arg(long, default_value_t = 25, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1000))]
     pub k: usize,
     /// Neighbour search.
     #[arg(long, value_enum, default_value_t = KnnKind::Auto)]
     pub knn: KnnKind,
+    /// Landmarks for the queries' A* lower bounds (0: none; more bound
+    /// tighter and cost two numbers a node each).
+    #[arg(long, default_value_t = lazy_prm::DEFAULT_LANDMARKS,
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=lazy_prm::MAX_LANDMARKS as u64))]
+    pub landmarks: usize,
+    /// Fast learned k-nearest: candidates per node from the learned
+    /// embedding (more: higher recall, slower).
+    #[arg(long, default_value_t = 48, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1000))]
+    pub embedding_candidates: usize,
+    /// Fast learned k-nearest: candidates per node from image space.
+    #[arg(long, default_value_t = 16, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=1000))]
+    pub image_candidates: usize,
     /// The roadmap file to write.
     #[arg(long)]
     pub out: PathBuf,
@@ -107,17 +119,13 @@ pub fn run(cmd: RoadmapCommand) -> Result<()> {
 /// Builds the roadmap; returns it with the build time in seconds.
 pub fn build(a: &BuildArgs) -> Result<(Roadmap<Sample>, f64)> {
     let ds = Dataset::load(&a.dataset)?;
-    build_from(&ds, a.metric, a.model.as_deref(), a.k, a.knn)
+    build_from(&ds, a)
 }
 
-/// Builds a roadmap over `ds`'s nodes; the time excludes loading.
-pub fn build_from(
-    ds: &Dataset,
-    metric: MetricKind,
-    model: Option<&Path>,
-    k: usize,
-    knn: KnnKind,
-) -> Result<(Roadmap<Sample>, f64)> {
+/// Builds a roadmap over `ds`'s nodes as `a` says (its dataset path
+/// unused); the time excludes loading.
+pub fn build_from(ds: &Dataset, a: &BuildArgs) -> Result<(Roadmap<Sample>, f64)> {
+    let (metric, model, k, knn) = (a.metric, a.model.as_deref(), a.k, a.knn);
     let nodes = ds.node_samples();
     if metric == MetricKind::Joint && nodes.iter().any(|n| n.joints_rad.is_none()) {
         bail!("the joint metric needs recorded joint angles, and this dataset has none");
@@ -125,7 +133,7 @@ pub fn build_from(
     let cfg = BuildConfig {
         k,
         bidirectional: true,
-        ..BuildConfig::default()
+        landmarks: a.landmarks,
     };
     let mut info = RoadmapInfo {
         dataset_checksum: Some(ds.checksum()),
@@ -154,7 +162,14 @@ pub fn build_from(
                 );
                 (&learned, Box::new(LearnedExactKnn(&learned)))
             } else {
-                (&learned, Box::new(LearnedFastKnn::new(&learned)))
+                (
+                    &learned,
+                    Box::new(LearnedFastKnn {
+                        embedding_candidates: a.embedding_candidates,
+                        image_candidates: a.image_candidates,
+                        ..LearnedFastKnn::new(&learned)
+                    }),
+                )
             }
         }
         (m, k) => bail!("--knn {k:?} does not apply to the {m:?} metric"),
@@ -169,7 +184,7 @@ pub fn build_from(
 fn print_info(rm: &Roadmap<Sample>) {
     let s = rm.stats();
     println!(
-        "{} roadmap, {}: {} nodes, {} directed edges (k = {}), mean out-degree {:.1}, {} connected component(s)",
+        "{} roadmap, {}: {} nodes, {} directed edges (k = {}), mean out-degree {:.1}, {} connected component(s), {} landmarks",
         rm.metric_name(),
         if rm.is_directed() {
             "directed"
@@ -180,7 +195,8 @@ fn print_info(rm: &Roadmap<Sample>) {
         s.n_directed_edges,
         rm.k(),
         s.mean_out_degree,
-        s.n_components
+        s.n_components,
+        s.n_landmarks
     );
     println!(
         "edge weights: min {:.4}  mean {:.4}  max {:.4}",

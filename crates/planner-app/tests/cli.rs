@@ -273,6 +273,24 @@ fn bad_input_is_a_clear_error() {
         "--out",
         &d("rm.kspr"),
     ]);
+    // k is bounded before anything is allocated, and must stay below
+    // the node count.
+    for (k, says) in [("5000000", "5000000"), ("999", "k = 999 needs more than")] {
+        let e = fails(&[
+            "roadmap",
+            "build",
+            "--dataset",
+            &d("ds"),
+            "--metric",
+            "image",
+            "--k",
+            k,
+            "--out",
+            &d("huge.kspr"),
+        ]);
+        assert!(e.contains(says), "{e}");
+    }
+    assert!(!std::path::Path::new(&d("huge.kspr")).exists());
     let e = fails(&[
         "plan",
         "--roadmap",

@@ -1,0 +1,259 @@
+//! Roadmaps at scale: a simulated collection `FACTOR` times the default
+//! length (40,000 frames: about 2,800 nodes), optionally resampled to
+//! more keypoints; the image roadmap built, saved, loaded and queried in
+//! cluttered scenes; optionally the learned roadmap (fast k-nearest).
+//! Prints times and the process's peak memory, so run one size a process:
+//!
+//! ```text
+//! cargo run --release -p kspace-study --example scale -- FACTOR [--keypoints K] [--learned] [--hnsw]
+//! ```
+//!
+//! `--learned` reads `data/model.pt` (9 keypoints only).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use collision_polygon::{CheckMode, Obstacle, PolygonChecker, Scene, Shape};
+use kspace_types::{ImageState, KNearest, Metric, Sample};
+use lazy_prm::{BuildConfig, Endpoint, Roadmap};
+use metric_image::{HnswKnn, ImageExactKnn, ImageMetric};
+use metric_learned::{LearnedFastKnn, LearnedMetric};
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let factor: usize = args
+        .first()
+        .context("usage: scale FACTOR [--keypoints K] [--learned] [--hnsw]")?
+        .parse()
+        .context("FACTOR must be a whole number")?;
+    if !(1..=200).contains(&factor) {
+        bail!("FACTOR {factor} must lie in 1..=200");
+    }
+    let keypoints: Option<usize> = args
+        .iter()
+        .position(|a| a == "--keypoints")
+        .map(|i| -> Result<usize> {
+            args.get(i + 1)
+                .context("--keypoints needs a count")?
+                .parse()
+                .context("--keypoints must be a count")
+        })
+        .transpose()?;
+    let learned = args.iter().any(|a| a == "--learned");
+    let hnsw = args.iter().any(|a| a == "--hnsw");
+
+    let t = Instant::now();
+    let mut collect = hal_panda::SimCollect::default();
+    collect.collect.n_frames *= factor;
+    let ds = collect.run(|_, _| {})?.0;
+    let mut nodes = ds.node_samples();
+    drop(ds);
+    if let Some(k) = keypoints {
+        nodes = nodes
+            .into_iter()
+            .map(|s| resample(&s, k))
+            .collect::<Result<_>>()?;
+    }
+    println!(
+        "collected {} nodes of {} keypoints in {:.1} s",
+        nodes.len(),
+        nodes[0].image.n_keypoints(),
+        t.elapsed().as_secs_f64()
+    );
+
+    let knn: &dyn KNearest<Sample> = if hnsw {
+        &HnswKnn::default()
+    } else {
+        &ImageExactKnn
+    };
+    let t = Instant::now();
+    drop(knn.k_nearest(&nodes, 25)?);
+    println!(
+        "image k-nearest (k = 25) alone: {:.2} s",
+        t.elapsed().as_secs_f64()
+    );
+    let t = Instant::now();
+    let rm = Roadmap::build(nodes.clone(), &ImageMetric, knn, BuildConfig::default())?;
+    let build = t.elapsed().as_secs_f64();
+    let mut again = rm.clone();
+    let t = Instant::now();
+    again.set_landmarks(lazy_prm::DEFAULT_LANDMARKS);
+    let landmarks = t.elapsed().as_secs_f64();
+    drop(again);
+    println!(
+        "image roadmap ({}): {} directed edges, built in {build:.2} s ({landmarks:.2} s of it the landmarks)",
+        if hnsw { "HNSW" } else { "exact" },
+        rm.n_directed_edges(),
+    );
+    let dir = tempfile::tempdir()?;
+    let path = dir.path().join("scale.kspr");
+    let t = Instant::now();
+    rm.save(&path)?;
+    let save = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let back: Roadmap<Sample> = Roadmap::load(&path)?;
+    println!(
+        "saved {:.0} MB in {save:.2} s, loaded (and validated) in {:.2} s",
+        std::fs::metadata(&path)?.len() as f64 / 1e6,
+        t.elapsed().as_secs_f64()
+    );
+    drop(back);
+
+    report_queries("image", &rm, &ImageMetric, &nodes)?;
+    drop(rm);
+
+    if learned {
+        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+        metric_learned::set_threads(2);
+        let metric =
+            LearnedMetric::load(&root.join("data/model.pt"), nodes[0].image.n_keypoints())?;
+        let t = Instant::now();
+        let mut rm = Roadmap::build(
+            nodes.clone(),
+            &metric,
+            &LearnedFastKnn::new(&metric),
+            BuildConfig::default(),
+        )?;
+        println!(
+            "learned roadmap (fast): {} directed edges, built in {:.1} s",
+            rm.n_directed_edges(),
+            t.elapsed().as_secs_f64()
+        );
+        rm.set_insertion_candidates(Some(512));
+        report_queries("learned", &rm, &metric, &nodes)?;
+    }
+    println!("peak memory {:.2} GB", peak_rss_gb());
+    Ok(())
+}
+
+/// `k` points at equal arc length along the state's keypoint chain.
+fn resample(s: &Sample, k: usize) -> Result<Sample> {
+    let pts: Vec<[f64; 2]> = s.image.points().collect();
+    let lens: Vec<f64> = pts
+        .windows(2)
+        .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+        .collect();
+    let total: f64 = lens.iter().sum();
+    let mut out = Vec::with_capacity(k);
+    for i in 0..k {
+        let mut at = total * i as f64 / (k - 1).max(1) as f64;
+        let mut seg = 0;
+        while seg + 1 < lens.len() && at > lens[seg] {
+            at -= lens[seg];
+            seg += 1;
+        }
+        let t = if lens[seg] > 0.0 {
+            (at / lens[seg]).min(1.0)
+        } else {
+            0.0
+        };
+        let (a, b) = (pts[seg], pts[seg + 1]);
+        out.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
+    }
+    Ok(Sample {
+        image: ImageState::new(&out)?,
+        joints_rad: s.joints_rad.clone(),
+    })
+}
+
+/// 100 queries between random free nodes in 10 cluttered scenes (4
+/// obstacles on the links of random poses), node and state endpoints.
+fn report_queries(
+    name: &str,
+    rm: &Roadmap<Sample>,
+    metric: &dyn Metric<Sample>,
+    nodes: &[Sample],
+) -> Result<()> {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for states in [false, true] {
+        let mut secs = Vec::new();
+        let (mut failed, mut failed_ms) = (0, 0.0);
+        let mut scenes = 0;
+        while scenes < 10 {
+            let obstacles = (0..4)
+                .map(|_| {
+                    let pose = &nodes[rng.random_range(0..nodes.len())].image;
+                    // Past the links every pose shares at the base.
+                    let i = rng.random_range(pose.n_keypoints() / 3..pose.n_keypoints());
+                    let (a, b) = (pose.point(i - 1), pose.point(i));
+                    Obstacle {
+                        shape: Shape::Circle {
+                            center: [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0],
+                            radius: rng.random_range(10.0..30.0),
+                        },
+                        margin_px: None,
+                        name: None,
+                    }
+                })
+                .collect();
+            let scene = Scene {
+                image_size: [640, 480],
+                safety_margin_px: 10.0,
+                obstacles,
+            };
+            let checker = PolygonChecker::new(&scene, CheckMode::Swept)?;
+            let free: Vec<usize> = (0..nodes.len())
+                .filter(|&i| !checker.state_hits(&nodes[i].image, 0.0))
+                .collect();
+            if free.len() < nodes.len() / 20 {
+                continue; // too cluttered: draw again
+            }
+            scenes += 1;
+            let mut found = 0;
+            while found < 10 {
+                let (s, g) = (
+                    free[rng.random_range(0..free.len())],
+                    free[rng.random_range(0..free.len())],
+                );
+                if s == g {
+                    continue;
+                }
+                found += 1;
+                let (a, b) = if states {
+                    (
+                        Endpoint::State(nodes[s].clone()),
+                        Endpoint::State(nodes[g].clone()),
+                    )
+                } else {
+                    (Endpoint::Node(s), Endpoint::Node(g))
+                };
+                // A fresh cache a query, as the study plans.
+                let mut cache = rm.edge_cache();
+                let t = Instant::now();
+                let r = rm.query(&a, &b, metric, &checker, &mut cache);
+                let ms = t.elapsed().as_secs_f64() * 1e3;
+                secs.push(ms);
+                if r.is_err() {
+                    failed += 1;
+                    failed_ms += ms;
+                }
+            }
+        }
+        let mean = secs.iter().sum::<f64>() / secs.len() as f64;
+        let worst = secs.iter().copied().fold(0.0, f64::max);
+        let found = secs.len() - failed;
+        println!(
+            "{name} queries, {} endpoints: mean {mean:.2} ms, worst {worst:.2} ms; {found} paths found, mean {:.2} ms; {failed} proved blocked, mean {:.2} ms",
+            if states { "state" } else { "node" },
+            (secs.iter().sum::<f64>() - failed_ms) / found.max(1) as f64,
+            failed_ms / failed.max(1) as f64,
+        );
+    }
+    Ok(())
+}
+
+/// The process's peak resident memory, GB (Linux; 0 elsewhere).
+fn peak_rss_gb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
+        .map_or(0.0, |kb| kb / 1e6)
+}
