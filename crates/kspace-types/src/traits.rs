@@ -180,6 +180,9 @@ pub trait EdgeChecker<S> {
     fn state_free(&self, state: &S) -> Result<bool, Self::Error>;
 
     /// Whether the motion from `from` to `to` is clear of every obstacle.
+    /// A motion from or to a state that is not [`EdgeChecker::state_free`]
+    /// must not be free either: planners may drop such a state with all
+    /// its edges unchecked.
     ///
     /// # Errors
     /// When the states cannot be judged.

@@ -277,45 +277,6 @@ mod tests {
     use super::*;
     use crate::BuildConfig;
 
-    struct Flat;
-
-    impl kspace_types::Metric<Sample> for Flat {
-        fn name(&self) -> &str {
-            "image"
-        }
-        fn is_symmetric(&self) -> bool {
-            true
-        }
-        fn is_true_metric(&self) -> bool {
-            true
-        }
-        fn distance(&self, a: &Sample, b: &Sample) -> Result<f64, kspace_types::MetricError> {
-            Ok(kspace_types::squared_distance(a.image.as_flat(), b.image.as_flat()).sqrt())
-        }
-    }
-
-    struct Brute;
-
-    impl kspace_types::KNearest<Sample> for Brute {
-        fn k_nearest(
-            &self,
-            nodes: &[Sample],
-            k: usize,
-        ) -> Result<Vec<Vec<(usize, f64)>>, kspace_types::MetricError> {
-            Ok((0..nodes.len())
-                .map(|i| {
-                    let d = (0..nodes.len())
-                        .filter(|&j| j != i)
-                        .map(|j| (j, Flat.distance(&nodes[i], &nodes[j]).expect("finite")))
-                        .collect();
-                    kspace_types::select_k_smallest(d, k)
-                })
-                .collect())
-        }
-    }
-
-    use kspace_types::Metric as _;
-
     fn roadmap() -> Roadmap<Sample> {
         let nodes = (0..30)
             .map(|i| {
@@ -329,8 +290,8 @@ mod tests {
             .collect();
         Roadmap::build(
             nodes,
-            &Flat,
-            &Brute,
+            &metric_image::ImageMetric,
+            &metric_image::ImageExactKnn,
             BuildConfig {
                 k: 4,
                 bidirectional: true,
