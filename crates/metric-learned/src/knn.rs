@@ -71,6 +71,10 @@ pub struct LearnedFastKnn<'a> {
     pub embedding_candidates: usize,
     /// Candidates from image space.
     pub image_candidates: usize,
+    /// Forward passes' worth of candidate pairs laid out at a time (each
+    /// 2,048 rows): the memory the search holds, whatever the node count.
+    /// The distances do not depend on it.
+    pub block_passes: usize,
 }
 
 impl<'a> LearnedFastKnn<'a> {
@@ -82,6 +86,7 @@ impl<'a> LearnedFastKnn<'a> {
             metric,
             embedding_candidates: 48,
             image_candidates: 16,
+            block_passes: 64,
         }
     }
 
@@ -145,15 +150,28 @@ impl<S: AsImageState> KNearest<S> for LearnedFastKnn<'_> {
                 c
             })
             .collect();
-        let mut inputs = Vec::with_capacity(
-            candidates.iter().map(Vec::len).sum::<usize>() * 4 * self.metric.n_keypoints(),
-        );
+        // Through the network a block of rows at a time, so memory stays
+        // bounded however many nodes there are. Blocks are whole forward
+        // passes ([`crate::metric::BATCH_ROWS`]), so every pass sees the
+        // rows it would see with all of them at once: the same distances.
+        let width = 4 * self.metric.n_keypoints();
+        let flush_rows = self.block_passes.max(1) * crate::metric::BATCH_ROWS;
+        let mut d = Vec::with_capacity(candidates.iter().map(Vec::len).sum());
+        let mut inputs = Vec::with_capacity((flush_rows + 1024) * width);
         for (i, c) in candidates.iter().enumerate() {
             for &j in c {
                 push_pair(&mut inputs, states[i], states[j]);
             }
+            if inputs.len() >= flush_rows * width {
+                d.extend(
+                    self.metric
+                        .distances_of_rows(&inputs[..flush_rows * width])
+                        .map_err(metric_err)?,
+                );
+                inputs.drain(..flush_rows * width);
+            }
         }
-        let d = self.metric.distances_of_rows(&inputs).map_err(metric_err)?;
+        d.extend(self.metric.distances_of_rows(&inputs).map_err(metric_err)?);
         let mut at = 0;
         Ok(candidates
             .iter()

@@ -10,7 +10,7 @@ use crate::LearnedError;
 
 /// Rows per forward pass: large enough to amortise the call, small enough
 /// for the activations to stay in cache (measured fastest on 2 cores).
-const BATCH_ROWS: usize = 2_048;
+pub(crate) const BATCH_ROWS: usize = 2_048;
 
 /// The learned distance: `||NN(from, to)||_2`, the norm of the predicted
 /// joint displacement (radians) from one image state to another.

@@ -93,6 +93,14 @@ fn small_model_learns_exports_and_builds_a_better_roadmap() {
         .sum();
     let recall = hits as f64 / (10 * nodes.len()) as f64;
     println!("fast recall@10 on {} nodes: {recall:.3}", nodes.len());
+    // Laid out a forward pass at a time, the same neighbours and weights.
+    let streamed = LearnedFastKnn {
+        block_passes: 1,
+        ..LearnedFastKnn::new(&metric)
+    }
+    .k_nearest(&nodes, 10)
+    .expect("fast, streamed");
+    assert_eq!(streamed, fast);
     assert!(recall > 0.85, "recall {recall}");
 
     // The paper's Table II direction: learned paths move the joints less.
