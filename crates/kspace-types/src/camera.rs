@@ -51,6 +51,7 @@ pub struct CameraModel {
 
 /// The serialised form: intrinsics flattened, pose as a row-major 4x4.
 #[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct CameraModelRaw {
     width: u32,
     height: u32,

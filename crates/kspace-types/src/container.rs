@@ -65,6 +65,51 @@ pub enum ContainerError {
     },
 }
 
+/// Decodes a whole bincode payload (standard configuration), refusing
+/// trailing bytes, with its allocations bounded by the payload's size: no
+/// valid payload needs more than [`MEMORY_PER_BYTE`] bytes of memory per
+/// byte (plus 64 MB), so a length field that claims more (a huge vector or
+/// string in a small file, checksum valid or not) is an error, not an
+/// allocation that aborts the process.
+///
+/// # Errors
+/// What is wrong, in words.
+pub fn decode_bincode<T: serde::de::DeserializeOwned>(payload: &[u8]) -> Result<T, String> {
+    let need = (payload.len() as u64)
+        .saturating_mul(MEMORY_PER_BYTE)
+        .saturating_add(64 << 20);
+    macro_rules! with_limit {
+        ($($limit:expr),*) => {
+            $(
+                if need <= $limit {
+                    let cfg = bincode::config::standard().with_limit::<{ $limit as usize }>();
+                    return finish(bincode::serde::decode_from_slice(payload, cfg), payload.len());
+                }
+            )*
+        };
+    }
+    with_limit!(1u64 << 27, 1u64 << 30, 1u64 << 33, 1u64 << 36, 1u64 << 40);
+    Err(format!(
+        "a {} byte payload is beyond what this build decodes",
+        payload.len()
+    ))
+}
+
+/// Memory a valid payload may need per byte of it, at most (an `Option`
+/// of a vector: 1 byte encoded, 24 in memory).
+pub const MEMORY_PER_BYTE: u64 = 32;
+
+fn finish<T>(r: Result<(T, usize), bincode::error::DecodeError>, len: usize) -> Result<T, String> {
+    match r {
+        Ok((value, used)) if used == len => Ok(value),
+        Ok((_, used)) => Err(format!("{} trailing bytes", len - used)),
+        Err(bincode::error::DecodeError::LimitExceeded) => Err(format!(
+            "a length field claims more memory than a {len} byte payload can hold"
+        )),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
 /// Frames `payload` with the header.
 pub fn encode(magic: &[u8; 8], version: u32, payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER_LEN + payload.len());

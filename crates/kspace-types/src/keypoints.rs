@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 /// A point fixed on one link of the chain.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct KeypointSpec {
     /// A human-readable name.
     pub name: String,

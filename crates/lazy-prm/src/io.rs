@@ -181,16 +181,9 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
     }
 }
 
-/// Decodes a whole bincode payload.
+/// Decodes a whole bincode payload, its allocations bounded by its size.
 fn decode_all<T: DeserializeOwned>(payload: &[u8]) -> Result<T, String> {
-    let (value, used): (T, usize) =
-        bincode::serde::decode_from_slice(payload, bincode::config::standard())
-            .map_err(|e| e.to_string())?;
-    if used == payload.len() {
-        Ok(value)
-    } else {
-        Err(format!("{} trailing bytes", payload.len() - used))
-    }
+    container::decode_bincode(payload)
 }
 
 /// The container version written in a file's header.
@@ -371,6 +364,25 @@ mod tests {
                 "{what}: {err}"
             );
         }
+    }
+
+    #[test]
+    fn a_huge_length_field_is_an_error_not_an_abort() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("huge.kspr");
+        // The metric name's length: 2^40 bytes, in a 20-byte payload with
+        // a valid checksum.
+        let mut payload = vec![0xfd];
+        payload.extend((1u64 << 40).to_le_bytes());
+        payload.extend(b"image......");
+        std::fs::write(&path, container::encode(MAGIC, VERSION, &payload)).expect("write");
+        let err = Roadmap::<Sample>::load(&path)
+            .expect_err("refused")
+            .to_string();
+        assert!(
+            err.contains("huge.kspr") && err.contains("length field"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -34,6 +34,26 @@ pub fn interrupt() -> kspace_types::Interrupt {
     .clone()
 }
 
+/// For commands that only print: when the reader of standard output goes
+/// away (`planner-app dataset info D | head -1`), end quietly with status
+/// 0, as `ripgrep` does, instead of a panic. (Rust ignores SIGPIPE, so the
+/// write fails and `println!` panics; the hook catches that panic.)
+pub fn die_quietly_on_closed_pipe() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let msg = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if msg.contains("Broken pipe") {
+            std::process::exit(0);
+        }
+        default(info);
+    }));
+}
+
 /// Whether Ctrl-C was pressed (false when [`interrupt`] was never used).
 pub fn was_interrupted() -> bool {
     INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst)

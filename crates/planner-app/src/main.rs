@@ -60,6 +60,24 @@ enum Command {
     Demo(demo_cmd::DemoArgs),
 }
 
+impl Command {
+    /// Whether the command only reads files and prints (so a closed
+    /// output pipe, as in `dataset info D | head -1`, may end it at once).
+    /// Commands that can move a robot never qualify: they must reach their
+    /// zero-velocity stop whatever happens to their output.
+    fn only_prints(&self) -> bool {
+        matches!(
+            self,
+            Self::Dataset(dataset_cmd::DatasetCommand::Info { .. })
+                | Self::Roadmap(
+                    roadmap_cmd::RoadmapCommand::Info { .. }
+                        | roadmap_cmd::RoadmapCommand::Export { .. }
+                )
+                | Self::Model(model_cmd::ModelCommand::Info { .. })
+        )
+    }
+}
+
 fn main() {
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -69,6 +87,9 @@ fn main() {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
+    if cli.command.only_prints() {
+        common::die_quietly_on_closed_pipe();
+    }
     let result = match cli.command {
         Command::Dataset(c) => dataset_cmd::run(c),
         Command::Detector(c) => detector_cmd::run(c),

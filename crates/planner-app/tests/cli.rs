@@ -210,8 +210,7 @@ fn collect_build_plan_run_and_export() {
         serde_json::from_slice(&std::fs::read(d("run.json")).expect("json")).expect("parse");
     assert!(run["metrics"]["execution_secs"].as_f64().is_some());
 
-    // A run that fails says so in its exit code, and still writes what it
-    // did: a goal 150 px right of anything the arm can reach.
+    // A path that does not end at --goal is refused before anything moves.
     let mut bad = path.clone();
     let last = bad["waypoints"]
         .as_array_mut()
@@ -234,10 +233,41 @@ fn collect_build_plan_run_and_export() {
         "400",
         "--path",
         &d("bad_path.json"),
+    ]);
+    assert!(e.contains("does not end at goal node 400"), "{e}");
+
+    // A run that fails says so in its exit code, and still writes what it
+    // did: the path, planned without obstacles, followed through a disc
+    // on the tool tip's middle waypoint.
+    let waypoints = path["waypoints"].as_array().expect("waypoints");
+    let middle = &waypoints[waypoints.len() / 2]["keypoints"];
+    let tip = middle.as_array().and_then(|k| k.last()).expect("a tip");
+    std::fs::write(
+        d("blocked.json"),
+        serde_json::json!({
+            "image_size": [640, 480],
+            "safety_margin_px": 0,
+            "obstacles": [{"type": "circle", "center": tip, "radius": 30.0}]
+        })
+        .to_string(),
+    )
+    .expect("write");
+    let e = fails(&[
+        "run",
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        &d("blocked.json"),
+        "--start",
+        "3",
+        "--goal",
+        "400",
+        "--path",
+        &d("path.json"),
         "--json",
         &d("bad_run.json"),
     ]);
-    assert!(e.contains("the run failed"), "{e}");
+    assert!(e.contains("the run failed") && e.contains("touched"), "{e}");
     let run: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d("bad_run.json")).expect("json")).expect("parse");
     assert_eq!(run["success"], false);
@@ -273,6 +303,22 @@ fn bad_input_is_a_clear_error() {
         "--out",
         &d("rm.kspr"),
     ]);
+    // A reader that goes away (`dataset info D | head -1`) ends the
+    // command quietly, status 0, not with a panic.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_planner-app"))
+        .args(["dataset", "info", &d("ds")])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawns");
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("waits");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success() && !stderr.contains("panicked"),
+        "{stderr}"
+    );
+
     // k is bounded before anything is allocated, and must stay below
     // the node count.
     for (k, says) in [("5000000", "5000000"), ("999", "k = 999 needs more than")] {

@@ -60,6 +60,7 @@ pub struct DatasetMeta {
 
 /// One recorded camera frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Frame {
     /// Contiguous run this frame belongs to; consecutive frames of one run
     /// are one frame period apart.
@@ -301,19 +302,11 @@ impl Dataset {
                 source,
             }
         })?;
-        let (ds, used): (Dataset, usize) =
-            bincode::serde::decode_from_slice(payload, bincode::config::standard()).map_err(
-                |e| DatasetError::Decode {
-                    path: file.clone(),
-                    reason: e.to_string(),
-                },
-            )?;
-        if used != payload.len() {
-            return Err(DatasetError::Decode {
-                path: file,
-                reason: format!("{} trailing bytes after the dataset", payload.len() - used),
-            });
-        }
+        let ds: Dataset =
+            container::decode_bincode(payload).map_err(|reason| DatasetError::Decode {
+                path: file.clone(),
+                reason,
+            })?;
         ds.validate(&file.display().to_string())?;
         Ok(ds)
     }
@@ -325,4 +318,29 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError
         path: path.to_owned(),
         source,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_huge_length_field_is_an_error_not_an_abort() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("huge.kspd");
+        // 9 keypoints, a frame period, no moving joints, no camera, one
+        // keypoint whose name claims 2^40 bytes: a 33-byte payload with a
+        // valid checksum.
+        let mut payload = vec![9];
+        payload.extend(0.066f64.to_le_bytes());
+        payload.extend([0, 0, 1, 0xfd]);
+        payload.extend((1u64 << 40).to_le_bytes());
+        payload.extend(b"elbow......");
+        std::fs::write(&path, container::encode(MAGIC, VERSION, &payload)).expect("write");
+        let err = Dataset::load(&path).expect_err("refused").to_string();
+        assert!(
+            err.contains("huge.kspd") && err.contains("length field"),
+            "{err}"
+        );
+    }
 }

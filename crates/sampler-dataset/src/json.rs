@@ -26,6 +26,7 @@ const FORMAT: &str = "kspace-dataset";
 const VERSION: u32 = 1;
 
 #[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct DatasetJson {
     format: String,
     version: u32,

@@ -128,6 +128,27 @@ fn json_with_nan_or_wrong_counts_is_rejected() {
     let err = json::import(&path).expect_err("must fail").to_string();
     assert!(err.contains("frame 5 has 8 keypoints, expected 9"), "{err}");
 
+    // A misspelt field is an error, not silently dropped data.
+    json::export(&ds, &path).expect("exports");
+    let mut value: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).expect("read")).expect("json");
+    for f in value["frames"].as_array_mut().expect("frames") {
+        let v = f
+            .as_object_mut()
+            .expect("object")
+            .remove("velocities_rad_s")
+            .expect("velocities");
+        f["velocity_rad_s"] = v;
+    }
+    std::fs::write(&path, serde_json::to_vec(&value).expect("json")).expect("write");
+    let err = json::import(&path).expect_err("must fail").to_string();
+    assert!(err.contains("unknown field `velocity_rad_s`"), "{err}");
+    value["frames"] = serde_json::json!([]);
+    value["n_keypionts"] = serde_json::json!(9);
+    std::fs::write(&path, serde_json::to_vec(&value).expect("json")).expect("write");
+    let err = json::import(&path).expect_err("must fail").to_string();
+    assert!(err.contains("n_keypionts"), "{err}");
+
     std::fs::write(
         &path,
         b"{\"format\": \"kspace-dataset\", \"version\": 1, \"frames\": [",
