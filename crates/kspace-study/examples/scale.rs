@@ -5,7 +5,7 @@
 //! Prints times and the process's peak memory, so run one size a process:
 //!
 //! ```text
-//! cargo run --release -p kspace-study --example scale -- FACTOR [--keypoints K] [--learned] [--hnsw]
+//! cargo run --release -p kspace-study --example scale -- FACTOR [--keypoints K] [--learned] [--hnsw] [--no-image-queries]
 //! ```
 //!
 //! `--learned` reads `data/model.pt` (9 keypoints only).
@@ -27,7 +27,7 @@ fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let factor: usize = args
         .first()
-        .context("usage: scale FACTOR [--keypoints K] [--learned] [--hnsw]")?
+        .context("usage: scale FACTOR [--keypoints K] [--learned] [--hnsw] [--no-image-queries]")?
         .parse()
         .context("FACTOR must be a whole number")?;
     if !(1..=200).contains(&factor) {
@@ -45,6 +45,7 @@ fn main() -> Result<()> {
         .transpose()?;
     let learned = args.iter().any(|a| a == "--learned");
     let hnsw = args.iter().any(|a| a == "--hnsw");
+    let image_queries = !args.iter().any(|a| a == "--no-image-queries");
 
     let t = Instant::now();
     let mut collect = hal_panda::SimCollect::default();
@@ -103,7 +104,9 @@ fn main() -> Result<()> {
     );
     drop(back);
 
-    report_queries("image", &rm, &ImageMetric, &nodes)?;
+    if image_queries {
+        report_queries("image", &rm, &ImageMetric, &nodes)?;
+    }
     drop(rm);
 
     if learned {
