@@ -712,6 +712,27 @@ pub fn table_obstacles(base_clearance_px: f64) -> Vec<collision_polygon::Obstacl
         .collect()
 }
 
+/// The `kind` roadmap among those built.
+pub(crate) fn roadmap_of(
+    roadmaps: &[(RoadmapKind, Roadmap<Sample>)],
+    kind: RoadmapKind,
+) -> &Roadmap<Sample> {
+    roadmaps
+        .iter()
+        .find(|(k, _)| *k == kind)
+        .map(|(_, rm)| rm)
+        .expect("every roadmap kind is built")
+}
+
+/// The metric a `kind` roadmap is weighted and searched with.
+pub(crate) fn metric_of(kind: RoadmapKind, learned: &LearnedMetric) -> &dyn Metric<Sample> {
+    match kind {
+        RoadmapKind::Joint => &JointMetric,
+        RoadmapKind::Learned => learned,
+        RoadmapKind::Image => &ImageMetric,
+    }
+}
+
 struct Setup<'a> {
     nodes: &'a [Sample],
     roadmaps: &'a [(RoadmapKind, Roadmap<Sample>)],
@@ -729,17 +750,8 @@ impl Setup<'_> {
         std::result::Result<PathResult<Sample>, lazy_prm::PrmError>,
         f64,
     ) {
-        let rm = self
-            .roadmaps
-            .iter()
-            .find(|(k, _)| *k == kind)
-            .map(|(_, rm)| rm)
-            .expect("every roadmap kind is built");
-        let metric: &dyn Metric<Sample> = match kind {
-            RoadmapKind::Joint => &JointMetric,
-            RoadmapKind::Learned => self.learned,
-            RoadmapKind::Image => &ImageMetric,
-        };
+        let rm = roadmap_of(self.roadmaps, kind);
+        let metric = metric_of(kind, self.learned);
         let t = Instant::now();
         let r = rm.query(
             &Endpoint::Node(start),

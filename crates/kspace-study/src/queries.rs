@@ -8,11 +8,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use collision_polygon::{CheckMode, Obstacle, PolygonChecker, Scene, Shape};
-use kspace_types::{Metric, Sample};
+use kspace_types::Sample;
 use lazy_prm::{Endpoint, PathResult, PrmError, Roadmap};
-use metric_image::{ImageMetric, JointMetric};
 
-use crate::paper::{Group, Inputs, Prepared, Progress, RoadmapKind, StudyConfig, prepare};
+use crate::paper::{
+    Group, Inputs, Prepared, Progress, RoadmapKind, StudyConfig, metric_of, prepare, roadmap_of,
+};
 
 /// The study's roadmaps, scenes and trials, without the servoing.
 pub struct StudyQueries {
@@ -84,21 +85,7 @@ impl StudyQueries {
 
     /// A roadmap.
     pub fn roadmap(&self, kind: RoadmapKind) -> &Roadmap<Sample> {
-        &self
-            .p
-            .roadmaps
-            .iter()
-            .find(|(k, _)| *k == kind)
-            .expect("every kind is built")
-            .1
-    }
-
-    fn metric(&self, kind: RoadmapKind) -> &dyn Metric<Sample> {
-        match kind {
-            RoadmapKind::Joint => &JointMetric,
-            RoadmapKind::Learned => &self.p.learned,
-            RoadmapKind::Image => &ImageMetric,
-        }
+        roadmap_of(&self.p.roadmaps, kind)
     }
 
     /// Plans `q` on the `kind` roadmap with a fresh edge cache, as the
@@ -125,7 +112,13 @@ impl StudyQueries {
                 Endpoint::State(self.p.nodes[q.goal].clone()),
             ),
         };
-        rm.query(&s, &g, self.metric(kind), checker, &mut rm.edge_cache())
+        rm.query(
+            &s,
+            &g,
+            metric_of(kind, &self.p.learned),
+            checker,
+            &mut rm.edge_cache(),
+        )
     }
 
     /// `n_scenes` cluttered scenes of `n_obstacles` obstacles each, placed

@@ -108,23 +108,27 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
             path: path.to_owned(),
             source,
         };
-        let file: RoadmapFile<S> = match container::decode(&bytes, MAGIC, VERSION) {
-            Ok(payload) => decode_all(payload).map_err(corrupt)?,
-            Err(container::ContainerError::UnsupportedVersion { found: 1, .. }) => {
-                let payload = container::decode(&bytes, MAGIC, 1).map_err(decode_err)?;
-                let v1: RoadmapFileV1<S> = decode_all(payload).map_err(corrupt)?;
-                RoadmapFile {
-                    metric: v1.metric,
-                    directed: v1.directed,
-                    k: v1.k,
-                    info: v1.info,
-                    nodes: v1.nodes,
-                    edges: v1.edges,
-                    landmarks: None,
+        // A version 1 file has no landmarks: they are computed below.
+        let (file, from_v1): (RoadmapFile<S>, bool) =
+            match container::decode(&bytes, MAGIC, VERSION) {
+                Ok(payload) => (container::decode_bincode(payload).map_err(corrupt)?, false),
+                Err(container::ContainerError::UnsupportedVersion { found: 1, .. }) => {
+                    let payload = container::decode(&bytes, MAGIC, 1).map_err(decode_err)?;
+                    let v1: RoadmapFileV1<S> =
+                        container::decode_bincode(payload).map_err(corrupt)?;
+                    let file = RoadmapFile {
+                        metric: v1.metric,
+                        directed: v1.directed,
+                        k: v1.k,
+                        info: v1.info,
+                        nodes: v1.nodes,
+                        edges: v1.edges,
+                        landmarks: None,
+                    };
+                    (file, true)
                 }
-            }
-            Err(source) => return Err(decode_err(source)),
-        };
+                Err(source) => return Err(decode_err(source)),
+            };
         let n = file.nodes.len();
         if n == 0 {
             return Err(corrupt("no nodes".into()));
@@ -174,21 +178,11 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
             insertion_candidates: None,
             landmarks,
         };
-        if rm.landmarks.is_none() && version_of(&bytes) == Some(1) {
+        if from_v1 {
             rm.set_landmarks(crate::DEFAULT_LANDMARKS);
         }
         Ok(rm)
     }
-}
-
-/// Decodes a whole bincode payload, its allocations bounded by its size.
-fn decode_all<T: DeserializeOwned>(payload: &[u8]) -> Result<T, String> {
-    container::decode_bincode(payload)
-}
-
-/// The container version written in a file's header.
-fn version_of(bytes: &[u8]) -> Option<u32> {
-    Some(u32::from_le_bytes(bytes.get(8..12)?.try_into().ok()?))
 }
 
 #[derive(Serialize)]
@@ -297,7 +291,7 @@ mod tests {
     fn rewrite(path: &Path, edit: impl FnOnce(&mut RoadmapFile<Sample>)) {
         let bytes = std::fs::read(path).expect("read");
         let payload = container::decode(&bytes, MAGIC, VERSION).expect("decodes");
-        let mut file: RoadmapFile<Sample> = decode_all(payload).expect("payload");
+        let mut file: RoadmapFile<Sample> = container::decode_bincode(payload).expect("payload");
         edit(&mut file);
         let payload =
             bincode::serde::encode_to_vec(&file, bincode::config::standard()).expect("encodes");

@@ -92,13 +92,6 @@ enum EdgeKey {
     ToGoal(usize),
 }
 
-/// How far from a node found in collision the query goes on checking
-/// nodes, in edges, while they collide too: unbounded, so the whole
-/// colliding region around it is found at once. On the study's scenes
-/// this cut the searches of a query from 53 to 4 on average, and its
-/// worst time from 57 ms to 6 ms (1 and 3 steps: 13 and 8 searches).
-const NEIGHBOUR_DEPTH: usize = usize::MAX;
-
 /// A path found: its vertices, its edges and its cost.
 type Found = (Vec<usize>, Vec<EdgeKey>, f64);
 
@@ -145,47 +138,6 @@ struct Ctx<'a, S> {
     metric_bound: Option<&'a dyn Metric<S>>,
     /// The goal's landmark values, when the roadmap has landmarks.
     goal_bounds: Option<GoalBounds>,
-}
-
-/// One query's search state, reused by its repeated searches.
-struct Workspace {
-    g: Vec<f64>,
-    parent: Vec<Option<(usize, EdgeKey)>>,
-    stamp: Vec<u32>,
-    generation: u32,
-    /// Each vertex's heuristic, `NaN` until first needed; the goal is
-    /// fixed, so it holds across the query's searches.
-    h: Vec<f64>,
-    heap: BinaryHeap<HeapEntry>,
-    out: Vec<(usize, f64, EdgeKey)>,
-}
-
-impl Workspace {
-    fn new(n_vertices: usize) -> Self {
-        Self {
-            g: vec![f64::INFINITY; n_vertices],
-            parent: vec![None; n_vertices],
-            stamp: vec![0; n_vertices],
-            generation: 0,
-            h: vec![f64::NAN; n_vertices],
-            heap: BinaryHeap::new(),
-            out: Vec::new(),
-        }
-    }
-
-    fn g(&self, v: usize) -> f64 {
-        if self.stamp[v] == self.generation {
-            self.g[v]
-        } else {
-            f64::INFINITY
-        }
-    }
-
-    fn set(&mut self, v: usize, g: f64, parent: Option<(usize, EdgeKey)>) {
-        self.stamp[v] = self.generation;
-        self.g[v] = g;
-        self.parent[v] = parent;
-    }
 }
 
 impl<'a, S> Ctx<'a, S> {
@@ -240,12 +192,11 @@ impl<'a, S> Ctx<'a, S> {
     /// even ignoring collisions, else blocked.
     fn no_path(
         &self,
-        ws: &mut Workspace,
         cache: &EdgeCache,
         edges_checked: usize,
         edges_invalidated: usize,
     ) -> PrmError {
-        let reason = match self.search(ws, cache, false) {
+        let reason = match self.search(&mut Vertices::default(), cache, false) {
             Err(e) => return e,
             Ok(None) => NoPathReason::Disconnected,
             Ok(Some(_)) => NoPathReason::Blocked,
@@ -260,13 +211,14 @@ impl<'a, S> Ctx<'a, S> {
     /// The heuristic of vertex `v`: the largest of the landmark bound and
     /// the metric's distance to the goal (a true metric only); `+inf`
     /// when `v` cannot reach the goal.
-    fn heuristic(&self, ws: &mut Workspace, v: usize) -> Result<f64, PrmError> {
-        let cached = ws.h[v];
+    /// Cached in `s` until its next reset (the goal is fixed for a query).
+    fn heuristic(&self, s: &mut Vertices, v: usize) -> Result<f64, PrmError> {
+        let cached = s.h(v);
         if !cached.is_nan() {
             return Ok(cached);
         }
         let h = self.bound(v)?;
-        ws.h[v] = h;
+        s.set_h(v, h);
         Ok(h)
     }
 
@@ -294,47 +246,43 @@ impl<'a, S> Ctx<'a, S> {
     }
 
     /// A* from `start` to `goal`, skipping edges and nodes known invalid
-    /// when `respect_invalid`. Returns the vertices, the edges and the cost.
+    /// when `respect_invalid`; `s` is reset first. Returns the vertices,
+    /// the edges and the cost.
     fn search(
         &self,
-        ws: &mut Workspace,
+        s: &mut Vertices,
         cache: &EdgeCache,
         respect_invalid: bool,
     ) -> Result<Option<Found>, PrmError> {
-        ws.generation = ws.generation.wrapping_add(1);
-        if ws.generation == 0 {
-            ws.stamp.fill(0);
-            ws.generation = 1;
-        }
-        ws.heap.clear();
-        ws.set(self.start, 0.0, None);
-        let h0 = self.heuristic(ws, self.start)?;
+        s.reset(self.n() + 2);
+        s.set_g(self.start, 0.0);
+        let h0 = self.heuristic(s, self.start)?;
         if h0.is_infinite() {
             return Ok(None);
         }
-        ws.heap.push(HeapEntry {
+        let mut heap = BinaryHeap::new();
+        heap.push(HeapEntry {
             f: h0,
             g: 0.0,
             vertex: self.start,
         });
         let n = self.n();
-        let mut out = std::mem::take(&mut ws.out);
-        while let Some(HeapEntry { g, vertex: u, .. }) = ws.heap.pop() {
-            if g > ws.g(u) {
+        let mut out = Vec::new();
+        while let Some(HeapEntry { g, vertex: u, .. }) = heap.pop() {
+            if g > s.g(u) {
                 continue;
             }
             if u == self.goal {
                 let mut vertices = vec![u];
                 let mut edges = Vec::new();
                 let mut cur = u;
-                while let Some((p, key)) = ws.parent[cur] {
+                while let Some((p, key)) = s.back(cur) {
                     vertices.push(p);
                     edges.push(key);
                     cur = p;
                 }
                 vertices.reverse();
                 edges.reverse();
-                ws.out = out;
                 return Ok(Some((vertices, edges, g)));
             }
             out.clear();
@@ -346,13 +294,14 @@ impl<'a, S> Ctx<'a, S> {
                     continue;
                 }
                 let cand = g + w;
-                if cand < ws.g(v) {
-                    let h = self.heuristic(ws, v)?;
+                if cand < s.g(v) {
+                    let h = self.heuristic(s, v)?;
                     if h.is_infinite() {
                         continue;
                     }
-                    ws.set(v, cand, Some((u, key)));
-                    ws.heap.push(HeapEntry {
+                    s.set_g(v, cand);
+                    s.set_back(v, Some((u, key)));
+                    heap.push(HeapEntry {
                         f: cand + h,
                         g: cand,
                         vertex: v,
@@ -360,7 +309,6 @@ impl<'a, S> Ctx<'a, S> {
                 }
             }
         }
-        ws.out = out;
         Ok(None)
     }
 }
@@ -613,27 +561,25 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         loop {
             searches += 1;
             let Some((vertices, edges, cost)) = lpa.solve(&ctx, cache)? else {
-                let e = ctx.no_path(&mut Workspace::new(n + 2), cache, checked, invalidated);
+                let e = ctx.no_path(cache, checked, invalidated);
                 cache.vertices = lpa.s;
                 return Err(e);
             };
             // Check the path's unchecked nodes, then every unchecked edge
             // between free nodes (not only up to the first collision):
             // checks cost microseconds, searches more, so fewer searches
-            // win. A node in collision takes all its edges with it.
+            // win. A node in collision takes all its edges with it, and
+            // its neighbours are checked while they collide too: flooding
+            // the colliding region at once saves the searches that would
+            // find its nodes one at a time (on the study's scenes: 53
+            // searches a query to 4, the worst query 57 ms to 6 ms;
+            // flooding only 1 or 3 steps: 13 and 8 searches). Extra checks
+            // never change the answer: the path returned is still the
+            // shortest whose every part was checked.
             let mut all_valid = true;
             changed.clear();
-            // A node in collision usually has neighbours in collision:
-            // checking those too (flooding the colliding region it lies
-            // in) saves the searches that would find them one at a time.
-            // Extra checks never change the answer: the path returned is
-            // still the shortest whose every part was checked.
-            let mut frontier: Vec<(usize, usize)> = vertices
-                .iter()
-                .filter(|&&v| v < n)
-                .map(|&v| (v, 0))
-                .collect();
-            while let Some((v, depth)) = frontier.pop() {
+            let mut frontier: Vec<usize> = vertices.iter().copied().filter(|&v| v < n).collect();
+            while let Some(v) = frontier.pop() {
                 if cache.nodes[v] != UNKNOWN {
                     continue;
                 }
@@ -645,13 +591,11 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 if !free {
                     all_valid = false;
                     changed.push((true, v));
-                    if depth < NEIGHBOUR_DEPTH {
-                        frontier.extend(
-                            self.out_edges(v)
-                                .map(|(u, _)| (u, depth + 1))
-                                .filter(|&(u, _)| cache.nodes[u] == UNKNOWN),
-                        );
-                    }
+                    frontier.extend(
+                        self.out_edges(v)
+                            .map(|(u, _)| u)
+                            .filter(|&u| cache.nodes[u] == UNKNOWN),
+                    );
                 }
             }
             for (i, &key) in edges.iter().enumerate() {
@@ -755,8 +699,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             invalidated += usize::from(!free);
             self.set_status(&mut ctx, cache, key, if free { VALID } else { INVALID });
         }
-        let mut ws = Workspace::new(ctx.n() + 2);
-        match ctx.search(&mut ws, cache, true)? {
+        match ctx.search(&mut Vertices::default(), cache, true)? {
             Some((vertices, _, cost)) => {
                 let (steps, states) = Self::finish(&ctx, &vertices);
                 Ok(PathResult {
@@ -769,7 +712,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                     searches: 1,
                 })
             }
-            None => Err(ctx.no_path(&mut ws, cache, checked, invalidated)),
+            None => Err(ctx.no_path(cache, checked, invalidated)),
         }
     }
 }
@@ -847,23 +790,12 @@ impl Lpa {
             && !(b < n && cache.nodes[b] == INVALID)
     }
 
-    /// The heuristic of `v`, cached for the query.
-    fn h<S>(&mut self, ctx: &Ctx<'_, S>, v: usize) -> Result<f64, PrmError> {
-        let cached = self.s.h(v);
-        if !cached.is_nan() {
-            return Ok(cached);
-        }
-        let h = ctx.bound(v)?;
-        self.s.set_h(v, h);
-        Ok(h)
-    }
-
     /// Queues `v` when it is inconsistent (and can reach the goal).
     fn push<S>(&mut self, ctx: &Ctx<'_, S>, v: usize) -> Result<(), PrmError> {
         if self.s.g(v) == self.s.rhs(v) {
             return Ok(());
         }
-        let h = self.h(ctx, v)?;
+        let h = ctx.heuristic(&mut self.s, v)?;
         if h.is_infinite() {
             return Ok(());
         }
@@ -879,7 +811,7 @@ impl Lpa {
     /// The current key of `v`, when queued.
     fn key<S>(&mut self, ctx: &Ctx<'_, S>, v: usize) -> Result<(f64, f64), PrmError> {
         let k2 = self.s.g(v).min(self.s.rhs(v));
-        Ok((k2 + self.h(ctx, v)?, k2))
+        Ok((k2 + ctx.heuristic(&mut self.s, v)?, k2))
     }
 
     /// Recomputes `rhs(v)` from its usable in-edges, then queues it.
@@ -967,12 +899,7 @@ impl Lpa {
                 }
             } else {
                 self.s.set_g(u, f64::INFINITY);
-                for &(v, _, _) in &out {
-                    if self.s.back(v).is_some_and(|(p, _)| p == u) {
-                        self.update(ctx, cache, v)?;
-                    }
-                }
-                self.update(ctx, cache, u)?;
+                self.update_through(ctx, cache, u, &out)?;
             }
             self.scratch = out;
         }
@@ -990,7 +917,7 @@ impl Lpa {
                     vertices.push(p);
                     v = p;
                 }
-                _ => return ctx.search(&mut Workspace::new(ctx.n() + 2), cache, true),
+                _ => return ctx.search(&mut Vertices::default(), cache, true),
             }
         }
         vertices.reverse();
@@ -1010,13 +937,27 @@ impl Lpa {
         let mut out = std::mem::take(&mut self.scratch);
         out.clear();
         ctx.for_each_out(node, |v, w, key| out.push((v, w, key)));
-        for &(v, _, _) in &out {
-            if self.s.back(v).is_some_and(|(p, _)| p == node) {
+        let r = self.update_through(ctx, cache, node, &out);
+        self.scratch = out;
+        r
+    }
+
+    /// Updates the successors (`out`, `u`'s out-edges) whose `rhs` came
+    /// through `u`, then `u` itself: after `u`'s distance rose or `u`
+    /// became unusable.
+    fn update_through<S>(
+        &mut self,
+        ctx: &Ctx<'_, S>,
+        cache: &EdgeCache,
+        u: usize,
+        out: &[(usize, f64, EdgeKey)],
+    ) -> Result<(), PrmError> {
+        for &(v, _, _) in out {
+            if self.s.back(v).is_some_and(|(p, _)| p == u) {
                 self.update(ctx, cache, v)?;
             }
         }
-        self.scratch = out;
-        self.update(ctx, cache, node)
+        self.update(ctx, cache, u)
     }
 }
 
