@@ -14,8 +14,28 @@ pub enum TypesError {
         /// The bad value.
         value: f64,
     },
-    /// An image state needs at least two keypoints (one body segment).
-    #[error("an image state needs at least 2 keypoints, got {found}")]
+    /// A keypoint coordinate lies farther from the image origin than
+    /// [`crate::MAX_ABS_PX`]: no camera sees it, and squared distances of
+    /// such states overflow.
+    #[error(
+        "{what} has a coordinate {value} px at index {index}, beyond the +/-{limit:e} px any image state may hold"
+    )]
+    OutOfRange {
+        /// Which quantity held the value.
+        what: &'static str,
+        /// Position of the bad value.
+        index: usize,
+        /// The bad value.
+        value: f64,
+        /// The bound it exceeds.
+        limit: f64,
+    },
+    /// An image state needs at least two keypoints (one body segment) and
+    /// at most [`crate::MAX_KEYPOINTS`].
+    #[error(
+        "an image state needs 2 to {} keypoints, got {found}",
+        crate::MAX_KEYPOINTS
+    )]
     TooFewKeypoints {
         /// Number of keypoints given.
         found: usize,

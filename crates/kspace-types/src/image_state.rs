@@ -4,11 +4,23 @@ use serde::{Deserialize, Serialize};
 
 use crate::TypesError;
 
+/// The largest magnitude a keypoint coordinate may have, pixels: a thousand
+/// times any camera's image, so every real or simulated state fits, while
+/// sums of squared differences over thousands of keypoints stay far from
+/// overflow.
+pub const MAX_ABS_PX: f64 = 1.0e6;
+
+/// The most keypoints an image state may have: far above any arm's (the
+/// paper's 9, the scale study's 20), low enough that a count read from a
+/// file or an option cannot ask for gigabytes.
+pub const MAX_KEYPOINTS: usize = 4_096;
+
 /// The pixel positions of N keypoints along the robot body, ordered from the
 /// base to the tip, in one image (OpenCV convention: x right, y down).
 ///
-/// **Invariant:** at least 2 keypoints, every coordinate finite. Checked by
-/// every constructor, deserialisation included.
+/// **Invariant:** 2 to [`MAX_KEYPOINTS`] keypoints, every coordinate finite and within
+/// [`MAX_ABS_PX`] of the origin. Checked by every constructor,
+/// deserialisation included.
 ///
 /// Serialised as `[[x, y], ...]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -22,8 +34,10 @@ impl ImageState {
     /// Builds an image state from points in pixels.
     ///
     /// # Errors
-    /// [`TypesError::TooFewKeypoints`] below 2 points,
-    /// [`TypesError::NonFinite`] for NaN or infinite coordinates.
+    /// [`TypesError::TooFewKeypoints`] below 2 points or above
+    /// [`MAX_KEYPOINTS`],
+    /// [`TypesError::NonFinite`] for NaN or infinite coordinates,
+    /// [`TypesError::OutOfRange`] beyond [`MAX_ABS_PX`].
     pub fn new(points_px: &[[f64; 2]]) -> Result<Self, TypesError> {
         let coords: Vec<f64> = points_px.iter().flat_map(|p| [p[0], p[1]]).collect();
         Self::from_flat(coords)
@@ -39,7 +53,7 @@ impl ImageState {
                 found: coords_px.len(),
             });
         }
-        if coords_px.len() < 4 {
+        if coords_px.len() < 4 || coords_px.len() > 2 * MAX_KEYPOINTS {
             return Err(TypesError::TooFewKeypoints {
                 found: coords_px.len() / 2,
             });
@@ -49,6 +63,18 @@ impl ImageState {
                 what: "image state",
                 index,
                 value,
+            });
+        }
+        if let Some((index, &value)) = coords_px
+            .iter()
+            .enumerate()
+            .find(|(_, v)| v.abs() > MAX_ABS_PX)
+        {
+            return Err(TypesError::OutOfRange {
+                what: "image state",
+                index,
+                value,
+                limit: MAX_ABS_PX,
             });
         }
         Ok(Self { coords_px })
@@ -182,6 +208,17 @@ impl AsImageState for ImageState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rejects_coordinates_beyond_the_bound() {
+        assert!(ImageState::new(&[[-MAX_ABS_PX, MAX_ABS_PX], [0.0, 0.0]]).is_ok());
+        assert!(matches!(
+            ImageState::new(&[[0.0, 0.0], [1.0, -1.5e6]]),
+            Err(TypesError::OutOfRange { index: 3, .. })
+        ));
+        let err = serde_json::from_str::<ImageState>("[[1e300, 5], [3, 4]]").unwrap_err();
+        assert!(err.to_string().contains("beyond"), "{err}");
+    }
 
     #[test]
     fn rejects_nan_and_short_states() {

@@ -40,7 +40,7 @@ pub use frames::{
     DetectingCamera, Detection, Distortion, Frame, FrameDrops, FrameSource, FrameSourceInfo,
     KeypointDetector,
 };
-pub use image_state::{AsImageState, ImageState, squared_distance};
+pub use image_state::{AsImageState, ImageState, MAX_ABS_PX, MAX_KEYPOINTS, squared_distance};
 pub use interrupt::{Interrupt, Interruptible};
 pub use joints::{HasJoints, JointVector, Sample};
 pub use keypoints::KeypointSpec;

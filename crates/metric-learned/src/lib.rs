@@ -29,8 +29,10 @@ pub use detector::TorchDetector;
 pub use detector_train::{DetectorReport, DetectorTrainConfig, train_detector};
 pub use error::LearnedError;
 pub use knn::{LearnedExactKnn, LearnedFastKnn};
-pub use metric::LearnedMetric;
-pub use train::{EpochInfo, ModelCard, TrainConfig, TrainReport, TrainingSet, train};
+pub use metric::{CardPolicy, LearnedMetric, LoadOptions, MAX_MODEL_KEYPOINTS, PROBE_TIMEOUT};
+pub use train::{
+    EpochInfo, MODEL_CARD_FORMAT, ModelCard, TrainConfig, TrainReport, TrainingSet, train,
+};
 
 /// Sets libtorch's intra-op thread count (1 in tests: on a small shared
 /// machine more threads make timing outliers, not speed).

@@ -6,7 +6,41 @@ use tch::{CModule, Kind, Tensor};
 
 use kspace_types::{AsImageState, ImageState, Metric, MetricError, fnv1a64};
 
-use crate::LearnedError;
+use crate::{LearnedError, ModelCard};
+
+/// Why a probe failed.
+enum Probe {
+    /// The archive does not load.
+    Load(String),
+    /// The forward pass failed.
+    Forward(String),
+}
+
+/// Loads a module from `bytes` and runs it on two plausible rows (two
+/// states of keypoints spread over a 640x480 image); returns the module,
+/// the output's shape and whether it is finite.
+fn probe(bytes: &[u8], n_keypoints: usize) -> Result<(CModule, Vec<i64>, bool), Probe> {
+    let mut module = CModule::load_data(&mut std::io::Cursor::new(bytes))
+        .map_err(|e| Probe::Load(first_line(&e.to_string())))?;
+    module.set_eval();
+    let row = |shift: f32| {
+        (0..n_keypoints).flat_map(move |k| {
+            let t = k as f32 / n_keypoints as f32;
+            [200.0 + 250.0 * t + shift, 400.0 - 200.0 * t]
+        })
+    };
+    let rows: Vec<f32> = row(0.0)
+        .chain(row(15.0))
+        .chain(row(-10.0))
+        .chain(row(5.0))
+        .collect();
+    let input = Tensor::from_slice(&rows).view([2, 4 * n_keypoints as i64]);
+    let out = tch::no_grad(|| module.forward_ts(&[input]))
+        .map_err(|e| Probe::Forward(first_line(&e.to_string())))?;
+    let size = out.size();
+    let finite = out.to_kind(Kind::Double).isfinite().all().int64_value(&[]) == 1;
+    Ok((module, size, finite))
+}
 
 /// Rows per forward pass: large enough to amortise the call, small enough
 /// for the activations to stay in cache (measured fastest on 2 cores).
@@ -23,6 +57,7 @@ pub struct LearnedMetric {
     n_joints: usize,
     checksum: u64,
     path: PathBuf,
+    card: Option<ModelCard>,
 }
 
 impl std::fmt::Debug for LearnedMetric {
@@ -35,48 +70,207 @@ impl std::fmt::Debug for LearnedMetric {
     }
 }
 
+/// How long a model may take by default to load and answer its first,
+/// two-row probe before it is refused as one that never returns (a debug
+/// build of a large model on a busy machine takes a few seconds).
+pub const PROBE_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
+
+/// What [`LearnedMetric::load_with`] does with the model card beside a model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CardPolicy {
+    /// Verify the model against its card when there is one (the default).
+    #[default]
+    VerifyIfPresent,
+    /// Refuse a model without a card.
+    Require,
+    /// Do not read the card.
+    Ignore,
+}
+
+/// How [`LearnedMetric::load_with`] loads and checks a model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LoadOptions {
+    /// What to do with the model's card.
+    pub card: CardPolicy,
+    /// How long loading and the probe may take.
+    pub probe_timeout: std::time::Duration,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        Self {
+            card: CardPolicy::default(),
+            probe_timeout: PROBE_TIMEOUT,
+        }
+    }
+}
+
+/// The most keypoints per state a model may be asked to take (a probe
+/// allocates rows of `4N` values; the study's largest datasets use 20).
+pub const MAX_MODEL_KEYPOINTS: usize = kspace_types::MAX_KEYPOINTS;
+
 impl LearnedMetric {
-    /// Loads a TorchScript model and checks that it takes states of
-    /// `n_keypoints` keypoints.
+    /// Loads a TorchScript model, checks it against its card when one lies
+    /// beside it ([`ModelCard::path_for`]), and checks that it takes states
+    /// of `n_keypoints` keypoints and answers a probe.
+    ///
+    /// The card check matters because libtorch does not verify its
+    /// archive's CRCs: a byte flipped in a weight loads and silently changes
+    /// every distance. With a card, the file's checksum, keypoint count,
+    /// input width and joint count must all match it. A model without a
+    /// card (one trained in PyTorch, say) loads unverified;
+    /// [`LearnedMetric::card`] says which.
     ///
     /// # Errors
-    /// [`LearnedError::Load`] for a missing or unreadable file,
-    /// [`LearnedError::Signature`] when the model rejects `[B, 4N]` inputs
-    /// or does not return a finite `[B, J]` tensor.
+    /// [`LearnedError::Load`] for a missing or unreadable file or card,
+    /// [`LearnedError::Signature`] when the model does not match its card,
+    /// rejects `[B, 4N]` inputs, does not return a finite `[B, J]` tensor,
+    /// or does not answer within [`PROBE_TIMEOUT`], or for `n_keypoints` outside
+    /// `2..=`[`MAX_MODEL_KEYPOINTS`].
     pub fn load(path: &Path, n_keypoints: usize) -> Result<Self, LearnedError> {
-        let load_err = |reason: String| LearnedError::Load {
-            path: path.to_owned(),
-            reason,
+        Self::load_with(path, n_keypoints, &LoadOptions::default())
+    }
+
+    /// As [`LearnedMetric::load`] but ignores any card: for a model just
+    /// written whose card is yet to be (training writes the card from the
+    /// loaded model's checksum), or to inspect a model whose card is wrong.
+    ///
+    /// # Errors
+    /// As [`LearnedMetric::load`], less the card's.
+    pub fn load_without_card(path: &Path, n_keypoints: usize) -> Result<Self, LearnedError> {
+        let options = LoadOptions {
+            card: CardPolicy::Ignore,
+            ..LoadOptions::default()
         };
-        let bytes = std::fs::read(path).map_err(|e| load_err(e.to_string()))?;
-        let mut module = CModule::load_data(&mut std::io::Cursor::new(&bytes))
-            .map_err(|e| load_err(first_line(&e.to_string())))?;
-        module.set_eval();
-        let width = 4 * n_keypoints;
-        let probe = Tensor::zeros([2, width as i64], (Kind::Float, tch::Device::Cpu));
+        Self::load_with(path, n_keypoints, &options)
+    }
+
+    /// [`LearnedMetric::load`] with a chosen card policy and probe timeout.
+    ///
+    /// # Errors
+    /// As [`LearnedMetric::load`]; with [`CardPolicy::Require`], a model
+    /// without a card is a [`LearnedError::Load`].
+    pub fn load_with(
+        path: &Path,
+        n_keypoints: usize,
+        options: &LoadOptions,
+    ) -> Result<Self, LearnedError> {
+        let card_path = ModelCard::path_for(path);
+        let card = match options.card {
+            CardPolicy::Ignore => None,
+            policy => match std::fs::symlink_metadata(&card_path) {
+                Ok(_) => Some(ModelCard::read(&card_path)?),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                    if policy == CardPolicy::Require {
+                        return Err(LearnedError::Load {
+                            path: path.to_owned(),
+                            reason: format!(
+                                "its card {} is required and does not exist",
+                                card_path.display()
+                            ),
+                        });
+                    }
+                    None
+                }
+                Err(e) => {
+                    return Err(LearnedError::Load {
+                        path: card_path,
+                        reason: e.to_string(),
+                    });
+                }
+            },
+        };
+        let bytes = std::fs::read(path).map_err(|e| LearnedError::Load {
+            path: path.to_owned(),
+            reason: e.to_string(),
+        })?;
+        // The checksum first: a damaged archive is named as such, not by
+        // whatever libtorch makes of it.
+        if let Some(card) = &card {
+            card.check_checksum(&card_path, fnv1a64(&bytes))?;
+        }
+        let mut metric = Self::probed(path, bytes, n_keypoints, options.probe_timeout)?;
+        if let Some(card) = card {
+            card.check(&card_path, &metric)?;
+            metric.card = Some(card);
+        }
+        Ok(metric)
+    }
+
+    /// Loads and probes the model, card aside.
+    fn probed(
+        path: &Path,
+        bytes: Vec<u8>,
+        n_keypoints: usize,
+        timeout: std::time::Duration,
+    ) -> Result<Self, LearnedError> {
         let sig = |reason: String| LearnedError::Signature {
             path: path.to_owned(),
             reason,
         };
-        let out = tch::no_grad(|| module.forward_ts(&[probe])).map_err(|e| {
-            sig(format!(
-                "the model does not accept [B, {width}] inputs (two states of {n_keypoints} keypoints): {}",
-                first_line(&e.to_string())
-            ))
-        })?;
-        let size = out.size();
-        if size.len() != 2 || size[0] != 2 || size[1] < 1 {
+        if !(2..=MAX_MODEL_KEYPOINTS).contains(&n_keypoints) {
+            return Err(sig(format!(
+                "{n_keypoints} keypoints per state asked, a model takes 2 to {MAX_MODEL_KEYPOINTS}"
+            )));
+        }
+        let load_err = |reason: String| LearnedError::Load {
+            path: path.to_owned(),
+            reason,
+        };
+        let checksum = fnv1a64(&bytes);
+        let width = 4 * n_keypoints;
+        // Loading and the first forward pass run on a thread of their own,
+        // so a model that never returns is an error after PROBE_TIMEOUT
+        // (its thread is left to the process's exit) instead of a hang.
+        let (tx, rx) = std::sync::mpsc::channel();
+        let probe_thread = std::thread::Builder::new()
+            .name("model-probe".into())
+            .spawn(move || {
+                let _ = tx.send(probe(&bytes, n_keypoints));
+            })
+            .map_err(|e| load_err(format!("cannot start the probe thread: {e}")))?;
+        let (module, size, finite) = match rx.recv_timeout(timeout) {
+            Ok(Ok(answer)) => answer,
+            Ok(Err(Probe::Load(reason))) => return Err(load_err(reason)),
+            Ok(Err(Probe::Forward(reason))) => {
+                return Err(sig(format!(
+                    "the model does not accept [B, {width}] inputs (two states of {n_keypoints} keypoints): {reason}"
+                )));
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                return Err(sig(format!(
+                    "the model did not answer a [2, {width}] probe within {:.1} s",
+                    timeout.as_secs_f64()
+                )));
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                let _ = probe_thread.join();
+                return Err(load_err("the model's probe thread panicked".into()));
+            }
+        };
+        if size.len() != 2 || size[0] != 2 || size[1] < 1 || size[1] > 1_000 {
             return Err(sig(format!(
                 "the model returned shape {size:?} for a [2, {width}] input, expected [2, J]"
+            )));
+        }
+        if !finite {
+            return Err(sig(format!(
+                "the model returned a non-finite value for a [2, {width}] probe of two states in a 640x480 image"
             )));
         }
         Ok(Self {
             module,
             n_keypoints,
             n_joints: size[1] as usize,
-            checksum: fnv1a64(&bytes),
+            checksum,
             path: path.to_owned(),
+            card: None,
         })
+    }
+
+    /// The card the model was verified against, `None` when it has none.
+    pub fn card(&self) -> Option<&ModelCard> {
+        self.card.as_ref()
     }
 
     /// Keypoints per state the model takes.

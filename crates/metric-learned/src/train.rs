@@ -274,7 +274,88 @@ pub struct ModelCard {
     pub report: TrainReport,
 }
 
+/// The `format` every model card carries.
+pub const MODEL_CARD_FORMAT: &str = "kspace-learned-distance";
+
 impl ModelCard {
+    /// The card of a model just trained and loaded: its checksum, keypoint,
+    /// input and joint counts come from `metric`, so they match it.
+    pub fn describe(
+        model: &Path,
+        metric: &crate::LearnedMetric,
+        dataset_checksum: u64,
+        config: TrainConfig,
+        report: TrainReport,
+    ) -> Self {
+        Self {
+            format: MODEL_CARD_FORMAT.into(),
+            model_file: model
+                .file_name()
+                .map(|f| f.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            model_checksum: format!("{:016x}", metric.checksum()),
+            dataset_checksum: format!("{dataset_checksum:016x}"),
+            n_keypoints: metric.n_keypoints(),
+            input_width: 4 * metric.n_keypoints(),
+            n_joints: metric.n_joints(),
+            config,
+            report,
+        }
+    }
+
+    /// Checks a loaded model against this card (read from `card_path`):
+    /// the file's checksum, keypoints per state, input width and joints.
+    ///
+    /// # Errors
+    /// [`LearnedError::Signature`] naming the first difference.
+    pub fn check(
+        &self,
+        card_path: &Path,
+        metric: &crate::LearnedMetric,
+    ) -> Result<(), LearnedError> {
+        let differs = |reason: String| {
+            Err(LearnedError::Signature {
+                path: card_path.to_owned(),
+                reason,
+            })
+        };
+        self.check_checksum(card_path, metric.checksum())?;
+        if self.n_keypoints != metric.n_keypoints() {
+            return differs(format!(
+                "the card says the model takes states of {} keypoints, {} were asked",
+                self.n_keypoints,
+                metric.n_keypoints()
+            ));
+        }
+        if self.n_joints != metric.n_joints() {
+            return differs(format!(
+                "the card says the model predicts {} joints, it returns {}",
+                self.n_joints,
+                metric.n_joints()
+            ));
+        }
+        Ok(())
+    }
+
+    /// Checks a model file's checksum against this card's.
+    ///
+    /// # Errors
+    /// [`LearnedError::Signature`] when they differ.
+    pub fn check_checksum(&self, card_path: &Path, checksum: u64) -> Result<(), LearnedError> {
+        let actual = format!("{checksum:016x}");
+        if self.model_checksum.eq_ignore_ascii_case(&actual) {
+            return Ok(());
+        }
+        Err(LearnedError::Signature {
+            path: card_path.to_owned(),
+            reason: format!(
+                "the model's checksum is {actual}, its card says {}: the model changed after its card was written \
+                 (libtorch does not verify its archive, so a damaged file would load), or the card is another model's",
+                self.model_checksum
+            ),
+        })
+    }
+
     /// Writes the card as pretty JSON.
     ///
     /// # Errors
@@ -299,7 +380,30 @@ impl ModelCard {
             reason,
         };
         let text = std::fs::read(path).map_err(|e| err(e.to_string()))?;
-        serde_json::from_slice(&text).map_err(|e| err(e.to_string()))
+        let card: Self = serde_json::from_slice(&text).map_err(|e| err(e.to_string()))?;
+        if card.format != MODEL_CARD_FORMAT {
+            return Err(err(format!(
+                "format is {:?}, expected {MODEL_CARD_FORMAT:?}",
+                card.format
+            )));
+        }
+        if card.model_checksum.len() != 16 || u64::from_str_radix(&card.model_checksum, 16).is_err()
+        {
+            return Err(err(format!(
+                "model_checksum {:?} is not 16 hexadecimal digits",
+                card.model_checksum
+            )));
+        }
+        if !(2..=kspace_types::MAX_KEYPOINTS).contains(&card.n_keypoints)
+            || card.input_width != 4 * card.n_keypoints
+            || card.n_joints == 0
+        {
+            return Err(err(format!(
+                "{} keypoints, input width {} and {} joints do not fit together (the width is 4 per keypoint)",
+                card.n_keypoints, card.input_width, card.n_joints
+            )));
+        }
+        Ok(card)
     }
 
     /// The card's path for a model path: `model.pt` -> `model.card.json`.

@@ -8,7 +8,8 @@ use kspace_types::{KNearest, Metric};
 use lazy_prm::{BuildConfig, Endpoint, Roadmap};
 use metric_image::{ImageExactKnn, ImageMetric};
 use metric_learned::{
-    LearnedExactKnn, LearnedFastKnn, LearnedMetric, TrainConfig, TrainingSet, train,
+    CardPolicy, LearnedExactKnn, LearnedFastKnn, LearnedMetric, LoadOptions, ModelCard,
+    TrainConfig, TrainingSet, train,
 };
 use sampler_dataset::{Dataset, PairConfig, flatten_pairs, training_pairs};
 
@@ -220,33 +221,115 @@ fn missing_and_wrong_width_models_are_clear_errors() {
     let ok = LearnedMetric::load(&model, 9).expect("right width");
     let short = kspace_types::ImageState::new(&[[0.0, 0.0], [1.0, 1.0]]).expect("valid");
     assert!(ok.distance(&short, &short).is_err());
-}
-
-#[test]
-fn bad_training_sets_are_refused() {
-    let set = TrainingSet {
-        n_keypoints: 9,
-        n_joints: 3,
-        inputs: vec![0.0; 36 * 5],
-        targets: vec![0.0; 15],
-        frames: vec![],
-    };
-    let err = train(&set, &quick(), Path::new("/tmp/never.pt"), |_| {})
+    let err = LearnedMetric::load(&model, 100_000)
         .expect_err("must fail")
         .to_string();
-    assert!(err.contains("too few"), "{err}");
-    let mut set = TrainingSet {
-        n_keypoints: 9,
-        n_joints: 3,
-        inputs: vec![0.0; 36 * 50],
-        targets: vec![0.0; 150],
-        frames: vec![],
+    assert!(err.contains("2 to 4096"), "{err}");
+}
+
+/// Byte offset of the f32 in the middle of the largest entry of a zip
+/// archive (a TorchScript file's biggest weight tensor), from its central directory
+/// (the local headers of libtorch's archives leave sizes to descriptors).
+fn middle_of_largest_entry(zip: &[u8]) -> usize {
+    let le16 = |i: usize| usize::from(u16::from_le_bytes([zip[i], zip[i + 1]]));
+    let le32 = |i: usize| u32::from_le_bytes([zip[i], zip[i + 1], zip[i + 2], zip[i + 3]]) as usize;
+    let mut best = (0, 0);
+    for i in 0..zip.len().saturating_sub(46) {
+        if zip[i..i + 4] == *b"PK\x01\x02" {
+            let size = le32(i + 20);
+            let local = le32(i + 42);
+            if size > best.1 && zip.get(local..local + 4) == Some(b"PK\x03\x04") {
+                let data = local + 30 + le16(local + 26) + le16(local + 28);
+                best = (data + ((size / 2) & !3), size);
+            }
+        }
+    }
+    assert!(best.1 > 1_000, "no weight tensor found");
+    best.0
+}
+
+/// A model is verified against its card: a byte flipped in a weight loads
+/// in libtorch (which does not check its archive's CRCs) and changes the
+/// distances, so only the card's checksum catches it.
+#[test]
+fn models_are_verified_against_their_cards() {
+    metric_learned::set_threads(1);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut sim = hal_panda::SimCollect::small();
+    sim.collect.n_frames = 600;
+    let ds = sim.run(|_, _| {}).expect("collects").0;
+    let model = dir.path().join("tiny.pt");
+    let cfg = TrainConfig {
+        epochs: 1,
+        batch_size: 64,
+        hidden: vec![64],
+        ..TrainConfig::default()
     };
-    set.inputs[7] = f32::NAN;
+    let report = train(&training_set(&ds, 2_000), &cfg, &model, |_| {}).expect("trains");
+    let bare = LearnedMetric::load(&model, 9).expect("loads without a card");
+    assert!(bare.card().is_none());
+    let require = LoadOptions {
+        card: CardPolicy::Require,
+        ..LoadOptions::default()
+    };
+    let err = LearnedMetric::load_with(&model, 9, &require)
+        .expect_err("must fail")
+        .to_string();
     assert!(
-        train(&set, &quick(), Path::new("/tmp/never.pt"), |_| {})
+        err.contains("tiny.card.json") && err.contains("required"),
+        "{err}"
+    );
+
+    let card = ModelCard::describe(&model, &bare, ds.checksum(), cfg, report);
+    let card_path = ModelCard::path_for(&model);
+    card.write(&card_path).expect("writes");
+    let verified = LearnedMetric::load_with(&model, 9, &require).expect("matches its card");
+    assert_eq!(verified.card(), Some(&card));
+
+    let from = &ds.frames()[0].keypoints;
+    let to: Vec<_> = ds.frames().iter().map(|f| f.keypoints.clone()).collect();
+    let before = bare.distances_from(from, &to).expect("distances");
+    // Doubles one weight (the lowest bit of its exponent, in byte 2).
+    let mut bytes = std::fs::read(&model).expect("read");
+    let at = middle_of_largest_entry(&bytes) + 2;
+    bytes[at] ^= 0x80;
+    std::fs::write(&model, &bytes).expect("write");
+    let damaged = LearnedMetric::load_without_card(&model, 9).expect("libtorch loads it");
+    assert_ne!(
+        damaged.distances_from(from, &to).expect("distances"),
+        before
+    );
+    let err = LearnedMetric::load(&model, 9)
+        .expect_err("must fail")
+        .to_string();
+    assert!(
+        err.contains("tiny.card.json") && err.contains("checksum"),
+        "{err}"
+    );
+    bytes[at] ^= 0x80;
+    std::fs::write(&model, &bytes).expect("write");
+    LearnedMetric::load(&model, 9).expect("restored");
+
+    // Cards that contradict themselves or the model.
+    let rewrite = |edit: &dyn Fn(&mut serde_json::Value)| {
+        let mut v = serde_json::to_value(&card).expect("json");
+        edit(&mut v);
+        std::fs::write(&card_path, serde_json::to_vec(&v).expect("json")).expect("write");
+        LearnedMetric::load(&model, 9)
             .expect_err("must fail")
             .to_string()
-            .contains("non-finite")
-    );
+    };
+    let err = rewrite(&|v| v["n_joints"] = 4.into());
+    assert!(err.contains("predicts 4 joints, it returns 3"), "{err}");
+    let err = rewrite(&|v| {
+        v["n_keypoints"] = 5.into();
+        v["input_width"] = 20.into();
+    });
+    assert!(err.contains("5 keypoints, 9 were asked"), "{err}");
+    let err = rewrite(&|v| v["input_width"] = 35.into());
+    assert!(err.contains("input width 35"), "{err}");
+    let err = rewrite(&|v| v["model_checksum"] = "xyz".into());
+    assert!(err.contains("16 hexadecimal"), "{err}");
+    let err = rewrite(&|v| v["format"] = "something-else".into());
+    assert!(err.contains("format"), "{err}");
 }

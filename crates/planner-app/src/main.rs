@@ -103,7 +103,7 @@ fn main() {
         Command::Demo(a) => demo_cmd::run(&a),
     };
     if let Err(e) = result {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", common::error_line(&e));
         std::process::exit(if common::was_interrupted() { 130 } else { 1 });
     }
 }

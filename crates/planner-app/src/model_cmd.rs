@@ -19,9 +19,9 @@ pub enum ModelCommand {
     Info {
         /// The TorchScript model.
         model: PathBuf,
-        /// Keypoints per state it should take.
-        #[arg(long, default_value_t = 9)]
-        keypoints: usize,
+        /// Keypoints per state it should take (2 to 4096).
+        #[arg(long, default_value_t = 9, value_parser = clap::value_parser!(u16).range(2..=4096))]
+        keypoints: u16,
     },
 }
 
@@ -66,6 +66,7 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
     match cmd {
         ModelCommand::Train(a) => train(&a).map(|_| ()),
         ModelCommand::Info { model, keypoints } => {
+            let keypoints = usize::from(keypoints);
             let m = LearnedMetric::load(&model, keypoints)?;
             println!(
                 "{}: takes [B, {}] (two states of {keypoints} keypoints), returns [B, {}] joint displacements; checksum {:016x}",
@@ -74,9 +75,11 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
                 m.n_joints(),
                 m.checksum()
             );
-            let card = ModelCard::path_for(&model);
-            if card.exists() {
-                let c = ModelCard::read(&card)?;
+            if let Some(c) = m.card() {
+                println!(
+                    "matches its card {} (checksum, keypoints, joints)",
+                    ModelCard::path_for(&model).display()
+                );
                 println!(
                     "dataset {}  epochs {} (best {})",
                     c.dataset_checksum, c.report.epochs_run, c.report.best_epoch
@@ -87,6 +90,11 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
                         s.rmse, s.mae, s.r2
                     );
                 }
+            } else {
+                println!(
+                    "no card beside it ({}): not verified; a damaged file would load too",
+                    ModelCard::path_for(&model).display()
+                );
             }
             Ok(())
         }
@@ -144,22 +152,8 @@ pub fn train(a: &TrainArgs) -> Result<ModelCard> {
         pb.set_message(format!("val {:.4}", e.loss.val));
     })?;
     pb.finish_and_clear();
-    let metric = LearnedMetric::load(&a.out, set.n_keypoints)?;
-    let card = ModelCard {
-        format: "kspace-learned-distance".into(),
-        model_file: a
-            .out
-            .file_name()
-            .map(|f| f.to_string_lossy().into_owned())
-            .unwrap_or_default(),
-        model_checksum: format!("{:016x}", metric.checksum()),
-        dataset_checksum: format!("{:016x}", ds.checksum()),
-        n_keypoints: set.n_keypoints,
-        input_width: 4 * set.n_keypoints,
-        n_joints: set.n_joints,
-        config: cfg,
-        report,
-    };
+    let metric = LearnedMetric::load_without_card(&a.out, set.n_keypoints)?;
+    let card = ModelCard::describe(&a.out, &metric, ds.checksum(), cfg, report);
     let card_path = ModelCard::path_for(&a.out);
     card.write(&card_path)?;
     let r = &card.report;

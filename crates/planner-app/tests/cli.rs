@@ -279,6 +279,8 @@ fn bad_input_is_a_clear_error() {
     let d = |p: &str| dir.path().join(p).display().to_string();
     let e = fails(&["dataset", "info", &d("missing")]);
     assert!(e.contains("missing") && e.starts_with("error:"), "{e}");
+    // The cause is said once, not again after a message that ends with it.
+    assert_eq!(e.matches("os error 2").count(), 1, "{e}");
     std::fs::write(d("junk.kspr"), b"KSPRMAP\0garbage").expect("write");
     let e = fails(&["roadmap", "info", &d("junk.kspr")]);
     assert!(e.contains("junk.kspr"), "{e}");
@@ -436,7 +438,25 @@ fn train_then_the_paper_experiment_end_to_end() {
     let card: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d("m.card.json")).expect("card")).expect("json");
     assert_eq!(card["input_width"], 36);
-    assert!(ok(&["model", "info", &d("m.pt")]).contains("[B, 36]"));
+    let info = ok(&["model", "info", &d("m.pt")]);
+    assert!(
+        info.contains("[B, 36]") && info.contains("matches its card"),
+        "{info}"
+    );
+    let e = fails(&["model", "info", &d("m.pt"), "--keypoints", "100000000000"]);
+    assert!(e.contains("--keypoints"), "{e}");
+    // A model whose card belongs to another file is refused, naming both.
+    let mut bytes = std::fs::read(d("m.pt")).expect("read");
+    std::fs::write(d("other.pt"), &bytes).expect("write");
+    std::fs::copy(d("m.card.json"), d("other.card.json")).expect("copy");
+    let last = bytes.len() - 1;
+    bytes[last] ^= 1;
+    std::fs::write(d("other.pt"), &bytes).expect("write");
+    let e = fails(&["model", "info", &d("other.pt")]);
+    assert!(
+        e.contains("other.card.json") && e.contains("checksum"),
+        "{e}"
+    );
     ok(&[
         "roadmap",
         "build",

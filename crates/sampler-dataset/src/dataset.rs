@@ -123,10 +123,11 @@ impl Dataset {
         if self.frames.is_empty() {
             return bad("the dataset has no frames".into());
         }
-        if m.n_keypoints < 2 {
+        if !(2..=kspace_types::MAX_KEYPOINTS).contains(&m.n_keypoints) {
             return bad(format!(
-                "n_keypoints is {}, at least 2 needed",
-                m.n_keypoints
+                "n_keypoints is {}, 2 to {} allowed",
+                m.n_keypoints,
+                kspace_types::MAX_KEYPOINTS
             ));
         }
         if !(m.frame_period_secs.is_finite() && m.frame_period_secs > 0.0) {

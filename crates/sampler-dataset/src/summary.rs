@@ -9,6 +9,42 @@ use crate::Dataset;
 /// Side of the image cells used to measure coverage, pixels.
 const CELL_PX: f64 = 20.0;
 
+/// The most cells along either side of the coverage grid: a camera-less
+/// dataset whose keypoints spread over a million pixels gets larger cells,
+/// not a grid of 10^10.
+const MAX_CELLS_PER_SIDE: usize = 1024;
+
+/// Square cells laid over a rectangle of the image plane.
+struct Grid {
+    origin: [f64; 2],
+    cell_px: f64,
+    n: [usize; 2],
+}
+
+impl Grid {
+    /// Cells of [`CELL_PX`] over `lo..hi`, larger where that would exceed
+    /// [`MAX_CELLS_PER_SIDE`]. `lo` and `hi` are finite (image states are).
+    fn over(lo: [f64; 2], hi: [f64; 2]) -> Self {
+        let extent = f64::max(hi[0] - lo[0], hi[1] - lo[1]).max(1.0);
+        let cell_px = CELL_PX.max(extent / MAX_CELLS_PER_SIDE as f64);
+        let side =
+            |a: usize| (((hi[a] - lo[a]) / cell_px).ceil() as usize).clamp(1, MAX_CELLS_PER_SIDE);
+        Self {
+            origin: lo,
+            cell_px,
+            n: [side(0), side(1)],
+        }
+    }
+
+    /// The cell holding `p`; points outside fall in the nearest edge cell.
+    fn cell(&self, p: [f64; 2]) -> usize {
+        let index = |a: usize| {
+            (((p[a] - self.origin[a]) / self.cell_px).floor().max(0.0) as usize).min(self.n[a] - 1)
+        };
+        index(1) * self.n[0] + index(0)
+    }
+}
+
 /// Where one keypoint went over the dataset.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct KeypointCoverage {
@@ -18,7 +54,9 @@ pub struct KeypointCoverage {
     pub min_px: [f64; 2],
     /// Largest x and y seen, pixels.
     pub max_px: [f64; 2],
-    /// Fraction of the image's 20x20-pixel cells it visited.
+    /// Fraction of the coverage grid's cells it visited (20x20-pixel cells
+    /// over the image; over the keypoints' bounding box when the camera is
+    /// unknown, larger cells where that box is wider than 1024 of them).
     pub cells_visited: f64,
 }
 
@@ -49,33 +87,42 @@ impl DatasetSummary {
     pub fn of(ds: &Dataset) -> Self {
         let meta = ds.meta();
         let frames = ds.frames();
-        let (w, h) = match &meta.camera {
-            Some(c) => (
-                f64::from(c.intrinsics().width),
-                f64::from(c.intrinsics().height),
+        let grid = match &meta.camera {
+            Some(c) => Grid::over(
+                [0.0, 0.0],
+                [
+                    f64::from(c.intrinsics().width),
+                    f64::from(c.intrinsics().height),
+                ],
             ),
-            None => frames
-                .iter()
-                .flat_map(|f| f.keypoints.points())
-                .fold((1.0, 1.0), |(w, h), p| {
-                    (f64::max(w, p[0] + 1.0), f64::max(h, p[1] + 1.0))
-                }),
+            None => {
+                let mut lo = [f64::INFINITY; 2];
+                let mut hi = [f64::NEG_INFINITY; 2];
+                for p in frames.iter().flat_map(|f| f.keypoints.points()) {
+                    for a in 0..2 {
+                        lo[a] = lo[a].min(p[a]);
+                        hi[a] = hi[a].max(p[a]);
+                    }
+                }
+                if lo[0].is_finite() {
+                    Grid::over(lo, [hi[0] + 1.0, hi[1] + 1.0])
+                } else {
+                    Grid::over([0.0, 0.0], [1.0, 1.0])
+                }
+            }
         };
-        let (nx, ny) = ((w / CELL_PX).ceil() as usize, (h / CELL_PX).ceil() as usize);
         let coverage = (0..meta.n_keypoints)
             .map(|k| {
                 let mut min = [f64::INFINITY; 2];
                 let mut max = [f64::NEG_INFINITY; 2];
-                let mut cells = vec![false; nx * ny];
+                let mut cells = vec![false; grid.n[0] * grid.n[1]];
                 for f in frames {
                     let p = f.keypoints.point(k);
                     for a in 0..2 {
                         min[a] = min[a].min(p[a]);
                         max[a] = max[a].max(p[a]);
                     }
-                    let cx = ((p[0] / CELL_PX).floor().max(0.0) as usize).min(nx - 1);
-                    let cy = ((p[1] / CELL_PX).floor().max(0.0) as usize).min(ny - 1);
-                    cells[cy * nx + cx] = true;
+                    cells[grid.cell(p)] = true;
                 }
                 KeypointCoverage {
                     name: meta

@@ -160,6 +160,46 @@ fn json_with_nan_or_wrong_counts_is_rejected() {
     ));
 }
 
+/// A camera-less dataset with one far keypoint: the summary's grid covers
+/// the keypoints' box with larger cells instead of allocating a cell per
+/// 20 pixels of it (it panicked or asked for 250 GB), and a keypoint beyond
+/// any image is refused at import.
+#[test]
+fn camera_less_dataset_with_a_far_keypoint() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("far.json");
+    let write = |x: &str| {
+        let text = format!(
+            r#"{{"format": "kspace-dataset", "version": 1, "n_keypoints": 2,
+                "frame_period_secs": 0.1, "moving_joints": [1, 3, 5], "node_frames": [0, 1],
+                "keypoints": [{{"name": "a", "link": 4, "offset_m": [0, 0, 0]}},
+                              {{"name": "b", "link": 6, "offset_m": [0, 0, 0]}}],
+                "frames": [{{"run": 0, "t_secs": 0.0, "keypoints": [[{x}, 5], [3, 4]]}},
+                           {{"run": 0, "t_secs": 0.1, "keypoints": [[1, 5], [3, 4]]}}]}}"#
+        );
+        std::fs::write(&path, text).expect("write");
+    };
+    for x in ["-9e5", "1e6"] {
+        write(x);
+        let ds = json::import(&path).expect("imports");
+        let summary = sampler_dataset::DatasetSummary::of(&ds);
+        // Keypoint a visits two cells of a grid over its ~1e6 px box; b one.
+        let a = &summary.coverage[0];
+        assert!(a.cells_visited > 0.0 && a.cells_visited < 1e-2, "{a:?}");
+        assert_eq!(
+            a.min_px[0].min(a.max_px[0]),
+            x.parse::<f64>().unwrap().min(1.0)
+        );
+        assert!(summary.coverage[1].cells_visited > 0.0);
+        assert!(summary.to_string().contains("keypoint"));
+    }
+    for x in ["1e300", "3e38", "-1.1e6"] {
+        write(x);
+        let err = json::import(&path).expect_err("must fail").to_string();
+        assert!(err.contains("far.json") && err.contains("beyond"), "{err}");
+    }
+}
+
 #[test]
 fn empty_dataset_is_an_error() {
     let meta = small().meta().clone();
