@@ -29,7 +29,7 @@ mod scene;
 pub use body::body_radii_from_mask;
 pub use checker::{CheckMode, PolygonChecker};
 pub use detect::{DetectConfig, DetectError, obstacles_from_difference};
-pub use scene::{Obstacle, Scene, Shape};
+pub use scene::{MAX_IMAGE_SIDE, MAX_OBSTACLES, MAX_POLYGON_POINTS, Obstacle, Scene, Shape};
 
 /// What can go wrong with scenes and checks.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

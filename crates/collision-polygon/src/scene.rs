@@ -145,9 +145,29 @@ impl Shape {
     }
 }
 
+/// The most corners a polygon obstacle may have: contours traced from
+/// camera frames (`scene detect`) are simplified to a few dozen, and the
+/// checks that a polygon is simple and its triangulation grow with the
+/// square of the count, so this bounds what a small hostile file can cost.
+pub const MAX_POLYGON_POINTS: usize = 1_024;
+
+/// The most obstacles a scene may hold (each one is checked against every
+/// edge a query uses).
+pub const MAX_OBSTACLES: usize = 1_024;
+
+/// The largest image side a scene may claim, pixels (drawing a scene
+/// allocates its image: 8192 x 8192 RGB is 200 MB).
+pub const MAX_IMAGE_SIDE: u32 = 8_192;
+
 fn check_polygon(points: &[P2]) -> Result<(), String> {
     if points.len() < 3 {
         return Err(format!("has {} points, at least 3 needed", points.len()));
+    }
+    if points.len() > MAX_POLYGON_POINTS {
+        return Err(format!(
+            "has {} points, at most {MAX_POLYGON_POINTS} allowed (simplify the contour)",
+            points.len()
+        ));
     }
     if points
         .iter()
@@ -226,6 +246,18 @@ impl Scene {
             return Err(CollisionError::InvalidScene(format!(
                 "image_size {:?} is empty",
                 self.image_size
+            )));
+        }
+        if self.image_size.iter().any(|&side| side > MAX_IMAGE_SIDE) {
+            return Err(CollisionError::InvalidScene(format!(
+                "image_size {:?} exceeds {MAX_IMAGE_SIDE} px a side",
+                self.image_size
+            )));
+        }
+        if self.obstacles.len() > MAX_OBSTACLES {
+            return Err(CollisionError::InvalidScene(format!(
+                "{} obstacles, at most {MAX_OBSTACLES} allowed",
+                self.obstacles.len()
             )));
         }
         for (i, o) in self.obstacles.iter().enumerate() {

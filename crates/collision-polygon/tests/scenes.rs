@@ -65,6 +65,36 @@ fn bad_obstacles_are_named() {
     ));
 }
 
+/// Sizes are bounded before anything grows with them: a 123-byte scene with
+/// a huge `image_size` made `--png` allocate 6 GB, and a polygon's checks
+/// grow with the square of its corners.
+#[test]
+fn sizes_are_bounded() {
+    let e = err(r#"{"image_size": [100000, 100000], "safety_margin_px": 5, "obstacles": []}"#);
+    assert!(e.contains("exceeds 8192 px"), "{e}");
+    let ring = |n: usize| {
+        let pts: Vec<String> = (0..n)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / n as f64;
+                format!("[{}, {}]", 320.0 + 100.0 * a.cos(), 240.0 + 100.0 * a.sin())
+            })
+            .collect();
+        format!(
+            r#"{{"image_size": [640, 480], "safety_margin_px": 5, "obstacles": [{{"type": "polygon", "points": [{}]}}]}}"#,
+            pts.join(", ")
+        )
+    };
+    Scene::from_json(&ring(collision_polygon::MAX_POLYGON_POINTS)).expect("at the bound");
+    let e = err(&ring(collision_polygon::MAX_POLYGON_POINTS + 1));
+    assert!(e.contains("1025 points, at most 1024"), "{e}");
+    let circle = r#"{"type": "circle", "center": [1, 1], "radius": 3}"#;
+    let many = vec![circle; collision_polygon::MAX_OBSTACLES + 1].join(", ");
+    let e = err(&format!(
+        r#"{{"image_size": [640, 480], "safety_margin_px": 5, "obstacles": [{many}]}}"#
+    ));
+    assert!(e.contains("1025 obstacles"), "{e}");
+}
+
 /// A thick arm: each segment's radius adds to the margin for that segment
 /// only, in states and in swept edges.
 #[test]

@@ -183,20 +183,199 @@ pub fn decode<'a>(
 /// Writes `bytes` to `path` through a temporary file and a rename, creating
 /// parent folders, so a crash never leaves a half-written file.
 ///
+/// The temporary file has a unique name beside `path` (two commands writing
+/// next to each other cannot swap contents), and is synced before the
+/// rename. Only a regular file is replaced: a folder, a device, a pipe, a
+/// socket or a symbolic link at `path` is an error, and is left as it was.
+///
 /// # Errors
-/// The underlying I/O error.
+/// The underlying I/O error; [`std::io::ErrorKind::InvalidInput`] when
+/// `path` holds something other than a regular file.
 pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
-    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent)?;
+    write_atomic_with(path, |tmp| std::fs::write(tmp, bytes))
+}
+
+/// As [`write_atomic`], for writers that want a path of their own (a
+/// TorchScript save, an image encoder): `write` fills the temporary file
+/// at the path it is given, which is then synced and renamed onto `path`.
+/// On any error the temporary file is removed.
+///
+/// # Errors
+/// As [`write_atomic`], and whatever `write` returns.
+pub fn write_atomic_with(
+    path: &std::path::Path,
+    write: impl FnOnce(&std::path::Path) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    refuse_non_regular(path)?;
+    let parent = match path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        Some(parent) => {
+            std::fs::create_dir_all(parent)?;
+            parent
+        }
+        None => std::path::Path::new("."),
+    };
+    let name = path
+        .file_name()
+        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
+    // A replaced file keeps its permissions; a new one gets rw-r--r--
+    // (a temporary file would otherwise leave it readable by its owner only).
+    let mode = std::fs::metadata(path).map_or(0o644, |m| {
+        use std::os::unix::fs::PermissionsExt;
+        m.permissions().mode() & 0o7777
+    });
+    // The extension is kept (".name.XXXXXX.png"): image encoders choose
+    // their format by it.
+    let ext = path
+        .extension()
+        .map(|e| format!(".{}", e.to_string_lossy()))
+        .unwrap_or_default();
+    let tmp = tempfile::Builder::new()
+        .prefix(&format!(".{name}."))
+        .suffix(&format!(".tmp{ext}"))
+        .permissions(std::os::unix::fs::PermissionsExt::from_mode(mode))
+        .tempfile_in(parent)?;
+    write(tmp.path())?;
+    std::fs::File::open(tmp.path())?.sync_all()?;
+    // Checked again just before the rename: something may have appeared.
+    refuse_non_regular(path)?;
+    tmp.persist(path).map_err(|e| e.error)?;
+    Ok(())
+}
+
+/// An error unless `path` is absent or a regular file.
+///
+/// # Errors
+/// [`std::io::ErrorKind::InvalidInput`] naming what is there; other I/O
+/// errors as they come.
+pub fn refuse_non_regular(path: &std::path::Path) -> std::io::Result<()> {
+    let meta = match std::fs::symlink_metadata(path) {
+        Ok(meta) => meta,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(e),
+    };
+    let t = meta.file_type();
+    if t.is_file() {
+        return Ok(());
     }
-    let tmp = path.with_extension("tmp-write");
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
+    let what = if t.is_dir() {
+        "a folder"
+    } else if t.is_symlink() {
+        "a symbolic link"
+    } else {
+        "not a regular file (a device, pipe or socket)"
+    };
+    Err(std::io::Error::new(
+        std::io::ErrorKind::InvalidInput,
+        format!("{} is {what}; refusing to replace it", path.display()),
+    ))
+}
+
+/// An error when an output would replace one of the command's inputs
+/// (the same file, by device and inode, whatever the path spelling).
+/// Outputs that do not exist yet never clash.
+///
+/// # Errors
+/// [`std::io::ErrorKind::InvalidInput`] naming both paths.
+pub fn refuse_overwriting_inputs(
+    inputs: &[&std::path::Path],
+    outputs: &[&std::path::Path],
+) -> std::io::Result<()> {
+    use std::os::unix::fs::MetadataExt;
+    let id = |p: &std::path::Path| std::fs::metadata(p).ok().map(|m| (m.dev(), m.ino()));
+    for out in outputs {
+        let Some(out_id) = id(out) else { continue };
+        if let Some(input) = inputs.iter().find(|i| id(i) == Some(out_id)) {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!(
+                    "the output {} is the input {}; write it elsewhere",
+                    out.display(),
+                    input.display()
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn write_atomic_replaces_only_regular_files_and_leaves_no_temporary() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().expect("tempdir");
+        let out = dir.path().join("sub/out.json");
+        write_atomic(&out, b"one").expect("writes");
+        assert_eq!(std::fs::read(&out).expect("read"), b"one");
+        let mode = std::fs::metadata(&out).expect("meta").permissions().mode() & 0o777;
+        assert_eq!(mode, 0o644);
+        std::fs::set_permissions(&out, std::fs::Permissions::from_mode(0o600)).expect("chmod");
+        write_atomic(&out, b"two").expect("replaces");
+        assert_eq!(std::fs::read(&out).expect("read"), b"two");
+        let mode = std::fs::metadata(&out).expect("meta").permissions().mode() & 0o777;
+        assert_eq!(mode, 0o600, "a replaced file keeps its mode");
+        let names: Vec<_> = std::fs::read_dir(dir.path().join("sub"))
+            .expect("lists")
+            .map(|e| e.expect("entry").file_name())
+            .collect();
+        assert_eq!(names, ["out.json"], "no temporary left behind");
+
+        // A folder, a link and a device are left alone.
+        let folder = dir.path().join("folder");
+        std::fs::create_dir(&folder).expect("mkdir");
+        let e = write_atomic(&folder, b"x").expect_err("must fail");
+        assert!(e.to_string().contains("a folder"), "{e}");
+        let link = dir.path().join("link");
+        std::os::unix::fs::symlink(&out, &link).expect("symlink");
+        let e = write_atomic(&link, b"x").expect_err("must fail");
+        assert!(e.to_string().contains("symbolic link"), "{e}");
+        assert_eq!(std::fs::read(&out).expect("read"), b"two");
+        let e = write_atomic(std::path::Path::new("/dev/null"), b"x").expect_err("must fail");
+        assert!(e.to_string().contains("not a regular file"), "{e}");
+        assert_eq!(e.kind(), std::io::ErrorKind::InvalidInput);
+    }
+
+    #[test]
+    fn concurrent_writers_beside_each_other_keep_their_own_contents() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        std::thread::scope(|s| {
+            for i in 0..8 {
+                let dir = dir.path();
+                s.spawn(move || {
+                    // Same stem, so the old fixed temporary name
+                    // (`a.tmp-write`) was shared between them.
+                    let path = dir.join(format!("a.{i}"));
+                    for _ in 0..50 {
+                        write_atomic(&path, format!("{i}").repeat(1000).as_bytes())
+                            .expect("writes");
+                    }
+                });
+            }
+        });
+        for i in 0..8 {
+            let text = std::fs::read_to_string(dir.path().join(format!("a.{i}"))).expect("read");
+            assert_eq!(text, format!("{i}").repeat(1000));
+        }
+    }
+
+    #[test]
+    fn an_output_that_is_an_input_is_refused() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let input = dir.path().join("in.json");
+        std::fs::write(&input, b"{}").expect("write");
+        let spelt_otherwise = dir.path().join(".").join("in.json");
+        let e = refuse_overwriting_inputs(&[&input], &[&spelt_otherwise]).expect_err("must fail");
+        assert!(e.to_string().contains("is the input"), "{e}");
+        let hard = dir.path().join("hard.json");
+        std::fs::hard_link(&input, &hard).expect("link");
+        assert!(refuse_overwriting_inputs(&[&input], &[&hard]).is_err());
+        let other = dir.path().join("out.json");
+        refuse_overwriting_inputs(&[&input], &[&other]).expect("absent output");
+        std::fs::write(&other, b"{}").expect("write");
+        refuse_overwriting_inputs(&[&input], &[&other]).expect("a different file");
+    }
 
     const MAGIC: &[u8; 8] = b"TESTFMT\0";
 

@@ -319,7 +319,12 @@ pub fn train_detector(
             reason: e.to_string(),
         })?;
     }
-    module.save(out).map_err(|e| LearnedError::Write {
+    kspace_types::container::write_atomic_with(out, |tmp| {
+        module
+            .save(tmp)
+            .map_err(|e| std::io::Error::other(e.to_string()))
+    })
+    .map_err(|e| LearnedError::Write {
         path: out.to_owned(),
         reason: e.to_string(),
     })?;

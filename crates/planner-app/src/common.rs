@@ -1,6 +1,6 @@
 //! Shared pieces of the commands: progress bars, metric loading, endpoints.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -195,4 +195,39 @@ pub fn endpoint(arg: &str, rm: &Roadmap<Sample>) -> Result<Endpoint<Sample>> {
         );
     }
     Ok(Endpoint::State(Sample::from(state)))
+}
+
+/// Parses a keypoint count option: 2 to [`kspace_types::MAX_KEYPOINTS`],
+/// so a huge count is a usage error before anything is allocated for it.
+pub fn parse_keypoints(s: &str) -> std::result::Result<usize, String> {
+    let n: usize = s.parse().map_err(|e| format!("{e}"))?;
+    if (2..=kspace_types::MAX_KEYPOINTS).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!(
+            "{n} is not in 2..={} keypoints",
+            kspace_types::MAX_KEYPOINTS
+        ))
+    }
+}
+
+/// Refuses, before any work, a command whose outputs would replace one of
+/// its inputs (compared as files, so `./a.json` and `a.json` or a hard link
+/// are the same) or something other than a regular file (a folder, a
+/// device, a link); a dataset folder stands for the `dataset.kspd` inside
+/// it.
+pub fn refuse_overwriting_inputs(
+    inputs: &[Option<&Path>],
+    outputs: &[Option<&Path>],
+) -> Result<()> {
+    let resolve = |p: &Path| sampler_dataset::Dataset::resolve(p);
+    let inputs: Vec<PathBuf> = inputs.iter().flatten().map(|p| resolve(p)).collect();
+    let outputs: Vec<PathBuf> = outputs.iter().flatten().map(|p| resolve(p)).collect();
+    let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    let outputs: Vec<&Path> = outputs.iter().map(PathBuf::as_path).collect();
+    kspace_types::container::refuse_overwriting_inputs(&inputs, &outputs)?;
+    for out in &outputs {
+        kspace_types::container::refuse_non_regular(out)?;
+    }
+    Ok(())
 }

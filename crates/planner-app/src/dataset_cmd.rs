@@ -139,12 +139,17 @@ pub fn run(cmd: DatasetCommand) -> Result<()> {
             Ok(())
         }
         DatasetCommand::Export { data, json: out } => {
+            crate::common::refuse_overwriting_inputs(&[Some(&data)], &[Some(&out)])?;
             let ds = Dataset::load(&data)?;
             json::export(&ds, &out)?;
             println!("wrote {} ({} frames)", out.display(), ds.frames().len());
             Ok(())
         }
         DatasetCommand::Import(a) => {
+            crate::common::refuse_overwriting_inputs(
+                &[a.json.as_deref()],
+                &[Some(&a.out), Some(&a.out.join("summary.txt"))],
+            )?;
             let ds = match (&a.json, &a.kpdg) {
                 (Some(j), None) => json::import(j)?,
                 (None, Some(dir)) => {
@@ -317,7 +322,7 @@ fn write_collected(
         drops.out_of_view,
         drops.below_table,
     );
-    std::fs::write(a.out.join("summary.txt"), &text)
+    kspace_types::container::write_atomic(&a.out.join("summary.txt"), text.as_bytes())
         .with_context(|| format!("cannot write {}/summary.txt", a.out.display()))?;
     print!("{text}");
     println!("wrote {}", file.display());

@@ -309,7 +309,7 @@ pub struct DetectArgs {
     #[arg(required = true)]
     pub images: Vec<PathBuf>,
     /// Keypoints the model reports.
-    #[arg(long, default_value_t = 9)]
+    #[arg(long, default_value_t = 9, value_parser = crate::common::parse_keypoints)]
     pub keypoints: usize,
     /// Write the detections as JSON.
     #[arg(long)]

@@ -158,15 +158,7 @@ impl Canvas {
 
     /// Writes a PNG.
     pub fn save(&self, path: &Path) -> Result<()> {
-        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent)
-                .with_context(|| format!("cannot create {}", parent.display()))?;
-        }
-        let ok = imgcodecs::imwrite_def(path.as_os_str(), &self.img)?;
-        if !ok {
-            anyhow::bail!("OpenCV could not write {}", path.display());
-        }
-        Ok(())
+        write_image(path, &self.img)
     }
 }
 
@@ -195,4 +187,20 @@ pub fn plan_png(
     c.polyline(&tips, (30, 150, 30), 2)?;
     c.label(title, 0)?;
     c.save(path)
+}
+
+/// Writes an image through [`kspace_types::container::write_atomic`]
+/// (unique temporary, rename, only over a regular file), in the format its
+/// extension names (PNG without one).
+pub fn write_image(path: &Path, img: &Mat) -> Result<()> {
+    let ext = path.extension().map_or_else(
+        || ".png".to_owned(),
+        |e| format!(".{}", e.to_string_lossy()),
+    );
+    let mut buf = Vector::<u8>::new();
+    if !imgcodecs::imencode_def(&ext, img, &mut buf)? {
+        anyhow::bail!("OpenCV could not encode {}", path.display());
+    }
+    kspace_types::container::write_atomic(path, buf.as_slice())
+        .with_context(|| format!("cannot write {}", path.display()))
 }

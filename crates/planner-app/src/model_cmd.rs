@@ -20,8 +20,8 @@ pub enum ModelCommand {
         /// The TorchScript model.
         model: PathBuf,
         /// Keypoints per state it should take (2 to 4096).
-        #[arg(long, default_value_t = 9, value_parser = clap::value_parser!(u16).range(2..=4096))]
-        keypoints: u16,
+        #[arg(long, default_value_t = 9, value_parser = crate::common::parse_keypoints)]
+        keypoints: usize,
     },
 }
 
@@ -66,7 +66,6 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
     match cmd {
         ModelCommand::Train(a) => train(&a).map(|_| ()),
         ModelCommand::Info { model, keypoints } => {
-            let keypoints = usize::from(keypoints);
             let m = LearnedMetric::load(&model, keypoints)?;
             println!(
                 "{}: takes [B, {}] (two states of {keypoints} keypoints), returns [B, {}] joint displacements; checksum {:016x}",
@@ -103,6 +102,10 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
 
 /// Trains and writes the model and its card; returns the card.
 pub fn train(a: &TrainArgs) -> Result<ModelCard> {
+    crate::common::refuse_overwriting_inputs(
+        &[Some(&a.dataset)],
+        &[Some(&a.out), Some(&ModelCard::path_for(&a.out))],
+    )?;
     let ds = Dataset::load(&a.dataset)?;
     let pair_cfg = PairConfig {
         chains_per_frame: a.chains_per_frame,

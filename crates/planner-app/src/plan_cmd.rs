@@ -128,6 +128,16 @@ impl PathFile {
 }
 
 pub fn run(a: &PlanArgs) -> Result<()> {
+    crate::common::refuse_overwriting_inputs(
+        &[
+            Some(&a.roadmap),
+            Some(&a.scene),
+            a.model.as_deref(),
+            Some(Path::new(&a.start)),
+            Some(Path::new(&a.goal)),
+        ],
+        &[Some(&a.out), a.png.as_deref()],
+    )?;
     let rm = crate::common::load_roadmap(&a.roadmap)?;
     let scene = Scene::load(&a.scene)?;
     let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;

@@ -92,6 +92,10 @@ pub struct BuildArgs {
 pub fn run(cmd: RoadmapCommand) -> Result<()> {
     match cmd {
         RoadmapCommand::Build(a) => {
+            crate::common::refuse_overwriting_inputs(
+                &[Some(&a.dataset), a.model.as_deref()],
+                &[Some(&a.out)],
+            )?;
             let (rm, secs) = build(&a)?;
             rm.save(&a.out)?;
             print_info(&rm);
@@ -103,6 +107,7 @@ pub fn run(cmd: RoadmapCommand) -> Result<()> {
             Ok(())
         }
         RoadmapCommand::Export { roadmap, json } => {
+            crate::common::refuse_overwriting_inputs(&[Some(&roadmap)], &[Some(&json)])?;
             let rm = Roadmap::<Sample>::load(&roadmap)?;
             rm.export_json(&json)?;
             println!(

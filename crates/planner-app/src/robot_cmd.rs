@@ -40,7 +40,7 @@ pub struct CheckArgs {
     #[arg(long)]
     pub detector: Option<PathBuf>,
     /// Keypoints the detector reports.
-    #[arg(long, default_value_t = 9)]
+    #[arg(long, default_value_t = 9, value_parser = crate::common::parse_keypoints)]
     pub keypoints: usize,
     /// Save the grabbed frame as an image (PNG, JPEG by extension).
     #[arg(long)]
@@ -170,10 +170,7 @@ fn frame_camera(spec: &CameraSpec, a: &CheckArgs) -> Result<()> {
     );
     if let Some(p) = &a.save_frame {
         let mat = hal_panda::frame_to_bgr(&frame)?;
-        let name = p.to_str().context("the --save-frame path is not UTF-8")?;
-        if !opencv::imgcodecs::imwrite_def(name, &mat)? {
-            bail!("cannot write {}", p.display());
-        }
+        crate::draw::write_image(p, &mat)?;
         println!("wrote {}", p.display());
     }
     if let Some(model) = &a.detector {

@@ -144,6 +144,15 @@ pub fn read_path(path: &std::path::Path) -> Result<Vec<ImageState>> {
 }
 
 pub fn run(a: &RunArgs) -> Result<()> {
+    crate::common::refuse_overwriting_inputs(
+        &[
+            Some(&a.roadmap),
+            Some(&a.scene),
+            a.path.as_deref(),
+            a.model.as_deref(),
+        ],
+        &[a.log.as_deref(), a.json.as_deref(), a.png.as_deref()],
+    )?;
     if a.dry_run
         && !(a.dry_run_secs.is_finite() && a.dry_run_secs > 0.0 && a.dry_run_secs <= 3600.0)
     {

@@ -40,7 +40,7 @@ pub struct DetectArgs {
     #[arg(long)]
     pub detector: Option<PathBuf>,
     /// Keypoints the detector reports.
-    #[arg(long, default_value_t = 9)]
+    #[arg(long, default_value_t = 9, value_parser = crate::common::parse_keypoints)]
     pub keypoints: usize,
     /// Draw what was found over the frame.
     #[arg(long)]
@@ -54,6 +54,10 @@ pub fn run(c: SceneCommand) -> Result<()> {
 }
 
 fn detect(a: &DetectArgs) -> Result<()> {
+    crate::common::refuse_overwriting_inputs(
+        &[Some(&a.frame), Some(&a.empty), a.detector.as_deref()],
+        &[Some(&a.out), a.png.as_deref()],
+    )?;
     if !(a.margin.is_finite() && (0.0..=1000.0).contains(&a.margin)) {
         bail!("--margin {} must lie in 0..=1000", a.margin);
     }

@@ -321,6 +321,65 @@ fn bad_input_is_a_clear_error() {
         "{stderr}"
     );
 
+    // Outputs never replace the command's inputs, nor anything that is not
+    // a regular file; what was there is left as it was.
+    let before = std::fs::read(d("ds/dataset.kspd")).expect("read");
+    let e = fails(&[
+        "dataset",
+        "export",
+        &d("ds"),
+        "--json",
+        &d("ds/./dataset.kspd"),
+    ]);
+    assert!(e.contains("is the input"), "{e}");
+    assert_eq!(std::fs::read(d("ds/dataset.kspd")).expect("read"), before);
+    let e = fails(&["roadmap", "export", &d("rm.kspr"), "--json", &d("rm.kspr")]);
+    assert!(e.contains("is the input"), "{e}");
+    let e = fails(&[
+        "plan",
+        "--roadmap",
+        &d("rm.kspr"),
+        "--scene",
+        &scene("empty"),
+        "--start",
+        "0",
+        "--goal",
+        "1",
+        "--out",
+        &d("p-null.json"),
+        "--png",
+        "/dev/null",
+    ]);
+    assert!(
+        e.contains("/dev/null") && e.contains("not a regular file"),
+        "{e}"
+    );
+    assert!(
+        !std::path::Path::new(&d("p-null.json")).exists(),
+        "refused before any work"
+    );
+    std::fs::create_dir(d("a-folder")).expect("mkdir");
+    let e = fails(&["dataset", "export", &d("ds"), "--json", &d("a-folder")]);
+    assert!(e.contains("a folder"), "{e}");
+    for cmd in [
+        &["model", "info", "m.pt", "--keypoints", "5000"][..],
+        &[
+            "scene",
+            "detect",
+            "--frame",
+            "f.png",
+            "--empty",
+            "e.png",
+            "--out",
+            "s.json",
+            "--keypoints",
+            "99999999999",
+        ],
+    ] {
+        let e = fails(cmd);
+        assert!(e.contains("--keypoints") && e.contains("2..=4096"), "{e}");
+    }
+
     // k is bounded before anything is allocated, and must stay below
     // the node count.
     for (k, says) in [("5000000", "5000000"), ("999", "k = 999 needs more than")] {
