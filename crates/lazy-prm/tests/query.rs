@@ -249,38 +249,34 @@ fn no_path_reasons_are_told_apart() {
         "{err}"
     );
     // A disc around the elbow's circle blocks every route from the start
-    // (the tip must cross it), without touching start or goal.
-    let mut checker_blocks = None;
-    for r in [60.0, 90.0, 120.0] {
-        let c = circles(
-            &[[
-                320.0 + 150.0 * 1.55f64.cos(),
-                400.0 - 150.0 * 1.55f64.sin() - 100.0,
-            ]],
-            r,
-            0.0,
-        );
-        if rm
-            .query(
+    // (the tip must cross it), without touching start or goal: the
+    // smallest such radius, so the reason can only be Blocked.
+    use kspace_types::EdgeChecker;
+    let (start, goal) = (&rm.nodes()[0], &rm.nodes()[63]);
+    let centre = [
+        320.0 + 150.0 * 1.55f64.cos(),
+        400.0 - 150.0 * 1.55f64.sin() - 100.0,
+    ];
+    let blocking = (4..40)
+        .map(|step| circles(&[centre], 5.0 * f64::from(step), 0.0))
+        .take_while(|c| c.state_free(start).expect("checks") && c.state_free(goal).expect("checks"))
+        .find(|c| {
+            rm.query(
                 &Endpoint::Node(0),
                 &Endpoint::Node(63),
                 &ImageMetric,
-                &c,
+                c,
                 &mut cache(),
             )
             .is_err()
-        {
-            checker_blocks = Some(c);
-            break;
-        }
-    }
-    let c = checker_blocks.expect("some radius blocks every route");
+        })
+        .expect("a radius that leaves start and goal free blocks every route");
     let err = rm
         .query(
             &Endpoint::Node(0),
             &Endpoint::Node(63),
             &ImageMetric,
-            &c,
+            &blocking,
             &mut cache(),
         )
         .expect_err("must fail");
@@ -288,9 +284,7 @@ fn no_path_reasons_are_told_apart() {
         matches!(
             err,
             PrmError::NoPath {
-                reason: NoPathReason::Blocked
-                    | NoPathReason::StartInCollision
-                    | NoPathReason::GoalInCollision,
+                reason: NoPathReason::Blocked,
                 ..
             }
         ),

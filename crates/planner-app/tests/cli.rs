@@ -182,7 +182,11 @@ fn collect_build_plan_run_and_export() {
         "--png",
         &d("run.png"),
     ]);
-    assert!(out.contains("success") || out.contains("failure"), "{out}");
+    // `ok` required exit status 0: the goal was reached, and said so.
+    assert!(out.contains("success") && !out.contains("failure"), "{out}");
+    let run: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d("run.json")).expect("json")).expect("parses");
+    assert_eq!(run["success"], true, "{run}");
     let csv = std::fs::read_to_string(d("run.csv")).expect("csv");
     assert!(csv.starts_with("t_secs,waypoint,error_px") && csv.lines().count() > 50);
     // The simulator's true joint angles ride along, named as ground truth,

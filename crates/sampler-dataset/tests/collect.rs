@@ -285,13 +285,3 @@ fn bad_configs_are_clear_errors() {
     let err = cfg.run(|_, _| {}).expect_err("must fail").to_string();
     assert!(err.contains("exceeds the robot's limit"), "{err}");
 }
-
-#[test]
-#[ignore = "prints the default collection's size and time; run with --ignored"]
-fn default_collection_report() {
-    let t = std::time::Instant::now();
-    let (ds, drops) = SimCollect::default().run(|_, _| {}).expect("collects");
-    println!("{:?} {drops:?}\n{}", t.elapsed(), DatasetSummary::of(&ds));
-    let pairs = training_pairs(&ds, &PairConfig::default()).expect("pairs");
-    println!("pairs {}", pairs.len());
-}

@@ -21,6 +21,8 @@ struct Recorder {
     /// Targets set while the camera was blacked out.
     targets_in_blackout: Vec<Vec<f64>>,
     last_t: f64,
+    /// The last velocity target the rig was given (zeros after a stop).
+    last_target: Vec<f64>,
 }
 
 impl Recorder {
@@ -34,6 +36,7 @@ impl Recorder {
             stale_from: None,
             targets_in_blackout: vec![],
             last_t: 0.0,
+            last_target: vec![],
         }
     }
 
@@ -42,13 +45,24 @@ impl Recorder {
             .is_some_and(|(a, b)| (a..b).contains(&self.frames.saturating_sub(1)))
     }
 
-    /// The simulated arm's executed velocities are all zero.
-    fn at_rest(&self) -> bool {
-        self.sim
-            .ground_truth()
-            .moving_qdot_rad_s
-            .iter()
-            .all(|v| *v == 0.0)
+    /// The arm was left at rest: the last thing the controller said was
+    /// zero velocity (a stop, or a zero target), and the simulated arm,
+    /// left alone for a second to settle (its lag and deceleration) and
+    /// half a second more, does not move in that last half second.
+    fn at_rest(&mut self) -> bool {
+        if self.last_target.iter().any(|v| *v != 0.0) {
+            return false;
+        }
+        let settle = |sim: &mut SimPanda, secs: f64| {
+            for _ in 0..(secs * 1_000.0) as usize {
+                sim.advance(1e-3).expect("advances");
+            }
+        };
+        settle(&mut self.sim, 1.0);
+        let before = self.sim.ground_truth().moving_q_rad;
+        settle(&mut self.sim, 0.5);
+        let after = self.sim.ground_truth();
+        after.moving_q_rad == before && after.moving_qdot_rad_s.iter().all(|v| *v == 0.0)
     }
 }
 
@@ -67,6 +81,7 @@ impl VelocityRobot for Recorder {
         if self.in_blackout() {
             self.targets_in_blackout.push(q.to_vec());
         }
+        self.last_target = q.to_vec();
         self.sim.set_velocity_target(q)
     }
     fn advance(&mut self, dt: f64) -> Result<(), DeviceError> {
@@ -74,6 +89,7 @@ impl VelocityRobot for Recorder {
     }
     fn stop(&mut self) -> Result<(), DeviceError> {
         self.stops += 1;
+        self.last_target = vec![0.0; self.sim.n_joints()];
         self.sim.stop()
     }
 }
