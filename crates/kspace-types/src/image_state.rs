@@ -80,6 +80,25 @@ impl ImageState {
         Ok(Self { coords_px })
     }
 
+    /// Parses an image-state file's text: `[[x, y], ...]`, or an object
+    /// whose `keypoints` field is that (a path waypoint, a dataset frame);
+    /// the object's other fields are ignored.
+    ///
+    /// # Errors
+    /// The JSON error, which names what is wrong (a non-finite or far
+    /// coordinate, too few or too many keypoints, not an array).
+    pub fn from_json(text: &[u8]) -> Result<Self, serde_json::Error> {
+        #[derive(Deserialize)]
+        struct Wrapped {
+            keypoints: ImageState,
+        }
+        if text.trim_ascii_start().starts_with(b"[") {
+            serde_json::from_slice(text)
+        } else {
+            serde_json::from_slice::<Wrapped>(text).map(|w| w.keypoints)
+        }
+    }
+
     /// Like [`ImageState::new`], but also requires exactly `n_keypoints`.
     ///
     /// # Errors
@@ -208,6 +227,26 @@ impl AsImageState for ImageState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn parses_bare_and_wrapped_state_files() {
+        let bare = ImageState::from_json(b"[[1, 2], [3, 4]]").expect("bare");
+        let wrapped = ImageState::from_json(br#"{"node": 3, "keypoints": [[1, 2], [3, 4]]}"#)
+            .expect("wrapped");
+        assert_eq!(bare, wrapped);
+        let e = ImageState::from_json(b"[[1, 2]]")
+            .expect_err("short")
+            .to_string();
+        assert!(e.contains("got 1"), "{e}");
+        let e = ImageState::from_json(br#"{"keypoints": [[1, 2], [3, 1e300]]}"#)
+            .expect_err("far")
+            .to_string();
+        assert!(e.contains("beyond"), "{e}");
+        let e = ImageState::from_json(br#"{"points": []}"#)
+            .expect_err("no keypoints")
+            .to_string();
+        assert!(e.contains("keypoints"), "{e}");
+    }
 
     #[test]
     fn rejects_coordinates_beyond_the_bound() {

@@ -23,11 +23,13 @@
 mod error;
 mod io;
 mod landmarks;
+mod path_file;
 mod query;
 mod roadmap;
 
 pub use error::{NoPathReason, PrmError};
 pub use io::RoadmapInfo;
+pub use path_file::{MAX_WAYPOINTS, PathFile, Waypoint};
 pub use query::{EdgeCache, Endpoint, PathResult, PathStep};
 pub use roadmap::{
     BuildConfig, DEFAULT_LANDMARKS, MAX_LANDMARKS, Roadmap, RoadmapStats, estimated_build_bytes,

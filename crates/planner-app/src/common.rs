@@ -158,16 +158,12 @@ pub fn load_roadmap(path: &Path) -> Result<Roadmap<Sample>> {
 /// Reads an image state from JSON: `[[x, y], ...]` or `{"keypoints": [[x, y], ...]}`.
 pub fn read_state(path: &Path) -> Result<ImageState> {
     let text = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let value: serde_json::Value =
-        serde_json::from_slice(&text).with_context(|| format!("{} is not JSON", path.display()))?;
-    let points = value.get("keypoints").unwrap_or(&value);
-    let state: ImageState = serde_json::from_value(points.clone()).with_context(|| {
+    ImageState::from_json(&text).with_context(|| {
         format!(
             "{}: expected [[x, y], ...] or {{\"keypoints\": [[x, y], ...]}}",
             path.display()
         )
-    })?;
-    Ok(state)
+    })
 }
 
 /// A start or goal argument: a node id, or a JSON file with an image state.

@@ -5,11 +5,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
-use serde::Serialize;
-
 use collision_polygon::{CheckMode, PolygonChecker, Scene};
-use kspace_types::Sample;
-use lazy_prm::{PathResult, PathStep};
+use lazy_prm::PathFile;
 
 use crate::common::{AnyMetric, endpoint};
 use crate::draw;
@@ -65,66 +62,6 @@ pub struct PlanArgs {
     /// width.
     #[arg(long, value_delimiter = ',')]
     pub body_radii_px: Vec<f64>,
-}
-
-/// One waypoint of a path file.
-#[derive(Debug, Serialize)]
-pub struct Waypoint {
-    /// Roadmap node id (null for an arbitrary start or goal).
-    pub node: Option<usize>,
-    /// The image state.
-    pub keypoints: Vec<[f64; 2]>,
-}
-
-/// A path file.
-#[derive(Debug, Serialize)]
-pub struct PathFile {
-    /// The roadmap's metric.
-    pub metric: String,
-    /// Start to goal.
-    pub waypoints: Vec<Waypoint>,
-    /// Path cost in the metric's unit.
-    pub cost: f64,
-    /// Edge checks this query made.
-    pub edges_checked: usize,
-    /// Edges found in collision.
-    pub edges_invalidated: usize,
-    /// Graph searches.
-    pub searches: usize,
-    /// Wall time of the query, seconds.
-    pub planning_secs: f64,
-}
-
-impl PathFile {
-    /// The path file of a query result.
-    pub fn new(metric: &str, path: &PathResult<Sample>, planning_secs: f64) -> Self {
-        Self {
-            metric: metric.to_owned(),
-            waypoints: path
-                .steps
-                .iter()
-                .zip(&path.states)
-                .map(|(step, s)| Waypoint {
-                    node: match step {
-                        PathStep::Node(i) => Some(*i),
-                        _ => None,
-                    },
-                    keypoints: s.image.points().collect(),
-                })
-                .collect(),
-            cost: path.cost,
-            edges_checked: path.edges_checked,
-            edges_invalidated: path.edges_invalidated,
-            searches: path.searches,
-            planning_secs,
-        }
-    }
-
-    /// Writes it as pretty JSON.
-    pub fn write(&self, path: &Path) -> Result<()> {
-        kspace_types::container::write_atomic(path, serde_json::to_string_pretty(self)?.as_bytes())
-            .with_context(|| format!("cannot write {}", path.display()))
-    }
 }
 
 pub fn run(a: &PlanArgs) -> Result<()> {

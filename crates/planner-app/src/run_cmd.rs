@@ -120,27 +120,9 @@ pub struct RunArgs {
     pub sim_profile: hal_panda::SimProfile,
 }
 
+/// The waypoints of a path file (`plan --out`), validated.
 pub fn read_path(path: &std::path::Path) -> Result<Vec<ImageState>> {
-    let text = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let v: serde_json::Value =
-        serde_json::from_slice(&text).with_context(|| format!("{} is not JSON", path.display()))?;
-    let wps = v
-        .get("waypoints")
-        .and_then(|w| w.as_array())
-        .with_context(|| format!("{}: no \"waypoints\" array", path.display()))?;
-    wps.iter()
-        .enumerate()
-        .map(|(i, w)| {
-            serde_json::from_value(w.get("keypoints").cloned().unwrap_or_default()).with_context(
-                || {
-                    format!(
-                        "{}: waypoint {i} has no valid \"keypoints\"",
-                        path.display()
-                    )
-                },
-            )
-        })
-        .collect()
+    Ok(lazy_prm::PathFile::read(path)?.states())
 }
 
 pub fn run(a: &RunArgs) -> Result<()> {
