@@ -10,10 +10,13 @@
 //! cargo xtask collect [ARGS]        collect a dataset on the simulator (planner-app dataset collect)
 //! cargo xtask train [ARGS]          train the learned distance (planner-app model train)
 //! cargo xtask train-detector [ARGS] render labelled images, train the keypoint detector
-//! cargo xtask test                  fmt check, clippy -D warnings, every test
+//! cargo xtask test                  fmt check, clippy -D warnings, every test, a short fuzz run
+//! cargo xtask fuzz [--secs N] [T..]  fuzz every loader (or the targets named) N s each
 //! cargo xtask demo [--out DIR]      the whole pipeline on the simulator, with the report
 //! ```
 
+mod fuzz;
+mod fuzz_cli;
 mod setup;
 
 use std::path::{Path, PathBuf};
@@ -34,7 +37,11 @@ commands:
   train-detector
              render labelled images of the simulated arm and train the keypoint detector, unless
              its recipe is unchanged; args go to `planner-app detector make` (default: --out data/detector.pt)
-  test       rustfmt check, clippy with warnings denied, the whole workspace's tests
+  test       rustfmt check, clippy with warnings denied, the whole workspace's tests, a short
+             fuzz run (10 s a target)
+  fuzz       [--secs N] [--seed S] [TARGET...] fuzz every loader with libFuzzer, N seconds a
+             target (default 60), and the command line (target cli, seed S); targets: dataset
+             dataset_json roadmap scene path model_card kpdg image_state cli
   demo       collect, train, build the three roadmaps, plan and servo the paper's scenes,
              write the report (default: --out out/demo); reuses finished steps
 ";
@@ -94,6 +101,10 @@ fn run() -> Result<()> {
             planner_app(&root, &app)
         }
         "test" => test(&root),
+        "fuzz" => {
+            setup::all(&root)?;
+            fuzz::main(&root, &rest)
+        }
         "demo" => {
             let mut app = vec!["demo".to_owned()];
             if !rest.iter().any(|a| a == "--out") {
@@ -206,8 +217,19 @@ fn test(root: &Path) -> Result<()> {
             "cargo test --workspace --features {FEATURES} (franka-sim for the Franka backend; no RealSense camera here)"
         ),
     )?;
-    franka_drive(root, &franka_python)
+    franka_drive(root, &franka_python)?;
+    // Every loader under libFuzzer for a bounded time (CI's budget: about
+    // a minute and a half of fuzzing, after a build of about 4 minutes).
+    let outcomes = fuzz::run(root, &fuzz::TARGETS, FUZZ_SECS_IN_TEST)?;
+    fuzz::report(&outcomes);
+    fuzz::run_cli(root, CLI_FUZZ_SECS_IN_TEST, None)
 }
+
+/// Seconds of fuzzing a target in `cargo xtask test`.
+const FUZZ_SECS_IN_TEST: u64 = 10;
+
+/// Seconds of the CLI fuzz in `cargo xtask test`.
+const CLI_FUZZ_SECS_IN_TEST: u64 = 45;
 
 /// Starts franka-sim on loopback (motion limits enforced) and drives a
 /// short motion through `planner-app robot check --motion`; fails on any

@@ -1,0 +1,400 @@
+//! The CLI fuzz: command lines of `planner-app` (`fuzz/cli-commands.txt`)
+//! mutated with hostile numbers, paths and flags, each run as its own
+//! process under a 4 GB address-space limit and a time limit. A panic, an
+//! abort, a signal or a failed allocation is a finding (a clear error or a
+//! success is the right answer); a run that outlives its time limit is
+//! counted, not failed, since a command may be asked for a long job.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+
+/// Numbers a mutation puts in place of a number.
+const NUMBERS: [&str; 16] = [
+    "0",
+    "-1",
+    "1",
+    "2",
+    "4097",
+    "1000000",
+    "18446744073709551615",
+    "18446744073709551616",
+    "9999999999999999999999",
+    "1e308",
+    "-1e308",
+    "NaN",
+    "inf",
+    "0.000001",
+    "",
+    "x",
+];
+
+/// Paths a mutation puts in place of a path.
+const PATHS: [&str; 7] = [
+    "/dev/zero",
+    "/dev/null",
+    ".",
+    "missing",
+    "empty",
+    "{ds}",
+    "{rm}",
+];
+
+/// Flags a mutation adds, each with a hostile number.
+const FLAGS: [&str; 16] = [
+    "--k",
+    "--frames",
+    "--keypoints",
+    "--landmarks",
+    "--embedding-candidates",
+    "--image-candidates",
+    "--seed",
+    "--noise-px",
+    "--epochs",
+    "--threads",
+    "--dry-run-secs",
+    "--min-seen",
+    "--track-alpha",
+    "--speed",
+    "--margin",
+    "--body-radii-px",
+];
+
+/// A small deterministic generator (xorshift64*), so a run is reproducible
+/// from its seed.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n as u64) as usize
+    }
+    fn pick<'a>(&mut self, items: &[&'a str]) -> &'a str {
+        items[self.below(items.len())]
+    }
+}
+
+/// What the CLI fuzz did.
+#[derive(Debug)]
+pub struct CliOutcome {
+    /// Command lines run.
+    pub runs: usize,
+    /// Of them, ended by the time limit.
+    pub timeouts: usize,
+    /// Of them, a clear error (exit status 1 or 2).
+    pub errors: usize,
+}
+
+/// Builds the fixtures in `work`, then runs mutated command lines for
+/// `secs` seconds from `seed`.
+pub fn run(root: &Path, app: &Path, secs: u64, seed: u64) -> Result<CliOutcome> {
+    let work = root.join("target/fuzz/cli");
+    let _ = std::fs::remove_dir_all(&work);
+    std::fs::create_dir_all(&work).with_context(|| format!("cannot create {}", work.display()))?;
+    let fixtures = Fixtures::make(root, app, &work)?;
+    let text = std::fs::read_to_string(root.join("fuzz/cli-commands.txt"))
+        .context("cannot read fuzz/cli-commands.txt")?;
+    let templates: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .collect();
+    let mut replays: Vec<Vec<String>> = Vec::new();
+    if let Ok(text) = std::fs::read_to_string(root.join("fuzz/regressions/cli.txt")) {
+        for line in text.lines().map(str::trim) {
+            if !line.is_empty() && !line.starts_with('#') {
+                replays.push(line.split(' ').map(str::to_owned).collect());
+            }
+        }
+    }
+    // Every template once unmutated (they must all work), the regressions,
+    // then mutations until the time is up.
+    let mut rng = Rng(seed | 1);
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    let mut outcome = CliOutcome {
+        runs: 0,
+        timeouts: 0,
+        errors: 0,
+    };
+    let mut i = 0usize;
+    loop {
+        let (argv, expect) = if i < templates.len() {
+            let line = templates[i];
+            match line.strip_prefix('!') {
+                Some(rest) => (split(rest), Expect::Error),
+                None => (split(line), Expect::Success),
+            }
+        } else if i < templates.len() + replays.len() {
+            (replays[i - templates.len()].clone(), Expect::Anything)
+        } else if Instant::now() < deadline {
+            let line = rng.pick(&templates);
+            (
+                mutate(&split(line.trim_start_matches('!')), &mut rng),
+                Expect::Anything,
+            )
+        } else {
+            break;
+        };
+        let out = format!("out{i}");
+        let argv: Vec<String> = argv.iter().map(|a| fixtures.fill(a, &out)).collect();
+        let verdict = run_one(app, &work, &argv)?;
+        outcome.runs += 1;
+        match verdict {
+            Verdict::Ok if expect != Expect::Error => {}
+            Verdict::Ok => bail!(
+                "planner-app {} (a line of fuzz/cli-commands.txt marked `!`) succeeded; it must fail",
+                argv.join(" ")
+            ),
+            Verdict::Error(_) if expect != Expect::Success => outcome.errors += 1,
+            Verdict::Timeout if expect == Expect::Anything => outcome.timeouts += 1,
+            Verdict::Error(log) => bail!(
+                "planner-app {} (an unmutated line of fuzz/cli-commands.txt) failed:\n{log}",
+                argv.join(" ")
+            ),
+            Verdict::Timeout => bail!(
+                "planner-app {} (an unmutated line of fuzz/cli-commands.txt) ran out of time",
+                argv.join(" ")
+            ),
+            Verdict::Finding(log) => {
+                let dir = root.join("target/fuzz/artifacts/cli");
+                std::fs::create_dir_all(&dir).ok();
+                let saved = dir.join(format!("finding-{seed}-{i}.txt"));
+                std::fs::write(&saved, argv.join(" ")).ok();
+                bail!(
+                    "the CLI fuzz found a failure: planner-app {}\n{log}\n(saved to {})",
+                    argv.join(" "),
+                    saved.display()
+                );
+            }
+        }
+        i += 1;
+    }
+    Ok(outcome)
+}
+
+fn split(line: &str) -> Vec<String> {
+    line.split_whitespace().map(str::to_owned).collect()
+}
+
+/// One to three mutations of a command line.
+fn mutate(argv: &[String], rng: &mut Rng) -> Vec<String> {
+    let mut argv = argv.to_vec();
+    for _ in 0..=rng.below(3) {
+        let numbers: Vec<usize> = (0..argv.len())
+            .filter(|&j| argv[j].parse::<f64>().is_ok() && !argv[j].contains('{'))
+            .collect();
+        let paths: Vec<usize> = (0..argv.len()).filter(|&j| argv[j].contains('{')).collect();
+        match rng.below(5) {
+            0 if !numbers.is_empty() => {
+                let j = numbers[rng.below(numbers.len())];
+                argv[j] = rng.pick(&NUMBERS).to_owned();
+            }
+            1 if !paths.is_empty() => {
+                let j = paths[rng.below(paths.len())];
+                argv[j] = rng.pick(&PATHS).to_owned();
+            }
+            2 if argv.len() > 2 => {
+                let j = 2 + rng.below(argv.len() - 2);
+                argv.remove(j);
+            }
+            3 if argv.len() > 2 => {
+                let j = 2 + rng.below(argv.len() - 2);
+                let dup = argv[j].clone();
+                argv.insert(j, dup);
+            }
+            _ => {
+                argv.push(rng.pick(&FLAGS).to_owned());
+                argv.push(rng.pick(&NUMBERS).to_owned());
+            }
+        }
+    }
+    argv
+}
+
+/// What an unmutated line must do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Expect {
+    Success,
+    Error,
+    Anything,
+}
+
+enum Verdict {
+    Ok,
+    Error(String),
+    Timeout,
+    Finding(String),
+}
+
+/// Runs one command line under `prlimit --as=4G` and a 20 s limit.
+fn run_one(app: &Path, work: &Path, argv: &[String]) -> Result<Verdict> {
+    let mut cmd = Command::new("prlimit");
+    cmd.arg("--as=4294967296")
+        .arg("--")
+        .arg(app)
+        .args(argv)
+        .current_dir(work)
+        .env("RUST_BACKTRACE", "0")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    let mut child = cmd.spawn().context("cannot start prlimit planner-app")?;
+    let started = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait()? {
+            break Some(status);
+        }
+        if started.elapsed() > Duration::from_secs(20) {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut log = String::new();
+    if let Some(mut err) = child.stderr.take() {
+        use std::io::Read;
+        let _ = err.read_to_string(&mut log);
+    }
+    let Some(status) = status else {
+        return Ok(Verdict::Timeout);
+    };
+    let tail: String = log
+        .lines()
+        .rev()
+        .take(20)
+        .collect::<Vec<_>>()
+        .into_iter()
+        .rev()
+        .collect::<Vec<_>>()
+        .join("\n");
+    let crashed = log.contains("panicked")
+        || log.contains("memory allocation of")
+        || log.contains("Insufficient memory")
+        || log.contains("can't allocate memory");
+    Ok(match status.code() {
+        Some(0) if !crashed => Verdict::Ok,
+        Some(1 | 2) if !crashed => Verdict::Error(tail),
+        _ => Verdict::Finding(format!("status {status}:\n{tail}")),
+    })
+}
+
+/// The inputs the command lines name.
+struct Fixtures {
+    ds: PathBuf,
+    rm: PathBuf,
+    scene: PathBuf,
+    path: PathBuf,
+    state: PathBuf,
+    model: PathBuf,
+}
+
+impl Fixtures {
+    fn make(root: &Path, app: &Path, work: &Path) -> Result<Self> {
+        let f = Self {
+            ds: work.join("ds"),
+            rm: work.join("rm.kspr"),
+            scene: root.join("fixtures/scenes/rectangle.json"),
+            path: work.join("path.json"),
+            state: work.join("state.json"),
+            model: root.join("fixtures/models/nan.pt"),
+        };
+        let s = |p: &Path| p.display().to_string();
+        let steps: [Vec<String>; 4] = [
+            ["dataset", "collect", "--small", "--frames", "300", "--out"]
+                .map(str::to_owned)
+                .into_iter()
+                .chain([s(&f.ds)])
+                .collect(),
+            vec![
+                "dataset".into(),
+                "export".into(),
+                s(&f.ds),
+                "--json".into(),
+                s(&f.ds) + ".json",
+            ],
+            [
+                "roadmap",
+                "build",
+                "--metric",
+                "image",
+                "--k",
+                "6",
+                "--dataset",
+            ]
+            .map(str::to_owned)
+            .into_iter()
+            .chain([s(&f.ds), "--out".into(), s(&f.rm)])
+            .collect(),
+            ["plan", "--start", "0", "--goal", "5", "--roadmap"]
+                .map(str::to_owned)
+                .into_iter()
+                .chain([
+                    s(&f.rm),
+                    "--scene".into(),
+                    s(&root.join("fixtures/scenes/empty.json")),
+                    "--out".into(),
+                    s(&f.path),
+                ])
+                .collect(),
+        ];
+        for step in steps {
+            let out = Command::new(app)
+                .args(&step)
+                .current_dir(work)
+                .output()
+                .context("cannot start planner-app")?;
+            if !out.status.success() {
+                bail!(
+                    "making the CLI fuzz's fixtures: planner-app {} failed:\n{}",
+                    step.join(" "),
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+        }
+        // The path's second waypoint as a state file; an empty file.
+        let text = std::fs::read_to_string(&f.path).context("the fixture path")?;
+        let start = text
+            .find("\"keypoints\"")
+            .context("the fixture path has keypoints")?;
+        let rest = &text[start..];
+        let open = rest.find('[').context("keypoints array")?;
+        let mut depth = 0;
+        let mut end = open;
+        for (k, c) in rest[open..].char_indices() {
+            match c {
+                '[' => depth += 1,
+                ']' => {
+                    depth -= 1;
+                    if depth == 0 {
+                        end = open + k + 1;
+                        break;
+                    }
+                }
+                _ => {}
+            }
+        }
+        std::fs::write(&f.state, &rest[open..end]).context("the fixture state")?;
+        std::fs::write(work.join("empty"), b"").context("an empty file")?;
+        Ok(f)
+    }
+
+    /// A command-line word with its placeholders filled in.
+    fn fill(&self, word: &str, out: &str) -> String {
+        let s = |p: &Path| p.display().to_string();
+        word.replace("{ds}", &s(&self.ds))
+            .replace("{rm}", &s(&self.rm))
+            .replace("{scene}", &s(&self.scene))
+            .replace("{path}", &s(&self.path))
+            .replace("{state}", &s(&self.state))
+            .replace("{model}", &s(&self.model))
+            .replace("{out}", out)
+    }
+}
