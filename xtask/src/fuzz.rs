@@ -95,14 +95,15 @@ pub fn main(root: &Path, args: &[String]) -> Result<()> {
     };
     report(&outcomes);
     if cli {
-        run_cli(root, secs, seed)?;
+        run_cli(root, secs, seed, None)?;
     }
     Ok(())
 }
 
-/// Builds `planner-app` (test profile, as `cargo test` leaves it) and runs
-/// the CLI fuzz for `secs` seconds.
-pub fn run_cli(root: &Path, secs: u64, seed: Option<u64>) -> Result<()> {
+/// Builds `planner-app` (test profile and `features`, as `cargo test`
+/// leaves it, so nothing is compiled again) and runs the CLI fuzz for
+/// `secs` seconds.
+pub fn run_cli(root: &Path, secs: u64, seed: Option<u64>, features: Option<&str>) -> Result<()> {
     let seed = seed.unwrap_or_else(|| {
         std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
@@ -117,6 +118,9 @@ pub fn run_cli(root: &Path, secs: u64, seed: Option<u64>) -> Result<()> {
         "--package",
         "planner-app",
     ]);
+    if let Some(f) = features {
+        build.args(["--features", f]);
+    }
     super::run_cmd(build, "cargo build --profile test --package planner-app")?;
     eprintln!(
         "xtask: CLI fuzz for {secs} s, seed {seed} (`cargo xtask fuzz cli --seed {seed}` repeats it)"

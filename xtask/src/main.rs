@@ -222,7 +222,7 @@ fn test(root: &Path) -> Result<()> {
     // a minute and a half of fuzzing, after a build of about 4 minutes).
     let outcomes = fuzz::run(root, &fuzz::TARGETS, FUZZ_SECS_IN_TEST)?;
     fuzz::report(&outcomes);
-    fuzz::run_cli(root, CLI_FUZZ_SECS_IN_TEST, None)
+    fuzz::run_cli(root, CLI_FUZZ_SECS_IN_TEST, None, Some(FEATURES))
 }
 
 /// Seconds of fuzzing a target in `cargo xtask test`.
