@@ -49,3 +49,8 @@ pub use recorded::{RecordedCamera, frame_to_bgr, load_image, write_video};
 pub use robot_spec::{MotionCheck, RobotSpec, check_motion};
 pub use sim::{Dynamics, GroundTruth, SimConfig, SimError, SimPanda, SimProfile, default_camera};
 pub use sim_collect::{LABEL_MARGIN_RAD, SWEEP_MARGIN_RAD, SimCollect, label_ranges, sweep_ranges};
+
+/// The README's examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

@@ -20,7 +20,8 @@ use opencv::{imgcodecs, imgproc, videoio};
 
 use kspace_types::{DeviceError, Frame, FrameSource, FrameSourceInfo};
 
-/// Frames from a recording. See the [module docs](self).
+/// Frames from a recording: a video file or a folder of images, with
+/// their times (from the container, `timestamps.csv`, or the frame rate).
 pub struct RecordedCamera {
     input: Input,
     description: String,

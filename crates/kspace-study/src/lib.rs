@@ -17,3 +17,8 @@ pub mod queries;
 pub mod report;
 pub mod sim_run;
 pub mod stats;
+
+/// The README's examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

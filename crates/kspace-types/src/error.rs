@@ -18,7 +18,7 @@ pub enum TypesError {
     /// [`crate::MAX_ABS_PX`]: no camera sees it, and squared distances of
     /// such states overflow.
     #[error(
-        "{what} has a coordinate {value} px at index {index}, beyond the +/-{limit:e} px any image state may hold"
+        "{what} has a coordinate {value:e} px at index {index}, beyond the +/-{limit:e} px any image state may hold"
     )]
     OutOfRange {
         /// Which quantity held the value.

@@ -49,3 +49,8 @@ pub use traits::{
     BoxError, DeviceError, EdgeChecker, JointReadout, KNearest, KeypointCamera, Metric,
     MetricError, Observation, Rig, StopGuard, TopK, VelocityRobot, select_k_smallest,
 };
+
+/// The README's examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

@@ -34,3 +34,8 @@ pub use query::{EdgeCache, Endpoint, PathResult, PathStep};
 pub use roadmap::{
     BuildConfig, DEFAULT_LANDMARKS, MAX_LANDMARKS, Roadmap, RoadmapStats, estimated_build_bytes,
 };
+
+/// The README's examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

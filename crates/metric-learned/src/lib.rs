@@ -1,7 +1,7 @@
 //! The learned distance of the paper: a network predicts the joint
 //! displacement between two image states, and the distance is its norm.
 //!
-//! * [`train`]: the authors' network (concat of both states -> 512 -> 256 ->
+//! * [`train()`]: the authors' network (concat of both states -> 512 -> 256 ->
 //!   128 -> joint displacement, BatchNorm, ReLU, dropout), trained with
 //!   MSE and Adam in Rust through `tch`, with the input and output
 //!   normalisation inside the model; exported as TorchScript traced in eval
@@ -39,3 +39,8 @@ pub use train::{
 pub fn set_threads(n: usize) {
     tch::set_num_threads(i32::try_from(n.max(1)).unwrap_or(1));
 }
+
+/// The README's examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

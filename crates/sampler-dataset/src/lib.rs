@@ -29,3 +29,8 @@ pub use dataset::{DATASET_FILE_NAME, Dataset, DatasetMeta, DatasetSource, Frame}
 pub use error::DatasetError;
 pub use pairs::{PairConfig, TrainingPair, flatten_pairs, training_pairs};
 pub use summary::{DatasetSummary, KeypointCoverage};
+
+/// The README's examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

@@ -87,3 +87,8 @@ pub enum ServoError {
     #[error("invalid input: {0}")]
     Invalid(String),
 }
+
+/// The README's examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;
