@@ -286,29 +286,42 @@ fn bgr_to_rgb_bytes(bgr: &Mat) -> opencv::Result<Vec<u8>> {
 
 /// Reads `file,t_secs` lines; every image needs a finite time.
 fn read_times(csv: &Path, files: &[PathBuf]) -> Result<Vec<f64>, DeviceError> {
-    let text = std::fs::read_to_string(csv).map_err(|e| unavailable(csv, e))?;
+    let mut reader = ::csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(::csv::Trim::All)
+        .from_path(csv)
+        .map_err(|e| unavailable(csv, e))?;
     let mut by_name = HashMap::new();
-    for (n, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || (n == 0 && line.to_ascii_lowercase().starts_with("file")) {
+    for (n, record) in reader.records().enumerate() {
+        let record = record.map_err(|e| unavailable(csv, e))?;
+        let line = record
+            .position()
+            .map_or(n as u64 + 1, ::csv::Position::line);
+        if record.iter().all(str::is_empty)
+            || (n == 0
+                && record
+                    .get(0)
+                    .is_some_and(|f| f.to_ascii_lowercase().starts_with("file")))
+        {
             continue;
         }
-        let (name, t) = line
-            .split_once(',')
-            .ok_or_else(|| unavailable(csv, format!("line {}: expected `file,t_secs`", n + 1)))?;
-        let t: f64 = t.trim().parse().map_err(|_| {
-            unavailable(
+        let (Some(name), Some(t), None) = (record.get(0), record.get(1), record.get(2)) else {
+            return Err(unavailable(
                 csv,
-                format!("line {}: {:?} is not a time in seconds", n + 1, t.trim()),
-            )
+                format!("line {line}: expected `file,t_secs`"),
+            ));
+        };
+        let t: f64 = t.parse().map_err(|_| {
+            unavailable(csv, format!("line {line}: {t:?} is not a time in seconds"))
         })?;
         if !t.is_finite() {
             return Err(unavailable(
                 csv,
-                format!("line {}: time {t} is not finite", n + 1),
+                format!("line {line}: time {t} is not finite"),
             ));
         }
-        by_name.insert(name.trim().to_owned(), t);
+        by_name.insert(name.to_owned(), t);
     }
     files
         .iter()

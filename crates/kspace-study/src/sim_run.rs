@@ -484,36 +484,32 @@ pub const DRY_RUN_ENDED: &str = "the dry run ended";
 /// each step in columns named `true_q{j}_rad` (ground truth, which the
 /// controller never saw), so outside tools can re-judge the run.
 pub fn write_csv(path: &Path, log: &RunLog, true_joints_rad: Option<&[Vec<f64>]>) -> Result<()> {
-    let mut out = String::from("t_secs,waypoint,error_px,ee_error_px");
     let n_joints = log.steps.first().map_or(0, |s| s.qdot_rad_s.len());
-    for j in 0..n_joints {
-        out.push_str(&format!(",qdot{j}_rad_s"));
-    }
     // A run the judge stopped has one truth more than logged steps.
     let truth = true_joints_rad.filter(|t| t.len() >= log.steps.len());
     let n_true = truth.and_then(|t| t.first()).map_or(0, Vec::len);
-    for j in 0..n_true {
-        out.push_str(&format!(",true_q{j}_rad"));
-    }
-    out.push('\n');
+    let mut header: Vec<String> = ["t_secs", "waypoint", "error_px", "ee_error_px"]
+        .map(str::to_owned)
+        .to_vec();
+    header.extend((0..n_joints).map(|j| format!("qdot{j}_rad_s")));
+    header.extend((0..n_true).map(|j| format!("true_q{j}_rad")));
+    let mut csv = csv::Writer::from_writer(Vec::new());
+    csv.write_record(&header)?;
     for (k, s) in log.steps.iter().enumerate() {
-        let w = s
-            .waypoint
-            .map_or_else(|| "init".to_owned(), |w| w.to_string());
-        out.push_str(&format!(
-            "{:.2},{w},{:.3},{:.3}",
-            s.t_secs, s.error_px, s.ee_error_px
-        ));
-        for q in &s.qdot_rad_s {
-            out.push_str(&format!(",{q:.5}"));
-        }
+        let mut row = vec![
+            format!("{:.2}", s.t_secs),
+            s.waypoint
+                .map_or_else(|| "init".to_owned(), |w| w.to_string()),
+            format!("{:.3}", s.error_px),
+            format!("{:.3}", s.ee_error_px),
+        ];
+        row.extend(s.qdot_rad_s.iter().map(|q| format!("{q:.5}")));
         if let Some(t) = truth {
-            for q in &t[k] {
-                out.push_str(&format!(",{q:.5}"));
-            }
+            row.extend(t[k].iter().map(|q| format!("{q:.5}")));
         }
-        out.push('\n');
+        csv.write_record(&row)?;
     }
-    kspace_types::container::write_atomic(path, out.as_bytes())
+    let bytes = csv.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
+    kspace_types::container::write_atomic(path, &bytes)
         .with_context(|| format!("cannot write {}", path.display()))
 }

@@ -150,8 +150,9 @@ impl<F: FrameSource + ?Sized> FrameSource for Box<F> {
     }
 }
 
-/// One keypoint found in a frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One keypoint found in a frame (serialised as `{"px": [x, y],
+/// "confidence": c}`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Detection {
     /// Position, pixels.
     pub px: [f64; 2],

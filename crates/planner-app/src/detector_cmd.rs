@@ -435,12 +435,10 @@ fn detect(a: &DetectArgs) -> Result<()> {
                 None => println!("  keypoint {k}: not found"),
             }
         }
-        out.push(serde_json::json!({
-            "image": path.display().to_string(),
-            "keypoints": found.iter().map(|d| d.map(|d| serde_json::json!({
-                "px": d.px, "confidence": d.confidence
-            }))).collect::<Vec<_>>(),
-        }));
+        out.push(DetectedImage {
+            image: path.display().to_string(),
+            keypoints: found,
+        });
     }
     if let Some(p) = &a.json {
         kspace_types::container::write_atomic(p, serde_json::to_string_pretty(&out)?.as_bytes())
@@ -448,4 +446,14 @@ fn detect(a: &DetectArgs) -> Result<()> {
         println!("wrote {}", p.display());
     }
     Ok(())
+}
+
+/// One image's keypoints in `detector detect --json`: each keypoint's pixel
+/// position and confidence, or `null` where it was not found.
+#[derive(Debug, serde::Serialize)]
+struct DetectedImage {
+    /// The image file.
+    image: String,
+    /// Base to tip.
+    keypoints: Vec<Option<kspace_types::Detection>>,
 }

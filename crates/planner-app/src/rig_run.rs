@@ -224,17 +224,17 @@ impl Plan<'_> {
             );
         }
         if let Some(p) = &a.json {
-            let v = serde_json::json!({
-                "success": success,
-                "failure": failure,
-                "metrics": metrics,
-                "waypoints_reached": log.reached_secs.len(),
-                "waypoints": log.n_waypoints,
-                "held_frames": log.held_frames,
-                "camera_delay_secs": log.camera_delay_secs,
-                "robot": a.devices.robot.to_string(),
-                "camera": a.devices.camera.to_string(),
-            });
+            let v = RigRunRecord {
+                success,
+                failure: failure.clone(),
+                metrics: &metrics,
+                waypoints_reached: log.reached_secs.len(),
+                waypoints: log.n_waypoints,
+                held_frames: log.held_frames,
+                camera_delay_secs: log.camera_delay_secs,
+                robot: a.devices.robot.to_string(),
+                camera: a.devices.camera.to_string(),
+            };
             kspace_types::container::write_atomic(p, serde_json::to_string_pretty(&v)?.as_bytes())
                 .with_context(|| format!("cannot write {}", p.display()))?;
             println!("wrote {}", p.display());
@@ -262,4 +262,28 @@ fn first_complete<R: KeypointCamera>(rig: &mut R) -> Result<ImageState> {
     bail!(
         "in {START_FRAMES} frames the detector never found every keypoint (last frame missed {last_missing:?}): check the camera's view and --min-confidence"
     )
+}
+
+/// `run --json` on a robot and camera (not the simulator): what happened,
+/// with the control metrics.
+#[derive(Debug, serde::Serialize)]
+struct RigRunRecord<'a, M: serde::Serialize> {
+    /// Whether the goal was reached.
+    success: bool,
+    /// Why not, when it was not.
+    failure: Option<String>,
+    /// The control metrics of the run.
+    metrics: &'a M,
+    /// Waypoints reached.
+    waypoints_reached: usize,
+    /// Waypoints on the path.
+    waypoints: usize,
+    /// Control periods the arm was held still (keypoints missing, stale frames).
+    held_frames: usize,
+    /// The camera delay the servo compensated, seconds.
+    camera_delay_secs: f64,
+    /// The robot.
+    robot: String,
+    /// The camera.
+    camera: String,
 }
