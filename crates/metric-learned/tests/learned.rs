@@ -202,18 +202,8 @@ fn missing_and_wrong_width_models_are_clear_errors() {
         "{err}"
     );
 
-    metric_learned::set_threads(1);
-    let mut sim = hal_panda::SimCollect::small();
-    sim.collect.n_frames = 600;
-    let ds = sim.run(|_, _| {}).expect("collects").0;
     let model = dir.path().join("tiny.pt");
-    let cfg = TrainConfig {
-        epochs: 1,
-        batch_size: 64,
-        hidden: vec![16],
-        ..TrainConfig::default()
-    };
-    train(&training_set(&ds, 2_000), &cfg, &model, |_| {}).expect("trains");
+    tiny_model(&model, 16);
     let err = LearnedMetric::load(&model, 5)
         .expect_err("must fail")
         .to_string();
@@ -225,6 +215,23 @@ fn missing_and_wrong_width_models_are_clear_errors() {
         .expect_err("must fail")
         .to_string();
     assert!(err.contains("2 to 4096"), "{err}");
+}
+
+/// Trains a one-epoch model of one hidden layer on 600 simulated frames
+/// into `model`; returns the dataset, the settings and the report.
+fn tiny_model(model: &Path, hidden: usize) -> (Dataset, TrainConfig, metric_learned::TrainReport) {
+    metric_learned::set_threads(1);
+    let mut sim = hal_panda::SimCollect::small();
+    sim.collect.n_frames = 600;
+    let ds = sim.run(|_, _| {}).expect("collects").0;
+    let cfg = TrainConfig {
+        epochs: 1,
+        batch_size: 64,
+        hidden: vec![hidden],
+        ..TrainConfig::default()
+    };
+    let report = train(&training_set(&ds, 2_000), &cfg, model, |_| {}).expect("trains");
+    (ds, cfg, report)
 }
 
 /// Byte offset of the f32 in the middle of the largest entry of a zip
@@ -253,19 +260,9 @@ fn middle_of_largest_entry(zip: &[u8]) -> usize {
 /// distances, so only the card's checksum catches it.
 #[test]
 fn models_are_verified_against_their_cards() {
-    metric_learned::set_threads(1);
     let dir = tempfile::tempdir().expect("tempdir");
-    let mut sim = hal_panda::SimCollect::small();
-    sim.collect.n_frames = 600;
-    let ds = sim.run(|_, _| {}).expect("collects").0;
     let model = dir.path().join("tiny.pt");
-    let cfg = TrainConfig {
-        epochs: 1,
-        batch_size: 64,
-        hidden: vec![64],
-        ..TrainConfig::default()
-    };
-    let report = train(&training_set(&ds, 2_000), &cfg, &model, |_| {}).expect("trains");
+    let (ds, cfg, report) = tiny_model(&model, 64);
     let bare = LearnedMetric::load(&model, 9).expect("loads without a card");
     assert!(bare.card().is_none());
     let require = LoadOptions {
