@@ -17,7 +17,7 @@ use crate::CollisionError;
 use crate::geometry::{self, P2};
 
 /// An obstacle's shape, in pixels.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Shape {
     /// A rectangle, rotated by `angle_deg` about its centre.
@@ -195,7 +195,7 @@ fn check_polygon(points: &[P2]) -> Result<(), String> {
 }
 
 /// One obstacle: a shape and, optionally, its own margin.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Obstacle {
     /// The shape (its `type` tag sits at this level in the JSON).
     #[serde(flatten)]
@@ -209,7 +209,7 @@ pub struct Obstacle {
 }
 
 /// A scene: obstacles in one camera's image.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
     /// Width and height of the image the obstacles are drawn in, pixels.

@@ -42,7 +42,7 @@ impl Intrinsics {
 /// **Invariant:** `fx`, `fy` > 0, width and height > 0, and
 /// `camera_from_world` is a proper rigid transform. Checked on construction
 /// and deserialisation.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(try_from = "CameraModelRaw", into = "CameraModelRaw")]
 pub struct CameraModel {
     intrinsics: Intrinsics,
@@ -50,7 +50,7 @@ pub struct CameraModel {
 }
 
 /// The serialised form: intrinsics flattened, pose as a row-major 4x4.
-#[derive(Serialize, Deserialize)]
+#[derive(Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct CameraModelRaw {
     width: u32,

@@ -23,8 +23,9 @@ pub const MAX_KEYPOINTS: usize = 4_096;
 /// deserialisation included.
 ///
 /// Serialised as `[[x, y], ...]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(try_from = "Vec<[f64; 2]>", into = "Vec<[f64; 2]>")]
+#[schemars(extend("minItems" = 2, "maxItems" = 4096))]
 pub struct ImageState {
     /// x0, y0, x1, y1, ... in pixels.
     coords_px: Vec<f64>,
@@ -227,6 +228,13 @@ impl AsImageState for ImageState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn schema_is_the_pixel_list() {
+        let schema = serde_json::to_value(schemars::schema_for!(ImageState)).expect("json");
+        assert_eq!(schema["type"], "array", "{schema}");
+        assert_eq!(schema["minItems"], 2, "{schema}");
+    }
 
     #[test]
     fn parses_bare_and_wrapped_state_files() {

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::{AsImageState, ImageState, TypesError};
 
 /// Joint angles (rad) or joint velocities (rad/s), all finite.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(try_from = "Vec<f64>", into = "Vec<f64>")]
 pub struct JointVector(Vec<f64>);
 

@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 /// A point fixed on one link of the chain.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct KeypointSpec {
     /// A human-readable name.

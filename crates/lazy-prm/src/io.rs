@@ -185,7 +185,7 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
     }
 }
 
-#[derive(Serialize)]
+#[derive(Serialize, schemars::JsonSchema)]
 struct NodeJson<'a> {
     id: usize,
     keypoints: Vec<[f64; 2]>,
@@ -193,14 +193,14 @@ struct NodeJson<'a> {
     joints_rad: Option<&'a [f64]>,
 }
 
-#[derive(Serialize)]
+#[derive(Serialize, schemars::JsonSchema)]
 struct EdgeJson {
     from: usize,
     to: usize,
     weight: f64,
 }
 
-#[derive(Serialize)]
+#[derive(Serialize, schemars::JsonSchema)]
 struct RoadmapJson<'a> {
     format: &'static str,
     version: u32,
@@ -211,6 +211,12 @@ struct RoadmapJson<'a> {
     model_checksum: Option<String>,
     nodes: Vec<NodeJson<'a>>,
     edges: Vec<EdgeJson>,
+}
+
+/// The JSON Schema of a roadmap's JSON export
+/// (`docs/schemas/roadmap.schema.json`).
+pub fn roadmap_json_schema() -> schemars::Schema {
+    schemars::schema_for!(RoadmapJson<'static>)
 }
 
 impl<S: AsImageState + HasJoints> Roadmap<S> {

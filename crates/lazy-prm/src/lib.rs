@@ -28,7 +28,7 @@ mod query;
 mod roadmap;
 
 pub use error::{NoPathReason, PrmError};
-pub use io::RoadmapInfo;
+pub use io::{RoadmapInfo, roadmap_json_schema};
 pub use path_file::{MAX_WAYPOINTS, PathFile, Waypoint};
 pub use query::{EdgeCache, Endpoint, PathResult, PathStep};
 pub use roadmap::{

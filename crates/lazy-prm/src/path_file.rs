@@ -10,7 +10,7 @@ use kspace_types::{AsImageState, ImageState};
 use crate::{PathResult, PathStep, PrmError};
 
 /// One waypoint of a path file.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Waypoint {
     /// Roadmap node id (`null` for an arbitrary start or goal).
@@ -23,7 +23,7 @@ pub struct Waypoint {
 /// A planned path: its waypoints and what the query cost. Every field but
 /// `waypoints` may be left out of a hand-written file; unknown fields are
 /// errors naming the field.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PathFile {
     /// The roadmap's metric.

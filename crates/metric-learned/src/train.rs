@@ -81,7 +81,7 @@ impl TrainingSet {
 }
 
 /// Hyper-parameters. Defaults follow the paper and the authors' code.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct TrainConfig {
     /// Most epochs.
     pub epochs: usize,
@@ -195,7 +195,7 @@ impl Default for TrainConfig {
 }
 
 /// Held-out accuracy for one joint, radians.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct JointScore {
     /// Root mean squared error.
     pub rmse: f64,
@@ -208,7 +208,7 @@ pub struct JointScore {
 }
 
 /// One epoch's losses (MSE on normalised targets).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct EpochLoss {
     /// Epoch, from 1.
     pub epoch: usize,
@@ -219,7 +219,7 @@ pub struct EpochLoss {
 }
 
 /// What training did.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct TrainReport {
     /// Epochs run.
     pub epochs_run: usize,
@@ -252,7 +252,7 @@ pub struct TrainReport {
 }
 
 /// The model card written next to a model: where it came from and how good it is.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ModelCard {
     /// Always "kspace-learned-distance".
     pub format: String,

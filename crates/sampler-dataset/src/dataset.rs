@@ -59,7 +59,7 @@ pub struct DatasetMeta {
 }
 
 /// One recorded camera frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Frame {
     /// Contiguous run this frame belongs to; consecutive frames of one run

@@ -25,7 +25,7 @@ use crate::{Dataset, DatasetError, DatasetMeta, DatasetSource, Frame};
 const FORMAT: &str = "kspace-dataset";
 const VERSION: u32 = 1;
 
-#[derive(Serialize, Deserialize)]
+#[derive(Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct DatasetJson {
     format: String,
@@ -39,6 +39,11 @@ struct DatasetJson {
     #[serde(default)]
     node_frames: Vec<usize>,
     frames: Vec<Frame>,
+}
+
+/// The JSON Schema of the dataset JSON (`docs/schemas/dataset.schema.json`).
+pub fn schema() -> schemars::Schema {
+    schemars::schema_for!(DatasetJson)
 }
 
 /// Writes the JSON export of `ds` to `path`.
