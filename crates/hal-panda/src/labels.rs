@@ -120,13 +120,7 @@ impl LabelWriter {
         let file = format!("images/{i:06}.png");
         let path = self.dir.join(&file);
         let mat = crate::frame_to_bgr(&it.frame).map_err(|e| err(&path, e))?;
-        let mut png = opencv::core::Vector::<u8>::new();
-        let ok =
-            opencv::imgcodecs::imencode_def(".png", &mat, &mut png).map_err(|e| err(&path, e))?;
-        if !ok {
-            return Err(err(&path, "OpenCV could not encode it"));
-        }
-        kspace_types::container::write_atomic(&path, png.as_slice()).map_err(|e| err(&path, e))?;
+        crate::write_image(&path, &mat).map_err(|e| err(&path, e))?;
         self.images.push(Entry {
             file,
             keypoints: it.keypoints.clone(),

@@ -335,6 +335,28 @@ fn read_times(csv: &Path, files: &[PathBuf]) -> Result<Vec<f64>, DeviceError> {
         .collect()
 }
 
+/// Writes an image through [`kspace_types::container::write_atomic`] (a
+/// unique temporary, a rename, only over a regular file), in the format
+/// its extension names (PNG without one).
+///
+/// # Errors
+/// When OpenCV cannot encode it, and the write's I/O errors; neither names
+/// the path (callers do).
+pub fn write_image(path: &Path, img: &Mat) -> std::io::Result<()> {
+    let ext = path.extension().map_or_else(
+        || ".png".to_owned(),
+        |e| format!(".{}", e.to_string_lossy()),
+    );
+    let mut buf = opencv::core::Vector::<u8>::new();
+    match imgcodecs::imencode_def(&ext, img, &mut buf) {
+        Ok(true) => kspace_types::container::write_atomic(path, buf.as_slice()),
+        Ok(false) => Err(std::io::Error::other(format!(
+            "OpenCV could not encode a {ext} image"
+        ))),
+        Err(e) => Err(std::io::Error::other(e.to_string())),
+    }
+}
+
 /// Writes frames as an MJPEG AVI video (OpenCV's built-in writer, no codec
 /// library needed): for recording runs and for tests.
 ///

@@ -277,14 +277,18 @@ pub fn refuse_non_regular(path: &std::path::Path) -> std::io::Result<()> {
 /// # Errors
 /// [`std::io::ErrorKind::InvalidInput`] naming both paths.
 pub fn refuse_overwriting_inputs(
-    inputs: &[&std::path::Path],
-    outputs: &[&std::path::Path],
+    inputs: &[impl AsRef<std::path::Path>],
+    outputs: &[impl AsRef<std::path::Path>],
 ) -> std::io::Result<()> {
     use std::os::unix::fs::MetadataExt;
     let id = |p: &std::path::Path| std::fs::metadata(p).ok().map(|m| (m.dev(), m.ino()));
-    for out in outputs {
+    for out in outputs.iter().map(AsRef::as_ref) {
         let Some(out_id) = id(out) else { continue };
-        if let Some(input) = inputs.iter().find(|i| id(i) == Some(out_id)) {
+        if let Some(input) = inputs
+            .iter()
+            .map(AsRef::as_ref)
+            .find(|i| id(i) == Some(out_id))
+        {
             return Err(std::io::Error::new(
                 std::io::ErrorKind::InvalidInput,
                 format!(

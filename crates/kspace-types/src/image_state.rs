@@ -25,7 +25,7 @@ pub const MAX_KEYPOINTS: usize = 4_096;
 /// Serialised as `[[x, y], ...]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(try_from = "Vec<[f64; 2]>", into = "Vec<[f64; 2]>")]
-#[schemars(extend("minItems" = 2, "maxItems" = 4096))]
+#[schemars(extend("minItems" = 2, "maxItems" = MAX_KEYPOINTS))]
 pub struct ImageState {
     /// x0, y0, x1, y1, ... in pixels.
     coords_px: Vec<f64>,

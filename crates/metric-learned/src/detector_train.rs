@@ -313,21 +313,7 @@ pub fn train_detector(
         tch::CModule::create_by_tracing("KeypointHeatmaps", "forward", &[example], &mut |xs| {
             vec![net.forward(&xs[0])]
         })?;
-    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(|e| LearnedError::Write {
-            path: out.to_owned(),
-            reason: e.to_string(),
-        })?;
-    }
-    kspace_types::container::write_atomic_with(out, |tmp| {
-        module
-            .save(tmp)
-            .map_err(|e| std::io::Error::other(e.to_string()))
-    })
-    .map_err(|e| LearnedError::Write {
-        path: out.to_owned(),
-        reason: e.to_string(),
-    })?;
+    crate::train::save_module(&module, out)?;
     let mut detector = TorchDetector::load(out, n_keypoints, [w, h])?;
 
     // Held-out measurement.

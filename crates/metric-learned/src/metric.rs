@@ -184,12 +184,13 @@ impl LearnedMetric {
             path: path.to_owned(),
             reason: e.to_string(),
         })?;
+        let checksum = fnv1a64(&bytes);
         // The checksum first: a damaged archive is named as such, not by
         // whatever libtorch makes of it.
         if let Some(card) = &card {
-            card.check_checksum(&card_path, fnv1a64(&bytes))?;
+            card.check_checksum(&card_path, checksum)?;
         }
-        let mut metric = Self::probed(path, bytes, n_keypoints, options.probe_timeout)?;
+        let mut metric = Self::probed(path, bytes, checksum, n_keypoints, options.probe_timeout)?;
         if let Some(card) = card {
             card.check(&card_path, &metric)?;
             metric.card = Some(card);
@@ -197,10 +198,12 @@ impl LearnedMetric {
         Ok(metric)
     }
 
-    /// Loads and probes the model, card aside.
+    /// Loads and probes the model (`bytes`, whose FNV-1a 64 is
+    /// `checksum`), card aside.
     fn probed(
         path: &Path,
         bytes: Vec<u8>,
+        checksum: u64,
         n_keypoints: usize,
         timeout: std::time::Duration,
     ) -> Result<Self, LearnedError> {
@@ -217,7 +220,6 @@ impl LearnedMetric {
             path: path.to_owned(),
             reason,
         };
-        let checksum = fnv1a64(&bytes);
         let width = 4 * n_keypoints;
         // Loading and the first forward pass run on a thread of their own,
         // so a model that never returns is an error after PROBE_TIMEOUT

@@ -713,21 +713,7 @@ pub fn train(
         tch::CModule::create_by_tracing("LearnedDistance", "forward", &[example], &mut |xs| {
             vec![net.forward_t(&xs[0], false)]
         })?;
-    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(|e| LearnedError::Write {
-            path: out.to_owned(),
-            reason: e.to_string(),
-        })?;
-    }
-    kspace_types::container::write_atomic_with(out, |tmp| {
-        module
-            .save(tmp)
-            .map_err(|e| std::io::Error::other(e.to_string()))
-    })
-    .map_err(|e| LearnedError::Write {
-        path: out.to_owned(),
-        reason: e.to_string(),
-    })?;
+    save_module(&module, out)?;
     let reloaded = tch::CModule::load(out)?;
     let ts = tch::no_grad(|| reloaded.forward_ts(&[&x_test]))?;
     let torchscript_max_abs_diff = (&ts - &pred).abs().max().double_value(&[]);
@@ -745,6 +731,21 @@ pub fn train(
         split_by,
         torchscript_max_abs_diff,
         secs: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Saves a TorchScript module to `out` through
+/// [`kspace_types::container::write_atomic_with`] (parent folders made, a
+/// unique temporary, a rename, only over a regular file).
+pub(crate) fn save_module(module: &tch::CModule, out: &Path) -> Result<(), LearnedError> {
+    kspace_types::container::write_atomic_with(out, |tmp| {
+        module
+            .save(tmp)
+            .map_err(|e| std::io::Error::other(e.to_string()))
+    })
+    .map_err(|e| LearnedError::Write {
+        path: out.to_owned(),
+        reason: e.to_string(),
     })
 }
 

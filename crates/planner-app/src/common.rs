@@ -216,12 +216,15 @@ pub fn refuse_overwriting_inputs(
     inputs: &[Option<&Path>],
     outputs: &[Option<&Path>],
 ) -> Result<()> {
-    let resolve = |p: &Path| sampler_dataset::Dataset::resolve(p);
-    let inputs: Vec<PathBuf> = inputs.iter().flatten().map(|p| resolve(p)).collect();
-    let outputs: Vec<PathBuf> = outputs.iter().flatten().map(|p| resolve(p)).collect();
-    let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
-    let outputs: Vec<&Path> = outputs.iter().map(PathBuf::as_path).collect();
-    kspace_types::container::refuse_overwriting_inputs(&inputs, &outputs)?;
+    let resolved = |paths: &[Option<&Path>]| -> Vec<PathBuf> {
+        paths
+            .iter()
+            .flatten()
+            .map(|p| sampler_dataset::Dataset::resolve(p))
+            .collect()
+    };
+    let outputs = resolved(outputs);
+    kspace_types::container::refuse_overwriting_inputs(&resolved(inputs), &outputs)?;
     for out in &outputs {
         kspace_types::container::refuse_non_regular(out)?;
     }

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use opencv::core::{Mat, Point, Scalar, Vector};
-use opencv::{imgcodecs, imgproc};
+use opencv::imgproc;
 
 use collision_polygon::{Scene, Shape};
 use kspace_types::ImageState;
@@ -189,18 +189,7 @@ pub fn plan_png(
     c.save(path)
 }
 
-/// Writes an image through [`kspace_types::container::write_atomic`]
-/// (unique temporary, rename, only over a regular file), in the format its
-/// extension names (PNG without one).
+/// [`hal_panda::write_image`], naming the path in its errors.
 pub fn write_image(path: &Path, img: &Mat) -> Result<()> {
-    let ext = path.extension().map_or_else(
-        || ".png".to_owned(),
-        |e| format!(".{}", e.to_string_lossy()),
-    );
-    let mut buf = Vector::<u8>::new();
-    if !imgcodecs::imencode_def(&ext, img, &mut buf)? {
-        anyhow::bail!("OpenCV could not encode {}", path.display());
-    }
-    kspace_types::container::write_atomic(path, buf.as_slice())
-        .with_context(|| format!("cannot write {}", path.display()))
+    hal_panda::write_image(path, img).with_context(|| format!("cannot write {}", path.display()))
 }

@@ -161,17 +161,21 @@ pub fn run(a: &RunArgs) -> Result<()> {
     }
     let path: Vec<ImageState> = match &a.path {
         Some(p) => {
+            // A path file has at least one waypoint (PathFile checks it).
             let path = read_path(p)?;
             let goal = &rm.nodes()[a.goal].image;
-            match path.last() {
-                Some(last) if last.euclidean_px(goal).is_some_and(|d| d <= 1e-6) => path,
-                Some(_) => bail!(
-                    "{} does not end at goal node {}: its last state is not that node's (plan it with --goal {0}, or give the goal the path ends at)",
+            let ends_at_goal = path
+                .last()
+                .and_then(|last| last.euclidean_px(goal))
+                .is_some_and(|d| d <= 1e-6);
+            if !ends_at_goal {
+                bail!(
+                    "{} does not end at goal node {}: its last state is not that node's (plan it with --goal {1}, or give the goal the path ends at)",
                     p.display(),
                     a.goal
-                ),
-                None => bail!("{} holds no states", p.display()),
+                );
             }
+            path
         }
         None => {
             let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
