@@ -240,8 +240,7 @@ fn quiet_run(mut cmd: Command, target: &str, what: &str, artifacts: &Path) -> Re
         .with_context(|| format!("cannot start fuzz target {target}"))?;
     let log = String::from_utf8_lossy(&out.stderr).into_owned();
     if !out.status.success() {
-        let tail: Vec<&str> = log.lines().rev().take(40).collect();
-        for line in tail.iter().rev() {
+        for line in last_lines(&log, 40).lines() {
             eprintln!("  {line}");
         }
         let found: Vec<String> = std::fs::read_dir(artifacts)
@@ -262,6 +261,12 @@ fn quiet_run(mut cmd: Command, target: &str, what: &str, artifacts: &Path) -> Re
         );
     }
     Ok(log)
+}
+
+/// The last `n` lines of `text`.
+pub fn last_lines(text: &str, n: usize) -> String {
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(n)..].join("\n")
 }
 
 /// The host's target triple, from `rustc -vV`.

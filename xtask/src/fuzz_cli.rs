@@ -101,19 +101,10 @@ pub fn run(root: &Path, app: &Path, secs: u64, seed: u64) -> Result<CliOutcome> 
     let fixtures = Fixtures::make(root, app, &work)?;
     let text = std::fs::read_to_string(root.join("fuzz/cli-commands.txt"))
         .context("cannot read fuzz/cli-commands.txt")?;
-    let templates: Vec<&str> = text
-        .lines()
-        .map(str::trim)
-        .filter(|l| !l.is_empty() && !l.starts_with('#'))
-        .collect();
-    let mut replays: Vec<Vec<String>> = Vec::new();
-    if let Ok(text) = std::fs::read_to_string(root.join("fuzz/regressions/cli.txt")) {
-        for line in text.lines().map(str::trim) {
-            if !line.is_empty() && !line.starts_with('#') {
-                replays.push(line.split(' ').map(str::to_owned).collect());
-            }
-        }
-    }
+    let templates: Vec<&str> = command_lines(&text).collect();
+    let regressions =
+        std::fs::read_to_string(root.join("fuzz/regressions/cli.txt")).unwrap_or_default();
+    let replays: Vec<Vec<String>> = command_lines(&regressions).map(split).collect();
     // Every template once unmutated (they must all work), the regressions,
     // then mutations until the time is up.
     let mut rng = Rng(seed | 1);
@@ -177,6 +168,13 @@ pub fn run(root: &Path, app: &Path, secs: u64, seed: u64) -> Result<CliOutcome> 
         i += 1;
     }
     Ok(outcome)
+}
+
+/// The command lines of a file: trimmed, blank lines and `#` comments left out.
+fn command_lines(text: &str) -> impl Iterator<Item = &str> {
+    text.lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
 }
 
 fn split(line: &str) -> Vec<String> {
@@ -266,15 +264,7 @@ fn run_one(app: &Path, work: &Path, argv: &[String]) -> Result<Verdict> {
     let Some(status) = status else {
         return Ok(Verdict::Timeout);
     };
-    let tail: String = log
-        .lines()
-        .rev()
-        .take(20)
-        .collect::<Vec<_>>()
-        .into_iter()
-        .rev()
-        .collect::<Vec<_>>()
-        .join("\n");
+    let tail = crate::fuzz::last_lines(&log, 20);
     let crashed = log.contains("panicked")
         || log.contains("memory allocation of")
         || log.contains("Insufficient memory")
@@ -306,46 +296,18 @@ impl Fixtures {
             state: work.join("state.json"),
             model: root.join("fixtures/models/nan.pt"),
         };
-        let s = |p: &Path| p.display().to_string();
-        let steps: [Vec<String>; 4] = [
-            ["dataset", "collect", "--small", "--frames", "300", "--out"]
-                .map(str::to_owned)
-                .into_iter()
-                .chain([s(&f.ds)])
-                .collect(),
-            vec![
-                "dataset".into(),
-                "export".into(),
-                s(&f.ds),
-                "--json".into(),
-                s(&f.ds) + ".json",
-            ],
-            [
-                "roadmap",
-                "build",
-                "--metric",
-                "image",
-                "--k",
-                "6",
-                "--dataset",
-            ]
-            .map(str::to_owned)
-            .into_iter()
-            .chain([s(&f.ds), "--out".into(), s(&f.rm)])
-            .collect(),
-            ["plan", "--start", "0", "--goal", "5", "--roadmap"]
-                .map(str::to_owned)
-                .into_iter()
-                .chain([
-                    s(&f.rm),
-                    "--scene".into(),
-                    s(&root.join("fixtures/scenes/empty.json")),
-                    "--out".into(),
-                    s(&f.path),
-                ])
-                .collect(),
+        let empty_scene = root.join("fixtures/scenes/empty.json");
+        let steps = [
+            "dataset collect --small --frames 300 --out {ds}".to_owned(),
+            "dataset export {ds} --json {ds}.json".to_owned(),
+            "roadmap build --metric image --k 6 --dataset {ds} --out {rm}".to_owned(),
+            format!(
+                "plan --start 0 --goal 5 --roadmap {{rm}} --scene {} --out {{path}}",
+                empty_scene.display()
+            ),
         ];
-        for step in steps {
+        for line in steps {
+            let step: Vec<String> = split(&line).iter().map(|w| f.fill(w, "")).collect();
             let out = Command::new(app)
                 .args(&step)
                 .current_dir(work)
@@ -359,7 +321,8 @@ impl Fixtures {
                 );
             }
         }
-        // The path's second waypoint as a state file; an empty file.
+        // The path's first waypoint as a state file (its keypoints array,
+        // brackets matched: the file is pretty-printed); an empty file.
         let text = std::fs::read_to_string(&f.path).context("the fixture path")?;
         let start = text
             .find("\"keypoints\"")
