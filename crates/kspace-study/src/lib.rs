@@ -6,6 +6,7 @@
 //!   servo or APF on a fresh simulator, seeing exact keypoints or through
 //!   the rendered camera and a detector, judged in 3-D
 //!   ([`hal_panda::judge`]) at every 1 kHz tick.
+//! * [`roadmaps`]: a roadmap and its metric, loaded for queries.
 //! * [`stats`]: Wilson intervals, means and quantiles.
 //!
 //! The planner and the servo never see the simulator's truth; only the
@@ -15,6 +16,7 @@ pub mod body;
 pub mod paper;
 pub mod queries;
 pub mod report;
+pub mod roadmaps;
 pub mod sim_run;
 pub mod stats;
 

@@ -5,10 +5,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use kspace_types::{ImageState, Metric, Sample};
+use kspace_types::{ImageState, Sample};
 use lazy_prm::{Endpoint, Roadmap};
-use metric_image::{ImageMetric, JointMetric};
-use metric_learned::LearnedMetric;
 
 /// The process's stop request: the first Ctrl-C triggers it (a loop that
 /// drives the robot then stops it at once and the command says so); a
@@ -92,68 +90,7 @@ pub fn bar(len: u64, what: &str) -> ProgressBar {
     pb
 }
 
-/// The metric a roadmap was built with, ready for queries.
-pub enum AnyMetric {
-    /// Eq. 5.
-    Image(ImageMetric),
-    /// Encoders (benchmark only).
-    Joint(JointMetric),
-    /// The network.
-    Learned(Box<LearnedMetric>),
-}
-
-impl AnyMetric {
-    /// As a trait object.
-    pub fn as_dyn(&self) -> &dyn Metric<Sample> {
-        match self {
-            Self::Image(m) => m,
-            Self::Joint(m) => m,
-            Self::Learned(m) => m.as_ref(),
-        }
-    }
-
-    /// The metric of `rm`, loading `model` for a learned roadmap and
-    /// checking that it is the model the roadmap was built with.
-    pub fn for_roadmap(rm: &Roadmap<Sample>, model: Option<&Path>) -> Result<Self> {
-        match rm.metric_name() {
-            "image" => Ok(Self::Image(ImageMetric)),
-            "joint" => Ok(Self::Joint(JointMetric)),
-            "learned" => {
-                let Some(model) = model else {
-                    bail!(
-                        "this roadmap was built with the learned metric: pass its model with --model MODEL.pt"
-                    );
-                };
-                let m = LearnedMetric::load(model, rm.n_keypoints())?;
-                if let Some(expected) = rm.info().model_checksum
-                    && expected != m.checksum()
-                {
-                    bail!(
-                        "{} is not the model this roadmap was built with (checksum {:016x}, roadmap expects {expected:016x})",
-                        model.display(),
-                        m.checksum()
-                    );
-                }
-                Ok(Self::Learned(Box::new(m)))
-            }
-            other => bail!("unknown metric {other:?} in the roadmap"),
-        }
-    }
-}
-
-/// Image-space candidates for joining an arbitrary start or goal to a
-/// learned roadmap (its neighbours under the learned distance lie among
-/// them; measured in `docs/benchmarks.md`).
-pub const LEARNED_INSERTION_CANDIDATES: usize = 512;
-
-/// Loads a roadmap, set up for queries.
-pub fn load_roadmap(path: &Path) -> Result<Roadmap<Sample>> {
-    let mut rm = Roadmap::<Sample>::load(path)?;
-    if rm.metric_name() == "learned" {
-        rm.set_insertion_candidates(Some(LEARNED_INSERTION_CANDIDATES));
-    }
-    Ok(rm)
-}
+pub use kspace_study::roadmaps::{AnyMetric, load_roadmap};
 
 /// Reads an image state from JSON: `[[x, y], ...]` or `{"keypoints": [[x, y], ...]}`.
 pub fn read_state(path: &Path) -> Result<ImageState> {
