@@ -71,6 +71,39 @@ pub struct RunOutcome {
     /// (ground truth: for judging and outside tools, never the controller).
     #[serde(skip)]
     pub true_joints_rad: Vec<Vec<f64>>,
+    /// The moving joints' true velocities when the run ended, rad/s
+    /// (ground truth): zero when the controller brought the arm to rest,
+    /// whichever way the run ended.
+    pub final_qdot_rad_s: Vec<f64>,
+    /// All seven true joint angles when the run ended, rad (ground truth:
+    /// where a caller that keeps the simulated world puts the arm next).
+    #[serde(skip)]
+    pub final_q_rad: [f64; hal_panda::kinematics::N_JOINTS],
+}
+
+/// What a [`StepObserver`] is shown after every control step of a run.
+#[derive(Debug)]
+pub struct LiveStep<'a> {
+    /// The step the controller logged (its time, error, command and the
+    /// state it saw).
+    pub step: &'a servo_adaptive::StepLog,
+    /// Waypoints in the path being followed.
+    pub n_waypoints: usize,
+    /// All seven true joint angles after the step, rad (ground truth: for
+    /// drawing the arm as the world has it, never for the controller).
+    pub true_q_rad: &'a [f64; hal_panda::kinematics::N_JOINTS],
+}
+
+/// Watches a run step by step (a live display), on the run's own thread:
+/// whatever it does between steps, such as sleeping to pace a simulated
+/// run in real time, the run waits for.
+#[derive(Clone)]
+pub struct StepObserver(pub std::sync::Arc<dyn Fn(&LiveStep<'_>) + Send + Sync>);
+
+impl std::fmt::Debug for StepObserver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("StepObserver")
+    }
 }
 
 /// The distance between each observed keypoint and its true projection
@@ -200,6 +233,8 @@ pub struct SimRunOptions {
     /// Judge the arm's real link shapes in 3-D against the scene's bodies
     /// and the table at every 1 kHz tick ([`judge_of`]).
     pub judge: Option<std::sync::Arc<Judge>>,
+    /// Shown every control step ([`LiveStep`]).
+    pub observer: Option<StepObserver>,
 }
 
 /// How far in front of and behind the arm's plane of motion an obstacle's
@@ -281,6 +316,7 @@ pub fn simulate_with(
         cfg,
         dry_run_secs: None,
         judge: opts.judge.as_deref(),
+        observer: opts.observer.as_ref(),
     };
     if let Some(v) = &opts.vision {
         if opts.dry_run_secs.is_some() {
@@ -335,6 +371,7 @@ struct Drive<'a> {
     /// Rehearse for this long: commands checked and logged, never sent.
     dry_run_secs: Option<f64>,
     judge: Option<&'a Judge>,
+    observer: Option<&'a StepObserver>,
 }
 
 impl Drive<'_> {
@@ -348,6 +385,7 @@ impl Drive<'_> {
             cfg,
             dry_run_secs,
             judge,
+            observer,
         } = self;
         let mut executed = Vec::new();
         let mut collided = false;
@@ -363,6 +401,13 @@ impl Drive<'_> {
         let mut judge = |step: &servo_adaptive::StepLog, rig: &R| -> Result<(), ServoError> {
             let sim = rig.sim();
             let truth = sim.ground_truth();
+            if let Some(observer) = observer {
+                (observer.0)(&LiveStep {
+                    step,
+                    n_waypoints: path.len(),
+                    true_q_rad: &truth.q_rad,
+                });
+            }
             if let Some(judge) = judge {
                 let trail = sim.trail();
                 let from = judged.saturating_sub(1);
@@ -445,7 +490,8 @@ impl Drive<'_> {
                 )
             }
         };
-        let hit_joint_limit = rig.sim().ground_truth().hit_joint_limit;
+        let end = rig.sim().ground_truth();
+        let hit_joint_limit = end.hit_joint_limit;
         let (log, failure) = match result {
             Ok(log) => (log, None),
             Err(f) => (f.log, Some(f.error.to_string())),
@@ -472,6 +518,8 @@ impl Drive<'_> {
             log,
             executed,
             true_joints_rad: true_joints,
+            final_qdot_rad_s: end.moving_qdot_rad_s,
+            final_q_rad: end.q_rad,
         })
     }
 }
@@ -484,6 +532,15 @@ pub const DRY_RUN_ENDED: &str = "the dry run ended";
 /// each step in columns named `true_q{j}_rad` (ground truth, which the
 /// controller never saw), so outside tools can re-judge the run.
 pub fn write_csv(path: &Path, log: &RunLog, true_joints_rad: Option<&[Vec<f64>]>) -> Result<()> {
+    kspace_types::container::write_atomic(path, &csv_bytes(log, true_joints_rad)?)
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The CSV [`write_csv`] writes, in memory (to send rather than save).
+///
+/// # Errors
+/// When the CSV writer fails (it writes to memory, so only on a bug).
+pub fn csv_bytes(log: &RunLog, true_joints_rad: Option<&[Vec<f64>]>) -> Result<Vec<u8>> {
     let n_joints = log.steps.first().map_or(0, |s| s.qdot_rad_s.len());
     // A run the judge stopped has one truth more than logged steps.
     let truth = true_joints_rad.filter(|t| t.len() >= log.steps.len());
@@ -509,7 +566,5 @@ pub fn write_csv(path: &Path, log: &RunLog, true_joints_rad: Option<&[Vec<f64>]>
         }
         csv.write_record(&row)?;
     }
-    let bytes = csv.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
-    kspace_types::container::write_atomic(path, &bytes)
-        .with_context(|| format!("cannot write {}", path.display()))
+    csv.into_inner().map_err(|e| anyhow::anyhow!("{e}"))
 }

@@ -219,6 +219,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
             judge: Some(std::sync::Arc::new(kspace_study::sim_run::judge_of(
                 &scene,
             )?)),
+            observer: None,
         },
     )?;
     if crate::common::was_interrupted() {
