@@ -323,6 +323,23 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         }
     }
 
+    /// The roadmap edges `cache` has collision-checked, as `(from, to,
+    /// collides)` in edge order (a drawing of what a lazy query looked at).
+    /// Edges to and from a query's own start or goal state are not roadmap
+    /// edges and are not listed.
+    ///
+    /// # Errors
+    /// [`PrmError::Build`] when `cache` was made for another roadmap.
+    pub fn checked_edges(&self, cache: &EdgeCache) -> Result<Vec<(usize, usize, bool)>, PrmError> {
+        self.check_cache(cache)?;
+        Ok(self
+            .edges()
+            .zip(&cache.status)
+            .filter(|(_, s)| **s != UNKNOWN)
+            .map(|((a, b, _), s)| (a, b, *s == INVALID))
+            .collect())
+    }
+
     fn check_endpoint(&self, e: &Endpoint<S>) -> Result<(), PrmError> {
         match e {
             Endpoint::Node(idx) if *idx >= self.nodes.len() => Err(PrmError::NodeOutOfRange {

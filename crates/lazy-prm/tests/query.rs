@@ -190,6 +190,35 @@ fn an_obstacle_reroutes_and_the_cache_saves_checks() {
         .expect("detour");
     assert!(first.cost > free.cost);
     assert!(first.edges_invalidated > 0);
+    // What the cache lists as checked is what the checker says, the
+    // detour's edges are among the free ones, and the blocked ones are there.
+    let checked = rm.checked_edges(&cache).expect("this roadmap's cache");
+    let nodes = rm.nodes();
+    for &(a, b, collides) in &checked {
+        let free =
+            kspace_types::EdgeChecker::edge_free(&checker, &nodes[a], &nodes[b]).expect("checks");
+        assert_eq!(collides, !free, "edge {a} -> {b}");
+    }
+    let blocked = checked.iter().filter(|e| e.2).count();
+    assert!(blocked >= first.edges_invalidated, "{blocked} listed");
+    let on_path: Vec<usize> = first
+        .steps
+        .iter()
+        .filter_map(|s| match s {
+            PathStep::Node(n) => Some(*n),
+            _ => None,
+        })
+        .collect();
+    for w in on_path.windows(2) {
+        assert!(
+            checked.contains(&(w[0], w[1], false)),
+            "path edge {} -> {} was checked free",
+            w[0],
+            w[1]
+        );
+    }
+    let other = image_roadmap(grid_nodes(4), 3);
+    assert!(other.checked_edges(&cache).is_err());
     let again = rm
         .query(
             &Endpoint::Node(s),
