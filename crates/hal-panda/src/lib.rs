@@ -45,7 +45,9 @@ pub use kspace_types::KeypointSpec;
 #[cfg(feature = "realsense")]
 pub use realsense_backend::{RealSenseCamera, RealSenseConfig};
 #[cfg(feature = "recorded")]
-pub use recorded::{RecordedCamera, frame_to_bgr, load_image, write_image, write_video};
+pub use recorded::{
+    RecordedCamera, encode_image, frame_to_bgr, load_image, write_image, write_video,
+};
 pub use robot_spec::{MotionCheck, RobotSpec, check_motion};
 pub use sim::{Dynamics, GroundTruth, SimConfig, SimError, SimPanda, SimProfile, default_camera};
 pub use sim_collect::{LABEL_MARGIN_RAD, SWEEP_MARGIN_RAD, SimCollect, label_ranges, sweep_ranges};

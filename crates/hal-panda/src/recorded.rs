@@ -347,9 +347,18 @@ pub fn write_image(path: &Path, img: &Mat) -> std::io::Result<()> {
         || ".png".to_owned(),
         |e| format!(".{}", e.to_string_lossy()),
     );
+    kspace_types::container::write_atomic(path, &encode_image(&ext, img)?)
+}
+
+/// An image encoded in memory in the format `ext` names (`".png"`,
+/// `".jpg"`), for sending rather than saving.
+///
+/// # Errors
+/// When OpenCV cannot encode it in that format.
+pub fn encode_image(ext: &str, img: &Mat) -> std::io::Result<Vec<u8>> {
     let mut buf = opencv::core::Vector::<u8>::new();
-    match imgcodecs::imencode_def(&ext, img, &mut buf) {
-        Ok(true) => kspace_types::container::write_atomic(path, buf.as_slice()),
+    match imgcodecs::imencode_def(ext, img, &mut buf) {
+        Ok(true) => Ok(buf.to_vec()),
         Ok(false) => Err(std::io::Error::other(format!(
             "OpenCV could not encode a {ext} image"
         ))),
