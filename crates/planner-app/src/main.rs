@@ -18,6 +18,7 @@ mod roadmap_cmd;
 mod robot_cmd;
 mod run_cmd;
 mod scene_cmd;
+mod ui_cmd;
 
 use clap::{Parser, Subcommand};
 
@@ -58,6 +59,9 @@ enum Command {
     Experiment(experiment_cmd::ExperimentArgs),
     /// The whole pipeline on the simulator: collect, train, roadmaps, experiments, report.
     Demo(demo_cmd::DemoArgs),
+    /// A local web page: draw scenes on the camera image, plan, watch runs
+    /// live (`ui --roadmap RM.kspr [--scene SCENE.json] [--port 8080]`).
+    Ui(ui_cmd::UiArgs),
 }
 
 impl Command {
@@ -101,6 +105,7 @@ fn main() {
         Command::Run(a) => run_cmd::run(&a),
         Command::Experiment(a) => experiment_cmd::run(&a),
         Command::Demo(a) => demo_cmd::run(&a),
+        Command::Ui(a) => ui_cmd::run(&a),
     };
     if let Err(e) = result {
         eprintln!("error: {}", common::error_line(&e));

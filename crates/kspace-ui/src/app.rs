@@ -1,0 +1,1039 @@
+//! What the page works on, without HTTP: the simulated world (the arm at
+//! rest between runs, the boxes the camera sees), the scene being drawn,
+//! the goal, the last plan, the run in progress and who controls it.
+//! Every method returns a [`UiError`] the page can show as it is.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+use tokio::sync::broadcast;
+
+use collision_polygon::{
+    CheckMode, DetectConfig, PolygonChecker, Scene, obstacles_from_difference,
+};
+use hal_panda::kinematics::N_JOINTS;
+use hal_panda::render::Renderer;
+use hal_panda::{SimConfig, SimPanda};
+use kspace_study::roadmaps::AnyMetric;
+use kspace_study::sim_run::{
+    Controller, LiveStep, SimRunOptions, StepObserver, csv_bytes, judge_of, simulate_with,
+};
+use kspace_types::{ImageState, Interrupt, JointVector, KeypointCamera, Sample};
+use lazy_prm::{Endpoint, PathStep, Roadmap};
+use servo_adaptive::ServoConfig;
+
+/// How far from a click a dataset state's tool tip may lie for the click
+/// to pick it as the goal, pixels.
+pub const GOAL_PICK_RADIUS_PX: f64 = 30.0;
+
+/// Checked edges a plan's answer draws at most (the rest are counted).
+pub const MAX_DRAWN_EDGES: usize = 20_000;
+
+/// An error the page shows, with the HTTP status it travels with.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum UiError {
+    /// The request itself is malformed (400).
+    BadInput(String),
+    /// Well formed, but cannot be done (422): no path, a goal outside the
+    /// dataset's coverage, an arm the camera cannot see.
+    Refused(String),
+    /// Not now or not by this page (409): another page controls the
+    /// robot, a run is in progress.
+    Conflict(String),
+    /// The server failed (500).
+    Internal(String),
+}
+
+impl UiError {
+    /// The message.
+    pub fn message(&self) -> &str {
+        match self {
+            Self::BadInput(m) | Self::Refused(m) | Self::Conflict(m) | Self::Internal(m) => m,
+        }
+    }
+}
+
+impl std::fmt::Display for UiError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.message())
+    }
+}
+
+impl std::error::Error for UiError {}
+
+fn internal(e: impl std::fmt::Display) -> UiError {
+    UiError::Internal(e.to_string())
+}
+
+/// A roadmap the page can plan on.
+pub struct LoadedRoadmap {
+    /// How the page names it ("image (image.kspr)").
+    pub name: String,
+    /// The roadmap.
+    pub roadmap: Roadmap<Sample>,
+    /// Its metric (the learned model loaded and checked).
+    pub metric: AnyMetric,
+}
+
+/// How the page's world and runs are set up.
+#[derive(Debug, Clone)]
+pub struct WorldConfig {
+    /// How faithfully the simulator lags and errs.
+    pub profile: hal_panda::SimProfile,
+    /// The simulated Panda and camera, `profile` applied (its noise and
+    /// seed are the runs' too).
+    pub sim: SimConfig,
+    /// What frames look like, the boxes in the world included.
+    pub render: hal_panda::render::RenderConfig,
+    /// The node of the first roadmap the arm starts at.
+    pub start_node: usize,
+    /// The edge test.
+    pub check: CheckMode,
+    /// The arm's radius around each segment of its chain, pixels.
+    pub body_radii_px: Vec<f64>,
+    /// The controller's settings.
+    pub servo: ServoConfig,
+    /// Real-time factor of simulated runs (1: as fast as the real arm).
+    pub speed: f64,
+    /// Where the page's scene is saved (and was loaded from).
+    pub scene_path: Option<std::path::PathBuf>,
+}
+
+/// A plan the page asked for, kept to run and to show watchers.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlanView {
+    /// Index of the roadmap it was planned on.
+    pub roadmap: usize,
+    /// The goal node.
+    pub goal: usize,
+    /// Every waypoint's keypoints, start first.
+    pub waypoints: Vec<Vec<[f64; 2]>>,
+    /// The roadmap node of each waypoint (none for the start state).
+    pub nodes: Vec<Option<usize>>,
+    /// Sum of the edge weights (the roadmap's metric).
+    pub cost: f64,
+    /// Edge collision checks the lazy search made.
+    pub edges_checked: usize,
+    /// Node collision checks.
+    pub nodes_checked: usize,
+    /// Edges found in collision.
+    pub edges_invalidated: usize,
+    /// Graph searches run.
+    pub searches: usize,
+    /// Planning time, milliseconds (wall clock).
+    pub planning_ms: f64,
+    /// The checked roadmap edges as tool-tip segments `[x0, y0, x1, y1,
+    /// collides (0 or 1)]`, at most [`MAX_DRAWN_EDGES`].
+    pub checked: Vec<[f64; 5]>,
+    /// The start state the plan left from (a run needs the arm still there).
+    #[serde(skip)]
+    pub from: ImageState,
+}
+
+/// A finished run, for the page and its downloads.
+#[derive(Debug, Clone)]
+pub struct Finished {
+    /// What the page shows.
+    pub summary: Value,
+    /// The run's log, CSV (`run --log`'s columns).
+    pub csv: Vec<u8>,
+    /// The outcome, JSON (`run --json`'s fields).
+    pub json: Vec<u8>,
+}
+
+struct Running {
+    interrupt: Interrupt,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+struct Inner {
+    scene: Scene,
+    /// The world's arm at rest (between runs): the moving joints, rad.
+    moving_q: Vec<f64>,
+    /// The arm now (during a run, after its last step), all joints, rad.
+    q_rad: [f64; N_JOINTS],
+    /// Its moving joints' true velocities now, rad/s.
+    qdot_rad_s: Vec<f64>,
+    /// What the camera saw of the arm at rest.
+    observed: ImageState,
+    goal: Option<usize>,
+    plan: Option<PlanView>,
+    run: Option<Running>,
+    last_run: Option<Finished>,
+    controller: Option<u64>,
+    pages: usize,
+    /// Frames rendered (their noise seeds).
+    frame_seq: u64,
+}
+
+/// The page's server state. See the [module docs](self).
+pub struct App {
+    roadmaps: Mutex<Vec<LoadedRoadmap>>,
+    names: Vec<String>,
+    metric_names: Vec<String>,
+    coverage: Vec<[f64; 2]>,
+    n_keypoints: usize,
+    image_size: [u32; 2],
+    world: WorldConfig,
+    renderer: Renderer,
+    empty: Renderer,
+    inner: Mutex<Inner>,
+    events: broadcast::Sender<Arc<str>>,
+    next_client: AtomicU64,
+}
+
+impl App {
+    /// The world with `roadmaps` (the first one's nodes are the goals a
+    /// click picks and its `start_node` is where the arm starts) and
+    /// `scene` (obstacles drawn so far).
+    ///
+    /// # Errors
+    /// No roadmap, roadmaps of different keypoint counts, a start node
+    /// without joint angles, a scene for another image size, a renderer
+    /// that cannot load its meshes.
+    pub fn new(
+        roadmaps: Vec<LoadedRoadmap>,
+        scene: Option<Scene>,
+        world: WorldConfig,
+    ) -> anyhow::Result<Self> {
+        let Some(first) = roadmaps.first() else {
+            anyhow::bail!("the page needs at least one roadmap");
+        };
+        let n_keypoints = first.roadmap.n_keypoints();
+        if let Some(other) = roadmaps
+            .iter()
+            .find(|r| r.roadmap.n_keypoints() != n_keypoints)
+        {
+            anyhow::bail!(
+                "{} has {} keypoints, {} has {n_keypoints}: the roadmaps must come from one camera and arm",
+                other.name,
+                other.roadmap.n_keypoints(),
+                first.name
+            );
+        }
+        let sim = SimPanda::new(world.sim.clone())?;
+        let image_size = sim.image_size_px();
+        if sim.n_keypoints() != n_keypoints {
+            anyhow::bail!(
+                "the roadmaps have {n_keypoints} keypoints, the simulated camera tracks {}",
+                sim.n_keypoints()
+            );
+        }
+        let scene = scene.unwrap_or_else(|| Scene::empty(image_size));
+        if scene.image_size != image_size {
+            anyhow::bail!(
+                "the scene is drawn on {}x{} images, the camera's are {}x{}",
+                scene.image_size[0],
+                scene.image_size[1],
+                image_size[0],
+                image_size[1]
+            );
+        }
+        let Some(start) = first.roadmap.nodes().get(world.start_node) else {
+            anyhow::bail!(
+                "start node {} does not exist ({} has {} nodes)",
+                world.start_node,
+                first.name,
+                first.roadmap.n_nodes()
+            );
+        };
+        let Some(q0) = &start.joints_rad else {
+            anyhow::bail!(
+                "node {} of {} has no recorded joint angles to place the simulated arm at",
+                world.start_node,
+                first.name
+            );
+        };
+        let coverage = first
+            .roadmap
+            .nodes()
+            .iter()
+            .filter_map(|n| n.image.points().last())
+            .collect();
+        let start_image = start.image.clone();
+        let q0: Vec<f64> = q0.clone().into();
+        let renderer = Renderer::new(world.sim.camera.clone(), world.render.clone())?;
+        let empty = renderer.with_config(hal_panda::render::RenderConfig {
+            boxes: Vec::new(),
+            ..world.render.clone()
+        });
+        let names = roadmaps.iter().map(|r| r.name.clone()).collect();
+        let metric_names = roadmaps
+            .iter()
+            .map(|r| r.roadmap.metric_name().to_owned())
+            .collect();
+        let mut app = Self {
+            roadmaps: Mutex::new(roadmaps),
+            names,
+            metric_names,
+            coverage,
+            n_keypoints,
+            image_size,
+            world,
+            renderer,
+            empty,
+            inner: Mutex::new(Inner {
+                scene,
+                moving_q: Vec::new(),
+                q_rad: [0.0; N_JOINTS],
+                qdot_rad_s: Vec::new(),
+                observed: start_image,
+                goal: None,
+                plan: None,
+                run: None,
+                last_run: None,
+                controller: None,
+                pages: 0,
+                frame_seq: 0,
+            }),
+            events: broadcast::channel(1024).0,
+            next_client: AtomicU64::new(1),
+        };
+        let (observed, q_rad) = app.look(&q0).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let inner = app
+            .inner
+            .get_mut()
+            .map_err(|_| anyhow::anyhow!("poisoned"))?;
+        inner.moving_q = q0;
+        inner.q_rad = q_rad;
+        inner.observed = observed;
+        Ok(app)
+    }
+
+    fn lock(&self) -> MutexGuard<'_, Inner> {
+        // A panic while holding the lock leaves plain data behind; keep serving.
+        self.inner
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Sends `event` to every page.
+    fn broadcast(&self, event: &Value) {
+        // No page listening is not an error.
+        let _ = self.events.send(Arc::from(event.to_string()));
+    }
+
+    /// Every page's event stream (JSON texts).
+    pub fn subscribe(&self) -> broadcast::Receiver<Arc<str>> {
+        self.events.subscribe()
+    }
+
+    /// The arm placed at `moving_q` as the camera sees it at rest: its
+    /// observed state and all its joints.
+    fn look(&self, moving_q: &[f64]) -> Result<(ImageState, [f64; N_JOINTS]), UiError> {
+        let mut sim = SimPanda::new(self.world.sim.clone()).map_err(internal)?;
+        sim.set_moving_joints(moving_q)
+            .map_err(|e| UiError::Refused(format!("cannot place the arm there: {e}")))?;
+        let q_rad = sim.ground_truth().q_rad;
+        // A camera that misses keypoints now and then gets a few tries.
+        for _ in 0..20 {
+            let obs = sim.capture().map_err(internal)?;
+            if let Some(state) = obs.complete_state() {
+                return Ok((state, q_rad));
+            }
+        }
+        Err(UiError::Refused(
+            "the camera does not see every keypoint of the arm at this pose".into(),
+        ))
+    }
+
+    // ----- pages and control -----
+
+    /// A page joins: it controls the robot when no other page does.
+    /// Returns its id and the hello event it gets first.
+    pub fn join(&self) -> (u64, Value) {
+        let id = self.next_client.fetch_add(1, Ordering::SeqCst);
+        let mut inner = self.lock();
+        inner.pages += 1;
+        if inner.controller.is_none() {
+            inner.controller = Some(id);
+        }
+        let hello = json!({
+            "type": "hello",
+            "client": id,
+            "controller": inner.controller,
+            "running": inner.run.is_some(),
+        });
+        drop(inner);
+        self.broadcast_status("a page joined");
+        (id, hello)
+    }
+
+    /// A page left (closed, or its connection was lost). When it was the
+    /// controlling page, a run in progress stops at once.
+    pub fn leave(&self, id: u64) {
+        let mut inner = self.lock();
+        inner.pages = inner.pages.saturating_sub(1);
+        if inner.controller != Some(id) {
+            return;
+        }
+        inner.controller = None;
+        let stopped = inner.run.as_ref().map(|r| r.interrupt.trigger()).is_some();
+        drop(inner);
+        self.broadcast_status(if stopped {
+            "the controlling page went away: the run was stopped"
+        } else {
+            "the controlling page went away: any page may take control"
+        });
+    }
+
+    /// `id` takes control when no page has it.
+    ///
+    /// # Errors
+    /// [`UiError::Conflict`] when another page controls the robot.
+    pub fn take_control(&self, id: u64) -> Result<Value, UiError> {
+        let mut inner = self.lock();
+        match inner.controller {
+            Some(c) if c != id => {
+                return Err(UiError::Conflict(
+                    "another page controls the robot; this one watches".into(),
+                ));
+            }
+            _ => inner.controller = Some(id),
+        }
+        drop(inner);
+        self.broadcast_status("control taken");
+        Ok(json!({ "controller": id }))
+    }
+
+    fn require_control(&self, inner: &Inner, id: Option<u64>) -> Result<(), UiError> {
+        match (inner.controller, id) {
+            (Some(c), Some(id)) if c == id => Ok(()),
+            (None, _) => Err(UiError::Conflict(
+                "no page controls the robot: take control first".into(),
+            )),
+            _ => Err(UiError::Conflict(
+                "another page controls the robot; this one watches".into(),
+            )),
+        }
+    }
+
+    fn require_idle(inner: &Inner) -> Result<(), UiError> {
+        if inner.run.is_some() {
+            Err(UiError::Conflict(
+                "a run is in progress: stop it first".into(),
+            ))
+        } else {
+            Ok(())
+        }
+    }
+
+    fn broadcast_status(&self, message: &str) {
+        let inner = self.lock();
+        let status = json!({
+            "type": "status",
+            "message": message,
+            "controller": inner.controller,
+            "pages": inner.pages,
+            "running": inner.run.is_some(),
+        });
+        drop(inner);
+        self.broadcast(&status);
+    }
+
+    // ----- what the page reads -----
+
+    /// What the page needs once: image size, roadmaps, the dataset's
+    /// coverage (every node's tool tip), limits.
+    pub fn info(&self) -> Value {
+        json!({
+            "image_size": self.image_size,
+            "n_keypoints": self.n_keypoints,
+            "roadmaps": self.names.iter().zip(&self.metric_names)
+                .map(|(n, m)| json!({"name": n, "metric": m})).collect::<Vec<_>>(),
+            "coverage": self.coverage,
+            "goal_pick_radius_px": GOAL_PICK_RADIUS_PX,
+            "speed": self.world.speed,
+            "robot": "simulated Panda",
+            "scene_path": self.world.scene_path.as_ref().map(|p| p.display().to_string()),
+        })
+    }
+
+    /// The state of everything the page draws: the observed keypoints,
+    /// the goal, the plan, the run, the last run's summary.
+    pub fn state(&self) -> Value {
+        let inner = self.lock();
+        let goal = inner.goal.and_then(|g| self.node_points(g).map(|p| (g, p)));
+        json!({
+            "observed": inner.observed.points().collect::<Vec<_>>(),
+            "goal": goal.as_ref().map(|(g, p)| json!({"node": g, "keypoints": p})),
+            "plan": inner.plan,
+            "plan_is_current": inner.plan.as_ref().is_some_and(|p| p.from == inner.observed),
+            "running": inner.run.is_some(),
+            "controller": inner.controller,
+            "last_run": inner.last_run.as_ref().map(|r| r.summary.clone()),
+        })
+    }
+
+    /// The robot as the simulator has it (ground truth, for the page's
+    /// status line and for tests): running, the true joint velocities.
+    pub fn robot(&self) -> Value {
+        let inner = self.lock();
+        let peak = inner.qdot_rad_s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        json!({
+            "robot": "simulated Panda",
+            "running": inner.run.is_some(),
+            "qdot_rad_s": inner.qdot_rad_s,
+            "at_rest": inner.run.is_none() && peak < 1e-6,
+            "ground_truth": true,
+        })
+    }
+
+    fn node_points(&self, node: usize) -> Option<Vec<[f64; 2]>> {
+        let rms = self.roadmaps.lock().ok()?;
+        Some(
+            rms.first()?
+                .roadmap
+                .nodes()
+                .get(node)?
+                .image
+                .points()
+                .collect(),
+        )
+    }
+
+    /// The scene being drawn.
+    pub fn scene(&self) -> Scene {
+        self.lock().scene.clone()
+    }
+
+    /// The camera's frame now (the rendered world), JPEG.
+    ///
+    /// # Errors
+    /// When the frame cannot be encoded.
+    pub fn frame_jpeg(&self) -> Result<Vec<u8>, UiError> {
+        let (q, seq) = {
+            let mut inner = self.lock();
+            inner.frame_seq += 1;
+            (inner.q_rad, inner.frame_seq)
+        };
+        let frame = self
+            .renderer
+            .render(seq, seq as f64 / 30.0, &q, &[0.0; N_JOINTS]);
+        let bgr = hal_panda::frame_to_bgr(&frame).map_err(internal)?;
+        hal_panda::encode_image(".jpg", &bgr).map_err(internal)
+    }
+
+    // ----- what the controlling page changes -----
+
+    /// Replaces the scene with `text` (the CLI's scene JSON) and saves it
+    /// where the page's scene lives.
+    ///
+    /// # Errors
+    /// [`UiError::BadInput`] for a malformed scene or one for another image
+    /// size (the scene in use is kept); [`UiError::Conflict`] when this
+    /// page does not control the robot or a run is in progress.
+    pub fn put_scene(&self, client: Option<u64>, text: &str) -> Result<Value, UiError> {
+        let scene = Scene::from_json(text)
+            .map_err(|e| UiError::BadInput(format!("the scene was not changed: {e}")))?;
+        if scene.image_size != self.image_size {
+            return Err(UiError::BadInput(format!(
+                "the scene was not changed: it is drawn on {}x{} images, the camera's are {}x{}",
+                scene.image_size[0], scene.image_size[1], self.image_size[0], self.image_size[1]
+            )));
+        }
+        let mut inner = self.lock();
+        self.require_control(&inner, client)?;
+        Self::require_idle(&inner)?;
+        let saved = match &self.world.scene_path {
+            Some(p) => {
+                kspace_types::container::write_atomic(p, scene.to_json().as_bytes())
+                    .map_err(|e| UiError::Internal(format!("cannot write {}: {e}", p.display())))?;
+                Some(p.display().to_string())
+            }
+            None => None,
+        };
+        let n = scene.obstacles.len();
+        inner.scene = scene;
+        inner.plan = None;
+        drop(inner);
+        self.broadcast(&json!({"type": "scene"}));
+        Ok(json!({"obstacles": n, "saved_to": saved}))
+    }
+
+    /// Obstacles the camera sees now: the frame against the same frame of
+    /// the world without its boxes, the arm's own pixels left out
+    /// ([`obstacles_from_difference`]). Proposed, not applied.
+    ///
+    /// # Errors
+    /// When detection fails.
+    pub fn detect(&self) -> Result<Value, UiError> {
+        let (q, observed) = {
+            let inner = self.lock();
+            (inner.q_rad, inner.observed.clone())
+        };
+        let frame = self.renderer.render(0, 0.0, &q, &[0.0; N_JOINTS]);
+        let empty = self.empty.render(0, 0.0, &q, &[0.0; N_JOINTS]);
+        let chain: Vec<[f64; 2]> = observed.points().collect();
+        let obstacles = obstacles_from_difference(
+            frame.rgb(),
+            empty.rgb(),
+            frame.width(),
+            frame.height(),
+            Some(&chain),
+            &DetectConfig::default(),
+        )
+        .map_err(internal)?;
+        Ok(json!({ "obstacles": obstacles }))
+    }
+
+    /// Picks the goal: `node` itself, or the node of the first roadmap
+    /// whose tool tip lies nearest to the click `at`.
+    ///
+    /// # Errors
+    /// [`UiError::Refused`] for a click farther than
+    /// [`GOAL_PICK_RADIUS_PX`] from every tool tip (outside the dataset's
+    /// coverage) or a node that does not exist; [`UiError::Conflict`] from
+    /// a watching page.
+    pub fn set_goal(&self, client: Option<u64>, pick: &GoalPick) -> Result<Value, UiError> {
+        let node = match pick {
+            GoalPick::Node { node } => {
+                if *node >= self.coverage.len() {
+                    return Err(UiError::Refused(format!(
+                        "node {node} does not exist (the roadmap has {} nodes)",
+                        self.coverage.len()
+                    )));
+                }
+                *node
+            }
+            GoalPick::At { x, y } => {
+                if !(x.is_finite() && y.is_finite()) {
+                    return Err(UiError::BadInput("the click is not a point".into()));
+                }
+                let d = |p: &[f64; 2]| (p[0] - x).hypot(p[1] - y);
+                let Some((node, dist)) = self
+                    .coverage
+                    .iter()
+                    .map(d)
+                    .enumerate()
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                else {
+                    return Err(UiError::Refused("the roadmap has no nodes".into()));
+                };
+                if dist > GOAL_PICK_RADIUS_PX {
+                    return Err(UiError::Refused(format!(
+                        "({x:.0}, {y:.0}) lies outside the dataset's coverage: the nearest recorded tool tip is {dist:.0} px away (at most {GOAL_PICK_RADIUS_PX:.0}); pick a goal among the grey dots"
+                    )));
+                }
+                node
+            }
+        };
+        let mut inner = self.lock();
+        self.require_control(&inner, client)?;
+        inner.goal = Some(node);
+        drop(inner);
+        self.broadcast(&json!({"type": "goal"}));
+        let points = self.node_points(node);
+        Ok(json!({"node": node, "keypoints": points}))
+    }
+
+    /// Places the simulated arm at `node`'s recorded joints (the
+    /// simulator's own shortcut; a real arm would have to be driven there).
+    ///
+    /// # Errors
+    /// A node without joints or out of range; a watching page; a run in
+    /// progress.
+    pub fn place(&self, client: Option<u64>, node: usize) -> Result<Value, UiError> {
+        let q = {
+            let rms = self.roadmaps.lock().map_err(internal)?;
+            let Some(n) = rms.first().and_then(|r| r.roadmap.nodes().get(node)) else {
+                return Err(UiError::Refused(format!(
+                    "node {node} does not exist (the roadmap has {} nodes)",
+                    self.coverage.len()
+                )));
+            };
+            let Some(q) = &n.joints_rad else {
+                return Err(UiError::Refused(format!(
+                    "node {node} has no recorded joint angles"
+                )));
+            };
+            Vec::<f64>::from(q.clone())
+        };
+        {
+            let inner = self.lock();
+            self.require_control(&inner, client)?;
+            Self::require_idle(&inner)?;
+        }
+        let (observed, q_rad) = self.look(&q)?;
+        let mut inner = self.lock();
+        Self::require_idle(&inner)?;
+        inner.moving_q = q;
+        inner.q_rad = q_rad;
+        inner.qdot_rad_s = vec![0.0; inner.moving_q.len()];
+        inner.observed = observed;
+        inner.plan = None;
+        drop(inner);
+        self.broadcast(&json!({"type": "moved"}));
+        Ok(json!({"placed_at": node}))
+    }
+
+    /// Plans from the arm's observed state to the goal on roadmap
+    /// `roadmap`, among the scene's obstacles.
+    ///
+    /// # Errors
+    /// No goal yet, no such roadmap, no path (the reason as the planner
+    /// words it), a watching page, a run in progress.
+    pub fn plan(&self, client: Option<u64>, roadmap: usize) -> Result<PlanView, UiError> {
+        let (scene, from, goal) = {
+            let inner = self.lock();
+            self.require_control(&inner, client)?;
+            Self::require_idle(&inner)?;
+            let Some(goal) = inner.goal else {
+                return Err(UiError::Refused(
+                    "pick a goal first (click near a grey dot)".into(),
+                ));
+            };
+            (inner.scene.clone(), inner.observed.clone(), goal)
+        };
+        let checker = PolygonChecker::new(&scene, self.world.check)
+            .and_then(|c| c.with_body_radii(self.world.body_radii_px.clone()))
+            .map_err(|e| UiError::BadInput(e.to_string()))?;
+        let rms = self.roadmaps.lock().map_err(internal)?;
+        let Some(r) = rms.get(roadmap) else {
+            return Err(UiError::BadInput(format!(
+                "roadmap {roadmap} does not exist ({} loaded)",
+                rms.len()
+            )));
+        };
+        // The goal is a node of the first roadmap; another roadmap of the
+        // same dataset has it under the same id, any other gets its state.
+        let goal_state = rms
+            .first()
+            .and_then(|f| f.roadmap.nodes().get(goal))
+            .map(|n| n.image.clone())
+            .ok_or_else(|| internal("the goal node vanished"))?;
+        let goal_end = if r
+            .roadmap
+            .nodes()
+            .get(goal)
+            .is_some_and(|n| n.image == goal_state)
+        {
+            Endpoint::Node(goal)
+        } else {
+            Endpoint::State(Sample::from(goal_state))
+        };
+        let mut cache = r.roadmap.edge_cache();
+        let t0 = Instant::now();
+        let found = r
+            .roadmap
+            .query(
+                &Endpoint::State(Sample::from(from.clone())),
+                &goal_end,
+                r.metric.as_dyn(),
+                &checker,
+                &mut cache,
+            )
+            .map_err(|e| UiError::Refused(format!("no path on {}: {e}", r.name)))?;
+        let planning_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let nodes = r.roadmap.nodes();
+        let tip = |i: usize| nodes[i].image.points().last().unwrap_or([0.0, 0.0]);
+        let checked = r
+            .roadmap
+            .checked_edges(&cache)
+            .map_err(internal)?
+            .into_iter()
+            .take(MAX_DRAWN_EDGES)
+            .map(|(a, b, hit)| {
+                let (p, q) = (tip(a), tip(b));
+                [p[0], p[1], q[0], q[1], f64::from(u8::from(hit))]
+            })
+            .collect();
+        let view = PlanView {
+            roadmap,
+            goal,
+            waypoints: found
+                .states
+                .iter()
+                .map(|s| s.image.points().collect())
+                .collect(),
+            nodes: found
+                .steps
+                .iter()
+                .map(|s| match s {
+                    PathStep::Node(n) => Some(*n),
+                    _ => None,
+                })
+                .collect(),
+            cost: found.cost,
+            edges_checked: found.edges_checked,
+            nodes_checked: found.nodes_checked,
+            edges_invalidated: found.edges_invalidated,
+            searches: found.searches,
+            planning_ms,
+            checked,
+            from,
+        };
+        drop(rms);
+        let mut inner = self.lock();
+        Self::require_idle(&inner)?;
+        inner.plan = Some(view.clone());
+        drop(inner);
+        self.broadcast(&json!({"type": "plan"}));
+        Ok(view)
+    }
+
+    /// Starts servoing the simulated arm along the plan, paced in real time
+    /// (times the speed factor), on a thread of its own; every step goes to
+    /// the pages as a `step` event and the end as `run_end`.
+    ///
+    /// # Errors
+    /// No plan, a plan from where the arm no longer is, a watching page, a
+    /// run in progress.
+    pub fn start_run(self: &Arc<Self>, client: Option<u64>) -> Result<Value, UiError> {
+        let mut inner = self.lock();
+        self.require_control(&inner, client)?;
+        Self::require_idle(&inner)?;
+        let Some(plan) = inner.plan.clone() else {
+            return Err(UiError::Refused("plan a path first".into()));
+        };
+        if plan.from != inner.observed {
+            return Err(UiError::Refused(
+                "the arm moved since this path was planned: plan again".into(),
+            ));
+        }
+        let path: Vec<ImageState> = plan
+            .waypoints
+            .iter()
+            .map(|w| ImageState::new(w))
+            .collect::<Result<_, _>>()
+            .map_err(internal)?;
+        let joints = JointVector::try_from(inner.moving_q.clone()).map_err(internal)?;
+        let start = Sample {
+            image: inner.observed.clone(),
+            joints_rad: Some(joints),
+        };
+        let scene = inner.scene.clone();
+        let checker = PolygonChecker::new(&scene, self.world.check)
+            .and_then(|c| c.with_body_radii(self.world.body_radii_px.clone()))
+            .map_err(|e| UiError::BadInput(e.to_string()))?;
+        let judge = judge_of(&scene).map_err(|e| UiError::BadInput(e.to_string()))?;
+        let interrupt = Interrupt::new();
+        let app = Arc::clone(self);
+        let stop = interrupt.clone();
+        let n = path.len();
+        let thread = std::thread::Builder::new()
+            .name("kspace-ui run".into())
+            .spawn(move || app.run_thread(&start, &path, &checker, judge, stop))
+            .map_err(internal)?;
+        inner.run = Some(Running {
+            interrupt,
+            thread: Some(thread),
+        });
+        drop(inner);
+        self.broadcast_status("running");
+        self.broadcast(&json!({"type": "run_start", "waypoints": n}));
+        Ok(json!({"started": true, "waypoints": n}))
+    }
+
+    fn run_thread(
+        self: &Arc<Self>,
+        start: &Sample,
+        path: &[ImageState],
+        checker: &PolygonChecker,
+        judge: hal_panda::judge::Judge,
+        interrupt: Interrupt,
+    ) {
+        let t0 = Instant::now();
+        let speed = self.world.speed;
+        let app = Arc::clone(self);
+        let pace = interrupt.clone();
+        let observer = StepObserver(Arc::new(move |s: &LiveStep<'_>| {
+            // Real time (times the speed factor), waking early for a stop.
+            let due = Duration::from_secs_f64((s.step.t_secs / speed).max(0.0));
+            while !pace.is_triggered() {
+                let now = t0.elapsed();
+                if now >= due {
+                    break;
+                }
+                std::thread::sleep((due - now).min(Duration::from_millis(20)));
+            }
+            app.on_step(s);
+        }));
+        let opts = SimRunOptions {
+            interrupt: Some(interrupt.clone()),
+            profile: self.world.profile,
+            judge: Some(Arc::new(judge)),
+            observer: Some(observer),
+            ..SimRunOptions::default()
+        };
+        let result = simulate_with(
+            start,
+            path,
+            checker,
+            Controller::Servo,
+            self.world.sim.noise_px,
+            self.world.sim.seed,
+            &self.world.servo,
+            &opts,
+        );
+        self.on_run_end(result, interrupt.is_triggered());
+    }
+
+    fn on_step(&self, s: &LiveStep<'_>) {
+        let mut inner = self.lock();
+        inner.q_rad = *s.true_q_rad;
+        drop(inner);
+        self.broadcast(&json!({
+            "type": "step",
+            "t": s.step.t_secs,
+            "waypoint": s.step.waypoint,
+            "n_waypoints": s.n_waypoints,
+            "error_px": finite(s.step.error_px),
+            "ee_error_px": finite(s.step.ee_error_px),
+            "qdot": s.step.qdot_rad_s,
+            "keypoints": s.step.state.points().collect::<Vec<_>>(),
+        }));
+    }
+
+    fn on_run_end(&self, result: anyhow::Result<kspace_study::sim_run::RunOutcome>, stopped: bool) {
+        let moving: Vec<usize> = self.world.sim.moving_joints.clone();
+        let (summary, finished, rest) = match result {
+            Ok(o) => {
+                let peak = o
+                    .final_qdot_rad_s
+                    .iter()
+                    .fold(0.0f64, |m, v| m.max(v.abs()));
+                let failure = if stopped {
+                    Some("stopped from the page".to_owned())
+                } else {
+                    o.failure.clone()
+                };
+                let summary = json!({
+                    "success": o.success && !stopped,
+                    "failure": failure,
+                    "final_error_px": finite(o.final_error_px),
+                    "waypoints_reached": o.waypoints_reached,
+                    "waypoints": o.waypoints,
+                    "execution_secs": o.metrics.execution_secs,
+                    "min_clearance_m": finite(o.min_clearance_m),
+                    "nearest": o.nearest,
+                    "collided": o.collided,
+                    "final_qdot_rad_s": o.final_qdot_rad_s,
+                    "at_rest": peak < 1e-6,
+                });
+                let csv = csv_bytes(&o.log, Some(&o.true_joints_rad)).unwrap_or_default();
+                let json = serde_json::to_vec_pretty(&o).unwrap_or_default();
+                let q: Vec<f64> = moving.iter().map(|&j| o.final_q_rad[j]).collect();
+                (
+                    summary.clone(),
+                    Some(Finished { summary, csv, json }),
+                    Some((q, o.final_q_rad, o.final_qdot_rad_s)),
+                )
+            }
+            Err(e) => (
+                json!({"success": false, "failure": format!("the run could not start: {e:#}"), "at_rest": true}),
+                None,
+                None,
+            ),
+        };
+        // Where the arm came to rest, as the camera sees it.
+        let seen = rest.as_ref().map(|(q, _, _)| self.look(q)).transpose();
+        let mut inner = self.lock();
+        let thread = inner.run.take().and_then(|mut r| r.thread.take());
+        drop(thread); // this thread itself: nothing to join
+        match (rest, seen) {
+            (Some((q, q_rad, qdot)), Ok(Some((observed, _)))) => {
+                inner.moving_q = q;
+                inner.q_rad = q_rad;
+                inner.qdot_rad_s = qdot;
+                inner.observed = observed;
+            }
+            (Some((q, q_rad, qdot)), _) => {
+                // The camera cannot see the arm where it stopped: keep its
+                // pose for the frame; a plan needs it placed again.
+                inner.moving_q = q;
+                inner.q_rad = q_rad;
+                inner.qdot_rad_s = qdot;
+            }
+            (None, _) => {
+                let q = inner.moving_q.clone();
+                if let Ok((_, q_rad)) = self.look(&q) {
+                    inner.q_rad = q_rad;
+                }
+            }
+        }
+        if let Some(f) = finished {
+            inner.last_run = Some(f);
+        }
+        drop(inner);
+        self.broadcast(&json!({"type": "run_end", "summary": summary}));
+        self.broadcast_status("the run ended");
+    }
+
+    /// Stops the run in progress at its next control step (any page may:
+    /// stopping is always safe).
+    pub fn stop(&self) -> Value {
+        let inner = self.lock();
+        match &inner.run {
+            Some(r) => {
+                r.interrupt.trigger();
+                json!({"stopping": true})
+            }
+            None => json!({"stopping": false, "message": "nothing is running; the arm is at rest"}),
+        }
+    }
+
+    /// Stops any run and waits (up to `wait`) for the arm to be at rest:
+    /// for the server's own shutdown.
+    pub fn shutdown(&self, wait: Duration) -> bool {
+        let thread = {
+            let mut inner = self.lock();
+            inner.run.as_mut().and_then(|r| {
+                r.interrupt.trigger();
+                r.thread.take()
+            })
+        };
+        let t0 = Instant::now();
+        if let Some(t) = thread {
+            while !t.is_finished() && t0.elapsed() < wait {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            if !t.is_finished() {
+                return false;
+            }
+            let _ = t.join();
+        }
+        // The run thread clears the run once it has brought the arm to rest.
+        while self.lock().run.is_some() && t0.elapsed() < wait {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        self.lock().run.is_none()
+    }
+
+    /// The last run's log (CSV) and outcome (JSON).
+    ///
+    /// # Errors
+    /// [`UiError::Refused`] before the first run.
+    pub fn last_run(&self) -> Result<Finished, UiError> {
+        self.lock()
+            .last_run
+            .clone()
+            .ok_or_else(|| UiError::Refused("no run has finished yet".into()))
+    }
+}
+
+/// A goal pick: a node, or a click on the image.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged, deny_unknown_fields)]
+pub enum GoalPick {
+    /// A node of the first roadmap.
+    Node {
+        /// Its id.
+        node: usize,
+    },
+    /// A click, pixels: the node whose tool tip lies nearest.
+    At {
+        /// Column.
+        x: f64,
+        /// Row.
+        y: f64,
+    },
+}
+
+/// JSON has no NaN: an undefined number travels as null.
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}

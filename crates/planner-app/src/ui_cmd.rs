@@ -1,0 +1,168 @@
+//! `planner-app ui`: the local web page (crate `kspace-ui`) on the
+//! simulator: draw scenes on the camera image, plan, watch runs live.
+
+use std::io::Write;
+use std::net::{IpAddr, SocketAddr};
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+
+use collision_polygon::Scene;
+use hal_panda::render::{RenderConfig, WorldBox};
+use kspace_ui::{App, LoadedRoadmap, Server, WorldConfig};
+use servo_adaptive::ServoConfig;
+
+use crate::common::AnyMetric;
+use crate::plan_cmd::CheckKind;
+
+#[derive(Debug, Args)]
+pub struct UiArgs {
+    /// A roadmap to plan on; repeat it to choose on the page (an image and
+    /// a learned one). The first one's nodes are the goals a click picks
+    /// and the arm's start.
+    #[arg(long, required = true)]
+    pub roadmap: Vec<PathBuf>,
+    /// The learned model, for a learned roadmap.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// The scene file: read when it exists, written when the page saves.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Boxes in the simulated world, JSON (`[{"center_m": [x, y, z],
+    /// "half_extents_m": [..], "rgb": [r, g, b]}, ...]`): drawn in the
+    /// camera frame, where "Propose obstacles" finds them.
+    #[arg(long)]
+    pub world: Option<PathBuf>,
+    /// The node (of the first roadmap) the simulated arm starts at.
+    #[arg(long, default_value_t = 0)]
+    pub start: usize,
+    /// The port (0 picks a free one and prints it).
+    #[arg(long, default_value_t = 8080)]
+    pub port: u16,
+    /// The address to listen on. Keep it local and reach the page from
+    /// another machine through an SSH port forward: whoever reaches the
+    /// port can drive the robot.
+    #[arg(long, default_value = "127.0.0.1")]
+    pub bind: IpAddr,
+    /// Runs' real-time factor (1: the arm moves at its real speed).
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Keypoint noise, pixels (standard deviation).
+    #[arg(long, default_value_t = 0.5)]
+    pub noise_px: f64,
+    /// Seed of the noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The edge test used for planning.
+    #[arg(long, value_enum, default_value_t = CheckKind::Swept)]
+    pub check: CheckKind,
+    /// The arm's radius around each segment of its keypoint chain, pixels
+    /// (as `run --body-radii-px`).
+    #[arg(long, value_delimiter = ',')]
+    pub body_radii_px: Vec<f64>,
+    /// The simulator's fidelity (as `run --sim-profile`).
+    #[arg(long, default_value_t = hal_panda::SimProfile::Limits)]
+    pub sim_profile: hal_panda::SimProfile,
+}
+
+/// At most this many roadmaps on one page.
+const MAX_ROADMAPS: usize = 8;
+
+pub fn run(a: &UiArgs) -> Result<()> {
+    if a.roadmap.len() > MAX_ROADMAPS {
+        bail!(
+            "at most {MAX_ROADMAPS} roadmaps on one page ({} given)",
+            a.roadmap.len()
+        );
+    }
+    if !(a.speed.is_finite() && a.speed > 0.0 && a.speed <= 100.0) {
+        bail!("--speed {} must lie in (0, 100]", a.speed);
+    }
+    if !(a.noise_px.is_finite() && (0.0..=100.0).contains(&a.noise_px)) {
+        bail!("--noise-px {} must lie in 0..=100", a.noise_px);
+    }
+    let mut roadmaps = Vec::new();
+    for p in &a.roadmap {
+        let rm = crate::common::load_roadmap(p)?;
+        let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
+        let file = p.file_name().map_or_else(
+            || p.display().to_string(),
+            |f| f.to_string_lossy().into_owned(),
+        );
+        roadmaps.push(LoadedRoadmap {
+            name: format!("{} ({file})", rm.metric_name()),
+            roadmap: rm,
+            metric,
+        });
+    }
+    let scene = match &a.scene {
+        Some(p) if p.exists() => Some(Scene::load(p)?),
+        _ => None,
+    };
+    let boxes = match &a.world {
+        Some(p) => read_world(p)?,
+        None => Vec::new(),
+    };
+    let sim = a.sim_profile.apply(hal_panda::SimConfig {
+        noise_px: a.noise_px,
+        seed: a.seed,
+        ..hal_panda::SimConfig::default()
+    });
+    let app = App::new(
+        roadmaps,
+        scene,
+        WorldConfig {
+            profile: a.sim_profile,
+            sim,
+            render: RenderConfig {
+                boxes,
+                seed: a.seed,
+                ..RenderConfig::default()
+            },
+            start_node: a.start,
+            check: a.check.into(),
+            body_radii_px: a.body_radii_px.clone(),
+            servo: ServoConfig::default(),
+            speed: a.speed,
+            scene_path: a.scene.clone(),
+        },
+    )?;
+    let server = Server::bind(app, SocketAddr::new(a.bind, a.port))?;
+    let addr = server.addr()?;
+    if !a.bind.is_loopback() {
+        eprintln!(
+            "warning: listening on {addr}, not only this machine: whoever reaches it can drive the robot"
+        );
+    }
+    println!("serving the page on http://{addr}/ (Ctrl-C stops the server and any run)");
+    std::io::stdout().flush()?;
+    server.run(&crate::common::interrupt())?;
+    println!("stopped; the arm is at rest");
+    Ok(())
+}
+
+/// The world's boxes, checked.
+fn read_world(p: &std::path::Path) -> Result<Vec<WorldBox>> {
+    let text =
+        std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+    let boxes: Vec<WorldBox> = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a list of boxes", p.display()))?;
+    if boxes.len() > 64 {
+        bail!("{}: at most 64 boxes ({} given)", p.display(), boxes.len());
+    }
+    for (i, b) in boxes.iter().enumerate() {
+        let ok = b.center_m.iter().all(|v| v.is_finite() && v.abs() <= 10.0)
+            && b.half_extents_m
+                .iter()
+                .all(|v| v.is_finite() && *v > 0.0 && *v <= 5.0);
+        if !ok {
+            bail!(
+                "{}: box {}: the centre must lie within 10 m and each half extent in (0, 5] m",
+                p.display(),
+                i + 1
+            );
+        }
+    }
+    Ok(boxes)
+}
