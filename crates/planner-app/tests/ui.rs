@@ -1,0 +1,760 @@
+//! `planner-app ui` end to end on a small simulated dataset: the API's
+//! answers to bad input and to two pages, and the page itself in a real
+//! headless browser (Debian's chromium driven through chromedriver's
+//! WebDriver): draw an obstacle, save the scene, plan and see the path,
+//! run and watch the error plot advance, stop and find the arm at rest,
+//! a second page that only watches, and the server killed mid-run.
+//!
+//! The browser test needs `/usr/bin/chromedriver` (`apt-get install
+//! chromium chromium-driver`; `cargo xtask test` installs them). Without
+//! it the test says so and passes, unless `KSPACE_REQUIRE_BROWSER=1`
+//! (set by `cargo xtask test`), when it fails.
+
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::{Value, json};
+
+/// A running `planner-app ui` on a fresh small dataset.
+struct Ui {
+    child: Child,
+    url: String,
+    dir: tempfile::TempDir,
+}
+
+impl Drop for Ui {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn app(args: &[&str]) {
+    let out = Command::new(env!("CARGO_BIN_EXE_planner-app"))
+        .args(args)
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "planner-app {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn start_ui(extra: &[&str]) -> Ui {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    app(&["dataset", "collect", "--small", "--out", &d("ds")]);
+    app(&[
+        "roadmap",
+        "build",
+        "--dataset",
+        &d("ds"),
+        "--metric",
+        "image",
+        "--out",
+        &d("image.kspr"),
+    ]);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_planner-app"))
+        .args([
+            "ui",
+            "--roadmap",
+            &d("image.kspr"),
+            "--scene",
+            &d("scene.json"),
+            "--port",
+            "0",
+            "--start",
+            "3",
+        ])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("starts");
+    let stdout = child.stdout.take().expect("piped");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        let _ = BufReader::new(stdout).read_line(&mut line);
+        let _ = tx.send(line);
+    });
+    let line = rx
+        .recv_timeout(Duration::from_secs(60))
+        .expect("the server says where it listens");
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("http://"))
+        .unwrap_or_else(|| panic!("no address in {line:?}"))
+        .trim_end_matches('/')
+        .to_owned();
+    Ui { child, url, dir }
+}
+
+/// An API call: the status and the JSON answer.
+fn call(method: &str, url: &str, client: Option<u64>, body: Option<&str>) -> (u16, Value) {
+    let mut req = ureq::request(method, url).timeout(Duration::from_secs(30));
+    if let Some(c) = client {
+        req = req.set("x-client", &c.to_string());
+    }
+    let res = match body {
+        Some(b) => req.send_string(b),
+        None => req.call(),
+    };
+    let resp = match res {
+        Ok(r) => r,
+        Err(ureq::Error::Status(_, r)) => r,
+        Err(e) => panic!("{method} {url}: {e}"),
+    };
+    let status = resp.status();
+    let text = resp.into_string().expect("a body");
+    (
+        status,
+        serde_json::from_str(&text).unwrap_or(Value::String(text)),
+    )
+}
+
+/// A page's event stream, opened: its id and the reader (dropping it is
+/// the page going away).
+fn open_page(url: &str) -> (u64, impl Read) {
+    let resp = ureq::get(&format!("{url}/api/events"))
+        .call()
+        .expect("events");
+    let mut r = BufReader::new(resp.into_reader());
+    let mut line = String::new();
+    loop {
+        line.clear();
+        r.read_line(&mut line).expect("an event");
+        if let Some(data) = line.strip_prefix("data: ") {
+            let v: Value = serde_json::from_str(data).expect("json");
+            assert_eq!(v["type"], "hello", "{v}");
+            return (v["client"].as_u64().expect("an id"), r);
+        }
+    }
+}
+
+fn wait_for(what: &str, secs: u64, mut f: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !f() {
+        assert!(
+            t0.elapsed().as_secs() < secs,
+            "timed out waiting for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// The recorded tool tip nearest to `p` (a goal a click there picks).
+fn goal_near(url: &str, p: [f64; 2]) -> [f64; 2] {
+    let (_, info) = call("GET", &format!("{url}/api/info"), None, None);
+    let mut best = ([0.0, 0.0], f64::INFINITY);
+    for q in info["coverage"].as_array().expect("coverage") {
+        let (x, y) = (q[0].as_f64().expect("x"), q[1].as_f64().expect("y"));
+        let d = (x - p[0]).hypot(y - p[1]);
+        if d < best.1 {
+            best = ([x, y], d);
+        }
+    }
+    best.0
+}
+
+/// Where the test's goal is clicked, image pixels: right of the start.
+const GOAL_AT: [f64; 2] = [470.0, 330.0];
+
+#[test]
+fn the_api_refuses_bad_input_and_stops_when_the_controller_leaves() {
+    let world = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/worlds/box.json");
+    let ui = start_ui(&["--world", &world.display().to_string()]);
+    let u = |p: &str| format!("{}{p}", ui.url);
+    let (controller, page) = open_page(&ui.url);
+    let (watcher, watching) = open_page(&ui.url);
+
+    // A malformed scene is refused and changes nothing.
+    let (s, v) = call(
+        "PUT",
+        &u("/api/scene"),
+        Some(controller),
+        Some("{\"image_size\": [640"),
+    );
+    assert_eq!(s, 400, "{v}");
+    assert!(
+        v["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("not changed")),
+        "{v}"
+    );
+    let (s, v) = call(
+        "PUT",
+        &u("/api/scene"),
+        Some(controller),
+        Some(r#"{"image_size": [320, 240], "safety_margin_px": 0, "obstacles": []}"#),
+    );
+    assert_eq!(s, 400, "{v}");
+    assert!(
+        v["error"].as_str().is_some_and(|e| e.contains("640x480")),
+        "{v}"
+    );
+    assert!(
+        !ui.dir.path().join("scene.json").exists(),
+        "nothing was saved"
+    );
+
+    // The world's box is proposed from the frame, as a valid scene.
+    let (s, v) = call("POST", &u("/api/scene/detect"), Some(controller), None);
+    assert_eq!(s, 200, "{v}");
+    let proposed = v["obstacles"].as_array().expect("obstacles").clone();
+    assert_eq!(proposed.len(), 1, "the one box of the world: {v}");
+    let scene = json!({"image_size": [640, 480], "safety_margin_px": 5, "obstacles": proposed});
+    let (s, v) = call(
+        "PUT",
+        &u("/api/scene"),
+        Some(controller),
+        Some(&scene.to_string()),
+    );
+    assert_eq!(s, 200, "{v}");
+    let saved = std::fs::read_to_string(ui.dir.path().join("scene.json")).expect("saved");
+    let saved = collision_polygon::Scene::from_json(&saved).expect("a valid scene");
+    assert_eq!(saved.obstacles.len(), 1);
+    // A scene file must not block the run below: back to an empty one.
+    let empty = r#"{"image_size": [640, 480], "safety_margin_px": 0, "obstacles": []}"#;
+    let (s, _) = call("PUT", &u("/api/scene"), Some(controller), Some(empty));
+    assert_eq!(s, 200);
+
+    // A goal outside the dataset's coverage.
+    let (s, v) = call(
+        "POST",
+        &u("/api/goal"),
+        Some(controller),
+        Some(r#"{"x": 2, "y": 2}"#),
+    );
+    assert_eq!(s, 422, "{v}");
+    assert!(
+        v["error"].as_str().is_some_and(|e| e.contains("coverage")),
+        "{v}"
+    );
+
+    // The second page watches: its changes are refused, its stop is not.
+    let goal = goal_near(&ui.url, GOAL_AT);
+    let pick = json!({"x": goal[0], "y": goal[1]}).to_string();
+    let (s, v) = call("POST", &u("/api/goal"), Some(watcher), Some(&pick));
+    assert_eq!(s, 409, "{v}");
+    assert!(
+        v["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("another page")),
+        "{v}"
+    );
+    let (s, _) = call("POST", &u("/api/goal"), Some(controller), Some(&pick));
+    assert_eq!(s, 200);
+    let (s, v) = call("POST", &u("/api/plan"), Some(watcher), Some("{}"));
+    assert_eq!(s, 409, "{v}");
+    let (s, v) = call("POST", &u("/api/run"), Some(controller), None);
+    assert_eq!(s, 422, "no plan yet: {v}");
+    let (s, v) = call(
+        "POST",
+        &u("/api/plan"),
+        Some(controller),
+        Some("{\"roadmap\": 7}"),
+    );
+    assert_eq!(s, 400, "{v}");
+    let (s, v) = call("POST", &u("/api/plan"), Some(controller), Some("{}"));
+    assert_eq!(s, 200, "{v}");
+    assert!(
+        v["waypoints"].as_array().is_some_and(|w| w.len() >= 2),
+        "{v}"
+    );
+
+    // The controlling page goes away mid-run: the arm stops and rests.
+    let (s, v) = call("POST", &u("/api/run"), Some(controller), None);
+    assert_eq!(s, 200, "{v}");
+    let (s, v) = call("POST", &u("/api/run"), Some(controller), None);
+    assert_eq!(s, 409, "one run at a time: {v}");
+    wait_for("the arm to move", 30, || {
+        let (_, r) = call("GET", &u("/api/robot"), None, None);
+        r["running"] == true
+    });
+    std::thread::sleep(Duration::from_millis(800));
+    drop(page);
+    wait_for("the run to stop", 30, || {
+        let (_, r) = call("GET", &u("/api/robot"), None, None);
+        r["running"] == false
+    });
+    let (_, r) = call("GET", &u("/api/robot"), None, None);
+    assert_eq!(r["at_rest"], true, "{r}");
+    let (_, st) = call("GET", &u("/api/state"), None, None);
+    let last = &st["last_run"];
+    assert_eq!(last["success"], false, "{st}");
+    assert!(
+        last["failure"]
+            .as_str()
+            .is_some_and(|f| f.contains("stopped")),
+        "{st}"
+    );
+    assert!(
+        last["final_qdot_rad_s"]
+            .as_array()
+            .is_some_and(|q| q.iter().all(|v| v.as_f64().is_some_and(|v| v.abs() < 1e-6))),
+        "{st}"
+    );
+    // Control is free now: the watcher takes it.
+    let (s, _) = call("POST", &u("/api/control"), Some(watcher), None);
+    assert_eq!(s, 200);
+    // The log is there to download.
+    let (s, csv) = call("GET", &u("/api/run/log.csv"), None, None);
+    assert_eq!(s, 200);
+    assert!(
+        csv.as_str().is_some_and(|c| c.starts_with("t_secs,")),
+        "{csv}"
+    );
+    drop(watching);
+}
+
+// ----- the browser -----
+
+const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
+
+/// A headless Chromium session through chromedriver.
+struct Browser {
+    driver: Child,
+    base: String,
+    session: String,
+    _profile: tempfile::TempDir,
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        let _ = ureq::delete(&format!("{}/session/{}", self.base, self.session)).call();
+        let _ = self.driver.kill();
+        let _ = self.driver.wait();
+    }
+}
+
+type Step<T> = Result<T, String>;
+
+impl Browser {
+    fn start(chromedriver: &Path) -> Browser {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .expect("a free port")
+            .port();
+        let driver = Command::new(chromedriver)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("chromedriver starts");
+        let base = format!("http://127.0.0.1:{port}");
+        let t0 = Instant::now();
+        loop {
+            if let Ok(r) = ureq::get(&format!("{base}/status")).call()
+                && r.into_json::<Value>()
+                    .is_ok_and(|v| v["value"]["ready"] == true)
+            {
+                break;
+            }
+            assert!(t0.elapsed().as_secs() < 30, "chromedriver did not start");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let profile = tempfile::tempdir().expect("tempdir");
+        let caps = json!({"capabilities": {"alwaysMatch": {
+            "browserName": "chrome",
+            "goog:chromeOptions": {
+                "binary": std::env::var("KSPACE_CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into()),
+                "args": ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                         "--disable-quic", "--no-first-run", "--disable-background-networking",
+                         "--disable-component-update", "--disable-sync", "--window-size=1400,1100",
+                         format!("--user-data-dir={}", profile.path().display())],
+            }
+        }}});
+        let v: Value = ureq::post(&format!("{base}/session"))
+            .send_json(caps)
+            .map_err(|e| match e {
+                ureq::Error::Status(_, r) => r.into_string().unwrap_or_default(),
+                e => e.to_string(),
+            })
+            .expect("a session")
+            .into_json()
+            .expect("json");
+        let session = v["value"]["sessionId"]
+            .as_str()
+            .expect("a session id")
+            .to_owned();
+        Browser {
+            driver,
+            base,
+            session,
+            _profile: profile,
+        }
+    }
+
+    fn cmd(&self, method: &str, path: &str, body: Option<Value>) -> Step<Value> {
+        let url = format!("{}/session/{}{path}", self.base, self.session);
+        let req = ureq::request(method, &url).timeout(Duration::from_secs(60));
+        let res = match body {
+            Some(b) => req.send_json(b),
+            None => req.call(),
+        };
+        match res {
+            Ok(r) => r
+                .into_json::<Value>()
+                .map(|v| v["value"].clone())
+                .map_err(|e| e.to_string()),
+            Err(ureq::Error::Status(code, r)) => Err(format!(
+                "{method} {path}: {code} {}",
+                r.into_string().unwrap_or_default()
+            )),
+            Err(e) => Err(format!("{method} {path}: {e}")),
+        }
+    }
+
+    fn goto(&self, url: &str) -> Step<()> {
+        self.cmd("POST", "/url", Some(json!({ "url": url })))
+            .map(drop)
+    }
+
+    fn find(&self, css: &str) -> Step<String> {
+        let v = self.cmd(
+            "POST",
+            "/element",
+            Some(json!({"using": "css selector", "value": css})),
+        )?;
+        v[ELEMENT]
+            .as_str()
+            .map(str::to_owned)
+            .ok_or_else(|| format!("no element {css}"))
+    }
+
+    fn click(&self, css: &str) -> Step<()> {
+        let id = self.find(css)?;
+        self.cmd("POST", &format!("/element/{id}/click"), Some(json!({})))
+            .map(drop)
+    }
+
+    fn js(&self, script: &str) -> Step<Value> {
+        self.cmd(
+            "POST",
+            "/execute/sync",
+            Some(json!({"script": script, "args": []})),
+        )
+    }
+
+    fn text(&self, css: &str) -> Step<String> {
+        let v = self.js(&format!(
+            "return document.querySelector({css:?}).textContent;"
+        ))?;
+        Ok(v.as_str().unwrap_or_default().to_owned())
+    }
+
+    /// Waits until `script` returns something truthy; returns it.
+    fn until(&self, what: &str, secs: u64, script: &str) -> Step<Value> {
+        let t0 = Instant::now();
+        loop {
+            let v = self.js(script)?;
+            let truthy = match &v {
+                Value::Null => false,
+                Value::Bool(b) => *b,
+                Value::Number(n) => n.as_f64() != Some(0.0),
+                Value::String(s) => !s.is_empty(),
+                _ => true,
+            };
+            if truthy {
+                return Ok(v);
+            }
+            if t0.elapsed().as_secs() >= secs {
+                let message = self.text("#message").unwrap_or_default();
+                return Err(format!(
+                    "timed out after {secs} s waiting for {what}; the page says {message:?}"
+                ));
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    /// The viewport position of image pixel `p` on the canvas.
+    fn on_canvas(&self, p: [f64; 2]) -> Step<(i64, i64)> {
+        let r = self.js(
+            "const v = document.getElementById('view'); const r = v.getBoundingClientRect(); return [r.left, r.top, r.width / v.width, r.height / v.height];",
+        )?;
+        let f = |i: usize| r[i].as_f64().ok_or("no canvas rectangle");
+        Ok((
+            (f(0)? + p[0] * f(2)?).round() as i64,
+            (f(1)? + p[1] * f(3)?).round() as i64,
+        ))
+    }
+
+    /// Real mouse input: press at `from`, move, release at `to` (image
+    /// pixels on the canvas); a click when they are the same.
+    fn drag(&self, from: [f64; 2], to: [f64; 2]) -> Step<()> {
+        let (x0, y0) = self.on_canvas(from)?;
+        let (x1, y1) = self.on_canvas(to)?;
+        let actions = json!({"actions": [{
+            "type": "pointer", "id": "mouse", "parameters": {"pointerType": "mouse"},
+            "actions": [
+                {"type": "pointerMove", "duration": 0, "origin": "viewport", "x": x0, "y": y0},
+                {"type": "pointerDown", "button": 0},
+                {"type": "pointerMove", "duration": 150, "origin": "viewport", "x": (x0 + x1) / 2, "y": (y0 + y1) / 2},
+                {"type": "pointerMove", "duration": 150, "origin": "viewport", "x": x1, "y": y1},
+                {"type": "pointerUp", "button": 0}
+            ]
+        }]});
+        self.cmd("POST", "/actions", Some(actions))?;
+        self.cmd("DELETE", "/actions", None).map(drop)
+    }
+
+    fn screenshot(&self, path: &Path) -> Step<()> {
+        use base64::Engine as _;
+        let v = self.cmd("GET", "/screenshot", None)?;
+        let png = base64::engine::general_purpose::STANDARD
+            .decode(v.as_str().ok_or("no screenshot")?)
+            .map_err(|e| e.to_string())?;
+        std::fs::write(path, png).map_err(|e| e.to_string())
+    }
+}
+
+fn chromedriver() -> Option<PathBuf> {
+    let p = PathBuf::from(
+        std::env::var("KSPACE_CHROMEDRIVER").unwrap_or_else(|_| "/usr/bin/chromedriver".into()),
+    );
+    if p.exists() {
+        return Some(p);
+    }
+    assert!(
+        std::env::var("KSPACE_REQUIRE_BROWSER").is_err(),
+        "KSPACE_REQUIRE_BROWSER is set and {} is missing (apt-get install chromium chromium-driver)",
+        p.display()
+    );
+    eprintln!(
+        "skipping the browser test: {} is missing (apt-get install chromium chromium-driver)",
+        p.display()
+    );
+    None
+}
+
+/// Where the obstacle is drawn, image pixels: across the direct route to
+/// the goal the test picks (so the lazy search invalidates edges), clear
+/// of the start and goal poses.
+const BOX_FROM: [f64; 2] = [403.0, 312.0];
+const BOX_TO: [f64; 2] = [425.0, 338.0];
+
+/// Screenshots of the flow's stages into `$KSPACE_UI_SHOTS`, when set
+/// (to look at the page, or for the docs).
+fn shot(b: &Browser, name: &str) -> Step<()> {
+    match std::env::var_os("KSPACE_UI_SHOTS") {
+        Some(dir) => b.screenshot(&Path::new(&dir).join(format!("{name}.png"))),
+        None => Ok(()),
+    }
+}
+
+fn page_flow(b: &Browser, ui: &mut Ui) -> Step<()> {
+    b.goto(&ui.url)?;
+    b.until(
+        "the page to connect and control the robot",
+        30,
+        "return window.kspace && kspace.connected && kspace.controller === kspace.client && kspace.drawn.frames > 0;",
+    )?;
+    let role = b.text("#role")?;
+    if !role.contains("controls") {
+        return Err(format!("the role reads {role:?}"));
+    }
+
+    // Draw a rectangle with the mouse, then save the scene.
+    b.click("input[value=rectangle]")?;
+    b.drag(BOX_FROM, BOX_TO)?;
+    let rows = b.js("return document.querySelectorAll('#obstacles tbody tr').length;")?;
+    if rows != json!(1) {
+        return Err(format!("{rows} obstacles listed after drawing one"));
+    }
+    b.click("#save-scene")?;
+    b.until(
+        "the scene to be saved",
+        20,
+        "return document.getElementById('scene-status').textContent.includes('saved to');",
+    )?;
+    let saved =
+        std::fs::read_to_string(ui.dir.path().join("scene.json")).map_err(|e| e.to_string())?;
+    let scene = collision_polygon::Scene::from_json(&saved).map_err(|e| e.to_string())?;
+    match scene.obstacles.as_slice() {
+        [o] => match &o.shape {
+            collision_polygon::Shape::Rectangle { center, size, .. } => {
+                let want_c = [
+                    (BOX_FROM[0] + BOX_TO[0]) / 2.0,
+                    (BOX_FROM[1] + BOX_TO[1]) / 2.0,
+                ];
+                let want_s = [BOX_TO[0] - BOX_FROM[0], BOX_TO[1] - BOX_FROM[1]];
+                let off = (center[0] - want_c[0])
+                    .abs()
+                    .max((center[1] - want_c[1]).abs());
+                let off_s = (size[0] - want_s[0]).abs().max((size[1] - want_s[1]).abs());
+                if off > 3.0 || off_s > 4.0 {
+                    return Err(format!(
+                        "saved rectangle {center:?} {size:?}, drawn {want_c:?} {want_s:?}"
+                    ));
+                }
+            }
+            other => return Err(format!("saved {other:?}, drawn a rectangle")),
+        },
+        other => return Err(format!("saved {} obstacles, drew 1", other.len())),
+    }
+
+    // A malformed scene from a file is refused; the saved one stays.
+    let bad = ui.dir.path().join("bad-scene.json");
+    std::fs::write(
+        &bad,
+        "{\"image_size\": [640, 480], \"obstacles\": [{\"type\": \"circle\"}]}",
+    )
+    .map_err(|e| e.to_string())?;
+    let input = b.find("#load-scene")?;
+    b.cmd(
+        "POST",
+        &format!("/element/{input}/value"),
+        Some(json!({"text": bad.display().to_string()})),
+    )?;
+    b.until(
+        "the page to refuse the malformed scene",
+        20,
+        "return document.getElementById('message').textContent.includes('not changed');",
+    )?;
+    if std::fs::read_to_string(ui.dir.path().join("scene.json")).map_err(|e| e.to_string())?
+        != saved
+    {
+        return Err("a refused scene replaced the saved one".into());
+    }
+
+    // Pick the goal with a click, plan, and see the path drawn.
+    b.click("input[value=goal]")?;
+    let goal = goal_near(&ui.url, GOAL_AT);
+    b.drag(goal, goal)?;
+    b.until(
+        "the goal to be picked",
+        20,
+        "return kspace.state && kspace.state.goal;",
+    )?;
+    b.click("#plan")?;
+    b.until(
+        "the path to be drawn",
+        60,
+        "return kspace.state && kspace.state.plan && kspace.drawn.pathSegments > 0;",
+    )?;
+    let info = b.text("#plan-info")?;
+    if !(info.contains("waypoints") && info.contains("edges checked") && info.contains(" ms")) {
+        return Err(format!("the plan's line reads {info:?}"));
+    }
+    let blocked = b.js("return kspace.state.plan.checked.filter((e) => e[4] === 1).length;")?;
+    if blocked.as_u64().unwrap_or(0) == 0 {
+        return Err(format!(
+            "the drawn obstacle blocked no checked edge: {info:?}"
+        ));
+    }
+    // The path's colour is on the canvas at its waypoints' tool tips.
+    let hits = b.js("const c = document.getElementById('view').getContext('2d');
+         return kspace.state.plan.waypoints.filter((w) => {
+           const [x, y] = w[w.length - 1];
+           const d = c.getImageData(Math.round(x), Math.round(y), 1, 1).data;
+           return Math.abs(d[0] - 0) + Math.abs(d[1] - 229) + Math.abs(d[2] - 255) < 90;
+         }).length;")?;
+    if hits.as_u64().unwrap_or(0) == 0 {
+        return Err("no waypoint of the path shows the path's colour on the canvas".into());
+    }
+    shot(b, "planned")?;
+
+    // A second page watches.
+    let first = b.cmd("GET", "/window", None)?;
+    let second = b.cmd("POST", "/window/new", Some(json!({"type": "tab"})))?;
+    b.cmd("POST", "/window", Some(json!({"handle": second["handle"]})))?;
+    b.goto(&ui.url)?;
+    b.until(
+        "the second page to connect",
+        30,
+        "return window.kspace && kspace.connected;",
+    )?;
+    let role = b.text("#role")?;
+    let plan_disabled = b.js("return document.getElementById('plan').disabled;")?;
+    if !role.contains("watching") || plan_disabled != json!(true) {
+        return Err(format!(
+            "the second page reads {role:?}, plan disabled {plan_disabled}"
+        ));
+    }
+    b.cmd("DELETE", "/window", None)?;
+    b.cmd("POST", "/window", Some(json!({"handle": first})))?;
+
+    // Run, watch the error plot advance, stop.
+    b.click("#run")?;
+    b.until(
+        "the error plot to start",
+        30,
+        "return kspace.errorSeries.length >= 5;",
+    )?;
+    let n1 = b
+        .js("return kspace.errorSeries.length;")?
+        .as_u64()
+        .unwrap_or(0);
+    std::thread::sleep(Duration::from_millis(700));
+    let n2 = b
+        .js("return kspace.errorSeries.length;")?
+        .as_u64()
+        .unwrap_or(0);
+    if n2 <= n1 {
+        return Err(format!(
+            "the error plot did not advance ({n1} then {n2} points)"
+        ));
+    }
+    shot(b, "running")?;
+    b.click("#stop")?;
+    b.until(
+        "the run to end",
+        20,
+        "return document.getElementById('run-info').textContent.includes('run ended');",
+    )?;
+    shot(b, "stopped")?;
+    let ended = b.text("#run-info")?;
+    if !ended.contains("stopped from the page") || !ended.contains("the arm is at rest") {
+        return Err(format!("the run's line reads {ended:?}"));
+    }
+    let (_, robot) = call("GET", &format!("{}/api/robot", ui.url), None, None);
+    let still = robot["qdot_rad_s"]
+        .as_array()
+        .is_some_and(|q| q.iter().all(|v| v.as_f64().is_some_and(|v| v.abs() < 1e-6)));
+    if robot["running"] != false || robot["at_rest"] != true || !still {
+        return Err(format!("after stop the simulator reports {robot}"));
+    }
+
+    // Plan again from where the arm stopped, run, and kill the server.
+    b.click("#plan")?;
+    b.until(
+        "the second plan",
+        60,
+        "return kspace.state && kspace.state.plan_is_current;",
+    )?;
+    b.click("#run")?;
+    b.until(
+        "the second run to start",
+        30,
+        "return kspace.errorSeries.length >= 3;",
+    )?;
+    let _ = ui.child.kill();
+    let _ = ui.child.wait();
+    b.until(
+        "the page to say the connection is lost",
+        30,
+        "return document.getElementById('message').textContent.includes('Lost the connection');",
+    )?;
+    Ok(())
+}
+
+#[test]
+fn the_page_draws_plans_runs_and_stops_in_a_real_browser() {
+    let Some(driver) = chromedriver() else {
+        return;
+    };
+    let mut ui = start_ui(&[]);
+    let browser = Browser::start(&driver);
+    if let Err(e) = page_flow(&browser, &mut ui) {
+        let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("ui-test-failure.png");
+        match browser.screenshot(&shot) {
+            Ok(()) => panic!("{e}\nscreenshot: {}", shot.display()),
+            Err(s) => panic!("{e}\n(no screenshot: {s})"),
+        }
+    }
+}
