@@ -199,6 +199,7 @@ fn clippy(root: &Path, features: Option<&str>) -> Result<()> {
 
 fn test(root: &Path) -> Result<()> {
     setup::all(root)?;
+    setup::browser()?;
     let franka_python = setup::franka_sim(root)?;
     pkg_config_path(&setup::librealsense(root)?)?;
     let mut fmt = cargo();
@@ -210,11 +211,13 @@ fn test(root: &Path) -> Result<()> {
     tests
         .current_dir(root)
         .args(["test", "--workspace", "--features", FEATURES])
-        .env("KSPACE_FRANKA_SIM_PYTHON", &franka_python);
+        .env("KSPACE_FRANKA_SIM_PYTHON", &franka_python)
+        // The page's test in a real headless browser must run, not skip.
+        .env("KSPACE_REQUIRE_BROWSER", "1");
     run_cmd(
         tests,
         &format!(
-            "cargo test --workspace --features {FEATURES} (franka-sim for the Franka backend; no RealSense camera here)"
+            "cargo test --workspace --features {FEATURES} (franka-sim for the Franka backend, headless Chromium for the page; no RealSense camera here)"
         ),
     )?;
     franka_drive(root, &franka_python)?;

@@ -79,6 +79,35 @@ pub fn franka_sim(root: &Path) -> Result<PathBuf> {
     Ok(python)
 }
 
+/// Debian's Chromium and ChromeDriver for the page's browser test
+/// (`crates/planner-app/tests/ui.rs`): installed when missing and this
+/// runs as root, else the command to run is named.
+pub fn browser() -> Result<()> {
+    const PACKAGES: [&str; 2] = ["chromium", "chromium-driver"];
+    if Path::new("/usr/bin/chromium").exists() && Path::new("/usr/bin/chromedriver").exists() {
+        return Ok(());
+    }
+    let is_root = Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| o.stdout.starts_with(b"0"));
+    if !is_root {
+        bail!(
+            "the page's browser test needs Chromium and ChromeDriver; install them with\n  sudo apt-get install -y --no-install-recommends {}",
+            PACKAGES.join(" ")
+        );
+    }
+    let mut update = Command::new("apt-get");
+    update.args(["update", "-qq"]);
+    run_cmd(update, "apt-get update")?;
+    let mut install = Command::new("apt-get");
+    install
+        .env("DEBIAN_FRONTEND", "noninteractive")
+        .args(["install", "-y", "-qq", "--no-install-recommends"])
+        .args(PACKAGES);
+    run_cmd(install, &format!("apt-get install {}", PACKAGES.join(" ")))
+}
+
 /// Everything the workspace needs to build and run.
 pub fn all(root: &Path) -> Result<PathBuf> {
     opencv()?;

@@ -129,21 +129,35 @@ fn the_crate_graph_points_one_way() {
             );
         }
     }
-    // The hardware layer sits below the study, the study below the app.
-    for above in ["kspace-study", "planner-app"] {
+    // The hardware layer sits below the study, the study below the page
+    // and the app.
+    for above in ["kspace-study", "kspace-ui", "planner-app"] {
         assert!(
             !dependencies("hal-panda").contains(above),
             "hal-panda depends on {above}"
         );
     }
+    for above in ["kspace-ui", "planner-app"] {
+        assert!(
+            !dependencies("kspace-study").contains(above),
+            "kspace-study depends on {above}"
+        );
+    }
     assert!(
-        !dependencies("kspace-study").contains("planner-app"),
-        "kspace-study depends on planner-app"
+        !dependencies("kspace-ui").contains("planner-app"),
+        "kspace-ui depends on planner-app"
     );
     // Every crate is in a layer the doc names.
     for krate in &internal {
         assert!(
-            ["kspace-types", "hal-panda", "kspace-study", "planner-app"].contains(&krate.as_str())
+            [
+                "kspace-types",
+                "hal-panda",
+                "kspace-study",
+                "kspace-ui",
+                "planner-app"
+            ]
+            .contains(&krate.as_str())
                 || ALGORITHM_CRATES.contains(&krate.as_str()),
             "{krate} is in no layer of the architecture doc; add it to ALGORITHM_CRATES or the doc"
         );
