@@ -7,6 +7,7 @@
 //!   the rendered camera and a detector, judged in 3-D
 //!   ([`hal_panda::judge`]) at every 1 kHz tick.
 //! * [`roadmaps`]: a roadmap and its metric, loaded for queries.
+//! * [`schemas`]: the JSON Schemas of `results.json` and a run's outcome.
 //! * [`stats`]: Wilson intervals, means and quantiles.
 //!
 //! The planner and the servo never see the simulator's truth; only the
@@ -17,6 +18,7 @@ pub mod paper;
 pub mod queries;
 pub mod report;
 pub mod roadmaps;
+pub mod schemas;
 pub mod sim_run;
 pub mod stats;
 

@@ -48,7 +48,9 @@ use crate::sim_run::{
 use crate::stats::{Rate, mean};
 
 /// A roadmap's distance.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum RoadmapKind {
     /// Joint space (benchmark only: needs the recorded joint angles).
@@ -74,7 +76,9 @@ impl RoadmapKind {
 }
 
 /// What drives a trial: the servo along a roadmap's path, or APF.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
     /// Servo along the joint-space roadmap's path.
@@ -108,7 +112,9 @@ impl Method {
 }
 
 /// Which table a trial belongs to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Group {
     /// Tables III-V, no obstacles.
@@ -268,7 +274,7 @@ impl Progress for Quiet {
 }
 
 /// A planned path's measures (Table III).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct PathStats {
     /// Waypoints (states) along it.
     pub waypoints: usize,
@@ -303,7 +309,7 @@ impl PathStats {
 }
 
 /// One trial of one method: the per-trial record of `results.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct TrialRecord {
     /// The seed whose draw made the trial.
     pub seed: u64,
@@ -353,7 +359,7 @@ pub struct TrialRecord {
 
 /// Means of the control metrics over some runs (simulated seconds; each
 /// over the runs that have it).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct ControlMeans {
     /// Runs averaged.
     pub runs: usize,
@@ -390,7 +396,7 @@ impl ControlMeans {
 }
 
 /// Means of Table III's path measures over the planned paths.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct PathMeans {
     /// Paths averaged.
     pub paths: usize,
@@ -426,7 +432,7 @@ impl PathMeans {
 }
 
 /// One method in one group, over all seeds.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct Cell {
     /// The table.
     pub group: Group,
@@ -457,7 +463,7 @@ pub struct Cell {
 }
 
 /// Table I: building and querying the roadmaps.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct Table1 {
     /// Build time of each roadmap, seconds (wall, this machine).
     pub build_secs: BTreeMap<RoadmapKind, f64>,
@@ -470,7 +476,7 @@ pub struct Table1 {
 }
 
 /// The exact learned k-nearest against the fast one.
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, Serialize, schemars::JsonSchema)]
 pub struct ExactLearned {
     /// Its time, seconds.
     pub knn_secs: f64,
@@ -479,7 +485,7 @@ pub struct ExactLearned {
 }
 
 /// Table II: path length in joint space of obstacle-free plans.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct Table2 {
     /// Pairs drawn (over all seeds).
     pub pairs: usize,
@@ -494,7 +500,7 @@ pub struct Table2 {
 }
 
 /// A trial that could not be drawn.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct Skipped {
     /// The seed.
     pub seed: u64,
@@ -509,7 +515,7 @@ pub struct Skipped {
 }
 
 /// A vision run beside its run on exact keypoints.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct VisionRecord {
     /// Its trial: the index of the exact-keypoint run in
     /// [`Study::trials`] (seed, scene, start, goal, roadmap).
@@ -537,7 +543,7 @@ pub struct VisionRecord {
 }
 
 /// The vision part's results.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct VisionResults {
     /// The detector.
     pub detector: String,
@@ -562,7 +568,7 @@ pub struct ScenePaths {
 }
 
 /// How the study ran.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct Meta {
     /// Seeds.
     pub seeds: Vec<u64>,
@@ -597,7 +603,7 @@ pub struct Meta {
 }
 
 /// The study's results: `results.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct Study {
     /// How it ran.
     pub meta: Meta,

@@ -21,7 +21,7 @@ use servo_adaptive::{
 };
 
 /// Which controller drives the arm.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Controller {
     /// Adaptive visual servoing along the planned path.
@@ -31,7 +31,7 @@ pub enum Controller {
 }
 
 /// The outcome of one simulated run.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct RunOutcome {
     /// Goal reached, no collision with a bare obstacle, joints within limits.
     pub success: bool,
@@ -108,7 +108,7 @@ impl std::fmt::Debug for StepObserver {
 
 /// The distance between each observed keypoint and its true projection
 /// over a run, pixels (NaN when nothing was compared).
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, schemars::JsonSchema)]
 pub struct SeeingError {
     /// Median over all keypoints and steps.
     pub median_px: f64,

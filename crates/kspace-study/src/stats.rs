@@ -3,7 +3,7 @@
 use serde::Serialize;
 
 /// `successes` out of `trials` with a 95 % Wilson score interval.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct Rate {
     /// Successes.
     pub successes: usize,

@@ -60,8 +60,8 @@ impl Default for DetectorTrainConfig {
     }
 }
 
-/// What training measured, on the held-out images.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// What training measured, on the held-out images (`MODEL.report.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct DetectorReport {
     /// Images trained on / held out.
     pub n_train: usize,

@@ -589,6 +589,24 @@ fn train_then_the_paper_experiment_end_to_end() {
     for key in ["meta", "table1", "table2", "cells", "trials"] {
         assert!(!r[key].is_null(), "results.json lacks {key}");
     }
+    // It is what its published schema says.
+    let schema: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/schemas/results.schema.json"),
+        )
+        .expect("the schema"),
+    )
+    .expect("json");
+    let validator = jsonschema::validator_for(&schema).expect("a valid schema");
+    let errors: Vec<String> = validator
+        .iter_errors(&r)
+        .take(5)
+        .map(|e| e.to_string())
+        .collect();
+    assert!(
+        errors.is_empty(),
+        "results.json against its schema: {errors:?}"
+    );
     assert_eq!(r["meta"]["seeds"], serde_json::json!([7, 8]));
     assert_eq!(r["table2"]["pairs"], 20);
     // One record per trial and method: per seed 16 + 10 trials on three

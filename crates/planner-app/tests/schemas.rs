@@ -32,8 +32,53 @@ fn roadmap_export() -> Value {
     read(&json)
 }
 
+/// The outcome of a short simulated run (`run --json`).
+fn run_outcome() -> Value {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    let app = |args: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_planner-app"))
+            .args(args)
+            .output()
+            .expect("runs");
+        assert!(
+            out.status.success(),
+            "planner-app {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    app(&["dataset", "collect", "--small", "--out", &d("ds")]);
+    app(&[
+        "roadmap",
+        "build",
+        "--dataset",
+        &d("ds"),
+        "--metric",
+        "image",
+        "--out",
+        &d("rm"),
+    ]);
+    let scene = root().join("fixtures/scenes/empty.json");
+    app(&[
+        "run",
+        "--roadmap",
+        &d("rm"),
+        "--scene",
+        &scene.display().to_string(),
+        "--start",
+        "3",
+        "--goal",
+        "291",
+        "--json",
+        &d("run.json"),
+    ]);
+    read(&dir.path().join("run.json"))
+}
+
 /// Each format: its schema, files that must validate, and where a field
-/// is renamed to a misspelling that must not.
+/// is renamed to a misspelling that must not. `results` has no sample
+/// here: the paper experiment's test in `cli.rs` validates its
+/// `results.json` against the committed schema.
 fn formats() -> Vec<(&'static str, schemars::Schema, Vec<Value>, &'static str)> {
     let scenes: Vec<Value> = std::fs::read_dir(root().join("fixtures/scenes"))
         .expect("scenes")
@@ -76,6 +121,26 @@ fn formats() -> Vec<(&'static str, schemars::Schema, Vec<Value>, &'static str)> 
             lazy_prm::roadmap_json_schema(),
             vec![roadmap_export()],
             "edges",
+        ),
+        (
+            "run-outcome",
+            kspace_study::schemas::run_outcome_schema(),
+            vec![run_outcome()],
+            "waypoints_reached",
+        ),
+        (
+            "results",
+            kspace_study::schemas::results_schema(),
+            vec![],
+            "",
+        ),
+        (
+            "detector-report",
+            schemars::schema_for!(metric_learned::DetectorReport),
+            vec![read(
+                &root().join("fixtures/detector/panda-sim.report.json"),
+            )],
+            "found_pct",
         ),
     ]
 }

@@ -21,7 +21,7 @@ use serde::Serialize;
 use crate::RunLog;
 
 /// Rise, settling and overshoot of one error signal.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct Transient {
     /// Seconds.
     pub rise_secs: Option<f64>,
@@ -32,7 +32,7 @@ pub struct Transient {
 }
 
 /// The paper's metrics for one run.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct ControlMetrics {
     /// All features.
     pub system: Transient,
