@@ -2,9 +2,26 @@
 //! inflated obstacles.
 
 use kspace_types::{AsImageState, EdgeChecker, ImageState};
+use parry2d_f64::math::{Isometry, Point};
+use parry2d_f64::shape::{Ball, ConvexPolygon, Segment};
 
 use crate::geometry::{self, P2};
 use crate::{CollisionError, Scene, Shape};
+
+/// Which geometry answers "how far is this region from that obstacle".
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Kernel {
+    /// parry2d's GJK distance between the region (a point, a segment or a
+    /// convex polygon) and each convex piece of the obstacle (a concave
+    /// polygon's triangles; a disc exactly).
+    #[default]
+    Parry,
+    /// The crate's own predicates: segment-segment distances and
+    /// point-in-polygon tests on the outline. Exact for these shapes too;
+    /// kept as a fast path (`docs/benchmarks.md`) and checked against
+    /// parry2d by the property tests.
+    Direct,
+}
 
 /// How an edge between two image states is tested.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -30,9 +47,128 @@ pub(crate) enum Geometry {
     Polygon(Vec<P2>),
 }
 
+/// An obstacle as parry2d sees it: a disc, or convex pieces that cover
+/// exactly the polygon, each with its bounding box.
+#[derive(Clone)]
+enum Solid {
+    Disc { center: P2, radius: f64 },
+    Pieces(Vec<(ConvexPolygon, [f64; 4])>),
+}
+
+impl std::fmt::Debug for Solid {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Disc { center, radius } => write!(f, "Disc({center:?}, {radius})"),
+            Self::Pieces(p) => write!(f, "Pieces({})", p.len()),
+        }
+    }
+}
+
+fn bbox_of(points: &[P2]) -> [f64; 4] {
+    points.iter().fold(
+        [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ],
+        |b, p| {
+            [
+                b[0].min(p[0]),
+                b[1].min(p[1]),
+                b[2].max(p[0]),
+                b[3].max(p[1]),
+            ]
+        },
+    )
+}
+
+fn pt(p: P2) -> Point<f64> {
+    Point::new(p[0], p[1])
+}
+
+impl Solid {
+    fn of(shape: &Shape) -> Self {
+        match shape {
+            Shape::Circle { center, radius } => Self::Disc {
+                center: *center,
+                radius: *radius,
+            },
+            // A polygon's own outline when convex, else its triangles.
+            other => Self::Pieces(
+                other
+                    .convex_pieces()
+                    .iter()
+                    .filter_map(|piece| {
+                        let pts: Vec<Point<f64>> = piece.iter().map(|&p| pt(p)).collect();
+                        ConvexPolygon::from_convex_hull(&pts).map(|c| (c, bbox_of(piece)))
+                    })
+                    .collect(),
+            ),
+        }
+    }
+}
+
+/// A region to test (a chain segment, a swept hull) as a parry2d shape.
+enum Probe {
+    Point(P2),
+    Segment(Segment),
+    Convex(ConvexPolygon),
+}
+
+impl Probe {
+    fn of(region: &[P2]) -> Self {
+        match region {
+            [] => Self::Point([f64::NAN, f64::NAN]),
+            [p] => Self::Point(*p),
+            [a, b] => Self::Segment(Segment::new(pt(*a), pt(*b))),
+            many => {
+                let pts: Vec<Point<f64>> = many.iter().map(|&p| pt(p)).collect();
+                // The callers' regions are convex hulls already
+                // (counter-clockwise in a y-up frame, as parry2d wants).
+                let convex = if geometry::is_convex(many) && geometry::signed_area2(many) > 0.0 {
+                    ConvexPolygon::from_convex_polyline(pts)
+                } else {
+                    ConvexPolygon::from_convex_hull(&pts)
+                };
+                match convex {
+                    Some(c) => Self::Convex(c),
+                    None => {
+                        // Collinear: the segment between the extremes.
+                        let hull = geometry::convex_hull(many);
+                        match hull.as_slice() {
+                            [a, .., b] => Self::Segment(Segment::new(pt(*a), pt(*b))),
+                            [a] => Self::Point(*a),
+                            [] => Self::Point([f64::NAN, f64::NAN]),
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The distance to `other` placed at `at` (GJK); an unsupported pair,
+    /// which these shapes never are, counts as touching (fail safe).
+    fn distance(&self, at: &Isometry<f64>, other: &dyn parry2d_f64::shape::Shape) -> f64 {
+        let id = Isometry::identity();
+        let d = match self {
+            Self::Point(p) => parry2d_f64::query::distance(
+                &Isometry::translation(p[0], p[1]),
+                &Ball::new(0.0),
+                at,
+                other,
+            ),
+            Self::Segment(s) => parry2d_f64::query::distance(&id, s, at, other),
+            Self::Convex(c) => parry2d_f64::query::distance(&id, c, at, other),
+        };
+        d.ok().filter(|d| !d.is_nan()).unwrap_or(0.0)
+    }
+}
+
 #[derive(Debug, Clone)]
 struct Inflated {
     geometry: Geometry,
+    solid: Solid,
     margin_px: f64,
     /// Bounding box grown by the margin: min x, min y, max x, max y.
     bbox: [f64; 4],
@@ -40,17 +176,49 @@ struct Inflated {
 
 impl Inflated {
     /// Distance from the region (boundary points, as in
-    /// [`geometry::region_distance`]) to the obstacle itself.
-    fn distance(&self, region: &[P2]) -> f64 {
-        match &self.geometry {
-            Geometry::Circle { center, radius } => {
+    /// [`geometry::region_distance`]) to the obstacle itself, by `kernel`.
+    /// With `stop`, only whether it is within `stop` counts: pieces whose
+    /// bounding box lies farther are skipped and the search ends at the
+    /// first piece within it (the answer is then at most `stop`, not always
+    /// the least distance; above `stop` when none is within).
+    fn distance_by(&self, region: &[P2], kernel: Kernel, stop: Option<f64>) -> f64 {
+        match (kernel, &self.geometry, &self.solid) {
+            (Kernel::Direct, Geometry::Circle { center, radius }, _) => {
                 (geometry::point_region_distance(*center, region) - radius).max(0.0)
             }
-            Geometry::Polygon(poly) => geometry::region_distance(region, poly),
+            (Kernel::Direct, Geometry::Polygon(poly), _) => geometry::region_distance(region, poly),
+            (Kernel::Parry, _, Solid::Disc { center, radius }) => Probe::of(region).distance(
+                &Isometry::translation(center[0], center[1]),
+                &Ball::new(*radius),
+            ),
+            (Kernel::Parry, _, Solid::Pieces(pieces)) => {
+                let probe = Probe::of(region);
+                let r = bbox_of(region);
+                let id = Isometry::identity();
+                let mut best = f64::INFINITY;
+                for (piece, b) in pieces {
+                    // A gap between the boxes is a lower bound on the distance.
+                    let gap_x = (b[0] - r[2]).max(r[0] - b[2]).max(0.0);
+                    let gap_y = (b[1] - r[3]).max(r[1] - b[3]).max(0.0);
+                    if gap_x.hypot(gap_y) > stop.unwrap_or(best).min(best) {
+                        continue;
+                    }
+                    best = best.min(probe.distance(&id, piece));
+                    if stop.is_some_and(|s| best <= s) {
+                        break;
+                    }
+                }
+                best
+            }
         }
     }
 
-    fn hits(&self, region: &[P2], extra_margin_px: f64) -> bool {
+    /// The least distance from the region to the obstacle.
+    fn distance(&self, region: &[P2], kernel: Kernel) -> f64 {
+        self.distance_by(region, kernel, None)
+    }
+
+    fn hits(&self, region: &[P2], extra_margin_px: f64, kernel: Kernel) -> bool {
         let m = extra_margin_px;
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
         for p in region {
@@ -64,7 +232,8 @@ impl Inflated {
         {
             return false;
         }
-        self.distance(region) <= self.margin_px + m
+        let threshold = self.margin_px + m;
+        self.distance_by(region, kernel, Some(threshold)) <= threshold
     }
 }
 
@@ -74,6 +243,7 @@ impl Inflated {
 pub struct PolygonChecker {
     obstacles: Vec<Inflated>,
     mode: CheckMode,
+    kernel: Kernel,
     /// The arm's half-width around each segment of the chain, pixels
     /// (empty: a chain of zero width).
     body_radii_px: Vec<f64>,
@@ -136,6 +306,7 @@ impl PolygonChecker {
                 ];
                 Inflated {
                     geometry,
+                    solid: Solid::of(&o.shape),
                     margin_px,
                     bbox,
                 }
@@ -144,8 +315,21 @@ impl PolygonChecker {
         Ok(Self {
             obstacles,
             mode,
+            kernel: Kernel::default(),
             body_radii_px: Vec::new(),
         })
+    }
+
+    /// The same checker answering with another geometry [`Kernel`] (for
+    /// comparing them; both are exact on these shapes).
+    pub fn with_kernel(mut self, kernel: Kernel) -> Self {
+        self.kernel = kernel;
+        self
+    }
+
+    /// The geometry kernel in use.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
     }
 
     /// The same checker for an arm that is not a thin chain: segment `i`
@@ -193,15 +377,18 @@ impl PolygonChecker {
         let pts: Vec<P2> = state.points().collect();
         pts.windows(2).enumerate().any(|(i, seg)| {
             let m = extra_margin_px + self.radius(i);
-            self.obstacles.iter().any(|o| o.hits(seg, m))
+            self.obstacles.iter().any(|o| o.hits(seg, m, self.kernel))
         })
     }
 
     /// Whether the body at `state` touches a bare (uninflated) obstacle.
     pub fn state_hits_bare(&self, state: &ImageState) -> bool {
         let pts: Vec<P2> = state.points().collect();
-        pts.windows(2)
-            .any(|seg| self.obstacles.iter().any(|o| o.hits(seg, -o.margin_px)))
+        pts.windows(2).any(|seg| {
+            self.obstacles
+                .iter()
+                .any(|o| o.hits(seg, -o.margin_px, self.kernel))
+        })
     }
 
     /// The smallest distance from the body at `state` to any bare obstacle,
@@ -209,7 +396,11 @@ impl PolygonChecker {
     pub fn clearance_px(&self, state: &ImageState) -> f64 {
         let pts: Vec<P2> = state.points().collect();
         pts.windows(2)
-            .flat_map(|seg| self.obstacles.iter().map(move |o| o.distance(seg)))
+            .flat_map(|seg| {
+                self.obstacles
+                    .iter()
+                    .map(move |o| o.distance(seg, self.kernel))
+            })
             .fold(f64::INFINITY, f64::min)
     }
 
@@ -276,14 +467,18 @@ impl PolygonChecker {
             let hit = match self.mode {
                 CheckMode::Swept => {
                     let hull = geometry::convex_hull(&[a0, a1, b1, b0]);
-                    self.obstacles.iter().any(|o| o.hits(&hull, self.radius(i)))
+                    self.obstacles
+                        .iter()
+                        .any(|o| o.hits(&hull, self.radius(i), self.kernel))
                 }
                 CheckMode::Segments => {
                     let segs: [[P2; 2]; 3] = [[a0, a1], [b0, b1], [a0, b0]];
                     let last = i + 1 == n - 1;
-                    segs.iter()
-                        .chain(last.then_some([a1, b1]).iter())
-                        .any(|s| self.obstacles.iter().any(|o| o.hits(s, self.radius(i))))
+                    segs.iter().chain(last.then_some([a1, b1]).iter()).any(|s| {
+                        self.obstacles
+                            .iter()
+                            .any(|o| o.hits(s, self.radius(i), self.kernel))
+                    })
                 }
             };
             if hit {

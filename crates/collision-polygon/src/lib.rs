@@ -12,9 +12,16 @@
 //!   correspondence segments does.
 //!
 //! # Behaviour
-//! Distances are exact (segment-segment and point-in-polygon predicates on
-//! `f64`), so "within the margin" means exactly the Minkowski sum of the
-//! obstacle and a disc of that radius. Touching counts as collision.
+//! Distances come from parry2d ([`Kernel::Parry`], the default): GJK on
+//! `f64` between the tested region (a point, a chain segment, or the convex
+//! hull a segment sweeps) and each convex piece of the obstacle (a disc
+//! exactly; a concave polygon's triangles, so it is solid), so "within the
+//! margin" means the Minkowski sum of the obstacle and a disc of that
+//! radius, to GJK's tolerance. [`Kernel::Direct`] gives the same answers
+//! from the crate's own segment-segment and point-in-polygon predicates;
+//! the property tests hold both against an independent oracle (dense
+//! sampling with a winding-number test) and against each other. Touching
+//! counts as collision.
 //!
 //! # Performance
 //! One edge costs `(N - 1) x obstacles` hull-versus-obstacle tests behind a
@@ -27,7 +34,7 @@ pub mod geometry;
 mod scene;
 
 pub use body::body_radii_from_mask;
-pub use checker::{CheckMode, PolygonChecker};
+pub use checker::{CheckMode, Kernel, PolygonChecker};
 pub use detect::{DetectConfig, DetectError, obstacles_from_difference};
 pub use scene::{MAX_IMAGE_SIDE, MAX_OBSTACLES, MAX_POLYGON_POINTS, Obstacle, Scene, Shape};
 

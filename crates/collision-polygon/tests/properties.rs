@@ -1,7 +1,7 @@
-//! Properties of the edge check: conservative, symmetric, translation
-//! invariant, monotone in the margin.
+//! Properties of the edge check: symmetric, translation invariant,
+//! monotone in the margin, the segment test never stricter than the swept
+//! one. Conservative and exact against an independent oracle: `oracle.rs`.
 
-use collision_polygon::geometry::{point_segment_distance, segment_segment_distance};
 use collision_polygon::{CheckMode, Obstacle, PolygonChecker, Scene, Shape};
 use kspace_types::ImageState;
 use proptest::prelude::*;
@@ -77,51 +77,21 @@ fn arb_shape() -> impl Strategy<Value = Shape> {
         (arb_point(), 10.0f64..80.0).prop_map(|(c, r)| Shape::Triangle {
             points: [[c[0] - r, c[1] + r], [c[0] + r, c[1] + r], [c[0], c[1] - r]]
         }),
+        // A concave star: five spikes.
+        (arb_point(), 20.0f64..90.0, 0.0f64..72.0).prop_map(|(c, r, turn)| Shape::Polygon {
+            points: (0..10)
+                .map(|k| {
+                    let a = (f64::from(k) * 36.0 + turn).to_radians();
+                    let r = if k % 2 == 0 { r } else { r * 0.4 };
+                    [c[0] + r * a.cos(), c[1] + r * a.sin()]
+                })
+                .collect()
+        }),
     ]
-}
-
-/// Brute-force: does the body at fraction `t` of the straight-line motion
-/// come within `margin` of the (bare) obstacle?
-fn intermediate_hits(a: &[[f64; 2]], b: &[[f64; 2]], t: f64, shape: &Shape, margin: f64) -> bool {
-    let lerp = |p: [f64; 2], q: [f64; 2]| [p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])];
-    (0..a.len() - 1).any(|i| {
-        let (p, q) = (lerp(a[i], b[i]), lerp(a[i + 1], b[i + 1]));
-        let d = match shape {
-            Shape::Circle { center, radius } => {
-                (point_segment_distance(*center, p, q) - radius).max(0.0)
-            }
-            other => {
-                let poly = other.outline().expect("outline");
-                let inside = collision_polygon::geometry::point_in_polygon(p, &poly);
-                if inside {
-                    0.0
-                } else {
-                    (0..poly.len())
-                        .map(|k| {
-                            segment_segment_distance(p, q, poly[k], poly[(k + 1) % poly.len()])
-                        })
-                        .fold(f64::INFINITY, f64::min)
-                }
-            }
-        };
-        d <= margin
-    })
 }
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
-
-    #[test]
-    fn swept_check_is_conservative((a, b) in arb_states(), shape in arb_shape(), margin in 0.0f64..40.0) {
-        let c = checker(shape.clone(), margin);
-        let clear = c.edge_clear(&state(&a), &state(&b)).expect("same length");
-        if clear {
-            for k in 0..=20 {
-                let t = f64::from(k) / 20.0;
-                prop_assert!(!intermediate_hits(&a, &b, t, &shape, margin), "edge called clear but the body hits at t = {t}");
-            }
-        }
-    }
 
     #[test]
     fn edge_check_is_symmetric((a, b) in arb_states(), shape in arb_shape(), margin in 0.0f64..40.0) {
