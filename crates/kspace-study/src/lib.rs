@@ -6,6 +6,7 @@
 //!   servo or APF on a fresh simulator, seeing exact keypoints or through
 //!   the rendered camera and a detector, judged in 3-D
 //!   ([`hal_panda::judge`]) at every 1 kHz tick.
+//! * [`charts`]: Fig. 5 and a run's error over time, drawn with plotters.
 //! * [`roadmaps`]: a roadmap and its metric, loaded for queries.
 //! * [`schemas`]: the JSON Schemas of `results.json` and a run's outcome.
 //! * [`stats`]: Wilson intervals, means and quantiles.
@@ -14,6 +15,7 @@
 //! judge and the trial set-up (which pairs an obstacle really blocks) do.
 
 pub mod body;
+pub mod charts;
 pub mod paper;
 pub mod queries;
 pub mod report;

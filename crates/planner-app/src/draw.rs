@@ -189,6 +189,14 @@ pub fn plan_png(
     c.save(path)
 }
 
+/// Writes a chart ([`kspace_study::charts`]) as an image (PNG unless the
+/// extension says otherwise).
+pub fn save_chart(path: &Path, chart: &kspace_study::charts::Chart) -> Result<()> {
+    let frame = kspace_types::Frame::new(0, 0.0, chart.width, chart.height, chart.rgb.clone())?;
+    let bgr = hal_panda::frame_to_bgr(&frame)?;
+    write_image(path, &bgr)
+}
+
 /// [`hal_panda::write_image`], naming the path in its errors.
 pub fn write_image(path: &Path, img: &Mat) -> Result<()> {
     hal_panda::write_image(path, img).with_context(|| format!("cannot write {}", path.display()))

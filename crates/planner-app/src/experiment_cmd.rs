@@ -240,38 +240,10 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     Ok(())
 }
 
+/// Fig. 5 (30 bins over [0, 1.5) rad), drawn with plotters.
 fn histogram_png(path: &Path, hist: &[(&str, Vec<usize>)]) -> Result<()> {
-    let mut c = Canvas::new(640, 480)?;
-    let colours = [(60, 160, 60), (200, 80, 40), (40, 60, 210)];
-    let max = hist
-        .iter()
-        .flat_map(|(_, h)| {
-            h.iter()
-                .map(|&v| v as f64 / h.iter().sum::<usize>().max(1) as f64)
-        })
-        .fold(0.0, f64::max);
-    for ((_, h), col) in hist.iter().zip(colours) {
-        let total = h.iter().sum::<usize>().max(1) as f64;
-        let pts: Vec<[f64; 2]> = h
-            .iter()
-            .enumerate()
-            .flat_map(|(i, &v)| {
-                let y = 440.0 - 380.0 * (v as f64 / total) / max.max(1e-9);
-                [
-                    [40.0 + 19.0 * i as f64, y],
-                    [40.0 + 19.0 * (i + 1) as f64, y],
-                ]
-            })
-            .collect();
-        c.polyline(&pts, col, 2)?;
-    }
-    c.polyline(&[[40.0, 440.0], [610.0, 440.0]], (0, 0, 0), 1)?;
-    c.label(
-        "Fig. 5: joint displacement along roadmap edges (0 .. 1.5 rad), share of edges",
-        0,
-    )?;
-    c.label("green: joint space   blue: learned   red: image space", 1)?;
-    c.save(path)
+    let chart = kspace_study::charts::fig5(hist, 1.5, 720, 480)?;
+    crate::draw::save_chart(path, &chart)
 }
 
 fn scene_png(

@@ -195,6 +195,15 @@ impl Plan<'_> {
             write_csv(p, &log, None)?;
             println!("wrote {}", p.display());
         }
+        if let Some(p) = &a.plot
+            && !log.steps.is_empty()
+        {
+            crate::run_cmd::write_plot(
+                p,
+                &log,
+                &format!("{} roadmap, {}", self.rm.metric_name(), a.devices.robot),
+            )?;
+        }
         if a.dry_run {
             return report_dry_run(&log, failure.as_deref(), 0.0);
         }

@@ -88,6 +88,9 @@ pub struct RunArgs {
     /// Draw the planned and executed keypoint paths.
     #[arg(long)]
     pub png: Option<PathBuf>,
+    /// Plot the run's keypoint error over time (PNG).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
     /// Robot, camera and keypoint detector.
     #[command(flatten)]
     pub devices: DeviceArgs,
@@ -133,7 +136,12 @@ pub fn run(a: &RunArgs) -> Result<()> {
             a.path.as_deref(),
             a.model.as_deref(),
         ],
-        &[a.log.as_deref(), a.json.as_deref(), a.png.as_deref()],
+        &[
+            a.log.as_deref(),
+            a.json.as_deref(),
+            a.png.as_deref(),
+            a.plot.as_deref(),
+        ],
     )?;
     if a.dry_run
         && !(a.dry_run_secs.is_finite() && a.dry_run_secs > 0.0 && a.dry_run_secs <= 3600.0)
@@ -335,6 +343,13 @@ pub fn run(a: &RunArgs) -> Result<()> {
         c.save(p)?;
         println!("wrote {}", p.display());
     }
+    if let Some(p) = &a.plot {
+        write_plot(
+            p,
+            &outcome.log,
+            &format!("{} roadmap, simulated run", rm.metric_name()),
+        )?;
+    }
     if !outcome.success {
         // The exit code says the job failed; the outputs are written.
         bail!(
@@ -342,6 +357,14 @@ pub fn run(a: &RunArgs) -> Result<()> {
             outcome.failure.as_deref().unwrap_or("goal not reached")
         );
     }
+    Ok(())
+}
+
+/// `--plot`: the run's error over time.
+pub fn write_plot(path: &std::path::Path, log: &servo_adaptive::RunLog, title: &str) -> Result<()> {
+    let chart = kspace_study::charts::run_error(log, title, 720, 420)?;
+    crate::draw::save_chart(path, &chart)?;
+    println!("wrote {}", path.display());
     Ok(())
 }
 

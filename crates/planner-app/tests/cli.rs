@@ -181,6 +181,8 @@ fn collect_build_plan_run_and_export() {
         &d("run.json"),
         "--png",
         &d("run.png"),
+        "--plot",
+        &d("run-plot.png"),
     ]);
     // `ok` required exit status 0: the goal was reached, and said so.
     assert!(out.contains("success") && !out.contains("failure"), "{out}");
@@ -189,6 +191,14 @@ fn collect_build_plan_run_and_export() {
     assert_eq!(run["success"], true, "{run}");
     let csv = std::fs::read_to_string(d("run.csv")).expect("csv");
     assert!(csv.starts_with("t_secs,waypoint,error_px") && csv.lines().count() > 50);
+    // The error plot is a picture of the chart's size.
+    let plot = std::fs::read(d("run-plot.png")).expect("the plot");
+    assert!(plot.starts_with(b"\x89PNG"), "not a PNG");
+    let (w, h) = (
+        u32::from_be_bytes(plot[16..20].try_into().expect("4 bytes")),
+        u32::from_be_bytes(plot[20..24].try_into().expect("4 bytes")),
+    );
+    assert_eq!((w, h), (720, 420));
     // The simulator's true joint angles ride along, named as ground truth,
     // and follow the commanded velocities (a step's truth is after its
     // command).
