@@ -83,18 +83,26 @@ pub fn franka_sim(root: &Path) -> Result<PathBuf> {
 /// (`crates/planner-app/tests/ui.rs`): installed when missing and this
 /// runs as root, else the command to run is named.
 pub fn browser() -> Result<()> {
-    const PACKAGES: [&str; 2] = ["chromium", "chromium-driver"];
     if Path::new("/usr/bin/chromium").exists() && Path::new("/usr/bin/chromedriver").exists() {
         return Ok(());
     }
+    apt_install(
+        &["chromium", "chromium-driver"],
+        "the page's browser test needs Chromium and ChromeDriver",
+    )
+}
+
+/// Installs Debian `packages` when running as root; otherwise fails with
+/// `missing` and the command to run.
+fn apt_install(packages: &[&str], missing: &str) -> Result<()> {
     let is_root = Command::new("id")
         .arg("-u")
         .output()
         .is_ok_and(|o| o.stdout.starts_with(b"0"));
     if !is_root {
         bail!(
-            "the page's browser test needs Chromium and ChromeDriver; install them with\n  sudo apt-get install -y --no-install-recommends {}",
-            PACKAGES.join(" ")
+            "{missing}; install them with\n  sudo apt-get install -y --no-install-recommends {}",
+            packages.join(" ")
         );
     }
     let mut update = Command::new("apt-get");
@@ -104,8 +112,8 @@ pub fn browser() -> Result<()> {
     install
         .env("DEBIAN_FRONTEND", "noninteractive")
         .args(["install", "-y", "-qq", "--no-install-recommends"])
-        .args(PACKAGES);
-    run_cmd(install, &format!("apt-get install {}", PACKAGES.join(" ")))
+        .args(packages);
+    run_cmd(install, &format!("apt-get install {}", packages.join(" ")))
 }
 
 /// Everything the workspace needs to build and run.
@@ -127,28 +135,7 @@ fn opencv() -> Result<()> {
     if have_opencv && have_clang {
         return Ok(());
     }
-    let is_root = Command::new("id")
-        .arg("-u")
-        .output()
-        .is_ok_and(|o| o.stdout.starts_with(b"0"));
-    if !is_root {
-        bail!(
-            "OpenCV and libclang are missing; install them with\n  sudo apt-get install -y --no-install-recommends {}",
-            APT_PACKAGES.join(" ")
-        );
-    }
-    let mut update = Command::new("apt-get");
-    update.args(["update", "-qq"]);
-    run_cmd(update, "apt-get update")?;
-    let mut install = Command::new("apt-get");
-    install
-        .env("DEBIAN_FRONTEND", "noninteractive")
-        .args(["install", "-y", "-qq", "--no-install-recommends"])
-        .args(APT_PACKAGES);
-    run_cmd(
-        install,
-        &format!("apt-get install {}", APT_PACKAGES.join(" ")),
-    )
+    apt_install(&APT_PACKAGES, "OpenCV and libclang are missing")
 }
 
 /// The libtorch folder: `$LIBTORCH` (cargo's `[env]` points it at

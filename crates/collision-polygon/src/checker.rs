@@ -279,22 +279,7 @@ impl PolygonChecker {
                         let poly = other
                             .outline()
                             .expect("every non-circle shape has an outline");
-                        let bbox = poly.iter().fold(
-                            [
-                                f64::INFINITY,
-                                f64::INFINITY,
-                                f64::NEG_INFINITY,
-                                f64::NEG_INFINITY,
-                            ],
-                            |b, p| {
-                                [
-                                    b[0].min(p[0]),
-                                    b[1].min(p[1]),
-                                    b[2].max(p[0]),
-                                    b[3].max(p[1]),
-                                ]
-                            },
-                        );
+                        let bbox = bbox_of(&poly);
                         (Geometry::Polygon(poly), bbox)
                     }
                 };

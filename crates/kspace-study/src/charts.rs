@@ -41,12 +41,30 @@ fn font() -> Result<()> {
     }
 }
 
-fn draw(
+/// One line of a chart; `label: None` leaves it out of the legend.
+struct Line {
+    label: Option<String>,
+    colour: RGBColor,
     width: u32,
-    height: u32,
-    f: impl FnOnce(DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<()>,
-) -> Result<Chart> {
+    points: Vec<(f64, f64)>,
+}
+
+/// Axes' ranges (from 0) and descriptions.
+struct Axes<'a> {
+    x_max: f64,
+    y_max: f64,
+    x_desc: &'a str,
+    y_desc: &'a str,
+}
+
+fn err(e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow!("drawing the chart: {e}")
+}
+
+/// A line chart with a caption, a mesh and a legend of the labelled lines.
+fn line_chart(size: (u32, u32), title: &str, axes: &Axes<'_>, lines: Vec<Line>) -> Result<Chart> {
     font()?;
+    let (width, height) = size;
     if !(64..=8192).contains(&width) || !(64..=8192).contains(&height) {
         return Err(anyhow!(
             "a chart of {width}x{height} px: each side must lie in 64..=8192"
@@ -55,19 +73,48 @@ fn draw(
     let mut rgb = vec![255u8; width as usize * height as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, (width, height)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-        f(root.clone())?;
-        root.present().map_err(|e| anyhow!("{e}"))?;
+        root.fill(&WHITE).map_err(err)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, (FONT, 17))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(52)
+            .build_cartesian_2d(0.0..axes.x_max, 0.0..axes.y_max)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc(axes.x_desc)
+            .y_desc(axes.y_desc)
+            .label_style((FONT, 12))
+            .axis_desc_style((FONT, 13))
+            .draw()
+            .map_err(err)?;
+        for line in lines {
+            let style = line.colour.stroke_width(line.width);
+            let drawn = chart
+                .draw_series(LineSeries::new(line.points, style))
+                .map_err(err)?;
+            if let Some(label) = line.label {
+                drawn
+                    .label(label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+            }
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font((FONT, 13))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
+        root.present().map_err(err)?;
     }
     Ok(Chart { width, height, rgb })
 }
 
-fn err(e: impl std::fmt::Display) -> anyhow::Error {
-    anyhow!("drawing the chart: {e}")
-}
-
 /// The roadmaps' colours: joint green, learned blue, image red (as in
-/// the scene figures).
+/// the scene figures), then grey.
 const COLOURS: [RGBColor; 4] = [
     RGBColor(60, 160, 60),
     RGBColor(40, 90, 210),
@@ -76,7 +123,7 @@ const COLOURS: [RGBColor; 4] = [
 ];
 
 /// Fig. 5: for each roadmap, the share of its edges in each bin of true
-/// joint displacement (`bins` over `[0, max_rad)`).
+/// joint displacement (the bins spread over `[0, max_rad)`).
 ///
 /// # Errors
 /// A size out of range, or no roadmap.
@@ -87,60 +134,42 @@ pub fn fig5(hist: &[(&str, Vec<usize>)], max_rad: f64, width: u32, height: u32) 
             "Fig. 5 needs at least one roadmap with bins over a positive range"
         ));
     }
-    let shares: Vec<(&str, Vec<f64>)> = hist
-        .iter()
-        .map(|(name, h)| {
-            let total = h.iter().sum::<usize>().max(1) as f64;
-            (*name, h.iter().map(|&v| 100.0 * v as f64 / total).collect())
-        })
-        .collect();
-    let top = shares
-        .iter()
-        .flat_map(|(_, s)| s.iter().copied())
-        .fold(1.0f64, f64::max)
-        * 1.1;
     let bin = max_rad / n_bins as f64;
-    draw(width, height, |root| {
-        let mut chart = ChartBuilder::on(&root)
-            .caption("Fig. 5: joint displacement along roadmap edges", (FONT, 18))
-            .margin(12)
-            .x_label_area_size(36)
-            .y_label_area_size(48)
-            .build_cartesian_2d(0.0..max_rad, 0.0..top)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("true joint displacement of the edge, rad")
-            .y_desc("share of the roadmap's edges, %")
-            .label_style((FONT, 12))
-            .axis_desc_style((FONT, 13))
-            .draw()
-            .map_err(err)?;
-        for (k, (name, s)) in shares.iter().enumerate() {
-            let colour = COLOURS[k % COLOURS.len()];
+    let mut top = 1.0f64;
+    let lines = hist
+        .iter()
+        .enumerate()
+        .map(|(k, (name, h))| {
+            let total = h.iter().sum::<usize>().max(1) as f64;
             // A step line: each bin's share across its width.
-            let steps = s
+            let points: Vec<(f64, f64)> = h
                 .iter()
                 .enumerate()
-                .flat_map(|(i, &v)| [(i as f64 * bin, v), ((i + 1) as f64 * bin, v)]);
-            chart
-                .draw_series(LineSeries::new(steps, colour.stroke_width(2)))
-                .map_err(err)?
-                .label(*name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
-                });
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FONT, 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
-        Ok(())
-    })
+                .flat_map(|(i, &v)| {
+                    let share = 100.0 * v as f64 / total;
+                    [(i as f64 * bin, share), ((i + 1) as f64 * bin, share)]
+                })
+                .collect();
+            top = points.iter().map(|p| p.1).fold(top, f64::max);
+            Line {
+                label: Some((*name).to_owned()),
+                colour: COLOURS[k % COLOURS.len()],
+                width: 2,
+                points,
+            }
+        })
+        .collect();
+    line_chart(
+        (width, height),
+        "Fig. 5: joint displacement along roadmap edges",
+        &Axes {
+            x_max: max_rad,
+            y_max: top * 1.1,
+            x_desc: "true joint displacement of the edge, rad",
+            y_desc: "share of the roadmap's edges, %",
+        },
+        lines,
+    )
 }
 
 /// A run's keypoint error over time (all feature keypoints and the end
@@ -164,53 +193,40 @@ pub fn run_error(log: &RunLog, title: &str, width: u32, height: u32) -> Result<C
     let Some(t1) = log.steps.last().map(|s| s.t_secs) else {
         return Err(anyhow!("the run logged no steps"));
     };
-    let t1 = t1.max(0.1);
     let top = error.iter().chain(&ee).map(|p| p.1).fold(1.0f64, f64::max) * 1.1;
-    draw(width, height, |root| {
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, (FONT, 16))
-            .margin(12)
-            .x_label_area_size(36)
-            .y_label_area_size(52)
-            .build_cartesian_2d(0.0..t1, 0.0..top)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("time, s (robot clock)")
-            .y_desc("error to the current waypoint, px")
-            .label_style((FONT, 12))
-            .axis_desc_style((FONT, 13))
-            .draw()
-            .map_err(err)?;
-        for &t in &log.reached_secs {
-            chart
-                .draw_series(LineSeries::new([(t, 0.0), (t, top)], COLOURS[3].mix(0.5)))
-                .map_err(err)?;
-        }
-        chart
-            .draw_series(LineSeries::new(error, COLOURS[1].stroke_width(2)))
-            .map_err(err)?
-            .label("feature keypoints")
-            .legend(|(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], COLOURS[1].stroke_width(2))
-            });
-        chart
-            .draw_series(LineSeries::new(ee, COLOURS[2].stroke_width(2)))
-            .map_err(err)?
-            .label("end effector")
-            .legend(|(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], COLOURS[2].stroke_width(2))
-            });
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FONT, 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
-        Ok(())
-    })
+    let mut lines: Vec<Line> = log
+        .reached_secs
+        .iter()
+        .map(|&t| Line {
+            label: None,
+            colour: RGBColor(190, 190, 190),
+            width: 1,
+            points: vec![(t, 0.0), (t, top)],
+        })
+        .collect();
+    lines.push(Line {
+        label: Some("feature keypoints".into()),
+        colour: COLOURS[1],
+        width: 2,
+        points: error,
+    });
+    lines.push(Line {
+        label: Some("end effector".into()),
+        colour: COLOURS[2],
+        width: 2,
+        points: ee,
+    });
+    line_chart(
+        (width, height),
+        title,
+        &Axes {
+            x_max: t1.max(0.1),
+            y_max: top,
+            x_desc: "time, s (robot clock)",
+            y_desc: "error to the current waypoint, px",
+        },
+        lines,
+    )
 }
 
 #[cfg(test)]

@@ -8,6 +8,8 @@ use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 
+mod support;
+
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
@@ -36,33 +38,12 @@ fn roadmap_export() -> Value {
 fn run_outcome() -> Value {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = |p: &str| dir.path().join(p).display().to_string();
-    let app = |args: &[&str]| {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_planner-app"))
-            .args(args)
-            .output()
-            .expect("runs");
-        assert!(
-            out.status.success(),
-            "planner-app {args:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    };
-    app(&["dataset", "collect", "--small", "--out", &d("ds")]);
-    app(&[
-        "roadmap",
-        "build",
-        "--dataset",
-        &d("ds"),
-        "--metric",
-        "image",
-        "--out",
-        &d("rm"),
-    ]);
+    support::small_image_roadmap(dir.path());
     let scene = root().join("fixtures/scenes/empty.json");
-    app(&[
+    support::app_ok(&[
         "run",
         "--roadmap",
-        &d("rm"),
+        &d("image.kspr"),
         "--scene",
         &scene.display().to_string(),
         "--start",

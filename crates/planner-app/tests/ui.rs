@@ -17,6 +17,8 @@ use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
 
+mod support;
+
 /// A running `planner-app ui` on a fresh small dataset.
 struct Ui {
     child: Child,
@@ -31,32 +33,10 @@ impl Drop for Ui {
     }
 }
 
-fn app(args: &[&str]) {
-    let out = Command::new(env!("CARGO_BIN_EXE_planner-app"))
-        .args(args)
-        .output()
-        .expect("runs");
-    assert!(
-        out.status.success(),
-        "planner-app {args:?} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 fn start_ui(extra: &[&str]) -> Ui {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = |p: &str| dir.path().join(p).display().to_string();
-    app(&["dataset", "collect", "--small", "--out", &d("ds")]);
-    app(&[
-        "roadmap",
-        "build",
-        "--dataset",
-        &d("ds"),
-        "--metric",
-        "image",
-        "--out",
-        &d("image.kspr"),
-    ]);
+    support::small_image_roadmap(dir.path());
     let mut child = Command::new(env!("CARGO_BIN_EXE_planner-app"))
         .args([
             "ui",
