@@ -159,6 +159,9 @@ struct Inner {
     qdot_rad_s: Vec<f64>,
     /// What the camera saw of the arm at rest.
     observed: ImageState,
+    /// The camera did not see the arm where the last run left it, so
+    /// `observed` is stale until the arm is placed again.
+    lost_sight: bool,
     goal: Option<usize>,
     plan: Option<PlanView>,
     run: Option<Running>,
@@ -281,6 +284,7 @@ impl App {
                 q_rad: [0.0; N_JOINTS],
                 qdot_rad_s: Vec::new(),
                 observed: start_image,
+                lost_sight: false,
                 goal: None,
                 plan: None,
                 run: None,
@@ -411,6 +415,26 @@ impl App {
         }
     }
 
+    /// The planner's and the run's checker for `scene`.
+    fn checker(&self, scene: &Scene) -> Result<PolygonChecker, UiError> {
+        PolygonChecker::new(scene, self.world.check)
+            .and_then(|c| c.with_body_radii(self.world.body_radii_px.clone()))
+            .map_err(|e| UiError::BadInput(e.to_string()))
+    }
+
+    /// Refuses to plan or run from where the camera lost sight of the arm
+    /// (its last observed state is from before the run).
+    fn require_seen(inner: &Inner) -> Result<(), UiError> {
+        if inner.lost_sight {
+            Err(UiError::Refused(
+                "the camera does not see every keypoint where the arm stopped: place it at a node"
+                    .into(),
+            ))
+        } else {
+            Ok(())
+        }
+    }
+
     fn require_idle(inner: &Inner) -> Result<(), UiError> {
         if inner.run.is_some() {
             Err(UiError::Conflict(
@@ -461,7 +485,7 @@ impl App {
             "observed": inner.observed.points().collect::<Vec<_>>(),
             "goal": goal.as_ref().map(|(g, p)| json!({"node": g, "keypoints": p})),
             "plan": inner.plan,
-            "plan_is_current": inner.plan.as_ref().is_some_and(|p| p.from == inner.observed),
+            "plan_is_current": !inner.lost_sight && inner.plan.as_ref().is_some_and(|p| p.from == inner.observed),
             "running": inner.run.is_some(),
             "controller": inner.controller,
             "last_run": inner.last_run.as_ref().map(|r| r.summary.clone()),
@@ -664,6 +688,7 @@ impl App {
         inner.q_rad = q_rad;
         inner.qdot_rad_s = vec![0.0; inner.moving_q.len()];
         inner.observed = observed;
+        inner.lost_sight = false;
         inner.plan = None;
         drop(inner);
         self.broadcast(&json!({"type": "moved"}));
@@ -681,6 +706,7 @@ impl App {
             let inner = self.lock();
             self.require_control(&inner, client)?;
             Self::require_idle(&inner)?;
+            Self::require_seen(&inner)?;
             let Some(goal) = inner.goal else {
                 return Err(UiError::Refused(
                     "pick a goal first (click near a grey dot)".into(),
@@ -688,9 +714,7 @@ impl App {
             };
             (inner.scene.clone(), inner.observed.clone(), goal)
         };
-        let checker = PolygonChecker::new(&scene, self.world.check)
-            .and_then(|c| c.with_body_radii(self.world.body_radii_px.clone()))
-            .map_err(|e| UiError::BadInput(e.to_string()))?;
+        let checker = self.checker(&scene)?;
         let rms = self.roadmaps.lock().map_err(internal)?;
         let Some(r) = rms.get(roadmap) else {
             return Err(UiError::BadInput(format!(
@@ -786,6 +810,7 @@ impl App {
         let mut inner = self.lock();
         self.require_control(&inner, client)?;
         Self::require_idle(&inner)?;
+        Self::require_seen(&inner)?;
         let Some(plan) = inner.plan.clone() else {
             return Err(UiError::Refused("plan a path first".into()));
         };
@@ -806,9 +831,7 @@ impl App {
             joints_rad: Some(joints),
         };
         let scene = inner.scene.clone();
-        let checker = PolygonChecker::new(&scene, self.world.check)
-            .and_then(|c| c.with_body_radii(self.world.body_radii_px.clone()))
-            .map_err(|e| UiError::BadInput(e.to_string()))?;
+        let checker = self.checker(&scene)?;
         let judge = judge_of(&scene).map_err(|e| UiError::BadInput(e.to_string()))?;
         let interrupt = Interrupt::new();
         let app = Arc::clone(self);
@@ -934,21 +957,20 @@ impl App {
         let mut inner = self.lock();
         let thread = inner.run.take().and_then(|mut r| r.thread.take());
         drop(thread); // this thread itself: nothing to join
-        match (rest, seen) {
-            (Some((q, q_rad, qdot)), Ok(Some((observed, _)))) => {
+        match rest {
+            Some((q, q_rad, qdot)) => {
                 inner.moving_q = q;
                 inner.q_rad = q_rad;
                 inner.qdot_rad_s = qdot;
-                inner.observed = observed;
+                // Unseen, the frame still shows the pose; plans wait for a
+                // placement.
+                match seen {
+                    Ok(Some((observed, _))) => inner.observed = observed,
+                    _ => inner.lost_sight = true,
+                }
             }
-            (Some((q, q_rad, qdot)), _) => {
-                // The camera cannot see the arm where it stopped: keep its
-                // pose for the frame; a plan needs it placed again.
-                inner.moving_q = q;
-                inner.q_rad = q_rad;
-                inner.qdot_rad_s = qdot;
-            }
-            (None, _) => {
+            None => {
+                // The run never started: the frame shows the arm at rest.
                 let q = inner.moving_q.clone();
                 if let Ok((_, q_rad)) = self.look(&q) {
                     inner.q_rad = q_rad;
