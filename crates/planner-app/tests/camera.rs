@@ -13,6 +13,8 @@ use kspace_types::{Frame, Sample};
 use lazy_prm::Roadmap;
 use tch::{CModule, Kind, Tensor};
 
+mod support;
+
 const W: u32 = 640;
 const H: u32 = 480;
 
@@ -137,18 +139,7 @@ fn write_frames(dir: &Path, frame: &Frame, n: usize) {
 fn a_dry_run_on_recorded_frames_plans_from_what_the_detector_sees() {
     let dir = tempfile::tempdir().unwrap();
     let d = |p: &str| dir.path().join(p).display().to_string();
-    ok(&["dataset", "collect", "--small", "--out", &d("ds")]);
-    ok(&[
-        "roadmap",
-        "build",
-        "--dataset",
-        &d("ds"),
-        "--metric",
-        "image",
-        "--out",
-        &d("image.kspr"),
-    ]);
-    let rm = Roadmap::<Sample>::load(Path::new(&d("image.kspr"))).unwrap();
+    let rm = Roadmap::<Sample>::load(&support::small_image_roadmap(dir.path())).unwrap();
     let node = spread_node(&rm);
     let points: Vec<[f64; 2]> = rm.nodes()[node].image.points().collect();
     write_frames(&dir.path().join("frames"), &draw(&points), 120);
