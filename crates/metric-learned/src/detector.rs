@@ -243,3 +243,15 @@ mod tests {
         assert!(peak(&[f32::NAN; 4], 2, 2, 1.0).is_none());
     }
 }
+
+/// One image's keypoints as `planner-app detector detect --json` writes
+/// them (a JSON array of these): each keypoint's pixel position and
+/// confidence, or `null` where it was not found.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DetectedImage {
+    /// The image file.
+    pub image: String,
+    /// Base to tip.
+    pub keypoints: Vec<Option<Detection>>,
+}

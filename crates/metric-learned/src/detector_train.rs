@@ -30,6 +30,59 @@ use crate::{LearnedError, TorchDetector};
 /// The output stride of the trained network.
 pub const STRIDE: i64 = 4;
 
+/// How a rendered-image detector was made: enough to tell whether it still
+/// matches the renderer and the settings asked for (`MODEL.recipe.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Recipe {
+    /// `hal_panda::render::fingerprint` of the default simulator and
+    /// renderer, hex (empty in [`Recipe::SHIPPED`]: filled in when used).
+    pub renderer_fingerprint: String,
+    /// Images rendered.
+    pub frames: usize,
+    /// Chance of occluding boxes.
+    pub occluders: f64,
+    /// Seed of the images.
+    pub data_seed: u64,
+    /// Training epochs.
+    pub epochs: usize,
+    /// Images per step.
+    pub batch_size: usize,
+    /// Learning rate.
+    pub lr: f64,
+    /// Seed of the training.
+    pub train_seed: u64,
+}
+
+impl Recipe {
+    /// The settings of `fixtures/detector/panda-sim.pt`, the defaults of
+    /// `planner-app detector make`.
+    pub const SHIPPED: Recipe = Recipe {
+        renderer_fingerprint: String::new(),
+        frames: 2000,
+        occluders: 0.3,
+        data_seed: 3,
+        epochs: 30,
+        batch_size: 8,
+        lr: 2e-3,
+        train_seed: 1,
+    };
+
+    /// The recipe file beside a model.
+    pub fn path_for(model: &std::path::Path) -> std::path::PathBuf {
+        model.with_extension("recipe.json")
+    }
+
+    /// Whether `model` exists with a recipe file equal to this one.
+    pub fn matches(&self, model: &std::path::Path) -> bool {
+        model.is_file()
+            && std::fs::read(Self::path_for(model))
+                .ok()
+                .and_then(|b| serde_json::from_slice::<Recipe>(&b).ok())
+                .is_some_and(|r| &r == self)
+    }
+}
+
 /// Training settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DetectorTrainConfig {

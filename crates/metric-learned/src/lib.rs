@@ -25,8 +25,8 @@ mod knn;
 mod metric;
 pub mod train;
 
-pub use detector::TorchDetector;
-pub use detector_train::{DetectorReport, DetectorTrainConfig, train_detector};
+pub use detector::{DetectedImage, TorchDetector};
+pub use detector_train::{DetectorReport, DetectorTrainConfig, Recipe, train_detector};
 pub use error::LearnedError;
 pub use knn::{LearnedExactKnn, LearnedFastKnn};
 pub use metric::{CardPolicy, LearnedMetric, LoadOptions, MAX_MODEL_KEYPOINTS, PROBE_TIMEOUT};

@@ -11,7 +11,7 @@ use metric_learned::ModelCard;
 use sampler_dataset::Dataset;
 
 use crate::dataset_cmd::{CollectArgs, collect_cmd};
-use crate::detector_cmd::{self, MakeArgs, Recipe};
+use crate::detector_cmd::{self, MakeArgs};
 use crate::experiment_cmd::{self, ExperimentArgs};
 use crate::model_cmd::{self, TrainArgs};
 
@@ -60,7 +60,7 @@ fn detector_for(data: &std::path::Path, explicit: Option<&PathBuf>) -> Result<Pa
     }
     let trained = data.join("detector.pt");
     let make = MakeArgs::shipped(trained.clone());
-    let wanted = Recipe::wanted(&make)?;
+    let wanted = detector_cmd::wanted(&make)?;
     for candidate in [trained.clone(), PathBuf::from(SHIPPED_DETECTOR)] {
         if wanted.matches(&candidate) {
             eprintln!(

@@ -9,7 +9,7 @@ use clap::{Args, Subcommand};
 use hal_panda::render::{LabelConfig, Labelled, RenderConfig, labelled_frames};
 use hal_panda::{SimConfig, default_keypoints, label_ranges};
 use kspace_types::KeypointDetector;
-use metric_learned::{DetectorTrainConfig, train_detector};
+use metric_learned::{DetectedImage, DetectorTrainConfig, Recipe, train_detector};
 
 use crate::common::bar;
 
@@ -91,80 +91,28 @@ impl MakeArgs {
     }
 }
 
-/// How a rendered-image detector was made: enough to tell whether it still
-/// matches the renderer and the settings asked for (`MODEL.recipe.json`).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Recipe {
-    /// `hal_panda::render::fingerprint` of the default simulator and
-    /// renderer, hex (empty in [`Recipe::SHIPPED`]: filled in when used).
-    pub renderer_fingerprint: String,
-    /// Images rendered.
-    pub frames: usize,
-    /// Chance of occluding boxes.
-    pub occluders: f64,
-    /// Seed of the images.
-    pub data_seed: u64,
-    /// Training epochs.
-    pub epochs: usize,
-    /// Images per step.
-    pub batch_size: usize,
-    /// Learning rate.
-    pub lr: f64,
-    /// Seed of the training.
-    pub train_seed: u64,
-}
-
-impl Recipe {
-    /// The settings of `fixtures/detector/panda-sim.pt`, the defaults.
-    pub const SHIPPED: Recipe = Recipe {
-        renderer_fingerprint: String::new(),
-        frames: 2000,
-        occluders: 0.3,
-        data_seed: 3,
-        epochs: 30,
-        batch_size: 8,
-        lr: 2e-3,
-        train_seed: 1,
-    };
-
-    /// The recipe file beside a model.
-    pub fn path_for(model: &std::path::Path) -> PathBuf {
-        model.with_extension("recipe.json")
-    }
-
-    /// The recipe `a` asks for, with the current renderer's fingerprint.
-    ///
-    /// # Errors
-    /// The renderer cannot draw the default simulator.
-    pub fn wanted(a: &MakeArgs) -> Result<Self> {
-        let fp = hal_panda::render::fingerprint(&SimConfig::default(), &RenderConfig::default())?;
-        Ok(Self {
-            renderer_fingerprint: format!("{fp:016x}"),
-            frames: a.frames,
-            occluders: a.occluders,
-            data_seed: a.data_seed,
-            epochs: a.epochs,
-            batch_size: a.batch_size,
-            lr: a.lr,
-            train_seed: a.seed,
-        })
-    }
-
-    /// Whether `model` exists with a recipe file equal to this one.
-    pub fn matches(&self, model: &std::path::Path) -> bool {
-        model.is_file()
-            && std::fs::read(Self::path_for(model))
-                .ok()
-                .and_then(|b| serde_json::from_slice::<Recipe>(&b).ok())
-                .is_some_and(|r| &r == self)
-    }
+/// The recipe `a` asks for, with the current renderer's fingerprint.
+///
+/// # Errors
+/// The renderer cannot draw the default simulator.
+pub fn wanted(a: &MakeArgs) -> Result<Recipe> {
+    let fp = hal_panda::render::fingerprint(&SimConfig::default(), &RenderConfig::default())?;
+    Ok(Recipe {
+        renderer_fingerprint: format!("{fp:016x}"),
+        frames: a.frames,
+        occluders: a.occluders,
+        data_seed: a.data_seed,
+        epochs: a.epochs,
+        batch_size: a.batch_size,
+        lr: a.lr,
+        train_seed: a.seed,
+    })
 }
 
 /// `detector make`: the model at `a.out`, reused when its recipe matches,
 /// otherwise rendered and trained. Returns the model's path.
 pub fn make(a: &MakeArgs) -> Result<PathBuf> {
-    let recipe = Recipe::wanted(a)?;
+    let recipe = wanted(a)?;
     if !a.force && recipe.matches(&a.out) {
         eprintln!(
             "reusing {} (its recipe matches the renderer and these settings)",
@@ -446,14 +394,4 @@ fn detect(a: &DetectArgs) -> Result<()> {
         println!("wrote {}", p.display());
     }
     Ok(())
-}
-
-/// One image's keypoints in `detector detect --json`: each keypoint's pixel
-/// position and confidence, or `null` where it was not found.
-#[derive(Debug, serde::Serialize)]
-struct DetectedImage {
-    /// The image file.
-    image: String,
-    /// Base to tip.
-    keypoints: Vec<Option<kspace_types::Detection>>,
 }

@@ -56,6 +56,36 @@ fn run_outcome() -> Value {
     read(&dir.path().join("run.json"))
 }
 
+/// What `detector detect --json` writes for one rendered image.
+fn detections() -> Value {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let data = dir.path().join("data");
+    support::app_ok(&[
+        "detector",
+        "data",
+        "--out",
+        &data.display().to_string(),
+        "--frames",
+        "1",
+        "--occluders",
+        "0",
+    ]);
+    let json = dir.path().join("found.json");
+    support::app_ok(&[
+        "detector",
+        "detect",
+        "--model",
+        &root()
+            .join("fixtures/detector/panda-sim.pt")
+            .display()
+            .to_string(),
+        "--json",
+        &json.display().to_string(),
+        &data.join("images/000000.png").display().to_string(),
+    ]);
+    read(&json)
+}
+
 /// Each format: its schema, files that must validate, and where a field
 /// is renamed to a misspelling that must not. `results` has no sample
 /// here: the paper experiment's test in `cli.rs` validates its
@@ -123,6 +153,20 @@ fn formats() -> Vec<(&'static str, schemars::Schema, Vec<Value>, &'static str)> 
             )],
             "found_pct",
         ),
+        (
+            "detector-recipe",
+            schemars::schema_for!(metric_learned::Recipe),
+            vec![read(
+                &root().join("fixtures/detector/panda-sim.recipe.json"),
+            )],
+            "frames",
+        ),
+        (
+            "detections",
+            schemars::schema_for!(Vec<metric_learned::DetectedImage>),
+            vec![detections()],
+            "keypoints",
+        ),
     ]
 }
 
@@ -152,7 +196,12 @@ fn schemas_are_current_and_validate_the_formats() {
         }
         if !field.is_empty() {
             let mut bad = samples[0].clone();
-            let object = bad.as_object_mut().expect("an object");
+            // In an array of records, the first record's field.
+            let object = match bad {
+                Value::Array(ref mut a) => a[0].as_object_mut(),
+                ref mut v => v.as_object_mut(),
+            }
+            .expect("an object");
             let v = object.remove(field).expect("the field");
             object.insert(format!("{field}_typo"), v);
             assert!(
