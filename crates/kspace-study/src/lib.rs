@@ -6,6 +6,8 @@
 //!   servo or APF on a fresh simulator, seeing exact keypoints or through
 //!   the rendered camera and a detector, judged in 3-D
 //!   ([`hal_panda::judge`]) at every 1 kHz tick.
+//! * [`rig_run`]: a run on a camera and robot other than the simulator's
+//!   own pair (a detector on pictures; a real arm or a rehearsal).
 //! * [`charts`]: Fig. 5 and a run's error over time, drawn with plotters.
 //! * [`roadmaps`]: a roadmap and its metric, loaded for queries.
 //! * [`schemas`]: the JSON Schemas of `results.json` and a run's outcome.
@@ -19,6 +21,7 @@ pub mod charts;
 pub mod paper;
 pub mod queries;
 pub mod report;
+pub mod rig_run;
 pub mod roadmaps;
 pub mod schemas;
 pub mod sim_run;

@@ -150,9 +150,69 @@ impl<F: FrameSource + ?Sized> FrameSource for Box<F> {
     }
 }
 
+/// The latest frame a [`TeeFrames`] passed on, for whoever wants to show
+/// it while the controller owns the camera. Cheap to clone (shared).
+#[derive(Debug, Clone, Default)]
+pub struct LatestFrame(std::sync::Arc<std::sync::Mutex<Option<(u64, Frame)>>>);
+
+impl LatestFrame {
+    /// Nothing seen yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The latest frame and how many frames had passed when it did (1 for
+    /// the first), if any has.
+    pub fn get(&self) -> Option<(u64, Frame)> {
+        self.0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone()
+    }
+
+    fn put(&self, frame: &Frame) {
+        let mut slot = self
+            .0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let n = slot.as_ref().map_or(0, |(n, _)| *n) + 1;
+        *slot = Some((n, frame.clone()));
+    }
+}
+
+/// A frame source that passes every frame on unchanged and keeps a copy
+/// of the latest in a [`LatestFrame`]: a page or a recorder sees what the
+/// controller sees without taking frames from it.
+pub struct TeeFrames<F> {
+    source: F,
+    latest: LatestFrame,
+}
+
+impl<F: FrameSource> TeeFrames<F> {
+    /// Tees `source` into `latest`.
+    pub fn new(source: F, latest: LatestFrame) -> Self {
+        Self { source, latest }
+    }
+}
+
+impl<F: FrameSource> FrameSource for TeeFrames<F> {
+    fn info(&self) -> FrameSourceInfo {
+        self.source.info()
+    }
+    fn next_frame(&mut self) -> Result<Option<Frame>, DeviceError> {
+        let f = self.source.next_frame()?;
+        if let Some(frame) = &f {
+            self.latest.put(frame);
+        }
+        Ok(f)
+    }
+}
+
 /// One keypoint found in a frame (serialised as `{"px": [x, y],
 /// "confidence": c}`).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 pub struct Detection {
     /// Position, pixels.
     pub px: [f64; 2],

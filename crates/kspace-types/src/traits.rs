@@ -450,6 +450,25 @@ pub trait KeypointCamera {
     fn capture(&mut self) -> Result<Observation, DeviceError>;
 }
 
+/// A box or a mutable reference to a camera is the camera.
+macro_rules! forward_keypoint_camera {
+    ($($ty:ty),*) => {$(
+        impl<C: KeypointCamera + ?Sized> KeypointCamera for $ty {
+            fn n_keypoints(&self) -> usize {
+                (**self).n_keypoints()
+            }
+            fn image_size_px(&self) -> [u32; 2] {
+                (**self).image_size_px()
+            }
+            fn capture(&mut self) -> Result<Observation, DeviceError> {
+                (**self).capture()
+            }
+        }
+    )*};
+}
+
+forward_keypoint_camera!(Box<C>, &mut C);
+
 #[cfg(test)]
 mod tests {
     use super::*;

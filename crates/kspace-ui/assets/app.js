@@ -105,7 +105,7 @@ function connect() {
     K.connected = false;
     $('connection').textContent = 'connection lost';
     $('connection').className = 'lost';
-    say('Lost the connection to the server. A run in progress has stopped (the simulated arm lives in the server). Reload the page once the server is back.', 'error');
+    say('Lost the connection to the server. A run in progress has stopped (the server stops the robot when the controlling page goes away). Reload the page once the server is back.', 'error');
     updateRole();
   };
 }
@@ -133,7 +133,7 @@ function handle(e) {
       K.waypoint = null;
       if (K.state) K.state.running = true;
       $('run-info').textContent = `running: 0 / ${e.waypoints} waypoints`;
-      $('robot-info').textContent = 'simulated Panda: moving';
+      $('robot-info').textContent = `${K.info.robot}: moving`;
       updateRole();
       break;
     case 'step':
@@ -143,8 +143,8 @@ function handle(e) {
       K.qdotSeries.push([e.t, e.qdot]);
       K.waypoint = e.waypoint;
       $('run-info').textContent = e.waypoint === null
-        ? `running: t = ${e.t.toFixed(1)} s (simulated), estimating the Jacobian from small test motions`
-        : `running: t = ${e.t.toFixed(1)} s (simulated), waypoint ${e.waypoint} of ${e.n_waypoints}, error ${e.error_px === null ? '-' : e.error_px.toFixed(1)} px`;
+        ? `running: t = ${e.t.toFixed(1)} s${clock()}, estimating the Jacobian from small test motions`
+        : `running: t = ${e.t.toFixed(1)} s${clock()}, waypoint ${e.waypoint} of ${e.n_waypoints}, error ${e.error_px === null ? '-' : e.error_px.toFixed(1)} px`;
       wantFrame();
       plots();
       redraw();
@@ -168,7 +168,7 @@ function handle(e) {
     case 'plan':
     case 'moved':
       refreshState();
-      if (e.type === 'moved') wantFrame();
+      if (e.type === 'moved' || !K.info.simulated) wantFrame();
       break;
     default:
       break;
@@ -206,8 +206,15 @@ async function loadScene() {
 async function robot() {
   const r = await api('GET', '/api/robot');
   const peak = r.qdot_rad_s.reduce((m, v) => Math.max(m, Math.abs(v)), 0);
-  $('robot-info').textContent = `${r.robot}: ${r.running ? 'moving' : (r.at_rest ? 'at rest' : 'coming to rest')}, largest |qdot| ${peak.toFixed(4)} rad/s (simulator ground truth)`;
+  const source = r.ground_truth ? 'simulator ground truth' : 'last command';
+  $('robot-info').textContent = `${r.robot}: ${r.running ? 'moving' : (r.at_rest ? 'at rest' : 'coming to rest')}, largest |qdot| ${peak.toFixed(4)} rad/s (${source})`;
   return r;
+}
+
+// The run's clock, as the page names it.
+function clock() {
+  if (K.info.simulated) return ' (simulated)';
+  return K.info.rehearsal ? ' (rehearsal, nothing moves)' : '';
 }
 
 function wantFrame() {
@@ -679,7 +686,12 @@ $('place').onclick = () => attempt('Place', async () => {
 });
 
 $('run').onclick = () => attempt('Run', async () => {
-  await api('POST', '/api/run');
+  // A real robot moves only once the user has confirmed it.
+  if (K.info.confirm && !window.confirm(K.info.confirm)) {
+    say('Not run: the run was not confirmed.', 'info');
+    return;
+  }
+  await api('POST', '/api/run', { confirm: Boolean(K.info.confirm) });
   say('Running: STOP zeroes the arm at once.', 'info');
 });
 
@@ -709,10 +721,28 @@ attempt('Start', async () => {
     sel.append(o);
   });
   $('hint').textContent = HINTS[tool()];
+  $('devices').textContent = `Robot: ${K.info.robot}. Camera: ${K.info.camera}.`;
+  $('place-row').hidden = !K.info.simulated;
+  $('propose').hidden = !K.info.simulated;
   await loadScene();
   await refreshState();
   await robot();
   plots();
   connect();
   wantFrame();
+  if (K.info.live) setInterval(watchLive, 250);
 });
+
+// A live camera between runs: its latest frame and keypoints.
+async function watchLive() {
+  if (K.state && K.state.running) return;
+  wantFrame();
+  try {
+    const o = await api('GET', '/api/observed');
+    if (K.state) {
+      K.state.observed = o.observed;
+      K.state.lost_sight = o.lost_sight;
+    }
+    redraw();
+  } catch (_) { /* the next tick tries again */ }
+}

@@ -17,13 +17,17 @@ use collision_polygon::{
 use hal_panda::kinematics::N_JOINTS;
 use hal_panda::render::Renderer;
 use hal_panda::{SimConfig, SimPanda};
+use kspace_study::rig_run::{RigOutcome, RigRun};
 use kspace_study::roadmaps::AnyMetric;
 use kspace_study::sim_run::{
-    Controller, LiveStep, SimRunOptions, StepObserver, csv_bytes, judge_of, simulate_with,
+    Controller, LiveStep, SimRunOptions, StepObserver, Vision, csv_bytes, judge_of, simulate_with,
 };
-use kspace_types::{ImageState, Interrupt, JointVector, KeypointCamera, Sample};
+use kspace_types::{ImageState, Interrupt, JointVector, KeypointCamera, KeypointDetector, Sample};
 use lazy_prm::{Endpoint, PathStep, Roadmap};
-use servo_adaptive::ServoConfig;
+use metric_learned::TorchDetector;
+use servo_adaptive::{ServoConfig, StepLog};
+
+use crate::rig::{Motion, RigConfig, RigWorker, RunJob};
 
 /// How far from a click a dataset state's tool tip may lie for the click
 /// to pick it as the goal, pixels.
@@ -31,6 +35,37 @@ pub const GOAL_PICK_RADIUS_PX: f64 = 30.0;
 
 /// Checked edges a plan's answer draws at most (the rest are counted).
 pub const MAX_DRAWN_EDGES: usize = 20_000;
+
+/// On a rig, how far (pixels, any keypoint) the arm may seem to have moved
+/// between planning and running before the page asks for a new plan: a
+/// live camera's keypoints never come twice the same.
+pub const RIG_START_TOLERANCE_PX: f64 = 10.0;
+
+/// What the page sees and drives.
+pub enum Devices {
+    /// The simulated Panda and the simulator's exact keypoints.
+    Simulator,
+    /// The simulated Panda seen through its rendered camera and a keypoint
+    /// detector: the start is what the detector finds, runs servo on
+    /// detected (tracked) keypoints.
+    SimulatorVision(Vision),
+    /// A camera that gives pictures and a robot, real or rehearsing
+    /// ([`crate::rig`]).
+    Rig(RigConfig),
+}
+
+/// The simulator's eyes, or the rig's worker.
+// One per page server, never moved after start: the size does not matter.
+#[allow(clippy::large_enum_variant)]
+enum Eyes {
+    Sim {
+        renderer: Renderer,
+        empty: Renderer,
+        /// The rendered camera's detector, and how runs see.
+        vision: Option<(Vision, Mutex<TorchDetector>)>,
+    },
+    Rig(RigWorker),
+}
 
 /// An error the page shows, with the HTTP status it travels with.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -181,8 +216,7 @@ pub struct App {
     n_keypoints: usize,
     image_size: [u32; 2],
     world: WorldConfig,
-    renderer: Renderer,
-    empty: Renderer,
+    eyes: Eyes,
     inner: Mutex<Inner>,
     events: broadcast::Sender<Arc<str>>,
     next_client: AtomicU64,
@@ -190,17 +224,19 @@ pub struct App {
 
 impl App {
     /// The world with `roadmaps` (the first one's nodes are the goals a
-    /// click picks and its `start_node` is where the arm starts) and
-    /// `scene` (obstacles drawn so far).
+    /// click picks and, on the simulator, its `start_node` is where the arm
+    /// starts), `scene` (obstacles drawn so far) and `devices`.
     ///
     /// # Errors
-    /// No roadmap, roadmaps of different keypoint counts, a start node
-    /// without joint angles, a scene for another image size, a renderer
-    /// that cannot load its meshes.
+    /// No roadmap, roadmaps of different keypoint counts, a camera that
+    /// tracks another count, a start node without joint angles, a scene
+    /// for another image size, a renderer that cannot load its meshes, a
+    /// detector or device that cannot be opened.
     pub fn new(
         roadmaps: Vec<LoadedRoadmap>,
         scene: Option<Scene>,
         world: WorldConfig,
+        devices: Devices,
     ) -> anyhow::Result<Self> {
         let Some(first) = roadmaps.first() else {
             anyhow::bail!("the page needs at least one roadmap");
@@ -217,12 +253,46 @@ impl App {
                 first.name
             );
         }
-        let sim = SimPanda::new(world.sim.clone())?;
-        let image_size = sim.image_size_px();
-        if sim.n_keypoints() != n_keypoints {
+        let (eyes, image_size, seen_keypoints) = match devices {
+            Devices::Rig(cfg) => {
+                let (worker, size, n) = RigWorker::start(cfg)?;
+                (Eyes::Rig(worker), size, n)
+            }
+            sim => {
+                let panda = SimPanda::new(world.sim.clone())?;
+                let renderer = Renderer::new(world.sim.camera.clone(), world.render.clone())?;
+                let empty = renderer.with_config(hal_panda::render::RenderConfig {
+                    boxes: Vec::new(),
+                    ..world.render.clone()
+                });
+                let size = panda.image_size_px();
+                let vision = match sim {
+                    Devices::SimulatorVision(v) => {
+                        let d = TorchDetector::load(&v.detector, panda.n_keypoints(), size)
+                            .map_err(|e| {
+                                anyhow::anyhow!(
+                                    "loading the keypoint detector {}: {e}",
+                                    v.detector.display()
+                                )
+                            })?;
+                        Some((v, Mutex::new(d)))
+                    }
+                    _ => None,
+                };
+                (
+                    Eyes::Sim {
+                        renderer,
+                        empty,
+                        vision,
+                    },
+                    size,
+                    panda.n_keypoints(),
+                )
+            }
+        };
+        if seen_keypoints != n_keypoints {
             anyhow::bail!(
-                "the roadmaps have {n_keypoints} keypoints, the simulated camera tracks {}",
-                sim.n_keypoints()
+                "the roadmaps have {n_keypoints} keypoints, the camera tracks {seen_keypoints}"
             );
         }
         let scene = scene.unwrap_or_else(|| Scene::empty(image_size));
@@ -235,20 +305,26 @@ impl App {
                 image_size[1]
             );
         }
-        let Some(start) = first.roadmap.nodes().get(world.start_node) else {
-            anyhow::bail!(
-                "start node {} does not exist ({} has {} nodes)",
-                world.start_node,
-                first.name,
-                first.roadmap.n_nodes()
-            );
-        };
-        let Some(q0) = &start.joints_rad else {
-            anyhow::bail!(
-                "node {} of {} has no recorded joint angles to place the simulated arm at",
-                world.start_node,
-                first.name
-            );
+        let q0: Option<Vec<f64>> = match &eyes {
+            Eyes::Rig(_) => None,
+            Eyes::Sim { .. } => {
+                let Some(start) = first.roadmap.nodes().get(world.start_node) else {
+                    anyhow::bail!(
+                        "start node {} does not exist ({} has {} nodes)",
+                        world.start_node,
+                        first.name,
+                        first.roadmap.n_nodes()
+                    );
+                };
+                let Some(q0) = &start.joints_rad else {
+                    anyhow::bail!(
+                        "node {} of {} has no recorded joint angles to place the simulated arm at",
+                        world.start_node,
+                        first.name
+                    );
+                };
+                Some(q0.clone().into())
+            }
         };
         let coverage = first
             .roadmap
@@ -256,13 +332,13 @@ impl App {
             .iter()
             .filter_map(|n| n.image.points().last())
             .collect();
-        let start_image = start.image.clone();
-        let q0: Vec<f64> = q0.clone().into();
-        let renderer = Renderer::new(world.sim.camera.clone(), world.render.clone())?;
-        let empty = renderer.with_config(hal_panda::render::RenderConfig {
-            boxes: Vec::new(),
-            ..world.render.clone()
-        });
+        // Until the camera has seen the arm: a placeholder, never planned from.
+        let placeholder = first
+            .roadmap
+            .nodes()
+            .first()
+            .map(|n| n.image.clone())
+            .ok_or_else(|| anyhow::anyhow!("{} has no nodes", first.name))?;
         let names = roadmaps.iter().map(|r| r.name.clone()).collect();
         let metric_names = roadmaps
             .iter()
@@ -276,14 +352,13 @@ impl App {
             n_keypoints,
             image_size,
             world,
-            renderer,
-            empty,
+            eyes,
             inner: Mutex::new(Inner {
                 scene,
                 moving_q: Vec::new(),
                 q_rad: [0.0; N_JOINTS],
                 qdot_rad_s: Vec::new(),
-                observed: start_image,
+                observed: placeholder,
                 lost_sight: false,
                 goal: None,
                 plan: None,
@@ -296,15 +371,64 @@ impl App {
             events: broadcast::channel(1024).0,
             next_client: AtomicU64::new(1),
         };
-        let (observed, q_rad) = app.look(&q0).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let inner = app
-            .inner
-            .get_mut()
-            .map_err(|_| anyhow::anyhow!("poisoned"))?;
-        inner.moving_q = q0;
-        inner.q_rad = q_rad;
-        inner.observed = observed;
+        match q0 {
+            Some(q0) => {
+                let (observed, q_rad) = app.look(&q0).map_err(|e| anyhow::anyhow!("{e}"))?;
+                let inner = app
+                    .inner
+                    .get_mut()
+                    .map_err(|_| anyhow::anyhow!("poisoned"))?;
+                inner.moving_q = q0;
+                inner.q_rad = q_rad;
+                inner.observed = observed;
+            }
+            None => {
+                let seen = app.rig().map(RigWorker::look);
+                let inner = app
+                    .inner
+                    .get_mut()
+                    .map_err(|_| anyhow::anyhow!("poisoned"))?;
+                match seen {
+                    Some(Ok(observed)) => inner.observed = observed,
+                    Some(Err(e)) => {
+                        tracing::warn!("the camera does not see the whole arm yet: {e}");
+                        inner.lost_sight = true;
+                    }
+                    None => {}
+                }
+            }
+        }
         Ok(app)
+    }
+
+    /// The rig's worker, when the page drives a rig.
+    fn rig(&self) -> Option<&RigWorker> {
+        match &self.eyes {
+            Eyes::Rig(w) => Some(w),
+            Eyes::Sim { .. } => None,
+        }
+    }
+
+    /// On a rig, a fresh complete observation becomes the observed state
+    /// (or the camera has lost sight of the arm); on the simulator, which
+    /// sees the arm only where it was placed or stopped, nothing.
+    fn look_again(&self) -> Result<(), UiError> {
+        let Some(w) = self.rig() else {
+            return Ok(());
+        };
+        let seen = w.look();
+        let mut inner = self.lock();
+        match seen {
+            Ok(state) => {
+                inner.observed = state;
+                inner.lost_sight = false;
+                Ok(())
+            }
+            Err(e) => {
+                inner.lost_sight = true;
+                Err(UiError::Refused(format!("{}: {e}", w.camera)))
+            }
+        }
     }
 
     fn lock(&self) -> MutexGuard<'_, Inner> {
@@ -326,16 +450,40 @@ impl App {
     }
 
     /// The arm placed at `moving_q` as the camera sees it at rest: its
-    /// observed state and all its joints.
+    /// observed state (the detector's, through the rendered camera) and
+    /// all its joints.
     fn look(&self, moving_q: &[f64]) -> Result<(ImageState, [f64; N_JOINTS]), UiError> {
+        let Eyes::Sim {
+            renderer, vision, ..
+        } = &self.eyes
+        else {
+            return Err(UiError::Refused(
+                "the page places only the simulated arm".into(),
+            ));
+        };
         let mut sim = SimPanda::new(self.world.sim.clone()).map_err(internal)?;
         sim.set_moving_joints(moving_q)
             .map_err(|e| UiError::Refused(format!("cannot place the arm there: {e}")))?;
         let q_rad = sim.ground_truth().q_rad;
         // A camera that misses keypoints now and then gets a few tries.
-        for _ in 0..20 {
-            let obs = sim.capture().map_err(internal)?;
-            if let Some(state) = obs.complete_state() {
+        for attempt in 0..20u64 {
+            let state = match vision {
+                None => sim.capture().map_err(internal)?.complete_state(),
+                Some((v, detector)) => {
+                    let frame = renderer.render(attempt, 0.0, &q_rad, &[0.0; N_JOINTS]);
+                    let found = detector
+                        .lock()
+                        .map_err(internal)?
+                        .detect(&frame)
+                        .map_err(internal)?;
+                    let points: Option<Vec<[f64; 2]>> = found
+                        .iter()
+                        .map(|d| d.filter(|d| d.confidence >= v.min_confidence).map(|d| d.px))
+                        .collect();
+                    points.and_then(|p| ImageState::new(&p).ok())
+                }
+            };
+            if let Some(state) = state {
                 return Ok((state, q_rad));
             }
         }
@@ -427,8 +575,7 @@ impl App {
     fn require_seen(inner: &Inner) -> Result<(), UiError> {
         if inner.lost_sight {
             Err(UiError::Refused(
-                "the camera does not see every keypoint where the arm stopped: place it at a node"
-                    .into(),
+                "the camera does not see every keypoint of the arm: place it where it does".into(),
             ))
         } else {
             Ok(())
@@ -461,8 +608,35 @@ impl App {
     // ----- what the page reads -----
 
     /// What the page needs once: image size, roadmaps, the dataset's
-    /// coverage (every node's tool tip), limits.
+    /// coverage (every node's tool tip), limits, and what it drives.
     pub fn info(&self) -> Value {
+        let (robot, camera, live, confirm, rehearsal) = match &self.eyes {
+            Eyes::Sim { vision, .. } => (
+                "simulated Panda".to_owned(),
+                match vision {
+                    None => "simulated camera (exact keypoints)".to_owned(),
+                    Some((v, _)) => format!(
+                        "rendered camera, detector {}",
+                        v.detector.display()
+                    ),
+                },
+                false,
+                None,
+                false,
+            ),
+            Eyes::Rig(w) => (
+                w.robot.clone(),
+                w.camera.clone(),
+                w.live,
+                (w.motion == Motion::Real).then(|| {
+                    format!(
+                        "This run moves the real robot ({}). Is its workspace clear and the emergency stop at hand?",
+                        w.robot
+                    )
+                }),
+                matches!(w.motion, Motion::Rehearsal { .. }),
+            ),
+        };
         json!({
             "image_size": self.image_size,
             "n_keypoints": self.n_keypoints,
@@ -471,38 +645,76 @@ impl App {
             "coverage": self.coverage,
             "goal_pick_radius_px": GOAL_PICK_RADIUS_PX,
             "speed": self.world.speed,
-            "robot": "simulated Panda",
+            "robot": robot,
+            "camera": camera,
+            "simulated": self.rig().is_none(),
+            "live": live,
+            "confirm": confirm,
+            "rehearsal": rehearsal,
             "scene_path": self.world.scene_path.as_ref().map(|p| p.display().to_string()),
         })
+    }
+
+    /// What the camera sees of the arm now (a live camera's latest complete
+    /// view between runs): the small part of [`App::state`] a page polls.
+    pub fn observed(&self) -> Value {
+        let mut v = self.state();
+        let keep = [
+            "observed",
+            "lost_sight",
+            "missing",
+            "camera_error",
+            "running",
+        ];
+        if let Some(map) = v.as_object_mut() {
+            map.retain(|k, _| keep.contains(&k.as_str()));
+        }
+        v
     }
 
     /// The state of everything the page draws: the observed keypoints,
     /// the goal, the plan, the run, the last run's summary.
     pub fn state(&self) -> Value {
+        let seen = self.rig().map(RigWorker::seen);
         let inner = self.lock();
         let goal = inner.goal.and_then(|g| self.node_points(g).map(|p| (g, p)));
+        // A live camera's latest complete view, between runs.
+        let observed = match &seen {
+            Some(s) if inner.run.is_none() => s.state.as_ref().unwrap_or(&inner.observed),
+            _ => &inner.observed,
+        };
+        let current = !inner.lost_sight
+            && inner.plan.as_ref().is_some_and(|p| match self.rig() {
+                None => p.from == inner.observed,
+                Some(_) => max_deviation(&p.from, observed) <= RIG_START_TOLERANCE_PX,
+            });
         json!({
-            "observed": inner.observed.points().collect::<Vec<_>>(),
+            "observed": observed.points().collect::<Vec<_>>(),
+            "lost_sight": inner.lost_sight,
+            "missing": seen.as_ref().map(|s| s.missing.clone()),
+            "camera_error": seen.as_ref().and_then(|s| s.error.clone()),
             "goal": goal.as_ref().map(|(g, p)| json!({"node": g, "keypoints": p})),
             "plan": inner.plan,
-            "plan_is_current": !inner.lost_sight && inner.plan.as_ref().is_some_and(|p| p.from == inner.observed),
+            "plan_is_current": current,
             "running": inner.run.is_some(),
             "controller": inner.controller,
             "last_run": inner.last_run.as_ref().map(|r| r.summary.clone()),
         })
     }
 
-    /// The robot as the simulator has it (ground truth, for the page's
-    /// status line and for tests): running, the true joint velocities.
+    /// The robot: running, and its joint velocities (on the simulator its
+    /// true ones, ground truth; on a rig the last commanded ones, zero once
+    /// stopped).
     pub fn robot(&self) -> Value {
         let inner = self.lock();
         let peak = inner.qdot_rad_s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let name = self.rig().map_or("simulated Panda", |w| w.robot.as_str());
         json!({
-            "robot": "simulated Panda",
+            "robot": name,
             "running": inner.run.is_some(),
             "qdot_rad_s": inner.qdot_rad_s,
             "at_rest": inner.run.is_none() && peak < 1e-6,
-            "ground_truth": true,
+            "ground_truth": self.rig().is_none(),
         })
     }
 
@@ -524,19 +736,31 @@ impl App {
         self.lock().scene.clone()
     }
 
-    /// The camera's frame now (the rendered world), JPEG.
+    /// The camera's frame now (the rendered world, or the rig camera's
+    /// latest frame), JPEG.
     ///
     /// # Errors
-    /// When the frame cannot be encoded.
+    /// When the frame cannot be encoded, or a rig's camera has given none.
     pub fn frame_jpeg(&self) -> Result<Vec<u8>, UiError> {
-        let (q, seq) = {
-            let mut inner = self.lock();
-            inner.frame_seq += 1;
-            (inner.q_rad, inner.frame_seq)
+        let frame = match &self.eyes {
+            Eyes::Sim { renderer, .. } => {
+                let (q, seq) = {
+                    let mut inner = self.lock();
+                    inner.frame_seq += 1;
+                    (inner.q_rad, inner.frame_seq)
+                };
+                renderer.render(seq, seq as f64 / 30.0, &q, &[0.0; N_JOINTS])
+            }
+            Eyes::Rig(w) => match w.latest.get() {
+                Some((_, f)) => f,
+                None => {
+                    return Err(UiError::Refused(format!(
+                        "{} has given no frame yet",
+                        w.camera
+                    )));
+                }
+            },
         };
-        let frame = self
-            .renderer
-            .render(seq, seq as f64 / 30.0, &q, &[0.0; N_JOINTS]);
         let bgr = hal_panda::frame_to_bgr(&frame).map_err(internal)?;
         hal_panda::encode_image(".jpg", &bgr).map_err(internal)
     }
@@ -585,12 +809,20 @@ impl App {
     /// # Errors
     /// When detection fails.
     pub fn detect(&self) -> Result<Value, UiError> {
+        let Eyes::Sim {
+            renderer, empty, ..
+        } = &self.eyes
+        else {
+            return Err(UiError::Refused(
+                "proposing obstacles compares the frame with one of the empty scene, which only the simulator renders here: take both frames with the camera and run `planner-app scene detect --frame F --empty E --out S.json`, then load S.json".into(),
+            ));
+        };
         let (q, observed) = {
             let inner = self.lock();
             (inner.q_rad, inner.observed.clone())
         };
-        let frame = self.renderer.render(0, 0.0, &q, &[0.0; N_JOINTS]);
-        let empty = self.empty.render(0, 0.0, &q, &[0.0; N_JOINTS]);
+        let frame = renderer.render(0, 0.0, &q, &[0.0; N_JOINTS]);
+        let empty = empty.render(0, 0.0, &q, &[0.0; N_JOINTS]);
         let chain: Vec<[f64; 2]> = observed.points().collect();
         let obstacles = obstacles_from_difference(
             frame.rgb(),
@@ -661,6 +893,12 @@ impl App {
     /// A node without joints or out of range; a watching page; a run in
     /// progress.
     pub fn place(&self, client: Option<u64>, node: usize) -> Result<Value, UiError> {
+        if let Some(w) = self.rig() {
+            return Err(UiError::Refused(format!(
+                "the page places only the simulated arm: move {} there yourself (in Desk's guiding mode, say); the page plans from where the camera sees it",
+                w.robot
+            )));
+        }
         let q = {
             let rms = self.roadmaps.lock().map_err(internal)?;
             let Some(n) = rms.first().and_then(|r| r.roadmap.nodes().get(node)) else {
@@ -702,6 +940,13 @@ impl App {
     /// No goal yet, no such roadmap, no path (the reason as the planner
     /// words it), a watching page, a run in progress.
     pub fn plan(&self, client: Option<u64>, roadmap: usize) -> Result<PlanView, UiError> {
+        {
+            let inner = self.lock();
+            self.require_control(&inner, client)?;
+            Self::require_idle(&inner)?;
+        }
+        // On a rig, from what the camera sees now.
+        self.look_again()?;
         let (scene, from, goal) = {
             let inner = self.lock();
             self.require_control(&inner, client)?;
@@ -799,14 +1044,34 @@ impl App {
         Ok(view)
     }
 
-    /// Starts servoing the simulated arm along the plan, paced in real time
-    /// (times the speed factor), on a thread of its own; every step goes to
-    /// the pages as a `step` event and the end as `run_end`.
+    /// Starts servoing the arm along the plan: the simulated arm paced in
+    /// real time (times the speed factor) on a thread of its own, or the
+    /// rig's robot on the rig's worker (a real arm only with `confirmed`);
+    /// every step goes to the pages as a `step` event and the end as
+    /// `run_end`.
     ///
     /// # Errors
-    /// No plan, a plan from where the arm no longer is, a watching page, a
-    /// run in progress.
-    pub fn start_run(self: &Arc<Self>, client: Option<u64>) -> Result<Value, UiError> {
+    /// No plan, a plan from where the arm no longer is, an unconfirmed run
+    /// of a real robot, a watching page, a run in progress.
+    pub fn start_run(
+        self: &Arc<Self>,
+        client: Option<u64>,
+        confirmed: bool,
+    ) -> Result<Value, UiError> {
+        if let Some(w) = self.rig() {
+            {
+                let inner = self.lock();
+                self.require_control(&inner, client)?;
+                Self::require_idle(&inner)?;
+            }
+            if w.motion == Motion::Real && !confirmed {
+                return Err(UiError::Refused(format!(
+                    "this run moves the real robot ({}): confirm it first (the page asks; the API takes {{\"confirm\": true}})",
+                    w.robot
+                )));
+            }
+            self.look_again()?;
+        }
         let mut inner = self.lock();
         self.require_control(&inner, client)?;
         Self::require_idle(&inner)?;
@@ -814,7 +1079,11 @@ impl App {
         let Some(plan) = inner.plan.clone() else {
             return Err(UiError::Refused("plan a path first".into()));
         };
-        if plan.from != inner.observed {
+        let moved = match self.rig() {
+            None => plan.from != inner.observed,
+            Some(_) => max_deviation(&plan.from, &inner.observed) > RIG_START_TOLERANCE_PX,
+        };
+        if moved {
             return Err(UiError::Refused(
                 "the arm moved since this path was planned: plan again".into(),
             ));
@@ -825,30 +1094,157 @@ impl App {
             .map(|w| ImageState::new(w))
             .collect::<Result<_, _>>()
             .map_err(internal)?;
-        let joints = JointVector::try_from(inner.moving_q.clone()).map_err(internal)?;
-        let start = Sample {
-            image: inner.observed.clone(),
-            joints_rad: Some(joints),
-        };
         let scene = inner.scene.clone();
         let checker = self.checker(&scene)?;
-        let judge = judge_of(&scene).map_err(|e| UiError::BadInput(e.to_string()))?;
         let interrupt = Interrupt::new();
-        let app = Arc::clone(self);
-        let stop = interrupt.clone();
         let n = path.len();
-        let thread = std::thread::Builder::new()
-            .name("kspace-ui run".into())
-            .spawn(move || app.run_thread(&start, &path, &checker, judge, stop))
-            .map_err(internal)?;
-        inner.run = Some(Running {
-            interrupt,
-            thread: Some(thread),
-        });
+        let thread = match self.rig() {
+            Some(w) => {
+                self.start_rig_run(w, path, checker, interrupt.clone())?;
+                None
+            }
+            None => {
+                let joints = JointVector::try_from(inner.moving_q.clone()).map_err(internal)?;
+                let start = Sample {
+                    image: inner.observed.clone(),
+                    joints_rad: Some(joints),
+                };
+                let judge = judge_of(&scene).map_err(|e| UiError::BadInput(e.to_string()))?;
+                let app = Arc::clone(self);
+                let stop = interrupt.clone();
+                Some(
+                    std::thread::Builder::new()
+                        .name("kspace-ui run".into())
+                        .spawn(move || app.run_thread(&start, &path, &checker, judge, stop))
+                        .map_err(internal)?,
+                )
+            }
+        };
+        inner.run = Some(Running { interrupt, thread });
         drop(inner);
         self.broadcast_status("running");
         self.broadcast(&json!({"type": "run_start", "waypoints": n}));
         Ok(json!({"started": true, "waypoints": n}))
+    }
+
+    /// Queues the run on the rig's worker: steps paced in real time when
+    /// rehearsing (a recording is read as fast as asked), as the robot's
+    /// own clock paces them otherwise.
+    fn start_rig_run(
+        self: &Arc<Self>,
+        w: &RigWorker,
+        path: Vec<ImageState>,
+        checker: PolygonChecker,
+        interrupt: Interrupt,
+    ) -> Result<(), UiError> {
+        let n_waypoints = path.len();
+        let rehearsal = matches!(w.motion, Motion::Rehearsal { .. });
+        let speed = self.world.speed;
+        let t0 = Instant::now();
+        let pace = interrupt.clone();
+        let app = Arc::clone(self);
+        let on_step = Box::new(move |step: &StepLog| {
+            if rehearsal {
+                let due = Duration::from_secs_f64((step.t_secs / speed).max(0.0));
+                while !pace.is_triggered() && t0.elapsed() < due {
+                    std::thread::sleep((due - t0.elapsed()).min(Duration::from_millis(20)));
+                }
+            }
+            app.lock().qdot_rad_s = step.qdot_rad_s.clone();
+            app.broadcast_step(step, n_waypoints);
+        });
+        let app = Arc::clone(self);
+        let stop = interrupt.clone();
+        let done = Box::new(move |r: anyhow::Result<RigRun>| {
+            app.on_rig_end(r, stop.is_triggered());
+        });
+        w.run(RunJob {
+            path,
+            checker,
+            cfg: self.world.servo.clone(),
+            interrupt,
+            on_step,
+            done,
+        })
+        .map_err(UiError::Internal)
+    }
+
+    fn broadcast_step(&self, step: &StepLog, n_waypoints: usize) {
+        self.broadcast(&json!({
+            "type": "step",
+            "t": step.t_secs,
+            "waypoint": step.waypoint,
+            "n_waypoints": n_waypoints,
+            "error_px": finite(step.error_px),
+            "ee_error_px": finite(step.ee_error_px),
+            "qdot": step.qdot_rad_s,
+            "keypoints": step.state.points().collect::<Vec<_>>(),
+        }));
+    }
+
+    /// A rig run ended and its robot was stopped (or stopping failed).
+    fn on_rig_end(&self, result: anyhow::Result<RigRun>, stopped: bool) {
+        let Some(w) = self.rig() else {
+            return;
+        };
+        let rehearsal = match w.motion {
+            Motion::Rehearsal { secs } => Some(secs),
+            Motion::Real => None,
+        };
+        let (summary, finished, at_rest) = match result {
+            Ok(run) => {
+                let outcome = RigOutcome::of(&run, self.world.servo.rate_hz, &w.robot, &w.camera);
+                let rehearsed = rehearsal.is_some()
+                    && run
+                        .failure
+                        .as_deref()
+                        .is_some_and(|f| f.contains(kspace_study::sim_run::DRY_RUN_ENDED));
+                let failure = if stopped {
+                    Some("stopped from the page".to_owned())
+                } else if rehearsed {
+                    Some(format!(
+                        "the rehearsal ended after {:.0} s (commands checked, never sent)",
+                        rehearsal.unwrap_or_default()
+                    ))
+                } else {
+                    outcome.failure.clone()
+                };
+                let last = run.log.steps.last();
+                let summary = json!({
+                    "success": outcome.success && !stopped,
+                    "failure": failure,
+                    "rehearsal": rehearsal.is_some(),
+                    "final_error_px": last.and_then(|s| finite(s.error_px)),
+                    "waypoints_reached": outcome.waypoints_reached,
+                    "waypoints": outcome.waypoints,
+                    "execution_secs": outcome.metrics.execution_secs,
+                    "held_frames": outcome.held_frames,
+                    "at_rest": true,
+                });
+                let csv = csv_bytes(&run.log, None).unwrap_or_default();
+                let json = serde_json::to_vec_pretty(&outcome).unwrap_or_default();
+                if let Some(s) = last {
+                    self.lock().observed = s.state.clone();
+                }
+                (summary.clone(), Some(Finished { summary, csv, json }), true)
+            }
+            Err(e) => (
+                json!({"success": false, "failure": format!("{e:#}"), "at_rest": false}),
+                None,
+                false,
+            ),
+        };
+        let mut inner = self.lock();
+        inner.run = None;
+        if at_rest {
+            inner.qdot_rad_s = vec![0.0; inner.qdot_rad_s.len()];
+        }
+        if let Some(f) = finished {
+            inner.last_run = Some(f);
+        }
+        drop(inner);
+        self.broadcast(&json!({"type": "run_end", "summary": summary}));
+        self.broadcast_status("the run ended");
     }
 
     fn run_thread(
@@ -875,8 +1271,16 @@ impl App {
             }
             app.on_step(s);
         }));
+        let vision = match &self.eyes {
+            Eyes::Sim {
+                vision: Some((v, _)),
+                ..
+            } => Some(v.clone()),
+            _ => None,
+        };
         let opts = SimRunOptions {
             interrupt: Some(interrupt.clone()),
+            vision,
             profile: self.world.profile,
             judge: Some(Arc::new(judge)),
             observer: Some(observer),
@@ -896,19 +1300,8 @@ impl App {
     }
 
     fn on_step(&self, s: &LiveStep<'_>) {
-        let mut inner = self.lock();
-        inner.q_rad = *s.true_q_rad;
-        drop(inner);
-        self.broadcast(&json!({
-            "type": "step",
-            "t": s.step.t_secs,
-            "waypoint": s.step.waypoint,
-            "n_waypoints": s.n_waypoints,
-            "error_px": finite(s.step.error_px),
-            "ee_error_px": finite(s.step.ee_error_px),
-            "qdot": s.step.qdot_rad_s,
-            "keypoints": s.step.state.points().collect::<Vec<_>>(),
-        }));
+        self.lock().q_rad = *s.true_q_rad;
+        self.broadcast_step(s.step, s.n_waypoints);
     }
 
     fn on_run_end(&self, result: anyhow::Result<kspace_study::sim_run::RunOutcome>, stopped: bool) {
@@ -1018,11 +1411,16 @@ impl App {
             }
             let _ = t.join();
         }
-        // The run thread clears the run once it has brought the arm to rest.
+        // The run thread (or the rig's worker) clears the run once it has
+        // brought the arm to rest.
         while self.lock().run.is_some() && t0.elapsed() < wait {
             std::thread::sleep(Duration::from_millis(10));
         }
-        self.lock().run.is_none()
+        let rested = self.lock().run.is_none();
+        if rested && let Some(w) = self.rig() {
+            w.close();
+        }
+        rested
     }
 
     /// The last run's log (CSV) and outcome (JSON).
@@ -1053,6 +1451,18 @@ pub enum GoalPick {
         /// Row.
         y: f64,
     },
+}
+
+/// The largest distance between corresponding keypoints of two states,
+/// pixels (infinite for different counts).
+fn max_deviation(a: &ImageState, b: &ImageState) -> f64 {
+    if a.n_keypoints() != b.n_keypoints() {
+        return f64::INFINITY;
+    }
+    a.points()
+        .zip(b.points())
+        .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+        .fold(0.0, f64::max)
 }
 
 /// JSON has no NaN: an undefined number travels as null.

@@ -6,14 +6,15 @@
 //! | `GET /api/events` | server-sent events: `hello` first, then `status`, `step`, `run_start`, `run_end`, `scene`, `goal`, `plan`, `moved` |
 //! | `GET /api/info` | image size, roadmaps, coverage |
 //! | `GET /api/state` | observed keypoints, goal, plan, run, last run |
-//! | `GET /api/robot` | the simulator's true joint velocities (ground truth) |
+//! | `GET /api/robot` | the joint velocities: the simulator's true ones (ground truth), a rig's last commanded ones |
 //! | `GET /api/frame.jpg` | the camera frame now |
+//! | `GET /api/observed` | the observed keypoints alone (a live camera's page polls it) |
 //! | `GET`, `PUT /api/scene` | the scene JSON (PUT validates, applies and saves) |
 //! | `POST /api/scene/detect` | obstacles proposed from the frame |
 //! | `POST /api/goal` | `{"x": .., "y": ..}` or `{"node": ..}` |
-//! | `POST /api/place` | `{"node": ..}`: the simulated arm placed there |
+//! | `POST /api/place` | `{"node": ..}`: the simulated arm placed there (refused on a rig) |
 //! | `POST /api/plan` | `{"roadmap": i}` |
-//! | `POST /api/run`, `POST /api/stop` | start, stop |
+//! | `POST /api/run`, `POST /api/stop` | start (`{"confirm": true}` for a real robot), stop |
 //! | `POST /api/control` | take control when no page has it |
 //! | `GET /api/run/log.csv`, `GET /api/run/result.json` | the last run |
 //!
@@ -74,6 +75,7 @@ pub fn router(app: Arc<App>) -> Router {
             get(|State(a): State<Arc<App>>| async move { json_ok(a.robot()) }),
         )
         .route("/api/frame.jpg", get(frame))
+        .route("/api/observed", get(observed))
         .route("/api/scene", get(get_scene).put(put_scene))
         .route("/api/scene/detect", post(detect))
         .route("/api/goal", post(goal))
@@ -194,6 +196,10 @@ async fn frame(State(app): State<Arc<App>>) -> Response {
     }
 }
 
+async fn observed(State(app): State<Arc<App>>) -> Response {
+    json_ok(app.observed())
+}
+
 async fn get_scene(State(app): State<Arc<App>>) -> Response {
     (
         [(header::CONTENT_TYPE, "application/json")],
@@ -256,8 +262,27 @@ async fn plan(State(app): State<Arc<App>>, h: HeaderMap, text: String) -> Respon
     )
 }
 
-async fn run(State(app): State<Arc<App>>, h: HeaderMap) -> Response {
-    reply(app.start_run(client(&h)))
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RunBody {
+    /// The user confirmed a run of a real robot.
+    #[serde(default)]
+    confirm: bool,
+}
+
+async fn run(State(app): State<Arc<App>>, h: HeaderMap, text: String) -> Response {
+    let id = client(&h);
+    reply(
+        blocking(move || {
+            let b: RunBody = if text.trim().is_empty() {
+                RunBody { confirm: false }
+            } else {
+                body(&text)?
+            };
+            app.start_run(id, b.confirm)
+        })
+        .await,
+    )
 }
 
 async fn control(State(app): State<Arc<App>>, h: HeaderMap) -> Response {

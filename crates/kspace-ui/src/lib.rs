@@ -1,5 +1,6 @@
 //! `kspace-ui`: a local web page to draw scenes on the camera image, plan
-//! on image-space roadmaps and watch simulated runs live.
+//! on image-space roadmaps and watch runs live, on the simulator or on a
+//! camera and robot.
 //!
 //! [`Server`] serves one page (plain HTML and JavaScript, no build step,
 //! embedded in the binary) and a small JSON API on localhost; live data
@@ -14,6 +15,12 @@
 //! velocities, and stops it at once from a button, or when the
 //! controlling page closes or loses its connection.
 //!
+//! Beyond the simulator's exact keypoints ([`Devices`]), the page sees
+//! through a keypoint detector: the simulator's rendered camera, or a
+//! camera or recording on a [`rig`] (its devices on a worker thread of
+//! their own), where a run rehearses (commands checked, never sent) or,
+//! on a real arm, starts only once the user confirms it.
+//!
 //! One page controls the robot (the first to connect); every other page
 //! watches and may take control when it is free. Any page may stop a run.
 //!
@@ -21,6 +28,7 @@
 
 pub mod app;
 mod http;
+pub mod rig;
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -28,8 +36,9 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 
-pub use app::{App, GoalPick, LoadedRoadmap, UiError, WorldConfig};
+pub use app::{App, Devices, GoalPick, LoadedRoadmap, UiError, WorldConfig};
 use kspace_types::Interrupt;
+pub use rig::{Motion, RigConfig, RigDevices};
 
 /// A bound, not yet serving, page server.
 pub struct Server {

@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use collision_polygon::{PolygonChecker, Scene};
 use kspace_types::{DryRun, ImageState, Interruptible, KeypointCamera, Rig, Sample, VelocityRobot};
 use lazy_prm::{Endpoint, Roadmap};
-use servo_adaptive::{ApfConfig, ServoConfig, ServoError, follow_apf, follow_path, score};
+use servo_adaptive::ServoConfig;
 
 use kspace_types::{DetectingCamera, FrameSource, Observation};
 use metric_image::{TrackedCamera, Tracker, TrackerConfig};
@@ -17,10 +17,8 @@ use metric_learned::TorchDetector;
 use crate::common::AnyMetric;
 use crate::devices::open_robot;
 use crate::run_cmd::{RunArgs, read_path, report_dry_run};
-use kspace_study::sim_run::{Controller, DRY_RUN_ENDED, write_csv};
-
-/// Frames a run waits for one in which every keypoint is seen, at start.
-const START_FRAMES: usize = 30;
+use kspace_study::rig_run::{RigOutcome, START_FRAMES, first_complete, follow_on_rig};
+use kspace_study::sim_run::{Controller, write_csv};
 
 pub fn run(a: &RunArgs) -> Result<()> {
     if a.start.is_some() {
@@ -139,7 +137,7 @@ struct Plan<'a> {
 impl Plan<'_> {
     fn drive<R: VelocityRobot + KeypointCamera>(&self, rig: &mut R) -> Result<()> {
         let a = self.a;
-        let start = first_complete(rig)?;
+        let start = first_complete(rig, START_FRAMES)?;
         let path: Vec<ImageState> = match &a.path {
             Some(p) => read_path(p)?,
             None => {
@@ -159,32 +157,16 @@ impl Plan<'_> {
         println!("planned {} waypoints from the observed start", path.len());
         let cfg = ServoConfig::default();
         let dry = a.dry_run.then_some(a.dry_run_secs);
-        let mut on_step = |step: &servo_adaptive::StepLog, _: &R| -> Result<(), ServoError> {
-            match dry {
-                Some(secs) if step.t_secs >= secs => Err(ServoError::Device(format!(
-                    "{DRY_RUN_ENDED} after {secs} s"
-                ))),
-                _ => Ok(()),
-            }
-        };
-        let result = match Controller::from(a.controller) {
-            Controller::Servo => follow_path(rig, &path, &cfg, &mut on_step),
-            Controller::Apf => {
-                let goal = path.last().context("empty path")?;
-                follow_apf(
-                    rig,
-                    goal,
-                    &kspace_study::sim_run::Field(self.checker),
-                    &cfg,
-                    &ApfConfig::default(),
-                    &mut on_step,
-                )
-            }
-        };
-        let (log, failure) = match result {
-            Ok(log) => (log, None),
-            Err(f) => (f.log, Some(f.error.to_string())),
-        };
+        let run = follow_on_rig(
+            rig,
+            &path,
+            self.checker,
+            Controller::from(a.controller),
+            &cfg,
+            dry,
+            &mut |_| {},
+        )?;
+        let (log, failure) = (&run.log, run.failure.as_deref());
         if crate::common::was_interrupted() {
             bail!(
                 "interrupted by Ctrl-C at t = {:.1} s; the arm was stopped",
@@ -192,7 +174,7 @@ impl Plan<'_> {
             );
         }
         if let Some(p) = &a.log {
-            write_csv(p, &log, None)?;
+            write_csv(p, log, None)?;
             println!("wrote {}", p.display());
         }
         if let Some(p) = &a.plot
@@ -200,15 +182,20 @@ impl Plan<'_> {
         {
             crate::run_cmd::write_plot(
                 p,
-                &log,
+                log,
                 &format!("{} roadmap, {}", self.rm.metric_name(), a.devices.robot),
             )?;
         }
         if a.dry_run {
-            return report_dry_run(&log, failure.as_deref(), 0.0);
+            return report_dry_run(log, failure, 0.0);
         }
-        let metrics = score::score(&log, cfg.rate_hz);
-        let success = failure.is_none() && log.succeeded();
+        let outcome = RigOutcome::of(
+            &run,
+            cfg.rate_hz,
+            &a.devices.robot.to_string(),
+            &a.devices.camera.to_string(),
+        );
+        let (metrics, success) = (&outcome.metrics, outcome.success);
         if success {
             println!(
                 "success: reached the goal as the camera sees it ({} waypoints) in {:.1} s",
@@ -217,7 +204,7 @@ impl Plan<'_> {
         } else {
             println!(
                 "failure: {} (reached {}/{} waypoints)",
-                failure.as_deref().unwrap_or("goal not reached"),
+                failure.unwrap_or("goal not reached"),
                 log.reached_secs.len(),
                 log.n_waypoints
             );
@@ -233,66 +220,14 @@ impl Plan<'_> {
             );
         }
         if let Some(p) = &a.json {
-            let v = RigRunRecord {
-                success,
-                failure: failure.clone(),
-                metrics: &metrics,
-                waypoints_reached: log.reached_secs.len(),
-                waypoints: log.n_waypoints,
-                held_frames: log.held_frames,
-                camera_delay_secs: log.camera_delay_secs,
-                robot: a.devices.robot.to_string(),
-                camera: a.devices.camera.to_string(),
-            };
+            let v = &outcome;
             kspace_types::container::write_atomic(p, serde_json::to_string_pretty(&v)?.as_bytes())
                 .with_context(|| format!("cannot write {}", p.display()))?;
             println!("wrote {}", p.display());
         }
         if !success {
-            bail!(
-                "the run failed: {}",
-                failure.as_deref().unwrap_or("goal not reached")
-            );
+            bail!("the run failed: {}", failure.unwrap_or("goal not reached"));
         }
         Ok(())
     }
-}
-
-/// The first frame in which every keypoint is seen.
-fn first_complete<R: KeypointCamera>(rig: &mut R) -> Result<ImageState> {
-    let mut last_missing = Vec::new();
-    for _ in 0..START_FRAMES {
-        let obs = rig.capture().context("reading the camera")?;
-        if let Some(s) = obs.complete_state() {
-            return Ok(s);
-        }
-        last_missing = obs.missing();
-    }
-    bail!(
-        "in {START_FRAMES} frames the detector never found every keypoint (last frame missed {last_missing:?}): check the camera's view and --min-confidence"
-    )
-}
-
-/// `run --json` on a robot and camera (not the simulator): what happened,
-/// with the control metrics.
-#[derive(Debug, serde::Serialize)]
-struct RigRunRecord<'a, M: serde::Serialize> {
-    /// Whether the goal was reached.
-    success: bool,
-    /// Why not, when it was not.
-    failure: Option<String>,
-    /// The control metrics of the run.
-    metrics: &'a M,
-    /// Waypoints reached.
-    waypoints_reached: usize,
-    /// Waypoints on the path.
-    waypoints: usize,
-    /// Control periods the arm was held still (keypoints missing, stale frames).
-    held_frames: usize,
-    /// The camera delay the servo compensated, seconds.
-    camera_delay_secs: f64,
-    /// The robot.
-    robot: String,
-    /// The camera.
-    camera: String,
 }

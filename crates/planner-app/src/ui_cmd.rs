@@ -1,5 +1,7 @@
-//! `planner-app ui`: the local web page (crate `kspace-ui`) on the
-//! simulator: draw scenes on the camera image, plan, watch runs live.
+//! `planner-app ui`: the local web page (crate `kspace-ui`): draw scenes
+//! on the camera image, plan, watch runs live; on the simulator by
+//! default, on a camera and a robot (real or rehearsing) with `--camera`
+//! and `--robot`.
 
 use std::io::Write;
 use std::net::{IpAddr, SocketAddr};
@@ -10,10 +12,15 @@ use clap::Args;
 
 use collision_polygon::Scene;
 use hal_panda::render::{RenderConfig, WorldBox};
-use kspace_ui::{App, LoadedRoadmap, Server, WorldConfig};
+use hal_panda::{CameraSpec, RobotSpec};
+use kspace_study::sim_run::Vision;
+use kspace_types::{DetectingCamera, ImageState, LatestFrame, TeeFrames};
+use kspace_ui::{App, Devices, LoadedRoadmap, Motion, RigConfig, RigDevices, Server, WorldConfig};
+use metric_image::{TrackedCamera, Tracker, TrackerConfig};
 use servo_adaptive::ServoConfig;
 
 use crate::common::AnyMetric;
+use crate::devices::{DeviceArgs, load_detector, open_frames, open_robot};
 use crate::plan_cmd::CheckKind;
 
 #[derive(Debug, Args)]
@@ -64,6 +71,17 @@ pub struct UiArgs {
     /// The simulator's fidelity (as `run --sim-profile`).
     #[arg(long, default_value_t = hal_panda::SimProfile::Limits)]
     pub sim_profile: hal_panda::SimProfile,
+    /// The robot and camera (as `run`): by default the simulator and its
+    /// exact keypoints; `--camera sim-rgb --detector M` sees the simulated
+    /// arm through its rendered camera; a real camera or a recording with
+    /// `--robot sim` rehearses (commands checked, never sent); with
+    /// `--robot franka:HOST` every run moves the real arm once the user
+    /// confirms it on the page.
+    #[command(flatten)]
+    pub devices: DeviceArgs,
+    /// How long a rehearsal lasts, seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub rehearse_secs: f64,
 }
 
 /// At most this many roadmaps on one page.
@@ -109,17 +127,25 @@ pub fn run(a: &UiArgs) -> Result<()> {
         seed: a.seed,
         ..hal_panda::SimConfig::default()
     });
+    let render = RenderConfig {
+        boxes,
+        seed: a.seed,
+        ..RenderConfig::default()
+    };
+    let nodes: Vec<ImageState> = roadmaps[0]
+        .roadmap
+        .nodes()
+        .iter()
+        .map(|n| n.image.clone())
+        .collect();
+    let devices = devices(a, nodes, &render)?;
     let app = App::new(
         roadmaps,
         scene,
         WorldConfig {
             profile: a.sim_profile,
             sim,
-            render: RenderConfig {
-                boxes,
-                seed: a.seed,
-                ..RenderConfig::default()
-            },
+            render,
             start_node: a.start,
             check: a.check.into(),
             body_radii_px: a.body_radii_px.clone(),
@@ -127,6 +153,7 @@ pub fn run(a: &UiArgs) -> Result<()> {
             speed: a.speed,
             scene_path: a.scene.clone(),
         },
+        devices,
     )?;
     let server = Server::bind(app, SocketAddr::new(a.bind, a.port))?;
     let addr = server.addr()?;
@@ -140,6 +167,83 @@ pub fn run(a: &UiArgs) -> Result<()> {
     server.run(&crate::common::interrupt())?;
     println!("stopped; the arm is at rest");
     Ok(())
+}
+
+/// What the page sees and drives, from `--robot`, `--camera` and
+/// `--detector`; the rig's devices are opened on the page's worker thread.
+fn devices(a: &UiArgs, nodes: Vec<ImageState>, render: &RenderConfig) -> Result<Devices> {
+    let d: &DeviceArgs = &a.devices;
+    if !(0.0..=1.0).contains(&d.min_confidence) {
+        bail!("--min-confidence {} must lie in 0..1", d.min_confidence);
+    }
+    let n = nodes.first().map_or(0, ImageState::n_keypoints);
+    let tracker = TrackerConfig {
+        min_seen: TrackerConfig::default().min_seen.min(n),
+        ..TrackerConfig::default()
+    };
+    if d.is_sim() {
+        if d.camera != CameraSpec::SimRgb {
+            return Ok(Devices::Simulator);
+        }
+        let Some(detector) = &d.detector else {
+            bail!(
+                "--camera sim-rgb gives pictures: pass the keypoint detector with --detector MODEL.pt (`planner-app detector train`)"
+            );
+        };
+        return Ok(Devices::SimulatorVision(Vision {
+            detector: detector.clone(),
+            min_confidence: d.min_confidence,
+            track_states: Some(nodes),
+            tracker,
+            render: render.clone(),
+        }));
+    }
+    // A camera that does not watch the simulated arm only rehearses.
+    d.check_pairing(true)?;
+    let motion = match d.robot {
+        RobotSpec::Sim => {
+            if !(a.rehearse_secs.is_finite() && a.rehearse_secs > 0.0 && a.rehearse_secs <= 3600.0)
+            {
+                bail!("--rehearse-secs {} must lie in (0, 3600]", a.rehearse_secs);
+            }
+            Motion::Rehearsal {
+                secs: a.rehearse_secs,
+            }
+        }
+        RobotSpec::Franka(_) => Motion::Real,
+    };
+    let Some(model) = d.detector.clone() else {
+        bail!(
+            "--camera {} gives pictures: pass the keypoint detector that finds the arm's {n} keypoints in them with --detector MODEL.pt (docs/detector.md)",
+            d.camera
+        );
+    };
+    let latest = LatestFrame::new();
+    let tee = latest.clone();
+    let (camera, robot, min_confidence) = (d.camera.clone(), d.robot.clone(), d.min_confidence);
+    let open = Box::new(move || -> Result<RigDevices> {
+        let source = open_frames(&camera)?;
+        let size = source.info().image_size_px;
+        let detector = load_detector(&model, n, size)?;
+        let detecting = DetectingCamera::new(TeeFrames::new(source, tee), detector, min_confidence);
+        let tracked = TrackedCamera::new(detecting, Tracker::new(&nodes, tracker)?)?;
+        let robot = open_robot(&robot)?;
+        Ok(RigDevices {
+            robot,
+            camera: Box::new(tracked),
+        })
+    });
+    Ok(Devices::Rig(RigConfig {
+        robot: match motion {
+            Motion::Real => d.robot.to_string(),
+            Motion::Rehearsal { .. } => "rehearsal (no robot moves)".to_owned(),
+        },
+        camera: d.camera.to_string(),
+        motion,
+        live: matches!(d.camera, CameraSpec::RealSense(_)),
+        latest,
+        open,
+    }))
 }
 
 /// The world's boxes, checked.

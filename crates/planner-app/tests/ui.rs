@@ -35,8 +35,13 @@ impl Drop for Ui {
 
 fn start_ui(extra: &[&str]) -> Ui {
     let dir = tempfile::tempdir().expect("tempdir");
-    let d = |p: &str| dir.path().join(p).display().to_string();
     support::small_image_roadmap(dir.path());
+    serve_ui(dir, extra)
+}
+
+/// `planner-app ui` on the roadmap already in `dir`.
+fn serve_ui(dir: tempfile::TempDir, extra: &[&str]) -> Ui {
+    let d = |p: &str| dir.path().join(p).display().to_string();
     let mut child = Command::new(env!("CARGO_BIN_EXE_planner-app"))
         .args([
             "ui",
@@ -737,4 +742,197 @@ fn the_page_draws_plans_runs_and_stops_in_a_real_browser() {
             Err(s) => panic!("{e}\n(no screenshot: {s})"),
         }
     }
+}
+
+/// Renders `n` frames of the simulated arm at `node`'s joints (fresh
+/// noise in each) into `dir` as a recording, 0.1 s apart.
+fn record_node(roadmap: &Path, node: usize, n: usize, dir: &Path) -> Vec<[f64; 2]> {
+    let rm = lazy_prm::Roadmap::<kspace_types::Sample>::load(roadmap).expect("roadmap");
+    let sample = &rm.nodes()[node];
+    let q: Vec<f64> = sample.joints_rad.clone().expect("joints").into();
+    let mut sim = hal_panda::SimPanda::new(hal_panda::SimConfig::default()).expect("sim");
+    sim.set_moving_joints(&q).expect("placed");
+    let q_rad = sim.ground_truth().q_rad;
+    let renderer = hal_panda::render::Renderer::new(
+        hal_panda::default_camera(),
+        hal_panda::render::RenderConfig::default(),
+    )
+    .expect("renderer");
+    std::fs::create_dir_all(dir).expect("mkdir");
+    let mut times = String::from("file,t_secs\n");
+    for i in 0..n {
+        let frame = renderer.render(i as u64, 0.0, &q_rad, &[0.0; 7]);
+        let name = format!("{i:04}.png");
+        let mat = hal_panda::frame_to_bgr(&frame).expect("bgr");
+        let png = hal_panda::encode_image(".png", &mat).expect("png");
+        std::fs::write(dir.join(&name), png).expect("write");
+        times.push_str(&format!("{name},{:.3}\n", 0.1 * i as f64));
+    }
+    std::fs::write(dir.join("timestamps.csv"), times).expect("timestamps");
+    sample.image.points().collect()
+}
+
+/// The page on a recording seen through the shipped detector, with no
+/// robot that moves: it shows the recording's frames and what the
+/// detector finds in them, plans from there, and a run is a rehearsal
+/// whose commands are checked and logged, never sent; the simulator's
+/// shortcuts are refused with a reason.
+#[test]
+fn the_page_rehearses_on_a_recording_seen_through_the_detector() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let roadmap = support::small_image_roadmap(dir.path());
+    let frames = dir.path().join("frames");
+    let truth = record_node(&roadmap, 3, 80, &frames);
+    let detector =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/detector/panda-sim.pt");
+    let camera = format!("frames:{}", frames.display());
+    let ui = serve_ui(
+        dir,
+        &[
+            "--camera",
+            &camera,
+            "--detector",
+            &detector.display().to_string(),
+            "--rehearse-secs",
+            "1",
+        ],
+    );
+    let u = |p: &str| format!("{}{p}", ui.url);
+    let (controller, _page) = open_page(&ui.url);
+
+    let (_, info) = call("GET", &u("/api/info"), None, None);
+    assert_eq!(info["simulated"], false, "{info}");
+    assert_eq!(info["rehearsal"], true, "{info}");
+    assert!(info["confirm"].is_null(), "nothing real moves: {info}");
+    assert!(
+        info["camera"]
+            .as_str()
+            .is_some_and(|c| c.starts_with("frames:")),
+        "{info}"
+    );
+
+    // The frame on show is the recording's.
+    let resp = ureq::get(&u("/api/frame.jpg")).call().expect("a frame");
+    assert_eq!(resp.content_type(), "image/jpeg");
+
+    // The observed start is what the detector found, near the truth.
+    let (_, st) = call("GET", &u("/api/observed"), None, None);
+    assert_eq!(st["lost_sight"], false, "{st}");
+    let seen = st["observed"].as_array().expect("keypoints");
+    assert_eq!(seen.len(), truth.len());
+    for (p, t) in seen.iter().zip(&truth) {
+        let (x, y) = (p[0].as_f64().expect("x"), p[1].as_f64().expect("y"));
+        assert!((x - t[0]).hypot(y - t[1]) < 8.0, "{p} vs {t:?}");
+    }
+
+    // The simulator's shortcuts are refused, with a reason.
+    let (s, v) = call(
+        "POST",
+        &u("/api/place"),
+        Some(controller),
+        Some(r#"{"node": 5}"#),
+    );
+    assert_eq!(s, 422, "{v}");
+    assert!(
+        v["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("only the simulated arm")),
+        "{v}"
+    );
+    let (s, v) = call("POST", &u("/api/scene/detect"), Some(controller), None);
+    assert_eq!(s, 422, "{v}");
+
+    // Plan and rehearse.
+    let goal = goal_near(&ui.url, GOAL_AT);
+    let pick = json!({"x": goal[0], "y": goal[1]}).to_string();
+    let (s, v) = call("POST", &u("/api/goal"), Some(controller), Some(&pick));
+    assert_eq!(s, 200, "{v}");
+    let (s, v) = call("POST", &u("/api/plan"), Some(controller), Some("{}"));
+    assert_eq!(s, 200, "{v}");
+    let (s, v) = call("POST", &u("/api/run"), Some(controller), Some("{}"));
+    assert_eq!(s, 200, "{v}");
+    wait_for("the rehearsal to end", 60, || {
+        call("GET", &u("/api/state"), None, None).1["running"] == false
+    });
+    let (_, st) = call("GET", &u("/api/state"), None, None);
+    let last = &st["last_run"];
+    assert!(
+        last["failure"]
+            .as_str()
+            .is_some_and(|f| f.contains("rehearsal ended")),
+        "{last}"
+    );
+    assert_eq!(last["rehearsal"], true);
+    let (s, csv) = call("GET", &u("/api/run/log.csv"), None, None);
+    assert_eq!(s, 200);
+    assert!(csv.as_str().is_some_and(|c| c.lines().count() > 5), "{csv}");
+    let (_, r) = call("GET", &u("/api/robot"), None, None);
+    assert_eq!(r["at_rest"], true, "{r}");
+    assert_eq!(r["ground_truth"], false, "{r}");
+}
+
+/// The simulated arm seen through its rendered camera and the shipped
+/// detector: the observed start is the detector's, and a run servos on
+/// detected keypoints until stopped, leaving the arm at rest.
+#[test]
+fn the_page_sees_the_simulator_through_the_detector() {
+    let detector =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/detector/panda-sim.pt");
+    let ui = start_ui(&[
+        "--camera",
+        "sim-rgb",
+        "--detector",
+        &detector.display().to_string(),
+        "--speed",
+        "4",
+    ]);
+    let u = |p: &str| format!("{}{p}", ui.url);
+    let (controller, _page) = open_page(&ui.url);
+    let (_, info) = call("GET", &u("/api/info"), None, None);
+    assert_eq!(info["simulated"], true, "{info}");
+    assert!(
+        info["camera"]
+            .as_str()
+            .is_some_and(|c| c.contains("rendered camera")),
+        "{info}"
+    );
+    let roadmap = ui.dir.path().join("image.kspr");
+    let rm = lazy_prm::Roadmap::<kspace_types::Sample>::load(&roadmap).expect("roadmap");
+    let truth: Vec<[f64; 2]> = rm.nodes()[3].image.points().collect();
+    let (_, st) = call("GET", &u("/api/state"), None, None);
+    let seen = st["observed"].as_array().expect("keypoints");
+    let worst = seen
+        .iter()
+        .zip(&truth)
+        .map(|(p, t)| (p[0].as_f64().expect("x") - t[0]).hypot(p[1].as_f64().expect("y") - t[1]))
+        .fold(0.0, f64::max);
+    // The detector's, not the simulator's exact (0.5 px noise) keypoints.
+    assert!(worst < 8.0 && worst > 0.0, "worst keypoint {worst} px off");
+
+    let goal = goal_near(&ui.url, GOAL_AT);
+    let pick = json!({"x": goal[0], "y": goal[1]}).to_string();
+    assert_eq!(
+        call("POST", &u("/api/goal"), Some(controller), Some(&pick)).0,
+        200
+    );
+    let (s, v) = call("POST", &u("/api/plan"), Some(controller), Some("{}"));
+    assert_eq!(s, 200, "{v}");
+    let (s, v) = call("POST", &u("/api/run"), Some(controller), None);
+    assert_eq!(s, 200, "{v}");
+    // A few control steps on detected keypoints, then STOP.
+    std::thread::sleep(Duration::from_secs(3));
+    call("POST", &u("/api/stop"), Some(controller), None);
+    wait_for("the run to stop", 60, || {
+        call("GET", &u("/api/robot"), None, None).1["running"] == false
+    });
+    let (_, st) = call("GET", &u("/api/state"), None, None);
+    assert_eq!(
+        st["last_run"]["failure"], "stopped from the page",
+        "the run did not servo: {}",
+        st["last_run"]
+    );
+    let (_, csv) = call("GET", &u("/api/run/log.csv"), None, None);
+    assert!(csv.as_str().is_some_and(|c| c.lines().count() > 3), "{csv}");
+    let (_, r) = call("GET", &u("/api/robot"), None, None);
+    assert_eq!(r["at_rest"], true, "{r}");
 }

@@ -1,0 +1,264 @@
+//! The page on a rig, without HTTP and without hardware: a fake arm that
+//! records every command and a fake camera that sees a fixed pose. A real
+//! robot moves only once the run is confirmed; STOP ends the run with the
+//! robot stopped and its last command zero; the simulator's shortcuts
+//! (placing the arm, proposing obstacles) are refused with a reason.
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use kspace_study::roadmaps::AnyMetric;
+use kspace_types::{
+    DeviceError, ImageState, JointLimits, KeypointCamera, LatestFrame, Observation, Sample,
+    VelocityRobot,
+};
+use kspace_ui::{App, Devices, GoalPick, LoadedRoadmap, Motion, RigConfig, RigDevices, UiError};
+use lazy_prm::{BuildConfig, Roadmap};
+use metric_image::{ImageExactKnn, ImageMetric};
+
+/// What the fake arm was told.
+#[derive(Debug, Default)]
+struct Log {
+    targets: Vec<Vec<f64>>,
+    stops: usize,
+}
+
+struct FakeArm(Arc<Mutex<Log>>);
+
+impl VelocityRobot for FakeArm {
+    fn n_joints(&self) -> usize {
+        3
+    }
+    fn limits(&self) -> JointLimits {
+        JointLimits::velocity_only(vec![1.0; 3]).expect("limits")
+    }
+    fn set_velocity_target(&mut self, qdot: &[f64]) -> Result<(), DeviceError> {
+        self.0.lock().expect("the log").targets.push(qdot.to_vec());
+        Ok(())
+    }
+    fn advance(&mut self, d: f64) -> Result<(), DeviceError> {
+        // A real arm's clock: the run takes its time.
+        std::thread::sleep(Duration::from_secs_f64(d));
+        Ok(())
+    }
+    fn stop(&mut self) -> Result<(), DeviceError> {
+        let mut log = self.0.lock().expect("the log");
+        log.stops += 1;
+        log.targets.push(vec![0.0; 3]);
+        Ok(())
+    }
+}
+
+/// Sees the arm at `pose`, a frame every 1/30 s.
+struct FakeCamera {
+    pose: Vec<[f64; 2]>,
+    t: f64,
+}
+
+impl KeypointCamera for FakeCamera {
+    fn n_keypoints(&self) -> usize {
+        self.pose.len()
+    }
+    fn image_size_px(&self) -> [u32; 2] {
+        [640, 480]
+    }
+    fn capture(&mut self) -> Result<Observation, DeviceError> {
+        self.t += 1.0 / 30.0;
+        Ok(Observation {
+            t_secs: self.t,
+            keypoints_px: self.pose.iter().map(|&p| Some(p)).collect(),
+        })
+    }
+}
+
+/// Nine keypoints (the servo's default features), shifted by `i`.
+fn chain(i: usize) -> Vec<[f64; 2]> {
+    let x = 200.0 + 6.0 * i as f64;
+    (0..9)
+        .map(|k| [x + 20.0 * k as f64, 300.0 - 8.0 * k as f64])
+        .collect()
+}
+
+fn roadmap() -> LoadedRoadmap {
+    let nodes: Vec<Sample> = (0..40)
+        .map(|i| Sample::from(ImageState::new(&chain(i)).expect("state")))
+        .collect();
+    let rm = Roadmap::build(
+        nodes,
+        &ImageMetric,
+        &ImageExactKnn,
+        BuildConfig {
+            k: 5,
+            ..BuildConfig::default()
+        },
+    )
+    .expect("builds");
+    LoadedRoadmap {
+        name: "image (test)".into(),
+        roadmap: rm,
+        metric: AnyMetric::Image(ImageMetric),
+    }
+}
+
+fn world() -> kspace_ui::WorldConfig {
+    kspace_ui::WorldConfig {
+        profile: hal_panda::SimProfile::default(),
+        sim: hal_panda::SimConfig::default(),
+        render: hal_panda::render::RenderConfig::default(),
+        start_node: 0,
+        check: collision_polygon::CheckMode::Swept,
+        body_radii_px: Vec::new(),
+        servo: servo_adaptive::ServoConfig::default(),
+        speed: 1.0,
+        scene_path: None,
+    }
+}
+
+fn rig_app(motion: Motion, log: &Arc<Mutex<Log>>) -> Arc<App> {
+    let arm_log = Arc::clone(log);
+    let open = Box::new(move || {
+        Ok(RigDevices {
+            robot: Box::new(FakeArm(arm_log)),
+            camera: Box::new(FakeCamera {
+                pose: chain(2),
+                t: 0.0,
+            }),
+        })
+    });
+    let app = App::new(
+        vec![roadmap()],
+        None,
+        world(),
+        Devices::Rig(RigConfig {
+            robot: "fake arm".into(),
+            camera: "fake camera".into(),
+            motion,
+            live: false,
+            latest: LatestFrame::new(),
+            open,
+        }),
+    )
+    .expect("the page starts");
+    Arc::new(app)
+}
+
+fn wait_until(what: &str, secs: f64, mut f: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !f() {
+        assert!(
+            t0.elapsed().as_secs_f64() < secs,
+            "timed out waiting: {what}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_real_robot_moves_only_when_confirmed_and_stop_zeroes_it() {
+    let log = Arc::new(Mutex::new(Log::default()));
+    let app = rig_app(Motion::Real, &log);
+    let info = app.info();
+    assert_eq!(info["robot"], "fake arm");
+    assert_eq!(info["simulated"], false);
+    assert!(
+        info["confirm"]
+            .as_str()
+            .is_some_and(|c| c.contains("real robot")),
+        "{info}"
+    );
+    let (id, _) = app.join();
+    // The observed start is what the camera sees.
+    assert_eq!(app.state()["observed"], serde_json::json!(chain(2)));
+
+    // The simulator's shortcuts are refused with a reason.
+    let e = app.place(Some(id), 5).unwrap_err();
+    assert!(
+        matches!(&e, UiError::Refused(m) if m.contains("only the simulated arm")),
+        "{e}"
+    );
+    let e = app.detect().unwrap_err();
+    assert!(
+        matches!(&e, UiError::Refused(m) if m.contains("scene detect")),
+        "{e}"
+    );
+
+    app.set_goal(Some(id), &GoalPick::Node { node: 30 })
+        .expect("goal");
+    let plan = app.plan(Some(id), 0).expect("plans");
+    assert!(plan.waypoints.len() >= 2);
+
+    // Unconfirmed: refused, and the arm was sent nothing.
+    let e = app.start_run(Some(id), false).unwrap_err();
+    assert!(
+        matches!(&e, UiError::Refused(m) if m.contains("confirm")),
+        "{e}"
+    );
+    assert!(log.lock().expect("the log").targets.is_empty());
+
+    // Confirmed: it moves.
+    app.start_run(Some(id), true).expect("starts");
+    wait_until("a command", 10.0, || {
+        log.lock()
+            .expect("the log")
+            .targets
+            .iter()
+            .any(|t| t.iter().any(|v| *v != 0.0))
+    });
+    assert_eq!(app.robot()["running"], true);
+    app.stop();
+    wait_until("the run's end", 10.0, || app.state()["running"] == false);
+    {
+        let log = log.lock().expect("the log");
+        assert!(log.stops >= 1, "the arm was never stopped");
+        assert_eq!(log.targets.last(), Some(&vec![0.0; 3]), "the last command");
+    }
+    let r = app.robot();
+    assert_eq!(r["at_rest"], true, "{r}");
+    assert_eq!(r["ground_truth"], false);
+    let last = app.last_run().expect("a finished run");
+    assert_eq!(last.summary["failure"], "stopped from the page");
+    assert_eq!(last.summary["success"], false);
+    let outcome: serde_json::Value = serde_json::from_slice(&last.json).expect("json");
+    assert_eq!(outcome["robot"], "fake arm");
+    assert!(String::from_utf8_lossy(&last.csv).starts_with("t_secs,"));
+
+    // The server's shutdown stops the arm once more on the way out.
+    let before = log.lock().expect("the log").stops;
+    assert!(app.shutdown(Duration::from_secs(5)));
+    assert!(log.lock().expect("the log").stops > before);
+}
+
+#[test]
+fn a_rehearsal_never_commands_the_robot() {
+    let log = Arc::new(Mutex::new(Log::default()));
+    let app = rig_app(Motion::Rehearsal { secs: 1.0 }, &log);
+    assert!(app.info()["confirm"].is_null());
+    assert_eq!(app.info()["rehearsal"], true);
+    let (id, _) = app.join();
+    app.set_goal(Some(id), &GoalPick::Node { node: 30 })
+        .expect("goal");
+    app.plan(Some(id), 0).expect("plans");
+    app.start_run(Some(id), false)
+        .expect("a rehearsal needs no confirmation");
+    wait_until("the rehearsal's end", 20.0, || {
+        app.state()["running"] == false
+    });
+    let last = app.last_run().expect("a finished run");
+    assert!(
+        last.summary["failure"]
+            .as_str()
+            .is_some_and(|f| f.contains("rehearsal ended")),
+        "{}",
+        last.summary
+    );
+    // Steps were logged, commands computed, none sent: only stops.
+    assert!(String::from_utf8_lossy(&last.csv).lines().count() > 5);
+    assert!(
+        log.lock()
+            .expect("the log")
+            .targets
+            .iter()
+            .all(|t| t.iter().all(|v| *v == 0.0)),
+        "a rehearsal sent a command"
+    );
+}
