@@ -78,11 +78,7 @@ fn bench(c: &mut Criterion) {
         })
         .collect();
     for (name, scene) in scenes() {
-        for (kname, kernel) in [
-            ("auto", Kernel::Auto),
-            ("parry", Kernel::Parry),
-            ("direct", Kernel::Direct),
-        ] {
+        for (kname, kernel) in [("parry", Kernel::Parry), ("direct", Kernel::Direct)] {
             let checker = PolygonChecker::new(&scene, CheckMode::Swept)
                 .expect("valid")
                 .with_kernel(kernel);

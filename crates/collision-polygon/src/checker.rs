@@ -11,15 +11,10 @@ use crate::{CollisionError, Scene, Shape};
 /// Which geometry answers "how far is this region from that obstacle".
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum Kernel {
-    /// Per obstacle, the faster of the two below on the benchmark
-    /// (`docs/benchmarks.md`): parry2d for polygons, the direct closed form
-    /// (the disc's centre to the region, less the radius) for discs. Both
-    /// agree with an independent oracle (`tests/oracle.rs`).
-    #[default]
-    Auto,
     /// parry2d's GJK distance between the region (a point, a segment or a
     /// convex polygon) and each convex piece of the obstacle (a concave
     /// polygon's triangles; a disc exactly).
+    #[default]
     Parry,
     /// The crate's own predicates: segment-segment distances and
     /// point-in-polygon tests on the outline. Exact for these shapes too;
@@ -188,8 +183,7 @@ impl Inflated {
     /// the least distance; above `stop` when none is within).
     fn distance_by(&self, region: &[P2], kernel: Kernel, stop: Option<f64>) -> f64 {
         match (kernel, &self.geometry, &self.solid) {
-            (Kernel::Direct, Geometry::Circle { center, radius }, _)
-            | (Kernel::Auto, _, Solid::Disc { center, radius }) => {
+            (Kernel::Direct, Geometry::Circle { center, radius }, _) => {
                 (geometry::point_region_distance(*center, region) - radius).max(0.0)
             }
             (Kernel::Direct, Geometry::Polygon(poly), _) => geometry::region_distance(region, poly),
@@ -197,7 +191,7 @@ impl Inflated {
                 &Isometry::translation(center[0], center[1]),
                 &Ball::new(*radius),
             ),
-            (Kernel::Parry | Kernel::Auto, _, Solid::Pieces(pieces)) => {
+            (Kernel::Parry, _, Solid::Pieces(pieces)) => {
                 let probe = Probe::of(region);
                 let r = bbox_of(region);
                 let id = Isometry::identity();

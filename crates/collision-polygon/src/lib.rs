@@ -12,16 +12,14 @@
 //!   correspondence segments does.
 //!
 //! # Behaviour
-//! Distances come from parry2d ([`Kernel::Parry`]): GJK on `f64` between
-//! the tested region (a point, a chain segment, or the convex hull a
-//! segment sweeps) and each convex piece of the obstacle (a disc exactly; a
-//! concave polygon's triangles, so it is solid), so "within the margin"
-//! means the Minkowski sum of the obstacle and a disc of that radius, to
-//! GJK's tolerance. [`Kernel::Direct`] gives the same answers from the
-//! crate's own segment-segment and point-in-polygon predicates. The default,
-//! [`Kernel::Auto`], takes per obstacle the faster of the two on the
-//! benchmark: parry2d for polygons, the direct closed form for discs. The
-//! property tests hold every kernel against an independent oracle (dense
+//! Distances come from parry2d ([`Kernel::Parry`], the default): GJK on
+//! `f64` between the tested region (a point, a chain segment, or the convex
+//! hull a segment sweeps) and each convex piece of the obstacle (a disc
+//! exactly; a concave polygon's triangles, so it is solid), so "within the
+//! margin" means the Minkowski sum of the obstacle and a disc of that
+//! radius, to GJK's tolerance. [`Kernel::Direct`] gives the same answers
+//! from the crate's own segment-segment and point-in-polygon predicates;
+//! the property tests hold both against an independent oracle (dense
 //! sampling with a winding-number test) and against each other. Touching
 //! counts as collision.
 //!

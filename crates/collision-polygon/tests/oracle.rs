@@ -203,7 +203,7 @@ proptest! {
             .iter()
             .map(|&p| oracle(p, &shape))
             .fold(f64::INFINITY, f64::min);
-        for kernel in [Kernel::Auto, Kernel::Parry, Kernel::Direct] {
+        for kernel in [Kernel::Parry, Kernel::Direct] {
             let Some(c) = checker(&shape, margin, kernel) else { return Ok(()) };
             let s = state(&chain);
             let clearance = c.clearance_px(&s);
@@ -237,7 +237,7 @@ proptest! {
         } else {
             a.iter().zip(&moves).map(|(p, d)| [p[0] + d.0, p[1] + d.1]).collect()
         };
-        for kernel in [Kernel::Auto, Kernel::Parry, Kernel::Direct] {
+        for kernel in [Kernel::Parry, Kernel::Direct] {
             let Some(c) = checker(&shape, margin, kernel) else { return Ok(()) };
             if c.edge_clear(&state(&a), &state(&b)).expect("same length") {
                 for k in 0..=24 {
@@ -260,21 +260,16 @@ proptest! {
         margin in 0.0f64..30.0,
     ) {
         let b: Vec<P> = a.iter().zip(&moves).map(|(p, d)| [p[0] + d.0, p[1] + d.1]).collect();
-        let Some(direct) = checker(&shape, margin, Kernel::Direct) else {
+        let (Some(parry), Some(direct)) = (checker(&shape, margin, Kernel::Parry), checker(&shape, margin, Kernel::Direct)) else {
             return Ok(());
         };
-        let cd = direct.clearance_px(&state(&a));
-        let ed = direct.edge_clear(&state(&a), &state(&b)).expect("ok");
-        for kernel in [Kernel::Auto, Kernel::Parry] {
-            let other = checker(&shape, margin, kernel).expect("both kernels accept the shape");
-            let c = other.clearance_px(&state(&a));
-            prop_assert!((c - cd).abs() <= 1e-6 * (1.0 + cd), "clearance: {kernel:?} {c}, direct {cd}");
-            prop_assert_eq!(
-                other.edge_clear(&state(&a), &state(&b)).expect("ok"),
-                ed,
-                "{:?} and direct disagree on an edge", kernel
-            );
-        }
+        let (cp, cd) = (parry.clearance_px(&state(&a)), direct.clearance_px(&state(&a)));
+        prop_assert!((cp - cd).abs() <= 1e-6 * (1.0 + cd), "clearance: parry {cp}, direct {cd}");
+        prop_assert_eq!(
+            parry.edge_clear(&state(&a), &state(&b)).expect("ok"),
+            direct.edge_clear(&state(&a), &state(&b)).expect("ok"),
+            "the kernels disagree on an edge"
+        );
     }
 }
 
