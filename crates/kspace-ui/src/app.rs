@@ -8,7 +8,6 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
-use serde_json::{Value, json};
 use tokio::sync::broadcast;
 
 use collision_polygon::{
@@ -27,6 +26,10 @@ use lazy_prm::{Endpoint, PathStep, Roadmap};
 use metric_learned::TorchDetector;
 use servo_adaptive::{ServoConfig, StepLog};
 
+use crate::api::{
+    Control, Event, Goal, Info, Observed, Placed, Proposed, RoadmapInfo, Robot, RunSummary,
+    SceneSaved, Started, State, Stopping,
+};
 use crate::rig::{Motion, RigConfig, RigWorker, RunJob};
 
 /// How far from a click a dataset state's tool tip may lie for the click
@@ -172,7 +175,7 @@ pub struct PlanView {
 #[derive(Debug, Clone)]
 pub struct Finished {
     /// What the page shows.
-    pub summary: Value,
+    pub summary: RunSummary,
     /// The run's log, CSV (`run --log`'s columns).
     pub csv: Vec<u8>,
     /// The outcome, JSON (`run --json`'s fields).
@@ -439,9 +442,10 @@ impl App {
     }
 
     /// Sends `event` to every page.
-    fn broadcast(&self, event: &Value) {
+    fn broadcast(&self, event: &Event) {
         // No page listening is not an error.
-        let _ = self.events.send(Arc::from(event.to_string()));
+        let text = serde_json::to_string(event).unwrap_or_default();
+        let _ = self.events.send(Arc::from(text));
     }
 
     /// Every page's event stream (JSON texts).
@@ -496,19 +500,18 @@ impl App {
 
     /// A page joins: it controls the robot when no other page does.
     /// Returns its id and the hello event it gets first.
-    pub fn join(&self) -> (u64, Value) {
+    pub fn join(&self) -> (u64, Event) {
         let id = self.next_client.fetch_add(1, Ordering::SeqCst);
         let mut inner = self.lock();
         inner.pages += 1;
         if inner.controller.is_none() {
             inner.controller = Some(id);
         }
-        let hello = json!({
-            "type": "hello",
-            "client": id,
-            "controller": inner.controller,
-            "running": inner.run.is_some(),
-        });
+        let hello = Event::Hello {
+            client: id,
+            controller: inner.controller,
+            running: inner.run.is_some(),
+        };
         drop(inner);
         self.broadcast_status("a page joined");
         (id, hello)
@@ -536,7 +539,7 @@ impl App {
     ///
     /// # Errors
     /// [`UiError::Conflict`] when another page controls the robot.
-    pub fn take_control(&self, id: u64) -> Result<Value, UiError> {
+    pub fn take_control(&self, id: u64) -> Result<Control, UiError> {
         let mut inner = self.lock();
         match inner.controller {
             Some(c) if c != id => {
@@ -548,7 +551,7 @@ impl App {
         }
         drop(inner);
         self.broadcast_status("control taken");
-        Ok(json!({ "controller": id }))
+        Ok(Control { controller: id })
     }
 
     fn require_control(&self, inner: &Inner, id: Option<u64>) -> Result<(), UiError> {
@@ -594,13 +597,12 @@ impl App {
 
     fn broadcast_status(&self, message: &str) {
         let inner = self.lock();
-        let status = json!({
-            "type": "status",
-            "message": message,
-            "controller": inner.controller,
-            "pages": inner.pages,
-            "running": inner.run.is_some(),
-        });
+        let status = Event::Status {
+            message: message.to_owned(),
+            controller: inner.controller,
+            pages: inner.pages,
+            running: inner.run.is_some(),
+        };
         drop(inner);
         self.broadcast(&status);
     }
@@ -609,7 +611,7 @@ impl App {
 
     /// What the page needs once: image size, roadmaps, the dataset's
     /// coverage (every node's tool tip), limits, and what it drives.
-    pub fn info(&self) -> Value {
+    pub fn info(&self) -> Info {
         let (robot, camera, live, confirm, rehearsal) = match &self.eyes {
             Eyes::Sim { vision, .. } => (
                 "simulated Panda".to_owned(),
@@ -637,85 +639,98 @@ impl App {
                 matches!(w.motion, Motion::Rehearsal { .. }),
             ),
         };
-        json!({
-            "image_size": self.image_size,
-            "n_keypoints": self.n_keypoints,
-            "roadmaps": self.names.iter().zip(&self.metric_names)
-                .map(|(n, m)| json!({"name": n, "metric": m})).collect::<Vec<_>>(),
-            "coverage": self.coverage,
-            "goal_pick_radius_px": GOAL_PICK_RADIUS_PX,
-            "speed": self.world.speed,
-            "robot": robot,
-            "camera": camera,
-            "simulated": self.rig().is_none(),
-            "live": live,
-            "confirm": confirm,
-            "rehearsal": rehearsal,
-            "scene_path": self.world.scene_path.as_ref().map(|p| p.display().to_string()),
-        })
+        Info {
+            image_size: self.image_size,
+            n_keypoints: self.n_keypoints,
+            roadmaps: self
+                .names
+                .iter()
+                .zip(&self.metric_names)
+                .map(|(n, m)| RoadmapInfo {
+                    name: n.clone(),
+                    metric: m.clone(),
+                })
+                .collect(),
+            coverage: self.coverage.clone(),
+            goal_pick_radius_px: GOAL_PICK_RADIUS_PX,
+            speed: self.world.speed,
+            robot,
+            camera,
+            simulated: self.rig().is_none(),
+            live,
+            confirm,
+            rehearsal,
+            scene_path: self
+                .world
+                .scene_path
+                .as_ref()
+                .map(|p| p.display().to_string()),
+        }
     }
 
     /// What the camera sees of the arm now (a live camera's latest complete
     /// view between runs): the small part of [`App::state`] a page polls.
-    pub fn observed(&self) -> Value {
-        let mut v = self.state();
-        let keep = [
-            "observed",
-            "lost_sight",
-            "missing",
-            "camera_error",
-            "running",
-        ];
-        if let Some(map) = v.as_object_mut() {
-            map.retain(|k, _| keep.contains(&k.as_str()));
-        }
-        v
-    }
-
-    /// The state of everything the page draws: the observed keypoints,
-    /// the goal, the plan, the run, the last run's summary.
-    pub fn state(&self) -> Value {
+    pub fn observed(&self) -> Observed {
         let seen = self.rig().map(RigWorker::seen);
         let inner = self.lock();
-        let goal = inner.goal.and_then(|g| self.node_points(g).map(|p| (g, p)));
+        Self::observed_of(&inner, seen)
+    }
+
+    fn observed_of(inner: &Inner, seen: Option<crate::rig::Seen>) -> Observed {
         // A live camera's latest complete view, between runs.
         let observed = match &seen {
             Some(s) if inner.run.is_none() => s.state.as_ref().unwrap_or(&inner.observed),
             _ => &inner.observed,
         };
+        Observed {
+            observed: observed.points().collect(),
+            lost_sight: inner.lost_sight,
+            missing: seen.as_ref().map(|s| s.missing.clone()),
+            camera_error: seen.and_then(|s| s.error),
+            running: inner.run.is_some(),
+        }
+    }
+
+    /// The state of everything the page draws: the observed keypoints,
+    /// the goal, the plan, the run, the last run's summary.
+    pub fn state(&self) -> State {
+        let seen = self.rig().map(RigWorker::seen);
+        let inner = self.lock();
+        let goal = inner.goal.and_then(|g| {
+            self.node_points(g)
+                .map(|keypoints| Goal { node: g, keypoints })
+        });
+        let seen = Self::observed_of(&inner, seen);
         let current = !inner.lost_sight
             && inner.plan.as_ref().is_some_and(|p| match self.rig() {
                 None => p.from == inner.observed,
-                Some(_) => max_deviation(&p.from, observed) <= RIG_START_TOLERANCE_PX,
+                Some(_) => ImageState::new(&seen.observed)
+                    .is_ok_and(|o| max_deviation(&p.from, &o) <= RIG_START_TOLERANCE_PX),
             });
-        json!({
-            "observed": observed.points().collect::<Vec<_>>(),
-            "lost_sight": inner.lost_sight,
-            "missing": seen.as_ref().map(|s| s.missing.clone()),
-            "camera_error": seen.as_ref().and_then(|s| s.error.clone()),
-            "goal": goal.as_ref().map(|(g, p)| json!({"node": g, "keypoints": p})),
-            "plan": inner.plan,
-            "plan_is_current": current,
-            "running": inner.run.is_some(),
-            "controller": inner.controller,
-            "last_run": inner.last_run.as_ref().map(|r| r.summary.clone()),
-        })
+        State {
+            seen,
+            goal,
+            plan: inner.plan.clone(),
+            plan_is_current: current,
+            controller: inner.controller,
+            last_run: inner.last_run.as_ref().map(|r| r.summary.clone()),
+        }
     }
 
     /// The robot: running, and its joint velocities (on the simulator its
     /// true ones, ground truth; on a rig the last commanded ones, zero once
     /// stopped).
-    pub fn robot(&self) -> Value {
+    pub fn robot(&self) -> Robot {
         let inner = self.lock();
         let peak = inner.qdot_rad_s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let name = self.rig().map_or("simulated Panda", |w| w.robot.as_str());
-        json!({
-            "robot": name,
-            "running": inner.run.is_some(),
-            "qdot_rad_s": inner.qdot_rad_s,
-            "at_rest": inner.run.is_none() && peak < 1e-6,
-            "ground_truth": self.rig().is_none(),
-        })
+        Robot {
+            robot: name.to_owned(),
+            running: inner.run.is_some(),
+            qdot_rad_s: inner.qdot_rad_s.clone(),
+            at_rest: inner.run.is_none() && peak < 1e-6,
+            ground_truth: self.rig().is_none(),
+        }
     }
 
     fn node_points(&self, node: usize) -> Option<Vec<[f64; 2]>> {
@@ -774,7 +789,7 @@ impl App {
     /// [`UiError::BadInput`] for a malformed scene or one for another image
     /// size (the scene in use is kept); [`UiError::Conflict`] when this
     /// page does not control the robot or a run is in progress.
-    pub fn put_scene(&self, client: Option<u64>, text: &str) -> Result<Value, UiError> {
+    pub fn put_scene(&self, client: Option<u64>, text: &str) -> Result<SceneSaved, UiError> {
         let scene = Scene::from_json(text)
             .map_err(|e| UiError::BadInput(format!("the scene was not changed: {e}")))?;
         if scene.image_size != self.image_size {
@@ -798,8 +813,11 @@ impl App {
         inner.scene = scene;
         inner.plan = None;
         drop(inner);
-        self.broadcast(&json!({"type": "scene"}));
-        Ok(json!({"obstacles": n, "saved_to": saved}))
+        self.broadcast(&Event::Scene);
+        Ok(SceneSaved {
+            obstacles: n,
+            saved_to: saved,
+        })
     }
 
     /// Obstacles the camera sees now: the frame against the same frame of
@@ -808,7 +826,7 @@ impl App {
     ///
     /// # Errors
     /// When detection fails.
-    pub fn detect(&self) -> Result<Value, UiError> {
+    pub fn detect(&self) -> Result<Proposed, UiError> {
         let Eyes::Sim {
             renderer, empty, ..
         } = &self.eyes
@@ -833,7 +851,7 @@ impl App {
             &DetectConfig::default(),
         )
         .map_err(internal)?;
-        Ok(json!({ "obstacles": obstacles }))
+        Ok(Proposed { obstacles })
     }
 
     /// Picks the goal: `node` itself, or the node of the first roadmap
@@ -844,7 +862,7 @@ impl App {
     /// [`GOAL_PICK_RADIUS_PX`] from every tool tip (outside the dataset's
     /// coverage) or a node that does not exist; [`UiError::Conflict`] from
     /// a watching page.
-    pub fn set_goal(&self, client: Option<u64>, pick: &GoalPick) -> Result<Value, UiError> {
+    pub fn set_goal(&self, client: Option<u64>, pick: &GoalPick) -> Result<Goal, UiError> {
         let node = match pick {
             GoalPick::Node { node } => {
                 if *node >= self.coverage.len() {
@@ -881,9 +899,9 @@ impl App {
         self.require_control(&inner, client)?;
         inner.goal = Some(node);
         drop(inner);
-        self.broadcast(&json!({"type": "goal"}));
-        let points = self.node_points(node);
-        Ok(json!({"node": node, "keypoints": points}))
+        self.broadcast(&Event::Goal);
+        let keypoints = self.node_points(node).unwrap_or_default();
+        Ok(Goal { node, keypoints })
     }
 
     /// Places the simulated arm at `node`'s recorded joints (the
@@ -892,7 +910,7 @@ impl App {
     /// # Errors
     /// A node without joints or out of range; a watching page; a run in
     /// progress.
-    pub fn place(&self, client: Option<u64>, node: usize) -> Result<Value, UiError> {
+    pub fn place(&self, client: Option<u64>, node: usize) -> Result<Placed, UiError> {
         if let Some(w) = self.rig() {
             return Err(UiError::Refused(format!(
                 "the page places only the simulated arm: move {} there yourself (in Desk's guiding mode, say); the page plans from where the camera sees it",
@@ -929,8 +947,8 @@ impl App {
         inner.lost_sight = false;
         inner.plan = None;
         drop(inner);
-        self.broadcast(&json!({"type": "moved"}));
-        Ok(json!({"placed_at": node}))
+        self.broadcast(&Event::Moved);
+        Ok(Placed { placed_at: node })
     }
 
     /// Plans from the arm's observed state to the goal on roadmap
@@ -1040,7 +1058,7 @@ impl App {
         Self::require_idle(&inner)?;
         inner.plan = Some(view.clone());
         drop(inner);
-        self.broadcast(&json!({"type": "plan"}));
+        self.broadcast(&Event::Plan);
         Ok(view)
     }
 
@@ -1057,7 +1075,7 @@ impl App {
         self: &Arc<Self>,
         client: Option<u64>,
         confirmed: bool,
-    ) -> Result<Value, UiError> {
+    ) -> Result<Started, UiError> {
         if let Some(w) = self.rig() {
             {
                 let inner = self.lock();
@@ -1123,8 +1141,11 @@ impl App {
         inner.run = Some(Running { interrupt, thread });
         drop(inner);
         self.broadcast_status("running");
-        self.broadcast(&json!({"type": "run_start", "waypoints": n}));
-        Ok(json!({"started": true, "waypoints": n}))
+        self.broadcast(&Event::RunStart { waypoints: n });
+        Ok(Started {
+            started: true,
+            waypoints: n,
+        })
     }
 
     /// Queues the run on the rig's worker: steps paced in real time when
@@ -1170,16 +1191,15 @@ impl App {
     }
 
     fn broadcast_step(&self, step: &StepLog, n_waypoints: usize) {
-        self.broadcast(&json!({
-            "type": "step",
-            "t": step.t_secs,
-            "waypoint": step.waypoint,
-            "n_waypoints": n_waypoints,
-            "error_px": finite(step.error_px),
-            "ee_error_px": finite(step.ee_error_px),
-            "qdot": step.qdot_rad_s,
-            "keypoints": step.state.points().collect::<Vec<_>>(),
-        }));
+        self.broadcast(&Event::Step {
+            t: step.t_secs,
+            waypoint: step.waypoint,
+            n_waypoints,
+            error_px: finite(step.error_px),
+            ee_error_px: finite(step.ee_error_px),
+            qdot: step.qdot_rad_s.clone(),
+            keypoints: step.state.points().collect(),
+        });
     }
 
     /// A rig run ended and its robot was stopped (or stopping failed).
@@ -1210,17 +1230,18 @@ impl App {
                     outcome.failure.clone()
                 };
                 let last = run.log.steps.last();
-                let summary = json!({
-                    "success": outcome.success && !stopped,
-                    "failure": failure,
-                    "rehearsal": rehearsal.is_some(),
-                    "final_error_px": last.and_then(|s| finite(s.error_px)),
-                    "waypoints_reached": outcome.waypoints_reached,
-                    "waypoints": outcome.waypoints,
-                    "execution_secs": outcome.metrics.execution_secs,
-                    "held_frames": outcome.held_frames,
-                    "at_rest": true,
-                });
+                let summary = RunSummary {
+                    success: outcome.success && !stopped,
+                    failure,
+                    rehearsal: rehearsal.is_some(),
+                    final_error_px: last.and_then(|s| finite(s.error_px)),
+                    waypoints_reached: Some(outcome.waypoints_reached),
+                    waypoints: Some(outcome.waypoints),
+                    execution_secs: Some(outcome.metrics.execution_secs),
+                    held_frames: Some(outcome.held_frames),
+                    at_rest: true,
+                    ..RunSummary::default()
+                };
                 let csv = csv_bytes(&run.log, None).unwrap_or_default();
                 let json = serde_json::to_vec_pretty(&outcome).unwrap_or_default();
                 if let Some(s) = last {
@@ -1229,7 +1250,10 @@ impl App {
                 (summary.clone(), Some(Finished { summary, csv, json }), true)
             }
             Err(e) => (
-                json!({"success": false, "failure": format!("{e:#}"), "at_rest": false}),
+                RunSummary {
+                    failure: Some(format!("{e:#}")),
+                    ..RunSummary::default()
+                },
                 None,
                 false,
             ),
@@ -1243,7 +1267,7 @@ impl App {
             inner.last_run = Some(f);
         }
         drop(inner);
-        self.broadcast(&json!({"type": "run_end", "summary": summary}));
+        self.broadcast(&Event::RunEnd { summary });
         self.broadcast_status("the run ended");
     }
 
@@ -1317,19 +1341,21 @@ impl App {
                 } else {
                     o.failure.clone()
                 };
-                let summary = json!({
-                    "success": o.success && !stopped,
-                    "failure": failure,
-                    "final_error_px": finite(o.final_error_px),
-                    "waypoints_reached": o.waypoints_reached,
-                    "waypoints": o.waypoints,
-                    "execution_secs": o.metrics.execution_secs,
-                    "min_clearance_m": finite(o.min_clearance_m),
-                    "nearest": o.nearest,
-                    "collided": o.collided,
-                    "final_qdot_rad_s": o.final_qdot_rad_s,
-                    "at_rest": peak < 1e-6,
-                });
+                let summary = RunSummary {
+                    success: o.success && !stopped,
+                    failure,
+                    rehearsal: false,
+                    final_error_px: finite(o.final_error_px),
+                    waypoints_reached: Some(o.waypoints_reached),
+                    waypoints: Some(o.waypoints),
+                    execution_secs: Some(o.metrics.execution_secs),
+                    held_frames: None,
+                    min_clearance_m: finite(o.min_clearance_m),
+                    nearest: Some(o.nearest.clone()),
+                    collided: Some(o.collided),
+                    final_qdot_rad_s: Some(o.final_qdot_rad_s.clone()),
+                    at_rest: peak < 1e-6,
+                };
                 let csv = csv_bytes(&o.log, Some(&o.true_joints_rad)).unwrap_or_default();
                 let json = serde_json::to_vec_pretty(&o).unwrap_or_default();
                 let q: Vec<f64> = moving.iter().map(|&j| o.final_q_rad[j]).collect();
@@ -1340,7 +1366,11 @@ impl App {
                 )
             }
             Err(e) => (
-                json!({"success": false, "failure": format!("the run could not start: {e:#}"), "at_rest": true}),
+                RunSummary {
+                    failure: Some(format!("the run could not start: {e:#}")),
+                    at_rest: true,
+                    ..RunSummary::default()
+                },
                 None,
                 None,
             ),
@@ -1374,20 +1404,26 @@ impl App {
             inner.last_run = Some(f);
         }
         drop(inner);
-        self.broadcast(&json!({"type": "run_end", "summary": summary}));
+        self.broadcast(&Event::RunEnd { summary });
         self.broadcast_status("the run ended");
     }
 
     /// Stops the run in progress at its next control step (any page may:
     /// stopping is always safe).
-    pub fn stop(&self) -> Value {
+    pub fn stop(&self) -> Stopping {
         let inner = self.lock();
         match &inner.run {
             Some(r) => {
                 r.interrupt.trigger();
-                json!({"stopping": true})
+                Stopping {
+                    stopping: true,
+                    message: None,
+                }
             }
-            None => json!({"stopping": false, "message": "nothing is running; the arm is at rest"}),
+            None => Stopping {
+                stopping: false,
+                message: Some("nothing is running; the arm is at rest".into()),
+            },
         }
     }
 

@@ -32,11 +32,11 @@ use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use futures_util::Stream;
-use serde::Deserialize;
 use serde::de::DeserializeOwned;
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
 use tokio::sync::broadcast::error::RecvError;
 
+use crate::api::ErrorAnswer;
 use crate::app::{App, GoalPick, UiError};
 
 const INDEX: &str = include_str!("../assets/index.html");
@@ -104,7 +104,7 @@ fn page(body: &'static str, kind: &'static str) -> Response {
         .into_response()
 }
 
-fn json_ok(v: Value) -> Response {
+fn json_ok<T: Serialize>(v: T) -> Response {
     (StatusCode::OK, axum::Json(v)).into_response()
 }
 
@@ -115,10 +115,13 @@ fn error(e: &UiError) -> Response {
         UiError::Conflict(_) => StatusCode::CONFLICT,
         UiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
     };
-    (status, axum::Json(json!({ "error": e.message() }))).into_response()
+    let answer = ErrorAnswer {
+        error: e.message().to_owned(),
+    };
+    (status, axum::Json(answer)).into_response()
 }
 
-fn reply(r: Result<Value, UiError>) -> Response {
+fn reply<T: Serialize>(r: Result<T, UiError>) -> Response {
     r.map_or_else(|e| error(&e), json_ok)
 }
 
@@ -162,7 +165,11 @@ async fn events(State(app): State<Arc<App>>) -> Sse<impl Stream<Item = Result<Ev
         id,
     };
     let stream = futures_util::stream::unfold(
-        (Some(hello.to_string()), rx, seat),
+        (
+            Some(serde_json::to_string(&hello).unwrap_or_default()),
+            rx,
+            seat,
+        ),
         |(first, mut rx, seat)| async move {
             if let Some(h) = first {
                 return Some((Ok(Event::default().data(h)), (None, rx, seat)));
@@ -255,8 +262,7 @@ async fn plan(State(app): State<Arc<App>>, h: HeaderMap, text: String) -> Respon
             } else {
                 body(&text)?
             };
-            let view = app.plan(id, b.roadmap)?;
-            serde_json::to_value(view).map_err(|e| UiError::Internal(e.to_string()))
+            app.plan(id, b.roadmap)
         })
         .await,
     )

@@ -26,6 +26,7 @@
 //!
 //! [`app::App`] is the state behind the API, usable without HTTP.
 
+pub mod api;
 pub mod app;
 mod http;
 pub mod rig;

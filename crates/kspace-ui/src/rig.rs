@@ -287,43 +287,25 @@ fn work(
 }
 
 fn drive(dev: &mut RigDevices, job: &mut RunJob, motion: Motion) -> anyhow::Result<RigRun> {
+    let (robot, dry_run_secs): (Box<dyn VelocityRobot + '_>, _) = match motion {
+        Motion::Real => (Box::new(&mut dev.robot), None),
+        Motion::Rehearsal { secs } => (Box::new(DryRun::new(&mut dev.robot)), Some(secs)),
+    };
+    let mut rig = Interruptible::new(
+        Rig {
+            robot,
+            camera: &mut dev.camera,
+        },
+        job.interrupt.clone(),
+    );
     let on_step = &mut job.on_step;
-    match motion {
-        Motion::Real => {
-            let mut rig = Interruptible::new(
-                Rig {
-                    robot: &mut dev.robot,
-                    camera: &mut dev.camera,
-                },
-                job.interrupt.clone(),
-            );
-            follow_on_rig(
-                &mut rig,
-                &job.path,
-                &job.checker,
-                Controller::Servo,
-                &job.cfg,
-                None,
-                &mut |s| on_step(s),
-            )
-        }
-        Motion::Rehearsal { secs } => {
-            let mut rig = Interruptible::new(
-                Rig {
-                    robot: DryRun::new(&mut dev.robot),
-                    camera: &mut dev.camera,
-                },
-                job.interrupt.clone(),
-            );
-            follow_on_rig(
-                &mut rig,
-                &job.path,
-                &job.checker,
-                Controller::Servo,
-                &job.cfg,
-                Some(secs),
-                &mut |s| on_step(s),
-            )
-        }
-    }
+    follow_on_rig(
+        &mut rig,
+        &job.path,
+        &job.checker,
+        Controller::Servo,
+        &job.cfg,
+        dry_run_secs,
+        &mut |s| on_step(s),
+    )
 }

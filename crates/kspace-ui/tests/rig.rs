@@ -158,17 +158,17 @@ fn a_real_robot_moves_only_when_confirmed_and_stop_zeroes_it() {
     let log = Arc::new(Mutex::new(Log::default()));
     let app = rig_app(Motion::Real, &log);
     let info = app.info();
-    assert_eq!(info["robot"], "fake arm");
-    assert_eq!(info["simulated"], false);
+    assert_eq!(info.robot, "fake arm");
+    assert!(!info.simulated);
     assert!(
-        info["confirm"]
-            .as_str()
+        info.confirm
+            .as_deref()
             .is_some_and(|c| c.contains("real robot")),
-        "{info}"
+        "{info:?}"
     );
     let (id, _) = app.join();
     // The observed start is what the camera sees.
-    assert_eq!(app.state()["observed"], serde_json::json!(chain(2)));
+    assert_eq!(app.state().seen.observed, chain(2));
 
     // The simulator's shortcuts are refused with a reason.
     let e = app.place(Some(id), 5).unwrap_err();
@@ -204,20 +204,23 @@ fn a_real_robot_moves_only_when_confirmed_and_stop_zeroes_it() {
             .iter()
             .any(|t| t.iter().any(|v| *v != 0.0))
     });
-    assert_eq!(app.robot()["running"], true);
+    assert!(app.robot().running);
     app.stop();
-    wait_until("the run's end", 10.0, || app.state()["running"] == false);
+    wait_until("the run's end", 10.0, || !app.state().seen.running);
     {
         let log = log.lock().expect("the log");
         assert!(log.stops >= 1, "the arm was never stopped");
         assert_eq!(log.targets.last(), Some(&vec![0.0; 3]), "the last command");
     }
     let r = app.robot();
-    assert_eq!(r["at_rest"], true, "{r}");
-    assert_eq!(r["ground_truth"], false);
+    assert!(r.at_rest, "{r:?}");
+    assert!(!r.ground_truth);
     let last = app.last_run().expect("a finished run");
-    assert_eq!(last.summary["failure"], "stopped from the page");
-    assert_eq!(last.summary["success"], false);
+    assert_eq!(
+        last.summary.failure.as_deref(),
+        Some("stopped from the page")
+    );
+    assert!(!last.summary.success);
     let outcome: serde_json::Value = serde_json::from_slice(&last.json).expect("json");
     assert_eq!(outcome["robot"], "fake arm");
     assert!(String::from_utf8_lossy(&last.csv).starts_with("t_secs,"));
@@ -232,23 +235,22 @@ fn a_real_robot_moves_only_when_confirmed_and_stop_zeroes_it() {
 fn a_rehearsal_never_commands_the_robot() {
     let log = Arc::new(Mutex::new(Log::default()));
     let app = rig_app(Motion::Rehearsal { secs: 1.0 }, &log);
-    assert!(app.info()["confirm"].is_null());
-    assert_eq!(app.info()["rehearsal"], true);
+    assert!(app.info().confirm.is_none());
+    assert!(app.info().rehearsal);
     let (id, _) = app.join();
     app.set_goal(Some(id), &GoalPick::Node { node: 30 })
         .expect("goal");
     app.plan(Some(id), 0).expect("plans");
     app.start_run(Some(id), false)
         .expect("a rehearsal needs no confirmation");
-    wait_until("the rehearsal's end", 20.0, || {
-        app.state()["running"] == false
-    });
+    wait_until("the rehearsal's end", 20.0, || !app.state().seen.running);
     let last = app.last_run().expect("a finished run");
     assert!(
-        last.summary["failure"]
-            .as_str()
+        last.summary
+            .failure
+            .as_deref()
             .is_some_and(|f| f.contains("rehearsal ended")),
-        "{}",
+        "{:?}",
         last.summary
     );
     // Steps were logged, commands computed, none sent: only stops.

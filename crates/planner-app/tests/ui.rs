@@ -744,6 +744,22 @@ fn the_page_draws_plans_runs_and_stops_in_a_real_browser() {
     }
 }
 
+/// Picks the goal near [`GOAL_AT`], plans and starts a run, from the
+/// controlling page.
+fn goal_plan_run(url: &str, controller: u64) {
+    let u = |p: &str| format!("{url}{p}");
+    let goal = goal_near(url, GOAL_AT);
+    let pick = json!({"x": goal[0], "y": goal[1]}).to_string();
+    for (route, body) in [
+        ("/api/goal", pick.as_str()),
+        ("/api/plan", "{}"),
+        ("/api/run", "{}"),
+    ] {
+        let (s, v) = call("POST", &u(route), Some(controller), Some(body));
+        assert_eq!(s, 200, "{route}: {v}");
+    }
+}
+
 /// Renders `n` frames of the simulated arm at `node`'s joints (fresh
 /// noise in each) into `dir` as a recording, 0.1 s apart.
 fn record_node(roadmap: &Path, node: usize, n: usize, dir: &Path) -> Vec<[f64; 2]> {
@@ -843,14 +859,7 @@ fn the_page_rehearses_on_a_recording_seen_through_the_detector() {
     assert_eq!(s, 422, "{v}");
 
     // Plan and rehearse.
-    let goal = goal_near(&ui.url, GOAL_AT);
-    let pick = json!({"x": goal[0], "y": goal[1]}).to_string();
-    let (s, v) = call("POST", &u("/api/goal"), Some(controller), Some(&pick));
-    assert_eq!(s, 200, "{v}");
-    let (s, v) = call("POST", &u("/api/plan"), Some(controller), Some("{}"));
-    assert_eq!(s, 200, "{v}");
-    let (s, v) = call("POST", &u("/api/run"), Some(controller), Some("{}"));
-    assert_eq!(s, 200, "{v}");
+    goal_plan_run(&ui.url, controller);
     wait_for("the rehearsal to end", 60, || {
         call("GET", &u("/api/state"), None, None).1["running"] == false
     });
@@ -909,16 +918,7 @@ fn the_page_sees_the_simulator_through_the_detector() {
     // The detector's, not the simulator's exact (0.5 px noise) keypoints.
     assert!(worst < 8.0 && worst > 0.0, "worst keypoint {worst} px off");
 
-    let goal = goal_near(&ui.url, GOAL_AT);
-    let pick = json!({"x": goal[0], "y": goal[1]}).to_string();
-    assert_eq!(
-        call("POST", &u("/api/goal"), Some(controller), Some(&pick)).0,
-        200
-    );
-    let (s, v) = call("POST", &u("/api/plan"), Some(controller), Some("{}"));
-    assert_eq!(s, 200, "{v}");
-    let (s, v) = call("POST", &u("/api/run"), Some(controller), None);
-    assert_eq!(s, 200, "{v}");
+    goal_plan_run(&ui.url, controller);
     // A few control steps on detected keypoints, then STOP.
     std::thread::sleep(Duration::from_secs(3));
     call("POST", &u("/api/stop"), Some(controller), None);
