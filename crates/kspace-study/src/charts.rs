@@ -1,6 +1,7 @@
 //! Charts as charts (plotters, drawn into an RGB buffer; the caller
 //! encodes it): Fig. 5's edge joint displacement per roadmap
-//! ([`fig5`]) and a run's error over time ([`run_error`]). No OpenCV here.
+//! ([`fig5`]), a run's error over time ([`run_error`]) and roadmap build
+//! and query times against the node count ([`scaling`]). No OpenCV here.
 //!
 //! Text uses DejaVu Sans Mono, embedded (`assets/`, its licence beside it).
 
@@ -229,6 +230,155 @@ pub fn run_error(log: &RunLog, title: &str, width: u32, height: u32) -> Result<C
     )
 }
 
+/// One roadmap size of the scale benchmark (`examples/scale.rs`).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+pub struct ScalePoint {
+    /// Nodes.
+    pub nodes: f64,
+    /// Building the roadmap (k-nearest and landmarks), seconds.
+    pub build_s: f64,
+    /// Mean query that found a path, milliseconds.
+    pub query_found_ms: f64,
+    /// Mean query that proved no path, milliseconds.
+    pub query_blocked_ms: f64,
+}
+
+/// Build and query times against the node count, both axes logarithmic,
+/// all in milliseconds, with a line of slope one (time in proportion to
+/// the nodes) through the first build for comparison.
+///
+/// # Errors
+/// A size out of range, fewer than two points, or a value that is not
+/// positive and finite.
+pub fn scaling(points: &[ScalePoint], title: &str, width: u32, height: u32) -> Result<Chart> {
+    font()?;
+    if points.len() < 2 {
+        return Err(anyhow!("a scaling chart needs two sizes or more"));
+    }
+    let values = points.iter().flat_map(|p| {
+        [
+            p.nodes,
+            p.build_s * 1e3,
+            p.query_found_ms,
+            p.query_blocked_ms,
+        ]
+    });
+    if values.clone().any(|v| !(v.is_finite() && v > 0.0)) {
+        return Err(anyhow!("every node count and time must be positive"));
+    }
+    if !(64..=8192).contains(&width) || !(64..=8192).contains(&height) {
+        return Err(anyhow!(
+            "a chart of {width}x{height} px: each side must lie in 64..=8192"
+        ));
+    }
+    let (x_lo, x_hi) = bounds(points.iter().map(|p| p.nodes));
+    let (y_lo, y_hi) = bounds(
+        points
+            .iter()
+            .flat_map(|p| [p.build_s * 1e3, p.query_found_ms, p.query_blocked_ms]),
+    );
+    let mut rgb = vec![255u8; width as usize * height as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, (FONT, 17))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(60)
+            .margin_right(36)
+            .build_cartesian_2d((x_lo..x_hi).log_scale(), (y_lo..y_hi).log_scale())
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("roadmap nodes")
+            .y_desc("milliseconds")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| {
+                if *v >= 1.0 {
+                    format!("{v:.0}")
+                } else {
+                    format!("{v}")
+                }
+            })
+            .label_style((FONT, 12))
+            .axis_desc_style((FONT, 13))
+            .draw()
+            .map_err(err)?;
+        let first = &points[0];
+        let proportional: Vec<(f64, f64)> = [x_lo, x_hi]
+            .iter()
+            .map(|&n| (n, first.build_s * 1e3 * n / first.nodes))
+            .collect();
+        let line = |label: &str, colour: RGBColor, points: Vec<(f64, f64)>| Line {
+            label: Some(label.to_owned()),
+            colour,
+            width: 2,
+            points,
+        };
+        let measured = [
+            line(
+                "build (k-nearest, landmarks)",
+                COLOURS[1],
+                points.iter().map(|p| (p.nodes, p.build_s * 1e3)).collect(),
+            ),
+            line(
+                "query, path found (mean)",
+                COLOURS[0],
+                points.iter().map(|p| (p.nodes, p.query_found_ms)).collect(),
+            ),
+            line(
+                "query, no path (mean)",
+                COLOURS[2],
+                points
+                    .iter()
+                    .map(|p| (p.nodes, p.query_blocked_ms))
+                    .collect(),
+            ),
+        ];
+        let reference = line("in proportion to the nodes", COLOURS[3], proportional);
+        for (l, marked) in measured
+            .into_iter()
+            .map(|l| (l, true))
+            .chain([(reference, false)])
+        {
+            let style = l.colour.stroke_width(l.width);
+            if marked {
+                let colour = l.colour;
+                chart
+                    .draw_series(l.points.iter().map(|&p| Circle::new(p, 3, colour.filled())))
+                    .map_err(err)?;
+            }
+            chart
+                .draw_series(LineSeries::new(l.points, style))
+                .map_err(err)?
+                .label(l.label.unwrap_or_default())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .label_font((FONT, 13))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
+        root.present().map_err(err)?;
+    }
+    Ok(Chart { width, height, rgb })
+}
+
+/// A log axis's range: the values' decades, widened to whole ones.
+fn bounds(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values.fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
+    (
+        10f64.powf(lo.log10().floor()),
+        10f64.powf(hi.log10().ceil()),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -262,5 +412,36 @@ mod tests {
     #[test]
     fn run_error_needs_steps() {
         assert!(run_error(&RunLog::default(), "t", 480, 320).is_err());
+    }
+
+    #[test]
+    fn scaling_draws_each_series_and_refuses_nonsense() {
+        let p = |n: f64, b: f64, f: f64, q: f64| ScalePoint {
+            nodes: n,
+            build_s: b,
+            query_found_ms: f,
+            query_blocked_ms: q,
+        };
+        let pts = [
+            p(3e3, 0.05, 0.45, 2.5),
+            p(3e4, 0.5, 3.1, 38.0),
+            p(3e5, 7.0, 128.0, 510.0),
+        ];
+        let chart = scaling(&pts, "scale", 720, 420).expect("draws");
+        assert_eq!((chart.width, chart.height), (720, 420));
+        for c in [COLOURS[0], COLOURS[1], COLOURS[2]] {
+            assert!(count(&chart, c) > 100, "{c:?} is missing");
+        }
+        assert!(scaling(&pts[..1], "one", 720, 420).is_err());
+        assert!(scaling(&[pts[0].clone(), p(0.0, 1.0, 1.0, 1.0)], "zero", 720, 420).is_err());
+        assert!(
+            scaling(
+                &[pts[0].clone(), p(1e4, f64::NAN, 1.0, 1.0)],
+                "nan",
+                720,
+                420
+            )
+            .is_err()
+        );
     }
 }
