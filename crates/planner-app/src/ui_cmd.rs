@@ -41,9 +41,11 @@ pub struct UiArgs {
     /// camera frame, where "Propose obstacles" finds them.
     #[arg(long)]
     pub world: Option<PathBuf>,
-    /// The node (of the first roadmap) the simulated arm starts at.
-    #[arg(long, default_value_t = 0)]
-    pub start: usize,
+    /// The node (of the first roadmap) the simulated arm starts at
+    /// (default 0; on a camera that gives pictures the start is where it
+    /// sees the arm).
+    #[arg(long)]
+    pub start: Option<usize>,
     /// The port (0 picks a free one and prints it).
     #[arg(long, default_value_t = 8080)]
     pub port: u16,
@@ -146,7 +148,7 @@ pub fn run(a: &UiArgs) -> Result<()> {
             profile: a.sim_profile,
             sim,
             render,
-            start_node: a.start,
+            start_node: a.start.unwrap_or(0),
             check: a.check.into(),
             body_radii_px: a.body_radii_px.clone(),
             servo: ServoConfig::default(),
@@ -197,6 +199,12 @@ fn devices(a: &UiArgs, nodes: Vec<ImageState>, render: &RenderConfig) -> Result<
             tracker,
             render: render.clone(),
         }));
+    }
+    if a.start.is_some() {
+        bail!(
+            "--start places the simulated arm at a node; with --camera {} the page starts where the camera sees the arm: leave --start out",
+            d.camera
+        );
     }
     // A camera that does not watch the simulated arm only rehearses.
     d.check_pairing(true)?;

@@ -36,7 +36,7 @@ impl Drop for Ui {
 fn start_ui(extra: &[&str]) -> Ui {
     let dir = tempfile::tempdir().expect("tempdir");
     support::small_image_roadmap(dir.path());
-    serve_ui(dir, extra)
+    serve_ui(dir, &[&["--start", "3"], extra].concat())
 }
 
 /// `planner-app ui` on the roadmap already in `dir`.
@@ -51,8 +51,6 @@ fn serve_ui(dir: tempfile::TempDir, extra: &[&str]) -> Ui {
             &d("scene.json"),
             "--port",
             "0",
-            "--start",
-            "3",
         ])
         .args(extra)
         .stdout(Stdio::piped())
@@ -802,6 +800,29 @@ fn the_page_rehearses_on_a_recording_seen_through_the_detector() {
     let detector =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/detector/panda-sim.pt");
     let camera = format!("frames:{}", frames.display());
+    // The start is where the camera sees the arm, not a node.
+    let out = Command::new(env!("CARGO_BIN_EXE_planner-app"))
+        .args([
+            "ui",
+            "--roadmap",
+            &roadmap.display().to_string(),
+            "--port",
+            "0",
+        ])
+        .args([
+            "--camera",
+            &camera,
+            "--detector",
+            &detector.display().to_string(),
+        ])
+        .args(["--start", "3"])
+        .output()
+        .expect("runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("leave --start out"),
+        "{err}"
+    );
     let ui = serve_ui(
         dir,
         &[
