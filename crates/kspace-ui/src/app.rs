@@ -677,13 +677,18 @@ impl App {
     }
 
     fn observed_of(inner: &Inner, seen: Option<crate::rig::Seen>) -> Observed {
-        // A live camera's latest complete view, between runs.
+        // A live camera's latest complete view, between runs; on a rig that
+        // has lost sight of the arm, nothing (not the stale state).
         let observed = match &seen {
-            Some(s) if inner.run.is_none() => s.state.as_ref().unwrap_or(&inner.observed),
-            _ => &inner.observed,
+            Some(s) if inner.run.is_none() => s
+                .state
+                .as_ref()
+                .or((!inner.lost_sight).then_some(&inner.observed)),
+            Some(_) if inner.lost_sight => None,
+            _ => Some(&inner.observed),
         };
         Observed {
-            observed: observed.points().collect(),
+            observed: observed.map(|o| o.points().collect()).unwrap_or_default(),
             lost_sight: inner.lost_sight,
             missing: seen.as_ref().map(|s| s.missing.clone()),
             camera_error: seen.and_then(|s| s.error),
@@ -1176,8 +1181,8 @@ impl App {
         });
         let app = Arc::clone(self);
         let stop = interrupt.clone();
-        let done = Box::new(move |r: anyhow::Result<RigRun>| {
-            app.on_rig_end(r, stop.is_triggered());
+        let done = Box::new(move |r: anyhow::Result<RigRun>, at_rest: bool| {
+            app.on_rig_end(r, stop.is_triggered(), at_rest);
         });
         w.run(RunJob {
             path,
@@ -1202,8 +1207,9 @@ impl App {
         });
     }
 
-    /// A rig run ended and its robot was stopped (or stopping failed).
-    fn on_rig_end(&self, result: anyhow::Result<RigRun>, stopped: bool) {
+    /// A rig run ended and its robot was stopped (`at_rest`) or stopping
+    /// failed.
+    fn on_rig_end(&self, result: anyhow::Result<RigRun>, stopped: bool, at_rest: bool) {
         let Some(w) = self.rig() else {
             return;
         };
@@ -1211,7 +1217,7 @@ impl App {
             Motion::Rehearsal { secs } => Some(secs),
             Motion::Real => None,
         };
-        let (summary, finished, at_rest) = match result {
+        let (summary, finished) = match result {
             Ok(run) => {
                 let outcome = RigOutcome::of(&run, self.world.servo.rate_hz, &w.robot, &w.camera);
                 let rehearsed = rehearsal.is_some()
@@ -1239,7 +1245,7 @@ impl App {
                     waypoints: Some(outcome.waypoints),
                     execution_secs: Some(outcome.metrics.execution_secs),
                     held_frames: Some(outcome.held_frames),
-                    at_rest: true,
+                    at_rest,
                     ..RunSummary::default()
                 };
                 let csv = csv_bytes(&run.log, None).unwrap_or_default();
@@ -1247,15 +1253,15 @@ impl App {
                 if let Some(s) = last {
                     self.lock().observed = s.state.clone();
                 }
-                (summary.clone(), Some(Finished { summary, csv, json }), true)
+                (summary.clone(), Some(Finished { summary, csv, json }))
             }
             Err(e) => (
                 RunSummary {
                     failure: Some(format!("{e:#}")),
+                    at_rest,
                     ..RunSummary::default()
                 },
                 None,
-                false,
             ),
         };
         let mut inner = self.lock();

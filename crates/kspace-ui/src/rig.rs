@@ -82,7 +82,9 @@ pub(crate) struct RunJob {
     pub cfg: ServoConfig,
     pub interrupt: Interrupt,
     pub on_step: Box<dyn FnMut(&StepLog) + Send>,
-    pub done: Box<dyn FnOnce(anyhow::Result<RigRun>) + Send>,
+    /// Called with how the run ended and whether the robot was then
+    /// stopped (its `stop` succeeded).
+    pub done: Box<dyn FnOnce(anyhow::Result<RigRun>, bool) + Send>,
 }
 
 enum Job {
@@ -271,16 +273,32 @@ fn work(
                 let _ = reply.send(r);
             }
             Some(Job::Run(mut job)) => {
-                let result = drive(dev, &mut job, motion);
+                // A panic in the controller, a detector or a backend still
+                // ends in a stopped robot and a reported end.
+                let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    drive(dev, &mut job, motion)
+                }))
+                .unwrap_or_else(|panic| {
+                    let what = panic
+                        .downcast_ref::<&str>()
+                        .map(|s| (*s).to_owned())
+                        .or_else(|| panic.downcast_ref::<String>().cloned())
+                        .unwrap_or_default();
+                    Err(anyhow::anyhow!("the run panicked: {what}"))
+                });
                 // Zero velocity, whatever ended the run (the controller
                 // does so too; a second stop costs nothing).
                 let stopped = dev.robot.stop();
+                let at_rest = stopped.is_ok();
                 let result = match (result, stopped) {
                     (Ok(r), Ok(())) => Ok(r),
                     (Ok(_), Err(e)) => Err(anyhow::anyhow!("stopping the robot failed: {e}")),
-                    (Err(e), _) => Err(e),
+                    (Err(e), Ok(())) => Err(e),
+                    (Err(e), Err(s)) => {
+                        Err(e.context(format!("stopping the robot failed too: {s}")))
+                    }
                 };
-                (job.done)(result);
+                (job.done)(result, at_rest);
             }
         }
     }

@@ -49,10 +49,13 @@ impl VelocityRobot for FakeArm {
     }
 }
 
-/// Sees the arm at `pose`, a frame every 1/30 s.
+/// Sees the arm at `pose`, a frame every 1/30 s; panics at frame
+/// `panic_at` (a detector or backend bug).
 struct FakeCamera {
     pose: Vec<[f64; 2]>,
     t: f64,
+    frames: usize,
+    panic_at: Option<usize>,
 }
 
 impl KeypointCamera for FakeCamera {
@@ -63,6 +66,8 @@ impl KeypointCamera for FakeCamera {
         [640, 480]
     }
     fn capture(&mut self) -> Result<Observation, DeviceError> {
+        self.frames += 1;
+        assert!(Some(self.frames) != self.panic_at, "the fake camera's bug");
         self.t += 1.0 / 30.0;
         Ok(Observation {
             t_secs: self.t,
@@ -115,6 +120,14 @@ fn world() -> kspace_ui::WorldConfig {
 }
 
 fn rig_app(motion: Motion, log: &Arc<Mutex<Log>>) -> Arc<App> {
+    rig_app_panicking_at(motion, log, None)
+}
+
+fn rig_app_panicking_at(
+    motion: Motion,
+    log: &Arc<Mutex<Log>>,
+    panic_at: Option<usize>,
+) -> Arc<App> {
     let arm_log = Arc::clone(log);
     let open = Box::new(move || {
         Ok(RigDevices {
@@ -122,6 +135,8 @@ fn rig_app(motion: Motion, log: &Arc<Mutex<Log>>) -> Arc<App> {
             camera: Box::new(FakeCamera {
                 pose: chain(2),
                 t: 0.0,
+                frames: 0,
+                panic_at,
             }),
         })
     });
@@ -263,4 +278,35 @@ fn a_rehearsal_never_commands_the_robot() {
             .all(|t| t.iter().all(|v| *v == 0.0)),
         "a rehearsal sent a command"
     );
+}
+
+#[test]
+fn a_panic_mid_run_still_stops_the_robot_and_ends_the_run() {
+    let log = Arc::new(Mutex::new(Log::default()));
+    // Frames 1-3 are the looks at start, before planning and before the
+    // run; the run's own fail from the 20th on.
+    let app = rig_app_panicking_at(Motion::Real, &log, Some(20));
+    let (id, _) = app.join();
+    let mut events = app.subscribe();
+    app.set_goal(Some(id), &GoalPick::Node { node: 30 })
+        .expect("goal");
+    app.plan(Some(id), 0).expect("plans");
+    app.start_run(Some(id), true).expect("starts");
+    wait_until("the run's end", 20.0, || !app.state().seen.running);
+    let mut end = None;
+    while let Ok(e) = events.try_recv() {
+        if e.contains("\"run_end\"") {
+            end = Some(e.to_string());
+        }
+    }
+    let end = end.expect("a run_end event");
+    assert!(
+        end.contains("panicked") && end.contains("the fake camera's bug"),
+        "{end}"
+    );
+    assert!(end.contains("\"at_rest\":true"), "{end}");
+    let log = log.lock().expect("the log");
+    assert!(log.stops >= 1, "the arm was never stopped");
+    assert_eq!(log.targets.last(), Some(&vec![0.0; 3]), "the last command");
+    assert!(app.robot().at_rest);
 }
