@@ -739,6 +739,7 @@ async function watchLive() {
   wantFrame();
   try {
     const o = await api('GET', '/api/observed');
+    if (o.camera_error) say(`The camera: ${o.camera_error}`, 'error');
     if (K.state) {
       K.state.observed = o.observed;
       K.state.lost_sight = o.lost_sight;
