@@ -70,6 +70,15 @@ pub struct SimConfig {
     /// and carries that time stamp (exposure and transport), seconds.
     #[serde(default)]
     pub latency_secs: f64,
+    /// The camera's exposure, seconds; 0: an instant. A frame then shows
+    /// each keypoint where it was on average over the exposure (a
+    /// detector finds the middle of a motion-blurred smear), and it is
+    /// stamped with the exposure's middle: the arm as it was
+    /// `latency_secs + exposure_secs / 2` before delivery.
+    // Left out when zero, so configurations without one (and the datasets
+    // that record them) read as before.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub exposure_secs: f64,
     /// The joints that are not commanded creep at constant rates drawn
     /// (seeded) from a normal distribution of this deviation, rad/s (a
     /// real arm's holding controllers are not perfect); 0: they stay.
@@ -83,6 +92,10 @@ pub struct SimConfig {
     /// the arm in a frame (a detector confusing neighbours).
     #[serde(default)]
     pub swap_prob: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// Named sets of the simulator's fidelity settings.
@@ -195,6 +208,7 @@ impl Default for SimConfig {
             seed: 0,
             lag_secs: 0.0,
             latency_secs: 0.0,
+            exposure_secs: 0.0,
             drift_rad_s: 0.0,
             outlier_prob: 0.0,
             swap_prob: 0.0,
@@ -253,6 +267,7 @@ impl SimConfig {
         for (name, v, max) in [
             ("lag_secs", self.lag_secs, 1.0),
             ("latency_secs", self.latency_secs, 1.0),
+            ("exposure_secs", self.exposure_secs, 0.1),
             ("drift_rad_s", self.drift_rad_s, 0.1),
         ] {
             if !(v.is_finite() && (0.0..=max).contains(&v)) {
@@ -523,9 +538,10 @@ impl SimPanda {
         if let Some(trail) = &mut self.trail {
             trail.push(self.q_rad);
         }
-        if self.config.latency_secs > 0.0 {
+        if self.config.latency_secs > 0.0 || self.config.exposure_secs > 0.0 {
             self.past.push_back((self.t_secs, self.q_rad));
-            let keep_after = self.t_secs - self.config.latency_secs - 0.01;
+            let keep_after =
+                self.t_secs - self.config.latency_secs - self.config.exposure_secs - 0.01;
             while self.past.len() > 2 && self.past[1].0 <= keep_after {
                 self.past.pop_front();
             }
@@ -547,6 +563,37 @@ impl SimPanda {
             .find(|(t, _)| *t <= when + 1e-9)
             .map_or_else(|| self.past.front().map_or(self.q_rad, |p| p.1), |p| p.1);
         (when, pose)
+    }
+}
+
+impl SimPanda {
+    /// The keypoints averaged over the exposure that ends at `end` (whose
+    /// pose is `last`), and the exposure's middle. A keypoint out of sight
+    /// at any moment of it is missing.
+    fn exposed(&self, end: f64, last: &[f64; N_JOINTS]) -> (f64, Vec<Option<[f64; 2]>>) {
+        let start = end - self.config.exposure_secs;
+        let mut poses: Vec<&[f64; N_JOINTS]> = self
+            .past
+            .iter()
+            .filter(|(t, _)| *t > start + 1e-9 && *t < end - 1e-9)
+            .map(|(_, q)| q)
+            .collect();
+        poses.push(last);
+        let mut sum = vec![Some([0.0, 0.0]); self.config.keypoints.len()];
+        for q in &poses {
+            for (acc, p) in sum.iter_mut().zip(self.project_keypoints(q)) {
+                *acc = match (*acc, p) {
+                    (Some(a), Some(p)) => Some([a[0] + p[0], a[1] + p[1]]),
+                    _ => None,
+                };
+            }
+        }
+        let n = poses.len() as f64;
+        let mean = sum
+            .into_iter()
+            .map(|a| a.map(|a| [a[0] / n, a[1] / n]))
+            .collect();
+        (end - self.config.exposure_secs / 2.0, mean)
     }
 }
 
@@ -622,7 +669,11 @@ impl KeypointCamera for SimPanda {
 
     fn capture(&mut self) -> Result<Observation, DeviceError> {
         let (t_secs, pose) = self.seen_pose();
-        let mut clean = self.project_keypoints(&pose);
+        let (t_secs, mut clean) = if self.config.exposure_secs > 0.0 {
+            self.exposed(t_secs, &pose)
+        } else {
+            (t_secs, self.project_keypoints(&pose))
+        };
         if self.config.swap_prob > 0.0 {
             for k in 0..clean.len().saturating_sub(1) {
                 if self.rng.random::<f64>() < self.config.swap_prob {
@@ -893,6 +944,64 @@ mod tests {
         assert_ne!(
             obs.keypoints_px,
             sim.project_keypoints(&sim.ground_truth().q_rad)
+        );
+    }
+
+    /// With an exposure, a frame shows the keypoints averaged over it
+    /// (where the arm was in its middle, for a steady motion) and carries
+    /// the middle's time; without one, the pose of the instant.
+    #[test]
+    fn an_exposure_averages_the_keypoints_over_it() {
+        let moving = |exposure_secs: f64| {
+            let mut sim = SimPanda::new(SimConfig {
+                exposure_secs,
+                dynamics: Dynamics::Ideal,
+                ..SimConfig::default()
+            })
+            .expect("valid");
+            let mut poses = Vec::new();
+            for _ in 0..30 {
+                sim.command_velocity(&[0.5, -0.4, 0.3], 0.01).expect("ok");
+                poses.push((sim.ground_truth().t_secs, sim.ground_truth().q_rad));
+            }
+            (sim, poses)
+        };
+        let (mut sim, poses) = moving(0.04);
+        let obs = sim.capture().expect("capture");
+        let now = sim.ground_truth().t_secs;
+        assert!((obs.t_secs - (now - 0.02)).abs() < 1e-9, "{}", obs.t_secs);
+        let (_, middle) = poses
+            .iter()
+            .find(|(t, _)| (t - (now - 0.02)).abs() < 1e-6)
+            .expect("the pose 20 ms ago");
+        let want = sim.project_keypoints(middle);
+        let worst = obs
+            .keypoints_px
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| {
+                let (a, b) = (a.expect("seen"), b.expect("seen"));
+                (a[0] - b[0]).hypot(a[1] - b[1])
+            })
+            .fold(0.0, f64::max);
+        // Nearly linear over 40 ms: the mean is the middle, within a pixel.
+        assert!(worst < 1.0, "{worst} px from the middle's pose");
+        let now_px = sim.project_keypoints(&sim.ground_truth().q_rad);
+        assert_ne!(obs.keypoints_px, now_px, "the smear is not the last pose");
+        // No exposure: the instant.
+        let (mut sharp, _) = moving(0.0);
+        let obs = sharp.capture().expect("capture");
+        assert_eq!(
+            obs.keypoints_px,
+            sharp.project_keypoints(&sharp.ground_truth().q_rad)
+        );
+        assert!(
+            SimPanda::new(SimConfig {
+                exposure_secs: 0.5,
+                ..SimConfig::default()
+            })
+            .is_err(),
+            "an exposure over 0.1 s is refused"
         );
     }
 
