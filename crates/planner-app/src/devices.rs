@@ -5,8 +5,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
+use hal_panda::render::RenderConfig;
 use hal_panda::{CameraSpec, RobotSpec, SimConfig, SimPanda};
-use kspace_types::{DetectingCamera, FrameSource, VelocityRobot};
+use kspace_study::sim_run::Vision;
+use kspace_types::{
+    DetectingCamera, FrameSource, ImageState, LatestFrame, TeeFrames, VelocityRobot,
+};
+use metric_image::TrackerConfig;
 use metric_learned::TorchDetector;
 
 /// The devices a command drives and watches.
@@ -70,14 +75,30 @@ impl DeviceArgs {
         }
     }
 
+    /// Refuses a `--min-confidence` outside 0..1.
+    pub fn check_min_confidence(&self) -> Result<()> {
+        if !(0.0..=1.0).contains(&self.min_confidence) {
+            bail!("--min-confidence {} must lie in 0..1", self.min_confidence);
+        }
+        Ok(())
+    }
+
     /// A camera that gives pictures, joined to its keypoint detector.
     pub fn keypoint_camera(
         &self,
         n_keypoints: usize,
     ) -> Result<DetectingCamera<Box<dyn FrameSource>, TorchDetector>> {
-        if !(0.0..=1.0).contains(&self.min_confidence) {
-            bail!("--min-confidence {} must lie in 0..1", self.min_confidence);
-        }
+        self.keypoint_camera_teed(n_keypoints, None)
+    }
+
+    /// [`Self::keypoint_camera`], its frames also teed into `tee` (for a
+    /// viewer beside the controller).
+    pub fn keypoint_camera_teed(
+        &self,
+        n_keypoints: usize,
+        tee: Option<LatestFrame>,
+    ) -> Result<DetectingCamera<Box<dyn FrameSource>, TorchDetector>> {
+        self.check_min_confidence()?;
         let Some(model) = &self.detector else {
             bail!(
                 "--camera {} gives pictures: pass the keypoint detector that finds the arm's {n_keypoints} keypoints in them with --detector MODEL.pt (docs/detector.md)",
@@ -85,9 +106,41 @@ impl DeviceArgs {
             );
         };
         let source = open_frames(&self.camera)?;
+        let source: Box<dyn FrameSource> = match tee {
+            Some(t) => Box::new(TeeFrames::new(source, t)),
+            None => source,
+        };
         let size = source.info().image_size_px;
         let detector = load_detector(model, n_keypoints, size)?;
         Ok(DetectingCamera::new(source, detector, self.min_confidence))
+    }
+
+    /// The rendered camera's pixel path when `--camera sim-rgb` asks for it
+    /// (`None` for any other camera), tracking from `track_states`.
+    ///
+    /// # Errors
+    /// `sim-rgb` without `--detector`.
+    pub fn sim_vision(
+        &self,
+        track_states: Option<Vec<ImageState>>,
+        tracker: TrackerConfig,
+        render: RenderConfig,
+    ) -> Result<Option<Vision>> {
+        if self.camera != CameraSpec::SimRgb {
+            return Ok(None);
+        }
+        let Some(detector) = &self.detector else {
+            bail!(
+                "--camera sim-rgb gives pictures: pass the keypoint detector with --detector MODEL.pt (`planner-app detector train`)"
+            );
+        };
+        Ok(Some(Vision {
+            detector: detector.clone(),
+            min_confidence: self.min_confidence,
+            track_states,
+            tracker,
+            render,
+        }))
     }
 }
 

@@ -373,28 +373,18 @@ fn vision(
     a: &RunArgs,
     rm: &lazy_prm::Roadmap<kspace_types::Sample>,
 ) -> Result<Option<kspace_study::sim_run::Vision>> {
-    if a.devices.camera != hal_panda::CameraSpec::SimRgb {
-        return Ok(None);
-    }
-    let Some(detector) = &a.devices.detector else {
-        bail!(
-            "--camera sim-rgb gives pictures: pass the keypoint detector with --detector MODEL.pt (`planner-app detector train`)"
-        );
-    };
-    Ok(Some(kspace_study::sim_run::Vision {
-        detector: detector.clone(),
-        min_confidence: a.devices.min_confidence,
-        track_states: (!a.no_track).then(|| rm.nodes().iter().map(|n| n.image.clone()).collect()),
-        tracker: metric_image::TrackerConfig {
+    a.devices.sim_vision(
+        (!a.no_track).then(|| rm.nodes().iter().map(|n| n.image.clone()).collect()),
+        metric_image::TrackerConfig {
             alpha: a.track_alpha,
             min_seen: a.min_seen.min(rm.n_keypoints()),
             ..metric_image::TrackerConfig::default()
         },
-        render: hal_panda::render::RenderConfig {
+        hal_panda::render::RenderConfig {
             seed: a.seed,
             ..hal_panda::render::RenderConfig::default()
         },
-    }))
+    )
 }
 
 /// Prints what a dry run did; fails when the controller stopped for a

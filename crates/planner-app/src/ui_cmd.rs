@@ -13,14 +13,13 @@ use clap::Args;
 use collision_polygon::Scene;
 use hal_panda::render::{RenderConfig, WorldBox};
 use hal_panda::{CameraSpec, RobotSpec};
-use kspace_study::sim_run::Vision;
-use kspace_types::{DetectingCamera, ImageState, LatestFrame, TeeFrames};
+use kspace_types::{ImageState, LatestFrame};
 use kspace_ui::{App, Devices, LoadedRoadmap, Motion, RigConfig, RigDevices, Server, WorldConfig};
 use metric_image::{TrackedCamera, Tracker, TrackerConfig};
 use servo_adaptive::ServoConfig;
 
 use crate::common::AnyMetric;
-use crate::devices::{DeviceArgs, load_detector, open_frames, open_robot};
+use crate::devices::{DeviceArgs, open_robot};
 use crate::plan_cmd::CheckKind;
 
 #[derive(Debug, Args)]
@@ -175,30 +174,17 @@ pub fn run(a: &UiArgs) -> Result<()> {
 /// `--detector`; the rig's devices are opened on the page's worker thread.
 fn devices(a: &UiArgs, nodes: Vec<ImageState>, render: &RenderConfig) -> Result<Devices> {
     let d: &DeviceArgs = &a.devices;
-    if !(0.0..=1.0).contains(&d.min_confidence) {
-        bail!("--min-confidence {} must lie in 0..1", d.min_confidence);
-    }
+    d.check_min_confidence()?;
     let n = nodes.first().map_or(0, ImageState::n_keypoints);
     let tracker = TrackerConfig {
         min_seen: TrackerConfig::default().min_seen.min(n),
         ..TrackerConfig::default()
     };
     if d.is_sim() {
-        if d.camera != CameraSpec::SimRgb {
-            return Ok(Devices::Simulator);
-        }
-        let Some(detector) = &d.detector else {
-            bail!(
-                "--camera sim-rgb gives pictures: pass the keypoint detector with --detector MODEL.pt (`planner-app detector train`)"
-            );
-        };
-        return Ok(Devices::SimulatorVision(Vision {
-            detector: detector.clone(),
-            min_confidence: d.min_confidence,
-            track_states: Some(nodes),
-            tracker,
-            render: render.clone(),
-        }));
+        return Ok(match d.sim_vision(Some(nodes), tracker, render.clone())? {
+            Some(v) => Devices::SimulatorVision(v),
+            None => Devices::Simulator,
+        });
     }
     if a.start.is_some() {
         bail!(
@@ -220,22 +206,13 @@ fn devices(a: &UiArgs, nodes: Vec<ImageState>, render: &RenderConfig) -> Result<
         }
         RobotSpec::Franka(_) => Motion::Real,
     };
-    let Some(model) = d.detector.clone() else {
-        bail!(
-            "--camera {} gives pictures: pass the keypoint detector that finds the arm's {n} keypoints in them with --detector MODEL.pt (docs/detector.md)",
-            d.camera
-        );
-    };
     let latest = LatestFrame::new();
     let tee = latest.clone();
-    let (camera, robot, min_confidence) = (d.camera.clone(), d.robot.clone(), d.min_confidence);
+    let devices = d.clone();
     let open = Box::new(move || -> Result<RigDevices> {
-        let source = open_frames(&camera)?;
-        let size = source.info().image_size_px;
-        let detector = load_detector(&model, n, size)?;
-        let detecting = DetectingCamera::new(TeeFrames::new(source, tee), detector, min_confidence);
+        let detecting = devices.keypoint_camera_teed(n, Some(tee))?;
         let tracked = TrackedCamera::new(detecting, Tracker::new(&nodes, tracker)?)?;
-        let robot = open_robot(&robot)?;
+        let robot = open_robot(&devices.robot)?;
         Ok(RigDevices {
             robot,
             camera: Box::new(tracked),
