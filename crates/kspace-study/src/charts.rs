@@ -62,15 +62,53 @@ fn err(e: impl std::fmt::Display) -> anyhow::Error {
     anyhow!("drawing the chart: {e}")
 }
 
-/// A line chart with a caption, a mesh and a legend of the labelled lines.
-fn line_chart(size: (u32, u32), title: &str, axes: &Axes<'_>, lines: Vec<Line>) -> Result<Chart> {
-    font()?;
-    let (width, height) = size;
+/// Refuses a chart smaller than 64 or larger than 8192 pixels a side.
+fn check_size(width: u32, height: u32) -> Result<()> {
     if !(64..=8192).contains(&width) || !(64..=8192).contains(&height) {
         return Err(anyhow!(
             "a chart of {width}x{height} px: each side must lie in 64..=8192"
         ));
     }
+    Ok(())
+}
+
+/// Draws `lines` and the legend of the labelled ones at `legend`.
+fn draw_lines<'a, X, Y>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
+    lines: Vec<Line>,
+    legend: SeriesLabelPosition,
+) -> Result<()>
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    for line in lines {
+        let style = line.colour.stroke_width(line.width);
+        let drawn = chart
+            .draw_series(LineSeries::new(line.points, style))
+            .map_err(err)?;
+        if let Some(label) = line.label {
+            drawn
+                .label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(legend)
+        .label_font((FONT, 13))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
+/// A line chart with a caption, a mesh and a legend of the labelled lines.
+fn line_chart(size: (u32, u32), title: &str, axes: &Axes<'_>, lines: Vec<Line>) -> Result<Chart> {
+    font()?;
+    let (width, height) = size;
+    check_size(width, height)?;
     let mut rgb = vec![255u8; width as usize * height as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, (width, height)).into_drawing_area();
@@ -90,25 +128,7 @@ fn line_chart(size: (u32, u32), title: &str, axes: &Axes<'_>, lines: Vec<Line>) 
             .axis_desc_style((FONT, 13))
             .draw()
             .map_err(err)?;
-        for line in lines {
-            let style = line.colour.stroke_width(line.width);
-            let drawn = chart
-                .draw_series(LineSeries::new(line.points, style))
-                .map_err(err)?;
-            if let Some(label) = line.label {
-                drawn
-                    .label(label)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
-            }
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FONT, 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
+        draw_lines(&mut chart, lines, SeriesLabelPosition::UpperRight)?;
         root.present().map_err(err)?;
     }
     Ok(Chart { width, height, rgb })
@@ -266,11 +286,7 @@ pub fn scaling(points: &[ScalePoint], title: &str, width: u32, height: u32) -> R
     if values.clone().any(|v| !(v.is_finite() && v > 0.0)) {
         return Err(anyhow!("every node count and time must be positive"));
     }
-    if !(64..=8192).contains(&width) || !(64..=8192).contains(&height) {
-        return Err(anyhow!(
-            "a chart of {width}x{height} px: each side must lie in 64..=8192"
-        ));
-    }
+    check_size(width, height)?;
     let (x_lo, x_hi) = bounds(points.iter().map(|p| p.nodes));
     let (y_lo, y_hi) = bounds(
         points
@@ -337,32 +353,14 @@ pub fn scaling(points: &[ScalePoint], title: &str, width: u32, height: u32) -> R
             ),
         ];
         let reference = line("in proportion to the nodes", COLOURS[3], proportional);
-        for (l, marked) in measured
-            .into_iter()
-            .map(|l| (l, true))
-            .chain([(reference, false)])
-        {
-            let style = l.colour.stroke_width(l.width);
-            if marked {
-                let colour = l.colour;
-                chart
-                    .draw_series(l.points.iter().map(|&p| Circle::new(p, 3, colour.filled())))
-                    .map_err(err)?;
-            }
+        for l in &measured {
+            let colour = l.colour;
             chart
-                .draw_series(LineSeries::new(l.points, style))
-                .map_err(err)?
-                .label(l.label.unwrap_or_default())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+                .draw_series(l.points.iter().map(|&p| Circle::new(p, 3, colour.filled())))
+                .map_err(err)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .label_font((FONT, 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
+        let lines = measured.into_iter().chain([reference]).collect();
+        draw_lines(&mut chart, lines, SeriesLabelPosition::UpperLeft)?;
         root.present().map_err(err)?;
     }
     Ok(Chart { width, height, rgb })
