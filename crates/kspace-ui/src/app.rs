@@ -676,17 +676,35 @@ impl App {
         Self::observed_of(&inner, seen)
     }
 
-    fn observed_of(inner: &Inner, seen: Option<crate::rig::Seen>) -> Observed {
-        // A live camera's latest complete view, between runs; on a rig that
-        // has lost sight of the arm, nothing (not the stale state).
-        let observed = match &seen {
+    /// The state the page shows as observed: a live camera's latest
+    /// complete view, between runs; on a rig that has lost sight of the
+    /// arm, none (not the stale state).
+    fn shown_state<'a>(
+        inner: &'a Inner,
+        seen: Option<&'a crate::rig::Seen>,
+    ) -> Option<&'a ImageState> {
+        match seen {
             Some(s) if inner.run.is_none() => s
                 .state
                 .as_ref()
                 .or((!inner.lost_sight).then_some(&inner.observed)),
             Some(_) if inner.lost_sight => None,
             _ => Some(&inner.observed),
-        };
+        }
+    }
+
+    /// Whether `plan` still leaves from `observed`: exactly, on the
+    /// simulator; within [`RIG_START_TOLERANCE_PX`] on a rig, whose live
+    /// keypoints never come twice the same.
+    fn plan_starts_at(&self, plan: &PlanView, observed: &ImageState) -> bool {
+        match self.rig() {
+            None => plan.from == *observed,
+            Some(_) => max_deviation(&plan.from, observed) <= RIG_START_TOLERANCE_PX,
+        }
+    }
+
+    fn observed_of(inner: &Inner, seen: Option<crate::rig::Seen>) -> Observed {
+        let observed = Self::shown_state(inner, seen.as_ref());
         Observed {
             observed: observed.map(|o| o.points().collect()).unwrap_or_default(),
             lost_sight: inner.lost_sight,
@@ -705,15 +723,12 @@ impl App {
             self.node_points(g)
                 .map(|keypoints| Goal { node: g, keypoints })
         });
-        let seen = Self::observed_of(&inner, seen);
         let current = !inner.lost_sight
-            && inner.plan.as_ref().is_some_and(|p| match self.rig() {
-                None => p.from == inner.observed,
-                Some(_) => ImageState::new(&seen.observed)
-                    .is_ok_and(|o| max_deviation(&p.from, &o) <= RIG_START_TOLERANCE_PX),
+            && inner.plan.as_ref().is_some_and(|p| {
+                Self::shown_state(&inner, seen.as_ref()).is_some_and(|o| self.plan_starts_at(p, o))
             });
         State {
-            seen,
+            seen: Self::observed_of(&inner, seen),
             goal,
             plan: inner.plan.clone(),
             plan_is_current: current,
@@ -1102,11 +1117,7 @@ impl App {
         let Some(plan) = inner.plan.clone() else {
             return Err(UiError::Refused("plan a path first".into()));
         };
-        let moved = match self.rig() {
-            None => plan.from != inner.observed,
-            Some(_) => max_deviation(&plan.from, &inner.observed) > RIG_START_TOLERANCE_PX,
-        };
-        if moved {
+        if !self.plan_starts_at(&plan, &inner.observed) {
             return Err(UiError::Refused(
                 "the arm moved since this path was planned: plan again".into(),
             ));
