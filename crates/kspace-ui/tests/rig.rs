@@ -56,6 +56,8 @@ struct FakeCamera {
     t: f64,
     frames: usize,
     panic_at: Option<usize>,
+    /// Moves every keypoint right by this many pixels (the arm nudged).
+    shift_px: Arc<Mutex<f64>>,
 }
 
 impl KeypointCamera for FakeCamera {
@@ -71,7 +73,10 @@ impl KeypointCamera for FakeCamera {
         self.t += 1.0 / 30.0;
         Ok(Observation {
             t_secs: self.t,
-            keypoints_px: self.pose.iter().map(|&p| Some(p)).collect(),
+            keypoints_px: {
+                let dx = *self.shift_px.lock().expect("the shift");
+                self.pose.iter().map(|&p| Some([p[0] + dx, p[1]])).collect()
+            },
         })
     }
 }
@@ -120,13 +125,22 @@ fn world() -> kspace_ui::WorldConfig {
 }
 
 fn rig_app(motion: Motion, log: &Arc<Mutex<Log>>) -> Arc<App> {
-    rig_app_panicking_at(motion, log, None)
+    rig_app_with(motion, log, None, Arc::default())
 }
 
 fn rig_app_panicking_at(
     motion: Motion,
     log: &Arc<Mutex<Log>>,
     panic_at: Option<usize>,
+) -> Arc<App> {
+    rig_app_with(motion, log, panic_at, Arc::default())
+}
+
+fn rig_app_with(
+    motion: Motion,
+    log: &Arc<Mutex<Log>>,
+    panic_at: Option<usize>,
+    shift_px: Arc<Mutex<f64>>,
 ) -> Arc<App> {
     let arm_log = Arc::clone(log);
     let open = Box::new(move || {
@@ -137,6 +151,7 @@ fn rig_app_panicking_at(
                 t: 0.0,
                 frames: 0,
                 panic_at,
+                shift_px,
             }),
         })
     });
@@ -309,4 +324,35 @@ fn a_panic_mid_run_still_stops_the_robot_and_ends_the_run() {
     assert!(log.stops >= 1, "the arm was never stopped");
     assert_eq!(log.targets.last(), Some(&vec![0.0; 3]), "the last command");
     assert!(app.robot().at_rest);
+}
+
+/// A live camera's keypoints never come twice the same: a run starts when
+/// the arm is within 10 px of where the plan left from, and is refused
+/// ("plan again") when it has moved farther.
+#[test]
+fn a_run_is_refused_when_the_arm_moved_since_the_plan() {
+    let log = Arc::new(Mutex::new(Log::default()));
+    let shift = Arc::new(Mutex::new(0.0));
+    let app = rig_app_with(
+        Motion::Rehearsal { secs: 0.3 },
+        &log,
+        None,
+        Arc::clone(&shift),
+    );
+    let (id, _) = app.join();
+    app.set_goal(Some(id), &GoalPick::Node { node: 30 })
+        .expect("goal");
+    app.plan(Some(id), 0).expect("plans");
+    *shift.lock().expect("the shift") = 25.0;
+    let e = app.start_run(Some(id), false).unwrap_err();
+    assert!(
+        matches!(&e, UiError::Refused(m) if m.contains("plan again")),
+        "{e}"
+    );
+    assert!(!app.state().plan_is_current);
+    // Back within the tolerance: the run looks again, and runs.
+    *shift.lock().expect("the shift") = 3.0;
+    app.start_run(Some(id), false)
+        .expect("within 10 px of the plan's start");
+    wait_until("the rehearsal's end", 20.0, || !app.state().seen.running);
 }
