@@ -29,7 +29,9 @@ pub use detector::{DetectedImage, TorchDetector};
 pub use detector_train::{DetectorReport, DetectorTrainConfig, Recipe, train_detector};
 pub use error::LearnedError;
 pub use knn::{LearnedExactKnn, LearnedFastKnn};
-pub use metric::{CardPolicy, LearnedMetric, LoadOptions, MAX_MODEL_KEYPOINTS, PROBE_TIMEOUT};
+pub use metric::{
+    CardPolicy, LearnedMetric, LoadOptions, MAX_MODEL_KEYPOINTS, PROBE_TIMEOUT, exit, stuck_probes,
+};
 pub use train::{
     EpochInfo, MODEL_CARD_FORMAT, ModelCard, TrainConfig, TrainReport, TrainingSet, train,
 };

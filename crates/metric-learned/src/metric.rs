@@ -75,6 +75,37 @@ impl std::fmt::Debug for LearnedMetric {
 /// build of a large model on a busy machine takes a few seconds).
 pub const PROBE_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
 
+/// Probe threads left running by models that never answered.
+static STUCK_PROBES: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// How many models' probe threads are still inside libtorch because the
+/// model never answered its probe (each such load was refused).
+pub fn stuck_probes() -> usize {
+    STUCK_PROBES.load(std::sync::atomic::Ordering::SeqCst)
+}
+
+/// Ends the process with `code`, safely even after a model that never
+/// answered: standard output and error are flushed, then, when a probe
+/// thread is still stuck inside libtorch, the process ends without running
+/// libtorch's static destructors (`_exit`), which otherwise tear the
+/// interpreter down under that thread and crash the process at exit
+/// (SIGSEGV instead of `code`) about one time in twenty. With no stuck
+/// probe it is [`std::process::exit`].
+// The project's one `unsafe`: std has no `_exit`, and a stuck libtorch
+// thread cannot be stopped any other way.
+#[allow(unsafe_code)]
+pub fn exit(code: i32) -> ! {
+    use std::io::Write;
+    let _ = std::io::stdout().flush();
+    let _ = std::io::stderr().flush();
+    if stuck_probes() > 0 {
+        // SAFETY: `_exit` ends the process at once; nothing runs after it,
+        // and the buffers that matter were flushed above.
+        unsafe { libc::_exit(code) }
+    }
+    std::process::exit(code)
+}
+
 /// What [`LearnedMetric::load_with`] does with the model card beside a model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum CardPolicy {
@@ -223,7 +254,8 @@ impl LearnedMetric {
         let width = 4 * n_keypoints;
         // Loading and the first forward pass run on a thread of their own,
         // so a model that never returns is an error after PROBE_TIMEOUT
-        // (its thread is left to the process's exit) instead of a hang.
+        // (its thread is left to the process's exit, counted in
+        // `stuck_probes`; see `exit`) instead of a hang.
         let (tx, rx) = std::sync::mpsc::channel();
         let probe_thread = std::thread::Builder::new()
             .name("model-probe".into())
@@ -240,6 +272,7 @@ impl LearnedMetric {
                 )));
             }
             Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                STUCK_PROBES.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
                 return Err(sig(format!(
                     "the model did not answer a [2, {width}] probe within {:.1} s",
                     timeout.as_secs_f64()

@@ -2,10 +2,12 @@
 //! at load (fixtures made by `fixtures/models/make.py`).
 //!
 //! Its own process with its own `main`: the hanging model's probe thread
-//! never ends, and under libtest's harness the process crashed at exit
-//! (SIGSEGV in libtorch's teardown with that thread still inside the
-//! interpreter); ending `main` with `process::exit` has not (the CLI ends
-//! the same way after an error).
+//! never ends, and a process that exits normally with that thread still
+//! inside the interpreter crashes in libtorch's teardown (SIGSEGV) now and
+//! then, under libtest's harness and with `std::process::exit` alike (one
+//! run in twenty here; it failed a CI run). It ends with
+//! `metric_learned::exit`, as the CLI does, which skips that teardown when
+//! a probe is stuck: 200 runs in a row exited 0.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -40,8 +42,11 @@ fn main() {
         "{err}"
     );
     assert!(started.elapsed() < Duration::from_secs(30));
+    assert_eq!(
+        metric_learned::stuck_probes(),
+        1,
+        "the hanging model's probe is counted"
+    );
     println!("hostile_models: ok (NaN model and hanging model refused)");
-    use std::io::Write;
-    let _ = std::io::stdout().flush();
-    std::process::exit(0)
+    metric_learned::exit(0)
 }

@@ -19,7 +19,7 @@ pub fn interrupt() -> kspace_types::Interrupt {
         if let Err(e) = ctrlc::set_handler(move || {
             if handler.is_triggered() {
                 eprintln!("second Ctrl-C: exiting now");
-                std::process::exit(130);
+                metric_learned::exit(130);
             }
             eprintln!("Ctrl-C: stopping the robot (press again to exit at once)");
             INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst);

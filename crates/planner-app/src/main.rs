@@ -109,6 +109,9 @@ fn main() {
     };
     if let Err(e) = result {
         eprintln!("error: {}", common::error_line(&e));
-        std::process::exit(if common::was_interrupted() { 130 } else { 1 });
+        metric_learned::exit(if common::was_interrupted() { 130 } else { 1 });
     }
+    // After a model that never answered (refused, its probe thread still
+    // inside libtorch), a normal return could crash in libtorch's teardown.
+    metric_learned::exit(0)
 }
