@@ -113,5 +113,7 @@ fn main() {
     }
     // After a model that never answered (refused, its probe thread still
     // inside libtorch), a normal return could crash in libtorch's teardown.
-    metric_learned::exit(0)
+    if metric_learned::stuck_probes() > 0 {
+        metric_learned::exit(0);
+    }
 }
