@@ -4,7 +4,7 @@
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
 
-use petgraph::graph::{EdgeIndex, NodeIndex};
+use petgraph::graph::EdgeIndex;
 use petgraph::visit::EdgeRef;
 
 use kspace_types::{AsImageState, EdgeChecker, Metric, select_k_smallest};
@@ -180,8 +180,12 @@ impl<'a, S> Ctx<'a, S> {
         if u >= self.n() {
             return;
         }
-        for e in self.rm.graph.edges(NodeIndex::new(u)) {
-            f(e.target().index(), *e.weight(), EdgeKey::Real(e.id()));
+        for a in self.rm.adjacency.out(u) {
+            f(
+                a.node as usize,
+                a.weight,
+                EdgeKey::Real(EdgeIndex::new(a.edge as usize)),
+            );
         }
         if let Some(&w) = self.goal_in.get(&u) {
             f(self.goal_vertex(), w, EdgeKey::ToGoal(u));
@@ -847,15 +851,11 @@ impl Lpa {
                     consider(u, w, EdgeKey::ToGoal(u), &self.s);
                 }
             } else if v < ctx.n() {
-                for e in ctx
-                    .rm
-                    .graph
-                    .edges_directed(NodeIndex::new(v), petgraph::Direction::Incoming)
-                {
+                for a in ctx.rm.adjacency.inc(v) {
                     consider(
-                        e.source().index(),
-                        *e.weight(),
-                        EdgeKey::Real(e.id()),
+                        a.node as usize,
+                        a.weight,
+                        EdgeKey::Real(EdgeIndex::new(a.edge as usize)),
                         &self.s,
                     );
                 }
@@ -951,6 +951,12 @@ impl Lpa {
         cache: &EdgeCache,
         node: usize,
     ) -> Result<(), PrmError> {
+        // A node the search never reached (g and rhs infinite) gives no
+        // successor its rhs (a back pointer needs a finite g) and is not
+        // queued: nothing depends on it. Most of a flooded region is such.
+        if self.s.g(node).is_infinite() && self.s.rhs(node).is_infinite() {
+            return Ok(());
+        }
         let mut out = std::mem::take(&mut self.scratch);
         out.clear();
         ctx.for_each_out(node, |v, w, key| out.push((v, w, key)));

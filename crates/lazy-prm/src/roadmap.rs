@@ -107,6 +107,72 @@ pub struct Roadmap<S> {
     pub(crate) info: crate::RoadmapInfo,
     pub(crate) insertion_candidates: Option<usize>,
     pub(crate) landmarks: Option<crate::landmarks::Landmarks>,
+    /// The graph's edges again, in compressed rows, for the searches.
+    pub(crate) adjacency: Adjacency,
+}
+
+/// One edge seen from one of its ends: the other end, the edge and its
+/// weight.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Arc {
+    pub(crate) node: u32,
+    pub(crate) edge: u32,
+    pub(crate) weight: f64,
+}
+
+/// Out- and in-edges of every node in compressed rows (contiguous slices,
+/// in petgraph's own iteration order so searches break ties as before):
+/// the searches walk them instead of petgraph's linked edge lists, whose
+/// edges of one node lie scattered over the whole edge array.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Adjacency {
+    out_start: Vec<usize>,
+    out: Vec<Arc>,
+    in_start: Vec<usize>,
+    inc: Vec<Arc>,
+}
+
+impl Adjacency {
+    pub(crate) fn of(graph: &DiGraph<(), f64, u32>) -> Self {
+        let n = graph.node_count();
+        let mut a = Self {
+            out_start: Vec::with_capacity(n + 1),
+            out: Vec::with_capacity(graph.edge_count()),
+            in_start: Vec::with_capacity(n + 1),
+            inc: Vec::with_capacity(graph.edge_count()),
+        };
+        for v in graph.node_indices() {
+            a.out_start.push(a.out.len());
+            a.out.extend(graph.edges(v).map(|e| Arc {
+                node: e.target().index() as u32,
+                edge: e.id().index() as u32,
+                weight: *e.weight(),
+            }));
+            a.in_start.push(a.inc.len());
+            a.inc.extend(
+                graph
+                    .edges_directed(v, petgraph::Direction::Incoming)
+                    .map(|e| Arc {
+                        node: e.source().index() as u32,
+                        edge: e.id().index() as u32,
+                        weight: *e.weight(),
+                    }),
+            );
+        }
+        a.out_start.push(a.out.len());
+        a.in_start.push(a.inc.len());
+        a
+    }
+
+    /// The out-edges of `v`.
+    pub(crate) fn out(&self, v: usize) -> &[Arc] {
+        &self.out[self.out_start[v]..self.out_start[v + 1]]
+    }
+
+    /// The in-edges of `v`.
+    pub(crate) fn inc(&self, v: usize) -> &[Arc] {
+        &self.inc[self.in_start[v]..self.in_start[v + 1]]
+    }
 }
 
 impl<S: AsImageState + Clone> Roadmap<S> {
@@ -240,6 +306,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         }
         let mut rm = Self {
             nodes,
+            adjacency: Adjacency::of(&graph),
             graph,
             metric: metric.name().to_owned(),
             directed,
@@ -337,9 +404,10 @@ impl<S> Roadmap<S> {
     /// # Panics
     /// When `node` is out of range.
     pub fn out_edges(&self, node: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
-        self.graph
-            .edges(NodeIndex::new(node))
-            .map(|e| (e.target().index(), *e.weight()))
+        self.adjacency
+            .out(node)
+            .iter()
+            .map(|a| (a.node as usize, a.weight))
     }
 
     pub(crate) fn reverse_edge(&self, e: EdgeIndex) -> Option<EdgeIndex> {
