@@ -237,6 +237,15 @@ impl Inflated {
     }
 }
 
+/// The chain's segments, point pairs, straight from its flat coordinates.
+fn segments(state: &ImageState) -> impl Iterator<Item = [P2; 2]> + '_ {
+    state
+        .as_flat()
+        .windows(4)
+        .step_by(2)
+        .map(|w| [[w[0], w[1]], [w[2], w[3]]])
+}
+
 /// Checks image states and edges against a scene's obstacles, each grown by
 /// its margin (a round offset). Touching counts as collision.
 #[derive(Debug, Clone)]
@@ -359,20 +368,20 @@ impl PolygonChecker {
     /// obstacle grown by its margin plus `extra_margin_px` (use a negative
     /// `-margin` to test against the bare obstacles).
     pub fn state_hits(&self, state: &ImageState, extra_margin_px: f64) -> bool {
-        let pts: Vec<P2> = state.points().collect();
-        pts.windows(2).enumerate().any(|(i, seg)| {
+        // The segments straight from the flat coordinates: no allocation
+        // (a query checks a thousand states).
+        segments(state).enumerate().any(|(i, seg)| {
             let m = extra_margin_px + self.radius(i);
-            self.obstacles.iter().any(|o| o.hits(seg, m, self.kernel))
+            self.obstacles.iter().any(|o| o.hits(&seg, m, self.kernel))
         })
     }
 
     /// Whether the body at `state` touches a bare (uninflated) obstacle.
     pub fn state_hits_bare(&self, state: &ImageState) -> bool {
-        let pts: Vec<P2> = state.points().collect();
-        pts.windows(2).any(|seg| {
+        segments(state).any(|seg| {
             self.obstacles
                 .iter()
-                .any(|o| o.hits(seg, -o.margin_px, self.kernel))
+                .any(|o| o.hits(&seg, -o.margin_px, self.kernel))
         })
     }
 

@@ -130,38 +130,79 @@ pub(crate) struct Adjacency {
     out: Vec<Arc>,
     in_start: Vec<usize>,
     inc: Vec<Arc>,
+    /// Each edge's reverse edge, [`NO_EDGE`] for none.
+    reverse: Vec<u32>,
 }
 
+/// No such edge, in [`Adjacency`]'s reverse table.
+const NO_EDGE: u32 = u32::MAX;
+
 impl Adjacency {
+    /// From the graph's edge array (sequential, not its linked lists):
+    /// petgraph lists a node's edges newest first, so each row is filled
+    /// from the last edge back.
     pub(crate) fn of(graph: &DiGraph<(), f64, u32>) -> Self {
         let n = graph.node_count();
-        let mut a = Self {
-            out_start: Vec::with_capacity(n + 1),
-            out: Vec::with_capacity(graph.edge_count()),
-            in_start: Vec::with_capacity(n + 1),
-            inc: Vec::with_capacity(graph.edge_count()),
+        let edges = graph.raw_edges();
+        let rows = |end: fn(&petgraph::graph::Edge<f64, u32>) -> usize,
+                    other: fn(&petgraph::graph::Edge<f64, u32>) -> usize| {
+            let mut start = vec![0usize; n + 1];
+            for e in edges {
+                start[end(e) + 1] += 1;
+            }
+            for v in 0..n {
+                start[v + 1] += start[v];
+            }
+            let mut fill = start.clone();
+            let mut arcs = vec![
+                Arc {
+                    node: 0,
+                    edge: 0,
+                    weight: 0.0
+                };
+                edges.len()
+            ];
+            for (i, e) in edges.iter().enumerate().rev() {
+                let slot = &mut fill[end(e)];
+                arcs[*slot] = Arc {
+                    node: other(e) as u32,
+                    edge: i as u32,
+                    weight: e.weight,
+                };
+                *slot += 1;
+            }
+            (start, arcs)
         };
-        for v in graph.node_indices() {
-            a.out_start.push(a.out.len());
-            a.out.extend(graph.edges(v).map(|e| Arc {
-                node: e.target().index() as u32,
-                edge: e.id().index() as u32,
-                weight: *e.weight(),
-            }));
-            a.in_start.push(a.inc.len());
-            a.inc.extend(
-                graph
-                    .edges_directed(v, petgraph::Direction::Incoming)
-                    .map(|e| Arc {
-                        node: e.source().index() as u32,
-                        edge: e.id().index() as u32,
-                        weight: *e.weight(),
-                    }),
-            );
+        let (out_start, out) = rows(|e| e.source().index(), |e| e.target().index());
+        let (in_start, inc) = rows(|e| e.target().index(), |e| e.source().index());
+        // Each edge's reverse: binary search in the target's out-row,
+        // sorted by the far end.
+        let mut sorted: Vec<(u32, u32)> = out.iter().map(|a| (a.node, a.edge)).collect();
+        for v in 0..n {
+            sorted[out_start[v]..out_start[v + 1]].sort_unstable();
         }
-        a.out_start.push(a.out.len());
-        a.in_start.push(a.inc.len());
-        a
+        let reverse = edges
+            .iter()
+            .map(|e| {
+                let (a, b) = (e.source().index(), e.target().index());
+                let row = &sorted[out_start[b]..out_start[b + 1]];
+                row.binary_search_by_key(&(a as u32), |&(t, _)| t)
+                    .map_or(NO_EDGE, |i| row[i].1)
+            })
+            .collect();
+        Self {
+            out_start,
+            out,
+            in_start,
+            inc,
+            reverse,
+        }
+    }
+
+    /// The edge `b -> a` of the edge `a -> b`, when there is one.
+    pub(crate) fn reverse(&self, e: usize) -> Option<EdgeIndex> {
+        let r = self.reverse[e];
+        (r != NO_EDGE).then(|| EdgeIndex::new(r as usize))
     }
 
     /// The out-edges of `v`.
@@ -411,8 +452,7 @@ impl<S> Roadmap<S> {
     }
 
     pub(crate) fn reverse_edge(&self, e: EdgeIndex) -> Option<EdgeIndex> {
-        let (a, b) = self.graph.edge_endpoints(e)?;
-        self.graph.find_edge(b, a)
+        self.adjacency.reverse(e.index())
     }
 
     /// Node, edge, degree, component and weight counts.
@@ -441,5 +481,79 @@ impl<S> Roadmap<S> {
                 [lo, mean, hi]
             },
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The compressed rows hold exactly petgraph's edges, in the order
+    /// petgraph iterates them (the searches' tie-breaking depends on it),
+    /// and each edge's reverse is the one `find_edge` finds.
+    #[test]
+    fn adjacency_rows_match_petgraph_in_order() {
+        let n = 40;
+        let mut graph = DiGraph::<(), f64, u32>::with_capacity(n, 0);
+        for _ in 0..n {
+            graph.add_node(());
+        }
+        let mut x: u64 = 12345;
+        let mut next = || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 33) as usize
+        };
+        for i in 0..400 {
+            let (a, b) = (next() % n, next() % n);
+            if a != b
+                && graph
+                    .find_edge(NodeIndex::new(a), NodeIndex::new(b))
+                    .is_none()
+            {
+                graph.add_edge(NodeIndex::new(a), NodeIndex::new(b), i as f64);
+            }
+        }
+        let adj = Adjacency::of(&graph);
+        for v in graph.node_indices() {
+            let want: Vec<(u32, u32, f64)> = graph
+                .edges(v)
+                .map(|e| {
+                    (
+                        e.target().index() as u32,
+                        e.id().index() as u32,
+                        *e.weight(),
+                    )
+                })
+                .collect();
+            let got: Vec<(u32, u32, f64)> = adj
+                .out(v.index())
+                .iter()
+                .map(|a| (a.node, a.edge, a.weight))
+                .collect();
+            assert_eq!(got, want, "out-edges of {v:?}");
+            let want: Vec<(u32, u32)> = graph
+                .edges_directed(v, petgraph::Direction::Incoming)
+                .map(|e| (e.source().index() as u32, e.id().index() as u32))
+                .collect();
+            let got: Vec<(u32, u32)> = adj
+                .inc(v.index())
+                .iter()
+                .map(|a| (a.node, a.edge))
+                .collect();
+            assert_eq!(got, want, "in-edges of {v:?}");
+        }
+        let mut reversed = 0;
+        for e in graph.edge_indices() {
+            let (a, b) = graph.edge_endpoints(e).expect("an edge");
+            assert_eq!(
+                adj.reverse(e.index()),
+                graph.find_edge(b, a),
+                "reverse of {e:?}"
+            );
+            reversed += usize::from(adj.reverse(e.index()).is_some());
+        }
+        assert!(reversed > 0, "the graph has two-way edges to test");
     }
 }
