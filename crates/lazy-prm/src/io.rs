@@ -169,7 +169,7 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
         }
         let mut rm = Self {
             nodes: file.nodes,
-            adjacency: crate::roadmap::Adjacency::of(&graph),
+            adjacency: std::sync::OnceLock::new(),
             graph,
             metric: file.metric,
             directed: file.directed,

@@ -180,7 +180,7 @@ impl<'a, S> Ctx<'a, S> {
         if u >= self.n() {
             return;
         }
-        for a in self.rm.adjacency.out(u) {
+        for a in self.rm.adjacency().out(u) {
             f(
                 a.node as usize,
                 a.weight,
@@ -851,7 +851,7 @@ impl Lpa {
                     consider(u, w, EdgeKey::ToGoal(u), &self.s);
                 }
             } else if v < ctx.n() {
-                for a in ctx.rm.adjacency.inc(v) {
+                for a in ctx.rm.adjacency().inc(v) {
                     consider(
                         a.node as usize,
                         a.weight,

@@ -107,8 +107,10 @@ pub struct Roadmap<S> {
     pub(crate) info: crate::RoadmapInfo,
     pub(crate) insertion_candidates: Option<usize>,
     pub(crate) landmarks: Option<crate::landmarks::Landmarks>,
-    /// The graph's edges again, in compressed rows, for the searches.
-    pub(crate) adjacency: Adjacency,
+    /// The graph's edges again, in compressed rows, for the searches:
+    /// built by the first query ([`Roadmap::adjacency`]), so loading,
+    /// inspecting and saving do not pay for them.
+    pub(crate) adjacency: std::sync::OnceLock<Adjacency>,
 }
 
 /// One edge seen from one of its ends: the other end, the edge and its
@@ -130,25 +132,42 @@ pub(crate) struct Adjacency {
     out: Vec<Arc>,
     in_start: Vec<usize>,
     inc: Vec<Arc>,
-    /// Each edge's reverse edge, [`NO_EDGE`] for none.
-    reverse: Vec<u32>,
 }
 
-/// No such edge, in [`Adjacency`]'s reverse table.
-const NO_EDGE: u32 = u32::MAX;
-
 impl Adjacency {
-    /// From the graph's edge array (sequential, not its linked lists):
-    /// petgraph lists a node's edges newest first, so each row is filled
-    /// from the last edge back.
+    /// The rows of `graph`, from its edge array (sequential, not its
+    /// linked lists).
     pub(crate) fn of(graph: &DiGraph<(), f64, u32>) -> Self {
-        let n = graph.node_count();
-        let edges = graph.raw_edges();
-        let rows = |end: fn(&petgraph::graph::Edge<f64, u32>) -> usize,
-                    other: fn(&petgraph::graph::Edge<f64, u32>) -> usize| {
+        let edges: Vec<(u32, u32, f64)> = graph
+            .raw_edges()
+            .iter()
+            .map(|e| {
+                (
+                    e.source().index() as u32,
+                    e.target().index() as u32,
+                    e.weight,
+                )
+            })
+            .collect();
+        Self::from_edges(graph.node_count(), &edges).expect("a graph's edges join its own nodes")
+    }
+
+    /// The rows of a graph of `n` nodes whose edge `i` is `edges[i]`
+    /// (source, target, weight), as petgraph would hold it after adding
+    /// them in order; `None` when an edge names a node `>= n`. petgraph
+    /// lists a node's edges newest first, so each row is filled from the
+    /// last edge back.
+    pub(crate) fn from_edges(n: usize, edges: &[(u32, u32, f64)]) -> Option<Self> {
+        if edges
+            .iter()
+            .any(|&(a, b, _)| a as usize >= n || b as usize >= n)
+        {
+            return None;
+        }
+        let rows = |end: fn(&(u32, u32, f64)) -> u32, other: fn(&(u32, u32, f64)) -> u32| {
             let mut start = vec![0usize; n + 1];
             for e in edges {
-                start[end(e) + 1] += 1;
+                start[end(e) as usize + 1] += 1;
             }
             for v in 0..n {
                 start[v + 1] += start[v];
@@ -163,51 +182,37 @@ impl Adjacency {
                 edges.len()
             ];
             for (i, e) in edges.iter().enumerate().rev() {
-                let slot = &mut fill[end(e)];
+                let slot = &mut fill[end(e) as usize];
                 arcs[*slot] = Arc {
-                    node: other(e) as u32,
+                    node: other(e),
                     edge: i as u32,
-                    weight: e.weight,
+                    weight: e.2,
                 };
                 *slot += 1;
             }
             (start, arcs)
         };
-        let (out_start, out) = rows(|e| e.source().index(), |e| e.target().index());
-        let (in_start, inc) = rows(|e| e.target().index(), |e| e.source().index());
-        // Each edge's reverse: binary search in the target's out-row,
-        // sorted by the far end.
-        let mut sorted: Vec<(u32, u32)> = out.iter().map(|a| (a.node, a.edge)).collect();
-        for v in 0..n {
-            sorted[out_start[v]..out_start[v + 1]].sort_unstable();
-        }
-        let reverse = edges
-            .iter()
-            .map(|e| {
-                let (a, b) = (e.source().index(), e.target().index());
-                let row = &sorted[out_start[b]..out_start[b + 1]];
-                row.binary_search_by_key(&(a as u32), |&(t, _)| t)
-                    .map_or(NO_EDGE, |i| row[i].1)
-            })
-            .collect();
-        Self {
+        let (out_start, out) = rows(|e| e.0, |e| e.1);
+        let (in_start, inc) = rows(|e| e.1, |e| e.0);
+        Some(Self {
             out_start,
             out,
             in_start,
             inc,
-            reverse,
-        }
-    }
-
-    /// The edge `b -> a` of the edge `a -> b`, when there is one.
-    pub(crate) fn reverse(&self, e: usize) -> Option<EdgeIndex> {
-        let r = self.reverse[e];
-        (r != NO_EDGE).then(|| EdgeIndex::new(r as usize))
+        })
     }
 
     /// The out-edges of `v`.
     pub(crate) fn out(&self, v: usize) -> &[Arc] {
         &self.out[self.out_start[v]..self.out_start[v + 1]]
+    }
+
+    /// The edge `a -> b`, found among the in-edges of `b`.
+    pub(crate) fn edge(&self, a: usize, b: usize) -> Option<EdgeIndex> {
+        self.inc(b)
+            .iter()
+            .find(|arc| arc.node as usize == a)
+            .map(|arc| EdgeIndex::new(arc.edge as usize))
     }
 
     /// The in-edges of `v`.
@@ -347,7 +352,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         }
         let mut rm = Self {
             nodes,
-            adjacency: Adjacency::of(&graph),
+            adjacency: std::sync::OnceLock::new(),
             graph,
             metric: metric.name().to_owned(),
             directed,
@@ -445,14 +450,24 @@ impl<S> Roadmap<S> {
     /// # Panics
     /// When `node` is out of range.
     pub fn out_edges(&self, node: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
-        self.adjacency
+        self.adjacency()
             .out(node)
             .iter()
             .map(|a| (a.node as usize, a.weight))
     }
 
+    /// The compressed edge rows, built on first use (about 5 ms at the
+    /// authors' 2,954 nodes, 0.5 s at 295,000).
+    pub(crate) fn adjacency(&self) -> &Adjacency {
+        self.adjacency.get_or_init(|| Adjacency::of(&self.graph))
+    }
+
     pub(crate) fn reverse_edge(&self, e: EdgeIndex) -> Option<EdgeIndex> {
-        self.adjacency.reverse(e.index())
+        // `b -> a` is among the in-edges of `a`: one short contiguous row
+        // (a table of every edge's reverse cost more at load than all the
+        // queries' lookups).
+        let (a, b) = self.graph.edge_endpoints(e)?;
+        self.adjacency().edge(b.index(), a.index())
     }
 
     /// Node, edge, degree, component and weight counts.
@@ -547,12 +562,9 @@ mod tests {
         let mut reversed = 0;
         for e in graph.edge_indices() {
             let (a, b) = graph.edge_endpoints(e).expect("an edge");
-            assert_eq!(
-                adj.reverse(e.index()),
-                graph.find_edge(b, a),
-                "reverse of {e:?}"
-            );
-            reversed += usize::from(adj.reverse(e.index()).is_some());
+            let reverse = adj.edge(b.index(), a.index());
+            assert_eq!(reverse, graph.find_edge(b, a), "reverse of {e:?}");
+            reversed += usize::from(reverse.is_some());
         }
         assert!(reversed > 0, "the graph has two-way edges to test");
     }
