@@ -18,6 +18,8 @@ use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 use petgraph::graph::DiGraph;
+
+use crate::roadmap::{Adjacency, Arc};
 use petgraph::visit::EdgeRef;
 
 /// Relative slack taken off every bound, so rounding in the sums of
@@ -61,69 +63,28 @@ impl Ord for Entry {
     }
 }
 
-/// Compressed adjacency of one direction of the graph.
-struct Adjacency {
-    offsets: Vec<u32>,
-    targets: Vec<u32>,
-    weights: Vec<f64>,
-}
-
-impl Adjacency {
-    fn of(graph: &DiGraph<(), f64, u32>, reversed: bool) -> Self {
-        let n = graph.node_count();
-        let mut degree = vec![0u32; n + 1];
-        for e in graph.edge_references() {
-            let a = if reversed { e.target() } else { e.source() };
-            degree[a.index() + 1] += 1;
+/// Shortest distances from `source` (`+inf`: unreachable) along the
+/// arcs `rows(u)` leaving each node `u`: the out-rows for distances from
+/// it, the in-rows for distances to it.
+fn dijkstra<'a>(n: usize, rows: impl Fn(usize) -> &'a [Arc], source: usize) -> Vec<f64> {
+    let mut dist = vec![f64::INFINITY; n];
+    let mut heap = BinaryHeap::new();
+    dist[source] = 0.0;
+    heap.push(Entry(0.0, source as u32));
+    while let Some(Entry(d, u)) = heap.pop() {
+        let u = u as usize;
+        if d > dist[u] {
+            continue;
         }
-        for i in 0..n {
-            degree[i + 1] += degree[i];
-        }
-        let offsets = degree;
-        let mut fill = offsets.clone();
-        let m = graph.edge_count();
-        let (mut targets, mut weights) = (vec![0u32; m], vec![0.0; m]);
-        for e in graph.edge_references() {
-            let (a, b) = if reversed {
-                (e.target(), e.source())
-            } else {
-                (e.source(), e.target())
-            };
-            let slot = &mut fill[a.index()];
-            targets[*slot as usize] = b.index() as u32;
-            weights[*slot as usize] = *e.weight();
-            *slot += 1;
-        }
-        Self {
-            offsets,
-            targets,
-            weights,
-        }
-    }
-
-    /// Shortest distances from `source` (`+inf`: unreachable).
-    fn dijkstra(&self, source: usize) -> Vec<f64> {
-        let n = self.offsets.len() - 1;
-        let mut dist = vec![f64::INFINITY; n];
-        let mut heap = BinaryHeap::new();
-        dist[source] = 0.0;
-        heap.push(Entry(0.0, source as u32));
-        while let Some(Entry(d, u)) = heap.pop() {
-            let u = u as usize;
-            if d > dist[u] {
-                continue;
-            }
-            let (lo, hi) = (self.offsets[u] as usize, self.offsets[u + 1] as usize);
-            for (&v, &w) in self.targets[lo..hi].iter().zip(&self.weights[lo..hi]) {
-                let cand = d + w;
-                if cand < dist[v as usize] {
-                    dist[v as usize] = cand;
-                    heap.push(Entry(cand, v));
-                }
+        for arc in rows(u) {
+            let cand = d + arc.weight;
+            if cand < dist[arc.node as usize] {
+                dist[arc.node as usize] = cand;
+                heap.push(Entry(cand, arc.node));
             }
         }
-        dist
     }
+    dist
 }
 
 impl Landmarks {
@@ -131,26 +92,22 @@ impl Landmarks {
     /// from those chosen; an unreachable node counts as farthest, so every
     /// component gets one while landmarks last) and computes their
     /// distances. Deterministic.
-    pub(crate) fn compute(graph: &DiGraph<(), f64, u32>, directed: bool, count: usize) -> Self {
-        let n = graph.node_count();
+    pub(crate) fn compute(rows: &Adjacency, directed: bool, count: usize) -> Self {
+        let n = rows.n_nodes();
         let count = count.min(n);
-        let forward = Adjacency::of(graph, false);
-        let backward = directed.then(|| Adjacency::of(graph, true));
+        let from_node = |v| dijkstra(n, |u| rows.out(u), v);
+        let to_node = |v| dijkstra(n, |u| rows.inc(u), v);
         let mut nodes = Vec::with_capacity(count);
         let mut from_cols: Vec<Vec<f64>> = Vec::with_capacity(count);
         let mut to_cols: Vec<Vec<f64>> = Vec::with_capacity(count);
         // How far each node is from the landmarks chosen so far.
-        let mut nearest = if count > 0 {
-            forward.dijkstra(0)
-        } else {
-            Vec::new()
-        };
+        let mut nearest = if count > 0 { from_node(0) } else { Vec::new() };
         for _ in 0..count {
             let Some(next) = far_node(&nearest, &nodes) else {
                 break;
             };
-            let from = forward.dijkstra(next);
-            let to = backward.as_ref().map(|b| b.dijkstra(next));
+            let from = from_node(next);
+            let to = directed.then(|| to_node(next));
             if nodes.is_empty() {
                 nearest.fill(f64::INFINITY);
             }

@@ -107,9 +107,11 @@ pub struct Roadmap<S> {
     pub(crate) info: crate::RoadmapInfo,
     pub(crate) insertion_candidates: Option<usize>,
     pub(crate) landmarks: Option<crate::landmarks::Landmarks>,
-    /// The graph's edges again, in compressed rows, for the searches:
-    /// built by the first query ([`Roadmap::adjacency`]), so loading,
-    /// inspecting and saving do not pay for them.
+    /// The graph's edges again, in compressed rows, for the searches and
+    /// the landmarks' Dijkstra runs: built on first use
+    /// ([`Roadmap::adjacency`]: by the landmarks when a roadmap is built,
+    /// by the first query when it is loaded), so loading, inspecting and
+    /// saving do not pay for them.
     pub(crate) adjacency: std::sync::OnceLock<Adjacency>,
 }
 
@@ -126,7 +128,7 @@ pub(crate) struct Arc {
 /// in petgraph's own iteration order so searches break ties as before):
 /// the searches walk them instead of petgraph's linked edge lists, whose
 /// edges of one node lie scattered over the whole edge array.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub(crate) struct Adjacency {
     out_start: Vec<usize>,
     out: Vec<Arc>,
@@ -136,38 +138,16 @@ pub(crate) struct Adjacency {
 
 impl Adjacency {
     /// The rows of `graph`, from its edge array (sequential, not its
-    /// linked lists).
+    /// linked lists). petgraph lists a node's edges newest first, so each
+    /// row is filled from the last edge back.
     pub(crate) fn of(graph: &DiGraph<(), f64, u32>) -> Self {
-        let edges: Vec<(u32, u32, f64)> = graph
-            .raw_edges()
-            .iter()
-            .map(|e| {
-                (
-                    e.source().index() as u32,
-                    e.target().index() as u32,
-                    e.weight,
-                )
-            })
-            .collect();
-        Self::from_edges(graph.node_count(), &edges).expect("a graph's edges join its own nodes")
-    }
-
-    /// The rows of a graph of `n` nodes whose edge `i` is `edges[i]`
-    /// (source, target, weight), as petgraph would hold it after adding
-    /// them in order; `None` when an edge names a node `>= n`. petgraph
-    /// lists a node's edges newest first, so each row is filled from the
-    /// last edge back.
-    pub(crate) fn from_edges(n: usize, edges: &[(u32, u32, f64)]) -> Option<Self> {
-        if edges
-            .iter()
-            .any(|&(a, b, _)| a as usize >= n || b as usize >= n)
-        {
-            return None;
-        }
-        let rows = |end: fn(&(u32, u32, f64)) -> u32, other: fn(&(u32, u32, f64)) -> u32| {
+        let n = graph.node_count();
+        let edges = graph.raw_edges();
+        let rows = |end: fn(&petgraph::graph::Edge<f64, u32>) -> usize,
+                    other: fn(&petgraph::graph::Edge<f64, u32>) -> usize| {
             let mut start = vec![0usize; n + 1];
             for e in edges {
-                start[end(e) as usize + 1] += 1;
+                start[end(e) + 1] += 1;
             }
             for v in 0..n {
                 start[v + 1] += start[v];
@@ -182,24 +162,29 @@ impl Adjacency {
                 edges.len()
             ];
             for (i, e) in edges.iter().enumerate().rev() {
-                let slot = &mut fill[end(e) as usize];
+                let slot = &mut fill[end(e)];
                 arcs[*slot] = Arc {
-                    node: other(e),
+                    node: other(e) as u32,
                     edge: i as u32,
-                    weight: e.2,
+                    weight: e.weight,
                 };
                 *slot += 1;
             }
             (start, arcs)
         };
-        let (out_start, out) = rows(|e| e.0, |e| e.1);
-        let (in_start, inc) = rows(|e| e.1, |e| e.0);
-        Some(Self {
+        let (out_start, out) = rows(|e| e.source().index(), |e| e.target().index());
+        let (in_start, inc) = rows(|e| e.target().index(), |e| e.source().index());
+        Self {
             out_start,
             out,
             in_start,
             inc,
-        })
+        }
+    }
+
+    /// Number of nodes.
+    pub(crate) fn n_nodes(&self) -> usize {
+        self.out_start.len() - 1
     }
 
     /// The out-edges of `v`.
@@ -425,7 +410,7 @@ impl<S> Roadmap<S> {
     /// `2 * count` numbers a node.
     pub fn set_landmarks(&mut self, count: usize) {
         self.landmarks = (count > 0)
-            .then(|| crate::landmarks::Landmarks::compute(&self.graph, self.directed, count));
+            .then(|| crate::landmarks::Landmarks::compute(self.adjacency(), self.directed, count));
     }
 
     /// Landmarks of the A* lower bounds.
@@ -456,16 +441,16 @@ impl<S> Roadmap<S> {
             .map(|a| (a.node as usize, a.weight))
     }
 
-    /// The compressed edge rows, built on first use (about 5 ms at the
-    /// authors' 2,954 nodes, 0.5 s at 295,000).
+    /// The compressed edge rows, built on first use (about 0.6 s at
+    /// 295,000 nodes).
     pub(crate) fn adjacency(&self) -> &Adjacency {
         self.adjacency.get_or_init(|| Adjacency::of(&self.graph))
     }
 
     pub(crate) fn reverse_edge(&self, e: EdgeIndex) -> Option<EdgeIndex> {
         // `b -> a` is among the in-edges of `a`: one short contiguous row
-        // (a table of every edge's reverse cost more at load than all the
-        // queries' lookups).
+        // (a table of every edge's reverse took 0.8 s to build at 295,000
+        // nodes, more than all the queries' lookups).
         let (a, b) = self.graph.edge_endpoints(e)?;
         self.adjacency().edge(b.index(), a.index())
     }
