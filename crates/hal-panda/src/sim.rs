@@ -917,6 +917,25 @@ mod tests {
         assert!(lagged.iter().zip(&limited).all(|(b, a)| *b <= *a + 1e-12));
     }
 
+    /// Commands `qdot` for `steps` periods of 10 ms; the true time and
+    /// joint angles after each.
+    fn drive(sim: &mut SimPanda, qdot: [f64; 3], steps: usize) -> Vec<(f64, [f64; N_JOINTS])> {
+        (0..steps)
+            .map(|_| {
+                sim.command_velocity(&qdot, 0.01).expect("ok");
+                (sim.ground_truth().t_secs, sim.ground_truth().q_rad)
+            })
+            .collect()
+    }
+
+    /// The joint angles recorded at time `t`.
+    fn pose_at(poses: &[(f64, [f64; N_JOINTS])], t: f64) -> Option<&[f64; N_JOINTS]> {
+        poses
+            .iter()
+            .find(|(at, _)| (at - t).abs() < 1e-6)
+            .map(|(_, q)| q)
+    }
+
     /// A frame shows the arm as it was `latency_secs` earlier, with that
     /// time stamp.
     #[test]
@@ -927,18 +946,11 @@ mod tests {
             ..SimConfig::default()
         };
         let mut sim = SimPanda::new(cfg).expect("valid");
-        let mut poses = Vec::new();
-        for _ in 0..30 {
-            sim.command_velocity(&[0.5, 0.0, 0.0], 0.01).expect("ok");
-            poses.push((sim.ground_truth().t_secs, sim.ground_truth().q_rad));
-        }
+        let poses = drive(&mut sim, [0.5, 0.0, 0.0], 30);
         let obs = sim.capture().expect("capture");
         let now = sim.ground_truth().t_secs;
         assert!((obs.t_secs - (now - 0.05)).abs() < 1e-9, "{}", obs.t_secs);
-        let (_, then) = poses
-            .iter()
-            .find(|(t, _)| (t - (now - 0.05)).abs() < 1e-6)
-            .expect("a pose 50 ms ago");
+        let then = pose_at(&poses, now - 0.05).expect("a pose 50 ms ago");
         let want = sim.project_keypoints(then);
         assert_eq!(obs.keypoints_px, want);
         assert_ne!(
@@ -959,21 +971,14 @@ mod tests {
                 ..SimConfig::default()
             })
             .expect("valid");
-            let mut poses = Vec::new();
-            for _ in 0..30 {
-                sim.command_velocity(&[0.5, -0.4, 0.3], 0.01).expect("ok");
-                poses.push((sim.ground_truth().t_secs, sim.ground_truth().q_rad));
-            }
+            let poses = drive(&mut sim, [0.5, -0.4, 0.3], 30);
             (sim, poses)
         };
         let (mut sim, poses) = moving(0.04);
         let obs = sim.capture().expect("capture");
         let now = sim.ground_truth().t_secs;
         assert!((obs.t_secs - (now - 0.02)).abs() < 1e-9, "{}", obs.t_secs);
-        let (_, middle) = poses
-            .iter()
-            .find(|(t, _)| (t - (now - 0.02)).abs() < 1e-6)
-            .expect("the pose 20 ms ago");
+        let middle = pose_at(&poses, now - 0.02).expect("the pose 20 ms ago");
         let want = sim.project_keypoints(middle);
         let worst = obs
             .keypoints_px
