@@ -15,7 +15,8 @@
 //! itself once the arm is at rest.
 //!
 //! Every exit path ends at rest: [`VelocityRobot::stop`] decelerates within
-//! the limits and ends the motion; dropping the robot stops it; a panic
+//! the limits, holds zero until the measured velocities settle (at most
+//! half a second) and ends the motion; dropping the robot stops it; a panic
 //! in the controller stops refreshing the target, so the watchdog brings
 //! the arm to rest within its deadline plus the braking time.
 
@@ -86,6 +87,14 @@ const ACCELERATION_MARGIN: f64 = 0.95;
 /// stream plans with less than half the limit so that one lost cycle in a
 /// row (likely on a non-real-time kernel) stays legal.
 const JERK_MARGIN: f64 = 0.45;
+
+/// Every joint's measured |velocity| under this counts as at rest, rad/s.
+const SETTLED_DQ_RAD_S: f64 = 0.01;
+
+/// Longest the control thread holds zero velocity, after the commanded
+/// stream reached rest, for the measured velocities to settle, seconds.
+/// The arm's own impedance controller holds it after that.
+const SETTLE_CAP_SECS: f64 = 0.5;
 
 /// The FR3's joint velocity caps (libfranka 0.15's `computeUpperLimitsJointVelocity`
 /// away from the position limits), rad/s.
@@ -326,13 +335,47 @@ impl FrankaRobot {
     }
 }
 
+/// When a stopping motion may end. The stream at rest means zero is being
+/// commanded; the motion ends once the arm has followed (every measured
+/// velocity, uncommanded joints included, under [`SETTLED_DQ_RAD_S`]), or
+/// after [`SETTLE_CAP_SECS`] at zero command, so that a stop returns with
+/// the arm at rest and not merely commanded to it.
+#[derive(Debug, Default)]
+struct Settle {
+    /// Robot cycles since the commanded stream came to rest on a stop.
+    held_cycles: usize,
+}
+
+impl Settle {
+    /// Whether to end the motion on this state: `stopping` when a stop was
+    /// asked for and the stream is at rest, `dq` the measured velocities,
+    /// `cycles` the robot cycles since the last state.
+    fn finished(&mut self, stopping: bool, dq: &[f64], cycles: usize) -> bool {
+        if !stopping {
+            self.held_cycles = 0;
+            return false;
+        }
+        self.held_cycles += cycles;
+        let settled = dq.iter().all(|v| v.abs() < SETTLED_DQ_RAD_S);
+        let capped = self.held_cycles as f64 * TICK_SECS >= SETTLE_CAP_SECS;
+        if capped && !settled {
+            tracing::warn!(
+                "ending the motion with the arm still moving after {SETTLE_CAP_SECS} s at zero command: {dq:?} rad/s"
+            );
+        }
+        settled || capped
+    }
+}
+
 /// The control thread: one motion, until the controller asks to finish and
-/// the arm is at rest, or the robot or the connection fails.
+/// the arm is at rest (commanded and measured), or the robot or the
+/// connection fails.
 fn control_loop(robot: &Robot, shared: &Mutex<Shared>, joints: &[usize]) {
     let result = (|| -> Result<(), DeviceError> {
         let mut motion = robot
             .start_joint_velocity_control(MoveControllerMode::JointImpedance)
             .map_err(|e| device_error("starting the velocity motion", &e))?;
+        let mut settle = Settle::default();
         loop {
             let (state, period) = motion
                 .read_once()
@@ -356,7 +399,8 @@ fn control_loop(robot: &Robot, shared: &Mutex<Shared>, joints: &[usize]) {
                 for (k, &j) in joints.iter().enumerate() {
                     dq[j] = v[k];
                 }
-                s.finish && s.stream.at_rest()
+                let stopping = s.finish && s.stream.at_rest();
+                settle.finished(stopping, &state.dq, cycles)
             };
             let mut command = JointVelocities::new(dq);
             command.motion_finished = finished;
@@ -461,5 +505,32 @@ impl Drop for FrankaRobot {
         if let Err(e) = self.stop() {
             tracing::error!("stopping the Franka arm failed: {e}");
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stop_ends_the_motion_only_once_the_measured_velocities_settle() {
+        let mut settle = Settle::default();
+        let moving = [0.0, 0.02, 0.0, -0.011, 0.0, 0.0, 0.0];
+        let still = [0.0, 0.002, 0.0, -0.001, 0.0, 0.0, 0.009];
+        // No stop asked for (or the stream still braking): never.
+        assert!(!settle.finished(false, &still, 1));
+        // Zero commanded but the arm still moving: hold.
+        for _ in 0..100 {
+            assert!(!settle.finished(true, &moving, 1));
+        }
+        assert!(settle.finished(true, &still, 1));
+        // A new braking phase starts the count afresh.
+        let mut settle = Settle::default();
+        assert!(!settle.finished(true, &moving, 499));
+        assert!(!settle.finished(false, &moving, 1));
+        assert!(!settle.finished(true, &moving, 1));
+        // The cap ends a motion that never settles (the arm's own
+        // controller holds it from there).
+        assert!(settle.finished(true, &moving, 499));
     }
 }

@@ -67,7 +67,8 @@ fn a_streamed_motion_moves_the_arm_within_the_limits_and_ends_at_rest() {
     }
     robot.stop().expect("stops cleanly");
     let dq = robot.joint_velocities_rad_s();
-    assert!(dq.iter().all(|v| v.abs() < 0.02), "not at rest: {dq:?}");
+    // stop() returns once every measured velocity settled under 0.01 rad/s.
+    assert!(dq.iter().all(|v| v.abs() < 0.01), "not at rest: {dq:?}");
     let q1 = robot.read_joints_rad().expect("state");
     let moved: f64 = [1, 3, 5].iter().map(|&j| (q1[j] - q0[j]).abs()).sum();
     let peak = robot.peak_velocity_rad_s();
