@@ -358,7 +358,9 @@ pub struct TrialRecord {
 }
 
 /// Means of the control metrics over some runs (simulated seconds; each
-/// over the runs that have it).
+/// over the runs that have it). The plain fields are ours (the remaining
+/// path error, `servo_adaptive::score`); the `authors_` ones are the same
+/// figures as the authors' script computes them, which the paper reports.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct ControlMeans {
     /// Runs averaged.
@@ -375,6 +377,16 @@ pub struct ControlMeans {
     pub overshoot_pct: f64,
     /// Execution time.
     pub execution_secs: f64,
+    /// System rise time, the authors' script.
+    pub authors_system_rise_secs: f64,
+    /// System settling time, the authors' script.
+    pub authors_system_settling_secs: f64,
+    /// End-effector rise time, the authors' script.
+    pub authors_ee_rise_secs: f64,
+    /// End-effector settling time, the authors' script.
+    pub authors_ee_settling_secs: f64,
+    /// Overshoot, percent, the authors' script.
+    pub authors_overshoot_pct: f64,
 }
 
 impl ControlMeans {
@@ -391,6 +403,11 @@ impl ControlMeans {
             ee_settling_secs: pick(&|m| m.end_effector.settling_secs),
             overshoot_pct: pick(&|m| Some(m.system.overshoot_pct)),
             execution_secs: pick(&|m| Some(m.execution_secs)),
+            authors_system_rise_secs: pick(&|m| m.authors.system.rise_secs),
+            authors_system_settling_secs: pick(&|m| m.authors.system.settling_secs),
+            authors_ee_rise_secs: pick(&|m| m.authors.end_effector.rise_secs),
+            authors_ee_settling_secs: pick(&|m| m.authors.end_effector.settling_secs),
+            authors_overshoot_pct: pick(&|m| Some(m.authors.system.overshoot_pct)),
         }
     }
 }

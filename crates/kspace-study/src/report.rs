@@ -352,26 +352,41 @@ pub fn markdown(study: &Study) -> String {
             )
         },
     );
-    let rows45: [Row<crate::paper::ControlMeans>; 6] = [
+    // The paper's figures are its authors' script's, so those rows hold
+    // that script's definitions; ours follow, labelled.
+    let rows45: [Row<crate::paper::ControlMeans>; 11] = [
         ("System rise time (s)", "system_rise_secs", 1, |m| {
-            m.system_rise_secs
+            m.authors_system_rise_secs
         }),
         ("System settling time (s)", "system_settling_secs", 1, |m| {
-            m.system_settling_secs
+            m.authors_system_settling_secs
         }),
         ("End-effector rise time (s)", "ee_rise_secs", 1, |m| {
-            m.ee_rise_secs
+            m.authors_ee_rise_secs
         }),
         (
             "End-effector settling time (s)",
             "ee_settling_secs",
             1,
-            |m| m.ee_settling_secs,
+            |m| m.authors_ee_settling_secs,
         ),
-        ("Overshoot (%)", "overshoot_pct", 2, |m| m.overshoot_pct),
+        ("Overshoot (%)", "overshoot_pct", 2, |m| {
+            m.authors_overshoot_pct
+        }),
         ("Execution time (s)", "execution_secs", 1, |m| {
             m.execution_secs
         }),
+        ("Ours: system rise time (s)", "", 1, |m| m.system_rise_secs),
+        ("Ours: system settling time (s)", "", 1, |m| {
+            m.system_settling_secs
+        }),
+        ("Ours: end-effector rise time (s)", "", 1, |m| {
+            m.ee_rise_secs
+        }),
+        ("Ours: end-effector settling time (s)", "", 1, |m| {
+            m.ee_settling_secs
+        }),
+        ("Ours: overshoot (%)", "", 2, |m| m.overshoot_pct),
     ];
     for (row, key, digits, f) in rows45 {
         cell_row(
@@ -389,6 +404,7 @@ pub fn markdown(study: &Study) -> String {
             },
         );
     }
+    out.push_str("\nRise, settling and overshoot as the authors' script computes them (each feature keypoint against its own summed initial errors, rise from the run's first sample within 10 % to the final segment's first within 90 %, settling at the final segment's first sample within 4 %; the system figure is the mean over the keypoints), the paper's in brackets; the rows marked *ours* score the remaining path error of all the features together (`docs/experiments.md`). Simulated seconds: the simulated arm moves faster than the paper's real one, so compare the roadmaps with each other, not the seconds with the paper's. Tables VI-VII use the authors' definitions too.\n");
     out.push_str("\nFailures by kind:\n\n");
     for g in groups {
         for k in RoadmapKind::ALL {
@@ -500,9 +516,9 @@ pub fn markdown(study: &Study) -> String {
                 Reference::frac(table, method, "control"),
                 c.collisions,
                 mm(c.min_clearance_m),
-                num(c.successes.system_rise_secs, 1),
-                num(c.successes.system_settling_secs, 1),
-                num(c.successes.overshoot_pct, 2),
+                num(c.successes.authors_system_rise_secs, 1),
+                num(c.successes.authors_system_settling_secs, 1),
+                num(c.successes.authors_overshoot_pct, 2),
                 num(c.all_runs.execution_secs, 1),
                 num(c.successes.execution_secs, 1),
             );

@@ -274,6 +274,14 @@ pub fn run(a: &RunArgs) -> Result<()> {
         outcome.executed_joint_rad
     );
     println!(
+        "as the authors' script scores it: system rise {} settling {}; end effector rise {} settling {}; overshoot {:.2} %",
+        fmt(m.authors.system.rise_secs),
+        fmt(m.authors.system.settling_secs),
+        fmt(m.authors.end_effector.rise_secs),
+        fmt(m.authors.end_effector.settling_secs),
+        m.authors.system.overshoot_pct,
+    );
+    println!(
         "camera delay {:.0} ms (frame age the servo compensated); least 3-D clearance {} ({})",
         1000.0 * outcome.log.camera_delay_secs,
         if outcome.min_clearance_m.is_finite() {
