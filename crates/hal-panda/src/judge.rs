@@ -26,7 +26,7 @@ use std::sync::OnceLock;
 
 use nalgebra::{Isometry3, Matrix3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion};
 use parry3d_f64::bounding_volume::Aabb;
-use parry3d_f64::query::{self, PointQuery};
+use parry3d_f64::query::{self, PointQuery, Ray, RayCast};
 use parry3d_f64::shape::{ConvexPolyhedron, HalfSpace, Shape, TriMesh};
 
 use kspace_types::CameraModel;
@@ -221,6 +221,21 @@ impl Body {
     /// Its name.
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// Whether it hides `point` from an eye at `eye`: the sight line
+    /// enters the solid more than `tolerance_m` before reaching the point
+    /// (a point inside it is hidden too).
+    pub fn hides(&self, eye: &Point3<f64>, point: &Point3<f64>, tolerance_m: f64) -> bool {
+        let d = point - eye;
+        let dist = d.norm();
+        if dist <= tolerance_m {
+            return false;
+        }
+        let ray = Ray::new(*eye, d / dist);
+        self.hull
+            .cast_local_ray(&ray, dist - tolerance_m, true)
+            .is_some()
     }
 }
 

@@ -92,6 +92,12 @@ pub struct SimConfig {
     /// the arm in a frame (a detector confusing neighbours).
     #[serde(default)]
     pub swap_prob: f64,
+    /// Probability that a keypoint hidden from the camera by one of the
+    /// world's obstacle bodies ([`SimPanda::set_occluders`]) goes
+    /// undetected in a frame (otherwise it is reported where it is, as a
+    /// detector that guesses through an occluder would).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub occlusion_miss_prob: f64,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -112,7 +118,9 @@ pub enum SimProfile {
     /// An arm and camera that lag and err like the real ones: Franka's
     /// rate limits and a 20 ms velocity lag, frames 2 camera periods
     /// (67 ms) old, 0.5 px noise, 0.5 % missed, 0.5 % stray and 0.2 %
-    /// swapped keypoints, uncommanded joints drifting ~0.002 rad/s.
+    /// swapped keypoints, 78 % of the keypoints that obstacles hide
+    /// missed (the rendered detector reports the other 22 %), uncommanded
+    /// joints drifting ~0.002 rad/s.
     Paper,
 }
 
@@ -158,6 +166,7 @@ impl SimProfile {
                 drift_rad_s: 0.0,
                 outlier_prob: 0.0,
                 swap_prob: 0.0,
+                occlusion_miss_prob: 0.0,
                 ..base
             },
             SimProfile::Paper => SimConfig {
@@ -169,6 +178,7 @@ impl SimProfile {
                 drift_rad_s: 0.002,
                 outlier_prob: 0.005,
                 swap_prob: 0.002,
+                occlusion_miss_prob: 0.78,
                 ..base
             },
         }
@@ -212,6 +222,7 @@ impl Default for SimConfig {
             drift_rad_s: 0.0,
             outlier_prob: 0.0,
             swap_prob: 0.0,
+            occlusion_miss_prob: 0.0,
         }
     }
 }
@@ -259,6 +270,7 @@ impl SimConfig {
             ("dropout_prob", self.dropout_prob),
             ("outlier_prob", self.outlier_prob),
             ("swap_prob", self.swap_prob),
+            ("occlusion_miss_prob", self.occlusion_miss_prob),
         ] {
             if !(0.0..=1.0).contains(&p) {
                 return bad(format!("{name} {p} must be in [0, 1]"));
@@ -354,6 +366,8 @@ pub struct SimPanda {
     /// Every tick's pose since [`SimPanda::record_trail`] (ground truth,
     /// for the 3-D judge).
     trail: Option<Vec<[f64; N_JOINTS]>>,
+    /// The world's obstacle bodies that can hide keypoints.
+    occluders: Vec<crate::judge::Body>,
 }
 
 impl SimPanda {
@@ -374,6 +388,7 @@ impl SimPanda {
             drift: [0.0; N_JOINTS],
             past: std::collections::VecDeque::new(),
             trail: None,
+            occluders: Vec::new(),
             config,
         };
         if sim.config.drift_rad_s > 0.0 {
@@ -393,6 +408,29 @@ impl SimPanda {
     /// The configuration.
     pub fn config(&self) -> &SimConfig {
         &self.config
+    }
+
+    /// Puts obstacle bodies into the world: keypoints they hide from the
+    /// camera go missing with probability
+    /// [`SimConfig::occlusion_miss_prob`].
+    pub fn set_occluders(&mut self, bodies: Vec<crate::judge::Body>) {
+        self.occluders = bodies;
+    }
+
+    /// Whether each keypoint of the pose `q_rad` is hidden from the camera
+    /// by an occluder (a keypoint inside a link is not hidden by it: the
+    /// arm's own links are not occluders here).
+    fn hidden(&self, q_rad: &[f64; N_JOINTS]) -> Vec<bool> {
+        let frames = kinematics::frames_in_world(q_rad);
+        let eye = self.config.camera.center_in_world();
+        self.config
+            .keypoints
+            .iter()
+            .map(|k| {
+                let p = kinematics::point_in_world(&frames, k.link, k.offset_m);
+                self.occluders.iter().any(|b| b.hides(&eye, &p, 1e-3))
+            })
+            .collect()
     }
 
     /// Ground truth, for benchmarks and scoring only.
@@ -674,6 +712,13 @@ impl KeypointCamera for SimPanda {
         } else {
             (t_secs, self.project_keypoints(&pose))
         };
+        if self.config.occlusion_miss_prob > 0.0 && !self.occluders.is_empty() {
+            for (p, hidden) in clean.iter_mut().zip(self.hidden(&pose)) {
+                if hidden && self.rng.random::<f64>() < self.config.occlusion_miss_prob {
+                    *p = None;
+                }
+            }
+        }
         if self.config.swap_prob > 0.0 {
             for k in 0..clean.len().saturating_sub(1) {
                 if self.rng.random::<f64>() < self.config.swap_prob {
@@ -720,6 +765,49 @@ mod tests {
         let obs = sim.capture().expect("capture");
         assert_eq!(obs.keypoints_px.len(), 9);
         assert!(obs.complete_state().is_some(), "{obs:?}");
+    }
+
+    #[test]
+    fn keypoints_hidden_by_an_occluder_go_missing_at_its_rate() {
+        let config = SimConfig {
+            occlusion_miss_prob: 1.0,
+            ..SimConfig::default()
+        };
+        let mut sim = SimPanda::new(config.clone()).expect("valid");
+        let tip = sim.keypoints_in_world()[8];
+        let eye = config.camera.center_in_world();
+        // A 10 cm cube halfway along the camera's sight line to the tip.
+        let mid = eye + (tip - eye) * 0.5;
+        let corners: Vec<Point3<f64>> = (0..8)
+            .map(|i| {
+                let s = |b: usize| if i & b == 0 { -0.05 } else { 0.05 };
+                mid + Vector3::new(s(1), s(2), s(4))
+            })
+            .collect();
+        let cube = crate::judge::Body::from_points("cube", &corners).expect("a solid");
+        assert!(sim.capture().expect("capture").keypoints_px[8].is_some());
+        sim.set_occluders(vec![cube.clone()]);
+        let seen = sim.capture().expect("capture").keypoints_px;
+        assert!(seen[8].is_none(), "the tip is behind the cube: {seen:?}");
+        assert!(seen[..8].iter().all(Option::is_some), "{seen:?}");
+        // A detector that guesses through occluders (rate 0) still sees it.
+        let mut guessing = SimPanda::new(SimConfig {
+            occlusion_miss_prob: 0.0,
+            ..config.clone()
+        })
+        .expect("valid");
+        guessing.set_occluders(vec![cube.clone()]);
+        assert!(guessing.capture().expect("capture").keypoints_px[8].is_some());
+        // Behind the tip, the cube hides nothing.
+        let behind = tip + (tip - eye) * 0.2;
+        let far: Vec<Point3<f64>> = corners.iter().map(|c| c + (behind - mid)).collect();
+        sim.set_occluders(vec![
+            crate::judge::Body::from_points("far cube", &far).expect("a solid"),
+        ]);
+        assert!(sim.capture().expect("capture").keypoints_px[8].is_some());
+        let paper = SimProfile::Paper.apply(SimConfig::default());
+        assert!((paper.occlusion_miss_prob - 0.78).abs() < 1e-12);
+        assert_eq!(SimProfile::Ideal.apply(paper).occlusion_miss_prob, 0.0);
     }
 
     #[test]

@@ -231,7 +231,9 @@ pub struct SimRunOptions {
     /// filling from these states; the rendered path always tracks.
     pub track_exact: Option<(std::sync::Arc<[ImageState]>, TrackerConfig)>,
     /// Judge the arm's real link shapes in 3-D against the scene's bodies
-    /// and the table at every 1 kHz tick ([`judge_of`]).
+    /// and the table at every 1 kHz tick ([`judge_of`]); the bodies hide
+    /// keypoints from the simulator's camera as well
+    /// ([`SimConfig::occlusion_miss_prob`](hal_panda::SimConfig)).
     pub judge: Option<std::sync::Arc<Judge>>,
     /// Shown every control step ([`LiveStep`]).
     pub observer: Option<StepObserver>,
@@ -304,8 +306,11 @@ pub fn simulate_with(
     }))?;
     sim.set_moving_joints(q0.as_slice())
         .context("placing the simulated arm at the start node")?;
-    if opts.judge.is_some() {
+    if let Some(judge) = &opts.judge {
         sim.record_trail();
+        // The judged bodies are in the world: they hide what is behind
+        // them from the simulator's keypoint camera too.
+        sim.set_occluders(judge.bodies().to_vec());
     }
     let interrupt = opts.interrupt.clone().unwrap_or_default();
     let run = Drive {

@@ -225,6 +225,13 @@ impl CameraModel {
         Point3::from(r * (in_camera.coords - t))
     }
 
+    /// The camera's optical centre in the world, metres.
+    pub fn center_in_world(&self) -> Point3<f64> {
+        let r = self.camera_from_world.fixed_view::<3, 3>(0, 0).transpose();
+        let t = self.camera_from_world.fixed_view::<3, 1>(0, 3);
+        Point3::from(-(r * t))
+    }
+
     /// The depth (camera z) of a world point.
     pub fn depth_of(&self, point_in_world: &Point3<f64>) -> f64 {
         (self.camera_from_world * point_in_world.to_homogeneous()).z
@@ -282,6 +289,7 @@ mod tests {
             let back = cam.back_project(px, depth);
             assert!((back - world).norm() < 1e-9, "{back} vs {world}");
         }
+        assert!((cam.center_in_world() - Point3::new(0.0, -2.0, 0.5)).norm() < 1e-12);
         // The camera is 2 m in front of the x-z plane.
         assert!((cam.depth_of(&Point3::new(0.1, 0.0, 0.2)) - 2.0).abs() < 1e-12);
     }
