@@ -24,10 +24,30 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ),
     ] {
         let r = Renderer::new(default_camera(), cfg)?;
+        time(name, &r, &q);
+    }
+    // A lens (drawn undistorted on a wider canvas, then resampled).
+    let lens = kspace_types::LensDistortion {
+        k1: -0.12,
+        k2: 0.05,
+        p1: 0.001,
+        p2: -0.0015,
+        k3: -0.01,
+    };
+    let r = Renderer::new(
+        default_camera().with_distortion(lens)?,
+        RenderConfig::default(),
+    )?;
+    time("default, lens distortion", &r, &q);
+    Ok(())
+}
+
+fn time(name: &str, r: &Renderer, q: &[f64; 7]) {
+    {
         let n = 30;
         let t = std::time::Instant::now();
         for i in 0..n {
-            std::hint::black_box(r.render(i, 0.0, &q, &[0.0; 7]));
+            std::hint::black_box(r.render(i, 0.0, q, &[0.0; 7]));
         }
         println!(
             "{name}: {:.1} ms a frame ({} triangles)",
@@ -35,5 +55,4 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             r.n_triangles()
         );
     }
-    Ok(())
 }

@@ -82,6 +82,116 @@ pub struct Renderer {
     camera: CameraModel,
     meshes: std::sync::Arc<Vec<Mesh>>,
     config: RenderConfig,
+    /// For a camera with lens distortion: where each image pixel looks in
+    /// the undistorted picture drawn first.
+    lens: Option<std::sync::Arc<LensMap>>,
+}
+
+/// A distorted camera's picture is drawn undistorted (straight lines stay
+/// straight for the rasteriser) on a canvas wide enough for the whole
+/// field of view, then resampled: each image pixel takes the canvas
+/// point its undistorted ray meets.
+#[derive(Debug)]
+struct LensMap {
+    w: usize,
+    h: usize,
+    cx: f64,
+    cy: f64,
+    /// Per image pixel (row-major), the four canvas pixels it blends and
+    /// their weights, and the nearest canvas pixel (for the depth).
+    taps: Vec<([u32; 4], [f32; 4], u32)>,
+}
+
+impl LensMap {
+    fn of(camera: &CameraModel) -> Option<Self> {
+        if camera.distortion().is_none() {
+            return None;
+        }
+        let i = *camera.intrinsics();
+        let (w, h) = (i.width as usize, i.height as usize);
+        let mut at = Vec::with_capacity(w * h);
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for y in 0..h {
+            for x in 0..w {
+                // The camera's validation undistorts every border pixel,
+                // so every pixel inside does too; the centre otherwise.
+                let n = camera
+                    .undistort_px([x as f64 + 0.5, y as f64 + 0.5])
+                    .unwrap_or([0.0, 0.0]);
+                let c = [i.fx * n[0] + i.cx, i.fy * n[1] + i.cy];
+                for k in 0..2 {
+                    lo[k] = lo[k].min(c[k]);
+                    hi[k] = hi[k].max(c[k]);
+                }
+                at.push(c);
+            }
+        }
+        let off = [2.0 - lo[0].floor(), 2.0 - lo[1].floor()];
+        let (cw, ch) = (
+            (hi[0].ceil() + off[0] + 2.0) as usize,
+            (hi[1].ceil() + off[1] + 2.0) as usize,
+        );
+        let index = |x: f64, y: f64| {
+            let (x, y) = (x.clamp(0.0, (cw - 1) as f64), y.clamp(0.0, (ch - 1) as f64));
+            (y as usize * cw + x as usize) as u32
+        };
+        let taps = at
+            .into_iter()
+            .map(|c| {
+                // Canvas pixel centres sit at +0.5.
+                let (fx, fy) = (c[0] + off[0] - 0.5, c[1] + off[1] - 0.5);
+                let (x0, y0) = (fx.floor(), fy.floor());
+                let (tx, ty) = (fx - x0, fy - y0);
+                (
+                    [
+                        index(x0, y0),
+                        index(x0 + 1.0, y0),
+                        index(x0, y0 + 1.0),
+                        index(x0 + 1.0, y0 + 1.0),
+                    ],
+                    [
+                        ((1.0 - tx) * (1.0 - ty)) as f32,
+                        (tx * (1.0 - ty)) as f32,
+                        ((1.0 - tx) * ty) as f32,
+                        (tx * ty) as f32,
+                    ],
+                    index(fx.round(), fy.round()),
+                )
+            })
+            .collect();
+        Some(Self {
+            w: cw,
+            h: ch,
+            cx: i.cx + off[0],
+            cy: i.cy + off[1],
+            taps,
+        })
+    }
+
+    /// The image and depth from the canvas's: colours bilinear, depth
+    /// from the nearest canvas pixel.
+    fn resample(&self, canvas: &[u8], zbuf: &[f64], w: usize, h: usize) -> (Vec<u8>, Vec<f64>) {
+        let mut img = vec![0u8; w * h * 3];
+        let mut depth = vec![f64::INFINITY; w * h];
+        for ((px, z), (idx, wt, nearest)) in img
+            .chunks_exact_mut(3)
+            .zip(depth.iter_mut())
+            .zip(&self.taps)
+        {
+            let mut v = [0.0_f32; 3];
+            for (&j, &wj) in idx.iter().zip(wt) {
+                let j = 3 * j as usize;
+                for (c, vc) in v.iter_mut().enumerate() {
+                    *vc += wj * f32::from(canvas[j + c]);
+                }
+            }
+            for (c, vc) in v.iter().enumerate() {
+                px[c] = vc.round().clamp(0.0, 255.0) as u8;
+            }
+            *z = zbuf[*nearest as usize];
+        }
+        (img, depth)
+    }
 }
 
 /// Why the meshes could not be read.
@@ -192,10 +302,12 @@ impl Renderer {
     /// When a built-in mesh cannot be parsed (a broken build).
     pub fn new(camera: CameraModel, config: RenderConfig) -> Result<Self, MeshError> {
         let meshes = arm_meshes()?;
+        let lens = LensMap::of(&camera).map(std::sync::Arc::new);
         Ok(Self {
             camera,
             meshes: std::sync::Arc::new(meshes),
             config,
+            lens,
         })
     }
 
@@ -205,6 +317,7 @@ impl Renderer {
             camera: self.camera.clone(),
             meshes: self.meshes.clone(),
             config,
+            lens: self.lens.clone(),
         }
     }
 
@@ -353,7 +466,12 @@ impl Renderer {
         light_world: &Vector3<f64>,
     ) -> (Vec<u8>, Vec<f64>) {
         let intr = *self.camera.intrinsics();
-        let (w, h) = (intr.width as usize, intr.height as usize);
+        let (out_w, out_h) = (intr.width as usize, intr.height as usize);
+        // With a lens, the undistorted canvas (resampled at the end).
+        let (w, h, cx, cy) = self
+            .lens
+            .as_ref()
+            .map_or((out_w, out_h, intr.cx, intr.cy), |l| (l.w, l.h, l.cx, l.cy));
         let mut img = vec![0u8; w * h * 3];
         // Background: a vertical grey-blue gradient.
         for (y, row) in img.chunks_mut(w * 3).enumerate() {
@@ -373,8 +491,8 @@ impl Renderer {
             h,
             fx: intr.fx,
             fy: intr.fy,
-            cx: intr.cx,
-            cy: intr.cy,
+            cx,
+            cy,
             light,
             gain,
         };
@@ -422,7 +540,10 @@ impl Renderer {
                 raster.tri_in(&t, tri, *colour);
             }
         }
-        (img, zbuf)
+        match &self.lens {
+            Some(lens) => lens.resample(&img, &zbuf, out_w, out_h),
+            None => (img, zbuf),
+        }
     }
 }
 
@@ -600,7 +721,13 @@ impl kspace_types::FrameSource for RenderedSim {
             ),
             image_size_px: [i.width, i.height],
             intrinsics: Some(i),
-            distortion: None,
+            distortion: {
+                let d = self.renderer.camera().distortion();
+                (!d.is_none()).then(|| kspace_types::Distortion {
+                    model: "brown_conrady".into(),
+                    coeffs: [d.k1, d.k2, d.p1, d.p2, d.k3],
+                })
+            },
         }
     }
 

@@ -110,3 +110,70 @@ fn frames_are_deterministic_and_noise_and_blur_change_them() {
         sharp.render(0, 0.0, &q, &qdot).rgb()
     );
 }
+
+#[test]
+fn a_distorted_lens_draws_the_arm_where_its_projection_puts_the_keypoints() {
+    let lens = kspace_types::LensDistortion {
+        k1: -0.3,
+        k2: 0.1,
+        p1: 0.002,
+        p2: -0.001,
+        k3: 0.0,
+    };
+    let camera = default_camera().with_distortion(lens).unwrap();
+    let sim = SimPanda::new(SimConfig {
+        camera: camera.clone(),
+        ..SimConfig::default()
+    })
+    .unwrap();
+    // A pose reaching out to the image's side, where the lens bends most.
+    let mut q = sim.ground_truth().q_rad;
+    q[1] = 0.6;
+    q[3] = -1.2;
+    let bare = RenderConfig {
+        table: false,
+        ..quiet()
+    };
+    let distorted = Renderer::new(camera.clone(), bare.clone()).unwrap();
+    let pinhole = Renderer::new(default_camera(), bare).unwrap();
+    let (_, depth) = distorted.render_with_depth(0, 0.0, &q, &[0.0; 7]);
+    let (_, pinhole_depth) = pinhole.render_with_depth(0, 0.0, &q, &[0.0; 7]);
+    let kps = sim.project_keypoints(&q);
+    let mut world_sim = SimPanda::new(SimConfig::default()).unwrap();
+    world_sim.set_moving_joints(&[q[1], q[3], q[5]]).unwrap();
+    let mut checked = 0;
+    for (k, world) in world_sim.keypoints_in_world().iter().enumerate() {
+        // Those the arm's own links leave in sight.
+        if pinhole.visible(&pinhole_depth, world, 0.1).is_none() {
+            continue;
+        }
+        checked += 1;
+        let seen = distorted.visible(&depth, world, 0.1);
+        assert_eq!(
+            seen, kps[k],
+            "keypoint {k}: the arm is not drawn at {:?}",
+            kps[k]
+        );
+    }
+    assert!(checked >= 6, "{checked} keypoints in sight");
+    // The distorted silhouette is the pinhole one seen through the lens.
+    let (d, s) = (distorted.arm_silhouette(&q), pinhole.arm_silhouette(&q));
+    let (w, h) = (640, 480);
+    let (mut through_lens, mut same_pixel) = (0, 0);
+    for y in 0..h {
+        for x in 0..w {
+            let n = camera
+                .undistort_px([x as f64 + 0.5, y as f64 + 0.5])
+                .unwrap();
+            let (u, v) = (615.0 * n[0] + 320.0, 615.0 * n[1] + 240.0);
+            let inside = (0.0..640.0).contains(&u) && (0.0..480.0).contains(&v);
+            let s_lens = inside && s[v as usize * w + u as usize];
+            through_lens += usize::from(d[y * w + x] != s_lens);
+            same_pixel += usize::from(d[y * w + x] != s[y * w + x]);
+        }
+    }
+    assert!(
+        same_pixel > 500 && through_lens * 10 < same_pixel,
+        "silhouette pixels off: {through_lens} through the lens, {same_pixel} at the same pixel"
+    );
+}

@@ -32,7 +32,7 @@ mod keypoints;
 pub mod safety;
 mod traits;
 
-pub use camera::{CameraModel, Intrinsics};
+pub use camera::{CameraModel, Intrinsics, LensDistortion};
 pub use checksum::{Fnv1a64, fnv1a64};
 pub use dry_run::{DryRun, HeldCommand};
 pub use error::TypesError;

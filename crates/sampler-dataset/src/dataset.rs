@@ -19,6 +19,12 @@ const MAGIC: &[u8; 8] = b"KSPDSET\0";
 /// (version 1 files, written before, are refused with their version named;
 /// collect again or re-import a JSON export).
 const VERSION: u32 = 2;
+/// Version 3: a camera with lens distortion; the payload is the
+/// coefficients, then the version 2 payload with the camera undistorted.
+/// Datasets of undistorted cameras are still written as version 2, byte
+/// for byte as before (their checksums, which roadmaps and model cards
+/// keep, unchanged).
+const VERSION_LENS: u32 = 3;
 
 /// Where a dataset came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -259,8 +265,26 @@ impl Dataset {
     }
 
     fn encode_payload(&self) -> Vec<u8> {
-        bincode::serde::encode_to_vec(self, bincode::config::standard())
-            .expect("a dataset always encodes: it holds only plain data")
+        self.encode_versioned().1
+    }
+
+    /// The file version and payload.
+    fn encode_versioned(&self) -> (u32, Vec<u8>) {
+        let cfg = bincode::config::standard();
+        const PLAIN: &str = "a dataset always encodes: it holds only plain data";
+        match &self.meta.camera {
+            Some(cam) if !cam.distortion().is_none() => {
+                let mut plain = self.clone();
+                plain.meta.camera = Some(cam.without_distortion());
+                let payload =
+                    bincode::serde::encode_to_vec((cam.distortion(), &plain), cfg).expect(PLAIN);
+                (VERSION_LENS, payload)
+            }
+            _ => (
+                VERSION,
+                bincode::serde::encode_to_vec(self, cfg).expect(PLAIN),
+            ),
+        }
     }
 
     /// The path of the binary file for `path`: `path` itself when it is a
@@ -280,7 +304,8 @@ impl Dataset {
     /// [`DatasetError::Io`].
     pub fn save(&self, path: &Path) -> Result<PathBuf, DatasetError> {
         let file = Self::resolve(path);
-        let bytes = container::encode(MAGIC, VERSION, &self.encode_payload());
+        let (version, payload) = self.encode_versioned();
+        let bytes = container::encode(MAGIC, version, &payload);
         write_atomic(&file, &bytes)?;
         Ok(file)
     }
@@ -297,17 +322,46 @@ impl Dataset {
             path: file.clone(),
             source,
         })?;
-        let payload = container::decode(&bytes, MAGIC, VERSION).map_err(|source| {
-            DatasetError::Container {
-                path: file.clone(),
-                source,
+        let container_err = |source| DatasetError::Container {
+            path: file.clone(),
+            source,
+        };
+        let decode_err = |reason: String| DatasetError::Decode {
+            path: file.clone(),
+            reason,
+        };
+        let ds: Dataset = match container::decode(&bytes, MAGIC, VERSION) {
+            Ok(payload) => container::decode_bincode(payload).map_err(decode_err)?,
+            Err(container::ContainerError::UnsupportedVersion {
+                found: VERSION_LENS,
+                ..
+            }) => {
+                let payload =
+                    container::decode(&bytes, MAGIC, VERSION_LENS).map_err(container_err)?;
+                let (lens, mut ds): (kspace_types::LensDistortion, Dataset) =
+                    container::decode_bincode(payload).map_err(decode_err)?;
+                let cam = ds.meta.camera.take().ok_or_else(|| {
+                    decode_err("a version 3 file (a lens) without a camera".into())
+                })?;
+                ds.meta.camera = Some(
+                    cam.with_distortion(lens)
+                        .map_err(|e| decode_err(format!("its lens: {e}")))?,
+                );
+                ds
             }
-        })?;
-        let ds: Dataset =
-            container::decode_bincode(payload).map_err(|reason| DatasetError::Decode {
-                path: file.clone(),
-                reason,
-            })?;
+            Err(container::ContainerError::UnsupportedVersion { format, found, .. })
+                if found > VERSION_LENS =>
+            {
+                return Err(container_err(
+                    container::ContainerError::UnsupportedVersion {
+                        format,
+                        found,
+                        supported: VERSION_LENS,
+                    },
+                ));
+            }
+            Err(e) => return Err(container_err(e)),
+        };
         ds.validate(&file.display().to_string())?;
         Ok(ds)
     }

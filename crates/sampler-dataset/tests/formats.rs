@@ -332,3 +332,60 @@ proptest! {
         prop_assert_eq!(Dataset::load(&file).expect("loads"), ds);
     }
 }
+
+#[test]
+fn a_lens_travels_in_version_3_and_a_pinhole_stays_version_2() {
+    let lens = kspace_types::LensDistortion {
+        k1: -0.1,
+        k2: 0.02,
+        p1: 0.001,
+        p2: 0.0,
+        k3: 0.0,
+    };
+    let mut sim = hal_panda::SimCollect::small();
+    sim.collect.n_frames = 200;
+    let pinhole = sim.run(|_, _| {}).expect("collects").0;
+    sim.sim.camera = sim
+        .sim
+        .camera
+        .clone()
+        .with_distortion(lens)
+        .expect("a lens");
+    let distorted = sim.run(|_, _| {}).expect("collects").0;
+    assert_eq!(
+        distorted.meta().camera.as_ref().map(|c| *c.distortion()),
+        Some(lens)
+    );
+    // The lens moves the keypoints.
+    assert_ne!(
+        distorted.frames()[0].keypoints,
+        pinhole.frames()[0].keypoints
+    );
+    let dir = tempfile::tempdir().expect("tempdir");
+    let version = |path: &Path| {
+        let bytes = std::fs::read(path).expect("read");
+        u32::from_le_bytes(bytes[8..12].try_into().expect("a header"))
+    };
+    let file = pinhole
+        .save(&dir.path().join("pinhole.kspd"))
+        .expect("saves");
+    assert_eq!(version(&file), 2);
+    let file = distorted
+        .save(&dir.path().join("lens.kspd"))
+        .expect("saves");
+    assert_eq!(version(&file), 3);
+    let back = Dataset::load(&file).expect("loads");
+    assert_eq!(back, distorted);
+    assert_eq!(back.checksum(), distorted.checksum());
+    assert_ne!(back.checksum(), pinhole.checksum());
+    // And through JSON.
+    let path = dir.path().join("lens.json");
+    json::export(&distorted, &path).expect("exports");
+    let value: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).expect("read")).expect("json");
+    assert_eq!(value["camera"]["distortion"]["k1"], -0.1);
+    assert_eq!(
+        json::import(&path).expect("imports").meta().camera,
+        distorted.meta().camera
+    );
+}
