@@ -5,10 +5,13 @@
 //! Prints times and the process's peak memory, so run one size a process:
 //!
 //! ```text
-//! cargo run --release -p kspace-study --example scale -- FACTOR [--keypoints K] [--learned] [--hnsw] [--no-image-queries]
+//! cargo run --release -p kspace-study --example scale -- FACTOR [--keypoints K] [--learned] [--hnsw] [--no-image-queries] [--csv docs/data/scale.csv]
 //! ```
 //!
-//! `--learned` reads `data/model.pt` (9 keypoints only).
+//! `--learned` reads `data/model.pt` (9 keypoints only). `--csv` writes
+//! the image roadmap's row (node count, build seconds, mean node-endpoint
+//! query with a path and proving none, ms) into the table that
+//! `scale_plot` draws, replacing the row of the same node count.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -27,7 +30,7 @@ fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let factor: usize = args
         .first()
-        .context("usage: scale FACTOR [--keypoints K] [--learned] [--hnsw] [--no-image-queries]")?
+        .context("usage: scale FACTOR [--keypoints K] [--learned] [--hnsw] [--no-image-queries] [--csv FILE]")?
         .parse()
         .context("FACTOR must be a whole number")?;
     if !(1..=200).contains(&factor) {
@@ -46,6 +49,24 @@ fn main() -> Result<()> {
     let learned = args.iter().any(|a| a == "--learned");
     let hnsw = args.iter().any(|a| a == "--hnsw");
     let image_queries = !args.iter().any(|a| a == "--no-image-queries");
+    let csv: Option<PathBuf> = args
+        .iter()
+        .position(|a| a == "--csv")
+        .map(|i| {
+            args.get(i + 1)
+                .context("--csv needs a file")
+                .map(PathBuf::from)
+        })
+        .transpose()?;
+    if csv.is_some() && (keypoints.is_some() || !image_queries || hnsw) {
+        bail!(
+            "--csv records the default image roadmap (nine keypoints, exact k-nearest, queries run): drop --keypoints, --hnsw and --no-image-queries"
+        );
+    }
+    if let Some(csv) = &csv {
+        // A table that cannot take the row is an error now, not after the run.
+        read_rows(csv)?;
+    }
 
     let t = Instant::now();
     let mut collect = hal_panda::SimCollect::default();
@@ -105,7 +126,15 @@ fn main() -> Result<()> {
     drop(back);
 
     if image_queries {
-        report_queries("image", &rm, &ImageMetric, &nodes)?;
+        let (found_ms, blocked_ms) = report_queries("image", &rm, &ImageMetric, &nodes)?;
+        if let Some(csv) = &csv {
+            write_row(csv, nodes.len(), build, found_ms, blocked_ms)?;
+            println!(
+                "wrote the row for {} nodes into {}",
+                nodes.len(),
+                csv.display()
+            );
+        }
     }
     drop(rm);
 
@@ -163,15 +192,76 @@ fn resample(s: &Sample, k: usize) -> Result<Sample> {
     })
 }
 
+const HEADER: &str = "nodes,build_s,query_found_ms,query_blocked_ms";
+
+/// The rows of the scale table at `path` (none when it does not exist yet),
+/// with their node counts.
+fn read_rows(path: &std::path::Path) -> Result<Vec<(usize, String)>> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+    };
+    let mut lines = text.lines();
+    if let Some(h) = lines.next()
+        && h.trim() != HEADER
+    {
+        bail!(
+            "{} starts {h:?}, not the scale table's header {HEADER:?}",
+            path.display()
+        );
+    }
+    lines
+        .filter(|l| !l.trim().is_empty())
+        .map(|line| {
+            let n: usize = line
+                .split(',')
+                .next()
+                .and_then(|v| v.trim().parse().ok())
+                .with_context(|| {
+                    format!("{}: the row {line:?} has no node count", path.display())
+                })?;
+            Ok((n, line.to_owned()))
+        })
+        .collect()
+}
+
+/// Puts the row `nodes,build_s,query_found_ms,query_blocked_ms` into the
+/// table at `path` (made with its header when missing), replacing a row of
+/// the same node count, rows in node order.
+fn write_row(
+    path: &std::path::Path,
+    nodes: usize,
+    build_s: f64,
+    found_ms: f64,
+    blocked_ms: f64,
+) -> Result<()> {
+    let mut rows = read_rows(path)?;
+    rows.retain(|(n, _)| *n != nodes);
+    rows.push((
+        nodes,
+        format!("{nodes},{build_s:.2},{found_ms:.2},{blocked_ms:.2}"),
+    ));
+    rows.sort_by_key(|(n, _)| *n);
+    let mut out = format!("{HEADER}\n");
+    for (_, r) in rows {
+        out.push_str(&r);
+        out.push('\n');
+    }
+    std::fs::write(path, out).with_context(|| format!("cannot write {}", path.display()))
+}
+
 /// 100 queries between random free nodes in 10 cluttered scenes (4
 /// obstacles on the links of random poses), node and state endpoints.
+/// Returns the node-endpoint means with a path and proving none, ms.
 fn report_queries(
     name: &str,
     rm: &Roadmap<Sample>,
     metric: &dyn Metric<Sample>,
     nodes: &[Sample],
-) -> Result<()> {
+) -> Result<(f64, f64)> {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut node_means = (f64::NAN, f64::NAN);
     for states in [false, true] {
         let mut secs = Vec::new();
         let (mut failed, mut failed_ms) = (0, 0.0);
@@ -239,14 +329,19 @@ fn report_queries(
         let mean = secs.iter().sum::<f64>() / secs.len() as f64;
         let worst = secs.iter().copied().fold(0.0, f64::max);
         let found = secs.len() - failed;
+        let found_ms = (secs.iter().sum::<f64>() - failed_ms) / found.max(1) as f64;
+        let blocked_ms = failed_ms / failed.max(1) as f64;
+        if !states {
+            node_means = (found_ms, blocked_ms);
+        }
         println!(
             "{name} queries, {} endpoints: mean {mean:.2} ms, worst {worst:.2} ms; {found} paths found, mean {:.2} ms; {failed} proved blocked, mean {:.2} ms",
             if states { "state" } else { "node" },
-            (secs.iter().sum::<f64>() - failed_ms) / found.max(1) as f64,
-            failed_ms / failed.max(1) as f64,
+            found_ms,
+            blocked_ms,
         );
     }
-    Ok(())
+    Ok(node_means)
 }
 
 /// The process's peak resident memory, GB (Linux; 0 elsewhere).
