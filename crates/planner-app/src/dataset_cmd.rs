@@ -58,9 +58,17 @@ pub struct CollectArgs {
     /// Every K-th kept frame becomes a roadmap node.
     #[arg(long)]
     subsample: Option<usize>,
-    /// Gaussian keypoint noise, pixels (standard deviation).
+    /// Gaussian keypoint noise, pixels (standard deviation); `--sim-profile
+    /// paper` sets its own.
     #[arg(long, default_value_t = 0.0)]
     noise_px: f64,
+    /// How faithfully the simulated arm and camera lag and err while
+    /// collecting: `limits` (Franka's rate limits, exact frames), `paper`
+    /// (a lagging, drifting arm and a late, noisy camera: the labels carry
+    /// the label noise a real collection has; the summary measures it) or
+    /// `ideal`.
+    #[arg(long, default_value = "limits")]
+    sim_profile: hal_panda::SimProfile,
     /// Seed of the keypoint noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -102,6 +110,7 @@ impl CollectArgs {
             frames: None,
             subsample: None,
             noise_px: 0.0,
+            sim_profile: hal_panda::SimProfile::Limits,
             seed: 0,
             json: false,
             sweep_ranges: None,
@@ -197,6 +206,12 @@ pub fn collect_cmd(a: &CollectArgs) -> Result<()> {
     let ranges = a.sweep_ranges.as_deref().map(parse_ranges).transpose()?;
     a.devices.check_pairing(false)?;
     if !a.devices.is_sim() {
+        if a.sim_profile != hal_panda::SimProfile::Limits {
+            bail!(
+                "--sim-profile {} sets the simulator's fidelity: a real arm and camera lag and err by themselves",
+                a.sim_profile
+            );
+        }
         let Some(ranges) = ranges else {
             bail!(
                 "--sweep-ranges lo:hi,lo:hi,lo:hi is required on a real arm: choose ranges whose sweep stays clear of the table and the surroundings"
@@ -211,6 +226,7 @@ pub fn collect_cmd(a: &CollectArgs) -> Result<()> {
     };
     sim.sim.noise_px = a.noise_px;
     sim.sim.seed = a.seed;
+    sim.sim = a.sim_profile.apply(sim.sim.clone());
     if let Some(f) = a.frames {
         sim.collect.n_frames = f;
     }

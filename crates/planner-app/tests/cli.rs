@@ -49,6 +49,29 @@ fn collect_build_plan_run_and_export() {
     );
     let info = ok(&["dataset", "info", &d("ds")]);
     assert!(info.contains("keypoints 9"), "{info}");
+    // The paper's lagging arm: the summary measures the labels' noise.
+    let out = ok(&[
+        "dataset",
+        "collect",
+        "--small",
+        "--frames",
+        "600",
+        "--sim-profile",
+        "paper",
+        "--out",
+        &d("ds-paper"),
+    ]);
+    assert!(out.contains("label noise, commanded - executed"), "{out}");
+    let e = fails(&[
+        "dataset",
+        "collect",
+        "--small",
+        "--sim-profile",
+        "real",
+        "--out",
+        &d("x"),
+    ]);
+    assert!(e.contains("unknown simulator profile"), "{e}");
     let v: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d("ds/dataset.json")).expect("json")).expect("parse");
     assert_eq!(v["keypoints"].as_array().map(Vec::len), Some(9));

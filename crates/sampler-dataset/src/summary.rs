@@ -79,6 +79,64 @@ pub struct DatasetSummary {
     pub checksum: u64,
     /// Per-keypoint coverage.
     pub coverage: Vec<KeypointCoverage>,
+    /// The training labels' error, where the joint angles were recorded
+    /// too ([`LabelNoise::of`]).
+    pub label_noise: Option<LabelNoise>,
+}
+
+/// How far the commanded motion between consecutive frames (what training
+/// labels use) is from the executed one (what the recorded joint angles
+/// show), per moving joint: the label noise a lagging, rate-limited,
+/// drifting arm puts into a dataset. The authors record both too.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LabelNoise {
+    /// Consecutive pairs measured.
+    pub pairs: usize,
+    /// RMS of commanded minus executed displacement per frame period, rad.
+    pub rms_rad: Vec<f64>,
+    /// RMS of the executed displacement per frame period, rad.
+    pub executed_rms_rad: Vec<f64>,
+}
+
+impl LabelNoise {
+    /// Over every pair of consecutive frames of one run that has the
+    /// commanded velocities and both frames' joint angles; `None` when no
+    /// pair has.
+    pub fn of(ds: &Dataset) -> Option<Self> {
+        let meta = ds.meta();
+        let frames = ds.frames();
+        let n = meta.moving_joints.len();
+        let (mut err, mut exec, mut pairs) = (vec![0.0; n], vec![0.0; n], 0_usize);
+        for w in frames.windows(2) {
+            let (a, b) = (&w[0], &w[1]);
+            if a.run != b.run || b.step != a.step + 1 {
+                continue;
+            }
+            let (Some(v), Some(qa), Some(qb)) = (&a.velocities_rad_s, &a.joints_rad, &b.joints_rad)
+            else {
+                continue;
+            };
+            let (qa, qb) = (qa.as_slice(), qb.as_slice());
+            for (k, &j) in meta.moving_joints.iter().enumerate() {
+                let (Some(&x), Some(&y)) = (qa.get(j), qb.get(j)) else {
+                    return None;
+                };
+                let executed = y - x;
+                let commanded = v.as_slice()[k] * meta.frame_period_secs;
+                err[k] += (commanded - executed).powi(2);
+                exec[k] += executed.powi(2);
+            }
+            pairs += 1;
+        }
+        (pairs > 0).then(|| {
+            let rms = |v: Vec<f64>| v.into_iter().map(|s| (s / pairs as f64).sqrt()).collect();
+            Self {
+                pairs,
+                rms_rad: rms(err),
+                executed_rms_rad: rms(exec),
+            }
+        })
+    }
 }
 
 impl DatasetSummary {
@@ -146,6 +204,7 @@ impl DatasetSummary {
             has_joints: frames.iter().any(|f| f.joints_rad.is_some()),
             checksum: ds.checksum(),
             coverage,
+            label_noise: LabelNoise::of(ds),
         }
     }
 }
@@ -163,6 +222,21 @@ impl fmt::Display for DatasetSummary {
             if self.has_velocities { "yes" } else { "no" },
             if self.has_joints { "yes" } else { "no" }
         )?;
+        if let Some(n) = &self.label_noise {
+            let list = |v: &[f64]| {
+                v.iter()
+                    .map(|x| format!("{x:.4}"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            };
+            writeln!(
+                f,
+                "label noise, commanded - executed per frame (RMS over {} pairs): {} rad (executed steps: {} rad)",
+                n.pairs,
+                list(&n.rms_rad),
+                list(&n.executed_rms_rad)
+            )?;
+        }
         writeln!(
             f,
             "{:<12} {:>17} {:>17} {:>8}",

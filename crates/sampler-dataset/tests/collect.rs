@@ -285,3 +285,30 @@ fn bad_configs_are_clear_errors() {
     let err = cfg.run(|_, _| {}).expect_err("must fail").to_string();
     assert!(err.contains("exceeds the robot's limit"), "{err}");
 }
+
+#[test]
+fn the_summary_measures_label_noise_and_the_paper_arm_adds_to_it() {
+    let noise = |c: SimCollect| {
+        let (ds, _) = c.run(|_, _| {}).expect("collects");
+        let text = DatasetSummary::of(&ds).to_string();
+        assert!(text.contains("label noise, commanded - executed"), "{text}");
+        sampler_dataset::LabelNoise::of(&ds).expect("joint angles recorded")
+    };
+    let exact = noise(ideal());
+    assert!(exact.rms_rad.iter().all(|e| *e < 1e-9), "{exact:?}");
+    assert!(
+        exact.executed_rms_rad.iter().all(|e| *e > 1e-3),
+        "{exact:?}"
+    );
+    let limits = noise(SimCollect::small());
+    let mut lagging = SimCollect::small();
+    lagging.sim = hal_panda::SimProfile::Paper.apply(lagging.sim);
+    let paper = noise(lagging);
+    eprintln!("limits {limits:?}\npaper {paper:?}");
+    let total = |n: &sampler_dataset::LabelNoise| n.rms_rad.iter().sum::<f64>();
+    assert!(total(&limits) > 1e-4, "{limits:?}");
+    assert!(
+        total(&paper) > 1.2 * total(&limits),
+        "{paper:?} vs {limits:?}"
+    );
+}
