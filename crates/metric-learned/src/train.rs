@@ -270,8 +270,16 @@ pub struct ModelCard {
     pub n_joints: usize,
     /// Hyper-parameters.
     pub config: TrainConfig,
+    /// Where the training labels came from: `commanded` (the commanded
+    /// velocities) or `executed` (the joint angles recorded in collection).
+    #[serde(default = "commanded")]
+    pub labels: String,
     /// Results.
     pub report: TrainReport,
+}
+
+fn commanded() -> String {
+    "commanded".into()
 }
 
 /// The `format` every model card carries.
@@ -299,6 +307,7 @@ impl ModelCard {
             input_width: 4 * metric.n_keypoints(),
             n_joints: metric.n_joints(),
             config,
+            labels: commanded(),
             report,
         }
     }

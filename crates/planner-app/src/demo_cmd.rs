@@ -131,7 +131,9 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         && card.as_ref().is_some_and(|c| {
             // Cards from before the split by frame blocks scored the model
             // on pairs whose frames it had trained on: retrain.
-            c.dataset_checksum == checksum && c.report.split_by.starts_with("frame blocks")
+            c.dataset_checksum == checksum
+                && c.report.split_by.starts_with("frame blocks")
+                && c.labels == "commanded"
         })
     {
         eprintln!("reusing {} (trained on this dataset)", model.display());
@@ -148,6 +150,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             chains_per_frame: 3,
             max_chain_steps: 20_000,
             threads: None,
+            labels: sampler_dataset::Labels::Commanded,
         })?;
     }
     let detector = if a.no_vision {

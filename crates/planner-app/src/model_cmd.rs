@@ -60,6 +60,12 @@ pub struct TrainArgs {
     /// libtorch threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Training labels: `commanded` (the commanded velocities, as the
+    /// authors train; all an arm without encoders has) or `executed` (the
+    /// joint angles read during collection: no label noise from the arm's
+    /// lag, rate limits or drift).
+    #[arg(long, default_value = "commanded")]
+    pub labels: sampler_dataset::Labels,
 }
 
 pub fn run(cmd: ModelCommand) -> Result<()> {
@@ -111,6 +117,7 @@ pub fn train(a: &TrainArgs) -> Result<ModelCard> {
         chains_per_frame: a.chains_per_frame,
         max_chain_steps: a.max_chain_steps,
         seed: a.seed,
+        labels: a.labels,
         ..PairConfig::default()
     };
     let mut pairs = training_pairs(&ds, &pair_cfg)?;
@@ -156,7 +163,8 @@ pub fn train(a: &TrainArgs) -> Result<ModelCard> {
     })?;
     pb.finish_and_clear();
     let metric = LearnedMetric::load_without_card(&a.out, set.n_keypoints)?;
-    let card = ModelCard::describe(&a.out, &metric, ds.checksum(), cfg, report);
+    let mut card = ModelCard::describe(&a.out, &metric, ds.checksum(), cfg, report);
+    card.labels = a.labels.to_string();
     let card_path = ModelCard::path_for(&a.out);
     card.write(&card_path)?;
     let r = &card.report;

@@ -534,6 +534,28 @@ fn train_then_the_paper_experiment_end_to_end() {
     let card: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d("m.card.json")).expect("card")).expect("json");
     assert_eq!(card["input_width"], 36);
+    assert_eq!(card["labels"], "commanded");
+    // Labels from the joint angles the simulated encoders recorded.
+    ok(&[
+        "model",
+        "train",
+        "--dataset",
+        &d("ds"),
+        "--out",
+        &d("executed.pt"),
+        "--epochs",
+        "1",
+        "--max-pairs",
+        "500",
+        "--threads",
+        "1",
+        "--labels",
+        "executed",
+    ]);
+    let card: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d("executed.card.json")).expect("card"))
+            .expect("json");
+    assert_eq!(card["labels"], "executed");
     let info = ok(&["model", "info", &d("m.pt")]);
     assert!(
         info.contains("[B, 36]") && info.contains("matches its card"),

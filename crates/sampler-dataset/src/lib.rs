@@ -27,7 +27,7 @@ pub use collect::{
 };
 pub use dataset::{DATASET_FILE_NAME, Dataset, DatasetMeta, DatasetSource, Frame};
 pub use error::DatasetError;
-pub use pairs::{PairConfig, TrainingPair, flatten_pairs, training_pairs};
+pub use pairs::{Labels, PairConfig, TrainingPair, flatten_pairs, training_pairs};
 pub use summary::{DatasetSummary, KeypointCoverage, LabelNoise};
 
 /// The README's examples, compiled and run as doctests.

@@ -1,13 +1,50 @@
 //! Training pairs for the learned distance: consecutive frames, whose joint
 //! displacement is the commanded velocity times the frame period, and
 //! chained pairs (first and last frame of a window of one run), whose
-//! displacement is the sum over the window.
+//! displacement is the sum over the window. With [`Labels::Executed`] the
+//! displacements are the recorded joint angles' differences instead (an
+//! arm with encoders during collection): no label noise from lag, rate
+//! limits or drift.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::{Dataset, DatasetError};
+
+/// Where the pairs' joint displacements come from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Labels {
+    /// The commanded velocities (as the authors train): all an arm without
+    /// encoders has; they carry the arm's lag, rate limiting and drift as
+    /// label noise ([`crate::LabelNoise`]).
+    #[default]
+    Commanded,
+    /// The recorded joint angles' differences (an arm whose encoders were
+    /// read during collection; runs still never read them).
+    Executed,
+}
+
+impl std::str::FromStr for Labels {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "commanded" => Ok(Self::Commanded),
+            "executed" => Ok(Self::Executed),
+            other => Err(format!("unknown labels {other:?}: commanded or executed")),
+        }
+    }
+}
+
+impl std::fmt::Display for Labels {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Commanded => "commanded",
+            Self::Executed => "executed",
+        })
+    }
+}
 
 /// Which pairs to generate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -23,6 +60,9 @@ pub struct PairConfig {
     pub reversed: bool,
     /// Seed of the chain-length draws.
     pub seed: u64,
+    /// Where the displacements come from.
+    #[serde(default)]
+    pub labels: Labels,
 }
 
 impl Default for PairConfig {
@@ -33,6 +73,7 @@ impl Default for PairConfig {
             max_chain_steps: 20_000,
             reversed: true,
             seed: 42,
+            labels: Labels::Commanded,
         }
     }
 }
@@ -48,14 +89,21 @@ pub struct TrainingPair {
     pub displacement_rad: Vec<f64>,
 }
 
+/// The first kept frame at least `len` periods after frame `i`, when it
+/// lies within `2 len` periods (a chain may span dropped frames).
+fn chain_end(frames: &[crate::Frame], i: usize, len: u64) -> Option<usize> {
+    let target = frames[i].step + len;
+    let j = i + frames[i..].partition_point(|f| f.step < target);
+    (frames.get(j)?.step - frames[i].step <= 2 * len).then_some(j)
+}
+
 /// A chain from frame `i` to the first kept frame at least `len` periods
 /// later, by the recorded commanded displacements (spans dropped frames).
 fn commanded_chain(frames: &[crate::Frame], i: usize, len: u64) -> Option<TrainingPair> {
     let a = frames[i].commanded_rad.as_ref()?;
-    let target = frames[i].step + len;
-    let j = i + frames[i..].partition_point(|f| f.step < target);
-    let b = frames.get(j)?.commanded_rad.as_ref()?;
-    (frames[j].step - frames[i].step <= 2 * len).then(|| TrainingPair {
+    let j = chain_end(frames, i, len)?;
+    let b = frames[j].commanded_rad.as_ref()?;
+    Some(TrainingPair {
         from: i,
         to: j,
         displacement_rad: b
@@ -84,14 +132,39 @@ pub fn training_pairs(ds: &Dataset, cfg: &PairConfig) -> Result<Vec<TrainingPair
     }
     let frames = ds.frames();
     let period = ds.meta().frame_period_secs;
-    let n_joints = ds.meta().moving_joints.len();
+    let moving = &ds.meta().moving_joints;
+    let n_joints = moving.len();
+    // The executed displacement between two frames, from their joint angles.
+    let executed = |i: usize, j: usize| -> Option<Vec<f64>> {
+        let (a, b) = (
+            frames[i].joints_rad.as_ref()?,
+            frames[j].joints_rad.as_ref()?,
+        );
+        moving
+            .iter()
+            .map(|&m| Some(b.as_slice().get(m)? - a.as_slice().get(m)?))
+            .collect()
+    };
+    if cfg.labels == Labels::Executed
+        && let Some(i) = (0..frames.len()).find(|&i| executed(i, i).is_none())
+    {
+        return Err(DatasetError::invalid(
+            "dataset",
+            format!(
+                "frame {i} has no joint angles of its moving joints: executed labels need an arm whose encoders were read during collection (train on the commanded labels)"
+            ),
+        ));
+    }
     // step[i] = displacement from frame i to i + 1 when both are one run.
     let mut step: Vec<Option<Vec<f64>>> = Vec::with_capacity(frames.len());
     for (i, f) in frames.iter().enumerate() {
         let next_same_run = frames.get(i + 1).is_some_and(|n| n.run == f.run);
-        step.push(match (&f.velocities_rad_s, next_same_run) {
-            (Some(v), true) => Some(v.as_slice().iter().map(|v| v * period).collect()),
-            _ => None,
+        step.push(match (cfg.labels, &f.velocities_rad_s, next_same_run) {
+            (_, _, false) | (Labels::Commanded, None, _) => None,
+            (Labels::Commanded, Some(v), true) => {
+                Some(v.as_slice().iter().map(|v| v * period).collect())
+            }
+            (Labels::Executed, _, true) => executed(i, i + 1),
         });
     }
     if step.iter().all(Option::is_none) {
@@ -116,7 +189,17 @@ pub fn training_pairs(ds: &Dataset, cfg: &PairConfig) -> Result<Vec<TrainingPair
         for _ in 0..cfg.chains_per_frame {
             let log_len = rng.random_range((2.0f64).ln()..=(cfg.max_chain_steps as f64).ln());
             let len = (log_len.exp().round() as usize).clamp(2, cfg.max_chain_steps);
-            if let Some(pair) = commanded_chain(frames, i, len as u64) {
+            let chain = match cfg.labels {
+                Labels::Commanded => commanded_chain(frames, i, len as u64),
+                Labels::Executed => chain_end(frames, i, len as u64).and_then(|j| {
+                    executed(i, j).map(|d| TrainingPair {
+                        from: i,
+                        to: j,
+                        displacement_rad: d,
+                    })
+                }),
+            };
+            if let Some(pair) = chain {
                 pairs.push(pair);
                 continue;
             }

@@ -225,13 +225,13 @@ impl fmt::Display for DatasetSummary {
         if let Some(n) = &self.label_noise {
             let list = |v: &[f64]| {
                 v.iter()
-                    .map(|x| format!("{x:.4}"))
+                    .map(|x| format!("{:.2}", 1e3 * x))
                     .collect::<Vec<_>>()
                     .join(" ")
             };
             writeln!(
                 f,
-                "label noise, commanded - executed per frame (RMS over {} pairs): {} rad (executed steps: {} rad)",
+                "label noise, commanded - executed per frame (RMS over {} pairs): {} mrad (executed steps: {} mrad)",
                 n.pairs,
                 list(&n.rms_rad),
                 list(&n.executed_rms_rad)

@@ -312,3 +312,66 @@ fn the_summary_measures_label_noise_and_the_paper_arm_adds_to_it() {
         "{paper:?} vs {limits:?}"
     );
 }
+
+#[test]
+fn executed_labels_are_the_joint_angles_differences() {
+    let executed = PairConfig {
+        labels: sampler_dataset::Labels::Executed,
+        ..PairConfig::default()
+    };
+    // On an exact arm both labels agree, pair for pair.
+    let (ds, _) = ideal().run(|_, _| {}).expect("collects");
+    let (c, e) = (
+        training_pairs(&ds, &PairConfig::default()).expect("pairs"),
+        training_pairs(&ds, &executed).expect("pairs"),
+    );
+    assert_eq!(c.len(), e.len());
+    for (c, e) in c.iter().zip(&e) {
+        assert_eq!((c.from, c.to), (e.from, e.to));
+        for (a, b) in c.displacement_rad.iter().zip(&e.displacement_rad) {
+            assert!((a - b).abs() < 1e-6, "{c:?} vs {e:?}");
+        }
+    }
+    // On the paper's lagging arm they differ, and the executed ones are
+    // what the joint angles say.
+    let mut lagging = SimCollect::small();
+    lagging.sim = hal_panda::SimProfile::Paper.apply(lagging.sim);
+    let (ds, _) = lagging.run(|_, _| {}).expect("collects");
+    let (c, e) = (
+        training_pairs(&ds, &PairConfig::default()).expect("pairs"),
+        training_pairs(&ds, &executed).expect("pairs"),
+    );
+    let moving = &ds.meta().moving_joints;
+    let mut differ = 0;
+    for (c, e) in c.iter().zip(&e) {
+        let q = |i: usize| ds.frames()[i].joints_rad.clone().expect("joints");
+        let (a, b) = (q(e.from), q(e.to));
+        // Reversed pairs swap from and to, so the difference is the same.
+        for (k, &m) in moving.iter().enumerate() {
+            let want = b.as_slice()[m] - a.as_slice()[m];
+            assert!((e.displacement_rad[k] - want).abs() < 1e-12);
+        }
+        if (c.displacement_rad[2] - e.displacement_rad[2]).abs() > 1e-3 {
+            differ += 1;
+        }
+    }
+    assert!(
+        differ > e.len() / 100,
+        "{differ} of {} pairs differ",
+        e.len()
+    );
+    // Without joint angles there are no executed labels.
+    let frames = ds
+        .frames()
+        .iter()
+        .cloned()
+        .map(|mut f| {
+            f.joints_rad = None;
+            f
+        })
+        .collect();
+    let bare = Dataset::new(ds.meta().clone(), frames, ds.node_frames().to_vec()).expect("valid");
+    let err = training_pairs(&bare, &executed).expect_err("no joint angles");
+    assert!(err.to_string().contains("executed labels need"), "{err}");
+    assert!(training_pairs(&bare, &PairConfig::default()).is_ok());
+}

@@ -310,7 +310,7 @@ proptest! {
         let mut run = 0;
         let runs: Vec<u32> = breaks.iter().take(velocities.len()).map(|&b| { if b { run += 1; } run }).collect();
         let ds = synthetic(&velocities, &runs);
-        let cfg = PairConfig { consecutive: true, chains_per_frame: 2, max_chain_steps: 8, reversed: true, seed };
+        let cfg = PairConfig { consecutive: true, chains_per_frame: 2, max_chain_steps: 8, reversed: true, seed, labels: sampler_dataset::Labels::Commanded };
         for p in training_pairs(&ds, &cfg).unwrap_or_default() {
             let (lo, hi, sign) = if p.from < p.to { (p.from, p.to, 1.0) } else { (p.to, p.from, -1.0) };
             prop_assert!(runs[lo] == runs[hi], "a pair crossed runs");
