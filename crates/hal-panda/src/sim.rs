@@ -117,7 +117,8 @@ pub enum SimProfile {
     Limits,
     /// An arm and camera that lag and err like the real ones: Franka's
     /// rate limits and a 20 ms velocity lag, frames 2 camera periods
-    /// (67 ms) old, 0.5 px noise, 0.5 % missed, 0.5 % stray and 0.2 %
+    /// (67 ms) old and exposed for 15 ms (a RealSense colour stream's
+    /// auto-exposure in a lit lab), 0.5 px noise, 0.5 % missed, 0.5 % stray and 0.2 %
     /// swapped keypoints, 78 % of the keypoints that obstacles hide
     /// missed (the rendered detector reports the other 22 %), uncommanded
     /// joints drifting ~0.002 rad/s.
@@ -163,6 +164,7 @@ impl SimProfile {
                 dynamics: Dynamics::Franka,
                 lag_secs: 0.0,
                 latency_secs: 0.0,
+                exposure_secs: 0.0,
                 drift_rad_s: 0.0,
                 outlier_prob: 0.0,
                 swap_prob: 0.0,
@@ -175,6 +177,7 @@ impl SimProfile {
                 dropout_prob: 0.005,
                 lag_secs: 0.02,
                 latency_secs: 2.0 / 30.0,
+                exposure_secs: 0.015,
                 drift_rad_s: 0.002,
                 outlier_prob: 0.005,
                 swap_prob: 0.002,
@@ -807,6 +810,8 @@ mod tests {
         assert!(sim.capture().expect("capture").keypoints_px[8].is_some());
         let paper = SimProfile::Paper.apply(SimConfig::default());
         assert!((paper.occlusion_miss_prob - 0.78).abs() < 1e-12);
+        assert_eq!(paper.exposure_secs, 0.015);
+        assert_eq!(SimProfile::Limits.apply(paper.clone()).exposure_secs, 0.0);
         assert_eq!(SimProfile::Ideal.apply(paper).occlusion_miss_prob, 0.0);
     }
 
