@@ -345,13 +345,24 @@ fn a_lens_travels_in_version_3_and_a_pinhole_stays_version_2() {
     let mut sim = hal_panda::SimCollect::small();
     sim.collect.n_frames = 200;
     let pinhole = sim.run(|_, _| {}).expect("collects").0;
-    sim.sim.camera = sim
-        .sim
-        .camera
-        .clone()
-        .with_distortion(lens)
-        .expect("a lens");
+    // A camera that is not square to the arm's plane (20 degrees off to
+    // the side, 0.3 m above), with the lens.
+    let side = 20f64.to_radians();
+    sim.sim.camera = kspace_types::CameraModel::look_at(
+        kspace_types::Intrinsics::realsense_d435i_640x480(),
+        nalgebra::Point3::new(0.25 + 1.75 * side.sin(), -1.75 * side.cos(), 0.77),
+        nalgebra::Point3::new(0.25, 0.0, 0.47),
+        nalgebra::Vector3::z(),
+    )
+    .expect("a camera")
+    .with_distortion(lens)
+    .expect("a lens");
     let distorted = sim.run(|_, _| {}).expect("collects").0;
+    assert!(
+        distorted.node_frames().len() > 5,
+        "{}",
+        distorted.node_frames().len()
+    );
     assert_eq!(
         distorted.meta().camera.as_ref().map(|c| *c.distortion()),
         Some(lens)
