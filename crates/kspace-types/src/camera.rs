@@ -467,12 +467,18 @@ impl CameraModel {
         if p.z <= 1e-9 {
             return None;
         }
+        let i = &self.intrinsics;
+        if self.distortion.is_none() {
+            // The pinhole, in the operation order of the builds before
+            // lens distortion: the same bits, so datasets, labels and the
+            // renderer's fingerprint stay as they were.
+            return Some([i.fx * p.x / p.z + i.cx, i.fy * p.y / p.z + i.cy]);
+        }
         let n = [p.x / p.z, p.y / p.z];
         if n[0].hypot(n[1]) > self.valid_radius {
             return None;
         }
         let [x, y] = self.distortion.distort(n);
-        let i = &self.intrinsics;
         Some([i.fx * x + i.cx, i.fy * y + i.cy])
     }
 
