@@ -609,7 +609,15 @@ mod tests {
             let back = cam.back_project(px, p[2]);
             assert!((back - world).norm() < 1e-9, "{back} vs {world}");
         }
-        // No distortion: the pinhole projection, and it reads back as none.
+        // No distortion: the pinhole projection, bit for bit in the order
+        // earlier builds computed it (datasets' checksums depend on it),
+        // and it reads back as none.
+        let plain = CameraModel::new(Intrinsics::realsense_d435i_640x480(), Matrix4::identity())
+            .expect("valid");
+        let (x, y, z) = (0.3_f64, -0.7_f64, 1.9_f64);
+        let px = plain.project(&Point3::new(x, y, z)).expect("in front");
+        assert_eq!(px[0].to_bits(), (615.0 * x / z + 320.0).to_bits());
+        assert_eq!(px[1].to_bits(), (615.0 * y / z + 240.0).to_bits());
         let plain = side_camera();
         assert!(plain.distortion().is_none());
         let text = serde_json::to_string(&plain).expect("serialise");
