@@ -118,10 +118,10 @@ pub enum SimProfile {
     /// An arm and camera that lag and err like the real ones: Franka's
     /// rate limits and a 20 ms velocity lag, frames 2 camera periods
     /// (67 ms) old and exposed for 15 ms (a RealSense colour stream's
-    /// auto-exposure in a lit lab), 0.5 px noise, 0.5 % missed, 0.5 % stray and 0.2 %
-    /// swapped keypoints, 78 % of the keypoints that obstacles hide
-    /// missed (the rendered detector reports the other 22 %), uncommanded
-    /// joints drifting ~0.002 rad/s.
+    /// auto-exposure in a lit lab), 0.5 px noise, 0.5 % missed, 0.5 %
+    /// stray and 0.2 % swapped keypoints, 78 % of the keypoints that
+    /// obstacles hide missed (the rendered detector reports the other
+    /// 22 %), uncommanded joints drifting ~0.002 rad/s.
     Paper,
 }
 
@@ -424,15 +424,10 @@ impl SimPanda {
     /// by an occluder (a keypoint inside a link is not hidden by it: the
     /// arm's own links are not occluders here).
     fn hidden(&self, q_rad: &[f64; N_JOINTS]) -> Vec<bool> {
-        let frames = kinematics::frames_in_world(q_rad);
         let eye = self.config.camera.center_in_world();
-        self.config
-            .keypoints
+        self.keypoints_at(q_rad)
             .iter()
-            .map(|k| {
-                let p = kinematics::point_in_world(&frames, k.link, k.offset_m);
-                self.occluders.iter().any(|b| b.hides(&eye, &p, 1e-3))
-            })
+            .map(|p| self.occluders.iter().any(|b| b.hides(&eye, p, 1e-3)))
             .collect()
     }
 
@@ -505,15 +500,10 @@ impl SimPanda {
     /// Noise-free keypoints of configuration `q_rad` (all seven joints);
     /// `None` where a point is behind the camera or outside the image.
     pub fn project_keypoints(&self, q_rad: &[f64; N_JOINTS]) -> Vec<Option<[f64; 2]>> {
-        let frames = kinematics::frames_in_world(q_rad);
         let cam = &self.config.camera;
-        self.config
-            .keypoints
+        self.keypoints_at(q_rad)
             .iter()
-            .map(|k| {
-                cam.project(&kinematics::point_in_world(&frames, k.link, k.offset_m))
-                    .filter(|px| cam.in_image(*px))
-            })
+            .map(|p| cam.project(p).filter(|px| cam.in_image(*px)))
             .collect()
     }
 
@@ -531,7 +521,12 @@ impl SimPanda {
     /// The world positions of every keypoint at the current pose
     /// (ground truth, for scoring).
     pub fn keypoints_in_world(&self) -> Vec<Point3<f64>> {
-        let frames = kinematics::frames_in_world(&self.q_rad);
+        self.keypoints_at(&self.q_rad)
+    }
+
+    /// The keypoints in the world (metres) with the arm at `q_rad`.
+    fn keypoints_at(&self, q_rad: &[f64; N_JOINTS]) -> Vec<Point3<f64>> {
+        let frames = kinematics::frames_in_world(q_rad);
         self.config
             .keypoints
             .iter()

@@ -113,7 +113,7 @@ impl LensDistortion {
                 return Some(p);
             }
             let j = self.jacobian(p);
-            let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+            let det = det2(&j);
             if !(det.is_finite() && det.abs() > 1e-12) {
                 return None;
             }
@@ -129,9 +129,13 @@ impl LensDistortion {
     /// The Jacobian's determinant at `p`: positive where the map keeps
     /// orientation (does not fold).
     fn det(&self, p: [f64; 2]) -> f64 {
-        let j = self.jacobian(p);
-        j[0][0] * j[1][1] - j[0][1] * j[1][0]
+        det2(&self.jacobian(p))
     }
+}
+
+/// The determinant of a row-major 2x2 matrix.
+fn det2(j: &[[f64; 2]; 2]) -> f64 {
+    j[0][0] * j[1][1] - j[0][1] * j[1][0]
 }
 
 /// A calibrated camera: intrinsics, lens distortion, and the rigid
@@ -371,8 +375,7 @@ impl CameraModel {
         }
         let mut radius: f64 = 0.0;
         for px in border {
-            let q = [(px[0] - i.cx) / i.fx, (px[1] - i.cy) / i.fy];
-            let p = d.undistort(q).ok_or_else(|| {
+            let p = d.undistort(self.normalised(px)).ok_or_else(|| {
                 bad(format!(
                     "distortion {c:?} has no undistorted point for pixel {px:?}: it folds within the image"
                 ))
@@ -485,9 +488,14 @@ impl CameraModel {
     /// The normalised, undistorted image coordinates `(X / Z, Y / Z)` of a
     /// pixel, or `None` where the lens model does not invert.
     pub fn undistort_px(&self, point_px: [f64; 2]) -> Option<[f64; 2]> {
+        self.distortion.undistort(self.normalised(point_px))
+    }
+
+    /// A pixel's normalised coordinates through the pinhole alone (still
+    /// distorted, for a camera with a lens).
+    fn normalised(&self, point_px: [f64; 2]) -> [f64; 2] {
         let i = &self.intrinsics;
-        self.distortion
-            .undistort([(point_px[0] - i.cx) / i.fx, (point_px[1] - i.cy) / i.fy])
+        [(point_px[0] - i.cx) / i.fx, (point_px[1] - i.cy) / i.fy]
     }
 
     /// The world point that projects to `point_px` at depth `depth_m`
@@ -495,10 +503,9 @@ impl CameraModel {
     /// [`Self::project`] for one depth. (A pixel the lens model cannot
     /// invert, far outside the image, is taken undistorted.)
     pub fn back_project(&self, point_px: [f64; 2], depth_m: f64) -> Point3<f64> {
-        let i = &self.intrinsics;
         let n = self
             .undistort_px(point_px)
-            .unwrap_or([(point_px[0] - i.cx) / i.fx, (point_px[1] - i.cy) / i.fy]);
+            .unwrap_or_else(|| self.normalised(point_px));
         let in_camera = Point3::new(n[0] * depth_m, n[1] * depth_m, depth_m);
         // A rigid transform: its inverse is the transposed rotation.
         let r = self.camera_from_world.fixed_view::<3, 3>(0, 0).transpose();

@@ -274,8 +274,21 @@ impl Dataset {
         const PLAIN: &str = "a dataset always encodes: it holds only plain data";
         match &self.meta.camera {
             Some(cam) if !cam.distortion().is_none() => {
-                let mut plain = self.clone();
-                plain.meta.camera = Some(cam.without_distortion());
+                // The version 2 layout with the camera undistorted, without
+                // copying the frames.
+                #[derive(Serialize)]
+                struct Plain<'a> {
+                    meta: &'a DatasetMeta,
+                    frames: &'a [Frame],
+                    node_frames: &'a [usize],
+                }
+                let mut meta = self.meta.clone();
+                meta.camera = Some(cam.without_distortion());
+                let plain = Plain {
+                    meta: &meta,
+                    frames: &self.frames,
+                    node_frames: &self.node_frames,
+                };
                 let payload =
                     bincode::serde::encode_to_vec((cam.distortion(), &plain), cfg).expect(PLAIN);
                 (VERSION_LENS, payload)

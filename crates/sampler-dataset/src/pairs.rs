@@ -89,6 +89,21 @@ pub struct TrainingPair {
     pub displacement_rad: Vec<f64>,
 }
 
+/// The executed displacement of the joints `moving` from frame `a` to
+/// frame `b`, from their recorded joint angles; `None` when either lacks
+/// them (or one of those joints).
+pub(crate) fn executed_displacement(
+    a: &crate::Frame,
+    b: &crate::Frame,
+    moving: &[usize],
+) -> Option<Vec<f64>> {
+    let (a, b) = (a.joints_rad.as_ref()?, b.joints_rad.as_ref()?);
+    moving
+        .iter()
+        .map(|&m| Some(b.as_slice().get(m)? - a.as_slice().get(m)?))
+        .collect()
+}
+
 /// The first kept frame at least `len` periods after frame `i`, when it
 /// lies within `2 len` periods (a chain may span dropped frames).
 fn chain_end(frames: &[crate::Frame], i: usize, len: u64) -> Option<usize> {
@@ -134,17 +149,7 @@ pub fn training_pairs(ds: &Dataset, cfg: &PairConfig) -> Result<Vec<TrainingPair
     let period = ds.meta().frame_period_secs;
     let moving = &ds.meta().moving_joints;
     let n_joints = moving.len();
-    // The executed displacement between two frames, from their joint angles.
-    let executed = |i: usize, j: usize| -> Option<Vec<f64>> {
-        let (a, b) = (
-            frames[i].joints_rad.as_ref()?,
-            frames[j].joints_rad.as_ref()?,
-        );
-        moving
-            .iter()
-            .map(|&m| Some(b.as_slice().get(m)? - a.as_slice().get(m)?))
-            .collect()
-    };
+    let executed = |i: usize, j: usize| executed_displacement(&frames[i], &frames[j], moving);
     if cfg.labels == Labels::Executed
         && let Some(i) = (0..frames.len()).find(|&i| executed(i, i).is_none())
     {

@@ -112,16 +112,13 @@ impl LabelNoise {
             if a.run != b.run || b.step != a.step + 1 {
                 continue;
             }
-            let (Some(v), Some(qa), Some(qb)) = (&a.velocities_rad_s, &a.joints_rad, &b.joints_rad)
+            let (Some(v), Some(_), Some(_)) = (&a.velocities_rad_s, &a.joints_rad, &b.joints_rad)
             else {
                 continue;
             };
-            let (qa, qb) = (qa.as_slice(), qb.as_slice());
-            for (k, &j) in meta.moving_joints.iter().enumerate() {
-                let (Some(&x), Some(&y)) = (qa.get(j), qb.get(j)) else {
-                    return None;
-                };
-                let executed = y - x;
+            // Joint angles without one of the moving joints: none to compare.
+            let moved = crate::pairs::executed_displacement(a, b, &meta.moving_joints)?;
+            for (k, executed) in moved.into_iter().enumerate() {
                 let commanded = v.as_slice()[k] * meta.frame_period_secs;
                 err[k] += (commanded - executed).powi(2);
                 exec[k] += executed.powi(2);

@@ -40,7 +40,7 @@
 
 use serde::Serialize;
 
-use crate::RunLog;
+use crate::{RunLog, StepLog};
 
 /// Rise, settling and overshoot of one error signal.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
@@ -51,6 +51,23 @@ pub struct Transient {
     pub settling_secs: Option<f64>,
     /// Percent of the reference.
     pub overshoot_pct: f64,
+}
+
+impl Transient {
+    /// No figures (no servoing, or a zero reference).
+    const NONE: Self = Self {
+        rise_secs: None,
+        settling_secs: None,
+        overshoot_pct: 0.0,
+    };
+}
+
+/// The servoing steps (initialisation excluded) that logged an error.
+fn servoing(log: &RunLog) -> Vec<&StepLog> {
+    log.steps
+        .iter()
+        .filter(|s| s.waypoint.is_some() && !s.error.is_empty())
+        .collect()
 }
 
 /// The paper's metrics for one run.
@@ -77,13 +94,8 @@ pub struct AuthorsMetrics {
 
 /// One feature keypoint's figures, by the authors' script.
 fn authors_feature(errors: &[(usize, [f64; 2])], rate_hz: f64) -> Transient {
-    let none = Transient {
-        rise_secs: None,
-        settling_secs: None,
-        overshoot_pct: 0.0,
-    };
     let Some(&(last_w, _)) = errors.last() else {
-        return none;
+        return Transient::NONE;
     };
     // Each segment's first error, absolute, summed per coordinate.
     let mut sums = [0.0_f64; 2];
@@ -95,7 +107,7 @@ fn authors_feature(errors: &[(usize, [f64; 2])], rate_hz: f64) -> Transient {
     }
     let reference = sums[0].hypot(sums[1]);
     if reference <= 0.0 {
-        return none;
+        return Transient::NONE;
     }
     let norm = |e: &[f64; 2]| e[0].hypot(e[1]);
     let final_start = errors
@@ -149,11 +161,7 @@ fn authors_feature(errors: &[(usize, [f64; 2])], rate_hz: f64) -> Transient {
 }
 
 fn authors(log: &RunLog, rate_hz: f64) -> AuthorsMetrics {
-    let steps: Vec<_> = log
-        .steps
-        .iter()
-        .filter(|s| s.waypoint.is_some() && !s.error.is_empty())
-        .collect();
+    let steps = servoing(log);
     let n_features = steps.first().map_or(0, |s| s.error.len() / 2);
     let features: Vec<Transient> = (0..n_features)
         .map(|f| {
@@ -175,34 +183,20 @@ fn authors(log: &RunLog, rate_hz: f64) -> AuthorsMetrics {
         v.filter(|v| !v.is_empty())
             .map(|v| v.iter().sum::<f64>() / v.len() as f64)
     };
-    let none = Transient {
-        rise_secs: None,
-        settling_secs: None,
-        overshoot_pct: 0.0,
-    };
     AuthorsMetrics {
         system: Transient {
             rise_secs: mean(&|t| t.rise_secs),
             settling_secs: mean(&|t| t.settling_secs),
             overshoot_pct: mean(&|t| Some(t.overshoot_pct)).unwrap_or(0.0),
         },
-        end_effector: features.last().copied().unwrap_or(none),
+        end_effector: features.last().copied().unwrap_or(Transient::NONE),
     }
 }
 
 fn transient(log: &RunLog, coords: Option<std::ops::Range<usize>>) -> Transient {
-    let steps: Vec<_> = log
-        .steps
-        .iter()
-        .filter(|s| s.waypoint.is_some() && !s.error.is_empty())
-        .collect();
-    let none = Transient {
-        rise_secs: None,
-        settling_secs: None,
-        overshoot_pct: 0.0,
-    };
+    let steps = servoing(log);
     let Some(first) = steps.first() else {
-        return none;
+        return Transient::NONE;
     };
     let pick = |e: &[f64]| -> Vec<f64> {
         match &coords {
@@ -226,7 +220,7 @@ fn transient(log: &RunLog, coords: Option<std::ops::Range<usize>>) -> Transient 
     }
     let reference = norm(&total);
     if reference <= 0.0 {
-        return none;
+        return Transient::NONE;
     }
     let t0 = first.t_secs;
     let remaining: Vec<(f64, f64)> = steps
@@ -308,7 +302,6 @@ mod tests {
     use kspace_types::ImageState;
 
     use super::*;
-    use crate::control::StepLog;
 
     /// Two feature keypoints over three segments of 8, 6 and 14 samples,
     /// damped oscillations; `steady` keeps the final segment's y errors
