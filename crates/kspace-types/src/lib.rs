@@ -47,7 +47,7 @@ pub use keypoints::KeypointSpec;
 pub use safety::{JointLimits, StreamConfig, VelocityStream};
 pub use traits::{
     BoxError, DeviceError, EdgeChecker, JointReadout, KNearest, KeypointCamera, Metric,
-    MetricError, Observation, Rig, StopGuard, TopK, VelocityRobot, select_k_smallest,
+    MetricError, Observation, Rig, StopGuard, TopK, VelocityRobot, pair_of, select_k_smallest,
 };
 
 /// The README's examples, compiled and run as doctests.

@@ -62,6 +62,49 @@ pub trait Metric<S> {
     fn distances_to(&self, from: &[S], to: &S) -> Result<Vec<f64>, MetricError> {
         from.iter().map(|f| self.distance(f, to)).collect()
     }
+
+    /// The distance of each `(from, to)` pair of indices into `nodes`, in
+    /// order; implementations batch this (a roadmap's reverse edges are
+    /// such pairs, a few per node).
+    ///
+    /// # Errors
+    /// As [`Metric::distance`], and for an index outside `nodes`.
+    fn distances_of_pairs(
+        &self,
+        nodes: &[S],
+        pairs: &[(usize, usize)],
+    ) -> Result<Vec<f64>, MetricError> {
+        pairs
+            .iter()
+            .map(|&(a, b)| {
+                let (from, to) = pair_of(nodes, a, b, self.name())?;
+                self.distance(from, to)
+            })
+            .collect()
+    }
+}
+
+/// `(nodes[a], nodes[b])`, or the error [`Metric::distances_of_pairs`]
+/// gives for an index outside `nodes`.
+///
+/// # Errors
+/// When `a` or `b` is not an index of `nodes`.
+pub fn pair_of<'a, S>(
+    nodes: &'a [S],
+    a: usize,
+    b: usize,
+    metric: &str,
+) -> Result<(&'a S, &'a S), MetricError> {
+    match (nodes.get(a), nodes.get(b)) {
+        (Some(x), Some(y)) => Ok((x, y)),
+        _ => Err(MetricError::new(
+            metric,
+            format!(
+                "pair ({a}, {b}) names a node outside the {} given",
+                nodes.len()
+            ),
+        )),
+    }
 }
 
 /// Finds each node's k nearest other nodes under some metric: the
@@ -482,6 +525,44 @@ mod tests {
         );
         assert_eq!(select_k_smallest(c.clone(), 0), vec![]);
         assert_eq!(select_k_smallest(c, 10).len(), 5);
+    }
+
+    /// `|a - b|` on numbers, asymmetric by a factor two uphill.
+    struct Uphill;
+
+    impl Metric<f64> for Uphill {
+        fn name(&self) -> &str {
+            "uphill"
+        }
+        fn is_symmetric(&self) -> bool {
+            false
+        }
+        fn is_true_metric(&self) -> bool {
+            false
+        }
+        fn distance(&self, from: &f64, to: &f64) -> Result<f64, MetricError> {
+            Ok(if to > from {
+                2.0 * (to - from)
+            } else {
+                from - to
+            })
+        }
+    }
+
+    #[test]
+    fn distances_of_pairs_follow_the_pairs_and_refuse_a_bad_index() {
+        let nodes = [0.0, 1.0, 3.0];
+        let d = Uphill
+            .distances_of_pairs(&nodes, &[(0, 2), (2, 0), (1, 1)])
+            .expect("in range");
+        assert_eq!(d, vec![6.0, 3.0, 0.0]);
+        let err = Uphill
+            .distances_of_pairs(&nodes, &[(0, 1), (3, 0)])
+            .expect_err("out of range");
+        assert_eq!(
+            err.to_string(),
+            "uphill metric: pair (3, 0) names a node outside the 3 given"
+        );
     }
 
     #[test]

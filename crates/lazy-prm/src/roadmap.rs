@@ -312,27 +312,28 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             }
         }
         if directed && cfg.bidirectional {
-            // Reverse weights, one batched metric call per node.
-            let mut wanted: Vec<Vec<usize>> = vec![Vec::new(); nodes.len()];
+            // Reverse weights, in one batched metric call.
+            let mut wanted: Vec<(usize, usize)> = Vec::new();
             for (i, list) in neighbours.iter().enumerate() {
                 for &(j, _) in list {
                     if !present.contains(&(j as u32, i as u32)) {
-                        wanted[j].push(i);
+                        wanted.push((j, i));
                     }
                 }
             }
-            for (j, targets) in wanted.iter_mut().enumerate() {
-                targets.sort_unstable();
-                targets.dedup();
-                if targets.is_empty() {
-                    continue;
-                }
-                let states: Vec<S> = targets.iter().map(|&i| nodes[i].clone()).collect();
-                let d = metric.distances_from(&nodes[j], &states)?;
-                for (&i, &w) in targets.iter().zip(&d) {
-                    let w = check(j, i, w)?;
-                    add(&mut graph, &mut present, j, i, w);
-                }
+            wanted.sort_unstable();
+            wanted.dedup();
+            let d = metric.distances_of_pairs(&nodes, &wanted)?;
+            if d.len() != wanted.len() {
+                return Err(PrmError::Build(format!(
+                    "the metric returned {} distances for {} pairs",
+                    d.len(),
+                    wanted.len()
+                )));
+            }
+            for (&(j, i), &w) in wanted.iter().zip(&d) {
+                let w = check(j, i, w)?;
+                add(&mut graph, &mut present, j, i, w);
             }
         }
         let mut rm = Self {

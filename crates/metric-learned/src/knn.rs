@@ -150,28 +150,17 @@ impl<S: AsImageState> KNearest<S> for LearnedFastKnn<'_> {
                 c
             })
             .collect();
-        // Through the network a block of rows at a time, so memory stays
-        // bounded however many nodes there are. Blocks are whole forward
-        // passes ([`crate::metric::BATCH_ROWS`]), so every pass sees the
-        // rows it would see with all of them at once: the same distances.
-        let width = 4 * self.metric.n_keypoints();
-        let flush_rows = self.block_passes.max(1) * crate::metric::BATCH_ROWS;
-        let mut d = Vec::with_capacity(candidates.iter().map(Vec::len).sum());
-        let mut inputs = Vec::with_capacity((flush_rows + 1024) * width);
-        for (i, c) in candidates.iter().enumerate() {
-            for &j in c {
-                push_pair(&mut inputs, states[i], states[j]);
-            }
-            if inputs.len() >= flush_rows * width {
-                d.extend(
-                    self.metric
-                        .distances_of_rows(&inputs[..flush_rows * width])
-                        .map_err(metric_err)?,
-                );
-                inputs.drain(..flush_rows * width);
-            }
-        }
-        d.extend(self.metric.distances_of_rows(&inputs).map_err(metric_err)?);
+        let d = self
+            .metric
+            .distances_streamed(
+                candidates
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(i, c)| c.iter().map(move |&j| (i, j)))
+                    .map(|(i, j)| (states[i], states[j])),
+                self.block_passes,
+            )
+            .map_err(metric_err)?;
         let mut at = 0;
         Ok(candidates
             .iter()

@@ -398,6 +398,37 @@ impl LearnedMetric {
     }
 }
 
+impl LearnedMetric {
+    /// The distance of each pair, laid out `block_passes` forward passes
+    /// ([`BATCH_ROWS`] rows each) at a time: memory stays bounded however
+    /// many pairs there are, and since blocks are whole forward passes,
+    /// every pass sees the rows it would see with all of them at once (the
+    /// same distances for any `block_passes`).
+    pub(crate) fn distances_streamed<'s>(
+        &self,
+        pairs: impl IntoIterator<Item = (&'s ImageState, &'s ImageState)>,
+        block_passes: usize,
+    ) -> Result<Vec<f64>, LearnedError> {
+        let width = 4 * self.n_keypoints;
+        let flush_rows = block_passes.max(1) * BATCH_ROWS;
+        let pairs = pairs.into_iter();
+        let mut d = Vec::with_capacity(pairs.size_hint().0);
+        let mut inputs = Vec::with_capacity((flush_rows + 1) * width);
+        for (from, to) in pairs {
+            push_pair(&mut inputs, from, to);
+            if inputs.len() >= flush_rows * width {
+                d.extend(self.distances_of_rows(&inputs)?);
+                inputs.clear();
+            }
+        }
+        d.extend(self.distances_of_rows(&inputs)?);
+        Ok(d)
+    }
+}
+
+/// Forward passes laid out at a time by [`Metric::distances_of_pairs`].
+const PAIR_BLOCK_PASSES: usize = 16;
+
 /// Appends one input row: `from` then `to`, as f32.
 pub(crate) fn push_pair(inputs: &mut Vec<f32>, from: &ImageState, to: &ImageState) {
     inputs.extend(from.as_flat().iter().chain(to.as_flat()).map(|&v| v as f32));
@@ -451,5 +482,24 @@ impl<S: AsImageState> Metric<S> for LearnedMetric {
             push_pair(&mut inputs, f.image_state(), b);
         }
         self.distances_of_rows(&inputs).map_err(metric_err)
+    }
+
+    fn distances_of_pairs(
+        &self,
+        nodes: &[S],
+        pairs: &[(usize, usize)],
+    ) -> Result<Vec<f64>, MetricError> {
+        let states = pairs
+            .iter()
+            .map(|&(a, b)| {
+                let (from, to) = kspace_types::pair_of(nodes, a, b, "learned")?;
+                let (from, to) = (from.image_state(), to.image_state());
+                self.check(from).map_err(metric_err)?;
+                self.check(to).map_err(metric_err)?;
+                Ok((from, to))
+            })
+            .collect::<Result<Vec<_>, MetricError>>()?;
+        self.distances_streamed(states, PAIR_BLOCK_PASSES)
+            .map_err(metric_err)
     }
 }

@@ -128,6 +128,33 @@ fn small_model_learns_exports_and_builds_a_better_roadmap() {
     )
     .expect("builds");
     assert!(learned.is_directed());
+    // Every edge both ways, its weight the metric's distance (the reverse
+    // weights come from one batched call over all the pairs).
+    let (mut forward, mut both) = (0, 0);
+    for (a, b, w) in learned.edges() {
+        let d = metric.distance(&nodes[a], &nodes[b]).expect("distance");
+        assert!((w - d).abs() < 1e-5, "edge {a} -> {b}: {w} against {d}");
+        forward += 1;
+        both += usize::from(learned.out_edges(b).any(|(t, _)| t == a));
+    }
+    assert_eq!(both, forward, "a learned edge without its reverse");
+    assert!(forward > nodes.len() * 10, "{forward} edges");
+    // Pairs through the batched call, in order; an index outside the
+    // nodes is an error that names it.
+    let pairs = [(0, 3), (3, 0), (7, 7), (nodes.len() - 1, 1)];
+    let d = metric.distances_of_pairs(&nodes, &pairs).expect("pairs");
+    for (&(a, b), d) in pairs.iter().zip(&d) {
+        let one = metric.distance(&nodes[a], &nodes[b]).expect("distance");
+        assert!((one - d).abs() < 1e-5, "({a}, {b}): {d} against {one}");
+    }
+    let err = metric
+        .distances_of_pairs(&nodes, &[(0, 1), (1, nodes.len())])
+        .expect_err("out of range");
+    assert!(
+        err.to_string()
+            .contains(&format!("pair (1, {})", nodes.len())),
+        "{err}"
+    );
     let free = collision_free();
     let joint_len = |path: &[kspace_types::Sample]| -> f64 {
         path.windows(2)
