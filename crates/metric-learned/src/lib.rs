@@ -21,6 +21,7 @@
 pub mod detector;
 pub mod detector_train;
 mod error;
+mod folded;
 mod knn;
 mod metric;
 pub mod train;

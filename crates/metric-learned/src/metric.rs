@@ -6,6 +6,7 @@ use tch::{CModule, Kind, Tensor};
 
 use kspace_types::{AsImageState, ImageState, Metric, MetricError, fnv1a64};
 
+use crate::folded::FoldedMlp;
 use crate::{LearnedError, ModelCard};
 
 /// Why a probe failed.
@@ -58,6 +59,9 @@ pub struct LearnedMetric {
     checksum: u64,
     path: PathBuf,
     card: Option<ModelCard>,
+    /// The built-in inference, when the model's folded weights were found
+    /// and agree with it.
+    folded: Option<FoldedMlp>,
 }
 
 impl std::fmt::Debug for LearnedMetric {
@@ -66,6 +70,7 @@ impl std::fmt::Debug for LearnedMetric {
             .field("path", &self.path)
             .field("n_keypoints", &self.n_keypoints)
             .field("n_joints", &self.n_joints)
+            .field("inference", &self.inference())
             .finish_non_exhaustive()
     }
 }
@@ -125,6 +130,10 @@ pub struct LoadOptions {
     pub card: CardPolicy,
     /// How long loading and the probe may take.
     pub probe_timeout: std::time::Duration,
+    /// Run the folded weights beside the model (`MODEL.folded.ot`) when
+    /// they belong to it and agree with it (the default); `false` runs the
+    /// TorchScript model always.
+    pub folded: bool,
 }
 
 impl Default for LoadOptions {
@@ -132,6 +141,7 @@ impl Default for LoadOptions {
         Self {
             card: CardPolicy::default(),
             probe_timeout: PROBE_TIMEOUT,
+            folded: true,
         }
     }
 }
@@ -226,7 +236,70 @@ impl LearnedMetric {
             card.check(&card_path, &metric)?;
             metric.card = Some(card);
         }
+        if options.folded {
+            metric.folded = metric.folded_beside();
+        }
         Ok(metric)
+    }
+
+    /// The model's folded weights, when they lie beside it, belong to it
+    /// and give its answers on [`agreement_rows`]; else `None`, with a
+    /// warning when a file was there.
+    fn folded_beside(&self) -> Option<FoldedMlp> {
+        let file = FoldedMlp::path_for(&self.path);
+        if std::fs::symlink_metadata(&file).is_err() {
+            return None;
+        }
+        let checked = FoldedMlp::load(&file, self.checksum).and_then(|f| {
+            if f.n_in() != 4 * self.n_keypoints || f.n_out() != self.n_joints {
+                return Err(format!(
+                    "it takes {} inputs and gives {}, the model {} and {}",
+                    f.n_in(),
+                    f.n_out(),
+                    4 * self.n_keypoints,
+                    self.n_joints
+                ));
+            }
+            let rows = agreement_rows(self.n_keypoints);
+            let ours = f.run(&rows, BATCH_ROWS)?;
+            let theirs = self.run_torchscript(&rows).map_err(|e| e.to_string())?;
+            let worst = ours
+                .iter()
+                .zip(&theirs)
+                .map(|(a, b)| f64::from((a - b).abs()) / (1.0 + f64::from(b.abs())))
+                .fold(0.0, f64::max);
+            if ours.len() != theirs.len() || !worst.is_finite() || worst > FOLDED_TOLERANCE {
+                return Err(format!(
+                    "it differs from the model by {worst:e} on the check rows"
+                ));
+            }
+            Ok(f)
+        });
+        match checked {
+            Ok(f) => Some(f),
+            Err(why) => {
+                tracing::warn!(
+                    "{}: not used ({why}); the model runs as TorchScript",
+                    file.display()
+                );
+                None
+            }
+        }
+    }
+
+    /// Where a model's folded weights lie (`MODEL.folded.ot`).
+    pub fn folded_path(model: &Path) -> PathBuf {
+        FoldedMlp::path_for(model)
+    }
+
+    /// How the model is run: `"folded"` (the built-in inference of the
+    /// folded weights beside it) or `"torchscript"`.
+    pub fn inference(&self) -> &'static str {
+        if self.folded.is_some() {
+            "folded"
+        } else {
+            "torchscript"
+        }
     }
 
     /// Loads and probes the model (`bytes`, whose FNV-1a 64 is
@@ -300,6 +373,7 @@ impl LearnedMetric {
             checksum,
             path: path.to_owned(),
             card: None,
+            folded: None,
         })
     }
 
@@ -336,6 +410,20 @@ impl LearnedMetric {
 
     /// Runs the model on `rows` input rows of width 4N; returns `rows x J`.
     pub(crate) fn run(&self, inputs: &[f32]) -> Result<Vec<f32>, LearnedError> {
+        let out = match &self.folded {
+            Some(f) => f.run(inputs, BATCH_ROWS).map_err(LearnedError::Inference)?,
+            None => self.run_torchscript(inputs)?,
+        };
+        if let Some(bad) = out.iter().find(|v| !v.is_finite()) {
+            return Err(LearnedError::Inference(format!(
+                "model returned a non-finite value {bad}"
+            )));
+        }
+        Ok(out)
+    }
+
+    /// [`LearnedMetric::run`] through the TorchScript model.
+    fn run_torchscript(&self, inputs: &[f32]) -> Result<Vec<f32>, LearnedError> {
         let width = 4 * self.n_keypoints;
         let n_rows = inputs.len() / width;
         let mut out = Vec::with_capacity(n_rows * self.n_joints);
@@ -353,11 +441,6 @@ impl LearnedMetric {
                 )));
             }
             out.extend_from_slice(&v);
-        }
-        if let Some(bad) = out.iter().find(|v| !v.is_finite()) {
-            return Err(LearnedError::Inference(format!(
-                "model returned a non-finite value {bad}"
-            )));
         }
         Ok(out)
     }
@@ -424,6 +507,32 @@ impl LearnedMetric {
         d.extend(self.distances_of_rows(&inputs)?);
         Ok(d)
     }
+}
+
+/// How far the folded weights may differ from the model, relative to
+/// `1 + |output|` (folding changes the rounding, about 1e-6).
+const FOLDED_TOLERANCE: f64 = 1e-4;
+
+/// Rows the folded weights are checked on: `from` and `to` states of `n`
+/// keypoints along a chain over a 640x480 image, near each other and far
+/// apart, deterministic.
+fn agreement_rows(n: usize) -> Vec<f32> {
+    let state = |a: f32, b: f32| {
+        (0..n).flat_map(move |k| {
+            let t = k as f32 / n as f32;
+            [
+                100.0 + 440.0 * t + 30.0 * (a + t).sin(),
+                420.0 - 300.0 * t + 40.0 * (b * t).cos(),
+            ]
+        })
+    };
+    (0..64)
+        .flat_map(|i| {
+            let (a, b) = (i as f32 * 0.37, i as f32 * 0.11);
+            let near = if i % 2 == 0 { 0.05 } else { 1.5 };
+            state(a, b).chain(state(a + near, b + near))
+        })
+        .collect()
 }
 
 /// Forward passes laid out at a time by [`Metric::distances_of_pairs`].

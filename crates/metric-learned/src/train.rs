@@ -247,6 +247,12 @@ pub struct TrainReport {
     /// Largest |difference| between the exported TorchScript and the
     /// network in Rust on the test inputs, radians.
     pub torchscript_max_abs_diff: f64,
+    /// Largest |difference| between the folded weights written beside the
+    /// model (`MODEL.folded.ot`, the built-in inference) and the network
+    /// in Rust on the test inputs, radians; `None` for a model trained
+    /// before them.
+    #[serde(default)]
+    pub folded_max_abs_diff: Option<f64>,
     /// Wall time, seconds.
     pub secs: f64,
 }
@@ -442,6 +448,12 @@ struct Net {
     out_mean: Tensor,
     out_std: Tensor,
     body: nn::SequentialT,
+    /// The hidden layers' weights, biases and BatchNorm `(gamma, beta,
+    /// running mean, running variance)` and epsilon, shared with `body`,
+    /// for [`crate::folded::FoldedMlp::fold`].
+    hidden: Vec<(Tensor, Tensor, [Tensor; 4], f64)>,
+    /// The output layer's weights and bias.
+    last: (Tensor, Tensor),
 }
 
 impl std::fmt::Debug for Net {
@@ -453,41 +465,67 @@ impl std::fmt::Debug for Net {
 impl Net {
     fn new(p: &nn::Path<'_>, n_in: usize, n_out: usize, cfg: &TrainConfig) -> Self {
         let mut body = nn::seq_t();
+        let mut hidden = Vec::with_capacity(cfg.hidden.len());
         let mut width = n_in as i64;
+        let zeros = |n: i64| Tensor::zeros([n], (Kind::Float, Device::Cpu));
         for (i, &h) in cfg.hidden.iter().enumerate() {
             let h = h as i64;
-            body = body
-                .add(nn::linear(
-                    p / format!("fc{i}"),
-                    width,
-                    h,
-                    Default::default(),
-                ))
-                .add(nn::batch_norm1d(
-                    p / format!("bn{i}"),
-                    h,
-                    Default::default(),
-                ))
-                .add_fn(|x| x.relu());
+            let fc = nn::linear(p / format!("fc{i}"), width, h, Default::default());
+            let bn_cfg = nn::BatchNormConfig::default();
+            let eps = bn_cfg.eps;
+            let bn = nn::batch_norm1d(p / format!("bn{i}"), h, bn_cfg);
+            let opt =
+                |t: &Option<Tensor>| t.as_ref().map_or_else(|| zeros(h), Tensor::shallow_clone);
+            hidden.push((
+                fc.ws.shallow_clone(),
+                opt(&fc.bs),
+                [
+                    bn.ws
+                        .as_ref()
+                        .map_or_else(|| zeros(h) + 1.0, Tensor::shallow_clone),
+                    opt(&bn.bs),
+                    bn.running_mean.shallow_clone(),
+                    bn.running_var.shallow_clone(),
+                ],
+                eps,
+            ));
+            body = body.add(fc).add(bn).add_fn(|x| x.relu());
             if i + 1 < cfg.hidden.len() && cfg.dropout > 0.0 {
                 let rate = cfg.dropout;
                 body = body.add_fn_t(move |x, train| x.dropout(rate, train));
             }
             width = h;
         }
-        body = body.add(nn::linear(
-            p / "out",
-            width,
-            n_out as i64,
-            Default::default(),
-        ));
+        let out = nn::linear(p / "out", width, n_out as i64, Default::default());
+        let last = (
+            out.ws.shallow_clone(),
+            out.bs
+                .as_ref()
+                .map_or_else(|| zeros(n_out as i64), Tensor::shallow_clone),
+        );
+        body = body.add(out);
         Self {
             in_mean: p.zeros_no_train("in_mean", &[n_in as i64]),
             in_std: p.ones_no_train("in_std", &[n_in as i64]),
             out_mean: p.zeros_no_train("out_mean", &[n_out as i64]),
             out_std: p.ones_no_train("out_std", &[n_out as i64]),
             body,
+            hidden,
+            last,
         }
+    }
+
+    /// The trained network folded for the built-in inference.
+    fn folded(&self) -> Result<crate::folded::FoldedMlp, LearnedError> {
+        crate::folded::FoldedMlp::fold(
+            &self.in_mean,
+            &self.in_std,
+            &self.hidden,
+            (&self.last.0, &self.last.1),
+            &self.out_mean,
+            &self.out_std,
+        )
+        .map_err(|e| LearnedError::Training(format!("folding the network: {e}")))
     }
 
     /// The body on normalised inputs: normalised outputs.
@@ -727,6 +765,32 @@ pub fn train(
     let ts = tch::no_grad(|| reloaded.forward_ts(&[&x_test]))?;
     let torchscript_max_abs_diff = (&ts - &pred).abs().max().double_value(&[]);
 
+    // The folded weights beside it, for the built-in inference.
+    let folded = net.folded()?;
+    let model_bytes = std::fs::read(out).map_err(|e| LearnedError::Write {
+        path: out.to_owned(),
+        reason: format!("reading it back: {e}"),
+    })?;
+    let folded_path = crate::folded::FoldedMlp::path_for(out);
+    folded
+        .save(&folded_path, kspace_types::fnv1a64(&model_bytes))
+        .map_err(|e| LearnedError::Write {
+            path: folded_path.clone(),
+            reason: e.to_string(),
+        })?;
+    let test_rows = Vec::<f32>::try_from(x_test.contiguous().view([-1]))
+        .map_err(|e| LearnedError::Training(e.to_string()))?;
+    let by_folded = folded
+        .run(&test_rows, crate::metric::BATCH_ROWS)
+        .map_err(LearnedError::Inference)?;
+    let pred_rows = Vec::<f32>::try_from(pred.to_kind(Kind::Float).contiguous().view([-1]))
+        .map_err(|e| LearnedError::Training(e.to_string()))?;
+    let folded_max_abs_diff = by_folded
+        .iter()
+        .zip(&pred_rows)
+        .map(|(a, b)| f64::from((a - b).abs()))
+        .fold(0.0, f64::max);
+
     Ok(TrainReport {
         epochs_run: history.len(),
         best_epoch,
@@ -739,6 +803,7 @@ pub fn train(
         n_dropped,
         split_by,
         torchscript_max_abs_diff,
+        folded_max_abs_diff: Some(folded_max_abs_diff),
         secs: t0.elapsed().as_secs_f64(),
     })
 }

@@ -73,6 +73,49 @@ fn small_model_learns_exports_and_builds_a_better_roadmap() {
     let metric = LearnedMetric::load(&model, 9).expect("loads");
     assert_eq!(metric.n_joints(), 3);
     let nodes = ds.node_samples();
+
+    // Its folded weights run it, and give the TorchScript model's answers.
+    let folded_diff = report.folded_max_abs_diff.expect("folded at training");
+    assert!(folded_diff < 1e-4, "folded weights differ by {folded_diff}");
+    assert_eq!(metric.inference(), "folded");
+    let torchscript = LearnedMetric::load_with(
+        &model,
+        9,
+        &LoadOptions {
+            folded: false,
+            ..LoadOptions::default()
+        },
+    )
+    .expect("loads");
+    assert_eq!(torchscript.inference(), "torchscript");
+    let by_folded = metric.distances_from(&nodes[5], &nodes).expect("folded");
+    let by_torchscript = torchscript
+        .distances_from(&nodes[5], &nodes)
+        .expect("torchscript");
+    for (a, b) in by_folded.iter().zip(&by_torchscript) {
+        assert!((a - b).abs() < 1e-5 * (1.0 + b), "{a} against {b}");
+    }
+    // Folded weights that are not the model's are not used: damaged, or
+    // beside another model (the same weights, a model changed by a byte).
+    let folded_file = model.with_extension("folded.ot");
+    let other = dir.path().join("other.pt");
+    let mut bytes = std::fs::read(&model).expect("reads");
+    bytes.extend_from_slice(b" ");
+    std::fs::write(&other, &bytes).expect("writes");
+    std::fs::copy(&folded_file, other.with_extension("folded.ot")).expect("copies");
+    let other_metric = LearnedMetric::load_without_card(&other, 9).expect("loads");
+    assert_eq!(other_metric.inference(), "torchscript");
+    let kept = std::fs::read(&folded_file).expect("reads");
+    std::fs::write(&folded_file, &kept[..kept.len() / 2]).expect("truncates");
+    let damaged = LearnedMetric::load(&model, 9).expect("still loads");
+    assert_eq!(damaged.inference(), "torchscript");
+    assert_eq!(
+        damaged
+            .distances_from(&nodes[5], &nodes)
+            .expect("torchscript"),
+        by_torchscript
+    );
+    std::fs::write(&folded_file, &kept).expect("restores");
     let d = metric
         .distances_from(&nodes[0], &nodes[..5])
         .expect("batch");

@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use metric_learned::ModelCard;
+use metric_learned::{LearnedMetric, ModelCard};
 use sampler_dataset::Dataset;
 
 use crate::dataset_cmd::{CollectArgs, collect_cmd};
@@ -135,6 +135,8 @@ pub fn run(a: &DemoArgs) -> Result<()> {
                 && c.report.split_by.starts_with("frame blocks")
                 && c.labels == "commanded"
         })
+        // A model from before the folded weights runs 1.6x slower: retrain.
+        && LearnedMetric::folded_path(&model).exists()
     {
         eprintln!("reusing {} (trained on this dataset)", model.display());
     } else {

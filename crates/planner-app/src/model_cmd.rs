@@ -80,6 +80,15 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
                 m.n_joints(),
                 m.checksum()
             );
+            let folded = LearnedMetric::folded_path(&model);
+            if m.inference() == "folded" {
+                println!("runs its folded weights {}", folded.display());
+            } else {
+                println!(
+                    "runs as TorchScript (no usable folded weights at {})",
+                    folded.display()
+                );
+            }
             if let Some(c) = m.card() {
                 println!(
                     "matches its card {} (checksum, keypoints, joints)",
@@ -182,6 +191,16 @@ pub fn train(a: &TrainArgs) -> Result<ModelCard> {
             s.rmse, s.mae, s.r2, s.baseline_rmse
         );
     }
-    println!("wrote {} and {}", a.out.display(), card_path.display());
+    if let Some(d) = r.folded_max_abs_diff {
+        println!(
+            "folded weights (BatchNorm and scaling in the linear layers, run instead of the TorchScript) match within {d:.1e}"
+        );
+    }
+    println!(
+        "wrote {}, {} and {}",
+        a.out.display(),
+        LearnedMetric::folded_path(&a.out).display(),
+        card_path.display()
+    );
     Ok(card)
 }

@@ -1,0 +1,312 @@
+//! The built-in inference of the project's own distance networks: the
+//! trained MLP's weights with its BatchNorm layers and its input and output
+//! scaling folded into the linear layers, beside the TorchScript model
+//! (`MODEL.folded.ot`, written by [`crate::train()`]).
+//!
+//! The TorchScript model stays the contract: any model of the right
+//! signature loads without this file. When the file is there, belongs to
+//! the model (its FNV-1a 64 is recorded in it) and gives the model's own
+//! answers on a set of probe rows, [`crate::LearnedMetric`] runs these
+//! weights instead: one `addmm` and an in-place ReLU a layer, with no
+//! BatchNorm pass, no scaling passes and no interpreter (about 1.6x the
+//! TorchScript model's throughput on 2 cores; `docs/benchmarks.md`). A
+//! file that fails any check is set aside with a warning and the model
+//! runs as TorchScript: slower, never different.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use tch::{Device, Kind, Tensor};
+
+/// The weights of an MLP `x -> relu(W_1 (x - m) + b_1) -> ... -> W_L h + b_L`,
+/// as plain `f32` rows (so the metric stays `Sync`; tensors are made per
+/// call).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct FoldedMlp {
+    /// Subtracted from the input first (the training inputs' mean).
+    in_mean: Vec<f32>,
+    /// Each layer's `[out, in]` weights, row-major, and `[out]` bias.
+    layers: Vec<(Vec<f32>, Vec<f32>, [usize; 2])>,
+}
+
+/// Names in the file: `in_mean`, `w0`, `b0`, `w1`, ..., and
+/// `model_checksum` (the TorchScript file's FNV-1a 64 as two 32-bit
+/// halves, high first).
+const CHECKSUM: &str = "model_checksum";
+
+/// The most layers a folded file may hold.
+const MAX_LAYERS: usize = 64;
+
+impl FoldedMlp {
+    /// The folded file beside a model.
+    pub(crate) fn path_for(model: &Path) -> PathBuf {
+        model.with_extension("folded.ot")
+    }
+
+    /// Inputs it takes.
+    pub(crate) fn n_in(&self) -> usize {
+        self.in_mean.len()
+    }
+
+    /// Outputs it gives.
+    pub(crate) fn n_out(&self) -> usize {
+        self.layers.last().map_or(0, |l| l.2[0])
+    }
+
+    /// Folds a trained network, all in `f64`: linear layers `(W, b)`, each
+    /// hidden one followed by a BatchNorm `(gamma, beta, mean, var, eps)`
+    /// and a ReLU; inputs normalised by `(x - in_mean) / in_std` before,
+    /// outputs scaled by `y * out_std + out_mean` after.
+    pub(crate) fn fold(
+        in_mean: &Tensor,
+        in_std: &Tensor,
+        hidden: &[(Tensor, Tensor, [Tensor; 4], f64)],
+        last: (&Tensor, &Tensor),
+        out_mean: &Tensor,
+        out_std: &Tensor,
+    ) -> Result<Self, String> {
+        let d = |t: &Tensor| t.detach().to_kind(Kind::Double).to_device(Device::Cpu);
+        let rows = |t: &Tensor| -> Result<Vec<f32>, String> {
+            Vec::<f32>::try_from(t.to_kind(Kind::Float).contiguous().view([-1]))
+                .map_err(|e| e.to_string())
+        };
+        let mut layers = Vec::with_capacity(hidden.len() + 1);
+        for (i, (w, b, [gamma, beta, mean, var], eps)) in hidden.iter().enumerate() {
+            let mut w = d(w);
+            if i == 0 {
+                w /= d(in_std).unsqueeze(0);
+            }
+            let s = d(gamma) / (d(var) + *eps).sqrt();
+            let w = &w * s.unsqueeze(1);
+            let b = (d(b) - d(mean)) * &s + d(beta);
+            let size = w.size();
+            layers.push((rows(&w)?, rows(&b)?, [size[0] as usize, size[1] as usize]));
+        }
+        let mut w = d(last.0);
+        if hidden.is_empty() {
+            w /= d(in_std).unsqueeze(0);
+        }
+        let w = &w * d(out_std).unsqueeze(1);
+        let b = d(last.1) * d(out_std) + d(out_mean);
+        let size = w.size();
+        layers.push((rows(&w)?, rows(&b)?, [size[0] as usize, size[1] as usize]));
+        let folded = Self {
+            in_mean: rows(&d(in_mean))?,
+            layers,
+        };
+        folded.validate()?;
+        Ok(folded)
+    }
+
+    /// Shapes chain from the input to the output, every value is finite.
+    fn validate(&self) -> Result<(), String> {
+        if self.layers.is_empty() || self.layers.len() > MAX_LAYERS {
+            return Err(format!("{} layers", self.layers.len()));
+        }
+        let mut width = self.in_mean.len();
+        for (i, (w, b, [out, inp])) in self.layers.iter().enumerate() {
+            if *inp != width || w.len() != out * inp || b.len() != *out || *out == 0 {
+                return Err(format!(
+                    "layer {i} is {out} x {inp} with {} weights and {} biases after a width of {width}",
+                    w.len(),
+                    b.len()
+                ));
+            }
+            width = *out;
+        }
+        let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+        if !finite(&self.in_mean) || !self.layers.iter().all(|(w, b, _)| finite(w) && finite(b)) {
+            return Err("a weight is not finite".into());
+        }
+        Ok(())
+    }
+
+    /// Runs `rows x n_in` inputs (row-major) in passes of `batch_rows`;
+    /// returns `rows x n_out`.
+    pub(crate) fn run(&self, inputs: &[f32], batch_rows: usize) -> Result<Vec<f32>, String> {
+        let n_in = self.n_in();
+        let n_rows = inputs.len() / n_in.max(1);
+        let mean = Tensor::from_slice(&self.in_mean);
+        let layers: Vec<(Tensor, Tensor)> = self
+            .layers
+            .iter()
+            .map(|(w, b, [out, inp])| {
+                (
+                    // [in, out]: the transpose the product takes.
+                    Tensor::from_slice(w).view([*out as i64, *inp as i64]).tr(),
+                    Tensor::from_slice(b),
+                )
+            })
+            .collect();
+        let mut out = Vec::with_capacity(n_rows * self.n_out());
+        // Each layer's activations in a buffer of its own, reused pass
+        // after pass (the last pass may be shorter: a narrowed view).
+        let batch = batch_rows.max(1).min(n_rows.max(1)) as i64;
+        let opts = (Kind::Float, Device::Cpu);
+        let buffers: Vec<Tensor> = self
+            .layers
+            .iter()
+            .map(|(_, _, [o, _])| Tensor::empty([batch, *o as i64], opts))
+            .collect();
+        for chunk in inputs.chunks(batch_rows.max(1) * n_in) {
+            let rows = (chunk.len() / n_in) as i64;
+            let y = tch::no_grad(|| {
+                let mut h = Tensor::from_slice(chunk).view([rows, n_in as i64]);
+                let _ = h.g_sub_(&mean);
+                for (i, ((w, b), buf)) in layers.iter().zip(&buffers).enumerate() {
+                    let mut next = buf.narrow(0, 0, rows);
+                    let _ = b.addmm_out(&next, &h, w);
+                    if i + 1 < layers.len() {
+                        let _ = next.relu_();
+                    }
+                    h = next;
+                }
+                h
+            });
+            out.extend(
+                Vec::<f32>::try_from(&y.contiguous().view([-1])).map_err(|e| e.to_string())?,
+            );
+        }
+        Ok(out)
+    }
+
+    /// Writes the file for the TorchScript model whose FNV-1a 64 is
+    /// `model_checksum` (atomically).
+    pub(crate) fn save(&self, path: &Path, model_checksum: u64) -> std::io::Result<()> {
+        let mut named: Vec<(String, Tensor)> =
+            vec![("in_mean".into(), Tensor::from_slice(&self.in_mean))];
+        for (i, (w, b, [out, inp])) in self.layers.iter().enumerate() {
+            named.push((
+                format!("w{i}"),
+                Tensor::from_slice(w).view([*out as i64, *inp as i64]),
+            ));
+            named.push((format!("b{i}"), Tensor::from_slice(b)));
+        }
+        let halves = [
+            (model_checksum >> 32) as i64,
+            (model_checksum & 0xffff_ffff) as i64,
+        ];
+        named.push((CHECKSUM.into(), Tensor::from_slice(&halves)));
+        kspace_types::container::write_atomic_with(path, |tmp| {
+            Tensor::save_multi(&named, tmp).map_err(|e| std::io::Error::other(e.to_string()))
+        })
+    }
+
+    /// Reads the file and checks that it is whole and belongs to the model
+    /// whose FNV-1a 64 is `model_checksum`.
+    pub(crate) fn load(path: &Path, model_checksum: u64) -> Result<Self, String> {
+        // Sizes first: libtorch's reader trusts what it is given.
+        let len = std::fs::metadata(path).map_err(|e| e.to_string())?.len();
+        if len > 1 << 30 {
+            return Err(format!("{len} bytes is too large for a folded model"));
+        }
+        let named: HashMap<String, Tensor> = Tensor::load_multi(path)
+            .map_err(|e| first_line(&e.to_string()))?
+            .into_iter()
+            .collect();
+        let halves = named
+            .get(CHECKSUM)
+            .filter(|t| t.kind() == Kind::Int64 && t.size() == [2])
+            .map(|t| Vec::<i64>::try_from(t).unwrap_or_default())
+            .ok_or("it records no model checksum")?;
+        let recorded = halves
+            .first()
+            .zip(halves.get(1))
+            .map(|(&hi, &lo)| ((hi as u64) << 32) | (lo as u64 & 0xffff_ffff))
+            .ok_or("it records no model checksum")?;
+        if recorded != model_checksum {
+            return Err(format!(
+                "it was folded from another model (checksum {recorded:016x}, the model's {model_checksum:016x})"
+            ));
+        }
+        let floats = |name: &str, dims: usize| -> Result<(Vec<f32>, Vec<i64>), String> {
+            let t = named.get(name).ok_or_else(|| format!("it has no {name}"))?;
+            if t.kind() != Kind::Float || t.dim() != dims {
+                return Err(format!("its {name} is {:?} {:?}", t.kind(), t.size()));
+            }
+            let v = Vec::<f32>::try_from(t.contiguous().view([-1])).map_err(|e| e.to_string())?;
+            Ok((v, t.size()))
+        };
+        let in_mean = floats("in_mean", 1)?.0;
+        let mut layers = Vec::new();
+        while named.contains_key(&format!("w{}", layers.len())) {
+            if layers.len() >= MAX_LAYERS {
+                return Err(format!("more than {MAX_LAYERS} layers"));
+            }
+            let i = layers.len();
+            let (w, size) = floats(&format!("w{i}"), 2)?;
+            let (b, _) = floats(&format!("b{i}"), 1)?;
+            let dims = [
+                usize::try_from(size[0]).map_err(|e| e.to_string())?,
+                usize::try_from(size[1]).map_err(|e| e.to_string())?,
+            ];
+            layers.push((w, b, dims));
+        }
+        let folded = Self { in_mean, layers };
+        folded.validate()?;
+        Ok(folded)
+    }
+}
+
+fn first_line(s: &str) -> String {
+    s.lines().next().unwrap_or_default().to_owned()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t(v: &[f64], shape: &[i64]) -> Tensor {
+        Tensor::from_slice(v).view(shape).to_kind(Kind::Float)
+    }
+
+    /// A two-input network with one hidden layer, folded, against the
+    /// same arithmetic done step by step.
+    #[test]
+    fn folding_matches_the_network_it_came_from() {
+        let (in_mean, in_std) = (t(&[10.0, -2.0], &[2]), t(&[4.0, 0.5], &[2]));
+        let (w0, b0) = (
+            t(&[1.0, -2.0, 0.5, 3.0, -1.0, 1.0], &[3, 2]),
+            t(&[0.1, -0.2, 0.3], &[3]),
+        );
+        let bn = [
+            t(&[1.5, 0.5, -1.0], &[3]),
+            t(&[0.0, 0.2, 0.1], &[3]),
+            t(&[0.3, -0.1, 0.2], &[3]),
+            t(&[2.0, 0.5, 1.0], &[3]),
+        ];
+        let (w1, b1) = (
+            t(&[1.0, 2.0, -1.0, 0.5, 0.0, 1.0], &[2, 3]),
+            t(&[0.05, -0.05], &[2]),
+        );
+        let (out_mean, out_std) = (t(&[1.0, -1.0], &[2]), t(&[2.0, 0.1], &[2]));
+        let x = t(&[12.0, -1.5, 6.0, -2.5, 10.0, -2.0], &[3, 2]);
+        let eps = 1e-5;
+        let z = ((&x - &in_mean) / &in_std).matmul(&w0.tr()) + &b0;
+        let z = (z - &bn[2]) / (&bn[3] + eps).sqrt() * &bn[0] + &bn[1];
+        let want = (z.relu().matmul(&w1.tr()) + &b1) * &out_std + &out_mean;
+        let hidden = [(w0.shallow_clone(), b0.shallow_clone(), bn, eps)];
+        let f = FoldedMlp::fold(&in_mean, &in_std, &hidden, (&w1, &b1), &out_mean, &out_std)
+            .expect("folds");
+        let flat = Vec::<f32>::try_from(x.view([-1])).expect("rows");
+        let got = f.run(&flat, 2).expect("runs");
+        let want = Vec::<f32>::try_from(want.view([-1])).expect("rows");
+        assert_eq!(got.len(), 6);
+        for (g, w) in got.iter().zip(&want) {
+            assert!((g - w).abs() < 1e-5, "{got:?} against {want:?}");
+        }
+
+        // Saved and read back for the same model; refused for another.
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("m.folded.ot");
+        f.save(&path, 0xdead_beef_0123_4567).expect("saves");
+        assert_eq!(
+            FoldedMlp::load(&path, 0xdead_beef_0123_4567).expect("loads"),
+            f
+        );
+        let err = FoldedMlp::load(&path, 1).expect_err("another model");
+        assert!(err.contains("another model"), "{err}");
+        std::fs::write(&path, b"not a tensor archive").expect("writes");
+        assert!(FoldedMlp::load(&path, 0xdead_beef_0123_4567).is_err());
+    }
+}
