@@ -4,8 +4,8 @@
 //!
 //! Uses `$KSPACE_MODEL` (default `data/model.pt`, made by `cargo xtask
 //! train` or `cargo xtask demo`); without it, trains a quick model first.
-//! The exact build (~a minute per iteration) runs only with
-//! `KSPACE_BENCH_EXACT=1`.
+//! The exact build (~25 s per iteration) and the screened one (~15 s, for
+//! a model with its folded weights) run only with `KSPACE_BENCH_EXACT=1`.
 
 #![allow(missing_docs)] // criterion's macros generate undocumented items
 
@@ -16,7 +16,8 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use kspace_types::Sample;
 use lazy_prm::{BuildConfig, Endpoint, Roadmap};
 use metric_learned::{
-    LearnedExactKnn, LearnedFastKnn, LearnedMetric, TrainConfig, TrainingSet, train,
+    LearnedExactKnn, LearnedFastKnn, LearnedMetric, LearnedScreenedKnn, TrainConfig, TrainingSet,
+    train,
 };
 use sampler_dataset::{PairConfig, flatten_pairs, training_pairs};
 
@@ -78,6 +79,19 @@ fn bench(c: &mut Criterion) {
             .expect("builds")
         })
     });
+    if std::env::var_os("KSPACE_BENCH_EXACT").is_some() && metric.inference() == "folded" {
+        g.bench_function("build_screened", |b| {
+            b.iter(|| {
+                Roadmap::build(
+                    nodes.clone(),
+                    &metric,
+                    &LearnedScreenedKnn::new(&metric),
+                    BuildConfig::default(),
+                )
+                .expect("builds")
+            })
+        });
+    }
     if std::env::var_os("KSPACE_BENCH_EXACT").is_some() {
         g.bench_function("build_exact", |b| {
             b.iter(|| {

@@ -170,6 +170,61 @@ impl FoldedMlp {
         Ok(out)
     }
 
+    /// As [`FoldedMlp::run`], with the hidden layers after the first in
+    /// bfloat16 (the first, on raw pixels, and the output layer stay in
+    /// `f32`): about twice as fast on CPUs with bfloat16 dot products, to
+    /// about three significant digits. For screening, not for weights.
+    pub(crate) fn run_bf16(&self, inputs: &[f32], batch_rows: usize) -> Result<Vec<f32>, String> {
+        let n_in = self.n_in();
+        let n_rows = inputs.len() / n_in.max(1);
+        let last = self.layers.len() - 1;
+        let mean = Tensor::from_slice(&self.in_mean);
+        let layers: Vec<(Tensor, Tensor)> = self
+            .layers
+            .iter()
+            .enumerate()
+            .map(|(i, (w, b, [out, inp]))| {
+                let kind = if i == 0 || i == last {
+                    Kind::Float
+                } else {
+                    Kind::BFloat16
+                };
+                (
+                    Tensor::from_slice(w)
+                        .view([*out as i64, *inp as i64])
+                        .to_kind(kind)
+                        .tr(),
+                    Tensor::from_slice(b).to_kind(kind),
+                )
+            })
+            .collect();
+        let mut out = Vec::with_capacity(n_rows * self.n_out());
+        for chunk in inputs.chunks(batch_rows.max(1) * n_in) {
+            let rows = (chunk.len() / n_in) as i64;
+            let y = tch::no_grad(|| {
+                let mut h = Tensor::from_slice(chunk).view([rows, n_in as i64]);
+                let _ = h.g_sub_(&mean);
+                for (i, (w, b)) in layers.iter().enumerate() {
+                    if i == 1 {
+                        h = h.to_kind(Kind::BFloat16);
+                    }
+                    if i == last && last > 0 {
+                        h = h.to_kind(Kind::Float);
+                    }
+                    h = b.addmm(&h, w);
+                    if i < last {
+                        let _ = h.relu_();
+                    }
+                }
+                h
+            });
+            out.extend(
+                Vec::<f32>::try_from(&y.contiguous().view([-1])).map_err(|e| e.to_string())?,
+            );
+        }
+        Ok(out)
+    }
+
     /// Writes the file for the TorchScript model whose FNV-1a 64 is
     /// `model_checksum` (atomically).
     pub(crate) fn save(&self, path: &Path, model_checksum: u64) -> std::io::Result<()> {

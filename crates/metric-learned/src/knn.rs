@@ -56,6 +56,95 @@ impl<S: AsImageState> KNearest<S> for LearnedExactKnn<'_> {
     }
 }
 
+/// The learned k-nearest screened in reduced precision: every ordered pair
+/// through the model's folded weights with the large hidden layers in
+/// bfloat16 (about twice as fast on CPUs with bfloat16 dot products), then
+/// each node's best `k + extra` by that screen scored again in `f32`, as
+/// [`LearnedExactKnn`] scores them: the weights are the exact search's,
+/// and so are the neighbours wherever the screen's error (about 0.06 % of
+/// a distance on the demo's model) does not push a true neighbour below
+/// `k + extra` others. Its recall against [`LearnedExactKnn`] is measured
+/// in the tests and `docs/benchmarks.md`.
+///
+/// Needs the model's folded weights (`MODEL.folded.ot`, written by
+/// training); a model without them is an error, not a silent fallback.
+#[derive(Debug, Clone, Copy)]
+pub struct LearnedScreenedKnn<'a> {
+    /// The metric.
+    pub metric: &'a LearnedMetric,
+    /// Candidates beyond `k` scored again in `f32`.
+    pub extra: usize,
+}
+
+impl<'a> LearnedScreenedKnn<'a> {
+    /// `extra` = 25.
+    pub fn new(metric: &'a LearnedMetric) -> Self {
+        Self { metric, extra: 25 }
+    }
+}
+
+impl<S: AsImageState> KNearest<S> for LearnedScreenedKnn<'_> {
+    fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
+        check_all(self.metric, nodes)?;
+        let n = nodes.len();
+        let block = (ROWS_PER_CALL / n.max(1)).max(1);
+        let keep = k.saturating_add(self.extra);
+        let mut shortlist: Vec<Vec<usize>> = Vec::with_capacity(n);
+        let mut inputs = Vec::new();
+        for start in (0..n).step_by(block) {
+            let end = (start + block).min(n);
+            inputs.clear();
+            for i in start..end {
+                for to in nodes {
+                    push_pair(&mut inputs, nodes[i].image_state(), to.image_state());
+                }
+            }
+            let d = self
+                .metric
+                .screen_rows(&inputs)
+                .ok_or_else(|| {
+                    metric_err(LearnedError::Inference(
+                        "the screened search needs the model's folded weights (MODEL.folded.ot, written by model train); the exact search runs without them".into(),
+                    ))
+                })?
+                .map_err(metric_err)?;
+            for (r, i) in (start..end).enumerate() {
+                let mut top = TopK::new(keep);
+                for (j, &dj) in d[r * n..(r + 1) * n].iter().enumerate() {
+                    if j != i {
+                        top.push(j, dj);
+                    }
+                }
+                shortlist.push(top.into_sorted().into_iter().map(|p| p.0).collect());
+            }
+        }
+        let states: Vec<&ImageState> = nodes.iter().map(AsImageState::image_state).collect();
+        let d = self
+            .metric
+            .distances_streamed(
+                shortlist
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(i, c)| c.iter().map(move |&j| (i, j)))
+                    .map(|(i, j)| (states[i], states[j])),
+                64,
+            )
+            .map_err(metric_err)?;
+        let mut at = 0;
+        Ok(shortlist
+            .iter()
+            .map(|c| {
+                let mut top = TopK::new(k);
+                for &j in c {
+                    top.push(j, d[at]);
+                    at += 1;
+                }
+                top.into_sorted()
+            })
+            .collect())
+    }
+}
+
 /// Fast k-nearest under the learned distance: each node's candidates are
 /// its nearest nodes in a learned embedding (the predicted displacement
 /// from a central reference state, which behaves like joint coordinates)

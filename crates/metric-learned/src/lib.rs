@@ -29,7 +29,7 @@ pub mod train;
 pub use detector::{DetectedImage, TorchDetector};
 pub use detector_train::{DetectorReport, DetectorTrainConfig, Recipe, train_detector};
 pub use error::LearnedError;
-pub use knn::{LearnedExactKnn, LearnedFastKnn};
+pub use knn::{LearnedExactKnn, LearnedFastKnn, LearnedScreenedKnn};
 pub use metric::{
     CardPolicy, LearnedMetric, LoadOptions, MAX_MODEL_KEYPOINTS, PROBE_TIMEOUT, exit, stuck_probes,
 };

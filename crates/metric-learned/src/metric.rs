@@ -422,6 +422,28 @@ impl LearnedMetric {
         Ok(out)
     }
 
+    /// Distances for rows laid out as model inputs, screened in bfloat16
+    /// through the folded weights ([`crate::LearnedScreenedKnn`]); `None`
+    /// for a model without them.
+    pub(crate) fn screen_rows(&self, inputs: &[f32]) -> Option<Result<Vec<f64>, LearnedError>> {
+        let f = self.folded.as_ref()?;
+        Some(
+            f.run_bf16(inputs, BATCH_ROWS)
+                .map_err(LearnedError::Inference)
+                .and_then(|out| {
+                    if let Some(bad) = out.iter().find(|v| !v.is_finite()) {
+                        return Err(LearnedError::Inference(format!(
+                            "model returned a non-finite value {bad}"
+                        )));
+                    }
+                    Ok(out
+                        .chunks_exact(self.n_joints)
+                        .map(|r| r.iter().map(|&v| f64::from(v).powi(2)).sum::<f64>().sqrt())
+                        .collect())
+                }),
+        )
+    }
+
     /// [`LearnedMetric::run`] through the TorchScript model.
     fn run_torchscript(&self, inputs: &[f32]) -> Result<Vec<f32>, LearnedError> {
         let width = 4 * self.n_keypoints;

@@ -8,8 +8,8 @@ use kspace_types::{KNearest, Metric};
 use lazy_prm::{BuildConfig, Endpoint, Roadmap};
 use metric_image::{ImageExactKnn, ImageMetric};
 use metric_learned::{
-    CardPolicy, LearnedExactKnn, LearnedFastKnn, LearnedMetric, LoadOptions, ModelCard,
-    TrainConfig, TrainingSet, train,
+    CardPolicy, LearnedExactKnn, LearnedFastKnn, LearnedMetric, LearnedScreenedKnn, LoadOptions,
+    ModelCard, TrainConfig, TrainingSet, train,
 };
 use sampler_dataset::{Dataset, PairConfig, flatten_pairs, training_pairs};
 
@@ -146,6 +146,30 @@ fn small_model_learns_exports_and_builds_a_better_roadmap() {
     .expect("fast, streamed");
     assert_eq!(streamed, fast);
     assert!(recall > 0.85, "recall {recall}");
+
+    // Screened in bfloat16, re-scored in f32: the exact search's weights,
+    // and its neighbours but for the screen's rare misses.
+    let screened = LearnedScreenedKnn::new(&metric)
+        .k_nearest(&nodes, 10)
+        .expect("screened");
+    let (mut hits, mut compared) = (0, 0);
+    for (e, s) in exact.iter().zip(&screened) {
+        assert_eq!(s.len(), e.len());
+        for &(j, w) in s {
+            if let Some(&(_, we)) = e.iter().find(|p| p.0 == j) {
+                hits += 1;
+                assert!((w - we).abs() < 1e-9, "weight {w} against {we}");
+            }
+            compared += 1;
+        }
+    }
+    let screened_recall = hits as f64 / compared as f64;
+    println!("screened recall@10: {screened_recall:.4}");
+    assert!(screened_recall > 0.995, "screened recall {screened_recall}");
+    let err = LearnedScreenedKnn::new(&torchscript)
+        .k_nearest(&nodes, 10)
+        .expect_err("no folded weights in use");
+    assert!(err.to_string().contains("folded weights"), "{err}");
 
     // The paper's Table II direction: learned paths move the joints less.
     let learned = Roadmap::build(

@@ -558,9 +558,46 @@ fn train_then_the_paper_experiment_end_to_end() {
     assert_eq!(card["labels"], "executed");
     let info = ok(&["model", "info", &d("m.pt")]);
     assert!(
-        info.contains("[B, 36]") && info.contains("matches its card"),
+        info.contains("[B, 36]")
+            && info.contains("matches its card")
+            && info.contains("runs its folded weights"),
         "{info}"
     );
+    assert!(out.contains("m.folded.ot"), "{out}");
+    // The screened search needs the folded weights: it builds with them,
+    // and without them says so.
+    ok(&[
+        "roadmap",
+        "build",
+        "--dataset",
+        &d("ds"),
+        "--metric",
+        "learned",
+        "--model",
+        &d("executed.pt"),
+        "--knn",
+        "screened",
+        "--out",
+        &d("screened.kspr"),
+    ]);
+    std::fs::remove_file(d("executed.folded.ot")).expect("remove");
+    let info = ok(&["model", "info", &d("executed.pt")]);
+    assert!(info.contains("runs as TorchScript"), "{info}");
+    let e = fails(&[
+        "roadmap",
+        "build",
+        "--dataset",
+        &d("ds"),
+        "--metric",
+        "learned",
+        "--model",
+        &d("executed.pt"),
+        "--knn",
+        "screened",
+        "--out",
+        &d("screened.kspr"),
+    ]);
+    assert!(e.contains("folded weights"), "{e}");
     let e = fails(&["model", "info", &d("m.pt"), "--keypoints", "100000000000"]);
     assert!(e.contains("--keypoints"), "{e}");
     // A model whose card belongs to another file is refused, naming both.
