@@ -117,6 +117,22 @@ pub trait KNearest<S> {
     /// # Errors
     /// When the metric cannot evaluate the nodes.
     fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError>;
+
+    /// As [`KNearest::k_nearest`], and with it, for every node `i`, the
+    /// other pairs `(j, distance(i, j))` the search evaluated on the way,
+    /// sorted by `j` (empty when it keeps none): a roadmap takes its
+    /// reverse edges' weights from them before asking the metric.
+    ///
+    /// # Errors
+    /// As [`KNearest::k_nearest`].
+    #[allow(clippy::type_complexity)]
+    fn k_nearest_scored(
+        &self,
+        nodes: &[S],
+        k: usize,
+    ) -> Result<(Vec<Vec<(usize, f64)>>, Vec<Vec<(usize, f64)>>), MetricError> {
+        Ok((self.k_nearest(nodes, k)?, Vec::new()))
+    }
 }
 
 /// Keeps the `k` smallest `(index, distance)` pairs, ascending by distance

@@ -261,7 +261,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 have as f64 / 1e9
             )));
         }
-        let neighbours = knn.k_nearest(&nodes, cfg.k)?;
+        let (neighbours, scored) = knn.k_nearest_scored(&nodes, cfg.k)?;
         if neighbours.len() != nodes.len() {
             return Err(PrmError::Build(format!(
                 "neighbour search returned {} lists for {} nodes",
@@ -323,17 +323,36 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             }
             wanted.sort_unstable();
             wanted.dedup();
-            let d = metric.distances_of_pairs(&nodes, &wanted)?;
-            if d.len() != wanted.len() {
+            // Those the neighbour search already scored (most of them),
+            // then the rest in one batched call.
+            let known = |&(j, i): &(usize, usize)| {
+                scored.get(j).and_then(|row| {
+                    row.binary_search_by_key(&i, |p| p.0)
+                        .ok()
+                        .map(|at| row[at].1)
+                })
+            };
+            let unknown: Vec<(usize, usize)> = wanted
+                .iter()
+                .copied()
+                .filter(|p| known(p).is_none())
+                .collect();
+            let d = metric.distances_of_pairs(&nodes, &unknown)?;
+            if d.len() != unknown.len() {
                 return Err(PrmError::Build(format!(
                     "the metric returned {} distances for {} pairs",
                     d.len(),
-                    wanted.len()
+                    unknown.len()
                 )));
             }
-            for (&(j, i), &w) in wanted.iter().zip(&d) {
-                let w = check(j, i, w)?;
-                add(&mut graph, &mut present, j, i, w);
+            let mut asked = d.into_iter();
+            for p in &wanted {
+                let w = match known(p) {
+                    Some(w) => w,
+                    None => asked.next().unwrap_or(f64::NAN),
+                };
+                let w = check(p.0, p.1, w)?;
+                add(&mut graph, &mut present, p.0, p.1, w);
             }
         }
         let mut rm = Self {

@@ -211,10 +211,20 @@ impl<'a> LearnedFastKnn<'a> {
 
 impl<S: AsImageState> KNearest<S> for LearnedFastKnn<'_> {
     fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
+        Ok(self.k_nearest_scored(nodes, k)?.0)
+    }
+
+    /// Every candidate's distance is kept (about 54 a node by default):
+    /// most of a roadmap's reverse edges are among them.
+    fn k_nearest_scored(
+        &self,
+        nodes: &[S],
+        k: usize,
+    ) -> Result<(Vec<Vec<(usize, f64)>>, Vec<Vec<(usize, f64)>>), MetricError> {
         check_all(self.metric, nodes)?;
         let n = nodes.len();
         if n == 0 {
-            return Ok(Vec::new());
+            return Ok((Vec::new(), Vec::new()));
         }
         let states: Vec<&ImageState> = nodes.iter().map(AsImageState::image_state).collect();
         let embedding = self.embed(&states).map_err(metric_err)?;
@@ -251,16 +261,19 @@ impl<S: AsImageState> KNearest<S> for LearnedFastKnn<'_> {
             )
             .map_err(metric_err)?;
         let mut at = 0;
-        Ok(candidates
-            .iter()
-            .map(|c| {
-                let mut top = TopK::new(k);
-                for &j in c {
-                    top.push(j, d[at]);
-                    at += 1;
-                }
-                top.into_sorted()
-            })
-            .collect())
+        let mut lists = Vec::with_capacity(n);
+        let mut scored = Vec::with_capacity(n);
+        for c in &candidates {
+            let mut top = TopK::new(k);
+            let mut all = Vec::with_capacity(c.len());
+            for &j in c {
+                top.push(j, d[at]);
+                all.push((j, d[at]));
+                at += 1;
+            }
+            lists.push(top.into_sorted());
+            scored.push(all);
+        }
+        Ok((lists, scored))
     }
 }
