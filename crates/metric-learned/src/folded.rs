@@ -1,27 +1,31 @@
 //! The built-in inference of the project's own distance networks: the
 //! trained MLP's weights with its BatchNorm layers and its input and output
 //! scaling folded into the linear layers, beside the TorchScript model
-//! (`MODEL.folded.ot`, written by [`crate::train()`]).
+//! (`MODEL.folded.ot`, written by [`crate::train()`]; the project's own
+//! checksummed container, so libtorch never parses it).
 //!
 //! The TorchScript model stays the contract: any model of the right
 //! signature loads without this file. When the file is there, belongs to
 //! the model (its FNV-1a 64 is recorded in it) and gives the model's own
 //! answers on a set of probe rows, [`crate::LearnedMetric`] runs these
 //! weights instead: one `addmm` and an in-place ReLU a layer, with no
-//! BatchNorm pass, no scaling passes and no interpreter (about 1.6x the
-//! TorchScript model's throughput on 2 cores; `docs/benchmarks.md`). A
+//! BatchNorm pass, no scaling passes and no interpreter (10-25 % more
+//! throughput than the TorchScript model on 2 cores; `docs/benchmarks.md`),
+//! and with the large layers in bfloat16 it screens pairs for
+//! [`crate::LearnedScreenedKnn`]. A
 //! file that fails any check is set aside with a warning and the model
 //! runs as TorchScript: slower, never different.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
 
 use tch::{Device, Kind, Tensor};
 
 /// The weights of an MLP `x -> relu(W_1 (x - m) + b_1) -> ... -> W_L h + b_L`,
 /// as plain `f32` rows (so the metric stays `Sync`; tensors are made per
 /// call).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub(crate) struct FoldedMlp {
     /// Subtracted from the input first (the training inputs' mean).
     in_mean: Vec<f32>,
@@ -29,10 +33,17 @@ pub(crate) struct FoldedMlp {
     layers: Vec<(Vec<f32>, Vec<f32>, [usize; 2])>,
 }
 
-/// Names in the file: `in_mean`, `w0`, `b0`, `w1`, ..., and
-/// `model_checksum` (the TorchScript file's FNV-1a 64 as two 32-bit
-/// halves, high first).
-const CHECKSUM: &str = "model_checksum";
+/// The file's magic bytes and format version.
+const MAGIC: &[u8; 8] = b"KSPFOLD\0";
+const VERSION: u32 = 1;
+
+/// The file's payload (bincode): the TorchScript model's FNV-1a 64, then
+/// the weights.
+#[derive(Serialize, Deserialize)]
+struct FileBody {
+    model_checksum: u64,
+    mlp: FoldedMlp,
+}
 
 /// The most layers a folded file may hold.
 const MAX_LAYERS: usize = 64;
@@ -228,83 +239,39 @@ impl FoldedMlp {
     /// Writes the file for the TorchScript model whose FNV-1a 64 is
     /// `model_checksum` (atomically).
     pub(crate) fn save(&self, path: &Path, model_checksum: u64) -> std::io::Result<()> {
-        let mut named: Vec<(String, Tensor)> =
-            vec![("in_mean".into(), Tensor::from_slice(&self.in_mean))];
-        for (i, (w, b, [out, inp])) in self.layers.iter().enumerate() {
-            named.push((
-                format!("w{i}"),
-                Tensor::from_slice(w).view([*out as i64, *inp as i64]),
-            ));
-            named.push((format!("b{i}"), Tensor::from_slice(b)));
-        }
-        let halves = [
-            (model_checksum >> 32) as i64,
-            (model_checksum & 0xffff_ffff) as i64,
-        ];
-        named.push((CHECKSUM.into(), Tensor::from_slice(&halves)));
-        kspace_types::container::write_atomic_with(path, |tmp| {
-            Tensor::save_multi(&named, tmp).map_err(|e| std::io::Error::other(e.to_string()))
-        })
+        let body = FileBody {
+            model_checksum,
+            mlp: self.clone(),
+        };
+        let payload = bincode::serde::encode_to_vec(&body, bincode::config::standard())
+            .map_err(std::io::Error::other)?;
+        kspace_types::container::write_atomic(
+            path,
+            &kspace_types::container::encode(MAGIC, VERSION, &payload),
+        )
     }
 
-    /// Reads the file and checks that it is whole and belongs to the model
-    /// whose FNV-1a 64 is `model_checksum`.
+    /// Reads the file and checks that it is whole (its checksum), fits
+    /// together and belongs to the model whose FNV-1a 64 is
+    /// `model_checksum`.
     pub(crate) fn load(path: &Path, model_checksum: u64) -> Result<Self, String> {
-        // Sizes first: libtorch's reader trusts what it is given.
         let len = std::fs::metadata(path).map_err(|e| e.to_string())?.len();
         if len > 1 << 30 {
             return Err(format!("{len} bytes is too large for a folded model"));
         }
-        let named: HashMap<String, Tensor> = Tensor::load_multi(path)
-            .map_err(|e| first_line(&e.to_string()))?
-            .into_iter()
-            .collect();
-        let halves = named
-            .get(CHECKSUM)
-            .filter(|t| t.kind() == Kind::Int64 && t.size() == [2])
-            .map(|t| Vec::<i64>::try_from(t).unwrap_or_default())
-            .ok_or("it records no model checksum")?;
-        let recorded = halves
-            .first()
-            .zip(halves.get(1))
-            .map(|(&hi, &lo)| ((hi as u64) << 32) | (lo as u64 & 0xffff_ffff))
-            .ok_or("it records no model checksum")?;
-        if recorded != model_checksum {
+        let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
+        let payload =
+            kspace_types::container::decode(&bytes, MAGIC, VERSION).map_err(|e| e.to_string())?;
+        let body: FileBody = kspace_types::container::decode_bincode(payload)?;
+        if body.model_checksum != model_checksum {
             return Err(format!(
-                "it was folded from another model (checksum {recorded:016x}, the model's {model_checksum:016x})"
+                "it was folded from another model (checksum {:016x}, the model's {model_checksum:016x})",
+                body.model_checksum
             ));
         }
-        let floats = |name: &str, dims: usize| -> Result<(Vec<f32>, Vec<i64>), String> {
-            let t = named.get(name).ok_or_else(|| format!("it has no {name}"))?;
-            if t.kind() != Kind::Float || t.dim() != dims {
-                return Err(format!("its {name} is {:?} {:?}", t.kind(), t.size()));
-            }
-            let v = Vec::<f32>::try_from(t.contiguous().view([-1])).map_err(|e| e.to_string())?;
-            Ok((v, t.size()))
-        };
-        let in_mean = floats("in_mean", 1)?.0;
-        let mut layers = Vec::new();
-        while named.contains_key(&format!("w{}", layers.len())) {
-            if layers.len() >= MAX_LAYERS {
-                return Err(format!("more than {MAX_LAYERS} layers"));
-            }
-            let i = layers.len();
-            let (w, size) = floats(&format!("w{i}"), 2)?;
-            let (b, _) = floats(&format!("b{i}"), 1)?;
-            let dims = [
-                usize::try_from(size[0]).map_err(|e| e.to_string())?,
-                usize::try_from(size[1]).map_err(|e| e.to_string())?,
-            ];
-            layers.push((w, b, dims));
-        }
-        let folded = Self { in_mean, layers };
-        folded.validate()?;
-        Ok(folded)
+        body.mlp.validate()?;
+        Ok(body.mlp)
     }
-}
-
-fn first_line(s: &str) -> String {
-    s.lines().next().unwrap_or_default().to_owned()
 }
 
 #[cfg(test)]
@@ -361,7 +328,13 @@ mod tests {
         );
         let err = FoldedMlp::load(&path, 1).expect_err("another model");
         assert!(err.contains("another model"), "{err}");
-        std::fs::write(&path, b"not a tensor archive").expect("writes");
+        let mut bytes = std::fs::read(&path).expect("reads");
+        let last = bytes.len() - 1;
+        bytes[last] ^= 1;
+        std::fs::write(&path, &bytes).expect("writes");
+        let err = FoldedMlp::load(&path, 0xdead_beef_0123_4567).expect_err("damaged");
+        assert!(err.contains("checksum"), "{err}");
+        std::fs::write(&path, b"not a folded model").expect("writes");
         assert!(FoldedMlp::load(&path, 0xdead_beef_0123_4567).is_err());
     }
 }

@@ -135,8 +135,10 @@ pub fn run(a: &DemoArgs) -> Result<()> {
                 && c.report.split_by.starts_with("frame blocks")
                 && c.labels == "commanded"
         })
-        // A model from before the folded weights runs 1.6x slower: retrain.
-        && LearnedMetric::folded_path(&model).exists()
+        // A model without usable folded weights (from before them) runs
+        // slower and cannot screen: retrain.
+        && LearnedMetric::load(&model, ds.meta().n_keypoints)
+            .is_ok_and(|m| m.inference() == "folded")
     {
         eprintln!("reusing {} (trained on this dataset)", model.display());
     } else {
