@@ -26,33 +26,46 @@ fn check_all<S: AsImageState>(metric: &LearnedMetric, nodes: &[S]) -> Result<(),
 #[derive(Debug, Clone, Copy)]
 pub struct LearnedExactKnn<'a>(pub &'a LearnedMetric);
 
+/// Every ordered pair through `distances` (rows laid out as model inputs
+/// to distances), in blocks of whole source rows; for each node, its `keep`
+/// nearest others by those distances, ascending, ties by index.
+fn all_pairs_top<S: AsImageState>(
+    nodes: &[S],
+    keep: usize,
+    mut distances: impl FnMut(&[f32]) -> Result<Vec<f64>, MetricError>,
+) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
+    let n = nodes.len();
+    let block = (ROWS_PER_CALL / n.max(1)).max(1);
+    let mut out = Vec::with_capacity(n);
+    let mut inputs = Vec::new();
+    for start in (0..n).step_by(block) {
+        let end = (start + block).min(n);
+        inputs.clear();
+        for i in start..end {
+            for to in nodes {
+                push_pair(&mut inputs, nodes[i].image_state(), to.image_state());
+            }
+        }
+        let d = distances(&inputs)?;
+        for (r, i) in (start..end).enumerate() {
+            let mut top = TopK::new(keep);
+            for (j, &dj) in d[r * n..(r + 1) * n].iter().enumerate() {
+                if j != i {
+                    top.push(j, dj);
+                }
+            }
+            out.push(top.into_sorted());
+        }
+    }
+    Ok(out)
+}
+
 impl<S: AsImageState> KNearest<S> for LearnedExactKnn<'_> {
     fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
         check_all(self.0, nodes)?;
-        let n = nodes.len();
-        let block = (ROWS_PER_CALL / n.max(1)).max(1);
-        let mut out = Vec::with_capacity(n);
-        let mut inputs = Vec::new();
-        for start in (0..n).step_by(block) {
-            let end = (start + block).min(n);
-            inputs.clear();
-            for i in start..end {
-                for to in nodes {
-                    push_pair(&mut inputs, nodes[i].image_state(), to.image_state());
-                }
-            }
-            let d = self.0.distances_of_rows(&inputs).map_err(metric_err)?;
-            for (r, i) in (start..end).enumerate() {
-                let mut top = TopK::new(k);
-                for (j, &dj) in d[r * n..(r + 1) * n].iter().enumerate() {
-                    if j != i {
-                        top.push(j, dj);
-                    }
-                }
-                out.push(top.into_sorted());
-            }
-        }
-        Ok(out)
+        all_pairs_top(nodes, k, |rows| {
+            self.0.distances_of_rows(rows).map_err(metric_err)
+        })
     }
 }
 
@@ -86,38 +99,16 @@ impl<'a> LearnedScreenedKnn<'a> {
 impl<S: AsImageState> KNearest<S> for LearnedScreenedKnn<'_> {
     fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
         check_all(self.metric, nodes)?;
-        let n = nodes.len();
-        let block = (ROWS_PER_CALL / n.max(1)).max(1);
-        let keep = k.saturating_add(self.extra);
-        let mut shortlist: Vec<Vec<usize>> = Vec::with_capacity(n);
-        let mut inputs = Vec::new();
-        for start in (0..n).step_by(block) {
-            let end = (start + block).min(n);
-            inputs.clear();
-            for i in start..end {
-                for to in nodes {
-                    push_pair(&mut inputs, nodes[i].image_state(), to.image_state());
-                }
-            }
-            let d = self
-                .metric
-                .screen_rows(&inputs)
+        let shortlist = all_pairs_top(nodes, k.saturating_add(self.extra), |rows| {
+            self.metric
+                .screen_rows(rows)
                 .ok_or_else(|| {
                     metric_err(LearnedError::Inference(
                         "the screened search needs the model's folded weights (MODEL.folded.ot, written by model train); the exact search runs without them".into(),
                     ))
                 })?
-                .map_err(metric_err)?;
-            for (r, i) in (start..end).enumerate() {
-                let mut top = TopK::new(keep);
-                for (j, &dj) in d[r * n..(r + 1) * n].iter().enumerate() {
-                    if j != i {
-                        top.push(j, dj);
-                    }
-                }
-                shortlist.push(top.into_sorted().into_iter().map(|p| p.0).collect());
-            }
-        }
+                .map_err(metric_err)
+        })?;
         let states: Vec<&ImageState> = nodes.iter().map(AsImageState::image_state).collect();
         let d = self
             .metric
@@ -125,7 +116,7 @@ impl<S: AsImageState> KNearest<S> for LearnedScreenedKnn<'_> {
                 shortlist
                     .iter()
                     .enumerate()
-                    .flat_map(|(i, c)| c.iter().map(move |&j| (i, j)))
+                    .flat_map(|(i, c)| c.iter().map(move |&(j, _)| (i, j)))
                     .map(|(i, j)| (states[i], states[j])),
                 64,
             )
@@ -135,7 +126,7 @@ impl<S: AsImageState> KNearest<S> for LearnedScreenedKnn<'_> {
             .iter()
             .map(|c| {
                 let mut top = TopK::new(k);
-                for &j in c {
+                for &(j, _) in c {
                     top.push(j, d[at]);
                     at += 1;
                 }
