@@ -325,17 +325,19 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             wanted.dedup();
             // Those the neighbour search already scored (most of them),
             // then the rest in one batched call.
-            let known = |&(j, i): &(usize, usize)| {
-                scored.get(j).and_then(|row| {
-                    row.binary_search_by_key(&i, |p| p.0)
-                        .ok()
-                        .map(|at| row[at].1)
+            let known: Vec<Option<f64>> = wanted
+                .iter()
+                .map(|&(j, i)| {
+                    let row = scored.get(j)?;
+                    let at = row.binary_search_by_key(&i, |p| p.0).ok()?;
+                    Some(row[at].1)
                 })
-            };
+                .collect();
             let unknown: Vec<(usize, usize)> = wanted
                 .iter()
-                .copied()
-                .filter(|p| known(p).is_none())
+                .zip(&known)
+                .filter(|(_, k)| k.is_none())
+                .map(|(&p, _)| p)
                 .collect();
             let d = metric.distances_of_pairs(&nodes, &unknown)?;
             if d.len() != unknown.len() {
@@ -346,13 +348,10 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 )));
             }
             let mut asked = d.into_iter();
-            for p in &wanted {
-                let w = match known(p) {
-                    Some(w) => w,
-                    None => asked.next().unwrap_or(f64::NAN),
-                };
-                let w = check(p.0, p.1, w)?;
-                add(&mut graph, &mut present, p.0, p.1, w);
+            for (&(j, i), k) in wanted.iter().zip(known) {
+                let w = k.or_else(|| asked.next()).unwrap_or(f64::NAN);
+                let w = check(j, i, w)?;
+                add(&mut graph, &mut present, j, i, w);
             }
         }
         let mut rm = Self {
