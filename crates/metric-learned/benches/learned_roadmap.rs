@@ -16,8 +16,8 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use kspace_types::Sample;
 use lazy_prm::{BuildConfig, Endpoint, Roadmap};
 use metric_learned::{
-    LearnedExactKnn, LearnedFastKnn, LearnedMetric, LearnedScreenedKnn, TrainConfig, TrainingSet,
-    train,
+    Inference, LearnedExactKnn, LearnedFastKnn, LearnedMetric, LearnedScreenedKnn, TrainConfig,
+    TrainingSet, train,
 };
 use sampler_dataset::{PairConfig, flatten_pairs, training_pairs};
 
@@ -79,7 +79,7 @@ fn bench(c: &mut Criterion) {
             .expect("builds")
         })
     });
-    if std::env::var_os("KSPACE_BENCH_EXACT").is_some() && metric.inference() == "folded" {
+    if std::env::var_os("KSPACE_BENCH_EXACT").is_some() && metric.inference() == Inference::Folded {
         g.bench_function("build_screened", |b| {
             b.iter(|| {
                 Roadmap::build(

@@ -133,72 +133,35 @@ impl FoldedMlp {
     }
 
     /// Runs `rows x n_in` inputs (row-major) in passes of `batch_rows`;
-    /// returns `rows x n_out`.
-    pub(crate) fn run(&self, inputs: &[f32], batch_rows: usize) -> Result<Vec<f32>, String> {
-        let n_in = self.n_in();
-        let n_rows = inputs.len() / n_in.max(1);
-        let mean = Tensor::from_slice(&self.in_mean);
-        let layers: Vec<(Tensor, Tensor)> = self
-            .layers
-            .iter()
-            .map(|(w, b, [out, inp])| {
-                (
-                    // [in, out]: the transpose the product takes.
-                    Tensor::from_slice(w).view([*out as i64, *inp as i64]).tr(),
-                    Tensor::from_slice(b),
-                )
-            })
-            .collect();
-        let mut out = Vec::with_capacity(n_rows * self.n_out());
-        // Each layer's activations in a buffer of its own, reused pass
-        // after pass (the last pass may be shorter: a narrowed view).
-        let batch = batch_rows.max(1).min(n_rows.max(1)) as i64;
-        let opts = (Kind::Float, Device::Cpu);
-        let buffers: Vec<Tensor> = self
-            .layers
-            .iter()
-            .map(|(_, _, [o, _])| Tensor::empty([batch, *o as i64], opts))
-            .collect();
-        for chunk in inputs.chunks(batch_rows.max(1) * n_in) {
-            let rows = (chunk.len() / n_in) as i64;
-            let y = tch::no_grad(|| {
-                let mut h = Tensor::from_slice(chunk).view([rows, n_in as i64]);
-                let _ = h.g_sub_(&mean);
-                for (i, ((w, b), buf)) in layers.iter().zip(&buffers).enumerate() {
-                    let mut next = buf.narrow(0, 0, rows);
-                    let _ = b.addmm_out(&next, &h, w);
-                    if i + 1 < layers.len() {
-                        let _ = next.relu_();
-                    }
-                    h = next;
-                }
-                h
-            });
-            out.extend(
-                Vec::<f32>::try_from(&y.contiguous().view([-1])).map_err(|e| e.to_string())?,
-            );
-        }
-        Ok(out)
-    }
-
-    /// As [`FoldedMlp::run`], with the hidden layers after the first in
-    /// bfloat16 (the first, on raw pixels, and the output layer stay in
-    /// `f32`): about twice as fast on CPUs with bfloat16 dot products, to
-    /// about three significant digits. For screening, not for weights.
-    pub(crate) fn run_bf16(&self, inputs: &[f32], batch_rows: usize) -> Result<Vec<f32>, String> {
+    /// returns `rows x n_out`. With `screen`, the hidden layers after the
+    /// first run in bfloat16 (the first, on raw pixels, and the output
+    /// layer stay in `f32`): about twice as fast on CPUs with bfloat16 dot
+    /// products, to about three significant digits. For screening, not
+    /// for weights.
+    pub(crate) fn run(
+        &self,
+        inputs: &[f32],
+        batch_rows: usize,
+        screen: bool,
+    ) -> Result<Vec<f32>, String> {
         let n_in = self.n_in();
         let n_rows = inputs.len() / n_in.max(1);
         let last = self.layers.len() - 1;
         let mean = Tensor::from_slice(&self.in_mean);
-        let layers: Vec<(Tensor, Tensor)> = self
+        let batch = batch_rows.max(1).min(n_rows.max(1)) as i64;
+        // Each layer's weights ([in, out]: the transpose the product
+        // takes), bias and activations, in its precision; the activations'
+        // buffer is reused pass after pass (the last pass may be shorter:
+        // a narrowed view).
+        let layers: Vec<(Tensor, Tensor, Tensor)> = self
             .layers
             .iter()
             .enumerate()
             .map(|(i, (w, b, [out, inp]))| {
-                let kind = if i == 0 || i == last {
-                    Kind::Float
-                } else {
+                let kind = if screen && i != 0 && i != last {
                     Kind::BFloat16
+                } else {
+                    Kind::Float
                 };
                 (
                     Tensor::from_slice(w)
@@ -206,6 +169,7 @@ impl FoldedMlp {
                         .to_kind(kind)
                         .tr(),
                     Tensor::from_slice(b).to_kind(kind),
+                    Tensor::empty([batch, *out as i64], (kind, Device::Cpu)),
                 )
             })
             .collect();
@@ -215,17 +179,16 @@ impl FoldedMlp {
             let y = tch::no_grad(|| {
                 let mut h = Tensor::from_slice(chunk).view([rows, n_in as i64]);
                 let _ = h.g_sub_(&mean);
-                for (i, (w, b)) in layers.iter().enumerate() {
-                    if i == 1 {
-                        h = h.to_kind(Kind::BFloat16);
+                for (i, (w, b, buf)) in layers.iter().enumerate() {
+                    if h.kind() != w.kind() {
+                        h = h.to_kind(w.kind());
                     }
-                    if i == last && last > 0 {
-                        h = h.to_kind(Kind::Float);
-                    }
-                    h = b.addmm(&h, w);
+                    let mut next = buf.narrow(0, 0, rows);
+                    let _ = b.addmm_out(&next, &h, w);
                     if i < last {
-                        let _ = h.relu_();
+                        let _ = next.relu_();
                     }
+                    h = next;
                 }
                 h
             });
@@ -311,7 +274,7 @@ mod tests {
         let f = FoldedMlp::fold(&in_mean, &in_std, &hidden, (&w1, &b1), &out_mean, &out_std)
             .expect("folds");
         let flat = Vec::<f32>::try_from(x.view([-1])).expect("rows");
-        let got = f.run(&flat, 2).expect("runs");
+        let got = f.run(&flat, 2, false).expect("runs");
         let want = Vec::<f32>::try_from(want.view([-1])).expect("rows");
         assert_eq!(got.len(), 6);
         for (g, w) in got.iter().zip(&want) {

@@ -31,7 +31,8 @@ pub use detector_train::{DetectorReport, DetectorTrainConfig, Recipe, train_dete
 pub use error::LearnedError;
 pub use knn::{LearnedExactKnn, LearnedFastKnn, LearnedScreenedKnn};
 pub use metric::{
-    CardPolicy, LearnedMetric, LoadOptions, MAX_MODEL_KEYPOINTS, PROBE_TIMEOUT, exit, stuck_probes,
+    CardPolicy, Inference, LearnedMetric, LoadOptions, MAX_MODEL_KEYPOINTS, PROBE_TIMEOUT, exit,
+    stuck_probes,
 };
 pub use train::{
     EpochInfo, MODEL_CARD_FORMAT, ModelCard, TrainConfig, TrainReport, TrainingSet, train,

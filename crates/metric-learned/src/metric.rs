@@ -9,6 +9,25 @@ use kspace_types::{AsImageState, ImageState, Metric, MetricError, fnv1a64};
 use crate::folded::FoldedMlp;
 use crate::{LearnedError, ModelCard};
 
+/// How a [`LearnedMetric`] runs its model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Inference {
+    /// The built-in inference of the folded weights beside the model
+    /// (`MODEL.folded.ot`).
+    Folded,
+    /// The TorchScript model through libtorch.
+    TorchScript,
+}
+
+impl std::fmt::Display for Inference {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Folded => "folded",
+            Self::TorchScript => "torchscript",
+        })
+    }
+}
+
 /// Why a probe failed.
 enum Probe {
     /// The archive does not load.
@@ -261,7 +280,7 @@ impl LearnedMetric {
                 ));
             }
             let rows = agreement_rows(self.n_keypoints);
-            let ours = f.run(&rows, BATCH_ROWS)?;
+            let ours = f.run(&rows, BATCH_ROWS, false)?;
             let theirs = self.run_torchscript(&rows).map_err(|e| e.to_string())?;
             let worst = ours
                 .iter()
@@ -292,13 +311,12 @@ impl LearnedMetric {
         FoldedMlp::path_for(model)
     }
 
-    /// How the model is run: `"folded"` (the built-in inference of the
-    /// folded weights beside it) or `"torchscript"`.
-    pub fn inference(&self) -> &'static str {
+    /// How the model is run.
+    pub fn inference(&self) -> Inference {
         if self.folded.is_some() {
-            "folded"
+            Inference::Folded
         } else {
-            "torchscript"
+            Inference::TorchScript
         }
     }
 
@@ -411,15 +429,12 @@ impl LearnedMetric {
     /// Runs the model on `rows` input rows of width 4N; returns `rows x J`.
     pub(crate) fn run(&self, inputs: &[f32]) -> Result<Vec<f32>, LearnedError> {
         let out = match &self.folded {
-            Some(f) => f.run(inputs, BATCH_ROWS).map_err(LearnedError::Inference)?,
+            Some(f) => f
+                .run(inputs, BATCH_ROWS, false)
+                .map_err(LearnedError::Inference)?,
             None => self.run_torchscript(inputs)?,
         };
-        if let Some(bad) = out.iter().find(|v| !v.is_finite()) {
-            return Err(LearnedError::Inference(format!(
-                "model returned a non-finite value {bad}"
-            )));
-        }
-        Ok(out)
+        finite(out)
     }
 
     /// Distances for rows laid out as model inputs, screened in bfloat16
@@ -428,19 +443,10 @@ impl LearnedMetric {
     pub(crate) fn screen_rows(&self, inputs: &[f32]) -> Option<Result<Vec<f64>, LearnedError>> {
         let f = self.folded.as_ref()?;
         Some(
-            f.run_bf16(inputs, BATCH_ROWS)
+            f.run(inputs, BATCH_ROWS, true)
                 .map_err(LearnedError::Inference)
-                .and_then(|out| {
-                    if let Some(bad) = out.iter().find(|v| !v.is_finite()) {
-                        return Err(LearnedError::Inference(format!(
-                            "model returned a non-finite value {bad}"
-                        )));
-                    }
-                    Ok(out
-                        .chunks_exact(self.n_joints)
-                        .map(|r| r.iter().map(|&v| f64::from(v).powi(2)).sum::<f64>().sqrt())
-                        .collect())
-                }),
+                .and_then(finite)
+                .map(|out| self.norms(&out)),
         )
     }
 
@@ -490,16 +496,19 @@ impl LearnedMetric {
 
     /// Distances for rows already laid out as model inputs.
     pub(crate) fn distances_of_rows(&self, inputs: &[f32]) -> Result<Vec<f64>, LearnedError> {
-        let out = self.run(inputs)?;
-        Ok(out
-            .chunks_exact(self.n_joints)
+        Ok(self.norms(&self.run(inputs)?))
+    }
+
+    /// The norm of each `J`-row of the model's output: the distances.
+    fn norms(&self, out: &[f32]) -> Vec<f64> {
+        out.chunks_exact(self.n_joints)
             .map(|r| {
                 r.iter()
                     .map(|&v| f64::from(v) * f64::from(v))
                     .sum::<f64>()
                     .sqrt()
             })
-            .collect())
+            .collect()
     }
 }
 
@@ -559,6 +568,16 @@ fn agreement_rows(n: usize) -> Vec<f32> {
 
 /// Forward passes laid out at a time by [`Metric::distances_of_pairs`].
 const PAIR_BLOCK_PASSES: usize = 16;
+
+/// `out`, or the error for its first non-finite value.
+fn finite(out: Vec<f32>) -> Result<Vec<f32>, LearnedError> {
+    match out.iter().find(|v| !v.is_finite()) {
+        Some(bad) => Err(LearnedError::Inference(format!(
+            "model returned a non-finite value {bad}"
+        ))),
+        None => Ok(out),
+    }
+}
 
 /// Appends one input row: `from` then `to`, as f32.
 pub(crate) fn push_pair(inputs: &mut Vec<f32>, from: &ImageState, to: &ImageState) {

@@ -8,8 +8,8 @@ use kspace_types::{KNearest, Metric};
 use lazy_prm::{BuildConfig, Endpoint, Roadmap};
 use metric_image::{ImageExactKnn, ImageMetric};
 use metric_learned::{
-    CardPolicy, LearnedExactKnn, LearnedFastKnn, LearnedMetric, LearnedScreenedKnn, LoadOptions,
-    ModelCard, TrainConfig, TrainingSet, train,
+    CardPolicy, Inference, LearnedExactKnn, LearnedFastKnn, LearnedMetric, LearnedScreenedKnn,
+    LoadOptions, ModelCard, TrainConfig, TrainingSet, train,
 };
 use sampler_dataset::{Dataset, PairConfig, flatten_pairs, training_pairs};
 
@@ -77,7 +77,7 @@ fn small_model_learns_exports_and_builds_a_better_roadmap() {
     // Its folded weights run it, and give the TorchScript model's answers.
     let folded_diff = report.folded_max_abs_diff.expect("folded at training");
     assert!(folded_diff < 1e-4, "folded weights differ by {folded_diff}");
-    assert_eq!(metric.inference(), "folded");
+    assert_eq!(metric.inference(), Inference::Folded);
     let torchscript = LearnedMetric::load_with(
         &model,
         9,
@@ -87,7 +87,7 @@ fn small_model_learns_exports_and_builds_a_better_roadmap() {
         },
     )
     .expect("loads");
-    assert_eq!(torchscript.inference(), "torchscript");
+    assert_eq!(torchscript.inference(), Inference::TorchScript);
     let by_folded = metric.distances_from(&nodes[5], &nodes).expect("folded");
     let by_torchscript = torchscript
         .distances_from(&nodes[5], &nodes)
@@ -104,11 +104,11 @@ fn small_model_learns_exports_and_builds_a_better_roadmap() {
     std::fs::write(&other, &bytes).expect("writes");
     std::fs::copy(&folded_file, other.with_extension("folded.ot")).expect("copies");
     let other_metric = LearnedMetric::load_without_card(&other, 9).expect("loads");
-    assert_eq!(other_metric.inference(), "torchscript");
+    assert_eq!(other_metric.inference(), Inference::TorchScript);
     let kept = std::fs::read(&folded_file).expect("reads");
     std::fs::write(&folded_file, &kept[..kept.len() / 2]).expect("truncates");
     let damaged = LearnedMetric::load(&model, 9).expect("still loads");
-    assert_eq!(damaged.inference(), "torchscript");
+    assert_eq!(damaged.inference(), Inference::TorchScript);
     assert_eq!(
         damaged
             .distances_from(&nodes[5], &nodes)

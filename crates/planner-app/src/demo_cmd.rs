@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use metric_learned::{LearnedMetric, ModelCard};
+use metric_learned::{Inference, LearnedMetric, ModelCard};
 use sampler_dataset::Dataset;
 
 use crate::dataset_cmd::{CollectArgs, collect_cmd};
@@ -138,7 +138,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         // A model without usable folded weights (from before them) runs
         // slower and cannot screen: retrain.
         && LearnedMetric::load(&model, ds.meta().n_keypoints)
-            .is_ok_and(|m| m.inference() == "folded")
+            .is_ok_and(|m| m.inference() == Inference::Folded)
     {
         eprintln!("reusing {} (trained on this dataset)", model.display());
     } else {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 use clap::{Args, Subcommand};
 
-use metric_learned::{LearnedMetric, ModelCard, TrainConfig, TrainingSet};
+use metric_learned::{Inference, LearnedMetric, ModelCard, TrainConfig, TrainingSet};
 use sampler_dataset::{Dataset, PairConfig, flatten_pairs, training_pairs};
 
 use crate::common::bar;
@@ -81,7 +81,7 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
                 m.checksum()
             );
             let folded = LearnedMetric::folded_path(&model);
-            if m.inference() == "folded" {
+            if m.inference() == Inference::Folded {
                 println!("runs its folded weights {}", folded.display());
             } else {
                 println!(

@@ -9,7 +9,9 @@ use clap::{Args, Subcommand, ValueEnum};
 use kspace_types::{KNearest, Metric, Sample};
 use lazy_prm::{BuildConfig, Roadmap, RoadmapInfo};
 use metric_image::{HnswKnn, ImageExactKnn, ImageMetric, JointExactKnn, JointMetric};
-use metric_learned::{LearnedExactKnn, LearnedFastKnn, LearnedMetric, LearnedScreenedKnn};
+use metric_learned::{
+    Inference, LearnedExactKnn, LearnedFastKnn, LearnedMetric, LearnedScreenedKnn,
+};
 use sampler_dataset::Dataset;
 
 #[derive(Debug, Subcommand)]
@@ -174,7 +176,7 @@ pub fn build_from(ds: &Dataset, a: &BuildArgs) -> Result<(Roadmap<Sample>, f64)>
                 );
                 (&learned, Box::new(LearnedExactKnn(&learned)))
             } else if knn == KnnKind::Screened {
-                if learned.inference() != "folded" {
+                if learned.inference() != Inference::Folded {
                     bail!(
                         "--knn screened needs the model's folded weights ({}, written by model train); --knn exact runs without them",
                         LearnedMetric::folded_path(model).display()
