@@ -50,8 +50,67 @@ pub struct Recipe {
     pub batch_size: usize,
     /// Learning rate.
     pub lr: f64,
+    /// How the learning rate moves over the training (absent in recipes
+    /// written before it existed: constant).
+    #[serde(default)]
+    pub lr_schedule: LrSchedule,
     /// Seed of the training.
     pub train_seed: u64,
+}
+
+/// How the learning rate moves over a training run.
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum LrSchedule {
+    /// The same rate at every step.
+    #[default]
+    Constant,
+    /// Half a cosine, step by step, from the rate down to a hundredth of
+    /// it at the last step.
+    Cosine,
+}
+
+impl LrSchedule {
+    /// The rate at `step` of `steps` (from 0) for a base rate `lr`.
+    pub fn rate(self, lr: f64, step: usize, steps: usize) -> f64 {
+        match self {
+            Self::Constant => lr,
+            Self::Cosine => {
+                let t = if steps > 1 {
+                    step.min(steps - 1) as f64 / (steps - 1) as f64
+                } else {
+                    1.0
+                };
+                let floor = lr / 100.0;
+                floor + 0.5 * (lr - floor) * (1.0 + (std::f64::consts::PI * t).cos())
+            }
+        }
+    }
+}
+
+impl std::str::FromStr for LrSchedule {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "constant" => Ok(Self::Constant),
+            "cosine" => Ok(Self::Cosine),
+            _ => Err(format!(
+                "unknown learning-rate schedule {s:?}: constant or cosine"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for LrSchedule {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Constant => "constant",
+            Self::Cosine => "cosine",
+        })
+    }
 }
 
 impl Recipe {
@@ -65,6 +124,7 @@ impl Recipe {
         epochs: 30,
         batch_size: 8,
         lr: 2e-3,
+        lr_schedule: LrSchedule::Constant,
         train_seed: 1,
     };
 
@@ -92,6 +152,8 @@ pub struct DetectorTrainConfig {
     pub batch_size: usize,
     /// Adam's learning rate.
     pub learning_rate: f64,
+    /// How the learning rate moves over the steps.
+    pub lr_schedule: LrSchedule,
     /// Share of the images held out for the report.
     pub val_fraction: f64,
     /// A keypoint counts as found at this confidence.
@@ -106,6 +168,7 @@ impl Default for DetectorTrainConfig {
             epochs: 12,
             batch_size: 8,
             learning_rate: 2e-3,
+            lr_schedule: LrSchedule::Constant,
             val_fraction: 0.1,
             min_confidence: 0.5,
             seed: 1,
@@ -336,10 +399,14 @@ pub fn train_detector(
     let (gw, gh) = (i64::from(w) / STRIDE, i64::from(h) / STRIDE);
     let t0 = Instant::now();
     let mut epoch_loss = Vec::new();
+    let steps = cfg.epochs * train.len().div_ceil(cfg.batch_size);
+    let mut step = 0;
     for epoch in 0..cfg.epochs {
         train.shuffle(&mut rng);
         let (mut sum, mut n) = (0.0, 0);
         for batch in train.chunks(cfg.batch_size) {
+            opt.set_lr(cfg.lr_schedule.rate(cfg.learning_rate, step, steps));
+            step += 1;
             let frames: Vec<&Frame> = batch.iter().map(|&i| &images[i].0).collect();
             let labels: Vec<&Vec<Option<[f64; 2]>>> = batch.iter().map(|&i| &images[i].1).collect();
             let x = image_tensor(&frames);
@@ -443,4 +510,48 @@ pub fn train_detector(
         ms_per_frame,
         train_secs,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    #[test]
+    fn the_cosine_schedule_falls_from_the_rate_to_a_hundredth() {
+        let (lr, steps) = (2e-3, 1000);
+        let rates: Vec<f64> = (0..steps)
+            .map(|s| LrSchedule::Cosine.rate(lr, s, steps))
+            .collect();
+        assert!((rates[0] - lr).abs() < 1e-12, "{}", rates[0]);
+        assert!((rates[steps - 1] - lr / 100.0).abs() < 1e-12);
+        assert!(rates.windows(2).all(|w| w[1] <= w[0]));
+        // Half way, half way between the two.
+        let mid = LrSchedule::Cosine.rate(lr, 1, 3);
+        assert!((mid - (lr + lr / 100.0) / 2.0).abs() < 1e-12, "{mid}");
+        assert!((0..steps).all(|s| LrSchedule::Constant.rate(lr, s, steps) == lr));
+        // One step, or a step past the end: the last rate, never a NaN.
+        assert!((LrSchedule::Cosine.rate(lr, 0, 1) - lr / 100.0).abs() < 1e-12);
+        assert!((LrSchedule::Cosine.rate(lr, 5000, steps) - lr / 100.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_recipe_from_before_the_schedule_reads_as_constant() {
+        let old = r#"{"renderer_fingerprint": "533b697a01ed6840", "frames": 2000,
+            "occluders": 0.3, "data_seed": 3, "epochs": 30, "batch_size": 8,
+            "lr": 0.002, "train_seed": 1}"#;
+        let r: Recipe = serde_json::from_str(old).unwrap();
+        assert_eq!(r.lr_schedule, LrSchedule::Constant);
+        let cosine = serde_json::to_string(&Recipe {
+            lr_schedule: LrSchedule::Cosine,
+            ..r.clone()
+        })
+        .unwrap();
+        assert!(cosine.contains(r#""lr_schedule":"cosine""#), "{cosine}");
+        assert_ne!(serde_json::from_str::<Recipe>(&cosine).unwrap(), r);
+        assert_eq!("cosine".parse::<LrSchedule>().unwrap(), LrSchedule::Cosine);
+        let e = "step".parse::<LrSchedule>().unwrap_err();
+        assert!(e.contains("constant or cosine"), "{e}");
+    }
 }

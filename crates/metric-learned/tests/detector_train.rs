@@ -5,7 +5,7 @@
 #![allow(clippy::unwrap_used)]
 
 use kspace_types::{Frame, KeypointDetector};
-use metric_learned::{DetectorTrainConfig, TorchDetector, train_detector};
+use metric_learned::{DetectorTrainConfig, LrSchedule, TorchDetector, train_detector};
 use rand::{Rng, SeedableRng};
 
 const W: u32 = 96;
@@ -56,6 +56,30 @@ fn the_detector_learns_two_dots_and_keeps_the_contract() {
             "{f:?} vs {l:?}"
         );
     }
+}
+
+/// The schedule reaches the optimiser: a cosine run and a constant run
+/// from the same seed part after the first step.
+#[test]
+fn the_learning_rate_schedule_changes_the_training() {
+    metric_learned::set_threads(1);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let images: Vec<_> = (0..40).map(|_| image(&mut rng)).collect();
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"));
+    let run = |lr_schedule, name: &str| {
+        let cfg = DetectorTrainConfig {
+            epochs: 3,
+            lr_schedule,
+            ..DetectorTrainConfig::default()
+        };
+        train_detector(&images, 2, &cfg, &dir.join(name), |_, _| {})
+            .unwrap()
+            .epoch_loss
+    };
+    let constant = run(LrSchedule::Constant, "constant.pt");
+    assert_eq!(constant, run(LrSchedule::Constant, "constant2.pt"));
+    let cosine = run(LrSchedule::Cosine, "cosine.pt");
+    assert_ne!(cosine, constant);
 }
 
 #[test]

@@ -9,7 +9,7 @@ use clap::{Args, Subcommand};
 use hal_panda::render::{LabelConfig, Labelled, RenderConfig, labelled_frames};
 use hal_panda::{SimConfig, default_keypoints, label_ranges};
 use kspace_types::KeypointDetector;
-use metric_learned::{DetectedImage, DetectorTrainConfig, Recipe, train_detector};
+use metric_learned::{DetectedImage, DetectorTrainConfig, LrSchedule, Recipe, train_detector};
 
 use crate::common::bar;
 
@@ -55,6 +55,10 @@ pub struct MakeArgs {
     /// Adam learning rate.
     #[arg(long, default_value_t = Recipe::SHIPPED.lr)]
     pub lr: f64,
+    /// How the learning rate moves: constant, or cosine (down to a
+    /// hundredth of --lr at the last step).
+    #[arg(long, default_value_t = Recipe::SHIPPED.lr_schedule)]
+    pub lr_schedule: LrSchedule,
     /// Seed of the split, order and initial weights.
     #[arg(long, default_value_t = Recipe::SHIPPED.train_seed)]
     pub seed: u64,
@@ -78,6 +82,7 @@ impl MakeArgs {
             epochs: r.epochs,
             batch_size: r.batch_size,
             lr: r.lr,
+            lr_schedule: r.lr_schedule,
             seed: r.train_seed,
             force: false,
             threads: None,
@@ -105,6 +110,7 @@ pub fn wanted(a: &MakeArgs) -> Result<Recipe> {
         epochs: a.epochs,
         batch_size: a.batch_size,
         lr: a.lr,
+        lr_schedule: a.lr_schedule,
         train_seed: a.seed,
     })
 }
@@ -138,7 +144,7 @@ pub fn make(a: &MakeArgs) -> Result<PathBuf> {
         std::fs::remove_file(&recipe_path)
             .with_context(|| format!("cannot remove {}", recipe_path.display()))?;
     }
-    let cfg = train_config(a.epochs, a.batch_size, a.lr, a.seed);
+    let cfg = train_config(a.epochs, a.batch_size, a.lr, a.lr_schedule, a.seed);
     train_and_report(&images, &names, &cfg, &a.out)?;
     kspace_types::container::write_atomic(
         &recipe_path,
@@ -149,11 +155,18 @@ pub fn make(a: &MakeArgs) -> Result<PathBuf> {
     Ok(a.out.clone())
 }
 
-fn train_config(epochs: usize, batch_size: usize, lr: f64, seed: u64) -> DetectorTrainConfig {
+fn train_config(
+    epochs: usize,
+    batch_size: usize,
+    lr: f64,
+    lr_schedule: LrSchedule,
+    seed: u64,
+) -> DetectorTrainConfig {
     DetectorTrainConfig {
         epochs,
         batch_size,
         learning_rate: lr,
+        lr_schedule,
         seed,
         ..DetectorTrainConfig::default()
     }
@@ -240,6 +253,10 @@ pub struct TrainArgs {
     /// Adam learning rate.
     #[arg(long, default_value_t = 2e-3)]
     pub lr: f64,
+    /// How the learning rate moves: constant, or cosine (down to a
+    /// hundredth of --lr at the last step).
+    #[arg(long, default_value_t = LrSchedule::Constant)]
+    pub lr_schedule: LrSchedule,
     /// Seed of the split, order and initial weights.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -308,7 +325,7 @@ fn train(a: &TrainArgs) -> Result<()> {
         images.len(),
         a.data.display()
     );
-    let cfg = train_config(a.epochs, a.batch_size, a.lr, a.seed);
+    let cfg = train_config(a.epochs, a.batch_size, a.lr, a.lr_schedule, a.seed);
     train_and_report(&images, &names, &cfg, &a.out)
 }
 
