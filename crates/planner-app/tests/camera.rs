@@ -678,6 +678,23 @@ fn detector_make_reuses_a_model_while_its_recipe_matches() {
     other.extend(["--data-seed", "9"]);
     let out = ok(&other);
     assert!(out.contains("rendered 12 labelled images"), "{out}");
+    // Another learning-rate schedule is another recipe, and is recorded;
+    // an unknown one is refused.
+    let mut cosine = args.to_vec();
+    cosine.extend(["--lr-schedule", "cosine"]);
+    let out = ok(&cosine);
+    assert!(out.contains("rendered 12 labelled images"), "{out}");
+    let written = std::fs::read_to_string(&recipe).unwrap();
+    assert!(written.contains(r#""lr_schedule": "cosine""#), "{written}");
+    let mut bad = args.to_vec();
+    bad.extend(["--lr-schedule", "step"]);
+    let refused = app(&bad);
+    assert!(!refused.status.success());
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("constant or cosine"),
+        "{}",
+        String::from_utf8_lossy(&refused.stderr)
+    );
     // A recipe that vouches for another renderer is not trusted.
     let text = std::fs::read_to_string(&recipe).unwrap();
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
