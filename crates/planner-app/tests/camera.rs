@@ -31,6 +31,17 @@ const PALETTE: [[f64; 3]; 9] = [
     [0.0, 0.5, 0.0],
 ];
 
+/// The tests here run one at a time: the Franka test's simulator keeps a
+/// 1 kHz control loop, and a detector training beside it on 2 cores can
+/// make it miss its deadlines (a reflex stop).
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn app(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_planner-app"))
         .args(args)
@@ -137,6 +148,7 @@ fn write_frames(dir: &Path, frame: &Frame, n: usize) {
 
 #[test]
 fn a_dry_run_on_recorded_frames_plans_from_what_the_detector_sees() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let d = |p: &str| dir.path().join(p).display().to_string();
     let rm = Roadmap::<Sample>::load(&support::small_image_roadmap(dir.path())).unwrap();
@@ -370,6 +382,7 @@ fn a_dry_run_on_recorded_frames_plans_from_what_the_detector_sees() {
 #[cfg(feature = "franka")]
 #[test]
 fn collection_on_a_franka_arm_with_a_recorded_camera() {
+    let _serial = serial();
     use kspace_types::KeypointCamera;
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let log = root.join("target/franka-sim-collect.log");
@@ -464,6 +477,7 @@ fn collection_on_a_franka_arm_with_a_recorded_camera() {
 /// fixture model finds the labelled keypoints in them.
 #[test]
 fn detector_data_and_detect_agree_with_the_labels() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
     let out = ok(&[
@@ -545,6 +559,7 @@ fn detector_data_and_detect_agree_with_the_labels() {
 /// corners) with IoU >= 0.95.
 #[test]
 fn scene_detect_finds_a_rendered_box() {
+    let _serial = serial();
     use hal_panda::render::{RenderConfig, Renderer, WorldBox};
     let dir = tempfile::tempdir().unwrap();
     let sim = hal_panda::SimPanda::new(hal_panda::SimConfig::default()).unwrap();
@@ -645,6 +660,7 @@ fn scene_detect_finds_a_rendered_box() {
 /// (so the demo reuses it, and a renderer change shows here first).
 #[test]
 fn detector_make_reuses_a_model_while_its_recipe_matches() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("d.pt");
     let m = model.to_str().unwrap();
