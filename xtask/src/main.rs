@@ -197,7 +197,40 @@ fn clippy(root: &Path, features: Option<&str>) -> Result<()> {
     run_cmd(clippy, &what)
 }
 
+/// Disk `cargo xtask test` needs under `target/`, in GB: measured on a
+/// clean clone (the test build, both clippy runs and the fuzz build).
+const TEST_DISK_GB: f64 = 12.0;
+
+/// Free space on the file system holding `path`, in GB, from `df`; `None`
+/// where `df` is missing or prints something unexpected.
+fn free_gb(path: &Path) -> Option<f64> {
+    let out = Command::new("df").arg("-Pk").arg(path).output().ok()?;
+    let text = String::from_utf8(out.stdout).ok()?;
+    parse_df_free_gb(&text)
+}
+
+/// The "Available" column (KiB) of `df -Pk`'s second line, in GB.
+fn parse_df_free_gb(text: &str) -> Option<f64> {
+    let line = text.lines().nth(1)?;
+    let kib: f64 = line.split_whitespace().nth(3)?.parse().ok()?;
+    Some(kib * 1024.0 / 1e9)
+}
+
+/// Says up front when the disk looks too small for the whole run, rather
+/// than leaving the user a linker's bus error half an hour in.
+fn warn_if_disk_short(root: &Path) {
+    match free_gb(root) {
+        Some(free) if free < TEST_DISK_GB => eprintln!(
+            "xtask: warning: {free:.1} GB free beside {}; a clean test run needs about {TEST_DISK_GB:.0} GB (a linker that runs out of disk dies with a bus error)",
+            root.display()
+        ),
+        Some(free) => eprintln!("xtask: {free:.1} GB free on disk"),
+        None => {}
+    }
+}
+
 fn test(root: &Path) -> Result<()> {
+    warn_if_disk_short(root);
     setup::all(root)?;
     setup::browser()?;
     let franka_python = setup::franka_sim(root)?;
@@ -300,4 +333,29 @@ fn franka_drive(root: &Path, python: &Path) -> Result<()> {
     let _ = server.kill();
     let _ = server.wait();
     result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_df_free_gb;
+
+    #[test]
+    fn df_available_column_read_in_gb() {
+        let text = "Filesystem     1024-blocks     Used Available Capacity Mounted on\n\
+                    /dev/vda         264092676 65011364  31457280      68% /\n";
+        let gb = parse_df_free_gb(text).expect("a df line");
+        assert!((gb - 32.212_254_72).abs() < 1e-6, "{gb}");
+    }
+
+    #[test]
+    fn df_output_without_a_data_line_reads_none() {
+        assert_eq!(
+            parse_df_free_gb("Filesystem 1024-blocks Used Available\n"),
+            None
+        );
+        assert_eq!(
+            parse_df_free_gb("Filesystem\n/dev/vda 1 2 many 3% /\n"),
+            None
+        );
+    }
 }
