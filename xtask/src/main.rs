@@ -197,9 +197,10 @@ fn clippy(root: &Path, features: Option<&str>) -> Result<()> {
     run_cmd(clippy, &what)
 }
 
-/// Disk `cargo xtask test` needs under `target/`, in GB: measured on a
-/// clean clone (the test build, both clippy runs and the fuzz build).
-const TEST_DISK_GB: f64 = 12.0;
+/// Disk a clean `cargo xtask test` needs, in GB, with room to spare:
+/// measured on a clean clone, 5.0 GB under `target/` (the test build,
+/// both clippy runs and the fuzz build) and 1.2 GB under `.cache/`.
+const TEST_DISK_GB: f64 = 8.0;
 
 /// Free space on the file system holding `path`, in GB, from `df`; `None`
 /// where `df` is missing or prints something unexpected.
