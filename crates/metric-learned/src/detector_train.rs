@@ -2,16 +2,20 @@
 //! network sized for a 2-core CPU, exported as TorchScript that keeps the
 //! model contract of [`crate::detector`].
 //!
-//! The network: the frame averaged down 4x (640x480 -> 160x120), a 3x3
-//! convolution (16 channels), a stride-2 3x3 convolution (32), three 3x3
-//! convolutions dilated 2, 4 and 8 (a receptive field of about 60 input
-//! cells, 240 image pixels: enough to tell the links apart), nearest
+//! The network ([`DetectorNet::Dilated`]): the frame averaged down 4x
+//! (640x480 -> 160x120), a 3x3 convolution (16 channels), a stride-2 3x3
+//! convolution (32), three 3x3 convolutions dilated 2, 4 and 8 (a
+//! receptive field of about 60 input cells, 240 image pixels), nearest
 //! upsampling back to 160x120 joined to the first layer's features, a 1x1
 //! convolution (16) and a 3x3 head with one sigmoid heatmap per keypoint:
-//! stride 4. About 0.2 GMAC a frame. Trained with a weighted squared error
-//! against Gaussian heatmaps (sigma 1 cell) at the labels; a hidden
-//! keypoint's target is all zeros, so the model learns to report it as not
-//! found.
+//! stride 4. About 0.2 GMAC a frame. [`DetectorNet::Pyramid`] adds a
+//! coarser level on top (a stride-2 convolution to 64 channels at 40x30,
+//! two residual convolutions dilated 2 and 4, joined back to the 80x60
+//! features by a 1x1 convolution): a receptive field of about 460 image
+//! pixels, most of the frame, for poses that fold one link over another.
+//! About 0.33 GMAC a frame. Trained with CenterNet's focal loss against
+//! Gaussian heatmaps (sigma 1 cell) at the labels; a hidden keypoint's
+//! target is all zeros, so the model learns to report it as not found.
 
 use std::path::Path;
 use std::time::Instant;
@@ -54,8 +58,50 @@ pub struct Recipe {
     /// written before it existed: constant).
     #[serde(default)]
     pub lr_schedule: LrSchedule,
+    /// The network (absent in recipes written before there was a choice:
+    /// dilated).
+    #[serde(default)]
+    pub net: DetectorNet,
     /// Seed of the training.
     pub train_seed: u64,
+}
+
+/// Which heatmap network to train (the module docs draw both).
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum DetectorNet {
+    /// Stride-8 features with dilated convolutions: about 240 px of
+    /// context.
+    #[default]
+    Dilated,
+    /// The dilated network with a stride-16 level on top: about 460 px of
+    /// context.
+    Pyramid,
+}
+
+impl std::str::FromStr for DetectorNet {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "dilated" => Ok(Self::Dilated),
+            "pyramid" => Ok(Self::Pyramid),
+            _ => Err(format!(
+                "unknown detector network {s:?}: dilated or pyramid"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for DetectorNet {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Dilated => "dilated",
+            Self::Pyramid => "pyramid",
+        })
+    }
 }
 
 /// How the learning rate moves over a training run.
@@ -125,6 +171,7 @@ impl Recipe {
         batch_size: 8,
         lr: 2e-3,
         lr_schedule: LrSchedule::Constant,
+        net: DetectorNet::Dilated,
         train_seed: 1,
     };
 
@@ -154,6 +201,8 @@ pub struct DetectorTrainConfig {
     pub learning_rate: f64,
     /// How the learning rate moves over the steps.
     pub lr_schedule: LrSchedule,
+    /// The network.
+    pub net: DetectorNet,
     /// Share of the images held out for the report.
     pub val_fraction: f64,
     /// A keypoint counts as found at this confidence.
@@ -169,6 +218,7 @@ impl Default for DetectorTrainConfig {
             batch_size: 8,
             learning_rate: 2e-3,
             lr_schedule: LrSchedule::Constant,
+            net: DetectorNet::Dilated,
             val_fraction: 0.1,
             min_confidence: 0.5,
             seed: 1,
@@ -212,10 +262,22 @@ struct Net {
     d8: nn::Conv2D,
     mix: nn::Conv2D,
     head: nn::Conv2D,
+    coarse: Option<Coarse>,
+}
+
+/// [`DetectorNet::Pyramid`]'s stride-16 level.
+#[derive(Debug)]
+struct Coarse {
+    down: nn::Conv2D,
+    e2: nn::Conv2D,
+    e4: nn::Conv2D,
+    join: nn::Conv2D,
 }
 
 impl Net {
-    fn new(p: &nn::Path<'_>, k: i64) -> Self {
+    /// The layers are made in a fixed order, the coarse level last, so a
+    /// seed gives the dilated network the same first weights either way.
+    fn new(p: &nn::Path<'_>, k: i64, kind: DetectorNet) -> Self {
         let conv = |name: &str, i: i64, o: i64, ks: i64, stride: i64, dil: i64| {
             nn::conv2d(
                 p / name,
@@ -238,6 +300,12 @@ impl Net {
             d8: conv("d8", 32, 32, 3, 1, 8),
             mix: conv("mix", 48, 16, 1, 1, 1),
             head: conv("head", 16, k, 3, 1, 1),
+            coarse: (kind == DetectorNet::Pyramid).then(|| Coarse {
+                down: conv("down", 32, 64, 3, 2, 1),
+                e2: conv("e2", 64, 64, 3, 1, 2),
+                e4: conv("e4", 64, 64, 3, 1, 4),
+                join: conv("join", 96, 32, 1, 1, 1),
+            }),
         }
     }
 }
@@ -256,7 +324,19 @@ impl Module for Net {
         let f = f1.apply(&self.c2).relu();
         let f = f.apply(&self.d2).relu();
         let f = (&f + f.apply(&self.d4).relu()).relu();
-        let f = (&f + f.apply(&self.d8).relu()).relu();
+        let mut f = (&f + f.apply(&self.d8).relu()).relu();
+        if let Some(c) = &self.coarse {
+            let g = f.apply(&c.down).relu();
+            let g = (&g + g.apply(&c.e2).relu()).relu();
+            let g = (&g + g.apply(&c.e4).relu()).relu();
+            let fs = f.size();
+            let up = g.upsample_nearest2d([fs[2], fs[3]], None, None);
+            f = (&f
+                + Tensor::cat(&[up, f.shallow_clone()], 1)
+                    .apply(&c.join)
+                    .relu())
+            .relu();
+        }
         let size = f1.size();
         let up = f.upsample_nearest2d([size[2], size[3]], None, None);
         Tensor::cat(&[up, f1], 1)
@@ -388,7 +468,7 @@ pub fn train_detector(
     let mut train = train.to_vec();
 
     let mut vs = nn::VarStore::new(Device::Cpu);
-    let mut net = Net::new(&vs.root(), n_keypoints as i64);
+    let mut net = Net::new(&vs.root(), n_keypoints as i64, cfg.net);
     // Start every heatmap near 0.1 so the rare peaks can be learned.
     if let Some(b) = net.head.bs.as_mut() {
         tch::no_grad(|| {
@@ -553,5 +633,28 @@ mod tests {
         assert_eq!("cosine".parse::<LrSchedule>().unwrap(), LrSchedule::Cosine);
         let e = "step".parse::<LrSchedule>().unwrap_err();
         assert!(e.contains("constant or cosine"), "{e}");
+    }
+
+    #[test]
+    fn a_recipe_from_before_the_network_choice_reads_as_dilated() {
+        let old = r#"{"renderer_fingerprint": "533b697a01ed6840", "frames": 2000,
+            "occluders": 0.3, "data_seed": 3, "epochs": 30, "batch_size": 8,
+            "lr": 0.002, "lr_schedule": "constant", "train_seed": 1}"#;
+        let r: Recipe = serde_json::from_str(old).unwrap();
+        assert_eq!(r.net, DetectorNet::Dilated);
+        let pyramid = serde_json::to_string(&Recipe {
+            net: DetectorNet::Pyramid,
+            ..r.clone()
+        })
+        .unwrap();
+        assert!(pyramid.contains(r#""net":"pyramid""#), "{pyramid}");
+        assert_ne!(serde_json::from_str::<Recipe>(&pyramid).unwrap(), r);
+        assert_eq!(
+            "pyramid".parse::<DetectorNet>().unwrap(),
+            DetectorNet::Pyramid
+        );
+        assert_eq!(DetectorNet::Pyramid.to_string(), "pyramid");
+        let e = "resnet".parse::<DetectorNet>().unwrap_err();
+        assert!(e.contains("dilated or pyramid"), "{e}");
     }
 }

@@ -27,7 +27,9 @@ mod metric;
 pub mod train;
 
 pub use detector::{DetectedImage, TorchDetector};
-pub use detector_train::{DetectorReport, DetectorTrainConfig, LrSchedule, Recipe, train_detector};
+pub use detector_train::{
+    DetectorNet, DetectorReport, DetectorTrainConfig, LrSchedule, Recipe, train_detector,
+};
 pub use error::LearnedError;
 pub use knn::{LearnedExactKnn, LearnedFastKnn, LearnedScreenedKnn};
 pub use metric::{

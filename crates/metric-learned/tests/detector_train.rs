@@ -5,8 +5,20 @@
 #![allow(clippy::unwrap_used)]
 
 use kspace_types::{Frame, KeypointDetector};
-use metric_learned::{DetectorTrainConfig, LrSchedule, TorchDetector, train_detector};
+use metric_learned::{
+    DetectorNet, DetectorReport, DetectorTrainConfig, LrSchedule, TorchDetector, train_detector,
+};
 use rand::{Rng, SeedableRng};
+
+/// libtorch's seed is global to the process: trainings in parallel test
+/// threads would draw each other's initial weights, so they take turns.
+static TRAINING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    TRAINING
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
 
 const W: u32 = 96;
 const H: u32 = 64;
@@ -28,15 +40,18 @@ fn image(rng: &mut impl Rng) -> (Frame, Vec<Option<[f64; 2]>>) {
     (Frame::new(0, 0.0, W, H, rgb).unwrap(), labels)
 }
 
-#[test]
-fn the_detector_learns_two_dots_and_keeps_the_contract() {
+/// Trains `net` on the dots into `file` (in the test folder), checks it
+/// learned them and that the file keeps the contract on a fresh frame.
+fn learns_two_dots(net: DetectorNet, file: &str) -> DetectorReport {
+    let _turn = one_at_a_time();
     metric_learned::set_threads(1);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
     let images: Vec<_> = (0..120).map(|_| image(&mut rng)).collect();
-    let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("dots.pt");
+    let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(file);
     let cfg = DetectorTrainConfig {
         epochs: 25,
         batch_size: 8,
+        net,
         ..DetectorTrainConfig::default()
     };
     let report = train_detector(&images, 2, &cfg, &out, |_, _| {}).unwrap();
@@ -56,12 +71,28 @@ fn the_detector_learns_two_dots_and_keeps_the_contract() {
             "{f:?} vs {l:?}"
         );
     }
+    report
+}
+
+#[test]
+fn the_detector_learns_two_dots_and_keeps_the_contract() {
+    learns_two_dots(DetectorNet::Dilated, "dots.pt");
+}
+
+/// The pyramid network learns too, and it is another network: from the
+/// same seed its losses differ from the dilated one's.
+#[test]
+fn the_pyramid_network_learns_two_dots_and_keeps_the_contract() {
+    let pyramid = learns_two_dots(DetectorNet::Pyramid, "dots-pyramid.pt");
+    let dilated = learns_two_dots(DetectorNet::Dilated, "dots-dilated.pt");
+    assert_ne!(pyramid.epoch_loss, dilated.epoch_loss);
 }
 
 /// The schedule reaches the optimiser: a cosine run and a constant run
 /// from the same seed part after the first step.
 #[test]
 fn the_learning_rate_schedule_changes_the_training() {
+    let _turn = one_at_a_time();
     metric_learned::set_threads(1);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
     let images: Vec<_> = (0..40).map(|_| image(&mut rng)).collect();

@@ -9,7 +9,9 @@ use clap::{Args, Subcommand};
 use hal_panda::render::{LabelConfig, Labelled, RenderConfig, labelled_frames};
 use hal_panda::{SimConfig, default_keypoints, label_ranges};
 use kspace_types::KeypointDetector;
-use metric_learned::{DetectedImage, DetectorTrainConfig, LrSchedule, Recipe, train_detector};
+use metric_learned::{
+    DetectedImage, DetectorNet, DetectorTrainConfig, LrSchedule, Recipe, train_detector,
+};
 
 use crate::common::bar;
 
@@ -59,6 +61,10 @@ pub struct MakeArgs {
     /// hundredth of --lr at the last step).
     #[arg(long, default_value_t = Recipe::SHIPPED.lr_schedule)]
     pub lr_schedule: LrSchedule,
+    /// The network: dilated (about 240 px of context) or pyramid (a coarser
+    /// level on top, about 460 px; docs/detector.md).
+    #[arg(long, default_value_t = Recipe::SHIPPED.net)]
+    pub net: DetectorNet,
     /// Seed of the split, order and initial weights.
     #[arg(long, default_value_t = Recipe::SHIPPED.train_seed)]
     pub seed: u64,
@@ -83,6 +89,7 @@ impl MakeArgs {
             batch_size: r.batch_size,
             lr: r.lr,
             lr_schedule: r.lr_schedule,
+            net: r.net,
             seed: r.train_seed,
             force: false,
             threads: None,
@@ -111,6 +118,7 @@ pub fn wanted(a: &MakeArgs) -> Result<Recipe> {
         batch_size: a.batch_size,
         lr: a.lr,
         lr_schedule: a.lr_schedule,
+        net: a.net,
         train_seed: a.seed,
     })
 }
@@ -144,7 +152,7 @@ pub fn make(a: &MakeArgs) -> Result<PathBuf> {
         std::fs::remove_file(&recipe_path)
             .with_context(|| format!("cannot remove {}", recipe_path.display()))?;
     }
-    let cfg = train_config(a.epochs, a.batch_size, a.lr, a.lr_schedule, a.seed);
+    let cfg = train_config(a.epochs, a.batch_size, a.lr, a.lr_schedule, a.net, a.seed);
     train_and_report(&images, &names, &cfg, &a.out)?;
     kspace_types::container::write_atomic(
         &recipe_path,
@@ -160,6 +168,7 @@ fn train_config(
     batch_size: usize,
     lr: f64,
     lr_schedule: LrSchedule,
+    net: DetectorNet,
     seed: u64,
 ) -> DetectorTrainConfig {
     DetectorTrainConfig {
@@ -167,6 +176,7 @@ fn train_config(
         batch_size,
         learning_rate: lr,
         lr_schedule,
+        net,
         seed,
         ..DetectorTrainConfig::default()
     }
@@ -257,6 +267,9 @@ pub struct TrainArgs {
     /// hundredth of --lr at the last step).
     #[arg(long, default_value_t = LrSchedule::Constant)]
     pub lr_schedule: LrSchedule,
+    /// The network: dilated or pyramid (docs/detector.md).
+    #[arg(long, default_value_t = DetectorNet::Dilated)]
+    pub net: DetectorNet,
     /// Seed of the split, order and initial weights.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -325,7 +338,7 @@ fn train(a: &TrainArgs) -> Result<()> {
         images.len(),
         a.data.display()
     );
-    let cfg = train_config(a.epochs, a.batch_size, a.lr, a.lr_schedule, a.seed);
+    let cfg = train_config(a.epochs, a.batch_size, a.lr, a.lr_schedule, a.net, a.seed);
     train_and_report(&images, &names, &cfg, &a.out)
 }
 

@@ -711,6 +711,13 @@ fn detector_make_reuses_a_model_while_its_recipe_matches() {
         "{}",
         String::from_utf8_lossy(&refused.stderr)
     );
+    // So is another network.
+    let mut pyramid = args.to_vec();
+    pyramid.extend(["--net", "pyramid"]);
+    let out = ok(&pyramid);
+    assert!(out.contains("rendered 12 labelled images"), "{out}");
+    let written = std::fs::read_to_string(&recipe).unwrap();
+    assert!(written.contains(r#""net": "pyramid""#), "{written}");
     // A recipe that vouches for another renderer is not trusted.
     let text = std::fs::read_to_string(&recipe).unwrap();
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
