@@ -74,17 +74,12 @@ fn learns_two_dots(net: DetectorNet, file: &str) -> DetectorReport {
     report
 }
 
+/// Both networks learn the dots, and the pyramid is another network: from
+/// the same seed its losses differ from the dilated one's.
 #[test]
-fn the_detector_learns_two_dots_and_keeps_the_contract() {
-    learns_two_dots(DetectorNet::Dilated, "dots.pt");
-}
-
-/// The pyramid network learns too, and it is another network: from the
-/// same seed its losses differ from the dilated one's.
-#[test]
-fn the_pyramid_network_learns_two_dots_and_keeps_the_contract() {
+fn each_network_learns_two_dots_and_keeps_the_contract() {
+    let dilated = learns_two_dots(DetectorNet::Dilated, "dots.pt");
     let pyramid = learns_two_dots(DetectorNet::Pyramid, "dots-pyramid.pt");
-    let dilated = learns_two_dots(DetectorNet::Dilated, "dots-dilated.pt");
     assert_ne!(pyramid.epoch_loss, dilated.epoch_loss);
 }
 

@@ -694,14 +694,19 @@ fn detector_make_reuses_a_model_while_its_recipe_matches() {
     other.extend(["--data-seed", "9"]);
     let out = ok(&other);
     assert!(out.contains("rendered 12 labelled images"), "{out}");
-    // Another learning-rate schedule is another recipe, and is recorded;
-    // an unknown one is refused.
-    let mut cosine = args.to_vec();
-    cosine.extend(["--lr-schedule", "cosine"]);
-    let out = ok(&cosine);
-    assert!(out.contains("rendered 12 labelled images"), "{out}");
-    let written = std::fs::read_to_string(&recipe).unwrap();
-    assert!(written.contains(r#""lr_schedule": "cosine""#), "{written}");
+    // Another learning-rate schedule, or another network, is another
+    // recipe: trained again and recorded.
+    let trains_again_and_records = |flag: &str, value: &str, field: &str| {
+        let mut changed = args.to_vec();
+        changed.extend([flag, value]);
+        let out = ok(&changed);
+        assert!(out.contains("rendered 12 labelled images"), "{out}");
+        let written = std::fs::read_to_string(&recipe).unwrap();
+        assert!(written.contains(field), "{written}");
+    };
+    trains_again_and_records("--lr-schedule", "cosine", r#""lr_schedule": "cosine""#);
+    trains_again_and_records("--net", "pyramid", r#""net": "pyramid""#);
+    // An unknown schedule is refused.
     let mut bad = args.to_vec();
     bad.extend(["--lr-schedule", "step"]);
     let refused = app(&bad);
@@ -711,13 +716,6 @@ fn detector_make_reuses_a_model_while_its_recipe_matches() {
         "{}",
         String::from_utf8_lossy(&refused.stderr)
     );
-    // So is another network.
-    let mut pyramid = args.to_vec();
-    pyramid.extend(["--net", "pyramid"]);
-    let out = ok(&pyramid);
-    assert!(out.contains("rendered 12 labelled images"), "{out}");
-    let written = std::fs::read_to_string(&recipe).unwrap();
-    assert!(written.contains(r#""net": "pyramid""#), "{written}");
     // A recipe that vouches for another renderer is not trusted.
     let text = std::fs::read_to_string(&recipe).unwrap();
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
