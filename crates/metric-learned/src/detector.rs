@@ -16,7 +16,10 @@
 //!
 //! A keypoint's position is the peak cell refined to subpixel precision by
 //! the weighted centroid of its 3 x 3 neighbourhood, mapped to image pixels
-//! (cell centres at `(j + 0.5) s - 0.5`). Heatmaps use only aten
+//! (cell centres at `(j + 0.5) s - 0.5`). With a [`KeypointChain`] beside
+//! the model (`MODEL.chain.json`, written by training), each keypoint's
+//! few highest local peaks are candidates and the chain chooses among
+//! them ([`KeypointChain::choose`]). Heatmaps use only aten
 //! operations, so any libtorch loads them; the authors' keypoint R-CNN
 //! does not fit this contract (see `docs/detector.md`).
 
@@ -26,6 +29,7 @@ use kspace_types::{BoxError, Detection, Frame, KeypointDetector, fnv1a64};
 use tch::{CModule, Kind, Tensor};
 
 use crate::LearnedError;
+use crate::chain::{CANDIDATES, KeypointChain, local_peaks};
 
 /// A TorchScript heatmap detector. See the [module docs](self).
 pub struct TorchDetector {
@@ -35,6 +39,7 @@ pub struct TorchDetector {
     image_size_px: [u32; 2],
     stride: u32,
     checksum: u64,
+    chain: Option<KeypointChain>,
 }
 
 impl std::fmt::Debug for TorchDetector {
@@ -44,6 +49,7 @@ impl std::fmt::Debug for TorchDetector {
             .field("n_keypoints", &self.n_keypoints)
             .field("image_size_px", &self.image_size_px)
             .field("stride", &self.stride)
+            .field("chain", &self.chain.is_some())
             .finish_non_exhaustive()
     }
 }
@@ -51,7 +57,10 @@ impl std::fmt::Debug for TorchDetector {
 impl TorchDetector {
     /// Loads a model and checks it against the contract on a blank
     /// `image_size_px` frame: `n_keypoints` heatmaps on an integer-stride
-    /// grid, finite values.
+    /// grid, finite values. A chain file beside it
+    /// ([`KeypointChain::path_for`]) that belongs to it is used; one that
+    /// does not (another model's, malformed) is set aside with a warning,
+    /// and the highest peaks are reported as without one.
     ///
     /// # Errors
     /// [`LearnedError::Load`] for a missing or unreadable file,
@@ -105,14 +114,51 @@ impl TorchDetector {
                 "heatmaps of {ww}x{hh} are not the {w}x{h} frame at one integer stride"
             )));
         };
+        let checksum = fnv1a64(&bytes);
+        let chain_path = KeypointChain::path_for(path);
+        let chain = if chain_path.exists() {
+            KeypointChain::load(&chain_path, n_keypoints, checksum)
+                .map_err(|reason| {
+                    tracing::warn!(
+                        "{} set aside ({reason}): the detector reports each heatmap's highest peak",
+                        chain_path.display()
+                    );
+                })
+                .ok()
+        } else {
+            None
+        };
         Ok(Self {
             module,
             path: path.to_owned(),
             n_keypoints,
             image_size_px,
             stride: stride as u32,
-            checksum: fnv1a64(&bytes),
+            checksum,
+            chain,
         })
+    }
+
+    /// The keypoint chain it chooses peaks by, if any.
+    pub fn chain(&self) -> Option<&KeypointChain> {
+        self.chain.as_ref()
+    }
+
+    /// Chooses peaks by `chain` (checked against this model), or by height
+    /// alone with `None`.
+    ///
+    /// # Errors
+    /// [`LearnedError::Signature`] for a chain of another model or size.
+    pub fn set_chain(&mut self, chain: Option<KeypointChain>) -> Result<(), LearnedError> {
+        if let Some(c) = &chain {
+            c.check(self.n_keypoints, self.checksum)
+                .map_err(|reason| LearnedError::Signature {
+                    path: self.path.clone(),
+                    reason: format!("keypoint chain: {reason}"),
+                })?;
+        }
+        self.chain = chain;
+        Ok(())
     }
 
     /// The frame size it takes, pixels.
@@ -173,7 +219,21 @@ fn peak(heat: &[f32], w: usize, h: usize, stride: f64) -> Option<Detection> {
         .enumerate()
         .filter(|(_, v)| v.is_finite())
         .max_by(|a, b| a.1.total_cmp(b.1))?;
-    let (bi, bj) = ((best / w) as i64, (best % w) as i64);
+    Some(refine(heat, w, h, best / w, best % w, value, stride))
+}
+
+/// Cell `(row, col)` of value `value`, refined by its 3 x 3 centroid and
+/// mapped to image pixels.
+fn refine(
+    heat: &[f32],
+    w: usize,
+    h: usize,
+    row: usize,
+    col: usize,
+    value: f32,
+    stride: f64,
+) -> Detection {
+    let (bi, bj) = (row as i64, col as i64);
     let (mut sx, mut sy, mut sw) = (0.0, 0.0, 0.0);
     for di in -1..=1 {
         for dj in -1..=1 {
@@ -194,10 +254,10 @@ fn peak(heat: &[f32], w: usize, h: usize, stride: f64) -> Option<Detection> {
     } else {
         (bj as f64, bi as f64)
     };
-    Some(Detection {
+    Detection {
         px: [(cj + 0.5) * stride - 0.5, (ci + 0.5) * stride - 0.5],
         confidence: f64::from(value).clamp(0.0, 1.0),
-    })
+    }
 }
 
 impl KeypointDetector for TorchDetector {
@@ -209,9 +269,24 @@ impl KeypointDetector for TorchDetector {
         let maps = self.heatmaps(frame)?;
         let [w, h] = self.image_size_px;
         let (ww, hh) = ((w / self.stride) as usize, (h / self.stride) as usize);
-        Ok(maps
+        let stride = f64::from(self.stride);
+        let Some(chain) = &self.chain else {
+            return Ok(maps.iter().map(|m| peak(m, ww, hh, stride)).collect());
+        };
+        let mut candidates: Vec<Vec<Detection>> = maps
             .iter()
-            .map(|m| peak(m, ww, hh, f64::from(self.stride)))
+            .map(|m| {
+                local_peaks(m, ww, hh, CANDIDATES)
+                    .into_iter()
+                    .map(|(i, j, v)| refine(m, ww, hh, i, j, v, stride))
+                    .collect()
+            })
+            .collect();
+        Ok(chain
+            .choose(&candidates)
+            .into_iter()
+            .zip(&mut candidates)
+            .map(|(c, cands)| c.map(|c| cands.swap_remove(c)))
             .collect())
     }
 }

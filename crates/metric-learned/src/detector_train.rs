@@ -29,7 +29,7 @@ use tch::{Device, Kind, Tensor};
 
 use kspace_types::{Frame, KeypointDetector};
 
-use crate::{LearnedError, TorchDetector};
+use crate::{KeypointChain, LearnedError, TorchDetector};
 
 /// The output stride of the trained network.
 pub const STRIDE: i64 = 4;
@@ -251,6 +251,11 @@ pub struct DetectorReport {
     pub ms_per_frame: f64,
     /// Training wall time, seconds.
     pub train_secs: f64,
+    /// Whether the held-out figures chose peaks along the keypoint chain
+    /// fitted to the training images' labels (`MODEL.chain.json`; reports
+    /// written before there was one read `false`).
+    #[serde(default)]
+    pub chain: bool,
 }
 
 #[derive(Debug)]
@@ -413,7 +418,8 @@ fn targets(labels: &[&Vec<Option<[f64; 2]>>], k: usize, gw: i64, gh: i64) -> Ten
 }
 
 /// Trains a detector for `n_keypoints` keypoints on `images`, writes its
-/// TorchScript to `out`, reloads it through [`TorchDetector`] (the
+/// TorchScript to `out` and its keypoint chain (fitted to the training
+/// images' labels) beside it, reloads it through [`TorchDetector`] (the
 /// contract) and measures it on the held-out images.
 /// `progress(epoch, mean_loss)` after every epoch.
 ///
@@ -513,8 +519,28 @@ pub fn train_detector(
         tch::CModule::create_by_tracing("KeypointHeatmaps", "forward", &[example], &mut |xs| {
             vec![net.forward(&xs[0])]
         })?;
+    // A stale chain must not serve the new model: it is replaced.
+    let chain_path = KeypointChain::path_for(out);
+    if chain_path.exists() {
+        std::fs::remove_file(&chain_path).map_err(|e| {
+            LearnedError::Training(format!("cannot remove {}: {e}", chain_path.display()))
+        })?;
+    }
     crate::train::save_module(&module, out)?;
     let mut detector = TorchDetector::load(out, n_keypoints, [w, h])?;
+    // The chain from the training images only, so the held-out figures
+    // are honest.
+    let chain = KeypointChain::fit(
+        train.iter().map(|&i| images[i].1.as_slice()),
+        n_keypoints,
+        crate::chain::DEFAULT_MARGIN_PX,
+        detector.checksum(),
+    )
+    .map_err(LearnedError::Training)?;
+    chain.save(&chain_path).map_err(|e| {
+        LearnedError::Training(format!("cannot write {}: {e}", chain_path.display()))
+    })?;
+    detector.set_chain(Some(chain))?;
 
     // Held-out measurement.
     let (mut errors, mut visible, mut found, mut hidden, mut false_found) =
@@ -589,6 +615,7 @@ pub fn train_detector(
         false_found_pct: pct(false_found, hidden),
         ms_per_frame,
         train_secs,
+        chain: true,
     })
 }
 

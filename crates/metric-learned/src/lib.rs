@@ -14,10 +14,12 @@
 //!   (candidates from an embedding and an image-space search, re-ranked by
 //!   the network): the k-nearest searches for roadmap building.
 //! * [`TorchDetector`]: a keypoint detector that is a TorchScript heatmap
-//!   network (the model contract is in [`detector`]).
+//!   network (the model contract is in [`detector`]), choosing peaks along
+//!   the keypoint chain its training labels measured ([`KeypointChain`]).
 //!
 //! libtorch comes from `cargo xtask setup` (the PyPI wheel, CPU).
 
+pub mod chain;
 pub mod detector;
 pub mod detector_train;
 mod error;
@@ -26,6 +28,7 @@ mod knn;
 mod metric;
 pub mod train;
 
+pub use chain::KeypointChain;
 pub use detector::{DetectedImage, TorchDetector};
 pub use detector_train::{
     DetectorNet, DetectorReport, DetectorTrainConfig, LrSchedule, Recipe, train_detector,

@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use kspace_types::{Frame, KeypointDetector};
-use metric_learned::{LearnedError, TorchDetector};
+use metric_learned::{KeypointChain, LearnedError, TorchDetector};
 use tch::{CModule, Kind, Tensor};
 
 const W: u32 = 64;
@@ -99,4 +99,70 @@ fn models_that_break_the_contract_are_refused_with_the_reason() {
         TorchDetector::load(&junk, 2, [W, H]),
         Err(LearnedError::Load { .. })
     ));
+}
+
+/// Black, with red squares (corner, side) and a green one of side 4.
+fn squares(red: &[([u32; 2], u32)], green: [u32; 2]) -> Frame {
+    let mut rgb = vec![0u8; (W * H * 3) as usize];
+    let green = [(green, 4, 1)];
+    let red = red.iter().map(|&(c, s)| (c, s, 0));
+    for (corner, s, ch) in red.chain(green) {
+        for y in corner[1]..corner[1] + s {
+            for x in corner[0]..corner[0] + s {
+                rgb[((y * W + x) * 3 + ch) as usize] = 255;
+            }
+        }
+    }
+    Frame::new(0, 0.0, W, H, rgb).unwrap()
+}
+
+#[test]
+fn the_keypoint_chain_beside_a_model_chooses_the_peak_on_the_chain() {
+    let path = traced("chained", red_green);
+    // Labels put red 20-22 px left of green.
+    let labels: Vec<Vec<Option<[f64; 2]>>> = vec![
+        vec![Some([10.0, 10.0]), Some([30.0, 10.0])],
+        vec![Some([20.0, 30.0]), Some([42.0, 30.0])],
+    ];
+    let checksum = TorchDetector::load(&path, 2, [W, H]).unwrap().checksum();
+    let chain = KeypointChain::fit(labels.iter().map(Vec::as_slice), 2, 5.0, checksum).unwrap();
+    // Green at (41.5, 29.5); a full red square far off (peak 1.0) and a
+    // small one 20 px left of green (peak 0.25).
+    let f = squares(&[([0, 0], 4), ([20, 28], 2)], [40, 28]);
+    let mut plain = TorchDetector::load(&path, 2, [W, H]).unwrap();
+    assert!(plain.chain().is_none());
+    assert_eq!(plain.detect(&f).unwrap()[0].unwrap().px, [1.5, 1.5]);
+    chain.save(&KeypointChain::path_for(&path)).unwrap();
+    let mut chained = TorchDetector::load(&path, 2, [W, H]).unwrap();
+    assert!(chained.chain().is_some());
+    let found = chained.detect(&f).unwrap();
+    let red = found[0].unwrap();
+    assert!(
+        (red.px[0] - 21.5).abs() < 1.0 && (red.px[1] - 29.5).abs() < 1.0,
+        "{red:?}"
+    );
+    assert!((red.confidence - 0.25).abs() < 1e-6, "{red:?}");
+    assert_eq!(found[1].unwrap().px, [41.5, 29.5]);
+    // With nothing red on the chain, red is missing, not misplaced.
+    let found = chained.detect(&squares(&[([0, 0], 4)], [40, 28])).unwrap();
+    assert!(found[0].is_none(), "{found:?}");
+    assert!(found[1].is_some());
+    // Another model's chain is set aside at load, and refused when set.
+    let mut other = chain.clone();
+    other.model_fnv1a64 = format!("{:016x}", checksum ^ 1);
+    other.save(&KeypointChain::path_for(&path)).unwrap();
+    let mut d = TorchDetector::load(&path, 2, [W, H]).unwrap();
+    assert!(d.chain().is_none());
+    let e = d.set_chain(Some(other)).unwrap_err().to_string();
+    assert!(e.contains("keypoint chain"), "{e}");
+    // A malformed one too.
+    std::fs::write(KeypointChain::path_for(&path), b"{").unwrap();
+    assert!(
+        TorchDetector::load(&path, 2, [W, H])
+            .unwrap()
+            .chain()
+            .is_none()
+    );
+    d.set_chain(Some(chain)).unwrap();
+    assert!(d.chain().is_some());
 }

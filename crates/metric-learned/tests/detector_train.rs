@@ -60,8 +60,11 @@ fn learns_two_dots(net: DetectorNet, file: &str) -> DetectorReport {
     assert!(l[l.len() - 1] < 0.5 * l[0], "the loss did not fall: {l:?}");
     assert!(report.found_pct > 80.0, "{report:?}");
     assert!(report.median_px < 2.0, "{report:?}");
-    // The file keeps the contract, and finds a fresh frame's dots.
+    // The file keeps the contract, and finds a fresh frame's dots, with
+    // the chain fitted to the labels beside it.
+    assert!(report.chain);
     let mut d = TorchDetector::load(&out, 2, [W, H]).unwrap();
+    assert!(d.chain().is_some_and(|c| c.n_images == report.n_train));
     let (frame, labels) = image(&mut rng);
     let found = d.detect(&frame).unwrap();
     for (f, l) in found.iter().zip(&labels) {

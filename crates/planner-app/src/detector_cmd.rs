@@ -10,7 +10,8 @@ use hal_panda::render::{LabelConfig, Labelled, RenderConfig, labelled_frames};
 use hal_panda::{SimConfig, default_keypoints, label_ranges};
 use kspace_types::KeypointDetector;
 use metric_learned::{
-    DetectedImage, DetectorNet, DetectorTrainConfig, LrSchedule, Recipe, train_detector,
+    DetectedImage, DetectorNet, DetectorTrainConfig, KeypointChain, LrSchedule, Recipe,
+    train_detector,
 };
 
 use crate::common::bar;
@@ -32,6 +33,33 @@ pub enum DetectorCommand {
     /// Convert KPDataGenerator's labelled images (per-image keypoint JSON
     /// beside the images) into the layout `detector train` reads.
     ImportKpdg(ImportArgs),
+    /// Fit the keypoint chain (consecutive keypoints' distances) of a
+    /// model to labelled images and write MODEL.chain.json beside it
+    /// (training writes one; this is for models trained elsewhere).
+    Chain(ChainArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ChainArgs {
+    /// The TorchScript detector the chain is for.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// A labelled folder (from `detector data` or `import-kpdg`); without
+    /// it, images are rendered as `detector make` renders them.
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Images to render (without --data).
+    #[arg(long, default_value_t = 2000)]
+    pub frames: usize,
+    /// Chance that a rendered image gets occluding boxes.
+    #[arg(long, default_value_t = 0.3)]
+    pub occluders: f64,
+    /// Seed of the rendered images.
+    #[arg(long, default_value_t = 3)]
+    pub data_seed: u64,
+    /// Slack beyond the labels' range of each distance, pixels.
+    #[arg(long, default_value_t = metric_learned::chain::DEFAULT_MARGIN_PX)]
+    pub margin_px: f64,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -301,7 +329,40 @@ pub fn run(c: DetectorCommand) -> Result<()> {
         DetectorCommand::Detect(a) => detect(&a),
         DetectorCommand::Make(a) => make(&a).map(|_| ()),
         DetectorCommand::ImportKpdg(a) => import_kpdg(&a),
+        DetectorCommand::Chain(a) => chain(&a),
     }
+}
+
+fn chain(a: &ChainArgs) -> Result<()> {
+    let (items, names) = match &a.data {
+        Some(dir) => hal_panda::labels::read_labelled(dir)?,
+        None => (
+            render_labelled(a.frames, a.occluders, a.data_seed)?,
+            keypoint_names(),
+        ),
+    };
+    let bytes =
+        std::fs::read(&a.model).with_context(|| format!("cannot read {}", a.model.display()))?;
+    let chain = KeypointChain::fit(
+        items.iter().map(|i| i.keypoints.as_slice()),
+        names.len(),
+        a.margin_px,
+        kspace_types::fnv1a64(&bytes),
+    )
+    .map_err(|e| anyhow::anyhow!("cannot fit a keypoint chain: {e}"))?;
+    let path = KeypointChain::path_for(&a.model);
+    chain
+        .save(&path)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    for (k, r) in chain.lengths_px.iter().enumerate() {
+        let pair = format!("{} - {}", names[k], names[k + 1]);
+        match r {
+            Some([lo, hi]) => println!("  {pair}: {lo:.1} .. {hi:.1} px"),
+            None => println!("  {pair}: never both seen (unconstrained)"),
+        }
+    }
+    println!("wrote {} ({} images)", path.display(), chain.n_images);
+    Ok(())
 }
 
 fn import_kpdg(a: &ImportArgs) -> Result<()> {
@@ -383,7 +444,12 @@ fn train_and_report(
     let card = out.with_extension("report.json");
     kspace_types::container::write_atomic(&card, serde_json::to_string_pretty(&report)?.as_bytes())
         .with_context(|| format!("cannot write {}", card.display()))?;
-    println!("wrote {} and {}", out.display(), card.display());
+    println!(
+        "wrote {}, {} and {}",
+        out.display(),
+        KeypointChain::path_for(out).display(),
+        card.display()
+    );
     Ok(())
 }
 

@@ -61,7 +61,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         },
     )?;
     let camera = if a.no_track {
-        Camera::Raw(detecting)
+        Camera::Raw(Box::new(detecting))
     } else {
         Camera::Tracked(Box::new(TrackedCamera::new(detecting, tracker)?))
     };
@@ -102,7 +102,7 @@ type Detecting = DetectingCamera<Box<dyn FrameSource>, TorchDetector>;
 
 /// The detector's keypoints as they come, or through the tracker.
 enum Camera {
-    Raw(Detecting),
+    Raw(Box<Detecting>),
     Tracked(Box<TrackedCamera<Detecting>>),
 }
 

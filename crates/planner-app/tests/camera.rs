@@ -552,6 +552,35 @@ fn detector_data_and_detect_agree_with_the_labels() {
         "/nonexistent.png",
     ]);
     assert!(e.contains("nonexistent.png"), "{e}");
+
+    // A chain fitted to these labels for a copy of the model is written
+    // beside it and belongs to it; a negative margin is refused.
+    let copy = dir.path().join("copy.pt");
+    std::fs::copy(&fixture, &copy).unwrap();
+    let out = ok(&[
+        "detector",
+        "chain",
+        "--model",
+        copy.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+    ]);
+    assert!(
+        out.contains("elbow - forearm") && out.contains("(4 images)"),
+        "{out}"
+    );
+    let d = metric_learned::TorchDetector::load(&copy, 9, [640, 480]).unwrap();
+    assert_eq!(d.chain().map(|c| c.n_images), Some(4));
+    let e = fails(&[
+        "detector",
+        "chain",
+        "--model",
+        copy.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--margin-px=-1",
+    ]);
+    assert!(e.contains("margin"), "{e}");
 }
 
 /// `scene detect` on rendered frames: a box in front of the arm becomes a
@@ -734,5 +763,16 @@ fn detector_make_reuses_a_model_while_its_recipe_matches() {
         shipped["renderer_fingerprint"].as_str().unwrap(),
         fp,
         "the renderer changed since fixtures/detector/panda-sim.pt was trained: retrain it (fixtures/detector/README.md)"
+    );
+    // Its keypoint chain belongs to it.
+    let d = metric_learned::TorchDetector::load(
+        &root.join("fixtures/detector/panda-sim.pt"),
+        9,
+        [640, 480],
+    )
+    .unwrap();
+    assert!(
+        d.chain().is_some(),
+        "fixtures/detector/panda-sim.chain.json does not belong to the shipped model: fit it again (fixtures/detector/README.md)"
     );
 }

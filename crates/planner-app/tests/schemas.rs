@@ -162,6 +162,12 @@ fn formats() -> Vec<(&'static str, schemars::Schema, Vec<Value>, &'static str)> 
             "frames",
         ),
         (
+            "keypoint-chain",
+            schemars::schema_for!(metric_learned::KeypointChain),
+            vec![read(&root().join("fixtures/detector/panda-sim.chain.json"))],
+            "lengths_px",
+        ),
+        (
             "detections",
             schemars::schema_for!(Vec<metric_learned::DetectedImage>),
             vec![detections()],
