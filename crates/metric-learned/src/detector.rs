@@ -291,6 +291,161 @@ impl KeypointDetector for TorchDetector {
     }
 }
 
+/// What a detector finds on labelled images ([`measure_detector`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectorMeasure {
+    /// Images measured.
+    pub images: usize,
+    /// Keypoints labelled visible.
+    pub visible: usize,
+    /// Keypoints labelled hidden.
+    pub hidden: usize,
+    /// Visible keypoints reported at or above the threshold.
+    pub reported: usize,
+    /// Of those, the ones within the radius of their label.
+    pub found_within: usize,
+    /// Hidden keypoints reported at or above the threshold.
+    pub hidden_reported: usize,
+    /// Median distance of the reported visible keypoints to their labels,
+    /// pixels (NaN with none).
+    pub median_px: f64,
+    /// Its 95th percentile.
+    pub p95_px: f64,
+    /// Each keypoint's visible instances.
+    pub visible_per_keypoint: Vec<usize>,
+    /// Each keypoint's reported visible instances.
+    pub reported_per_keypoint: Vec<usize>,
+    /// Each keypoint's median error, pixels.
+    pub median_px_per_keypoint: Vec<f64>,
+    /// Detection time per image, milliseconds.
+    pub ms_per_frame: f64,
+}
+
+fn pct(a: usize, b: usize) -> f64 {
+    if b == 0 {
+        0.0
+    } else {
+        100.0 * a as f64 / b as f64
+    }
+}
+
+impl DetectorMeasure {
+    /// Visible keypoints reported, %.
+    pub fn found_pct(&self) -> f64 {
+        pct(self.reported, self.visible)
+    }
+
+    /// Visible keypoints reported within the radius, %.
+    pub fn found_within_pct(&self) -> f64 {
+        pct(self.found_within, self.visible)
+    }
+
+    /// Hidden keypoints reported, % of the hidden ones.
+    pub fn hidden_reported_pct(&self) -> f64 {
+        pct(self.hidden_reported, self.hidden)
+    }
+
+    /// Each keypoint's visible instances reported, %.
+    pub fn found_pct_per_keypoint(&self) -> Vec<f64> {
+        self.reported_per_keypoint
+            .iter()
+            .zip(&self.visible_per_keypoint)
+            .map(|(&r, &v)| pct(r, v))
+            .collect()
+    }
+}
+
+/// Runs `detector` on labelled images (each keypoint's label, `None` where
+/// hidden) and counts what it reports at `min_confidence` or above: a
+/// visible keypoint is found within `within_px` of its label (pass
+/// infinity to count every report).
+///
+/// # Errors
+/// A label list of another length than the detector's keypoints, or the
+/// detector's own error.
+pub fn measure_detector<'a>(
+    detector: &mut dyn KeypointDetector,
+    images: impl IntoIterator<Item = (&'a Frame, &'a [Option<[f64; 2]>])>,
+    min_confidence: f64,
+    within_px: f64,
+) -> Result<DetectorMeasure, LearnedError> {
+    let k = detector.n_keypoints();
+    let mut m = DetectorMeasure {
+        images: 0,
+        visible: 0,
+        hidden: 0,
+        reported: 0,
+        found_within: 0,
+        hidden_reported: 0,
+        median_px: f64::NAN,
+        p95_px: f64::NAN,
+        visible_per_keypoint: vec![0; k],
+        reported_per_keypoint: vec![0; k],
+        median_px_per_keypoint: vec![f64::NAN; k],
+        ms_per_frame: f64::NAN,
+    };
+    let mut errors = Vec::new();
+    let mut per_errors = vec![Vec::new(); k];
+    let mut secs = 0.0;
+    for (frame, labels) in images {
+        if labels.len() != k {
+            return Err(LearnedError::Inference(format!(
+                "image {} has {} labels for a detector of {k} keypoints",
+                m.images,
+                labels.len()
+            )));
+        }
+        let t = std::time::Instant::now();
+        let found = detector
+            .detect(frame)
+            .map_err(|e| LearnedError::Inference(e.to_string()))?;
+        secs += t.elapsed().as_secs_f64();
+        m.images += 1;
+        for (i, (d, l)) in found.iter().zip(labels).enumerate() {
+            let seen = d.filter(|d| d.confidence >= min_confidence);
+            match (l, seen) {
+                (Some(l), seen) => {
+                    m.visible += 1;
+                    m.visible_per_keypoint[i] += 1;
+                    if let Some(d) = seen {
+                        let e = (d.px[0] - l[0]).hypot(d.px[1] - l[1]);
+                        m.reported += 1;
+                        m.reported_per_keypoint[i] += 1;
+                        m.found_within += usize::from(e <= within_px);
+                        errors.push(e);
+                        per_errors[i].push(e);
+                    }
+                }
+                (None, seen) => {
+                    m.hidden += 1;
+                    m.hidden_reported += usize::from(seen.is_some());
+                }
+            }
+        }
+    }
+    let quantile = |e: &mut Vec<f64>, q: f64| {
+        e.sort_by(f64::total_cmp);
+        if e.is_empty() {
+            f64::NAN
+        } else {
+            e[((e.len() - 1) as f64 * q).round() as usize]
+        }
+    };
+    m.median_px = quantile(&mut errors, 0.5);
+    m.p95_px = quantile(&mut errors, 0.95);
+    m.median_px_per_keypoint = per_errors
+        .iter_mut()
+        .map(|e| {
+            e.sort_by(f64::total_cmp);
+            e.get(e.len() / 2).copied().unwrap_or(f64::NAN)
+        })
+        .collect();
+    if m.images > 0 {
+        m.ms_per_frame = secs * 1e3 / m.images as f64;
+    }
+    Ok(m)
+}
+
 fn first_line(s: &str) -> String {
     s.lines().next().unwrap_or_default().to_owned()
 }
@@ -316,6 +471,50 @@ mod tests {
         assert!(d.px[0] > 9.5 && d.px[0] < 13.5, "{:?}", d.px);
         // All NaN: nothing found.
         assert!(peak(&[f32::NAN; 4], 2, 2, 1.0).is_none());
+    }
+
+    /// Reports the same detections for every frame.
+    struct Fixed(Vec<Option<Detection>>);
+
+    impl KeypointDetector for Fixed {
+        fn n_keypoints(&self) -> usize {
+            self.0.len()
+        }
+
+        fn detect(&mut self, _: &Frame) -> Result<Vec<Option<Detection>>, BoxError> {
+            Ok(self.0.clone())
+        }
+    }
+
+    #[test]
+    fn measuring_counts_found_misplaced_and_hidden_reports() {
+        let at = |x: f64, c: f64| {
+            Some(Detection {
+                px: [x, 0.0],
+                confidence: c,
+            })
+        };
+        // Keypoint 0 on its label, 1 is 20 px off, 2 too low, 3 reported
+        // though hidden.
+        let mut d = Fixed(vec![
+            at(0.0, 0.9),
+            at(20.0, 0.9),
+            at(0.0, 0.1),
+            at(0.0, 0.9),
+        ]);
+        let frame = Frame::new(0, 0.0, 2, 2, vec![0; 12]).unwrap();
+        let labels = vec![Some([0.0, 0.0]), Some([0.0, 0.0]), Some([0.0, 0.0]), None];
+        let images = [(&frame, labels.as_slice()), (&frame, labels.as_slice())];
+        let m = measure_detector(&mut d, images, 0.5, 10.0).unwrap();
+        assert_eq!((m.images, m.visible, m.hidden), (2, 6, 2));
+        assert_eq!((m.reported, m.found_within, m.hidden_reported), (4, 2, 2));
+        assert_eq!(m.median_px, 20.0);
+        assert_eq!(m.found_pct_per_keypoint(), vec![100.0, 100.0, 0.0, 0.0]);
+        assert!((m.found_within_pct() - 100.0 / 3.0).abs() < 1e-9);
+        assert_eq!(m.hidden_reported_pct(), 100.0);
+        // Labels of another length are an error.
+        let short = [(&frame, &labels[..2])];
+        assert!(measure_detector(&mut d, short, 0.5, 10.0).is_err());
     }
 }
 

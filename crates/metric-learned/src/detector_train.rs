@@ -27,8 +27,9 @@ use serde::{Deserialize, Serialize};
 use tch::nn::{self, Module, OptimizerConfig};
 use tch::{Device, Kind, Tensor};
 
-use kspace_types::{Frame, KeypointDetector};
+use kspace_types::Frame;
 
+use crate::detector::measure_detector;
 use crate::{KeypointChain, LearnedError, TorchDetector};
 
 /// The output stride of the trained network.
@@ -417,6 +418,22 @@ fn targets(labels: &[&Vec<Option<[f64; 2]>>], k: usize, gw: i64, gh: i64) -> Ten
     Tensor::from_slice(&t).view([labels.len() as i64, k as i64, gh, gw])
 }
 
+/// Draws the held-out images (first) and the training images from `rng`.
+fn split_with(rng: &mut ChaCha8Rng, n: usize, val_fraction: f64) -> (Vec<usize>, Vec<usize>) {
+    let mut order: Vec<usize> = (0..n).collect();
+    order.shuffle(rng);
+    let n_val = ((n as f64 * val_fraction).round() as usize).clamp(1, (n / 2).max(1));
+    let train = order.split_off(n_val.min(n));
+    (order, train)
+}
+
+/// The indices of `n` images that [`train_detector`] holds out and trains
+/// on with `seed` and `val_fraction` ([`DetectorTrainConfig`]): to measure
+/// a trained model on its own held-out images again.
+pub fn detector_split(n: usize, seed: u64, val_fraction: f64) -> (Vec<usize>, Vec<usize>) {
+    split_with(&mut ChaCha8Rng::seed_from_u64(seed), n, val_fraction)
+}
+
 /// Trains a detector for `n_keypoints` keypoints on `images`, writes its
 /// TorchScript to `out` and its keypoint chain (fitted to the training
 /// images' labels) beside it, reloads it through [`TorchDetector`] (the
@@ -466,12 +483,7 @@ pub fn train_detector(
     }
     tch::manual_seed(cfg.seed as i64);
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    let mut order: Vec<usize> = (0..images.len()).collect();
-    order.shuffle(&mut rng);
-    let n_val =
-        ((images.len() as f64 * cfg.val_fraction).round() as usize).clamp(1, images.len() / 2);
-    let (val, train) = order.split_at(n_val);
-    let mut train = train.to_vec();
+    let (val, mut train) = split_with(&mut rng, images.len(), cfg.val_fraction);
 
     let mut vs = nn::VarStore::new(Device::Cpu);
     let mut net = Net::new(&vs.root(), n_keypoints as i64, cfg.net);
@@ -543,77 +555,23 @@ pub fn train_detector(
     detector.set_chain(Some(chain))?;
 
     // Held-out measurement.
-    let (mut errors, mut visible, mut found, mut hidden, mut false_found) =
-        (Vec::new(), 0, 0, 0, 0);
-    let mut per_errors = vec![Vec::new(); n_keypoints];
-    let mut per_visible = vec![0usize; n_keypoints];
-    let t1 = Instant::now();
-    for &i in val {
-        let (frame, labels) = &images[i];
-        let det = detector
-            .detect(frame)
-            .map_err(|e| LearnedError::Inference(e.to_string()))?;
-        for (k, (d, l)) in det.iter().zip(labels).enumerate() {
-            let seen = d.filter(|d| d.confidence >= cfg.min_confidence);
-            match (l, seen) {
-                (Some(l), Some(d)) => {
-                    visible += 1;
-                    found += 1;
-                    per_visible[k] += 1;
-                    let e = (d.px[0] - l[0]).hypot(d.px[1] - l[1]);
-                    errors.push(e);
-                    per_errors[k].push(e);
-                }
-                (Some(_), None) => {
-                    visible += 1;
-                    per_visible[k] += 1;
-                }
-                (None, s) => {
-                    hidden += 1;
-                    false_found += usize::from(s.is_some());
-                }
-            }
-        }
-    }
-    let ms_per_frame = t1.elapsed().as_secs_f64() * 1e3 / val.len() as f64;
-    errors.sort_by(f64::total_cmp);
-    let pct = |a: usize, b: usize| {
-        if b == 0 {
-            0.0
-        } else {
-            100.0 * a as f64 / b as f64
-        }
-    };
-    let quantile = |q: f64| {
-        if errors.is_empty() {
-            f64::NAN
-        } else {
-            errors[((errors.len() - 1) as f64 * q).round() as usize]
-        }
-    };
-    let found_pct_per_keypoint = per_errors
-        .iter()
-        .zip(&per_visible)
-        .map(|(e, &v)| pct(e.len(), v))
-        .collect();
-    let median_px_per_keypoint = per_errors
-        .iter_mut()
-        .map(|e| {
-            e.sort_by(f64::total_cmp);
-            e.get(e.len() / 2).copied().unwrap_or(f64::NAN)
-        })
-        .collect();
+    let m = measure_detector(
+        &mut detector,
+        val.iter().map(|&i| (&images[i].0, images[i].1.as_slice())),
+        cfg.min_confidence,
+        f64::INFINITY,
+    )?;
     Ok(DetectorReport {
-        found_pct_per_keypoint,
-        median_px_per_keypoint,
+        found_pct_per_keypoint: m.found_pct_per_keypoint(),
+        median_px_per_keypoint: m.median_px_per_keypoint.clone(),
         n_train: train.len(),
         n_val: val.len(),
         epoch_loss,
-        median_px: quantile(0.5),
-        p95_px: quantile(0.95),
-        found_pct: pct(found, visible),
-        false_found_pct: pct(false_found, hidden),
-        ms_per_frame,
+        median_px: m.median_px,
+        p95_px: m.p95_px,
+        found_pct: m.found_pct(),
+        false_found_pct: m.hidden_reported_pct(),
+        ms_per_frame: m.ms_per_frame,
         train_secs,
         chain: true,
     })

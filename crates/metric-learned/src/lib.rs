@@ -29,9 +29,10 @@ mod metric;
 pub mod train;
 
 pub use chain::KeypointChain;
-pub use detector::{DetectedImage, TorchDetector};
+pub use detector::{DetectedImage, DetectorMeasure, TorchDetector, measure_detector};
 pub use detector_train::{
-    DetectorNet, DetectorReport, DetectorTrainConfig, LrSchedule, Recipe, train_detector,
+    DetectorNet, DetectorReport, DetectorTrainConfig, LrSchedule, Recipe, detector_split,
+    train_detector,
 };
 pub use error::LearnedError;
 pub use knn::{LearnedExactKnn, LearnedFastKnn, LearnedScreenedKnn};

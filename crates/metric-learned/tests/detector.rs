@@ -38,15 +38,7 @@ fn red_green(x: &Tensor) -> Tensor {
 /// Black, with a red square of side `s` at `red` and a green one at `green`
 /// (top-left corners).
 fn frame(red: [u32; 2], green: [u32; 2], s: u32) -> Frame {
-    let mut rgb = vec![0u8; (W * H * 3) as usize];
-    for (corner, ch) in [(red, 0), (green, 1)] {
-        for y in corner[1]..corner[1] + s {
-            for x in corner[0]..corner[0] + s {
-                rgb[((y * W + x) * 3 + ch) as usize] = 255;
-            }
-        }
-    }
-    Frame::new(0, 0.0, W, H, rgb).unwrap()
+    squares(&[(red, s)], (green, s))
 }
 
 #[test]
@@ -101,12 +93,11 @@ fn models_that_break_the_contract_are_refused_with_the_reason() {
     ));
 }
 
-/// Black, with red squares (corner, side) and a green one of side 4.
-fn squares(red: &[([u32; 2], u32)], green: [u32; 2]) -> Frame {
+/// Black, with red squares and a green one (top-left corner, side).
+fn squares(red: &[([u32; 2], u32)], green: ([u32; 2], u32)) -> Frame {
     let mut rgb = vec![0u8; (W * H * 3) as usize];
-    let green = [(green, 4, 1)];
     let red = red.iter().map(|&(c, s)| (c, s, 0));
-    for (corner, s, ch) in red.chain(green) {
+    for (corner, s, ch) in red.chain([(green.0, green.1, 1)]) {
         for y in corner[1]..corner[1] + s {
             for x in corner[0]..corner[0] + s {
                 rgb[((y * W + x) * 3 + ch) as usize] = 255;
@@ -119,6 +110,8 @@ fn squares(red: &[([u32; 2], u32)], green: [u32; 2]) -> Frame {
 #[test]
 fn the_keypoint_chain_beside_a_model_chooses_the_peak_on_the_chain() {
     let path = traced("chained", red_green);
+    // A chain left by an earlier run would vouch for this model.
+    let _ = std::fs::remove_file(KeypointChain::path_for(&path));
     // Labels put red 20-22 px left of green.
     let labels: Vec<Vec<Option<[f64; 2]>>> = vec![
         vec![Some([10.0, 10.0]), Some([30.0, 10.0])],
@@ -128,7 +121,7 @@ fn the_keypoint_chain_beside_a_model_chooses_the_peak_on_the_chain() {
     let chain = KeypointChain::fit(labels.iter().map(Vec::as_slice), 2, 5.0, checksum).unwrap();
     // Green at (41.5, 29.5); a full red square far off (peak 1.0) and a
     // small one 20 px left of green (peak 0.25).
-    let f = squares(&[([0, 0], 4), ([20, 28], 2)], [40, 28]);
+    let f = squares(&[([0, 0], 4), ([20, 28], 2)], ([40, 28], 4));
     let mut plain = TorchDetector::load(&path, 2, [W, H]).unwrap();
     assert!(plain.chain().is_none());
     assert_eq!(plain.detect(&f).unwrap()[0].unwrap().px, [1.5, 1.5]);
@@ -144,7 +137,9 @@ fn the_keypoint_chain_beside_a_model_chooses_the_peak_on_the_chain() {
     assert!((red.confidence - 0.25).abs() < 1e-6, "{red:?}");
     assert_eq!(found[1].unwrap().px, [41.5, 29.5]);
     // With nothing red on the chain, red is missing, not misplaced.
-    let found = chained.detect(&squares(&[([0, 0], 4)], [40, 28])).unwrap();
+    let found = chained
+        .detect(&squares(&[([0, 0], 4)], ([40, 28], 4)))
+        .unwrap();
     assert!(found[0].is_none(), "{found:?}");
     assert!(found[1].is_some());
     // Another model's chain is set aside at load, and refused when set.

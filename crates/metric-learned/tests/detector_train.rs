@@ -6,7 +6,8 @@
 
 use kspace_types::{Frame, KeypointDetector};
 use metric_learned::{
-    DetectorNet, DetectorReport, DetectorTrainConfig, LrSchedule, TorchDetector, train_detector,
+    DetectorNet, DetectorReport, DetectorTrainConfig, LrSchedule, TorchDetector, detector_split,
+    measure_detector, train_detector,
 };
 use rand::{Rng, SeedableRng};
 
@@ -65,6 +66,22 @@ fn learns_two_dots(net: DetectorNet, file: &str) -> DetectorReport {
     assert!(report.chain);
     let mut d = TorchDetector::load(&out, 2, [W, H]).unwrap();
     assert!(d.chain().is_some_and(|c| c.n_images == report.n_train));
+    // Its own held-out images, measured again, give the report's figures.
+    let (val, train) = detector_split(images.len(), cfg.seed, cfg.val_fraction);
+    assert_eq!((val.len(), train.len()), (report.n_val, report.n_train));
+    let again = measure_detector(
+        &mut d,
+        val.iter().map(|&i| (&images[i].0, images[i].1.as_slice())),
+        cfg.min_confidence,
+        f64::INFINITY,
+    )
+    .unwrap();
+    assert_eq!(again.found_pct(), report.found_pct);
+    assert_eq!(again.median_px, report.median_px);
+    assert_eq!(
+        again.found_pct_per_keypoint(),
+        report.found_pct_per_keypoint
+    );
     let (frame, labels) = image(&mut rng);
     let found = d.detect(&frame).unwrap();
     for (f, l) in found.iter().zip(&labels) {

@@ -37,6 +37,45 @@ pub enum DetectorCommand {
     /// model to labelled images and write MODEL.chain.json beside it
     /// (training writes one; this is for models trained elsewhere).
     Chain(ChainArgs),
+    /// Measure a detector on labelled images (a folder, or freshly
+    /// rendered ones): keypoints found within a radius of their labels,
+    /// misplaced, hidden ones reported, errors, time.
+    Measure(MeasureArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct MeasureArgs {
+    /// The TorchScript detector.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// A labelled folder; without it, images are rendered (not the
+    /// training images: pick a --data-seed training did not use).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Images to render (without --data).
+    #[arg(long, default_value_t = 300)]
+    pub frames: usize,
+    /// Chance that a rendered image gets occluding boxes.
+    #[arg(long, default_value_t = 0.3)]
+    pub occluders: f64,
+    /// Seed of the rendered images.
+    #[arg(long, default_value_t = 99)]
+    pub data_seed: u64,
+    /// Detections below this confidence count as not reported.
+    #[arg(long, default_value_t = crate::devices::DEFAULT_MIN_CONFIDENCE)]
+    pub min_confidence: f64,
+    /// A reported keypoint further than this from its label is misplaced,
+    /// pixels.
+    #[arg(long, default_value_t = 10.0)]
+    pub within_px: f64,
+    /// Report each heatmap's highest peak, ignoring the keypoint chain
+    /// beside the model.
+    #[arg(long)]
+    pub no_chain: bool,
+    /// Measure only the images that training with this --seed held out
+    /// (the shipped model: --frames 2000 --data-seed 3 --held-out-of 1).
+    #[arg(long)]
+    pub held_out_of: Option<u64>,
 }
 
 #[derive(Debug, Args)]
@@ -330,7 +369,85 @@ pub fn run(c: DetectorCommand) -> Result<()> {
         DetectorCommand::Make(a) => make(&a).map(|_| ()),
         DetectorCommand::ImportKpdg(a) => import_kpdg(&a),
         DetectorCommand::Chain(a) => chain(&a),
+        DetectorCommand::Measure(a) => measure(&a),
     }
+}
+
+fn measure(a: &MeasureArgs) -> Result<()> {
+    if !(0.0..=1.0).contains(&a.min_confidence) {
+        bail!("--min-confidence {} must lie in 0..1", a.min_confidence);
+    }
+    if a.within_px.is_nan() || a.within_px <= 0.0 {
+        bail!("--within-px {} must be positive", a.within_px);
+    }
+    let (items, names) = match &a.data {
+        Some(dir) => hal_panda::labels::read_labelled(dir)?,
+        None => (
+            render_labelled(a.frames, a.occluders, a.data_seed)?,
+            keypoint_names(),
+        ),
+    };
+    let items: Vec<Labelled> = match a.held_out_of {
+        Some(seed) => {
+            let val_fraction = DetectorTrainConfig::default().val_fraction;
+            let (val, _) = metric_learned::detector_split(items.len(), seed, val_fraction);
+            let mut items: Vec<Option<Labelled>> = items.into_iter().map(Some).collect();
+            val.iter().filter_map(|&i| items[i].take()).collect()
+        }
+        None => items,
+    };
+    let Some(first) = items.first() else {
+        bail!("no labelled images to measure on");
+    };
+    let size = [first.frame.width(), first.frame.height()];
+    let mut detector = crate::devices::load_detector(&a.model, names.len(), size)?;
+    if a.no_chain {
+        detector.set_chain(None)?;
+    }
+    let m = metric_learned::measure_detector(
+        &mut detector,
+        items.iter().map(|i| (&i.frame, i.keypoints.as_slice())),
+        a.min_confidence,
+        a.within_px,
+    )
+    .with_context(|| format!("measuring {}", a.model.display()))?;
+    println!(
+        "{}: {} images{}, peaks {}; confidence >= {}",
+        a.model.display(),
+        m.images,
+        a.held_out_of
+            .map(|s| format!(" (held out by training seed {s})"))
+            .unwrap_or_default(),
+        if detector.chain().is_some() {
+            "chosen along the keypoint chain"
+        } else {
+            "highest"
+        },
+        a.min_confidence
+    );
+    println!(
+        "visible keypoints found within {} px: {} of {} ({:.2} %); misplaced: {}; hidden ones reported: {} of {}",
+        a.within_px,
+        m.found_within,
+        m.visible,
+        m.found_within_pct(),
+        m.reported - m.found_within,
+        m.hidden_reported,
+        m.hidden
+    );
+    println!(
+        "error of the reported: median {:.2} px, 95th percentile {:.2} px; {:.1} ms a frame",
+        m.median_px, m.p95_px, m.ms_per_frame
+    );
+    let per = m
+        .found_pct_per_keypoint()
+        .iter()
+        .zip(&names)
+        .map(|(p, n)| format!("{n} {p:.1} %"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    println!("reported per keypoint: {per}");
+    Ok(())
 }
 
 fn chain(a: &ChainArgs) -> Result<()> {

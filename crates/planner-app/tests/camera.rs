@@ -555,32 +555,45 @@ fn detector_data_and_detect_agree_with_the_labels() {
 
     // A chain fitted to these labels for a copy of the model is written
     // beside it and belongs to it; a negative margin is refused.
+    let on_data = |cmd: &str, model: &Path, extra: &[&str]| -> Vec<String> {
+        let mut v = vec!["detector".to_owned(), cmd.to_owned(), "--model".to_owned()];
+        v.push(model.display().to_string());
+        v.extend(["--data".to_owned(), data.display().to_string()]);
+        v.extend(extra.iter().map(|s| (*s).to_owned()));
+        v
+    };
+    fn strs(v: &[String]) -> Vec<&str> {
+        v.iter().map(String::as_str).collect()
+    }
     let copy = dir.path().join("copy.pt");
     std::fs::copy(&fixture, &copy).unwrap();
-    let out = ok(&[
-        "detector",
-        "chain",
-        "--model",
-        copy.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-    ]);
+    let out = ok(&strs(&on_data("chain", &copy, &[])));
     assert!(
         out.contains("elbow - forearm") && out.contains("(4 images)"),
         "{out}"
     );
     let d = metric_learned::TorchDetector::load(&copy, 9, [640, 480]).unwrap();
     assert_eq!(d.chain().map(|c| c.n_images), Some(4));
-    let e = fails(&[
-        "detector",
-        "chain",
-        "--model",
-        copy.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-        "--margin-px=-1",
-    ]);
+    let e = fails(&strs(&on_data("chain", &copy, &["--margin-px=-1"])));
     assert!(e.contains("margin"), "{e}");
+
+    // Measured on the same images: most found, with and without the chain.
+    for (extra, peaks) in [
+        (&[][..], "keypoint chain"),
+        (&["--no-chain"][..], "highest"),
+    ] {
+        let out = ok(&strs(&on_data("measure", &fixture, extra)));
+        assert!(out.contains("4 images") && out.contains(peaks), "{out}");
+        let pct: f64 = out
+            .split("found within 10 px: ")
+            .nth(1)
+            .and_then(|r| r.split(['(', ' ']).nth(4))
+            .and_then(|p| p.parse().ok())
+            .unwrap_or_else(|| panic!("no share in {out}"));
+        assert!(pct >= 80.0, "{out}");
+    }
+    let e = fails(&strs(&on_data("measure", &fixture, &["--within-px", "0"])));
+    assert!(e.contains("--within-px"), "{e}");
 }
 
 /// `scene detect` on rendered frames: a box in front of the arm becomes a
