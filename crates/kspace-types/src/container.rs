@@ -131,6 +131,23 @@ pub fn decode<'a>(
     magic: &[u8; 8],
     version: u32,
 ) -> Result<&'a [u8], ContainerError> {
+    let (payload, sum) = decode_unverified(bytes, magic, version)?;
+    verify(payload, sum)?;
+    Ok(payload)
+}
+
+/// [`decode`] but for the checksum: the payload and the checksum its
+/// header records, for a reader that verifies it ([`verify`]) while it
+/// decodes (a large file's checksum takes a quarter of a second). Nothing
+/// decoded may be used before the checksum is verified.
+///
+/// # Errors
+/// [`decode`]'s, but for the checksum mismatch.
+pub fn decode_unverified<'a>(
+    bytes: &'a [u8],
+    magic: &[u8; 8],
+    version: u32,
+) -> Result<(&'a [u8], u64), ContainerError> {
     let name = String::from_utf8_lossy(magic)
         .trim_end_matches('\0')
         .to_owned();
@@ -169,15 +186,23 @@ pub fn decode<'a>(
             found: payload.len() as u64,
         });
     }
-    let sum = u64::from_le_bytes(word(20..28));
+    Ok((payload, u64::from_le_bytes(word(20..28))))
+}
+
+/// Checks a payload against the checksum its header records.
+///
+/// # Errors
+/// [`ContainerError::ChecksumMismatch`].
+pub fn verify(payload: &[u8], sum: u64) -> Result<(), ContainerError> {
     let actual = fnv1a64(payload);
-    if sum != actual {
-        return Err(ContainerError::ChecksumMismatch {
+    if sum == actual {
+        Ok(())
+    } else {
+        Err(ContainerError::ChecksumMismatch {
             expected: sum,
             found: actual,
-        });
+        })
     }
-    Ok(payload)
 }
 
 /// Writes `bytes` to `path` through a temporary file and a rename, creating

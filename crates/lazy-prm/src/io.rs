@@ -108,27 +108,53 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
             path: path.to_owned(),
             source,
         };
-        // A version 1 file has no landmarks: they are computed below.
-        let (file, from_v1): (RoadmapFile<S>, bool) =
-            match container::decode(&bytes, MAGIC, VERSION) {
-                Ok(payload) => (container::decode_bincode(payload).map_err(corrupt)?, false),
-                Err(container::ContainerError::UnsupportedVersion { found: 1, .. }) => {
-                    let payload = container::decode(&bytes, MAGIC, 1).map_err(decode_err)?;
-                    let v1: RoadmapFileV1<S> =
-                        container::decode_bincode(payload).map_err(corrupt)?;
-                    let file = RoadmapFile {
-                        metric: v1.metric,
-                        directed: v1.directed,
-                        k: v1.k,
-                        info: v1.info,
-                        nodes: v1.nodes,
-                        edges: v1.edges,
-                        landmarks: None,
-                    };
-                    (file, true)
+        // The checksum of a large file takes a quarter of a second: it runs
+        // beside the decoding and validation, and its verdict comes first.
+        // (Decoding is bounded whatever the bytes: `decode_bincode`.)
+        match container::decode_unverified(&bytes, MAGIC, VERSION) {
+            Ok((payload, sum)) => std::thread::scope(|s| {
+                // Without a thread to spare, the checksum runs first.
+                let check = std::thread::Builder::new()
+                    .spawn_scoped(s, || container::verify(payload, sum))
+                    .map_err(|_| container::verify(payload, sum));
+                if let Err(Err(source)) = &check {
+                    return Err(decode_err(source.clone()));
                 }
-                Err(source) => return Err(decode_err(source)),
-            };
+                let built = container::decode_bincode(payload)
+                    .map_err(corrupt)
+                    .and_then(|file| Self::from_file(path, file, false));
+                match check.map(std::thread::ScopedJoinHandle::join) {
+                    Ok(Ok(Err(source))) => Err(decode_err(source)),
+                    Ok(Err(_)) => Err(corrupt("the checksum's thread failed".into())),
+                    _ => built,
+                }
+            }),
+            // A version 1 file has no landmarks: they are computed.
+            Err(container::ContainerError::UnsupportedVersion { found: 1, .. }) => {
+                let payload = container::decode(&bytes, MAGIC, 1).map_err(decode_err)?;
+                let v1: RoadmapFileV1<S> = container::decode_bincode(payload).map_err(corrupt)?;
+                let file = RoadmapFile {
+                    metric: v1.metric,
+                    directed: v1.directed,
+                    k: v1.k,
+                    info: v1.info,
+                    nodes: v1.nodes,
+                    edges: v1.edges,
+                    landmarks: None,
+                };
+                Self::from_file(path, file, true)
+            }
+            Err(source) => Err(decode_err(source)),
+        }
+    }
+
+    /// Validates a decoded file and makes the roadmap (its landmarks
+    /// computed when it is `from_v1`, which had none).
+    fn from_file(path: &Path, file: RoadmapFile<S>, from_v1: bool) -> Result<Self, PrmError> {
+        let corrupt = |reason: String| PrmError::Corrupt {
+            path: path.to_owned(),
+            reason,
+        };
         let n = file.nodes.len();
         if n == 0 {
             return Err(corrupt("no nodes".into()));

@@ -20,11 +20,14 @@ use std::collections::BinaryHeap;
 use petgraph::graph::DiGraph;
 
 use crate::roadmap::{Adjacency, Arc};
-use petgraph::visit::EdgeRef;
 
 /// Relative slack taken off every bound, so rounding in the sums of
 /// edge weights never makes a bound exceed the true distance.
 const SLACK: f64 = 1e-9;
+
+/// Edges from which [`Landmarks::validate`] checks on two threads (a
+/// roadmap of about 4,000 nodes).
+const PARALLEL_EDGES: usize = 100_000;
 
 /// Landmark distances of a roadmap, node-major (`from[v * L + l]`).
 #[derive(Debug, Clone, PartialEq)]
@@ -193,17 +196,53 @@ impl Landmarks {
             }
         }
         let to = self.to_values();
-        for e in graph.edge_references() {
-            let (a, b, w) = (e.source().index(), e.target().index(), *e.weight());
+        // Every edge against every landmark, without a branch a landmark
+        // (the compiler vectorises the rows); the landmark is found only
+        // for the message.
+        let fits = |a: usize, b: usize, w: f64| {
+            let (fa, fb) = (&self.from[a * l..][..l], &self.from[b * l..][..l]);
+            let (ta, tb) = (&to[a * l..][..l], &to[b * l..][..l]);
+            let mut bad = false;
             for j in 0..l {
-                if self.from[b * l + j] > self.from[a * l + j] + w
-                    || to[a * l + j] > w + to[b * l + j]
-                {
-                    return Err(format!(
-                        "landmark {j}'s distances do not fit edge {a} -> {b} (weight {w})"
-                    ));
-                }
+                bad |= (fb[j] > fa[j] + w) | (ta[j] > w + tb[j]);
             }
+            !bad
+        };
+        // The first edge that breaks a bound, in order; a large roadmap's
+        // second half on a second thread (when one can be had).
+        let edges = graph.raw_edges();
+        let first_bad = |chunk: &[petgraph::graph::Edge<f64, u32>], offset: usize| {
+            chunk
+                .iter()
+                .position(|e| !fits(e.source().index(), e.target().index(), e.weight))
+                .map(|i| i + offset)
+        };
+        let bad = if edges.len() < PARALLEL_EDGES {
+            first_bad(edges, 0)
+        } else {
+            let (lo, hi) = edges.split_at(edges.len() / 2);
+            std::thread::scope(|s| {
+                let other = std::thread::Builder::new().spawn_scoped(s, || first_bad(hi, lo.len()));
+                let first = first_bad(lo, 0);
+                let second = match other {
+                    Ok(h) => h.join().unwrap_or_else(|_| first_bad(hi, lo.len())),
+                    Err(_) => first_bad(hi, lo.len()),
+                };
+                first.or(second)
+            })
+        };
+        if let Some(i) = bad {
+            let e = &edges[i];
+            let (a, b, w) = (e.source().index(), e.target().index(), e.weight);
+            let j = (0..l)
+                .find(|&j| {
+                    self.from[b * l + j] > self.from[a * l + j] + w
+                        || to[a * l + j] > w + to[b * l + j]
+                })
+                .unwrap_or(0);
+            return Err(format!(
+                "landmark {j}'s distances do not fit edge {a} -> {b} (weight {w})"
+            ));
         }
         Ok(())
     }
@@ -298,4 +337,50 @@ fn far_node(nearest: &[f64], chosen: &[u32]) -> Option<usize> {
         }
     }
     best.map(|(v, _)| v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use petgraph::graph::NodeIndex;
+
+    /// A path of `n` nodes, edges of weight 1 both ways (in node order),
+    /// and one landmark at node 0 with the exact distances.
+    fn path(n: usize) -> (DiGraph<(), f64, u32>, Landmarks) {
+        let mut g = DiGraph::<(), f64, u32>::with_capacity(n, 2 * n);
+        for _ in 0..n {
+            g.add_node(());
+        }
+        for v in 1..n {
+            g.add_edge(NodeIndex::new(v - 1), NodeIndex::new(v), 1.0);
+            g.add_edge(NodeIndex::new(v), NodeIndex::new(v - 1), 1.0);
+        }
+        let from: Vec<f64> = (0..n).map(|v| v as f64).collect();
+        let l = Landmarks {
+            nodes: vec![0],
+            to: Some(from.clone()),
+            from,
+        };
+        (g, l)
+    }
+
+    #[test]
+    fn validation_names_the_first_edge_that_breaks_a_bound_on_one_thread_or_two() {
+        for n in [1_000, 3 * PARALLEL_EDGES / 4] {
+            let (g, l) = path(n);
+            assert!(l.validate(&g, true).is_ok(), "{n} nodes");
+            // Node 3n/4's distance from the landmark too large: edge
+            // 3n/4 - 1 -> 3n/4 (in the second half) breaks it...
+            let mut late = l.clone();
+            late.from[3 * n / 4] += 10.0;
+            let err = late.validate(&g, true).unwrap_err();
+            let want = format!("edge {} -> {} ", 3 * n / 4 - 1, 3 * n / 4);
+            assert!(err.contains(&want), "{n} nodes: {err}");
+            // ...but with node n/4's broken too, the first in order is named.
+            late.from[n / 4] += 10.0;
+            let err = late.validate(&g, true).unwrap_err();
+            let want = format!("edge {} -> {} ", n / 4 - 1, n / 4);
+            assert!(err.contains(&want), "{n} nodes: {err}");
+        }
+    }
 }
