@@ -26,8 +26,8 @@ pub const CHAIN_FORMAT: &str = "kspace-keypoint-chain";
 /// The file's `version` field.
 pub const CHAIN_VERSION: u32 = 1;
 /// The default slack beyond the labels' range, pixels: detection errors
-/// reach a few pixels each (measured: 7 px rejects true detections, 10 px
-/// none on 900 fresh frames; `docs/detector.md`).
+/// reach a few pixels each (measured on 300 fresh frames: 7 px rejected 7
+/// true detections, 10 px none; on 900, one; `docs/detector.md`).
 pub const DEFAULT_MARGIN_PX: f64 = 10.0;
 /// Peaks considered per keypoint.
 pub const CANDIDATES: usize = 8;
