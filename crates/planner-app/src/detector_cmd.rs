@@ -199,6 +199,18 @@ pub fn make(a: &MakeArgs) -> Result<PathBuf> {
             "reusing {} (its recipe matches the renderer and these settings)",
             a.out.display()
         );
+        if !KeypointChain::path_for(&a.out).exists() {
+            eprintln!(
+                "it has no keypoint chain (made before there was one): fitting one to its images"
+            );
+            let items = render_labelled(a.frames, a.occluders, a.data_seed)?;
+            write_chain(
+                &a.out,
+                &items,
+                &keypoint_names(),
+                metric_learned::chain::DEFAULT_MARGIN_PX,
+            )?;
+        }
         return Ok(a.out.clone());
     }
     if let Some(t) = a.threads {
@@ -458,16 +470,26 @@ fn chain(a: &ChainArgs) -> Result<()> {
             keypoint_names(),
         ),
     };
-    let bytes =
-        std::fs::read(&a.model).with_context(|| format!("cannot read {}", a.model.display()))?;
+    write_chain(&a.model, &items, &names, a.margin_px)
+}
+
+/// Fits the chain of `model` to `items`' labels, writes it beside the
+/// model and prints it.
+fn write_chain(
+    model: &std::path::Path,
+    items: &[Labelled],
+    names: &[String],
+    margin_px: f64,
+) -> Result<()> {
+    let bytes = std::fs::read(model).with_context(|| format!("cannot read {}", model.display()))?;
     let chain = KeypointChain::fit(
         items.iter().map(|i| i.keypoints.as_slice()),
         names.len(),
-        a.margin_px,
+        margin_px,
         kspace_types::fnv1a64(&bytes),
     )
     .map_err(|e| anyhow::anyhow!("cannot fit a keypoint chain: {e}"))?;
-    let path = KeypointChain::path_for(&a.model);
+    let path = KeypointChain::path_for(model);
     chain
         .save(&path)
         .with_context(|| format!("cannot write {}", path.display()))?;

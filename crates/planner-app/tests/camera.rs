@@ -731,6 +731,17 @@ fn detector_make_reuses_a_model_while_its_recipe_matches() {
         std::fs::metadata(&model).unwrap().modified().unwrap(),
         stamp
     );
+    // A model made before there were chains gets one when it is reused.
+    let chain = dir.path().join("d.chain.json");
+    assert!(chain.exists());
+    std::fs::remove_file(&chain).unwrap();
+    let again = app(&args);
+    assert!(again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("no keypoint chain") && chain.exists());
+    assert_eq!(
+        std::fs::metadata(&model).unwrap().modified().unwrap(),
+        stamp
+    );
     // Another seed is another recipe.
     let mut other = args.to_vec();
     other.extend(["--data-seed", "9"]);

@@ -913,8 +913,9 @@ fn the_page_sees_the_simulator_through_the_detector() {
         "sim-rgb",
         "--detector",
         &detector.display().to_string(),
+        // Real time: the run (about 6 s) is still going when STOP comes.
         "--speed",
-        "4",
+        "1",
     ]);
     let u = |p: &str| format!("{}{p}", ui.url);
     let (controller, _page) = open_page(&ui.url);
@@ -941,7 +942,7 @@ fn the_page_sees_the_simulator_through_the_detector() {
 
     goal_plan_run(&ui.url, controller);
     // A few control steps on detected keypoints, then STOP.
-    std::thread::sleep(Duration::from_secs(3));
+    std::thread::sleep(Duration::from_millis(1500));
     call("POST", &u("/api/stop"), Some(controller), None);
     wait_for("the run to stop", 60, || {
         call("GET", &u("/api/robot"), None, None).1["running"] == false
