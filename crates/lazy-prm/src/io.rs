@@ -113,21 +113,21 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
         // (Decoding is bounded whatever the bytes: `decode_bincode`.)
         match container::decode_unverified(&bytes, MAGIC, VERSION) {
             Ok((payload, sum)) => std::thread::scope(|s| {
+                let verify = || container::verify(payload, sum);
+                let beside = std::thread::Builder::new().spawn_scoped(s, verify).ok();
                 // Without a thread to spare, the checksum runs first.
-                let check = std::thread::Builder::new()
-                    .spawn_scoped(s, || container::verify(payload, sum))
-                    .map_err(|_| container::verify(payload, sum));
-                if let Err(Err(source)) = &check {
-                    return Err(decode_err(source.clone()));
+                if beside.is_none() {
+                    verify().map_err(decode_err)?;
                 }
                 let built = container::decode_bincode(payload)
                     .map_err(corrupt)
                     .and_then(|file| Self::from_file(path, file, false));
-                match check.map(std::thread::ScopedJoinHandle::join) {
-                    Ok(Ok(Err(source))) => Err(decode_err(source)),
-                    Ok(Err(_)) => Err(corrupt("the checksum's thread failed".into())),
-                    _ => built,
+                if let Some(h) = beside {
+                    h.join()
+                        .map_err(|_| corrupt("the checksum's thread failed".into()))?
+                        .map_err(decode_err)?;
                 }
+                built
             }),
             // A version 1 file has no landmarks: they are computed.
             Err(container::ContainerError::UnsupportedVersion { found: 1, .. }) => {
