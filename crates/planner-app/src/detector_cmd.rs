@@ -386,19 +386,11 @@ pub fn run(c: DetectorCommand) -> Result<()> {
 }
 
 fn measure(a: &MeasureArgs) -> Result<()> {
-    if !(0.0..=1.0).contains(&a.min_confidence) {
-        bail!("--min-confidence {} must lie in 0..1", a.min_confidence);
-    }
+    crate::devices::check_min_confidence(a.min_confidence)?;
     if a.within_px.is_nan() || a.within_px <= 0.0 {
         bail!("--within-px {} must be positive", a.within_px);
     }
-    let (items, names) = match &a.data {
-        Some(dir) => hal_panda::labels::read_labelled(dir)?,
-        None => (
-            render_labelled(a.frames, a.occluders, a.data_seed)?,
-            keypoint_names(),
-        ),
-    };
+    let (items, names) = read_or_render(a.data.as_deref(), a.frames, a.occluders, a.data_seed)?;
     let items: Vec<Labelled> = match a.held_out_of {
         Some(seed) => {
             let val_fraction = DetectorTrainConfig::default().val_fraction;
@@ -462,14 +454,22 @@ fn measure(a: &MeasureArgs) -> Result<()> {
     Ok(())
 }
 
+/// The labelled images in `data`, or `frames` rendered ones, with the
+/// keypoints' names.
+fn read_or_render(
+    data: Option<&std::path::Path>,
+    frames: usize,
+    occluders: f64,
+    seed: u64,
+) -> Result<(Vec<Labelled>, Vec<String>)> {
+    match data {
+        Some(dir) => Ok(hal_panda::labels::read_labelled(dir)?),
+        None => Ok((render_labelled(frames, occluders, seed)?, keypoint_names())),
+    }
+}
+
 fn chain(a: &ChainArgs) -> Result<()> {
-    let (items, names) = match &a.data {
-        Some(dir) => hal_panda::labels::read_labelled(dir)?,
-        None => (
-            render_labelled(a.frames, a.occluders, a.data_seed)?,
-            keypoint_names(),
-        ),
-    };
+    let (items, names) = read_or_render(a.data.as_deref(), a.frames, a.occluders, a.data_seed)?;
     write_chain(&a.model, &items, &names, a.margin_px)
 }
 

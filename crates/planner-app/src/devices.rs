@@ -40,6 +40,14 @@ pub struct DeviceArgs {
 /// rejecting the low detections that disagree with the others.
 pub const DEFAULT_MIN_CONFIDENCE: f64 = 0.25;
 
+/// Refuses a `--min-confidence` outside 0..1.
+pub fn check_min_confidence(v: f64) -> Result<()> {
+    if !(0.0..=1.0).contains(&v) {
+        bail!("--min-confidence {v} must lie in 0..1");
+    }
+    Ok(())
+}
+
 impl Default for DeviceArgs {
     fn default() -> Self {
         Self {
@@ -77,10 +85,7 @@ impl DeviceArgs {
 
     /// Refuses a `--min-confidence` outside 0..1.
     pub fn check_min_confidence(&self) -> Result<()> {
-        if !(0.0..=1.0).contains(&self.min_confidence) {
-            bail!("--min-confidence {} must lie in 0..1", self.min_confidence);
-        }
-        Ok(())
+        check_min_confidence(self.min_confidence)
     }
 
     /// A camera that gives pictures, joined to its keypoint detector.
