@@ -577,48 +577,23 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         }
         let mut lpa = Lpa::new(&ctx, std::mem::take(&mut cache.vertices));
         lpa.push(&ctx, ctx.start)?;
-        let (mut checked, mut invalidated, mut searches, mut nodes_checked) = (0, 0, 0, 0);
-        let mut changed: Vec<(bool, usize)> = Vec::new();
+        let (mut checked, mut invalidated, mut searches) = (0, 0, 0);
+        let mut changed: Vec<usize> = Vec::new();
         loop {
             searches += 1;
-            let Some((vertices, edges, cost)) = lpa.solve(&ctx, cache)? else {
+            let Some((vertices, edges, cost)) = lpa.solve(&ctx, cache, checker)? else {
                 let e = ctx.no_path(cache, checked, invalidated);
                 cache.vertices = lpa.s;
                 return Err(e);
             };
-            // Check the path's unchecked nodes, then every unchecked edge
-            // between free nodes (not only up to the first collision):
-            // checks cost microseconds, searches more, so fewer searches
-            // win. A node in collision takes all its edges with it, and
-            // its neighbours are checked while they collide too: flooding
-            // the colliding region at once saves the searches that would
-            // find its nodes one at a time (on the study's scenes: 53
-            // searches a query to 4, the worst query 57 ms to 6 ms;
-            // flooding only 1 or 3 steps: 13 and 8 searches). Extra checks
-            // never change the answer: the path returned is still the
-            // shortest whose every part was checked.
+            // Every node on the path was checked when the search expanded
+            // it. Check every unchecked edge of the path (not only up to
+            // the first collision): checks cost microseconds, searches
+            // more, so fewer searches win. Extra checks never change the
+            // answer: the path returned is still the shortest whose every
+            // part was checked.
             let mut all_valid = true;
             changed.clear();
-            let mut frontier: Vec<usize> = vertices.iter().copied().filter(|&v| v < n).collect();
-            while let Some(v) = frontier.pop() {
-                if cache.nodes[v] != UNKNOWN {
-                    continue;
-                }
-                nodes_checked += 1;
-                let free = checker
-                    .state_free(&self.nodes[v])
-                    .map_err(|e| PrmError::Checker(Box::new(e)))?;
-                cache.nodes[v] = if free { VALID } else { INVALID };
-                if !free {
-                    all_valid = false;
-                    changed.push((true, v));
-                    frontier.extend(
-                        self.out_edges(v)
-                            .map(|(u, _)| u)
-                            .filter(|&u| cache.nodes[u] == UNKNOWN),
-                    );
-                }
-            }
             for (i, &key) in edges.iter().enumerate() {
                 let (a, b) = (vertices[i], vertices[i + 1]);
                 let node_bad = |v: usize| v < n && cache.nodes[v] == INVALID;
@@ -633,21 +608,18 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 if !free {
                     invalidated += 1;
                     all_valid = false;
-                    changed.push((false, b));
+                    changed.push(b);
                     if matches!(key, EdgeKey::Real(_)) {
                         // The reverse edge shares the verdict.
-                        changed.push((false, a));
+                        changed.push(a);
                     }
                 }
             }
-            for &(node, v) in &changed {
-                if node {
-                    lpa.invalidated_node(&ctx, cache, v)?;
-                } else {
-                    lpa.update(&ctx, cache, v)?;
-                }
+            for &v in &changed {
+                lpa.update(&ctx, cache, v)?;
             }
             if all_valid {
+                let nodes_checked = lpa.nodes_checked;
                 tracing::debug!(
                     searches,
                     checked,
@@ -785,6 +757,8 @@ struct Lpa {
     /// The goal's in-edges, in node order (the map's order is not fixed).
     goal_in: Vec<(usize, f64)>,
     scratch: Vec<(usize, f64, EdgeKey)>,
+    /// Node checks made at first expansion.
+    nodes_checked: usize,
 }
 
 impl Lpa {
@@ -798,6 +772,7 @@ impl Lpa {
             start_in: ctx.start_out.iter().copied().collect(),
             goal_in,
             scratch: Vec::new(),
+            nodes_checked: 0,
         };
         lpa.s.set_rhs(ctx.start, 0.0);
         lpa
@@ -873,8 +848,19 @@ impl Lpa {
 
     /// Brings the goal's distance up to date. Returns the path's vertices,
     /// edges and cost, or `None` when the goal is unreachable.
-    fn solve<S>(&mut self, ctx: &Ctx<'_, S>, cache: &EdgeCache) -> Result<Option<Found>, PrmError> {
+    ///
+    /// A node is collision-checked when it is first expanded: one that
+    /// collides is dropped there, before any vertex gets its distance
+    /// through it, so the search never walks into a colliding region and
+    /// only that region's rim is ever checked.
+    fn solve<S, C: EdgeChecker<S>>(
+        &mut self,
+        ctx: &Ctx<'_, S>,
+        cache: &mut EdgeCache,
+        checker: &C,
+    ) -> Result<Option<Found>, PrmError> {
         let goal = ctx.goal;
+        let n = ctx.n();
         loop {
             // Drop stale entries: consistent vertices, or keys since changed.
             let top = loop {
@@ -898,6 +884,20 @@ impl Lpa {
             }
             self.heap.pop();
             let u = top.vertex;
+            if u < n && cache.nodes[u] == UNKNOWN {
+                // First expansion: g(u) is still infinite, so no vertex's
+                // rhs came through u, and a colliding u just leaves.
+                self.nodes_checked += 1;
+                let free = checker
+                    .state_free(&ctx.rm.nodes[u])
+                    .map_err(|e| PrmError::Checker(Box::new(e)))?;
+                cache.nodes[u] = if free { VALID } else { INVALID };
+                if !free {
+                    self.s.set_rhs(u, f64::INFINITY);
+                    self.s.set_back(u, None);
+                    continue;
+                }
+            }
             let mut out = std::mem::take(&mut self.scratch);
             out.clear();
             ctx.for_each_out(u, |v, w, key| out.push((v, w, key)));
@@ -940,29 +940,6 @@ impl Lpa {
         vertices.reverse();
         edges.reverse();
         Ok(Some((vertices, edges, self.s.g(goal))))
-    }
-
-    /// After the node `node` was found in collision: it and the vertices
-    /// whose `rhs` came through it are updated. (After an edge `a -> b`,
-    /// updating `b` is enough.)
-    fn invalidated_node<S>(
-        &mut self,
-        ctx: &Ctx<'_, S>,
-        cache: &EdgeCache,
-        node: usize,
-    ) -> Result<(), PrmError> {
-        // A node the search never reached (g and rhs infinite) gives no
-        // successor its rhs (a back pointer needs a finite g) and is not
-        // queued: nothing depends on it. Most of a flooded region is such.
-        if self.s.g(node).is_infinite() && self.s.rhs(node).is_infinite() {
-            return Ok(());
-        }
-        let mut out = std::mem::take(&mut self.scratch);
-        out.clear();
-        ctx.for_each_out(node, |v, w, key| out.push((v, w, key)));
-        let r = self.update_through(ctx, cache, node, &out);
-        self.scratch = out;
-        r
     }
 
     /// Updates the successors (`out`, `u`'s out-edges) whose `rhs` came

@@ -519,3 +519,90 @@ fn build_parameters_are_bounded_with_clear_errors() {
     let err = build(317, 50_000, 0).expect_err("too large").to_string();
     assert!(err.contains("GB") && err.contains("available"), "{err}");
 }
+
+/// A checker that records every state it was asked about.
+struct Recording<'a> {
+    inner: &'a PolygonChecker,
+    states: std::cell::RefCell<Vec<ImageState>>,
+}
+
+impl kspace_types::EdgeChecker<Sample> for Recording<'_> {
+    type Error = <PolygonChecker as kspace_types::EdgeChecker<Sample>>::Error;
+
+    fn state_free(&self, state: &Sample) -> Result<bool, Self::Error> {
+        self.states.borrow_mut().push(state.image.clone());
+        self.inner.state_free(state)
+    }
+
+    fn edge_free(&self, from: &Sample, to: &Sample) -> Result<bool, Self::Error> {
+        self.inner.edge_free(from, to)
+    }
+}
+
+#[test]
+fn only_the_rim_of_a_colliding_region_is_checked() {
+    use kspace_types::EdgeChecker;
+    // A disc on the elbow's circle takes a wide band of shoulder angles
+    // out; the query must go round it or prove it cannot.
+    let rm = image_roadmap(grid_nodes(24), 10);
+    let nodes = rm.nodes();
+    let disc = circles(
+        &[[320.0 + 150.0 * 1.2f64.cos(), 400.0 - 150.0 * 1.2f64.sin()]],
+        40.0,
+        5.0,
+    );
+    let colliding: Vec<usize> = (0..nodes.len())
+        .filter(|&i| !disc.state_free(&nodes[i]).expect("checks"))
+        .collect();
+    let interior = colliding
+        .iter()
+        .filter(|&&i| rm.out_edges(i).all(|(j, _)| colliding.contains(&j)))
+        .count();
+    assert!(
+        interior > 50,
+        "the disc has an interior: {interior} of {}",
+        colliding.len()
+    );
+    let checker = Recording {
+        inner: &disc,
+        states: Default::default(),
+    };
+    for (s, g) in [(0, nodes.len() - 1), (5, nodes.len() - 20), (0, 23)] {
+        let mut cache = rm.edge_cache();
+        checker.states.borrow_mut().clear();
+        let r = rm.query(
+            &Endpoint::Node(s),
+            &Endpoint::Node(g),
+            &ImageMetric,
+            &checker,
+            &mut cache,
+        );
+        let eager = rm.query_eager(
+            &Endpoint::Node(s),
+            &Endpoint::Node(g),
+            &ImageMetric,
+            &disc,
+            &mut rm.edge_cache(),
+        );
+        assert_eq!(
+            r.as_ref().map(|p| p.cost).ok(),
+            eager.as_ref().map(|p| p.cost).ok()
+        );
+        // Every colliding node checked had a free neighbour that the search
+        // expanded (and so checked): the search never walks into the region.
+        let checked = checker.states.borrow();
+        let was_checked = |i: usize| checked.iter().any(|c| *c == nodes[i].image);
+        let mut rim = 0;
+        for &i in &colliding {
+            if was_checked(i) {
+                rim += 1;
+                assert!(
+                    rm.out_edges(i)
+                        .any(|(j, _)| !colliding.contains(&j) && was_checked(j)),
+                    "node {i} was checked inside the colliding region"
+                );
+            }
+        }
+        assert_eq!(cache.n_invalid_nodes(), rim);
+    }
+}
