@@ -66,6 +66,8 @@ pub struct EdgeCache {
     nodes: Vec<u8>,
     /// The search's per-vertex buffers, kept between queries.
     vertices: Vertices,
+    /// The reachability check's marks, kept between queries.
+    marks: Marks,
 }
 
 impl EdgeCache {
@@ -200,10 +202,39 @@ impl<'a, S> Ctx<'a, S> {
         edges_checked: usize,
         edges_invalidated: usize,
     ) -> PrmError {
-        let reason = match self.search(&mut Vertices::default(), cache, false) {
+        self.no_path_with(
+            &mut Vertices::default(),
+            cache,
+            edges_checked,
+            edges_invalidated,
+        )
+    }
+
+    /// [`Ctx::no_path`] searching in `s` (its values are reset first).
+    fn no_path_with(
+        &self,
+        s: &mut Vertices,
+        cache: &EdgeCache,
+        edges_checked: usize,
+        edges_invalidated: usize,
+    ) -> PrmError {
+        let n = self.n();
+        let ends = |v: usize, edges: Vec<usize>| if v < n { vec![v] } else { edges };
+        let direct = self.start_out.iter().any(|&(v, _)| v == self.goal);
+        let from = ends(self.start, self.start_out.iter().map(|&(v, _)| v).collect());
+        let to = ends(self.goal, self.goal_in.keys().copied().collect());
+        let known = if direct {
+            Some(true)
+        } else {
+            self.rm.components().reach(from, to)
+        };
+        let reason = match known
+            .map(Ok)
+            .unwrap_or_else(|| self.search(s, cache, false).map(|found| found.is_some()))
+        {
             Err(e) => return e,
-            Ok(None) => NoPathReason::Disconnected,
-            Ok(Some(_)) => NoPathReason::Blocked,
+            Ok(false) => NoPathReason::Disconnected,
+            Ok(true) => NoPathReason::Blocked,
         };
         PrmError::NoPath {
             reason,
@@ -324,6 +355,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             status: vec![UNKNOWN; self.graph.edge_count()],
             nodes: vec![UNKNOWN; self.nodes.len()],
             vertices: Vertices::default(),
+            marks: Marks::default(),
         }
     }
 
@@ -525,6 +557,106 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         })
     }
 
+    /// Whether the start and the goal may be joined through free nodes
+    /// and edges not known to collide: a walk from each end (its node, or
+    /// its state's neighbours; the goal's backwards), nodes checked as
+    /// they are reached, the end with the smaller frontier going next.
+    /// `true` when the two walks meet: the search follows. `false` when
+    /// one end's region runs out first: no path, proved at the cost of
+    /// about the smaller region, with neither a heap nor distances. (The search
+    /// alone would have had to exhaust the start's region, however large:
+    /// at 295,000 nodes this took the mean query without a path from 42 to
+    /// 16 ms, and cost those with one about half again.)
+    fn free_nodes_join<C: EdgeChecker<S>>(
+        &self,
+        ctx: &Ctx<'_, S>,
+        checker: &C,
+        cache: &mut EdgeCache,
+        nodes_checked: &mut usize,
+    ) -> Result<bool, PrmError> {
+        let n = ctx.n();
+        if ctx.start == ctx.goal || ctx.start_out.iter().any(|&(v, _)| v == ctx.goal) {
+            return Ok(true);
+        }
+        let mut free = |v: usize, cache: &mut EdgeCache| -> Result<bool, PrmError> {
+            if cache.nodes[v] == UNKNOWN {
+                *nodes_checked += 1;
+                let ok = checker
+                    .state_free(&self.nodes[v])
+                    .map_err(|e| PrmError::Checker(Box::new(e)))?;
+                cache.nodes[v] = if ok { VALID } else { INVALID };
+            }
+            Ok(cache.nodes[v] == VALID)
+        };
+        let mut marks = std::mem::take(&mut cache.marks);
+        let ends = marks.reset(n);
+        // Per end: its mark and the nodes reached and free whose edges are
+        // still to walk. A colliding node is
+        // never marked (its status says enough), so meeting on a mark is
+        // meeting on free nodes.
+        let mut sides = [(ends.0, Vec::new()), (ends.1, Vec::new())];
+        let mut goal_seeds: Vec<usize> = ctx.goal_in.keys().copied().collect();
+        goal_seeds.sort_unstable();
+        let seeds: [Vec<usize>; 2] = [
+            if ctx.start < n {
+                vec![ctx.start]
+            } else {
+                ctx.start_out.iter().map(|&(v, _)| v).collect()
+            },
+            if ctx.goal < n {
+                vec![ctx.goal]
+            } else {
+                goal_seeds
+            },
+        ];
+        let mut joined = None;
+        for (i, seeds) in seeds.into_iter().enumerate() {
+            for v in seeds {
+                let mark = marks.get(v);
+                if mark == sides[i].0 || !free(v, cache)? {
+                    continue;
+                }
+                if mark == sides[1 - i].0 {
+                    joined = Some(true);
+                }
+                marks.set(v, sides[i].0);
+                sides[i].1.push(v);
+            }
+        }
+        let adjacency = self.adjacency();
+        while joined.is_none() {
+            // The end with fewer nodes waiting is likelier to run out soon
+            // (this beat taking turns by nodes walked: 16 against 21 ms a
+            // query without a path at 295,000 nodes).
+            let i = usize::from(sides[1].1.len() < sides[0].1.len());
+            let (mine, theirs) = (sides[i].0, sides[1 - i].0);
+            let Some(u) = sides[i].1.pop() else {
+                joined = Some(false);
+                break;
+            };
+            let row = if i == 0 {
+                adjacency.out(u)
+            } else {
+                adjacency.inc(u)
+            };
+            for arc in row {
+                let v = arc.node as usize;
+                let mark = marks.get(v);
+                if mark == mine || cache.status[arc.edge as usize] == INVALID || !free(v, cache)? {
+                    continue;
+                }
+                if mark == theirs {
+                    joined = Some(true);
+                    break;
+                }
+                marks.set(v, mine);
+                sides[i].1.push(v);
+            }
+        }
+        cache.marks = marks;
+        Ok(joined == Some(true))
+    }
+
     fn finish(ctx: &Ctx<'_, S>, vertices: &[usize]) -> (Vec<PathStep>, Vec<S>) {
         let n = ctx.n();
         let steps = vertices
@@ -575,14 +707,24 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 cache.nodes[v] = VALID;
             }
         }
+        // Most queries without a path end here, at the cost of the
+        // smaller end's free region (`free_nodes_join`).
+        let mut nodes_checked = 0;
+        if !self.free_nodes_join(&ctx, checker, cache, &mut nodes_checked)? {
+            let mut s = std::mem::take(&mut cache.vertices);
+            let e = ctx.no_path_with(&mut s, cache, 0, 0);
+            cache.vertices = s;
+            return Err(e);
+        }
         let mut lpa = Lpa::new(&ctx, std::mem::take(&mut cache.vertices));
+        lpa.nodes_checked = nodes_checked;
         lpa.push(&ctx, ctx.start)?;
         let (mut checked, mut invalidated, mut searches) = (0, 0, 0);
         let mut changed: Vec<usize> = Vec::new();
         loop {
             searches += 1;
             let Some((vertices, edges, cost)) = lpa.solve(&ctx, cache, checker)? else {
-                let e = ctx.no_path(cache, checked, invalidated);
+                let e = ctx.no_path_with(&mut lpa.s, cache, checked, invalidated);
                 cache.vertices = lpa.s;
                 return Err(e);
             };
@@ -884,15 +1026,19 @@ impl Lpa {
             }
             self.heap.pop();
             let u = top.vertex;
-            if u < n && cache.nodes[u] == UNKNOWN {
-                // First expansion: g(u) is still infinite, so no vertex's
-                // rhs came through u, and a colliding u just leaves.
-                self.nodes_checked += 1;
-                let free = checker
-                    .state_free(&ctx.rm.nodes[u])
-                    .map_err(|e| PrmError::Checker(Box::new(e)))?;
-                cache.nodes[u] = if free { VALID } else { INVALID };
-                if !free {
+            if u < n && cache.nodes[u] != VALID {
+                // First expansion (an expanded node was checked): g(u) is
+                // still infinite, so no vertex's rhs came through u, and a
+                // colliding u just leaves. (The goal's walk may have found
+                // it colliding after it was queued.)
+                if cache.nodes[u] == UNKNOWN {
+                    self.nodes_checked += 1;
+                    let free = checker
+                        .state_free(&ctx.rm.nodes[u])
+                        .map_err(|e| PrmError::Checker(Box::new(e)))?;
+                    cache.nodes[u] = if free { VALID } else { INVALID };
+                }
+                if cache.nodes[u] == INVALID {
                     self.s.set_rhs(u, f64::INFINITY);
                     self.s.set_back(u, None);
                     continue;
@@ -963,27 +1109,32 @@ impl Lpa {
 
 /// LPA*'s per-vertex values, reset in O(1) between queries by a
 /// generation stamp, so a query costs what it touches, not the roadmap's
-/// size. Kept in the [`EdgeCache`] between queries.
+/// size. Kept in the [`EdgeCache`] between queries. Allocated zeroed (a
+/// stamp of 0 is never current), so a fresh cache's buffers cost only
+/// the pages a query touches.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Vertices {
     g: Vec<f64>,
     rhs: Vec<f64>,
-    /// The predecessor and edge that give `rhs`.
-    back: Vec<Option<(usize, EdgeKey)>>,
+    /// The predecessor that gives `rhs` plus one (0: none), high 32 bits,
+    /// and the roadmap edge from it, low 32 bits. An edge from the start
+    /// state or to the goal state is told by its ends.
+    back: Vec<u64>,
     h: Vec<f64>,
     stamp: Vec<u32>,
     generation: u32,
 }
 
 impl Vertices {
-    /// Forgets every value; sized for `n` vertices.
+    /// Forgets every value; sized for `n` vertices (the roadmap's nodes,
+    /// then the start and the goal state).
     fn reset(&mut self, n: usize) {
         if self.stamp.len() != n {
             *self = Self {
-                g: vec![f64::INFINITY; n],
-                rhs: vec![f64::INFINITY; n],
-                back: vec![None; n],
-                h: vec![f64::NAN; n],
+                g: vec![0.0; n],
+                rhs: vec![0.0; n],
+                back: vec![0; n],
+                h: vec![0.0; n],
                 stamp: vec![0; n],
                 generation: 0,
             };
@@ -1004,7 +1155,7 @@ impl Vertices {
             self.stamp[v] = self.generation;
             self.g[v] = f64::INFINITY;
             self.rhs[v] = f64::INFINITY;
-            self.back[v] = None;
+            self.back[v] = 0;
             self.h[v] = f64::NAN;
         }
     }
@@ -1026,7 +1177,20 @@ impl Vertices {
     }
 
     fn back(&self, v: usize) -> Option<(usize, EdgeKey)> {
-        if self.fresh(v) { self.back[v] } else { None }
+        let packed = if self.fresh(v) { self.back[v] } else { 0 };
+        let pred = (packed >> 32) as usize;
+        if pred == 0 {
+            return None;
+        }
+        let (p, n) = (pred - 1, self.stamp.len() - 2);
+        let key = if p == n {
+            EdgeKey::FromStart(v)
+        } else if v == n + 1 {
+            EdgeKey::ToGoal(p)
+        } else {
+            EdgeKey::Real(EdgeIndex::new((packed & 0xffff_ffff) as usize))
+        };
+        Some((p, key))
     }
 
     fn h(&self, v: usize) -> f64 {
@@ -1045,11 +1209,55 @@ impl Vertices {
 
     fn set_back(&mut self, v: usize, x: Option<(usize, EdgeKey)>) {
         self.touch(v);
-        self.back[v] = x;
+        self.back[v] = match x {
+            None => 0,
+            Some((p, key)) => {
+                let edge = match key {
+                    EdgeKey::Real(e) => e.index() as u64,
+                    EdgeKey::FromStart(_) | EdgeKey::ToGoal(_) => 0,
+                };
+                ((p as u64 + 1) << 32) | edge
+            }
+        };
     }
 
     fn set_h(&mut self, v: usize, x: f64) {
         self.touch(v);
         self.h[v] = x;
+    }
+}
+
+/// Which end's search reached each node, by generation stamp (two values
+/// a query), so a query costs what it touches, not the roadmap's size.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Marks {
+    mark: Vec<u32>,
+    generation: u32,
+}
+
+impl Marks {
+    /// Forgets every mark; sized for `n` nodes. Returns the start's and
+    /// the goal's mark.
+    fn reset(&mut self, n: usize) -> (u32, u32) {
+        if self.mark.len() != n {
+            *self = Self {
+                mark: vec![0; n],
+                generation: 0,
+            };
+        }
+        if self.generation >= u32::MAX - 2 {
+            self.mark.fill(0);
+            self.generation = 0;
+        }
+        self.generation += 2;
+        (self.generation - 1, self.generation)
+    }
+
+    fn get(&self, v: usize) -> u32 {
+        self.mark[v]
+    }
+
+    fn set(&mut self, v: usize, m: u32) {
+        self.mark[v] = m;
     }
 }

@@ -113,6 +113,79 @@ pub struct Roadmap<S> {
     /// by the first query when it is loaded), so loading, inspecting and
     /// saving do not pay for them.
     pub(crate) adjacency: std::sync::OnceLock<Adjacency>,
+    /// Weak components, built on first use (by the first query that
+    /// finds no path).
+    pub(crate) components: std::sync::OnceLock<Components>,
+}
+
+/// The roadmap's weakly connected components, and whether they decide
+/// reachability: when every edge's reverse is an edge too (always so for
+/// an undirected roadmap), a node reaches exactly the nodes of its
+/// component. Either way, nodes of different components never reach
+/// each other.
+#[derive(Debug, Clone)]
+pub(crate) struct Components {
+    label: Vec<u32>,
+    symmetric: bool,
+}
+
+impl Components {
+    fn of(adjacency: &Adjacency, n: usize, directed: bool) -> Self {
+        let mut parent: Vec<u32> = (0..n as u32).collect();
+        fn find(parent: &mut [u32], mut x: u32) -> u32 {
+            while parent[x as usize] != x {
+                let up = parent[parent[x as usize] as usize];
+                parent[x as usize] = up;
+                x = up;
+            }
+            x
+        }
+        for a in 0..n {
+            for arc in adjacency.out(a) {
+                let (ra, rb) = (find(&mut parent, a as u32), find(&mut parent, arc.node));
+                if ra != rb {
+                    parent[ra.max(rb) as usize] = ra.min(rb);
+                }
+            }
+        }
+        let label = (0..n as u32).map(|v| find(&mut parent, v)).collect();
+        // An undirected roadmap holds both directions of every edge by
+        // construction (its file lists each once); a directed one is
+        // symmetric when each node's out- and in-neighbours agree.
+        let symmetric = !directed || {
+            let (mut outs, mut ins) = (Vec::new(), Vec::new());
+            (0..n).all(|v| {
+                outs.clear();
+                ins.clear();
+                outs.extend(adjacency.out(v).iter().map(|a| a.node));
+                ins.extend(adjacency.inc(v).iter().map(|a| a.node));
+                outs.sort_unstable();
+                ins.sort_unstable();
+                outs == ins
+            })
+        };
+        Self { label, symmetric }
+    }
+
+    /// Whether some node of `from` reaches some node of `to`, when the
+    /// components can tell: `Some(false)` when none shares a component,
+    /// `Some(true)` when one does and the roadmap is symmetric.
+    pub(crate) fn reach(
+        &self,
+        from: impl IntoIterator<Item = usize>,
+        to: impl IntoIterator<Item = usize>,
+    ) -> Option<bool> {
+        let mut labels: Vec<u32> = from.into_iter().map(|v| self.label[v]).collect();
+        labels.sort_unstable();
+        let shared = to
+            .into_iter()
+            .any(|v| labels.binary_search(&self.label[v]).is_ok());
+        match (shared, self.symmetric) {
+            (false, _) => Some(false),
+            (true, true) => Some(true),
+            (true, false) => None,
+        }
+    }
 }
 
 /// One edge seen from one of its ends: the other end, the edge and its
@@ -357,6 +430,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         let mut rm = Self {
             nodes,
             adjacency: std::sync::OnceLock::new(),
+            components: std::sync::OnceLock::new(),
             graph,
             metric: metric.name().to_owned(),
             directed,
@@ -466,6 +540,11 @@ impl<S> Roadmap<S> {
         self.adjacency.get_or_init(|| Adjacency::of(&self.graph))
     }
 
+    pub(crate) fn components(&self) -> &Components {
+        self.components
+            .get_or_init(|| Components::of(self.adjacency(), self.nodes.len(), self.directed))
+    }
+
     pub(crate) fn reverse_edge(&self, e: EdgeIndex) -> Option<EdgeIndex> {
         // `b -> a` is among the in-edges of `a`: one short contiguous row
         // (a table of every edge's reverse took 0.8 s to build at 295,000
@@ -571,5 +650,36 @@ mod tests {
             reversed += usize::from(reverse.is_some());
         }
         assert!(reversed > 0, "the graph has two-way edges to test");
+    }
+
+    /// Components tell reachability both ways on a symmetric graph, only
+    /// "unreachable" on an asymmetric one.
+    #[test]
+    fn components_decide_reachability_only_when_symmetric() {
+        let graph = |edges: &[(u32, u32)]| {
+            let mut g = DiGraph::<(), f64, u32>::with_capacity(5, 0);
+            for _ in 0..5 {
+                g.add_node(());
+            }
+            for &(a, b) in edges {
+                g.add_edge(NodeIndex::new(a as usize), NodeIndex::new(b as usize), 1.0);
+            }
+            g
+        };
+        // 0 - 1 - 2 and 3 - 4, every edge both ways.
+        let both = graph(&[(0, 1), (1, 0), (1, 2), (2, 1), (3, 4), (4, 3)]);
+        for directed in [false, true] {
+            let c = Components::of(&Adjacency::of(&both), 5, directed);
+            assert_eq!(c.reach([0], [2]), Some(true));
+            assert_eq!(c.reach([2], [0]), Some(true));
+            assert_eq!(c.reach([0, 1], [4]), Some(false));
+            assert_eq!(c.reach([0, 3], [4]), Some(true));
+        }
+        // 0 -> 1 -> 2 only: 2 does not reach 0, though they share a component.
+        let one_way = graph(&[(0, 1), (1, 2), (3, 4), (4, 3)]);
+        let c = Components::of(&Adjacency::of(&one_way), 5, true);
+        assert_eq!(c.reach([2], [0]), None);
+        assert_eq!(c.reach([0], [3]), Some(false));
+        assert_eq!(c.reach([3], [4]), None, "asymmetric somewhere: no shortcut");
     }
 }

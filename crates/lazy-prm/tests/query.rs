@@ -606,3 +606,89 @@ fn only_the_rim_of_a_colliding_region_is_checked() {
         assert_eq!(cache.n_invalid_nodes(), rim);
     }
 }
+
+/// Nodes in collision by their joint angles: a thick ring of grid cells
+/// round one cell, leaving a free pocket inside it.
+struct Ring {
+    centre: [f64; 2],
+    step: [f64; 2],
+    checks: std::cell::Cell<usize>,
+}
+
+impl Ring {
+    /// The cell distance (Chebyshev) of `s` from the centre.
+    fn cells(&self, s: &Sample) -> f64 {
+        let q = s.joints_rad.as_ref().expect("grid nodes have joints");
+        let q = q.as_slice();
+        ((q[0] - self.centre[0]) / self.step[0])
+            .abs()
+            .max(((q[1] - self.centre[1]) / self.step[1]).abs())
+    }
+}
+
+impl kspace_types::EdgeChecker<Sample> for Ring {
+    type Error = std::convert::Infallible;
+
+    fn state_free(&self, s: &Sample) -> Result<bool, Self::Error> {
+        self.checks.set(self.checks.get() + 1);
+        let d = self.cells(s).round();
+        Ok(!(2.0..=5.0).contains(&d))
+    }
+
+    fn edge_free(&self, a: &Sample, b: &Sample) -> Result<bool, Self::Error> {
+        let free = |s: &Sample| !(2.0..=5.0).contains(&self.cells(s).round());
+        Ok(free(a) && free(b))
+    }
+}
+
+#[test]
+fn a_goal_walled_in_is_proved_blocked_from_its_own_side() {
+    let n = 24;
+    let rm = image_roadmap(grid_nodes(n), 10);
+    let (i, j) = (17, 12);
+    let q = |i: usize, j: usize| {
+        [
+            0.2 + 2.7 * i as f64 / (n - 1) as f64,
+            -1.5 + 3.0 * j as f64 / (n - 1) as f64,
+        ]
+    };
+    let ring = Ring {
+        centre: q(i, j),
+        step: [2.7 / (n - 1) as f64, 3.0 / (n - 1) as f64],
+        checks: Default::default(),
+    };
+    let free_nodes = rm
+        .nodes()
+        .iter()
+        .filter(|s| kspace_types::EdgeChecker::state_free(&ring, s).expect("checks"))
+        .count();
+    ring.checks.set(0);
+    for goal in [Endpoint::Node(i * n + j), Endpoint::State(arm(q(i, j)))] {
+        let err = rm
+            .query(
+                &Endpoint::Node(0),
+                &goal,
+                &ImageMetric,
+                &ring,
+                &mut rm.edge_cache(),
+            )
+            .expect_err("walled in");
+        assert!(
+            matches!(
+                err,
+                PrmError::NoPath {
+                    reason: NoPathReason::Blocked,
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        // The pocket is 9 nodes and its wall's inner rim 16; the start's
+        // side holds hundreds.
+        let checks = ring.checks.replace(0);
+        assert!(
+            checks < 100,
+            "{checks} node checks of {free_nodes} free nodes: the start's side was walked"
+        );
+    }
+}
