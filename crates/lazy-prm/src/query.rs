@@ -1109,80 +1109,86 @@ impl Lpa {
 
 /// LPA*'s per-vertex values, reset in O(1) between queries by a
 /// generation stamp, so a query costs what it touches, not the roadmap's
-/// size. Kept in the [`EdgeCache`] between queries. Allocated zeroed (a
-/// stamp of 0 is never current), so a fresh cache's buffers cost only
-/// the pages a query touches.
+/// size. Kept in the [`EdgeCache`] between queries.
+///
+/// A vertex's values lie together (one cache line where five arrays
+/// took five), as raw words: `g`, `rhs` and `h` as f64 bits, then the
+/// back pointer (the predecessor that gives `rhs` plus one, 0: none, in
+/// the high 32 bits, and the roadmap edge from it in the low 32; an edge
+/// from the start state or to the goal state is told by its ends), then
+/// the stamp. Allocated zeroed (a stamp of 0 is never current), so a
+/// fresh cache's buffers cost only the pages a query touches.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Vertices {
-    g: Vec<f64>,
-    rhs: Vec<f64>,
-    /// The predecessor that gives `rhs` plus one (0: none), high 32 bits,
-    /// and the roadmap edge from it, low 32 bits. An edge from the start
-    /// state or to the goal state is told by its ends.
-    back: Vec<u64>,
-    h: Vec<f64>,
-    stamp: Vec<u32>,
-    generation: u32,
+    slots: Vec<[u64; 5]>,
+    generation: u64,
 }
+
+const G: usize = 0;
+const RHS: usize = 1;
+const H: usize = 2;
+const BACK: usize = 3;
+const STAMP: usize = 4;
 
 impl Vertices {
     /// Forgets every value; sized for `n` vertices (the roadmap's nodes,
     /// then the start and the goal state).
     fn reset(&mut self, n: usize) {
-        if self.stamp.len() != n {
+        if self.slots.len() != n {
             *self = Self {
-                g: vec![0.0; n],
-                rhs: vec![0.0; n],
-                back: vec![0; n],
-                h: vec![0.0; n],
-                stamp: vec![0; n],
+                slots: vec![[0; 5]; n],
                 generation: 0,
             };
         }
-        self.generation = self.generation.wrapping_add(1);
-        if self.generation == 0 {
-            self.stamp.fill(0);
-            self.generation = 1;
-        }
+        self.generation += 1;
     }
 
     fn fresh(&self, v: usize) -> bool {
-        self.stamp[v] == self.generation
+        self.slots[v][STAMP] == self.generation
     }
 
     fn touch(&mut self, v: usize) {
-        if !self.fresh(v) {
-            self.stamp[v] = self.generation;
-            self.g[v] = f64::INFINITY;
-            self.rhs[v] = f64::INFINITY;
-            self.back[v] = 0;
-            self.h[v] = f64::NAN;
+        let generation = self.generation;
+        let slot = &mut self.slots[v];
+        if slot[STAMP] != generation {
+            *slot = [
+                f64::INFINITY.to_bits(),
+                f64::INFINITY.to_bits(),
+                f64::NAN.to_bits(),
+                0,
+                generation,
+            ];
+        }
+    }
+
+    fn value(&self, v: usize, field: usize, unset: f64) -> f64 {
+        let slot = &self.slots[v];
+        if slot[STAMP] == self.generation {
+            f64::from_bits(slot[field])
+        } else {
+            unset
         }
     }
 
     fn g(&self, v: usize) -> f64 {
-        if self.fresh(v) {
-            self.g[v]
-        } else {
-            f64::INFINITY
-        }
+        self.value(v, G, f64::INFINITY)
     }
 
     fn rhs(&self, v: usize) -> f64 {
-        if self.fresh(v) {
-            self.rhs[v]
-        } else {
-            f64::INFINITY
-        }
+        self.value(v, RHS, f64::INFINITY)
     }
 
     fn back(&self, v: usize) -> Option<(usize, EdgeKey)> {
-        let packed = if self.fresh(v) { self.back[v] } else { 0 };
+        let packed = if self.fresh(v) {
+            self.slots[v][BACK]
+        } else {
+            0
+        };
         let pred = (packed >> 32) as usize;
         if pred == 0 {
             return None;
         }
-        let (p, n) = (pred - 1, self.stamp.len() - 2);
+        let (p, n) = (pred - 1, self.slots.len() - 2);
         let key = if p == n {
             EdgeKey::FromStart(v)
         } else if v == n + 1 {
@@ -1194,22 +1200,22 @@ impl Vertices {
     }
 
     fn h(&self, v: usize) -> f64 {
-        if self.fresh(v) { self.h[v] } else { f64::NAN }
+        self.value(v, H, f64::NAN)
     }
 
     fn set_g(&mut self, v: usize, x: f64) {
         self.touch(v);
-        self.g[v] = x;
+        self.slots[v][G] = x.to_bits();
     }
 
     fn set_rhs(&mut self, v: usize, x: f64) {
         self.touch(v);
-        self.rhs[v] = x;
+        self.slots[v][RHS] = x.to_bits();
     }
 
     fn set_back(&mut self, v: usize, x: Option<(usize, EdgeKey)>) {
         self.touch(v);
-        self.back[v] = match x {
+        self.slots[v][BACK] = match x {
             None => 0,
             Some((p, key)) => {
                 let edge = match key {
@@ -1223,7 +1229,7 @@ impl Vertices {
 
     fn set_h(&mut self, v: usize, x: f64) {
         self.touch(v);
-        self.h[v] = x;
+        self.slots[v][H] = x.to_bits();
     }
 }
 
