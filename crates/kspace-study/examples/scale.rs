@@ -5,8 +5,13 @@
 //! Prints times and the process's peak memory, so run one size a process:
 //!
 //! ```text
-//! cargo run --release -p kspace-study --example scale -- FACTOR [--keypoints K] [--learned] [--hnsw] [--no-image-queries] [--csv docs/data/scale.csv]
+//! cargo run --release -p kspace-study --example scale -- FACTOR [--keypoints K] [--learned] [--hnsw] [--no-image-queries] [--thin-px R] [--csv docs/data/scale.csv]
 //! ```
+//!
+//! `--thin-px R` also builds the image roadmap over the nodes thinned to
+//! no two closer than `R` px ([`metric_image::thin`]) and runs the same
+//! state-endpoint queries on it: their times, and their path lengths
+//! against the full roadmap's.
 //!
 //! `--learned` reads `data/model.pt` (9 keypoints only). `--csv` writes
 //! the image roadmap's row (node count, build seconds, mean node-endpoint
@@ -30,7 +35,7 @@ fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let factor: usize = args
         .first()
-        .context("usage: scale FACTOR [--keypoints K] [--learned] [--hnsw] [--no-image-queries] [--csv FILE]")?
+        .context("usage: scale FACTOR [--keypoints K] [--learned] [--hnsw] [--no-image-queries] [--thin-px R] [--csv FILE]")?
         .parse()
         .context("FACTOR must be a whole number")?;
     if !(1..=200).contains(&factor) {
@@ -49,6 +54,16 @@ fn main() -> Result<()> {
     let learned = args.iter().any(|a| a == "--learned");
     let hnsw = args.iter().any(|a| a == "--hnsw");
     let image_queries = !args.iter().any(|a| a == "--no-image-queries");
+    let thin_px: Option<f64> = args
+        .iter()
+        .position(|a| a == "--thin-px")
+        .map(|i| -> Result<f64> {
+            args.get(i + 1)
+                .context("--thin-px needs a distance in pixels")?
+                .parse()
+                .context("--thin-px must be a number")
+        })
+        .transpose()?;
     let csv: Option<PathBuf> = args
         .iter()
         .position(|a| a == "--csv")
@@ -58,9 +73,9 @@ fn main() -> Result<()> {
                 .map(PathBuf::from)
         })
         .transpose()?;
-    if csv.is_some() && (keypoints.is_some() || !image_queries || hnsw) {
+    if csv.is_some() && (keypoints.is_some() || !image_queries || hnsw || thin_px.is_some()) {
         bail!(
-            "--csv records the default image roadmap (nine keypoints, exact k-nearest, queries run): drop --keypoints, --hnsw and --no-image-queries"
+            "--csv records the default image roadmap (nine keypoints, exact k-nearest, queries run): drop --keypoints, --hnsw, --thin-px and --no-image-queries"
         );
     }
     if let Some(csv) = &csv {
@@ -126,7 +141,47 @@ fn main() -> Result<()> {
     drop(back);
 
     if image_queries {
-        let (found_ms, blocked_ms) = report_queries("image", &rm, &ImageMetric, &nodes)?;
+        let (found_ms, blocked_ms, full_costs) =
+            report_queries("image", &rm, &ImageMetric, &nodes, true)?;
+        if let Some(min_px) = thin_px {
+            let kept = metric_image::thin(&nodes, min_px)?;
+            let thinned: Vec<Sample> = kept.iter().map(|&i| nodes[i].clone()).collect();
+            let t = Instant::now();
+            let small = Roadmap::build(thinned, &ImageMetric, knn, BuildConfig::default())?;
+            println!(
+                "thinned to {} nodes (none closer than {min_px} px) in {:.2} s of thinning and building",
+                small.n_nodes(),
+                t.elapsed().as_secs_f64()
+            );
+            // The same scenes and state endpoints as above (drawn from
+            // the full node set).
+            let (_, _, costs) =
+                report_queries("thinned image", &small, &ImageMetric, &nodes, false)?;
+            let both: Vec<f64> = full_costs
+                .iter()
+                .zip(&costs)
+                .filter_map(|(a, b)| Some(b.as_ref()? / a.as_ref()?))
+                .collect();
+            let lost = full_costs
+                .iter()
+                .zip(&costs)
+                .filter(|(a, b)| a.is_some() && b.is_none())
+                .count();
+            let mut sorted = both.clone();
+            sorted.sort_by(f64::total_cmp);
+            println!(
+                "thinned paths against the full roadmap's: {} found by both, length ratio mean {:.3}, median {:.3}, worst {:.3}; {lost} found only by the full roadmap, {} only by the thinned",
+                both.len(),
+                both.iter().sum::<f64>() / both.len().max(1) as f64,
+                sorted.get(sorted.len() / 2).copied().unwrap_or(f64::NAN),
+                sorted.last().copied().unwrap_or(f64::NAN),
+                full_costs
+                    .iter()
+                    .zip(&costs)
+                    .filter(|(a, b)| a.is_none() && b.is_some())
+                    .count(),
+            );
+        }
         if let Some(csv) = &csv {
             write_row(csv, nodes.len(), build, found_ms, blocked_ms)?;
             println!(
@@ -156,7 +211,7 @@ fn main() -> Result<()> {
             t.elapsed().as_secs_f64()
         );
         rm.set_insertion_candidates(Some(512));
-        report_queries("learned", &rm, &metric, &nodes)?;
+        report_queries("learned", &rm, &metric, &nodes, true)?;
     }
     println!("peak memory {:.2} GB", peak_rss_gb());
     Ok(())
@@ -254,15 +309,25 @@ fn write_row(
 /// 100 queries between random free nodes in 10 cluttered scenes (4
 /// obstacles on the links of random poses), node and state endpoints.
 /// Returns the node-endpoint means with a path and proving none, ms.
+/// 100 queries in 10 cluttered scenes drawn from `nodes`, with node
+/// endpoints (when `node_endpoints`: `nodes` must then be `rm`'s) and
+/// with state endpoints. Returns the node-endpoint means (ms, with a path
+/// and proving none) and each state-endpoint query's path cost.
 fn report_queries(
     name: &str,
     rm: &Roadmap<Sample>,
     metric: &dyn Metric<Sample>,
     nodes: &[Sample],
-) -> Result<(f64, f64)> {
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    node_endpoints: bool,
+) -> Result<(f64, f64, Vec<Option<f64>>)> {
     let mut node_means = (f64::NAN, f64::NAN);
+    let mut costs = Vec::new();
     for states in [false, true] {
+        // The same scenes and endpoints for both kinds of endpoint.
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        if !states && !node_endpoints {
+            continue;
+        }
         let mut secs = Vec::new();
         let (mut failed, mut failed_ms) = (0, 0.0);
         let mut scenes = 0;
@@ -320,6 +385,9 @@ fn report_queries(
                 let r = rm.query(&a, &b, metric, &checker, &mut cache);
                 let ms = t.elapsed().as_secs_f64() * 1e3;
                 secs.push(ms);
+                if states {
+                    costs.push(r.as_ref().ok().map(|p| p.cost));
+                }
                 if r.is_err() {
                     failed += 1;
                     failed_ms += ms;
@@ -341,7 +409,7 @@ fn report_queries(
             blocked_ms,
         );
     }
-    Ok(node_means)
+    Ok((node_means.0, node_means.1, costs))
 }
 
 /// The process's peak resident memory, GB (Linux; 0 elsewhere).

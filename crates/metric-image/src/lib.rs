@@ -8,13 +8,17 @@
 //!   [`JointExactKnn`]: the same answer on flat arrays with projection
 //!   pruning (fast); [`HnswKnn`]: approximate,
 //!   through `hnsw_rs`, with exact distances on the edges it returns.
+//! * [`thin`]: a spread-out subset of a dense set of states (no two
+//!   closer than a distance), for roadmaps over large collections.
 //! * [`Tracker`], [`TrackedCamera`]: keypoint tracking with outlier
 //!   rejection and occluded keypoints filled from the dataset's states.
 
 mod knn;
+mod thin;
 pub mod track;
 
 pub use knn::{ExactKnn, HnswKnn, ImageExactKnn, JointExactKnn, exact_knn_flat};
+pub use thin::thin;
 pub use track::{TrackQuality, TrackedCamera, Tracker, TrackerConfig, TrackerError};
 
 use kspace_types::{AsImageState, HasJoints, Metric, MetricError};
@@ -45,6 +49,9 @@ pub enum ImageMetricError {
     /// HNSW parameters out of the range `hnsw_rs` accepts.
     #[error("invalid HNSW parameters: {0}")]
     InvalidHnsw(String),
+    /// A thinning distance that is not a positive number.
+    #[error("{0}")]
+    InvalidThinning(String),
 }
 
 /// The image-space metric: `||K1 - K2||_2` over all keypoint coordinates,

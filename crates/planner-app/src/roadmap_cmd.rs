@@ -90,6 +90,11 @@ pub struct BuildArgs {
     /// Fast learned k-nearest: candidates per node from image space.
     #[arg(long, default_value_t = 16, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=1000))]
     pub image_candidates: usize,
+    /// Thin the dataset's nodes first: keep a node only when no node kept
+    /// before it lies closer than this many pixels (image space). For
+    /// large collections, whose queries slow down with their density.
+    #[arg(long)]
+    pub thin_px: Option<f64>,
     /// The roadmap file to write.
     #[arg(long)]
     pub out: PathBuf,
@@ -137,7 +142,16 @@ pub fn build(a: &BuildArgs) -> Result<(Roadmap<Sample>, f64)> {
 /// unused); the time excludes loading.
 pub fn build_from(ds: &Dataset, a: &BuildArgs) -> Result<(Roadmap<Sample>, f64)> {
     let (metric, model, k, knn) = (a.metric, a.model.as_deref(), a.k, a.knn);
-    let nodes = ds.node_samples();
+    let mut nodes = ds.node_samples();
+    if let Some(min_px) = a.thin_px {
+        let kept = metric_image::thin(&nodes, min_px)?;
+        eprintln!(
+            "thinned {} nodes to {} (none closer than {min_px} px)",
+            nodes.len(),
+            kept.len()
+        );
+        nodes = kept.into_iter().map(|i| nodes[i].clone()).collect();
+    }
     if metric == MetricKind::Joint && nodes.iter().any(|n| n.joints_rad.is_none()) {
         bail!("the joint metric needs recorded joint angles, and this dataset has none");
     }
@@ -169,7 +183,7 @@ pub fn build_from(ds: &Dataset, a: &BuildArgs) -> Result<(Roadmap<Sample>, f64)>
             learned = LearnedMetric::load(model, ds.meta().n_keypoints)?;
             info.model_checksum = Some(learned.checksum());
             if knn == KnnKind::Exact {
-                let n = ds.node_frames().len();
+                let n = nodes.len();
                 eprintln!(
                     "exact learned k-nearest: {} ordered pairs through the network (about 25 s at 2,950 nodes on 2 cores; --knn screened gives the same in about 15 s)",
                     n * n

@@ -342,6 +342,51 @@ fn bad_input_is_a_clear_error() {
         "--out",
         &d("rm.kspr"),
     ]);
+    // A thinned roadmap keeps fewer nodes; a distance that is no distance
+    // is refused.
+    let nodes = |info: &str| -> usize {
+        info.split(" nodes")
+            .next()
+            .and_then(|s| s.rsplit(' ').next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("a node count in {info}"))
+    };
+    let build_thinned = |px: &str| {
+        let thin = format!("--thin-px={px}");
+        app(&[
+            "roadmap",
+            "build",
+            "--dataset",
+            &d("ds"),
+            "--metric",
+            "image",
+            "--k",
+            "8",
+            &thin,
+            "--out",
+            &d("thin.kspr"),
+        ])
+    };
+    let out = build_thinned("20");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("thinned"));
+    let (all, thinned) = (
+        nodes(&ok(&["roadmap", "info", &d("rm.kspr")])),
+        nodes(&ok(&["roadmap", "info", &d("thin.kspr")])),
+    );
+    assert!(thinned < all && thinned > 8, "{thinned} of {all}");
+    for bad in ["0", "-3", "NaN"] {
+        let out = build_thinned(bad);
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && e.contains("positive"),
+            "{bad}: {e}"
+        );
+    }
     // A reader that goes away (`dataset info D | head -1`) ends the
     // command quietly, status 0, not with a panic.
     let mut child = Command::new(env!("CARGO_BIN_EXE_planner-app"))
