@@ -591,9 +591,8 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         let mut marks = std::mem::take(&mut cache.marks);
         let ends = marks.reset(n);
         // Per end: its mark and the nodes reached and free whose edges are
-        // still to walk. A colliding node is
-        // never marked (its status says enough), so meeting on a mark is
-        // meeting on free nodes.
+        // still to walk. A colliding node is never marked (its status
+        // says enough), so meeting on a mark is meeting on free nodes.
         let mut sides = [(ends.0, Vec::new()), (ends.1, Vec::new())];
         let mut goal_seeds: Vec<usize> = ctx.goal_in.keys().copied().collect();
         goal_seeds.sort_unstable();
