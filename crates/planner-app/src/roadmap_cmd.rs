@@ -111,6 +111,9 @@ pub fn run(cmd: RoadmapCommand) -> Result<()> {
             rm.save(&a.out)?;
             print_info(&rm);
             println!("built in {secs:.3} s; wrote {}", a.out.display());
+            if a.thin_px.is_none() {
+                dense_hint(&rm);
+            }
             Ok(())
         }
         RoadmapCommand::Info { roadmap } => {
@@ -215,6 +218,27 @@ pub fn build_from(ds: &Dataset, a: &BuildArgs) -> Result<(Roadmap<Sample>, f64)>
     let secs = t.elapsed().as_secs_f64();
     rm.set_info(info);
     Ok((rm, secs))
+}
+
+/// The thinning distance of the dense-roadmap hint, pixels: the 295,000-
+/// node collection thinned to 15 px planned 25x faster and found more and
+/// shorter paths (`docs/benchmarks.md`, scale).
+const HINT_THIN_PX: f64 = 15.0;
+
+/// Says so when most nodes lie within a few pixels of others: the k
+/// nearest of such a roadmap are all close by, so its paths wind, its free
+/// space falls into islands and its queries are slow.
+fn dense_hint(rm: &Roadmap<Sample>) {
+    let Ok(kept) = metric_image::thin(rm.nodes(), HINT_THIN_PX) else {
+        return;
+    };
+    if kept.len() * 2 < rm.n_nodes() {
+        eprintln!(
+            "note: these nodes lie densely (thinned to {HINT_THIN_PX} px they would be {} of {}); a dense roadmap's paths wind and its queries are slower (docs/benchmarks.md, scale): --thin-px {HINT_THIN_PX} builds a thinned one",
+            kept.len(),
+            rm.n_nodes()
+        );
+    }
 }
 
 fn print_info(rm: &Roadmap<Sample>) {

@@ -387,6 +387,36 @@ fn bad_input_is_a_clear_error() {
             "{bad}: {e}"
         );
     }
+    // Every frame a node: the build says the nodes lie densely (the
+    // default dataset's do not).
+    ok(&[
+        "dataset",
+        "collect",
+        "--small",
+        "--frames",
+        "800",
+        "--subsample",
+        "1",
+        "--out",
+        &d("dense"),
+    ]);
+    for (ds, dense) in [("ds", false), ("dense", true)] {
+        let out = app(&[
+            "roadmap",
+            "build",
+            "--dataset",
+            &d(ds),
+            "--metric",
+            "image",
+            "--k",
+            "8",
+            "--out",
+            &d("hint.kspr"),
+        ]);
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{e}");
+        assert_eq!(e.contains("--thin-px 15"), dense, "{ds}: {e}");
+    }
     // A reader that goes away (`dataset info D | head -1`) ends the
     // command quietly, status 0, not with a panic.
     let mut child = Command::new(env!("CARGO_BIN_EXE_planner-app"))
