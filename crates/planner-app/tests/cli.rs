@@ -330,18 +330,30 @@ fn bad_input_is_a_clear_error() {
         "--out",
         &d("ds"),
     ]);
-    ok(&[
-        "roadmap",
-        "build",
-        "--dataset",
-        &d("ds"),
-        "--metric",
-        "image",
-        "--k",
-        "8",
-        "--out",
-        &d("rm.kspr"),
-    ]);
+    // An image roadmap of `ds`, k = 8, with `extra` flags, into `out`.
+    let build = |ds: &str, extra: &[&str], out: &str| {
+        let (ds, out) = (d(ds), d(out));
+        let mut args = vec![
+            "roadmap",
+            "build",
+            "--dataset",
+            &ds,
+            "--metric",
+            "image",
+            "--k",
+            "8",
+            "--out",
+            &out,
+        ];
+        args.extend_from_slice(extra);
+        app(&args)
+    };
+    let out = build("ds", &[], "rm.kspr");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // A thinned roadmap keeps fewer nodes; a distance that is no distance
     // is refused.
     let nodes = |info: &str| -> usize {
@@ -351,22 +363,7 @@ fn bad_input_is_a_clear_error() {
             .and_then(|n| n.parse().ok())
             .unwrap_or_else(|| panic!("a node count in {info}"))
     };
-    let build_thinned = |px: &str| {
-        let thin = format!("--thin-px={px}");
-        app(&[
-            "roadmap",
-            "build",
-            "--dataset",
-            &d("ds"),
-            "--metric",
-            "image",
-            "--k",
-            "8",
-            &thin,
-            "--out",
-            &d("thin.kspr"),
-        ])
-    };
+    let build_thinned = |px: &str| build("ds", &[&format!("--thin-px={px}")], "thin.kspr");
     let out = build_thinned("20");
     assert!(
         out.status.success(),
@@ -401,18 +398,7 @@ fn bad_input_is_a_clear_error() {
         &d("dense"),
     ]);
     for (ds, dense) in [("ds", false), ("dense", true)] {
-        let out = app(&[
-            "roadmap",
-            "build",
-            "--dataset",
-            &d(ds),
-            "--metric",
-            "image",
-            "--k",
-            "8",
-            "--out",
-            &d("hint.kspr"),
-        ]);
+        let out = build(ds, &[], "hint.kspr");
         let e = String::from_utf8_lossy(&out.stderr);
         assert!(out.status.success(), "{e}");
         assert_eq!(e.contains("--thin-px 15"), dense, "{ds}: {e}");
