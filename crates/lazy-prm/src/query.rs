@@ -85,6 +85,25 @@ impl EdgeCache {
     pub fn n_invalid_nodes(&self) -> usize {
         self.nodes.iter().filter(|&&s| s == INVALID).count()
     }
+
+    /// Whether node `v`, at `state`, is free: asked of `checker` once a
+    /// scene, and counted in `checks` when it is.
+    fn node_free<S, C: EdgeChecker<S>>(
+        &mut self,
+        v: usize,
+        state: &S,
+        checker: &C,
+        checks: &mut usize,
+    ) -> Result<bool, PrmError> {
+        if self.nodes[v] == UNKNOWN {
+            *checks += 1;
+            let free = checker
+                .state_free(state)
+                .map_err(|e| PrmError::Checker(Box::new(e)))?;
+            self.nodes[v] = if free { VALID } else { INVALID };
+        }
+        Ok(self.nodes[v] == VALID)
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -165,6 +184,34 @@ impl<'a, S> Ctx<'a, S> {
         }
     }
 
+    /// Whether the start and the goal are one vertex or joined by an edge
+    /// of their own (from a start state straight to a goal state).
+    fn ends_joined(&self) -> bool {
+        self.start == self.goal || self.start_out.iter().any(|&(v, _)| v == self.goal)
+    }
+
+    /// The roadmap nodes a path leaves the start by: its node, or its
+    /// state's neighbours.
+    fn start_nodes(&self) -> Vec<usize> {
+        if self.start < self.n() {
+            vec![self.start]
+        } else {
+            self.start_out.iter().map(|&(v, _)| v).collect()
+        }
+    }
+
+    /// The roadmap nodes a path reaches the goal by: its node, or its
+    /// state's neighbours, in node order.
+    fn goal_nodes(&self) -> Vec<usize> {
+        if self.goal < self.n() {
+            vec![self.goal]
+        } else {
+            let mut nodes: Vec<usize> = self.goal_in.keys().copied().collect();
+            nodes.sort_unstable();
+            nodes
+        }
+    }
+
     fn status(&self, cache: &EdgeCache, key: EdgeKey) -> u8 {
         match key {
             EdgeKey::Real(e) => cache.status[e.index()],
@@ -218,15 +265,12 @@ impl<'a, S> Ctx<'a, S> {
         edges_checked: usize,
         edges_invalidated: usize,
     ) -> PrmError {
-        let n = self.n();
-        let ends = |v: usize, edges: Vec<usize>| if v < n { vec![v] } else { edges };
-        let direct = self.start_out.iter().any(|&(v, _)| v == self.goal);
-        let from = ends(self.start, self.start_out.iter().map(|&(v, _)| v).collect());
-        let to = ends(self.goal, self.goal_in.keys().copied().collect());
-        let known = if direct {
+        let known = if self.ends_joined() {
             Some(true)
         } else {
-            self.rm.components().reach(from, to)
+            self.rm
+                .components()
+                .reach(self.start_nodes(), self.goal_nodes())
         };
         let reason = match known
             .map(Ok)
@@ -574,42 +618,23 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         cache: &mut EdgeCache,
         nodes_checked: &mut usize,
     ) -> Result<bool, PrmError> {
-        let n = ctx.n();
-        if ctx.start == ctx.goal || ctx.start_out.iter().any(|&(v, _)| v == ctx.goal) {
+        if ctx.ends_joined() {
             return Ok(true);
         }
-        let mut free = |v: usize, cache: &mut EdgeCache| -> Result<bool, PrmError> {
-            if cache.nodes[v] == UNKNOWN {
-                *nodes_checked += 1;
-                let ok = checker
-                    .state_free(&self.nodes[v])
-                    .map_err(|e| PrmError::Checker(Box::new(e)))?;
-                cache.nodes[v] = if ok { VALID } else { INVALID };
-            }
-            Ok(cache.nodes[v] == VALID)
+        let mut free = |v: usize, cache: &mut EdgeCache| {
+            cache.node_free(v, &self.nodes[v], checker, nodes_checked)
         };
         let mut marks = std::mem::take(&mut cache.marks);
-        let ends = marks.reset(n);
+        let ends = marks.reset(ctx.n());
         // Per end: its mark and the nodes reached and free whose edges are
         // still to walk. A colliding node is never marked (its status
         // says enough), so meeting on a mark is meeting on free nodes.
         let mut sides = [(ends.0, Vec::new()), (ends.1, Vec::new())];
-        let mut goal_seeds: Vec<usize> = ctx.goal_in.keys().copied().collect();
-        goal_seeds.sort_unstable();
-        let seeds: [Vec<usize>; 2] = [
-            if ctx.start < n {
-                vec![ctx.start]
-            } else {
-                ctx.start_out.iter().map(|&(v, _)| v).collect()
-            },
-            if ctx.goal < n {
-                vec![ctx.goal]
-            } else {
-                goal_seeds
-            },
-        ];
         let mut joined = None;
-        for (i, seeds) in seeds.into_iter().enumerate() {
+        for (i, seeds) in [ctx.start_nodes(), ctx.goal_nodes()]
+            .into_iter()
+            .enumerate()
+        {
             for v in seeds {
                 let mark = marks.get(v);
                 if mark == sides[i].0 || !free(v, cache)? {
@@ -1025,23 +1050,13 @@ impl Lpa {
             }
             self.heap.pop();
             let u = top.vertex;
-            if u < n && cache.nodes[u] != VALID {
-                // First expansion (an expanded node was checked): g(u) is
-                // still infinite, so no vertex's rhs came through u, and a
-                // colliding u just leaves. (The goal's walk may have found
-                // it colliding after it was queued.)
-                if cache.nodes[u] == UNKNOWN {
-                    self.nodes_checked += 1;
-                    let free = checker
-                        .state_free(&ctx.rm.nodes[u])
-                        .map_err(|e| PrmError::Checker(Box::new(e)))?;
-                    cache.nodes[u] = if free { VALID } else { INVALID };
-                }
-                if cache.nodes[u] == INVALID {
-                    self.s.set_rhs(u, f64::INFINITY);
-                    self.s.set_back(u, None);
-                    continue;
-                }
+            // A node is checked when first expanded (an expanded node was
+            // checked): g(u) is still infinite then, so no vertex's rhs
+            // came through u, and a colliding u just leaves.
+            if u < n && !cache.node_free(u, &ctx.rm.nodes[u], checker, &mut self.nodes_checked)? {
+                self.s.set_rhs(u, f64::INFINITY);
+                self.s.set_back(u, None);
+                continue;
             }
             let mut out = std::mem::take(&mut self.scratch);
             out.clear();
