@@ -41,38 +41,12 @@ fn main() -> Result<()> {
     if !(1..=200).contains(&factor) {
         bail!("FACTOR {factor} must lie in 1..=200");
     }
-    let keypoints: Option<usize> = args
-        .iter()
-        .position(|a| a == "--keypoints")
-        .map(|i| -> Result<usize> {
-            args.get(i + 1)
-                .context("--keypoints needs a count")?
-                .parse()
-                .context("--keypoints must be a count")
-        })
-        .transpose()?;
+    let keypoints: Option<usize> = flag_value(&args, "--keypoints", "a count")?;
     let learned = args.iter().any(|a| a == "--learned");
     let hnsw = args.iter().any(|a| a == "--hnsw");
     let image_queries = !args.iter().any(|a| a == "--no-image-queries");
-    let thin_px: Option<f64> = args
-        .iter()
-        .position(|a| a == "--thin-px")
-        .map(|i| -> Result<f64> {
-            args.get(i + 1)
-                .context("--thin-px needs a distance in pixels")?
-                .parse()
-                .context("--thin-px must be a number")
-        })
-        .transpose()?;
-    let csv: Option<PathBuf> = args
-        .iter()
-        .position(|a| a == "--csv")
-        .map(|i| {
-            args.get(i + 1)
-                .context("--csv needs a file")
-                .map(PathBuf::from)
-        })
-        .transpose()?;
+    let thin_px: Option<f64> = flag_value(&args, "--thin-px", "a distance in pixels")?;
+    let csv: Option<PathBuf> = flag_value(&args, "--csv", "a file")?;
     if csv.is_some() && (keypoints.is_some() || !image_queries || hnsw || thin_px.is_some()) {
         bail!(
             "--csv records the default image roadmap (nine keypoints, exact k-nearest, queries run): drop --keypoints, --hnsw, --thin-px and --no-image-queries"
@@ -157,29 +131,22 @@ fn main() -> Result<()> {
             // the full node set).
             let (_, _, costs) =
                 report_queries("thinned image", &small, &ImageMetric, &nodes, false)?;
-            let both: Vec<f64> = full_costs
-                .iter()
-                .zip(&costs)
-                .filter_map(|(a, b)| Some(b.as_ref()? / a.as_ref()?))
-                .collect();
-            let lost = full_costs
-                .iter()
-                .zip(&costs)
-                .filter(|(a, b)| a.is_some() && b.is_none())
-                .count();
-            let mut sorted = both.clone();
-            sorted.sort_by(f64::total_cmp);
+            let (mut ratios, mut only_full, mut only_thinned) = (Vec::new(), 0, 0);
+            for (full, thinned) in full_costs.iter().zip(&costs) {
+                match (full, thinned) {
+                    (Some(a), Some(b)) => ratios.push(b / a),
+                    (Some(_), None) => only_full += 1,
+                    (None, Some(_)) => only_thinned += 1,
+                    (None, None) => {}
+                }
+            }
+            ratios.sort_by(f64::total_cmp);
             println!(
-                "thinned paths against the full roadmap's: {} found by both, length ratio mean {:.3}, median {:.3}, worst {:.3}; {lost} found only by the full roadmap, {} only by the thinned",
-                both.len(),
-                both.iter().sum::<f64>() / both.len().max(1) as f64,
-                sorted.get(sorted.len() / 2).copied().unwrap_or(f64::NAN),
-                sorted.last().copied().unwrap_or(f64::NAN),
-                full_costs
-                    .iter()
-                    .zip(&costs)
-                    .filter(|(a, b)| a.is_none() && b.is_some())
-                    .count(),
+                "thinned paths against the full roadmap's: {} found by both, length ratio mean {:.3}, median {:.3}, worst {:.3}; {only_full} found only by the full roadmap, {only_thinned} only by the thinned",
+                ratios.len(),
+                ratios.iter().sum::<f64>() / ratios.len().max(1) as f64,
+                ratios.get(ratios.len() / 2).copied().unwrap_or(f64::NAN),
+                ratios.last().copied().unwrap_or(f64::NAN),
             );
         }
         if let Some(csv) = &csv {
@@ -307,9 +274,7 @@ fn write_row(
 }
 
 /// 100 queries between random free nodes in 10 cluttered scenes (4
-/// obstacles on the links of random poses), node and state endpoints.
-/// Returns the node-endpoint means with a path and proving none, ms.
-/// 100 queries in 10 cluttered scenes drawn from `nodes`, with node
+/// obstacles on the links of random poses) drawn from `nodes`, with node
 /// endpoints (when `node_endpoints`: `nodes` must then be `rm`'s) and
 /// with state endpoints. Returns the node-endpoint means (ms, with a path
 /// and proving none) and each state-endpoint query's path cost.
@@ -410,6 +375,19 @@ fn report_queries(
         );
     }
     Ok((node_means.0, node_means.1, costs))
+}
+
+/// The value after `flag` in `args`, parsed; `None` without the flag.
+fn flag_value<T: std::str::FromStr>(args: &[String], flag: &str, what: &str) -> Result<Option<T>> {
+    args.iter()
+        .position(|a| a == flag)
+        .map(|i| -> Result<T> {
+            args.get(i + 1)
+                .with_context(|| format!("{flag} needs {what}"))?
+                .parse()
+                .map_err(|_| anyhow::anyhow!("{flag} must be {what}"))
+        })
+        .transpose()
 }
 
 /// The process's peak resident memory, GB (Linux; 0 elsewhere).
