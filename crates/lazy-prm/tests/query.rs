@@ -7,6 +7,14 @@ use lazy_prm::{BuildConfig, Endpoint, NoPathReason, PathStep, PrmError, Roadmap}
 use metric_image::{ExactKnn, ImageExactKnn, ImageMetric};
 use proptest::prelude::*;
 
+/// The reason a query found no path; `None` for any other error.
+fn no_path_reason(err: &PrmError) -> Option<NoPathReason> {
+    match err {
+        PrmError::NoPath { reason, .. } => Some(*reason),
+        _ => None,
+    }
+}
+
 /// A planar 2-link arm seen from above: base at (320, 400), links 150 px.
 fn arm(q: [f64; 2]) -> Sample {
     let base = [320.0, 400.0];
@@ -247,14 +255,9 @@ fn no_path_reasons_are_told_apart() {
             &mut cache(),
         )
         .expect_err("must fail");
-    assert!(
-        matches!(
-            err,
-            PrmError::NoPath {
-                reason: NoPathReason::StartInCollision,
-                ..
-            }
-        ),
+    assert_eq!(
+        no_path_reason(&err),
+        Some(NoPathReason::StartInCollision),
         "{err}"
     );
     let goal_tip = rm.nodes()[63].image.point(2);
@@ -267,14 +270,9 @@ fn no_path_reasons_are_told_apart() {
             &mut cache(),
         )
         .expect_err("must fail");
-    assert!(
-        matches!(
-            err,
-            PrmError::NoPath {
-                reason: NoPathReason::GoalInCollision,
-                ..
-            }
-        ),
+    assert_eq!(
+        no_path_reason(&err),
+        Some(NoPathReason::GoalInCollision),
         "{err}"
     );
     // A disc around the elbow's circle blocks every route from the start
@@ -309,16 +307,7 @@ fn no_path_reasons_are_told_apart() {
             &mut cache(),
         )
         .expect_err("must fail");
-    assert!(
-        matches!(
-            err,
-            PrmError::NoPath {
-                reason: NoPathReason::Blocked,
-                ..
-            }
-        ),
-        "{err}"
-    );
+    assert_eq!(no_path_reason(&err), Some(NoPathReason::Blocked), "{err}");
     // Two far clusters with k = 2 are disconnected.
     let mut nodes: Vec<Sample> = (0..5).map(|i| arm([0.3 + 0.01 * i as f64, 0.0])).collect();
     nodes.extend((0..5).map(|i| arm([2.5 + 0.01 * i as f64, 0.0])));
@@ -332,14 +321,9 @@ fn no_path_reasons_are_told_apart() {
             &mut rm2.edge_cache(),
         )
         .expect_err("must fail");
-    assert!(
-        matches!(
-            err,
-            PrmError::NoPath {
-                reason: NoPathReason::Disconnected,
-                ..
-            }
-        ),
+    assert_eq!(
+        no_path_reason(&err),
+        Some(NoPathReason::Disconnected),
         "{err}"
     );
 }
@@ -673,16 +657,7 @@ fn a_goal_walled_in_is_proved_blocked_from_its_own_side() {
                 &mut rm.edge_cache(),
             )
             .expect_err("walled in");
-        assert!(
-            matches!(
-                err,
-                PrmError::NoPath {
-                    reason: NoPathReason::Blocked,
-                    ..
-                }
-            ),
-            "{err}"
-        );
+        assert_eq!(no_path_reason(&err), Some(NoPathReason::Blocked), "{err}");
         // The pocket is 9 nodes and its wall's inner rim 16; the start's
         // side holds hundreds.
         let checks = ring.checks.replace(0);
