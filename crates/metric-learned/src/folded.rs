@@ -33,6 +33,19 @@ pub(crate) struct FoldedMlp {
     layers: Vec<(Vec<f32>, Vec<f32>, [usize; 2])>,
 }
 
+/// The output layer is run padded to a multiple of this many outputs: a
+/// 128 x 3 product of 2,048 rows took 2.5x the time of a 128 x 16 one
+/// (MKL on this machine's Zen 4).
+const OUT_PAD: i64 = 16;
+
+/// The first layer's share of each of a set of states, as the `from` of
+/// a pair (rows `0..n`, bias included) and as its `to` (rows `n..2n`):
+/// [`FoldedMlp::first_layer`].
+pub(crate) struct FirstLayer {
+    table: Tensor,
+    n: usize,
+}
+
 /// The file's magic bytes and format version.
 const MAGIC: &[u8; 8] = b"KSPFOLD\0";
 const VERSION: u32 = 1;
@@ -132,6 +145,72 @@ impl FoldedMlp {
         Ok(())
     }
 
+    /// Each layer's weights ([in, out]: the transpose the product takes),
+    /// bias and activations' buffer of `batch` rows, in its precision
+    /// (with `screen`, the hidden layers after the first in bfloat16).
+    /// The output layer padded with zero rows to a multiple of
+    /// [`OUT_PAD`] outputs, the padding dropped after.
+    fn tensors(&self, batch: i64, screen: bool) -> Vec<(Tensor, Tensor, Tensor)> {
+        let last = self.layers.len() - 1;
+        self.layers
+            .iter()
+            .enumerate()
+            .map(|(i, (w, b, [out, inp]))| {
+                let kind = if screen && i != 0 && i != last {
+                    Kind::BFloat16
+                } else {
+                    Kind::Float
+                };
+                let (out, inp) = (*out as i64, *inp as i64);
+                let mut w = Tensor::from_slice(w).view([out, inp]);
+                let mut b = Tensor::from_slice(b);
+                let width = if i == last {
+                    (out + OUT_PAD - 1) / OUT_PAD * OUT_PAD
+                } else {
+                    out
+                };
+                if width > out {
+                    let zeros = |shape: &[i64]| Tensor::zeros(shape, (Kind::Float, Device::Cpu));
+                    w = Tensor::cat(&[w, zeros(&[width - out, inp])], 0);
+                    b = Tensor::cat(&[b, zeros(&[width - out])], 0);
+                }
+                (
+                    w.to_kind(kind).tr(),
+                    b.to_kind(kind),
+                    Tensor::empty([batch, width], (kind, Device::Cpu)),
+                )
+            })
+            .collect()
+    }
+
+    /// Runs activations `h` of `rows` rows through `layers` from layer
+    /// `first` on, each into its buffer (the last pass may be shorter: a
+    /// narrowed view); returns the outputs as rows.
+    fn forward_from(
+        &self,
+        layers: &[(Tensor, Tensor, Tensor)],
+        first: usize,
+        mut h: Tensor,
+        rows: i64,
+    ) -> Result<Vec<f32>, String> {
+        let last = layers.len() - 1;
+        let y = tch::no_grad(|| {
+            for (i, (w, b, buf)) in layers.iter().enumerate().skip(first) {
+                if h.kind() != w.kind() {
+                    h = h.to_kind(w.kind());
+                }
+                let mut next = buf.narrow(0, 0, rows);
+                let _ = b.addmm_out(&next, &h, w);
+                if i < last {
+                    let _ = next.relu_();
+                }
+                h = next;
+            }
+            h.narrow(1, 0, self.n_out() as i64)
+        });
+        Vec::<f32>::try_from(&y.contiguous().view([-1])).map_err(|e| e.to_string())
+    }
+
     /// Runs `rows x n_in` inputs (row-major) in passes of `batch_rows`;
     /// returns `rows x n_out`. With `screen`, the hidden layers after the
     /// first run in bfloat16 (the first, on raw pixels, and the output
@@ -146,55 +225,118 @@ impl FoldedMlp {
     ) -> Result<Vec<f32>, String> {
         let n_in = self.n_in();
         let n_rows = inputs.len() / n_in.max(1);
-        let last = self.layers.len() - 1;
         let mean = Tensor::from_slice(&self.in_mean);
         let batch = batch_rows.max(1).min(n_rows.max(1)) as i64;
-        // Each layer's weights ([in, out]: the transpose the product
-        // takes), bias and activations, in its precision; the activations'
-        // buffer is reused pass after pass (the last pass may be shorter:
-        // a narrowed view).
-        let layers: Vec<(Tensor, Tensor, Tensor)> = self
-            .layers
-            .iter()
-            .enumerate()
-            .map(|(i, (w, b, [out, inp]))| {
-                let kind = if screen && i != 0 && i != last {
-                    Kind::BFloat16
-                } else {
-                    Kind::Float
-                };
-                (
-                    Tensor::from_slice(w)
-                        .view([*out as i64, *inp as i64])
-                        .to_kind(kind)
-                        .tr(),
-                    Tensor::from_slice(b).to_kind(kind),
-                    Tensor::empty([batch, *out as i64], (kind, Device::Cpu)),
-                )
-            })
-            .collect();
+        let layers = self.tensors(batch, screen);
         let mut out = Vec::with_capacity(n_rows * self.n_out());
         for chunk in inputs.chunks(batch_rows.max(1) * n_in) {
             let rows = (chunk.len() / n_in) as i64;
-            let y = tch::no_grad(|| {
-                let mut h = Tensor::from_slice(chunk).view([rows, n_in as i64]);
-                let _ = h.g_sub_(&mean);
-                for (i, (w, b, buf)) in layers.iter().enumerate() {
-                    if h.kind() != w.kind() {
-                        h = h.to_kind(w.kind());
-                    }
-                    let mut next = buf.narrow(0, 0, rows);
-                    let _ = b.addmm_out(&next, &h, w);
-                    if i < last {
-                        let _ = next.relu_();
-                    }
-                    h = next;
+            let mut h = Tensor::from_slice(chunk).view([rows, n_in as i64]);
+            let _ = h.g_sub_(&mean);
+            out.extend(self.forward_from(&layers, 0, h, rows)?);
+        }
+        Ok(out)
+    }
+
+    /// The first layer's share of each of `n` states (`n x n_in / 2`,
+    /// row-major): as the `from` of a pair, bias included, and as its
+    /// `to`, since `W_1 ([a, b] - m) + b_1 = (W_a (a - m_a) + b_1) + W_b
+    /// (b - m_b)`. Pairs among these states then cost the first layer an
+    /// addition ([`FoldedMlp::run_pairs`]): each state's share is
+    /// computed once, not once for every pair it is in. Each share is
+    /// summed in `f64` in one fixed order, so it does not depend on which
+    /// other states are in the set.
+    pub(crate) fn first_layer(&self, states: &[f32]) -> Result<FirstLayer, String> {
+        let half = self.n_in() / 2;
+        let n = states.len() / half.max(1);
+        if half == 0 || states.len() != n * half {
+            return Err(format!(
+                "{} values are not whole states of {half}",
+                states.len()
+            ));
+        }
+        let (w, b, [out, inp]) = &self.layers[0];
+        let (out, inp) = (*out, *inp);
+        // The weights by input (`[in, out]`), so that one input's term is
+        // added to every output at once.
+        let mut by_input = vec![0.0f64; inp * out];
+        for o in 0..out {
+            for k in 0..inp {
+                by_input[k * out + o] = f64::from(w[o * inp + k]);
+            }
+        }
+        let mut table = vec![0.0f32; 2 * n * out];
+        let mut acc = vec![0.0f64; out];
+        for (side, offset) in [(0, 0), (1, half)] {
+            for (i, x) in states.chunks_exact(half).enumerate() {
+                if side == 0 {
+                    acc.iter_mut().zip(b).for_each(|(a, &b)| *a = f64::from(b));
+                } else {
+                    acc.iter_mut().for_each(|a| *a = 0.0);
+                }
+                for (k, &v) in x.iter().enumerate() {
+                    let v = f64::from(v) - f64::from(self.in_mean[offset + k]);
+                    let col = &by_input[(offset + k) * out..(offset + k + 1) * out];
+                    acc.iter_mut().zip(col).for_each(|(a, &w)| *a += w * v);
+                }
+                let row = (side * n + i) * out;
+                table[row..row + out]
+                    .iter_mut()
+                    .zip(&acc)
+                    .for_each(|(t, &a)| *t = a as f32);
+            }
+        }
+        Ok(FirstLayer {
+            table: Tensor::from_slice(&table).view([2 * n as i64, out as i64]),
+            n,
+        })
+    }
+
+    /// Runs `pairs` (indices into the states of `first`) in passes of
+    /// `batch_rows`, as [`FoldedMlp::run`] runs the same pairs laid out as
+    /// inputs (to float32 rounding); returns `pairs x n_out`.
+    pub(crate) fn run_pairs(
+        &self,
+        first: &FirstLayer,
+        pairs: &[(usize, usize)],
+        batch_rows: usize,
+    ) -> Result<Vec<f32>, String> {
+        if let Some(&(a, b)) = pairs.iter().find(|p| p.0 >= first.n || p.1 >= first.n) {
+            return Err(format!("pair ({a}, {b}) of {} states", first.n));
+        }
+        let batch = batch_rows.max(1).min(pairs.len().max(1));
+        let layers = self.tensors(batch as i64, false);
+        let offsets = Tensor::arange_start_step(0, 2 * batch as i64, 2, (Kind::Int64, Device::Cpu));
+        let n = first.n as i64;
+        let mut out = Vec::with_capacity(pairs.len() * self.n_out());
+        let mut index = Vec::with_capacity(2 * batch);
+        for chunk in pairs.chunks(batch) {
+            let rows = chunk.len() as i64;
+            index.clear();
+            index.extend(chunk.iter().flat_map(|&(a, b)| [a as i64, n + b as i64]));
+            let h = tch::no_grad(|| {
+                let (mut h, ..) = Tensor::embedding_bag::<Tensor>(
+                    &first.table,
+                    &Tensor::from_slice(&index),
+                    &offsets.narrow(0, 0, rows),
+                    false,
+                    0,
+                    false,
+                    None,
+                    false,
+                );
+                if self.layers.len() > 1 {
+                    let _ = h.relu_();
                 }
                 h
             });
-            out.extend(
-                Vec::<f32>::try_from(&y.contiguous().view([-1])).map_err(|e| e.to_string())?,
-            );
+            if self.layers.len() == 1 {
+                out.extend(
+                    Vec::<f32>::try_from(&h.contiguous().view([-1])).map_err(|e| e.to_string())?,
+                );
+            } else {
+                out.extend(self.forward_from(&layers, 1, h, rows)?);
+            }
         }
         Ok(out)
     }
@@ -280,6 +422,29 @@ mod tests {
         for (g, w) in got.iter().zip(&want) {
             assert!((g - w).abs() < 1e-5, "{got:?} against {want:?}");
         }
+
+        // Pairs of states by index: the same outputs, in any passes. The
+        // six one-value states give the three rows as pairs (0, 1), (2,
+        // 3), (4, 5).
+        let states = [12.0, -1.5, 6.0, -2.5, 10.0, -2.0];
+        let first = f.first_layer(&states).expect("shares");
+        for (pairs, batch, rows) in [
+            (vec![(0, 1), (2, 3), (4, 5)], 2, vec![0, 1, 2]),
+            (vec![(4, 5), (0, 1)], 1, vec![2, 0]),
+        ] {
+            let by_pairs = f.run_pairs(&first, &pairs, batch).expect("runs pairs");
+            let want: Vec<f32> = rows
+                .iter()
+                .flat_map(|&r| got[2 * r..2 * r + 2].to_vec())
+                .collect();
+            assert_eq!(by_pairs.len(), want.len());
+            for (g, w) in by_pairs.iter().zip(&want) {
+                assert!((g - w).abs() < 1e-5, "{by_pairs:?} against {want:?}");
+            }
+        }
+        let err = f.run_pairs(&first, &[(0, 6)], 2).expect_err("no state 6");
+        assert!(err.contains("(0, 6) of 6 states"), "{err}");
+        assert!(f.first_layer(&[]).is_ok());
 
         // Saved and read back for the same model; refused for another.
         let dir = tempfile::tempdir().expect("tempdir");

@@ -60,12 +60,39 @@ fn all_pairs_top<S: AsImageState>(
     Ok(out)
 }
 
+/// Pairs a block of the exact search lays out at a time: whole source
+/// rows, about this many pairs (the first layer's shares are computed once
+/// a block).
+const EXACT_BLOCK_PAIRS: usize = 256 * ROWS_PER_CALL;
+
 impl<S: AsImageState> KNearest<S> for LearnedExactKnn<'_> {
     fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
         check_all(self.0, nodes)?;
-        all_pairs_top(nodes, k, |rows| {
-            self.0.distances_of_rows(rows).map_err(metric_err)
-        })
+        let n = nodes.len();
+        let states: Vec<&ImageState> = nodes.iter().map(AsImageState::image_state).collect();
+        let rows = (EXACT_BLOCK_PAIRS / n.max(1)).max(1);
+        let mut out = Vec::with_capacity(n);
+        for start in (0..n).step_by(rows) {
+            let end = (start + rows).min(n);
+            let d = self
+                .0
+                .distances_indexed(
+                    &states,
+                    (start..end).flat_map(|i| (0..n).map(move |j| (i, j))),
+                    EXACT_BLOCK_PAIRS / ROWS_PER_CALL,
+                )
+                .map_err(metric_err)?;
+            for (r, i) in (start..end).enumerate() {
+                let mut top = TopK::new(k);
+                for (j, &dj) in d[r * n..(r + 1) * n].iter().enumerate() {
+                    if j != i {
+                        top.push(j, dj);
+                    }
+                }
+                out.push(top.into_sorted());
+            }
+        }
+        Ok(out)
     }
 }
 
@@ -112,12 +139,12 @@ impl<S: AsImageState> KNearest<S> for LearnedScreenedKnn<'_> {
         let states: Vec<&ImageState> = nodes.iter().map(AsImageState::image_state).collect();
         let d = self
             .metric
-            .distances_streamed(
+            .distances_indexed(
+                &states,
                 shortlist
                     .iter()
                     .enumerate()
-                    .flat_map(|(i, c)| c.iter().map(move |&(j, _)| (i, j)))
-                    .map(|(i, j)| (states[i], states[j])),
+                    .flat_map(|(i, c)| c.iter().map(move |&(j, _)| (i, j))),
                 64,
             )
             .map_err(metric_err)?;
@@ -242,12 +269,12 @@ impl<S: AsImageState> KNearest<S> for LearnedFastKnn<'_> {
             .collect();
         let d = self
             .metric
-            .distances_streamed(
+            .distances_indexed(
+                &states,
                 candidates
                     .iter()
                     .enumerate()
-                    .flat_map(|(i, c)| c.iter().map(move |&j| (i, j)))
-                    .map(|(i, j)| (states[i], states[j])),
+                    .flat_map(|(i, c)| c.iter().map(move |&j| (i, j))),
                 self.block_passes,
             )
             .map_err(metric_err)?;

@@ -538,6 +538,84 @@ impl LearnedMetric {
         d.extend(self.distances_of_rows(&inputs)?);
         Ok(d)
     }
+
+    /// The distance of each pair of `states` by index, laid out as
+    /// [`LearnedMetric::distances_streamed`] lays them out, the same
+    /// distances for any `block_passes`. Through the folded weights, each
+    /// state's share of the first layer is computed once a block
+    /// ([`FoldedMlp::first_layer`]) and each pair's first layer is then
+    /// the sum of two shares: about a sixth of the network's time on the
+    /// demo's model.
+    pub(crate) fn distances_indexed(
+        &self,
+        states: &[&ImageState],
+        pairs: impl IntoIterator<Item = (usize, usize)>,
+        block_passes: usize,
+    ) -> Result<Vec<f64>, LearnedError> {
+        let outside = |(a, b): (usize, usize)| {
+            LearnedError::Inference(format!("pair ({a}, {b}) of {} states", states.len()))
+        };
+        let Some(f) = &self.folded else {
+            let pairs = pairs
+                .into_iter()
+                .map(|(a, b)| match (states.get(a), states.get(b)) {
+                    (Some(&from), Some(&to)) => Ok((from, to)),
+                    _ => Err(outside((a, b))),
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            return self.distances_streamed(pairs, block_passes);
+        };
+        let flush_rows = block_passes.max(1) * BATCH_ROWS;
+        let pairs = pairs.into_iter();
+        let mut d = Vec::with_capacity(pairs.size_hint().0);
+        // This block's states: `local[i]` is state `i`'s row in it.
+        let mut local = vec![u32::MAX; states.len()];
+        let mut members: Vec<usize> = Vec::new();
+        let mut block: Vec<(usize, usize)> = Vec::with_capacity(flush_rows);
+        let mut flat: Vec<f32> = Vec::new();
+        let mut run = |members: &mut Vec<usize>,
+                       block: &mut Vec<(usize, usize)>,
+                       local: &mut [u32]|
+         -> Result<(), LearnedError> {
+            if block.is_empty() {
+                return Ok(());
+            }
+            flat.clear();
+            for &m in members.iter() {
+                flat.extend(states[m].as_flat().iter().map(|&v| v as f32));
+            }
+            let first = f.first_layer(&flat).map_err(LearnedError::Inference)?;
+            let out = f
+                .run_pairs(&first, block, BATCH_ROWS)
+                .map_err(LearnedError::Inference)?;
+            d.extend(self.norms(&finite(out)?));
+            for &m in members.iter() {
+                local[m] = u32::MAX;
+            }
+            members.clear();
+            block.clear();
+            Ok(())
+        };
+        for (a, b) in pairs {
+            if a >= states.len() || b >= states.len() {
+                return Err(outside((a, b)));
+            }
+            let mut row = |i: usize| {
+                if local[i] == u32::MAX {
+                    local[i] = members.len() as u32;
+                    members.push(i);
+                }
+                local[i] as usize
+            };
+            let pair = (row(a), row(b));
+            block.push(pair);
+            if block.len() >= flush_rows {
+                run(&mut members, &mut block, &mut local)?;
+            }
+        }
+        run(&mut members, &mut block, &mut local)?;
+        Ok(d)
+    }
 }
 
 /// How far the folded weights may differ from the model, relative to
@@ -613,25 +691,23 @@ impl<S: AsImageState> Metric<S> for LearnedMetric {
     }
 
     fn distances_from(&self, from: &S, to: &[S]) -> Result<Vec<f64>, MetricError> {
-        let a = from.image_state();
-        self.check(a).map_err(metric_err)?;
-        let mut inputs = Vec::with_capacity(to.len() * 4 * self.n_keypoints);
-        for t in to {
-            self.check(t.image_state()).map_err(metric_err)?;
-            push_pair(&mut inputs, a, t.image_state());
-        }
-        self.distances_of_rows(&inputs).map_err(metric_err)
+        let states = self.one_and_many(from, to)?;
+        self.distances_indexed(
+            &states,
+            (1..states.len()).map(|j| (0, j)),
+            PAIR_BLOCK_PASSES,
+        )
+        .map_err(metric_err)
     }
 
     fn distances_to(&self, from: &[S], to: &S) -> Result<Vec<f64>, MetricError> {
-        let b = to.image_state();
-        self.check(b).map_err(metric_err)?;
-        let mut inputs = Vec::with_capacity(from.len() * 4 * self.n_keypoints);
-        for f in from {
-            self.check(f.image_state()).map_err(metric_err)?;
-            push_pair(&mut inputs, f.image_state(), b);
-        }
-        self.distances_of_rows(&inputs).map_err(metric_err)
+        let states = self.one_and_many(to, from)?;
+        self.distances_indexed(
+            &states,
+            (1..states.len()).map(|i| (i, 0)),
+            PAIR_BLOCK_PASSES,
+        )
+        .map_err(metric_err)
     }
 
     fn distances_of_pairs(
@@ -639,17 +715,31 @@ impl<S: AsImageState> Metric<S> for LearnedMetric {
         nodes: &[S],
         pairs: &[(usize, usize)],
     ) -> Result<Vec<f64>, MetricError> {
-        let states = pairs
-            .iter()
-            .map(|&(a, b)| {
-                let (from, to) = kspace_types::pair_of(nodes, a, b, "learned")?;
-                let (from, to) = (from.image_state(), to.image_state());
-                self.check(from).map_err(metric_err)?;
-                self.check(to).map_err(metric_err)?;
-                Ok((from, to))
-            })
-            .collect::<Result<Vec<_>, MetricError>>()?;
-        self.distances_streamed(states, PAIR_BLOCK_PASSES)
+        for &(a, b) in pairs {
+            let (from, to) = kspace_types::pair_of(nodes, a, b, "learned")?;
+            self.check(from.image_state()).map_err(metric_err)?;
+            self.check(to.image_state()).map_err(metric_err)?;
+        }
+        let states: Vec<&ImageState> = nodes.iter().map(AsImageState::image_state).collect();
+        self.distances_indexed(&states, pairs.iter().copied(), PAIR_BLOCK_PASSES)
             .map_err(metric_err)
+    }
+}
+
+impl LearnedMetric {
+    /// `one` then `many`, each checked: the states of a one-to-many call.
+    fn one_and_many<'s, S: AsImageState>(
+        &self,
+        one: &'s S,
+        many: &'s [S],
+    ) -> Result<Vec<&'s ImageState>, MetricError> {
+        let states: Vec<&ImageState> = std::iter::once(one)
+            .chain(many)
+            .map(AsImageState::image_state)
+            .collect();
+        for s in &states {
+            self.check(s).map_err(metric_err)?;
+        }
+        Ok(states)
     }
 }
