@@ -55,11 +55,12 @@ fn flat_states<S: AsImageState>(nodes: &[S]) -> Result<(Vec<f64>, usize), Metric
 /// (row-major): for each row, up to `k` `(row, distance)` pairs, ascending,
 /// ties by index.
 ///
-/// Rows are sorted by their projection on the data's principal axis; since
-/// `|proj(a) - proj(b)| <= ||a - b||`, the scan outward from each row stops
-/// as soon as the projection gap exceeds the k-th distance found. The
-/// answer is the brute-force one, typically for a small fraction of its
-/// distance evaluations.
+/// Below [`KD_TREE_FROM`] rows they are sorted by their projection on the
+/// data's principal axis; since `|proj(a) - proj(b)| <= ||a - b||`, the
+/// scan outward from each row stops as soon as the projection gap exceeds
+/// the k-th distance found. From it on, a k-d tree. Either answer is the
+/// brute-force one, typically for a small fraction of its distance
+/// evaluations.
 pub fn exact_knn_flat(flat: &[f64], dim: usize, k: usize) -> Vec<Vec<(usize, f64)>> {
     let n = flat.len().checked_div(dim).unwrap_or(0);
     if n >= KD_TREE_FROM {
@@ -70,8 +71,12 @@ pub fn exact_knn_flat(flat: &[f64], dim: usize, k: usize) -> Vec<Vec<(usize, f64
 
 /// From this many rows on, [`exact_knn_flat`] searches a k-d tree: the
 /// projection scan's window grows with the data (29,500 nodes: 1.2 s,
-/// 88,600: 6.8 s, 295,000: 60 s on 2 cores).
-const KD_TREE_FROM: usize = 10_000;
+/// 88,600: 6.8 s, 295,000: 60 s on 2 cores). The two are about even at 500
+/// rows of the default dataset; at its 2,954 the tree took 10-20 against
+/// 29-37 ms for the 48 nearest in 3 joint-like coordinates (the learned
+/// fast search's embedding) and 18-23 against 25-28 ms for the 25 nearest
+/// image states (2026-12-15, both in one process, alternating).
+const KD_TREE_FROM: usize = 1_000;
 
 /// Splits the rows among the cores, in order, so the answer is the same
 /// however many there are.
