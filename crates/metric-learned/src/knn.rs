@@ -26,27 +26,19 @@ fn check_all<S: AsImageState>(metric: &LearnedMetric, nodes: &[S]) -> Result<(),
 #[derive(Debug, Clone, Copy)]
 pub struct LearnedExactKnn<'a>(pub &'a LearnedMetric);
 
-/// Every ordered pair through `distances` (rows laid out as model inputs
-/// to distances), in blocks of whole source rows; for each node, its `keep`
-/// nearest others by those distances, ascending, ties by index.
-fn all_pairs_top<S: AsImageState>(
-    nodes: &[S],
+/// Every ordered pair, `distances` giving those from a block of whole
+/// source rows (`rows` of them, to every node, in order); for each node,
+/// its `keep` nearest others by those distances, ascending, ties by index.
+fn all_pairs_top(
+    n: usize,
+    rows: usize,
     keep: usize,
-    mut distances: impl FnMut(&[f32]) -> Result<Vec<f64>, MetricError>,
+    mut distances: impl FnMut(std::ops::Range<usize>) -> Result<Vec<f64>, MetricError>,
 ) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
-    let n = nodes.len();
-    let block = (ROWS_PER_CALL / n.max(1)).max(1);
     let mut out = Vec::with_capacity(n);
-    let mut inputs = Vec::new();
-    for start in (0..n).step_by(block) {
-        let end = (start + block).min(n);
-        inputs.clear();
-        for i in start..end {
-            for to in nodes {
-                push_pair(&mut inputs, nodes[i].image_state(), to.image_state());
-            }
-        }
-        let d = distances(&inputs)?;
+    for start in (0..n).step_by(rows.max(1)) {
+        let end = (start + rows.max(1)).min(n);
+        let d = distances(start..end)?;
         for (r, i) in (start..end).enumerate() {
             let mut top = TopK::new(keep);
             for (j, &dj) in d[r * n..(r + 1) * n].iter().enumerate() {
@@ -70,29 +62,15 @@ impl<S: AsImageState> KNearest<S> for LearnedExactKnn<'_> {
         check_all(self.0, nodes)?;
         let n = nodes.len();
         let states: Vec<&ImageState> = nodes.iter().map(AsImageState::image_state).collect();
-        let rows = (EXACT_BLOCK_PAIRS / n.max(1)).max(1);
-        let mut out = Vec::with_capacity(n);
-        for start in (0..n).step_by(rows) {
-            let end = (start + rows).min(n);
-            let d = self
-                .0
+        all_pairs_top(n, EXACT_BLOCK_PAIRS / n.max(1), k, |sources| {
+            self.0
                 .distances_indexed(
                     &states,
-                    (start..end).flat_map(|i| (0..n).map(move |j| (i, j))),
+                    sources.flat_map(|i| (0..n).map(move |j| (i, j))),
                     EXACT_BLOCK_PAIRS / ROWS_PER_CALL,
                 )
-                .map_err(metric_err)?;
-            for (r, i) in (start..end).enumerate() {
-                let mut top = TopK::new(k);
-                for (j, &dj) in d[r * n..(r + 1) * n].iter().enumerate() {
-                    if j != i {
-                        top.push(j, dj);
-                    }
-                }
-                out.push(top.into_sorted());
-            }
-        }
-        Ok(out)
+                .map_err(metric_err)
+        })
     }
 }
 
@@ -126,9 +104,18 @@ impl<'a> LearnedScreenedKnn<'a> {
 impl<S: AsImageState> KNearest<S> for LearnedScreenedKnn<'_> {
     fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
         check_all(self.metric, nodes)?;
-        let shortlist = all_pairs_top(nodes, k.saturating_add(self.extra), |rows| {
+        let n = nodes.len();
+        let mut inputs = Vec::new();
+        let rows = ROWS_PER_CALL / n.max(1);
+        let shortlist = all_pairs_top(n, rows, k.saturating_add(self.extra), |sources| {
+            inputs.clear();
+            for i in sources {
+                for to in nodes {
+                    push_pair(&mut inputs, nodes[i].image_state(), to.image_state());
+                }
+            }
             self.metric
-                .screen_rows(rows)
+                .screen_rows(&inputs)
                 .ok_or_else(|| {
                     metric_err(LearnedError::Inference(
                         "the screened search needs the model's folded weights (MODEL.folded.ot, written by model train); the exact search runs without them".into(),
