@@ -151,17 +151,20 @@ impl Components {
         let label = (0..n as u32).map(|v| find(&mut parent, v)).collect();
         // An undirected roadmap holds both directions of every edge by
         // construction (its file lists each once); a directed one is
-        // symmetric when each node's out- and in-neighbours agree.
+        // symmetric when every edge's reverse is an edge: when each node's
+        // out-neighbours are among its in-neighbours. One pass of marks,
+        // no sorting (sorting each node's two rows took most of the first
+        // query without a path on a 295,000-node learned roadmap).
         let symmetric = !directed || {
-            let (mut outs, mut ins) = (Vec::new(), Vec::new());
+            let mut is_in = vec![u32::MAX; n];
             (0..n).all(|v| {
-                outs.clear();
-                ins.clear();
-                outs.extend(adjacency.out(v).iter().map(|a| a.node));
-                ins.extend(adjacency.inc(v).iter().map(|a| a.node));
-                outs.sort_unstable();
-                ins.sort_unstable();
-                outs == ins
+                for a in adjacency.inc(v) {
+                    is_in[a.node as usize] = v as u32;
+                }
+                adjacency
+                    .out(v)
+                    .iter()
+                    .all(|a| is_in[a.node as usize] == v as u32)
             })
         };
         Self { label, symmetric }
@@ -681,5 +684,11 @@ mod tests {
         assert_eq!(c.reach([2], [0]), None);
         assert_eq!(c.reach([0], [3]), Some(false));
         assert_eq!(c.reach([3], [4]), None, "asymmetric somewhere: no shortcut");
+        // Node 1 has both directions with 0 and an in-edge from 2 alone:
+        // its out-neighbours are among its in-neighbours, node 2's are not.
+        let in_only = graph(&[(0, 1), (1, 0), (2, 1), (3, 4), (4, 3)]);
+        let c = Components::of(&Adjacency::of(&in_only), 5, true);
+        assert_eq!(c.reach([1], [2]), None);
+        assert_eq!(c.reach([0], [1]), None);
     }
 }
