@@ -544,8 +544,9 @@ impl LearnedMetric {
     /// distances for any `block_passes`. Through the folded weights, each
     /// state's share of the first layer is computed once a block
     /// ([`FoldedMlp::first_layer`]) and each pair's first layer is then
-    /// the sum of two shares: about a sixth of the network's time on the
-    /// demo's model.
+    /// the sum of two shares (the 36-wide product and its ReLU took about
+    /// an eighth of the network's time on the demo's model; the sum takes
+    /// a third of that).
     pub(crate) fn distances_indexed(
         &self,
         states: &[&ImageState],

@@ -188,7 +188,7 @@ pub fn build_from(ds: &Dataset, a: &BuildArgs) -> Result<(Roadmap<Sample>, f64)>
             if knn == KnnKind::Exact {
                 let n = nodes.len();
                 eprintln!(
-                    "exact learned k-nearest: {} ordered pairs through the network (about 25 s at 2,950 nodes on 2 cores; --knn screened gives the same in about 15 s)",
+                    "exact learned k-nearest: {} ordered pairs through the network (18-22 s at 2,950 nodes on 2 cores; --knn screened gave the same neighbours on the demo's model in 15-19 s)",
                     n * n
                 );
                 (&learned, Box::new(LearnedExactKnn(&learned)))
