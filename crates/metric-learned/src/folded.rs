@@ -212,22 +212,13 @@ impl FoldedMlp {
     }
 
     /// Runs `rows x n_in` inputs (row-major) in passes of `batch_rows`;
-    /// returns `rows x n_out`. With `screen`, the hidden layers after the
-    /// first run in bfloat16 (the first, on raw pixels, and the output
-    /// layer stay in `f32`): about twice as fast on CPUs with bfloat16 dot
-    /// products, to about three significant digits. For screening, not
-    /// for weights.
-    pub(crate) fn run(
-        &self,
-        inputs: &[f32],
-        batch_rows: usize,
-        screen: bool,
-    ) -> Result<Vec<f32>, String> {
+    /// returns `rows x n_out`.
+    pub(crate) fn run(&self, inputs: &[f32], batch_rows: usize) -> Result<Vec<f32>, String> {
         let n_in = self.n_in();
         let n_rows = inputs.len() / n_in.max(1);
         let mean = Tensor::from_slice(&self.in_mean);
         let batch = batch_rows.max(1).min(n_rows.max(1)) as i64;
-        let layers = self.tensors(batch, screen);
+        let layers = self.tensors(batch, false);
         let mut out = Vec::with_capacity(n_rows * self.n_out());
         for chunk in inputs.chunks(batch_rows.max(1) * n_in) {
             let rows = (chunk.len() / n_in) as i64;
@@ -294,18 +285,23 @@ impl FoldedMlp {
 
     /// Runs `pairs` (indices into the states of `first`) in passes of
     /// `batch_rows`, as [`FoldedMlp::run`] runs the same pairs laid out as
-    /// inputs (to float32 rounding); returns `pairs x n_out`.
+    /// inputs (to float32 rounding); returns `pairs x n_out`. With
+    /// `screen`, the hidden layers after the first run in bfloat16 (the
+    /// first, on raw pixels, and the output layer stay in `f32`): about
+    /// twice as fast on CPUs with bfloat16 dot products, to about three
+    /// significant digits. For screening, not for weights.
     pub(crate) fn run_pairs(
         &self,
         first: &FirstLayer,
         pairs: &[(usize, usize)],
         batch_rows: usize,
+        screen: bool,
     ) -> Result<Vec<f32>, String> {
         if let Some(&(a, b)) = pairs.iter().find(|p| p.0 >= first.n || p.1 >= first.n) {
             return Err(format!("pair ({a}, {b}) of {} states", first.n));
         }
         let batch = batch_rows.max(1).min(pairs.len().max(1));
-        let layers = self.tensors(batch as i64, false);
+        let layers = self.tensors(batch as i64, screen);
         let offsets = Tensor::arange_start_step(0, 2 * batch as i64, 2, (Kind::Int64, Device::Cpu));
         let n = first.n as i64;
         let mut out = Vec::with_capacity(pairs.len() * self.n_out());
@@ -416,7 +412,7 @@ mod tests {
         let f = FoldedMlp::fold(&in_mean, &in_std, &hidden, (&w1, &b1), &out_mean, &out_std)
             .expect("folds");
         let flat = Vec::<f32>::try_from(x.view([-1])).expect("rows");
-        let got = f.run(&flat, 2, false).expect("runs");
+        let got = f.run(&flat, 2).expect("runs");
         let want = Vec::<f32>::try_from(want.view([-1])).expect("rows");
         assert_eq!(got.len(), 6);
         for (g, w) in got.iter().zip(&want) {
@@ -432,7 +428,9 @@ mod tests {
             (vec![(0, 1), (2, 3), (4, 5)], 2, vec![0, 1, 2]),
             (vec![(4, 5), (0, 1)], 1, vec![2, 0]),
         ] {
-            let by_pairs = f.run_pairs(&first, &pairs, batch).expect("runs pairs");
+            let by_pairs = f
+                .run_pairs(&first, &pairs, batch, false)
+                .expect("runs pairs");
             let want: Vec<f32> = rows
                 .iter()
                 .flat_map(|&r| got[2 * r..2 * r + 2].to_vec())
@@ -442,7 +440,9 @@ mod tests {
                 assert!((g - w).abs() < 1e-5, "{by_pairs:?} against {want:?}");
             }
         }
-        let err = f.run_pairs(&first, &[(0, 6)], 2).expect_err("no state 6");
+        let err = f
+            .run_pairs(&first, &[(0, 6)], 2, false)
+            .expect_err("no state 6");
         assert!(err.contains("(0, 6) of 6 states"), "{err}");
         assert!(f.first_layer(&[]).is_ok());
 

@@ -105,17 +105,15 @@ impl<S: AsImageState> KNearest<S> for LearnedScreenedKnn<'_> {
     fn k_nearest(&self, nodes: &[S], k: usize) -> Result<Vec<Vec<(usize, f64)>>, MetricError> {
         check_all(self.metric, nodes)?;
         let n = nodes.len();
-        let mut inputs = Vec::new();
-        let rows = ROWS_PER_CALL / n.max(1);
+        let states: Vec<&ImageState> = nodes.iter().map(AsImageState::image_state).collect();
+        let rows = EXACT_BLOCK_PAIRS / n.max(1);
         let shortlist = all_pairs_top(n, rows, k.saturating_add(self.extra), |sources| {
-            inputs.clear();
-            for i in sources {
-                for to in nodes {
-                    push_pair(&mut inputs, nodes[i].image_state(), to.image_state());
-                }
-            }
             self.metric
-                .screen_rows(&inputs)
+                .screen_indexed(
+                    &states,
+                    sources.flat_map(|i| (0..n).map(move |j| (i, j))),
+                    EXACT_BLOCK_PAIRS / ROWS_PER_CALL,
+                )
                 .ok_or_else(|| {
                     metric_err(LearnedError::Inference(
                         "the screened search needs the model's folded weights (MODEL.folded.ot, written by model train); the exact search runs without them".into(),
@@ -123,7 +121,6 @@ impl<S: AsImageState> KNearest<S> for LearnedScreenedKnn<'_> {
                 })?
                 .map_err(metric_err)
         })?;
-        let states: Vec<&ImageState> = nodes.iter().map(AsImageState::image_state).collect();
         let d = self
             .metric
             .distances_indexed(

@@ -280,7 +280,7 @@ impl LearnedMetric {
                 ));
             }
             let rows = agreement_rows(self.n_keypoints);
-            let ours = f.run(&rows, BATCH_ROWS, false)?;
+            let ours = f.run(&rows, BATCH_ROWS)?;
             let theirs = self.run_torchscript(&rows).map_err(|e| e.to_string())?;
             let worst = ours
                 .iter()
@@ -429,25 +429,10 @@ impl LearnedMetric {
     /// Runs the model on `rows` input rows of width 4N; returns `rows x J`.
     pub(crate) fn run(&self, inputs: &[f32]) -> Result<Vec<f32>, LearnedError> {
         let out = match &self.folded {
-            Some(f) => f
-                .run(inputs, BATCH_ROWS, false)
-                .map_err(LearnedError::Inference)?,
+            Some(f) => f.run(inputs, BATCH_ROWS).map_err(LearnedError::Inference)?,
             None => self.run_torchscript(inputs)?,
         };
         finite(out)
-    }
-
-    /// Distances for rows laid out as model inputs, screened in bfloat16
-    /// through the folded weights ([`crate::LearnedScreenedKnn`]); `None`
-    /// for a model without them.
-    pub(crate) fn screen_rows(&self, inputs: &[f32]) -> Option<Result<Vec<f64>, LearnedError>> {
-        let f = self.folded.as_ref()?;
-        Some(
-            f.run(inputs, BATCH_ROWS, true)
-                .map_err(LearnedError::Inference)
-                .and_then(finite)
-                .map(|out| self.norms(&out)),
-        )
     }
 
     /// [`LearnedMetric::run`] through the TorchScript model.
@@ -553,19 +538,41 @@ impl LearnedMetric {
         pairs: impl IntoIterator<Item = (usize, usize)>,
         block_passes: usize,
     ) -> Result<Vec<f64>, LearnedError> {
-        let outside = |(a, b): (usize, usize)| {
-            LearnedError::Inference(format!("pair ({a}, {b}) of {} states", states.len()))
-        };
         let Some(f) = &self.folded else {
             let pairs = pairs
                 .into_iter()
                 .map(|(a, b)| match (states.get(a), states.get(b)) {
                     (Some(&from), Some(&to)) => Ok((from, to)),
-                    _ => Err(outside((a, b))),
+                    _ => Err(outside(a, b, states.len())),
                 })
                 .collect::<Result<Vec<_>, _>>()?;
             return self.distances_streamed(pairs, block_passes);
         };
+        self.indexed_through(f, states, pairs, block_passes, false)
+    }
+
+    /// [`LearnedMetric::distances_indexed`] screened in bfloat16 through
+    /// the folded weights ([`crate::LearnedScreenedKnn`]; the first layer,
+    /// the float32 search's own); `None` for a model without them.
+    pub(crate) fn screen_indexed(
+        &self,
+        states: &[&ImageState],
+        pairs: impl IntoIterator<Item = (usize, usize)>,
+        block_passes: usize,
+    ) -> Option<Result<Vec<f64>, LearnedError>> {
+        let f = self.folded.as_ref()?;
+        Some(self.indexed_through(f, states, pairs, block_passes, true))
+    }
+
+    /// Pairs by index through the folded weights `f`, a block at a time.
+    fn indexed_through(
+        &self,
+        f: &FoldedMlp,
+        states: &[&ImageState],
+        pairs: impl IntoIterator<Item = (usize, usize)>,
+        block_passes: usize,
+        screen: bool,
+    ) -> Result<Vec<f64>, LearnedError> {
         let flush_rows = block_passes.max(1) * BATCH_ROWS;
         let pairs = pairs.into_iter();
         let mut d = Vec::with_capacity(pairs.size_hint().0);
@@ -587,7 +594,7 @@ impl LearnedMetric {
             }
             let first = f.first_layer(&flat).map_err(LearnedError::Inference)?;
             let out = f
-                .run_pairs(&first, block, BATCH_ROWS)
+                .run_pairs(&first, block, BATCH_ROWS, screen)
                 .map_err(LearnedError::Inference)?;
             d.extend(self.norms(&finite(out)?));
             for &m in members.iter() {
@@ -599,7 +606,7 @@ impl LearnedMetric {
         };
         for (a, b) in pairs {
             if a >= states.len() || b >= states.len() {
-                return Err(outside((a, b)));
+                return Err(outside(a, b, states.len()));
             }
             let mut row = |i: usize| {
                 if local[i] == u32::MAX {
@@ -661,6 +668,11 @@ fn finite(out: Vec<f32>) -> Result<Vec<f32>, LearnedError> {
 /// Appends one input row: `from` then `to`, as f32.
 pub(crate) fn push_pair(inputs: &mut Vec<f32>, from: &ImageState, to: &ImageState) {
     inputs.extend(from.as_flat().iter().chain(to.as_flat()).map(|&v| v as f32));
+}
+
+/// A pair of indices outside the states.
+fn outside(a: usize, b: usize, n: usize) -> LearnedError {
+    LearnedError::Inference(format!("pair ({a}, {b}) of {n} states"))
 }
 
 fn first_line(s: &str) -> String {

@@ -781,7 +781,7 @@ pub fn train(
     let test_rows = Vec::<f32>::try_from(x_test.contiguous().view([-1]))
         .map_err(|e| LearnedError::Training(e.to_string()))?;
     let by_folded = folded
-        .run(&test_rows, crate::metric::BATCH_ROWS, false)
+        .run(&test_rows, crate::metric::BATCH_ROWS)
         .map_err(LearnedError::Inference)?;
     let pred_rows = Vec::<f32>::try_from(pred.to_kind(Kind::Float).contiguous().view([-1]))
         .map_err(|e| LearnedError::Training(e.to_string()))?;
