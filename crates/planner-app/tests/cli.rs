@@ -321,15 +321,16 @@ fn bad_input_is_a_clear_error() {
     std::fs::write(d("junk.kspr"), b"KSPRMAP\0garbage").expect("write");
     let e = fails(&["roadmap", "info", &d("junk.kspr")]);
     assert!(e.contains("junk.kspr"), "{e}");
-    ok(&[
-        "dataset",
-        "collect",
-        "--small",
-        "--frames",
-        "800",
-        "--out",
-        &d("ds"),
-    ]);
+    // A small collection of 800 frames into `out`, with `extra` flags.
+    let collect = |out: &str, extra: &[&str]| {
+        let out = d(out);
+        let mut args = vec![
+            "dataset", "collect", "--small", "--frames", "800", "--out", &out,
+        ];
+        args.extend_from_slice(extra);
+        ok(&args)
+    };
+    collect("ds", &[]);
     // An image roadmap of `ds`, k = 8, with `extra` flags, into `out`.
     let build = |ds: &str, extra: &[&str], out: &str| {
         let (ds, out) = (d(ds), d(out));
@@ -386,17 +387,7 @@ fn bad_input_is_a_clear_error() {
     }
     // Every frame a node: the build says the nodes lie densely (the
     // default dataset's do not).
-    ok(&[
-        "dataset",
-        "collect",
-        "--small",
-        "--frames",
-        "800",
-        "--subsample",
-        "1",
-        "--out",
-        &d("dense"),
-    ]);
+    collect("dense", &["--subsample", "1"]);
     for (ds, dense) in [("ds", false), ("dense", true)] {
         let out = build(ds, &[], "hint.kspr");
         let e = String::from_utf8_lossy(&out.stderr);
