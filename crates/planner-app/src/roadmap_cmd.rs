@@ -57,7 +57,7 @@ pub enum KnnKind {
     Fast,
     /// Every pair screened in bfloat16, the best k + 25 scored again in
     /// float32 (learned metric with its folded weights; the exact search's
-    /// neighbours on the demo's model in about half its time).
+    /// neighbours on the demo's model, in 15-16 s against its 18-22 s).
     Screened,
 }
 
