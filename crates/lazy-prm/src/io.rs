@@ -196,6 +196,7 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
         let mut rm = Self {
             nodes: file.nodes,
             adjacency: std::sync::OnceLock::new(),
+            search: std::sync::OnceLock::new(),
             components: std::sync::OnceLock::new(),
             graph,
             metric: file.metric,

@@ -98,8 +98,11 @@ impl Landmarks {
     pub(crate) fn compute(rows: &Adjacency, directed: bool, count: usize) -> Self {
         let n = rows.n_nodes();
         let count = count.min(n);
-        let from_node = |v| dijkstra(n, |u| rows.out(u), v);
-        let to_node = |v| dijkstra(n, |u| rows.inc(u), v);
+        // The rows number nodes in search order; the distances are kept
+        // by graph node.
+        let by_node = |dist: Vec<f64>| (0..n).map(|v| dist[rows.rank(v)]).collect::<Vec<f64>>();
+        let from_node = |v| by_node(dijkstra(n, |u| rows.out(u), rows.rank(v)));
+        let to_node = |v| by_node(dijkstra(n, |u| rows.inc(u), rows.rank(v)));
         let mut nodes = Vec::with_capacity(count);
         let mut from_cols: Vec<Vec<f64>> = Vec::with_capacity(count);
         let mut to_cols: Vec<Vec<f64>> = Vec::with_capacity(count);
@@ -138,6 +141,29 @@ impl Landmarks {
             from: interleave(&from_cols),
             to: directed.then(|| interleave(&to_cols)),
             nodes,
+        }
+    }
+
+    /// The same values with nodes numbered by search position (`rows`'
+    /// order), for the searches.
+    pub(crate) fn in_search_order(&self, rows: &Adjacency) -> Self {
+        let l = self.len();
+        let permute = |values: &[f64]| {
+            let mut out = Vec::with_capacity(values.len());
+            for v in 0..rows.n_nodes() {
+                let id = rows.id(v);
+                out.extend_from_slice(&values[id * l..(id + 1) * l]);
+            }
+            out
+        };
+        Self {
+            nodes: self
+                .nodes
+                .iter()
+                .map(|&v| rows.rank(v as usize) as u32)
+                .collect(),
+            from: permute(&self.from),
+            to: self.to.as_deref().map(permute),
         }
     }
 

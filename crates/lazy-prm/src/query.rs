@@ -4,12 +4,10 @@
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
 
-use petgraph::graph::EdgeIndex;
-use petgraph::visit::EdgeRef;
-
 use kspace_types::{AsImageState, EdgeChecker, Metric, select_k_smallest};
 
 use crate::landmarks::GoalBounds;
+use crate::roadmap::{Adjacency, SearchView};
 use crate::{NoPathReason, PrmError, Roadmap};
 
 /// A query's start or goal: a roadmap node, or any state (joined to its k
@@ -62,6 +60,7 @@ const INVALID: u8 = 2;
 /// scene.
 #[derive(Debug, Clone)]
 pub struct EdgeCache {
+    /// By the edge's slot in the search rows.
     status: Vec<u8>,
     nodes: Vec<u8>,
     /// The search's per-vertex buffers, kept between queries.
@@ -108,7 +107,9 @@ impl EdgeCache {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 enum EdgeKey {
-    Real(EdgeIndex<u32>),
+    /// A roadmap edge, by its slot in the search rows
+    /// ([`crate::roadmap::Arc::edge`]).
+    Real(usize),
     FromStart(usize),
     ToGoal(usize),
 }
@@ -145,8 +146,14 @@ impl Ord for HeapEntry {
 }
 
 /// Per-query search context: the virtual start/goal vertices and their edges.
+///
+/// Every vertex here is a search position ([`Adjacency`]), `n` and `n + 1`
+/// the start and goal states; node ids cross in and out at
+/// [`Roadmap::context`], [`Roadmap::finish`] and in errors.
 struct Ctx<'a, S> {
     rm: &'a Roadmap<S>,
+    rows: &'a Adjacency,
+    view: &'a SearchView<S>,
     start: usize,
     goal: usize,
     start_state: &'a S,
@@ -180,8 +187,13 @@ impl<'a, S> Ctx<'a, S> {
         } else if v == self.goal_vertex() {
             self.goal_state
         } else {
-            &self.rm.nodes[v]
+            &self.view.states[v]
         }
+    }
+
+    /// The node id of vertex `v` (the start and goal states keep theirs).
+    fn id(&self, v: usize) -> usize {
+        if v < self.n() { self.rows.id(v) } else { v }
     }
 
     /// Whether the start and the goal are one vertex or joined by an edge
@@ -214,7 +226,7 @@ impl<'a, S> Ctx<'a, S> {
 
     fn status(&self, cache: &EdgeCache, key: EdgeKey) -> u8 {
         match key {
-            EdgeKey::Real(e) => cache.status[e.index()],
+            EdgeKey::Real(e) => cache.status[e],
             other => self.virtual_status.get(&other).copied().unwrap_or(UNKNOWN),
         }
     }
@@ -229,12 +241,8 @@ impl<'a, S> Ctx<'a, S> {
         if u >= self.n() {
             return;
         }
-        for a in self.rm.adjacency().out(u) {
-            f(
-                a.node as usize,
-                a.weight,
-                EdgeKey::Real(EdgeIndex::new(a.edge as usize)),
-            );
+        for a in self.rows.out(u) {
+            f(a.node as usize, a.weight, EdgeKey::Real(a.edge as usize));
         }
         if let Some(&w) = self.goal_in.get(&u) {
             f(self.goal_vertex(), w, EdgeKey::ToGoal(u));
@@ -305,17 +313,17 @@ impl<'a, S> Ctx<'a, S> {
     fn bound(&self, v: usize) -> Result<f64, PrmError> {
         let mut h = 0.0f64;
         if v != self.goal && v < self.n() {
-            if let (Some(lm), Some(gb)) = (&self.rm.landmarks, &self.goal_bounds) {
+            if let (Some(lm), Some(gb)) = (&self.view.landmarks, &self.goal_bounds) {
                 h = lm.bound(gb, v);
             }
             if let Some(metric) = self.metric_bound.filter(|_| h.is_finite()) {
-                let d = metric.distance(&self.rm.nodes[v], self.goal_state)?;
+                let d = metric.distance(&self.view.states[v], self.goal_state)?;
                 if !(d.is_finite() && d >= 0.0) {
                     return Err(PrmError::BadDistance {
                         metric: metric.name().to_owned(),
                         value: d,
-                        from: v,
-                        to: self.goal,
+                        from: self.id(v),
+                        to: self.id(self.goal),
                     });
                 }
                 h = h.max(d);
@@ -412,9 +420,15 @@ impl<S: AsImageState + Clone> Roadmap<S> {
     /// [`PrmError::Build`] when `cache` was made for another roadmap.
     pub fn checked_edges(&self, cache: &EdgeCache) -> Result<Vec<(usize, usize, bool)>, PrmError> {
         self.check_cache(cache)?;
+        // The cache keeps edges by their slot in the search rows.
+        let rows = self.adjacency();
+        let mut by_edge = vec![UNKNOWN; cache.status.len()];
+        for (slot, &s) in cache.status.iter().enumerate() {
+            by_edge[rows.graph_edge(slot)] = s;
+        }
         Ok(self
             .edges()
-            .zip(&cache.status)
+            .zip(&by_edge)
             .filter(|(_, s)| **s != UNKNOWN)
             .map(|((a, b, _), s)| (a, b, *s == INVALID))
             .collect())
@@ -446,12 +460,16 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         self.check_endpoint(start)?;
         self.check_endpoint(goal)?;
         let n = self.nodes.len();
+        let (rows, view) = (self.adjacency(), self.search_view());
+        // Node ids to search positions (the start and goal states keep
+        // theirs).
+        let rank = |v: usize| if v < n { rows.rank(v) } else { v };
         let (start_v, start_state) = match start {
-            Endpoint::Node(i) => (*i, &self.nodes[*i]),
+            Endpoint::Node(i) => (rank(*i), &self.nodes[*i]),
             Endpoint::State(s) => (n, s),
         };
         let (goal_v, goal_state) = match goal {
-            Endpoint::Node(i) => (*i, &self.nodes[*i]),
+            Endpoint::Node(i) => (rank(*i), &self.nodes[*i]),
             Endpoint::State(s) => (n + 1, s),
         };
         let bad = |value: f64, from: usize, to: usize| PrmError::BadDistance {
@@ -484,6 +502,9 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             {
                 return Err(bad(w, n, v));
             }
+            for (v, _) in &mut start_out {
+                *v = rank(*v);
+            }
         }
         let mut goal_in = HashMap::new();
         if let Endpoint::State(g) = goal {
@@ -503,12 +524,12 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 if !(w.is_finite() && w >= 0.0) {
                     return Err(bad(w, u, n + 1));
                 }
-                goal_in.insert(u, w);
+                goal_in.insert(rank(u), w);
             }
         }
-        let goal_bounds = match (&self.landmarks, goal) {
+        let goal_bounds = match (&view.landmarks, goal) {
             (Some(lm), _) if !use_heuristic || lm.len() == 0 => None,
-            (Some(lm), Endpoint::Node(g)) => Some(lm.goal_node(*g)),
+            (Some(lm), Endpoint::Node(_)) => Some(lm.goal_node(goal_v)),
             (Some(lm), Endpoint::State(_)) => {
                 Some(lm.goal_state(goal_in.iter().map(|(&u, &w)| (u, w))))
             }
@@ -516,6 +537,8 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         };
         Ok(Ctx {
             rm: self,
+            rows,
+            view,
             start: start_v,
             goal: goal_v,
             start_state,
@@ -565,10 +588,10 @@ impl<S: AsImageState + Clone> Roadmap<S> {
     fn set_status(&self, ctx: &mut Ctx<'_, S>, cache: &mut EdgeCache, key: EdgeKey, status: u8) {
         match key {
             EdgeKey::Real(e) => {
-                cache.status[e.index()] = status;
+                cache.status[e] = status;
                 // The check is symmetric, so the reverse edge shares the verdict.
                 if let Some(r) = self.reverse_edge(e) {
-                    cache.status[r.index()] = status;
+                    cache.status[r] = status;
                 }
             }
             other => {
@@ -622,7 +645,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             return Ok(true);
         }
         let mut free = |v: usize, cache: &mut EdgeCache| {
-            cache.node_free(v, &self.nodes[v], checker, nodes_checked)
+            cache.node_free(v, &ctx.view.states[v], checker, nodes_checked)
         };
         let mut marks = std::mem::take(&mut cache.marks);
         let ends = marks.reset(ctx.n());
@@ -647,7 +670,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 sides[i].1.push(v);
             }
         }
-        let adjacency = self.adjacency();
+        let adjacency = ctx.rows;
         while joined.is_none() {
             // The end with fewer nodes waiting is likelier to run out soon
             // (this beat taking turns by nodes walked: 16 against 21 ms a
@@ -663,7 +686,13 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             } else {
                 adjacency.inc(u)
             };
-            for arc in row {
+            // Rows run by search position, so the last pushed, walked
+            // next, is the neighbour nearest the breadth-first order's
+            // root: both ends head for the same region and meet sooner.
+            // At 295,247 nodes the 35 queries with a path walked 143,000
+            // nodes in all; 643,000 taking the farthest from the root
+            // first, 1,045,000 in the graph's own row order.
+            for arc in row.iter().rev() {
                 let v = arc.node as usize;
                 let mark = marks.get(v);
                 if mark == mine || cache.status[arc.edge as usize] == INVALID || !free(v, cache)? {
@@ -688,7 +717,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             .map(|&v| match v {
                 v if v == n => PathStep::Start,
                 v if v == n + 1 => PathStep::Goal,
-                v => PathStep::Node(v),
+                v => PathStep::Node(ctx.rows.id(v)),
             })
             .collect();
         let states = vertices.iter().map(|&v| ctx.state(v).clone()).collect();
@@ -826,15 +855,12 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         let mut ctx = self.context(start, goal, metric, false)?;
         self.endpoints_free(&ctx, checker)?;
         let (mut checked, mut invalidated) = (0, 0);
-        let mut keys: Vec<(usize, usize, EdgeKey)> = self
-            .graph
-            .edge_references()
-            .map(|e| {
-                (
-                    e.source().index(),
-                    e.target().index(),
-                    EdgeKey::Real(e.id()),
-                )
+        let rows = ctx.rows;
+        let mut keys: Vec<(usize, usize, EdgeKey)> = (0..ctx.n())
+            .flat_map(|u| {
+                rows.out(u)
+                    .iter()
+                    .map(move |a| (u, a.node as usize, EdgeKey::Real(a.edge as usize)))
             })
             .collect();
         keys.extend(
@@ -992,11 +1018,11 @@ impl Lpa {
                     consider(u, w, EdgeKey::ToGoal(u), &self.s);
                 }
             } else if v < ctx.n() {
-                for a in ctx.rm.adjacency().inc(v) {
+                for a in ctx.rows.inc(v) {
                     consider(
                         a.node as usize,
                         a.weight,
-                        EdgeKey::Real(EdgeIndex::new(a.edge as usize)),
+                        EdgeKey::Real(a.edge as usize),
                         &self.s,
                     );
                 }
@@ -1053,7 +1079,9 @@ impl Lpa {
             // A node is checked when first expanded (an expanded node was
             // checked): g(u) is still infinite then, so no vertex's rhs
             // came through u, and a colliding u just leaves.
-            if u < n && !cache.node_free(u, &ctx.rm.nodes[u], checker, &mut self.nodes_checked)? {
+            if u < n
+                && !cache.node_free(u, &ctx.view.states[u], checker, &mut self.nodes_checked)?
+            {
                 self.s.set_rhs(u, f64::INFINITY);
                 self.s.set_back(u, None);
                 continue;
@@ -1208,7 +1236,7 @@ impl Vertices {
         } else if v == n + 1 {
             EdgeKey::ToGoal(p)
         } else {
-            EdgeKey::Real(EdgeIndex::new((packed & 0xffff_ffff) as usize))
+            EdgeKey::Real((packed & 0xffff_ffff) as usize)
         };
         Some((p, key))
     }
@@ -1233,7 +1261,7 @@ impl Vertices {
             None => 0,
             Some((p, key)) => {
                 let edge = match key {
-                    EdgeKey::Real(e) => e.index() as u64,
+                    EdgeKey::Real(e) => e as u64,
                     EdgeKey::FromStart(_) | EdgeKey::ToGoal(_) => 0,
                 };
                 ((p as u64 + 1) << 32) | edge

@@ -116,6 +116,19 @@ pub struct Roadmap<S> {
     /// Weak components, built on first use (by the first query that
     /// finds no path).
     pub(crate) components: std::sync::OnceLock<Components>,
+    /// The states and landmark values in the rows' search order, built by
+    /// the first query ([`Roadmap::search_view`]).
+    pub(crate) search: std::sync::OnceLock<SearchView<S>>,
+}
+
+/// What the searches read by node, in the rows' search order
+/// ([`Adjacency`]): the states (for node checks and the metric's bound)
+/// and the landmark values. A copy: the roadmap's own stay in its node
+/// order.
+#[derive(Debug, Clone)]
+pub(crate) struct SearchView<S> {
+    pub(crate) states: Vec<S>,
+    pub(crate) landmarks: Option<crate::landmarks::Landmarks>,
 }
 
 /// The roadmap's weakly connected components, and whether they decide
@@ -191,70 +204,159 @@ impl Components {
     }
 }
 
-/// One edge seen from one of its ends: the other end, the edge and its
-/// weight.
+/// One edge seen from one of its ends: the other end (a search
+/// position), the edge's slot and its weight.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Arc {
     pub(crate) node: u32,
+    /// The edge's slot, in either row: numbered along the out-rows, so a
+    /// node's out-edges hold neighbouring slots; where an edge cache keeps
+    /// its status ([`Adjacency::graph_edge`] gives its graph index).
     pub(crate) edge: u32,
     pub(crate) weight: f64,
 }
 
 /// Out- and in-edges of every node in compressed rows (contiguous slices,
-/// in petgraph's own iteration order so searches break ties as before):
-/// the searches walk them instead of petgraph's linked edge lists, whose
-/// edges of one node lie scattered over the whole edge array.
+/// each sorted by the other end's search position): the searches walk
+/// them instead of petgraph's linked edge lists, whose edges of one node
+/// lie scattered over the whole edge array.
+///
+/// The rows number the nodes in their own **search order**, breadth first
+/// over the graph, so that a node's neighbours lie near it in every array
+/// the searches index by node (rows, marks, distances, states, landmark
+/// values). A collection's nodes come in the order they were recorded,
+/// and at 295,000 nodes almost every neighbour lay thousands of rows away:
+/// most of a query's time was cache misses. [`Adjacency::rank`] and
+/// [`Adjacency::id`] translate. Edges are numbered along the out-rows
+/// (a node's out-edges hold neighbouring slots); [`Adjacency::graph_edge`]
+/// translates.
 #[derive(Debug, Clone)]
 pub(crate) struct Adjacency {
     out_start: Vec<usize>,
     out: Vec<Arc>,
     in_start: Vec<usize>,
     inc: Vec<Arc>,
+    /// Graph node of each search position.
+    order: Vec<u32>,
+    /// Search position of each graph node.
+    rank: Vec<u32>,
+    /// Graph index of the edge at each out-row place.
+    edge_ids: Vec<u32>,
+}
+
+/// The graph's nodes breadth first along out-edges (in petgraph's order),
+/// from each node not yet reached in turn: a deterministic order in which
+/// neighbours lie close.
+fn breadth_first_order(graph: &DiGraph<(), f64, u32>) -> Vec<u32> {
+    let n = graph.node_count();
+    let edges = graph.raw_edges();
+    // The out-targets in compressed rows: a fifth of the full rows' size.
+    let mut start = vec![0usize; n + 1];
+    for e in edges {
+        start[e.source().index() + 1] += 1;
+    }
+    for v in 0..n {
+        start[v + 1] += start[v];
+    }
+    let mut fill = start.clone();
+    let mut targets = vec![0u32; edges.len()];
+    for e in edges.iter().rev() {
+        let slot = &mut fill[e.source().index()];
+        targets[*slot] = e.target().index() as u32;
+        *slot += 1;
+    }
+    drop(fill);
+    let mut order = Vec::with_capacity(n);
+    let mut seen = vec![false; n];
+    for root in 0..n {
+        if seen[root] {
+            continue;
+        }
+        seen[root] = true;
+        let mut head = order.len();
+        order.push(root as u32);
+        while head < order.len() {
+            let u = order[head] as usize;
+            head += 1;
+            for &v in &targets[start[u]..start[u + 1]] {
+                if !seen[v as usize] {
+                    seen[v as usize] = true;
+                    order.push(v);
+                }
+            }
+        }
+    }
+    order
 }
 
 impl Adjacency {
-    /// The rows of `graph`, from its edge array (sequential, not its
-    /// linked lists). petgraph lists a node's edges newest first, so each
-    /// row is filled from the last edge back.
+    /// The rows of `graph` in search order, from its edge array
+    /// (sequential, not its linked lists); each row sorted by search
+    /// position.
     pub(crate) fn of(graph: &DiGraph<(), f64, u32>) -> Self {
         let n = graph.node_count();
+        let order = breadth_first_order(graph);
+        let mut rank = vec![0u32; n];
+        for (r, &v) in order.iter().enumerate() {
+            rank[v as usize] = r as u32;
+        }
         let edges = graph.raw_edges();
-        let rows = |end: fn(&petgraph::graph::Edge<f64, u32>) -> usize,
-                    other: fn(&petgraph::graph::Edge<f64, u32>) -> usize| {
+        let starts = |end: fn(&petgraph::graph::Edge<f64, u32>) -> usize| {
             let mut start = vec![0usize; n + 1];
             for e in edges {
-                start[end(e) + 1] += 1;
+                start[rank[end(e)] as usize + 1] += 1;
             }
             for v in 0..n {
                 start[v + 1] += start[v];
             }
-            let mut fill = start.clone();
-            let mut arcs = vec![
-                Arc {
-                    node: 0,
-                    edge: 0,
-                    weight: 0.0
-                };
-                edges.len()
-            ];
-            for (i, e) in edges.iter().enumerate().rev() {
-                let slot = &mut fill[end(e)];
-                arcs[*slot] = Arc {
-                    node: other(e) as u32,
-                    edge: i as u32,
-                    weight: e.weight,
-                };
-                *slot += 1;
-            }
-            (start, arcs)
+            start
         };
-        let (out_start, out) = rows(|e| e.source().index(), |e| e.target().index());
-        let (in_start, inc) = rows(|e| e.target().index(), |e| e.source().index());
+        let blank = Arc {
+            node: 0,
+            edge: 0,
+            weight: 0.0,
+        };
+        // The out-rows first: they give every edge its place.
+        let out_start = starts(|e| e.source().index());
+        let mut fill = out_start.clone();
+        let mut out = vec![blank; edges.len()];
+        let mut slot_of = vec![0u32; edges.len()];
+        let mut edge_ids = vec![0u32; edges.len()];
+        for (i, e) in edges.iter().enumerate().rev() {
+            let slot = &mut fill[rank[e.source().index()] as usize];
+            out[*slot] = Arc {
+                node: rank[e.target().index()],
+                edge: *slot as u32,
+                weight: e.weight,
+            };
+            slot_of[i] = *slot as u32;
+            edge_ids[*slot] = i as u32;
+            *slot += 1;
+        }
+        let in_start = starts(|e| e.target().index());
+        let mut fill = in_start.clone();
+        let mut inc = vec![blank; edges.len()];
+        for (i, e) in edges.iter().enumerate().rev() {
+            let slot = &mut fill[rank[e.target().index()] as usize];
+            inc[*slot] = Arc {
+                node: rank[e.source().index()],
+                edge: slot_of[i],
+                weight: e.weight,
+            };
+            *slot += 1;
+        }
+        for v in 0..n {
+            out[out_start[v]..out_start[v + 1]].sort_by_key(|a| a.node);
+            inc[in_start[v]..in_start[v + 1]].sort_by_key(|a| a.node);
+        }
         Self {
             out_start,
             out,
             in_start,
             inc,
+            order,
+            rank,
+            edge_ids,
         }
     }
 
@@ -263,20 +365,36 @@ impl Adjacency {
         self.out_start.len() - 1
     }
 
-    /// The out-edges of `v`.
+    /// The search position of graph node `v`.
+    pub(crate) fn rank(&self, v: usize) -> usize {
+        self.rank[v] as usize
+    }
+
+    /// The graph node at search position `v`.
+    pub(crate) fn id(&self, v: usize) -> usize {
+        self.order[v] as usize
+    }
+
+    /// The out-edges of the node at search position `v`.
     pub(crate) fn out(&self, v: usize) -> &[Arc] {
         &self.out[self.out_start[v]..self.out_start[v + 1]]
     }
 
-    /// The edge `a -> b`, found among the in-edges of `b`.
-    pub(crate) fn edge(&self, a: usize, b: usize) -> Option<EdgeIndex> {
+    /// The slot of the edge `a -> b` (search positions), found among the
+    /// in-edges of `b`.
+    pub(crate) fn edge(&self, a: usize, b: usize) -> Option<usize> {
         self.inc(b)
             .iter()
             .find(|arc| arc.node as usize == a)
-            .map(|arc| EdgeIndex::new(arc.edge as usize))
+            .map(|arc| arc.edge as usize)
     }
 
-    /// The in-edges of `v`.
+    /// The graph index of the edge in `slot`.
+    pub(crate) fn graph_edge(&self, slot: usize) -> usize {
+        self.edge_ids[slot] as usize
+    }
+
+    /// The in-edges of the node at search position `v`.
     pub(crate) fn inc(&self, v: usize) -> &[Arc] {
         &self.inc[self.in_start[v]..self.in_start[v + 1]]
     }
@@ -434,6 +552,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             nodes,
             adjacency: std::sync::OnceLock::new(),
             components: std::sync::OnceLock::new(),
+            search: std::sync::OnceLock::new(),
             graph,
             metric: metric.name().to_owned(),
             directed,
@@ -505,6 +624,7 @@ impl<S> Roadmap<S> {
     /// searches a landmark (one for an undirected roadmap) and
     /// `2 * count` numbers a node.
     pub fn set_landmarks(&mut self, count: usize) {
+        self.search = std::sync::OnceLock::new();
         self.landmarks = (count > 0)
             .then(|| crate::landmarks::Landmarks::compute(self.adjacency(), self.directed, count));
     }
@@ -531,10 +651,10 @@ impl<S> Roadmap<S> {
     /// # Panics
     /// When `node` is out of range.
     pub fn out_edges(&self, node: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
-        self.adjacency()
-            .out(node)
+        let rows = self.adjacency();
+        rows.out(rows.rank(node))
             .iter()
-            .map(|a| (a.node as usize, a.weight))
+            .map(|a| (rows.id(a.node as usize), a.weight))
     }
 
     /// The compressed edge rows, built on first use (about 0.6 s at
@@ -543,17 +663,22 @@ impl<S> Roadmap<S> {
         self.adjacency.get_or_init(|| Adjacency::of(&self.graph))
     }
 
+    /// The components, by search position.
     pub(crate) fn components(&self) -> &Components {
         self.components
             .get_or_init(|| Components::of(self.adjacency(), self.nodes.len(), self.directed))
     }
 
-    pub(crate) fn reverse_edge(&self, e: EdgeIndex) -> Option<EdgeIndex> {
+    /// The slot of the reverse of the edge in `slot`.
+    pub(crate) fn reverse_edge(&self, slot: usize) -> Option<usize> {
         // `b -> a` is among the in-edges of `a`: one short contiguous row
         // (a table of every edge's reverse took 0.8 s to build at 295,000
         // nodes, more than all the queries' lookups).
-        let (a, b) = self.graph.edge_endpoints(e)?;
-        self.adjacency().edge(b.index(), a.index())
+        let rows = self.adjacency();
+        let (a, b) = self
+            .graph
+            .edge_endpoints(EdgeIndex::new(rows.graph_edge(slot)))?;
+        rows.edge(rows.rank(b.index()), rows.rank(a.index()))
     }
 
     /// Node, edge, degree, component and weight counts.
@@ -585,15 +710,32 @@ impl<S> Roadmap<S> {
     }
 }
 
+impl<S: Clone> Roadmap<S> {
+    /// The states and landmark values in search order, built on first use
+    /// (a copy of the states: about 60 MB at 295,000 nodes).
+    pub(crate) fn search_view(&self) -> &SearchView<S> {
+        self.search.get_or_init(|| {
+            let rows = self.adjacency();
+            SearchView {
+                states: (0..self.nodes.len())
+                    .map(|v| self.nodes[rows.id(v)].clone())
+                    .collect(),
+                landmarks: self.landmarks.as_ref().map(|l| l.in_search_order(rows)),
+            }
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// The compressed rows hold exactly petgraph's edges, in the order
-    /// petgraph iterates them (the searches' tie-breaking depends on it),
-    /// and each edge's reverse is the one `find_edge` finds.
+    /// The compressed rows hold exactly petgraph's edges under the search
+    /// order's numbering, each row sorted by search position, a node's
+    /// out-edges in one run of slots; the order is breadth first; and each
+    /// edge's reverse is the one `find_edge` finds.
     #[test]
-    fn adjacency_rows_match_petgraph_in_order() {
+    fn adjacency_rows_hold_the_graph_in_search_order() {
         let n = 40;
         let mut graph = DiGraph::<(), f64, u32>::with_capacity(n, 0);
         for _ in 0..n {
@@ -617,38 +759,94 @@ mod tests {
             }
         }
         let adj = Adjacency::of(&graph);
-        for v in graph.node_indices() {
-            let want: Vec<(u32, u32, f64)> = graph
-                .edges(v)
-                .map(|e| {
+        let mut seen: Vec<usize> = (0..n).map(|v| adj.id(v)).collect();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..n).collect::<Vec<_>>(), "a permutation");
+        // Breadth first: a node reached from an earlier one comes in the
+        // order of its first parent; one that is not (a new root) comes
+        // after every node the earlier ones reach.
+        let mut last_parent = 0;
+        for v in 0..n {
+            assert_eq!(adj.rank(adj.id(v)), v);
+            match adj
+                .inc(v)
+                .iter()
+                .map(|a| a.node as usize)
+                .filter(|&u| u < v)
+                .min()
+            {
+                Some(parent) => {
+                    assert!(
+                        parent >= last_parent,
+                        "position {v}: parent {parent} after {last_parent}"
+                    );
+                    last_parent = parent;
+                }
+                None => {
+                    assert!(
+                        (0..v).all(|u| adj.out(u).iter().all(|a| (a.node as usize) < v)),
+                        "root {v} while earlier nodes reach beyond it"
+                    );
+                    last_parent = v;
+                }
+            }
+        }
+        let graph_arcs = |arcs: &[Arc]| -> Vec<(u32, u32, f64)> {
+            arcs.iter()
+                .map(|a| {
                     (
-                        e.target().index() as u32,
-                        e.id().index() as u32,
-                        *e.weight(),
+                        adj.id(a.node as usize) as u32,
+                        adj.graph_edge(a.edge as usize) as u32,
+                        a.weight,
                     )
                 })
-                .collect();
-            let got: Vec<(u32, u32, f64)> = adj
-                .out(v.index())
-                .iter()
-                .map(|a| (a.node, a.edge, a.weight))
-                .collect();
-            assert_eq!(got, want, "out-edges of {v:?}");
-            let want: Vec<(u32, u32)> = graph
-                .edges_directed(v, petgraph::Direction::Incoming)
-                .map(|e| (e.source().index() as u32, e.id().index() as u32))
-                .collect();
-            let got: Vec<(u32, u32)> = adj
-                .inc(v.index())
-                .iter()
-                .map(|a| (a.node, a.edge))
-                .collect();
-            assert_eq!(got, want, "in-edges of {v:?}");
+                .collect()
+        };
+        for v in graph.node_indices() {
+            let r = adj.rank(v.index());
+            let by_rank = |mut arcs: Vec<(u32, u32, f64)>| {
+                arcs.sort_by_key(|a| adj.rank(a.0 as usize));
+                arcs
+            };
+            let want = by_rank(
+                graph
+                    .edges(v)
+                    .map(|e| {
+                        (
+                            e.target().index() as u32,
+                            e.id().index() as u32,
+                            *e.weight(),
+                        )
+                    })
+                    .collect(),
+            );
+            assert_eq!(graph_arcs(adj.out(r)), want, "out-edges of {v:?}");
+            let mut slots: Vec<usize> = adj.out(r).iter().map(|a| a.edge as usize).collect();
+            slots.sort_unstable();
+            assert_eq!(
+                slots,
+                (adj.out_start[r]..adj.out_start[r + 1]).collect::<Vec<_>>()
+            );
+            let want = by_rank(
+                graph
+                    .edges_directed(v, petgraph::Direction::Incoming)
+                    .map(|e| {
+                        (
+                            e.source().index() as u32,
+                            e.id().index() as u32,
+                            *e.weight(),
+                        )
+                    })
+                    .collect(),
+            );
+            assert_eq!(graph_arcs(adj.inc(r)), want, "in-edges of {v:?}");
         }
         let mut reversed = 0;
         for e in graph.edge_indices() {
             let (a, b) = graph.edge_endpoints(e).expect("an edge");
-            let reverse = adj.edge(b.index(), a.index());
+            let reverse = adj
+                .edge(adj.rank(b.index()), adj.rank(a.index()))
+                .map(|slot| EdgeIndex::new(adj.graph_edge(slot)));
             assert_eq!(reverse, graph.find_edge(b, a), "reverse of {e:?}");
             reversed += usize::from(reverse.is_some());
         }
@@ -669,26 +867,37 @@ mod tests {
             }
             g
         };
+        // Components are by search position: node ids in and out.
+        let components = |g: &DiGraph<(), f64, u32>, directed: bool| {
+            let rows = Adjacency::of(g);
+            let c = Components::of(&rows, 5, directed);
+            move |from: &[usize], to: &[usize]| {
+                c.reach(
+                    from.iter().map(|&v| rows.rank(v)),
+                    to.iter().map(|&v| rows.rank(v)),
+                )
+            }
+        };
         // 0 - 1 - 2 and 3 - 4, every edge both ways.
         let both = graph(&[(0, 1), (1, 0), (1, 2), (2, 1), (3, 4), (4, 3)]);
         for directed in [false, true] {
-            let c = Components::of(&Adjacency::of(&both), 5, directed);
-            assert_eq!(c.reach([0], [2]), Some(true));
-            assert_eq!(c.reach([2], [0]), Some(true));
-            assert_eq!(c.reach([0, 1], [4]), Some(false));
-            assert_eq!(c.reach([0, 3], [4]), Some(true));
+            let reach = components(&both, directed);
+            assert_eq!(reach(&[0], &[2]), Some(true));
+            assert_eq!(reach(&[2], &[0]), Some(true));
+            assert_eq!(reach(&[0, 1], &[4]), Some(false));
+            assert_eq!(reach(&[0, 3], &[4]), Some(true));
         }
         // 0 -> 1 -> 2 only: 2 does not reach 0, though they share a component.
         let one_way = graph(&[(0, 1), (1, 2), (3, 4), (4, 3)]);
-        let c = Components::of(&Adjacency::of(&one_way), 5, true);
-        assert_eq!(c.reach([2], [0]), None);
-        assert_eq!(c.reach([0], [3]), Some(false));
-        assert_eq!(c.reach([3], [4]), None, "asymmetric somewhere: no shortcut");
+        let reach = components(&one_way, true);
+        assert_eq!(reach(&[2], &[0]), None);
+        assert_eq!(reach(&[0], &[3]), Some(false));
+        assert_eq!(reach(&[3], &[4]), None, "asymmetric somewhere: no shortcut");
         // Node 1 has both directions with 0 and an in-edge from 2 alone:
         // its out-neighbours are among its in-neighbours, node 2's are not.
         let in_only = graph(&[(0, 1), (1, 0), (2, 1), (3, 4), (4, 3)]);
-        let c = Components::of(&Adjacency::of(&in_only), 5, true);
-        assert_eq!(c.reach([1], [2]), None);
-        assert_eq!(c.reach([0], [1]), None);
+        let reach = components(&in_only, true);
+        assert_eq!(reach(&[1], &[2]), None);
+        assert_eq!(reach(&[0], &[1]), None);
     }
 }

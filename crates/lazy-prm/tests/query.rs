@@ -133,6 +133,19 @@ proptest! {
                 }
                 let sum: f64 = l.states.windows(2).map(|w| metric.distance(&w[0], &w[1]).expect("finite")).sum();
                 prop_assert!((sum - l.cost).abs() < 1e-6, "cost {} but edges sum to {}", l.cost, sum);
+                // The searches number nodes in their own order: the path
+                // names each node by its id, with that node's state.
+                if let Endpoint::Node(i) = s {
+                    prop_assert_eq!(l.steps[0], PathStep::Node(i));
+                }
+                if let Endpoint::Node(i) = g {
+                    prop_assert_eq!(l.steps[l.steps.len() - 1], PathStep::Node(i));
+                }
+                for (step, state) in l.steps.iter().zip(&l.states) {
+                    if let PathStep::Node(i) = step {
+                        prop_assert_eq!(state, &rm.nodes()[*i]);
+                    }
+                }
             }
             (Err(PrmError::NoPath { reason: a, .. }), Err(PrmError::NoPath { reason: b, .. })) => prop_assert_eq!(a, b),
             (l, e) => prop_assert!(false, "lazy {:?} but eager {:?}", l.map(|p| p.cost), e.map(|p| p.cost)),
