@@ -44,7 +44,18 @@ const OUT_PAD: i64 = 16;
 pub(crate) struct FirstLayer {
     table: Tensor,
     n: usize,
+    /// Which shares of each state were computed ([`AS_FROM`], [`AS_TO`]).
+    sides: Vec<u8>,
 }
+
+/// A state's share as the `from` of a pair ([`FoldedMlp::first_layer`]).
+pub(crate) const AS_FROM: u8 = 1;
+/// A state's share as the `to` of a pair.
+pub(crate) const AS_TO: u8 = 2;
+
+/// Outputs of the first layer summed at once, in registers (8 of the
+/// baseline x86-64's 16 vector registers).
+const SHARE_LANES: usize = 16;
 
 /// The file's magic bytes and format version.
 const MAGIC: &[u8; 8] = b"KSPFOLD\0";
@@ -237,7 +248,11 @@ impl FoldedMlp {
     /// computed once, not once for every pair it is in. Each share is
     /// summed in `f64` in one fixed order, so it does not depend on which
     /// other states are in the set.
-    pub(crate) fn first_layer(&self, states: &[f32]) -> Result<FirstLayer, String> {
+    ///
+    /// `sides` says which shares each state needs ([`AS_FROM`] and/or
+    /// [`AS_TO`]); empty: both, for every state. A query's endpoint joined
+    /// to 512 nodes needs one share of each (half the work).
+    pub(crate) fn first_layer(&self, states: &[f32], sides: &[u8]) -> Result<FirstLayer, String> {
         let half = self.n_in() / 2;
         let n = states.len() / half.max(1);
         if half == 0 || states.len() != n * half {
@@ -246,6 +261,13 @@ impl FoldedMlp {
                 states.len()
             ));
         }
+        let sides = if sides.is_empty() {
+            vec![AS_FROM | AS_TO; n]
+        } else if sides.len() == n {
+            sides.to_vec()
+        } else {
+            return Err(format!("{} sides for {n} states", sides.len()));
+        };
         let (w, b, [out, inp]) = &self.layers[0];
         let (out, inp) = (*out, *inp);
         // The weights by input (`[in, out]`), so that one input's term is
@@ -257,29 +279,58 @@ impl FoldedMlp {
             }
         }
         let mut table = vec![0.0f32; 2 * n * out];
-        let mut acc = vec![0.0f64; out];
-        for (side, offset) in [(0, 0), (1, half)] {
+        let mut centred = vec![0.0f64; half];
+        for (side, offset, bit) in [(0, 0, AS_FROM), (1, half, AS_TO)] {
             for (i, x) in states.chunks_exact(half).enumerate() {
-                if side == 0 {
-                    acc.iter_mut().zip(b).for_each(|(a, &b)| *a = f64::from(b));
-                } else {
-                    acc.iter_mut().for_each(|a| *a = 0.0);
+                if sides[i] & bit == 0 {
+                    continue;
                 }
-                for (k, &v) in x.iter().enumerate() {
-                    let v = f64::from(v) - f64::from(self.in_mean[offset + k]);
-                    let col = &by_input[(offset + k) * out..(offset + k + 1) * out];
-                    acc.iter_mut().zip(col).for_each(|(a, &w)| *a += w * v);
-                }
-                let row = (side * n + i) * out;
-                table[row..row + out]
+                for (c, (&v, &m)) in centred
                     .iter_mut()
-                    .zip(&acc)
-                    .for_each(|(t, &a)| *t = a as f32);
+                    .zip(x.iter().zip(&self.in_mean[offset..]))
+                {
+                    *c = f64::from(v) - f64::from(m);
+                }
+                let row = &mut table[(side * n + i) * out..][..out];
+                // Each output's sum: the bias (as `from`), then the inputs
+                // in order; a block of outputs at a time stays in
+                // registers.
+                let mut o0 = 0;
+                while o0 < out {
+                    let lanes = (out - o0).min(SHARE_LANES);
+                    let mut acc = [0.0f64; SHARE_LANES];
+                    if side == 0 {
+                        for (a, &b) in acc.iter_mut().zip(&b[o0..o0 + lanes]) {
+                            *a = f64::from(b);
+                        }
+                    }
+                    for (k, &v) in centred.iter().enumerate() {
+                        let col = &by_input[(offset + k) * out + o0..][..lanes];
+                        match <&[f64; SHARE_LANES]>::try_from(col) {
+                            // A whole block: fixed sizes, so it vectorises.
+                            Ok(col) => {
+                                for (a, &w) in acc.iter_mut().zip(col) {
+                                    *a += w * v;
+                                }
+                            }
+                            Err(_) => {
+                                for (a, &w) in acc.iter_mut().zip(col) {
+                                    *a += w * v;
+                                }
+                            }
+                        }
+                    }
+                    for (t, &a) in row[o0..o0 + lanes].iter_mut().zip(&acc) {
+                        *t = a as f32;
+                    }
+                    o0 += lanes;
+                }
             }
         }
         Ok(FirstLayer {
             table: Tensor::from_slice(&table).view([2 * n as i64, out as i64]),
             n,
+            sides,
         })
     }
 
@@ -299,6 +350,14 @@ impl FoldedMlp {
     ) -> Result<Vec<f32>, String> {
         if let Some(&(a, b)) = pairs.iter().find(|p| p.0 >= first.n || p.1 >= first.n) {
             return Err(format!("pair ({a}, {b}) of {} states", first.n));
+        }
+        if let Some(&(a, b)) = pairs
+            .iter()
+            .find(|&&(a, b)| first.sides[a] & AS_FROM == 0 || first.sides[b] & AS_TO == 0)
+        {
+            return Err(format!(
+                "pair ({a}, {b}) needs a share that was not computed"
+            ));
         }
         let batch = batch_rows.max(1).min(pairs.len().max(1));
         let layers = self.tensors(batch as i64, screen);
@@ -423,7 +482,7 @@ mod tests {
         // six one-value states give the three rows as pairs (0, 1), (2,
         // 3), (4, 5).
         let states = [12.0, -1.5, 6.0, -2.5, 10.0, -2.0];
-        let first = f.first_layer(&states).expect("shares");
+        let first = f.first_layer(&states, &[]).expect("shares");
         for (pairs, batch, rows) in [
             (vec![(0, 1), (2, 3), (4, 5)], 2, vec![0, 1, 2]),
             (vec![(4, 5), (0, 1)], 1, vec![2, 0]),
@@ -444,7 +503,24 @@ mod tests {
             .run_pairs(&first, &[(0, 6)], 2, false)
             .expect_err("no state 6");
         assert!(err.contains("(0, 6) of 6 states"), "{err}");
-        assert!(f.first_layer(&[]).is_ok());
+        assert!(f.first_layer(&[], &[]).is_ok());
+        // Only the shares asked for, and pairs that need another refused.
+        let first = f
+            .first_layer(&states, &[AS_FROM, AS_TO, AS_FROM, AS_TO, AS_FROM, AS_TO])
+            .expect("shares");
+        let by_pairs = f
+            .run_pairs(&first, &[(4, 5), (0, 1)], 2, false)
+            .expect("runs pairs");
+        let every = f.first_layer(&states, &[]).expect("shares");
+        let want = f
+            .run_pairs(&every, &[(4, 5), (0, 1)], 2, false)
+            .expect("runs pairs");
+        assert_eq!(by_pairs, want, "the same values as with every share");
+        let err = f
+            .run_pairs(&first, &[(1, 0)], 2, false)
+            .expect_err("no from share of state 1");
+        assert!(err.contains("not computed"), "{err}");
+        assert!(f.first_layer(&states, &[AS_FROM]).is_err());
 
         // Saved and read back for the same model; refused for another.
         let dir = tempfile::tempdir().expect("tempdir");

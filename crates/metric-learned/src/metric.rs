@@ -579,9 +579,12 @@ impl LearnedMetric {
         // This block's states: `local[i]` is state `i`'s row in it.
         let mut local = vec![u32::MAX; states.len()];
         let mut members: Vec<usize> = Vec::new();
+        // The shares each member needs (`folded::AS_FROM`, `AS_TO`).
+        let mut sides: Vec<u8> = Vec::new();
         let mut block: Vec<(usize, usize)> = Vec::with_capacity(flush_rows);
         let mut flat: Vec<f32> = Vec::new();
         let mut run = |members: &mut Vec<usize>,
+                       sides: &mut Vec<u8>,
                        block: &mut Vec<(usize, usize)>,
                        local: &mut [u32]|
          -> Result<(), LearnedError> {
@@ -592,7 +595,9 @@ impl LearnedMetric {
             for &m in members.iter() {
                 flat.extend(states[m].as_flat().iter().map(|&v| v as f32));
             }
-            let first = f.first_layer(&flat).map_err(LearnedError::Inference)?;
+            let first = f
+                .first_layer(&flat, sides)
+                .map_err(LearnedError::Inference)?;
             let out = f
                 .run_pairs(&first, block, BATCH_ROWS, screen)
                 .map_err(LearnedError::Inference)?;
@@ -601,6 +606,7 @@ impl LearnedMetric {
                 local[m] = u32::MAX;
             }
             members.clear();
+            sides.clear();
             block.clear();
             Ok(())
         };
@@ -608,20 +614,22 @@ impl LearnedMetric {
             if a >= states.len() || b >= states.len() {
                 return Err(outside(a, b, states.len()));
             }
-            let mut row = |i: usize| {
+            let mut row = |i: usize, side: u8| {
                 if local[i] == u32::MAX {
                     local[i] = members.len() as u32;
                     members.push(i);
+                    sides.push(0);
                 }
+                sides[local[i] as usize] |= side;
                 local[i] as usize
             };
-            let pair = (row(a), row(b));
+            let pair = (row(a, crate::folded::AS_FROM), row(b, crate::folded::AS_TO));
             block.push(pair);
             if block.len() >= flush_rows {
-                run(&mut members, &mut block, &mut local)?;
+                run(&mut members, &mut sides, &mut block, &mut local)?;
             }
         }
-        run(&mut members, &mut block, &mut local)?;
+        run(&mut members, &mut sides, &mut block, &mut local)?;
         Ok(d)
     }
 }
