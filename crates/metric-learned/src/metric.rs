@@ -711,24 +711,28 @@ impl<S: AsImageState> Metric<S> for LearnedMetric {
         Ok(d[0].iter().map(|v| v * v).sum::<f64>().sqrt())
     }
 
+    // One state against many: the pairs laid out as rows, so the first
+    // layer is one float32 product. The shares (`distances_indexed`) pay
+    // off only where states recur across pairs; here each of the many is
+    // in one pair, and summing its share in `f64` cost more than the
+    // product: a learned query with state endpoints (512 candidates each
+    // way, 2,954 nodes) took 4.8 ms through the shares, 2.4 ms as rows.
     fn distances_from(&self, from: &S, to: &[S]) -> Result<Vec<f64>, MetricError> {
         let states = self.one_and_many(from, to)?;
-        self.distances_indexed(
-            &states,
-            (1..states.len()).map(|j| (0, j)),
-            PAIR_BLOCK_PASSES,
-        )
-        .map_err(metric_err)
+        let mut inputs = Vec::with_capacity(to.len() * 4 * self.n_keypoints);
+        for t in &states[1..] {
+            push_pair(&mut inputs, states[0], t);
+        }
+        self.distances_of_rows(&inputs).map_err(metric_err)
     }
 
     fn distances_to(&self, from: &[S], to: &S) -> Result<Vec<f64>, MetricError> {
         let states = self.one_and_many(to, from)?;
-        self.distances_indexed(
-            &states,
-            (1..states.len()).map(|i| (i, 0)),
-            PAIR_BLOCK_PASSES,
-        )
-        .map_err(metric_err)
+        let mut inputs = Vec::with_capacity(from.len() * 4 * self.n_keypoints);
+        for f in &states[1..] {
+            push_pair(&mut inputs, f, states[0]);
+        }
+        self.distances_of_rows(&inputs).map_err(metric_err)
     }
 
     fn distances_of_pairs(
