@@ -116,8 +116,9 @@ pub struct Roadmap<S> {
     /// Weak components, built on first use (by the first query that
     /// finds no path).
     pub(crate) components: std::sync::OnceLock<Components>,
-    /// The states and landmark values in the rows' search order, built by
-    /// the first query ([`Roadmap::search_view`]).
+    /// The states and landmark values in the rows' search order, built
+    /// with the roadmap or by a loaded roadmap's first query
+    /// ([`Roadmap::search_view`]).
     pub(crate) search: std::sync::OnceLock<SearchView<S>>,
 }
 
@@ -563,6 +564,9 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             landmarks: None,
         };
         rm.set_landmarks(cfg.landmarks);
+        // The searches' copy now, while the rows are fresh: a built
+        // roadmap's first query pays nothing extra (a loaded one's does).
+        rm.search_view();
         Ok(rm)
     }
 }
