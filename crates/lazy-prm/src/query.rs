@@ -213,7 +213,7 @@ impl<'a, S> Ctx<'a, S> {
     }
 
     /// The roadmap nodes a path reaches the goal by: its node, or its
-    /// state's neighbours, in node order.
+    /// state's neighbours, in search order.
     fn goal_nodes(&self) -> Vec<usize> {
         if self.goal < self.n() {
             vec![self.goal]
@@ -946,7 +946,7 @@ struct Lpa {
     heap: BinaryHeap<LpaEntry>,
     /// Weights of the start's edges by target, for in-edge scans.
     start_in: HashMap<usize, f64>,
-    /// The goal's in-edges, in node order (the map's order is not fixed).
+    /// The goal's in-edges, in search order (the map's order is not fixed).
     goal_in: Vec<(usize, f64)>,
     scratch: Vec<(usize, f64, EdgeKey)>,
     /// Node checks made at first expansion.
