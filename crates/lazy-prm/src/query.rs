@@ -231,6 +231,32 @@ impl<'a, S> Ctx<'a, S> {
         }
     }
 
+    /// Records the verdict on edge `key` from `a` to `b`.
+    fn set_status(
+        &mut self,
+        cache: &mut EdgeCache,
+        key: EdgeKey,
+        (a, b): (usize, usize),
+        status: u8,
+    ) {
+        match key {
+            EdgeKey::Real(e) => {
+                cache.status[e] = status;
+                // The check is symmetric, so the reverse edge `b -> a`
+                // shares the verdict: it is among the in-edges of `a`,
+                // one short contiguous row (a table of every edge's
+                // reverse took 0.8 s to build at 295,000 nodes, more than
+                // all the queries' lookups).
+                if let Some(r) = self.rows.edge(b, a) {
+                    cache.status[r] = status;
+                }
+            }
+            other => {
+                self.virtual_status.insert(other, status);
+            }
+        }
+    }
+
     fn for_each_out(&self, u: usize, mut f: impl FnMut(usize, f64, EdgeKey)) {
         if u == self.start_vertex() {
             for &(v, w) in &self.start_out {
@@ -585,21 +611,6 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         }
     }
 
-    fn set_status(&self, ctx: &mut Ctx<'_, S>, cache: &mut EdgeCache, key: EdgeKey, status: u8) {
-        match key {
-            EdgeKey::Real(e) => {
-                cache.status[e] = status;
-                // The check is symmetric, so the reverse edge shares the verdict.
-                if let Some(r) = self.reverse_edge(e) {
-                    cache.status[r] = status;
-                }
-            }
-            other => {
-                ctx.virtual_status.insert(other, status);
-            }
-        }
-    }
-
     fn endpoints_free<C: EdgeChecker<S>>(
         &self,
         ctx: &Ctx<'_, S>,
@@ -799,7 +810,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 let free = checker
                     .edge_free(ctx.state(a), ctx.state(b))
                     .map_err(|e| PrmError::Checker(Box::new(e)))?;
-                self.set_status(&mut ctx, cache, key, if free { VALID } else { INVALID });
+                ctx.set_status(cache, key, (a, b), if free { VALID } else { INVALID });
                 if !free {
                     invalidated += 1;
                     all_valid = false;
@@ -882,7 +893,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 .edge_free(ctx.state(a), ctx.state(b))
                 .map_err(|e| PrmError::Checker(Box::new(e)))?;
             invalidated += usize::from(!free);
-            self.set_status(&mut ctx, cache, key, if free { VALID } else { INVALID });
+            ctx.set_status(cache, key, (a, b), if free { VALID } else { INVALID });
         }
         match ctx.search(&mut Vertices::default(), cache, true)? {
             Some((vertices, _, cost)) => {

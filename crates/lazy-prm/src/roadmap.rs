@@ -2,7 +2,7 @@
 
 use std::collections::HashSet;
 
-use petgraph::graph::{DiGraph, EdgeIndex, NodeIndex};
+use petgraph::graph::{DiGraph, NodeIndex};
 use petgraph::visit::EdgeRef;
 use serde::Serialize;
 
@@ -673,18 +673,6 @@ impl<S> Roadmap<S> {
             .get_or_init(|| Components::of(self.adjacency(), self.nodes.len(), self.directed))
     }
 
-    /// The slot of the reverse of the edge in `slot`.
-    pub(crate) fn reverse_edge(&self, slot: usize) -> Option<usize> {
-        // `b -> a` is among the in-edges of `a`: one short contiguous row
-        // (a table of every edge's reverse took 0.8 s to build at 295,000
-        // nodes, more than all the queries' lookups).
-        let rows = self.adjacency();
-        let (a, b) = self
-            .graph
-            .edge_endpoints(EdgeIndex::new(rows.graph_edge(slot)))?;
-        rows.edge(rows.rank(b.index()), rows.rank(a.index()))
-    }
-
     /// Node, edge, degree, component and weight counts.
     pub fn stats(&self) -> RoadmapStats {
         let weights: Vec<f64> = self.graph.edge_weights().copied().collect();
@@ -733,6 +721,7 @@ impl<S: Clone> Roadmap<S> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use petgraph::graph::EdgeIndex;
 
     /// The compressed rows hold exactly petgraph's edges under the search
     /// order's numbering, each row sorted by search position, a node's

@@ -220,6 +220,13 @@ fn an_obstacle_reroutes_and_the_cache_saves_checks() {
             kspace_types::EdgeChecker::edge_free(&checker, &nodes[a], &nodes[b]).expect("checks");
         assert_eq!(collides, !free, "edge {a} -> {b}");
     }
+    // The check is symmetric: each checked edge's reverse got its verdict.
+    for &(a, b, collides) in &checked {
+        assert!(
+            checked.contains(&(b, a, collides)),
+            "edge {a} -> {b} checked, its reverse not"
+        );
+    }
     let blocked = checked.iter().filter(|e| e.2).count();
     assert!(blocked >= first.edges_invalidated, "{blocked} listed");
     let on_path: Vec<usize> = first
