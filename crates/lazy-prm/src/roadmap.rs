@@ -245,6 +245,19 @@ pub(crate) struct Adjacency {
     edge_ids: Vec<u32>,
 }
 
+/// Where each of `n` rows starts (`n + 1` offsets) when each key of
+/// `keys` puts one entry in its row.
+fn row_starts(n: usize, keys: impl Iterator<Item = usize>) -> Vec<usize> {
+    let mut start = vec![0usize; n + 1];
+    for k in keys {
+        start[k + 1] += 1;
+    }
+    for v in 0..n {
+        start[v + 1] += start[v];
+    }
+    start
+}
+
 /// The graph's nodes breadth first along out-edges (in petgraph's order),
 /// from each node not yet reached in turn: a deterministic order in which
 /// neighbours lie close.
@@ -252,13 +265,7 @@ fn breadth_first_order(graph: &DiGraph<(), f64, u32>) -> Vec<u32> {
     let n = graph.node_count();
     let edges = graph.raw_edges();
     // The out-targets in compressed rows: a fifth of the full rows' size.
-    let mut start = vec![0usize; n + 1];
-    for e in edges {
-        start[e.source().index() + 1] += 1;
-    }
-    for v in 0..n {
-        start[v + 1] += start[v];
-    }
+    let start = row_starts(n, edges.iter().map(|e| e.source().index()));
     let mut fill = start.clone();
     let mut targets = vec![0u32; edges.len()];
     for e in edges.iter().rev() {
@@ -303,14 +310,7 @@ impl Adjacency {
         }
         let edges = graph.raw_edges();
         let starts = |end: fn(&petgraph::graph::Edge<f64, u32>) -> usize| {
-            let mut start = vec![0usize; n + 1];
-            for e in edges {
-                start[rank[end(e)] as usize + 1] += 1;
-            }
-            for v in 0..n {
-                start[v + 1] += start[v];
-            }
-            start
+            row_starts(n, edges.iter().map(|e| rank[end(e)] as usize))
         };
         let blank = Arc {
             node: 0,
