@@ -212,6 +212,24 @@ pub fn squared_distance(a: &[f64], b: &[f64]) -> f64 {
     sum
 }
 
+/// Whether the squared distance of `a` and `b` exceeds `limit`, summed
+/// four coordinates at a time so that most far rows stop early. Its
+/// summation order is not [`squared_distance`]'s: a caller recomputes the
+/// survivors with that, and gives `limit` a margin for rounding.
+#[inline]
+pub fn squared_distance_exceeds(a: &[f64], b: &[f64], limit: f64) -> bool {
+    let mut sum = 0.0;
+    for (ca, cb) in a.chunks(4).zip(b.chunks(4)) {
+        for (x, y) in ca.iter().zip(cb) {
+            sum += (x - y) * (x - y);
+        }
+        if sum > limit {
+            return true;
+        }
+    }
+    false
+}
+
 /// Anything that carries an image state: the state itself, or a roadmap
 /// node that also knows (for benchmarks) its joint angles.
 pub trait AsImageState {

@@ -18,6 +18,8 @@
 //! * [`FrameSource`], [`KeypointDetector`], [`DetectingCamera`]: cameras
 //!   that give pictures, and what turns pictures into keypoints.
 //! * [`KeypointSpec`]: named points on a robot's links.
+//! * [`KdTree`], [`TopK`], [`squared_distance`]: the exact nearest-row
+//!   searches the k-nearest builds and a query's joins share.
 
 mod camera;
 mod checksum;
@@ -28,6 +30,7 @@ mod frames;
 mod image_state;
 mod interrupt;
 mod joints;
+mod kdtree;
 mod keypoints;
 pub mod safety;
 mod traits;
@@ -40,9 +43,12 @@ pub use frames::{
     DetectingCamera, Detection, Distortion, Frame, FrameDrops, FrameSource, FrameSourceInfo,
     KeypointDetector, LatestFrame, TeeFrames,
 };
-pub use image_state::{AsImageState, ImageState, MAX_ABS_PX, MAX_KEYPOINTS, squared_distance};
+pub use image_state::{
+    AsImageState, ImageState, MAX_ABS_PX, MAX_KEYPOINTS, squared_distance, squared_distance_exceeds,
+};
 pub use interrupt::{Interrupt, Interruptible};
 pub use joints::{HasJoints, JointVector, Sample};
+pub use kdtree::KdTree;
 pub use keypoints::KeypointSpec;
 pub use safety::{JointLimits, StreamConfig, VelocityStream};
 pub use traits::{

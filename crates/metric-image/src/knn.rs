@@ -3,8 +3,8 @@
 
 use hnsw_rs::prelude::{DistL2, Hnsw};
 use kspace_types::{
-    AsImageState, HasJoints, KNearest, Metric, MetricError, TopK, select_k_smallest,
-    squared_distance,
+    AsImageState, HasJoints, KNearest, KdTree, Metric, MetricError, TopK, select_k_smallest,
+    squared_distance, squared_distance_exceeds,
 };
 
 use crate::ImageMetricError;
@@ -110,124 +110,13 @@ where
     })
 }
 
-/// A k-d tree node over `idx[lo..hi]`: a leaf, or split on `dim` at
-/// `split` into two children.
-struct KdNode {
-    lo: u32,
-    hi: u32,
-    dim: u32,
-    split: f64,
-    children: Option<(u32, u32)>,
-}
-
-const KD_LEAF: usize = 12;
-
-/// Exact k-nearest through a k-d tree (splits on the widest coordinate at
-/// the median). The data lie near a low-dimensional manifold (a few
-/// joints), where such trees prune well however many coordinates there
-/// are. Pruning is strict, so ties break by index as in brute force.
+/// Exact k-nearest through a [`KdTree`] (pruning is strict, so ties
+/// break by index as in brute force).
 fn kd_knn(flat: &[f64], dim: usize, k: usize) -> Vec<Vec<(usize, f64)>> {
-    let n = flat.len() / dim.max(1);
-    let row = |i: usize| &flat[i * dim..(i + 1) * dim];
-    let mut idx: Vec<u32> = (0..n as u32).collect();
-    let mut nodes: Vec<KdNode> = Vec::with_capacity(2 * n / KD_LEAF + 1);
-    // Build iteratively: (node, lo, hi).
-    nodes.push(KdNode {
-        lo: 0,
-        hi: n as u32,
-        dim: 0,
-        split: 0.0,
-        children: None,
-    });
-    let mut stack = vec![0usize];
-    while let Some(at) = stack.pop() {
-        let (lo, hi) = (nodes[at].lo as usize, nodes[at].hi as usize);
-        if hi - lo <= KD_LEAF {
-            continue;
-        }
-        let (mut best_dim, mut best_spread) = (0, -1.0);
-        for d in 0..dim {
-            let (mut a, mut b) = (f64::INFINITY, f64::NEG_INFINITY);
-            for &i in &idx[lo..hi] {
-                let x = flat[i as usize * dim + d];
-                a = a.min(x);
-                b = b.max(x);
-            }
-            if b - a > best_spread {
-                (best_dim, best_spread) = (d, b - a);
-            }
-        }
-        if best_spread <= 0.0 {
-            continue; // all equal: a leaf
-        }
-        let mid = lo + (hi - lo) / 2;
-        idx[lo..hi].select_nth_unstable_by(mid - lo, |&a, &b| {
-            let (x, y) = (
-                flat[a as usize * dim + best_dim],
-                flat[b as usize * dim + best_dim],
-            );
-            x.total_cmp(&y).then(a.cmp(&b))
-        });
-        let split = flat[idx[mid] as usize * dim + best_dim];
-        let left = nodes.len();
-        nodes.push(KdNode {
-            lo: lo as u32,
-            hi: mid as u32,
-            dim: 0,
-            split: 0.0,
-            children: None,
-        });
-        nodes.push(KdNode {
-            lo: mid as u32,
-            hi: hi as u32,
-            dim: 0,
-            split: 0.0,
-            children: None,
-        });
-        nodes[at].dim = best_dim as u32;
-        nodes[at].split = split;
-        nodes[at].children = Some((left as u32, left as u32 + 1));
-        stack.push(left);
-        stack.push(left + 1);
-    }
-    let scale = flat.iter().fold(0.0f64, |m, x| m.max(x.abs())).max(1.0);
-    let slack = 1e-9 * scale;
-    per_row(n, |i| {
-        let a = row(i);
-        let mut top = TopK::new(k);
-        // Depth-first, nearer side first; (node, lower bound on distance).
-        let mut todo: Vec<(usize, f64)> = vec![(0, 0.0)];
-        while let Some((at, bound)) = todo.pop() {
-            if bound - slack > top.threshold() {
-                continue;
-            }
-            let node = &nodes[at];
-            match node.children {
-                None => {
-                    for &j in &idx[node.lo as usize..node.hi as usize] {
-                        let j = j as usize;
-                        if j == i {
-                            continue;
-                        }
-                        let threshold = top.threshold();
-                        let limit = threshold * threshold * (1.0 + 1e-12);
-                        if !exceeds(a, row(j), limit) {
-                            top.push(j, squared_distance(a, row(j)).sqrt());
-                        }
-                    }
-                }
-                Some((l, r)) => {
-                    let gap = a[node.dim as usize] - node.split;
-                    // Rows equal to the split lie on both sides of the
-                    // median, so the far side's bound is the plane's gap.
-                    let (near, far) = if gap < 0.0 { (l, r) } else { (r, l) };
-                    todo.push((far as usize, bound.max(gap.abs())));
-                    todo.push((near as usize, bound));
-                }
-            }
-        }
-        top.into_sorted()
-    })
+    // Called from 1,000 rows on, so `dim > 0`.
+    let n = flat.len() / dim;
+    let tree = KdTree::new(flat[..n * dim].to_vec(), dim);
+    per_row(tree.len(), |i| tree.nearest(tree.row(i), k, Some(i)))
 }
 
 /// The projection scan of [`exact_knn_flat`], for smaller sets.
@@ -279,30 +168,13 @@ fn projection_knn(flat: &[f64], dim: usize, k: usize) -> Vec<Vec<(usize, f64)>> 
             // roots, exactly as the generic search does, so ties break the
             // same way.
             let limit = threshold * threshold * (1.0 + 1e-12);
-            if !exceeds(a, row(j), limit) {
+            if !squared_distance_exceeds(a, row(j), limit) {
                 top.push(j, squared_distance(a, row(j)).sqrt());
             }
         }
         top.into_sorted()
     };
     per_row(n, search)
-}
-
-/// Whether the squared distance of `a` and `b` exceeds `limit`, summed
-/// four coordinates at a time so most far rows stop early. (The caller
-/// recomputes survivors with [`squared_distance`], whose summation order
-/// the other searches share, and gives `limit` a margin for rounding.)
-fn exceeds(a: &[f64], b: &[f64], limit: f64) -> bool {
-    let mut sum = 0.0;
-    for (ca, cb) in a.chunks(4).zip(b.chunks(4)) {
-        for (x, y) in ca.iter().zip(cb) {
-            sum += (x - y) * (x - y);
-        }
-        if sum > limit {
-            return true;
-        }
-    }
-    false
 }
 
 /// The unit direction of largest variance (power iteration on the
