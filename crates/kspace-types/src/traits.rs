@@ -47,6 +47,17 @@ pub trait Metric<S> {
     /// When the metric cannot evaluate these states.
     fn distance(&self, from: &S, to: &S) -> Result<f64, MetricError>;
 
+    /// A factor `c > 0` such that `distance(a, b) >= c * ||a - b||` for
+    /// all states, `||a - b||` being the image metric's distance (pixels),
+    /// or `None` (the default) when there is none. With one, a roadmap
+    /// joins an arbitrary start or goal to its exact k nearest nodes
+    /// through a k-d tree of the nodes' image states, evaluating the
+    /// metric on a few dozen nodes rather than on every one. The image
+    /// metric's factor is 1.
+    fn image_lower_bound(&self) -> Option<f64> {
+        None
+    }
+
     /// Distances from one state to many; implementations batch this.
     ///
     /// # Errors

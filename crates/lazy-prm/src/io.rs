@@ -197,6 +197,7 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
             nodes: file.nodes,
             adjacency: std::sync::OnceLock::new(),
             search: std::sync::OnceLock::new(),
+            image_index: std::sync::OnceLock::new(),
             components: std::sync::OnceLock::new(),
             graph,
             metric: file.metric,

@@ -30,7 +30,7 @@ mod roadmap;
 pub use error::{NoPathReason, PrmError};
 pub use io::{RoadmapInfo, roadmap_json_schema};
 pub use path_file::{MAX_WAYPOINTS, PathFile, Waypoint};
-pub use query::{EdgeCache, Endpoint, PathResult, PathStep};
+pub use query::{EdgeCache, Endpoint, JoinSide, PathResult, PathStep};
 pub use roadmap::{
     BuildConfig, DEFAULT_LANDMARKS, MAX_LANDMARKS, Roadmap, RoadmapStats, estimated_build_bytes,
 };

@@ -426,6 +426,16 @@ impl<'a, S> Ctx<'a, S> {
     }
 }
 
+/// Which end of a query a state is, so which way the edges that join it
+/// to the roadmap run ([`Roadmap::state_neighbours`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JoinSide {
+    /// Edges from the state to the nodes.
+    Start,
+    /// Edges from the nodes to the state.
+    Goal,
+}
+
 impl<S: AsImageState + Clone> Roadmap<S> {
     /// A fresh edge cache for a new scene.
     pub fn edge_cache(&self) -> EdgeCache {
@@ -506,18 +516,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         };
         let mut start_out = Vec::new();
         if let Endpoint::State(s) = start {
-            let mut candidates = match self.insertion_candidates(s) {
-                None => metric
-                    .distances_from(s, &self.nodes)?
-                    .into_iter()
-                    .enumerate()
-                    .collect(),
-                Some(ids) => ids
-                    .iter()
-                    .copied()
-                    .zip(metric.distances_from(s, &self.states_of(&ids))?)
-                    .collect::<Vec<_>>(),
-            };
+            let mut candidates = self.join_candidates(s, metric, JoinSide::Start)?;
             if let Endpoint::State(g) = goal {
                 candidates.push((n + 1, metric.distance(s, g)?));
             }
@@ -534,18 +533,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         }
         let mut goal_in = HashMap::new();
         if let Endpoint::State(g) = goal {
-            let candidates = match self.insertion_candidates(g) {
-                None => metric
-                    .distances_to(&self.nodes, g)?
-                    .into_iter()
-                    .enumerate()
-                    .collect(),
-                Some(ids) => ids
-                    .iter()
-                    .copied()
-                    .zip(metric.distances_to(&self.states_of(&ids), g)?)
-                    .collect(),
-            };
+            let candidates = self.join_candidates(g, metric, JoinSide::Goal)?;
             for (u, w) in select_k_smallest(candidates, self.k) {
                 if !(w.is_finite() && w >= 0.0) {
                     return Err(bad(w, u, n + 1));
@@ -577,22 +565,130 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         })
     }
 
-    /// The nodes an arbitrary start or goal may join: `None` for all of
-    /// them, else the nearest in image space when
-    /// [`Roadmap::set_insertion_candidates`] is set.
-    fn insertion_candidates(&self, s: &S) -> Option<Vec<usize>> {
-        let m = self
-            .insertion_candidates
-            .filter(|&m| m < self.nodes.len())?;
-        let a = s.image_state();
-        let mut top = kspace_types::TopK::new(m);
-        for (i, n) in self.nodes.iter().enumerate() {
-            top.push(
-                i,
-                kspace_types::squared_distance(a.as_flat(), n.image_state().as_flat()),
-            );
+    /// The `k` nodes a start (or goal) state joins, as `(node, distance)`
+    /// from the state (or to it), ascending by distance then node: the
+    /// edges a query adds for it (less, for a start, a goal state nearer
+    /// than its k-th node).
+    ///
+    /// # Errors
+    /// [`PrmError::KeypointCountMismatch`] for a state of another keypoint
+    /// count; [`PrmError::Metric`] when the metric fails;
+    /// [`PrmError::BadDistance`] for a distance selected that is negative
+    /// or not a finite number.
+    pub fn state_neighbours(
+        &self,
+        state: &S,
+        metric: &dyn Metric<S>,
+        side: JoinSide,
+    ) -> Result<Vec<(usize, f64)>, PrmError> {
+        let found = state.image_state().n_keypoints();
+        if found != self.n_keypoints {
+            return Err(PrmError::KeypointCountMismatch {
+                expected: self.n_keypoints,
+                found,
+            });
         }
-        Some(top.into_sorted().into_iter().map(|(i, _)| i).collect())
+        let n = self.nodes.len();
+        let near = select_k_smallest(self.join_candidates(state, metric, side)?, self.k);
+        if let Some(&(v, w)) = near.iter().find(|(_, w)| !(w.is_finite() && *w >= 0.0)) {
+            let (from, to) = match side {
+                JoinSide::Start => (n, v),
+                JoinSide::Goal => (v, n + 1),
+            };
+            return Err(PrmError::BadDistance {
+                metric: metric.name().to_owned(),
+                value: w,
+                from,
+                to,
+            });
+        }
+        Ok(near)
+    }
+
+    /// `(node, distance)` pairs, by node id, from (`JoinSide::Start`) or to
+    /// `s`, among which lie the `k` nodes nearest `s` with their ties: the
+    /// pairs a state endpoint's join selects from.
+    ///
+    /// * With [`Roadmap::set_insertion_candidates`]: the nodes nearest in
+    ///   image space, as many as set.
+    /// * Else for a metric with an [`Metric::image_lower_bound`] `c`: the
+    ///   k nodes nearest in image space give a k-th distance `d`; every
+    ///   node whose distance can be at most `d` lies within `d / c` in
+    ///   image space, and those are all evaluated. Exactly the selection
+    ///   of a scan of every node, for a few dozen evaluations.
+    /// * Else every node.
+    fn join_candidates(
+        &self,
+        s: &S,
+        metric: &dyn Metric<S>,
+        side: JoinSide,
+    ) -> Result<Vec<(usize, f64)>, PrmError> {
+        let n = self.nodes.len();
+        let distances = |ids: Vec<usize>| -> Result<Vec<(usize, f64)>, PrmError> {
+            let states = self.states_of(&ids);
+            let d = match side {
+                JoinSide::Start => metric.distances_from(s, &states)?,
+                JoinSide::Goal => metric.distances_to(&states, s)?,
+            };
+            Ok(ids.into_iter().zip(d).collect())
+        };
+        if let Some(m) = self.insertion_candidates.filter(|&m| m < n) {
+            return distances(self.image_nearest(s, m));
+        }
+        if let Some(c) = metric
+            .image_lower_bound()
+            .filter(|c| c.is_finite() && *c > 0.0)
+            && self.k < n
+        {
+            let near = distances(self.image_nearest(s, self.k))?;
+            let kth = near.iter().fold(0.0f64, |m, &(_, d)| m.max(d));
+            // A distance that is not a number or infinite: the scan below
+            // reports it, or finds the nodes it did not rule out.
+            if near.iter().all(|(_, d)| d.is_finite()) {
+                // The margin covers the rounding of both distances. The
+                // k evaluated stay candidates, so a bad value among them
+                // is reported even by a metric that breaks its bound.
+                let radius = kth / c * (1.0 + 1e-9) + 1e-9;
+                let a = s.image_state().as_flat();
+                let mut more = self.image_index().within(a, radius);
+                more.retain(|i| !near.iter().any(|&(j, _)| j == *i));
+                let mut all = distances(more)?;
+                all.extend(near);
+                return Ok(all);
+            }
+        }
+        distances((0..n).collect())
+    }
+
+    /// The `m` nodes nearest `s` in image space, ascending by squared
+    /// distance then id: the answer of a scan of every node, through the
+    /// k-d tree (its `m`-th distance bounds a radius, whose nodes are
+    /// ranked as the scan would rank them).
+    fn image_nearest(&self, s: &S, m: usize) -> Vec<usize> {
+        let a = s.image_state().as_flat();
+        let tree = self.image_index();
+        let Some(&(_, mth)) = tree.nearest(a, m, None).last() else {
+            return Vec::new();
+        };
+        let mut top = kspace_types::TopK::new(m);
+        for i in tree.within(a, mth * (1.0 + 1e-9) + 1e-9) {
+            top.push(i, kspace_types::squared_distance(a, tree.row(i)));
+        }
+        top.into_sorted().into_iter().map(|(i, _)| i).collect()
+    }
+
+    /// The k-d tree of the nodes' image states, built with the roadmap or
+    /// by a loaded one's first query with a start or goal state (about
+    /// 0.2 s at 295,000 nodes).
+    pub(crate) fn image_index(&self) -> &kspace_types::KdTree {
+        self.image_index.get_or_init(|| {
+            let dim = 2 * self.n_keypoints;
+            let mut flat = Vec::with_capacity(dim * self.nodes.len());
+            for node in &self.nodes {
+                flat.extend_from_slice(node.image_state().as_flat());
+            }
+            kspace_types::KdTree::new(flat, dim.max(1))
+        })
     }
 
     fn states_of(&self, ids: &[usize]) -> Vec<S> {

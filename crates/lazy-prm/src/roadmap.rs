@@ -120,6 +120,9 @@ pub struct Roadmap<S> {
     /// with the roadmap or by a loaded roadmap's first query
     /// ([`Roadmap::search_view`]).
     pub(crate) search: std::sync::OnceLock<SearchView<S>>,
+    /// The nodes' image states in a k-d tree, by node id, built by the
+    /// first query with a start or goal state ([`Roadmap::image_index`]).
+    pub(crate) image_index: std::sync::OnceLock<kspace_types::KdTree>,
 }
 
 /// What the searches read by node, in the rows' search order
@@ -554,6 +557,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             adjacency: std::sync::OnceLock::new(),
             components: std::sync::OnceLock::new(),
             search: std::sync::OnceLock::new(),
+            image_index: std::sync::OnceLock::new(),
             graph,
             metric: metric.name().to_owned(),
             directed,
@@ -564,9 +568,11 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             landmarks: None,
         };
         rm.set_landmarks(cfg.landmarks);
-        // The searches' copy now, while the rows are fresh: a built
-        // roadmap's first query pays nothing extra (a loaded one's does).
+        // The searches' copy now, while the rows are fresh, and the image
+        // index of state endpoints' joins: a built roadmap's first query
+        // pays nothing extra (a loaded one's does).
         rm.search_view();
+        rm.image_index();
         Ok(rm)
     }
 }

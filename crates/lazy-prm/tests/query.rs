@@ -3,7 +3,7 @@
 
 use collision_polygon::{CheckMode, Obstacle, PolygonChecker, Scene, Shape};
 use kspace_types::{ImageState, JointVector, Metric, MetricError, Sample};
-use lazy_prm::{BuildConfig, Endpoint, NoPathReason, PathStep, PrmError, Roadmap};
+use lazy_prm::{BuildConfig, Endpoint, JoinSide, NoPathReason, PathStep, PrmError, Roadmap};
 use metric_image::{ExactKnn, ImageExactKnn, ImageMetric};
 use proptest::prelude::*;
 
@@ -85,6 +85,9 @@ impl Metric<Sample> for Uphill {
     fn is_true_metric(&self) -> bool {
         false
     }
+    fn image_lower_bound(&self) -> Option<f64> {
+        Some(1.0) // never below the image distance
+    }
     fn distance(&self, from: &Sample, to: &Sample) -> Result<f64, MetricError> {
         let d = ImageMetric.distance(from, to)?;
         let up = from.image.point(2)[1] > to.image.point(2)[1];
@@ -150,6 +153,56 @@ proptest! {
             (Err(PrmError::NoPath { reason: a, .. }), Err(PrmError::NoPath { reason: b, .. })) => prop_assert_eq!(a, b),
             (l, e) => prop_assert!(false, "lazy {:?} but eager {:?}", l.map(|p| p.cost), e.map(|p| p.cost)),
         }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+
+    /// A state's join goes through a k-d tree for a metric with an image
+    /// lower bound, and through the image-space nearest with insertion
+    /// candidates: either way the k nodes a scan of every node selects,
+    /// ties (duplicate nodes, a state equal to a node) included.
+    #[test]
+    fn state_joins_select_what_a_scan_of_every_node_selects(
+        q in (0.2f64..2.9, -1.5f64..1.5),
+        on_node in prop::option::of(0usize..144),
+        k in 1usize..40,
+        directed in any::<bool>(),
+        goal_side in any::<bool>(),
+        candidates in prop::option::of(1usize..200),
+    ) {
+        let mut nodes = grid_nodes(12);
+        nodes.extend(nodes[..30].to_vec());
+        let state = on_node.map_or_else(|| arm([q.0, q.1]), |i| nodes[i].clone());
+        let cfg = BuildConfig { k, bidirectional: true, landmarks: 0 };
+        let mut rm = if directed {
+            Roadmap::build(nodes.clone(), &Uphill, &ExactKnn(Uphill), cfg).expect("builds")
+        } else {
+            Roadmap::build(nodes.clone(), &ImageMetric, &ImageExactKnn, cfg).expect("builds")
+        };
+        rm.set_insertion_candidates(candidates);
+        let metric: &dyn Metric<Sample> = if directed { &Uphill } else { &ImageMetric };
+        let side = if goal_side { JoinSide::Goal } else { JoinSide::Start };
+        let distance = |n: &Sample| match side {
+            JoinSide::Start => metric.distance(&state, n),
+            JoinSide::Goal => metric.distance(n, &state),
+        };
+        // The scan: every node, or the `m` nearest in image space.
+        let mut pool: Vec<usize> = (0..nodes.len()).collect();
+        if let Some(m) = candidates.filter(|&m| m < nodes.len()) {
+            let a = state.image.as_flat();
+            pool.sort_by(|&i, &j| {
+                let d = |v: usize| kspace_types::squared_distance(a, nodes[v].image.as_flat());
+                d(i).total_cmp(&d(j)).then(i.cmp(&j))
+            });
+            pool.truncate(m);
+        }
+        let scan = kspace_types::select_k_smallest(
+            pool.iter().map(|&i| (i, distance(&nodes[i]).expect("same count"))).collect(),
+            k,
+        );
+        prop_assert_eq!(rm.state_neighbours(&state, metric, side).expect("joins"), scan);
     }
 }
 

@@ -72,6 +72,10 @@ impl<S: AsImageState> Metric<S> for ImageMetric {
         true
     }
 
+    fn image_lower_bound(&self) -> Option<f64> {
+        Some(1.0)
+    }
+
     fn distance(&self, from: &S, to: &S) -> Result<f64, MetricError> {
         let (a, b) = (from.image_state(), to.image_state());
         a.euclidean_px(b).ok_or_else(|| {
