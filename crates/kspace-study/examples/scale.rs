@@ -294,6 +294,7 @@ fn report_queries(
             continue;
         }
         let mut secs = Vec::new();
+        let mut cache = rm.edge_cache();
         let (mut failed, mut failed_ms) = (0, 0.0);
         let mut scenes = 0;
         while scenes < 10 {
@@ -344,9 +345,10 @@ fn report_queries(
                 } else {
                     (Endpoint::Node(s), Endpoint::Node(g))
                 };
-                // A fresh cache a query, as the study plans.
-                let mut cache = rm.edge_cache();
+                // Nothing known a query, as the study plans: one cache,
+                // cleared (its cost in the time).
                 let t = Instant::now();
+                cache.clear();
                 let r = rm.query(&a, &b, metric, &checker, &mut cache);
                 let ms = t.elapsed().as_secs_f64() * 1e3;
                 secs.push(ms);

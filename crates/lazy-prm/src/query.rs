@@ -56,13 +56,17 @@ const VALID: u8 = 1;
 const INVALID: u8 = 2;
 
 /// What is known about each roadmap edge in one scene. Reuse it for every
-/// query in that scene; make a new one ([`Roadmap::edge_cache`]) for a new
-/// scene.
+/// query in that scene; for a new scene, [`EdgeCache::clear`] it (or make
+/// a new one, [`Roadmap::edge_cache`]).
 #[derive(Debug, Clone)]
 pub struct EdgeCache {
     /// By the edge's slot in the search rows.
     status: Vec<u8>,
     nodes: Vec<u8>,
+    /// The edge slots and nodes given a verdict since the last clear, so
+    /// that clearing costs what was checked, not the roadmap's size;
+    /// `None` once there were too many to be worth keeping.
+    touched: Option<(Vec<u32>, Vec<u32>)>,
     /// The search's per-vertex buffers, kept between queries.
     vertices: Vertices,
     /// The reachability check's marks, kept between queries.
@@ -70,6 +74,65 @@ pub struct EdgeCache {
 }
 
 impl EdgeCache {
+    /// Forgets every verdict, for a new scene, and keeps the buffers: a
+    /// query after it checks everything afresh, as with a new cache,
+    /// without the new cache's allocation and zeroing (about 20 MB at
+    /// 295,000 nodes, several percent of a query there). Costs what the
+    /// queries since the last clear checked.
+    pub fn clear(&mut self) {
+        match &mut self.touched {
+            Some((edges, nodes)) => {
+                for &e in edges.iter() {
+                    self.status[e as usize] = UNKNOWN;
+                }
+                for &v in nodes.iter() {
+                    self.nodes[v as usize] = UNKNOWN;
+                }
+                edges.clear();
+                nodes.clear();
+            }
+            None => {
+                self.status.fill(UNKNOWN);
+                self.nodes.fill(UNKNOWN);
+                self.touched = Some((Vec::new(), Vec::new()));
+            }
+        }
+    }
+
+    /// Records a verdict on the edge in search-row slot `e`.
+    fn set_edge(&mut self, e: usize, status: u8) {
+        if self.status[e] == UNKNOWN {
+            self.touch(e, true);
+        }
+        self.status[e] = status;
+    }
+
+    /// Records a verdict on node `v` (search position).
+    fn set_node(&mut self, v: usize, status: u8) {
+        if self.nodes[v] == UNKNOWN {
+            self.touch(v, false);
+        }
+        self.nodes[v] = status;
+    }
+
+    fn touch(&mut self, i: usize, edge: bool) {
+        let Some((edges, nodes)) = &mut self.touched else {
+            return;
+        };
+        // Past a sixteenth of the edges, clearing by filling is cheap
+        // beside the checks that were made.
+        if edges.len() + nodes.len() > self.status.len() / 16 {
+            self.touched = None;
+            return;
+        }
+        // Slots and nodes are below `u32::MAX` (the rows' own indices).
+        if edge {
+            edges.push(i as u32);
+        } else {
+            nodes.push(i as u32);
+        }
+    }
+
     /// Edges known to be free.
     pub fn n_valid(&self) -> usize {
         self.status.iter().filter(|&&s| s == VALID).count()
@@ -99,7 +162,7 @@ impl EdgeCache {
             let free = checker
                 .state_free(state)
                 .map_err(|e| PrmError::Checker(Box::new(e)))?;
-            self.nodes[v] = if free { VALID } else { INVALID };
+            self.set_node(v, if free { VALID } else { INVALID });
         }
         Ok(self.nodes[v] == VALID)
     }
@@ -241,14 +304,14 @@ impl<'a, S> Ctx<'a, S> {
     ) {
         match key {
             EdgeKey::Real(e) => {
-                cache.status[e] = status;
+                cache.set_edge(e, status);
                 // The check is symmetric, so the reverse edge `b -> a`
                 // shares the verdict: it is among the in-edges of `a`,
                 // one short contiguous row (a table of every edge's
                 // reverse took 0.8 s to build at 295,000 nodes, more than
                 // all the queries' lookups).
                 if let Some(r) = self.rows.edge(b, a) {
-                    cache.status[r] = status;
+                    cache.set_edge(r, status);
                 }
             }
             other => {
@@ -437,11 +500,13 @@ pub enum JoinSide {
 }
 
 impl<S: AsImageState + Clone> Roadmap<S> {
-    /// A fresh edge cache for a new scene.
+    /// A fresh edge cache for a new scene (for the scenes after it,
+    /// [`EdgeCache::clear`] saves allocating another).
     pub fn edge_cache(&self) -> EdgeCache {
         EdgeCache {
             status: vec![UNKNOWN; self.graph.edge_count()],
             nodes: vec![UNKNOWN; self.nodes.len()],
+            touched: Some((Vec::new(), Vec::new())),
             vertices: Vertices::default(),
             marks: Marks::default(),
         }
@@ -864,7 +929,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         let n = ctx.n();
         for v in [ctx.start, ctx.goal] {
             if v < n {
-                cache.nodes[v] = VALID;
+                cache.set_node(v, VALID);
             }
         }
         // Most queries without a path end here, at the cost of the

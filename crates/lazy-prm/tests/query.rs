@@ -313,6 +313,60 @@ fn an_obstacle_reroutes_and_the_cache_saves_checks() {
     assert_eq!(again.edges_checked, 0, "every edge of the path was cached");
 }
 
+/// A cleared cache answers as a new one: nothing remembered from the scene
+/// before, whether it kept a list of what it checked (a lazy query) or
+/// checked more than it lists (the eager query checks every edge).
+#[test]
+fn a_cleared_cache_is_a_new_one() {
+    let rm = image_roadmap(grid_nodes(16), 10);
+    let (s, g) = (Endpoint::Node(0), Endpoint::Node(15));
+    let free = rm
+        .query(
+            &s,
+            &g,
+            &ImageMetric,
+            &circles(&[], 1.0, 0.0),
+            &mut rm.edge_cache(),
+        )
+        .expect("path");
+    let mid = free.states[free.states.len() / 2].image.point(2);
+    let scenes = [
+        circles(&[mid], 5.0, 3.0),
+        circles(&[[mid[0] + 40.0, mid[1]]], 20.0, 3.0),
+    ];
+    for eager in [false, true] {
+        let mut reused = rm.edge_cache();
+        for checker in scenes.iter().chain(&scenes) {
+            reused.clear();
+            assert_eq!(
+                (
+                    reused.n_valid(),
+                    reused.n_invalid(),
+                    reused.n_invalid_nodes()
+                ),
+                (0, 0, 0)
+            );
+            let query = |cache: &mut lazy_prm::EdgeCache| {
+                if eager {
+                    rm.query_eager(&s, &g, &ImageMetric, checker, cache)
+                } else {
+                    rm.query(&s, &g, &ImageMetric, checker, cache)
+                }
+                .expect("detour")
+            };
+            let mut fresh = rm.edge_cache();
+            let (a, b) = (query(&mut reused), query(&mut fresh));
+            assert_eq!(a, b, "eager {eager}");
+            assert!(a.edges_checked > 0);
+            assert_eq!(
+                rm.checked_edges(&reused).expect("this roadmap's"),
+                rm.checked_edges(&fresh).expect("this roadmap's")
+            );
+            assert_eq!(reused.n_invalid_nodes(), fresh.n_invalid_nodes());
+        }
+    }
+}
+
 #[test]
 fn no_path_reasons_are_told_apart() {
     let rm = image_roadmap(grid_nodes(8), 6);
