@@ -248,6 +248,10 @@ pub(crate) struct Adjacency {
     edge_ids: Vec<u32>,
 }
 
+/// From this many edges on, [`Adjacency::of`] builds the out- and in-rows
+/// on two threads.
+const PARALLEL_ROWS: usize = 100_000;
+
 /// Where each of `n` rows starts (`n + 1` offsets) when each key of
 /// `keys` puts one entry in its row.
 fn row_starts(n: usize, keys: impl Iterator<Item = usize>) -> Vec<usize> {
@@ -320,39 +324,70 @@ impl Adjacency {
             edge: 0,
             weight: 0.0,
         };
-        // The out-rows first: they give every edge its place.
-        let out_start = starts(|e| e.source().index());
+        let (out_start, in_start) = (
+            starts(|e| e.source().index()),
+            starts(|e| e.target().index()),
+        );
+        // Every edge's slot along the out-rows (filled from the last
+        // edge, so each row's first slots hold its newest edges).
         let mut fill = out_start.clone();
-        let mut out = vec![blank; edges.len()];
         let mut slot_of = vec![0u32; edges.len()];
-        let mut edge_ids = vec![0u32; edges.len()];
         for (i, e) in edges.iter().enumerate().rev() {
             let slot = &mut fill[rank[e.source().index()] as usize];
-            out[*slot] = Arc {
-                node: rank[e.target().index()],
-                edge: *slot as u32,
-                weight: e.weight,
-            };
             slot_of[i] = *slot as u32;
-            edge_ids[*slot] = i as u32;
             *slot += 1;
         }
-        let in_start = starts(|e| e.target().index());
-        let mut fill = in_start.clone();
-        let mut inc = vec![blank; edges.len()];
-        for (i, e) in edges.iter().enumerate().rev() {
-            let slot = &mut fill[rank[e.target().index()] as usize];
-            inc[*slot] = Arc {
-                node: rank[e.source().index()],
-                edge: slot_of[i],
-                weight: e.weight,
-            };
-            *slot += 1;
-        }
-        for v in 0..n {
-            out[out_start[v]..out_start[v + 1]].sort_by_key(|a| a.node);
-            inc[in_start[v]..in_start[v + 1]].sort_by_key(|a| a.node);
-        }
+        drop(fill);
+        let out_rows = || {
+            let mut out = vec![blank; edges.len()];
+            let mut edge_ids = vec![0u32; edges.len()];
+            for (i, e) in edges.iter().enumerate() {
+                let slot = slot_of[i] as usize;
+                out[slot] = Arc {
+                    node: rank[e.target().index()],
+                    edge: slot as u32,
+                    weight: e.weight,
+                };
+                edge_ids[slot] = i as u32;
+            }
+            for v in 0..n {
+                out[out_start[v]..out_start[v + 1]].sort_by_key(|a| a.node);
+            }
+            (out, edge_ids)
+        };
+        let in_rows = || {
+            let mut fill = in_start.clone();
+            let mut inc = vec![blank; edges.len()];
+            for (i, e) in edges.iter().enumerate().rev() {
+                let slot = &mut fill[rank[e.target().index()] as usize];
+                inc[*slot] = Arc {
+                    node: rank[e.source().index()],
+                    edge: slot_of[i],
+                    weight: e.weight,
+                };
+                *slot += 1;
+            }
+            for v in 0..n {
+                inc[in_start[v]..in_start[v + 1]].sort_by_key(|a| a.node);
+            }
+            inc
+        };
+        // The two kinds of row on two threads for a large roadmap (0.5 s
+        // on one at 295,000 nodes, most of it writes scattered over the
+        // rows), when a second thread can be had.
+        let ((out, edge_ids), inc) = if edges.len() < PARALLEL_ROWS {
+            (out_rows(), in_rows())
+        } else {
+            std::thread::scope(|s| {
+                let other = std::thread::Builder::new().spawn_scoped(s, in_rows);
+                let out = out_rows();
+                let inc = match other {
+                    Ok(h) => h.join().unwrap_or_else(|_| in_rows()),
+                    Err(_) => in_rows(),
+                };
+                (out, inc)
+            })
+        };
         Self {
             out_start,
             out,
