@@ -722,22 +722,34 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 return Ok(all);
             }
         }
-        distances((0..n).collect())
+        let all = match side {
+            JoinSide::Start => metric.distances_from(s, &self.nodes)?,
+            JoinSide::Goal => metric.distances_to(&self.nodes, s)?,
+        };
+        Ok(all.into_iter().enumerate().collect())
     }
 
     /// The `m` nodes nearest `s` in image space, ascending by squared
-    /// distance then id: the answer of a scan of every node, through the
-    /// k-d tree (its `m`-th distance bounds a radius, whose nodes are
-    /// ranked as the scan would rank them).
+    /// distance then id: the answer of a scan of every node. For `m` a
+    /// sixteenth of the nodes or more it is that scan, over the k-d tree's
+    /// rows; else through the tree (its `m`-th distance bounds a radius,
+    /// whose nodes are ranked as the scan would rank them). At 2,954 nodes
+    /// the tree's 512 nearest took longer than the scan.
     fn image_nearest(&self, s: &S, m: usize) -> Vec<usize> {
         let a = s.image_state().as_flat();
         let tree = self.image_index();
-        let Some(&(_, mth)) = tree.nearest(a, m, None).last() else {
-            return Vec::new();
-        };
         let mut top = kspace_types::TopK::new(m);
-        for i in tree.within(a, mth * (1.0 + 1e-9) + 1e-9) {
-            top.push(i, kspace_types::squared_distance(a, tree.row(i)));
+        if m.saturating_mul(16) >= tree.len() {
+            for i in 0..tree.len() {
+                top.push(i, kspace_types::squared_distance(a, tree.row(i)));
+            }
+        } else {
+            let Some(&(_, mth)) = tree.nearest(a, m, None).last() else {
+                return Vec::new();
+            };
+            for i in tree.within(a, mth * (1.0 + 1e-9) + 1e-9) {
+                top.push(i, kspace_types::squared_distance(a, tree.row(i)));
+            }
         }
         top.into_sorted().into_iter().map(|(i, _)| i).collect()
     }
