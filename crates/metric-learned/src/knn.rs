@@ -169,14 +169,14 @@ pub struct LearnedFastKnn<'a> {
 }
 
 impl<'a> LearnedFastKnn<'a> {
-    /// Default candidate counts: 48 from the embedding, 16 from image space
-    /// (recall@25 about 0.995 against the exact search at the authors' size;
-    /// see `docs/benchmarks.md`).
+    /// Default candidate counts: 56 from the embedding, 8 from image space
+    /// (recall@25 0.987 against the exact search on a fresh checkout's
+    /// model at the authors' size; see `docs/benchmarks.md`).
     pub fn new(metric: &'a LearnedMetric) -> Self {
         Self {
             metric,
-            embedding_candidates: 48,
-            image_candidates: 16,
+            embedding_candidates: 56,
+            image_candidates: 8,
             block_passes: 64,
         }
     }
@@ -216,7 +216,7 @@ impl<S: AsImageState> KNearest<S> for LearnedFastKnn<'_> {
         Ok(self.k_nearest_scored(nodes, k)?.0)
     }
 
-    /// Every candidate's distance is kept (about 54 a node by default):
+    /// Every candidate's distance is kept (about 58 a node by default):
     /// most of a roadmap's reverse edges are among them.
     fn k_nearest_scored(
         &self,

@@ -85,10 +85,10 @@ pub struct BuildArgs {
     pub landmarks: usize,
     /// Fast learned k-nearest: candidates per node from the learned
     /// embedding (more: higher recall, slower).
-    #[arg(long, default_value_t = 48, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1000))]
+    #[arg(long, default_value_t = 56, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1000))]
     pub embedding_candidates: usize,
     /// Fast learned k-nearest: candidates per node from image space.
-    #[arg(long, default_value_t = 16, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=1000))]
+    #[arg(long, default_value_t = 8, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=1000))]
     pub image_candidates: usize,
     /// Thin the dataset's nodes first: keep a node only when no node kept
     /// before it lies closer than this many pixels (image space). For
