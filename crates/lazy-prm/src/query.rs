@@ -65,7 +65,8 @@ pub struct EdgeCache {
     nodes: Vec<u8>,
     /// The edge slots and nodes given a verdict since the last clear, so
     /// that clearing costs what was checked, not the roadmap's size;
-    /// `None` once there were too many to be worth keeping.
+    /// `None` before the first clear (a cache used for one scene keeps no
+    /// list) and once there were too many to be worth keeping.
     touched: Option<(Vec<u32>, Vec<u32>)>,
     /// The search's per-vertex buffers, kept between queries.
     vertices: Vertices,
@@ -78,7 +79,8 @@ impl EdgeCache {
     /// query after it checks everything afresh, as with a new cache,
     /// without the new cache's allocation and zeroing (about 20 MB at
     /// 295,000 nodes, several percent of a query there). Costs what the
-    /// queries since the last clear checked.
+    /// queries since the last clear checked (the first clear of a cache
+    /// fills its statuses once).
     pub fn clear(&mut self) {
         match &mut self.touched {
             Some((edges, nodes)) => {
@@ -506,7 +508,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         EdgeCache {
             status: vec![UNKNOWN; self.graph.edge_count()],
             nodes: vec![UNKNOWN; self.nodes.len()],
-            touched: Some((Vec::new(), Vec::new())),
+            touched: None,
             vertices: Vertices::default(),
             marks: Marks::default(),
         }
