@@ -120,8 +120,9 @@ pub struct Roadmap<S> {
     /// with the roadmap or by a loaded roadmap's first query
     /// ([`Roadmap::search_view`]).
     pub(crate) search: std::sync::OnceLock<SearchView<S>>,
-    /// The nodes' image states in a k-d tree, by node id, built by the
-    /// first query with a start or goal state ([`Roadmap::image_index`]).
+    /// The nodes' image states in a k-d tree, by node id, for joining
+    /// start and goal states: built with the roadmap, or by a loaded
+    /// roadmap's first query with one ([`Roadmap::image_index`]).
     pub(crate) image_index: std::sync::OnceLock<kspace_types::KdTree>,
 }
 
