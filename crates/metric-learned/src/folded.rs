@@ -39,14 +39,75 @@ pub(crate) struct FoldedMlp {
 const OUT_PAD: i64 = 16;
 
 /// The first layer's share of each of a set of states, as the `from` of
-/// a pair (rows `0..n`, bias included) and as its `to` (rows `n..2n`):
-/// [`FoldedMlp::first_layer`].
+/// a pair (bias included) and as its `to`: [`FoldedMlp::first_layer`].
+/// Only the shares asked for are stored, one row each.
 pub(crate) struct FirstLayer {
+    /// The shares, `[rows + room, out]`.
     table: Tensor,
-    n: usize,
-    /// Which shares of each state were computed ([`AS_FROM`], [`AS_TO`]).
-    sides: Vec<u8>,
+    out: usize,
+    /// Rows of its own states' shares; the room after them takes a
+    /// block's sources ([`FirstLayer::set_sources`]).
+    rows: usize,
+    /// Each state's row as the `from` of a pair, and as its `to`
+    /// ([`NO_ROW`]: not computed).
+    from_row: Vec<u32>,
+    to_row: Vec<u32>,
 }
+
+/// A share that was not computed.
+const NO_ROW: u32 = u32::MAX;
+
+impl FirstLayer {
+    /// Makes the `from` shares of `sources` (a block's sources, which
+    /// have no `to` shares) this table's, in its room: a pair `(a, b)` is
+    /// then source `a`'s `from` and this table's state `b`'s `to`. Its
+    /// own `from` shares, and an earlier block's sources, are forgotten.
+    pub(crate) fn set_sources(&mut self, sources: &FirstLayer) -> Result<(), String> {
+        let room = self.table.size()[0] as usize - self.rows;
+        if sources.out != self.out
+            || sources.rows > room
+            || sources.to_row.iter().any(|&r| r != NO_ROW)
+        {
+            return Err(format!(
+                "{} sources of {} ({} as a to) for room for {room} of {}",
+                sources.rows,
+                sources.out,
+                sources.to_row.iter().filter(|&&r| r != NO_ROW).count(),
+                self.out
+            ));
+        }
+        if sources.rows > 0 {
+            self.table
+                .narrow(0, self.rows as i64, sources.rows as i64)
+                .f_copy_(&sources.table.narrow(0, 0, sources.rows as i64))
+                .map_err(|e| e.to_string())?;
+        }
+        self.from_row.clear();
+        self.from_row.extend(sources.from_row.iter().map(|&r| {
+            if r == NO_ROW {
+                NO_ROW
+            } else {
+                r + self.rows as u32
+            }
+        }));
+        Ok(())
+    }
+
+    /// Bytes the shares of `shares` states' sides take in a layer `out`
+    /// wide.
+    pub(crate) fn bytes(shares: usize, out: usize) -> usize {
+        shares
+            .saturating_mul(out)
+            .saturating_mul(std::mem::size_of::<f32>())
+    }
+}
+
+/// Shares computed on one thread at least: below this, a second thread
+/// costs more than it saves.
+const SHARES_PER_THREAD: usize = 512;
+
+/// Shares computed at a time before they are copied into the table.
+const TABLE_CHUNK_ROWS: usize = 8_192;
 
 /// A state's share as the `from` of a pair ([`FoldedMlp::first_layer`]).
 pub(crate) const AS_FROM: u8 = 1;
@@ -81,6 +142,11 @@ impl FoldedMlp {
     /// Inputs it takes.
     pub(crate) fn n_in(&self) -> usize {
         self.in_mean.len()
+    }
+
+    /// Outputs of its first layer: a share's width.
+    pub(crate) fn first_width(&self) -> usize {
+        self.layers[0].2[0]
     }
 
     /// Outputs it gives.
@@ -247,12 +313,25 @@ impl FoldedMlp {
     /// addition ([`FoldedMlp::run_pairs`]): each state's share is
     /// computed once, not once for every pair it is in. Each share is
     /// summed in `f64` in one fixed order, so it does not depend on which
-    /// other states are in the set.
+    /// other states are in the set, nor on the threads that compute them
+    /// (those of libtorch's setting, from [`SHARES_PER_THREAD`] shares a
+    /// thread).
     ///
     /// `sides` says which shares each state needs ([`AS_FROM`] and/or
     /// [`AS_TO`]); empty: both, for every state. A query's endpoint joined
     /// to 512 nodes needs one share of each (half the work).
     pub(crate) fn first_layer(&self, states: &[f32], sides: &[u8]) -> Result<FirstLayer, String> {
+        self.first_layer_with_room(states, sides, 0)
+    }
+
+    /// [`FoldedMlp::first_layer`] with `room` more rows in its table, for
+    /// the sources of one block after another ([`FirstLayer::set_sources`]).
+    pub(crate) fn first_layer_with_room(
+        &self,
+        states: &[f32],
+        sides: &[u8],
+        room: usize,
+    ) -> Result<FirstLayer, String> {
         let half = self.n_in() / 2;
         let n = states.len() / half.max(1);
         if half == 0 || states.len() != n * half {
@@ -261,14 +340,13 @@ impl FoldedMlp {
                 states.len()
             ));
         }
-        let sides = if sides.is_empty() {
-            vec![AS_FROM | AS_TO; n]
-        } else if sides.len() == n {
-            sides.to_vec()
-        } else {
+        if !sides.is_empty() && sides.len() != n {
             return Err(format!("{} sides for {n} states", sides.len()));
-        };
-        let (w, b, [out, inp]) = &self.layers[0];
+        }
+        if n >= NO_ROW as usize / 2 {
+            return Err(format!("{n} states are too many for one table"));
+        }
+        let (w, _, [out, inp]) = &self.layers[0];
         let (out, inp) = (*out, *inp);
         // The weights by input (`[in, out]`), so that one input's term is
         // added to every output at once.
@@ -278,68 +356,123 @@ impl FoldedMlp {
                 by_input[k * out + o] = f64::from(w[o * inp + k]);
             }
         }
-        let mut table = vec![0.0f32; 2 * n * out];
-        let mut centred = vec![0.0f64; half];
-        for (side, offset, bit) in [(0, 0, AS_FROM), (1, half, AS_TO)] {
-            for (i, x) in states.chunks_exact(half).enumerate() {
-                if sides[i] & bit == 0 {
-                    continue;
-                }
-                for (c, (&v, &m)) in centred
-                    .iter_mut()
-                    .zip(x.iter().zip(&self.in_mean[offset..]))
-                {
-                    *c = f64::from(v) - f64::from(m);
-                }
-                let row = &mut table[(side * n + i) * out..][..out];
-                // Each output's sum: the bias (as `from`), then the inputs
-                // in order; a block of outputs at a time stays in
-                // registers.
-                let mut o0 = 0;
-                while o0 < out {
-                    let lanes = (out - o0).min(SHARE_LANES);
-                    let mut acc = [0.0f64; SHARE_LANES];
-                    if side == 0 {
-                        for (a, &b) in acc.iter_mut().zip(&b[o0..o0 + lanes]) {
-                            *a = f64::from(b);
-                        }
-                    }
-                    for (k, &v) in centred.iter().enumerate() {
-                        let col = &by_input[(offset + k) * out + o0..][..lanes];
-                        match <&[f64; SHARE_LANES]>::try_from(col) {
-                            // A whole block: fixed sizes, so it vectorises.
-                            Ok(col) => {
-                                for (a, &w) in acc.iter_mut().zip(col) {
-                                    *a += w * v;
-                                }
-                            }
-                            Err(_) => {
-                                for (a, &w) in acc.iter_mut().zip(col) {
-                                    *a += w * v;
-                                }
-                            }
-                        }
-                    }
-                    for (t, &a) in row[o0..o0 + lanes].iter_mut().zip(&acc) {
-                        *t = a as f32;
-                    }
-                    o0 += lanes;
+        // The rows in order: each state's `from` share, then its `to`.
+        let mut from_row = vec![NO_ROW; n];
+        let mut to_row = vec![NO_ROW; n];
+        let mut jobs: Vec<(usize, u8)> = Vec::with_capacity(2 * n);
+        for i in 0..n {
+            let want = sides.get(i).copied().unwrap_or(AS_FROM | AS_TO);
+            for (bit, rows) in [(AS_FROM, &mut from_row), (AS_TO, &mut to_row)] {
+                if want & bit != 0 {
+                    rows[i] = jobs.len() as u32;
+                    jobs.push((i, bit));
                 }
             }
         }
+        let table = Tensor::zeros(
+            [(jobs.len() + room) as i64, out as i64],
+            (Kind::Float, Device::Cpu),
+        );
+        let threads = usize::try_from(tch::get_num_threads()).unwrap_or(1).max(1);
+        let mut buf = Vec::new();
+        // A chunk at a time, so that the table is never held twice.
+        for (c, chunk) in jobs.chunks(TABLE_CHUNK_ROWS).enumerate() {
+            buf.clear();
+            buf.resize(chunk.len() * out, 0.0f32);
+            let fill = |jobs: &[(usize, u8)], rows: &mut [f32]| {
+                let mut centred = vec![0.0f64; half];
+                for (&(i, bit), row) in jobs.iter().zip(rows.chunks_exact_mut(out)) {
+                    self.share(
+                        &by_input,
+                        &states[i * half..][..half],
+                        bit,
+                        &mut centred,
+                        row,
+                    );
+                }
+            };
+            let threads = threads.min((chunk.len() / SHARES_PER_THREAD).max(1));
+            if threads == 1 {
+                fill(chunk, &mut buf);
+            } else {
+                let per_thread = chunk.len().div_ceil(threads);
+                std::thread::scope(|scope| {
+                    for (jobs, rows) in chunk
+                        .chunks(per_thread)
+                        .zip(buf.chunks_mut(per_thread * out))
+                    {
+                        scope.spawn(move || fill(jobs, rows));
+                    }
+                });
+            }
+            table
+                .narrow(0, (c * TABLE_CHUNK_ROWS) as i64, chunk.len() as i64)
+                .f_copy_(&Tensor::from_slice(&buf).view([chunk.len() as i64, out as i64]))
+                .map_err(|e| e.to_string())?;
+        }
         Ok(FirstLayer {
-            table: Tensor::from_slice(&table).view([2 * n as i64, out as i64]),
-            n,
-            sides,
+            table,
+            out,
+            rows: jobs.len(),
+            from_row,
+            to_row,
         })
     }
 
-    /// Runs `pairs` (indices into the states of `first`) in passes of
+    /// One state's share `x` as the `from` ([`AS_FROM`]) or the `to` of a
+    /// pair into `row`: each output's sum, the bias (as `from`), then the
+    /// inputs in order, in `f64`; a block of outputs at a time stays in
+    /// registers. `by_input`: the first layer's weights as `[in, out]`.
+    fn share(&self, by_input: &[f64], x: &[f32], bit: u8, centred: &mut [f64], row: &mut [f32]) {
+        let (_, b, [out, _]) = &self.layers[0];
+        let out = *out;
+        let offset = if bit == AS_FROM { 0 } else { x.len() };
+        for (c, (&v, &m)) in centred
+            .iter_mut()
+            .zip(x.iter().zip(&self.in_mean[offset..]))
+        {
+            *c = f64::from(v) - f64::from(m);
+        }
+        let mut o0 = 0;
+        while o0 < out {
+            let lanes = (out - o0).min(SHARE_LANES);
+            let mut acc = [0.0f64; SHARE_LANES];
+            if bit == AS_FROM {
+                for (a, &b) in acc.iter_mut().zip(&b[o0..o0 + lanes]) {
+                    *a = f64::from(b);
+                }
+            }
+            for (k, &v) in centred.iter().enumerate() {
+                let col = &by_input[(offset + k) * out + o0..][..lanes];
+                match <&[f64; SHARE_LANES]>::try_from(col) {
+                    // A whole block: fixed sizes, so it vectorises.
+                    Ok(col) => {
+                        for (a, &w) in acc.iter_mut().zip(col) {
+                            *a += w * v;
+                        }
+                    }
+                    Err(_) => {
+                        for (a, &w) in acc.iter_mut().zip(col) {
+                            *a += w * v;
+                        }
+                    }
+                }
+            }
+            for (t, &a) in row[o0..o0 + lanes].iter_mut().zip(&acc) {
+                *t = a as f32;
+            }
+            o0 += lanes;
+        }
+    }
+
+    /// Runs `pairs` (a pair `(a, b)`: the `from` share of state `a` of
+    /// `first` and the `to` share of its state `b`) in passes of
     /// `batch_rows`, as [`FoldedMlp::run`] runs the same pairs laid out as
-    /// inputs (to float32 rounding); returns `pairs x n_out`. With
-    /// `screen`, the hidden layers after the first run in bfloat16 (the
-    /// first, on raw pixels, and the output layer stay in `f32`): about
-    /// twice as fast on CPUs with bfloat16 dot products, to about three
+    /// inputs (to float32 rounding); returns `pairs x n_out`. Each pair's
+    /// first layer is its two shares' sum, then the ReLU. With `screen`,
+    /// the hidden layers after the first run in bfloat16 (the first, on
+    /// raw pixels, and the output layer stay in `f32`): about twice as
+    /// fast on CPUs with bfloat16 dot products, to about three
     /// significant digits. For screening, not for weights.
     pub(crate) fn run_pairs(
         &self,
@@ -348,12 +481,13 @@ impl FoldedMlp {
         batch_rows: usize,
         screen: bool,
     ) -> Result<Vec<f32>, String> {
-        if let Some(&(a, b)) = pairs.iter().find(|p| p.0 >= first.n || p.1 >= first.n) {
-            return Err(format!("pair ({a}, {b}) of {} states", first.n));
+        let (n_from, n_to) = (first.from_row.len(), first.to_row.len());
+        if let Some(&(a, b)) = pairs.iter().find(|p| p.0 >= n_from || p.1 >= n_to) {
+            return Err(format!("pair ({a}, {b}) of {n_from} and {n_to} states"));
         }
         if let Some(&(a, b)) = pairs
             .iter()
-            .find(|&&(a, b)| first.sides[a] & AS_FROM == 0 || first.sides[b] & AS_TO == 0)
+            .find(|&&(a, b)| first.from_row[a] == NO_ROW || first.to_row[b] == NO_ROW)
         {
             return Err(format!(
                 "pair ({a}, {b}) needs a share that was not computed"
@@ -362,13 +496,16 @@ impl FoldedMlp {
         let batch = batch_rows.max(1).min(pairs.len().max(1));
         let layers = self.tensors(batch as i64, screen);
         let offsets = Tensor::arange_start_step(0, 2 * batch as i64, 2, (Kind::Int64, Device::Cpu));
-        let n = first.n as i64;
         let mut out = Vec::with_capacity(pairs.len() * self.n_out());
         let mut index = Vec::with_capacity(2 * batch);
         for chunk in pairs.chunks(batch) {
             let rows = chunk.len() as i64;
             index.clear();
-            index.extend(chunk.iter().flat_map(|&(a, b)| [a as i64, n + b as i64]));
+            index.extend(
+                chunk
+                    .iter()
+                    .flat_map(|&(a, b)| [i64::from(first.from_row[a]), i64::from(first.to_row[b])]),
+            );
             let h = tch::no_grad(|| {
                 let (mut h, ..) = Tensor::embedding_bag::<Tensor>(
                     &first.table,
@@ -386,9 +523,8 @@ impl FoldedMlp {
                 h
             });
             if self.layers.len() == 1 {
-                out.extend(
-                    Vec::<f32>::try_from(&h.contiguous().view([-1])).map_err(|e| e.to_string())?,
-                );
+                let h = h.narrow(1, 0, self.n_out() as i64).contiguous();
+                out.extend(Vec::<f32>::try_from(&h.view([-1])).map_err(|e| e.to_string())?);
             } else {
                 out.extend(self.forward_from(&layers, 1, h, rows)?);
             }
@@ -502,7 +638,7 @@ mod tests {
         let err = f
             .run_pairs(&first, &[(0, 6)], 2, false)
             .expect_err("no state 6");
-        assert!(err.contains("(0, 6) of 6 states"), "{err}");
+        assert!(err.contains("(0, 6) of 6 and 6 states"), "{err}");
         assert!(f.first_layer(&[], &[]).is_ok());
         // Only the shares asked for, and pairs that need another refused.
         let first = f
@@ -521,6 +657,52 @@ mod tests {
             .expect_err("no from share of state 1");
         assert!(err.contains("not computed"), "{err}");
         assert!(f.first_layer(&states, &[AS_FROM]).is_err());
+        // A block's sources (states 4 and 0) in the room of a table of
+        // every state's `to`: the same values as one table of both.
+        let mut tos = f
+            .first_layer_with_room(&states, &[AS_TO; 6], 2)
+            .expect("shares");
+        let sources = f
+            .first_layer(&[10.0, 12.0], &[AS_FROM, AS_FROM])
+            .expect("shares");
+        tos.set_sources(&sources).expect("room for two");
+        let by_two = f
+            .run_pairs(&tos, &[(0, 5), (1, 1)], 2, false)
+            .expect("runs pairs");
+        assert_eq!(by_two, want, "the same values from sources in the room");
+        let err = f
+            .run_pairs(&tos, &[(2, 1)], 2, false)
+            .expect_err("two sources");
+        assert!(err.contains("(2, 1) of 2 and 6 states"), "{err}");
+        // The next block's one source replaces them.
+        let next = f.first_layer(&[6.0], &[AS_FROM]).expect("a share");
+        tos.set_sources(&next).expect("room for one");
+        let by_next = f.run_pairs(&tos, &[(0, 3)], 1, false).expect("runs");
+        let want_next = f.run_pairs(&every, &[(2, 3)], 1, false).expect("runs");
+        assert_eq!(by_next, want_next, "the next block's source");
+        let three = f
+            .first_layer(&[10.0, 12.0, 6.0], &[AS_FROM; 3])
+            .expect("shares");
+        assert!(tos.set_sources(&three).is_err(), "room for two only");
+        assert!(tos.set_sources(&every).is_err(), "sources have no to");
+
+        // Many shares, in two chunks, each on two threads: each share the
+        // value it has computed alone.
+        tch::set_num_threads(2);
+        let many: Vec<f32> = (0..5_000).map(|i| (i as f32 * 0.37).sin() * 20.0).collect();
+        let table = f.first_layer(&many, &[]).expect("shares");
+        for i in [0, 1, 2_047, 2_048, 4_095, 4_096, 4_547, 4_548, 4_999] {
+            let alone = f.first_layer(&many[i..=i], &[]).expect("shares");
+            for (rows, row_alone) in [
+                (&table.from_row, alone.from_row[0]),
+                (&table.to_row, alone.to_row[0]),
+            ] {
+                let row = |t: &FirstLayer, r: u32| {
+                    Vec::<f32>::try_from(t.table.get(i64::from(r))).expect("a row")
+                };
+                assert_eq!(row(&table, rows[i]), row(&alone, row_alone), "state {i}");
+            }
+        }
 
         // Saved and read back for the same model; refused for another.
         let dir = tempfile::tempdir().expect("tempdir");

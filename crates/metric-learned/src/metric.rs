@@ -6,7 +6,7 @@ use tch::{CModule, Kind, Tensor};
 
 use kspace_types::{AsImageState, ImageState, Metric, MetricError, fnv1a64};
 
-use crate::folded::FoldedMlp;
+use crate::folded::{AS_FROM, AS_TO, FirstLayer, FoldedMlp};
 use crate::{LearnedError, ModelCard};
 
 /// How a [`LearnedMetric`] runs its model.
@@ -527,17 +527,22 @@ impl LearnedMetric {
     /// The distance of each pair of `states` by index, laid out as
     /// [`LearnedMetric::distances_streamed`] lays them out, the same
     /// distances for any `block_passes`. Through the folded weights, each
-    /// state's share of the first layer is computed once a block
-    /// ([`FoldedMlp::first_layer`]) and each pair's first layer is then
-    /// the sum of two shares (the 36-wide product and its ReLU took about
+    /// state's share of the first layer is computed once a call (as a
+    /// `to`) or once a block ([`FoldedMlp::first_layer`],
+    /// [`LearnedMetric::indexed_through`]) and each pair's first layer is
+    /// then the sum of two shares (the 36-wide product and its ReLU took about
     /// an eighth of the network's time on the demo's model; the sum takes
     /// a third of that).
-    pub(crate) fn distances_indexed(
+    pub(crate) fn distances_indexed<I>(
         &self,
         states: &[&ImageState],
-        pairs: impl IntoIterator<Item = (usize, usize)>,
+        pairs: I,
         block_passes: usize,
-    ) -> Result<Vec<f64>, LearnedError> {
+    ) -> Result<Vec<f64>, LearnedError>
+    where
+        I: IntoIterator<Item = (usize, usize)>,
+        I::IntoIter: Clone,
+    {
         let Some(f) = &self.folded else {
             let pairs = pairs
                 .into_iter()
@@ -554,34 +559,95 @@ impl LearnedMetric {
     /// [`LearnedMetric::distances_indexed`] screened in bfloat16 through
     /// the folded weights ([`crate::LearnedScreenedKnn`]; the first layer,
     /// the float32 search's own); `None` for a model without them.
-    pub(crate) fn screen_indexed(
+    pub(crate) fn screen_indexed<I>(
         &self,
         states: &[&ImageState],
-        pairs: impl IntoIterator<Item = (usize, usize)>,
+        pairs: I,
         block_passes: usize,
-    ) -> Option<Result<Vec<f64>, LearnedError>> {
+    ) -> Option<Result<Vec<f64>, LearnedError>>
+    where
+        I: IntoIterator<Item = (usize, usize)>,
+        I::IntoIter: Clone,
+    {
         let f = self.folded.as_ref()?;
         Some(self.indexed_through(f, states, pairs, block_passes, true))
     }
 
-    /// Pairs by index through the folded weights `f`, a block at a time.
-    fn indexed_through(
+    /// Pairs by index through the folded weights `f`, a block of
+    /// `block_passes` forward passes at a time. Over more than one block,
+    /// the `to` shares of every state some pair takes as its `to` are
+    /// computed once, before the first block, when they and room for the
+    /// most sources a block has fit [`TO_TABLE_BYTES`]; each block then
+    /// computes only its sources' `from` shares, into that room. Otherwise
+    /// a block computes every share its pairs take. A share does not
+    /// depend on the states beside it ([`FoldedMlp::first_layer`]), so both
+    /// give the same distances.
+    ///
+    /// The callers' pairs come grouped by source (a node's candidates, a
+    /// node's row), and at 295,247 nodes a block's `to`s come from all
+    /// over the table: computed again by every block, they were close to
+    /// a share a pair, and the fast roadmap took 100.8 s (32.3 s with the
+    /// table, the same roadmap).
+    fn indexed_through<I>(
         &self,
         f: &FoldedMlp,
         states: &[&ImageState],
-        pairs: impl IntoIterator<Item = (usize, usize)>,
+        pairs: I,
         block_passes: usize,
         screen: bool,
-    ) -> Result<Vec<f64>, LearnedError> {
+    ) -> Result<Vec<f64>, LearnedError>
+    where
+        I: IntoIterator<Item = (usize, usize)>,
+        I::IntoIter: Clone,
+    {
         let flush_rows = block_passes.max(1) * BATCH_ROWS;
         let pairs = pairs.into_iter();
-        let mut d = Vec::with_capacity(pairs.size_hint().0);
+        // A first pass: the pairs are in range, which states are a `to`,
+        // and the most sources a block has.
+        let mut is_to = vec![false; states.len()];
+        let mut source_block = vec![usize::MAX; states.len()];
+        let (mut count, mut sources, mut most_sources) = (0usize, 0usize, 0usize);
+        for (a, b) in pairs.clone() {
+            if a >= states.len() || b >= states.len() {
+                return Err(outside(a, b, states.len()));
+            }
+            if count % flush_rows == 0 {
+                sources = 0;
+            }
+            if source_block[a] != count / flush_rows {
+                source_block[a] = count / flush_rows;
+                sources += 1;
+                most_sources = most_sources.max(sources);
+            }
+            is_to[b] = true;
+            count += 1;
+        }
+        drop(source_block);
+        let tos = is_to.iter().filter(|&&t| t).count();
+        let mut every_to = if count > flush_rows
+            && FirstLayer::bytes(tos + most_sources, f.first_width()) <= TO_TABLE_BYTES
+        {
+            let mut flat = Vec::with_capacity(states.len() * 2 * self.n_keypoints);
+            for s in states {
+                flat.extend(s.as_flat().iter().map(|&v| v as f32));
+            }
+            let sides: Vec<u8> = is_to.iter().map(|&t| if t { AS_TO } else { 0 }).collect();
+            Some(
+                f.first_layer_with_room(&flat, &sides, most_sources)
+                    .map_err(LearnedError::Inference)?,
+            )
+        } else {
+            None
+        };
+        drop(is_to);
+        let global_tos = every_to.is_some();
+        let mut d = Vec::with_capacity(count);
         // This block's states: `local[i]` is state `i`'s row in it.
         let mut local = vec![u32::MAX; states.len()];
         let mut members: Vec<usize> = Vec::new();
         // The shares each member needs (`folded::AS_FROM`, `AS_TO`).
         let mut sides: Vec<u8> = Vec::new();
-        let mut block: Vec<(usize, usize)> = Vec::with_capacity(flush_rows);
+        let mut block: Vec<(usize, usize)> = Vec::with_capacity(flush_rows.min(count));
         let mut flat: Vec<f32> = Vec::new();
         let mut run = |members: &mut Vec<usize>,
                        sides: &mut Vec<u8>,
@@ -598,8 +664,15 @@ impl LearnedMetric {
             let first = f
                 .first_layer(&flat, sides)
                 .map_err(LearnedError::Inference)?;
+            let table = match &mut every_to {
+                Some(table) => {
+                    table.set_sources(&first).map_err(LearnedError::Inference)?;
+                    &*table
+                }
+                None => &first,
+            };
             let out = f
-                .run_pairs(&first, block, BATCH_ROWS, screen)
+                .run_pairs(table, block, BATCH_ROWS, screen)
                 .map_err(LearnedError::Inference)?;
             d.extend(self.norms(&finite(out)?));
             for &m in members.iter() {
@@ -611,9 +684,6 @@ impl LearnedMetric {
             Ok(())
         };
         for (a, b) in pairs {
-            if a >= states.len() || b >= states.len() {
-                return Err(outside(a, b, states.len()));
-            }
             let mut row = |i: usize, side: u8| {
                 if local[i] == u32::MAX {
                     local[i] = members.len() as u32;
@@ -623,8 +693,9 @@ impl LearnedMetric {
                 sides[local[i] as usize] |= side;
                 local[i] as usize
             };
-            let pair = (row(a, crate::folded::AS_FROM), row(b, crate::folded::AS_TO));
-            block.push(pair);
+            let from = row(a, AS_FROM);
+            let to = if global_tos { b } else { row(b, AS_TO) };
+            block.push((from, to));
             if block.len() >= flush_rows {
                 run(&mut members, &mut sides, &mut block, &mut local)?;
             }
@@ -633,6 +704,11 @@ impl LearnedMetric {
         Ok(d)
     }
 }
+
+/// The most memory [`LearnedMetric::distances_indexed`] gives the `to`
+/// shares of every state at once: 1 GiB, about 520,000 states of the
+/// demo's 512-wide first layer.
+const TO_TABLE_BYTES: usize = 1 << 30;
 
 /// How far the folded weights may differ from the model, relative to
 /// `1 + |output|` (folding changes the rounding, about 1e-6).
