@@ -1093,12 +1093,26 @@ impl<S: AsImageState + Clone> Roadmap<S> {
 /// any real difference of path lengths.
 const KEY_TOLERANCE: f64 = 1e-7;
 
-/// An LPA* entry: key `(k1, k2)`, then the vertex, smallest first.
+/// An LPA* entry: key `(k1, k2)`, then the vertex, smallest first. The
+/// keys are kept as [`ordered`] bits, so that the heap compares integers
+/// (in the order of `f64::total_cmp`: the comparisons were a tenth of a
+/// learned query at 295,247 nodes).
 #[derive(Debug, Clone, Copy)]
 struct LpaEntry {
-    k1: f64,
-    k2: f64,
+    k1: u64,
+    k2: u64,
     vertex: usize,
+}
+
+/// `x`'s bits, mapped so that unsigned order is `f64::total_cmp`'s.
+fn ordered(x: f64) -> u64 {
+    let b = x.to_bits();
+    if b >> 63 == 1 { !b } else { b | 1 << 63 }
+}
+
+/// The inverse of [`ordered`].
+fn unordered(u: u64) -> f64 {
+    f64::from_bits(if u >> 63 == 1 { u & !(1 << 63) } else { !u })
 }
 
 impl PartialEq for LpaEntry {
@@ -1115,11 +1129,7 @@ impl PartialOrd for LpaEntry {
 impl Ord for LpaEntry {
     /// Reversed, so the max-heap pops the smallest key.
     fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .k1
-            .total_cmp(&self.k1)
-            .then(other.k2.total_cmp(&self.k2))
-            .then(other.vertex.cmp(&self.vertex))
+        (other.k1, other.k2, other.vertex).cmp(&(self.k1, self.k2, self.vertex))
     }
 }
 
@@ -1175,8 +1185,8 @@ impl Lpa {
         }
         let k2 = self.s.g(v).min(self.s.rhs(v));
         self.heap.push(LpaEntry {
-            k1: k2 + h,
-            k2,
+            k1: ordered(k2 + h),
+            k2: ordered(k2),
             vertex: v,
         });
         Ok(())
@@ -1246,7 +1256,10 @@ impl Lpa {
                     break None;
                 };
                 let v = top.vertex;
-                if self.s.g(v) != self.s.rhs(v) && self.key(ctx, v)? == (top.k1, top.k2) {
+                if self.s.g(v) != self.s.rhs(v) && {
+                    let (k1, k2) = self.key(ctx, v)?;
+                    (ordered(k1), ordered(k2)) == (top.k1, top.k2)
+                } {
                     break Some(top);
                 }
                 self.heap.pop();
@@ -1256,7 +1269,7 @@ impl Lpa {
             // Clearly past the goal's key: with zero-weight edges (equal
             // states) a vertex on the goal's path can tie with it, and the
             // bounds' rounding and slack can put it a hair above.
-            let past = top.k1 > goal_key.0 + KEY_TOLERANCE * (1.0 + goal_key.0.abs());
+            let past = unordered(top.k1) > goal_key.0 + KEY_TOLERANCE * (1.0 + goal_key.0.abs());
             if past && self.s.g(goal) == self.s.rhs(goal) {
                 break;
             }
@@ -1493,5 +1506,36 @@ impl Marks {
 
     fn set(&mut self, v: usize, m: u32) {
         self.mark[v] = m;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The heap's integer keys order as `f64::total_cmp` and map back.
+    #[test]
+    fn ordered_keys_sort_as_total_cmp() {
+        let values = [
+            f64::NEG_INFINITY,
+            -3.5,
+            -f64::MIN_POSITIVE,
+            -0.0,
+            0.0,
+            f64::MIN_POSITIVE,
+            1e-300,
+            0.25,
+            1.0,
+            1.0 + f64::EPSILON,
+            7e10,
+            f64::MAX,
+            f64::INFINITY,
+        ];
+        for &a in &values {
+            assert_eq!(unordered(ordered(a)).to_bits(), a.to_bits(), "{a}");
+            for &b in &values {
+                assert_eq!(ordered(a).cmp(&ordered(b)), a.total_cmp(&b), "{a} against {b}");
+            }
+        }
     }
 }
