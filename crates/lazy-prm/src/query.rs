@@ -1116,18 +1116,21 @@ fn unordered(u: u64) -> f64 {
 }
 
 impl PartialEq for LpaEntry {
+    #[inline]
     fn eq(&self, other: &Self) -> bool {
         self.cmp(other) == Ordering::Equal
     }
 }
 impl Eq for LpaEntry {}
 impl PartialOrd for LpaEntry {
+    #[inline]
     fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
         Some(self.cmp(other))
     }
 }
 impl Ord for LpaEntry {
     /// Reversed, so the max-heap pops the smallest key.
+    #[inline]
     fn cmp(&self, other: &Self) -> Ordering {
         (other.k1, other.k2, other.vertex).cmp(&(self.k1, self.k2, self.vertex))
     }
