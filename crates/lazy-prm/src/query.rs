@@ -1537,7 +1537,11 @@ mod tests {
         for &a in &values {
             assert_eq!(unordered(ordered(a)).to_bits(), a.to_bits(), "{a}");
             for &b in &values {
-                assert_eq!(ordered(a).cmp(&ordered(b)), a.total_cmp(&b), "{a} against {b}");
+                assert_eq!(
+                    ordered(a).cmp(&ordered(b)),
+                    a.total_cmp(&b),
+                    "{a} against {b}"
+                );
             }
         }
     }
