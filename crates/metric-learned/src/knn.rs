@@ -163,8 +163,12 @@ pub struct LearnedFastKnn<'a> {
     /// Candidates from image space.
     pub image_candidates: usize,
     /// Forward passes' worth of candidate pairs laid out at a time (each
-    /// 2,048 rows): the memory the search holds, whatever the node count.
-    /// The distances do not depend on it.
+    /// 2,048 rows): the memory the pairs take, whatever the node count.
+    /// Beside them the search holds each node's candidates and, over more
+    /// than one block, a table of every node's first-layer share as a
+    /// pair's `to` (2 KB a node on the demo's 512-wide model, at most 1
+    /// GiB; past that, each block computes its own). The distances depend
+    /// on neither.
     pub block_passes: usize,
 }
 
