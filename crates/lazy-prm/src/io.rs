@@ -206,6 +206,7 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
             n_keypoints,
             info: file.info,
             insertion_candidates: None,
+            repair_factor: crate::query::DEFAULT_REPAIR_FACTOR,
             landmarks,
         };
         if from_v1 {

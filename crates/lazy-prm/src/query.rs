@@ -47,8 +47,12 @@ pub struct PathResult<S> {
     pub nodes_checked: usize,
     /// Edges this query found in collision.
     pub edges_invalidated: usize,
-    /// Graph searches run.
+    /// Graph searches run (a repair dropped for a search from scratch
+    /// counts, and so does that search).
     pub searches: usize,
+    /// Repairs dropped for a search from scratch
+    /// ([`Roadmap::set_repair_factor`]).
+    pub restarts: usize,
 }
 
 const UNKNOWN: u8 = 0;
@@ -958,14 +962,39 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         let mut lpa = Lpa::new(&ctx, std::mem::take(&mut cache.vertices));
         lpa.nodes_checked = nodes_checked;
         lpa.push(&ctx, ctx.start)?;
-        let (mut checked, mut invalidated, mut searches) = (0, 0, 0);
+        let (mut checked, mut invalidated, mut searches, mut restarts) = (0, 0, 0, 0);
         let mut changed: Vec<usize> = Vec::new();
+        // The heap entries of the last search from scratch, and the budget
+        // of a repair.
+        let mut fresh_work = None;
         loop {
             searches += 1;
-            let Some((vertices, edges, cost)) = lpa.solve(&ctx, cache, checker)? else {
-                let e = ctx.no_path_with(&mut lpa.s, cache, checked, invalidated);
-                cache.vertices = lpa.s;
-                return Err(e);
+            let budget = fresh_work.map_or(usize::MAX, |w: usize| {
+                w.max(REPAIR_MIN_WORK).saturating_mul(self.repair_factor)
+            });
+            let mut solved = lpa.solve(&ctx, cache, checker, budget)?;
+            if let Solved::OverBudget = solved {
+                // Start again from what is known of the scene now: the
+                // same answer as the repair's, for less.
+                searches += 1;
+                restarts += 1;
+                let nodes_checked = lpa.nodes_checked;
+                lpa = Lpa::new(&ctx, std::mem::take(&mut lpa.s));
+                lpa.nodes_checked = nodes_checked;
+                lpa.push(&ctx, ctx.start)?;
+                solved = lpa.solve(&ctx, cache, checker, usize::MAX)?;
+                fresh_work = None;
+            }
+            if fresh_work.is_none() {
+                fresh_work = Some(lpa.work);
+            }
+            let (vertices, edges, cost) = match solved {
+                Solved::Found(found) => found,
+                Solved::NoPath | Solved::OverBudget => {
+                    let e = ctx.no_path_with(&mut lpa.s, cache, checked, invalidated);
+                    cache.vertices = lpa.s;
+                    return Err(e);
+                }
             };
             // Every node on the path was checked when the search expanded
             // it. Check every unchecked edge of the path (not only up to
@@ -1003,6 +1032,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 let nodes_checked = lpa.nodes_checked;
                 tracing::debug!(
                     searches,
+                    restarts,
                     checked,
                     nodes_checked,
                     invalidated,
@@ -1019,6 +1049,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                     nodes_checked,
                     edges_invalidated: invalidated,
                     searches,
+                    restarts,
                 });
             }
         }
@@ -1081,6 +1112,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                     nodes_checked: 0,
                     edges_invalidated: invalidated,
                     searches: 1,
+                    restarts: 0,
                 })
             }
             None => Err(ctx.no_path(cache, checked, invalidated)),
@@ -1150,7 +1182,27 @@ struct Lpa {
     scratch: Vec<(usize, f64, EdgeKey)>,
     /// Node checks made at first expansion.
     nodes_checked: usize,
+    /// Entries taken off the heap by the last [`Lpa::solve`].
+    work: usize,
 }
+
+/// What [`Lpa::solve`] came to.
+enum Solved {
+    Found(Found),
+    NoPath,
+    OverBudget,
+}
+
+/// [`Roadmap::set_repair_factor`]'s default. After an edge near the start
+/// fails, LPA* re-derives most of what the search had reached, vertex by
+/// vertex: on a 295,247-node learned roadmap, repairs of 110,000 and
+/// 151,000 entries (and five times as many stale ones) where the search
+/// from scratch had taken 27,000.
+pub(crate) const DEFAULT_REPAIR_FACTOR: usize = 2;
+
+/// The least budget of a repair, in heap entries, before the factor:
+/// small searches repair as they like.
+const REPAIR_MIN_WORK: usize = 4_096;
 
 impl Lpa {
     fn new<S>(ctx: &Ctx<'_, S>, mut s: Vertices) -> Self {
@@ -1164,6 +1216,7 @@ impl Lpa {
             goal_in,
             scratch: Vec::new(),
             nodes_checked: 0,
+            work: 0,
         };
         lpa.s.set_rhs(ctx.start, 0.0);
         lpa
@@ -1237,8 +1290,11 @@ impl Lpa {
         self.push(ctx, v)
     }
 
-    /// Brings the goal's distance up to date. Returns the path's vertices,
-    /// edges and cost, or `None` when the goal is unreachable.
+    /// Brings the goal's distance up to date, within `budget` entries
+    /// taken off the heap. Returns the path's vertices, edges and cost,
+    /// `NoPath` when the goal is unreachable, `OverBudget` when the
+    /// budget ran out first (the values are then half repaired: start
+    /// again with a fresh [`Lpa`]).
     ///
     /// A node is collision-checked when it is first expanded: one that
     /// collides is dropped there, before any vertex gets its distance
@@ -1249,10 +1305,15 @@ impl Lpa {
         ctx: &Ctx<'_, S>,
         cache: &mut EdgeCache,
         checker: &C,
-    ) -> Result<Option<Found>, PrmError> {
+        budget: usize,
+    ) -> Result<Solved, PrmError> {
         let goal = ctx.goal;
         let n = ctx.n();
+        self.work = 0;
         loop {
+            if self.work >= budget {
+                return Ok(Solved::OverBudget);
+            }
             // Drop stale entries: consistent vertices, or keys since changed.
             let top = loop {
                 let Some(&top) = self.heap.peek() else {
@@ -1265,6 +1326,7 @@ impl Lpa {
                 } {
                     break Some(top);
                 }
+                self.work += 1;
                 self.heap.pop();
             };
             let goal_key = self.key(ctx, goal)?;
@@ -1276,6 +1338,7 @@ impl Lpa {
             if past && self.s.g(goal) == self.s.rhs(goal) {
                 break;
             }
+            self.work += 1;
             self.heap.pop();
             let u = top.vertex;
             // A node is checked when first expanded (an expanded node was
@@ -1311,7 +1374,7 @@ impl Lpa {
             self.scratch = out;
         }
         if !self.s.g(goal).is_finite() {
-            return Ok(None);
+            return Ok(Solved::NoPath);
         }
         // Follow the back pointers; a cycle (possible only through
         // zero-weight edges) falls back to a fresh A* search.
@@ -1324,12 +1387,16 @@ impl Lpa {
                     vertices.push(p);
                     v = p;
                 }
-                _ => return ctx.search(&mut Vertices::default(), cache, true),
+                _ => {
+                    return Ok(ctx
+                        .search(&mut Vertices::default(), cache, true)?
+                        .map_or(Solved::NoPath, Solved::Found));
+                }
             }
         }
         vertices.reverse();
         edges.reverse();
-        Ok(Some((vertices, edges, self.s.g(goal))))
+        Ok(Solved::Found((vertices, edges, self.s.g(goal))))
     }
 
     /// Updates the successors (`out`, `u`'s out-edges) whose `rhs` came

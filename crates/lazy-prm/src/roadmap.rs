@@ -106,6 +106,8 @@ pub struct Roadmap<S> {
     pub(crate) n_keypoints: usize,
     pub(crate) info: crate::RoadmapInfo,
     pub(crate) insertion_candidates: Option<usize>,
+    /// [`Roadmap::set_repair_factor`].
+    pub(crate) repair_factor: usize,
     pub(crate) landmarks: Option<crate::landmarks::Landmarks>,
     /// The graph's edges again, in compressed rows, for the searches and
     /// the landmarks' Dijkstra runs: built on first use
@@ -601,6 +603,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             n_keypoints,
             info: crate::RoadmapInfo::default(),
             insertion_candidates: None,
+            repair_factor: crate::query::DEFAULT_REPAIR_FACTOR,
             landmarks: None,
         };
         rm.set_landmarks(cfg.landmarks);
@@ -661,6 +664,20 @@ impl<S> Roadmap<S> {
     /// the image-space nearest.
     pub fn set_insertion_candidates(&mut self, n: Option<usize>) {
         self.insertion_candidates = n;
+    }
+
+    /// How much a query's repair of its search after an edge fails may
+    /// cost before the query drops it and searches again from scratch: a
+    /// repair (LPA*) may take `factor` times the heap entries of the
+    /// query's last search from scratch (at least `factor` times 4,096).
+    /// The default, 2, keeps the repairs that pay (most: an edge that
+    /// fails near the goal leaves little to redo) and drops the ones that
+    /// do not (an edge near the start can leave most of the search to
+    /// redo, vertex by vertex, at several times the cost of searching
+    /// again). 0: every search from scratch (repeated A*); `usize::MAX`:
+    /// every repair kept. The paths' costs do not depend on it.
+    pub fn set_repair_factor(&mut self, factor: usize) {
+        self.repair_factor = factor;
     }
 
     /// Chooses `count` landmarks (at most one a node; 0 removes them) and

@@ -108,14 +108,18 @@ proptest! {
         goal_q in prop::option::of((0.2f64..2.9, -1.5f64..1.5)),
         landmarks in prop::sample::select(vec![0usize, 1, 3, 8]),
         directed in any::<bool>(),
+        // Every repair dropped for a search from scratch, the default,
+        // every repair kept.
+        repair_factor in prop::sample::select(vec![0usize, 2, usize::MAX]),
     ) {
         let nodes = grid_nodes(10);
         let cfg = BuildConfig { k: 8, bidirectional: true, landmarks };
-        let rm = if directed {
+        let mut rm = if directed {
             Roadmap::build(nodes, &Uphill, &ExactKnn(Uphill), cfg).expect("builds")
         } else {
             Roadmap::build(nodes, &ImageMetric, &ImageExactKnn, cfg).expect("builds")
         };
+        rm.set_repair_factor(repair_factor);
         prop_assert_eq!(rm.n_landmarks(), landmarks);
         let metric: &dyn Metric<Sample> = if directed { &Uphill } else { &ImageMetric };
         let centres: Vec<[f64; 2]> = obstacles.iter().map(|&(x, y)| [x, y]).collect();
@@ -311,6 +315,50 @@ fn an_obstacle_reroutes_and_the_cache_saves_checks() {
         .expect("detour");
     assert_eq!(again.cost, first.cost);
     assert_eq!(again.edges_checked, 0, "every edge of the path was cached");
+}
+
+/// A repair that would cost more than the budget is dropped for a search
+/// from scratch, with the same answer: every repair dropped (factor 0),
+/// the default, and every repair kept, against the eager search.
+#[test]
+fn a_costly_repair_starts_again_with_the_same_answer() {
+    let mut rm = image_roadmap(grid_nodes(16), 10);
+    let (s, g) = (Endpoint::Node(0), Endpoint::Node(15));
+    let free = rm
+        .query(
+            &s,
+            &g,
+            &ImageMetric,
+            &circles(&[], 1.0, 0.0),
+            &mut rm.edge_cache(),
+        )
+        .expect("path");
+    let mid = free.states[free.states.len() / 2].image.point(2);
+    let checker = circles(&[mid], 5.0, 3.0);
+    let eager = rm
+        .query_eager(&s, &g, &ImageMetric, &checker, &mut rm.edge_cache())
+        .expect("detour");
+    for factor in [0, 2, usize::MAX] {
+        rm.set_repair_factor(factor);
+        let lazy = rm
+            .query(&s, &g, &ImageMetric, &checker, &mut rm.edge_cache())
+            .expect("detour");
+        assert!(
+            (lazy.cost - eager.cost).abs() < 1e-9,
+            "factor {factor}: {} against {}",
+            lazy.cost,
+            eager.cost
+        );
+        assert!(lazy.edges_invalidated > 0, "factor {factor}: no repair");
+        // Searches: the first, then a repair after each round of failed
+        // edges, and a search from scratch after each repair dropped.
+        if factor == 0 {
+            assert!(lazy.restarts > 0);
+            assert_eq!(lazy.searches, 1 + 2 * lazy.restarts, "factor 0");
+        } else {
+            assert_eq!(lazy.restarts, 0, "factor {factor}: small repairs are kept");
+        }
+    }
 }
 
 /// A cleared cache answers as a new one: nothing remembered from the scene
