@@ -1147,24 +1147,129 @@ fn unordered(u: u64) -> f64 {
     f64::from_bits(if u >> 63 == 1 { u & !(1 << 63) } else { !u })
 }
 
-impl PartialEq for LpaEntry {
+impl LpaEntry {
+    /// Whether this entry comes off the heap before `other`: the smaller
+    /// key, then the smaller vertex.
     #[inline]
-    fn eq(&self, other: &Self) -> bool {
-        self.cmp(other) == Ordering::Equal
+    fn before(&self, other: &Self) -> bool {
+        (self.k1, self.k2, self.vertex) < (other.k1, other.k2, other.vertex)
     }
 }
-impl Eq for LpaEntry {}
-impl PartialOrd for LpaEntry {
-    #[inline]
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
+
+/// LPA*'s queue: a binary heap with one entry a vertex, which moves when
+/// the vertex's key changes and leaves when the vertex is consistent (a
+/// heap of every key ever pushed held three to five stale entries for
+/// each live one, each popped at a heap's cost). Kept in [`Vertices`];
+/// cleared by removing what is left in it.
+#[derive(Debug, Clone, Default)]
+struct LpaHeap {
+    entries: Vec<LpaEntry>,
+    /// Each vertex's index in `entries`, plus one (0: not queued).
+    place: Vec<u32>,
 }
-impl Ord for LpaEntry {
-    /// Reversed, so the max-heap pops the smallest key.
-    #[inline]
-    fn cmp(&self, other: &Self) -> Ordering {
-        (other.k1, other.k2, other.vertex).cmp(&(self.k1, self.k2, self.vertex))
+
+impl LpaHeap {
+    /// Empties it, for `n` vertices.
+    fn reset(&mut self, n: usize) {
+        if self.place.len() == n {
+            for e in &self.entries {
+                self.place[e.vertex] = 0;
+            }
+        } else {
+            self.place = vec![0; n];
+        }
+        self.entries.clear();
+    }
+
+    fn peek(&self) -> Option<LpaEntry> {
+        self.entries.first().copied()
+    }
+
+    /// Queues `e.vertex` with `e`'s key, or moves it there when queued.
+    fn set(&mut self, e: LpaEntry) {
+        match self.place[e.vertex] {
+            0 => {
+                self.entries.push(e);
+                self.up(self.entries.len() - 1);
+            }
+            at => {
+                let i = at as usize - 1;
+                let old = std::mem::replace(&mut self.entries[i], e);
+                if e.before(&old) {
+                    self.up(i);
+                } else {
+                    self.down(i);
+                }
+            }
+        }
+    }
+
+    /// Takes `v` off the queue, when there.
+    fn remove(&mut self, v: usize) {
+        let at = std::mem::replace(&mut self.place[v], 0);
+        if at == 0 {
+            return;
+        }
+        let i = at as usize - 1;
+        let Some(last) = self.entries.pop() else {
+            return;
+        };
+        if i < self.entries.len() {
+            self.entries[i] = last;
+            self.place[last.vertex] = at;
+            if i > 0 && last.before(&self.entries[(i - 1) / 2]) {
+                self.up(i);
+            } else {
+                self.down(i);
+            }
+        }
+    }
+
+    /// Takes the first entry off.
+    fn pop(&mut self) -> Option<LpaEntry> {
+        let first = self.peek()?;
+        self.remove(first.vertex);
+        Some(first)
+    }
+
+    fn up(&mut self, mut i: usize) {
+        let e = self.entries[i];
+        while i > 0 {
+            let parent = (i - 1) / 2;
+            if !e.before(&self.entries[parent]) {
+                break;
+            }
+            self.entries[i] = self.entries[parent];
+            self.place[self.entries[i].vertex] = i as u32 + 1;
+            i = parent;
+        }
+        self.entries[i] = e;
+        self.place[e.vertex] = i as u32 + 1;
+    }
+
+    fn down(&mut self, mut i: usize) {
+        let e = self.entries[i];
+        let len = self.entries.len();
+        loop {
+            let left = 2 * i + 1;
+            if left >= len {
+                break;
+            }
+            let right = left + 1;
+            let child = if right < len && self.entries[right].before(&self.entries[left]) {
+                right
+            } else {
+                left
+            };
+            if !self.entries[child].before(&e) {
+                break;
+            }
+            self.entries[i] = self.entries[child];
+            self.place[self.entries[i].vertex] = i as u32 + 1;
+            i = child;
+        }
+        self.entries[i] = e;
+        self.place[e.vertex] = i as u32 + 1;
     }
 }
 
@@ -1174,7 +1279,6 @@ impl Ord for LpaEntry {
 /// only the vertices whose distance that changes are searched again.
 struct Lpa {
     s: Vertices,
-    heap: BinaryHeap<LpaEntry>,
     /// Weights of the start's edges by target, for in-edge scans.
     start_in: HashMap<usize, f64>,
     /// The goal's in-edges, in search order (the map's order is not fixed).
@@ -1211,7 +1315,6 @@ impl Lpa {
         goal_in.sort_by_key(|&(u, _)| u);
         let mut lpa = Self {
             s,
-            heap: BinaryHeap::new(),
             start_in: ctx.start_out.iter().copied().collect(),
             goal_in,
             scratch: Vec::new(),
@@ -1230,17 +1333,20 @@ impl Lpa {
             && !(b < n && cache.nodes[b] == INVALID)
     }
 
-    /// Queues `v` when it is inconsistent (and can reach the goal).
+    /// Queues `v` when it is inconsistent (and can reach the goal), with
+    /// its current key; takes it off the queue otherwise.
     fn push<S>(&mut self, ctx: &Ctx<'_, S>, v: usize) -> Result<(), PrmError> {
         if self.s.g(v) == self.s.rhs(v) {
+            self.s.heap.remove(v);
             return Ok(());
         }
         let h = ctx.heuristic(&mut self.s, v)?;
         if h.is_infinite() {
+            self.s.heap.remove(v);
             return Ok(());
         }
         let k2 = self.s.g(v).min(self.s.rhs(v));
-        self.heap.push(LpaEntry {
+        self.s.heap.set(LpaEntry {
             k1: ordered(k2 + h),
             k2: ordered(k2),
             vertex: v,
@@ -1316,7 +1422,7 @@ impl Lpa {
             }
             // Drop stale entries: consistent vertices, or keys since changed.
             let top = loop {
-                let Some(&top) = self.heap.peek() else {
+                let Some(top) = self.s.heap.peek() else {
                     break None;
                 };
                 let v = top.vertex;
@@ -1327,7 +1433,7 @@ impl Lpa {
                     break Some(top);
                 }
                 self.work += 1;
-                self.heap.pop();
+                self.s.heap.pop();
             };
             let goal_key = self.key(ctx, goal)?;
             let Some(top) = top else { break };
@@ -1339,7 +1445,7 @@ impl Lpa {
                 break;
             }
             self.work += 1;
-            self.heap.pop();
+            self.s.heap.pop();
             let u = top.vertex;
             // A node is checked when first expanded (an expanded node was
             // checked): g(u) is still infinite then, so no vertex's rhs
@@ -1433,6 +1539,8 @@ impl Lpa {
 pub(crate) struct Vertices {
     slots: Vec<[u64; 5]>,
     generation: u64,
+    /// LPA*'s queue ([`Lpa`]).
+    heap: LpaHeap,
 }
 
 const G: usize = 0;
@@ -1446,12 +1554,11 @@ impl Vertices {
     /// then the start and the goal state).
     fn reset(&mut self, n: usize) {
         if self.slots.len() != n {
-            *self = Self {
-                slots: vec![[0; 5]; n],
-                generation: 0,
-            };
+            self.slots = vec![[0; 5]; n];
+            self.generation = 0;
         }
         self.generation += 1;
+        self.heap.reset(n);
     }
 
     fn fresh(&self, v: usize) -> bool {
@@ -1582,6 +1689,67 @@ impl Marks {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The queue against a list of each vertex's entry: random keys set,
+    /// moved both ways, removed and popped, and reset with entries left.
+    #[test]
+    fn the_queue_pops_the_least_entry_and_moves_keys() {
+        let n = 64;
+        let mut heap = LpaHeap::default();
+        heap.reset(n);
+        let mut want: Vec<Option<LpaEntry>> = vec![None; n];
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for round in 0..20_000 {
+            let v = (next() % n as u64) as usize;
+            match next() % 5 {
+                0 | 1 => {
+                    // Few distinct keys, so that ties go by vertex.
+                    let e = LpaEntry {
+                        k1: next() % 8,
+                        k2: next() % 3,
+                        vertex: v,
+                    };
+                    heap.set(e);
+                    want[v] = Some(e);
+                }
+                2 => {
+                    heap.remove(v);
+                    want[v] = None;
+                }
+                3 => {
+                    let least = want
+                        .iter()
+                        .flatten()
+                        .copied()
+                        .reduce(|a, b| if b.before(&a) { b } else { a });
+                    let got = heap.pop();
+                    assert_eq!(
+                        got.map(|e| (e.k1, e.k2, e.vertex)),
+                        least.map(|e| (e.k1, e.k2, e.vertex)),
+                        "round {round}"
+                    );
+                    if let Some(e) = least {
+                        want[e.vertex] = None;
+                    }
+                }
+                _ if round % 1_000 == 0 => {
+                    heap.reset(n);
+                    want.fill(None);
+                }
+                _ => {}
+            }
+            assert_eq!(heap.entries.len(), want.iter().flatten().count());
+            for (i, e) in heap.entries.iter().enumerate() {
+                assert_eq!(heap.place[e.vertex] as usize, i + 1, "round {round}");
+            }
+        }
+    }
 
     /// The heap's integer keys order as `f64::total_cmp` and map back.
     #[test]
