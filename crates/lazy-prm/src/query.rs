@@ -1300,9 +1300,14 @@ enum Solved {
 /// [`Roadmap::set_repair_factor`]'s default. After an edge near the start
 /// fails, LPA* re-derives most of what the search had reached, vertex by
 /// vertex: on a 295,247-node learned roadmap, repairs of 110,000 and
-/// 151,000 entries (and five times as many stale ones) where the search
-/// from scratch had taken 27,000.
-pub(crate) const DEFAULT_REPAIR_FACTOR: usize = 2;
+/// 151,000 entries (and five times as many stale ones, before the queue
+/// kept one entry a vertex) where the search from scratch had taken
+/// 27,000. On that roadmap's 100 queries (means, ms): factor 0 8.6, 1
+/// 8.9-9.2, 2 9.4-9.5, 4 10.2-10.3, every repair kept 10.5; the image
+/// roadmap 4.8-4.9, 5.0, 5.1 and 4.9-5.0 (factors 0, 1, 2, all kept). At
+/// the study's 2,954 nodes no repair reaches the least budget, and every
+/// search from scratch (factor 0) is 30 % slower in the obstacle scenes.
+pub(crate) const DEFAULT_REPAIR_FACTOR: usize = 1;
 
 /// The least budget of a repair, in heap entries, before the factor:
 /// small searches repair as they like.

@@ -670,7 +670,7 @@ impl<S> Roadmap<S> {
     /// cost before the query drops it and searches again from scratch: a
     /// repair (LPA*) may take `factor` times the heap entries of the
     /// query's last search from scratch (at least `factor` times 4,096).
-    /// The default, 2, keeps the repairs that pay (most: an edge that
+    /// The default, 1, keeps the repairs that pay (most: an edge that
     /// fails near the goal leaves little to redo) and drops the ones that
     /// do not (an edge near the start can leave most of the search to
     /// redo, vertex by vertex, at several times the cost of searching

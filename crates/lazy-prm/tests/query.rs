@@ -110,7 +110,7 @@ proptest! {
         directed in any::<bool>(),
         // Every repair dropped for a search from scratch, the default,
         // every repair kept.
-        repair_factor in prop::sample::select(vec![0usize, 2, usize::MAX]),
+        repair_factor in prop::sample::select(vec![0usize, 1, usize::MAX]),
     ) {
         let nodes = grid_nodes(10);
         let cfg = BuildConfig { k: 8, bidirectional: true, landmarks };
@@ -338,7 +338,7 @@ fn a_costly_repair_starts_again_with_the_same_answer() {
     let eager = rm
         .query_eager(&s, &g, &ImageMetric, &checker, &mut rm.edge_cache())
         .expect("detour");
-    for factor in [0, 2, usize::MAX] {
+    for factor in [0, 1, usize::MAX] {
         rm.set_repair_factor(factor);
         let lazy = rm
             .query(&s, &g, &ImageMetric, &checker, &mut rm.edge_cache())
