@@ -317,6 +317,21 @@ fn an_obstacle_reroutes_and_the_cache_saves_checks() {
     assert_eq!(again.edges_checked, 0, "every edge of the path was cached");
 }
 
+/// The tip's position halfway along the obstacle-free path from `s` to
+/// `g`: an obstacle there forces a detour.
+fn free_path_middle(rm: &Roadmap<Sample>, s: &Endpoint<Sample>, g: &Endpoint<Sample>) -> [f64; 2] {
+    let free = rm
+        .query(
+            s,
+            g,
+            &ImageMetric,
+            &circles(&[], 1.0, 0.0),
+            &mut rm.edge_cache(),
+        )
+        .expect("path");
+    free.states[free.states.len() / 2].image.point(2)
+}
+
 /// A repair that would cost more than the budget is dropped for a search
 /// from scratch, with the same answer: every repair dropped (factor 0),
 /// the default, and every repair kept, against the eager search.
@@ -324,16 +339,7 @@ fn an_obstacle_reroutes_and_the_cache_saves_checks() {
 fn a_costly_repair_starts_again_with_the_same_answer() {
     let mut rm = image_roadmap(grid_nodes(16), 10);
     let (s, g) = (Endpoint::Node(0), Endpoint::Node(15));
-    let free = rm
-        .query(
-            &s,
-            &g,
-            &ImageMetric,
-            &circles(&[], 1.0, 0.0),
-            &mut rm.edge_cache(),
-        )
-        .expect("path");
-    let mid = free.states[free.states.len() / 2].image.point(2);
+    let mid = free_path_middle(&rm, &s, &g);
     let checker = circles(&[mid], 5.0, 3.0);
     let eager = rm
         .query_eager(&s, &g, &ImageMetric, &checker, &mut rm.edge_cache())
@@ -368,16 +374,7 @@ fn a_costly_repair_starts_again_with_the_same_answer() {
 fn a_cleared_cache_is_a_new_one() {
     let rm = image_roadmap(grid_nodes(16), 10);
     let (s, g) = (Endpoint::Node(0), Endpoint::Node(15));
-    let free = rm
-        .query(
-            &s,
-            &g,
-            &ImageMetric,
-            &circles(&[], 1.0, 0.0),
-            &mut rm.edge_cache(),
-        )
-        .expect("path");
-    let mid = free.states[free.states.len() / 2].image.point(2);
+    let mid = free_path_middle(&rm, &s, &g);
     let scenes = [
         circles(&[mid], 5.0, 3.0),
         circles(&[[mid[0] + 40.0, mid[1]]], 20.0, 3.0),
