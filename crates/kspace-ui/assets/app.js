@@ -24,6 +24,7 @@ const K = (window.kspace = {
   draft: null,         // the shape being drawn
   drawn: { frames: 0, pathSegments: 0 },
   connected: false,
+  lost: false,         // the event stream broke: the server is gone
 });
 
 // The frame on show, and the next one loading (swapped in once loaded,
@@ -55,6 +56,9 @@ async function api(method, url, body) {
 }
 
 function say(text, kind) {
+  // Once the connection is lost, that notice stays: a reply that was
+  // already on its way (a run's "Running") must not hide it.
+  if (K.lost) return;
   const m = $('message');
   m.textContent = text;
   m.className = kind || 'info';
@@ -106,6 +110,7 @@ function connect() {
     $('connection').textContent = 'connection lost';
     $('connection').className = 'lost';
     say('Lost the connection to the server. A run in progress has stopped (the server stops the robot when the controlling page goes away). Reload the page once the server is back.', 'error');
+    K.lost = true;
     updateRole();
   };
 }

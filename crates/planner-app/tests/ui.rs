@@ -723,6 +723,12 @@ fn page_flow(b: &Browser, ui: &mut Ui) -> Step<()> {
         30,
         "return document.getElementById('message').textContent.includes('Lost the connection');",
     )?;
+    // A reply already on its way (the run's "Running") does not hide it.
+    b.until(
+        "the notice to stay over a late reply",
+        5,
+        "say('Running: STOP zeroes the arm at once.', 'info'); return document.getElementById('message').textContent.includes('Lost the connection');",
+    )?;
     Ok(())
 }
 
