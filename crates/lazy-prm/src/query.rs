@@ -1215,8 +1215,7 @@ impl LpaHeap {
             return;
         };
         if i < self.entries.len() {
-            self.entries[i] = last;
-            self.place[last.vertex] = at;
+            self.put(i, last);
             if i > 0 && last.before(&self.entries[(i - 1) / 2]) {
                 self.up(i);
             } else {
@@ -1232,6 +1231,12 @@ impl LpaHeap {
         Some(first)
     }
 
+    /// Puts `e` at index `i`, and records that it is there.
+    fn put(&mut self, i: usize, e: LpaEntry) {
+        self.entries[i] = e;
+        self.place[e.vertex] = i as u32 + 1;
+    }
+
     fn up(&mut self, mut i: usize) {
         let e = self.entries[i];
         while i > 0 {
@@ -1239,12 +1244,10 @@ impl LpaHeap {
             if !e.before(&self.entries[parent]) {
                 break;
             }
-            self.entries[i] = self.entries[parent];
-            self.place[self.entries[i].vertex] = i as u32 + 1;
+            self.put(i, self.entries[parent]);
             i = parent;
         }
-        self.entries[i] = e;
-        self.place[e.vertex] = i as u32 + 1;
+        self.put(i, e);
     }
 
     fn down(&mut self, mut i: usize) {
@@ -1264,12 +1267,10 @@ impl LpaHeap {
             if !self.entries[child].before(&e) {
                 break;
             }
-            self.entries[i] = self.entries[child];
-            self.place[self.entries[i].vertex] = i as u32 + 1;
+            self.put(i, self.entries[child]);
             i = child;
         }
-        self.entries[i] = e;
-        self.place[e.vertex] = i as u32 + 1;
+        self.put(i, e);
     }
 }
 
@@ -1425,23 +1426,18 @@ impl Lpa {
             if self.work >= budget {
                 return Ok(Solved::OverBudget);
             }
-            // Drop stale entries: consistent vertices, or keys since changed.
-            let top = loop {
-                let Some(top) = self.s.heap.peek() else {
-                    break None;
-                };
-                let v = top.vertex;
-                if self.s.g(v) != self.s.rhs(v) && {
-                    let (k1, k2) = self.key(ctx, v)?;
-                    (ordered(k1), ordered(k2)) == (top.k1, top.k2)
-                } {
-                    break Some(top);
-                }
-                self.work += 1;
-                self.s.heap.pop();
-            };
+            // The queue holds each inconsistent vertex once, at its current
+            // key ([`Lpa::push`] follows every change of `g` or `rhs`).
+            let Some(top) = self.s.heap.peek() else { break };
+            debug_assert!(
+                self.s.g(top.vertex) != self.s.rhs(top.vertex)
+                    && self
+                        .key(ctx, top.vertex)
+                        .is_ok_and(|(k1, k2)| (ordered(k1), ordered(k2)) == (top.k1, top.k2)),
+                "a stale queue entry for vertex {}",
+                top.vertex
+            );
             let goal_key = self.key(ctx, goal)?;
-            let Some(top) = top else { break };
             // Clearly past the goal's key: with zero-weight edges (equal
             // states) a vertex on the goal's path can tie with it, and the
             // bounds' rounding and slack can put it a hair above.
