@@ -369,7 +369,9 @@ impl FoldedMlp {
                 }
             }
         }
-        let table = Tensor::zeros(
+        // Uninitialised: the chunks below write every own row, and a row of
+        // the room is read only once `set_sources` has written it.
+        let table = Tensor::empty(
             [(jobs.len() + room) as i64, out as i64],
             (Kind::Float, Device::Cpu),
         );
