@@ -158,7 +158,9 @@ impl LabelWriter {
 /// of another size, a label list of the wrong length, a non-finite label.
 pub fn read_labelled(dir: &Path) -> Result<(Vec<Labelled>, Vec<String>), LabelError> {
     let path = dir.join(LABELS_FILE);
-    let text = std::fs::read(&path).map_err(|e| err(&path, e))?;
+    let text =
+        kspace_types::input::read_bounded(&path, kspace_types::input::limits::DATASET_JSON_BYTES)
+            .map_err(|e| err(&path, e))?;
     let index: Index = serde_json::from_slice(&text).map_err(|e| err(&path, e))?;
     if index.format != FORMAT || index.version != 1 {
         return Err(err(
@@ -205,9 +207,7 @@ pub fn read_labelled(dir: &Path) -> Result<(Vec<Labelled>, Vec<String>), LabelEr
             ));
         }
         let file = dir.join(&e.file);
-        let name = file.to_str().ok_or_else(|| err(&file, "not UTF-8"))?;
-        let mat = opencv::imgcodecs::imread(name, opencv::imgcodecs::IMREAD_COLOR)
-            .map_err(|e| err(&file, e))?;
+        let mat = crate::recorded::decode_image_file(&file).map_err(|e| err(&file, e))?;
         let frame =
             crate::recorded::mat_to_frame(&mat, i as u64, i as f64).map_err(|e| err(&file, e))?;
         if [frame.width(), frame.height()] != [w, h] {
@@ -255,7 +255,9 @@ pub fn import_kpdg(src: &Path, out: &Path) -> Result<KpdgImport, LabelError> {
     let names: Vec<String> = (0..keypoints).map(|k| format!("kp{k}")).collect();
     let mut writer = LabelWriter::new(out, &names)?;
     for f in &files {
-        let frame = crate::load_image(&f.image).map_err(|e| err(&f.image, e))?;
+        let frame = crate::recorded::decode_image_file(&f.image)
+            .and_then(|m| crate::recorded::mat_to_frame(&m, 0, 0.0))
+            .map_err(|e| err(&f.image, e))?;
         let (w, h) = (f64::from(frame.width()), f64::from(frame.height()));
         if let Some(p) = f
             .keypoints

@@ -18,7 +18,7 @@ use opencv::core::Mat;
 use opencv::prelude::*;
 use opencv::{imgcodecs, imgproc, videoio};
 
-use kspace_types::{DeviceError, Frame, FrameSource, FrameSourceInfo};
+use kspace_types::{DeviceError, Frame, FrameSource, FrameSourceInfo, input};
 
 /// Frames from a recording: a video file or a folder of images, with
 /// their times (from the container, `timestamps.csv`, or the frame rate).
@@ -63,9 +63,11 @@ impl RecordedCamera {
     /// [`DeviceError::Unavailable`] when the file is missing, OpenCV cannot
     /// decode it, or it holds no frame.
     pub fn open_video(path: &Path) -> Result<Self, DeviceError> {
-        if !path.is_file() {
+        if !path.exists() {
             return Err(unavailable(path, "no such video file"));
         }
+        // A pipe or a device would block OpenCV's reader: only a file.
+        input::open_regular(path, u64::MAX).map_err(|e| unavailable(path, e))?;
         let name = path
             .to_str()
             .ok_or_else(|| unavailable(path, "the path is not UTF-8"))?;
@@ -114,21 +116,11 @@ impl RecordedCamera {
     /// image, or its `timestamps.csv` is malformed or misses an image;
     /// a fault when the first image cannot be read.
     pub fn open_frames(dir: &Path) -> Result<Self, DeviceError> {
-        let entries = std::fs::read_dir(dir).map_err(|e| unavailable(dir, e))?;
-        let mut files: Vec<PathBuf> = entries
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| {
-                p.extension().and_then(|x| x.to_str()).is_some_and(|x| {
-                    ["png", "jpg", "jpeg", "bmp"].contains(&x.to_ascii_lowercase().as_str())
-                })
-            })
-            .collect();
-        files.sort();
-        if files.is_empty() {
-            return Err(unavailable(dir, "no .png, .jpg or .bmp images in it"));
-        }
+        let files = image_files(dir)?;
         let csv = dir.join("timestamps.csv");
-        let times = if csv.is_file() {
+        // Present in any form, it must be a file that can be read: a pipe
+        // there is an error, not a folder without times.
+        let times = if csv.symlink_metadata().is_ok() {
             Some(read_times(&csv, &files)?)
         } else {
             None
@@ -254,16 +246,64 @@ fn mat_size(m: &Mat) -> [u32; 2] {
     [m.cols().max(0) as u32, m.rows().max(0) as u32]
 }
 
+/// The images of a recording's folder, in name order: regular files, or
+/// links to files inside the folder (a link that leads out of it is
+/// refused, not followed).
+fn image_files(dir: &Path) -> Result<Vec<PathBuf>, DeviceError> {
+    let entries = std::fs::read_dir(dir).map_err(|e| unavailable(dir, e))?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().and_then(|x| x.to_str()).is_some_and(|x| {
+                ["png", "jpg", "jpeg", "bmp"].contains(&x.to_ascii_lowercase().as_str())
+            })
+        })
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(unavailable(dir, "no .png, .jpg or .bmp images in it"));
+    }
+    let home = dir.canonicalize().map_err(|e| unavailable(dir, e))?;
+    for f in &files {
+        let is_link = f
+            .symlink_metadata()
+            .is_ok_and(|m| m.file_type().is_symlink());
+        if is_link {
+            let target = f.canonicalize().map_err(|e| unavailable(f, e))?;
+            if !target.starts_with(&home) {
+                return Err(unavailable(
+                    f,
+                    format!(
+                        "a link to {}, outside the recording's folder; copy the image in instead",
+                        target.display()
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(files)
+}
+
+/// Reads and decodes one image file, its size checked from its header
+/// before it is decoded.
 fn read_image(path: &Path) -> Result<Mat, DeviceError> {
-    let name = path
-        .to_str()
-        .ok_or_else(|| DeviceError::Fault(format!("{}: the path is not UTF-8", path.display())))?;
-    let m = imgcodecs::imread(name, imgcodecs::IMREAD_COLOR).map_err(cv("reading image", path))?;
+    decode_image_file(path).map_err(|e| DeviceError::Fault(format!("{}: {e}", path.display())))
+}
+
+/// [`read_image`]'s work, the reason in words without the path: a regular
+/// file of at most [`input::limits::IMAGE_BYTES`], a PNG, JPEG, BMP or
+/// PNM whose header declares at most [`input::MAX_IMAGE_SIDE_PX`] a side,
+/// decoded as BGR.
+pub(crate) fn decode_image_file(path: &Path) -> Result<Mat, String> {
+    let bytes = input::read_bounded(path, input::limits::IMAGE_BYTES).map_err(|e| e.to_string())?;
+    input::check_image_header(&bytes)?;
+    let m = imgcodecs::imdecode(
+        &opencv::core::Vector::<u8>::from_slice(&bytes),
+        imgcodecs::IMREAD_COLOR,
+    )
+    .map_err(|e| format!("decoding the image: {e}"))?;
     if m.empty() {
-        return Err(DeviceError::Fault(format!(
-            "{}: not an image OpenCV can read",
-            path.display()
-        )));
+        return Err("not an image OpenCV can read".into());
     }
     Ok(m)
 }
@@ -286,12 +326,13 @@ fn bgr_to_rgb_bytes(bgr: &Mat) -> opencv::Result<Vec<u8>> {
 
 /// Reads `file,t_secs` lines; every image needs a finite time.
 fn read_times(csv: &Path, files: &[PathBuf]) -> Result<Vec<f64>, DeviceError> {
+    let text = input::read_bounded(csv, input::limits::TIMESTAMPS_BYTES)
+        .map_err(|e| unavailable(csv, e))?;
     let mut reader = ::csv::ReaderBuilder::new()
         .has_headers(false)
         .flexible(true)
         .trim(::csv::Trim::All)
-        .from_path(csv)
-        .map_err(|e| unavailable(csv, e))?;
+        .from_reader(text.as_slice());
     let mut by_name = HashMap::new();
     for (n, record) in reader.records().enumerate() {
         let record = record.map_err(|e| unavailable(csv, e))?;

@@ -20,6 +20,7 @@
 //! * [`KeypointSpec`]: named points on a robot's links.
 //! * [`KdTree`], [`TopK`], [`squared_distance`]: the exact nearest-row
 //!   searches the k-nearest builds and a query's joins share.
+//! * [`input`]: reading input files: regular files only, bounded in size.
 
 mod camera;
 mod checksum;
@@ -28,6 +29,7 @@ mod dry_run;
 mod error;
 mod frames;
 mod image_state;
+pub mod input;
 mod interrupt;
 mod joints;
 mod kdtree;

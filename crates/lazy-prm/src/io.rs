@@ -96,10 +96,12 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
     /// or version, corrupt), [`PrmError::Corrupt`] (bad indices, weights or
     /// keypoint counts).
     pub fn load(path: &Path) -> Result<Self, PrmError> {
-        let bytes = std::fs::read(path).map_err(|source| PrmError::Io {
-            path: path.to_owned(),
-            source,
-        })?;
+        let bytes =
+            kspace_types::input::read_bounded(path, kspace_types::input::limits::BINARY_BYTES)
+                .map_err(|source| PrmError::Io {
+                    path: path.to_owned(),
+                    source,
+                })?;
         let corrupt = |reason: String| PrmError::Corrupt {
             path: path.to_owned(),
             reason,

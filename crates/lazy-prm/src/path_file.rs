@@ -121,10 +121,11 @@ impl PathFile {
     /// # Errors
     /// [`PrmError::Io`], and as [`PathFile::from_json`].
     pub fn read(path: &Path) -> Result<Self, PrmError> {
-        let text = std::fs::read(path).map_err(|source| PrmError::Io {
-            path: path.to_owned(),
-            source,
-        })?;
+        let text = kspace_types::input::read_bounded(path, kspace_types::input::limits::PATH_BYTES)
+            .map_err(|source| PrmError::Io {
+                path: path.to_owned(),
+                source,
+            })?;
         Self::from_json(&text, path)
     }
 

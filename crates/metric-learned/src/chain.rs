@@ -159,7 +159,11 @@ impl KeypointChain {
     /// # Errors
     /// An unreadable or malformed file, or one for another model.
     pub fn load(path: &Path, n_keypoints: usize, model_checksum: u64) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| e.to_string())?;
+        let text = kspace_types::input::read_text_bounded(
+            path,
+            kspace_types::input::limits::SMALL_JSON_BYTES,
+        )
+        .map_err(|e| e.to_string())?;
         let chain: Self = serde_json::from_str(&text).map_err(|e| e.to_string())?;
         chain.check(n_keypoints, model_checksum)?;
         Ok(chain)

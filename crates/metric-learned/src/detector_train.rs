@@ -184,10 +184,13 @@ impl Recipe {
     /// Whether `model` exists with a recipe file equal to this one.
     pub fn matches(&self, model: &std::path::Path) -> bool {
         model.is_file()
-            && std::fs::read(Self::path_for(model))
-                .ok()
-                .and_then(|b| serde_json::from_slice::<Recipe>(&b).ok())
-                .is_some_and(|r| &r == self)
+            && kspace_types::input::read_bounded(
+                &Self::path_for(model),
+                kspace_types::input::limits::SMALL_JSON_BYTES,
+            )
+            .ok()
+            .and_then(|b| serde_json::from_slice::<Recipe>(&b).ok())
+            .is_some_and(|r| &r == self)
     }
 }
 

@@ -139,6 +139,23 @@ impl FoldedMlp {
         model.with_extension("folded.ot")
     }
 
+    /// A network from its parts: the input mean and each layer's `[out,
+    /// in]` weights and bias.
+    #[cfg(test)]
+    pub(crate) fn from_parts(
+        in_mean: Vec<f32>,
+        layers: Vec<(Vec<f32>, Vec<f32>, [usize; 2])>,
+    ) -> Result<Self, String> {
+        let f = Self { in_mean, layers };
+        f.validate()?;
+        Ok(f)
+    }
+
+    /// The training inputs' mean, one value an input.
+    pub(crate) fn in_mean(&self) -> &[f32] {
+        &self.in_mean
+    }
+
     /// Inputs it takes.
     pub(crate) fn n_in(&self) -> usize {
         self.in_mean.len()
@@ -553,11 +570,9 @@ impl FoldedMlp {
     /// together and belongs to the model whose FNV-1a 64 is
     /// `model_checksum`.
     pub(crate) fn load(path: &Path, model_checksum: u64) -> Result<Self, String> {
-        let len = std::fs::metadata(path).map_err(|e| e.to_string())?.len();
-        if len > 1 << 30 {
-            return Err(format!("{len} bytes is too large for a folded model"));
-        }
-        let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
+        let bytes =
+            kspace_types::input::read_bounded(path, kspace_types::input::limits::MODEL_BYTES)
+                .map_err(|e| e.to_string())?;
         let payload =
             kspace_types::container::decode(&bytes, MAGIC, VERSION).map_err(|e| e.to_string())?;
         let body: FileBody = kspace_types::container::decode_bincode(payload)?;

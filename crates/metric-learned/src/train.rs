@@ -394,7 +394,9 @@ impl ModelCard {
             path: path.to_owned(),
             reason,
         };
-        let text = std::fs::read(path).map_err(|e| err(e.to_string()))?;
+        let text =
+            kspace_types::input::read_bounded(path, kspace_types::input::limits::SMALL_JSON_BYTES)
+                .map_err(|e| err(e.to_string()))?;
         let card: Self = serde_json::from_slice(&text).map_err(|e| err(e.to_string()))?;
         if card.format != MODEL_CARD_FORMAT {
             return Err(err(format!(

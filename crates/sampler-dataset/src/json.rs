@@ -74,10 +74,12 @@ pub fn export(ds: &Dataset, path: &Path) -> Result<(), DatasetError> {
 /// [`DatasetError::Io`], [`DatasetError::Json`] for malformed JSON or a
 /// wrong format tag/version, [`DatasetError::Invalid`] for inconsistent data.
 pub fn import(path: &Path) -> Result<Dataset, DatasetError> {
-    let text = std::fs::read(path).map_err(|source| DatasetError::Io {
-        path: path.to_owned(),
-        source,
-    })?;
+    let text =
+        kspace_types::input::read_bounded(path, kspace_types::input::limits::DATASET_JSON_BYTES)
+            .map_err(|source| DatasetError::Io {
+                path: path.to_owned(),
+                source,
+            })?;
     let json_err = |reason: String| DatasetError::Json {
         path: path.to_owned(),
         reason,

@@ -54,10 +54,12 @@ fn numbers_in(value: &Value) -> Option<Vec<f64>> {
 }
 
 fn read_json(path: &Path) -> Result<Value, DatasetError> {
-    let text = std::fs::read(path).map_err(|source| DatasetError::Io {
-        path: path.to_owned(),
-        source,
-    })?;
+    let text =
+        kspace_types::input::read_bounded(path, kspace_types::input::limits::SMALL_JSON_BYTES)
+            .map_err(|source| DatasetError::Io {
+                path: path.to_owned(),
+                source,
+            })?;
     serde_json::from_slice(&text).map_err(|e| DatasetError::Json {
         path: path.to_owned(),
         reason: e.to_string(),
