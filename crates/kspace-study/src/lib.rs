@@ -18,6 +18,7 @@
 
 pub mod body;
 pub mod charts;
+pub mod failure;
 pub mod paper;
 pub mod queries;
 pub mod report;
@@ -26,6 +27,8 @@ pub mod roadmaps;
 pub mod schemas;
 pub mod sim_run;
 pub mod stats;
+
+pub use failure::RunFailure;
 
 /// The README's examples, compiled and run as doctests.
 #[cfg(doctest)]

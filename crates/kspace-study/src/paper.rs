@@ -26,6 +26,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
+
+use crate::RunFailure;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -331,8 +333,10 @@ pub struct TrialRecord {
     pub path: Option<PathStats>,
     /// Goal reached, no true collision, joints within limits.
     pub success: bool,
-    /// Why not.
-    pub failure: Option<String>,
+    /// Why not (written as its sentence).
+    #[serde(serialize_with = "crate::failure::as_sentence")]
+    #[schemars(with = "Option<String>")]
+    pub failure: Option<RunFailure>,
     /// The failure with its numbers blanked, for counting alike ones.
     pub failure_kind: Option<String>,
     /// Whether the arm touched a body or the table (ground truth).
@@ -541,8 +545,10 @@ pub struct VisionRecord {
     pub exact_success: bool,
     /// Through the camera, it succeeded.
     pub vision_success: bool,
-    /// Why not.
-    pub failure: Option<String>,
+    /// Why not (written as its sentence).
+    #[serde(serialize_with = "crate::failure::as_sentence")]
+    #[schemars(with = "Option<String>")]
+    pub failure: Option<RunFailure>,
     /// The failure with its numbers blanked.
     pub failure_kind: Option<String>,
     /// Whether it touched something.
@@ -769,10 +775,7 @@ impl Setup<'_> {
         start: usize,
         goal: usize,
         checker: &PolygonChecker,
-    ) -> (
-        std::result::Result<PathResult<Sample>, lazy_prm::PrmError>,
-        f64,
-    ) {
+    ) -> Result<(std::result::Result<PathResult<Sample>, RunFailure>, f64)> {
         let rm = roadmap_of(self.roadmaps, kind);
         let metric = metric_of(kind, self.learned);
         let t = Instant::now();
@@ -783,7 +786,19 @@ impl Setup<'_> {
             checker,
             &mut rm.edge_cache(),
         );
-        (r, t.elapsed().as_secs_f64())
+        let secs = t.elapsed().as_secs_f64();
+        // No path is an outcome; any other planner error (a broken model)
+        // is the study's failure, not a trial's.
+        let r = match r {
+            Ok(p) => Ok(p),
+            Err(e) => Err(RunFailure::of_planner(e).with_context(|| {
+                format!(
+                    "planning on the {} roadmap from node {start} to node {goal}",
+                    kind.name()
+                )
+            })?),
+        };
+        Ok((r, secs))
     }
 
     /// Draws a start/goal pair for `world`: both clear of the inflated
@@ -1103,7 +1118,7 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
     for &(s, g) in &table2_pairs {
         let mut row = BTreeMap::new();
         for kind in RoadmapKind::ALL {
-            let (p, _) = setup.plan(kind, s, g, &worlds[0].checker);
+            let (p, _) = setup.plan(kind, s, g, &worlds[0].checker)?;
             row.insert(
                 kind,
                 p.ok().map(|p| {
@@ -1158,7 +1173,7 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
             let mut states = None;
             match method.roadmap() {
                 Some(kind) => {
-                    let (p, secs) = setup.plan(kind, t.start, t.goal, &w.checker);
+                    let (p, secs) = setup.plan(kind, t.start, t.goal, &w.checker)?;
                     rec.plan_secs = Some(secs);
                     query_secs.entry(kind).or_default().push(secs);
                     match p {
@@ -1172,10 +1187,9 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
                             });
                             states = Some(p.states);
                         }
-                        Err(e) => {
+                        Err(f) => {
                             rec.planned = false;
-                            let f = format!("planning failed: {e}");
-                            rec.failure_kind = Some(failure_kind(&f));
+                            rec.failure_kind = Some(f.kind());
                             rec.failure = Some(f);
                         }
                     }
@@ -1343,7 +1357,7 @@ fn guarded(servo: &ServoConfig, range: Option<&Range>, start: Option<&[f64]>) ->
 fn fill(rec: &mut TrialRecord, o: &RunOutcome) {
     rec.success = o.success;
     rec.failure = o.failure_reason();
-    rec.failure_kind = rec.failure.as_deref().map(failure_kind);
+    rec.failure_kind = rec.failure.as_ref().map(RunFailure::kind);
     rec.collided = o.collided;
     rec.min_clearance_m = o.min_clearance_m.is_finite().then_some(o.min_clearance_m);
     rec.nearest = (!o.nearest.is_empty()).then(|| o.nearest.clone());
@@ -1489,7 +1503,7 @@ fn vision_runs(
                 trial: job.trial,
                 exact_success: exact_success[job.trial],
                 vision_success: o.success,
-                failure_kind: failure.as_deref().map(failure_kind),
+                failure_kind: failure.as_ref().map(RunFailure::kind),
                 failure,
                 collided: o.collided,
                 min_clearance_m: o.min_clearance_m,
@@ -1592,63 +1606,9 @@ fn edge_histogram(rm: &Roadmap<Sample>, nodes: &[Sample]) -> Vec<usize> {
     bins
 }
 
-/// A failure reason without its numbers and times, to count alike ones
-/// (a joint's number and the names of what was touched stay):
-/// "diverged at waypoint 3: error 151.9 px ..." -> "diverged at waypoint #".
-pub fn failure_kind(f: &str) -> String {
-    let f = f.strip_prefix("device: ").unwrap_or(f);
-    let head = f.split([':', '(', '[']).next().unwrap_or(f);
-    let head = head.split(" at t =").next().unwrap_or(head);
-    let head = head.split(" for ").next().unwrap_or(head);
-    let mut words: Vec<&str> = Vec::new();
-    for w in head.split_whitespace() {
-        // A number is a word that starts with a digit (after a sign or
-        // punctuation): "13:", "-0.5", "151.9"; "link4" is a name.
-        let numeric = w
-            .trim_start_matches(['-', '+', '(', '['])
-            .starts_with(|c: char| c.is_ascii_digit());
-        words.push(if numeric && words.last() != Some(&"joint") {
-            "#"
-        } else {
-            w
-        });
-    }
-    words.join(" ")
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn failures_of_a_kind_count_together() {
-        assert_eq!(
-            failure_kind("diverged at waypoint 13: error 65.5 px, best 29.5 px"),
-            "diverged at waypoint #"
-        );
-        assert_eq!(
-            failure_kind("device: Panda joint 6 hit its position limit (simulator ground truth)"),
-            "Panda joint 6 hit its position limit"
-        );
-        assert_eq!(
-            failure_kind("lost tracking of keypoints [0, 1] for 6 frames in a row at t = 1.0 s"),
-            "lost tracking of keypoints"
-        );
-        assert_eq!(
-            failure_kind("timed out at waypoint 18 after 60.1 s (error 26.5 px)"),
-            "timed out at waypoint # after # s"
-        );
-        assert_eq!(
-            failure_kind(
-                "device: the arm's link4 touched obstacle \"back ball\" (3-D ground truth)"
-            ),
-            "the arm's link4 touched obstacle \"back ball\""
-        );
-        assert_eq!(
-            failure_kind("diverged at waypoint -3"),
-            "diverged at waypoint #"
-        );
-    }
 
     fn record(group: Group, method: Method, planned: bool, success: bool) -> TrialRecord {
         TrialRecord {
@@ -1668,7 +1628,7 @@ mod tests {
                 px_between_waypoints: 250.0,
             }),
             success,
-            failure: (!success).then(|| "goal not reached".into()),
+            failure: (!success).then_some(RunFailure::GoalNotReached),
             failure_kind: (!success).then(|| "goal not reached".into()),
             collided: false,
             min_clearance_m: planned.then_some(0.1),

@@ -12,7 +12,8 @@ use servo_adaptive::{
     ApfConfig, RunLog, ServoConfig, ServoError, StepLog, follow_apf, follow_path,
 };
 
-use crate::sim_run::{Controller, DRY_RUN_ENDED, Field};
+use crate::RunFailure;
+use crate::sim_run::{Controller, Field};
 
 /// Frames a run waits for one in which every keypoint is seen, at start.
 pub const START_FRAMES: usize = 30;
@@ -48,8 +49,8 @@ pub struct RigRun {
     pub log: RunLog,
     /// The controller's or a device's error, `None` when the controller
     /// finished (which is not yet success: see [`RunLog::succeeded`]). A
-    /// rehearsal ends with [`DRY_RUN_ENDED`].
-    pub failure: Option<String>,
+    /// rehearsal ends with [`RunFailure::RehearsalEnded`].
+    pub failure: Option<RunFailure>,
 }
 
 impl RigRun {
@@ -77,12 +78,16 @@ pub fn follow_on_rig<R: VelocityRobot + KeypointCamera>(
     let Some(goal) = path.last() else {
         bail!("the path is empty");
     };
+    let mut rehearsed = None;
     let mut step = |s: &StepLog, _: &R| -> Result<(), ServoError> {
         on_step(s);
         match dry_run_secs {
-            Some(secs) if s.t_secs >= secs => Err(ServoError::Device(format!(
-                "{DRY_RUN_ENDED} after {secs} s"
-            ))),
+            Some(secs) if s.t_secs >= secs => {
+                let why = RunFailure::RehearsalEnded { secs };
+                let e = ServoError::Halted(why.to_string());
+                rehearsed = Some(why);
+                Err(e)
+            }
             _ => Ok(()),
         }
     };
@@ -101,7 +106,7 @@ pub fn follow_on_rig<R: VelocityRobot + KeypointCamera>(
         Ok(log) => RigRun { log, failure: None },
         Err(f) => RigRun {
             log: f.log,
-            failure: Some(f.error.to_string()),
+            failure: Some(RunFailure::of_servo(f.error, rehearsed)),
         },
     })
 }
@@ -112,8 +117,10 @@ pub fn follow_on_rig<R: VelocityRobot + KeypointCamera>(
 pub struct RigOutcome {
     /// Whether the goal was reached, as the camera sees it.
     pub success: bool,
-    /// Why not, when it was not.
-    pub failure: Option<String>,
+    /// Why not, when it was not (written as its sentence).
+    #[serde(serialize_with = "crate::failure::as_sentence")]
+    #[schemars(with = "Option<String>")]
+    pub failure: Option<RunFailure>,
     /// The control metrics of the run.
     pub metrics: servo_adaptive::score::ControlMetrics,
     /// Waypoints reached.

@@ -16,6 +16,8 @@ use kspace_types::{
     VelocityRobot,
 };
 use metric_image::{TrackedCamera, Tracker, TrackerConfig};
+
+use crate::RunFailure;
 use servo_adaptive::{
     ApfConfig, ObstacleField, RunLog, ServoConfig, ServoError, follow_apf, follow_path, score,
 };
@@ -35,8 +37,10 @@ pub enum Controller {
 pub struct RunOutcome {
     /// Goal reached, no collision with a bare obstacle, joints within limits.
     pub success: bool,
-    /// Why not, when it failed.
-    pub failure: Option<String>,
+    /// Why not, when it failed (written as its sentence).
+    #[serde(serialize_with = "crate::failure::as_sentence")]
+    #[schemars(with = "Option<String>")]
+    pub failure: Option<RunFailure>,
     /// The paper's metrics (meaningful for successes).
     pub metrics: servo_adaptive::score::ControlMetrics,
     /// Final feature error, pixels.
@@ -158,12 +162,12 @@ impl SeeingError {
 }
 
 impl RunOutcome {
-    /// Why the run failed ("goal not reached" when it stopped without a
-    /// reason short of the goal); `None` for a success.
-    pub fn failure_reason(&self) -> Option<String> {
+    /// Why the run failed ([`RunFailure::GoalNotReached`] when it stopped
+    /// without a reason short of the goal); `None` for a success.
+    pub fn failure_reason(&self) -> Option<RunFailure> {
         self.failure
             .clone()
-            .or_else(|| (!self.success).then(|| "goal not reached".to_owned()))
+            .or_else(|| (!self.success).then_some(RunFailure::GoalNotReached))
     }
 }
 
@@ -403,6 +407,13 @@ impl Drive<'_> {
         let mut last_q = q0.to_vec();
         let mut truths: Vec<Option<ImageState>> = Vec::new();
         let mut true_joints: Vec<Vec<f64>> = Vec::new();
+        // Why the judge halted the run, when it did.
+        let mut halted: Option<RunFailure> = None;
+        let mut halt = |why: RunFailure| {
+            let e = ServoError::Halted(why.to_string());
+            halted = Some(why);
+            Err(e)
+        };
         let mut judge = |step: &servo_adaptive::StepLog, rig: &R| -> Result<(), ServoError> {
             let sim = rig.sim();
             let truth = sim.ground_truth();
@@ -431,15 +442,10 @@ impl Drive<'_> {
                         collided = true;
                         min_clearance = 0.0;
                         nearest = format!("{} - {}", c.part, c.body);
-                        let what = if c.body == "table" {
-                            "the table".to_owned()
-                        } else {
-                            format!("obstacle {:?}", c.body)
-                        };
-                        return Err(ServoError::Device(format!(
-                            "the arm's {} touched {what} (3-D ground truth)",
-                            c.part
-                        )));
+                        return halt(RunFailure::Contact {
+                            part: c.part.to_string(),
+                            body: (c.body != "table").then(|| c.body.to_string()),
+                        });
                     }
                 }
             }
@@ -460,24 +466,17 @@ impl Drive<'_> {
                 if checker.state_hits_bare(&state) {
                     collided = true;
                     executed.push(state);
-                    return Err(ServoError::Device(
-                    "the arm's keypoint chain touched an obstacle in the image (simulator ground truth)".into(),
-                ));
+                    return halt(RunFailure::ChainContact);
                 }
                 executed.push(state);
             }
             if let Some(j) = truth.first_limit_joint {
-                return Err(ServoError::Device(format!(
-                    "Panda joint {} hit its position limit (simulator ground truth)",
-                    j + 1
-                )));
+                return halt(RunFailure::JointLimit { joint: j });
             }
             if let Some(secs) = dry_run_secs
                 && step.t_secs >= secs
             {
-                return Err(ServoError::Device(format!(
-                    "{DRY_RUN_ENDED} after {secs} s"
-                )));
+                return halt(RunFailure::RehearsalEnded { secs });
             }
             Ok(())
         };
@@ -499,7 +498,7 @@ impl Drive<'_> {
         let hit_joint_limit = end.hit_joint_limit;
         let (log, failure) = match result {
             Ok(log) => (log, None),
-            Err(f) => (f.log, Some(f.error.to_string())),
+            Err(f) => (f.log, Some(RunFailure::of_servo(f.error, halted))),
         };
         let final_error_px = log
             .steps
@@ -528,9 +527,6 @@ impl Drive<'_> {
         })
     }
 }
-
-/// How a dry run's own end is worded in its failure reason.
-pub const DRY_RUN_ENDED: &str = "the dry run ended";
 
 /// Writes the error log as CSV: one row per step. `true_joints_rad`, when
 /// given (a simulated run), adds the simulator's true joint angles after

@@ -306,7 +306,7 @@ impl<F: FrameSource, D: KeypointDetector> DetectingCamera<F, D> {
     fn next_fresh(&mut self) -> Result<Frame, DeviceError> {
         for _ in 0..=self.max_stale {
             let Some(frame) = self.source.next_frame()? else {
-                return Err(DeviceError::Fault("the recording has ended".into()));
+                return Err(DeviceError::Ended);
             };
             if let Some(seen) = self.last_seq_seen.replace(frame.seq()) {
                 self.drops.skipped_by_source += frame.seq().saturating_sub(seen + 1);
@@ -477,8 +477,8 @@ mod tests {
         let d = cam.drops();
         assert_eq!(d.out_of_order, 2);
         assert_eq!(d.skipped_by_source, 1);
-        // Then the recording ends: a fault, not a hang.
-        assert!(matches!(cam.capture(), Err(DeviceError::Fault(_))));
+        // Then the recording ends: an error saying so, not a hang.
+        assert!(matches!(cam.capture(), Err(DeviceError::Ended)));
     }
 
     #[test]

@@ -280,6 +280,9 @@ pub enum DeviceError {
     /// The user asked to stop (Ctrl-C, a stop button).
     #[error("interrupted by the user")]
     Interrupted,
+    /// A recording has no more frames: its end, not a fault.
+    #[error("the recording has ended")]
+    Ended,
     /// Any other backend error.
     #[error(transparent)]
     Other(BoxError),

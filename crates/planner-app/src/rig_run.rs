@@ -16,8 +16,8 @@ use metric_learned::TorchDetector;
 
 use crate::common::AnyMetric;
 use crate::devices::open_robot;
-use crate::run_cmd::{RunArgs, read_path, report_dry_run};
-use kspace_study::rig_run::{RigOutcome, START_FRAMES, first_complete, follow_on_rig};
+use crate::run_cmd::{RunArgs, dry_run_verdict, read_path};
+use kspace_study::rig_run::{RigOutcome, RigRun, START_FRAMES, first_complete, follow_on_rig};
 use kspace_study::sim_run::{Controller, write_csv};
 
 pub fn run(a: &RunArgs) -> Result<()> {
@@ -25,11 +25,6 @@ pub fn run(a: &RunArgs) -> Result<()> {
         bail!(
             "--start places the simulated arm at a node; with --camera {} the run starts where the camera sees the arm: leave --start out",
             a.devices.camera
-        );
-    }
-    if a.png.is_some() {
-        bail!(
-            "--png draws simulator runs (it needs the arm's true pose); use --log and --json here"
         );
     }
     let rm = crate::common::load_roadmap(&a.roadmap)?;
@@ -48,6 +43,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let scene = Scene::load(&a.scene)?;
     let checker =
         PolygonChecker::new(&scene, a.check.into())?.with_body_radii(a.body_radii_px.clone())?;
+    checker.check_chain(rm.n_keypoints())?;
     let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
     let detecting = a.devices.keypoint_camera(rm.n_keypoints())?;
     // Misses, strays and occlusions: filled from the roadmap's states.
@@ -80,6 +76,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let plan = Plan {
         a,
         rm: &rm,
+        scene: &scene,
         checker: &checker,
         metric: &metric,
     };
@@ -130,6 +127,7 @@ impl KeypointCamera for Camera {
 struct Plan<'a> {
     a: &'a RunArgs,
     rm: &'a Roadmap<Sample>,
+    scene: &'a Scene,
     checker: &'a PolygonChecker,
     metric: &'a AnyMetric,
 }
@@ -154,7 +152,7 @@ impl Plan<'_> {
                 planned.states.into_iter().map(|s| s.image).collect()
             }
         };
-        println!("planned {} waypoints from the observed start", path.len());
+        outln!("planned {} waypoints from the observed start", path.len());
         let cfg = ServoConfig::default();
         let dry = a.dry_run.then_some(a.dry_run_secs);
         let run = follow_on_rig(
@@ -166,16 +164,71 @@ impl Plan<'_> {
             dry,
             &mut |_| {},
         )?;
-        let (log, failure) = (&run.log, run.failure.as_deref());
+        let log = &run.log;
         if crate::common::was_interrupted() {
             bail!(
                 "interrupted by Ctrl-C at t = {:.1} s; the arm was stopped",
                 log.steps.last().map_or(0.0, |s| s.t_secs)
             );
         }
+        let outcome = RigOutcome::of(
+            &run,
+            cfg.rate_hz,
+            &a.devices.robot.to_string(),
+            &a.devices.camera.to_string(),
+        );
+        let verdict = if a.dry_run {
+            dry_run_verdict(log, run.failure.as_ref(), 0.0)
+        } else {
+            self.print(&run, &outcome);
+            match (&run.failure, outcome.success) {
+                (_, true) => Ok(()),
+                (Some(f), false) => Err(anyhow::anyhow!("the run failed: {f}")),
+                (None, false) => Err(anyhow::anyhow!("the run failed: goal not reached")),
+            }
+        };
+        self.write(&path, &run, &outcome)?;
+        verdict
+    }
+
+    /// What a run on the rig did, on standard output.
+    fn print(&self, run: &RigRun, outcome: &RigOutcome) {
+        let log = &run.log;
+        if outcome.success {
+            outln!(
+                "success: reached the goal as the camera sees it ({} waypoints) in {:.1} s",
+                log.n_waypoints,
+                outcome.metrics.execution_secs
+            );
+        } else {
+            outln!(
+                "failure: {} (reached {}/{} waypoints)",
+                run.failure
+                    .as_ref()
+                    .map_or_else(|| "goal not reached".to_owned(), ToString::to_string),
+                log.reached_secs.len(),
+                log.n_waypoints
+            );
+        }
+        outln!(
+            "camera delay {:.0} ms (frame age the servo compensated)",
+            1000.0 * log.camera_delay_secs
+        );
+        if log.held_frames > 0 {
+            outln!(
+                "held the arm still for {} control periods (keypoints missing or stale frames; RUST_LOG=debug shows each)",
+                log.held_frames
+            );
+        }
+    }
+
+    /// `--log`, `--json`, `--png` and `--plot`, a rehearsal's included.
+    fn write(&self, path: &[ImageState], run: &RigRun, outcome: &RigOutcome) -> Result<()> {
+        let a = self.a;
+        let log = &run.log;
         if let Some(p) = &a.log {
             write_csv(p, log, None)?;
-            println!("wrote {}", p.display());
+            outln!("wrote {}", p.display());
         }
         if let Some(p) = &a.plot
             && !log.steps.is_empty()
@@ -186,47 +239,36 @@ impl Plan<'_> {
                 &format!("{} roadmap, {}", self.rm.metric_name(), a.devices.robot),
             )?;
         }
-        if a.dry_run {
-            return report_dry_run(log, failure, 0.0);
-        }
-        let outcome = RigOutcome::of(
-            &run,
-            cfg.rate_hz,
-            &a.devices.robot.to_string(),
-            &a.devices.camera.to_string(),
-        );
-        let (metrics, success) = (&outcome.metrics, outcome.success);
-        if success {
-            println!(
-                "success: reached the goal as the camera sees it ({} waypoints) in {:.1} s",
-                log.n_waypoints, metrics.execution_secs
-            );
-        } else {
-            println!(
-                "failure: {} (reached {}/{} waypoints)",
-                failure.unwrap_or("goal not reached"),
-                log.reached_secs.len(),
-                log.n_waypoints
-            );
-        }
-        println!(
-            "camera delay {:.0} ms (frame age the servo compensated)",
-            1000.0 * log.camera_delay_secs
-        );
-        if log.held_frames > 0 {
-            println!(
-                "held the arm still for {} control periods (keypoints missing or stale frames; RUST_LOG=debug shows each)",
-                log.held_frames
-            );
-        }
         if let Some(p) = &a.json {
-            let v = &outcome;
-            kspace_types::container::write_atomic(p, serde_json::to_string_pretty(&v)?.as_bytes())
-                .with_context(|| format!("cannot write {}", p.display()))?;
-            println!("wrote {}", p.display());
+            kspace_types::container::write_atomic(
+                p,
+                serde_json::to_string_pretty(outcome)?.as_bytes(),
+            )
+            .with_context(|| format!("cannot write {}", p.display()))?;
+            outln!("wrote {}", p.display());
         }
-        if !success {
-            bail!("the run failed: {}", failure.unwrap_or("goal not reached"));
+        if let Some(p) = &a.png {
+            let seen: Vec<ImageState> = log.steps.iter().map(|s| s.state.clone()).collect();
+            let verdict = if a.dry_run {
+                "rehearsal (commands checked, never sent)"
+            } else if outcome.success {
+                "success"
+            } else {
+                "failure"
+            };
+            let title = format!(
+                "{} roadmap on {}: {verdict}",
+                self.rm.metric_name(),
+                a.devices.robot
+            );
+            crate::run_cmd::run_png(
+                p,
+                self.scene,
+                path,
+                &seen,
+                &title,
+                "black: as the camera saw it",
+            )?;
         }
         Ok(())
     }

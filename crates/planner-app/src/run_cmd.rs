@@ -18,7 +18,8 @@ use crate::common::AnyMetric;
 use crate::devices::DeviceArgs;
 use crate::draw::{Canvas, ramp};
 use crate::plan_cmd::CheckKind;
-use kspace_study::sim_run::{Controller, DRY_RUN_ENDED, SimRunOptions, simulate_with, write_csv};
+use kspace_study::RunFailure;
+use kspace_study::sim_run::{Controller, SimRunOptions, simulate_with, write_csv};
 
 /// Which controller drives the arm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -109,7 +110,7 @@ pub struct RunArgs {
     pub no_track: bool,
     /// The tracker loses a frame (the robot holds still) when fewer
     /// keypoints than this are seen.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = crate::common::parse_keypoints)]
     pub min_seen: usize,
     /// The tracker's smoothing: weight of a new detection against the
     /// prediction (1 = none; lower is smoother and lags more).
@@ -159,6 +160,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let scene = Scene::load(&a.scene)?;
     let checker =
         PolygonChecker::new(&scene, a.check.into())?.with_body_radii(a.body_radii_px.clone())?;
+    checker.check_chain(rm.n_keypoints())?;
     for id in [start, a.goal] {
         if id >= rm.n_nodes() {
             bail!(
@@ -200,7 +202,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let cfg = ServoConfig::default();
     let vision = vision(a, &rm)?;
     if let Some(v) = &vision {
-        println!(
+        outln!(
             "seeing through the rendered camera: detector {}, tracking {}",
             v.detector.display(),
             if v.track_states.is_some() {
@@ -236,34 +238,41 @@ pub fn run(a: &RunArgs) -> Result<()> {
             outcome.log.steps.last().map_or(0.0, |s| s.t_secs)
         );
     }
-    if a.dry_run {
-        report_dry_run(
+    let verdict = if a.dry_run {
+        dry_run_verdict(
             &outcome.log,
-            outcome.failure.as_deref(),
+            outcome.failure.as_ref(),
             outcome.executed_joint_rad,
-        )?;
-        if let Some(p) = &a.log {
-            write_csv(p, &outcome.log, Some(&outcome.true_joints_rad))?;
-            println!("wrote {} (the commands held back)", p.display());
+        )
+    } else {
+        print_sim_outcome(&outcome);
+        match outcome.failure_reason() {
+            // The exit code says the job failed; the outputs are written.
+            Some(f) => Err(anyhow::anyhow!("the run failed: {f}")),
+            None => Ok(()),
         }
-        return Ok(());
-    }
+    };
+    write_sim_outputs(a, &rm, &scene, &path, &outcome)?;
+    verdict
+}
+
+/// What a simulated run did, on standard output.
+fn print_sim_outcome(outcome: &kspace_study::sim_run::RunOutcome) {
     let m = &outcome.metrics;
     let fmt = |v: Option<f64>| v.map_or_else(|| "n/a".to_owned(), |s| format!("{s:.1} s"));
-    if outcome.success {
-        println!(
+    match outcome.failure_reason() {
+        None => outln!(
             "success: reached the goal ({} waypoints), final error {:.1} px",
-            outcome.waypoints, outcome.final_error_px
-        );
-    } else {
-        println!(
-            "failure: {} (reached {}/{} waypoints)",
-            outcome.failure.as_deref().unwrap_or("goal not reached"),
+            outcome.waypoints,
+            outcome.final_error_px
+        ),
+        Some(f) => outln!(
+            "failure: {f} (reached {}/{} waypoints)",
             outcome.waypoints_reached,
             outcome.waypoints
-        );
+        ),
     }
-    println!(
+    outln!(
         "system rise {} settling {}; end effector rise {} settling {}; overshoot {:.2} %; execution {:.1} s; joint motion {:.2} rad",
         fmt(m.system.rise_secs),
         fmt(m.system.settling_secs),
@@ -273,7 +282,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         m.execution_secs,
         outcome.executed_joint_rad
     );
-    println!(
+    outln!(
         "as the authors' script scores it: system rise {} settling {}; end effector rise {} settling {}; overshoot {:.2} %",
         fmt(m.authors.system.rise_secs),
         fmt(m.authors.system.settling_secs),
@@ -281,7 +290,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         fmt(m.authors.end_effector.settling_secs),
         m.authors.system.overshoot_pct,
     );
-    println!(
+    outln!(
         "camera delay {:.0} ms (frame age the servo compensated); least 3-D clearance {} ({})",
         1000.0 * outcome.log.camera_delay_secs,
         if outcome.min_clearance_m.is_finite() {
@@ -296,60 +305,53 @@ pub fn run(a: &RunArgs) -> Result<()> {
         }
     );
     if outcome.log.held_frames > 0 {
-        println!(
+        outln!(
             "held the arm still for {} control periods (keypoints missing or stale frames)",
             outcome.log.held_frames
         );
     }
+}
+
+/// `--log`, `--json`, `--png` and `--plot` of a simulated run, a dry run
+/// included.
+fn write_sim_outputs(
+    a: &RunArgs,
+    rm: &lazy_prm::Roadmap<kspace_types::Sample>,
+    scene: &Scene,
+    path: &[ImageState],
+    outcome: &kspace_study::sim_run::RunOutcome,
+) -> Result<()> {
     if let Some(p) = &a.log {
         write_csv(p, &outcome.log, Some(&outcome.true_joints_rad))?;
-        println!(
-            "wrote {} (true_q columns: the simulator's ground truth)",
-            p.display()
+        outln!(
+            "wrote {} ({}true_q columns: the simulator's ground truth)",
+            p.display(),
+            if a.dry_run {
+                "the commands held back; "
+            } else {
+                ""
+            }
         );
     }
     if let Some(p) = &a.json {
-        kspace_types::container::write_atomic(
-            p,
-            serde_json::to_string_pretty(&outcome)?.as_bytes(),
-        )
-        .with_context(|| format!("cannot write {}", p.display()))?;
-        println!("wrote {}", p.display());
+        kspace_types::container::write_atomic(p, serde_json::to_string_pretty(outcome)?.as_bytes())
+            .with_context(|| format!("cannot write {}", p.display()))?;
+        outln!("wrote {}", p.display());
     }
     if let Some(p) = &a.png {
-        let mut c = Canvas::new(scene.image_size[0], scene.image_size[1])?;
-        c.scene(&scene)?;
-        let n = path.len().max(2) - 1;
-        for (i, s) in path.iter().enumerate() {
-            c.chain(s, ramp(i as f64 / n as f64), 1)?;
-        }
-        let planned: Vec<[f64; 2]> = path.iter().filter_map(|s| s.points().last()).collect();
-        c.polyline(&planned, (30, 150, 30), 2)?;
-        let executed: Vec<[f64; 2]> = outcome
-            .executed
-            .iter()
-            .filter_map(|s| s.points().last())
-            .collect();
-        c.polyline(&executed, (20, 20, 20), 1)?;
-        if let Some(last) = outcome.executed.last() {
-            c.chain(last, (20, 20, 20), 2)?;
-        }
-        c.label(
-            &format!(
-                "{:?} on the {} roadmap: {}",
-                Controller::from(a.controller),
-                rm.metric_name(),
-                if outcome.success {
-                    "success"
-                } else {
-                    "failure"
-                }
-            ),
-            0,
-        )?;
-        c.label("green: planned tool-tip path; black: executed", 1)?;
-        c.save(p)?;
-        println!("wrote {}", p.display());
+        let verdict = if a.dry_run {
+            "dry run (commands held back)"
+        } else if outcome.success {
+            "success"
+        } else {
+            "failure"
+        };
+        let title = format!(
+            "{:?} on the {} roadmap: {verdict}",
+            Controller::from(a.controller),
+            rm.metric_name(),
+        );
+        run_png(p, scene, path, &outcome.executed, &title, "black: executed")?;
     }
     if let Some(p) = &a.plot {
         write_plot(
@@ -358,13 +360,36 @@ pub fn run(a: &RunArgs) -> Result<()> {
             &format!("{} roadmap, simulated run", rm.metric_name()),
         )?;
     }
-    if !outcome.success {
-        // The exit code says the job failed; the outputs are written.
-        bail!(
-            "the run failed: {}",
-            outcome.failure.as_deref().unwrap_or("goal not reached")
-        );
+    Ok(())
+}
+
+/// `--png`: the scene, the planned path's chains and tool-tip track
+/// (green) and the executed tool-tip track (black) with the last chain.
+pub fn run_png(
+    p: &std::path::Path,
+    scene: &Scene,
+    path: &[ImageState],
+    executed: &[ImageState],
+    title: &str,
+    executed_note: &str,
+) -> Result<()> {
+    let mut c = Canvas::new(scene.image_size[0], scene.image_size[1])?;
+    c.scene(scene)?;
+    let n = path.len().max(2) - 1;
+    for (i, s) in path.iter().enumerate() {
+        c.chain(s, ramp(i as f64 / n as f64), 1)?;
     }
+    let planned: Vec<[f64; 2]> = path.iter().filter_map(|s| s.points().last()).collect();
+    c.polyline(&planned, (30, 150, 30), 2)?;
+    let tips: Vec<[f64; 2]> = executed.iter().filter_map(|s| s.points().last()).collect();
+    c.polyline(&tips, (20, 20, 20), 1)?;
+    if let Some(last) = executed.last() {
+        c.chain(last, (20, 20, 20), 2)?;
+    }
+    c.label(title, 0)?;
+    c.label(&format!("green: planned tool-tip path; {executed_note}"), 1)?;
+    c.save(p)?;
+    outln!("wrote {}", p.display());
     Ok(())
 }
 
@@ -372,7 +397,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
 pub fn write_plot(path: &std::path::Path, log: &servo_adaptive::RunLog, title: &str) -> Result<()> {
     let chart = kspace_study::charts::run_error(log, title, 720, 420)?;
     crate::draw::save_chart(path, &chart)?;
-    println!("wrote {}", path.display());
+    outln!("wrote {}", path.display());
     Ok(())
 }
 
@@ -395,11 +420,13 @@ fn vision(
     )
 }
 
-/// Prints what a dry run did; fails when the controller stopped for a
-/// reason other than the dry run's end or sent no command.
-pub fn report_dry_run(
+/// Prints what a dry run did; fails when a device failed (the camera or
+/// the robot: a recording with an unreadable frame) or no command was
+/// computed. The controller's own stops (divergence, with an arm that does
+/// not move) are what a rehearsal expects.
+pub fn dry_run_verdict(
     log: &servo_adaptive::RunLog,
-    failure: Option<&str>,
+    failure: Option<&RunFailure>,
     moved_rad: f64,
 ) -> Result<()> {
     let n = log.steps.len();
@@ -408,16 +435,20 @@ pub fn report_dry_run(
         .iter()
         .flat_map(|s| s.qdot_rad_s.iter())
         .fold(0.0f64, |m, v| m.max(v.abs()));
-    println!(
+    outln!(
         "dry run: {n} commands computed and held back over {:.1} s (largest |qdot| {peak:.3} rad/s); the arm moved {moved_rad:.4} rad",
         log.steps.last().map_or(0.0, |s| s.t_secs)
     );
     match failure {
-        Some(f) if f.contains(DRY_RUN_ENDED) => {}
-        Some(f) => println!(
+        Some(RunFailure::RehearsalEnded { .. }) => {}
+        Some(RunFailure::Servo(servo_adaptive::ServoError::RecordingEnded)) => {
+            outln!("the recording ended before the rehearsal's time");
+        }
+        Some(f) if f.is_device() => bail!("the dry run stopped on a device fault: {f}"),
+        Some(f) => outln!(
             "the controller stopped: {f} (expected without motion: it learns its Jacobian from the arm's response)"
         ),
-        None => println!("the controller finished"),
+        None => outln!("the controller finished"),
     }
     if n == 0 {
         bail!("the dry run computed no command");

@@ -250,10 +250,7 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
     /// row end the run.
     pub fn observe(&mut self) -> Result<(ImageState, DVector<f64>), ServoError> {
         loop {
-            let obs = self
-                .rig
-                .capture()
-                .map_err(|e| ServoError::Device(e.to_string()))?;
+            let obs = self.rig.capture().map_err(ServoError::from_device)?;
             let n_kp = self.rig.n_keypoints();
             if obs.keypoints_px.len() != n_kp {
                 return Err(ServoError::Device(format!(
@@ -364,7 +361,7 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
         let dt = self.cfg.dt_secs();
         self.rig
             .command_velocity(&vec![0.0; n], dt)
-            .map_err(|e| ServoError::Device(e.to_string()))?;
+            .map_err(ServoError::from_device)?;
         self.commands.push((self.t_secs, DVector::zeros(n)));
         self.seen.clear();
         self.t_secs += dt;
@@ -384,7 +381,7 @@ impl<'r, R: VelocityRobot + KeypointCamera> Loop<'r, R> {
         }
         self.rig
             .command_velocity(&q, dt)
-            .map_err(|e| ServoError::Device(e.to_string()))?;
+            .map_err(ServoError::from_device)?;
         self.commands
             .push((self.t_secs, DVector::from_column_slice(&q)));
         self.t_secs += dt;

@@ -83,9 +83,32 @@ pub enum ServoError {
     /// The robot or camera failed.
     #[error("device: {0}")]
     Device(String),
+    /// The user asked to stop (Ctrl-C, a stop button): the robot's or
+    /// camera's [`kspace_types::DeviceError::Interrupted`].
+    #[error("interrupted by the user")]
+    Interrupted,
+    /// The camera's recording has no more frames (its end, not a fault).
+    #[error("the recording has ended")]
+    RecordingEnded,
+    /// The caller's step callback stopped the run (a judge that saw a
+    /// collision, a rehearsal whose time was up); the caller knows why.
+    #[error("halted: {0}")]
+    Halted(String),
     /// A bad configuration or path.
     #[error("invalid input: {0}")]
     Invalid(String),
+}
+
+impl ServoError {
+    /// A robot's or camera's error: [`ServoError::Interrupted`] for a
+    /// user's stop, [`ServoError::Device`] with its words otherwise.
+    pub fn from_device(e: kspace_types::DeviceError) -> Self {
+        match e {
+            kspace_types::DeviceError::Interrupted => Self::Interrupted,
+            kspace_types::DeviceError::Ended => Self::RecordingEnded,
+            e => Self::Device(e.to_string()),
+        }
+    }
 }
 
 /// The README's examples, compiled and run as doctests.
