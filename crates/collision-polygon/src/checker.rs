@@ -344,6 +344,23 @@ impl PolygonChecker {
         Ok(self)
     }
 
+    /// Checks the body radii against a chain of `n_keypoints` keypoints:
+    /// none (a thin chain), or one radius for each of its `n_keypoints - 1`
+    /// segments.
+    ///
+    /// # Errors
+    /// [`CollisionError::InvalidScene`] naming both counts.
+    pub fn check_chain(&self, n_keypoints: usize) -> Result<(), CollisionError> {
+        let n = self.body_radii_px.len();
+        if n != 0 && n + 1 != n_keypoints {
+            return Err(CollisionError::InvalidScene(format!(
+                "{n} body radii for a chain of {n_keypoints} keypoints: give one radius per segment ({}), or none",
+                n_keypoints.saturating_sub(1)
+            )));
+        }
+        Ok(())
+    }
+
     /// The body radii (empty for a thin chain).
     pub fn body_radii_px(&self) -> &[f64] {
         &self.body_radii_px

@@ -126,17 +126,26 @@ impl Shape {
                 if !finite(center) || !finite(size) || !angle_deg.is_finite() {
                     return Err("has a non-finite value".into());
                 }
+                check_point(*center)?;
                 if size[0] <= 0.0 || size[1] <= 0.0 {
                     return Err(format!("size {size:?} must be positive"));
+                }
+                check_extent("size", size[0].min(size[1]), size[0].max(size[1]))?;
+                if angle_deg.abs() > 1e6 {
+                    return Err(format!(
+                        "angle {angle_deg} degrees: at most 10^6 either way"
+                    ));
                 }
             }
             Self::Circle { center, radius } => {
                 if !finite(center) || !radius.is_finite() {
                     return Err("has a non-finite value".into());
                 }
+                check_point(*center)?;
                 if *radius <= 0.0 {
                     return Err(format!("radius {radius} must be positive"));
                 }
+                check_extent("radius", *radius, *radius)?;
             }
             Self::Triangle { points } => check_polygon(points)?,
             Self::Polygon { points } => check_polygon(points)?,
@@ -159,6 +168,43 @@ pub const MAX_OBSTACLES: usize = 1_024;
 /// allocates its image: 8192 x 8192 RGB is 200 MB).
 pub const MAX_IMAGE_SIDE: u32 = 8_192;
 
+/// The farthest an obstacle's points may lie from the image origin,
+/// pixels (as an image state's keypoints: [`kspace_types::MAX_ABS_PX`]).
+pub const MAX_COORD_PX: f64 = kspace_types::MAX_ABS_PX;
+
+/// The least size, radius or corner spacing of an obstacle, pixels: a
+/// thousandth of a pixel is no obstacle a camera shows, and shapes below
+/// it are degenerate to the geometry (their corners coincide).
+pub const MIN_FEATURE_PX: f64 = 1e-3;
+
+/// The largest margin an obstacle may grow by, pixels.
+pub const MAX_MARGIN_PX: f64 = kspace_types::MAX_ABS_PX;
+
+fn check_point(p: P2) -> Result<(), String> {
+    if p[0].abs() > MAX_COORD_PX || p[1].abs() > MAX_COORD_PX {
+        return Err(format!(
+            "has the point ({}, {}), beyond {MAX_COORD_PX} px from the image origin",
+            p[0], p[1]
+        ));
+    }
+    Ok(())
+}
+
+fn check_extent(what: &str, least: f64, most: f64) -> Result<(), String> {
+    if least < MIN_FEATURE_PX {
+        return Err(format!(
+            "{what} {least} px is degenerate (at least {MIN_FEATURE_PX} px)"
+        ));
+    }
+    if most > 2.0 * MAX_COORD_PX {
+        return Err(format!(
+            "{what} {most} px is larger than any image (at most {} px)",
+            2.0 * MAX_COORD_PX
+        ));
+    }
+    Ok(())
+}
+
 fn check_polygon(points: &[P2]) -> Result<(), String> {
     if points.len() < 3 {
         return Err(format!("has {} points, at least 3 needed", points.len()));
@@ -174,6 +220,18 @@ fn check_polygon(points: &[P2]) -> Result<(), String> {
         .any(|p| !p[0].is_finite() || !p[1].is_finite())
     {
         return Err("has a non-finite point".into());
+    }
+    for &p in points {
+        check_point(p)?;
+    }
+    for (i, p) in points.iter().enumerate() {
+        let q = points[(i + 1) % points.len()];
+        if (p[0] - q[0]).hypot(p[1] - q[1]) < MIN_FEATURE_PX {
+            return Err(format!(
+                "is degenerate: corners {i} and {} lie closer than {MIN_FEATURE_PX} px",
+                (i + 1) % points.len()
+            ));
+        }
     }
     let far = points.iter().copied().fold(points[0], |best, p| {
         let d = |q: P2| (q[0] - points[0][0]).hypot(q[1] - points[0][1]);
@@ -236,9 +294,11 @@ impl Scene {
     /// [`CollisionError::InvalidScene`] naming the obstacle (index, type)
     /// and the problem.
     pub fn validate(&self) -> Result<(), CollisionError> {
-        if !(self.safety_margin_px.is_finite() && self.safety_margin_px >= 0.0) {
+        if !(self.safety_margin_px.is_finite()
+            && (0.0..=MAX_MARGIN_PX).contains(&self.safety_margin_px))
+        {
             return Err(CollisionError::InvalidScene(format!(
-                "safety_margin_px {} must be finite and >= 0",
+                "safety_margin_px {} must lie in 0..={MAX_MARGIN_PX}",
                 self.safety_margin_px
             )));
         }
@@ -266,10 +326,10 @@ impl Scene {
                 None => format!("obstacle {i} ({})", o.shape.kind()),
             };
             if let Some(m) = o.margin_px
-                && !(m.is_finite() && m >= 0.0)
+                && !(m.is_finite() && (0.0..=MAX_MARGIN_PX).contains(&m))
             {
                 return Err(CollisionError::InvalidScene(format!(
-                    "{label}: margin_px {m} must be finite and >= 0"
+                    "{label}: margin_px {m} must lie in 0..={MAX_MARGIN_PX}"
                 )));
             }
             o.shape
@@ -296,8 +356,9 @@ impl Scene {
     /// # Errors
     /// As [`Scene::from_json`], with the file named; or an I/O error.
     pub fn load(path: &Path) -> Result<Self, CollisionError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| CollisionError::Io(format!("{}: {e}", path.display())))?;
+        let text =
+            kspace_types::input::read_text_bounded(path, kspace_types::input::limits::SCENE_BYTES)
+                .map_err(|e| CollisionError::Io(format!("{}: {e}", path.display())))?;
         Self::from_json(&text).map_err(|e| e.in_file(path))
     }
 

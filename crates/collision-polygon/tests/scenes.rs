@@ -137,3 +137,111 @@ fn body_radii_widen_each_segment_by_its_own_radius() {
     assert!(thin.clone().with_body_radii(vec![f64::NAN]).is_err());
     assert!(thin.with_body_radii(vec![-1.0]).is_err());
 }
+
+/// Regression (hostile input round 2): a rectangle of size 1e-17, or one
+/// centred at 1e308, reached parry2d and panicked inside its convex hull
+/// (`plan` and `run` exited 101, the page answered 500). Such shapes are
+/// refused when the scene is read, naming the obstacle.
+#[test]
+fn degenerate_and_far_obstacles_are_refused_before_the_geometry() {
+    let scene = |obstacle: &str| {
+        format!(
+            r#"{{"image_size": [640, 480], "safety_margin_px": 10, "obstacles": [{obstacle}]}}"#
+        )
+    };
+    for (obstacle, why) in [
+        (
+            r#"{"type": "rectangle", "center": [300, 200], "size": [1e-17, 1e-17]}"#,
+            "degenerate",
+        ),
+        (
+            r#"{"type": "rectangle", "center": [1e308, 200], "size": [40, 40]}"#,
+            "beyond",
+        ),
+        (
+            r#"{"type": "circle", "center": [300, 200], "radius": 1e-20}"#,
+            "degenerate",
+        ),
+        (
+            r#"{"type": "circle", "center": [300, 200], "radius": 1e300}"#,
+            "larger than any image",
+        ),
+        (
+            r#"{"type": "triangle", "points": [[1e307, 0], [0, 1e307], [0, 0]]}"#,
+            "beyond",
+        ),
+        (
+            r#"{"type": "polygon", "points": [[10, 10], [10, 10], [60, 10], [10, 60]]}"#,
+            "corners 0 and 1",
+        ),
+        (
+            r#"{"type": "rectangle", "center": [300, 200], "size": [40, 40], "margin_px": 1e300}"#,
+            "margin_px",
+        ),
+    ] {
+        let e = err(&scene(obstacle));
+        assert!(
+            e.contains("obstacle 0") && e.contains(why),
+            "{obstacle}: {e}"
+        );
+    }
+}
+
+/// Whatever a scene file holds, reading it and checking states and edges
+/// against it either fails with an error or answers: it never panics.
+mod no_panics {
+    use collision_polygon::{CheckMode, PolygonChecker, Scene};
+    use kspace_types::ImageState;
+    use proptest::prelude::*;
+
+    fn magnitude() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            Just(0.0),
+            Just(1e-300),
+            Just(1e-17),
+            Just(1e-3),
+            Just(1.0),
+            Just(300.0),
+            Just(1e6),
+            Just(1e7),
+            Just(1e308),
+            -1e6..1e6f64,
+        ]
+    }
+
+    fn obstacle() -> impl Strategy<Value = String> {
+        let p = || (magnitude(), magnitude());
+        prop_oneof![
+            (p(), p(), magnitude()).prop_map(|((x, y), (w, h), a)| format!(
+                r#"{{"type": "rectangle", "center": [{x:e}, {y:e}], "size": [{w:e}, {h:e}], "angle_deg": {a:e}}}"#
+            )),
+            (p(), magnitude()).prop_map(|((x, y), r)| format!(
+                r#"{{"type": "circle", "center": [{x:e}, {y:e}], "radius": {r:e}}}"#
+            )),
+            proptest::collection::vec(p(), 3..6).prop_map(|pts| {
+                let pts: Vec<String> = pts.iter().map(|(x, y)| format!("[{x:e}, {y:e}]")).collect();
+                format!(r#"{{"type": "polygon", "points": [{}]}}"#, pts.join(", "))
+            }),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+        #[test]
+        fn hostile_scenes_are_refused_or_checked(o in obstacle(), margin in magnitude()) {
+            let text = format!(
+                r#"{{"image_size": [640, 480], "safety_margin_px": {margin:e}, "obstacles": [{o}]}}"#
+            );
+            let Ok(scene) = Scene::from_json(&text) else { return Ok(()) };
+            let a = ImageState::new(&[[100.0, 400.0], [300.0, 200.0], [320.0, 100.0]]).expect("state");
+            let b = ImageState::new(&[[100.0, 400.0], [350.0, 220.0], [420.0, 130.0]]).expect("state");
+            for mode in [CheckMode::Swept, CheckMode::Segments] {
+                let Ok(c) = PolygonChecker::new(&scene, mode) else { continue };
+                let _ = c.state_hits(&a, 0.0);
+                let _ = c.clearance_px(&a);
+                let _ = c.edge_clear(&a, &b);
+                let _ = c.nearest_obstacle([310.0, 210.0]);
+            }
+        }
+    }
+}

@@ -282,12 +282,23 @@ impl From<CameraModel> for CameraModelRaw {
     }
 }
 
+/// The largest image side a camera model may have, pixels (the renderer
+/// draws a distorted camera's field of view on a canvas wider than the
+/// image).
+pub const MAX_IMAGE_SIDE_PX: u32 = 32_768;
+
+/// The focal lengths a camera model may have, pixels: from a fisheye's
+/// (a 640-px image at 1 px is wider than 170 degrees) to a telescope's.
+pub const FOCAL_PX: std::ops::RangeInclusive<f64> = 1.0..=1e6;
+
 impl CameraModel {
     /// Validates and builds a camera model.
     ///
     /// # Errors
     /// [`TypesError::InvalidCamera`] for non-positive sizes or focal lengths,
-    /// non-finite values, or a pose that is not a proper rigid transform.
+    /// non-finite values, a size beyond [`MAX_IMAGE_SIDE_PX`], focal
+    /// lengths outside [`FOCAL_PX`], a principal point more than ten image
+    /// sides off the image, or a pose that is not a proper rigid transform.
     pub fn new(
         intrinsics: Intrinsics,
         camera_from_world: Matrix4<f64>,
@@ -306,6 +317,28 @@ impl CameraModel {
             return Err(bad(format!(
                 "focal lengths fx = {}, fy = {} must be positive",
                 i.fx, i.fy
+            )));
+        }
+        if i.width > MAX_IMAGE_SIDE_PX || i.height > MAX_IMAGE_SIDE_PX {
+            return Err(bad(format!(
+                "image size {}x{} exceeds {MAX_IMAGE_SIDE_PX} px a side",
+                i.width, i.height
+            )));
+        }
+        let side = f64::from(i.width.max(i.height));
+        if !(FOCAL_PX.contains(&i.fx) && FOCAL_PX.contains(&i.fy)) {
+            return Err(bad(format!(
+                "focal lengths fx = {}, fy = {} px are not a camera's: {} to {} px",
+                i.fx,
+                i.fy,
+                FOCAL_PX.start(),
+                FOCAL_PX.end()
+            )));
+        }
+        if i.cx.abs() > 10.0 * side || i.cy.abs() > 10.0 * side {
+            return Err(bad(format!(
+                "principal point ({}, {}) lies more than ten image sides off a {}x{} image",
+                i.cx, i.cy, i.width, i.height
             )));
         }
         if camera_from_world.iter().any(|v| !v.is_finite()) {

@@ -82,6 +82,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     let goal = endpoint(&a.goal, &rm).context("--goal")?;
     let checker =
         PolygonChecker::new(&scene, a.check.into())?.with_body_radii(a.body_radii_px.clone())?;
+    checker.check_chain(rm.n_keypoints())?;
     let t = Instant::now();
     let path = rm.query(
         &start,
@@ -93,7 +94,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     let secs = t.elapsed().as_secs_f64();
     let file = PathFile::new(rm.metric_name(), &path, secs);
     file.write(&a.out)?;
-    println!(
+    outln!(
         "{} waypoints, cost {:.4} ({}), {} edges checked, {} invalidated, {} searches, {:.2} ms",
         path.states.len(),
         path.cost,
@@ -103,7 +104,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         path.searches,
         secs * 1e3
     );
-    println!("wrote {}", a.out.display());
+    outln!("wrote {}", a.out.display());
     if let Some(png) = &a.png {
         let tips: Vec<[f64; 2]> = rm
             .nodes()
@@ -118,7 +119,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
             path.cost
         );
         draw::plan_png(png, &scene, &tips, &states, &title)?;
-        println!("wrote {}", png.display());
+        outln!("wrote {}", png.display());
     }
     Ok(())
 }

@@ -92,6 +92,22 @@ pub struct Frame {
     pub commanded_rad: Option<JointVector>,
 }
 
+/// The most joints (or actuators) a dataset may name.
+pub const MAX_JOINTS: usize = 64;
+
+/// The largest joint angle a frame may record, radians: sixteen turns
+/// either way (a continuous joint may wind up; a million radians is a
+/// unit mistake, not an angle).
+pub const MAX_ABS_JOINT: f64 = 100.0;
+
+/// The fastest joint velocity a frame may record, rad/s (a Panda's joints
+/// reach 2.6).
+pub const MAX_ABS_VELOCITY: f64 = 100.0;
+
+/// The largest commanded displacement since a recording began, radians
+/// (a sweep of a million frames back and forth stays far below it).
+pub const MAX_ABS_COMMANDED: f64 = 1e7;
+
 /// A validated image-state dataset.
 ///
 /// **Invariant:** every frame has `meta.n_keypoints` keypoints, velocities
@@ -150,6 +166,24 @@ impl Dataset {
             ));
         }
         let n_moving = m.moving_joints.len();
+        if n_moving == 0 || n_moving > MAX_JOINTS {
+            return bad(format!(
+                "{n_moving} moving joints, 1 to {MAX_JOINTS} allowed"
+            ));
+        }
+        if let Some(&j) = m.moving_joints.iter().find(|&&j| j >= MAX_JOINTS) {
+            return bad(format!(
+                "moving joint {j} is not a joint index (0 to {})",
+                MAX_JOINTS - 1
+            ));
+        }
+        if let Some(i) = (1..n_moving).find(|&i| m.moving_joints[..i].contains(&m.moving_joints[i]))
+        {
+            return bad(format!(
+                "moving joints {:?} name joint {} twice",
+                m.moving_joints, m.moving_joints[i]
+            ));
+        }
         let mut last_run = 0u32;
         for (idx, f) in self.frames.iter().enumerate() {
             if f.keypoints.n_keypoints() != m.n_keypoints {
@@ -174,6 +208,27 @@ impl Dataset {
                     "frame {idx} has {} joint angles but moving joints {:?}",
                     q.len(),
                     m.moving_joints
+                ));
+            }
+            if let Some(q) = &f.joints_rad
+                && let Some(v) = q.as_slice().iter().find(|v| v.abs() > MAX_ABS_JOINT)
+            {
+                return bad(format!(
+                    "frame {idx} has joint angle {v} rad, beyond the {MAX_ABS_JOINT} a joint may turn"
+                ));
+            }
+            if let Some(v) = &f.velocities_rad_s
+                && let Some(x) = v.as_slice().iter().find(|x| x.abs() > MAX_ABS_VELOCITY)
+            {
+                return bad(format!(
+                    "frame {idx} has joint velocity {x} rad/s, beyond the {MAX_ABS_VELOCITY} any arm reaches"
+                ));
+            }
+            if let Some(c) = &f.commanded_rad
+                && let Some(x) = c.as_slice().iter().find(|x| x.abs() > MAX_ABS_COMMANDED)
+            {
+                return bad(format!(
+                    "frame {idx} has a commanded displacement of {x} rad since the start, beyond {MAX_ABS_COMMANDED}"
                 ));
             }
             if let Some(c) = &f.commanded_rad
@@ -331,10 +386,12 @@ impl Dataset {
     /// [`DatasetError::Invalid`].
     pub fn load(path: &Path) -> Result<Self, DatasetError> {
         let file = Self::resolve(path);
-        let bytes = std::fs::read(&file).map_err(|source| DatasetError::Io {
-            path: file.clone(),
-            source,
-        })?;
+        let bytes =
+            kspace_types::input::read_bounded(&file, kspace_types::input::limits::BINARY_BYTES)
+                .map_err(|source| DatasetError::Io {
+                    path: file.clone(),
+                    source,
+                })?;
         let container_err = |source| DatasetError::Container {
             path: file.clone(),
             source,
