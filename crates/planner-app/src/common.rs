@@ -32,25 +32,37 @@ pub fn interrupt() -> kspace_types::Interrupt {
     .clone()
 }
 
-/// For commands that only print: when the reader of standard output goes
-/// away (`planner-app dataset info D | head -1`), end quietly with status
-/// 0, as `ripgrep` does, instead of a panic. (Rust ignores SIGPIPE, so the
-/// write fails and `println!` panics; the hook catches that panic.)
-pub fn die_quietly_on_closed_pipe() {
-    let default = std::panic::take_hook();
-    std::panic::set_hook(Box::new(move |info| {
-        let payload = info.payload();
-        let msg = payload
-            .downcast_ref::<String>()
-            .map(String::as_str)
-            .or_else(|| payload.downcast_ref::<&str>().copied())
-            .unwrap_or("");
-        if msg.contains("Broken pipe") {
-            std::process::exit(0);
+/// Writes to standard output without ever panicking. When the reader
+/// goes away (`planner-app dataset info D | head -1`), a command that only
+/// prints ends at once, quietly, with status 0 (as `ripgrep` does); any
+/// other command, which may be driving a robot, goes on to the end of its
+/// job (its zero-velocity stop included) with its output discarded, and
+/// its exit code still says whether the job succeeded.
+pub fn out(args: std::fmt::Arguments<'_>) {
+    use std::io::Write;
+    if STDOUT_GONE.load(std::sync::atomic::Ordering::Relaxed) {
+        return;
+    }
+    let mut stdout = std::io::stdout().lock();
+    if stdout
+        .write_fmt(args)
+        .and_then(|()| stdout.flush())
+        .is_err()
+    {
+        STDOUT_GONE.store(true, std::sync::atomic::Ordering::Relaxed);
+        if ONLY_PRINTS.load(std::sync::atomic::Ordering::Relaxed) {
+            metric_learned::exit(0);
         }
-        default(info);
-    }));
+    }
 }
+
+/// Says whether the command only reads files and prints (see [`out`]).
+pub fn set_only_prints(only: bool) {
+    ONLY_PRINTS.store(only, std::sync::atomic::Ordering::Relaxed);
+}
+
+static STDOUT_GONE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+static ONLY_PRINTS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// An error and its causes on one line, each cause once: a library error
 /// whose message already ends with its source's (`"{path}: {source}"`) is
@@ -94,7 +106,9 @@ pub use kspace_study::roadmaps::{AnyMetric, load_roadmap};
 
 /// Reads an image state from JSON: `[[x, y], ...]` or `{"keypoints": [[x, y], ...]}`.
 pub fn read_state(path: &Path) -> Result<ImageState> {
-    let text = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text =
+        kspace_types::input::read_bounded(path, kspace_types::input::limits::SMALL_JSON_BYTES)
+            .with_context(|| format!("cannot read {}", path.display()))?;
     ImageState::from_json(&text).with_context(|| {
         format!(
             "{}: expected [[x, y], ...] or {{\"keypoints\": [[x, y], ...]}}",
@@ -166,4 +180,155 @@ pub fn refuse_overwriting_inputs(
         kspace_types::container::refuse_non_regular(out)?;
     }
     Ok(())
+}
+
+/// The range a count option must lie in, and what bounds it.
+#[derive(Debug, Clone, Copy)]
+pub struct Bound {
+    /// The least count.
+    pub lo: u64,
+    /// The largest count.
+    pub hi: u64,
+    /// Why not more (or fewer): what the machine or the method can hold.
+    pub why: &'static str,
+}
+
+impl Bound {
+    fn check(self, s: &str) -> std::result::Result<u64, String> {
+        let n: u64 = s
+            .trim()
+            .parse()
+            .map_err(|e| format!("{s:?} is not a count: {e}"))?;
+        if (self.lo..=self.hi).contains(&n) {
+            Ok(n)
+        } else {
+            Err(format!(
+                "{n} is not in {}..={}: {}",
+                self.lo, self.hi, self.why
+            ))
+        }
+    }
+}
+
+/// A parser for a count option that must lie in `b` (for `value_parser =
+/// count(..)`): a count the machine cannot hold or finish is a usage error
+/// before any work starts.
+pub fn count(
+    b: Bound,
+) -> impl Fn(&str) -> std::result::Result<usize, String> + Clone + Send + Sync + 'static {
+    move |s: &str| {
+        b.check(s)
+            .and_then(|n| usize::try_from(n).map_err(|e| e.to_string()))
+    }
+}
+
+/// [`count`] for `u64` options.
+pub fn count_u64(
+    b: Bound,
+) -> impl Fn(&str) -> std::result::Result<u64, String> + Clone + Send + Sync + 'static {
+    move |s: &str| b.check(s)
+}
+
+/// A parser for a thread count: 1 to this machine's logical cores (more
+/// threads than cores only slow libtorch down, and a pool of a hundred
+/// thousand aborts it).
+pub fn threads(s: &str) -> std::result::Result<usize, String> {
+    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    Bound {
+        lo: 1,
+        hi: cores as u64,
+        why: "more threads than this machine's logical cores only slow the work down",
+    }
+    .check(s)
+    .map(|n| n as usize)
+}
+
+/// Bounds of the count options, with their reasons.
+pub mod bounds {
+    use super::Bound;
+
+    /// Frames of a collection.
+    pub const FRAMES: Bound = Bound {
+        lo: 2,
+        hi: 10_000_000,
+        why: "a recorded frame takes about 200 bytes of memory and disk; 10 million are 2 GB, 185 hours at 15 Hz",
+    };
+    /// Every K-th kept frame a node.
+    pub const SUBSAMPLE: Bound = Bound {
+        lo: 1,
+        hi: 1_000_000,
+        why: "a larger step leaves a collection without nodes",
+    };
+    /// Labelled images rendered or measured.
+    pub const IMAGES: Bound = Bound {
+        lo: 1,
+        hi: 10_000,
+        why: "a 640x480 frame takes 0.9 MB of memory while it is used; 10,000 are 9 GB",
+    };
+    /// Poses rendered for a body width.
+    pub const POSES: Bound = Bound {
+        lo: 1,
+        hi: 100_000,
+        why: "each pose is a rendered silhouette; 100,000 take hours",
+    };
+    /// Training epochs.
+    pub const EPOCHS: Bound = Bound {
+        lo: 1,
+        hi: 100_000,
+        why: "the paper trains 400 epochs; 100,000 would take weeks",
+    };
+    /// Epochs without improvement before training stops.
+    pub const PATIENCE: Bound = Bound {
+        lo: 1,
+        hi: 100_000,
+        why: "at most as many epochs as training may run",
+    };
+    /// A training batch.
+    pub const BATCH: Bound = Bound {
+        lo: 1,
+        hi: 65_536,
+        why: "a batch is held in memory at once, with its activations",
+    };
+    /// Pairs of a learned-distance training set (0: all).
+    pub const PAIRS: Bound = Bound {
+        lo: 0,
+        hi: 20_000_000,
+        why: "a pair takes about 160 bytes of memory with its label; 20 million take 3.2 GB",
+    };
+    /// Chained pairs drawn from each frame.
+    pub const CHAINS: Bound = Bound {
+        lo: 0,
+        hi: 100,
+        why: "each frame's chains are held in memory with the pairs",
+    };
+    /// Frame periods a chained pair may span.
+    pub const CHAIN_STEPS: Bound = Bound {
+        lo: 1,
+        hi: 10_000_000,
+        why: "a chain cannot span more frames than a collection holds",
+    };
+    /// Seeds of a study.
+    pub const SEEDS: Bound = Bound {
+        lo: 1,
+        hi: 1_000,
+        why: "each seed is a whole study of about 2 minutes on this machine kind",
+    };
+    /// Trials or pairs of a study's table, per seed.
+    pub const TRIALS: Bound = Bound {
+        lo: 1,
+        hi: 100_000,
+        why: "each trial is a planned (and usually servoed) run",
+    };
+    /// Worker threads of a study.
+    pub const WORKERS: Bound = Bound {
+        lo: 1,
+        hi: 256,
+        why: "each worker holds a simulator and its own copy of the run's state",
+    };
+    /// Control periods a Jacobian sample spans.
+    pub const STRIDE: Bound = Bound {
+        lo: 1,
+        hi: 100,
+        why: "a sample longer than 10 s at 10 Hz no longer describes the arm's motion",
+    };
 }

@@ -39,7 +39,7 @@ pub enum DatasetCommand {
         /// Dataset folder (or file).
         data: PathBuf,
         /// Poses to render (evenly spread over the nodes).
-        #[arg(long, default_value_t = 200)]
+        #[arg(long, default_value_t = 200, value_parser = crate::common::count(crate::common::bounds::POSES))]
         frames: usize,
     },
 }
@@ -53,10 +53,10 @@ pub struct CollectArgs {
     #[arg(long)]
     small: bool,
     /// Frames to record (default: 40,000, about 2,800 roadmap nodes).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::common::count(crate::common::bounds::FRAMES))]
     frames: Option<usize>,
     /// Every K-th kept frame becomes a roadmap node.
-    #[arg(long)]
+    #[arg(long, value_parser = crate::common::count(crate::common::bounds::SUBSAMPLE))]
     subsample: Option<usize>,
     /// Gaussian keypoint noise, pixels (standard deviation); `--sim-profile
     /// paper` sets its own.
@@ -133,13 +133,13 @@ pub fn run(cmd: DatasetCommand) -> Result<()> {
             }
             let radii = kspace_study::body::measure_body_radii(&nodes, frames)?;
             let list: Vec<String> = radii.iter().map(|r| format!("{r:.0}")).collect();
-            println!(
+            outln!(
                 "the arm's radius around each of its {} chain segments, from {} pictures: {} px",
                 radii.len(),
                 frames.min(nodes.len()),
                 list.join(", ")
             );
-            println!("--body-radii-px {}", list.join(","));
+            outln!("--body-radii-px {}", list.join(","));
             Ok(())
         }
         DatasetCommand::Info { data } => {
@@ -151,7 +151,7 @@ pub fn run(cmd: DatasetCommand) -> Result<()> {
             crate::common::refuse_overwriting_inputs(&[Some(&data)], &[Some(&out)])?;
             let ds = Dataset::load(&data)?;
             json::export(&ds, &out)?;
-            println!("wrote {} ({} frames)", out.display(), ds.frames().len());
+            outln!("wrote {} ({} frames)", out.display(), ds.frames().len());
             Ok(())
         }
         DatasetCommand::Import(a) => {
@@ -163,16 +163,18 @@ pub fn run(cmd: DatasetCommand) -> Result<()> {
                 (Some(j), None) => json::import(j)?,
                 (None, Some(dir)) => {
                     let (ds, report) = kpdg::import(dir, a.frame_period_secs, &[1, 3, 5])?;
-                    println!(
+                    outln!(
                         "read {} keypoint files: {} skipped for invisible keypoints, {} with velocities",
-                        report.files, report.skipped_invisible, report.with_velocities
+                        report.files,
+                        report.skipped_invisible,
+                        report.with_velocities
                     );
                     ds
                 }
                 _ => bail!("give exactly one of --json FILE or --kpdg DIR"),
             };
             let file = ds.save(&a.out)?;
-            println!("wrote {}", file.display());
+            outln!("wrote {}", file.display());
             print_summary(&ds);
             Ok(())
         }
@@ -283,7 +285,7 @@ fn collect_on_devices(a: &CollectArgs, ranges: Vec<[f64; 2]>) -> Result<()> {
         keypoints: Vec::new(),
     };
     let mut rig = Interruptible::new(Rig { robot, camera }, crate::common::interrupt());
-    println!(
+    outln!(
         "collecting {} frames at {} Hz on {host}: the arm sweeps joints {:?} over {:?} rad (Ctrl-C stops it)",
         cfg.n_frames,
         cfg.frame_hz,
@@ -340,28 +342,33 @@ fn write_collected(
     );
     kspace_types::container::write_atomic(&a.out.join("summary.txt"), text.as_bytes())
         .with_context(|| format!("cannot write {}/summary.txt", a.out.display()))?;
-    print!("{text}");
-    println!("wrote {}", file.display());
+    out!("{text}");
+    outln!("wrote {}", file.display());
     if a.json {
         let path = a.out.join("dataset.json");
         json::export(ds, &path)?;
-        println!("wrote {}", path.display());
+        outln!("wrote {}", path.display());
     }
     Ok(())
 }
 
 fn print_summary(ds: &Dataset) {
-    print!("{}", DatasetSummary::of(ds));
+    out!("{}", DatasetSummary::of(ds));
     let n_pairs = training_pairs(ds, &PairConfig::default()).map_or(0, |p| p.len());
-    println!("training pairs (default config): {n_pairs}");
+    outln!("training pairs (default config): {n_pairs}");
     match &ds.meta().camera {
         Some(c) => {
             let i = c.intrinsics();
-            println!(
+            outln!(
                 "camera {}x{} fx {:.1} fy {:.1} cx {:.1} cy {:.1}",
-                i.width, i.height, i.fx, i.fy, i.cx, i.cy
+                i.width,
+                i.height,
+                i.fx,
+                i.fy,
+                i.cx,
+                i.cy
             );
         }
-        None => println!("camera: unknown"),
+        None => outln!("camera: unknown"),
     }
 }

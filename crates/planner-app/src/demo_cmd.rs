@@ -27,13 +27,13 @@ pub struct DemoArgs {
     #[arg(long)]
     pub retrain: bool,
     /// Training pairs used (evenly spread over all of them).
-    #[arg(long, default_value_t = 60_000)]
+    #[arg(long, default_value_t = 60_000, value_parser = crate::common::count(crate::common::bounds::PAIRS))]
     pub max_pairs: usize,
     /// Training epochs at most.
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = 60, value_parser = crate::common::count(crate::common::bounds::EPOCHS))]
     pub epochs: usize,
     /// Training batch size.
-    #[arg(long, default_value_t = 128)]
+    #[arg(long, default_value_t = 128, value_parser = crate::common::count(crate::common::bounds::BATCH))]
     pub batch_size: usize,
     /// Also time the exact learned k-nearest (about a minute more).
     #[arg(long)]
@@ -190,7 +190,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         no_envelope: false,
         no_table: false,
     })?;
-    println!(
+    outln!(
         "demo finished in {:.1} s; report: {}/report.md",
         t.elapsed().as_secs_f64(),
         a.out.display()

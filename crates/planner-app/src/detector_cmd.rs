@@ -53,7 +53,7 @@ pub struct MeasureArgs {
     #[arg(long)]
     pub data: Option<PathBuf>,
     /// Images to render (without --data).
-    #[arg(long, default_value_t = 300)]
+    #[arg(long, default_value_t = 300, value_parser = crate::common::count(crate::common::bounds::IMAGES))]
     pub frames: usize,
     /// Chance that a rendered image gets occluding boxes.
     #[arg(long, default_value_t = 0.3)]
@@ -88,7 +88,7 @@ pub struct ChainArgs {
     #[arg(long)]
     pub data: Option<PathBuf>,
     /// Images to render (without --data).
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, value_parser = crate::common::count(crate::common::bounds::IMAGES))]
     pub frames: usize,
     /// Chance that a rendered image gets occluding boxes.
     #[arg(long, default_value_t = 0.3)]
@@ -107,7 +107,7 @@ pub struct MakeArgs {
     #[arg(long, default_value = "data/detector.pt")]
     pub out: PathBuf,
     /// Images to render.
-    #[arg(long, default_value_t = Recipe::SHIPPED.frames)]
+    #[arg(long, default_value_t = Recipe::SHIPPED.frames, value_parser = crate::common::count(crate::common::bounds::IMAGES))]
     pub frames: usize,
     /// Chance that an image gets occluding boxes.
     #[arg(long, default_value_t = Recipe::SHIPPED.occluders)]
@@ -116,10 +116,10 @@ pub struct MakeArgs {
     #[arg(long, default_value_t = Recipe::SHIPPED.data_seed)]
     pub data_seed: u64,
     /// Passes over the images.
-    #[arg(long, default_value_t = Recipe::SHIPPED.epochs)]
+    #[arg(long, default_value_t = Recipe::SHIPPED.epochs, value_parser = crate::common::count(crate::common::bounds::EPOCHS))]
     pub epochs: usize,
     /// Images per step.
-    #[arg(long, default_value_t = Recipe::SHIPPED.batch_size)]
+    #[arg(long, default_value_t = Recipe::SHIPPED.batch_size, value_parser = crate::common::count(crate::common::bounds::BATCH))]
     pub batch_size: usize,
     /// Adam learning rate.
     #[arg(long, default_value_t = Recipe::SHIPPED.lr)]
@@ -139,7 +139,7 @@ pub struct MakeArgs {
     #[arg(long)]
     pub force: bool,
     /// libtorch threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::common::threads)]
     pub threads: Option<usize>,
 }
 
@@ -238,7 +238,7 @@ pub fn make(a: &MakeArgs) -> Result<PathBuf> {
         serde_json::to_string_pretty(&recipe)?.as_bytes(),
     )
     .with_context(|| format!("cannot write {}", recipe_path.display()))?;
-    println!("wrote {}", recipe_path.display());
+    outln!("wrote {}", recipe_path.display());
     Ok(a.out.clone())
 }
 
@@ -291,7 +291,7 @@ fn render_labelled(frames: usize, occluders: f64, seed: u64) -> Result<Vec<Label
         .iter()
         .map(|i| i.keypoints.iter().filter(|k| k.is_none()).count())
         .sum();
-    println!(
+    outln!(
         "rendered {} labelled images in {:.1} s ({hidden} of {} keypoints hidden)",
         items.len(),
         t.elapsed().as_secs_f64(),
@@ -315,7 +315,7 @@ pub struct DataArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Images to render.
-    #[arg(long, default_value_t = 1200)]
+    #[arg(long, default_value_t = 1200, value_parser = crate::common::count(crate::common::bounds::IMAGES))]
     pub frames: usize,
     /// Chance that an image gets occluding boxes.
     #[arg(long, default_value_t = 0.3)]
@@ -334,10 +334,10 @@ pub struct TrainArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Passes over the images.
-    #[arg(long, default_value_t = 12)]
+    #[arg(long, default_value_t = 12, value_parser = crate::common::count(crate::common::bounds::EPOCHS))]
     pub epochs: usize,
     /// Images per step.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = crate::common::count(crate::common::bounds::BATCH))]
     pub batch_size: usize,
     /// Adam learning rate.
     #[arg(long, default_value_t = 2e-3)]
@@ -353,7 +353,7 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// libtorch threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::common::threads)]
     pub threads: Option<usize>,
 }
 
@@ -415,7 +415,7 @@ fn measure(a: &MeasureArgs) -> Result<()> {
         a.within_px,
     )
     .with_context(|| format!("measuring {}", a.model.display()))?;
-    println!(
+    outln!(
         "{}: {} images{}, peaks {}; confidence >= {}",
         a.model.display(),
         m.images,
@@ -429,7 +429,7 @@ fn measure(a: &MeasureArgs) -> Result<()> {
         },
         a.min_confidence
     );
-    println!(
+    outln!(
         "visible keypoints found within {} px: {} of {} ({:.2} %); misplaced: {}; hidden ones reported: {} of {}",
         a.within_px,
         m.found_within,
@@ -439,9 +439,11 @@ fn measure(a: &MeasureArgs) -> Result<()> {
         m.hidden_reported,
         m.hidden
     );
-    println!(
+    outln!(
         "error of the reported: median {:.2} px, 95th percentile {:.2} px; {:.1} ms a frame",
-        m.median_px, m.p95_px, m.ms_per_frame
+        m.median_px,
+        m.p95_px,
+        m.ms_per_frame
     );
     let per = m
         .found_pct_per_keypoint()
@@ -450,7 +452,7 @@ fn measure(a: &MeasureArgs) -> Result<()> {
         .map(|(p, n)| format!("{n} {p:.1} %"))
         .collect::<Vec<_>>()
         .join(", ");
-    println!("reported per keypoint: {per}");
+    outln!("reported per keypoint: {per}");
     Ok(())
 }
 
@@ -481,7 +483,8 @@ fn write_chain(
     names: &[String],
     margin_px: f64,
 ) -> Result<()> {
-    let bytes = std::fs::read(model).with_context(|| format!("cannot read {}", model.display()))?;
+    let bytes = kspace_types::input::read_bounded(model, kspace_types::input::limits::MODEL_BYTES)
+        .with_context(|| format!("cannot read {}", model.display()))?;
     let chain = KeypointChain::fit(
         items.iter().map(|i| i.keypoints.as_slice()),
         names.len(),
@@ -496,17 +499,27 @@ fn write_chain(
     for (k, r) in chain.lengths_px.iter().enumerate() {
         let pair = format!("{} - {}", names[k], names[k + 1]);
         match r {
-            Some([lo, hi]) => println!("  {pair}: {lo:.1} .. {hi:.1} px"),
-            None => println!("  {pair}: never both seen (unconstrained)"),
+            Some([lo, hi]) => outln!("  {pair}: {lo:.1} .. {hi:.1} px"),
+            None => outln!("  {pair}: never both seen (unconstrained)"),
         }
     }
-    println!("wrote {} ({} images)", path.display(), chain.n_images);
+    outln!("wrote {} ({} images)", path.display(), chain.n_images);
     Ok(())
 }
 
 fn import_kpdg(a: &ImportArgs) -> Result<()> {
+    if a.src
+        .canonicalize()
+        .ok()
+        .is_some_and(|s| a.out.canonicalize().ok() == Some(s))
+    {
+        bail!(
+            "the output folder {} is the KPDataGenerator folder itself; write the labelled layout elsewhere",
+            a.out.display()
+        );
+    }
     let r = hal_panda::labels::import_kpdg(&a.src, &a.out)?;
-    println!(
+    outln!(
         "wrote {}: {} images, {} keypoints each, {} labels hidden (visibility 0)",
         r.index.display(),
         r.images,
@@ -519,11 +532,12 @@ fn import_kpdg(a: &ImportArgs) -> Result<()> {
 fn data(a: &DataArgs) -> Result<()> {
     let items = render_labelled(a.frames, a.occluders, a.seed)?;
     let index = hal_panda::labels::write_labelled(&a.out, &items, &keypoint_names())?;
-    println!("wrote {}", index.display());
+    outln!("wrote {}", index.display());
     Ok(())
 }
 
 fn train(a: &TrainArgs) -> Result<()> {
+    refuse_overwriting_labels(&a.data, &a.out)?;
     if let Some(t) = a.threads {
         metric_learned::set_threads(t);
     }
@@ -532,7 +546,7 @@ fn train(a: &TrainArgs) -> Result<()> {
         .into_iter()
         .map(|Labelled { frame, keypoints }| (frame, keypoints))
         .collect();
-    println!(
+    outln!(
         "training a {}-keypoint detector on {} images from {}",
         names.len(),
         images.len(),
@@ -540,6 +554,18 @@ fn train(a: &TrainArgs) -> Result<()> {
     );
     let cfg = train_config(a.epochs, a.batch_size, a.lr, a.lr_schedule, a.net, a.seed);
     train_and_report(&images, &names, &cfg, &a.out)
+}
+
+/// Refuses a detector's outputs (the model, its chain and report) that
+/// would replace the labelled folder's index.
+fn refuse_overwriting_labels(data: &std::path::Path, out: &std::path::Path) -> Result<()> {
+    let labels = data.join(hal_panda::labels::LABELS_FILE);
+    let chain = KeypointChain::path_for(out);
+    let report = out.with_extension("report.json");
+    crate::common::refuse_overwriting_inputs(
+        &[Some(&labels)],
+        &[Some(out), Some(&chain), Some(&report)],
+    )
 }
 
 /// Trains, prints the held-out figures, writes MODEL.report.json.
@@ -555,7 +581,7 @@ fn train_and_report(
         pb.set_message(format!("loss {loss:.4}"));
     })?;
     pb.finish_and_clear();
-    println!(
+    outln!(
         "trained in {:.0} s; held-out ({} images): median error {:.2} px, 95th percentile {:.2} px, {:.1} % of visible keypoints found, {:.1} % of hidden ones reported; {:.1} ms a frame",
         report.train_secs,
         report.n_val,
@@ -572,18 +598,18 @@ fn train_and_report(
             .collect::<Vec<_>>()
             .join(", ")
     };
-    println!(
+    outln!(
         "found per keypoint: {}",
         fmt(&report.found_pct_per_keypoint, " %")
     );
-    println!(
+    outln!(
         "median error per keypoint: {}",
         fmt(&report.median_px_per_keypoint, " px")
     );
     let card = out.with_extension("report.json");
     kspace_types::container::write_atomic(&card, serde_json::to_string_pretty(&report)?.as_bytes())
         .with_context(|| format!("cannot write {}", card.display()))?;
-    println!(
+    outln!(
         "wrote {}, {} and {}",
         out.display(),
         KeypointChain::path_for(out).display(),
@@ -593,6 +619,13 @@ fn train_and_report(
 }
 
 fn detect(a: &DetectArgs) -> Result<()> {
+    let inputs: Vec<Option<&std::path::Path>> = a
+        .images
+        .iter()
+        .map(|p| Some(p.as_path()))
+        .chain([Some(a.model.as_path())])
+        .collect();
+    crate::common::refuse_overwriting_inputs(&inputs, &[a.json.as_deref()])?;
     let mut out = Vec::new();
     let mut detector = None;
     for path in &a.images {
@@ -608,14 +641,16 @@ fn detect(a: &DetectArgs) -> Result<()> {
         let found = d
             .detect(&frame)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        println!("{}:", path.display());
+        outln!("{}:", path.display());
         for (k, det) in found.iter().enumerate() {
             match det {
-                Some(det) => println!(
+                Some(det) => outln!(
                     "  keypoint {k}: ({:.1}, {:.1}) confidence {:.2}",
-                    det.px[0], det.px[1], det.confidence
+                    det.px[0],
+                    det.px[1],
+                    det.confidence
                 ),
-                None => println!("  keypoint {k}: not found"),
+                None => outln!("  keypoint {k}: not found"),
             }
         }
         out.push(DetectedImage {
@@ -626,7 +661,7 @@ fn detect(a: &DetectArgs) -> Result<()> {
     if let Some(p) = &a.json {
         kspace_types::container::write_atomic(p, serde_json::to_string_pretty(&out)?.as_bytes())
             .with_context(|| format!("cannot write {}", p.display()))?;
-        println!("wrote {}", p.display());
+        outln!("wrote {}", p.display());
     }
     Ok(())
 }

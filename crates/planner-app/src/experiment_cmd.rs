@@ -37,16 +37,16 @@ pub struct ExperimentArgs {
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
     /// Seeds (`--seed`, `--seed` + 1, ...): each draws a full set of trials.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = crate::common::count_u64(crate::common::bounds::SEEDS))]
     pub seeds: u64,
     /// Table II's obstacle-free pairs per seed.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = crate::common::count(crate::common::bounds::TRIALS))]
     pub table2_pairs: usize,
     /// Obstacle-free trials per seed (Tables III-V).
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = 16, value_parser = crate::common::count(crate::common::bounds::TRIALS))]
     pub free_trials: usize,
     /// Single-obstacle trials per seed (Tables III-V).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = crate::common::count(crate::common::bounds::TRIALS))]
     pub obstacle_trials: usize,
     /// Keypoint noise during control, pixels (the `paper` profile sets its own).
     #[arg(long, default_value_t = 0.5)]
@@ -67,11 +67,11 @@ pub struct ExperimentArgs {
     #[arg(long, default_value_t = crate::devices::DEFAULT_MIN_CONFIDENCE)]
     pub min_confidence: f64,
     /// Simulated runs at once (a vision run renders and detects on one core).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = crate::common::count(crate::common::bounds::WORKERS))]
     pub workers: usize,
     /// Control periods each Jacobian sample spans (the servo's
     /// `jacobian_stride`), for every run.
-    #[arg(long, default_value_t = ServoConfig::default().jacobian_stride)]
+    #[arg(long, default_value_t = ServoConfig::default().jacobian_stride, value_parser = crate::common::count(crate::common::bounds::STRIDE))]
     pub jacobian_stride: usize,
     /// Straight-line targets between waypoints wherever a feature keypoint
     /// would move farther than this (the servo's `densify_px`; 0: none).
@@ -230,8 +230,8 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     )?;
     let report = kspace_study::report::markdown(&study);
     kspace_types::container::write_atomic(&a.out.join("report.md"), report.as_bytes())?;
-    println!("{report}");
-    println!(
+    outln!("{report}");
+    outln!(
         "wrote {}/report.md and results.json ({} trial records) in {:.1} s",
         a.out.display(),
         study.trials.len(),

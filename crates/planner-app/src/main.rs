@@ -4,6 +4,24 @@
 //! writes files, draws progress bars and pictures, and prints summaries.
 //! Every command runs on the embedded simulator by default.
 
+/// `println!` for standard output that a reader going away cannot break
+/// (see [`common::out`]).
+macro_rules! outln {
+    () => {
+        $crate::common::out(format_args!("\n"))
+    };
+    ($($arg:tt)*) => {
+        $crate::common::out(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
+/// `print!` for standard output, as [`outln!`].
+macro_rules! out {
+    ($($arg:tt)*) => {
+        $crate::common::out(format_args!($($arg)*))
+    };
+}
+
 mod common;
 mod dataset_cmd;
 mod demo_cmd;
@@ -91,9 +109,7 @@ fn main() {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
-    if cli.command.only_prints() {
-        common::die_quietly_on_closed_pipe();
-    }
+    common::set_only_prints(cli.command.only_prints());
     let result = match cli.command {
         Command::Dataset(c) => dataset_cmd::run(c),
         Command::Detector(c) => detector_cmd::run(c),

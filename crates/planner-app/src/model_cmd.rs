@@ -34,31 +34,31 @@ pub struct TrainArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Most epochs (early stopping on the validation loss ends sooner).
-    #[arg(long, default_value_t = 400)]
+    #[arg(long, default_value_t = 400, value_parser = crate::common::count(crate::common::bounds::EPOCHS))]
     pub epochs: usize,
     /// Mini-batch size (the paper: 32).
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 32, value_parser = crate::common::count(crate::common::bounds::BATCH))]
     pub batch_size: usize,
     /// Adam learning rate.
     #[arg(long, default_value_t = 0.005)]
     pub lr: f64,
     /// Epochs without a better validation loss before stopping.
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = 30, value_parser = crate::common::count(crate::common::bounds::PATIENCE))]
     pub patience: usize,
     /// Seed of the split, shuffles and initial weights.
     #[arg(long, default_value_t = 42)]
     pub seed: u64,
     /// Use at most this many pairs (evenly spread); 0 = all.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = crate::common::count(crate::common::bounds::PAIRS))]
     pub max_pairs: usize,
     /// Chained pairs per frame.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = crate::common::count(crate::common::bounds::CHAINS))]
     pub chains_per_frame: usize,
     /// Longest chain, frame periods (lengths are drawn log-uniformly).
-    #[arg(long, default_value_t = 20_000)]
+    #[arg(long, default_value_t = 20_000, value_parser = crate::common::count(crate::common::bounds::CHAIN_STEPS))]
     pub max_chain_steps: usize,
     /// libtorch threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::common::threads)]
     pub threads: Option<usize>,
     /// Training labels: `commanded` (the commanded velocities, as the
     /// authors train; all an arm without encoders has) or `executed` (the
@@ -73,7 +73,7 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
         ModelCommand::Train(a) => train(&a).map(|_| ()),
         ModelCommand::Info { model, keypoints } => {
             let m = LearnedMetric::load(&model, keypoints)?;
-            println!(
+            outln!(
                 "{}: takes [B, {}] (two states of {keypoints} keypoints), returns [B, {}] joint displacements; checksum {:016x}",
                 model.display(),
                 4 * keypoints,
@@ -82,30 +82,34 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
             );
             let folded = LearnedMetric::folded_path(&model);
             if m.inference() == Inference::Folded {
-                println!("runs its folded weights {}", folded.display());
+                outln!("runs its folded weights {}", folded.display());
             } else {
-                println!(
+                outln!(
                     "runs as TorchScript (no usable folded weights at {})",
                     folded.display()
                 );
             }
             if let Some(c) = m.card() {
-                println!(
+                outln!(
                     "matches its card {} (checksum, keypoints, joints)",
                     ModelCard::path_for(&model).display()
                 );
-                println!(
+                outln!(
                     "dataset {}  epochs {} (best {})",
-                    c.dataset_checksum, c.report.epochs_run, c.report.best_epoch
+                    c.dataset_checksum,
+                    c.report.epochs_run,
+                    c.report.best_epoch
                 );
                 for (j, s) in c.report.test.iter().enumerate() {
-                    println!(
+                    outln!(
                         "  joint {j}: RMSE {:.4} rad  MAE {:.4} rad  R^2 {:.4}",
-                        s.rmse, s.mae, s.r2
+                        s.rmse,
+                        s.mae,
+                        s.r2
                     );
                 }
             } else {
-                println!(
+                outln!(
                     "no card beside it ({}): not verified; a damaged file would load too",
                     ModelCard::path_for(&model).display()
                 );
@@ -177,26 +181,36 @@ pub fn train(a: &TrainArgs) -> Result<ModelCard> {
     let card_path = ModelCard::path_for(&a.out);
     card.write(&card_path)?;
     let r = &card.report;
-    println!(
+    outln!(
         "trained {} epochs (best {}) on {} pairs in {:.1} s; TorchScript matches within {:.1e}",
-        r.epochs_run, r.best_epoch, r.n_train, r.secs, r.torchscript_max_abs_diff
+        r.epochs_run,
+        r.best_epoch,
+        r.n_train,
+        r.secs,
+        r.torchscript_max_abs_diff
     );
-    println!(
+    outln!(
         "held out by {}: {} validation and {} test pairs whose frames training never saw ({} pairs across splits left out)",
-        r.split_by, r.n_val, r.n_test, r.n_dropped
+        r.split_by,
+        r.n_val,
+        r.n_test,
+        r.n_dropped
     );
     for (j, s) in r.test.iter().enumerate() {
-        println!(
+        outln!(
             "  joint {j}: RMSE {:.4} rad  MAE {:.4} rad  R^2 {:.4}  (constant baseline RMSE {:.4})",
-            s.rmse, s.mae, s.r2, s.baseline_rmse
+            s.rmse,
+            s.mae,
+            s.r2,
+            s.baseline_rmse
         );
     }
     if let Some(d) = r.folded_max_abs_diff {
-        println!(
+        outln!(
             "folded weights (BatchNorm and scaling in the linear layers, run instead of the TorchScript) match within {d:.1e}"
         );
     }
-    println!(
+    outln!(
         "wrote {}, {} and {}",
         a.out.display(),
         LearnedMetric::folded_path(&a.out).display(),

@@ -110,7 +110,7 @@ pub fn run(cmd: RoadmapCommand) -> Result<()> {
             let (rm, secs) = build(&a)?;
             rm.save(&a.out)?;
             print_info(&rm);
-            println!("built in {secs:.3} s; wrote {}", a.out.display());
+            outln!("built in {secs:.3} s; wrote {}", a.out.display());
             if a.thin_px.is_none() {
                 dense_hint(&rm);
             }
@@ -124,7 +124,7 @@ pub fn run(cmd: RoadmapCommand) -> Result<()> {
             crate::common::refuse_overwriting_inputs(&[Some(&roadmap)], &[Some(&json)])?;
             let rm = Roadmap::<Sample>::load(&roadmap)?;
             rm.export_json(&json)?;
-            println!(
+            outln!(
                 "wrote {} ({} nodes, {} directed edges)",
                 json.display(),
                 rm.n_nodes(),
@@ -243,7 +243,7 @@ fn dense_hint(rm: &Roadmap<Sample>) {
 
 fn print_info(rm: &Roadmap<Sample>) {
     let s = rm.stats();
-    println!(
+    outln!(
         "{} roadmap, {}: {} nodes, {} directed edges (k = {}), mean out-degree {:.1}, {} connected component(s), {} landmarks",
         rm.metric_name(),
         if rm.is_directed() {
@@ -258,14 +258,16 @@ fn print_info(rm: &Roadmap<Sample>) {
         s.n_components,
         s.n_landmarks
     );
-    println!(
+    outln!(
         "edge weights: min {:.4}  mean {:.4}  max {:.4}",
-        s.weight_min_mean_max[0], s.weight_min_mean_max[1], s.weight_min_mean_max[2]
+        s.weight_min_mean_max[0],
+        s.weight_min_mean_max[1],
+        s.weight_min_mean_max[2]
     );
     if let Some(c) = rm.info().dataset_checksum {
-        println!("dataset checksum {c:016x}");
+        outln!("dataset checksum {c:016x}");
     }
     if let Some(c) = rm.info().model_checksum {
-        println!("model checksum {c:016x}");
+        outln!("model checksum {c:016x}");
     }
 }

@@ -42,7 +42,8 @@ pub struct CheckArgs {
     /// Keypoints the detector reports.
     #[arg(long, default_value_t = 9, value_parser = crate::common::parse_keypoints)]
     pub keypoints: usize,
-    /// Save the grabbed frame as an image (PNG, JPEG by extension).
+    /// Save the grabbed frame as an image (PNG, JPEG by extension); with
+    /// the simulated camera, its rendered view of the arm.
     #[arg(long)]
     pub save_frame: Option<PathBuf>,
 }
@@ -63,20 +64,20 @@ fn print_robot(robot: &mut (impl VelocityRobot + JointReadout)) -> Result<()> {
             .collect::<Vec<_>>()
             .join(", ")
     };
-    println!("joint angles (rad): [{}]", fmt(&q));
+    outln!("joint angles (rad): [{}]", fmt(&q));
     let ids: Vec<String> = robot
         .joint_ids()
         .iter()
         .map(|j| (j + 1).to_string())
         .collect();
-    println!("commanded joints: {}", ids.join(", "));
+    outln!("commanded joints: {}", ids.join(", "));
     let l = robot.limits();
-    println!("velocity limits (rad/s): [{}]", fmt(l.velocity_rad_s()));
-    println!(
+    outln!("velocity limits (rad/s): [{}]", fmt(l.velocity_rad_s()));
+    outln!(
         "acceleration limits (rad/s^2): [{}]",
         fmt(l.acceleration_rad_s2())
     );
-    println!("jerk limits (rad/s^3): [{}]", fmt(l.jerk_rad_s3()));
+    outln!("jerk limits (rad/s^3): [{}]", fmt(l.jerk_rad_s3()));
     Ok(())
 }
 
@@ -87,9 +88,10 @@ fn motion(robot: &mut dyn VelocityRobot, speed: f64) -> Result<()> {
     let mut robot = Interruptible::new(robot, crate::common::interrupt());
     let m = check_motion(&mut robot, speed, 1.0)
         .context("the test motion failed; the robot was stopped")?;
-    println!(
+    outln!(
         "test motion: {} control periods in {:.2} s wall time, ended at rest",
-        m.n_periods, m.wall_secs
+        m.n_periods,
+        m.wall_secs
     );
     Ok(())
 }
@@ -106,23 +108,35 @@ fn check(a: &CheckArgs) -> Result<()> {
         ),
         _ => false,
     };
+    if let Some(p) = &a.save_frame {
+        crate::common::refuse_overwriting_inputs(&[a.detector.as_deref()], &[Some(p)])?;
+    }
     // The camera first, so a camera problem shows before the arm moves.
     if let Some(c) = a.camera.as_ref().filter(|c| c.gives_frames()) {
         frame_camera(c, a)?;
+    } else if sim_camera && (a.save_frame.is_some() || a.detector.is_some()) {
+        // The simulated camera gives keypoints, not pictures: the frame to
+        // save (or to detect in) is its rendered view of the same arm.
+        frame_camera(&CameraSpec::SimRgb, a)?;
     }
     match &a.robot {
         RobotSpec::Sim => {
             let mut sim = SimPanda::new(SimConfig::default())?;
-            println!("robot: simulated Panda (hal-panda)");
+            outln!("robot: simulated Panda (hal-panda)");
             print_robot(&mut sim)?;
             if sim_camera {
                 let c = *sim.config().camera.intrinsics();
-                println!(
+                outln!(
                     "camera: simulated, {}x{} fx {:.1} fy {:.1} cx {:.1} cy {:.1}",
-                    c.width, c.height, c.fx, c.fy, c.cx, c.cy
+                    c.width,
+                    c.height,
+                    c.fx,
+                    c.fy,
+                    c.cx,
+                    c.cy
                 );
                 let obs = sim.capture()?;
-                println!(
+                outln!(
                     "one frame: {} keypoints, {} seen",
                     obs.keypoints_px.len(),
                     obs.keypoints_px.iter().flatten().count()
@@ -142,26 +156,30 @@ fn check(a: &CheckArgs) -> Result<()> {
 fn frame_camera(spec: &CameraSpec, a: &CheckArgs) -> Result<()> {
     let mut source = crate::devices::open_frames(spec)?;
     let info = source.info();
-    println!("camera: {}", info.description);
-    println!(
+    outln!("camera: {}", info.description);
+    outln!(
         "frame size: {}x{}",
-        info.image_size_px[0], info.image_size_px[1]
+        info.image_size_px[0],
+        info.image_size_px[1]
     );
     match &info.intrinsics {
-        Some(c) => println!(
+        Some(c) => outln!(
             "intrinsics: fx {:.2} fy {:.2} cx {:.2} cy {:.2}",
-            c.fx, c.fy, c.cx, c.cy
+            c.fx,
+            c.fy,
+            c.cx,
+            c.cy
         ),
-        None => println!("intrinsics: not known to this source"),
+        None => outln!("intrinsics: not known to this source"),
     }
     if let Some(d) = &info.distortion {
-        println!("distortion: {} {:?}", d.model, d.coeffs);
+        outln!("distortion: {} {:?}", d.model, d.coeffs);
     }
     let frame = source
         .next_frame()
         .context("grabbing a frame")?
         .context("the recording holds no frame")?;
-    println!(
+    outln!(
         "one frame: #{} at {:.3} s, {}x{}",
         frame.seq(),
         frame.t_secs(),
@@ -171,7 +189,7 @@ fn frame_camera(spec: &CameraSpec, a: &CheckArgs) -> Result<()> {
     if let Some(p) = &a.save_frame {
         let mat = hal_panda::frame_to_bgr(&frame)?;
         crate::draw::write_image(p, &mat)?;
-        println!("wrote {}", p.display());
+        outln!("wrote {}", p.display());
     }
     if let Some(model) = &a.detector {
         let mut d = crate::devices::load_detector(model, a.keypoints, info.image_size_px)?;
@@ -180,11 +198,13 @@ fn frame_camera(spec: &CameraSpec, a: &CheckArgs) -> Result<()> {
             .map_err(|e| anyhow::anyhow!("keypoint detector: {e}"))?;
         for (k, det) in found.iter().enumerate() {
             match det {
-                Some(det) => println!(
+                Some(det) => outln!(
                     "keypoint {k}: ({:.1}, {:.1}) confidence {:.2}",
-                    det.px[0], det.px[1], det.confidence
+                    det.px[0],
+                    det.px[1],
+                    det.confidence
                 ),
-                None => println!("keypoint {k}: not found"),
+                None => outln!("keypoint {k}: not found"),
             }
         }
     }
@@ -194,7 +214,7 @@ fn frame_camera(spec: &CameraSpec, a: &CheckArgs) -> Result<()> {
 #[cfg(feature = "franka")]
 fn franka(host: &str, a: &CheckArgs) -> Result<()> {
     let mut robot = hal_panda::FrankaRobot::connect(hal_panda::FrankaConfig::new(host))?;
-    println!(
+    outln!(
         "robot: Franka arm at {host} (FCI protocol version {})",
         robot.server_version()
     );
@@ -202,7 +222,7 @@ fn franka(host: &str, a: &CheckArgs) -> Result<()> {
     if a.motion {
         motion(&mut robot, a.speed)?;
         let peak = robot.peak_velocity_rad_s();
-        println!(
+        outln!(
             "peak joint speeds reported by the robot (rad/s): {:?}; watchdog trips: {}",
             peak,
             robot.watchdog_trips()

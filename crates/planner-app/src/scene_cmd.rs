@@ -113,7 +113,7 @@ fn detect(a: &DetectArgs) -> Result<()> {
     scene.validate()?;
     kspace_types::container::write_atomic(&a.out, serde_json::to_string_pretty(&scene)?.as_bytes())
         .with_context(|| format!("cannot write {}", a.out.display()))?;
-    println!(
+    outln!(
         "found {} obstacles; wrote {}",
         scene.obstacles.len(),
         a.out.display()
@@ -123,7 +123,7 @@ fn detect(a: &DetectArgs) -> Result<()> {
         c.scene(&scene)?;
         c.label(&format!("{} obstacles detected", scene.obstacles.len()), 0)?;
         c.save(p)?;
-        println!("wrote {}", p.display());
+        outln!("wrote {}", p.display());
     }
     Ok(())
 }
