@@ -57,6 +57,10 @@ pub struct FrankaConfig {
     pub cartesian_collision_n: [f64; 6],
     /// Longest time [`VelocityRobot::stop`] waits for rest, seconds.
     pub stop_timeout_secs: f64,
+    /// Longest time connecting may take, the FCI handshake and the set-up
+    /// commands included, seconds (franka-rs bounds the TCP connect at a
+    /// second, but then waits for the handshake's answer without end).
+    pub connect_timeout_secs: f64,
 }
 
 impl FrankaConfig {
@@ -71,6 +75,7 @@ impl FrankaConfig {
             joint_collision_nm: [20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0],
             cartesian_collision_n: [20.0, 20.0, 20.0, 25.0, 25.0, 25.0],
             stop_timeout_secs: 3.0,
+            connect_timeout_secs: 10.0,
         }
     }
 }
@@ -208,8 +213,39 @@ fn lock(shared: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
         .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
+/// Connects, clears an old reflex when asked, sets the collision
+/// behaviour and reads the first state: [`FrankaRobot::connect`]'s work,
+/// on its connecting thread.
+fn set_up(config: &FrankaConfig) -> Result<(Robot, franka::RobotState), DeviceError> {
+    let realtime = if config.realtime {
+        RealtimeConfig::Enforce
+    } else {
+        RealtimeConfig::Ignore
+    };
+    let robot = Robot::with_options(&config.host, RobotOptions::new(realtime)).map_err(|e| {
+        DeviceError::Unavailable(format!(
+            "cannot connect to the Franka arm at {}: {e}",
+            config.host
+        ))
+    })?;
+    if config.recover {
+        robot
+            .automatic_error_recovery()
+            .map_err(|e| device_error("error recovery", &e))?;
+    }
+    let (j, c) = (config.joint_collision_nm, config.cartesian_collision_n);
+    robot
+        .set_collision_behavior(j, j, j, j, c, c, c, c)
+        .map_err(|e| device_error("setting the collision behaviour", &e))?;
+    let state = robot
+        .read_once()
+        .map_err(|e| device_error("reading the robot state", &e))?;
+    Ok((robot, state))
+}
+
 impl FrankaRobot {
-    /// Connects (franka-rs times out after a second when nothing answers),
+    /// Connects (franka-rs times out after a second when nothing answers
+    /// at all; the handshake and set-up have `config.connect_timeout_secs`),
     /// clears an old reflex if `config.recover`, and sets the collision
     /// behaviour. The arm does not move until a target is set.
     ///
@@ -227,18 +263,42 @@ impl FrankaRobot {
                 config.joints
             )));
         }
-        let realtime = if config.realtime {
-            RealtimeConfig::Enforce
-        } else {
-            RealtimeConfig::Ignore
-        };
-        let robot =
-            Robot::with_options(&config.host, RobotOptions::new(realtime)).map_err(|e| {
-                DeviceError::Unavailable(format!(
-                    "cannot connect to the Franka arm at {}: {e}",
-                    config.host
-                ))
+        let timeout = config.connect_timeout_secs;
+        if !(timeout.is_finite() && timeout > 0.0 && timeout <= 600.0) {
+            return Err(DeviceError::CommandRefused(format!(
+                "connect timeout {timeout} s must lie in (0, 600]"
+            )));
+        }
+        // franka-rs waits for the handshake's answer (and for each set-up
+        // command's) without a deadline: a host that accepts TCP on port
+        // 1337 and never answers would hang here. The whole set-up runs
+        // on a thread of its own; past the deadline it is left there (it
+        // holds only its socket, and no motion was started).
+        let (tx, rx) = std::sync::mpsc::channel();
+        let setup = config.clone();
+        std::thread::Builder::new()
+            .name(format!("franka-connect {}", config.host))
+            .spawn(move || {
+                let _ = tx.send(set_up(&setup));
+            })
+            .map_err(|e| {
+                DeviceError::Unavailable(format!("cannot start the connecting thread: {e}"))
             })?;
+        let (robot, state) = match rx.recv_timeout(Duration::from_secs_f64(timeout)) {
+            Ok(answer) => answer?,
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                return Err(DeviceError::Unavailable(format!(
+                    "the Franka arm at {} accepted the connection but did not finish the FCI handshake and set-up within {timeout} s: is FCI enabled in Desk, and is this the robot's control box?",
+                    config.host
+                )));
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                return Err(DeviceError::Unavailable(format!(
+                    "connecting to the Franka arm at {} failed: the connecting thread ended without an answer",
+                    config.host
+                )));
+            }
+        };
         let limits = limits_for(robot.server_version(), &config.joints);
         let stream = VelocityStream::new(
             limits.clone(),
@@ -247,18 +307,6 @@ impl FrankaRobot {
                 watchdog_secs: config.watchdog_secs,
             },
         )?;
-        if config.recover {
-            robot
-                .automatic_error_recovery()
-                .map_err(|e| device_error("error recovery", &e))?;
-        }
-        let (j, c) = (config.joint_collision_nm, config.cartesian_collision_n);
-        robot
-            .set_collision_behavior(j, j, j, j, c, c, c, c)
-            .map_err(|e| device_error("setting the collision behaviour", &e))?;
-        let state = robot
-            .read_once()
-            .map_err(|e| device_error("reading the robot state", &e))?;
         let n = config.joints.len();
         let shared = Shared {
             stream,

@@ -42,6 +42,40 @@ fn an_unreachable_arm_fails_fast_and_cleanly() {
     );
 }
 
+/// Regression (hostile input round 2): a host that accepts the TCP
+/// connection on the FCI port and never answers hung `robot check` for
+/// good (franka-rs waits for the handshake without a deadline). Now the
+/// connect gives up after its timeout, naming the host.
+#[test]
+fn a_host_that_accepts_but_never_answers_fails_after_the_connect_timeout() {
+    let listener = TcpListener::bind("127.0.0.1:0").expect("a free port");
+    let port = listener.local_addr().expect("bound").port();
+    // Accept and hold every connection, saying nothing.
+    std::thread::spawn(move || {
+        let mut held = Vec::new();
+        for stream in listener.incoming().flatten() {
+            held.push(stream);
+        }
+    });
+    let host = format!("127.0.0.1:{port}");
+    let t = Instant::now();
+    let err = FrankaRobot::connect(FrankaConfig {
+        connect_timeout_secs: 2.0,
+        ..FrankaConfig::new(&host)
+    })
+    .expect_err("the host never answers");
+    let waited = t.elapsed();
+    assert!(matches!(err, DeviceError::Unavailable(_)), "{err}");
+    assert!(
+        err.to_string().contains(&host) && err.to_string().contains("handshake"),
+        "{err}"
+    );
+    assert!(
+        waited >= Duration::from_secs(2) && waited < Duration::from_secs(10),
+        "took {waited:?}"
+    );
+}
+
 #[test]
 fn a_streamed_motion_moves_the_arm_within_the_limits_and_ends_at_rest() {
     let Some(server) = server("a_streamed_motion") else {

@@ -62,13 +62,32 @@ impl TorchDetector {
     /// does not (another model's, malformed) is set aside with a warning,
     /// and the highest peaks are reported as without one.
     ///
+    /// Loading and the blank frame's forward pass run on a thread of their
+    /// own: a model that does not answer within
+    /// [`crate::PROBE_TIMEOUT`] is refused (as a learned model is).
+    ///
     /// # Errors
     /// [`LearnedError::Load`] for a missing or unreadable file,
-    /// [`LearnedError::Signature`] for a model that breaks the contract.
+    /// [`LearnedError::Signature`] for a model that breaks the contract or
+    /// does not answer in time.
     pub fn load(
         path: &Path,
         n_keypoints: usize,
         image_size_px: [u32; 2],
+    ) -> Result<Self, LearnedError> {
+        Self::load_with_timeout(path, n_keypoints, image_size_px, crate::PROBE_TIMEOUT)
+    }
+
+    /// [`TorchDetector::load`], refusing a model that does not answer its
+    /// blank-frame probe within `timeout`.
+    ///
+    /// # Errors
+    /// As [`TorchDetector::load`].
+    pub fn load_with_timeout(
+        path: &Path,
+        n_keypoints: usize,
+        image_size_px: [u32; 2],
+        timeout: std::time::Duration,
     ) -> Result<Self, LearnedError> {
         let load_err = |reason: String| LearnedError::Load {
             path: path.to_owned(),
@@ -82,21 +101,43 @@ impl TorchDetector {
         if w == 0 || h == 0 || w > 8192 || h > 8192 {
             return Err(sig(format!("unusable image size {w}x{h}")));
         }
-        let bytes = std::fs::read(path).map_err(|e| load_err(e.to_string()))?;
-        let mut module = CModule::load_data(&mut std::io::Cursor::new(&bytes))
-            .map_err(|e| load_err(first_line(&e.to_string())))?;
-        module.set_eval();
-        let probe = Tensor::zeros(
-            [1, 3, i64::from(h), i64::from(w)],
-            (Kind::Float, tch::Device::Cpu),
-        );
-        let out = tch::no_grad(|| module.forward_ts(&[probe])).map_err(|e| {
-            sig(format!(
-                "the model does not take a [1, 3, {h}, {w}] frame: {}",
-                first_line(&e.to_string())
-            ))
-        })?;
-        let size = out.size();
+        let bytes =
+            kspace_types::input::read_bounded(path, kspace_types::input::limits::MODEL_BYTES)
+                .map_err(|e| load_err(e.to_string()))?;
+        let checksum = fnv1a64(&bytes);
+        let answer = crate::metric::on_probe_thread("detector-probe", timeout, move || {
+            let mut module = CModule::load_data(&mut std::io::Cursor::new(&bytes))
+                .map_err(|e| (true, first_line(&e.to_string())))?;
+            module.set_eval();
+            let probe = Tensor::zeros(
+                [1, 3, i64::from(h), i64::from(w)],
+                (Kind::Float, tch::Device::Cpu),
+            );
+            let out = tch::no_grad(|| module.forward_ts(&[probe]))
+                .map_err(|e| (false, first_line(&e.to_string())))?;
+            Ok::<_, (bool, String)>((module, out.size()))
+        });
+        let (module, size) = match answer {
+            Ok(Ok(answer)) => answer,
+            Ok(Err((true, reason))) => return Err(load_err(reason)),
+            Ok(Err((false, reason))) => {
+                return Err(sig(format!(
+                    "the model does not take a [1, 3, {h}, {w}] frame: {reason}"
+                )));
+            }
+            Err(crate::metric::ProbeWait::TimedOut) => {
+                return Err(sig(format!(
+                    "the model did not answer a blank [1, 3, {h}, {w}] frame within {:.1} s",
+                    timeout.as_secs_f64()
+                )));
+            }
+            Err(crate::metric::ProbeWait::Spawn(e)) => {
+                return Err(load_err(format!("cannot start the probe thread: {e}")));
+            }
+            Err(crate::metric::ProbeWait::Panicked) => {
+                return Err(load_err("the model's probe thread panicked".into()));
+            }
+        };
         if size.len() != 4 || size[0] != 1 || size[1] != n_keypoints as i64 {
             return Err(sig(format!(
                 "the model returned shape {size:?} for a [1, 3, {h}, {w}] frame, expected [1, {n_keypoints}, h, w] heatmaps"
@@ -114,7 +155,6 @@ impl TorchDetector {
                 "heatmaps of {ww}x{hh} are not the {w}x{h} frame at one integer stride"
             )));
         };
-        let checksum = fnv1a64(&bytes);
         let chain_path = KeypointChain::path_for(path);
         let chain = if chain_path.exists() {
             KeypointChain::load(&chain_path, n_keypoints, checksum)

@@ -130,6 +130,45 @@ pub fn exit(code: i32) -> ! {
     std::process::exit(code)
 }
 
+/// Why [`on_probe_thread`] has no answer.
+pub(crate) enum ProbeWait {
+    /// The thread could not be started.
+    Spawn(String),
+    /// No answer within the timeout (the thread is counted in
+    /// [`stuck_probes`] and left to the process's exit).
+    TimedOut,
+    /// The thread panicked.
+    Panicked,
+}
+
+/// Runs `work` (a model's load and first forward pass) on a thread of its
+/// own and waits at most `timeout` for its answer, so that a model that
+/// never returns is an error instead of a hang.
+pub(crate) fn on_probe_thread<T: Send + 'static>(
+    name: &str,
+    timeout: std::time::Duration,
+    work: impl FnOnce() -> T + Send + 'static,
+) -> Result<T, ProbeWait> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let thread = std::thread::Builder::new()
+        .name(name.to_owned())
+        .spawn(move || {
+            let _ = tx.send(work());
+        })
+        .map_err(|e| ProbeWait::Spawn(e.to_string()))?;
+    match rx.recv_timeout(timeout) {
+        Ok(answer) => Ok(answer),
+        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+            STUCK_PROBES.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            Err(ProbeWait::TimedOut)
+        }
+        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+            let _ = thread.join();
+            Err(ProbeWait::Panicked)
+        }
+    }
+}
+
 /// What [`LearnedMetric::load_with`] does with the model card beside a model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum CardPolicy {
@@ -240,10 +279,12 @@ impl LearnedMetric {
                 }
             },
         };
-        let bytes = std::fs::read(path).map_err(|e| LearnedError::Load {
-            path: path.to_owned(),
-            reason: e.to_string(),
-        })?;
+        let bytes =
+            kspace_types::input::read_bounded(path, kspace_types::input::limits::MODEL_BYTES)
+                .map_err(|e| LearnedError::Load {
+                    path: path.to_owned(),
+                    reason: e.to_string(),
+                })?;
         let checksum = fnv1a64(&bytes);
         // The checksum first: a damaged archive is named as such, not by
         // whatever libtorch makes of it.
@@ -279,19 +320,9 @@ impl LearnedMetric {
                     self.n_joints
                 ));
             }
-            let rows = agreement_rows(self.n_keypoints);
-            let ours = f.run(&rows, BATCH_ROWS)?;
-            let theirs = self.run_torchscript(&rows).map_err(|e| e.to_string())?;
-            let worst = ours
-                .iter()
-                .zip(&theirs)
-                .map(|(a, b)| f64::from((a - b).abs()) / (1.0 + f64::from(b.abs())))
-                .fold(0.0, f64::max);
-            if ours.len() != theirs.len() || !worst.is_finite() || worst > FOLDED_TOLERANCE {
-                return Err(format!(
-                    "it differs from the model by {worst:e} on the check rows"
-                ));
-            }
+            agrees(&f, self.n_keypoints, |rows| {
+                self.run_torchscript(rows).map_err(|e| e.to_string())
+            })?;
             Ok(f)
         });
         match checked {
@@ -347,14 +378,8 @@ impl LearnedMetric {
         // so a model that never returns is an error after PROBE_TIMEOUT
         // (its thread is left to the process's exit, counted in
         // `stuck_probes`; see `exit`) instead of a hang.
-        let (tx, rx) = std::sync::mpsc::channel();
-        let probe_thread = std::thread::Builder::new()
-            .name("model-probe".into())
-            .spawn(move || {
-                let _ = tx.send(probe(&bytes, n_keypoints));
-            })
-            .map_err(|e| load_err(format!("cannot start the probe thread: {e}")))?;
-        let (module, size, finite) = match rx.recv_timeout(timeout) {
+        let answer = on_probe_thread("model-probe", timeout, move || probe(&bytes, n_keypoints));
+        let (module, size, finite) = match answer {
             Ok(Ok(answer)) => answer,
             Ok(Err(Probe::Load(reason))) => return Err(load_err(reason)),
             Ok(Err(Probe::Forward(reason))) => {
@@ -362,15 +387,16 @@ impl LearnedMetric {
                     "the model does not accept [B, {width}] inputs (two states of {n_keypoints} keypoints): {reason}"
                 )));
             }
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
-                STUCK_PROBES.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            Err(ProbeWait::TimedOut) => {
                 return Err(sig(format!(
                     "the model did not answer a [2, {width}] probe within {:.1} s",
                     timeout.as_secs_f64()
                 )));
             }
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
-                let _ = probe_thread.join();
+            Err(ProbeWait::Spawn(e)) => {
+                return Err(load_err(format!("cannot start the probe thread: {e}")));
+            }
+            Err(ProbeWait::Panicked) => {
                 return Err(load_err("the model's probe thread panicked".into()));
             }
         };
@@ -714,6 +740,68 @@ const TO_TABLE_BYTES: usize = 1 << 30;
 /// `1 + |output|` (folding changes the rounding, about 1e-6).
 const FOLDED_TOLERANCE: f64 = 1e-4;
 
+/// Checks the folded weights `f` against the model (`model` runs rows as
+/// the TorchScript does) on [`agreement_rows`] and on rows spread about
+/// the training inputs' mean ([`spread_rows`]), so that every first-layer
+/// unit the data can reach is active on some of them: a weight changed in
+/// a unit that the chain's rows leave dead still shows.
+///
+/// # Errors
+/// The largest relative difference, when over [`FOLDED_TOLERANCE`].
+fn agrees(
+    f: &FoldedMlp,
+    n_keypoints: usize,
+    model: impl Fn(&[f32]) -> Result<Vec<f32>, String>,
+) -> Result<(), String> {
+    let mut rows = agreement_rows(n_keypoints);
+    rows.extend(spread_rows(f.in_mean()));
+    let ours = f.run(&rows, BATCH_ROWS)?;
+    let theirs = model(&rows)?;
+    let worst = ours
+        .iter()
+        .zip(&theirs)
+        .map(|(a, b)| f64::from((a - b).abs()) / (1.0 + f64::from(b.abs())))
+        .fold(0.0, f64::max);
+    if ours.len() != theirs.len() || !worst.is_finite() || worst > FOLDED_TOLERANCE {
+        return Err(format!(
+            "it differs from the model by {worst:e} on the check rows"
+        ));
+    }
+    Ok(())
+}
+
+/// Rows about the training inputs' mean `in_mean` (one value an input):
+/// each value moved by up to 300 px either way, the second state of half
+/// of the rows within 20 px of the first, deterministic.
+fn spread_rows(in_mean: &[f32]) -> Vec<f32> {
+    let width = in_mean.len();
+    let half = width / 2;
+    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut uniform = || {
+        x = x
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        ((x >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    };
+    let mut rows = Vec::with_capacity(SPREAD_ROWS * width);
+    for r in 0..SPREAD_ROWS {
+        let start = rows.len();
+        for &m in in_mean {
+            rows.push(m + 300.0 * uniform());
+        }
+        if r % 2 == 0 && half > 0 {
+            for c in 0..half.min(width - half) {
+                let from = rows[start + c];
+                rows[start + half + c] = from + 20.0 * uniform();
+            }
+        }
+    }
+    rows
+}
+
+/// Rows of [`spread_rows`].
+const SPREAD_ROWS: usize = 2_048;
+
 /// Rows the folded weights are checked on: `from` and `to` states of `n`
 /// keypoints along a chain over a 640x480 image, near each other and far
 /// apart, deterministic.
@@ -842,5 +930,47 @@ impl LearnedMetric {
             self.check(s).map_err(metric_err)?;
         }
         Ok(states)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two keypoints (8 inputs, centred on 320 px), 3 hidden units, 2
+    /// outputs. Unit 0 answers only when the `to` state's first x lies
+    /// left of 50 px (`50 - x`, plus `w_y (y - 320)` of its y): dead on
+    /// every chain row of [`agreement_rows`].
+    fn network(w_y: f32) -> FoldedMlp {
+        let mut w0 = vec![0.01f32; 3 * 8];
+        w0[..8].fill(0.0);
+        w0[4] = -1.0;
+        w0[5] = w_y;
+        let b0 = vec![50.0 - 320.0, 1.0, 1.0];
+        let w1 = vec![1.0f32; 2 * 3];
+        let b1 = vec![0.0; 2];
+        FoldedMlp::from_parts(vec![320.0; 8], vec![(w0, b0, [3, 8]), (w1, b1, [2, 3])])
+            .expect("a valid network")
+    }
+
+    /// Regression (hostile input round 2): a folded file resealed with a
+    /// first-layer weight changed by 1.0 passed the check ("matches its
+    /// card") and built another roadmap. The weight was in a unit that the
+    /// chain-shaped check rows never activate; rows spread about the
+    /// training mean do.
+    #[test]
+    fn a_weight_changed_in_a_unit_the_chain_rows_leave_dead_is_caught() {
+        let truth = network(0.0);
+        let model = |rows: &[f32]| truth.run(rows, 64);
+        assert_eq!(agrees(&truth, 2, model), Ok(()));
+        let tampered = network(-1.0);
+        let chain = agreement_rows(2);
+        assert_eq!(
+            tampered.run(&chain, 64),
+            truth.run(&chain, 64),
+            "the chain rows alone cannot see this change"
+        );
+        let e = agrees(&tampered, 2, model).expect_err("the change shows");
+        assert!(e.contains("differs from the model"), "{e}");
     }
 }

@@ -12,7 +12,7 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use metric_learned::{LearnedMetric, LoadOptions};
+use metric_learned::{LearnedMetric, LoadOptions, TorchDetector};
 
 fn main() {
     if std::env::args().any(|a| a == "--list") {
@@ -47,6 +47,26 @@ fn main() {
         1,
         "the hanging model's probe is counted"
     );
-    println!("hostile_models: ok (NaN model and hanging model refused)");
+
+    // The same model as a keypoint detector: its blank-frame probe has a
+    // deadline too.
+    let started = Instant::now();
+    let err = TorchDetector::load_with_timeout(
+        &fixtures.join("hangs.pt"),
+        9,
+        [64, 48],
+        Duration::from_secs(3),
+    )
+    .expect_err("must fail")
+    .to_string();
+    assert!(
+        err.contains("hangs.pt") && err.contains("did not answer a blank"),
+        "{err}"
+    );
+    assert!(started.elapsed() < Duration::from_secs(30));
+    assert_eq!(metric_learned::stuck_probes(), 2);
+    println!(
+        "hostile_models: ok (NaN model and hanging model refused, as a metric and a detector)"
+    );
     metric_learned::exit(0)
 }
