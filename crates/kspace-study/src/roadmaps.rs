@@ -66,11 +66,14 @@ impl AnyMetric {
 /// them; measured in `docs/benchmarks.md`).
 pub const LEARNED_INSERTION_CANDIDATES: usize = 512;
 
-/// Loads a roadmap, set up for queries.
+/// Loads a roadmap, set up for queries: a learned roadmap's insertion
+/// candidates, and everything the first query would otherwise build
+/// ([`Roadmap::prepare_queries`]), so that it is as fast as the rest.
 pub fn load_roadmap(path: &Path) -> Result<Roadmap<Sample>> {
     let mut rm = Roadmap::<Sample>::load(path)?;
     if rm.metric_name() == "learned" {
         rm.set_insertion_candidates(Some(LEARNED_INSERTION_CANDIDATES));
     }
+    rm.prepare_queries();
     Ok(rm)
 }

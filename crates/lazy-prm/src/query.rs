@@ -760,9 +760,22 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         top.into_sorted().into_iter().map(|(i, _)| i).collect()
     }
 
+    /// Builds now what a loaded roadmap's first query would otherwise
+    /// build inside it: the compressed edge rows in search order, the
+    /// search's copy of the states and landmark values, the k-d tree of
+    /// the nodes' image states and the weak components (about 1 s at
+    /// 295,000 nodes, a few milliseconds at 3,000). The first query then
+    /// costs what every other one does. A built roadmap has most of these
+    /// already; calling it again costs nothing.
+    pub fn prepare_queries(&self) {
+        let _ = self.search_view();
+        let _ = self.image_index();
+        let _ = self.components();
+    }
+
     /// The k-d tree of the nodes' image states, built with the roadmap or
     /// by a loaded one's first query with a start or goal state (about
-    /// 0.2 s at 295,000 nodes).
+    /// 0.2 s at 295,000 nodes), or by [`Roadmap::prepare_queries`].
     pub(crate) fn image_index(&self) -> &kspace_types::KdTree {
         self.image_index.get_or_init(|| {
             let dim = 2 * self.n_keypoints;
