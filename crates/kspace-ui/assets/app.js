@@ -7,10 +7,21 @@ const $ = (id) => document.getElementById(id);
 const view = $('view');
 const ctx = view.getContext('2d');
 
+// The session token the server printed in the page's address (?token=):
+// every API request carries it, and the server refuses those without it.
+const TOKEN = new URLSearchParams(window.location.search).get('token') || '';
+
+// `url` with the token as a query parameter (for the event stream, frames
+// and downloads, which cannot carry a header).
+function withToken(url) {
+  return url + (url.includes('?') ? '&' : '?') + 'token=' + encodeURIComponent(TOKEN);
+}
+
 // Everything the page knows; tests read it too (window.kspace).
 const K = (window.kspace = {
-  client: null,
-  controller: null,
+  client: null,        // this page's secret id, from its hello event
+  seat: null,          // this page's seat, what other pages know it by
+  controller: null,    // the controlling page's seat
   info: null,
   scene: null,
   sceneDirty: false,
@@ -36,10 +47,11 @@ let frameWanted = false;
 // ----- talking to the server -----
 
 async function api(method, url, body) {
-  const opts = { method, headers: {} };
+  const opts = { method, headers: { 'x-kspace-token': TOKEN } };
   if (K.client !== null) opts.headers['x-client'] = String(K.client);
-  if (body !== undefined) {
-    opts.body = typeof body === 'string' ? body : JSON.stringify(body);
+  if (method !== 'GET') {
+    // The server takes JSON bodies only.
+    opts.body = body === undefined ? '{}' : typeof body === 'string' ? body : JSON.stringify(body);
     opts.headers['content-type'] = 'application/json';
   }
   let r;
@@ -73,7 +85,7 @@ async function attempt(what, f) {
 }
 
 function isController() {
-  return K.client !== null && K.controller === K.client;
+  return K.seat !== null && K.controller === K.seat;
 }
 
 function updateRole() {
@@ -98,7 +110,7 @@ function updateRole() {
 // ----- events -----
 
 function connect() {
-  const es = new EventSource('/api/events');
+  const es = new EventSource(withToken('/api/events'));
   es.onmessage = (m) => {
     let e;
     try { e = JSON.parse(m.data); } catch (_) { return; }
@@ -119,6 +131,7 @@ function handle(e) {
   switch (e.type) {
     case 'hello':
       K.client = e.client;
+      K.seat = e.seat;
       K.controller = e.controller;
       K.connected = true;
       $('connection').textContent = 'connected';
@@ -242,7 +255,7 @@ function nextFrame() {
   next.onerror = () => {
     frameBusy = false;
   };
-  next.src = `/api/frame.jpg?n=${Date.now()}`;
+  next.src = withToken(`/api/frame.jpg?n=${Date.now()}`);
 }
 
 // ----- the scene, locally, until applied -----
@@ -696,7 +709,10 @@ $('run').onclick = () => attempt('Run', async () => {
     say('Not run: the run was not confirmed.', 'info');
     return;
   }
-  await api('POST', '/api/run', { confirm: Boolean(K.info.confirm) });
+  // The confirmation is this page's, for this plan, and moves the arm once.
+  const body = {};
+  if (K.info.confirm) body.confirm = (await api('POST', '/api/run/confirm')).confirmation;
+  await api('POST', '/api/run', body);
   say('Running: STOP zeroes the arm at once.', 'info');
 });
 
@@ -715,6 +731,11 @@ $('dl-picture').onclick = () => {
 // ----- start -----
 
 attempt('Start', async () => {
+  $('dl-log').href = withToken('/api/run/log.csv');
+  $('dl-json').href = withToken('/api/run/result.json');
+  if (!TOKEN) {
+    say('This address has no session token: open the one the server printed (it ends in ?token=...).', 'error');
+  }
   K.info = await api('GET', '/api/info');
   view.width = K.info.image_size[0];
   view.height = K.info.image_size[1];

@@ -163,7 +163,7 @@ fn main() -> anyhow::Result<()> {
     let app = App::new(vec![roadmap()?], None, world, Devices::Rig(rig))?;
     if std::env::args().any(|a| a == "--serve") {
         let server = Server::bind(app, "127.0.0.1:8080".parse()?)?;
-        println!("the toy on http://{}/ (Ctrl-C stops it)", server.addr()?);
+        println!("the toy on {} (Ctrl-C stops it)", server.url()?);
         let stop = kspace_types::Interrupt::new();
         let on_ctrl_c = stop.clone();
         ctrlc::set_handler(move || on_ctrl_c.trigger())?;
@@ -171,9 +171,10 @@ fn main() -> anyhow::Result<()> {
     }
     // The page's calls, without the page.
     let app = Arc::new(app);
-    let (page, _) = app.join();
-    let goal = app.set_goal(Some(page), &GoalPick::Node { node: 124 })?;
-    let plan = app.plan(Some(page), 0)?;
+    let (page, _) = app.join()?;
+    let page = Some(page.as_str());
+    let goal = app.set_goal(page, &GoalPick::Node { node: 124 })?;
+    let plan = app.plan(page, 0)?;
     println!(
         "planned {} waypoints to node {} in {:.2} ms ({} edges checked)",
         plan.waypoints.len(),
@@ -181,7 +182,9 @@ fn main() -> anyhow::Result<()> {
         plan.planning_ms,
         plan.edges_checked
     );
-    app.start_run(Some(page), true)?;
+    // The page asks the user, then sends the run this confirmation.
+    let confirmed = app.confirm_run(page)?;
+    app.start_run(page, Some(&confirmed.confirmation))?;
     while app.state().seen.running {
         std::thread::sleep(Duration::from_millis(20));
     }

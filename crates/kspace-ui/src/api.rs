@@ -77,7 +77,7 @@ pub struct State {
     pub plan: Option<PlanView>,
     /// Whether the plan still starts where the arm is.
     pub plan_is_current: bool,
-    /// The controlling page's id.
+    /// The controlling page's seat.
     pub controller: Option<u64>,
     /// The last run's summary.
     pub last_run: Option<RunSummary>,
@@ -193,8 +193,20 @@ pub struct Stopping {
 /// `POST /api/control`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Control {
-    /// The page that controls the robot now.
+    /// The seat of the page that controls the robot now.
     pub controller: u64,
+}
+
+/// `POST /api/run/confirm`: a real arm's run confirmed once, by this
+/// page, for this plan.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunConfirmation {
+    /// What `POST /api/run` takes back as `{"confirm": ...}`.
+    pub confirmation: String,
+    /// The plan it confirms.
+    pub plan: String,
+    /// How long it waits for the run, seconds.
+    pub expires_in_secs: u64,
 }
 
 /// An error answer, with a 400, 409, 422 or 500 status.
@@ -209,11 +221,13 @@ pub struct ErrorAnswer {
 #[derive(Debug, Clone, Serialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum Event {
-    /// The first event a page gets: its id.
+    /// The first event a page gets: its id, told to it alone.
     Hello {
-        /// The page's id (its `x-client` header).
-        client: u64,
-        /// The controlling page.
+        /// The page's secret id (its `x-client` header).
+        client: String,
+        /// The page's seat: what the other pages know it by.
+        seat: u64,
+        /// The controlling page's seat.
         controller: Option<u64>,
         /// Whether a run is in progress.
         running: bool,
@@ -222,7 +236,7 @@ pub enum Event {
     Status {
         /// What happened.
         message: String,
-        /// The controlling page.
+        /// The controlling page's seat.
         controller: Option<u64>,
         /// Pages connected.
         pages: usize,

@@ -3,7 +3,6 @@
 //! the goal, the last plan, the run in progress and who controls it.
 //! Every method returns a [`UiError`] the page can show as it is.
 
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
@@ -27,10 +26,11 @@ use metric_learned::TorchDetector;
 use servo_adaptive::{ServoConfig, StepLog};
 
 use crate::api::{
-    Control, Event, Goal, Info, Observed, Placed, Proposed, RoadmapInfo, Robot, RunSummary,
-    SceneSaved, Started, State, Stopping,
+    Control, Event, Goal, Info, Observed, Placed, Proposed, RoadmapInfo, Robot, RunConfirmation,
+    RunSummary, SceneSaved, Started, State, Stopping,
 };
 use crate::rig::{Motion, RigConfig, RigWorker, RunJob};
+use crate::security::Confirmation;
 
 /// How far from a click a dataset state's tool tip may lie for the click
 /// to pick it as the goal, pixels.
@@ -81,6 +81,8 @@ pub enum UiError {
     /// Not now or not by this page (409): another page controls the
     /// robot, a run is in progress.
     Conflict(String),
+    /// Too many requests of this kind (429): come back later.
+    TooMany(String),
     /// The server failed (500).
     Internal(String),
 }
@@ -89,7 +91,11 @@ impl UiError {
     /// The message.
     pub fn message(&self) -> &str {
         match self {
-            Self::BadInput(m) | Self::Refused(m) | Self::Conflict(m) | Self::Internal(m) => m,
+            Self::BadInput(m)
+            | Self::Refused(m)
+            | Self::Conflict(m)
+            | Self::TooMany(m)
+            | Self::Internal(m) => m,
         }
     }
 }
@@ -143,6 +149,8 @@ pub struct WorldConfig {
 /// A plan the page asked for, kept to run and to show watchers.
 #[derive(Debug, Clone, Serialize)]
 pub struct PlanView {
+    /// The plan's own id: a real arm's run is confirmed for it.
+    pub id: String,
     /// Index of the roadmap it was planned on.
     pub roadmap: usize,
     /// The goal node.
@@ -204,8 +212,15 @@ struct Inner {
     plan: Option<PlanView>,
     run: Option<Running>,
     last_run: Option<Finished>,
-    controller: Option<u64>,
-    pages: usize,
+    /// The pages with a live event stream: each one's secret id and its
+    /// seat (the number other pages know it by).
+    pages: std::collections::BTreeMap<String, u64>,
+    /// The controlling page's secret id (always one of `pages`).
+    controller: Option<String>,
+    /// The next page's seat.
+    next_seat: u64,
+    /// A real arm's run the controlling page confirmed, waiting for it.
+    confirmation: Option<Confirmation>,
     /// Frames rendered (their noise seeds).
     frame_seq: u64,
 }
@@ -222,7 +237,8 @@ pub struct App {
     eyes: Eyes,
     inner: Mutex<Inner>,
     events: broadcast::Sender<Arc<str>>,
-    next_client: AtomicU64,
+    /// One obstacle proposal at a time, not too often.
+    detect_gate: crate::security::DetectGate,
 }
 
 impl App {
@@ -254,6 +270,13 @@ impl App {
                 other.name,
                 other.roadmap.n_keypoints(),
                 first.name
+            );
+        }
+        let radii = world.body_radii_px.len();
+        if radii != 0 && radii + 1 != n_keypoints {
+            anyhow::bail!(
+                "{radii} body radii for a chain of {n_keypoints} keypoints: give one radius per segment ({}), or none",
+                n_keypoints - 1
             );
         }
         let (eyes, image_size, seen_keypoints) = match devices {
@@ -367,12 +390,14 @@ impl App {
                 plan: None,
                 run: None,
                 last_run: None,
+                pages: std::collections::BTreeMap::new(),
                 controller: None,
-                pages: 0,
+                next_seat: 1,
+                confirmation: None,
                 frame_seq: 0,
             }),
             events: broadcast::channel(1024).0,
-            next_client: AtomicU64::new(1),
+            detect_gate: crate::security::DetectGate::default(),
         };
         match q0 {
             Some(q0) => {
@@ -498,34 +523,52 @@ impl App {
 
     // ----- pages and control -----
 
-    /// A page joins: it controls the robot when no other page does.
+    /// A page joins with its event stream: it gets a secret id (its
+    /// `x-client` header, told to it alone) and a seat (what other pages
+    /// know it by), and controls the robot when no other page does.
     /// Returns its id and the hello event it gets first.
-    pub fn join(&self) -> (u64, Event) {
-        let id = self.next_client.fetch_add(1, Ordering::SeqCst);
+    ///
+    /// # Errors
+    /// [`UiError::Internal`] when the system gives no randomness.
+    pub fn join(&self) -> Result<(String, Event), UiError> {
+        let id = crate::security::secret().map_err(UiError::Internal)?;
         let mut inner = self.lock();
-        inner.pages += 1;
+        let seat = inner.next_seat;
+        inner.next_seat += 1;
+        inner.pages.insert(id.clone(), seat);
         if inner.controller.is_none() {
-            inner.controller = Some(id);
+            inner.controller = Some(id.clone());
         }
         let hello = Event::Hello {
-            client: id,
-            controller: inner.controller,
+            client: id.clone(),
+            seat,
+            controller: Self::controller_seat(&inner),
             running: inner.run.is_some(),
         };
         drop(inner);
         self.broadcast_status("a page joined");
-        (id, hello)
+        Ok((id, hello))
     }
 
-    /// A page left (closed, or its connection was lost). When it was the
-    /// controlling page, a run in progress stops at once.
-    pub fn leave(&self, id: u64) {
+    /// The controlling page's seat.
+    fn controller_seat(inner: &Inner) -> Option<u64> {
+        inner
+            .controller
+            .as_ref()
+            .and_then(|c| inner.pages.get(c).copied())
+    }
+
+    /// A page left (closed, or its event stream was lost). When it was the
+    /// controlling page, a run in progress stops at once, whoever started
+    /// it, and a confirmation it gave lapses.
+    pub fn leave(&self, id: &str) {
         let mut inner = self.lock();
-        inner.pages = inner.pages.saturating_sub(1);
-        if inner.controller != Some(id) {
+        inner.pages.remove(id);
+        if inner.controller.as_deref() != Some(id) {
             return;
         }
         inner.controller = None;
+        inner.confirmation = None;
         let stopped = inner.run.as_ref().map(|r| r.interrupt.trigger()).is_some();
         drop(inner);
         self.broadcast_status(if stopped {
@@ -535,28 +578,37 @@ impl App {
         });
     }
 
-    /// `id` takes control when no page has it.
+    /// The page `id` takes control when no page has it. Only a page with a
+    /// live event stream can: an id the server never issued, or one whose
+    /// page went away, is refused.
     ///
     /// # Errors
-    /// [`UiError::Conflict`] when another page controls the robot.
-    pub fn take_control(&self, id: u64) -> Result<Control, UiError> {
+    /// [`UiError::Conflict`] when another page controls the robot or `id`
+    /// names no live page.
+    pub fn take_control(&self, id: Option<&str>) -> Result<Control, UiError> {
         let mut inner = self.lock();
-        match inner.controller {
-            Some(c) if c != id => {
+        let Some(id) = id.filter(|id| inner.pages.contains_key(*id)) else {
+            return Err(UiError::Conflict(
+                "this page has no live event stream (open /api/events first): only a connected page can take control".into(),
+            ));
+        };
+        match &inner.controller {
+            Some(c) if !crate::security::same_secret(c, id) => {
                 return Err(UiError::Conflict(
                     "another page controls the robot; this one watches".into(),
                 ));
             }
-            _ => inner.controller = Some(id),
+            _ => inner.controller = Some(id.to_owned()),
         }
+        let seat = inner.pages.get(id).copied().unwrap_or_default();
         drop(inner);
         self.broadcast_status("control taken");
-        Ok(Control { controller: id })
+        Ok(Control { controller: seat })
     }
 
-    fn require_control(&self, inner: &Inner, id: Option<u64>) -> Result<(), UiError> {
-        match (inner.controller, id) {
-            (Some(c), Some(id)) if c == id => Ok(()),
+    fn require_control(&self, inner: &Inner, id: Option<&str>) -> Result<(), UiError> {
+        match (&inner.controller, id) {
+            (Some(c), Some(id)) if crate::security::same_secret(c, id) => Ok(()),
             (None, _) => Err(UiError::Conflict(
                 "no page controls the robot: take control first".into(),
             )),
@@ -599,8 +651,8 @@ impl App {
         let inner = self.lock();
         let status = Event::Status {
             message: message.to_owned(),
-            controller: inner.controller,
-            pages: inner.pages,
+            controller: Self::controller_seat(&inner),
+            pages: inner.pages.len(),
             running: inner.run.is_some(),
         };
         drop(inner);
@@ -732,7 +784,7 @@ impl App {
             goal,
             plan: inner.plan.clone(),
             plan_is_current: current,
-            controller: inner.controller,
+            controller: Self::controller_seat(&inner),
             last_run: inner.last_run.as_ref().map(|r| r.summary.clone()),
         }
     }
@@ -809,7 +861,7 @@ impl App {
     /// [`UiError::BadInput`] for a malformed scene or one for another image
     /// size (the scene in use is kept); [`UiError::Conflict`] when this
     /// page does not control the robot or a run is in progress.
-    pub fn put_scene(&self, client: Option<u64>, text: &str) -> Result<SceneSaved, UiError> {
+    pub fn put_scene(&self, client: Option<&str>, text: &str) -> Result<SceneSaved, UiError> {
         let scene = Scene::from_json(text)
             .map_err(|e| UiError::BadInput(format!("the scene was not changed: {e}")))?;
         if scene.image_size != self.image_size {
@@ -847,6 +899,7 @@ impl App {
     /// # Errors
     /// When detection fails.
     pub fn detect(&self) -> Result<Proposed, UiError> {
+        let _pass = self.detect_gate.enter().map_err(UiError::TooMany)?;
         let Eyes::Sim {
             renderer, empty, ..
         } = &self.eyes
@@ -882,7 +935,7 @@ impl App {
     /// [`GOAL_PICK_RADIUS_PX`] from every tool tip (outside the dataset's
     /// coverage) or a node that does not exist; [`UiError::Conflict`] from
     /// a watching page.
-    pub fn set_goal(&self, client: Option<u64>, pick: &GoalPick) -> Result<Goal, UiError> {
+    pub fn set_goal(&self, client: Option<&str>, pick: &GoalPick) -> Result<Goal, UiError> {
         let node = match pick {
             GoalPick::Node { node } => {
                 if *node >= self.coverage.len() {
@@ -917,6 +970,8 @@ impl App {
         };
         let mut inner = self.lock();
         self.require_control(&inner, client)?;
+        // The run in progress servoes to the goal it was planned for.
+        Self::require_idle(&inner)?;
         inner.goal = Some(node);
         drop(inner);
         self.broadcast(&Event::Goal);
@@ -930,7 +985,7 @@ impl App {
     /// # Errors
     /// A node without joints or out of range; a watching page; a run in
     /// progress.
-    pub fn place(&self, client: Option<u64>, node: usize) -> Result<Placed, UiError> {
+    pub fn place(&self, client: Option<&str>, node: usize) -> Result<Placed, UiError> {
         if let Some(w) = self.rig() {
             return Err(UiError::Refused(format!(
                 "the page places only the simulated arm: move {} there yourself (in Desk's guiding mode, say); the page plans from where the camera sees it",
@@ -977,7 +1032,7 @@ impl App {
     /// # Errors
     /// No goal yet, no such roadmap, no path (the reason as the planner
     /// words it), a watching page, a run in progress.
-    pub fn plan(&self, client: Option<u64>, roadmap: usize) -> Result<PlanView, UiError> {
+    pub fn plan(&self, client: Option<&str>, roadmap: usize) -> Result<PlanView, UiError> {
         {
             let inner = self.lock();
             self.require_control(&inner, client)?;
@@ -1049,6 +1104,7 @@ impl App {
             })
             .collect();
         let view = PlanView {
+            id: crate::security::secret().map_err(UiError::Internal)?,
             roadmap,
             goal,
             waypoints: found
@@ -1082,31 +1138,86 @@ impl App {
         Ok(view)
     }
 
+    /// The controlling page confirms that the plan may move the real arm:
+    /// a one-time confirmation, bound to this page and this plan, that
+    /// [`App::start_run`] takes within
+    /// [`crate::security::CONFIRMATION_SECS`]. Only a run of a real arm
+    /// needs one.
+    ///
+    /// # Errors
+    /// No plan, no real arm to confirm a run of, a watching page, a run
+    /// in progress.
+    pub fn confirm_run(&self, client: Option<&str>) -> Result<RunConfirmation, UiError> {
+        let real = self.rig().is_some_and(|w| w.motion == Motion::Real);
+        let mut inner = self.lock();
+        self.require_control(&inner, client)?;
+        Self::require_idle(&inner)?;
+        if !real {
+            return Err(UiError::Refused(
+                "this run moves no real robot: it needs no confirmation".into(),
+            ));
+        }
+        let Some(plan) = &inner.plan else {
+            return Err(UiError::Refused("plan a path first".into()));
+        };
+        let page = client.unwrap_or_default();
+        let c = Confirmation::new(page, &plan.id).map_err(UiError::Internal)?;
+        let answer = RunConfirmation {
+            confirmation: c.nonce.clone(),
+            plan: plan.id.clone(),
+            expires_in_secs: crate::security::CONFIRMATION_SECS,
+        };
+        inner.confirmation = Some(c);
+        Ok(answer)
+    }
+
     /// Starts servoing the arm along the plan: the simulated arm paced in
     /// real time (times the speed factor) on a thread of its own, or the
-    /// rig's robot on the rig's worker (a real arm only with `confirmed`);
-    /// every step goes to the pages as a `step` event and the end as
-    /// `run_end`.
+    /// rig's robot on the rig's worker (a real arm only with this page's
+    /// fresh `confirmation` of this plan, from [`App::confirm_run`], used
+    /// up by the run); every step goes to the pages as a `step` event and
+    /// the end as `run_end`.
     ///
     /// # Errors
     /// No plan, a plan from where the arm no longer is, an unconfirmed run
     /// of a real robot, a watching page, a run in progress.
     pub fn start_run(
         self: &Arc<Self>,
-        client: Option<u64>,
-        confirmed: bool,
+        client: Option<&str>,
+        confirmation: Option<&str>,
     ) -> Result<Started, UiError> {
+        // The plan a real arm's run was confirmed for.
+        let mut confirmed_plan = None;
         if let Some(w) = self.rig() {
             {
-                let inner = self.lock();
+                let mut inner = self.lock();
                 self.require_control(&inner, client)?;
                 Self::require_idle(&inner)?;
-            }
-            if w.motion == Motion::Real && !confirmed {
-                return Err(UiError::Refused(format!(
-                    "this run moves the real robot ({}): confirm it first (the page asks; the API takes {{\"confirm\": true}})",
-                    w.robot
-                )));
+                if w.motion == Motion::Real {
+                    let plan = inner
+                        .plan
+                        .as_ref()
+                        .map(|p| p.id.clone())
+                        .unwrap_or_default();
+                    // Used up whatever comes of it: a confirmation moves
+                    // the arm once.
+                    let held = inner.confirmation.take();
+                    let confirmed = match (held, confirmation) {
+                        (Some(c), Some(nonce)) => {
+                            c.confirms(nonce, client.unwrap_or_default(), &plan)
+                        }
+                        _ => false,
+                    };
+                    if confirmed {
+                        confirmed_plan = Some(plan);
+                    } else {
+                        return Err(UiError::Refused(format!(
+                            "this run moves the real robot ({}): confirm it first, for this plan, from this page (the page asks; the API takes POST /api/run/confirm, then {{\"confirm\": \"<its confirmation>\"}} within {} s)",
+                            w.robot,
+                            crate::security::CONFIRMATION_SECS
+                        )));
+                    }
+                }
             }
             self.look_again()?;
         }
@@ -1117,6 +1228,11 @@ impl App {
         let Some(plan) = inner.plan.clone() else {
             return Err(UiError::Refused("plan a path first".into()));
         };
+        if confirmed_plan.as_ref().is_some_and(|id| *id != plan.id) {
+            return Err(UiError::Refused(
+                "the plan changed since the run was confirmed: confirm it again".into(),
+            ));
+        }
         if !self.plan_starts_at(&plan, &inner.observed) {
             return Err(UiError::Refused(
                 "the arm moved since this path was planned: plan again".into(),
@@ -1232,10 +1348,10 @@ impl App {
             Ok(run) => {
                 let outcome = RigOutcome::of(&run, self.world.servo.rate_hz, &w.robot, &w.camera);
                 let rehearsed = rehearsal.is_some()
-                    && run
-                        .failure
-                        .as_deref()
-                        .is_some_and(|f| f.contains(kspace_study::sim_run::DRY_RUN_ENDED));
+                    && matches!(
+                        run.failure,
+                        Some(kspace_study::RunFailure::RehearsalEnded { .. })
+                    );
                 let failure = if stopped {
                     Some("stopped from the page".to_owned())
                 } else if rehearsed {
@@ -1244,7 +1360,7 @@ impl App {
                         rehearsal.unwrap_or_default()
                     ))
                 } else {
-                    outcome.failure.clone()
+                    outcome.failure.as_ref().map(ToString::to_string)
                 };
                 let last = run.log.steps.last();
                 let summary = RunSummary {
@@ -1356,7 +1472,7 @@ impl App {
                 let failure = if stopped {
                     Some("stopped from the page".to_owned())
                 } else {
-                    o.failure.clone()
+                    o.failure.as_ref().map(ToString::to_string)
                 };
                 let summary = RunSummary {
                     success: o.success && !stopped,

@@ -14,20 +14,28 @@
 //! | `POST /api/goal` | `{"x": .., "y": ..}` or `{"node": ..}` |
 //! | `POST /api/place` | `{"node": ..}`: the simulated arm placed there (refused on a rig) |
 //! | `POST /api/plan` | `{"roadmap": i}` |
-//! | `POST /api/run`, `POST /api/stop` | start (`{"confirm": true}` for a real robot), stop |
+//! | `POST /api/run/confirm` | a real arm's run confirmed once, for this page and plan |
+//! | `POST /api/run`, `POST /api/stop` | start (`{"confirm": CONFIRMATION}` for a real robot), stop |
 //! | `POST /api/control` | take control when no page has it |
 //! | `GET /api/run/log.csv`, `GET /api/run/result.json` | the last run |
 //!
-//! Changes need the controlling page's id in the `x-client` header; an
-//! error is `{"error": "..."}` with a 400, 409, 422 or 500 status.
+//! Every request must name this server in its `Host` (a loopback name, or
+//! the address it is bound to) and, when it has an `Origin`, come from its
+//! own page. Every `/api/` request carries the session token (header
+//! `x-kspace-token`, or `?token=` where a header cannot go: the event
+//! stream, frames, downloads), and every `POST` and `PUT` a JSON body
+//! (`content-type: application/json`). Changes need the controlling
+//! page's secret id in the `x-client` header. An error is `{"error":
+//! "..."}` with a 400, 401, 403, 409, 413, 415, 422, 429 or 500 status.
 
 use std::convert::Infallible;
 use std::sync::Arc;
 use std::time::Duration;
 
 use axum::Router;
-use axum::extract::State;
-use axum::http::{HeaderMap, StatusCode, header};
+use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::http::{HeaderMap, Method, StatusCode, header};
+use axum::middleware::Next;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
@@ -38,16 +46,31 @@ use tokio::sync::broadcast::error::RecvError;
 
 use crate::api::ErrorAnswer;
 use crate::app::{App, GoalPick, UiError};
+use crate::security::{Hosts, same_secret};
 
 const INDEX: &str = include_str!("../assets/index.html");
 const SCRIPT: &str = include_str!("../assets/app.js");
 const STYLE: &str = include_str!("../assets/style.css");
 
-/// Bodies larger than this are refused (a scene at the collision crate's
-/// limits is well under it).
-const MAX_BODY_BYTES: usize = 8 << 20;
+/// Request bodies larger than this are refused, the scene's aside.
+const MAX_BODY_BYTES: usize = 64 << 10;
 
-pub fn router(app: Arc<App>) -> Router {
+/// A scene's body may be as large as a scene file (one at the collision
+/// crate's limits, 1,024 polygons of 1,024 corners, is about 40 MB of
+/// pretty JSON).
+const MAX_SCENE_BYTES: usize = kspace_types::input::limits::SCENE_BYTES as usize;
+
+/// What every request is checked against: the session token and the
+/// names this server answers to.
+#[derive(Clone)]
+pub struct Gate {
+    /// The session token.
+    pub token: Arc<str>,
+    /// The `Host` names (and `Origin`s) accepted.
+    pub hosts: Hosts,
+}
+
+pub fn router(app: Arc<App>, gate: Gate) -> Router {
     Router::new()
         .route(
             "/",
@@ -76,12 +99,18 @@ pub fn router(app: Arc<App>) -> Router {
         )
         .route("/api/frame.jpg", get(frame))
         .route("/api/observed", get(observed))
-        .route("/api/scene", get(get_scene).put(put_scene))
+        .route(
+            "/api/scene",
+            get(get_scene)
+                .put(put_scene)
+                .layer(DefaultBodyLimit::max(MAX_SCENE_BYTES)),
+        )
         .route("/api/scene/detect", post(detect))
         .route("/api/goal", post(goal))
         .route("/api/place", post(place))
         .route("/api/plan", post(plan))
         .route("/api/run", post(run))
+        .route("/api/run/confirm", post(confirm))
         .route(
             "/api/stop",
             post(|State(a): State<Arc<App>>| async move { json_ok(a.stop()) }),
@@ -89,8 +118,78 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/control", post(control))
         .route("/api/run/log.csv", get(log_csv))
         .route("/api/run/result.json", get(result_json))
-        .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .layer(axum::middleware::from_fn_with_state(gate, guard))
         .with_state(app)
+}
+
+/// Refuses, before any route sees it, a request that names another host
+/// (DNS rebinding), comes from another site's page, lacks the session
+/// token (any `/api/` route) or sends a body that is not JSON.
+async fn guard(State(gate): State<Gate>, req: Request, next: Next) -> Response {
+    let h = req.headers();
+    let host = h
+        .get(header::HOST)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or_default();
+    if !gate.hosts.allows(host) {
+        return refuse(
+            StatusCode::FORBIDDEN,
+            format!(
+                "this server answers to localhost and the address it is bound to, not to the host {host:?}"
+            ),
+        );
+    }
+    if let Some(origin) = h.get(header::ORIGIN) {
+        let origin = origin.to_str().unwrap_or_default();
+        if !gate.hosts.allows_origin(origin) {
+            return refuse(
+                StatusCode::FORBIDDEN,
+                format!("requests from another site's page ({origin:?}) are refused"),
+            );
+        }
+    }
+    if req.uri().path().starts_with("/api/") {
+        if !has_token(&req, &gate.token) {
+            return refuse(
+                StatusCode::UNAUTHORIZED,
+                "missing or wrong session token: open the address the server printed (it ends in ?token=...)".into(),
+            );
+        }
+        let writes = [Method::POST, Method::PUT, Method::PATCH, Method::DELETE];
+        if writes.contains(req.method()) && !is_json(req.headers()) {
+            return refuse(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "request bodies must be JSON (content-type: application/json)".into(),
+            );
+        }
+    }
+    next.run(req).await
+}
+
+/// The session token, in the `x-kspace-token` header or a `token` query
+/// parameter.
+fn has_token(req: &Request, token: &str) -> bool {
+    let header = req
+        .headers()
+        .get("x-kspace-token")
+        .and_then(|v| v.to_str().ok());
+    let query = req
+        .uri()
+        .query()
+        .and_then(|q| q.split('&').find_map(|kv| kv.strip_prefix("token=")));
+    header.or(query).is_some_and(|t| same_secret(t, token))
+}
+
+fn is_json(h: &HeaderMap) -> bool {
+    h.get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.split(';').next())
+        .is_some_and(|v| v.trim().eq_ignore_ascii_case("application/json"))
+}
+
+fn refuse(status: StatusCode, error: String) -> Response {
+    (status, axum::Json(ErrorAnswer { error })).into_response()
 }
 
 fn page(body: &'static str, kind: &'static str) -> Response {
@@ -113,6 +212,7 @@ fn error(e: &UiError) -> Response {
         UiError::BadInput(_) => StatusCode::BAD_REQUEST,
         UiError::Refused(_) => StatusCode::UNPROCESSABLE_ENTITY,
         UiError::Conflict(_) => StatusCode::CONFLICT,
+        UiError::TooMany(_) => StatusCode::TOO_MANY_REQUESTS,
         UiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
     };
     let answer = ErrorAnswer {
@@ -125,9 +225,13 @@ fn reply<T: Serialize>(r: Result<T, UiError>) -> Response {
     r.map_or_else(|e| error(&e), json_ok)
 }
 
-/// The page's id, from the `x-client` header.
-fn client(h: &HeaderMap) -> Option<u64> {
-    h.get("x-client")?.to_str().ok()?.parse().ok()
+/// The page's secret id, from the `x-client` header.
+fn client(h: &HeaderMap) -> Option<String> {
+    h.get("x-client")?
+        .to_str()
+        .ok()
+        .filter(|s| !s.is_empty() && s.len() <= 64)
+        .map(str::to_owned)
 }
 
 /// A JSON body, with the parser's words on failure.
@@ -148,20 +252,29 @@ async fn blocking<T: Send + 'static>(
 /// connection lost): a controlling page's run stops.
 struct Seat {
     app: Arc<App>,
-    id: u64,
+    id: String,
 }
 
 impl Drop for Seat {
     fn drop(&mut self) {
-        self.app.leave(self.id);
+        self.app.leave(&self.id);
     }
 }
 
-async fn events(State(app): State<Arc<App>>) -> Sse<impl Stream<Item = Result<Event, Infallible>>> {
+async fn events(State(app): State<Arc<App>>) -> Response {
+    match open_events(&app) {
+        Ok(stream) => stream.into_response(),
+        Err(e) => error(&e),
+    }
+}
+
+fn open_events(
+    app: &Arc<App>,
+) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>> + use<>>, UiError> {
     let rx = app.subscribe();
-    let (id, hello) = app.join();
+    let (id, hello) = app.join()?;
     let seat = Seat {
-        app: Arc::clone(&app),
+        app: Arc::clone(app),
         id,
     };
     let stream = futures_util::stream::unfold(
@@ -186,7 +299,7 @@ async fn events(State(app): State<Arc<App>>) -> Sse<impl Stream<Item = Result<Ev
         },
     );
     // The keep-alive's writes are what notice a page that went away.
-    Sse::new(stream).keep_alive(KeepAlive::new().interval(Duration::from_millis(500)))
+    Ok(Sse::new(stream).keep_alive(KeepAlive::new().interval(Duration::from_millis(500))))
 }
 
 async fn frame(State(app): State<Arc<App>>) -> Response {
@@ -217,7 +330,7 @@ async fn get_scene(State(app): State<Arc<App>>) -> Response {
 
 async fn put_scene(State(app): State<Arc<App>>, h: HeaderMap, text: String) -> Response {
     let id = client(&h);
-    reply(blocking(move || app.put_scene(id, &text)).await)
+    reply(blocking(move || app.put_scene(id.as_deref(), &text)).await)
 }
 
 async fn detect(State(app): State<Arc<App>>) -> Response {
@@ -226,7 +339,7 @@ async fn detect(State(app): State<Arc<App>>) -> Response {
 
 async fn goal(State(app): State<Arc<App>>, h: HeaderMap, text: String) -> Response {
     let id = client(&h);
-    reply(body::<GoalPick>(&text).and_then(|p| app.set_goal(id, &p)))
+    reply(body::<GoalPick>(&text).and_then(|p| app.set_goal(id.as_deref(), &p)))
 }
 
 #[derive(Deserialize)]
@@ -240,7 +353,7 @@ async fn place(State(app): State<Arc<App>>, h: HeaderMap, text: String) -> Respo
     reply(
         blocking(move || {
             let b: NodeBody = body(&text)?;
-            app.place(id, b.node)
+            app.place(id.as_deref(), b.node)
         })
         .await,
     )
@@ -262,7 +375,7 @@ async fn plan(State(app): State<Arc<App>>, h: HeaderMap, text: String) -> Respon
             } else {
                 body(&text)?
             };
-            app.plan(id, b.roadmap)
+            app.plan(id.as_deref(), b.roadmap)
         })
         .await,
     )
@@ -271,9 +384,9 @@ async fn plan(State(app): State<Arc<App>>, h: HeaderMap, text: String) -> Respon
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RunBody {
-    /// The user confirmed a run of a real robot.
+    /// The confirmation of a real robot's run (`POST /api/run/confirm`).
     #[serde(default)]
-    confirm: bool,
+    confirm: Option<String>,
 }
 
 async fn run(State(app): State<Arc<App>>, h: HeaderMap, text: String) -> Response {
@@ -281,19 +394,23 @@ async fn run(State(app): State<Arc<App>>, h: HeaderMap, text: String) -> Respons
     reply(
         blocking(move || {
             let b: RunBody = if text.trim().is_empty() {
-                RunBody { confirm: false }
+                RunBody { confirm: None }
             } else {
                 body(&text)?
             };
-            app.start_run(id, b.confirm)
+            app.start_run(id.as_deref(), b.confirm.as_deref())
         })
         .await,
     )
 }
 
+async fn confirm(State(app): State<Arc<App>>, h: HeaderMap) -> Response {
+    reply(app.confirm_run(client(&h).as_deref()))
+}
+
 async fn control(State(app): State<Arc<App>>, h: HeaderMap) -> Response {
     match client(&h) {
-        Some(id) => reply(app.take_control(id)),
+        Some(id) => reply(app.take_control(Some(&id))),
         None => error(&UiError::BadInput(
             "the x-client header names no page".into(),
         )),

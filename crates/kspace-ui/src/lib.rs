@@ -24,12 +24,18 @@
 //! One page controls the robot (the first to connect); every other page
 //! watches and may take control when it is free. Any page may stop a run.
 //!
+//! The server answers only requests that carry its session token (printed
+//! with its address, `http://127.0.0.1:8080/?token=...`), name it by a
+//! loopback name or its bound address, come from its own page and send
+//! JSON ([`security`], `docs/ui.md`).
+//!
 //! [`app::App`] is the state behind the API, usable without HTTP.
 
 pub mod api;
 pub mod app;
 mod http;
 pub mod rig;
+pub mod security;
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -45,7 +51,15 @@ pub use rig::{Motion, RigConfig, RigDevices};
 pub struct Server {
     app: Arc<App>,
     listener: std::net::TcpListener,
+    token: Arc<str>,
 }
+
+/// How long a connection may take to send a request's headers, and stay
+/// idle between requests, before the server closes it.
+pub const HEADER_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Connections served at once; more are closed on arrival.
+pub const MAX_CONNECTIONS: usize = 128;
 
 impl Server {
     /// Binds `addr` (port 0 picks a free port) for `app`.
@@ -56,10 +70,37 @@ impl Server {
         let listener = std::net::TcpListener::bind(addr)
             .with_context(|| format!("cannot listen on {addr}"))?;
         listener.set_nonblocking(true)?;
+        let token = security::secret().map_err(anyhow::Error::msg)?;
         Ok(Self {
             app: Arc::new(app),
             listener,
+            token: Arc::from(token),
         })
+    }
+
+    /// The session token every API request must carry.
+    pub fn token(&self) -> &str {
+        &self.token
+    }
+
+    /// The page's address with the session token, for the user to open.
+    ///
+    /// # Errors
+    /// When the socket has no address (never, once bound).
+    pub fn url(&self) -> Result<String> {
+        let addr = self.addr()?;
+        let host = if addr.ip().is_unspecified() {
+            "127.0.0.1".to_owned()
+        } else if addr.is_ipv6() {
+            format!("[{}]", addr.ip())
+        } else {
+            addr.ip().to_string()
+        };
+        Ok(format!(
+            "http://{host}:{}/?token={}",
+            addr.port(),
+            self.token
+        ))
     }
 
     /// The address it listens on.
@@ -89,16 +130,21 @@ impl Server {
             .context("cannot start the server's runtime")?;
         let app = Arc::clone(&self.app);
         let stop = shutdown.clone();
+        let addr = self.addr()?;
+        let gate = http::Gate {
+            token: Arc::clone(&self.token),
+            hosts: security::Hosts::new(addr.ip(), addr.port()),
+        };
         rt.block_on(async move {
             let listener = tokio::net::TcpListener::from_std(self.listener)?;
-            let router = http::router(Arc::clone(&self.app));
+            let router = http::router(Arc::clone(&self.app), gate);
             let wait = async move {
                 while !stop.is_triggered() {
                     tokio::time::sleep(Duration::from_millis(50)).await;
                 }
             };
             tokio::select! {
-                served = axum::serve(listener, router) => served.context("the server failed"),
+                () = serve(listener, router) => Ok::<(), anyhow::Error>(()),
                 () = wait => Ok(()),
             }
         })?;
@@ -108,6 +154,42 @@ impl Server {
             anyhow::bail!("the run did not come to rest within 10 s of the shutdown");
         }
         Ok(())
+    }
+}
+
+/// Accepts connections for ever: each on a task of its own, HTTP/1 with
+/// [`HEADER_TIMEOUT`] for its headers and between its requests, at most
+/// [`MAX_CONNECTIONS`] at once.
+async fn serve(listener: tokio::net::TcpListener, router: axum::Router) {
+    let slots = Arc::new(tokio::sync::Semaphore::new(MAX_CONNECTIONS));
+    let service = hyper_util::service::TowerToHyperService::new(router);
+    loop {
+        let stream = match listener.accept().await {
+            Ok((stream, _)) => stream,
+            Err(e) => {
+                // Out of descriptors, say: wait, then accept again.
+                tracing::warn!("accepting a connection failed: {e}");
+                tokio::time::sleep(Duration::from_millis(50)).await;
+                continue;
+            }
+        };
+        let Ok(slot) = Arc::clone(&slots).try_acquire_owned() else {
+            tracing::warn!("{MAX_CONNECTIONS} connections are open: one more was closed");
+            continue;
+        };
+        let service = service.clone();
+        tokio::spawn(async move {
+            let _slot = slot;
+            let mut http = hyper::server::conn::http1::Builder::new();
+            http.timer(hyper_util::rt::TokioTimer::new())
+                .header_read_timeout(HEADER_TIMEOUT)
+                .max_buf_size(64 << 10)
+                .keep_alive(true);
+            let io = hyper_util::rt::TokioIo::new(stream);
+            if let Err(e) = http.serve_connection(io, service).await {
+                tracing::debug!("a connection ended: {e}");
+            }
+        });
     }
 }
 

@@ -196,7 +196,8 @@ fn a_real_robot_moves_only_when_confirmed_and_stop_zeroes_it() {
             .is_some_and(|c| c.contains("real robot")),
         "{info:?}"
     );
-    let (id, _) = app.join();
+    let (id, _) = app.join().expect("joins");
+    let id = id.as_str();
     // The observed start is what the camera sees.
     assert_eq!(app.state().seen.observed, chain(2));
 
@@ -218,7 +219,36 @@ fn a_real_robot_moves_only_when_confirmed_and_stop_zeroes_it() {
     assert!(plan.waypoints.len() >= 2);
 
     // Unconfirmed: refused, and the arm was sent nothing.
-    let e = app.start_run(Some(id), false).unwrap_err();
+    let e = app.start_run(Some(id), None).unwrap_err();
+    assert!(
+        matches!(&e, UiError::Refused(m) if m.contains("confirm")),
+        "{e}"
+    );
+    // A confirmation of another page, a guessed one, an old plan's, or
+    // one used up: refused the same.
+    let other = app.confirm_run(Some(id)).expect("confirms");
+    let e = app
+        .start_run(Some(id), Some("0123456789abcdef0123456789abcdef"))
+        .unwrap_err();
+    assert!(
+        matches!(&e, UiError::Refused(m) if m.contains("confirm")),
+        "{e}"
+    );
+    let e = app
+        .start_run(Some(id), Some(&other.confirmation))
+        .unwrap_err();
+    assert!(
+        matches!(&e, UiError::Refused(m) if m.contains("confirm")),
+        "a refused attempt uses the confirmation up: {e}"
+    );
+    let (watcher, _) = app.join().expect("joins");
+    let e = app.confirm_run(Some(&watcher)).unwrap_err();
+    assert!(matches!(e, UiError::Conflict(_)), "{e}");
+    let stale = app.confirm_run(Some(id)).expect("confirms");
+    app.plan(Some(id), 0).expect("plans again");
+    let e = app
+        .start_run(Some(id), Some(&stale.confirmation))
+        .unwrap_err();
     assert!(
         matches!(&e, UiError::Refused(m) if m.contains("confirm")),
         "{e}"
@@ -226,7 +256,9 @@ fn a_real_robot_moves_only_when_confirmed_and_stop_zeroes_it() {
     assert!(log.lock().expect("the log").targets.is_empty());
 
     // Confirmed: it moves.
-    app.start_run(Some(id), true).expect("starts");
+    let confirmed = app.confirm_run(Some(id)).expect("confirms");
+    app.start_run(Some(id), Some(&confirmed.confirmation))
+        .expect("starts");
     wait_until("a command", 10.0, || {
         log.lock()
             .expect("the log")
@@ -267,11 +299,12 @@ fn a_rehearsal_never_commands_the_robot() {
     let app = rig_app(Motion::Rehearsal { secs: 1.0 }, &log);
     assert!(app.info().confirm.is_none());
     assert!(app.info().rehearsal);
-    let (id, _) = app.join();
+    let (id, _) = app.join().expect("joins");
+    let id = id.as_str();
     app.set_goal(Some(id), &GoalPick::Node { node: 30 })
         .expect("goal");
     app.plan(Some(id), 0).expect("plans");
-    app.start_run(Some(id), false)
+    app.start_run(Some(id), None)
         .expect("a rehearsal needs no confirmation");
     wait_until("the rehearsal's end", 20.0, || !app.state().seen.running);
     let last = app.last_run().expect("a finished run");
@@ -301,12 +334,15 @@ fn a_panic_mid_run_still_stops_the_robot_and_ends_the_run() {
     // Frames 1-3 are the looks at start, before planning and before the
     // run; the run's own fail from the 20th on.
     let app = rig_app_panicking_at(Motion::Real, &log, Some(20));
-    let (id, _) = app.join();
+    let (id, _) = app.join().expect("joins");
+    let id = id.as_str();
     let mut events = app.subscribe();
     app.set_goal(Some(id), &GoalPick::Node { node: 30 })
         .expect("goal");
     app.plan(Some(id), 0).expect("plans");
-    app.start_run(Some(id), true).expect("starts");
+    let confirmed = app.confirm_run(Some(id)).expect("confirms");
+    app.start_run(Some(id), Some(&confirmed.confirmation))
+        .expect("starts");
     wait_until("the run's end", 20.0, || !app.state().seen.running);
     let mut end = None;
     while let Ok(e) = events.try_recv() {
@@ -339,12 +375,13 @@ fn a_run_is_refused_when_the_arm_moved_since_the_plan() {
         None,
         Arc::clone(&shift),
     );
-    let (id, _) = app.join();
+    let (id, _) = app.join().expect("joins");
+    let id = id.as_str();
     app.set_goal(Some(id), &GoalPick::Node { node: 30 })
         .expect("goal");
     app.plan(Some(id), 0).expect("plans");
     *shift.lock().expect("the shift") = 25.0;
-    let e = app.start_run(Some(id), false).unwrap_err();
+    let e = app.start_run(Some(id), None).unwrap_err();
     assert!(
         matches!(&e, UiError::Refused(m) if m.contains("plan again")),
         "{e}"
@@ -352,7 +389,7 @@ fn a_run_is_refused_when_the_arm_moved_since_the_plan() {
     assert!(!app.state().plan_is_current);
     // Back within the tolerance: the run looks again, and runs.
     *shift.lock().expect("the shift") = 3.0;
-    app.start_run(Some(id), false)
+    app.start_run(Some(id), None)
         .expect("within 10 px of the plan's start");
     wait_until("the rehearsal's end", 20.0, || !app.state().seen.running);
 }

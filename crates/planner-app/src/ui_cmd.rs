@@ -101,6 +101,9 @@ pub fn run(a: &UiArgs) -> Result<()> {
     if !(a.noise_px.is_finite() && (0.0..=100.0).contains(&a.noise_px)) {
         bail!("--noise-px {} must lie in 0..=100", a.noise_px);
     }
+    if !(a.rehearse_secs.is_finite() && a.rehearse_secs > 0.0 && a.rehearse_secs <= 3600.0) {
+        bail!("--rehearse-secs {} must lie in (0, 3600]", a.rehearse_secs);
+    }
     let mut roadmaps = Vec::new();
     for p in &a.roadmap {
         let rm = crate::common::load_roadmap(p)?;
@@ -163,10 +166,14 @@ pub fn run(a: &UiArgs) -> Result<()> {
             "warning: listening on {addr}, not only this machine: whoever reaches it can drive the robot"
         );
     }
-    println!("serving the page on http://{addr}/ (Ctrl-C stops the server and any run)");
+    // The token is the page's key: printed here once, never logged.
+    outln!(
+        "serving the page on {} (open this address: its token is required; Ctrl-C stops the server and any run)",
+        server.url()?
+    );
     std::io::stdout().flush()?;
     server.run(&crate::common::interrupt())?;
-    println!("stopped; the arm is at rest");
+    outln!("stopped; the arm is at rest");
     Ok(())
 }
 
@@ -195,15 +202,9 @@ fn devices(a: &UiArgs, nodes: Vec<ImageState>, render: &RenderConfig) -> Result<
     // A camera that does not watch the simulated arm only rehearses.
     d.check_pairing(true)?;
     let motion = match d.robot {
-        RobotSpec::Sim => {
-            if !(a.rehearse_secs.is_finite() && a.rehearse_secs > 0.0 && a.rehearse_secs <= 3600.0)
-            {
-                bail!("--rehearse-secs {} must lie in (0, 3600]", a.rehearse_secs);
-            }
-            Motion::Rehearsal {
-                secs: a.rehearse_secs,
-            }
-        }
+        RobotSpec::Sim => Motion::Rehearsal {
+            secs: a.rehearse_secs,
+        },
         RobotSpec::Franka(_) => Motion::Real,
     };
     let latest = LatestFrame::new();
@@ -233,8 +234,8 @@ fn devices(a: &UiArgs, nodes: Vec<ImageState>, render: &RenderConfig) -> Result<
 
 /// The world's boxes, checked.
 fn read_world(p: &std::path::Path) -> Result<Vec<WorldBox>> {
-    let text =
-        std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+    let text = kspace_types::input::read_text_bounded(p, kspace_types::input::limits::SCENE_BYTES)
+        .with_context(|| format!("cannot read {}", p.display()))?;
     let boxes: Vec<WorldBox> = serde_json::from_str(&text)
         .with_context(|| format!("{}: not a list of boxes", p.display()))?;
     if boxes.len() > 64 {

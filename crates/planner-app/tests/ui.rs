@@ -22,8 +22,26 @@ mod support;
 /// A running `planner-app ui` on a fresh small dataset.
 struct Ui {
     child: Child,
+    /// `http://127.0.0.1:PORT`, without the token.
     url: String,
+    /// The session token the server printed.
+    token: String,
+    /// The address the server printed, token included: what a user opens.
+    page_url: String,
     dir: tempfile::TempDir,
+}
+
+/// The session token of each server the tests started, by its address
+/// (`call` sends it with every request to that server).
+static TOKENS: std::sync::Mutex<Vec<(String, String)>> = std::sync::Mutex::new(Vec::new());
+
+fn token_for(url: &str) -> Option<String> {
+    TOKENS
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .iter()
+        .find(|(base, _)| url.starts_with(base.as_str()))
+        .map(|(_, t)| t.clone())
 }
 
 impl Drop for Ui {
@@ -67,20 +85,41 @@ fn serve_ui(dir: tempfile::TempDir, extra: &[&str]) -> Ui {
     let line = rx
         .recv_timeout(Duration::from_secs(60))
         .expect("the server says where it listens");
-    let url = line
+    let page_url = line
         .split_whitespace()
         .find(|w| w.starts_with("http://"))
         .unwrap_or_else(|| panic!("no address in {line:?}"))
-        .trim_end_matches('/')
         .to_owned();
-    Ui { child, url, dir }
+    let (base, token) = page_url
+        .split_once("/?token=")
+        .unwrap_or_else(|| panic!("no session token in {line:?}"));
+    let (url, token) = (base.to_owned(), token.to_owned());
+    assert_eq!(token.len(), 32, "a 128-bit token: {page_url}");
+    TOKENS
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .push((url.clone(), token.clone()));
+    Ui {
+        child,
+        url,
+        token,
+        page_url,
+        dir,
+    }
 }
 
-/// An API call: the status and the JSON answer.
-fn call(method: &str, url: &str, client: Option<u64>, body: Option<&str>) -> (u16, Value) {
+/// An API call as the page makes it (the session token, JSON bodies):
+/// the status and the JSON answer.
+fn call(method: &str, url: &str, client: Option<&str>, body: Option<&str>) -> (u16, Value) {
     let mut req = ureq::request(method, url).timeout(Duration::from_secs(30));
+    if let Some(t) = token_for(url) {
+        req = req.set("x-kspace-token", &t);
+    }
     if let Some(c) = client {
-        req = req.set("x-client", &c.to_string());
+        req = req.set("x-client", c);
+    }
+    if method != "GET" {
+        req = req.set("content-type", "application/json");
     }
     let res = match body {
         Some(b) => req.send_string(b),
@@ -99,10 +138,11 @@ fn call(method: &str, url: &str, client: Option<u64>, body: Option<&str>) -> (u1
     )
 }
 
-/// A page's event stream, opened: its id and the reader (dropping it is
-/// the page going away).
-fn open_page(url: &str) -> (u64, impl Read) {
-    let resp = ureq::get(&format!("{url}/api/events"))
+/// A page's event stream, opened: its secret id and the reader (dropping
+/// it is the page going away).
+fn open_page(url: &str) -> (String, impl Read) {
+    let token = token_for(url).unwrap_or_default();
+    let resp = ureq::get(&format!("{url}/api/events?token={token}"))
         .call()
         .expect("events");
     let mut r = BufReader::new(resp.into_reader());
@@ -113,7 +153,7 @@ fn open_page(url: &str) -> (u64, impl Read) {
         if let Some(data) = line.strip_prefix("data: ") {
             let v: Value = serde_json::from_str(data).expect("json");
             assert_eq!(v["type"], "hello", "{v}");
-            return (v["client"].as_u64().expect("an id"), r);
+            return (v["client"].as_str().expect("an id").to_owned(), r);
         }
     }
 }
@@ -158,7 +198,7 @@ fn the_api_refuses_bad_input_and_stops_when_the_controller_leaves() {
     let (s, v) = call(
         "PUT",
         &u("/api/scene"),
-        Some(controller),
+        Some(controller.as_str()),
         Some("{\"image_size\": [640"),
     );
     assert_eq!(s, 400, "{v}");
@@ -171,7 +211,7 @@ fn the_api_refuses_bad_input_and_stops_when_the_controller_leaves() {
     let (s, v) = call(
         "PUT",
         &u("/api/scene"),
-        Some(controller),
+        Some(controller.as_str()),
         Some(r#"{"image_size": [320, 240], "safety_margin_px": 0, "obstacles": []}"#),
     );
     assert_eq!(s, 400, "{v}");
@@ -185,7 +225,12 @@ fn the_api_refuses_bad_input_and_stops_when_the_controller_leaves() {
     );
 
     // The world's box is proposed from the frame, as a valid scene.
-    let (s, v) = call("POST", &u("/api/scene/detect"), Some(controller), None);
+    let (s, v) = call(
+        "POST",
+        &u("/api/scene/detect"),
+        Some(controller.as_str()),
+        None,
+    );
     assert_eq!(s, 200, "{v}");
     let proposed = v["obstacles"].as_array().expect("obstacles").clone();
     assert_eq!(proposed.len(), 1, "the one box of the world: {v}");
@@ -193,7 +238,7 @@ fn the_api_refuses_bad_input_and_stops_when_the_controller_leaves() {
     let (s, v) = call(
         "PUT",
         &u("/api/scene"),
-        Some(controller),
+        Some(controller.as_str()),
         Some(&scene.to_string()),
     );
     assert_eq!(s, 200, "{v}");
@@ -202,14 +247,19 @@ fn the_api_refuses_bad_input_and_stops_when_the_controller_leaves() {
     assert_eq!(saved.obstacles.len(), 1);
     // A scene file must not block the run below: back to an empty one.
     let empty = r#"{"image_size": [640, 480], "safety_margin_px": 0, "obstacles": []}"#;
-    let (s, _) = call("PUT", &u("/api/scene"), Some(controller), Some(empty));
+    let (s, _) = call(
+        "PUT",
+        &u("/api/scene"),
+        Some(controller.as_str()),
+        Some(empty),
+    );
     assert_eq!(s, 200);
 
     // A goal outside the dataset's coverage.
     let (s, v) = call(
         "POST",
         &u("/api/goal"),
-        Some(controller),
+        Some(controller.as_str()),
         Some(r#"{"x": 2, "y": 2}"#),
     );
     assert_eq!(s, 422, "{v}");
@@ -221,7 +271,7 @@ fn the_api_refuses_bad_input_and_stops_when_the_controller_leaves() {
     // The second page watches: its changes are refused, its stop is not.
     let goal = goal_near(&ui.url, GOAL_AT);
     let pick = json!({"x": goal[0], "y": goal[1]}).to_string();
-    let (s, v) = call("POST", &u("/api/goal"), Some(watcher), Some(&pick));
+    let (s, v) = call("POST", &u("/api/goal"), Some(watcher.as_str()), Some(&pick));
     assert_eq!(s, 409, "{v}");
     assert!(
         v["error"]
@@ -229,20 +279,30 @@ fn the_api_refuses_bad_input_and_stops_when_the_controller_leaves() {
             .is_some_and(|e| e.contains("another page")),
         "{v}"
     );
-    let (s, _) = call("POST", &u("/api/goal"), Some(controller), Some(&pick));
+    let (s, _) = call(
+        "POST",
+        &u("/api/goal"),
+        Some(controller.as_str()),
+        Some(&pick),
+    );
     assert_eq!(s, 200);
-    let (s, v) = call("POST", &u("/api/plan"), Some(watcher), Some("{}"));
+    let (s, v) = call("POST", &u("/api/plan"), Some(watcher.as_str()), Some("{}"));
     assert_eq!(s, 409, "{v}");
-    let (s, v) = call("POST", &u("/api/run"), Some(controller), None);
+    let (s, v) = call("POST", &u("/api/run"), Some(controller.as_str()), None);
     assert_eq!(s, 422, "no plan yet: {v}");
     let (s, v) = call(
         "POST",
         &u("/api/plan"),
-        Some(controller),
+        Some(controller.as_str()),
         Some("{\"roadmap\": 7}"),
     );
     assert_eq!(s, 400, "{v}");
-    let (s, v) = call("POST", &u("/api/plan"), Some(controller), Some("{}"));
+    let (s, v) = call(
+        "POST",
+        &u("/api/plan"),
+        Some(controller.as_str()),
+        Some("{}"),
+    );
     assert_eq!(s, 200, "{v}");
     assert!(
         v["waypoints"].as_array().is_some_and(|w| w.len() >= 2),
@@ -250,9 +310,9 @@ fn the_api_refuses_bad_input_and_stops_when_the_controller_leaves() {
     );
 
     // The controlling page goes away mid-run: the arm stops and rests.
-    let (s, v) = call("POST", &u("/api/run"), Some(controller), None);
+    let (s, v) = call("POST", &u("/api/run"), Some(controller.as_str()), None);
     assert_eq!(s, 200, "{v}");
-    let (s, v) = call("POST", &u("/api/run"), Some(controller), None);
+    let (s, v) = call("POST", &u("/api/run"), Some(controller.as_str()), None);
     assert_eq!(s, 409, "one run at a time: {v}");
     wait_for("the arm to move", 30, || {
         let (_, r) = call("GET", &u("/api/robot"), None, None);
@@ -282,7 +342,7 @@ fn the_api_refuses_bad_input_and_stops_when_the_controller_leaves() {
         "{st}"
     );
     // Control is free now: the watcher takes it.
-    let (s, _) = call("POST", &u("/api/control"), Some(watcher), None);
+    let (s, _) = call("POST", &u("/api/control"), Some(watcher.as_str()), None);
     assert_eq!(s, 200);
     // The log is there to download.
     let (s, csv) = call("GET", &u("/api/run/log.csv"), None, None);
@@ -531,11 +591,11 @@ fn shot(b: &Browser, name: &str) -> Step<()> {
 }
 
 fn page_flow(b: &Browser, ui: &mut Ui) -> Step<()> {
-    b.goto(&ui.url)?;
+    b.goto(&ui.page_url)?;
     b.until(
         "the page to connect and control the robot",
         30,
-        "return window.kspace && kspace.connected && kspace.controller === kspace.client && kspace.drawn.frames > 0;",
+        "return window.kspace && kspace.connected && kspace.controller === kspace.seat && kspace.drawn.frames > 0;",
     )?;
     let role = b.text("#role")?;
     if !role.contains("controls") {
@@ -646,7 +706,7 @@ fn page_flow(b: &Browser, ui: &mut Ui) -> Step<()> {
     let first = b.cmd("GET", "/window", None)?;
     let second = b.cmd("POST", "/window/new", Some(json!({"type": "tab"})))?;
     b.cmd("POST", "/window", Some(json!({"handle": second["handle"]})))?;
-    b.goto(&ui.url)?;
+    b.goto(&ui.page_url)?;
     b.until(
         "the second page to connect",
         30,
@@ -750,7 +810,7 @@ fn the_page_draws_plans_runs_and_stops_in_a_real_browser() {
 
 /// Picks the goal near [`GOAL_AT`], plans and starts a run, from the
 /// controlling page.
-fn goal_plan_run(url: &str, controller: u64) {
+fn goal_plan_run(url: &str, controller: &str) {
     let u = |p: &str| format!("{url}{p}");
     let goal = goal_near(url, GOAL_AT);
     let pick = json!({"x": goal[0], "y": goal[1]}).to_string();
@@ -764,34 +824,6 @@ fn goal_plan_run(url: &str, controller: u64) {
     }
 }
 
-/// Renders `n` frames of the simulated arm at `node`'s joints (fresh
-/// noise in each) into `dir` as a recording, 0.1 s apart.
-fn record_node(roadmap: &Path, node: usize, n: usize, dir: &Path) -> Vec<[f64; 2]> {
-    let rm = lazy_prm::Roadmap::<kspace_types::Sample>::load(roadmap).expect("roadmap");
-    let sample = &rm.nodes()[node];
-    let q: Vec<f64> = sample.joints_rad.clone().expect("joints").into();
-    let mut sim = hal_panda::SimPanda::new(hal_panda::SimConfig::default()).expect("sim");
-    sim.set_moving_joints(&q).expect("placed");
-    let q_rad = sim.ground_truth().q_rad;
-    let renderer = hal_panda::render::Renderer::new(
-        hal_panda::default_camera(),
-        hal_panda::render::RenderConfig::default(),
-    )
-    .expect("renderer");
-    std::fs::create_dir_all(dir).expect("mkdir");
-    let mut times = String::from("file,t_secs\n");
-    for i in 0..n {
-        let frame = renderer.render(i as u64, 0.0, &q_rad, &[0.0; 7]);
-        let name = format!("{i:04}.png");
-        let mat = hal_panda::frame_to_bgr(&frame).expect("bgr");
-        let png = hal_panda::encode_image(".png", &mat).expect("png");
-        std::fs::write(dir.join(&name), png).expect("write");
-        times.push_str(&format!("{name},{:.3}\n", 0.1 * i as f64));
-    }
-    std::fs::write(dir.join("timestamps.csv"), times).expect("timestamps");
-    sample.image.points().collect()
-}
-
 /// The page on a recording seen through the shipped detector, with no
 /// robot that moves: it shows the recording's frames and what the
 /// detector finds in them, plans from there, and a run is a rehearsal
@@ -802,7 +834,7 @@ fn the_page_rehearses_on_a_recording_seen_through_the_detector() {
     let dir = tempfile::tempdir().expect("tempdir");
     let roadmap = support::small_image_roadmap(dir.path());
     let frames = dir.path().join("frames");
-    let truth = record_node(&roadmap, 3, 80, &frames);
+    let truth = support::record_node(&roadmap, 3, 80, &frames);
     let detector =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/detector/panda-sim.pt");
     let camera = format!("frames:{}", frames.display());
@@ -855,7 +887,10 @@ fn the_page_rehearses_on_a_recording_seen_through_the_detector() {
     );
 
     // The frame on show is the recording's.
-    let resp = ureq::get(&u("/api/frame.jpg")).call().expect("a frame");
+    let resp = ureq::get(&u("/api/frame.jpg"))
+        .set("x-kspace-token", &ui.token)
+        .call()
+        .expect("a frame");
     assert_eq!(resp.content_type(), "image/jpeg");
 
     // The observed start is what the detector found, near the truth.
@@ -872,7 +907,7 @@ fn the_page_rehearses_on_a_recording_seen_through_the_detector() {
     let (s, v) = call(
         "POST",
         &u("/api/place"),
-        Some(controller),
+        Some(controller.as_str()),
         Some(r#"{"node": 5}"#),
     );
     assert_eq!(s, 422, "{v}");
@@ -882,11 +917,16 @@ fn the_page_rehearses_on_a_recording_seen_through_the_detector() {
             .is_some_and(|e| e.contains("only the simulated arm")),
         "{v}"
     );
-    let (s, v) = call("POST", &u("/api/scene/detect"), Some(controller), None);
+    let (s, v) = call(
+        "POST",
+        &u("/api/scene/detect"),
+        Some(controller.as_str()),
+        None,
+    );
     assert_eq!(s, 422, "{v}");
 
     // Plan and rehearse.
-    goal_plan_run(&ui.url, controller);
+    goal_plan_run(&ui.url, &controller);
     wait_for("the rehearsal to end", 60, || {
         call("GET", &u("/api/state"), None, None).1["running"] == false
     });
@@ -946,10 +986,10 @@ fn the_page_sees_the_simulator_through_the_detector() {
     // The detector's, not the simulator's exact (0.5 px noise) keypoints.
     assert!(worst < 8.0 && worst > 0.0, "worst keypoint {worst} px off");
 
-    goal_plan_run(&ui.url, controller);
+    goal_plan_run(&ui.url, &controller);
     // A few control steps on detected keypoints, then STOP.
     std::thread::sleep(Duration::from_millis(1500));
-    call("POST", &u("/api/stop"), Some(controller), None);
+    call("POST", &u("/api/stop"), Some(controller.as_str()), None);
     wait_for("the run to stop", 60, || {
         call("GET", &u("/api/robot"), None, None).1["running"] == false
     });
@@ -963,4 +1003,240 @@ fn the_page_sees_the_simulator_through_the_detector() {
     assert!(csv.as_str().is_some_and(|c| c.lines().count() > 3), "{csv}");
     let (_, r) = call("GET", &u("/api/robot"), None, None);
     assert_eq!(r["at_rest"], true, "{r}");
+}
+
+/// One raw HTTP/1.1 request to the server at `url`, headers as given (so
+/// that `Host` and `Origin` can lie): the status and the body.
+fn raw(url: &str, request: &str) -> (u16, String) {
+    use std::io::Write;
+    let addr = url.trim_start_matches("http://");
+    let mut s = std::net::TcpStream::connect(addr).expect("connects");
+    s.set_read_timeout(Some(Duration::from_secs(30)))
+        .expect("timeout");
+    s.write_all(request.as_bytes()).expect("sends");
+    let mut answer = String::new();
+    let _ = s.read_to_string(&mut answer);
+    let status = answer
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0);
+    let body = answer
+        .split_once("\r\n\r\n")
+        .map_or(String::new(), |(_, b)| b.to_owned());
+    (status, body)
+}
+
+/// A `PUT /api/scene` of `scene` with the given extra header lines.
+fn put_scene_raw(url: &str, host: &str, headers: &str, scene: &str) -> (u16, String) {
+    raw(
+        url,
+        &format!(
+            "PUT /api/scene HTTP/1.1\r\nHost: {host}\r\n{headers}Content-Length: {}\r\nConnection: close\r\n\r\n{scene}",
+            scene.len()
+        ),
+    )
+}
+
+/// Regression (hostile input round 2): a foreign web page, through DNS
+/// rebinding (`Host: evil.example:PORT`), read the controlling page's id
+/// from the event stream, overwrote the `--scene` file, and planned and
+/// ran; without rebinding it could still take control with an id the
+/// server never issued, or post `text/plain`. Each step of that attack is
+/// refused now, and the scene file stays as it was.
+#[test]
+fn a_foreign_page_cannot_read_or_drive_the_page() {
+    let ui = start_ui(&[]);
+    let u = |p: &str| format!("{}{p}", ui.url);
+    let host = ui.url.trim_start_matches("http://").to_owned();
+    let (controller, page) = open_page(&ui.url);
+    let (watcher, watching) = open_page(&ui.url);
+    let empty = r#"{"image_size": [640, 480], "safety_margin_px": 0, "obstacles": []}"#;
+    let (s, _) = call(
+        "PUT",
+        &u("/api/scene"),
+        Some(controller.as_str()),
+        Some(empty),
+    );
+    assert_eq!(s, 200);
+    let scene_file = ui.dir.path().join("scene.json");
+    let before = std::fs::read(&scene_file).expect("the scene was saved");
+    let hostile = r#"{"image_size": [640, 480], "safety_margin_px": 0, "obstacles": [{"type": "circle", "center": [300, 200], "radius": 100}]}"#;
+    let token = format!("x-kspace-token: {}\r\n", ui.token);
+    let as_controller = format!("x-client: {controller}\r\n");
+    let json = "content-type: application/json\r\n";
+
+    // The page's own request goes through: the checks below refuse what
+    // differs from it, nothing else.
+    let (s, b) = put_scene_raw(
+        &ui.url,
+        &host,
+        &format!("{token}{as_controller}{json}"),
+        empty,
+    );
+    assert_eq!(s, 200, "{b}");
+
+    // A foreign Host, even with the token and the controller's id.
+    for foreign in ["evil.example", "evil.example:1", "localhost.evil.example"] {
+        let h = format!("{foreign}:{}", host.rsplit(':').next().unwrap_or("80"));
+        let (s, b) = put_scene_raw(
+            &ui.url,
+            &h,
+            &format!("{token}{as_controller}{json}"),
+            hostile,
+        );
+        assert_eq!(s, 403, "{foreign}: {b}");
+        assert!(b.contains("answers to localhost"), "{b}");
+        // Nor may it read the event stream (the ids) or the state.
+        let (s, _) = raw(
+            &ui.url,
+            &format!(
+                "GET /api/events?token={} HTTP/1.1\r\nHost: {h}\r\nConnection: close\r\n\r\n",
+                ui.token
+            ),
+        );
+        assert_eq!(s, 403);
+    }
+    // A foreign Origin.
+    let (s, b) = put_scene_raw(
+        &ui.url,
+        &host,
+        &format!("{token}{as_controller}{json}Origin: http://evil.example:8080\r\n"),
+        hostile,
+    );
+    assert_eq!(s, 403, "{b}");
+    // No token, or a wrong one: for changes, reads and the event stream.
+    let (s, b) = put_scene_raw(&ui.url, &host, &format!("{as_controller}{json}"), hostile);
+    assert_eq!(s, 401, "{b}");
+    assert!(b.contains("session token"), "{b}");
+    let wrong = format!("x-kspace-token: {}\r\n", "0".repeat(32));
+    let (s, _) = put_scene_raw(
+        &ui.url,
+        &host,
+        &format!("{wrong}{as_controller}{json}"),
+        hostile,
+    );
+    assert_eq!(s, 401);
+    for route in ["/api/state", "/api/events", "/api/frame.jpg"] {
+        let (s, _) = raw(
+            &ui.url,
+            &format!("GET {route} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n"),
+        );
+        assert_eq!(s, 401, "{route}");
+    }
+    // A text/plain body (a form's, which needs no preflight).
+    let (s, b) = put_scene_raw(
+        &ui.url,
+        &host,
+        &format!("{token}{as_controller}content-type: text/plain\r\n"),
+        hostile,
+    );
+    assert_eq!(s, 415, "{b}");
+    // The ids: the controller's is told to it alone; others see seats.
+    let (_, st) = call("GET", &u("/api/state"), None, None);
+    assert!(
+        !st.to_string().contains(&controller),
+        "the state shows the controller's id: {st}"
+    );
+    let seat = st["controller"].as_u64().expect("the controller's seat");
+    // A stolen seat, a watcher's own id, a phantom id: none changes anything.
+    for id in [seat.to_string(), watcher.clone(), "f".repeat(32)] {
+        let (s, v) = call("PUT", &u("/api/scene"), Some(id.as_str()), Some(hostile));
+        assert_eq!(s, 409, "{id}: {v}");
+    }
+    let (s, v) = call(
+        "POST",
+        &u("/api/control"),
+        Some("f".repeat(32).as_str()),
+        None,
+    );
+    assert_eq!(s, 409, "a phantom id cannot take control: {v}");
+    // Once the controller has gone, a phantom still cannot; a live page can.
+    drop(page);
+    wait_for("control to be free", 30, || {
+        call("GET", &u("/api/state"), None, None).1["controller"].is_null()
+    });
+    let (s, _) = call("POST", &u("/api/control"), Some(controller.as_str()), None);
+    assert_eq!(s, 409, "the page that left holds no seat");
+    let (s, _) = call(
+        "POST",
+        &u("/api/control"),
+        Some("f".repeat(32).as_str()),
+        None,
+    );
+    assert_eq!(s, 409);
+    let (s, v) = call(
+        "POST",
+        &u("/api/run"),
+        Some("f".repeat(32).as_str()),
+        Some("{\"confirm\": true}"),
+    );
+    assert!(s == 400 || s == 409, "{v}");
+    let (s, _) = call("POST", &u("/api/control"), Some(watcher.as_str()), None);
+    assert_eq!(s, 200);
+    assert_eq!(
+        std::fs::read(&scene_file).expect("still there"),
+        before,
+        "the scene file was changed"
+    );
+
+    // Proposals one at a time: of three at once, some are turned away.
+    let statuses: Vec<u16> = std::thread::scope(|s| {
+        let calls: Vec<_> = (0..3)
+            .map(|_| {
+                s.spawn(|| {
+                    call(
+                        "POST",
+                        &u("/api/scene/detect"),
+                        Some(watcher.as_str()),
+                        None,
+                    )
+                    .0
+                })
+            })
+            .collect();
+        calls
+            .into_iter()
+            .map(|c| c.join().expect("a call"))
+            .collect()
+    });
+    assert!(
+        statuses.contains(&200) && statuses.contains(&429),
+        "{statuses:?}"
+    );
+
+    // Connections that never finish their headers are closed after the
+    // header timeout (10 s), not held.
+    let mut idle: Vec<std::net::TcpStream> = (0..20)
+        .map(|i| {
+            use std::io::Write;
+            let mut c = std::net::TcpStream::connect(&host).expect("connects");
+            if i % 2 == 0 {
+                c.write_all(b"GET /api/state HTTP/1.1\r\nHost: ")
+                    .expect("half a request");
+            }
+            c
+        })
+        .collect();
+    std::thread::sleep(Duration::from_secs(13));
+    for c in &mut idle {
+        c.set_read_timeout(Some(Duration::from_secs(5)))
+            .expect("timeout");
+        let mut buf = [0u8; 256];
+        match c.read(&mut buf) {
+            Ok(0) => {}
+            Ok(n) => {
+                let text = String::from_utf8_lossy(&buf[..n]).to_string();
+                assert!(text.starts_with("HTTP/1.1 408"), "{text}");
+            }
+            Err(e) => assert!(
+                !matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ),
+                "a connection without its headers is still held open"
+            ),
+        }
+    }
+    drop(watching);
 }

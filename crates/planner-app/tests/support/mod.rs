@@ -1,5 +1,8 @@
-//! What several of the CLI's test files share: running the binary and a
-//! small simulated image roadmap.
+//! What several of the CLI's test files share: running the binary, a
+//! small simulated image roadmap, a recording of the simulated arm.
+
+// Each test file uses its own share of these.
+#![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -34,4 +37,32 @@ pub fn small_image_roadmap(dir: &Path) -> PathBuf {
         &d("image.kspr"),
     ]);
     dir.join("image.kspr")
+}
+
+/// Renders `n` frames of the simulated arm at `node`'s joints (fresh
+/// noise in each) into `dir` as a recording, 0.1 s apart.
+pub fn record_node(roadmap: &Path, node: usize, n: usize, dir: &Path) -> Vec<[f64; 2]> {
+    let rm = lazy_prm::Roadmap::<kspace_types::Sample>::load(roadmap).expect("roadmap");
+    let sample = &rm.nodes()[node];
+    let q: Vec<f64> = sample.joints_rad.clone().expect("joints").into();
+    let mut sim = hal_panda::SimPanda::new(hal_panda::SimConfig::default()).expect("sim");
+    sim.set_moving_joints(&q).expect("placed");
+    let q_rad = sim.ground_truth().q_rad;
+    let renderer = hal_panda::render::Renderer::new(
+        hal_panda::default_camera(),
+        hal_panda::render::RenderConfig::default(),
+    )
+    .expect("renderer");
+    std::fs::create_dir_all(dir).expect("mkdir");
+    let mut times = String::from("file,t_secs\n");
+    for i in 0..n {
+        let frame = renderer.render(i as u64, 0.0, &q_rad, &[0.0; 7]);
+        let name = format!("{i:04}.png");
+        let mat = hal_panda::frame_to_bgr(&frame).expect("bgr");
+        let png = hal_panda::encode_image(".png", &mat).expect("png");
+        std::fs::write(dir.join(&name), png).expect("write");
+        times.push_str(&format!("{name},{:.3}\n", 0.1 * i as f64));
+    }
+    std::fs::write(dir.join("timestamps.csv"), times).expect("timestamps");
+    sample.image.points().collect()
 }
