@@ -327,11 +327,13 @@ fn a_dry_run_on_recorded_frames_plans_from_what_the_detector_sees() {
     assert!(e.contains("--detector"), "{e}");
 
     // Ctrl-C mid-run: the command stops the robot and says so (exit 130).
-    // A long recording: one frame, linked 3,000 times.
+    // A long recording: one frame, linked 3,000 times (inside the folder:
+    // a link that leads out of it is refused).
     let long = dir.path().join("long");
     std::fs::create_dir_all(&long).unwrap();
-    let first = dir.path().join("frames/f0000.png");
-    for i in 0..3000 {
+    let first = long.join("f00000.png");
+    std::fs::copy(dir.path().join("frames/f0000.png"), &first).unwrap();
+    for i in 1..3000 {
         std::os::unix::fs::symlink(&first, long.join(format!("f{i:05}.png"))).unwrap();
     }
     let camera = format!("frames:{}", long.display());
