@@ -58,6 +58,7 @@ pub fn main(root: &Path, args: &[String]) -> Result<()> {
     let mut secs = 60;
     let mut seed = None;
     let mut cli = false;
+    let mut http = false;
     let mut targets = Vec::new();
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -75,6 +76,7 @@ pub fn main(root: &Path, args: &[String]) -> Result<()> {
                 seed = Some(v.parse().with_context(|| format!("--seed {v}: a number"))?);
             }
             "cli" => cli = true,
+            "http" => http = true,
             t => match TARGETS.iter().find(|n| **n == t) {
                 Some(n) => targets.push(*n),
                 None => bail!(
@@ -84,9 +86,10 @@ pub fn main(root: &Path, args: &[String]) -> Result<()> {
             },
         }
     }
-    if targets.is_empty() && !cli {
+    if targets.is_empty() && !cli && !http {
         targets = TARGETS.to_vec();
         cli = true;
+        http = true;
     }
     let outcomes = if targets.is_empty() {
         Vec::new()
@@ -97,18 +100,15 @@ pub fn main(root: &Path, args: &[String]) -> Result<()> {
     if cli {
         run_cli(root, secs, seed, None)?;
     }
+    if http {
+        run_http(root, secs, seed, None)?;
+    }
     Ok(())
 }
 
-/// Builds `planner-app` (test profile and `features`, as `cargo test`
-/// leaves it, so nothing is compiled again) and runs the CLI fuzz for
-/// `secs` seconds.
-pub fn run_cli(root: &Path, secs: u64, seed: Option<u64>, features: Option<&str>) -> Result<()> {
-    let seed = seed.unwrap_or_else(|| {
-        std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(1, |d| d.as_secs())
-    });
+/// Builds `planner-app` with the test profile and `features`, as `cargo
+/// test` leaves it, so nothing is compiled again.
+fn build_app(root: &Path, features: Option<&str>) -> Result<()> {
     let mut build = super::cargo();
     build.current_dir(root).args([
         "build",
@@ -121,7 +121,18 @@ pub fn run_cli(root: &Path, secs: u64, seed: Option<u64>, features: Option<&str>
     if let Some(f) = features {
         build.args(["--features", f]);
     }
-    super::run_cmd(build, "cargo build --profile test --package planner-app")?;
+    super::run_cmd(build, "cargo build --profile test --package planner-app")
+}
+
+/// Builds `planner-app` ([`build_app`]) and runs the CLI fuzz for `secs`
+/// seconds.
+pub fn run_cli(root: &Path, secs: u64, seed: Option<u64>, features: Option<&str>) -> Result<()> {
+    let seed = seed.unwrap_or_else(|| {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(1, |d| d.as_secs())
+    });
+    build_app(root, features)?;
     eprintln!(
         "xtask: CLI fuzz for {secs} s, seed {seed} (`cargo xtask fuzz cli --seed {seed}` repeats it)"
     );
@@ -130,6 +141,27 @@ pub fn run_cli(root: &Path, secs: u64, seed: Option<u64>, features: Option<&str>
     eprintln!(
         "xtask:   cli           {:>10} command lines, no finding ({} clear errors, {} past the 20 s limit)",
         o.runs, o.errors, o.timeouts
+    );
+    Ok(())
+}
+
+/// Builds `planner-app` as [`run_cli`] does and runs the page's HTTP
+/// fuzz for `secs` seconds.
+pub fn run_http(root: &Path, secs: u64, seed: Option<u64>, features: Option<&str>) -> Result<()> {
+    let seed = seed.unwrap_or_else(|| {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(1, |d| d.as_secs())
+    });
+    build_app(root, features)?;
+    eprintln!(
+        "xtask: HTTP fuzz of the page for {secs} s, seed {seed} (`cargo xtask fuzz http --seed {seed}` repeats it)"
+    );
+    let app = root.join("target/debug/planner-app");
+    let o = crate::fuzz_http::run(root, &app, secs, seed)?;
+    eprintln!(
+        "xtask:   http          {:>10} requests, no finding ({} answered 2xx, {} refused 4xx, {} closed unanswered)",
+        o.requests, o.ok, o.refused, o.closed
     );
     Ok(())
 }

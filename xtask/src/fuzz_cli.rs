@@ -1,5 +1,6 @@
-//! The CLI fuzz: command lines of `planner-app` (`fuzz/cli-commands.txt`)
-//! mutated with hostile numbers, paths and flags, each run as its own
+//! The CLI fuzz: command lines of `planner-app` (`fuzz/cli-commands.txt`,
+//! every subcommand) mutated with hostile numbers, paths and flags (each
+//! subcommand's own options, read from its `--help`), each run as its own
 //! process under a 4 GB address-space limit and a time limit. A panic, an
 //! abort, a signal or a failed allocation is a finding (a clear error or a
 //! success is the right answer); a run that outlives its time limit is
@@ -32,7 +33,7 @@ const NUMBERS: [&str; 16] = [
 ];
 
 /// Paths a mutation puts in place of a path.
-const PATHS: [&str; 7] = [
+const PATHS: [&str; 10] = [
     "/dev/zero",
     "/dev/null",
     ".",
@@ -40,6 +41,9 @@ const PATHS: [&str; 7] = [
     "empty",
     "{ds}",
     "{rm}",
+    "{frame}",
+    "{model}",
+    "{detector}",
 ];
 
 /// Flags a mutation adds, each with a hostile number.
@@ -64,19 +68,19 @@ const FLAGS: [&str; 16] = [
 
 /// A small deterministic generator (xorshift64*), so a run is reproducible
 /// from its seed.
-struct Rng(u64);
+pub(crate) struct Rng(pub(crate) u64);
 
 impl Rng {
-    fn next(&mut self) -> u64 {
+    pub(crate) fn next(&mut self) -> u64 {
         self.0 ^= self.0 >> 12;
         self.0 ^= self.0 << 25;
         self.0 ^= self.0 >> 27;
         self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
     }
-    fn below(&mut self, n: usize) -> usize {
+    pub(crate) fn below(&mut self, n: usize) -> usize {
         (self.next() % n as u64) as usize
     }
-    fn pick<'a>(&mut self, items: &[&'a str]) -> &'a str {
+    pub(crate) fn pick<'a>(&mut self, items: &[&'a str]) -> &'a str {
         items[self.below(items.len())]
     }
 }
@@ -102,6 +106,7 @@ pub fn run(root: &Path, app: &Path, secs: u64, seed: u64) -> Result<CliOutcome> 
     let text = std::fs::read_to_string(root.join("fuzz/cli-commands.txt"))
         .context("cannot read fuzz/cli-commands.txt")?;
     let templates: Vec<&str> = command_lines(&text).collect();
+    let options = Options::read(app, &templates)?;
     let regressions =
         std::fs::read_to_string(root.join("fuzz/regressions/cli.txt")).unwrap_or_default();
     let replays: Vec<Vec<String>> = command_lines(&regressions).map(split).collect();
@@ -125,11 +130,9 @@ pub fn run(root: &Path, app: &Path, secs: u64, seed: u64) -> Result<CliOutcome> 
         } else if i < templates.len() + replays.len() {
             (replays[i - templates.len()].clone(), Expect::Anything)
         } else if Instant::now() < deadline {
-            let line = rng.pick(&templates);
-            (
-                mutate(&split(line.trim_start_matches('!')), &mut rng),
-                Expect::Anything,
-            )
+            let line = rng.pick(&templates).trim_start_matches('!');
+            let flags = options.of(line);
+            (mutate(&split(line), flags, &mut rng), Expect::Anything)
         } else {
             break;
         };
@@ -181,8 +184,70 @@ fn split(line: &str) -> Vec<String> {
     line.split_whitespace().map(str::to_owned).collect()
 }
 
-/// One to three mutations of a command line.
-fn mutate(argv: &[String], rng: &mut Rng) -> Vec<String> {
+/// Each subcommand's options (`--name` words of its `--help`), by its
+/// path (`dataset collect`, `plan`).
+struct Options(Vec<(String, Vec<String>)>);
+
+impl Options {
+    /// The options of every subcommand `templates` use.
+    fn read(app: &Path, templates: &[&str]) -> Result<Self> {
+        let mut all: Vec<(String, Vec<String>)> = Vec::new();
+        for line in templates {
+            let path = subcommand(line.trim_start_matches('!'));
+            if all.iter().any(|(p, _)| *p == path) {
+                continue;
+            }
+            let out = Command::new(app)
+                .args(path.split_whitespace())
+                .arg("--help")
+                .output()
+                .with_context(|| format!("cannot run planner-app {path} --help"))?;
+            let help = String::from_utf8_lossy(&out.stdout);
+            let flags: Vec<String> = help
+                .lines()
+                .filter_map(|l| {
+                    let l = l.trim_start();
+                    let l = l.strip_prefix("-h, ").unwrap_or(l);
+                    let name = l.split([' ', '=', ',', '<']).next()?;
+                    (name.starts_with("--") && name != "--help" && name != "--version")
+                        .then(|| name.to_owned())
+                })
+                .collect();
+            if !out.status.success() {
+                bail!("planner-app {path} --help failed");
+            }
+            all.push((path, flags));
+        }
+        Ok(Self(all))
+    }
+
+    /// The options of `line`'s subcommand.
+    fn of(&self, line: &str) -> &[String] {
+        let path = subcommand(line);
+        self.0
+            .iter()
+            .find(|(p, _)| *p == path)
+            .map_or(&[], |(_, f)| f.as_slice())
+    }
+}
+
+/// A command line's subcommand: its first word, and its second when the
+/// first is a group (`dataset`, `detector`, `model`, `roadmap`, `robot`,
+/// `scene`, `experiment`).
+fn subcommand(line: &str) -> String {
+    let mut words = line.split_whitespace();
+    let first = words.next().unwrap_or_default();
+    match first {
+        "dataset" | "detector" | "model" | "roadmap" | "robot" | "scene" | "experiment" => {
+            format!("{first} {}", words.next().unwrap_or_default())
+        }
+        _ => first.to_owned(),
+    }
+}
+
+/// One to three mutations of a command line; an added option is one of
+/// the subcommand's `flags` half of the time, else one of [`FLAGS`].
+fn mutate(argv: &[String], flags: &[String], rng: &mut Rng) -> Vec<String> {
     let mut argv = argv.to_vec();
     for _ in 0..=rng.below(3) {
         let numbers: Vec<usize> = (0..argv.len())
@@ -208,8 +273,20 @@ fn mutate(argv: &[String], rng: &mut Rng) -> Vec<String> {
                 argv.insert(j, dup);
             }
             _ => {
-                argv.push(rng.pick(&FLAGS).to_owned());
-                argv.push(rng.pick(&NUMBERS).to_owned());
+                let own = !flags.is_empty() && rng.below(2) == 0;
+                let flag = if own {
+                    flags[rng.below(flags.len())].clone()
+                } else {
+                    rng.pick(&FLAGS).to_owned()
+                };
+                argv.push(flag);
+                // A number, or now and then a path, for its value.
+                let value = if rng.below(4) == 0 {
+                    rng.pick(&PATHS)
+                } else {
+                    rng.pick(&NUMBERS)
+                };
+                argv.push(value.to_owned());
             }
         }
     }
@@ -284,6 +361,10 @@ struct Fixtures {
     path: PathBuf,
     state: PathBuf,
     model: PathBuf,
+    detector: PathBuf,
+    frame: PathBuf,
+    labels: PathBuf,
+    kpdg: PathBuf,
 }
 
 impl Fixtures {
@@ -295,7 +376,17 @@ impl Fixtures {
             path: work.join("path.json"),
             state: work.join("state.json"),
             model: root.join("fixtures/models/nan.pt"),
+            detector: work.join("detector.pt"),
+            frame: work.join("frame.png"),
+            labels: work.join("labels"),
+            kpdg: work.join("kpdg"),
         };
+        // The shipped detector, copied: `detector chain` writes beside it.
+        for ext in ["pt", "chain.json"] {
+            let from = root.join("fixtures/detector/panda-sim").with_extension(ext);
+            std::fs::copy(&from, f.detector.with_extension(ext))
+                .with_context(|| format!("cannot copy {}", from.display()))?;
+        }
         let empty_scene = root.join("fixtures/scenes/empty.json");
         let steps = [
             "dataset collect --small --frames 300 --out {ds}".to_owned(),
@@ -305,6 +396,8 @@ impl Fixtures {
                 "plan --start 0 --goal 5 --roadmap {{rm}} --scene {} --out {{path}}",
                 empty_scene.display()
             ),
+            "robot check --save-frame {frame}".to_owned(),
+            "detector data --out {labels} --frames 10 --seed 1".to_owned(),
         ];
         for line in steps {
             let step: Vec<String> = split(&line).iter().map(|w| f.fill(w, "")).collect();
@@ -346,6 +439,20 @@ impl Fixtures {
         }
         std::fs::write(&f.state, &rest[open..end]).context("the fixture state")?;
         std::fs::write(work.join("empty"), b"").context("an empty file")?;
+        // A KPDataGenerator folder: the frame and its nine keypoints.
+        std::fs::create_dir_all(&f.kpdg).context("the KPDG folder")?;
+        std::fs::copy(&f.frame, f.kpdg.join("000001.png")).context("the KPDG image")?;
+        let points: Vec<String> = (0..9)
+            .map(|k| format!("[[{}, {}, 1]]", 100 + 40 * k, 400 - 30 * k))
+            .collect();
+        std::fs::write(
+            f.kpdg.join("000001.json"),
+            format!(
+                r#"{{"id": 1, "image_rgb": "000001.png", "keypoints": [{}]}}"#,
+                points.join(", ")
+            ),
+        )
+        .context("the KPDG keypoints")?;
         Ok(f)
     }
 
@@ -358,6 +465,10 @@ impl Fixtures {
             .replace("{path}", &s(&self.path))
             .replace("{state}", &s(&self.state))
             .replace("{model}", &s(&self.model))
+            .replace("{detector}", &s(&self.detector))
+            .replace("{frame}", &s(&self.frame))
+            .replace("{labels}", &s(&self.labels))
+            .replace("{kpdg}", &s(&self.kpdg))
             .replace("{out}", out)
     }
 }

@@ -17,6 +17,7 @@
 
 mod fuzz;
 mod fuzz_cli;
+mod fuzz_http;
 mod setup;
 
 use std::path::{Path, PathBuf};
@@ -40,8 +41,9 @@ commands:
   test       rustfmt check, clippy with warnings denied, the whole workspace's tests, a short
              fuzz run (10 s a target)
   fuzz       [--secs N] [--seed S] [TARGET...] fuzz every loader with libFuzzer, N seconds a
-             target (default 60), and the command line (target cli, seed S); targets: dataset
-             dataset_json roadmap scene path model_card kpdg image_state cli
+             target (default 60), the command line (target cli) and the page's HTTP API (target
+             http), those two from seed S; targets: dataset dataset_json roadmap scene path
+             model_card kpdg image_state cli http
   demo       collect, train, build the three roadmaps, plan and servo the paper's scenes,
              write the report (default: --out out/demo); reuses finished steps
 ";
@@ -259,8 +261,12 @@ fn test(root: &Path) -> Result<()> {
     // a minute and a half of fuzzing, after a build of about 4 minutes).
     let outcomes = fuzz::run(root, &fuzz::TARGETS, FUZZ_SECS_IN_TEST)?;
     fuzz::report(&outcomes);
-    fuzz::run_cli(root, CLI_FUZZ_SECS_IN_TEST, None, Some(FEATURES))
+    fuzz::run_cli(root, CLI_FUZZ_SECS_IN_TEST, None, Some(FEATURES))?;
+    fuzz::run_http(root, HTTP_FUZZ_SECS_IN_TEST, None, Some(FEATURES))
 }
+
+/// Seconds of the page's HTTP fuzz in `cargo xtask test`.
+const HTTP_FUZZ_SECS_IN_TEST: u64 = 20;
 
 /// Seconds of fuzzing a target in `cargo xtask test`.
 const FUZZ_SECS_IN_TEST: u64 = 10;

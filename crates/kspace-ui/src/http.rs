@@ -164,8 +164,40 @@ async fn guard(State(gate): State<Gate>, req: Request, next: Next) -> Response {
             );
         }
     }
-    next.run(req).await
+    // The body must arrive in time: a client that declares more than it
+    // sends holds nothing for long.
+    let (parts, body) = req.into_parts();
+    let limit = if parts.uri.path() == "/api/scene" {
+        MAX_SCENE_BYTES
+    } else {
+        MAX_BODY_BYTES
+    };
+    let bytes = match tokio::time::timeout(BODY_TIMEOUT, axum::body::to_bytes(body, limit)).await {
+        Ok(Ok(bytes)) => bytes,
+        Ok(Err(_)) => {
+            return refuse(
+                StatusCode::PAYLOAD_TOO_LARGE,
+                format!(
+                    "the request body is over the {limit} bytes this route takes, or broke off"
+                ),
+            );
+        }
+        Err(_) => {
+            return refuse(
+                StatusCode::REQUEST_TIMEOUT,
+                format!(
+                    "the request body did not arrive within {} s",
+                    BODY_TIMEOUT.as_secs()
+                ),
+            );
+        }
+    };
+    next.run(Request::from_parts(parts, axum::body::Body::from(bytes)))
+        .await
 }
+
+/// How long a request's body may take to arrive.
+pub const BODY_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// The session token, in the `x-kspace-token` header or a `token` query
 /// parameter.

@@ -181,7 +181,10 @@ async fn serve(listener: tokio::net::TcpListener, router: axum::Router) {
         tokio::spawn(async move {
             let _slot = slot;
             let mut http = hyper::server::conn::http1::Builder::new();
+            // A client that closes its sending side after its request
+            // still gets its answer.
             http.timer(hyper_util::rt::TokioTimer::new())
+                .half_close(true)
                 .header_read_timeout(HEADER_TIMEOUT)
                 .max_buf_size(64 << 10)
                 .keep_alive(true);

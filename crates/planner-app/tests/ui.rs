@@ -1205,6 +1205,17 @@ fn a_foreign_page_cannot_read_or_drive_the_page() {
         "{statuses:?}"
     );
 
+    // A body that never arrives is given up after 5 s (408).
+    let t0 = Instant::now();
+    let (s, b) = raw(
+        &ui.url,
+        &format!(
+            "PUT /api/scene HTTP/1.1\r\nHost: {host}\r\n{token}{json}Content-Length: 100\r\n\r\n{{\"ima"
+        ),
+    );
+    assert_eq!(s, 408, "{b}");
+    assert!(t0.elapsed() < Duration::from_secs(15));
+
     // Connections that never finish their headers are closed after the
     // header timeout (10 s), not held.
     let mut idle: Vec<std::net::TcpStream> = (0..20)
