@@ -773,6 +773,28 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         let _ = self.components();
     }
 
+    /// [`Roadmap::prepare_queries`], then one query among no obstacles,
+    /// from node 0's state to the middle node, under `metric`: the code
+    /// and data every query touches (the k-d tree's join, the metric's
+    /// first pass, the search's buffers) are warm when the first real query
+    /// comes, which then takes what the others do (the image roadmap's
+    /// first `plan` at 2,954 nodes: 0.53-0.71 ms without it, 0.40 ms with).
+    ///
+    /// # Errors
+    /// The metric's error on the roadmap's own states.
+    pub fn warm_up(&self, metric: &dyn Metric<S>) -> Result<(), PrmError> {
+        self.prepare_queries();
+        let Some(first) = self.nodes.first() else {
+            return Ok(());
+        };
+        let start = Endpoint::State(first.clone());
+        let goal = Endpoint::Node(self.nodes.len() / 2);
+        match self.query(&start, &goal, metric, &NoObstacles, &mut self.edge_cache()) {
+            Ok(_) | Err(PrmError::NoPath { .. }) => Ok(()),
+            Err(e) => Err(e),
+        }
+    }
+
     /// The k-d tree of the nodes' image states, built with the roadmap or
     /// by a loaded one's first query with a start or goal state (about
     /// 0.2 s at 295,000 nodes), or by [`Roadmap::prepare_queries`].
@@ -1158,6 +1180,22 @@ fn ordered(x: f64) -> u64 {
 /// The inverse of [`ordered`].
 fn unordered(u: u64) -> f64 {
     f64::from_bits(if u >> 63 == 1 { u & !(1 << 63) } else { !u })
+}
+
+/// A scene without obstacles: every state and edge is free
+/// ([`Roadmap::warm_up`]).
+struct NoObstacles;
+
+impl<S> EdgeChecker<S> for NoObstacles {
+    type Error = std::convert::Infallible;
+
+    fn state_free(&self, _: &S) -> Result<bool, Self::Error> {
+        Ok(true)
+    }
+
+    fn edge_free(&self, _: &S, _: &S) -> Result<bool, Self::Error> {
+        Ok(true)
+    }
 }
 
 impl LpaEntry {

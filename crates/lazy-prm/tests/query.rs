@@ -570,6 +570,34 @@ fn directed_roadmaps_have_asymmetric_weights() {
     assert_eq!(image.n_directed_edges() % 2, 0);
 }
 
+/// A loaded roadmap, warmed up, answers its first query as a built one
+/// does: the same path, the same checks (nothing of the warm-up's
+/// obstacle-free query stays behind), on roadmaps joined or in pieces.
+#[test]
+fn a_warmed_up_loaded_roadmap_answers_as_a_built_one() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let checker = circles(&[[380.0, 250.0]], 30.0, 10.0);
+    for (nodes, k) in [(grid_nodes(8), 6), (grid_nodes(8), 1)] {
+        let built = image_roadmap(nodes, k);
+        let path = dir.path().join(format!("rm{k}.kspr"));
+        built.save(&path).expect("saves");
+        let loaded: Roadmap<Sample> = Roadmap::load(&path).expect("loads");
+        loaded.warm_up(&ImageMetric).expect("warms up");
+        loaded.warm_up(&ImageMetric).expect("twice is as once");
+        let (s, g) = (Endpoint::Node(3), Endpoint::State(arm([2.5, 1.0])));
+        let want = built.query(&s, &g, &ImageMetric, &checker, &mut built.edge_cache());
+        let got = loaded.query(&s, &g, &ImageMetric, &checker, &mut loaded.edge_cache());
+        match (want, got) {
+            (Ok(w), Ok(g)) => {
+                assert_eq!(w.steps, g.steps);
+                assert_eq!(w.edges_checked, g.edges_checked);
+            }
+            (Err(w), Err(g)) => assert_eq!(no_path_reason(&w), no_path_reason(&g)),
+            (w, g) => panic!("built {w:?}, loaded and warmed up {g:?}"),
+        }
+    }
+}
+
 #[test]
 fn files_round_trip_and_corruption_is_named() {
     let dir = tempfile::tempdir().expect("tempdir");

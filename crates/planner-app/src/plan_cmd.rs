@@ -78,6 +78,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     let rm = crate::common::load_roadmap(&a.roadmap)?;
     let scene = Scene::load(&a.scene)?;
     let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
+    rm.warm_up(metric.as_dyn())?;
     let start = endpoint(&a.start, &rm).context("--start")?;
     let goal = endpoint(&a.goal, &rm).context("--goal")?;
     let checker =

@@ -45,6 +45,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         PolygonChecker::new(&scene, a.check.into())?.with_body_radii(a.body_radii_px.clone())?;
     checker.check_chain(rm.n_keypoints())?;
     let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
+    rm.warm_up(metric.as_dyn())?;
     let detecting = a.devices.keypoint_camera(rm.n_keypoints())?;
     // Misses, strays and occlusions: filled from the roadmap's states.
     let nodes: Vec<ImageState> = rm.nodes().iter().map(|n| n.image.clone()).collect();

@@ -189,6 +189,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         }
         None => {
             let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
+            rm.warm_up(metric.as_dyn())?;
             let planned = rm.query(
                 &Endpoint::Node(start),
                 &Endpoint::Node(a.goal),

@@ -108,6 +108,7 @@ pub fn run(a: &UiArgs) -> Result<()> {
     for p in &a.roadmap {
         let rm = crate::common::load_roadmap(p)?;
         let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
+        rm.warm_up(metric.as_dyn())?;
         let file = p.file_name().map_or_else(
             || p.display().to_string(),
             |f| f.to_string_lossy().into_owned(),
