@@ -402,12 +402,13 @@ fn collection_on_a_franka_arm_with_a_recorded_camera() {
         .into_iter()
         .map(Option::unwrap)
         .collect();
-    write_frames(&dir.path().join("one"), &draw(&points), 1);
+    // One frame, linked 200 times inside the folder (a link that leads
+    // out of a recording's folder is refused).
     let frames = dir.path().join("frames");
-    std::fs::create_dir_all(&frames).unwrap();
-    for i in 0..200 {
+    write_frames(&frames, &draw(&points), 1);
+    for i in 1..200 {
         std::os::unix::fs::symlink(
-            dir.path().join("one/f0000.png"),
+            frames.join("f0000.png"),
             frames.join(format!("f{i:04}.png")),
         )
         .unwrap();
