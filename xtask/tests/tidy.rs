@@ -1,4 +1,6 @@
-//! Tidy checks: the crate graph's rules, file headers, the architecture doc.
+//! Tidy checks: the crate graph as cargo resolves it (`cargo metadata` for
+//! every kind of dependency, `cargo tree` for what each crate's own build
+//! pulls in), file headers, the architecture doc.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -19,94 +21,118 @@ fn crates() -> Vec<String> {
     names
 }
 
-/// Direct `[dependencies]` (not dev) of a crate, by name; optional ones
-/// (behind a feature) only when `optional` is set.
-fn dependencies_with(krate: &str, optional: bool) -> BTreeSet<String> {
-    let text = std::fs::read_to_string(root().join("crates").join(krate).join("Cargo.toml"))
-        .expect("manifest");
-    let mut in_deps = false;
-    let mut deps = BTreeSet::new();
-    for line in text.lines() {
-        let line = line.trim();
-        if line.starts_with('[') {
-            in_deps = line == "[dependencies]";
-            continue;
-        }
-        if line.contains("optional = true") && !optional {
-            continue;
-        }
-        if in_deps && let Some(name) = line.split(['.', ' ', '=']).next().filter(|n| !n.is_empty())
-        {
-            deps.insert(name.to_owned());
-        }
-    }
-    deps
-}
-
-/// Direct non-optional `[dependencies]` of a crate, by name.
-fn dependencies(krate: &str) -> BTreeSet<String> {
-    dependencies_with(krate, false)
-}
-
-fn transitive(
-    krate: &str,
-    internal: &BTreeSet<String>,
-    memo: &mut BTreeMap<String, BTreeSet<String>>,
-) -> BTreeSet<String> {
-    if let Some(d) = memo.get(krate) {
-        return d.clone();
-    }
-    let mut all = dependencies(krate);
-    for d in all.clone() {
-        if internal.contains(&d) {
-            all.extend(transitive(&d, internal, memo));
-        }
-    }
-    memo.insert(krate.to_owned(), all.clone());
-    all
-}
-
-#[test]
-fn native_dependencies_stay_in_their_leaf_crates() {
-    let internal: BTreeSet<String> = crates().into_iter().collect();
-    let mut memo = BTreeMap::new();
-    let torch_free = [
-        "kspace-types",
-        "hal-panda",
-        "sampler-dataset",
-        "metric-image",
-        "collision-polygon",
-        "lazy-prm",
-        "servo-adaptive",
-    ];
-    for krate in torch_free {
-        let deps = transitive(krate, &internal, &mut memo);
-        for native in ["tch", "opencv", "metric-learned", "planner-app"] {
-            assert!(!deps.contains(native), "{krate} depends on {native}");
-        }
-    }
-    // hal-panda's camera backends sit behind features: its default build
-    // stays free of native libraries for projects that reuse it.
-    let optional = dependencies_with("hal-panda", true);
-    for native in ["opencv", "realsense-rust", "franka"] {
+/// `cargo metadata` of the workspace, once.
+fn metadata() -> &'static serde_json::Value {
+    static META: std::sync::OnceLock<serde_json::Value> = std::sync::OnceLock::new();
+    META.get_or_init(|| {
+        let out = std::process::Command::new(env!("CARGO"))
+            .args(["metadata", "--format-version", "1", "--locked"])
+            .current_dir(root())
+            .output()
+            .expect("cargo metadata runs");
         assert!(
-            optional.contains(native) && !dependencies("hal-panda").contains(native),
-            "hal-panda must keep {native} behind a feature"
+            out.status.success(),
+            "cargo metadata failed: {}",
+            String::from_utf8_lossy(&out.stderr)
         );
-    }
-    // The study's tests and other projects call it without OpenCV.
-    for krate in ["metric-learned", "kspace-study"] {
-        let deps = transitive(krate, &internal, &mut memo);
-        assert!(!deps.contains("opencv"), "{krate} depends on opencv");
-    }
-    let xtask = std::fs::read_to_string(root().join("xtask/Cargo.toml")).expect("manifest");
-    assert!(
-        !xtask.contains("tch") && !xtask.contains("opencv"),
-        "xtask must stay light"
-    );
+        serde_json::from_slice(&out.stdout).expect("cargo metadata's JSON")
+    })
 }
 
-/// The layers of docs/architecture.md, bottom to top.
+/// How one workspace crate depends on another.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Kind {
+    Normal,
+    Dev,
+    Build,
+}
+
+/// Every dependency of each workspace crate on another, from its manifest
+/// as cargo reads it: `(from, to, kind, optional)`.
+fn internal_edges() -> Vec<(String, String, Kind, bool)> {
+    let members: BTreeSet<String> = crates().into_iter().chain(["xtask".to_owned()]).collect();
+    let mut edges = Vec::new();
+    for pkg in metadata()["packages"].as_array().expect("packages") {
+        let name = pkg["name"].as_str().expect("a name");
+        if !members.contains(name) || pkg["source"].is_string() {
+            continue;
+        }
+        for dep in pkg["dependencies"].as_array().expect("dependencies") {
+            let to = dep["name"].as_str().expect("a name");
+            if !members.contains(to) {
+                continue;
+            }
+            let kind = match dep["kind"].as_str() {
+                Some("dev") => Kind::Dev,
+                Some("build") => Kind::Build,
+                _ => Kind::Normal,
+            };
+            let optional = dep["optional"].as_bool().unwrap_or(false);
+            edges.push((name.to_owned(), to.to_owned(), kind, optional));
+        }
+    }
+    edges.sort();
+    edges.dedup();
+    edges
+}
+
+/// A crate's manifest dependency on `dep` (any kind), when it has one.
+fn manifest_dependency(krate: &str, dep: &str) -> Option<serde_json::Value> {
+    metadata()["packages"]
+        .as_array()
+        .expect("packages")
+        .iter()
+        .find(|p| p["name"] == krate && !p["source"].is_string())?["dependencies"]
+        .as_array()?
+        .iter()
+        .find(|d| d["name"] == dep && d["kind"].is_null())
+        .cloned()
+}
+
+/// The packages a crate's own build pulls in (normal dependencies, its
+/// default features, or `features`), as `cargo tree` resolves them.
+fn build_tree(krate: &str, features: &[&str]) -> BTreeSet<String> {
+    let mut cmd = std::process::Command::new(env!("CARGO"));
+    cmd.args([
+        "tree", "--locked", "-e", "normal", "--prefix", "none", "--format", "{p}", "-p", krate,
+    ])
+    .current_dir(root());
+    if !features.is_empty() {
+        cmd.args(["--features", &features.join(",")]);
+    }
+    let out = cmd.output().expect("cargo tree runs");
+    assert!(
+        out.status.success(),
+        "cargo tree -p {krate} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .map(str::to_owned)
+        .collect()
+}
+
+/// The layers of docs/architecture.md, bottom to top: a crate's normal
+/// dependencies lie in lower layers (the algorithm crates may also use
+/// each other).
+const LAYERS: [(&[&str], &str); 7] = [
+    (&["kspace-types"], "the vocabulary"),
+    (&ALGORITHM_CRATES, "the algorithms"),
+    (&["hal-panda", "kspace-vision"], "the hardware and the eyes"),
+    (&["kspace-sim"], "the simulators"),
+    (&["kspace-study"], "the study"),
+    (&["kspace-ui"], "the page"),
+    (&["planner-app"], "the command line"),
+];
+
+fn layer_of(krate: &str) -> Option<usize> {
+    LAYERS
+        .iter()
+        .position(|(members, _)| members.contains(&krate))
+}
+
+/// The algorithm crates of docs/architecture.md.
 const ALGORITHM_CRATES: [&str; 6] = [
     "sampler-dataset",
     "metric-image",
@@ -117,50 +143,150 @@ const ALGORITHM_CRATES: [&str; 6] = [
 ];
 
 #[test]
+fn every_crate_is_in_a_layer_of_the_architecture_doc() {
+    for krate in crates() {
+        assert!(
+            layer_of(&krate).is_some(),
+            "{krate} is in no layer of the architecture doc; add it to tidy.rs's LAYERS and the doc"
+        );
+    }
+}
+
+#[test]
 fn the_crate_graph_points_one_way() {
-    let internal: BTreeSet<String> = crates().into_iter().collect();
-    // Algorithm crates build on kspace-types and each other, never on the
-    // hardware layer or the app.
-    for krate in ALGORITHM_CRATES {
-        for dep in dependencies(krate).intersection(&internal) {
+    for (from, to, kind, _) in internal_edges() {
+        if kind != Kind::Normal || from == "xtask" {
+            continue;
+        }
+        let (a, b) = (layer_of(&from), layer_of(&to));
+        let same_algorithms = a == Some(1) && b == Some(1);
+        assert!(
+            same_algorithms || (a.is_some() && b.is_some() && b < a),
+            "{from} ({}) depends on {to} ({}): a crate uses only the layers below it",
+            a.map_or("no layer", |i| LAYERS[i].1),
+            b.map_or("no layer", |i| LAYERS[i].1),
+        );
+    }
+}
+
+/// Regression: sampler-dataset's tests used the simulator, which depends
+/// on sampler-dataset: a cycle through a dev-dependency. No crate reaches
+/// itself through any kind of dependency.
+#[test]
+fn no_crate_depends_on_itself_through_its_tests() {
+    let mut out: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for (from, to, _, _) in internal_edges() {
+        out.entry(from).or_default().insert(to);
+    }
+    fn reaches(
+        out: &BTreeMap<String, BTreeSet<String>>,
+        at: &str,
+        goal: &str,
+        path: &mut Vec<String>,
+        seen: &mut BTreeSet<String>,
+    ) -> bool {
+        for next in out.get(at).into_iter().flatten() {
+            path.push(next.clone());
+            if next == goal || (seen.insert(next.clone()) && reaches(out, next, goal, path, seen)) {
+                return true;
+            }
+            path.pop();
+        }
+        false
+    }
+    for krate in out.keys() {
+        let mut path = vec![krate.clone()];
+        let found = reaches(&out, krate, krate, &mut path, &mut BTreeSet::new());
+        assert!(!found, "a dependency cycle: {}", path.join(" -> "));
+    }
+}
+
+#[test]
+fn native_dependencies_stay_in_their_leaf_crates() {
+    // libtorch: the learned metric, the detector, and what uses them.
+    let torch = [
+        "metric-learned",
+        "kspace-vision",
+        "kspace-study",
+        "kspace-ui",
+        "planner-app",
+    ];
+    // OpenCV: the command line (recordings, drawings), and hal-panda
+    // behind feature `recorded`.
+    let opencv = ["planner-app"];
+    for krate in crates() {
+        let tree = build_tree(&krate, &[]);
+        assert_eq!(
+            tree.contains("tch"),
+            torch.contains(&krate.as_str()),
+            "{krate}'s build {} libtorch (tch)",
+            if tree.contains("tch") { "has" } else { "lacks" }
+        );
+        assert_eq!(
+            tree.contains("opencv"),
+            opencv.contains(&krate.as_str()),
+            "{krate}'s build {} OpenCV",
+            if tree.contains("opencv") {
+                "has"
+            } else {
+                "lacks"
+            }
+        );
+        for hardware in ["franka-rs", "realsense-rust"] {
             assert!(
-                dep == "kspace-types" || ALGORITHM_CRATES.contains(&dep.as_str()),
-                "{krate} depends on {dep}: algorithm crates may use only kspace-types and each other"
+                !tree.contains(hardware),
+                "{krate}'s default build has {hardware}: real hardware sits behind features"
             );
         }
     }
-    // The hardware layer sits below the study, the study below the page
-    // and the app.
-    for above in ["kspace-study", "kspace-ui", "planner-app"] {
+    // The backends are there when asked for, in hal-panda alone.
+    for (feature, native) in [
+        ("franka", "franka-rs"),
+        ("realsense", "realsense-rust"),
+        ("recorded", "opencv"),
+    ] {
         assert!(
-            !dependencies("hal-panda").contains(above),
-            "hal-panda depends on {above}"
+            build_tree("hal-panda", &[feature]).contains(native),
+            "hal-panda's feature {feature} does not bring {native}"
+        );
+        let dep = manifest_dependency("hal-panda", native)
+            .unwrap_or_else(|| panic!("hal-panda names {native}"));
+        assert_eq!(
+            dep["optional"], true,
+            "hal-panda's {native} must be optional"
         );
     }
-    for above in ["kspace-ui", "planner-app"] {
-        assert!(
-            !dependencies("kspace-study").contains(above),
-            "kspace-study depends on {above}"
-        );
-    }
+    let xtask = build_tree("xtask", &[]);
     assert!(
-        !dependencies("kspace-ui").contains("planner-app"),
-        "kspace-ui depends on planner-app"
+        !xtask.contains("tch") && !xtask.contains("opencv"),
+        "xtask must stay light"
     );
-    // Every crate is in a layer the doc names.
-    for krate in &internal {
-        assert!(
-            [
-                "kspace-types",
-                "hal-panda",
-                "kspace-study",
-                "kspace-ui",
-                "planner-app"
-            ]
-            .contains(&krate.as_str())
-                || ALGORITHM_CRATES.contains(&krate.as_str()),
-            "{krate} is in no layer of the architecture doc; add it to ALGORITHM_CRATES or the doc"
-        );
+}
+
+#[test]
+fn the_algorithm_crates_name_no_particular_arm() {
+    // The algorithms take any arm: no Panda, Franka or soft arm by name
+    // (the simulators and hal-panda hold those).
+    let names = ["panda", "franka", "softarm", "soft arm", "continuum"];
+    for krate in ALGORITHM_CRATES.iter().chain(&["kspace-types"]) {
+        let mut files = Vec::new();
+        rust_files(&root().join("crates").join(krate).join("src"), &mut files);
+        for f in files {
+            let text = std::fs::read_to_string(&f).expect("read").to_lowercase();
+            for name in names {
+                let named = text.match_indices(name).any(|(i, _)| {
+                    let after = text[i + name.len()..].chars().next();
+                    let before = text[..i].chars().next_back();
+                    !after.is_some_and(char::is_alphanumeric)
+                        && !before.is_some_and(char::is_alphanumeric)
+                });
+                assert!(
+                    !named,
+                    "{} names {name:?}: the algorithm crates take any arm",
+                    f.display()
+                );
+            }
+        }
     }
 }
 
@@ -173,6 +299,7 @@ fn nothing_that_plans_or_servos_reads_joint_angles() {
         "collision-polygon",
         "lazy-prm",
         "servo-adaptive",
+        "kspace-vision",
     ] {
         let mut files = Vec::new();
         rust_files(&root().join("crates").join(krate).join("src"), &mut files);
@@ -187,17 +314,6 @@ fn nothing_that_plans_or_servos_reads_joint_angles() {
             }
         }
     }
-}
-
-#[test]
-fn kspace_types_is_at_the_bottom() {
-    let deps = dependencies("kspace-types");
-    let internal: BTreeSet<String> = crates().into_iter().collect();
-    assert!(
-        deps.is_disjoint(&internal),
-        "kspace-types depends on {:?}",
-        deps.intersection(&internal).collect::<Vec<_>>()
-    );
 }
 
 #[test]

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::render::Labelled;
+use kspace_types::Labelled;
 
 /// The index file's name.
 pub const LABELS_FILE: &str = "labels.json";

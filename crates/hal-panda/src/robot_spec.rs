@@ -82,7 +82,6 @@ pub fn check_motion(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{SimConfig, SimPanda};
 
     #[test]
     fn robot_specs_parse_and_bad_ones_say_what_is_expected() {
@@ -94,19 +93,5 @@ mod tests {
         let err = "ur5:1.2.3.4".parse::<RobotSpec>().expect_err("unknown");
         assert!(err.contains("franka:HOST"), "{err}");
         assert!("franka:".parse::<RobotSpec>().is_err());
-    }
-
-    #[test]
-    fn the_check_motion_goes_out_and_back_and_ends_at_rest() {
-        let mut sim = SimPanda::new(SimConfig::default()).expect("valid");
-        let q0 = sim.ground_truth().moving_q_rad;
-        let check = check_motion(&mut sim, 0.1, 0.5).expect("moves");
-        assert_eq!(check.n_periods, 20);
-        let gt = sim.ground_truth();
-        assert!(gt.moving_qdot_rad_s.iter().all(|v| *v == 0.0));
-        for (a, b) in gt.moving_q_rad.iter().zip(&q0) {
-            assert!((a - b).abs() < 0.01, "{a} vs {b}");
-        }
-        assert!(gt.t_secs >= 1.0);
     }
 }

@@ -58,7 +58,7 @@ fn main() -> Result<()> {
     }
 
     let t = Instant::now();
-    let mut collect = hal_panda::SimCollect::default();
+    let mut collect = kspace_sim::panda::SimCollect::default();
     collect.collect.n_frames *= factor;
     let ds = collect.run(|_, _| {})?.0;
     let mut nodes = ds.node_samples();

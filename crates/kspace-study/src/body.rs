@@ -5,8 +5,8 @@
 use anyhow::{Result, bail};
 
 use collision_polygon::body_radii_from_mask;
-use hal_panda::SimConfig;
-use hal_panda::render::{RenderConfig, Renderer};
+use kspace_sim::panda::SimConfig;
+use kspace_sim::panda::render::{RenderConfig, Renderer};
 use kspace_types::Sample;
 
 /// All seven joint angles of the default simulator with its moving joints
@@ -73,7 +73,7 @@ pub fn measure_body_radii(nodes: &[Sample], frames: usize) -> Result<Vec<f64>> {
 mod tests {
     use super::*;
     use collision_polygon::{CheckMode, PolygonChecker, Scene};
-    use hal_panda::SimPanda;
+    use kspace_sim::panda::SimPanda;
     use kspace_types::JointVector;
     use rand::{Rng, SeedableRng};
 

@@ -5,7 +5,7 @@
 //! * [`sim_run`]: one simulated run ([`sim_run::simulate_with`]): the
 //!   servo or APF on a fresh simulator, seeing exact keypoints or through
 //!   the rendered camera and a detector, judged in 3-D
-//!   ([`hal_panda::judge`]) at every 1 kHz tick.
+//!   ([`kspace_sim::panda::judge`]) at every 1 kHz tick.
 //! * [`rig_run`]: a run on a camera and robot other than the simulator's
 //!   own pair (a detector on pictures; a real arm or a rehearsal).
 //! * [`charts`]: Fig. 5 and a run's error over time, drawn with plotters.

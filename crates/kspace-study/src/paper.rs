@@ -33,8 +33,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use collision_polygon::{CheckMode, PolygonChecker, Scene};
-use hal_panda::SimProfile;
-use hal_panda::judge::Judge;
+use kspace_sim::panda::SimProfile;
+use kspace_sim::panda::judge::Judge;
 use kspace_types::{ImageState, KNearest, Metric, Sample};
 use lazy_prm::{BuildConfig, Endpoint, PathResult, Roadmap, RoadmapInfo};
 use metric_image::{ImageExactKnn, ImageMetric, JointExactKnn, JointMetric};
@@ -713,7 +713,7 @@ impl World {
 /// notch of half-width `base_clearance_px` (plus 10 px) around the base,
 /// which stands on it. Two rectangles named "table".
 pub fn table_obstacles(base_clearance_px: f64) -> Vec<collision_polygon::Obstacle> {
-    let camera = hal_panda::SimConfig::default().camera;
+    let camera = kspace_sim::panda::SimConfig::default().camera;
     let (Some(edge), Some(base)) = (
         camera.project(&nalgebra::Point3::new(0.25, 0.0, 0.0)),
         camera.project(&nalgebra::Point3::origin()),
@@ -1217,7 +1217,7 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
                     .map(|n| n.image.clone())
                     .collect::<Vec<_>>()
                     .into(),
-                metric_image::TrackerConfig::default(),
+                kspace_vision::TrackerConfig::default(),
             )
         }),
         ..SimRunOptions::default()
@@ -1449,7 +1449,7 @@ fn vision_runs(
 ) -> Result<VisionResults> {
     let n_kp = nodes.first().map_or(0, |n| n.image.n_keypoints());
     // Fail early on a detector that does not fit.
-    metric_learned::TorchDetector::load(&v.detector, n_kp, [640, 480])
+    kspace_vision::TorchDetector::load(&v.detector, n_kp, [640, 480])
         .with_context(|| format!("loading the keypoint detector {}", v.detector.display()))?;
     let picked: Vec<&Job> = jobs
         .iter()
@@ -1464,10 +1464,10 @@ fn vision_runs(
         detector: v.detector.clone(),
         min_confidence: v.min_confidence,
         track_states: Some(nodes.iter().map(|n| n.image.clone()).collect()),
-        tracker: metric_image::TrackerConfig::default(),
-        render: hal_panda::render::RenderConfig {
+        tracker: kspace_vision::TrackerConfig::default(),
+        render: kspace_sim::panda::render::RenderConfig {
             seed: cfg.seeds[0],
-            ..hal_panda::render::RenderConfig::default()
+            ..kspace_sim::panda::render::RenderConfig::default()
         },
     };
     if cfg.workers > 1 {

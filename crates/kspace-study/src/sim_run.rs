@@ -8,14 +8,14 @@ use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
 use collision_polygon::{PolygonChecker, Scene};
-use hal_panda::judge::{Body, Judge};
-use hal_panda::render::{RenderConfig, RenderedSim};
-use hal_panda::{SimConfig, SimPanda};
+use kspace_sim::panda::judge::{Body, Judge};
+use kspace_sim::panda::render::{RenderConfig, RenderedSim};
+use kspace_sim::panda::{SimConfig, SimPanda};
 use kspace_types::{
     DetectingCamera, DryRun, ImageState, Interrupt, Interruptible, KeypointCamera, Sample,
     VelocityRobot,
 };
-use metric_image::{TrackedCamera, Tracker, TrackerConfig};
+use kspace_vision::{TrackedCamera, Tracker, TrackerConfig};
 
 use crate::RunFailure;
 use servo_adaptive::{
@@ -230,14 +230,14 @@ pub struct SimRunOptions {
     pub vision: Option<Vision>,
     /// How faithfully the simulator lags and errs (`paper` sets its own
     /// keypoint noise; the rendered camera shows the current pose).
-    pub profile: hal_panda::SimProfile,
+    pub profile: kspace_sim::panda::SimProfile,
     /// Track the simulator's own (noisy, stray, swapped) keypoints too,
     /// filling from these states; the rendered path always tracks.
     pub track_exact: Option<(std::sync::Arc<[ImageState]>, TrackerConfig)>,
     /// Judge the arm's real link shapes in 3-D against the scene's bodies
     /// and the table at every 1 kHz tick ([`judge_of`]); the bodies hide
     /// keypoints from the simulator's camera as well
-    /// ([`SimConfig::occlusion_miss_prob`](hal_panda::SimConfig)).
+    /// ([`SimConfig::occlusion_miss_prob`](kspace_sim::panda::SimConfig)).
     pub judge: Option<std::sync::Arc<Judge>>,
     /// Shown every control step ([`LiveStep`]).
     pub observer: Option<StepObserver>,
@@ -337,7 +337,7 @@ pub fn simulate_with(
         let size = sim.image_size_px();
         let rendered = RenderedSim::new(sim, v.render.clone())?;
         let detector =
-            metric_learned::TorchDetector::load(&v.detector, n, size).with_context(|| {
+            kspace_vision::TorchDetector::load(&v.detector, n, size).with_context(|| {
                 format!(
                     "loading the keypoint detector for {n} keypoints on {}x{} frames",
                     size[0], size[1]

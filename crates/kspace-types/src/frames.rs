@@ -409,6 +409,17 @@ impl<F: FrameSource + crate::JointReadout, D: KeypointDetector> crate::JointRead
     }
 }
 
+/// A picture and its keypoints' labels (`None` where a keypoint is out of
+/// view or hidden): what a keypoint detector learns from and is measured
+/// on.
+#[derive(Debug, Clone)]
+pub struct Labelled {
+    /// The picture.
+    pub frame: Frame,
+    /// Each keypoint's pixel position where it can be seen.
+    pub keypoints: Vec<Option<[f64; 2]>>,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -10,8 +10,8 @@ use serde::{Deserialize, Serialize};
 pub struct KeypointSpec {
     /// A human-readable name.
     pub name: String,
-    /// Frame of the robot's chain the point is fixed in (for the Panda:
-    /// 0 = base, 1..=7 = joint frames, 8 = flange).
+    /// Frame of the robot's chain the point is fixed in (for a serial
+    /// arm: 0 = base, then one frame a joint, then the flange).
     pub link: usize,
     /// The point in that frame, metres.
     pub offset_m: [f64; 3],

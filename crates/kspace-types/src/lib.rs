@@ -43,7 +43,7 @@ pub use dry_run::{DryRun, HeldCommand};
 pub use error::TypesError;
 pub use frames::{
     DetectingCamera, Detection, Distortion, Frame, FrameDrops, FrameSource, FrameSourceInfo,
-    KeypointDetector, LatestFrame, TeeFrames,
+    KeypointDetector, Labelled, LatestFrame, TeeFrames,
 };
 pub use image_state::{
     AsImageState, ImageState, MAX_ABS_PX, MAX_KEYPOINTS, squared_distance, squared_distance_exceeds,

@@ -4,10 +4,10 @@
 //! controller stops sending targets.
 //!
 //! A controller sets joint-velocity *targets* at its own rate (10-30 Hz);
-//! the robot's own loop (1 kHz on a Franka arm, and in the simulator)
-//! calls [`VelocityStream::tick`] once per cycle and sends what it returns.
-//! Both the simulator and the Franka backend run this same code, so what a
-//! test shows of one holds for the other.
+//! the robot's own loop (1 kHz on a real arm's control box, and in the
+//! simulator) calls [`VelocityStream::tick`] once per cycle and sends what
+//! it returns. The simulators and the hardware backends run this same
+//! code, so what a test shows of one holds for the others.
 
 use crate::DeviceError;
 
@@ -146,7 +146,8 @@ pub fn check_duration(duration_secs: f64) -> Result<(), DeviceError> {
 /// Timing of the robot-side loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StreamConfig {
-    /// Period of the robot's own loop, seconds (Franka: 1 ms).
+    /// Period of the robot's own loop, seconds (1 ms on a 1 kHz control
+    /// box).
     pub tick_secs: f64,
     /// With no fresh target for longer than this, the target becomes zero
     /// and the robot decelerates within its limits, seconds.
@@ -337,7 +338,8 @@ impl VelocityStream {
     }
 }
 
-/// One joint's rate limiting over `dt`: libfranka's `limitRate` for joint
+/// One joint's rate limiting over `dt`: the `limitRate` of the arm
+/// vendors' C++ clients for joint
 /// velocities (jerk, then acceleration, then velocity bounds that let the
 /// acceleration reach zero exactly at the velocity limit), with the
 /// acceleration goal shaped so the velocity settles on the target instead
@@ -376,14 +378,14 @@ fn limit_rate(
 mod tests {
     use super::*;
 
-    fn franka_like() -> JointLimits {
+    fn arm_like() -> JointLimits {
         JointLimits::new(vec![2.175, 2.61], vec![7.5, 20.0], vec![3750.0, 10_000.0])
             .expect("valid limits")
     }
 
     #[test]
     fn a_step_target_is_reached_without_overshoot() {
-        let mut s = VelocityStream::new(franka_like(), StreamConfig::default()).expect("valid");
+        let mut s = VelocityStream::new(arm_like(), StreamConfig::default()).expect("valid");
         let mut peak = [0.0_f64; 2];
         for k in 0..400 {
             if k % 50 == 0 {
@@ -402,7 +404,7 @@ mod tests {
 
     #[test]
     fn a_step_takes_as_long_as_the_acceleration_limit_says() {
-        let mut s = VelocityStream::new(franka_like(), StreamConfig::default()).expect("valid");
+        let mut s = VelocityStream::new(arm_like(), StreamConfig::default()).expect("valid");
         s.set_target(&[1.0, 0.0]).expect("within limits");
         // 1 rad/s at 7.5 rad/s^2 takes at least 133 ms.
         for _ in 0..120 {
@@ -413,7 +415,7 @@ mod tests {
 
     #[test]
     fn the_watchdog_zeroes_a_stale_target() {
-        let mut s = VelocityStream::new(franka_like(), StreamConfig::default()).expect("valid");
+        let mut s = VelocityStream::new(arm_like(), StreamConfig::default()).expect("valid");
         s.set_target(&[0.5, 0.5]).expect("within limits");
         for _ in 0..100 {
             s.tick(0.001);
@@ -435,7 +437,7 @@ mod tests {
 
     #[test]
     fn a_bad_target_is_refused_and_zeroes_the_old_one() {
-        let mut s = VelocityStream::new(franka_like(), StreamConfig::default()).expect("valid");
+        let mut s = VelocityStream::new(arm_like(), StreamConfig::default()).expect("valid");
         s.set_target(&[0.5, 0.5]).expect("within limits");
         assert!(s.set_target(&[f64::NAN, 0.0]).is_err());
         assert!(s.set_target(&[3.0, 0.0]).is_err());

@@ -292,8 +292,8 @@ pub enum DeviceError {
 /// No joint positions: vision-only control has none at run time.
 ///
 /// The controller calls [`VelocityRobot::set_velocity_target`] at its own
-/// rate; the robot's own loop (1 kHz on a Franka arm, and in the
-/// simulator) tracks the latest target within [`VelocityRobot::limits`]
+/// rate; the robot's own loop (1 kHz on a real arm's control box, and in
+/// the simulator) tracks the latest target within [`VelocityRobot::limits`]
 /// and decelerates to rest when no fresh target arrives within its
 /// watchdog deadline. [`VelocityRobot::advance`] lets time pass on the
 /// robot's clock: a simulator steps its loop, hardware waits.
@@ -431,7 +431,7 @@ impl<R: VelocityRobot + ?Sized> Drop for StopGuard<'_, R> {
 }
 
 /// A robot and a camera that are separate devices, seen as one rig (the
-/// simulator is both at once; a Franka arm and a RealSense camera are not).
+/// simulator is both at once; a real arm and a camera beside it are not).
 #[derive(Debug)]
 pub struct Rig<R, C> {
     /// The robot.

@@ -150,9 +150,9 @@ fn main() -> anyhow::Result<()> {
         }),
     };
     let world = kspace_ui::WorldConfig {
-        profile: hal_panda::SimProfile::default(),
-        sim: hal_panda::SimConfig::default(),
-        render: hal_panda::render::RenderConfig::default(),
+        profile: kspace_sim::panda::SimProfile::default(),
+        sim: kspace_sim::panda::SimConfig::default(),
+        render: kspace_sim::panda::render::RenderConfig::default(),
         start_node: 0,
         check: collision_polygon::CheckMode::Swept,
         body_radii_px: Vec::new(),

@@ -13,16 +13,16 @@ use collision_polygon::{
     CheckMode, DetectConfig, PolygonChecker, Scene, obstacles_from_difference,
 };
 use hal_panda::kinematics::N_JOINTS;
-use hal_panda::render::Renderer;
-use hal_panda::{SimConfig, SimPanda};
+use kspace_sim::panda::render::Renderer;
+use kspace_sim::panda::{SimConfig, SimPanda};
 use kspace_study::rig_run::{RigOutcome, RigRun};
 use kspace_study::roadmaps::AnyMetric;
 use kspace_study::sim_run::{
     Controller, LiveStep, SimRunOptions, StepObserver, Vision, csv_bytes, judge_of, simulate_with,
 };
 use kspace_types::{ImageState, Interrupt, JointVector, KeypointCamera, KeypointDetector, Sample};
+use kspace_vision::TorchDetector;
 use lazy_prm::{Endpoint, PathStep, Roadmap};
-use metric_learned::TorchDetector;
 use servo_adaptive::{ServoConfig, StepLog};
 
 use crate::api::{
@@ -126,12 +126,12 @@ pub struct LoadedRoadmap {
 #[derive(Debug, Clone)]
 pub struct WorldConfig {
     /// How faithfully the simulator lags and errs.
-    pub profile: hal_panda::SimProfile,
+    pub profile: kspace_sim::panda::SimProfile,
     /// The simulated Panda and camera, `profile` applied (its noise and
     /// seed are the runs' too).
     pub sim: SimConfig,
     /// What frames look like, the boxes in the world included.
-    pub render: hal_panda::render::RenderConfig,
+    pub render: kspace_sim::panda::render::RenderConfig,
     /// The node of the first roadmap the arm starts at.
     pub start_node: usize,
     /// The edge test.
@@ -287,7 +287,7 @@ impl App {
             sim => {
                 let panda = SimPanda::new(world.sim.clone())?;
                 let renderer = Renderer::new(world.sim.camera.clone(), world.render.clone())?;
-                let empty = renderer.with_config(hal_panda::render::RenderConfig {
+                let empty = renderer.with_config(kspace_sim::panda::render::RenderConfig {
                     boxes: Vec::new(),
                     ..world.render.clone()
                 });
@@ -848,8 +848,7 @@ impl App {
                 }
             },
         };
-        let bgr = hal_panda::frame_to_bgr(&frame).map_err(internal)?;
-        hal_panda::encode_image(".jpg", &bgr).map_err(internal)
+        jpeg(&frame).map_err(internal)
     }
 
     // ----- what the controlling page changes -----
@@ -1409,7 +1408,7 @@ impl App {
         start: &Sample,
         path: &[ImageState],
         checker: &PolygonChecker,
-        judge: hal_panda::judge::Judge,
+        judge: kspace_sim::panda::judge::Judge,
         interrupt: Interrupt,
     ) {
         let t0 = Instant::now();
@@ -1632,6 +1631,20 @@ fn max_deviation(a: &ImageState, b: &ImageState) -> f64 {
         .zip(b.points())
         .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
         .fold(0.0, f64::max)
+}
+
+/// A frame as a JPEG (quality 85), in pure Rust.
+///
+/// # Errors
+/// A frame too large for the format (over 65,535 px a side).
+fn jpeg(frame: &kspace_types::Frame) -> Result<Vec<u8>, String> {
+    let side = |v: u32| u16::try_from(v).map_err(|_| format!("a frame {v} px wide or high"));
+    let (w, h) = (side(frame.width())?, side(frame.height())?);
+    let mut out = Vec::with_capacity(frame.rgb().len() / 8);
+    jpeg_encoder::Encoder::new(&mut out, 85)
+        .encode(frame.rgb(), w, h, jpeg_encoder::ColorType::Rgb)
+        .map_err(|e| e.to_string())?;
+    Ok(out)
 }
 
 /// JSON has no NaN: an undefined number travels as null.

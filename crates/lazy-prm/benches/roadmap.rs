@@ -10,7 +10,7 @@ use lazy_prm::{BuildConfig, Endpoint, Roadmap};
 use metric_image::{ExactKnn, HnswKnn, ImageExactKnn, ImageMetric, JointExactKnn, JointMetric};
 
 fn nodes() -> Vec<Sample> {
-    hal_panda::SimCollect::default()
+    kspace_sim::panda::SimCollect::default()
         .run(|_, _| {})
         .expect("collects")
         .0

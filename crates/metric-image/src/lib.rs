@@ -10,16 +10,12 @@
 //!   through `hnsw_rs`, with exact distances on the edges it returns.
 //! * [`thin`]: a spread-out subset of a dense set of states (no two
 //!   closer than a distance), for roadmaps over large collections.
-//! * [`Tracker`], [`TrackedCamera`]: keypoint tracking with outlier
-//!   rejection and occluded keypoints filled from the dataset's states.
 
 mod knn;
 mod thin;
-pub mod track;
 
 pub use knn::{ExactKnn, HnswKnn, ImageExactKnn, JointExactKnn, exact_knn_flat};
 pub use thin::thin;
-pub use track::{TrackQuality, TrackedCamera, Tracker, TrackerConfig, TrackerError};
 
 use kspace_types::{AsImageState, HasJoints, Metric, MetricError};
 

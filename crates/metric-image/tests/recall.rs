@@ -6,7 +6,7 @@ use metric_image::{HnswKnn, ImageExactKnn};
 
 #[test]
 fn hnsw_recall_at_25_on_authors_size_dataset() {
-    let (ds, _) = hal_panda::SimCollect::default()
+    let (ds, _) = kspace_sim::panda::SimCollect::default()
         .run(|_, _| {})
         .expect("collects");
     let nodes = ds.node_samples();

@@ -22,7 +22,7 @@ use metric_learned::{
 use sampler_dataset::{PairConfig, flatten_pairs, training_pairs};
 
 fn setup() -> (Vec<Sample>, LearnedMetric) {
-    let ds = hal_panda::SimCollect::default()
+    let ds = kspace_sim::panda::SimCollect::default()
         .run(|_, _| {})
         .expect("collects")
         .0;

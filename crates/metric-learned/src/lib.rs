@@ -13,27 +13,18 @@
 //! * [`LearnedExactKnn`] (all pairs, batched) and [`LearnedFastKnn`]
 //!   (candidates from an embedding and an image-space search, re-ranked by
 //!   the network): the k-nearest searches for roadmap building.
-//! * [`TorchDetector`]: a keypoint detector that is a TorchScript heatmap
-//!   network (the model contract is in [`detector`]), choosing peaks along
-//!   the keypoint chain its training labels measured ([`KeypointChain`]).
+//! * [`probe`]: libtorch work with a deadline (a model that never answers
+//!   is an error, and [`exit`] ends the process safely after one); the
+//!   keypoint detectors of `kspace-vision` load through it too.
 //!
 //! libtorch comes from `cargo xtask setup` (the PyPI wheel, CPU).
 
-pub mod chain;
-pub mod detector;
-pub mod detector_train;
 mod error;
 mod folded;
 mod knn;
 mod metric;
 pub mod train;
 
-pub use chain::KeypointChain;
-pub use detector::{DetectedImage, DetectorMeasure, TorchDetector, measure_detector};
-pub use detector_train::{
-    DetectorNet, DetectorReport, DetectorTrainConfig, LrSchedule, Recipe, detector_split,
-    train_detector,
-};
 pub use error::LearnedError;
 pub use knn::{LearnedExactKnn, LearnedFastKnn, LearnedScreenedKnn};
 pub use metric::{
@@ -41,8 +32,14 @@ pub use metric::{
     stuck_probes,
 };
 pub use train::{
-    EpochInfo, MODEL_CARD_FORMAT, ModelCard, TrainConfig, TrainReport, TrainingSet, train,
+    EpochInfo, MODEL_CARD_FORMAT, ModelCard, TrainConfig, TrainReport, TrainingSet, save_module,
+    train,
 };
+
+/// Work in libtorch with a deadline.
+pub mod probe {
+    pub use crate::metric::{ProbeWait, on_probe_thread};
+}
 
 /// Sets libtorch's intra-op thread count (1 in tests: on a small shared
 /// machine more threads make timing outliers, not speed).

@@ -131,7 +131,8 @@ pub fn exit(code: i32) -> ! {
 }
 
 /// Why [`on_probe_thread`] has no answer.
-pub(crate) enum ProbeWait {
+#[derive(Debug)]
+pub enum ProbeWait {
     /// The thread could not be started.
     Spawn(String),
     /// No answer within the timeout (the thread is counted in
@@ -143,8 +144,12 @@ pub(crate) enum ProbeWait {
 
 /// Runs `work` (a model's load and first forward pass) on a thread of its
 /// own and waits at most `timeout` for its answer, so that a model that
-/// never returns is an error instead of a hang.
-pub(crate) fn on_probe_thread<T: Send + 'static>(
+/// never returns is an error instead of a hang. A thread that never
+/// answers is counted in [`stuck_probes`]; end the process with [`exit`].
+///
+/// # Errors
+/// [`ProbeWait`]: no thread, no answer in time, or a panic.
+pub fn on_probe_thread<T: Send + 'static>(
     name: &str,
     timeout: std::time::Duration,
     work: impl FnOnce() -> T + Send + 'static,

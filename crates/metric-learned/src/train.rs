@@ -813,7 +813,10 @@ pub fn train(
 /// Saves a TorchScript module to `out` through
 /// [`kspace_types::container::write_atomic_with`] (parent folders made, a
 /// unique temporary, a rename, only over a regular file).
-pub(crate) fn save_module(module: &tch::CModule, out: &Path) -> Result<(), LearnedError> {
+///
+/// # Errors
+/// [`LearnedError::Write`] naming `out`.
+pub fn save_module(module: &tch::CModule, out: &Path) -> Result<(), LearnedError> {
     kspace_types::container::write_atomic_with(out, |tmp| {
         module
             .save(tmp)

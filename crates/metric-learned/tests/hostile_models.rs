@@ -12,7 +12,7 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use metric_learned::{LearnedMetric, LoadOptions, TorchDetector};
+use metric_learned::{LearnedMetric, LoadOptions};
 
 fn main() {
     if std::env::args().any(|a| a == "--list") {
@@ -48,25 +48,6 @@ fn main() {
         "the hanging model's probe is counted"
     );
 
-    // The same model as a keypoint detector: its blank-frame probe has a
-    // deadline too.
-    let started = Instant::now();
-    let err = TorchDetector::load_with_timeout(
-        &fixtures.join("hangs.pt"),
-        9,
-        [64, 48],
-        Duration::from_secs(3),
-    )
-    .expect_err("must fail")
-    .to_string();
-    assert!(
-        err.contains("hangs.pt") && err.contains("did not answer a blank"),
-        "{err}"
-    );
-    assert!(started.elapsed() < Duration::from_secs(30));
-    assert_eq!(metric_learned::stuck_probes(), 2);
-    println!(
-        "hostile_models: ok (NaN model and hanging model refused, as a metric and a detector)"
-    );
+    println!("hostile_models: ok (NaN model and hanging model refused)");
     metric_learned::exit(0)
 }

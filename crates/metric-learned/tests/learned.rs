@@ -14,7 +14,7 @@ use metric_learned::{
 use sampler_dataset::{Dataset, PairConfig, flatten_pairs, training_pairs};
 
 fn dataset() -> Dataset {
-    hal_panda::SimCollect::small()
+    kspace_sim::panda::SimCollect::small()
         .run(|_, _| {})
         .expect("collects")
         .0
@@ -315,7 +315,7 @@ fn missing_and_wrong_width_models_are_clear_errors() {
 /// into `model`; returns the dataset, the settings and the report.
 fn tiny_model(model: &Path, hidden: usize) -> (Dataset, TrainConfig, metric_learned::TrainReport) {
     metric_learned::set_threads(1);
-    let mut sim = hal_panda::SimCollect::small();
+    let mut sim = kspace_sim::panda::SimCollect::small();
     sim.collect.n_frames = 600;
     let ds = sim.run(|_, _| {}).expect("collects").0;
     let cfg = TrainConfig {

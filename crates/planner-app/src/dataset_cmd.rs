@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 
-use hal_panda::SimCollect;
+use kspace_sim::panda::SimCollect;
 use sampler_dataset::{Dataset, DatasetSummary, PairConfig, json, kpdg, training_pairs};
 
 use crate::common::bar;
@@ -68,7 +68,7 @@ pub struct CollectArgs {
     /// the label noise a real collection has; the summary measures it) or
     /// `ideal`.
     #[arg(long, default_value = "limits")]
-    sim_profile: hal_panda::SimProfile,
+    sim_profile: kspace_sim::panda::SimProfile,
     /// Seed of the keypoint noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -110,7 +110,7 @@ impl CollectArgs {
             frames: None,
             subsample: None,
             noise_px: 0.0,
-            sim_profile: hal_panda::SimProfile::Limits,
+            sim_profile: kspace_sim::panda::SimProfile::Limits,
             seed: 0,
             json: false,
             sweep_ranges: None,
@@ -208,7 +208,7 @@ pub fn collect_cmd(a: &CollectArgs) -> Result<()> {
     let ranges = a.sweep_ranges.as_deref().map(parse_ranges).transpose()?;
     a.devices.check_pairing(false)?;
     if !a.devices.is_sim() {
-        if a.sim_profile != hal_panda::SimProfile::Limits {
+        if a.sim_profile != kspace_sim::panda::SimProfile::Limits {
             bail!(
                 "--sim-profile {} sets the simulator's fidelity: a real arm and camera lag and err by themselves",
                 a.sim_profile

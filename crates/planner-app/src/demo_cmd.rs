@@ -93,7 +93,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let model = a.data.join("model.pt");
     let steps = if a.no_vision { 3 } else { 4 };
     eprintln!("[1/{steps}] dataset");
-    let wanted = hal_panda::SimCollect::default().collect;
+    let wanted = kspace_sim::panda::SimCollect::default().collect;
     let ds = match Dataset::load(&dataset) {
         Ok(ds) if collected_with(&ds, &wanted) => {
             eprintln!(
@@ -183,7 +183,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         workers: 2,
         jacobian_stride: servo_adaptive::ServoConfig::default().jacobian_stride,
         densify_px: servo_adaptive::ServoConfig::default().densify_px,
-        sim_profile: hal_panda::SimProfile::Paper,
+        sim_profile: kspace_sim::panda::SimProfile::Paper,
         no_track: false,
         thin_arm: false,
         margin_px: None,

@@ -6,10 +6,11 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 
-use hal_panda::render::{LabelConfig, Labelled, RenderConfig, labelled_frames};
-use hal_panda::{SimConfig, default_keypoints, label_ranges};
+use hal_panda::default_keypoints;
+use kspace_sim::panda::render::{LabelConfig, Labelled, RenderConfig, labelled_frames};
+use kspace_sim::panda::{SimConfig, label_ranges};
 use kspace_types::KeypointDetector;
-use metric_learned::{
+use kspace_vision::{
     DetectedImage, DetectorNet, DetectorTrainConfig, KeypointChain, LrSchedule, Recipe,
     train_detector,
 };
@@ -97,7 +98,7 @@ pub struct ChainArgs {
     #[arg(long, default_value_t = 3)]
     pub data_seed: u64,
     /// Slack beyond the labels' range of each distance, pixels.
-    #[arg(long, default_value_t = metric_learned::chain::DEFAULT_MARGIN_PX)]
+    #[arg(long, default_value_t = kspace_vision::chain::DEFAULT_MARGIN_PX)]
     pub margin_px: f64,
 }
 
@@ -175,7 +176,8 @@ impl MakeArgs {
 /// # Errors
 /// The renderer cannot draw the default simulator.
 pub fn wanted(a: &MakeArgs) -> Result<Recipe> {
-    let fp = hal_panda::render::fingerprint(&SimConfig::default(), &RenderConfig::default())?;
+    let fp =
+        kspace_sim::panda::render::fingerprint(&SimConfig::default(), &RenderConfig::default())?;
     Ok(Recipe {
         renderer_fingerprint: format!("{fp:016x}"),
         frames: a.frames,
@@ -208,7 +210,7 @@ pub fn make(a: &MakeArgs) -> Result<PathBuf> {
                 &a.out,
                 &items,
                 &keypoint_names(),
-                metric_learned::chain::DEFAULT_MARGIN_PX,
+                kspace_vision::chain::DEFAULT_MARGIN_PX,
             )?;
         }
         return Ok(a.out.clone());
@@ -394,7 +396,7 @@ fn measure(a: &MeasureArgs) -> Result<()> {
     let items: Vec<Labelled> = match a.held_out_of {
         Some(seed) => {
             let val_fraction = DetectorTrainConfig::default().val_fraction;
-            let (val, _) = metric_learned::detector_split(items.len(), seed, val_fraction);
+            let (val, _) = kspace_vision::detector_split(items.len(), seed, val_fraction);
             let mut items: Vec<Option<Labelled>> = items.into_iter().map(Some).collect();
             val.iter().filter_map(|&i| items[i].take()).collect()
         }
@@ -408,7 +410,7 @@ fn measure(a: &MeasureArgs) -> Result<()> {
     if a.no_chain {
         detector.set_chain(None)?;
     }
-    let m = metric_learned::measure_detector(
+    let m = kspace_vision::measure_detector(
         &mut detector,
         items.iter().map(|i| (&i.frame, i.keypoints.as_slice())),
         a.min_confidence,

@@ -5,14 +5,15 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
-use hal_panda::render::RenderConfig;
-use hal_panda::{CameraSpec, RobotSpec, SimConfig, SimPanda};
+use hal_panda::{CameraSpec, RobotSpec};
+use kspace_sim::panda::render::RenderConfig;
+use kspace_sim::panda::{SimConfig, SimPanda};
 use kspace_study::sim_run::Vision;
 use kspace_types::{
     DetectingCamera, FrameSource, ImageState, LatestFrame, TeeFrames, VelocityRobot,
 };
-use metric_image::TrackerConfig;
-use metric_learned::TorchDetector;
+use kspace_vision::TorchDetector;
+use kspace_vision::TrackerConfig;
 
 /// The devices a command drives and watches.
 #[derive(Debug, Clone, Args)]
@@ -154,9 +155,9 @@ impl DeviceArgs {
 pub fn open_frames(spec: &CameraSpec) -> Result<Box<dyn FrameSource>> {
     if *spec == CameraSpec::SimRgb {
         let sim = SimPanda::new(SimConfig::default())?;
-        return Ok(Box::new(hal_panda::render::RenderedSim::new(
+        return Ok(Box::new(kspace_sim::panda::render::RenderedSim::new(
             sim,
-            hal_panda::render::RenderConfig::default(),
+            kspace_sim::panda::render::RenderConfig::default(),
         )?));
     }
     spec.open_frames()

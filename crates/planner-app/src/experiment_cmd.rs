@@ -79,8 +79,8 @@ pub struct ExperimentArgs {
     pub densify_px: f64,
     /// The simulator's fidelity for every run: paper (lag, latency,
     /// detection errors, drift), limits or ideal (`run --help`).
-    #[arg(long, default_value_t = hal_panda::SimProfile::Paper)]
-    pub sim_profile: hal_panda::SimProfile,
+    #[arg(long, default_value_t = kspace_sim::panda::SimProfile::Paper)]
+    pub sim_profile: kspace_sim::panda::SimProfile,
     /// Servo on the simulator's keypoints as the camera gives them, not
     /// through the tracker (which rejects strays and fills misses from the
     /// roadmap's nodes, as `run` does on a camera and the vision runs

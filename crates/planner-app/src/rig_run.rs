@@ -11,8 +11,8 @@ use lazy_prm::{Endpoint, Roadmap};
 use servo_adaptive::ServoConfig;
 
 use kspace_types::{DetectingCamera, FrameSource, Observation};
-use metric_image::{TrackedCamera, Tracker, TrackerConfig};
-use metric_learned::TorchDetector;
+use kspace_vision::TorchDetector;
+use kspace_vision::{TrackedCamera, Tracker, TrackerConfig};
 
 use crate::common::AnyMetric;
 use crate::devices::open_robot;

@@ -6,7 +6,8 @@ use clap::{Args, Subcommand};
 
 use std::path::PathBuf;
 
-use hal_panda::{CameraSpec, RobotSpec, SimConfig, SimPanda, check_motion};
+use hal_panda::{CameraSpec, RobotSpec, check_motion};
+use kspace_sim::panda::{SimConfig, SimPanda};
 use kspace_types::{
     FrameSource, Interruptible, JointReadout, KeypointCamera, KeypointDetector, VelocityRobot,
 };

@@ -120,8 +120,8 @@ pub struct RunArgs {
     /// frames), `limits` (Franka's rate limits, frames on time; noise from
     /// --noise-px) or `paper` (a 20 ms velocity lag, frames 67 ms late,
     /// 0.5 px noise, missed, stray and swapped keypoints, drifting joints).
-    #[arg(long, default_value_t = hal_panda::SimProfile::Limits)]
-    pub sim_profile: hal_panda::SimProfile,
+    #[arg(long, default_value_t = kspace_sim::panda::SimProfile::Limits)]
+    pub sim_profile: kspace_sim::panda::SimProfile,
 }
 
 /// The waypoints of a path file (`plan --out`), validated.
@@ -409,14 +409,14 @@ fn vision(
 ) -> Result<Option<kspace_study::sim_run::Vision>> {
     a.devices.sim_vision(
         (!a.no_track).then(|| rm.nodes().iter().map(|n| n.image.clone()).collect()),
-        metric_image::TrackerConfig {
+        kspace_vision::TrackerConfig {
             alpha: a.track_alpha,
             min_seen: a.min_seen.min(rm.n_keypoints()),
-            ..metric_image::TrackerConfig::default()
+            ..kspace_vision::TrackerConfig::default()
         },
-        hal_panda::render::RenderConfig {
+        kspace_sim::panda::render::RenderConfig {
             seed: a.seed,
-            ..hal_panda::render::RenderConfig::default()
+            ..kspace_sim::panda::render::RenderConfig::default()
         },
     )
 }

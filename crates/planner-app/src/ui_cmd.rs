@@ -11,11 +11,11 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 
 use collision_polygon::Scene;
-use hal_panda::render::{RenderConfig, WorldBox};
 use hal_panda::{CameraSpec, RobotSpec};
+use kspace_sim::panda::render::{RenderConfig, WorldBox};
 use kspace_types::{ImageState, LatestFrame};
 use kspace_ui::{App, Devices, LoadedRoadmap, Motion, RigConfig, RigDevices, Server, WorldConfig};
-use metric_image::{TrackedCamera, Tracker, TrackerConfig};
+use kspace_vision::{TrackedCamera, Tracker, TrackerConfig};
 use servo_adaptive::ServoConfig;
 
 use crate::common::AnyMetric;
@@ -70,8 +70,8 @@ pub struct UiArgs {
     #[arg(long, value_delimiter = ',')]
     pub body_radii_px: Vec<f64>,
     /// The simulator's fidelity (as `run --sim-profile`).
-    #[arg(long, default_value_t = hal_panda::SimProfile::Limits)]
-    pub sim_profile: hal_panda::SimProfile,
+    #[arg(long, default_value_t = kspace_sim::panda::SimProfile::Limits)]
+    pub sim_profile: kspace_sim::panda::SimProfile,
     /// The robot and camera (as `run`): by default the simulator and its
     /// exact keypoints; `--camera sim-rgb --detector M` sees the simulated
     /// arm through its rendered camera; a real camera or a recording with
@@ -127,10 +127,10 @@ pub fn run(a: &UiArgs) -> Result<()> {
         Some(p) => read_world(p)?,
         None => Vec::new(),
     };
-    let sim = a.sim_profile.apply(hal_panda::SimConfig {
+    let sim = a.sim_profile.apply(kspace_sim::panda::SimConfig {
         noise_px: a.noise_px,
         seed: a.seed,
-        ..hal_panda::SimConfig::default()
+        ..kspace_sim::panda::SimConfig::default()
     });
     let render = RenderConfig {
         boxes,

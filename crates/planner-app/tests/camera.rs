@@ -394,7 +394,8 @@ fn collection_on_a_franka_arm_with_a_recorded_camera() {
     };
     let dir = tempfile::tempdir().unwrap();
     // What the simulated camera sees at its default pose, as dots.
-    let mut sim = hal_panda::SimPanda::new(hal_panda::SimConfig::default()).unwrap();
+    let mut sim =
+        kspace_sim::panda::SimPanda::new(kspace_sim::panda::SimConfig::default()).unwrap();
     let points: Vec<[f64; 2]> = sim
         .capture()
         .unwrap()
@@ -575,7 +576,7 @@ fn detector_data_and_detect_agree_with_the_labels() {
         out.contains("elbow - forearm") && out.contains("(4 images)"),
         "{out}"
     );
-    let d = metric_learned::TorchDetector::load(&copy, 9, [640, 480]).unwrap();
+    let d = kspace_vision::TorchDetector::load(&copy, 9, [640, 480]).unwrap();
     assert_eq!(d.chain().map(|c| c.n_images), Some(4));
     let e = fails(&strs(&on_data("chain", &copy, &["--margin-px=-1"])));
     assert!(e.contains("margin"), "{e}");
@@ -605,11 +606,11 @@ fn detector_data_and_detect_agree_with_the_labels() {
 #[test]
 fn scene_detect_finds_a_rendered_box() {
     let _serial = serial();
-    use hal_panda::render::{RenderConfig, Renderer, WorldBox};
+    use kspace_sim::panda::render::{RenderConfig, Renderer, WorldBox};
     let dir = tempfile::tempdir().unwrap();
-    let sim = hal_panda::SimPanda::new(hal_panda::SimConfig::default()).unwrap();
+    let sim = kspace_sim::panda::SimPanda::new(kspace_sim::panda::SimConfig::default()).unwrap();
     let q = sim.ground_truth().q_rad;
-    let camera = hal_panda::default_camera();
+    let camera = kspace_sim::panda::default_camera();
     let the_box = WorldBox {
         center_m: [0.75, -0.4, 0.3],
         half_extents_m: [0.08, 0.08, 0.1],
@@ -792,7 +793,7 @@ fn detector_make_reuses_a_model_while_its_recipe_matches() {
         "the renderer changed since fixtures/detector/panda-sim.pt was trained: retrain it (fixtures/detector/README.md)"
     );
     // Its keypoint chain belongs to it.
-    let d = metric_learned::TorchDetector::load(
+    let d = kspace_vision::TorchDetector::load(
         &root.join("fixtures/detector/panda-sim.pt"),
         9,
         [640, 480],

@@ -147,7 +147,7 @@ fn formats() -> Vec<(&'static str, schemars::Schema, Vec<Value>, &'static str)> 
         ),
         (
             "detector-report",
-            schemars::schema_for!(metric_learned::DetectorReport),
+            schemars::schema_for!(kspace_vision::DetectorReport),
             vec![read(
                 &root().join("fixtures/detector/panda-sim.report.json"),
             )],
@@ -155,7 +155,7 @@ fn formats() -> Vec<(&'static str, schemars::Schema, Vec<Value>, &'static str)> 
         ),
         (
             "detector-recipe",
-            schemars::schema_for!(metric_learned::Recipe),
+            schemars::schema_for!(kspace_vision::Recipe),
             vec![read(
                 &root().join("fixtures/detector/panda-sim.recipe.json"),
             )],
@@ -163,13 +163,13 @@ fn formats() -> Vec<(&'static str, schemars::Schema, Vec<Value>, &'static str)> 
         ),
         (
             "keypoint-chain",
-            schemars::schema_for!(metric_learned::KeypointChain),
+            schemars::schema_for!(kspace_vision::KeypointChain),
             vec![read(&root().join("fixtures/detector/panda-sim.chain.json"))],
             "lengths_px",
         ),
         (
             "detections",
-            schemars::schema_for!(Vec<metric_learned::DetectedImage>),
+            schemars::schema_for!(Vec<kspace_vision::DetectedImage>),
             vec![detections()],
             "keypoints",
         ),

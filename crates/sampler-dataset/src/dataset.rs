@@ -100,8 +100,8 @@ pub const MAX_JOINTS: usize = 64;
 /// unit mistake, not an angle).
 pub const MAX_ABS_JOINT: f64 = 100.0;
 
-/// The fastest joint velocity a frame may record, rad/s (a Panda's joints
-/// reach 2.6).
+/// The fastest joint velocity a frame may record, rad/s (an industrial
+/// arm's joints reach about 3).
 pub const MAX_ABS_VELOCITY: f64 = 100.0;
 
 /// The largest commanded displacement since a recording began, radians

@@ -9,8 +9,8 @@
 //!  "n_keypoints", "frame_period_secs", "moving_joints", "node_frames",
 //!  "frames": [{"run", "t_secs", "keypoints": [[x, y]], "velocities_rad_s": [..], "joints_rad": [7 values]}]}
 //! ```
-//! Pixels follow OpenCV (x right, y down); `link` indexes Franka's chain
-//! (0 = base, 1..7 = joint frames, 8 = flange).
+//! Pixels follow OpenCV (x right, y down); `link` indexes the arm's
+//! kinematic chain (0 = base, one frame a joint, then the flange).
 
 use std::path::Path;
 

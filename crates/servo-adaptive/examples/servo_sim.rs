@@ -5,7 +5,7 @@
 //! cargo run --release -p servo-adaptive --example servo_sim
 //! ```
 
-use hal_panda::{SimConfig, SimPanda};
+use kspace_sim::panda::{SimConfig, SimPanda};
 use servo_adaptive::{ServoConfig, follow_path};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -1,6 +1,6 @@
 //! Servoing the simulated Panda: convergence, and every safety stop.
 
-use hal_panda::{SimConfig, SimPanda};
+use kspace_sim::panda::{SimConfig, SimPanda};
 use kspace_types::{
     DeviceError, ImageState, JointLimits, KeypointCamera, Observation, VelocityRobot,
 };

@@ -45,12 +45,13 @@ pub fn record_node(roadmap: &Path, node: usize, n: usize, dir: &Path) -> Vec<[f6
     let rm = lazy_prm::Roadmap::<kspace_types::Sample>::load(roadmap).expect("roadmap");
     let sample = &rm.nodes()[node];
     let q: Vec<f64> = sample.joints_rad.clone().expect("joints").into();
-    let mut sim = hal_panda::SimPanda::new(hal_panda::SimConfig::default()).expect("sim");
+    let mut sim =
+        kspace_sim::panda::SimPanda::new(kspace_sim::panda::SimConfig::default()).expect("sim");
     sim.set_moving_joints(&q).expect("placed");
     let q_rad = sim.ground_truth().q_rad;
-    let renderer = hal_panda::render::Renderer::new(
-        hal_panda::default_camera(),
-        hal_panda::render::RenderConfig::default(),
+    let renderer = kspace_sim::panda::render::Renderer::new(
+        kspace_sim::panda::default_camera(),
+        kspace_sim::panda::render::RenderConfig::default(),
     )
     .expect("renderer");
     std::fs::create_dir_all(dir).expect("mkdir");

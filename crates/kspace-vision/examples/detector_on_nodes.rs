@@ -2,14 +2,14 @@
 //! servo meets): each keypoint's error against the kinematics, and the
 //! worst nodes.
 //!
-//! `cargo run --release -p metric-learned --example detector_on_nodes -- DETECTOR.pt DATASET [N]`
+//! `cargo run --release -p kspace-vision --example detector_on_nodes -- DETECTOR.pt DATASET [N]`
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use hal_panda::render::{RenderConfig, Renderer};
-use hal_panda::{SimConfig, SimPanda};
+use kspace_sim::panda::render::{RenderConfig, Renderer};
+use kspace_sim::panda::{SimConfig, SimPanda};
 use kspace_types::KeypointDetector;
-use metric_learned::TorchDetector;
+use kspace_vision::TorchDetector;
 use sampler_dataset::Dataset;
 
 fn main() {

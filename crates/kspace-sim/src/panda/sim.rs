@@ -10,8 +10,8 @@ use kspace_types::{
     KeypointSpec, Observation, StreamConfig, VelocityRobot, VelocityStream,
 };
 
-use crate::default_keypoints;
-use crate::kinematics::{self, N_FRAMES, N_JOINTS, Q_MAX_RAD, Q_MIN_RAD, QDOT_MAX_RAD_S};
+use hal_panda::default_keypoints;
+use hal_panda::kinematics::{self, N_FRAMES, N_JOINTS, Q_MAX_RAD, Q_MIN_RAD, QDOT_MAX_RAD_S};
 
 /// How the simulated arm responds to velocity targets.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -370,7 +370,7 @@ pub struct SimPanda {
     /// for the 3-D judge).
     trail: Option<Vec<[f64; N_JOINTS]>>,
     /// The world's obstacle bodies that can hide keypoints.
-    occluders: Vec<crate::judge::Body>,
+    occluders: Vec<crate::panda::judge::Body>,
 }
 
 impl SimPanda {
@@ -416,7 +416,7 @@ impl SimPanda {
     /// Puts obstacle bodies into the world: keypoints they hide from the
     /// camera go missing with probability
     /// [`SimConfig::occlusion_miss_prob`].
-    pub fn set_occluders(&mut self, bodies: Vec<crate::judge::Body>) {
+    pub fn set_occluders(&mut self, bodies: Vec<crate::panda::judge::Body>) {
         self.occluders = bodies;
     }
 
@@ -485,7 +485,7 @@ impl SimPanda {
 
     /// Starts keeping every tick's pose (all seven joints), beginning with
     /// the current one: ground truth for judging a run continuously
-    /// ([`crate::judge::Judge::sweep`]). About 56 bytes a simulated
+    /// ([`crate::panda::judge::Judge::sweep`]). About 56 bytes a simulated
     /// millisecond.
     pub fn record_trail(&mut self) {
         self.trail = Some(vec![self.q_rad]);
@@ -782,7 +782,7 @@ mod tests {
                 mid + Vector3::new(s(1), s(2), s(4))
             })
             .collect();
-        let cube = crate::judge::Body::from_points("cube", &corners).expect("a solid");
+        let cube = crate::panda::judge::Body::from_points("cube", &corners).expect("a solid");
         assert!(sim.capture().expect("capture").keypoints_px[8].is_some());
         sim.set_occluders(vec![cube.clone()]);
         let seen = sim.capture().expect("capture").keypoints_px;
@@ -800,7 +800,7 @@ mod tests {
         let behind = tip + (tip - eye) * 0.2;
         let far: Vec<Point3<f64>> = corners.iter().map(|c| c + (behind - mid)).collect();
         sim.set_occluders(vec![
-            crate::judge::Body::from_points("far cube", &far).expect("a solid"),
+            crate::panda::judge::Body::from_points("far cube", &far).expect("a solid"),
         ]);
         assert!(sim.capture().expect("capture").keypoints_px[8].is_some());
         let paper = SimProfile::Paper.apply(SimConfig::default());

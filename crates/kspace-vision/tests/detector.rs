@@ -7,7 +7,8 @@
 use std::path::{Path, PathBuf};
 
 use kspace_types::{Frame, KeypointDetector};
-use metric_learned::{KeypointChain, LearnedError, TorchDetector};
+use kspace_vision::VisionError;
+use kspace_vision::{KeypointChain, TorchDetector};
 use tch::{CModule, Kind, Tensor};
 
 const W: u32 = 64;
@@ -67,8 +68,8 @@ fn a_heatmap_model_finds_the_keypoints_where_they_are() {
 
 #[test]
 fn models_that_break_the_contract_are_refused_with_the_reason() {
-    let sig = |e: LearnedError| match e {
-        LearnedError::Signature { reason, .. } => reason,
+    let sig = |e: VisionError| match e {
+        VisionError::Signature { reason, .. } => reason,
         other => panic!("expected a signature error, got {other}"),
     };
     let three = traced("three", |x| {
@@ -89,7 +90,7 @@ fn models_that_break_the_contract_are_refused_with_the_reason() {
     std::fs::write(&junk, b"not a model").unwrap();
     assert!(matches!(
         TorchDetector::load(&junk, 2, [W, H]),
-        Err(LearnedError::Load { .. })
+        Err(VisionError::Load { .. })
     ));
 }
 

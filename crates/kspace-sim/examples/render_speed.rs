@@ -1,7 +1,7 @@
-//! Times the rendered camera: `cargo run --release -p hal-panda --example render_speed`.
+//! Times the rendered camera: `cargo run --release -p kspace-sim --example render_speed`.
 
-use hal_panda::render::{RenderConfig, Renderer};
-use hal_panda::{SimConfig, SimPanda, default_camera};
+use kspace_sim::panda::render::{RenderConfig, Renderer};
+use kspace_sim::panda::{SimConfig, SimPanda, default_camera};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let sim = SimPanda::new(SimConfig::default())?;

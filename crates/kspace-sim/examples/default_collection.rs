@@ -2,14 +2,14 @@
 //! time it took, what was dropped and how many training pairs it gives.
 //!
 //! ```sh
-//! cargo run --release -p sampler-dataset --example default_collection
+//! cargo run --release -p kspace-sim --example default_collection
 //! ```
 
 use sampler_dataset::{DatasetSummary, PairConfig, training_pairs};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let started = std::time::Instant::now();
-    let (ds, drops) = hal_panda::SimCollect::default().run(|_, _| {})?;
+    let (ds, drops) = kspace_sim::panda::SimCollect::default().run(|_, _| {})?;
     println!(
         "collected in {:.1} s; dropped {drops:?}",
         started.elapsed().as_secs_f64()

@@ -11,7 +11,7 @@ use sampler_dataset::{
 };
 
 fn small() -> Dataset {
-    let mut sim = hal_panda::SimCollect::small();
+    let mut sim = kspace_sim::panda::SimCollect::small();
     sim.collect.n_frames = 400;
     sim.run(|_, _| {}).expect("collects").0
 }
@@ -342,7 +342,7 @@ fn a_lens_travels_in_version_3_and_a_pinhole_stays_version_2() {
         p2: 0.0,
         k3: 0.0,
     };
-    let mut sim = hal_panda::SimCollect::small();
+    let mut sim = kspace_sim::panda::SimCollect::small();
     sim.collect.n_frames = 200;
     let pinhole = sim.run(|_, _| {}).expect("collects").0;
     // A camera that is not square to the arm's plane (20 degrees off to

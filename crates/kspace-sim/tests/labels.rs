@@ -1,12 +1,11 @@
 //! Auto-labelled frames: labels from the kinematics, hidden keypoints
 //! marked, and the on-disk layout read back as written (or refused).
 
-#![cfg(feature = "recorded")]
 #![allow(clippy::unwrap_used)]
 
 use hal_panda::labels::{LABELS_FILE, read_labelled, write_labelled};
-use hal_panda::render::{LabelConfig, RenderConfig, labelled_frames};
-use hal_panda::{SimConfig, SimPanda, label_ranges};
+use kspace_sim::panda::render::{LabelConfig, RenderConfig, labelled_frames};
+use kspace_sim::panda::{SimConfig, SimPanda, label_ranges};
 
 fn cfg(n: usize, occluders: f64) -> LabelConfig {
     LabelConfig {
@@ -110,7 +109,7 @@ fn kpdatagenerator_images_import_into_the_layout() {
         let id = 10 - k;
         let image = format!("{id:06}.rgb.jpg");
         let mat = hal_panda::frame_to_bgr(&it.frame).unwrap();
-        assert!(opencv::imgcodecs::imwrite_def(src.join(&image).to_str().unwrap(), &mat).unwrap());
+        hal_panda::write_image(&src.join(&image), &mat).unwrap();
         let kps: Vec<serde_json::Value> = it
             .keypoints
             .iter()
@@ -157,9 +156,7 @@ fn kpdatagenerator_images_import_into_the_layout() {
         "{e}"
     );
     let mat = hal_panda::frame_to_bgr(&items[1].frame).unwrap();
-    assert!(
-        opencv::imgcodecs::imwrite_def(src.join("000009.rgb.jpg").to_str().unwrap(), &mat).unwrap()
-    );
+    hal_panda::write_image(&src.join("000009.rgb.jpg"), &mat).unwrap();
     let bad = serde_json::json!({"id": 9, "image_rgb": "000009.rgb.jpg", "keypoints": vec![serde_json::json!([700.0, 10.0, 2]); 9]});
     std::fs::write(src.join("000009.json"), bad.to_string()).unwrap();
     let e = import_kpdg(&src, &root.join("y")).unwrap_err().to_string();

@@ -23,6 +23,8 @@
 
 use kspace_types::{DeviceError, ImageState, KeypointCamera, Observation};
 
+use crate::VisionError;
+
 /// Tuning of a [`Tracker`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackerConfig {
@@ -97,40 +99,19 @@ pub struct Tracker {
     quality: TrackQuality,
 }
 
-/// Why a tracker cannot be made.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum TrackerError {
-    /// No dataset states to fill from.
-    #[error("the tracker needs at least one dataset state to fill from")]
-    EmptyManifold,
-    /// Dataset states of different keypoint counts.
-    #[error("dataset state {index} has {found} keypoints, the first has {expected}")]
-    KeypointCountMismatch {
-        /// Which state.
-        index: usize,
-        /// The first state's count.
-        expected: usize,
-        /// This one's.
-        found: usize,
-    },
-    /// A setting out of range.
-    #[error("tracker setting {0}")]
-    Config(String),
-}
-
 impl Tracker {
     /// A tracker that fills from `states` (the dataset's, or a roadmap's
     /// nodes).
     ///
     /// # Errors
     /// An empty or inconsistent manifold, or settings out of range.
-    pub fn new(states: &[ImageState], cfg: TrackerConfig) -> Result<Self, TrackerError> {
-        let first = states.first().ok_or(TrackerError::EmptyManifold)?;
+    pub fn new(states: &[ImageState], cfg: TrackerConfig) -> Result<Self, VisionError> {
+        let first = states.first().ok_or(VisionError::EmptyManifold)?;
         let n = first.n_keypoints();
         let mut manifold = Vec::with_capacity(states.len());
         for (index, s) in states.iter().enumerate() {
             if s.n_keypoints() != n {
-                return Err(TrackerError::KeypointCountMismatch {
+                return Err(VisionError::KeypointCountMismatch {
                     index,
                     expected: n,
                     found: s.n_keypoints(),
@@ -144,18 +125,18 @@ impl Tracker {
             || !positive(cfg.outlier_px)
             || !positive(cfg.max_fill_spread_px)
         {
-            return Err(TrackerError::Config(format!(
+            return Err(VisionError::Config(format!(
                 "k, gate_px, outlier_px and max_fill_spread_px must be positive: {cfg:?}"
             )));
         }
         if !(cfg.alpha > 0.0 && cfg.alpha <= 1.0) {
-            return Err(TrackerError::Config(format!(
+            return Err(VisionError::Config(format!(
                 "alpha {} must lie in (0, 1]",
                 cfg.alpha
             )));
         }
         if cfg.min_seen == 0 || cfg.min_seen > n {
-            return Err(TrackerError::Config(format!(
+            return Err(VisionError::Config(format!(
                 "min_seen {} must lie in 1..={n}",
                 cfg.min_seen
             )));
@@ -453,9 +434,9 @@ impl<C: KeypointCamera> TrackedCamera<C> {
     ///
     /// # Errors
     /// When the camera and the tracker disagree on the keypoint count.
-    pub fn new(camera: C, tracker: Tracker) -> Result<Self, TrackerError> {
+    pub fn new(camera: C, tracker: Tracker) -> Result<Self, VisionError> {
         if camera.n_keypoints() != tracker.n_keypoints() {
-            return Err(TrackerError::KeypointCountMismatch {
+            return Err(VisionError::KeypointCountMismatch {
                 index: 0,
                 expected: tracker.n_keypoints(),
                 found: camera.n_keypoints(),

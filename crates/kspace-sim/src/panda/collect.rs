@@ -6,8 +6,8 @@ use sampler_dataset::{
     CollectConfig, Dataset, DatasetError, DropCounts, RigRecord, collect_with_readout,
 };
 
-use crate::kinematics::{Q_MAX_RAD, Q_MIN_RAD};
-use crate::{SimConfig, SimPanda};
+use crate::panda::{SimConfig, SimPanda};
+use hal_panda::kinematics::{Q_MAX_RAD, Q_MIN_RAD};
 
 /// How far the default sweep keeps from the hard joint limits, rad: a servo
 /// run between nodes strays from them, most at the wrist. With 0.15 rad,
@@ -84,7 +84,7 @@ impl SimCollect {
         &self,
         progress: impl FnMut(usize, usize),
     ) -> Result<(Dataset, DropCounts), DatasetError> {
-        let config_err = |e: crate::SimError| DatasetError::Config(e.to_string());
+        let config_err = |e: crate::panda::SimError| DatasetError::Config(e.to_string());
         let mut sim = SimPanda::new(self.sim.clone()).map_err(config_err)?;
         for (k, (&j, r)) in self
             .sim

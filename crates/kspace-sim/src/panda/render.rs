@@ -7,7 +7,7 @@
 //!
 //! A software z-buffer rasteriser, one thread: 23,340 triangles a frame,
 //! about 13 ms a 640x480 frame with noise (8 ms without) on one core of
-//! the 2-core machine (`cargo run --release -p hal-panda --example
+//! the 2-core machine (`cargo run --release -p kspace-sim --example
 //! render_speed`). Deterministic for a given seed and frame number.
 
 use nalgebra::{Matrix4, Point3, Rotation3, Vector3};
@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use kspace_types::{CameraModel, Frame};
 
-use crate::kinematics::{N_JOINTS, frames_in_world};
+use hal_panda::kinematics::{N_JOINTS, frames_in_world};
 
 /// A box in the world, drawn (and hiding what is behind it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -655,7 +655,7 @@ impl Raster<'_> {
 /// and camera at once.
 #[derive(Debug)]
 pub struct RenderedSim {
-    sim: crate::SimPanda,
+    sim: crate::panda::SimPanda,
     renderer: Renderer,
     seq: u64,
 }
@@ -665,7 +665,7 @@ impl RenderedSim {
     ///
     /// # Errors
     /// When the built-in meshes cannot be read.
-    pub fn new(sim: crate::SimPanda, config: RenderConfig) -> Result<Self, MeshError> {
+    pub fn new(sim: crate::panda::SimPanda, config: RenderConfig) -> Result<Self, MeshError> {
         let renderer = Renderer::new(sim.config().camera.clone(), config)?;
         Ok(Self {
             sim,
@@ -675,12 +675,12 @@ impl RenderedSim {
     }
 
     /// The simulator (ground truth for judging).
-    pub fn sim(&self) -> &crate::SimPanda {
+    pub fn sim(&self) -> &crate::panda::SimPanda {
         &self.sim
     }
 
     /// The simulator, mutably (to place the arm).
-    pub fn sim_mut(&mut self) -> &mut crate::SimPanda {
+    pub fn sim_mut(&mut self) -> &mut crate::panda::SimPanda {
         &mut self.sim
     }
 
@@ -763,15 +763,7 @@ impl kspace_types::JointReadout for RenderedSim {
     }
 }
 
-/// A rendered frame and its keypoints' labels from the kinematics: `None`
-/// where a keypoint is out of view or hidden by a box.
-#[derive(Debug, Clone)]
-pub struct Labelled {
-    /// The picture.
-    pub frame: Frame,
-    /// Each keypoint's pixel position where it can be seen.
-    pub keypoints: Vec<Option<[f64; 2]>>,
-}
+pub use kspace_types::Labelled;
 
 /// How auto-labelled frames are drawn.
 #[derive(Debug, Clone, PartialEq)]
@@ -799,14 +791,14 @@ pub struct LabelConfig {
 /// A bad simulator configuration, or ranges that do not match its moving
 /// joints.
 pub fn labelled_frames(
-    sim: &crate::SimConfig,
+    sim: &crate::panda::SimConfig,
     render: &RenderConfig,
     cfg: &LabelConfig,
     mut progress: impl FnMut(usize, usize),
-) -> Result<Vec<Labelled>, crate::SimError> {
-    let mut panda = crate::SimPanda::new(sim.clone())?;
+) -> Result<Vec<Labelled>, crate::panda::SimError> {
+    let mut panda = crate::panda::SimPanda::new(sim.clone())?;
     if cfg.ranges_rad.len() != sim.moving_joints.len() {
-        return Err(crate::SimError::InvalidConfig(format!(
+        return Err(crate::panda::SimError::InvalidConfig(format!(
             "{} ranges for {} moving joints",
             cfg.ranges_rad.len(),
             sim.moving_joints.len()
@@ -814,13 +806,13 @@ pub fn labelled_frames(
     }
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let base = Renderer::new(sim.camera.clone(), render.clone())
-        .map_err(|e| crate::SimError::InvalidConfig(e.to_string()))?;
+        .map_err(|e| crate::panda::SimError::InvalidConfig(e.to_string()))?;
     let mut out = Vec::with_capacity(cfg.n_frames);
     let mut tries = 0usize;
     while out.len() < cfg.n_frames {
         tries += 1;
         if tries > 50 * cfg.n_frames.max(1) {
-            return Err(crate::SimError::InvalidConfig(
+            return Err(crate::panda::SimError::InvalidConfig(
                 "almost no pose in these ranges keeps every keypoint in view".into(),
             ));
         }
@@ -890,10 +882,13 @@ pub fn labelled_frames(
 ///
 /// # Errors
 /// As [`labelled_frames`].
-pub fn fingerprint(sim: &crate::SimConfig, render: &RenderConfig) -> Result<u64, crate::SimError> {
+pub fn fingerprint(
+    sim: &crate::panda::SimConfig,
+    render: &RenderConfig,
+) -> Result<u64, crate::panda::SimError> {
     let cfg = LabelConfig {
         n_frames: 3,
-        ranges_rad: crate::label_ranges(&sim.moving_joints),
+        ranges_rad: crate::panda::label_ranges(&sim.moving_joints),
         occluder_prob: 1.0,
         visibility_tolerance_m: 0.2,
         seed: 0,

@@ -4,9 +4,9 @@
 
 #![allow(clippy::unwrap_used)]
 
-use hal_panda::SimCollect;
+use kspace_sim::panda::SimCollect;
 use kspace_types::{ImageState, Observation};
-use metric_image::{Tracker, TrackerConfig};
+use kspace_vision::{Tracker, TrackerConfig};
 use rand::{Rng, SeedableRng};
 
 #[test]

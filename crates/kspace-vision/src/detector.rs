@@ -28,7 +28,7 @@ use std::path::{Path, PathBuf};
 use kspace_types::{BoxError, Detection, Frame, KeypointDetector, fnv1a64};
 use tch::{CModule, Kind, Tensor};
 
-use crate::LearnedError;
+use crate::VisionError;
 use crate::chain::{CANDIDATES, KeypointChain, local_peaks};
 
 /// A TorchScript heatmap detector. See the [module docs](self).
@@ -64,18 +64,23 @@ impl TorchDetector {
     ///
     /// Loading and the blank frame's forward pass run on a thread of their
     /// own: a model that does not answer within
-    /// [`crate::PROBE_TIMEOUT`] is refused (as a learned model is).
+    /// [`metric_learned::PROBE_TIMEOUT`] is refused (as a learned model is).
     ///
     /// # Errors
-    /// [`LearnedError::Load`] for a missing or unreadable file,
-    /// [`LearnedError::Signature`] for a model that breaks the contract or
+    /// [`VisionError::Load`] for a missing or unreadable file,
+    /// [`VisionError::Signature`] for a model that breaks the contract or
     /// does not answer in time.
     pub fn load(
         path: &Path,
         n_keypoints: usize,
         image_size_px: [u32; 2],
-    ) -> Result<Self, LearnedError> {
-        Self::load_with_timeout(path, n_keypoints, image_size_px, crate::PROBE_TIMEOUT)
+    ) -> Result<Self, VisionError> {
+        Self::load_with_timeout(
+            path,
+            n_keypoints,
+            image_size_px,
+            metric_learned::PROBE_TIMEOUT,
+        )
     }
 
     /// [`TorchDetector::load`], refusing a model that does not answer its
@@ -88,12 +93,12 @@ impl TorchDetector {
         n_keypoints: usize,
         image_size_px: [u32; 2],
         timeout: std::time::Duration,
-    ) -> Result<Self, LearnedError> {
-        let load_err = |reason: String| LearnedError::Load {
+    ) -> Result<Self, VisionError> {
+        let load_err = |reason: String| VisionError::Load {
             path: path.to_owned(),
             reason,
         };
-        let sig = |reason: String| LearnedError::Signature {
+        let sig = |reason: String| VisionError::Signature {
             path: path.to_owned(),
             reason,
         };
@@ -105,7 +110,7 @@ impl TorchDetector {
             kspace_types::input::read_bounded(path, kspace_types::input::limits::MODEL_BYTES)
                 .map_err(|e| load_err(e.to_string()))?;
         let checksum = fnv1a64(&bytes);
-        let answer = crate::metric::on_probe_thread("detector-probe", timeout, move || {
+        let answer = metric_learned::probe::on_probe_thread("detector-probe", timeout, move || {
             let mut module = CModule::load_data(&mut std::io::Cursor::new(&bytes))
                 .map_err(|e| (true, first_line(&e.to_string())))?;
             module.set_eval();
@@ -125,16 +130,16 @@ impl TorchDetector {
                     "the model does not take a [1, 3, {h}, {w}] frame: {reason}"
                 )));
             }
-            Err(crate::metric::ProbeWait::TimedOut) => {
+            Err(metric_learned::probe::ProbeWait::TimedOut) => {
                 return Err(sig(format!(
                     "the model did not answer a blank [1, 3, {h}, {w}] frame within {:.1} s",
                     timeout.as_secs_f64()
                 )));
             }
-            Err(crate::metric::ProbeWait::Spawn(e)) => {
+            Err(metric_learned::probe::ProbeWait::Spawn(e)) => {
                 return Err(load_err(format!("cannot start the probe thread: {e}")));
             }
-            Err(crate::metric::ProbeWait::Panicked) => {
+            Err(metric_learned::probe::ProbeWait::Panicked) => {
                 return Err(load_err("the model's probe thread panicked".into()));
             }
         };
@@ -188,11 +193,11 @@ impl TorchDetector {
     /// alone with `None`.
     ///
     /// # Errors
-    /// [`LearnedError::Signature`] for a chain of another model or size.
-    pub fn set_chain(&mut self, chain: Option<KeypointChain>) -> Result<(), LearnedError> {
+    /// [`VisionError::Signature`] for a chain of another model or size.
+    pub fn set_chain(&mut self, chain: Option<KeypointChain>) -> Result<(), VisionError> {
         if let Some(c) = &chain {
             c.check(self.n_keypoints, self.checksum)
-                .map_err(|reason| LearnedError::Signature {
+                .map_err(|reason| VisionError::Signature {
                     path: self.path.clone(),
                     reason: format!("keypoint chain: {reason}"),
                 })?;
@@ -222,10 +227,10 @@ impl TorchDetector {
     }
 
     /// Heatmaps `[K, h, w]` for one frame.
-    fn heatmaps(&self, frame: &Frame) -> Result<Vec<Vec<f32>>, LearnedError> {
+    fn heatmaps(&self, frame: &Frame) -> Result<Vec<Vec<f32>>, VisionError> {
         let [w, h] = self.image_size_px;
         if [frame.width(), frame.height()] != self.image_size_px {
-            return Err(LearnedError::Inference(format!(
+            return Err(VisionError::Inference(format!(
                 "a {}x{} frame for a detector of {w}x{h} frames",
                 frame.width(),
                 frame.height()
@@ -241,7 +246,7 @@ impl TorchDetector {
         let size = y.size();
         let (hh, ww) = (h / self.stride, w / self.stride);
         if size != [1, self.n_keypoints as i64, i64::from(hh), i64::from(ww)] {
-            return Err(LearnedError::Inference(format!(
+            return Err(VisionError::Inference(format!(
                 "the model returned shape {size:?}, at load {:?}",
                 [1, self.n_keypoints as i64, i64::from(hh), i64::from(ww)]
             )));
@@ -408,7 +413,7 @@ pub fn measure_detector<'a>(
     images: impl IntoIterator<Item = (&'a Frame, &'a [Option<[f64; 2]>])>,
     min_confidence: f64,
     within_px: f64,
-) -> Result<DetectorMeasure, LearnedError> {
+) -> Result<DetectorMeasure, VisionError> {
     let k = detector.n_keypoints();
     let mut m = DetectorMeasure {
         images: 0,
@@ -429,7 +434,7 @@ pub fn measure_detector<'a>(
     let mut secs = 0.0;
     for (frame, labels) in images {
         if labels.len() != k {
-            return Err(LearnedError::Inference(format!(
+            return Err(VisionError::Inference(format!(
                 "image {} has {} labels for a detector of {k} keypoints",
                 m.images,
                 labels.len()
@@ -438,7 +443,7 @@ pub fn measure_detector<'a>(
         let t = std::time::Instant::now();
         let found = detector
             .detect(frame)
-            .map_err(|e| LearnedError::Inference(e.to_string()))?;
+            .map_err(|e| VisionError::Inference(e.to_string()))?;
         secs += t.elapsed().as_secs_f64();
         m.images += 1;
         for (i, (d, l)) in found.iter().zip(labels).enumerate() {

@@ -31,7 +31,7 @@ use parry3d_f64::shape::{ConvexPolyhedron, HalfSpace, Shape, TriMesh};
 
 use kspace_types::CameraModel;
 
-use crate::kinematics::{self, N_FRAMES, N_JOINTS};
+use hal_panda::kinematics::{self, N_FRAMES, N_JOINTS};
 
 /// What can go wrong building a judge.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -88,7 +88,8 @@ fn arm_shape() -> Result<&'static ArmShape, JudgeError> {
 }
 
 fn build_arm_shape() -> Result<ArmShape, JudgeError> {
-    let meshes = crate::render::arm_meshes().map_err(|e| JudgeError::Meshes(e.to_string()))?;
+    let meshes =
+        crate::panda::render::arm_meshes().map_err(|e| JudgeError::Meshes(e.to_string()))?;
     let mut parts = Vec::new();
     for m in meshes {
         let offset = isometry(&m.offset);
@@ -510,7 +511,7 @@ impl SweepState<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::default_camera;
+    use crate::panda::default_camera;
 
     const HOME: [f64; N_JOINTS] = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, std::f64::consts::FRAC_PI_4];
 

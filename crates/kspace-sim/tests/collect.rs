@@ -3,7 +3,7 @@
 //! reckoning against the joint read-out, and the regression against the
 //! collection that used to live inside the simulator.
 
-use hal_panda::{Dynamics, SimCollect, SimConfig, SimPanda};
+use kspace_sim::panda::{Dynamics, SimCollect, SimConfig, SimPanda};
 use kspace_types::{KeypointCamera, VelocityRobot};
 use sampler_dataset::{
     Dataset, DatasetSource, DatasetSummary, PairConfig, RigRecord, Turnarounds, collect,
@@ -16,8 +16,8 @@ use sampler_dataset::{
 fn ideal() -> SimCollect {
     let mut c = SimCollect::small();
     c.sim.dynamics = Dynamics::Ideal;
-    c.collect.sweep_ranges_rad = hal_panda::label_ranges(&c.sim.moving_joints);
-    assert!((hal_panda::LABEL_MARGIN_RAD - 0.15).abs() < 1e-12);
+    c.collect.sweep_ranges_rad = kspace_sim::panda::label_ranges(&c.sim.moving_joints);
+    assert!((kspace_sim::panda::LABEL_MARGIN_RAD - 0.15).abs() < 1e-12);
     c
 }
 
@@ -302,7 +302,7 @@ fn the_summary_measures_label_noise_and_the_paper_arm_adds_to_it() {
     );
     let limits = noise(SimCollect::small());
     let mut lagging = SimCollect::small();
-    lagging.sim = hal_panda::SimProfile::Paper.apply(lagging.sim);
+    lagging.sim = kspace_sim::panda::SimProfile::Paper.apply(lagging.sim);
     let paper = noise(lagging);
     eprintln!("limits {limits:?}\npaper {paper:?}");
     let total = |n: &sampler_dataset::LabelNoise| n.rms_rad.iter().sum::<f64>();
@@ -335,7 +335,7 @@ fn executed_labels_are_the_joint_angles_differences() {
     // On the paper's lagging arm they differ, and the executed ones are
     // what the joint angles say.
     let mut lagging = SimCollect::small();
-    lagging.sim = hal_panda::SimProfile::Paper.apply(lagging.sim);
+    lagging.sim = kspace_sim::panda::SimProfile::Paper.apply(lagging.sim);
     let (ds, _) = lagging.run(|_, _| {}).expect("collects");
     let (c, e) = (
         training_pairs(&ds, &PairConfig::default()).expect("pairs"),

@@ -30,7 +30,7 @@ use tch::{Device, Kind, Tensor};
 use kspace_types::Frame;
 
 use crate::detector::measure_detector;
-use crate::{KeypointChain, LearnedError, TorchDetector};
+use crate::{KeypointChain, TorchDetector, VisionError};
 
 /// The output stride of the trained network.
 pub const STRIDE: i64 = 4;
@@ -40,7 +40,7 @@ pub const STRIDE: i64 = 4;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Recipe {
-    /// `hal_panda::render::fingerprint` of the default simulator and
+    /// `kspace_sim::panda::render::fingerprint` of the default simulator and
     /// renderer, hex (empty in [`Recipe::SHIPPED`]: filled in when used).
     pub renderer_fingerprint: String,
     /// Images rendered.
@@ -451,8 +451,8 @@ pub fn train_detector(
     cfg: &DetectorTrainConfig,
     out: &Path,
     mut progress: impl FnMut(usize, f64),
-) -> Result<DetectorReport, LearnedError> {
-    let bad = |m: String| Err(LearnedError::Training(m));
+) -> Result<DetectorReport, VisionError> {
+    let bad = |m: String| Err(VisionError::Training(m));
     if images.len() < 10 {
         return bad(format!(
             "{} labelled images; at least 10 are needed",
@@ -538,10 +538,10 @@ pub fn train_detector(
     let chain_path = KeypointChain::path_for(out);
     if chain_path.exists() {
         std::fs::remove_file(&chain_path).map_err(|e| {
-            LearnedError::Training(format!("cannot remove {}: {e}", chain_path.display()))
+            VisionError::Training(format!("cannot remove {}: {e}", chain_path.display()))
         })?;
     }
-    crate::train::save_module(&module, out)?;
+    metric_learned::save_module(&module, out)?;
     let mut detector = TorchDetector::load(out, n_keypoints, [w, h])?;
     // The chain from the training images only, so the held-out figures
     // are honest.
@@ -551,9 +551,9 @@ pub fn train_detector(
         crate::chain::DEFAULT_MARGIN_PX,
         detector.checksum(),
     )
-    .map_err(LearnedError::Training)?;
+    .map_err(VisionError::Training)?;
     chain.save(&chain_path).map_err(|e| {
-        LearnedError::Training(format!("cannot write {}: {e}", chain_path.display()))
+        VisionError::Training(format!("cannot write {}: {e}", chain_path.display()))
     })?;
     detector.set_chain(Some(chain))?;
 

@@ -3,8 +3,8 @@
 
 #![allow(clippy::unwrap_used)]
 
-use hal_panda::render::{RenderConfig, Renderer, WorldBox};
-use hal_panda::{SimConfig, SimPanda, default_camera};
+use kspace_sim::panda::render::{RenderConfig, Renderer, WorldBox};
+use kspace_sim::panda::{SimConfig, SimPanda, default_camera};
 use kspace_types::KeypointCamera;
 
 fn quiet() -> RenderConfig {
@@ -52,13 +52,10 @@ fn the_arm_is_drawn_over_every_keypoint_and_a_box_hides_it() {
             "keypoint {k} at {p:?} shows the background {c:?}"
         );
     }
+    // Kept for a look: target/tmp/render.png.
     let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"));
-    #[cfg(feature = "recorded")]
-    {
-        let mat = hal_panda::frame_to_bgr(&frame).unwrap();
-        opencv::imgcodecs::imwrite_def(dir.join("render.png").to_str().unwrap(), &mat).unwrap();
-    }
-    let _ = dir;
+    let mat = hal_panda::frame_to_bgr(&frame).unwrap();
+    hal_panda::write_image(&dir.join("render.png"), &mat).unwrap();
 
     // A red box between the camera and the elbow (keypoint 4) hides it.
     let elbow = sim.keypoints_in_world()[4];

@@ -5,7 +5,7 @@
 #![allow(clippy::unwrap_used)]
 
 use kspace_types::{Frame, KeypointDetector};
-use metric_learned::{
+use kspace_vision::{
     DetectorNet, DetectorReport, DetectorTrainConfig, LrSchedule, TorchDetector, detector_split,
     measure_detector, train_detector,
 };
