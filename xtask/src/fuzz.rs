@@ -51,10 +51,34 @@ pub struct Outcome {
     pub secs: u64,
 }
 
-/// Parses `cargo xtask fuzz [--secs N] [--seed S] [TARGET...]`: N seconds
-/// a target (default 60); `cli` is the command-line fuzz, S its seed
-/// (default: from the clock, printed).
+/// Seconds of fuzzing a loader in CI (`--ci`).
+const CI_LOADER_SECS: u64 = 10;
+
+/// Seconds of the CLI fuzz in CI.
+const CI_CLI_SECS: u64 = 45;
+
+/// Seconds of the page's HTTP fuzz in CI.
+const CI_HTTP_SECS: u64 = 20;
+
+/// The optional backends the CI's fuzz builds the app with (what `cargo
+/// xtask test` leaves built).
+const CI_FEATURES: &str = super::FEATURES;
+
+/// Parses `cargo xtask fuzz [--secs N] [--seed S] [--ci] [TARGET...]`: N
+/// seconds a target (default 60); `cli` is the command-line fuzz and
+/// `http` the page's, S their seed (default: from the clock, printed);
+/// `--ci` is CI's short run of everything (10 s a loader, 45 s the
+/// command line, 20 s the page: about 2.5 minutes after the build).
 pub fn main(root: &Path, args: &[String]) -> Result<()> {
+    if args.iter().any(|a| a == "--ci") {
+        if args.len() > 1 {
+            bail!("--ci takes no other argument: it runs every target for CI's time");
+        }
+        let outcomes = run(root, &TARGETS, CI_LOADER_SECS)?;
+        report(&outcomes);
+        run_cli(root, CI_CLI_SECS, None, Some(CI_FEATURES))?;
+        return run_http(root, CI_HTTP_SECS, None, Some(CI_FEATURES));
+    }
     let mut secs = 60;
     let mut seed = None;
     let mut cli = false;

@@ -10,8 +10,9 @@
 //! cargo xtask collect [ARGS]        collect a dataset on the simulator (planner-app dataset collect)
 //! cargo xtask train [ARGS]          train the learned distance (planner-app model train)
 //! cargo xtask train-detector [ARGS] render labelled images, train the keypoint detector
-//! cargo xtask test                  fmt check, clippy -D warnings, every test, a short fuzz run
-//! cargo xtask fuzz [--secs N] [T..]  fuzz every loader (or the targets named) N s each
+//! cargo xtask test                  every test (franka-sim and the browser included)
+//! cargo xtask lint                  fmt check, clippy -D warnings (with and without the backends)
+//! cargo xtask fuzz [--secs N] [T..]  fuzz every loader (or the targets named) N s each; --ci: CI's short run
 //! cargo xtask demo [--out DIR]      the whole pipeline on the simulator, with the report
 //! ```
 
@@ -38,12 +39,15 @@ commands:
   train-detector
              render labelled images of the simulated arm and train the keypoint detector, unless
              its recipe is unchanged; args go to `planner-app detector make` (default: --out data/detector.pt)
-  test       rustfmt check, clippy with warnings denied, the whole workspace's tests, a short
-             fuzz run (10 s a target)
+  test       every test of the workspace, the Franka backend's against franka-sim and the
+             page's in headless Chromium (neither may skip), and a motion through robot check
+  lint       rustfmt check, clippy with warnings denied (with and without features franka and
+             realsense)
   fuzz       [--secs N] [--seed S] [TARGET...] fuzz every loader with libFuzzer, N seconds a
              target (default 60), the command line (target cli) and the page's HTTP API (target
              http), those two from seed S; targets: dataset dataset_json roadmap scene path
-             model_card kpdg image_state cli http
+             model_card kpdg image_state cli http; --ci: CI's run (10 s a loader, 45 s cli,
+             20 s http)
   demo       collect, train, build the three roadmaps, plan and servo the paper's scenes,
              write the report (default: --out out/demo); reuses finished steps
 ";
@@ -103,6 +107,7 @@ fn run() -> Result<()> {
             planner_app(&root, &app)
         }
         "test" => test(&root),
+        "lint" => lint(&root),
         "fuzz" => {
             setup::all(&root)?;
             fuzz::main(&root, &rest)
@@ -238,17 +243,14 @@ fn test(root: &Path) -> Result<()> {
     setup::browser()?;
     let franka_python = setup::franka_sim(root)?;
     pkg_config_path(&setup::librealsense(root)?)?;
-    let mut fmt = cargo();
-    fmt.current_dir(root).args(["fmt", "--all", "--check"]);
-    run_cmd(fmt, "cargo fmt --all --check")?;
-    clippy(root, None)?;
-    clippy(root, Some(FEATURES))?;
     let mut tests = cargo();
     tests
         .current_dir(root)
         .args(["test", "--workspace", "--features", FEATURES])
         .env("KSPACE_FRANKA_SIM_PYTHON", &franka_python)
-        // The page's test in a real headless browser must run, not skip.
+        // Neither the Franka backend's tests against franka-sim nor the
+        // page's in a real headless browser may skip.
+        .env("KSPACE_REQUIRE_FRANKA_SIM", "1")
         .env("KSPACE_REQUIRE_BROWSER", "1");
     run_cmd(
         tests,
@@ -256,23 +258,20 @@ fn test(root: &Path) -> Result<()> {
             "cargo test --workspace --features {FEATURES} (franka-sim for the Franka backend, headless Chromium for the page; no RealSense camera here)"
         ),
     )?;
-    franka_drive(root, &franka_python)?;
-    // Every loader under libFuzzer for a bounded time (CI's budget: about
-    // a minute and a half of fuzzing, after a build of about 4 minutes).
-    let outcomes = fuzz::run(root, &fuzz::TARGETS, FUZZ_SECS_IN_TEST)?;
-    fuzz::report(&outcomes);
-    fuzz::run_cli(root, CLI_FUZZ_SECS_IN_TEST, None, Some(FEATURES))?;
-    fuzz::run_http(root, HTTP_FUZZ_SECS_IN_TEST, None, Some(FEATURES))
+    franka_drive(root, &franka_python)
 }
 
-/// Seconds of the page's HTTP fuzz in `cargo xtask test`.
-const HTTP_FUZZ_SECS_IN_TEST: u64 = 20;
-
-/// Seconds of fuzzing a target in `cargo xtask test`.
-const FUZZ_SECS_IN_TEST: u64 = 10;
-
-/// Seconds of the CLI fuzz in `cargo xtask test`.
-const CLI_FUZZ_SECS_IN_TEST: u64 = 45;
+/// `cargo xtask lint`: rustfmt's check and clippy with warnings denied,
+/// with and without the hardware backends.
+fn lint(root: &Path) -> Result<()> {
+    setup::all(root)?;
+    pkg_config_path(&setup::librealsense(root)?)?;
+    let mut fmt = cargo();
+    fmt.current_dir(root).args(["fmt", "--all", "--check"]);
+    run_cmd(fmt, "cargo fmt --all --check")?;
+    clippy(root, None)?;
+    clippy(root, Some(FEATURES))
+}
 
 /// Starts franka-sim on loopback (motion limits enforced) and drives a
 /// short motion through `planner-app robot check --motion`; fails on any

@@ -16,6 +16,9 @@ use crate::{FrankaConfig, FrankaRobot};
 /// The variable naming a Python with franka-sim installed.
 pub const FRANKA_SIM_PYTHON: &str = "KSPACE_FRANKA_SIM_PYTHON";
 
+/// Set, a test that would skip for want of franka-sim fails instead.
+pub const REQUIRE_FRANKA_SIM: &str = "KSPACE_REQUIRE_FRANKA_SIM";
+
 /// A running franka-sim server, killed on drop.
 #[derive(Debug)]
 pub struct FrankaSim {
@@ -64,12 +67,19 @@ impl FrankaSim {
     }
 
     /// From `KSPACE_FRANKA_SIM_PYTHON`, or `None` (with the reason on
-    /// stderr) when it is not set: how tests skip without the server.
+    /// stderr) when it is not set: how tests skip without the server,
+    /// unless [`REQUIRE_FRANKA_SIM`] is set (as `cargo xtask test` sets
+    /// it), when a skip is a failure.
     ///
     /// # Panics
-    /// When the variable is set but the server does not start.
+    /// When the variable is set but the server does not start, or it is
+    /// not set and [`REQUIRE_FRANKA_SIM`] is.
     pub fn from_env(test: &str, root: &Path, log: &Path) -> Option<Self> {
         let Some(python) = std::env::var_os(FRANKA_SIM_PYTHON) else {
+            assert!(
+                std::env::var_os(REQUIRE_FRANKA_SIM).is_none(),
+                "{test}: {REQUIRE_FRANKA_SIM} is set and {FRANKA_SIM_PYTHON} is not: the test must run, not skip"
+            );
             eprintln!(
                 "skipped {test}: {FRANKA_SIM_PYTHON} is not set (a Python with franka-sim; `cargo xtask test` provides one)"
             );

@@ -34,7 +34,7 @@ pub use camera_spec::CameraSpec;
 #[cfg(feature = "franka")]
 pub use franka_backend::{FrankaConfig, FrankaRobot};
 #[cfg(feature = "franka")]
-pub use franka_sim::{FRANKA_SIM_PYTHON, FrankaSim};
+pub use franka_sim::{FRANKA_SIM_PYTHON, FrankaSim, REQUIRE_FRANKA_SIM};
 pub use keypoints::default_keypoints;
 pub use kspace_types::KeypointSpec;
 #[cfg(feature = "realsense")]

@@ -129,10 +129,18 @@ fn the_watchdog_brings_a_quiet_controllers_arm_to_rest() {
     robot
         .command_velocity(&[0.0, 0.3, 0.0], 0.05)
         .expect("moves");
-    // The controller goes quiet (a hung vision pipeline).
-    std::thread::sleep(Duration::from_millis(600));
-    let dq = robot.joint_velocities_rad_s();
-    assert!(dq[3].abs() < 0.02, "still moving: {dq:?}");
+    // The controller goes quiet (a hung vision pipeline): the watchdog
+    // trips and the arm comes to rest, within 5 s.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while !(robot.watchdog_trips() == 1 && robot.joint_velocities_rad_s()[3].abs() < 0.02) {
+        assert!(
+            Instant::now() < deadline,
+            "after 5 s without targets: {} watchdog trips, velocities {:?}",
+            robot.watchdog_trips(),
+            robot.joint_velocities_rad_s()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
     assert_eq!(robot.watchdog_trips(), 1);
     robot.stop().expect("stops");
     assert_eq!(robot.watchdog_trips(), 1, "the count outlives the motion");

@@ -96,6 +96,9 @@ pub struct LiveStep<'a> {
     /// All seven true joint angles after the step, rad (ground truth: for
     /// drawing the arm as the world has it, never for the controller).
     pub true_q_rad: &'a [f64; hal_panda::kinematics::N_JOINTS],
+    /// The moving joints' true velocities after the step, rad/s (ground
+    /// truth, likewise).
+    pub true_qdot_rad_s: &'a [f64],
 }
 
 /// Watches a run step by step (a live display), on the run's own thread:
@@ -422,6 +425,7 @@ impl Drive<'_> {
                     step,
                     n_waypoints: path.len(),
                     true_q_rad: &truth.q_rad,
+                    true_qdot_rad_s: &truth.moving_qdot_rad_s,
                 });
             }
             if let Some(judge) = judge {

@@ -1456,7 +1456,11 @@ impl App {
     }
 
     fn on_step(&self, s: &LiveStep<'_>) {
-        self.lock().q_rad = *s.true_q_rad;
+        {
+            let mut inner = self.lock();
+            inner.q_rad = *s.true_q_rad;
+            inner.qdot_rad_s = s.true_qdot_rad_s.to_vec();
+        }
         self.broadcast_step(s.step, s.n_waypoints);
     }
 

@@ -140,7 +140,7 @@ fn call(method: &str, url: &str, client: Option<&str>, body: Option<&str>) -> (u
 
 /// A page's event stream, opened: its secret id and the reader (dropping
 /// it is the page going away).
-fn open_page(url: &str) -> (String, impl Read) {
+fn open_page(url: &str) -> (String, impl BufRead) {
     let token = token_for(url).unwrap_or_default();
     let resp = ureq::get(&format!("{url}/api/events?token={token}"))
         .call()
@@ -167,6 +167,31 @@ fn wait_for(what: &str, secs: u64, mut f: impl FnMut() -> bool) {
         );
         std::thread::sleep(Duration::from_millis(50));
     }
+}
+
+/// Reads a page's event stream until `n` `step` events have come, at
+/// most `secs` (the stream's keep-alives come every half second).
+fn wait_for_steps(page: &mut impl BufRead, n: usize, secs: u64) {
+    let t0 = Instant::now();
+    let (mut seen, mut line) = (0, String::new());
+    while seen < n {
+        assert!(
+            t0.elapsed().as_secs() < secs,
+            "{seen} of {n} steps in {secs} s"
+        );
+        line.clear();
+        page.read_line(&mut line).expect("an event");
+        if line.starts_with("data: ") && line.contains("\"type\":\"step\"") {
+            seen += 1;
+        }
+    }
+}
+
+/// Whether `/api/robot`'s answer shows a joint moving.
+fn moving(robot: &Value) -> bool {
+    robot["qdot_rad_s"]
+        .as_array()
+        .is_some_and(|q| q.iter().any(|v| v.as_f64().is_some_and(|v| v.abs() > 1e-3)))
 }
 
 /// The recorded tool tip nearest to `p` (a goal a click there picks).
@@ -316,9 +341,8 @@ fn the_api_refuses_bad_input_and_stops_when_the_controller_leaves() {
     assert_eq!(s, 409, "one run at a time: {v}");
     wait_for("the arm to move", 30, || {
         let (_, r) = call("GET", &u("/api/robot"), None, None);
-        r["running"] == true
+        r["running"] == true && moving(&r)
     });
-    std::thread::sleep(Duration::from_millis(800));
     drop(page);
     wait_for("the run to stop", 30, || {
         let (_, r) = call("GET", &u("/api/robot"), None, None);
@@ -733,16 +757,11 @@ fn page_flow(b: &Browser, ui: &mut Ui) -> Step<()> {
         .js("return kspace.errorSeries.length;")?
         .as_u64()
         .unwrap_or(0);
-    std::thread::sleep(Duration::from_millis(700));
-    let n2 = b
-        .js("return kspace.errorSeries.length;")?
-        .as_u64()
-        .unwrap_or(0);
-    if n2 <= n1 {
-        return Err(format!(
-            "the error plot did not advance ({n1} then {n2} points)"
-        ));
-    }
+    b.until(
+        "the error plot to advance",
+        20,
+        &format!("return kspace.errorSeries.length > {n1};"),
+    )?;
     shot(b, "running")?;
     b.click("#stop")?;
     b.until(
@@ -964,7 +983,7 @@ fn the_page_sees_the_simulator_through_the_detector() {
         "1",
     ]);
     let u = |p: &str| format!("{}{p}", ui.url);
-    let (controller, _page) = open_page(&ui.url);
+    let (controller, mut page) = open_page(&ui.url);
     let (_, info) = call("GET", &u("/api/info"), None, None);
     assert_eq!(info["simulated"], true, "{info}");
     assert!(
@@ -987,8 +1006,9 @@ fn the_page_sees_the_simulator_through_the_detector() {
     assert!(worst < 8.0 && worst > 0.0, "worst keypoint {worst} px off");
 
     goal_plan_run(&ui.url, &controller);
-    // A few control steps on detected keypoints, then STOP.
-    std::thread::sleep(Duration::from_millis(1500));
+    // A few control steps on detected keypoints, seen on the page's event
+    // stream, then STOP.
+    wait_for_steps(&mut page, 5, 60);
     call("POST", &u("/api/stop"), Some(controller.as_str()), None);
     wait_for("the run to stop", 60, || {
         call("GET", &u("/api/robot"), None, None).1["running"] == false
@@ -1229,9 +1249,10 @@ fn a_foreign_page_cannot_read_or_drive_the_page() {
             c
         })
         .collect();
-    std::thread::sleep(Duration::from_secs(13));
+    // Each read waits for the server to close its connection (after 10
+    // s), at most 20 s.
     for c in &mut idle {
-        c.set_read_timeout(Some(Duration::from_secs(5)))
+        c.set_read_timeout(Some(Duration::from_secs(20)))
             .expect("timeout");
         let mut buf = [0u8; 256];
         match c.read(&mut buf) {
