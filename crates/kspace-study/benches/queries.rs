@@ -15,7 +15,7 @@
 use std::path::PathBuf;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use kspace_study::paper::{Group, Inputs, Quiet, RoadmapKind, StudyConfig};
+use kspace_study::paper::{Group, Inputs, MetricKind, Quiet, StudyConfig};
 use kspace_study::queries::{Endpoints, Query, StudyQueries};
 
 fn bench(c: &mut Criterion) {
@@ -40,7 +40,7 @@ fn bench(c: &mut Criterion) {
     let (clutter, cluttered) = q.cluttered(20, 5, 10, 1).expect("cluttered scenes");
     for (name, set) in [("study_obstacles", &among), ("cluttered", &cluttered)] {
         let mut g = c.benchmark_group(format!("query_{name}"));
-        for kind in RoadmapKind::ALL {
+        for kind in MetricKind::ALL {
             for (ends, label) in [(Endpoints::Nodes, "nodes"), (Endpoints::States, "states")] {
                 let mut i = 0;
                 g.bench_function(format!("{}_{label}", kind.name()), |b| {

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use kspace_study::paper::{Group, Inputs, Quiet, RoadmapKind, StudyConfig};
+use kspace_study::paper::{Group, Inputs, MetricKind, Quiet, StudyConfig};
 use kspace_study::queries::{Endpoints, Query, StudyQueries};
 use kspace_study::stats::quantile;
 
@@ -33,7 +33,7 @@ fn main() -> Result<()> {
     let t = Instant::now();
     let q = StudyQueries::new(&cfg, &inputs, &Quiet)?;
     println!("set-up {:.1} s", t.elapsed().as_secs_f64());
-    for kind in RoadmapKind::ALL {
+    for kind in MetricKind::ALL {
         let rm = q.roadmap(kind);
         println!(
             "{}: {} nodes, {} edges, {} landmarks",
@@ -57,7 +57,7 @@ fn main() -> Result<()> {
     ] {
         for endpoints in [Endpoints::Nodes, Endpoints::States] {
             println!("{what}, {endpoints:?}, {} queries:", set.len());
-            for kind in RoadmapKind::ALL {
+            for kind in MetricKind::ALL {
                 let (mut secs, mut searches, mut failed) = (Vec::new(), Vec::new(), 0);
                 let mut failed_secs = 0.0;
                 let (mut node_checks, mut edge_checks) = (0, 0);

@@ -28,6 +28,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 
 use crate::RunFailure;
+use crate::roadmaps::BuildOptions;
+pub use crate::roadmaps::MetricKind;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -36,8 +38,8 @@ use collision_polygon::{CheckMode, PolygonChecker, Scene};
 use kspace_sim::panda::SimProfile;
 use kspace_sim::panda::judge::Judge;
 use kspace_types::{ImageState, KNearest, Metric, Sample};
-use lazy_prm::{BuildConfig, Endpoint, PathResult, Roadmap, RoadmapInfo};
-use metric_image::{ImageExactKnn, ImageMetric, JointExactKnn, JointMetric};
+use lazy_prm::{Endpoint, PathResult, Roadmap};
+use metric_image::{ImageMetric, JointMetric};
 use metric_learned::{LearnedExactKnn, LearnedFastKnn, LearnedMetric};
 use sampler_dataset::Dataset;
 use servo_adaptive::ServoConfig;
@@ -48,34 +50,6 @@ use crate::sim_run::{
     Controller, RunOutcome, SeeingError, SimRunOptions, Vision, judge_of, simulate_with,
 };
 use crate::stats::{Rate, mean};
-
-/// A roadmap's distance.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, schemars::JsonSchema,
-)]
-#[serde(rename_all = "snake_case")]
-pub enum RoadmapKind {
-    /// Joint space (benchmark only: needs the recorded joint angles).
-    Joint,
-    /// The learned distance.
-    Learned,
-    /// Image-space Euclidean distance.
-    Image,
-}
-
-impl RoadmapKind {
-    /// The three, in the paper's order.
-    pub const ALL: [Self; 3] = [Self::Joint, Self::Learned, Self::Image];
-
-    /// "joint", "learned", "image".
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Joint => "joint",
-            Self::Learned => "learned",
-            Self::Image => "image",
-        }
-    }
-}
 
 /// What drives a trial: the servo along a roadmap's path, or APF.
 #[derive(
@@ -95,11 +69,11 @@ pub enum Method {
 
 impl Method {
     /// The roadmap it plans on (none for APF).
-    pub fn roadmap(self) -> Option<RoadmapKind> {
+    pub fn roadmap(self) -> Option<MetricKind> {
         match self {
-            Self::Joint => Some(RoadmapKind::Joint),
-            Self::Learned => Some(RoadmapKind::Learned),
-            Self::Image => Some(RoadmapKind::Image),
+            Self::Joint => Some(MetricKind::Joint),
+            Self::Learned => Some(MetricKind::Learned),
+            Self::Image => Some(MetricKind::Image),
             Self::Apf => None,
         }
     }
@@ -108,7 +82,7 @@ impl Method {
     pub fn name(self) -> &'static str {
         match self {
             Self::Apf => "apf",
-            m => m.roadmap().map_or("apf", RoadmapKind::name),
+            m => m.roadmap().map_or("apf", MetricKind::name),
         }
     }
 }
@@ -487,9 +461,9 @@ pub struct Cell {
 #[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct Table1 {
     /// Build time of each roadmap, seconds (wall, this machine).
-    pub build_secs: BTreeMap<RoadmapKind, f64>,
+    pub build_secs: BTreeMap<MetricKind, f64>,
     /// Mean lazy query time over the study's trials, seconds.
-    pub mean_query_secs: BTreeMap<RoadmapKind, f64>,
+    pub mean_query_secs: BTreeMap<MetricKind, f64>,
     /// Which k-nearest search built the learned roadmap.
     pub learned_search: &'static str,
     /// The exact learned search, when asked for.
@@ -511,9 +485,9 @@ pub struct Table2 {
     /// Pairs drawn (over all seeds).
     pub pairs: usize,
     /// Pairs each roadmap connected.
-    pub planned: BTreeMap<RoadmapKind, Rate>,
+    pub planned: BTreeMap<MetricKind, Rate>,
     /// Mean joint distance over the pairs all three connected, rad.
-    pub mean_joint_distance_rad: BTreeMap<RoadmapKind, f64>,
+    pub mean_joint_distance_rad: BTreeMap<MetricKind, f64>,
     /// Pairs all three connected.
     pub common_pairs: usize,
     /// Learned over joint-space mean.
@@ -587,7 +561,7 @@ pub struct ScenePaths {
     /// The scene.
     pub scene: Scene,
     /// Each roadmap's path, as image states.
-    pub paths: Vec<(RoadmapKind, Vec<ImageState>)>,
+    pub paths: Vec<(MetricKind, Vec<ImageState>)>,
 }
 
 /// How the study ran.
@@ -638,7 +612,7 @@ pub struct Study {
     pub cells: Vec<Cell>,
     /// Fig. 5: per roadmap, edges by true joint displacement, 30 bins over
     /// [0, 1.5) rad.
-    pub fig5_edge_joint_displacement: BTreeMap<RoadmapKind, Vec<usize>>,
+    pub fig5_edge_joint_displacement: BTreeMap<MetricKind, Vec<usize>>,
     /// The vision runs.
     pub vision: Option<VisionResults>,
     /// Every trial.
@@ -648,7 +622,7 @@ pub struct Study {
     pub skipped: Vec<Skipped>,
     /// The three roadmaps.
     #[serde(skip)]
-    pub roadmaps: Vec<(RoadmapKind, Roadmap<Sample>)>,
+    pub roadmaps: Vec<(MetricKind, Roadmap<Sample>)>,
     /// The first seed's multi-obstacle and shelf scenes with their paths.
     #[serde(skip)]
     pub figures: Vec<ScenePaths>,
@@ -743,8 +717,8 @@ pub fn table_obstacles(base_clearance_px: f64) -> Vec<collision_polygon::Obstacl
 
 /// The `kind` roadmap among those built.
 pub(crate) fn roadmap_of(
-    roadmaps: &[(RoadmapKind, Roadmap<Sample>)],
-    kind: RoadmapKind,
+    roadmaps: &[(MetricKind, Roadmap<Sample>)],
+    kind: MetricKind,
 ) -> &Roadmap<Sample> {
     roadmaps
         .iter()
@@ -754,24 +728,24 @@ pub(crate) fn roadmap_of(
 }
 
 /// The metric a `kind` roadmap is weighted and searched with.
-pub(crate) fn metric_of(kind: RoadmapKind, learned: &LearnedMetric) -> &dyn Metric<Sample> {
+pub(crate) fn metric_of(kind: MetricKind, learned: &LearnedMetric) -> &dyn Metric<Sample> {
     match kind {
-        RoadmapKind::Joint => &JointMetric,
-        RoadmapKind::Learned => learned,
-        RoadmapKind::Image => &ImageMetric,
+        MetricKind::Joint => &JointMetric,
+        MetricKind::Learned => learned,
+        MetricKind::Image => &ImageMetric,
     }
 }
 
 struct Setup<'a> {
     nodes: &'a [Sample],
-    roadmaps: &'a [(RoadmapKind, Roadmap<Sample>)],
+    roadmaps: &'a [(MetricKind, Roadmap<Sample>)],
     learned: &'a LearnedMetric,
 }
 
 impl Setup<'_> {
     fn plan(
         &self,
-        kind: RoadmapKind,
+        kind: MetricKind,
         start: usize,
         goal: usize,
         checker: &PolygonChecker,
@@ -880,8 +854,8 @@ struct Job {
 pub(crate) struct Prepared {
     pub(crate) learned: LearnedMetric,
     pub(crate) nodes: Vec<Sample>,
-    pub(crate) roadmaps: Vec<(RoadmapKind, Roadmap<Sample>)>,
-    pub(crate) build_secs: BTreeMap<RoadmapKind, f64>,
+    pub(crate) roadmaps: Vec<(MetricKind, Roadmap<Sample>)>,
+    pub(crate) build_secs: BTreeMap<MetricKind, f64>,
     pub(crate) learned_exact: Option<ExactLearned>,
     pub(crate) body_radii_px: Vec<f64>,
     pub(crate) worlds: Vec<World>,
@@ -910,7 +884,7 @@ pub(crate) fn prepare(
     progress.stage("building the joint, learned and image roadmaps", 3);
     let mut roadmaps = Vec::new();
     let mut build_secs = BTreeMap::new();
-    for kind in RoadmapKind::ALL {
+    for kind in MetricKind::ALL {
         let (rm, secs) = build(ds, kind, &learned, cfg.k)?;
         roadmaps.push((kind, rm));
         build_secs.insert(kind, secs);
@@ -1114,10 +1088,10 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
     };
 
     progress.stage("table II: obstacle-free queries", table2_pairs.len());
-    let mut t2_lengths: Vec<BTreeMap<RoadmapKind, Option<f64>>> = Vec::new();
+    let mut t2_lengths: Vec<BTreeMap<MetricKind, Option<f64>>> = Vec::new();
     for &(s, g) in &table2_pairs {
         let mut row = BTreeMap::new();
-        for kind in RoadmapKind::ALL {
+        for kind in MetricKind::ALL {
             let (p, _) = setup.plan(kind, s, g, &worlds[0].checker)?;
             row.insert(
                 kind,
@@ -1139,7 +1113,7 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
     let mut records: Vec<TrialRecord> = Vec::new();
     let mut jobs: Vec<Job> = Vec::new();
     let mut planned_states: Vec<Option<Vec<Sample>>> = Vec::new();
-    let mut query_secs: BTreeMap<RoadmapKind, Vec<f64>> = BTreeMap::new();
+    let mut query_secs: BTreeMap<MetricKind, Vec<f64>> = BTreeMap::new();
     for (ti, t) in trials.iter().enumerate() {
         let w = &worlds[t.world];
         for (mi, &method) in t.group.methods().iter().enumerate() {
@@ -1371,32 +1345,21 @@ fn fill(rec: &mut TrialRecord, o: &RunOutcome) {
 
 fn build(
     ds: &Dataset,
-    kind: RoadmapKind,
+    kind: MetricKind,
     learned: &LearnedMetric,
     k: usize,
 ) -> Result<(Roadmap<Sample>, f64)> {
-    let nodes = ds.node_samples();
-    let cfg = BuildConfig {
-        k,
-        bidirectional: true,
-        ..BuildConfig::default()
-    };
-    let mut info = RoadmapInfo {
-        dataset_checksum: Some(ds.checksum()),
-        model_checksum: None,
-    };
-    let t = Instant::now();
-    let mut rm = match kind {
-        RoadmapKind::Joint => Roadmap::build(nodes, &JointMetric, &JointExactKnn, cfg)?,
-        RoadmapKind::Image => Roadmap::build(nodes, &ImageMetric, &ImageExactKnn, cfg)?,
-        RoadmapKind::Learned => {
-            info.model_checksum = Some(learned.checksum());
-            Roadmap::build(nodes, learned, &LearnedFastKnn::new(learned), cfg)?
-        }
-    };
-    let secs = t.elapsed().as_secs_f64();
-    rm.set_info(info);
-    Ok((rm, secs))
+    let built = crate::roadmaps::build_roadmap(
+        ds.node_samples(),
+        Some(ds.checksum()),
+        kind,
+        Some(learned),
+        &BuildOptions {
+            k,
+            ..BuildOptions::default()
+        },
+    )?;
+    Ok((built.roadmap, built.build_secs))
 }
 
 /// Runs `f` on every job, `workers` threads at once, in order.
@@ -1569,14 +1532,14 @@ pub fn cells(records: &[TrialRecord]) -> Vec<Cell> {
     out
 }
 
-fn table2(rows: &[BTreeMap<RoadmapKind, Option<f64>>]) -> Table2 {
-    let common: Vec<&BTreeMap<RoadmapKind, Option<f64>>> = rows
+fn table2(rows: &[BTreeMap<MetricKind, Option<f64>>]) -> Table2 {
+    let common: Vec<&BTreeMap<MetricKind, Option<f64>>> = rows
         .iter()
         .filter(|r| r.values().all(Option::is_some))
         .collect();
     let mut planned = BTreeMap::new();
     let mut means = BTreeMap::new();
-    for kind in RoadmapKind::ALL {
+    for kind in MetricKind::ALL {
         let n = rows.iter().filter(|r| r[&kind].is_some()).count();
         planned.insert(kind, Rate::wilson(n, rows.len()));
         means.insert(
@@ -1586,7 +1549,7 @@ fn table2(rows: &[BTreeMap<RoadmapKind, Option<f64>>]) -> Table2 {
     }
     Table2 {
         pairs: rows.len(),
-        learned_over_joint: means[&RoadmapKind::Learned] / means[&RoadmapKind::Joint],
+        learned_over_joint: means[&MetricKind::Learned] / means[&MetricKind::Joint],
         planned,
         mean_joint_distance_rad: means,
         common_pairs: common.len(),
@@ -1696,9 +1659,9 @@ mod tests {
     fn table2_compares_pairs_every_roadmap_connected() {
         let row = |j: Option<f64>, l: Option<f64>, i: Option<f64>| {
             BTreeMap::from([
-                (RoadmapKind::Joint, j),
-                (RoadmapKind::Learned, l),
-                (RoadmapKind::Image, i),
+                (MetricKind::Joint, j),
+                (MetricKind::Learned, l),
+                (MetricKind::Image, i),
             ])
         };
         let t = table2(&[
@@ -1708,9 +1671,9 @@ mod tests {
         ]);
         assert_eq!(t.pairs, 3);
         assert_eq!(t.common_pairs, 2);
-        assert_eq!(t.planned[&RoadmapKind::Learned].successes, 2);
-        assert!((t.mean_joint_distance_rad[&RoadmapKind::Joint] - 2.0).abs() < 1e-12);
-        assert!((t.mean_joint_distance_rad[&RoadmapKind::Image] - 3.0).abs() < 1e-12);
+        assert_eq!(t.planned[&MetricKind::Learned].successes, 2);
+        assert!((t.mean_joint_distance_rad[&MetricKind::Joint] - 2.0).abs() < 1e-12);
+        assert!((t.mean_joint_distance_rad[&MetricKind::Image] - 3.0).abs() < 1e-12);
         assert!((t.learned_over_joint - 1.05).abs() < 1e-12);
     }
 }

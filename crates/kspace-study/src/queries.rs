@@ -12,7 +12,7 @@ use kspace_types::Sample;
 use lazy_prm::{Endpoint, PathResult, PrmError, Roadmap};
 
 use crate::paper::{
-    Group, Inputs, Prepared, Progress, RoadmapKind, StudyConfig, metric_of, prepare, roadmap_of,
+    Group, Inputs, MetricKind, Prepared, Progress, StudyConfig, metric_of, prepare, roadmap_of,
 };
 
 /// The study's roadmaps, scenes and trials, without the servoing.
@@ -51,7 +51,7 @@ impl StudyQueries {
     pub fn new(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Result<Self> {
         let mut p = prepare(cfg, inputs, progress)?;
         for (kind, rm) in &mut p.roadmaps {
-            if *kind == RoadmapKind::Learned {
+            if *kind == MetricKind::Learned {
                 // As planner-app does, for state endpoints.
                 rm.set_insertion_candidates(Some(512));
             }
@@ -84,7 +84,7 @@ impl StudyQueries {
     }
 
     /// A roadmap.
-    pub fn roadmap(&self, kind: RoadmapKind) -> &Roadmap<Sample> {
+    pub fn roadmap(&self, kind: MetricKind) -> &Roadmap<Sample> {
         roadmap_of(&self.p.roadmaps, kind)
     }
 
@@ -96,7 +96,7 @@ impl StudyQueries {
     pub fn plan(
         &self,
         q: &Query,
-        kind: RoadmapKind,
+        kind: MetricKind,
         endpoints: Endpoints,
         clutter: &[PolygonChecker],
     ) -> Result<PathResult<Sample>, PrmError> {

@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 
 use serde::Deserialize;
 
-use crate::paper::{Cell, Group, Method, RoadmapKind, Study};
+use crate::paper::{Cell, Group, Method, MetricKind, Study};
 use crate::stats::Rate;
 
 /// The paper's figures (its real-Panda study), read from
@@ -48,7 +48,7 @@ impl Reference {
             .expect("the shipped paper reference parses")
     }
 
-    fn t3(&self, group: Group, kind: RoadmapKind, key: &str) -> Option<f64> {
+    fn t3(&self, group: Group, kind: MetricKind, key: &str) -> Option<f64> {
         self.table3
             .get(group_key(group))?
             .get(kind.name())?
@@ -56,7 +56,7 @@ impl Reference {
             .copied()
     }
 
-    fn t45(&self, group: Group, kind: RoadmapKind, key: &str) -> Option<f64> {
+    fn t45(&self, group: Group, kind: MetricKind, key: &str) -> Option<f64> {
         self.table4_5
             .get(group_key(group))?
             .get(kind.name())?
@@ -195,7 +195,7 @@ pub fn markdown(study: &Study) -> String {
         ),
     ] {
         let _ = write!(out, "| {row} |");
-        for k in RoadmapKind::ALL {
+        for k in MetricKind::ALL {
             let _ = write!(
                 out,
                 " {} |",
@@ -230,7 +230,7 @@ pub fn markdown(study: &Study) -> String {
          | | Joint space | Learned | Image space |\n|---|---|---|---|\n| Mean joint distance |",
         t2.pairs, t2.common_pairs
     );
-    for k in RoadmapKind::ALL {
+    for k in MetricKind::ALL {
         let _ = write!(
             out,
             " {} |",
@@ -242,7 +242,7 @@ pub fn markdown(study: &Study) -> String {
         );
     }
     out.push_str("\n| Pairs connected |");
-    for k in RoadmapKind::ALL {
+    for k in MetricKind::ALL {
         let _ = write!(out, " {} |", t2.planned[&k].describe());
     }
     let _ = writeln!(
@@ -306,7 +306,7 @@ pub fn markdown(study: &Study) -> String {
     for (row, key, digits, f) in rows3 {
         let _ = write!(out, "| {row} |");
         for g in groups {
-            for k in RoadmapKind::ALL {
+            for k in MetricKind::ALL {
                 let v = study
                     .cell(g, method_of(k))
                     .map_or(f64::NAN, |c| f(&c.paths));
@@ -317,19 +317,18 @@ pub fn markdown(study: &Study) -> String {
     }
 
     out.push_str("\n## Tables IV-V: control (adaptive visual servoing)\n\n| | Joint (free) | Learned (free) | Image (free) | Joint (obst.) | Learned (obst.) | Image (obst.) |\n|---|---|---|---|---|---|---|\n");
-    let cell_row =
-        |out: &mut String, row: &str, f: &dyn Fn(&Cell, RoadmapKind, Group) -> String| {
-            let _ = write!(out, "| {row} |");
-            for g in groups {
-                for k in RoadmapKind::ALL {
-                    let v = study
-                        .cell(g, method_of(k))
-                        .map_or_else(|| "n/a".into(), |c| f(c, k, g));
-                    let _ = write!(out, " {v} |");
-                }
+    let cell_row = |out: &mut String, row: &str, f: &dyn Fn(&Cell, MetricKind, Group) -> String| {
+        let _ = write!(out, "| {row} |");
+        for g in groups {
+            for k in MetricKind::ALL {
+                let v = study
+                    .cell(g, method_of(k))
+                    .map_or_else(|| "n/a".into(), |c| f(c, k, g));
+                let _ = write!(out, " {v} |");
             }
-            out.push('\n');
-        };
+        }
+        out.push('\n');
+    };
     cell_row(&mut out, "Successful runs", &|c, k, g| {
         let paper = match (r.t45(g, k, "successes"), r.t45(g, k, "trials")) {
             (Some(s), Some(n)) => format!(" ({s}/{n})"),
@@ -407,7 +406,7 @@ pub fn markdown(study: &Study) -> String {
     out.push_str("\nRise, settling and overshoot as the authors' script computes them (each feature keypoint against its own summed initial errors, rise from the run's first sample within 10 % to the final segment's first within 90 %, settling at the final segment's first sample within 4 %; the system figure is the mean over the keypoints), the paper's in brackets; the rows marked *ours* score the remaining path error of all the features together (`docs/experiments.md`). Simulated seconds: the simulated arm moves faster than the paper's real one, so compare the roadmaps with each other, not the seconds with the paper's. Tables VI-VII use the authors' definitions too.\n");
     out.push_str("\nFailures by kind:\n\n");
     for g in groups {
-        for k in RoadmapKind::ALL {
+        for k in MetricKind::ALL {
             if let Some(c) = study.cell(g, method_of(k)) {
                 let _ = writeln!(
                     out,
@@ -554,11 +553,11 @@ fn frac(r: &Rate) -> String {
     format!("{}/{}", r.successes, r.trials)
 }
 
-fn method_of(k: RoadmapKind) -> Method {
+fn method_of(k: MetricKind) -> Method {
     match k {
-        RoadmapKind::Joint => Method::Joint,
-        RoadmapKind::Learned => Method::Learned,
-        RoadmapKind::Image => Method::Image,
+        MetricKind::Joint => Method::Joint,
+        MetricKind::Learned => Method::Learned,
+        MetricKind::Image => Method::Image,
     }
 }
 

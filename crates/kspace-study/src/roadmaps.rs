@@ -1,16 +1,226 @@
-//! Roadmaps ready for queries: the metric a roadmap was built with
-//! ([`AnyMetric`], loading and checking the learned model) and
-//! [`load_roadmap`], which sets up a learned roadmap's insertion of
-//! arbitrary states.
+//! Roadmaps: which distance weighs them ([`MetricKind`]) and which search
+//! joins their nodes ([`KnnKind`]), building one ([`build_roadmap`], the
+//! table of the two that `roadmap build` and the study share), the metric
+//! a roadmap was built with ([`AnyMetric`], loading and checking the
+//! learned model) and [`load_roadmap`], which sets one up for queries.
 
 use std::path::Path;
+use std::time::Instant;
 
 use anyhow::{Result, bail};
+use serde::Serialize;
 
-use kspace_types::{Metric, Sample};
-use lazy_prm::Roadmap;
-use metric_image::{ImageMetric, JointMetric};
-use metric_learned::LearnedMetric;
+use kspace_types::{KNearest, Metric, Sample};
+use lazy_prm::{BuildConfig, Roadmap, RoadmapInfo};
+use metric_image::{HnswKnn, ImageExactKnn, ImageMetric, JointExactKnn, JointMetric};
+use metric_learned::{
+    Inference, LearnedExactKnn, LearnedFastKnn, LearnedMetric, LearnedScreenedKnn,
+};
+
+/// Which distance weighs a roadmap's edges. A roadmap file keeps its
+/// name (`image`, `joint`, `learned`); [`MetricKind::of`] reads it back.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum MetricKind {
+    /// Joint space (benchmark only: needs the recorded joint angles).
+    Joint,
+    /// The learned distance.
+    Learned,
+    /// Image-space Euclidean distance (eq. 5).
+    Image,
+}
+
+impl MetricKind {
+    /// The three, in the paper's order.
+    pub const ALL: [Self; 3] = [Self::Joint, Self::Learned, Self::Image];
+
+    /// "joint", "learned", "image": the name a roadmap file keeps.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Joint => "joint",
+            Self::Learned => "learned",
+            Self::Image => "image",
+        }
+    }
+
+    /// The kind of a roadmap, from the metric name it keeps.
+    ///
+    /// # Errors
+    /// A metric this build does not know.
+    pub fn of(rm: &Roadmap<Sample>) -> Result<Self> {
+        rm.metric_name().parse().map_err(anyhow::Error::msg)
+    }
+}
+
+impl std::fmt::Display for MetricKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for MetricKind {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("unknown metric {s:?} (image, joint or learned)"))
+    }
+}
+
+/// Which k-nearest search joins a roadmap's nodes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum KnnKind {
+    /// The metric's own: exact for image and joint, fast for learned.
+    #[default]
+    Auto,
+    /// Exact (for learned: every pair through the network).
+    Exact,
+    /// HNSW (image metric only).
+    Hnsw,
+    /// Candidates re-ranked by the network (learned metric only).
+    Fast,
+    /// Every pair screened in bfloat16 through the folded weights, the
+    /// best k + 25 scored again in float32 (learned metric only).
+    Screened,
+}
+
+/// How a roadmap is built.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BuildOptions {
+    /// The neighbour search.
+    pub knn: KnnKind,
+    /// Neighbours per node.
+    pub k: usize,
+    /// Landmarks for the queries' A* lower bounds.
+    pub landmarks: usize,
+    /// The fast learned search's candidates from the learned embedding.
+    pub embedding_candidates: usize,
+    /// The fast learned search's candidates from image space.
+    pub image_candidates: usize,
+    /// Keep a node only when no node kept before it lies closer than this,
+    /// pixels (image space), first.
+    pub thin_px: Option<f64>,
+}
+
+impl Default for BuildOptions {
+    fn default() -> Self {
+        let fast = LearnedFastKnn::defaults();
+        Self {
+            knn: KnnKind::Auto,
+            k: 25,
+            landmarks: lazy_prm::DEFAULT_LANDMARKS,
+            embedding_candidates: fast.0,
+            image_candidates: fast.1,
+            thin_px: None,
+        }
+    }
+}
+
+/// A built roadmap and how it went.
+#[derive(Debug)]
+pub struct Built {
+    /// The roadmap, its dataset's (and model's) checksum recorded.
+    pub roadmap: Roadmap<Sample>,
+    /// The build's time (neighbours, edges, landmarks), seconds.
+    pub build_secs: f64,
+    /// The nodes before thinning, when they were thinned.
+    pub thinned_from: Option<usize>,
+}
+
+/// Builds the `kind` roadmap of `nodes` (`learned`: the model, for the
+/// learned metric), recording `dataset_checksum` and the model's.
+///
+/// # Errors
+/// A search that does not fit the metric (HNSW beyond image space, a
+/// learned search for another metric, the screened search without the
+/// model's folded weights), the joint metric on nodes without joint
+/// angles, the learned metric without a model, and the build's own
+/// errors.
+pub fn build_roadmap(
+    mut nodes: Vec<Sample>,
+    dataset_checksum: Option<u64>,
+    kind: MetricKind,
+    learned: Option<&LearnedMetric>,
+    opts: &BuildOptions,
+) -> Result<Built> {
+    let mut thinned_from = None;
+    if let Some(min_px) = opts.thin_px {
+        let kept = metric_image::thin(&nodes, min_px)?;
+        thinned_from = Some(nodes.len());
+        nodes = kept.into_iter().map(|i| nodes[i].clone()).collect();
+    }
+    if kind == MetricKind::Joint && nodes.iter().any(|n| n.joints_rad.is_none()) {
+        bail!("the joint metric needs recorded joint angles, and these nodes have none");
+    }
+    let cfg = BuildConfig {
+        k: opts.k,
+        bidirectional: true,
+        landmarks: opts.landmarks,
+    };
+    let mut info = RoadmapInfo {
+        dataset_checksum,
+        model_checksum: None,
+    };
+    let (metric, search): (&dyn Metric<Sample>, Box<dyn KNearest<Sample> + '_>) =
+        match (kind, opts.knn) {
+            (MetricKind::Image, KnnKind::Auto | KnnKind::Exact) => {
+                (&ImageMetric, Box::new(ImageExactKnn))
+            }
+            (MetricKind::Image, KnnKind::Hnsw) => (&ImageMetric, Box::new(HnswKnn::default())),
+            (MetricKind::Joint, KnnKind::Auto | KnnKind::Exact) => {
+                (&JointMetric, Box::new(JointExactKnn))
+            }
+            (
+                MetricKind::Learned,
+                knn @ (KnnKind::Auto | KnnKind::Exact | KnnKind::Fast | KnnKind::Screened),
+            ) => {
+                let Some(learned) = learned else {
+                    bail!("the learned metric needs its model");
+                };
+                info.model_checksum = Some(learned.checksum());
+                (learned, learned_search(learned, knn, opts)?)
+            }
+            (m, k) => bail!("the {k:?} search does not apply to the {m} metric"),
+        };
+    let t = Instant::now();
+    let mut roadmap = Roadmap::build(nodes, metric, search.as_ref(), cfg)?;
+    let build_secs = t.elapsed().as_secs_f64();
+    roadmap.set_info(info);
+    Ok(Built {
+        roadmap,
+        build_secs,
+        thinned_from,
+    })
+}
+
+/// The learned metric's search `knn`.
+fn learned_search<'a>(
+    learned: &'a LearnedMetric,
+    knn: KnnKind,
+    opts: &BuildOptions,
+) -> Result<Box<dyn KNearest<Sample> + 'a>> {
+    Ok(match knn {
+        KnnKind::Exact => Box::new(LearnedExactKnn(learned)),
+        KnnKind::Screened => {
+            if learned.inference() != Inference::Folded {
+                bail!(
+                    "the screened search needs the model's folded weights ({}, written by model train); the exact search runs without them",
+                    LearnedMetric::folded_path(learned.path()).display()
+                );
+            }
+            Box::new(LearnedScreenedKnn::new(learned))
+        }
+        _ => Box::new(LearnedFastKnn {
+            embedding_candidates: opts.embedding_candidates,
+            image_candidates: opts.image_candidates,
+            ..LearnedFastKnn::new(learned)
+        }),
+    })
+}
 
 /// The metric a roadmap was built with, ready for queries.
 pub enum AnyMetric {
@@ -35,10 +245,10 @@ impl AnyMetric {
     /// The metric of `rm`, loading `model` for a learned roadmap and
     /// checking that it is the model the roadmap was built with.
     pub fn for_roadmap(rm: &Roadmap<Sample>, model: Option<&Path>) -> Result<Self> {
-        match rm.metric_name() {
-            "image" => Ok(Self::Image(ImageMetric)),
-            "joint" => Ok(Self::Joint(JointMetric)),
-            "learned" => {
+        match MetricKind::of(rm)? {
+            MetricKind::Image => Ok(Self::Image(ImageMetric)),
+            MetricKind::Joint => Ok(Self::Joint(JointMetric)),
+            MetricKind::Learned => {
                 let Some(model) = model else {
                     bail!(
                         "this roadmap was built with the learned metric: pass its model with --model MODEL.pt"
@@ -56,7 +266,6 @@ impl AnyMetric {
                 }
                 Ok(Self::Learned(Box::new(m)))
             }
-            other => bail!("unknown metric {other:?} in the roadmap"),
         }
     }
 }
@@ -71,7 +280,8 @@ pub const LEARNED_INSERTION_CANDIDATES: usize = 512;
 /// ([`Roadmap::prepare_queries`]), so that it is as fast as the rest.
 pub fn load_roadmap(path: &Path) -> Result<Roadmap<Sample>> {
     let mut rm = Roadmap::<Sample>::load(path)?;
-    if rm.metric_name() == "learned" {
+    MetricKind::of(&rm).map_err(|e| e.context(format!("{}", path.display())))?;
+    if rm.metric_name() == MetricKind::Learned.name() {
         rm.set_insertion_candidates(Some(LEARNED_INSERTION_CANDIDATES));
     }
     rm.prepare_queries();

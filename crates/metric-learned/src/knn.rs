@@ -177,12 +177,18 @@ impl<'a> LearnedFastKnn<'a> {
     /// (recall@25 0.987 against the exact search on a fresh checkout's
     /// model at the authors' size; see `docs/benchmarks.md`).
     pub fn new(metric: &'a LearnedMetric) -> Self {
+        let (embedding_candidates, image_candidates) = Self::defaults();
         Self {
             metric,
-            embedding_candidates: 56,
-            image_candidates: 8,
+            embedding_candidates,
+            image_candidates,
             block_passes: 64,
         }
+    }
+
+    /// The default candidate counts: from the embedding, from image space.
+    pub fn defaults() -> (usize, usize) {
+        (56, 8)
     }
 
     /// The embedding of every node: the predicted displacement from the

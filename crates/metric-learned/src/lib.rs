@@ -32,8 +32,8 @@ pub use metric::{
     stuck_probes,
 };
 pub use train::{
-    EpochInfo, MODEL_CARD_FORMAT, ModelCard, TrainConfig, TrainReport, TrainingSet, save_module,
-    train,
+    EpochInfo, MODEL_CARD_FORMAT, ModelCard, SplitBy, TrainConfig, TrainReport, TrainingSet,
+    save_module, train,
 };
 
 /// Work in libtorch with a deadline.

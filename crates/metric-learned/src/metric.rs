@@ -441,6 +441,11 @@ impl LearnedMetric {
         self.n_joints
     }
 
+    /// The model file it was loaded from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// FNV-1a 64 of the model file, stored in roadmaps built with it.
     pub fn checksum(&self) -> u64 {
         self.checksum

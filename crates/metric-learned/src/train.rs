@@ -241,9 +241,9 @@ pub struct TrainReport {
     /// splits.
     #[serde(default)]
     pub n_dropped: usize,
-    /// How the pairs were split: "frame blocks of N" or "pairs".
+    /// How the pairs were split (written "frame blocks of N" or "pairs").
     #[serde(default)]
-    pub split_by: String,
+    pub split_by: SplitBy,
     /// Largest |difference| between the exported TorchScript and the
     /// network in Rust on the test inputs, radians.
     pub torchscript_max_abs_diff: f64,
@@ -277,15 +277,91 @@ pub struct ModelCard {
     /// Hyper-parameters.
     pub config: TrainConfig,
     /// Where the training labels came from: `commanded` (the commanded
-    /// velocities) or `executed` (the joint angles recorded in collection).
-    #[serde(default = "commanded")]
-    pub labels: String,
+    /// velocities; a card without the field) or `executed` (the joint
+    /// angles recorded in collection).
+    #[serde(default)]
+    pub labels: sampler_dataset::Labels,
     /// Results.
     pub report: TrainReport,
 }
 
-fn commanded() -> String {
-    "commanded".into()
+/// How a training set was split into training, validation and test pairs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum SplitBy {
+    /// Not recorded (a card from before splits were written down).
+    #[default]
+    Unknown,
+    /// Pairs drawn at random (a set without its frames).
+    Pairs,
+    /// Blocks of this many recorded frames, a pair whose frames lie in
+    /// blocks of different splits left out ([`split_by_frames`]).
+    FrameBlocks {
+        /// Frames a block.
+        block_frames: usize,
+    },
+}
+
+impl SplitBy {
+    /// Whether held-out frames were kept out of training (frame blocks).
+    pub fn by_frames(self) -> bool {
+        matches!(self, Self::FrameBlocks { .. })
+    }
+}
+
+impl std::fmt::Display for SplitBy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Unknown => Ok(()),
+            Self::Pairs => f.write_str("pairs"),
+            Self::FrameBlocks { block_frames } => write!(f, "frame blocks of {block_frames}"),
+        }
+    }
+}
+
+impl std::str::FromStr for SplitBy {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "" => Ok(Self::Unknown),
+            "pairs" => Ok(Self::Pairs),
+            _ => s
+                .strip_prefix("frame blocks of ")
+                .and_then(|n| n.parse().ok())
+                .map(|block_frames| Self::FrameBlocks { block_frames })
+                .ok_or_else(|| format!("unknown split {s:?}: \"pairs\" or \"frame blocks of N\"")),
+        }
+    }
+}
+
+// On disk a split is the words it displays as (cards stay as they were).
+impl Serialize for SplitBy {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&self.to_string())
+    }
+}
+
+impl<'de> Deserialize<'de> for SplitBy {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        String::deserialize(d)?
+            .parse()
+            .map_err(serde::de::Error::custom)
+    }
+}
+
+impl schemars::JsonSchema for SplitBy {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "SplitBy".into()
+    }
+
+    fn json_schema(generator: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        let mut schema = String::json_schema(generator);
+        schema.insert(
+            "description".into(),
+            "\"pairs\", \"frame blocks of N\", or empty (not recorded)".into(),
+        );
+        schema
+    }
 }
 
 /// The `format` every model card carries.
@@ -313,7 +389,7 @@ impl ModelCard {
             input_width: 4 * metric.n_keypoints(),
             n_joints: metric.n_joints(),
             config,
-            labels: commanded(),
+            labels: sampler_dataset::Labels::Commanded,
             report,
         }
     }
@@ -614,7 +690,7 @@ pub fn train(
             val.to_vec(),
             test.to_vec(),
             0,
-            "pairs".to_owned(),
+            SplitBy::Pairs,
         )
     } else {
         if set.frames.len() != n {
@@ -635,7 +711,9 @@ pub fn train(
                 s.dropped
             )));
         }
-        let split_by = format!("frame blocks of {}", s.block_frames);
+        let split_by = SplitBy::FrameBlocks {
+            block_frames: s.block_frames,
+        };
         (idx(s.train), idx(s.val), idx(s.test), s.dropped, split_by)
     };
     let n_train = train_idx.len();

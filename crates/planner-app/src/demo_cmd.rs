@@ -132,8 +132,8 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             // Cards from before the split by frame blocks scored the model
             // on pairs whose frames it had trained on: retrain.
             c.dataset_checksum == checksum
-                && c.report.split_by.starts_with("frame blocks")
-                && c.labels == "commanded"
+                && c.report.split_by.by_frames()
+                && c.labels == sampler_dataset::Labels::Commanded
         })
         // A model without usable folded weights (from before them) runs
         // slower and cannot screen: retrain.

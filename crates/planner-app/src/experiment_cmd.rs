@@ -10,7 +10,7 @@ use indicatif::ProgressBar;
 
 use collision_polygon::Scene;
 use kspace_study::paper::{
-    self, BodyWidth, Inputs, Progress, RoadmapKind, StudyConfig, VisionStudy,
+    self, BodyWidth, Inputs, MetricKind, Progress, StudyConfig, VisionStudy,
 };
 use sampler_dataset::Dataset;
 use servo_adaptive::ServoConfig;
@@ -205,7 +205,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     }
     histogram_png(
         &a.out.join("figures/fig5_edge_joint_displacement.png"),
-        &RoadmapKind::ALL
+        &MetricKind::ALL
             .iter()
             .map(|k| (k.name(), study.fig5_edge_joint_displacement[k].clone()))
             .collect::<Vec<_>>(),
@@ -214,7 +214,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
         let paths: Vec<(&str, Vec<kspace_types::ImageState>)> = f
             .paths
             .iter()
-            .filter(|(k, _)| *k != RoadmapKind::Joint)
+            .filter(|(k, _)| *k != MetricKind::Joint)
             .map(|(k, p)| (k.name(), p.clone()))
             .collect();
         scene_png(

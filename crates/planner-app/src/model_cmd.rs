@@ -177,7 +177,7 @@ pub fn train(a: &TrainArgs) -> Result<ModelCard> {
     pb.finish_and_clear();
     let metric = LearnedMetric::load_without_card(&a.out, set.n_keypoints)?;
     let mut card = ModelCard::describe(&a.out, &metric, ds.checksum(), cfg, report);
-    card.labels = a.labels.to_string();
+    card.labels = a.labels;
     let card_path = ModelCard::path_for(&a.out);
     card.write(&card_path)?;
     let r = &card.report;

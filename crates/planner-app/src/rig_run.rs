@@ -28,7 +28,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         );
     }
     let rm = crate::common::load_roadmap(&a.roadmap)?;
-    if rm.metric_name() == "joint" {
+    if kspace_study::roadmaps::MetricKind::of(&rm)? == kspace_study::roadmaps::MetricKind::Joint {
         bail!(
             "the joint-space roadmap needs joint angles, which a vision-only run does not have: use an image or learned roadmap"
         );

@@ -1,17 +1,14 @@
 //! `planner-app roadmap ...`: build, info, export.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use anyhow::{Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
 
-use kspace_types::{KNearest, Metric, Sample};
-use lazy_prm::{BuildConfig, Roadmap, RoadmapInfo};
-use metric_image::{HnswKnn, ImageExactKnn, ImageMetric, JointExactKnn, JointMetric};
-use metric_learned::{
-    Inference, LearnedExactKnn, LearnedFastKnn, LearnedMetric, LearnedScreenedKnn,
-};
+use kspace_study::roadmaps::{BuildOptions, KnnKind, MetricKind, build_roadmap};
+use kspace_types::Sample;
+use lazy_prm::Roadmap;
+use metric_learned::LearnedMetric;
 use sampler_dataset::Dataset;
 
 #[derive(Debug, Subcommand)]
@@ -35,7 +32,7 @@ pub enum RoadmapCommand {
 
 /// Which distance weighs the edges.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum MetricKind {
+pub enum MetricArg {
     /// Euclidean distance of the keypoints (eq. 5).
     Image,
     /// Euclidean distance of the recorded joint angles (benchmark only).
@@ -46,7 +43,7 @@ pub enum MetricKind {
 
 /// Which neighbour search.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum KnnKind {
+pub enum KnnArg {
     /// The metric's default: exact for image and joint, fast for learned.
     Auto,
     /// Exact (for learned: every pair through the network).
@@ -68,7 +65,7 @@ pub struct BuildArgs {
     pub dataset: PathBuf,
     /// The metric.
     #[arg(long, value_enum)]
-    pub metric: MetricKind,
+    pub metric: MetricArg,
     /// The learned model (TorchScript), for --metric learned.
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -76,8 +73,8 @@ pub struct BuildArgs {
     #[arg(long, default_value_t = 25, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1000))]
     pub k: usize,
     /// Neighbour search.
-    #[arg(long, value_enum, default_value_t = KnnKind::Auto)]
-    pub knn: KnnKind,
+    #[arg(long, value_enum, default_value_t = KnnArg::Auto)]
+    pub knn: KnnArg,
     /// Landmarks for the queries' A* lower bounds (0: none; more bound
     /// tighter and cost two numbers a node each).
     #[arg(long, default_value_t = lazy_prm::DEFAULT_LANDMARKS,
@@ -135,89 +132,68 @@ pub fn run(cmd: RoadmapCommand) -> Result<()> {
     }
 }
 
-/// Builds the roadmap; returns it with the build time in seconds.
-pub fn build(a: &BuildArgs) -> Result<(Roadmap<Sample>, f64)> {
-    let ds = Dataset::load(&a.dataset)?;
-    build_from(&ds, a)
+impl From<MetricArg> for MetricKind {
+    fn from(m: MetricArg) -> Self {
+        match m {
+            MetricArg::Image => Self::Image,
+            MetricArg::Joint => Self::Joint,
+            MetricArg::Learned => Self::Learned,
+        }
+    }
 }
 
-/// Builds a roadmap over `ds`'s nodes as `a` says (its dataset path
-/// unused); the time excludes loading.
-pub fn build_from(ds: &Dataset, a: &BuildArgs) -> Result<(Roadmap<Sample>, f64)> {
-    let (metric, model, k, knn) = (a.metric, a.model.as_deref(), a.k, a.knn);
-    let mut nodes = ds.node_samples();
-    if let Some(min_px) = a.thin_px {
-        let kept = metric_image::thin(&nodes, min_px)?;
+impl From<KnnArg> for KnnKind {
+    fn from(k: KnnArg) -> Self {
+        match k {
+            KnnArg::Auto => Self::Auto,
+            KnnArg::Exact => Self::Exact,
+            KnnArg::Hnsw => Self::Hnsw,
+            KnnArg::Fast => Self::Fast,
+            KnnArg::Screened => Self::Screened,
+        }
+    }
+}
+
+/// Builds the roadmap ([`build_roadmap`]); returns it with the build time
+/// in seconds.
+pub fn build(a: &BuildArgs) -> Result<(Roadmap<Sample>, f64)> {
+    let ds = Dataset::load(&a.dataset)?;
+    let kind = MetricKind::from(a.metric);
+    let learned = match (kind, &a.model) {
+        (MetricKind::Learned, None) => bail!("--metric learned needs --model MODEL.pt"),
+        (MetricKind::Learned, Some(model)) => {
+            Some(LearnedMetric::load(model, ds.meta().n_keypoints)?)
+        }
+        _ => None,
+    };
+    if kind == MetricKind::Learned && a.knn == KnnArg::Exact {
+        let n = ds.node_frames().len();
         eprintln!(
-            "thinned {} nodes to {} (none closer than {min_px} px)",
-            nodes.len(),
-            kept.len()
+            "exact learned k-nearest: {} ordered pairs through the network (18-22 s at 2,950 nodes on 2 cores; --knn screened gave the same neighbours on the demo's model in 15-19 s)",
+            n * n
         );
-        nodes = kept.into_iter().map(|i| nodes[i].clone()).collect();
     }
-    if metric == MetricKind::Joint && nodes.iter().any(|n| n.joints_rad.is_none()) {
-        bail!("the joint metric needs recorded joint angles, and this dataset has none");
+    let built = build_roadmap(
+        ds.node_samples(),
+        Some(ds.checksum()),
+        kind,
+        learned.as_ref(),
+        &BuildOptions {
+            knn: a.knn.into(),
+            k: a.k,
+            landmarks: a.landmarks,
+            embedding_candidates: a.embedding_candidates,
+            image_candidates: a.image_candidates,
+            thin_px: a.thin_px,
+        },
+    )?;
+    if let (Some(before), Some(min_px)) = (built.thinned_from, a.thin_px) {
+        eprintln!(
+            "thinned {before} nodes to {} (none closer than {min_px} px)",
+            built.roadmap.n_nodes()
+        );
     }
-    let cfg = BuildConfig {
-        k,
-        bidirectional: true,
-        landmarks: a.landmarks,
-    };
-    let mut info = RoadmapInfo {
-        dataset_checksum: Some(ds.checksum()),
-        model_checksum: None,
-    };
-    let learned;
-    let (m, search): (&dyn Metric<Sample>, Box<dyn KNearest<Sample> + '_>) = match (metric, knn) {
-        (MetricKind::Image, KnnKind::Auto | KnnKind::Exact) => {
-            (&ImageMetric, Box::new(ImageExactKnn))
-        }
-        (MetricKind::Image, KnnKind::Hnsw) => (&ImageMetric, Box::new(HnswKnn::default())),
-        (MetricKind::Joint, KnnKind::Auto | KnnKind::Exact) => {
-            (&JointMetric, Box::new(JointExactKnn))
-        }
-        (
-            MetricKind::Learned,
-            knn @ (KnnKind::Auto | KnnKind::Exact | KnnKind::Fast | KnnKind::Screened),
-        ) => {
-            let Some(model) = model else {
-                bail!("--metric learned needs --model MODEL.pt");
-            };
-            learned = LearnedMetric::load(model, ds.meta().n_keypoints)?;
-            info.model_checksum = Some(learned.checksum());
-            if knn == KnnKind::Exact {
-                let n = nodes.len();
-                eprintln!(
-                    "exact learned k-nearest: {} ordered pairs through the network (18-22 s at 2,950 nodes on 2 cores; --knn screened gave the same neighbours on the demo's model in 15-19 s)",
-                    n * n
-                );
-                (&learned, Box::new(LearnedExactKnn(&learned)))
-            } else if knn == KnnKind::Screened {
-                if learned.inference() != Inference::Folded {
-                    bail!(
-                        "--knn screened needs the model's folded weights ({}, written by model train); --knn exact runs without them",
-                        LearnedMetric::folded_path(model).display()
-                    );
-                }
-                (&learned, Box::new(LearnedScreenedKnn::new(&learned)))
-            } else {
-                (
-                    &learned,
-                    Box::new(LearnedFastKnn {
-                        embedding_candidates: a.embedding_candidates,
-                        image_candidates: a.image_candidates,
-                        ..LearnedFastKnn::new(&learned)
-                    }),
-                )
-            }
-        }
-        (m, k) => bail!("--knn {k:?} does not apply to the {m:?} metric"),
-    };
-    let t = Instant::now();
-    let mut rm = Roadmap::build(nodes, m, search.as_ref(), cfg)?;
-    let secs = t.elapsed().as_secs_f64();
-    rm.set_info(info);
-    Ok((rm, secs))
+    Ok((built.roadmap, built.build_secs))
 }
 
 /// The thinning distance of the dense-roadmap hint, pixels: the 295,000-

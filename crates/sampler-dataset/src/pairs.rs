@@ -13,7 +13,9 @@ use serde::{Deserialize, Serialize};
 use crate::{Dataset, DatasetError};
 
 /// Where the pairs' joint displacements come from.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Labels {
     /// The commanded velocities (as the authors train): all an arm without
