@@ -8,13 +8,13 @@ pub type BoxError = Box<dyn std::error::Error + Send + Sync + 'static>;
 /// A metric could not evaluate a distance (a model failed, a state lacks
 /// the data the metric needs).
 #[derive(Debug, thiserror::Error)]
-#[error("{metric} metric: {source}")]
+#[error("{metric} metric: {cause}")]
 pub struct MetricError {
     /// Name of the metric that failed.
     pub metric: String,
-    /// What went wrong.
-    #[source]
-    pub source: BoxError,
+    /// What went wrong (in the message: errors are said once, not again
+    /// as a source).
+    pub cause: BoxError,
 }
 
 impl MetricError {
@@ -22,7 +22,7 @@ impl MetricError {
     pub fn new(metric: impl Into<String>, source: impl Into<BoxError>) -> Self {
         Self {
             metric: metric.into(),
-            source: source.into(),
+            cause: source.into(),
         }
     }
 }

@@ -84,22 +84,20 @@ pub enum PrmError {
     #[error("cannot build roadmap: {0}")]
     Build(String),
     /// File I/O failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The I/O error.
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The file's header is wrong (truncated, another format or version, corrupt).
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Container {
         /// The file.
         path: PathBuf,
         /// What is wrong.
-        #[source]
-        source: kspace_types::container::ContainerError,
+        cause: kspace_types::container::ContainerError,
     },
     /// The file decodes to an inconsistent roadmap.
     #[error("{path}: corrupt roadmap: {reason}")]

@@ -100,7 +100,7 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
             kspace_types::input::read_bounded(path, kspace_types::input::limits::BINARY_BYTES)
                 .map_err(|source| PrmError::Io {
                     path: path.to_owned(),
-                    source,
+                    cause: source,
                 })?;
         let corrupt = |reason: String| PrmError::Corrupt {
             path: path.to_owned(),
@@ -108,7 +108,7 @@ impl<S: AsImageState + Clone + Serialize + DeserializeOwned> Roadmap<S> {
         };
         let decode_err = |source| PrmError::Container {
             path: path.to_owned(),
-            source,
+            cause: source,
         };
         // The checksum of a large file takes a quarter of a second: it runs
         // beside the decoding and validation, and its verdict comes first.
@@ -292,7 +292,7 @@ impl<S: AsImageState + HasJoints> Roadmap<S> {
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), PrmError> {
     container::write_atomic(path, bytes).map_err(|source| PrmError::Io {
         path: path.to_owned(),
-        source,
+        cause: source,
     })
 }
 

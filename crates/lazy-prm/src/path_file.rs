@@ -124,7 +124,7 @@ impl PathFile {
         let text = kspace_types::input::read_bounded(path, kspace_types::input::limits::PATH_BYTES)
             .map_err(|source| PrmError::Io {
                 path: path.to_owned(),
-                source,
+                cause: source,
             })?;
         Self::from_json(&text, path)
     }
@@ -136,12 +136,12 @@ impl PathFile {
     pub fn write(&self, path: &Path) -> Result<(), PrmError> {
         let text = serde_json::to_string_pretty(self).map_err(|e| PrmError::Io {
             path: path.to_owned(),
-            source: std::io::Error::other(e),
+            cause: std::io::Error::other(e),
         })?;
         kspace_types::container::write_atomic(path, text.as_bytes()).map_err(|source| {
             PrmError::Io {
                 path: path.to_owned(),
-                source,
+                cause: source,
             }
         })
     }

@@ -64,24 +64,6 @@ pub fn set_only_prints(only: bool) {
 static STDOUT_GONE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 static ONLY_PRINTS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
-/// An error and its causes on one line, each cause once: a library error
-/// whose message already ends with its source's (`"{path}: {source}"`) is
-/// not followed by that source again.
-pub fn error_line(e: &anyhow::Error) -> String {
-    let mut line = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
-        if line.ends_with(&text) {
-            continue;
-        }
-        if !line.is_empty() {
-            line.push_str(": ");
-        }
-        line.push_str(&text);
-    }
-    line
-}
-
 /// Whether Ctrl-C was pressed (false when [`interrupt`] was never used).
 pub fn was_interrupted() -> bool {
     INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst)

@@ -124,7 +124,8 @@ fn main() {
         Command::Ui(a) => ui_cmd::run(&a),
     };
     if let Err(e) = result {
-        eprintln!("error: {}", common::error_line(&e));
+        // Each error says its own part once; `{:#}` joins the chain.
+        eprintln!("error: {e:#}");
         metric_learned::exit(if common::was_interrupted() { 130 } else { 1 });
     }
     // After a model that never answered (refused, its probe thread still

@@ -390,11 +390,11 @@ impl Dataset {
             kspace_types::input::read_bounded(&file, kspace_types::input::limits::BINARY_BYTES)
                 .map_err(|source| DatasetError::Io {
                     path: file.clone(),
-                    source,
+                    cause: source,
                 })?;
         let container_err = |source| DatasetError::Container {
             path: file.clone(),
-            source,
+            cause: source,
         };
         let decode_err = |reason: String| DatasetError::Decode {
             path: file.clone(),
@@ -441,7 +441,7 @@ impl Dataset {
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
     container::write_atomic(path, bytes).map_err(|source| DatasetError::Io {
         path: path.to_owned(),
-        source,
+        cause: source,
     })
 }
 

@@ -7,23 +7,21 @@ use std::path::PathBuf;
 #[non_exhaustive]
 pub enum DatasetError {
     /// Reading or writing a file failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The I/O error.
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The file's header is wrong: truncated, another format, another
     /// version, or corrupt.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Container {
         /// The file.
         path: PathBuf,
         /// What is wrong with the header.
-        #[source]
-        source: kspace_types::container::ContainerError,
+        cause: kspace_types::container::ContainerError,
     },
     /// The payload does not decode.
     #[error("{path}: cannot decode dataset: {reason}")]

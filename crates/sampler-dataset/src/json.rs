@@ -78,7 +78,7 @@ pub fn import(path: &Path) -> Result<Dataset, DatasetError> {
         kspace_types::input::read_bounded(path, kspace_types::input::limits::DATASET_JSON_BYTES)
             .map_err(|source| DatasetError::Io {
                 path: path.to_owned(),
-                source,
+                cause: source,
             })?;
     let json_err = |reason: String| DatasetError::Json {
         path: path.to_owned(),

@@ -58,7 +58,7 @@ fn read_json(path: &Path) -> Result<Value, DatasetError> {
         kspace_types::input::read_bounded(path, kspace_types::input::limits::SMALL_JSON_BYTES)
             .map_err(|source| DatasetError::Io {
                 path: path.to_owned(),
-                source,
+                cause: source,
             })?;
     serde_json::from_slice(&text).map_err(|e| DatasetError::Json {
         path: path.to_owned(),
@@ -89,7 +89,7 @@ fn side_file(path: &Path, suffix: &str) -> Result<Option<Vec<f64>>, DatasetError
 fn keypoint_files(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     let io = |source| DatasetError::Io {
         path: dir.to_owned(),
-        source,
+        cause: source,
     };
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(io)?
