@@ -52,7 +52,7 @@ pub struct CollectArgs {
     /// A small dataset (about 3,000 frames) for quick looks and tests.
     #[arg(long)]
     small: bool,
-    /// Frames to record (default: 40,000, about 2,800 roadmap nodes).
+    /// Frames to record (default: 40,000, 2,954 roadmap nodes).
     #[arg(long, value_parser = crate::common::count(crate::common::bounds::FRAMES))]
     frames: Option<usize>,
     /// Every K-th kept frame becomes a roadmap node.
@@ -77,7 +77,7 @@ pub struct CollectArgs {
     json: bool,
     /// Sweep range of each commanded joint, rad, as `lo:hi,lo:hi,lo:hi`.
     /// Required on a real arm (start it inside them; keep the swept space
-    /// clear); the simulator's default is each joint's range less 0.15 rad.
+    /// clear); the simulator's default is each joint's range less 0.3 rad.
     #[arg(long, allow_hyphen_values = true)]
     sweep_ranges: Option<String>,
     /// Robot, camera and keypoint detector.
