@@ -35,6 +35,8 @@ mod rig_run;
 mod roadmap_cmd;
 mod robot_cmd;
 mod run_cmd;
+mod run_output;
+mod run_sim;
 mod scene_cmd;
 mod ui_cmd;
 

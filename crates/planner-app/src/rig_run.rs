@@ -16,7 +16,8 @@ use kspace_vision::{TrackedCamera, Tracker, TrackerConfig};
 
 use crate::common::AnyMetric;
 use crate::devices::open_robot;
-use crate::run_cmd::{RunArgs, dry_run_verdict, read_path};
+use crate::run_cmd::RunArgs;
+use crate::run_output::{dry_run_verdict, read_path};
 use kspace_study::rig_run::{RigOutcome, RigRun, START_FRAMES, first_complete, follow_on_rig};
 use kspace_study::sim_run::{Controller, write_csv};
 
@@ -234,7 +235,7 @@ impl Plan<'_> {
         if let Some(p) = &a.plot
             && !log.steps.is_empty()
         {
-            crate::run_cmd::write_plot(
+            crate::run_output::write_plot(
                 p,
                 log,
                 &format!("{} roadmap, {}", self.rm.metric_name(), a.devices.robot),
@@ -262,7 +263,7 @@ impl Plan<'_> {
                 self.rm.metric_name(),
                 a.devices.robot
             );
-            crate::run_cmd::run_png(
+            crate::run_output::run_png(
                 p,
                 self.scene,
                 path,
