@@ -120,10 +120,43 @@ fn failures(c: &Cell) -> String {
         .join("; ")
 }
 
-/// The report for `study`.
+/// The report for `study`: its set-up, then each of the paper's tables
+/// beside the paper's figures, the vision runs, the trials not drawn and
+/// Fig. 5.
 pub fn markdown(study: &Study) -> String {
     let r = Reference::paper();
     let mut out = String::new();
+    header(&mut out, study);
+    table1(&mut out, study, &r);
+    table2(&mut out, study, &r);
+    table3(&mut out, study, &r);
+    tables_4_5(&mut out, study, &r);
+    if let Some(v) = &study.vision {
+        vision(&mut out, study, v);
+    }
+    tables_6_7(&mut out, study, &r);
+    if !study.skipped.is_empty() {
+        out.push_str("\n## Trials not drawn\n\nNo start/goal pair met the conditions (not run, not counted):\n\n");
+        for k in &study.skipped {
+            let _ = writeln!(
+                out,
+                "- seed {}, {} ({}): {}",
+                k.seed,
+                k.scene,
+                group_key(k.group),
+                k.reason
+            );
+        }
+    }
+    out.push_str("\n## Fig. 5\n\n`figures/fig5_edge_joint_displacement.png`: the share of roadmap edges by true joint displacement. Scene pictures (first seed): `figures/*.png`.\n");
+    out
+}
+
+/// The groups of Tables III-V.
+const GROUPS_3_5: [Group; 2] = [Group::ObstacleFree, Group::Obstacles];
+
+/// What the study was: seeds, nodes, profile, the arm's width, margins.
+fn header(out: &mut String, study: &Study) {
     let m = &study.meta;
     let _ = write!(
         out,
@@ -182,7 +215,10 @@ pub fn markdown(study: &Study) -> String {
             "; the planner was not told of the table"
         }
     );
+}
 
+/// Table I: building and querying.
+fn table1(out: &mut String, study: &Study, r: &Reference) {
     let t1 = &study.table1;
     out.push_str("## Table I: roadmap creation and average query time (wall s, this machine)\n\n| | Joint space | Learned | Image space |\n|---|---|---|---|\n");
     for (row, ours, paper, digits) in [
@@ -221,7 +257,10 @@ pub fn markdown(study: &Study) -> String {
             num(e.fast_recall, 3)
         );
     }
+}
 
+/// Table II: obstacle-free paths' joint distance.
+fn table2(out: &mut String, study: &Study, r: &Reference) {
     let t2 = &study.table2;
     let _ = write!(
         out,
@@ -251,8 +290,11 @@ pub fn markdown(study: &Study) -> String {
         num(t2.learned_over_joint, 3),
         r.table2_mean_joint_distance_rad["learned"] / r.table2_mean_joint_distance_rad["joint"]
     );
+}
 
-    let groups = [Group::ObstacleFree, Group::Obstacles];
+/// Table III: the planned paths.
+fn table3(out: &mut String, study: &Study, r: &Reference) {
+    let groups = GROUPS_3_5;
     let per = study
         .trials
         .iter()
@@ -315,7 +357,11 @@ pub fn markdown(study: &Study) -> String {
         }
         out.push('\n');
     }
+}
 
+/// Tables IV-V: control, and the failures by kind.
+fn tables_4_5(out: &mut String, study: &Study, r: &Reference) {
+    let groups = GROUPS_3_5;
     out.push_str("\n## Tables IV-V: control (adaptive visual servoing)\n\n| | Joint (free) | Learned (free) | Image (free) | Joint (obst.) | Learned (obst.) | Image (obst.) |\n|---|---|---|---|---|---|---|\n");
     let cell_row = |out: &mut String, row: &str, f: &dyn Fn(&Cell, MetricKind, Group) -> String| {
         let _ = write!(out, "| {row} |");
@@ -329,19 +375,17 @@ pub fn markdown(study: &Study) -> String {
         }
         out.push('\n');
     };
-    cell_row(&mut out, "Successful runs", &|c, k, g| {
+    cell_row(out, "Successful runs", &|c, k, g| {
         let paper = match (r.t45(g, k, "successes"), r.t45(g, k, "trials")) {
             (Some(s), Some(n)) => format!(" ({s}/{n})"),
             _ => String::new(),
         };
         format!("{}{paper}", c.control.describe())
     });
-    cell_row(&mut out, "Planned", &|c, _, _| frac(&c.planning));
-    cell_row(&mut out, "True collisions", &|c, _, _| {
-        c.collisions.to_string()
-    });
+    cell_row(out, "Planned", &|c, _, _| frac(&c.planning));
+    cell_row(out, "True collisions", &|c, _, _| c.collisions.to_string());
     cell_row(
-        &mut out,
+        out,
         "Least clearance, all runs / median (mm)",
         &|c, _, _| {
             format!(
@@ -388,20 +432,16 @@ pub fn markdown(study: &Study) -> String {
         ("Ours: overshoot (%)", "", 2, |m| m.overshoot_pct),
     ];
     for (row, key, digits, f) in rows45 {
-        cell_row(
-            &mut out,
-            &format!("{row}, all runs / successes"),
-            &|c, k, g| {
-                let paper = r
-                    .t45(g, k, key)
-                    .map_or_else(String::new, |p| format!(" ({p})"));
-                format!(
-                    "{} / {}{paper}",
-                    num(f(&c.all_runs), digits),
-                    num(f(&c.successes), digits)
-                )
-            },
-        );
+        cell_row(out, &format!("{row}, all runs / successes"), &|c, k, g| {
+            let paper = r
+                .t45(g, k, key)
+                .map_or_else(String::new, |p| format!(" ({p})"));
+            format!(
+                "{} / {}{paper}",
+                num(f(&c.all_runs), digits),
+                num(f(&c.successes), digits)
+            )
+        });
     }
     out.push_str("\nRise, settling and overshoot as the authors' script computes them (each feature keypoint against its own summed initial errors, rise from the run's first sample within 10 % to the final segment's first within 90 %, settling at the final segment's first sample within 4 %; the system figure is the mean over the keypoints), the paper's in brackets; the rows marked *ours* score the remaining path error of all the features together (`docs/experiments.md`). Simulated seconds: the simulated arm moves faster than the paper's real one, so compare the roadmaps with each other, not the seconds with the paper's. Tables VI-VII use the authors' definitions too.\n");
     out.push_str("\nFailures by kind:\n\n");
@@ -418,70 +458,75 @@ pub fn markdown(study: &Study) -> String {
             }
         }
     }
+}
 
-    if let Some(v) = &study.vision {
-        let _ = write!(
-            out,
-            "\n## Vision: the first seed's Table IV-V trials through the rendered camera\n\n\
+/// The first seed's Table IV-V trials through the rendered camera.
+fn vision(out: &mut String, study: &Study, v: &crate::paper::VisionResults) {
+    let groups = GROUPS_3_5;
+    let _ = write!(
+        out,
+        "\n## Vision: the first seed's Table IV-V trials through the rendered camera\n\n\
              Each run of the learned and image roadmaps again, seeing through the simulator's rendered \
              640x480 camera, the keypoint detector `{}` (confidence >= {}) and the tracker, judged as \
              every run; {} s.\n\n\
              | | Learned (free) | Image (free) | Learned (obst.) | Image (obst.) |\n|---|---|---|---|---|\n",
-            v.detector,
-            v.min_confidence,
-            num(v.secs, 0)
-        );
-        for (row, exact) in [
-            ("Successful runs, exact keypoints", true),
-            ("Successful runs, detected keypoints", false),
-        ] {
-            let _ = write!(out, "| {row} |");
-            for g in groups {
-                for m in [Method::Learned, Method::Image] {
-                    let rs: Vec<_> = v
-                        .runs
-                        .iter()
-                        .filter(|x| {
-                            study
-                                .trials
-                                .get(x.trial)
-                                .is_some_and(|t| t.group == g && t.method == m)
-                        })
-                        .collect();
-                    let ok = rs
-                        .iter()
-                        .filter(|x| {
-                            if exact {
-                                x.exact_success
-                            } else {
-                                x.vision_success
-                            }
-                        })
-                        .count();
-                    let _ = write!(out, " {} |", Rate::wilson(ok, rs.len()).describe());
-                }
-            }
-            out.push('\n');
-        }
-        let mut kinds: BTreeMap<&str, usize> = BTreeMap::new();
-        for x in v.runs.iter().filter(|x| !x.vision_success) {
-            *kinds
-                .entry(x.failure_kind.as_deref().unwrap_or("?"))
-                .or_default() += 1;
-        }
-        if !kinds.is_empty() {
-            let _ = writeln!(
-                out,
-                "\nFailures with detected keypoints: {}.",
-                kinds
+        v.detector,
+        v.min_confidence,
+        num(v.secs, 0)
+    );
+    for (row, exact) in [
+        ("Successful runs, exact keypoints", true),
+        ("Successful runs, detected keypoints", false),
+    ] {
+        let _ = write!(out, "| {row} |");
+        for g in groups {
+            for m in [Method::Learned, Method::Image] {
+                let rs: Vec<_> = v
+                    .runs
                     .iter()
-                    .map(|(k, n)| format!("{k} ({n})"))
-                    .collect::<Vec<_>>()
-                    .join("; ")
-            );
+                    .filter(|x| {
+                        study
+                            .trials
+                            .get(x.trial)
+                            .is_some_and(|t| t.group == g && t.method == m)
+                    })
+                    .collect();
+                let ok = rs
+                    .iter()
+                    .filter(|x| {
+                        if exact {
+                            x.exact_success
+                        } else {
+                            x.vision_success
+                        }
+                    })
+                    .count();
+                let _ = write!(out, " {} |", Rate::wilson(ok, rs.len()).describe());
+            }
         }
+        out.push('\n');
     }
+    let mut kinds: BTreeMap<&str, usize> = BTreeMap::new();
+    for x in v.runs.iter().filter(|x| !x.vision_success) {
+        *kinds
+            .entry(x.failure_kind.as_deref().unwrap_or("?"))
+            .or_default() += 1;
+    }
+    if !kinds.is_empty() {
+        let _ = writeln!(
+            out,
+            "\nFailures with detected keypoints: {}.",
+            kinds
+                .iter()
+                .map(|(k, n)| format!("{k} ({n})"))
+                .collect::<Vec<_>>()
+                .join("; ")
+        );
+    }
+}
 
+/// Tables VI and VII: the multi-obstacle scenes and the shelf.
+fn tables_6_7(out: &mut String, study: &Study, r: &Reference) {
     for (group, title, table) in [
         (
             Group::Multi,
@@ -529,21 +574,6 @@ pub fn markdown(study: &Study) -> String {
             }
         }
     }
-    if !study.skipped.is_empty() {
-        out.push_str("\n## Trials not drawn\n\nNo start/goal pair met the conditions (not run, not counted):\n\n");
-        for k in &study.skipped {
-            let _ = writeln!(
-                out,
-                "- seed {}, {} ({}): {}",
-                k.seed,
-                k.scene,
-                group_key(k.group),
-                k.reason
-            );
-        }
-    }
-    out.push_str("\n## Fig. 5\n\n`figures/fig5_edge_joint_displacement.png`: the share of roadmap edges by true joint displacement. Scene pictures (first seed): `figures/*.png`.\n");
-    out
 }
 
 /// A table row: its label, the reference's key, digits, and its value.

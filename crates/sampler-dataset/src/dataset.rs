@@ -140,6 +140,21 @@ impl Dataset {
     }
 
     fn validate(&self, context: &str) -> Result<(), DatasetError> {
+        self.validate_meta(context)?;
+        self.validate_frames(context)?;
+        let bad = |reason: String| Err(DatasetError::invalid(context, reason));
+        if let Some(&i) = self.node_frames.iter().find(|&&i| i >= self.frames.len()) {
+            return bad(format!(
+                "node frame index {i} is out of range ({} frames)",
+                self.frames.len()
+            ));
+        }
+        Ok(())
+    }
+
+    /// The metadata: frames at all, keypoint and joint counts, the frame
+    /// period.
+    fn validate_meta(&self, context: &str) -> Result<(), DatasetError> {
         let bad = |reason: String| Err(DatasetError::invalid(context, reason));
         let m = &self.meta;
         if self.frames.is_empty() {
@@ -184,6 +199,14 @@ impl Dataset {
                 m.moving_joints, m.moving_joints[i]
             ));
         }
+        Ok(())
+    }
+
+    /// Every frame: its counts, plausible values, increasing steps and runs.
+    fn validate_frames(&self, context: &str) -> Result<(), DatasetError> {
+        let bad = |reason: String| Err(DatasetError::invalid(context, reason));
+        let m = &self.meta;
+        let n_moving = m.moving_joints.len();
         let mut last_run = 0u32;
         for (idx, f) in self.frames.iter().enumerate() {
             if f.keypoints.n_keypoints() != m.n_keypoints {
@@ -259,12 +282,6 @@ impl Dataset {
                 ));
             }
             last_run = f.run;
-        }
-        if let Some(&i) = self.node_frames.iter().find(|&&i| i >= self.frames.len()) {
-            return bad(format!(
-                "node frame index {i} is out of range ({} frames)",
-                self.frames.len()
-            ));
         }
         Ok(())
     }
