@@ -1054,204 +1054,35 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
         trials,
         skipped,
     } = prepare(cfg, inputs, progress)?;
-    // The range the collection commanded, and each node's place in it.
-    let commanded: Vec<Option<Vec<f64>>> = ds
-        .node_frames()
-        .iter()
-        .map(|&i| {
-            ds.frames()[i]
-                .commanded_rad
-                .as_ref()
-                .map(|q| q.as_slice().to_vec())
-        })
-        .collect();
-    let envelope_range = cfg.envelope_slack_rad.and_then(|slack| {
-        let all: Vec<&[f64]> = ds
-            .frames()
-            .iter()
-            .filter_map(|f| f.commanded_rad.as_ref().map(|q| q.as_slice()))
-            .collect();
-        let n = all.first()?.len();
-        let lo: Vec<f64> = (0..n)
-            .map(|j| all.iter().map(|q| q[j]).fold(f64::INFINITY, f64::min) - slack)
-            .collect();
-        let hi: Vec<f64> = (0..n)
-            .map(|j| all.iter().map(|q| q[j]).fold(f64::NEG_INFINITY, f64::max) + slack)
-            .collect();
-        Some((lo, hi))
-    });
-
+    let (commanded, envelope_range) = commanded_ranges(ds, cfg);
     let setup = Setup {
         nodes: &nodes,
         roadmaps: &roadmaps,
         learned: &learned,
     };
-
-    progress.stage("table II: obstacle-free queries", table2_pairs.len());
-    let mut t2_lengths: Vec<BTreeMap<MetricKind, Option<f64>>> = Vec::new();
-    for &(s, g) in &table2_pairs {
-        let mut row = BTreeMap::new();
-        for kind in MetricKind::ALL {
-            let (p, _) = setup.plan(kind, s, g, &worlds[0].checker)?;
-            row.insert(
-                kind,
-                p.ok().map(|p| {
-                    p.states
-                        .windows(2)
-                        .map(|w| joint_dist(&w[0], &w[1]))
-                        .sum::<f64>()
-                }),
-            );
-        }
-        t2_lengths.push(row);
-        progress.step();
-    }
-
-    // Plan every trial (the learned metric runs here, on this thread).
-    let n_plans: usize = trials.iter().map(|t| t.group.methods().len()).sum();
-    progress.stage("planning the trials", n_plans);
-    let mut records: Vec<TrialRecord> = Vec::new();
-    let mut jobs: Vec<Job> = Vec::new();
-    let mut planned_states: Vec<Option<Vec<Sample>>> = Vec::new();
-    let mut query_secs: BTreeMap<MetricKind, Vec<f64>> = BTreeMap::new();
-    for (ti, t) in trials.iter().enumerate() {
-        let w = &worlds[t.world];
-        for (mi, &method) in t.group.methods().iter().enumerate() {
-            let mut rec = TrialRecord {
-                seed: t.seed,
-                group: t.group,
-                scene: w.name.clone(),
-                start: t.start,
-                goal: t.goal,
-                method,
-                planned: true,
-                plan_secs: None,
-                path: None,
-                success: false,
-                failure: None,
-                failure_kind: None,
-                collided: false,
-                min_clearance_m: None,
-                nearest: None,
-                hit_joint_limit: false,
-                control: None,
-                final_error_px: None,
-                executed_joint_rad: None,
-                camera_delay_secs: None,
-                envelope_clamps: None,
-            };
-            let run_seed = t
-                .seed
-                .wrapping_mul(1_000_003)
-                .wrapping_add((ti * 4 + mi) as u64);
-            let mut states = None;
-            match method.roadmap() {
-                Some(kind) => {
-                    let (p, secs) = setup.plan(kind, t.start, t.goal, &w.checker)?;
-                    rec.plan_secs = Some(secs);
-                    query_secs.entry(kind).or_default().push(secs);
-                    match p {
-                        Ok(p) => {
-                            rec.path = Some(PathStats::of(&p.states));
-                            jobs.push(Job {
-                                trial: records.len(),
-                                world: t.world,
-                                path: p.states.iter().map(|s| s.image.clone()).collect(),
-                                seed: run_seed,
-                            });
-                            states = Some(p.states);
-                        }
-                        Err(f) => {
-                            rec.planned = false;
-                            rec.failure_kind = Some(f.kind());
-                            rec.failure = Some(f);
-                        }
-                    }
-                }
-                None => jobs.push(Job {
-                    trial: records.len(),
-                    world: t.world,
-                    path: vec![nodes[t.goal].image.clone()],
-                    seed: run_seed,
-                }),
-            }
-            records.push(rec);
-            planned_states.push(states);
-            progress.step();
-        }
-    }
-
-    // Servo every planned trial, `workers` at once.
-    let base = SimRunOptions {
-        profile: cfg.profile,
-        track_exact: cfg.tracked.then(|| {
-            (
-                nodes
-                    .iter()
-                    .map(|n| n.image.clone())
-                    .collect::<Vec<_>>()
-                    .into(),
-                kspace_vision::TrackerConfig::default(),
-            )
-        }),
-        ..SimRunOptions::default()
-    };
-    progress.stage("servoing the trials on the simulator", jobs.len());
-    let outcomes = parallel(cfg.workers, &jobs, progress, |job| {
-        let rec = &records[job.trial];
-        let w = &worlds[job.world];
-        let opts = SimRunOptions {
-            judge: Some(w.judge.clone()),
-            ..base.clone()
-        };
-        let controller = if rec.method == Method::Apf {
-            Controller::Apf
-        } else {
-            Controller::Servo
-        };
-        simulate_with(
-            &nodes[rec.start],
-            &job.path,
-            &w.checker,
-            controller,
-            cfg.noise_px,
-            job.seed,
-            &guarded(
-                &cfg.servo,
-                envelope_range.as_ref(),
-                commanded[rec.start].as_deref(),
-            ),
-            &opts,
-        )
-    })?;
+    let t2_lengths = table2_lengths(&setup, &table2_pairs, &worlds, progress)?;
+    let Planned {
+        mut records,
+        jobs,
+        planned_states,
+        query_secs,
+    } = plan_trials(&setup, &trials, &worlds, progress)?;
+    let outcomes = servo_trials(
+        cfg,
+        &nodes,
+        &records,
+        &jobs,
+        &worlds,
+        (envelope_range.as_ref(), &commanded),
+        progress,
+    )?;
     let mut exact_success = vec![false; records.len()];
     for (job, o) in jobs.iter().zip(&outcomes) {
         let rec = &mut records[job.trial];
         fill(rec, o);
         exact_success[job.trial] = o.success;
     }
-
-    // The first seed's multi-obstacle and shelf paths, for pictures.
-    let mut figures = Vec::new();
-    for t in trials
-        .iter()
-        .filter(|t| t.seed == cfg.seeds[0] && matches!(t.group, Group::Multi | Group::Shelf))
-    {
-        let w = &worlds[t.world];
-        let paths = records
-            .iter()
-            .zip(&planned_states)
-            .filter(|(r, _)| r.seed == t.seed && r.scene == w.name && r.start == t.start)
-            .filter_map(|(r, s)| Some((r.method.roadmap()?, s.as_ref()?)))
-            .map(|(k, s)| (k, s.iter().map(|x| x.image.clone()).collect()))
-            .collect();
-        figures.push(ScenePaths {
-            name: w.name.clone(),
-            scene: w.scene.clone(),
-            paths,
-        });
-    }
-
+    let figures = scene_figures(cfg, &trials, &worlds, &records, &planned_states);
     let vision = match &cfg.vision {
         Some(v) => Some(vision_runs(
             cfg,
@@ -1360,6 +1191,250 @@ fn build(
         },
     )?;
     Ok((built.roadmap, built.build_secs))
+}
+
+/// The joint displacement the collection commanded at each node, and
+/// the range it commanded widened by the envelope's slack (when the study
+/// keeps the servo inside it).
+fn commanded_ranges(ds: &Dataset, cfg: &StudyConfig) -> (Vec<Option<Vec<f64>>>, Option<Range>) {
+    // The range the collection commanded, and each node's place in it.
+    let commanded: Vec<Option<Vec<f64>>> = ds
+        .node_frames()
+        .iter()
+        .map(|&i| {
+            ds.frames()[i]
+                .commanded_rad
+                .as_ref()
+                .map(|q| q.as_slice().to_vec())
+        })
+        .collect();
+    let envelope_range = cfg.envelope_slack_rad.and_then(|slack| {
+        let all: Vec<&[f64]> = ds
+            .frames()
+            .iter()
+            .filter_map(|f| f.commanded_rad.as_ref().map(|q| q.as_slice()))
+            .collect();
+        let n = all.first()?.len();
+        let lo: Vec<f64> = (0..n)
+            .map(|j| all.iter().map(|q| q[j]).fold(f64::INFINITY, f64::min) - slack)
+            .collect();
+        let hi: Vec<f64> = (0..n)
+            .map(|j| all.iter().map(|q| q[j]).fold(f64::NEG_INFINITY, f64::max) + slack)
+            .collect();
+        Some((lo, hi))
+    });
+
+    (commanded, envelope_range)
+}
+
+/// Table II: each pair's joint length on each roadmap, `None` unplanned.
+fn table2_lengths(
+    setup: &Setup<'_>,
+    table2_pairs: &[(usize, usize)],
+    worlds: &[World],
+    progress: &dyn Progress,
+) -> Result<Vec<BTreeMap<MetricKind, Option<f64>>>> {
+    progress.stage("table II: obstacle-free queries", table2_pairs.len());
+    let mut t2_lengths: Vec<BTreeMap<MetricKind, Option<f64>>> = Vec::new();
+    for &(s, g) in table2_pairs {
+        let mut row = BTreeMap::new();
+        for kind in MetricKind::ALL {
+            let (p, _) = setup.plan(kind, s, g, &worlds[0].checker)?;
+            row.insert(
+                kind,
+                p.ok().map(|p| {
+                    p.states
+                        .windows(2)
+                        .map(|w| joint_dist(&w[0], &w[1]))
+                        .sum::<f64>()
+                }),
+            );
+        }
+        t2_lengths.push(row);
+        progress.step();
+    }
+
+    Ok(t2_lengths)
+}
+
+/// Every trial planned: its record, the job that servoes it, its path's
+/// states, and each roadmap's query times.
+struct Planned {
+    records: Vec<TrialRecord>,
+    jobs: Vec<Job>,
+    planned_states: Vec<Option<Vec<Sample>>>,
+    query_secs: BTreeMap<MetricKind, Vec<f64>>,
+}
+
+/// Plans every trial with every method of its group (the learned metric
+/// runs here, on this thread).
+fn plan_trials(
+    setup: &Setup<'_>,
+    trials: &[Trial],
+    worlds: &[World],
+    progress: &dyn Progress,
+) -> Result<Planned> {
+    let nodes = setup.nodes;
+    let n_plans: usize = trials.iter().map(|t| t.group.methods().len()).sum();
+    progress.stage("planning the trials", n_plans);
+    let mut records: Vec<TrialRecord> = Vec::new();
+    let mut jobs: Vec<Job> = Vec::new();
+    let mut planned_states: Vec<Option<Vec<Sample>>> = Vec::new();
+    let mut query_secs: BTreeMap<MetricKind, Vec<f64>> = BTreeMap::new();
+    for (ti, t) in trials.iter().enumerate() {
+        let w = &worlds[t.world];
+        for (mi, &method) in t.group.methods().iter().enumerate() {
+            let mut rec = TrialRecord {
+                seed: t.seed,
+                group: t.group,
+                scene: w.name.clone(),
+                start: t.start,
+                goal: t.goal,
+                method,
+                planned: true,
+                plan_secs: None,
+                path: None,
+                success: false,
+                failure: None,
+                failure_kind: None,
+                collided: false,
+                min_clearance_m: None,
+                nearest: None,
+                hit_joint_limit: false,
+                control: None,
+                final_error_px: None,
+                executed_joint_rad: None,
+                camera_delay_secs: None,
+                envelope_clamps: None,
+            };
+            let run_seed = t
+                .seed
+                .wrapping_mul(1_000_003)
+                .wrapping_add((ti * 4 + mi) as u64);
+            let mut states = None;
+            match method.roadmap() {
+                Some(kind) => {
+                    let (p, secs) = setup.plan(kind, t.start, t.goal, &w.checker)?;
+                    rec.plan_secs = Some(secs);
+                    query_secs.entry(kind).or_default().push(secs);
+                    match p {
+                        Ok(p) => {
+                            rec.path = Some(PathStats::of(&p.states));
+                            jobs.push(Job {
+                                trial: records.len(),
+                                world: t.world,
+                                path: p.states.iter().map(|s| s.image.clone()).collect(),
+                                seed: run_seed,
+                            });
+                            states = Some(p.states);
+                        }
+                        Err(f) => {
+                            rec.planned = false;
+                            rec.failure_kind = Some(f.kind());
+                            rec.failure = Some(f);
+                        }
+                    }
+                }
+                None => jobs.push(Job {
+                    trial: records.len(),
+                    world: t.world,
+                    path: vec![nodes[t.goal].image.clone()],
+                    seed: run_seed,
+                }),
+            }
+            records.push(rec);
+            planned_states.push(states);
+            progress.step();
+        }
+    }
+
+    Ok(Planned {
+        records,
+        jobs,
+        planned_states,
+        query_secs,
+    })
+}
+
+/// Servoes every planned trial on a simulator of its own, `cfg.workers`
+/// at once.
+fn servo_trials(
+    cfg: &StudyConfig,
+    nodes: &[Sample],
+    records: &[TrialRecord],
+    jobs: &[Job],
+    worlds: &[World],
+    (envelope_range, commanded): (Option<&Range>, &[Option<Vec<f64>>]),
+    progress: &dyn Progress,
+) -> Result<Vec<RunOutcome>> {
+    let base = SimRunOptions {
+        profile: cfg.profile,
+        track_exact: cfg.tracked.then(|| {
+            (
+                nodes
+                    .iter()
+                    .map(|n| n.image.clone())
+                    .collect::<Vec<_>>()
+                    .into(),
+                kspace_vision::TrackerConfig::default(),
+            )
+        }),
+        ..SimRunOptions::default()
+    };
+    progress.stage("servoing the trials on the simulator", jobs.len());
+    parallel(cfg.workers, jobs, progress, |job| {
+        let rec = &records[job.trial];
+        let w = &worlds[job.world];
+        let opts = SimRunOptions {
+            judge: Some(w.judge.clone()),
+            ..base.clone()
+        };
+        let controller = if rec.method == Method::Apf {
+            Controller::Apf
+        } else {
+            Controller::Servo
+        };
+        simulate_with(
+            &nodes[rec.start],
+            &job.path,
+            &w.checker,
+            controller,
+            cfg.noise_px,
+            job.seed,
+            &guarded(&cfg.servo, envelope_range, commanded[rec.start].as_deref()),
+            &opts,
+        )
+    })
+}
+
+/// The first seed's multi-obstacle and shelf paths, for pictures.
+fn scene_figures(
+    cfg: &StudyConfig,
+    trials: &[Trial],
+    worlds: &[World],
+    records: &[TrialRecord],
+    planned_states: &[Option<Vec<Sample>>],
+) -> Vec<ScenePaths> {
+    let mut figures = Vec::new();
+    for t in trials
+        .iter()
+        .filter(|t| t.seed == cfg.seeds[0] && matches!(t.group, Group::Multi | Group::Shelf))
+    {
+        let w = &worlds[t.world];
+        let paths = records
+            .iter()
+            .zip(planned_states)
+            .filter(|(r, _)| r.seed == t.seed && r.scene == w.name && r.start == t.start)
+            .filter_map(|(r, s)| Some((r.method.roadmap()?, s.as_ref()?)))
+            .map(|(k, s)| (k, s.iter().map(|x| x.image.clone()).collect()))
+            .collect();
+        figures.push(ScenePaths {
+            name: w.name.clone(),
+            scene: w.scene.clone(),
+            paths,
+        });
+    }
+    figures
 }
 
 /// Runs `f` on every job, `workers` threads at once, in order.

@@ -257,65 +257,9 @@ impl App {
         world: WorldConfig,
         devices: Devices,
     ) -> anyhow::Result<Self> {
-        let Some(first) = roadmaps.first() else {
-            anyhow::bail!("the page needs at least one roadmap");
-        };
-        let n_keypoints = first.roadmap.n_keypoints();
-        if let Some(other) = roadmaps
-            .iter()
-            .find(|r| r.roadmap.n_keypoints() != n_keypoints)
-        {
-            anyhow::bail!(
-                "{} has {} keypoints, {} has {n_keypoints}: the roadmaps must come from one camera and arm",
-                other.name,
-                other.roadmap.n_keypoints(),
-                first.name
-            );
-        }
-        let radii = world.body_radii_px.len();
-        if radii != 0 && radii + 1 != n_keypoints {
-            anyhow::bail!(
-                "{radii} body radii for a chain of {n_keypoints} keypoints: give one radius per segment ({}), or none",
-                n_keypoints - 1
-            );
-        }
-        let (eyes, image_size, seen_keypoints) = match devices {
-            Devices::Rig(cfg) => {
-                let (worker, size, n) = RigWorker::start(cfg)?;
-                (Eyes::Rig(worker), size, n)
-            }
-            sim => {
-                let panda = SimPanda::new(world.sim.clone())?;
-                let renderer = Renderer::new(world.sim.camera.clone(), world.render.clone())?;
-                let empty = renderer.with_config(kspace_sim::panda::render::RenderConfig {
-                    boxes: Vec::new(),
-                    ..world.render.clone()
-                });
-                let size = panda.image_size_px();
-                let vision = match sim {
-                    Devices::SimulatorVision(v) => {
-                        let d = TorchDetector::load(&v.detector, panda.n_keypoints(), size)
-                            .map_err(|e| {
-                                anyhow::anyhow!(
-                                    "loading the keypoint detector {}: {e}",
-                                    v.detector.display()
-                                )
-                            })?;
-                        Some((v, Mutex::new(d)))
-                    }
-                    _ => None,
-                };
-                (
-                    Eyes::Sim {
-                        renderer,
-                        empty,
-                        vision,
-                    },
-                    size,
-                    panda.n_keypoints(),
-                )
-            }
-        };
+        let n_keypoints = Self::check_roadmaps(&roadmaps, &world)?;
+        let first = &roadmaps[0];
+        let (eyes, image_size, seen_keypoints) = Self::eyes(devices, &world)?;
         if seen_keypoints != n_keypoints {
             anyhow::bail!(
                 "the roadmaps have {n_keypoints} keypoints, the camera tracks {seen_keypoints}"
@@ -331,26 +275,9 @@ impl App {
                 image_size[1]
             );
         }
-        let q0: Option<Vec<f64>> = match &eyes {
+        let q0 = match &eyes {
             Eyes::Rig(_) => None,
-            Eyes::Sim { .. } => {
-                let Some(start) = first.roadmap.nodes().get(world.start_node) else {
-                    anyhow::bail!(
-                        "start node {} does not exist ({} has {} nodes)",
-                        world.start_node,
-                        first.name,
-                        first.roadmap.n_nodes()
-                    );
-                };
-                let Some(q0) = &start.joints_rad else {
-                    anyhow::bail!(
-                        "node {} of {} has no recorded joint angles to place the simulated arm at",
-                        world.start_node,
-                        first.name
-                    );
-                };
-                Some(q0.clone().into())
-            }
+            Eyes::Sim { .. } => Some(Self::start_joints(first, world.start_node)?),
         };
         let coverage = first
             .roadmap
@@ -399,10 +326,65 @@ impl App {
             events: broadcast::channel(1024).0,
             detect_gate: crate::security::DetectGate::default(),
         };
+        app.first_look(q0)?;
+        Ok(app)
+    }
+
+    /// The roadmaps' common keypoint count, checked against each other and
+    /// the body radii.
+    fn check_roadmaps(roadmaps: &[LoadedRoadmap], world: &WorldConfig) -> anyhow::Result<usize> {
+        let Some(first) = roadmaps.first() else {
+            anyhow::bail!("the page needs at least one roadmap");
+        };
+        let n_keypoints = first.roadmap.n_keypoints();
+        if let Some(other) = roadmaps
+            .iter()
+            .find(|r| r.roadmap.n_keypoints() != n_keypoints)
+        {
+            anyhow::bail!(
+                "{} has {} keypoints, {} has {n_keypoints}: the roadmaps must come from one camera and arm",
+                other.name,
+                other.roadmap.n_keypoints(),
+                first.name
+            );
+        }
+        let radii = world.body_radii_px.len();
+        if radii != 0 && radii + 1 != n_keypoints {
+            anyhow::bail!(
+                "{radii} body radii for a chain of {n_keypoints} keypoints: give one radius per segment ({}), or none",
+                n_keypoints - 1
+            );
+        }
+        Ok(n_keypoints)
+    }
+
+    /// The moving joints of `first`'s node `start_node`, where the
+    /// simulated arm starts.
+    fn start_joints(first: &LoadedRoadmap, start_node: usize) -> anyhow::Result<Vec<f64>> {
+        let Some(start) = first.roadmap.nodes().get(start_node) else {
+            anyhow::bail!(
+                "start node {start_node} does not exist ({} has {} nodes)",
+                first.name,
+                first.roadmap.n_nodes()
+            );
+        };
+        let Some(q0) = &start.joints_rad else {
+            anyhow::bail!(
+                "node {start_node} of {} has no recorded joint angles to place the simulated arm at",
+                first.name
+            );
+        };
+        Ok(q0.clone().into())
+    }
+
+    /// What the camera sees first: the simulated arm placed at `q0`, or
+    /// the rig's camera now (an arm it does not see whole is noted, not an
+    /// error: the page waits for it).
+    fn first_look(&mut self, q0: Option<Vec<f64>>) -> anyhow::Result<()> {
         match q0 {
             Some(q0) => {
-                let (observed, q_rad) = app.look(&q0).map_err(|e| anyhow::anyhow!("{e}"))?;
-                let inner = app
+                let (observed, q_rad) = self.look(&q0).map_err(|e| anyhow::anyhow!("{e}"))?;
+                let inner = self
                     .inner
                     .get_mut()
                     .map_err(|_| anyhow::anyhow!("poisoned"))?;
@@ -411,8 +393,8 @@ impl App {
                 inner.observed = observed;
             }
             None => {
-                let seen = app.rig().map(RigWorker::look);
-                let inner = app
+                let seen = self.rig().map(RigWorker::look);
+                let inner = self
                     .inner
                     .get_mut()
                     .map_err(|_| anyhow::anyhow!("poisoned"))?;
@@ -426,7 +408,50 @@ impl App {
                 }
             }
         }
-        Ok(app)
+        Ok(())
+    }
+
+    /// What the page sees through: the simulator's eyes (its camera and
+    /// renderers, a detector when it sees through one) or a rig's worker;
+    /// with the image size and the keypoints the camera tracks.
+    fn eyes(devices: Devices, world: &WorldConfig) -> anyhow::Result<(Eyes, [u32; 2], usize)> {
+        Ok(match devices {
+            Devices::Rig(cfg) => {
+                let (worker, size, n) = RigWorker::start(cfg)?;
+                (Eyes::Rig(worker), size, n)
+            }
+            sim => {
+                let panda = SimPanda::new(world.sim.clone())?;
+                let renderer = Renderer::new(world.sim.camera.clone(), world.render.clone())?;
+                let empty = renderer.with_config(kspace_sim::panda::render::RenderConfig {
+                    boxes: Vec::new(),
+                    ..world.render.clone()
+                });
+                let size = panda.image_size_px();
+                let vision = match sim {
+                    Devices::SimulatorVision(v) => {
+                        let d = TorchDetector::load(&v.detector, panda.n_keypoints(), size)
+                            .map_err(|e| {
+                                anyhow::anyhow!(
+                                    "loading the keypoint detector {}: {e}",
+                                    v.detector.display()
+                                )
+                            })?;
+                        Some((v, Mutex::new(d)))
+                    }
+                    _ => None,
+                };
+                (
+                    Eyes::Sim {
+                        renderer,
+                        empty,
+                        vision,
+                    },
+                    size,
+                    panda.n_keypoints(),
+                )
+            }
+        })
     }
 
     /// The rig's worker, when the page drives a rig.
