@@ -1,22 +1,7 @@
 //! With feature `realsense`, gives this crate's tests and examples an rpath
-//! to librealsense2 (pkg-config's libdir), so they run without
-//! LD_LIBRARY_PATH.
+//! to librealsense2, so they run without LD_LIBRARY_PATH
+//! (crates/kspace-build).
 
 fn main() {
-    println!("cargo:rerun-if-env-changed=PKG_CONFIG_PATH");
-    if std::env::var_os("CARGO_FEATURE_REALSENSE").is_none() {
-        return;
-    }
-    if let Some(dir) = realsense_libdir() {
-        println!("cargo:rustc-link-arg=-Wl,-rpath,{dir}");
-    }
-}
-
-fn realsense_libdir() -> Option<String> {
-    let out = std::process::Command::new("pkg-config")
-        .args(["--variable=libdir", "realsense2"])
-        .output()
-        .ok()?;
-    let dir = String::from_utf8(out.stdout).ok()?.trim().to_owned();
-    (out.status.success() && !dir.is_empty()).then_some(dir)
+    kspace_build::rpath_to_librealsense_with_feature();
 }

@@ -116,7 +116,8 @@ fn build_tree(krate: &str, features: &[&str]) -> BTreeSet<String> {
 /// The layers of docs/architecture.md, bottom to top: a crate's normal
 /// dependencies lie in lower layers (the algorithm crates may also use
 /// each other).
-const LAYERS: [(&[&str], &str); 7] = [
+const LAYERS: [(&[&str], &str); 8] = [
+    (&["kspace-build"], "the build scripts' helper"),
     (&["kspace-types"], "the vocabulary"),
     (&ALGORITHM_CRATES, "the algorithms"),
     (&["hal-panda", "kspace-vision"], "the hardware and the eyes"),
@@ -159,7 +160,8 @@ fn the_crate_graph_points_one_way() {
             continue;
         }
         let (a, b) = (layer_of(&from), layer_of(&to));
-        let same_algorithms = a == Some(1) && b == Some(1);
+        let algorithms = layer_of(ALGORITHM_CRATES[0]);
+        let same_algorithms = a == algorithms && b == algorithms;
         assert!(
             same_algorithms || (a.is_some() && b.is_some() && b < a),
             "{from} ({}) depends on {to} ({}): a crate uses only the layers below it",

@@ -6,7 +6,8 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use collision_polygon::{CheckMode, PolygonChecker, Scene};
-use lazy_prm::PathFile;
+use kspace_types::Sample;
+use lazy_prm::{PathFile, Roadmap};
 
 use crate::common::{AnyMetric, endpoint};
 use crate::draw;
@@ -29,26 +30,17 @@ impl From<CheckKind> for CheckMode {
     }
 }
 
+/// What a query is asked on: the roadmap, the scene and how edges are
+/// checked in it, the learned model for a learned roadmap (`plan` and
+/// `run` share these).
 #[derive(Debug, Args)]
-pub struct PlanArgs {
+pub struct QueryArgs {
     /// The roadmap file.
     #[arg(long)]
     pub roadmap: PathBuf,
     /// The scene (obstacles in pixels, JSON).
     #[arg(long)]
     pub scene: PathBuf,
-    /// Start: a node id, or a JSON file with an image state.
-    #[arg(long)]
-    pub start: String,
-    /// Goal: a node id, or a JSON file with an image state.
-    #[arg(long)]
-    pub goal: String,
-    /// The path file to write.
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Also draw the plan.
-    #[arg(long)]
-    pub png: Option<PathBuf>,
     /// The learned model, for a learned roadmap.
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -64,26 +56,76 @@ pub struct PlanArgs {
     pub body_radii_px: Vec<f64>,
 }
 
+/// A loaded [`QueryArgs`]: the roadmap, the scene and its edge checker
+/// (checked against the roadmap's keypoint chain).
+pub struct Query {
+    pub rm: Roadmap<Sample>,
+    pub scene: Scene,
+    pub checker: PolygonChecker,
+}
+
+impl QueryArgs {
+    /// The files a command must not write over.
+    pub fn inputs(&self) -> [Option<&Path>; 3] {
+        [
+            Some(&self.roadmap),
+            Some(&self.scene),
+            self.model.as_deref(),
+        ]
+    }
+
+    /// Loads the roadmap and the scene, and builds the edge checker.
+    ///
+    /// # Errors
+    /// A file that cannot be read, or a checker that does not fit the
+    /// roadmap's chain.
+    pub fn load(&self) -> Result<Query> {
+        let rm = crate::common::load_roadmap(&self.roadmap)?;
+        let scene = Scene::load(&self.scene)?;
+        let checker = PolygonChecker::new(&scene, self.check.into())?
+            .with_body_radii(self.body_radii_px.clone())?;
+        checker.check_chain(rm.n_keypoints())?;
+        Ok(Query { rm, scene, checker })
+    }
+
+    /// The roadmap's metric (`--model` for a learned one), warmed up.
+    ///
+    /// # Errors
+    /// The model is missing or does not fit the roadmap.
+    pub fn metric(&self, rm: &Roadmap<Sample>) -> Result<AnyMetric> {
+        let metric = AnyMetric::for_roadmap(rm, self.model.as_deref())?;
+        rm.warm_up(metric.as_dyn())?;
+        Ok(metric)
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// Roadmap, scene, edge test.
+    #[command(flatten)]
+    pub query: QueryArgs,
+    /// Start: a node id, or a JSON file with an image state.
+    #[arg(long)]
+    pub start: String,
+    /// Goal: a node id, or a JSON file with an image state.
+    #[arg(long)]
+    pub goal: String,
+    /// The path file to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also draw the plan.
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+}
+
 pub fn run(a: &PlanArgs) -> Result<()> {
-    crate::common::refuse_overwriting_inputs(
-        &[
-            Some(&a.roadmap),
-            Some(&a.scene),
-            a.model.as_deref(),
-            Some(Path::new(&a.start)),
-            Some(Path::new(&a.goal)),
-        ],
-        &[Some(&a.out), a.png.as_deref()],
-    )?;
-    let rm = crate::common::load_roadmap(&a.roadmap)?;
-    let scene = Scene::load(&a.scene)?;
-    let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
-    rm.warm_up(metric.as_dyn())?;
+    let mut inputs = a.query.inputs().to_vec();
+    inputs.extend([Some(Path::new(&a.start)), Some(Path::new(&a.goal))]);
+    crate::common::refuse_overwriting_inputs(&inputs, &[Some(&a.out), a.png.as_deref()])?;
+    let Query { rm, scene, checker } = a.query.load()?;
+    let metric = a.query.metric(&rm)?;
     let start = endpoint(&a.start, &rm).context("--start")?;
     let goal = endpoint(&a.goal, &rm).context("--goal")?;
-    let checker =
-        PolygonChecker::new(&scene, a.check.into())?.with_body_radii(a.body_radii_px.clone())?;
-    checker.check_chain(rm.n_keypoints())?;
     let t = Instant::now();
     let path = rm.query(
         &start,

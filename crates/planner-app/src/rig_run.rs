@@ -16,6 +16,7 @@ use kspace_vision::{TrackedCamera, Tracker, TrackerConfig};
 
 use crate::common::AnyMetric;
 use crate::devices::open_robot;
+use crate::plan_cmd::Query;
 use crate::run_cmd::RunArgs;
 use crate::run_output::{dry_run_verdict, read_path};
 use kspace_study::rig_run::{RigOutcome, RigRun, START_FRAMES, first_complete, follow_on_rig};
@@ -28,7 +29,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
             a.devices.camera
         );
     }
-    let rm = crate::common::load_roadmap(&a.roadmap)?;
+    let Query { rm, scene, checker } = a.query.load()?;
     if kspace_study::roadmaps::MetricKind::of(&rm)? == kspace_study::roadmaps::MetricKind::Joint {
         bail!(
             "the joint-space roadmap needs joint angles, which a vision-only run does not have: use an image or learned roadmap"
@@ -41,12 +42,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
             rm.n_nodes()
         );
     }
-    let scene = Scene::load(&a.scene)?;
-    let checker =
-        PolygonChecker::new(&scene, a.check.into())?.with_body_radii(a.body_radii_px.clone())?;
-    checker.check_chain(rm.n_keypoints())?;
-    let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
-    rm.warm_up(metric.as_dyn())?;
+    let metric = a.query.metric(&rm)?;
     let detecting = a.devices.keypoint_camera(rm.n_keypoints())?;
     // Misses, strays and occlusions: filled from the roadmap's states.
     let nodes: Vec<ImageState> = rm.nodes().iter().map(|n| n.image.clone()).collect();

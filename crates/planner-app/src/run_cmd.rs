@@ -10,7 +10,7 @@ use anyhow::{Result, bail};
 use clap::Args;
 
 use crate::devices::DeviceArgs;
-use crate::plan_cmd::CheckKind;
+use crate::plan_cmd::QueryArgs;
 use kspace_study::sim_run::Controller;
 
 /// Which controller drives the arm.
@@ -33,12 +33,9 @@ impl From<ControllerArg> for Controller {
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
-    /// The roadmap file.
-    #[arg(long)]
-    pub roadmap: PathBuf,
-    /// The scene (obstacles in pixels, JSON).
-    #[arg(long)]
-    pub scene: PathBuf,
+    /// Roadmap, scene, edge test.
+    #[command(flatten)]
+    pub query: QueryArgs,
     /// Start node id (the simulator is placed at its recorded joints).
     /// Required on the simulator; with a real camera the start is what it
     /// sees now, and a node id given here is refused.
@@ -59,19 +56,6 @@ pub struct RunArgs {
     /// Seed of the keypoint noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// The learned model, for a learned roadmap.
-    #[arg(long)]
-    pub model: Option<PathBuf>,
-    /// The edge test used for planning.
-    #[arg(long, value_enum, default_value_t = CheckKind::Swept)]
-    pub check: CheckKind,
-    /// The arm's radius around each segment of its keypoint chain, pixels
-    /// (comma-separated, one a segment; `dataset body-width` measures them):
-    /// every obstacle grows by its margin plus the segment's radius, so the
-    /// whole arm, not only the chain, keeps clear. Default: a chain of zero
-    /// width.
-    #[arg(long, value_delimiter = ',')]
-    pub body_radii_px: Vec<f64>,
     /// Write the error log (CSV).
     #[arg(long)]
     pub log: Option<PathBuf>,
@@ -120,12 +104,7 @@ pub struct RunArgs {
 /// ([`crate::run_sim`]) or on the devices given ([`crate::rig_run`]).
 pub fn run(a: &RunArgs) -> Result<()> {
     crate::common::refuse_overwriting_inputs(
-        &[
-            Some(&a.roadmap),
-            Some(&a.scene),
-            a.path.as_deref(),
-            a.model.as_deref(),
-        ],
+        &[a.query.inputs().as_slice(), &[a.path.as_deref()]].concat(),
         &[
             a.log.as_deref(),
             a.json.as_deref(),

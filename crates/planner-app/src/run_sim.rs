@@ -4,13 +4,13 @@
 
 use anyhow::{Context, Result, bail};
 
-use collision_polygon::{PolygonChecker, Scene};
+use collision_polygon::Scene;
 use kspace_study::sim_run::{Controller, SimRunOptions, simulate_with, write_csv};
 use kspace_types::ImageState;
 use lazy_prm::Endpoint;
 use servo_adaptive::ServoConfig;
 
-use crate::common::AnyMetric;
+use crate::plan_cmd::Query;
 use crate::run_cmd::RunArgs;
 use crate::run_output::{dry_run_verdict, read_path, run_png, write_plot};
 
@@ -20,11 +20,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let Some(start) = a.start else {
         bail!("--start NODE is required on the simulator (it places the arm at that node)");
     };
-    let rm = crate::common::load_roadmap(&a.roadmap)?;
-    let scene = Scene::load(&a.scene)?;
-    let checker =
-        PolygonChecker::new(&scene, a.check.into())?.with_body_radii(a.body_radii_px.clone())?;
-    checker.check_chain(rm.n_keypoints())?;
+    let Query { rm, scene, checker } = a.query.load()?;
     for id in [start, a.goal] {
         if id >= rm.n_nodes() {
             bail!(
@@ -52,8 +48,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
             path
         }
         None => {
-            let metric = AnyMetric::for_roadmap(&rm, a.model.as_deref())?;
-            rm.warm_up(metric.as_dyn())?;
+            let metric = a.query.metric(&rm)?;
             let planned = rm.query(
                 &Endpoint::Node(start),
                 &Endpoint::Node(a.goal),

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use kspace_types::{ImageState, KeypointCamera, VelocityRobot};
 
-use crate::control::{Loop, features};
+use crate::control::{Loop, Progress, features};
 use crate::{RunLog, ServoConfig, ServoError, ServoFailure, StepLog};
 
 /// The obstacles as the APF sees them: for a pixel, the distance to the
@@ -78,8 +78,7 @@ fn run_apf<R: VelocityRobot + KeypointCamera>(
     }
     let target = features(goal, &lp.cfg.feature_keypoints);
     lp.initialise(on_step)?;
-    let start_t = lp.t_secs;
-    let (mut best, mut best_t) = (f64::INFINITY, lp.t_secs);
+    let mut progress = Progress::new(lp.t_secs);
     loop {
         let (state, s) = lp.observe()?;
         let e = &s - &target;
@@ -89,27 +88,7 @@ fn run_apf<R: VelocityRobot + KeypointCamera>(
             let zero = vec![0.0; lp.rig.n_joints()];
             return lp.record(Some(0), &e, zero, state, on_step);
         }
-        if en < best {
-            (best, best_t) = (en, lp.t_secs);
-        }
-        let since_best = lp.t_secs - best_t;
-        if since_best > lp.cfg.divergence_secs && en > lp.cfg.divergence_ratio * best {
-            return Err(ServoError::Diverged {
-                waypoint: 0,
-                error_px: en,
-                best_px: best,
-                secs: since_best,
-            });
-        }
-        if lp.t_secs - start_t > lp.cfg.waypoint_timeout_secs
-            || lp.t_secs > lp.cfg.total_timeout_secs
-        {
-            return Err(ServoError::Timeout {
-                waypoint: 0,
-                secs: lp.t_secs - start_t,
-                error_px: en,
-            });
-        }
+        progress.check(&lp.cfg, lp.t_secs, en, 0)?;
         let ahead = lp.predicted(&s);
         let desired = desired_change(
             &state,

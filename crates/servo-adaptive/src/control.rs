@@ -583,7 +583,7 @@ fn run_path<R: VelocityRobot + KeypointCamera>(
     lp.initialise(on_step)?;
     let m = targets[0].0.len();
     let mut w = 0;
-    let (mut wp_start, mut best, mut best_t) = (lp.t_secs, f64::INFINITY, lp.t_secs);
+    let mut progress = Progress::new(lp.t_secs);
     loop {
         let (state, s) = lp.observe()?;
         // Where the features are headed once the commands in flight have
@@ -614,30 +614,9 @@ fn run_path<R: VelocityRobot + KeypointCamera>(
                 lp.est.flush();
             }
             e = &s - &targets[w].0;
-            (wp_start, best, best_t) = (lp.t_secs, f64::INFINITY, lp.t_secs);
+            progress = Progress::new(lp.t_secs);
         }
-        let en = e.norm();
-        if en < best {
-            (best, best_t) = (en, lp.t_secs);
-        }
-        let since_best = lp.t_secs - best_t;
-        if since_best > lp.cfg.divergence_secs && en > lp.cfg.divergence_ratio * best {
-            return Err(ServoError::Diverged {
-                waypoint: targets[w].1,
-                error_px: en,
-                best_px: best,
-                secs: since_best,
-            });
-        }
-        if lp.t_secs - wp_start > lp.cfg.waypoint_timeout_secs
-            || lp.t_secs > lp.cfg.total_timeout_secs
-        {
-            return Err(ServoError::Timeout {
-                waypoint: targets[w].1,
-                secs: lp.t_secs - wp_start,
-                error_px: en,
-            });
-        }
+        progress.check(&lp.cfg, lp.t_secs, e.norm(), targets[w].1)?;
         let pinv = lp.pinv()?;
         let sat = lp.cfg.saturation_px;
         let e_ahead = &ahead - &targets[w].0;
@@ -677,5 +656,62 @@ mod tests {
         assert!((&out[1].0 - DVector::from_vec(vec![10.0, 40.0 / 3.0, 10.0, 10.0])).norm() < 1e-9);
         // Off: the waypoints as they are.
         assert_eq!(densify(&[a, b, c], 0.0).len(), 3);
+    }
+}
+
+/// The stop rule both controllers share while they drive towards one
+/// target: no better error for `divergence_secs` while the error is
+/// `divergence_ratio` times the best is divergence; longer than
+/// `waypoint_timeout_secs` on the target, or past `total_timeout_secs`, is
+/// a timeout.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Progress {
+    start_secs: f64,
+    best_px: f64,
+    best_secs: f64,
+}
+
+impl Progress {
+    /// Starts on a target at `t_secs`.
+    pub(crate) fn new(t_secs: f64) -> Self {
+        Self {
+            start_secs: t_secs,
+            best_px: f64::INFINITY,
+            best_secs: t_secs,
+        }
+    }
+
+    /// Notes the error `error_px` at `t_secs` on (the original) waypoint
+    /// `waypoint`.
+    ///
+    /// # Errors
+    /// [`ServoError::Diverged`] or [`ServoError::Timeout`] by the rule.
+    pub(crate) fn check(
+        &mut self,
+        cfg: &ServoConfig,
+        t_secs: f64,
+        error_px: f64,
+        waypoint: usize,
+    ) -> Result<(), ServoError> {
+        if error_px < self.best_px {
+            (self.best_px, self.best_secs) = (error_px, t_secs);
+        }
+        let since_best = t_secs - self.best_secs;
+        if since_best > cfg.divergence_secs && error_px > cfg.divergence_ratio * self.best_px {
+            return Err(ServoError::Diverged {
+                waypoint,
+                error_px,
+                best_px: self.best_px,
+                secs: since_best,
+            });
+        }
+        if t_secs - self.start_secs > cfg.waypoint_timeout_secs || t_secs > cfg.total_timeout_secs {
+            return Err(ServoError::Timeout {
+                waypoint,
+                secs: t_secs - self.start_secs,
+                error_px,
+            });
+        }
+        Ok(())
     }
 }

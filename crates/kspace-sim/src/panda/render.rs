@@ -591,30 +591,8 @@ impl Raster<'_> {
                 v.z,
             ]
         });
-        let min_x = s
-            .iter()
-            .map(|v| v[0])
-            .fold(f64::INFINITY, f64::min)
-            .floor()
-            .max(0.0);
-        let max_x = s
-            .iter()
-            .map(|v| v[0])
-            .fold(f64::NEG_INFINITY, f64::max)
-            .ceil()
-            .min(self.w as f64 - 1.0);
-        let min_y = s
-            .iter()
-            .map(|v| v[1])
-            .fold(f64::INFINITY, f64::min)
-            .floor()
-            .max(0.0);
-        let max_y = s
-            .iter()
-            .map(|v| v[1])
-            .fold(f64::NEG_INFINITY, f64::max)
-            .ceil()
-            .min(self.h as f64 - 1.0);
+        let (min_x, max_x) = pixel_span(s.iter().map(|v| v[0]), self.w);
+        let (min_y, max_y) = pixel_span(s.iter().map(|v| v[1]), self.h);
         if min_x > max_x || min_y > max_y {
             return;
         }
@@ -907,4 +885,17 @@ pub fn fingerprint(
         }
     }
     Ok(h.finish())
+}
+/// The whole pixels `coords` span, clipped to `0..size`.
+fn pixel_span(coords: impl Iterator<Item = f64> + Clone, size: usize) -> (f64, f64) {
+    let min = coords
+        .clone()
+        .fold(f64::INFINITY, f64::min)
+        .floor()
+        .max(0.0);
+    let max = coords
+        .fold(f64::NEG_INFINITY, f64::max)
+        .ceil()
+        .min(size as f64 - 1.0);
+    (min, max)
 }

@@ -399,9 +399,7 @@ impl SimPanda {
             let mut rng = ChaCha8Rng::seed_from_u64(sim.config.seed ^ 0xd81f_7a11);
             for j in 0..N_JOINTS {
                 if !sim.config.moving_joints.contains(&j) {
-                    let (u1, u2): (f64, f64) = (1.0 - rng.random::<f64>(), rng.random());
-                    let g = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
-                    sim.drift[j] = sim.config.drift_rad_s * g;
+                    sim.drift[j] = sim.config.drift_rad_s * standard_normal(&mut rng);
                 }
             }
         }
@@ -535,10 +533,7 @@ impl SimPanda {
     }
 
     fn gaussian(&mut self) -> f64 {
-        // Box-Muller; u1 in (0, 1] keeps the log finite.
-        let u1: f64 = 1.0 - self.rng.random::<f64>();
-        let u2: f64 = self.rng.random::<f64>();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        standard_normal(&mut self.rng)
     }
 }
 
@@ -751,6 +746,14 @@ impl KeypointCamera for SimPanda {
             keypoints_px,
         })
     }
+}
+
+/// A draw from the standard normal distribution (Box-Muller; `u1` in
+/// (0, 1] keeps the log finite).
+fn standard_normal(rng: &mut impl Rng) -> f64 {
+    let u1: f64 = 1.0 - rng.random::<f64>();
+    let u2: f64 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 #[cfg(test)]
