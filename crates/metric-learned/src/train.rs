@@ -606,6 +606,24 @@ impl Net {
         .map_err(|e| LearnedError::Training(format!("folding the network: {e}")))
     }
 
+    /// Sets the input and output normalisation from the training rows;
+    /// gives the outputs' `(mean, std)`.
+    fn set_normalisation(&self, x_train: &Tensor, y_train: &Tensor) -> (Tensor, Tensor) {
+        let (in_mean, in_std) = column_stats(x_train, INPUT_STD_FLOOR_PX);
+        let (out_mean, out_std) = column_stats(y_train, TARGET_STD_FLOOR_RAD);
+        tch::no_grad(|| {
+            for (to, from) in [
+                (&self.in_mean, &in_mean),
+                (&self.in_std, &in_std),
+                (&self.out_mean, &out_mean),
+                (&self.out_std, &out_std),
+            ] {
+                to.shallow_clone().copy_(from);
+            }
+        });
+        (out_mean, out_std)
+    }
+
     /// The body on normalised inputs: normalised outputs.
     fn normalised(&self, x: &Tensor, train: bool) -> Tensor {
         self.body
@@ -647,9 +665,62 @@ pub fn train(
     set: &TrainingSet,
     cfg: &TrainConfig,
     out: &Path,
-    mut on_epoch: impl FnMut(&EpochInfo),
+    on_epoch: impl FnMut(&EpochInfo),
 ) -> Result<TrainReport, LearnedError> {
     set.validate()?;
+    check_config(cfg)?;
+    let t0 = Instant::now();
+    tch::manual_seed(cfg.seed as i64);
+    let n = set.len();
+    let (n_in, n_out) = (4 * set.n_keypoints, set.n_joints);
+    let x_all = Tensor::from_slice(&set.inputs).view([n as i64, n_in as i64]);
+    let y_all = Tensor::from_slice(&set.targets).view([n as i64, n_out as i64]);
+
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let split = split(set, cfg, &mut rng)?;
+    let n_train = split.train.len();
+    let (x_train, y_train) = (rows(&x_all, &split.train), rows(&y_all, &split.train));
+    let (x_val, y_val) = (rows(&x_all, &split.val), rows(&y_all, &split.val));
+    let (x_test, y_test) = (rows(&x_all, &split.test), rows(&y_all, &split.test));
+
+    let mut vs = nn::VarStore::new(Device::Cpu);
+    let net = Net::new(&vs.root(), n_in, n_out, cfg);
+    let (out_mean, out_std) = net.set_normalisation(&x_train, &y_train);
+    let y_train_n = (&y_train - &out_mean) / &out_std;
+    let y_val_n = (&y_val - &out_mean) / &out_std;
+    let fit = fit(
+        &vs,
+        &net,
+        cfg,
+        (&x_train, &y_train_n),
+        (&x_val, &y_val_n),
+        &mut rng,
+        on_epoch,
+    )?;
+
+    let pred = tch::no_grad(|| net.forward_t(&x_test, false));
+    let test = test_scores(&pred, &y_test, &out_mean);
+    vs.freeze();
+    let (torchscript_max_abs_diff, folded_max_abs_diff) = export(&net, &x_test, &pred, out)?;
+    Ok(TrainReport {
+        epochs_run: fit.history.len(),
+        best_epoch: fit.best_epoch,
+        best_val_loss: fit.best_val,
+        history: fit.history,
+        test,
+        n_train,
+        n_val: split.val.len(),
+        n_test: split.test.len(),
+        n_dropped: split.dropped,
+        split_by: split.by,
+        torchscript_max_abs_diff,
+        folded_max_abs_diff: Some(folded_max_abs_diff),
+        secs: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Refuses a configuration that cannot train.
+fn check_config(cfg: &TrainConfig) -> Result<(), LearnedError> {
     if cfg.epochs == 0
         || cfg.batch_size == 0
         || cfg.learning_rate.is_nan()
@@ -670,81 +741,94 @@ pub fn train(
             cfg.dropout, cfg.split
         )));
     }
-    let t0 = Instant::now();
-    tch::manual_seed(cfg.seed as i64);
-    let n = set.len();
-    let (n_in, n_out) = (4 * set.n_keypoints, set.n_joints);
-    let x_all = Tensor::from_slice(&set.inputs).view([n as i64, n_in as i64]);
-    let y_all = Tensor::from_slice(&set.targets).view([n as i64, n_out as i64]);
+    Ok(())
+}
 
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    let (train_idx, val_idx, test_idx, n_dropped, split_by) = if set.frames.is_empty() {
+/// The rows of each part of the data, and how they were split.
+struct Rows {
+    train: Vec<i64>,
+    val: Vec<i64>,
+    test: Vec<i64>,
+    /// Pairs that straddled two parts' blocks and were left out.
+    dropped: usize,
+    by: SplitBy,
+}
+
+/// Splits `set` into training, validation and test rows: by blocks of
+/// frames when it names its frames (so no part shares frames with
+/// another), else by pairs at random.
+fn split(set: &TrainingSet, cfg: &TrainConfig, rng: &mut ChaCha8Rng) -> Result<Rows, LearnedError> {
+    let n = set.len();
+    if set.frames.is_empty() {
         let mut order: Vec<i64> = (0..n as i64).collect();
-        order.shuffle(&mut rng);
+        order.shuffle(rng);
         let n_train = ((n as f64) * cfg.split[0]).round() as usize;
         let n_val = ((n as f64) * cfg.split[1]).round().max(1.0) as usize;
         let (train, rest) = order.split_at(n_train);
         let (val, test) = rest.split_at(n_val.min(rest.len() - 1));
-        (
-            train.to_vec(),
-            val.to_vec(),
-            test.to_vec(),
-            0,
-            SplitBy::Pairs,
-        )
-    } else {
-        if set.frames.len() != n {
-            return Err(LearnedError::Training(format!(
-                "{} frame pairs for {n} training pairs",
-                set.frames.len()
-            )));
-        }
-        let s = split_by_frames(&set.frames, cfg.split, cfg.split_block_frames, cfg.seed);
-        let idx = |v: Vec<usize>| -> Vec<i64> { v.into_iter().map(|i| i as i64).collect() };
-        if s.train.len() < 2 || s.val.is_empty() || s.test.is_empty() {
-            return Err(LearnedError::Training(format!(
-                "splitting by frame blocks of {} left {} training, {} validation and {} test pairs ({} dropped): record more frames or use smaller blocks",
-                s.block_frames,
-                s.train.len(),
-                s.val.len(),
-                s.test.len(),
-                s.dropped
-            )));
-        }
-        let split_by = SplitBy::FrameBlocks {
+        return Ok(Rows {
+            train: train.to_vec(),
+            val: val.to_vec(),
+            test: test.to_vec(),
+            dropped: 0,
+            by: SplitBy::Pairs,
+        });
+    }
+    if set.frames.len() != n {
+        return Err(LearnedError::Training(format!(
+            "{} frame pairs for {n} training pairs",
+            set.frames.len()
+        )));
+    }
+    let s = split_by_frames(&set.frames, cfg.split, cfg.split_block_frames, cfg.seed);
+    if s.train.len() < 2 || s.val.is_empty() || s.test.is_empty() {
+        return Err(LearnedError::Training(format!(
+            "splitting by frame blocks of {} left {} training, {} validation and {} test pairs ({} dropped): record more frames or use smaller blocks",
+            s.block_frames,
+            s.train.len(),
+            s.val.len(),
+            s.test.len(),
+            s.dropped
+        )));
+    }
+    let idx = |v: Vec<usize>| -> Vec<i64> { v.into_iter().map(|i| i as i64).collect() };
+    Ok(Rows {
+        train: idx(s.train),
+        val: idx(s.val),
+        test: idx(s.test),
+        dropped: s.dropped,
+        by: SplitBy::FrameBlocks {
             block_frames: s.block_frames,
-        };
-        (idx(s.train), idx(s.val), idx(s.test), s.dropped, split_by)
-    };
-    let n_train = train_idx.len();
-    let (train_idx, val_idx, test_idx) = (&train_idx[..], &val_idx[..], &test_idx[..]);
-    let (x_train, y_train) = (rows(&x_all, train_idx), rows(&y_all, train_idx));
-    let (x_val, y_val) = (rows(&x_all, val_idx), rows(&y_all, val_idx));
-    let (x_test, y_test) = (rows(&x_all, test_idx), rows(&y_all, test_idx));
+        },
+    })
+}
 
-    let mut vs = nn::VarStore::new(Device::Cpu);
-    let net = Net::new(&vs.root(), n_in, n_out, cfg);
-    let (in_mean, in_std) = column_stats(&x_train, INPUT_STD_FLOOR_PX);
-    let (out_mean, out_std) = column_stats(&y_train, TARGET_STD_FLOOR_RAD);
-    tch::no_grad(|| {
-        let mut net_in_mean = net.in_mean.shallow_clone();
-        net_in_mean.copy_(&in_mean);
-        let mut v = net.in_std.shallow_clone();
-        v.copy_(&in_std);
-        let mut v = net.out_mean.shallow_clone();
-        v.copy_(&out_mean);
-        let mut v = net.out_std.shallow_clone();
-        v.copy_(&out_std);
-    });
-    let y_train_n = (&y_train - &out_mean) / &out_std;
-    let y_val_n = (&y_val - &out_mean) / &out_std;
+/// How the epochs went, and the best of them (whose weights the network
+/// holds after [`fit`]).
+struct Fit {
+    history: Vec<EpochLoss>,
+    best_epoch: usize,
+    best_val: f64,
+}
 
-    let mut opt = nn::Adam::default().build(&vs, cfg.learning_rate)?;
+/// Trains `net` with Adam on normalised targets, epoch by epoch, until
+/// `cfg.epochs` or `cfg.patience` epochs without a better validation loss;
+/// then restores the best epoch's weights.
+fn fit(
+    vs: &nn::VarStore,
+    net: &Net,
+    cfg: &TrainConfig,
+    (x_train, y_train_n): (&Tensor, &Tensor),
+    (x_val, y_val_n): (&Tensor, &Tensor),
+    rng: &mut ChaCha8Rng,
+    mut on_epoch: impl FnMut(&EpochInfo),
+) -> Result<Fit, LearnedError> {
+    let mut opt = nn::Adam::default().build(vs, cfg.learning_rate)?;
     let mut best_val = f64::INFINITY;
     let mut best_epoch = 0;
     let mut best_weights: Vec<(String, Tensor)> = Vec::new();
     let mut history = Vec::new();
-    let mut train_order: Vec<i64> = (0..n_train as i64).collect();
+    let mut train_order: Vec<i64> = (0..x_train.size()[0]).collect();
     let eval_loss = |net: &Net, x: &Tensor, y_n: &Tensor| -> f64 {
         tch::no_grad(|| {
             (net.normalised(x, false) - y_n)
@@ -754,7 +838,7 @@ pub fn train(
         })
     };
     for epoch in 1..=cfg.epochs {
-        train_order.shuffle(&mut rng);
+        train_order.shuffle(rng);
         let mut sum = 0.0;
         let mut batches = 0usize;
         for batch in train_order.chunks(cfg.batch_size) {
@@ -772,7 +856,7 @@ pub fn train(
         let loss = EpochLoss {
             epoch,
             train: sum / batches.max(1) as f64,
-            val: eval_loss(&net, &x_val, &y_val_n),
+            val: eval_loss(net, x_val, y_val_n),
         };
         if !loss.val.is_finite() {
             return Err(LearnedError::Training(format!(
@@ -808,33 +892,49 @@ pub fn train(
             }
         }
     });
+    Ok(Fit {
+        history,
+        best_epoch,
+        best_val,
+    })
+}
 
-    // Scores on the test split, in radians.
-    let pred = tch::no_grad(|| net.forward_t(&x_test, false));
-    let err = &pred - &y_test;
-    let mut test = Vec::with_capacity(n_out);
-    for j in 0..n_out as i64 {
-        let e = err.select(1, j);
-        let y = y_test.select(1, j);
-        let mse = e.square().mean(Kind::Float).double_value(&[]);
-        let var = (&y - y.mean(Kind::Float))
-            .square()
-            .mean(Kind::Float)
-            .double_value(&[]);
-        let base = (&y - out_mean.double_value(&[j]))
-            .square()
-            .mean(Kind::Float)
-            .double_value(&[]);
-        test.push(JointScore {
-            rmse: mse.sqrt(),
-            mae: e.abs().mean(Kind::Float).double_value(&[]),
-            r2: if var > 0.0 { 1.0 - mse / var } else { 0.0 },
-            baseline_rmse: base.sqrt(),
-        });
-    }
+/// Each joint's scores on the test split, in radians: `pred` against
+/// `y_test`, and the baseline that predicts the training mean.
+fn test_scores(pred: &Tensor, y_test: &Tensor, out_mean: &Tensor) -> Vec<JointScore> {
+    let err = pred - y_test;
+    (0..y_test.size()[1])
+        .map(|j| {
+            let e = err.select(1, j);
+            let y = y_test.select(1, j);
+            let mse = e.square().mean(Kind::Float).double_value(&[]);
+            let var = (&y - y.mean(Kind::Float))
+                .square()
+                .mean(Kind::Float)
+                .double_value(&[]);
+            let base = (&y - out_mean.double_value(&[j]))
+                .square()
+                .mean(Kind::Float)
+                .double_value(&[]);
+            JointScore {
+                rmse: mse.sqrt(),
+                mae: e.abs().mean(Kind::Float).double_value(&[]),
+                r2: if var > 0.0 { 1.0 - mse / var } else { 0.0 },
+                baseline_rmse: base.sqrt(),
+            }
+        })
+        .collect()
+}
 
-    // Export: freeze, trace in eval mode, save; then read it back and compare.
-    vs.freeze();
+/// Traces `net` (frozen, in eval mode) to TorchScript at `out` and writes
+/// its folded weights beside it; reads both back and gives their largest
+/// differences from `pred` on `x_test`: `(torchscript, folded)`.
+fn export(
+    net: &Net,
+    x_test: &Tensor,
+    pred: &Tensor,
+    out: &Path,
+) -> Result<(f64, f64), LearnedError> {
     let example = x_test.narrow(0, 0, x_test.size()[0].min(8));
     let module =
         tch::CModule::create_by_tracing("LearnedDistance", "forward", &[example], &mut |xs| {
@@ -842,8 +942,8 @@ pub fn train(
         })?;
     save_module(&module, out)?;
     let reloaded = tch::CModule::load(out)?;
-    let ts = tch::no_grad(|| reloaded.forward_ts(&[&x_test]))?;
-    let torchscript_max_abs_diff = (&ts - &pred).abs().max().double_value(&[]);
+    let ts = tch::no_grad(|| reloaded.forward_ts(&[x_test]))?;
+    let torchscript_max_abs_diff = (&ts - pred).abs().max().double_value(&[]);
 
     // The folded weights beside it, for the built-in inference.
     let folded = net.folded()?;
@@ -870,22 +970,7 @@ pub fn train(
         .zip(&pred_rows)
         .map(|(a, b)| f64::from((a - b).abs()))
         .fold(0.0, f64::max);
-
-    Ok(TrainReport {
-        epochs_run: history.len(),
-        best_epoch,
-        best_val_loss: best_val,
-        history,
-        test,
-        n_train,
-        n_val: val_idx.len(),
-        n_test: test_idx.len(),
-        n_dropped,
-        split_by,
-        torchscript_max_abs_diff,
-        folded_max_abs_diff: Some(folded_max_abs_diff),
-        secs: t0.elapsed().as_secs_f64(),
-    })
+    Ok((torchscript_max_abs_diff, folded_max_abs_diff))
 }
 
 /// Saves a TorchScript module to `out` through
