@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use kspace_types::{
     CameraModel, DeviceError, ImageState, JointReadout, JointVector, KeypointCamera, KeypointSpec,
-    StopGuard, VelocityRobot,
+    Observation, StopGuard, VelocityRobot,
 };
 
 use crate::{Dataset, DatasetError, DatasetMeta, DatasetSource, Frame};
@@ -261,6 +261,140 @@ fn robot_err(e: impl std::fmt::Display) -> DatasetError {
     DatasetError::Robot(e.to_string())
 }
 
+impl<R: VelocityRobot + KeypointCamera + ?Sized> Tracking<'_, R> {
+    /// The commanded joints' angles after `commanded` (the integral of the
+    /// commands so far), and the whole read-out when there is one.
+    fn position(
+        &mut self,
+        rig: &mut R,
+        joint_ids: &[usize],
+        commanded: &[f64],
+    ) -> Result<(Vec<f64>, Option<Vec<f64>>), DatasetError> {
+        match self {
+            Tracking::DeadReckoning(start) => Ok((
+                start.iter().zip(commanded).map(|(s, c)| s + c).collect(),
+                None,
+            )),
+            Tracking::Readout(read) => {
+                let all = read(rig).map_err(robot_err)?;
+                let moving = joint_ids
+                    .iter()
+                    .map(|&j| {
+                        all.get(j).copied().ok_or_else(|| {
+                            DatasetError::Robot(format!(
+                                "the joint read-out has {} angles, joint {j} is commanded",
+                                all.len()
+                            ))
+                        })
+                    })
+                    .collect::<Result<Vec<f64>, _>>()?;
+                if let Some(v) = all.iter().find(|v| !v.is_finite()) {
+                    return Err(DatasetError::Robot(format!("the joint read-out gave {v}")));
+                }
+                Ok((moving, Some(all)))
+            }
+        }
+    }
+}
+
+/// Refuses a start that does not give each commanded joint one angle
+/// inside its sweep range.
+fn check_start(
+    start: &[f64],
+    config: &CollectConfig,
+    joint_ids: &[usize],
+) -> Result<(), DatasetError> {
+    let n_joints = config.sweep_ranges_rad.len();
+    if start.len() != n_joints {
+        return Err(DatasetError::Config(format!(
+            "{} start angles for {n_joints} commanded joints",
+            start.len()
+        )));
+    }
+    for (k, (q, r)) in start.iter().zip(&config.sweep_ranges_rad).enumerate() {
+        if !(q.is_finite() && *q >= r[0] - 1e-9 && *q <= r[1] + 1e-9) {
+            return Err(DatasetError::Config(format!(
+                "moving joint {k} (arm joint {}) is at {q} rad, outside its sweep range {r:?}: move the robot into the range first",
+                joint_ids.get(k).map_or(k + 1, |j| j + 1)
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The sweep's state between frames: each joint's direction.
+struct Sweep<'c> {
+    config: &'c CollectConfig,
+    speeds: Vec<f64>,
+    direction: Vec<f64>,
+}
+
+impl<'c> Sweep<'c> {
+    fn new(config: &'c CollectConfig) -> Self {
+        let speeds = config.sweep_velocities_rad_s();
+        Self {
+            config,
+            direction: vec![1.0; speeds.len()],
+            speeds,
+        }
+    }
+
+    /// Eq. 1's velocities at `q`, each joint turned around before it
+    /// would leave its sweep range in the next frame.
+    fn velocities(&mut self, q: &[f64]) -> Vec<f64> {
+        let frame_period = 1.0 / self.config.frame_hz;
+        (0..self.speeds.len())
+            .map(|k| {
+                let next = q[k] + self.direction[k] * self.speeds[k] * frame_period;
+                let r = self.config.sweep_ranges_rad[k];
+                if next > r[1] || next < r[0] {
+                    self.direction[k] = -self.direction[k];
+                }
+                self.direction[k] * self.speeds[k]
+            })
+            .collect()
+    }
+}
+
+/// The observation's keypoints when every one is seen inside the image's
+/// border and none past the table line from `table_from_keypoint` on;
+/// `None` (and the reason counted in `drops`) otherwise.
+fn kept(
+    obs: &Observation,
+    config: &CollectConfig,
+    image_size_px: [u32; 2],
+    drops: &mut DropCounts,
+) -> Option<Vec<[f64; 2]>> {
+    match obs
+        .keypoints_px
+        .iter()
+        .copied()
+        .collect::<Option<Vec<[f64; 2]>>>()
+    {
+        None => {
+            drops.out_of_view += 1;
+            None
+        }
+        Some(points)
+            if points
+                .iter()
+                .any(|p| !inside(p, config.border_px, image_size_px)) =>
+        {
+            drops.out_of_view += 1;
+            None
+        }
+        Some(points)
+            if points[config.table_from_keypoint..]
+                .iter()
+                .any(|p| p[1] > config.table_row_px) =>
+        {
+            drops.below_table += 1;
+            None
+        }
+        Some(points) => Some(points),
+    }
+}
+
 fn collect_impl<R: VelocityRobot + KeypointCamera + ?Sized>(
     rig: &mut R,
     mut tracking: Tracking<'_, R>,
@@ -283,54 +417,12 @@ fn collect_impl<R: VelocityRobot + KeypointCamera + ?Sized>(
         Tracking::DeadReckoning(_) => Turnarounds::DeadReckoning,
         Tracking::Readout(_) => Turnarounds::Readout,
     };
-    let speeds = config.sweep_velocities_rad_s();
     let frame_period = 1.0 / config.frame_hz;
     let mut rig = StopGuard::new(rig);
-    // Where the commanded joints are: read out, or dead-reckoned.
-    let mut position =
-        |rig: &mut R, commanded: &[f64]| -> Result<(Vec<f64>, Option<Vec<f64>>), DatasetError> {
-            match &mut tracking {
-                Tracking::DeadReckoning(start) => Ok((
-                    start.iter().zip(commanded).map(|(s, c)| s + c).collect(),
-                    None,
-                )),
-                Tracking::Readout(read) => {
-                    let all = read(rig).map_err(robot_err)?;
-                    let moving = joint_ids
-                        .iter()
-                        .map(|&j| {
-                            all.get(j).copied().ok_or_else(|| {
-                                DatasetError::Robot(format!(
-                                    "the joint read-out has {} angles, joint {j} is commanded",
-                                    all.len()
-                                ))
-                            })
-                        })
-                        .collect::<Result<Vec<f64>, _>>()?;
-                    if let Some(v) = all.iter().find(|v| !v.is_finite()) {
-                        return Err(DatasetError::Robot(format!("the joint read-out gave {v}")));
-                    }
-                    Ok((moving, Some(all)))
-                }
-            }
-        };
     let mut commanded = vec![0.0_f64; n_joints];
-    let (start, _) = position(&mut rig, &commanded)?;
-    if start.len() != n_joints {
-        return Err(DatasetError::Config(format!(
-            "{} start angles for {n_joints} commanded joints",
-            start.len()
-        )));
-    }
-    for (k, (q, r)) in start.iter().zip(&config.sweep_ranges_rad).enumerate() {
-        if !(q.is_finite() && *q >= r[0] - 1e-9 && *q <= r[1] + 1e-9) {
-            return Err(DatasetError::Config(format!(
-                "moving joint {k} (arm joint {}) is at {q} rad, outside its sweep range {r:?}: move the robot into the range first",
-                joint_ids.get(k).map_or(k + 1, |j| j + 1)
-            )));
-        }
-    }
-    let mut direction = vec![1.0_f64; n_joints];
+    let (start, _) = tracking.position(&mut rig, &joint_ids, &commanded)?;
+    check_start(&start, config, &joint_ids)?;
+    let mut sweep = Sweep::new(config);
 
     let mut frames = Vec::new();
     let mut drops = DropCounts::default();
@@ -338,19 +430,8 @@ fn collect_impl<R: VelocityRobot + KeypointCamera + ?Sized>(
     let mut previous_kept = false;
     let report_every = (config.n_frames / 100).max(1);
     for frame_idx in 0..config.n_frames {
-        let (q, joints_rad) = position(&mut rig, &commanded)?;
-        // Eq. 1 velocities, turned around before a joint would leave its
-        // sweep range.
-        let velocities: Vec<f64> = (0..n_joints)
-            .map(|k| {
-                let next = q[k] + direction[k] * speeds[k] * frame_period;
-                let r = config.sweep_ranges_rad[k];
-                if next > r[1] || next < r[0] {
-                    direction[k] = -direction[k];
-                }
-                direction[k] * speeds[k]
-            })
-            .collect();
+        let (q, joints_rad) = tracking.position(&mut rig, &joint_ids, &commanded)?;
+        let velocities = sweep.velocities(&q);
         let obs = rig.capture().map_err(robot_err)?;
         if obs.keypoints_px.len() != n_keypoints {
             return Err(DatasetError::Robot(format!(
@@ -358,35 +439,7 @@ fn collect_impl<R: VelocityRobot + KeypointCamera + ?Sized>(
                 obs.keypoints_px.len()
             )));
         }
-        let keep = match obs
-            .keypoints_px
-            .iter()
-            .copied()
-            .collect::<Option<Vec<[f64; 2]>>>()
-        {
-            None => {
-                drops.out_of_view += 1;
-                None
-            }
-            Some(points)
-                if points
-                    .iter()
-                    .any(|p| !inside(p, config.border_px, image_size_px)) =>
-            {
-                drops.out_of_view += 1;
-                None
-            }
-            Some(points)
-                if points[config.table_from_keypoint..]
-                    .iter()
-                    .any(|p| p[1] > config.table_row_px) =>
-            {
-                drops.below_table += 1;
-                None
-            }
-            Some(points) => Some(points),
-        };
-        match keep {
+        match kept(&obs, config, image_size_px, &mut drops) {
             Some(points) => {
                 if !previous_kept && !frames.is_empty() {
                     run += 1;
