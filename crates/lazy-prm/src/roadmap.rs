@@ -456,47 +456,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         knn: &dyn KNearest<S>,
         cfg: BuildConfig,
     ) -> Result<Self, PrmError> {
-        if nodes.is_empty() {
-            return Err(PrmError::Build("no nodes".into()));
-        }
-        if cfg.k == 0 {
-            return Err(PrmError::Build("k must be at least 1".into()));
-        }
-        if cfg.k >= nodes.len() {
-            return Err(PrmError::Build(format!(
-                "k = {} needs more than {} nodes: each node's k neighbours are other nodes",
-                cfg.k,
-                nodes.len()
-            )));
-        }
-        if cfg.landmarks > MAX_LANDMARKS {
-            return Err(PrmError::Build(format!(
-                "{} landmarks is over the limit of {MAX_LANDMARKS}",
-                cfg.landmarks
-            )));
-        }
-        let n_keypoints = nodes[0].image_state().n_keypoints();
-        if let Some(i) = nodes
-            .iter()
-            .position(|s| s.image_state().n_keypoints() != n_keypoints)
-        {
-            return Err(PrmError::Build(format!(
-                "node {i} has {} keypoints, node 0 has {n_keypoints}",
-                nodes[i].image_state().n_keypoints()
-            )));
-        }
-        let need = estimated_build_bytes(nodes.len(), n_keypoints, cfg.k, cfg.landmarks);
-        if let Some(have) = available_memory_bytes()
-            && need > have
-        {
-            return Err(PrmError::Build(format!(
-                "{} nodes with k = {} need about {:.1} GB to build, and this machine has {:.1} GB available: use fewer nodes (subsample the dataset) or a smaller k",
-                nodes.len(),
-                cfg.k,
-                need as f64 / 1e9,
-                have as f64 / 1e9
-            )));
-        }
+        let n_keypoints = check_build(&nodes, cfg)?;
         let (neighbours, scored) = knn.k_nearest_scored(&nodes, cfg.k)?;
         if neighbours.len() != nodes.len() {
             return Err(PrmError::Build(format!(
@@ -505,34 +465,8 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                 nodes.len()
             )));
         }
-        let check = |from: usize, to: usize, value: f64| {
-            if value.is_finite() && value >= 0.0 {
-                Ok(value)
-            } else {
-                Err(PrmError::BadDistance {
-                    metric: metric.name().to_owned(),
-                    value,
-                    from,
-                    to,
-                })
-            }
-        };
         let directed = !metric.is_symmetric();
-        let mut graph =
-            DiGraph::<(), f64, u32>::with_capacity(nodes.len(), nodes.len() * cfg.k * 2);
-        for _ in 0..nodes.len() {
-            graph.add_node(());
-        }
-        let mut present: HashSet<(u32, u32)> = HashSet::with_capacity(nodes.len() * cfg.k * 2);
-        let add = |graph: &mut DiGraph<(), f64, u32>,
-                   present: &mut HashSet<(u32, u32)>,
-                   a: usize,
-                   b: usize,
-                   w: f64| {
-            if present.insert((a as u32, b as u32)) {
-                graph.add_edge(NodeIndex::new(a), NodeIndex::new(b), w);
-            }
-        };
+        let mut edges = Edges::new(nodes.len(), cfg.k, metric.name());
         for (i, list) in neighbours.iter().enumerate() {
             for &(j, d) in list {
                 if j >= nodes.len() || j == i {
@@ -540,55 +474,14 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                         "neighbour search returned node {j} for node {i}"
                     )));
                 }
-                let w = check(i, j, d)?;
-                add(&mut graph, &mut present, i, j, w);
+                edges.add(i, j, d)?;
                 if !directed {
-                    add(&mut graph, &mut present, j, i, w);
+                    edges.add(j, i, d)?;
                 }
             }
         }
         if directed && cfg.bidirectional {
-            // Reverse weights, in one batched metric call.
-            let mut wanted: Vec<(usize, usize)> = Vec::new();
-            for (i, list) in neighbours.iter().enumerate() {
-                for &(j, _) in list {
-                    if !present.contains(&(j as u32, i as u32)) {
-                        wanted.push((j, i));
-                    }
-                }
-            }
-            wanted.sort_unstable();
-            wanted.dedup();
-            // Those the neighbour search already scored (most of them),
-            // then the rest in one batched call.
-            let known: Vec<Option<f64>> = wanted
-                .iter()
-                .map(|&(j, i)| {
-                    let row = scored.get(j)?;
-                    let at = row.binary_search_by_key(&i, |p| p.0).ok()?;
-                    Some(row[at].1)
-                })
-                .collect();
-            let unknown: Vec<(usize, usize)> = wanted
-                .iter()
-                .zip(&known)
-                .filter(|(_, k)| k.is_none())
-                .map(|(&p, _)| p)
-                .collect();
-            let d = metric.distances_of_pairs(&nodes, &unknown)?;
-            if d.len() != unknown.len() {
-                return Err(PrmError::Build(format!(
-                    "the metric returned {} distances for {} pairs",
-                    d.len(),
-                    unknown.len()
-                )));
-            }
-            let mut asked = d.into_iter();
-            for (&(j, i), k) in wanted.iter().zip(known) {
-                let w = k.or_else(|| asked.next()).unwrap_or(f64::NAN);
-                let w = check(j, i, w)?;
-                add(&mut graph, &mut present, j, i, w);
-            }
+            edges.add_reverses(&nodes, &neighbours, &scored, metric)?;
         }
         let mut rm = Self {
             nodes,
@@ -596,7 +489,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             components: std::sync::OnceLock::new(),
             search: std::sync::OnceLock::new(),
             image_index: std::sync::OnceLock::new(),
-            graph,
+            graph: edges.graph,
             metric: metric.name().to_owned(),
             directed,
             k: cfg.k,
@@ -613,6 +506,145 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         rm.search_view();
         rm.image_index();
         Ok(rm)
+    }
+}
+
+/// Refuses what cannot be built (no nodes, a `k` the nodes cannot give,
+/// too many landmarks, mixed keypoint counts, more memory than the machine
+/// has); gives the nodes' keypoint count.
+fn check_build<S: AsImageState>(nodes: &[S], cfg: BuildConfig) -> Result<usize, PrmError> {
+    if nodes.is_empty() {
+        return Err(PrmError::Build("no nodes".into()));
+    }
+    if cfg.k == 0 {
+        return Err(PrmError::Build("k must be at least 1".into()));
+    }
+    if cfg.k >= nodes.len() {
+        return Err(PrmError::Build(format!(
+            "k = {} needs more than {} nodes: each node's k neighbours are other nodes",
+            cfg.k,
+            nodes.len()
+        )));
+    }
+    if cfg.landmarks > MAX_LANDMARKS {
+        return Err(PrmError::Build(format!(
+            "{} landmarks is over the limit of {MAX_LANDMARKS}",
+            cfg.landmarks
+        )));
+    }
+    let n_keypoints = nodes[0].image_state().n_keypoints();
+    if let Some(i) = nodes
+        .iter()
+        .position(|s| s.image_state().n_keypoints() != n_keypoints)
+    {
+        return Err(PrmError::Build(format!(
+            "node {i} has {} keypoints, node 0 has {n_keypoints}",
+            nodes[i].image_state().n_keypoints()
+        )));
+    }
+    let need = estimated_build_bytes(nodes.len(), n_keypoints, cfg.k, cfg.landmarks);
+    if let Some(have) = available_memory_bytes()
+        && need > have
+    {
+        return Err(PrmError::Build(format!(
+            "{} nodes with k = {} need about {:.1} GB to build, and this machine has {:.1} GB available: use fewer nodes (subsample the dataset) or a smaller k",
+            nodes.len(),
+            cfg.k,
+            need as f64 / 1e9,
+            have as f64 / 1e9
+        )));
+    }
+    Ok(n_keypoints)
+}
+
+/// The graph a build adds its edges to, each directed edge once.
+struct Edges<'m> {
+    graph: DiGraph<(), f64, u32>,
+    present: HashSet<(u32, u32)>,
+    metric: &'m str,
+}
+
+impl<'m> Edges<'m> {
+    fn new(n_nodes: usize, k: usize, metric: &'m str) -> Self {
+        let mut graph = DiGraph::<(), f64, u32>::with_capacity(n_nodes, n_nodes * k * 2);
+        for _ in 0..n_nodes {
+            graph.add_node(());
+        }
+        Self {
+            graph,
+            present: HashSet::with_capacity(n_nodes * k * 2),
+            metric,
+        }
+    }
+
+    /// Adds the edge `from -> to` of weight `value` unless it is there.
+    ///
+    /// # Errors
+    /// [`PrmError::BadDistance`] for a weight that is not a finite
+    /// distance.
+    fn add(&mut self, from: usize, to: usize, value: f64) -> Result<(), PrmError> {
+        if !(value.is_finite() && value >= 0.0) {
+            return Err(PrmError::BadDistance {
+                metric: self.metric.to_owned(),
+                value,
+                from,
+                to,
+            });
+        }
+        if self.present.insert((from as u32, to as u32)) {
+            self.graph
+                .add_edge(NodeIndex::new(from), NodeIndex::new(to), value);
+        }
+        Ok(())
+    }
+
+    /// Adds every neighbour edge's reverse that is missing, weighted by the
+    /// (asymmetric) metric: those the neighbour search already scored,
+    /// then the rest in one batched call.
+    fn add_reverses<S>(
+        &mut self,
+        nodes: &[S],
+        neighbours: &[Vec<(usize, f64)>],
+        scored: &[Vec<(usize, f64)>],
+        metric: &dyn Metric<S>,
+    ) -> Result<(), PrmError> {
+        let mut wanted: Vec<(usize, usize)> = Vec::new();
+        for (i, list) in neighbours.iter().enumerate() {
+            for &(j, _) in list {
+                if !self.present.contains(&(j as u32, i as u32)) {
+                    wanted.push((j, i));
+                }
+            }
+        }
+        wanted.sort_unstable();
+        wanted.dedup();
+        let known: Vec<Option<f64>> = wanted
+            .iter()
+            .map(|&(j, i)| {
+                let row = scored.get(j)?;
+                let at = row.binary_search_by_key(&i, |p| p.0).ok()?;
+                Some(row[at].1)
+            })
+            .collect();
+        let unknown: Vec<(usize, usize)> = wanted
+            .iter()
+            .zip(&known)
+            .filter(|(_, k)| k.is_none())
+            .map(|(&p, _)| p)
+            .collect();
+        let d = metric.distances_of_pairs(nodes, &unknown)?;
+        if d.len() != unknown.len() {
+            return Err(PrmError::Build(format!(
+                "the metric returned {} distances for {} pairs",
+                d.len(),
+                unknown.len()
+            )));
+        }
+        let mut asked = d.into_iter();
+        for (&(j, i), k) in wanted.iter().zip(known) {
+            self.add(j, i, k.or_else(|| asked.next()).unwrap_or(f64::NAN))?;
+        }
+        Ok(())
     }
 }
 
