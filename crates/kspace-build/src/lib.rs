@@ -3,12 +3,12 @@
 //! examples run without `LD_LIBRARY_PATH`. torch-sys's and
 //! realsense-sys's own link lines do not reach final binaries.
 //!
+//! A crate's `build.rs` that links tch and, behind its feature
+//! `realsense`, librealsense:
+//!
 //! ```no_run
-//! // build.rs
-//! fn main() {
-//!     kspace_build::rpath_to_libtorch();
-//!     kspace_build::rpath_to_librealsense_with_feature();
-//! }
+//! kspace_build::rpath_to_libtorch();
+//! kspace_build::rpath_to_librealsense_with_feature();
 //! ```
 
 use std::process::Command;
