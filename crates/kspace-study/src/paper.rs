@@ -866,6 +866,7 @@ pub(crate) struct Prepared {
 
 /// Builds the study's roadmaps and scenes and draws its pairs and trials:
 /// everything before the first plan.
+#[tracing::instrument(name = "study_prepare", level = "info", skip_all)]
 pub(crate) fn prepare(
     cfg: &StudyConfig,
     inputs: &Inputs,
@@ -1033,6 +1034,7 @@ pub(crate) fn prepare(
 /// On unreadable inputs, a dataset without joint angles, a scene where no
 /// trial can be drawn, or a bad configuration; a run's own failure is a
 /// result, not an error.
+#[tracing::instrument(name = "study", level = "info", skip_all)]
 pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Result<Study> {
     if cfg.seeds.is_empty() {
         bail!("the study needs at least one seed");
@@ -1228,6 +1230,7 @@ fn commanded_ranges(ds: &Dataset, cfg: &StudyConfig) -> (Vec<Option<Vec<f64>>>, 
 }
 
 /// Table II: each pair's joint length on each roadmap, `None` unplanned.
+#[tracing::instrument(name = "study_table2", level = "info", skip_all)]
 fn table2_lengths(
     setup: &Setup<'_>,
     table2_pairs: &[(usize, usize)],
@@ -1268,6 +1271,7 @@ struct Planned {
 
 /// Plans every trial with every method of its group (the learned metric
 /// runs here, on this thread).
+#[tracing::instrument(name = "study_plan", level = "info", skip_all)]
 fn plan_trials(
     setup: &Setup<'_>,
     trials: &[Trial],
@@ -1358,6 +1362,7 @@ fn plan_trials(
 
 /// Servoes every planned trial on a simulator of its own, `cfg.workers`
 /// at once.
+#[tracing::instrument(name = "study_servo", level = "info", skip_all)]
 fn servo_trials(
     cfg: &StudyConfig,
     nodes: &[Sample],
@@ -1408,6 +1413,7 @@ fn servo_trials(
 }
 
 /// The first seed's multi-obstacle and shelf paths, for pictures.
+#[tracing::instrument(name = "study_figures", level = "info", skip_all)]
 fn scene_figures(
     cfg: &StudyConfig,
     trials: &[Trial],
@@ -1474,6 +1480,7 @@ fn parallel<J: Sync, T: Send>(
 }
 
 #[allow(clippy::too_many_arguments)]
+#[tracing::instrument(name = "study_vision", level = "info", skip_all)]
 fn vision_runs(
     cfg: &StudyConfig,
     v: &VisionStudy,

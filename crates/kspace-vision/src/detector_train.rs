@@ -452,6 +452,7 @@ pub fn train_detector(
     out: &Path,
     mut progress: impl FnMut(usize, f64),
 ) -> Result<DetectorReport, VisionError> {
+    let _span = tracing::info_span!("detector_train", images = images.len()).entered();
     let bad = |m: String| Err(VisionError::Training(m));
     if images.len() < 10 {
         return bad(format!(

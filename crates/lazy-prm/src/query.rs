@@ -976,6 +976,8 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         checker: &C,
         cache: &mut EdgeCache,
     ) -> Result<PathResult<S>, PrmError> {
+        // Debug, not info: a study makes thousands.
+        let _span = tracing::debug_span!("query", metric = metric.name()).entered();
         self.check_cache(cache)?;
         let mut ctx = self.context(start, goal, metric, true)?;
         self.endpoints_free(&ctx, checker)?;

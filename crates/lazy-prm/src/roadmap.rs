@@ -456,6 +456,13 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         knn: &dyn KNearest<S>,
         cfg: BuildConfig,
     ) -> Result<Self, PrmError> {
+        let _span = tracing::info_span!(
+            "roadmap_build",
+            metric = metric.name(),
+            nodes = nodes.len(),
+            k = cfg.k
+        )
+        .entered();
         let n_keypoints = check_build(&nodes, cfg)?;
         let (neighbours, scored) = knn.k_nearest_scored(&nodes, cfg.k)?;
         if neighbours.len() != nodes.len() {

@@ -667,6 +667,7 @@ pub fn train(
     out: &Path,
     on_epoch: impl FnMut(&EpochInfo),
 ) -> Result<TrainReport, LearnedError> {
+    let _span = tracing::info_span!("train", pairs = set.len(), epochs = cfg.epochs).entered();
     set.validate()?;
     check_config(cfg)?;
     let t0 = Instant::now();

@@ -47,6 +47,12 @@ use clap::{Parser, Subcommand};
 #[derive(Debug, Parser)]
 #[command(name = "planner-app", version, about)]
 struct Cli {
+    /// What to log on standard error: `error`, `warn` (the default),
+    /// `info` (each pipeline stage's span and time), `debug`, `trace`, or
+    /// a filter such as `lazy_prm=debug,warn`. `RUST_LOG` sets it too; this
+    /// option wins over it.
+    #[arg(long, global = true, value_name = "LEVEL")]
+    log_level: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -102,15 +108,42 @@ impl Command {
     }
 }
 
-fn main() {
+/// Logs to standard error, filtered by `--log-level`, else `RUST_LOG`,
+/// else `warn`; a span's end is logged with its time, so `info` times each
+/// pipeline stage.
+fn init_logging(level: Option<&str>) -> Result<(), String> {
+    use tracing_subscriber::EnvFilter;
+    const LEVELS: [&str; 6] = ["off", "error", "warn", "info", "debug", "trace"];
+    let filter = match level {
+        Some(l) => {
+            let bad = |why: String| {
+                format!(
+                    "--log-level {l:?}: {why}; give one of {LEVELS:?} or a filter such as lazy_prm=debug,warn"
+                )
+            };
+            // A bare word would name a target (the logs of a crate of that
+            // name), so a misspelt level would silently log nothing.
+            if !l.contains(['=', ',']) && !LEVELS.contains(&l.to_ascii_lowercase().as_str()) {
+                return Err(bad("not a level".into()));
+            }
+            EnvFilter::try_new(l).map_err(|e| bad(e.to_string()))?
+        }
+        None => EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn")),
+    };
     tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
+        .with_env_filter(filter)
+        .with_span_events(tracing_subscriber::fmt::format::FmtSpan::CLOSE)
         .with_writer(std::io::stderr)
         .init();
+    Ok(())
+}
+
+fn main() {
     let cli = Cli::parse();
+    if let Err(e) = init_logging(cli.log_level.as_deref()) {
+        eprintln!("error: {e}");
+        std::process::exit(2);
+    }
     common::set_only_prints(cli.command.only_prints());
     let result = match cli.command {
         Command::Dataset(c) => dataset_cmd::run(c),

@@ -804,3 +804,59 @@ fn train_then_the_paper_experiment_end_to_end() {
             .contains("(766.19)")
     );
 }
+
+/// `--log-level info` logs each pipeline stage as a span with its time;
+/// the default logs none; a misspelt level is refused, not taken for a
+/// target that would log nothing.
+#[test]
+fn log_level_times_each_stage() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    let out = app(&[
+        "--log-level",
+        "info",
+        "dataset",
+        "collect",
+        "--small",
+        "--out",
+        &d("ds"),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.lines()
+            .any(|l| l.contains("collect") && l.contains("close") && l.contains("time.busy")),
+        "{err}"
+    );
+    let out = app(&[
+        "roadmap",
+        "build",
+        "--dataset",
+        &d("ds"),
+        "--metric",
+        "image",
+        "--out",
+        &d("image.kspr"),
+        "--log-level",
+        "info",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.lines()
+            .any(|l| l.contains("roadmap_build") && l.contains("close")),
+        "{err}"
+    );
+    let out = app(&["roadmap", "info", &d("image.kspr")]);
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("close"), "{err}");
+    let e = fails(&[
+        "--log-level",
+        "verbose",
+        "roadmap",
+        "info",
+        &d("image.kspr"),
+    ]);
+    assert!(e.contains("not a level"), "{e}");
+}

@@ -402,6 +402,7 @@ fn collect_impl<R: VelocityRobot + KeypointCamera + ?Sized>(
     record: &RigRecord,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<(Dataset, DropCounts), DatasetError> {
+    let _span = tracing::info_span!("collect", frames = config.n_frames).entered();
     let n_joints = rig.n_joints();
     let n_keypoints = rig.n_keypoints();
     config.validate(n_joints, &rig.velocity_limits_rad_s(), n_keypoints)?;

@@ -57,6 +57,7 @@ pub fn follow_apf<R: VelocityRobot + KeypointCamera>(
     apf: &ApfConfig,
     mut on_step: impl FnMut(&StepLog, &R) -> Result<(), ServoError>,
 ) -> Result<RunLog, ServoFailure> {
+    let _span = tracing::debug_span!("apf").entered();
     Loop::drive(rig, cfg, 1, |lp| {
         run_apf(lp, goal, field, apf, &mut on_step)
     })

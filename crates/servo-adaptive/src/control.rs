@@ -555,6 +555,8 @@ pub fn follow_path<R: VelocityRobot + KeypointCamera>(
     cfg: &ServoConfig,
     mut on_step: impl FnMut(&StepLog, &R) -> Result<(), ServoError>,
 ) -> Result<RunLog, ServoFailure> {
+    // Debug, not info: a study makes thousands.
+    let _span = tracing::debug_span!("servo", waypoints = path.len()).entered();
     Loop::drive(rig, cfg, path.len(), |lp| run_path(lp, path, &mut on_step))
 }
 
