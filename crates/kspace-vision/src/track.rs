@@ -262,10 +262,52 @@ impl Tracker {
             .collect();
         z.resize(self.n, None);
         let detected = z.iter().flatten().count();
-        let mut rejected = 0;
-        // 1. The motion gate, against the prediction.
-        let prediction: Option<Vec<[f64; 2]>> = self.last.as_ref().map(|(t, last)| {
-            let dt = (obs.t_secs - t).max(0.0);
+        // 1. The motion gate, against the prediction; 2. manifold
+        // disagreement.
+        let prediction = self.predicted(obs.t_secs);
+        let rejected = self.gate(&mut z, prediction.as_deref()) + self.reject_outliers(&mut z);
+        let seen = z.iter().flatten().count();
+        let lost = |coasted, unresolved| TrackQuality {
+            detected,
+            rejected,
+            coasted,
+            unresolved,
+            fit_rms_px: f64::NAN,
+            ..TrackQuality::default()
+        };
+        if seen < self.cfg.min_seen {
+            self.quality = lost(0, 0);
+            self.lose(&z);
+            return None;
+        }
+        // 3. Fill (or coast, or lose the frame), 4. smooth.
+        let (est, spread) = self.fit_with_spread(&z);
+        let (fill, coasted, unresolved) = self.filled(&z, &est, &spread, prediction.as_deref());
+        if unresolved > 0 {
+            self.quality = lost(coasted, unresolved);
+            self.lose(&z);
+            return None;
+        }
+        let (points, rss) = self.smoothed(&z, &est, &fill, prediction.as_deref());
+        self.remember(obs.t_secs, &points);
+        self.count_unseen(&z);
+        self.quality = TrackQuality {
+            detected,
+            rejected,
+            filled: self.n - seen - coasted,
+            coasted,
+            unresolved: 0,
+            fit_rms_px: (rss / seen as f64).sqrt(),
+            ok: true,
+        };
+        ImageState::new(&points).ok()
+    }
+
+    /// Where the last frame's points are at `t_secs`, moved on by their
+    /// last velocity; `None` before the first frame.
+    fn predicted(&self, t_secs: f64) -> Option<Vec<[f64; 2]>> {
+        self.last.as_ref().map(|(t, last)| {
+            let dt = (t_secs - t).max(0.0);
             match &self.velocity {
                 Some(v) => last
                     .iter()
@@ -274,28 +316,37 @@ impl Tracker {
                     .collect(),
                 None => last.clone(),
             }
-        });
-        if let Some(pred) = prediction
-            .as_ref()
-            .filter(|_| self.since_lost >= self.cfg.regain_frames)
-        {
-            for (p, q) in z.iter_mut().zip(pred) {
-                if let Some(v) = p
-                    && (v[0] - q[0]).hypot(v[1] - q[1]) > self.cfg.gate_px
-                {
-                    *p = None;
-                    rejected += 1;
-                }
+        })
+    }
+
+    /// Drops the detections farther than `gate_px` from the prediction
+    /// (once the track has held `regain_frames`); gives how many.
+    fn gate(&self, z: &mut [Option<[f64; 2]>], prediction: Option<&[[f64; 2]]>) -> usize {
+        let Some(pred) = prediction.filter(|_| self.since_lost >= self.cfg.regain_frames) else {
+            return 0;
+        };
+        let mut rejected = 0;
+        for (p, q) in z.iter_mut().zip(pred) {
+            if let Some(v) = p
+                && (v[0] - q[0]).hypot(v[1] - q[1]) > self.cfg.gate_px
+            {
+                *p = None;
+                rejected += 1;
             }
         }
-        // 2. Manifold disagreement: drop the worst seen keypoint while it
-        // is farther than outlier_px from the fit of the others.
+        rejected
+    }
+
+    /// Drops the worst seen keypoint while it lies farther than
+    /// `outlier_px` from the fit of the others; gives how many.
+    fn reject_outliers(&self, z: &mut [Option<[f64; 2]>]) -> usize {
+        let mut rejected = 0;
         loop {
             let seen = z.iter().flatten().count();
             if seen < self.cfg.min_seen {
-                break;
+                return rejected;
             }
-            let est = self.fit(&z);
+            let est = self.fit(z);
             let worst = z
                 .iter()
                 .enumerate()
@@ -304,7 +355,7 @@ impl Tracker {
             match worst {
                 Some((i, r)) if r > self.cfg.outlier_px && seen > self.cfg.min_seen => {
                     // Judge it against the fit of the others.
-                    let mut without = z.clone();
+                    let mut without = z.to_vec();
                     without[i] = None;
                     let e2 = self.fit(&without);
                     let p = z[i].unwrap_or_default();
@@ -313,32 +364,32 @@ impl Tracker {
                         rejected += 1;
                         continue;
                     }
-                    break;
+                    return rejected;
                 }
-                _ => break,
+                _ => return rejected,
             }
         }
-        let seen = z.iter().flatten().count();
-        if seen < self.cfg.min_seen {
-            self.quality = TrackQuality {
-                detected,
-                rejected,
-                fit_rms_px: f64::NAN,
-                ..TrackQuality::default()
-            };
-            self.lose(&z);
-            return None;
-        }
-        // 3. Fill (or coast, or lose the frame), 4. smooth.
-        let (est, spread) = self.fit_with_spread(&z);
+    }
+
+    /// Each unseen keypoint from the fit `est` where the nodes agree on it
+    /// (`spread` within `max_fill_spread_px`), else coasted on the
+    /// prediction while it was seen lately, else unresolved: the points,
+    /// how many coasted, how many are unresolved.
+    fn filled(
+        &self,
+        z: &[Option<[f64; 2]>],
+        est: &[[f64; 2]],
+        spread: &[f64],
+        prediction: Option<&[[f64; 2]]>,
+    ) -> (Vec<[f64; 2]>, usize, usize) {
         let (mut coasted, mut unresolved) = (0, 0);
-        let mut fill: Vec<[f64; 2]> = est.clone();
+        let mut fill = est.to_vec();
         for (i, p) in z.iter().enumerate() {
             if p.is_some() || spread[i] <= self.cfg.max_fill_spread_px {
                 continue;
             }
             let recent = self.unseen_for[i] < self.cfg.coast_frames;
-            match prediction.as_ref().filter(|_| recent) {
+            match prediction.filter(|_| recent) {
                 Some(pred) => {
                     fill[i] = pred[i];
                     coasted += 1;
@@ -346,26 +397,27 @@ impl Tracker {
                 None => unresolved += 1,
             }
         }
-        if unresolved > 0 {
-            self.quality = TrackQuality {
-                detected,
-                rejected,
-                coasted,
-                unresolved,
-                fit_rms_px: f64::NAN,
-                ..TrackQuality::default()
-            };
-            self.lose(&z);
-            return None;
-        }
+        (fill, coasted, unresolved)
+    }
+
+    /// The frame's points: each seen one blended with the prediction by
+    /// `alpha`, each unseen one from `fill`; and the seen ones' residual
+    /// sum of squares against the fit `est`.
+    fn smoothed(
+        &self,
+        z: &[Option<[f64; 2]>],
+        est: &[[f64; 2]],
+        fill: &[[f64; 2]],
+        prediction: Option<&[[f64; 2]]>,
+    ) -> (Vec<[f64; 2]>, f64) {
         let mut rss = 0.0;
-        let points: Vec<[f64; 2]> = z
+        let points = z
             .iter()
             .enumerate()
             .map(|(i, p)| match p {
                 Some(p) => {
                     rss += (p[0] - est[i][0]).powi(2) + (p[1] - est[i][1]).powi(2);
-                    match &prediction {
+                    match prediction {
                         Some(pred) if self.cfg.alpha < 1.0 => {
                             let a = self.cfg.alpha;
                             [
@@ -379,8 +431,14 @@ impl Tracker {
                 None => fill[i],
             })
             .collect();
+        (points, rss)
+    }
+
+    /// Keeps the frame's points at `t_secs` and their velocity since the
+    /// last frame.
+    fn remember(&mut self, t_secs: f64, points: &[[f64; 2]]) {
         if let Some((t, last)) = &self.last {
-            let dt = obs.t_secs - t;
+            let dt = t_secs - t;
             if dt > 0.0 {
                 self.velocity = Some(
                     points
@@ -391,19 +449,8 @@ impl Tracker {
                 );
             }
         }
-        self.last = Some((obs.t_secs, points.clone()));
+        self.last = Some((t_secs, points.to_vec()));
         self.since_lost += 1;
-        self.count_unseen(&z);
-        self.quality = TrackQuality {
-            detected,
-            rejected,
-            filled: self.n - seen - coasted,
-            coasted,
-            unresolved: 0,
-            fit_rms_px: (rss / seen as f64).sqrt(),
-            ok: true,
-        };
-        ImageState::new(&points).ok()
     }
 
     /// Ages each keypoint's last sighting by a frame (or resets it).
