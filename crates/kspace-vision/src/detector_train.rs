@@ -453,38 +453,7 @@ pub fn train_detector(
     mut progress: impl FnMut(usize, f64),
 ) -> Result<DetectorReport, VisionError> {
     let _span = tracing::info_span!("detector_train", images = images.len()).entered();
-    let bad = |m: String| Err(VisionError::Training(m));
-    if images.len() < 10 {
-        return bad(format!(
-            "{} labelled images; at least 10 are needed",
-            images.len()
-        ));
-    }
-    let (w, h) = (images[0].0.width(), images[0].0.height());
-    if i64::from(w) % STRIDE != 0 || i64::from(h) % STRIDE != 0 {
-        return bad(format!(
-            "{w}x{h} images do not divide by the stride {STRIDE}"
-        ));
-    }
-    for (i, (f, l)) in images.iter().enumerate() {
-        if [f.width(), f.height()] != [w, h] || l.len() != n_keypoints {
-            return bad(format!(
-                "image {i} is {}x{} with {} labels; the first is {w}x{h}, {n_keypoints} keypoints",
-                f.width(),
-                f.height(),
-                l.len()
-            ));
-        }
-    }
-    if cfg.epochs == 0
-        || cfg.batch_size == 0
-        || !cfg.learning_rate.is_finite()
-        || cfg.learning_rate <= 0.0
-    {
-        return bad(format!(
-            "epochs, batch size and learning rate must be positive: {cfg:?}"
-        ));
-    }
+    let (w, h) = check_inputs(images, n_keypoints, cfg)?;
     tch::manual_seed(cfg.seed as i64);
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let (val, mut train) = split_with(&mut rng, images.len(), cfg.val_fraction);
@@ -497,32 +466,16 @@ pub fn train_detector(
             let _ = b.fill_(-2.19);
         });
     }
-    let mut opt = nn::Adam::default().build(&vs, cfg.learning_rate)?;
-    let (gw, gh) = (i64::from(w) / STRIDE, i64::from(h) / STRIDE);
     let t0 = Instant::now();
-    let mut epoch_loss = Vec::new();
-    let steps = cfg.epochs * train.len().div_ceil(cfg.batch_size);
-    let mut step = 0;
-    for epoch in 0..cfg.epochs {
-        train.shuffle(&mut rng);
-        let (mut sum, mut n) = (0.0, 0);
-        for batch in train.chunks(cfg.batch_size) {
-            opt.set_lr(cfg.lr_schedule.rate(cfg.learning_rate, step, steps));
-            step += 1;
-            let frames: Vec<&Frame> = batch.iter().map(|&i| &images[i].0).collect();
-            let labels: Vec<&Vec<Option<[f64; 2]>>> = batch.iter().map(|&i| &images[i].1).collect();
-            let x = image_tensor(&frames);
-            let y = targets(&labels, n_keypoints, gw, gh);
-            let pred = net.forward(&x).clamp(1e-4, 1.0 - 1e-4);
-            let loss = focal_loss(&pred, &y);
-            opt.backward_step(&loss);
-            sum += loss.double_value(&[]);
-            n += 1;
-        }
-        let mean = sum / f64::from(n.max(1));
-        epoch_loss.push(mean);
-        progress(epoch + 1, mean);
-    }
+    let epoch_loss = fit(
+        &vs,
+        &net,
+        images,
+        n_keypoints,
+        cfg,
+        (&mut train, &mut rng),
+        &mut progress,
+    )?;
     let train_secs = t0.elapsed().as_secs_f64();
 
     // Export: trace, save, reload through the contract's loader.
@@ -579,6 +532,90 @@ pub fn train_detector(
         train_secs,
         chain: true,
     })
+}
+
+/// Refuses too few images, images of other sizes or label counts, sizes
+/// the stride does not divide, and a configuration that cannot train;
+/// gives the images' size.
+fn check_inputs(
+    images: &[LabelledImage],
+    n_keypoints: usize,
+    cfg: &DetectorTrainConfig,
+) -> Result<(u32, u32), VisionError> {
+    let bad = |m: String| Err(VisionError::Training(m));
+    if images.len() < 10 {
+        return bad(format!(
+            "{} labelled images; at least 10 are needed",
+            images.len()
+        ));
+    }
+    let (w, h) = (images[0].0.width(), images[0].0.height());
+    if i64::from(w) % STRIDE != 0 || i64::from(h) % STRIDE != 0 {
+        return bad(format!(
+            "{w}x{h} images do not divide by the stride {STRIDE}"
+        ));
+    }
+    for (i, (f, l)) in images.iter().enumerate() {
+        if [f.width(), f.height()] != [w, h] || l.len() != n_keypoints {
+            return bad(format!(
+                "image {i} is {}x{} with {} labels; the first is {w}x{h}, {n_keypoints} keypoints",
+                f.width(),
+                f.height(),
+                l.len()
+            ));
+        }
+    }
+    if cfg.epochs == 0
+        || cfg.batch_size == 0
+        || !cfg.learning_rate.is_finite()
+        || cfg.learning_rate <= 0.0
+    {
+        return bad(format!(
+            "epochs, batch size and learning rate must be positive: {cfg:?}"
+        ));
+    }
+    Ok((w, h))
+}
+
+/// Trains `net` with Adam on the focal loss, epoch by epoch over `train`
+/// (shuffled in place by `rng`), the learning rate by `cfg.lr_schedule`;
+/// gives each epoch's mean loss.
+fn fit(
+    vs: &nn::VarStore,
+    net: &Net,
+    images: &[LabelledImage],
+    n_keypoints: usize,
+    cfg: &DetectorTrainConfig,
+    (train, rng): (&mut [usize], &mut ChaCha8Rng),
+    progress: &mut impl FnMut(usize, f64),
+) -> Result<Vec<f64>, VisionError> {
+    let (w, h) = (images[0].0.width(), images[0].0.height());
+    let mut opt = nn::Adam::default().build(vs, cfg.learning_rate)?;
+    let (gw, gh) = (i64::from(w) / STRIDE, i64::from(h) / STRIDE);
+    let mut epoch_loss = Vec::new();
+    let steps = cfg.epochs * train.len().div_ceil(cfg.batch_size);
+    let mut step = 0;
+    for epoch in 0..cfg.epochs {
+        train.shuffle(rng);
+        let (mut sum, mut n) = (0.0, 0);
+        for batch in train.chunks(cfg.batch_size) {
+            opt.set_lr(cfg.lr_schedule.rate(cfg.learning_rate, step, steps));
+            step += 1;
+            let frames: Vec<&Frame> = batch.iter().map(|&i| &images[i].0).collect();
+            let labels: Vec<&Vec<Option<[f64; 2]>>> = batch.iter().map(|&i| &images[i].1).collect();
+            let x = image_tensor(&frames);
+            let y = targets(&labels, n_keypoints, gw, gh);
+            let pred = net.forward(&x).clamp(1e-4, 1.0 - 1e-4);
+            let loss = focal_loss(&pred, &y);
+            opt.backward_step(&loss);
+            sum += loss.double_value(&[]);
+            n += 1;
+        }
+        let mean = sum / f64::from(n.max(1));
+        epoch_loss.push(mean);
+        progress(epoch + 1, mean);
+    }
+    Ok(epoch_loss)
 }
 
 #[cfg(test)]
