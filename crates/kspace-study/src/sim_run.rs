@@ -389,110 +389,23 @@ struct Drive<'a> {
 impl Drive<'_> {
     /// Runs the controller on `rig`, judged from the simulator inside it.
     fn on<R: VelocityRobot + KeypointCamera + SimAccess>(self, rig: &mut R) -> Result<RunOutcome> {
-        let Self {
-            q0,
-            path,
-            checker,
-            controller,
-            cfg,
-            dry_run_secs,
-            judge,
-            observer,
-        } = self;
-        let mut executed = Vec::new();
-        let mut collided = false;
-        // The 3-D judge's place in the simulator's trail and its clearance there.
-        let mut judged = 0usize;
-        let mut end_clearance: Option<f64> = None;
-        let mut min_clearance = judge.map_or(f64::NAN, |_| f64::INFINITY);
-        let mut nearest = String::new();
-        let mut joint_len = 0.0;
-        let mut last_q = q0.to_vec();
-        let mut truths: Vec<Option<ImageState>> = Vec::new();
-        let mut true_joints: Vec<Vec<f64>> = Vec::new();
-        // Why the judge halted the run, when it did.
-        let mut halted: Option<RunFailure> = None;
-        let mut halt = |why: RunFailure| {
-            let e = ServoError::Halted(why.to_string());
-            halted = Some(why);
-            Err(e)
-        };
+        let mut w = Watch::new(self.q0, self.judge.is_some());
         let mut judge = |step: &servo_adaptive::StepLog, rig: &R| -> Result<(), ServoError> {
-            let sim = rig.sim();
-            let truth = sim.ground_truth();
-            if let Some(observer) = observer {
-                (observer.0)(&LiveStep {
-                    step,
-                    n_waypoints: path.len(),
-                    true_q_rad: &truth.q_rad,
-                    true_qdot_rad_s: &truth.moving_qdot_rad_s,
-                });
-            }
-            if let Some(judge) = judge {
-                let trail = sim.trail();
-                let from = judged.saturating_sub(1);
-                if trail.len() > from {
-                    let sweep = judge.sweep(&trail[from..], end_clearance.filter(|_| judged > 0));
-                    judged = trail.len();
-                    end_clearance = Some(sweep.end_clearance_m);
-                    if sweep.min_clearance.distance_m < min_clearance {
-                        min_clearance = sweep.min_clearance.distance_m;
-                        nearest = format!(
-                            "{} - {}",
-                            sweep.min_clearance.part, sweep.min_clearance.body
-                        );
-                    }
-                    if let Some(c) = sweep.contact {
-                        collided = true;
-                        min_clearance = 0.0;
-                        nearest = format!("{} - {}", c.part, c.body);
-                        return halt(RunFailure::Contact {
-                            part: c.part.to_string(),
-                            body: (c.body != "table").then(|| c.body.to_string()),
-                        });
-                    }
-                }
-            }
-            joint_len += truth
-                .moving_q_rad
-                .iter()
-                .zip(&last_q)
-                .map(|(a, b)| (a - b).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            last_q.clone_from(&truth.moving_q_rad);
-            true_joints.push(truth.moving_q_rad.clone());
-            let points: Option<Vec<[f64; 2]>> =
-                sim.project_keypoints(&truth.q_rad).into_iter().collect();
-            let state = points.and_then(|p| ImageState::new(&p).ok());
-            truths.push(state.clone());
-            if let Some(state) = state {
-                if checker.state_hits_bare(&state) {
-                    collided = true;
-                    executed.push(state);
-                    return halt(RunFailure::ChainContact);
-                }
-                executed.push(state);
-            }
-            if let Some(j) = truth.first_limit_joint {
-                return halt(RunFailure::JointLimit { joint: j });
-            }
-            if let Some(secs) = dry_run_secs
-                && step.t_secs >= secs
-            {
-                return halt(RunFailure::RehearsalEnded { secs });
-            }
-            Ok(())
+            w.step(&self, step, rig.sim()).map_err(|why| {
+                let e = ServoError::Halted(why.to_string());
+                w.halted = Some(why);
+                e
+            })
         };
-        let result = match controller {
-            Controller::Servo => follow_path(rig, path, cfg, &mut judge),
+        let result = match self.controller {
+            Controller::Servo => follow_path(rig, self.path, self.cfg, &mut judge),
             Controller::Apf => {
-                let goal = path.last().context("empty path")?;
+                let goal = self.path.last().context("empty path")?;
                 follow_apf(
                     rig,
                     goal,
-                    &Field(checker),
-                    cfg,
+                    &Field(self.checker),
+                    self.cfg,
                     &ApfConfig::default(),
                     &mut judge,
                 )
@@ -502,7 +415,7 @@ impl Drive<'_> {
         let hit_joint_limit = end.hit_joint_limit;
         let (log, failure) = match result {
             Ok(log) => (log, None),
-            Err(f) => (f.log, Some(RunFailure::of_servo(f.error, halted))),
+            Err(f) => (f.log, Some(RunFailure::of_servo(f.error, w.halted.take()))),
         };
         let final_error_px = log
             .steps
@@ -511,24 +424,154 @@ impl Drive<'_> {
             .find(|s| !s.error.is_empty())
             .map_or(f64::NAN, |s| s.error_px);
         Ok(RunOutcome {
-            success: failure.is_none() && log.succeeded() && !collided && !hit_joint_limit,
+            success: failure.is_none() && log.succeeded() && !w.collided && !hit_joint_limit,
             failure,
-            seeing: SeeingError::of(&log, &truths),
-            metrics: score::score(&log, cfg.rate_hz),
+            seeing: SeeingError::of(&log, &w.truths),
+            metrics: score::score(&log, self.cfg.rate_hz),
             final_error_px,
             waypoints_reached: log.reached_secs.len(),
             waypoints: log.n_waypoints,
-            executed_joint_rad: joint_len,
-            collided,
-            min_clearance_m: min_clearance,
-            nearest,
+            executed_joint_rad: w.joint_len,
+            collided: w.collided,
+            min_clearance_m: w.min_clearance,
+            nearest: w.nearest,
             hit_joint_limit,
             log,
-            executed,
-            true_joints_rad: true_joints,
+            executed: w.executed,
+            true_joints_rad: w.true_joints,
             final_qdot_rad_s: end.moving_qdot_rad_s,
             final_q_rad: end.q_rad,
         })
+    }
+}
+
+/// What a run's judge keeps from step to step: the ground truth's trail
+/// as far as judged, the clearance, contacts, the joints' path and the
+/// true image states.
+struct Watch {
+    executed: Vec<ImageState>,
+    collided: bool,
+    /// The 3-D judge's place in the simulator's trail and its clearance
+    /// there.
+    judged: usize,
+    end_clearance: Option<f64>,
+    min_clearance: f64,
+    nearest: String,
+    joint_len: f64,
+    last_q: Vec<f64>,
+    truths: Vec<Option<ImageState>>,
+    true_joints: Vec<Vec<f64>>,
+    /// Why the judge halted the run, when it did.
+    halted: Option<RunFailure>,
+}
+
+impl Watch {
+    fn new(q0: &[f64], judged_in_3d: bool) -> Self {
+        Self {
+            executed: Vec::new(),
+            collided: false,
+            judged: 0,
+            end_clearance: None,
+            min_clearance: if judged_in_3d {
+                f64::INFINITY
+            } else {
+                f64::NAN
+            },
+            nearest: String::new(),
+            joint_len: 0.0,
+            last_q: q0.to_vec(),
+            truths: Vec::new(),
+            true_joints: Vec::new(),
+            halted: None,
+        }
+    }
+
+    /// Judges one step from the simulator's ground truth: `Err` with the
+    /// reason when the run must halt (a contact in 3-D or of the bare
+    /// chain, a joint limit, the rehearsal's end).
+    fn step(
+        &mut self,
+        drive: &Drive<'_>,
+        step: &servo_adaptive::StepLog,
+        sim: &SimPanda,
+    ) -> Result<(), RunFailure> {
+        let truth = sim.ground_truth();
+        if let Some(observer) = drive.observer {
+            (observer.0)(&LiveStep {
+                step,
+                n_waypoints: drive.path.len(),
+                true_q_rad: &truth.q_rad,
+                true_qdot_rad_s: &truth.moving_qdot_rad_s,
+            });
+        }
+        if let Some(judge) = drive.judge {
+            self.judge_3d(judge, sim.trail())?;
+        }
+        self.joint_len += truth
+            .moving_q_rad
+            .iter()
+            .zip(&self.last_q)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        self.last_q.clone_from(&truth.moving_q_rad);
+        self.true_joints.push(truth.moving_q_rad.clone());
+        let points: Option<Vec<[f64; 2]>> =
+            sim.project_keypoints(&truth.q_rad).into_iter().collect();
+        let state = points.and_then(|p| ImageState::new(&p).ok());
+        self.truths.push(state.clone());
+        if let Some(state) = state {
+            let hit = drive.checker.state_hits_bare(&state);
+            self.executed.push(state);
+            if hit {
+                self.collided = true;
+                return Err(RunFailure::ChainContact);
+            }
+        }
+        if let Some(j) = truth.first_limit_joint {
+            return Err(RunFailure::JointLimit { joint: j });
+        }
+        if let Some(secs) = drive.dry_run_secs
+            && step.t_secs >= secs
+        {
+            return Err(RunFailure::RehearsalEnded { secs });
+        }
+        Ok(())
+    }
+
+    /// Sweeps the 3-D judge over the trail since the last step.
+    fn judge_3d(
+        &mut self,
+        judge: &Judge,
+        trail: &[[f64; hal_panda::kinematics::N_JOINTS]],
+    ) -> Result<(), RunFailure> {
+        let from = self.judged.saturating_sub(1);
+        if trail.len() <= from {
+            return Ok(());
+        }
+        let sweep = judge.sweep(
+            &trail[from..],
+            self.end_clearance.filter(|_| self.judged > 0),
+        );
+        self.judged = trail.len();
+        self.end_clearance = Some(sweep.end_clearance_m);
+        if sweep.min_clearance.distance_m < self.min_clearance {
+            self.min_clearance = sweep.min_clearance.distance_m;
+            self.nearest = format!(
+                "{} - {}",
+                sweep.min_clearance.part, sweep.min_clearance.body
+            );
+        }
+        if let Some(c) = sweep.contact {
+            self.collided = true;
+            self.min_clearance = 0.0;
+            self.nearest = format!("{} - {}", c.part, c.body);
+            return Err(RunFailure::Contact {
+                part: c.part.to_string(),
+                body: (c.body != "table").then(|| c.body.to_string()),
+            });
+        }
+        Ok(())
     }
 }
 
