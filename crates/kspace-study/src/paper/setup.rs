@@ -259,35 +259,81 @@ pub(crate) fn prepare(
         progress.step();
     }
     let learned_exact = if cfg.exact_learned {
-        progress.stage("timing the exact learned k-nearest (all pairs)", 1);
-        let t = Instant::now();
-        let exact = LearnedExactKnn(&learned).k_nearest(&nodes, cfg.k)?;
-        let knn_secs = t.elapsed().as_secs_f64();
-        let fast = LearnedFastKnn::new(&learned).k_nearest(&nodes, cfg.k)?;
-        let hits: usize = exact
-            .iter()
-            .zip(&fast)
-            .map(|(e, f)| e.iter().filter(|p| f.iter().any(|q| q.0 == p.0)).count())
-            .sum();
-        progress.step();
-        Some(ExactLearned {
-            knn_secs,
-            fast_recall: hits as f64 / (cfg.k * nodes.len()) as f64,
-        })
+        Some(exact_learned(&learned, &nodes, cfg.k, progress)?)
     } else {
         None
     };
+    let body_radii_px = body_radii(&cfg.body, &nodes, progress)?;
+    let worlds = worlds(cfg, inputs, &body_radii_px)?;
+    let setup = Setup {
+        nodes: &nodes,
+        roadmaps: &roadmaps,
+        learned: &learned,
+    };
+    let Drawn {
+        table2_pairs,
+        trials,
+        skipped,
+    } = draw(cfg, &setup, &worlds)?;
 
-    let body_radii_px = match &cfg.body {
+    Ok(Prepared {
+        learned,
+        nodes,
+        roadmaps,
+        build_secs,
+        learned_exact,
+        body_radii_px,
+        worlds,
+        table2_pairs,
+        trials,
+        skipped,
+    })
+}
+
+/// Times the exact learned k-nearest (all pairs) and measures the fast
+/// search's recall against it, for Table I.
+fn exact_learned(
+    learned: &LearnedMetric,
+    nodes: &[Sample],
+    k: usize,
+    progress: &dyn Progress,
+) -> Result<ExactLearned> {
+    progress.stage("timing the exact learned k-nearest (all pairs)", 1);
+    let t = Instant::now();
+    let exact = LearnedExactKnn(learned).k_nearest(nodes, k)?;
+    let knn_secs = t.elapsed().as_secs_f64();
+    let fast = LearnedFastKnn::new(learned).k_nearest(nodes, k)?;
+    let hits: usize = exact
+        .iter()
+        .zip(&fast)
+        .map(|(e, f)| e.iter().filter(|p| f.iter().any(|q| q.0 == p.0)).count())
+        .sum();
+    progress.step();
+    Ok(ExactLearned {
+        knn_secs,
+        fast_recall: hits as f64 / (k * nodes.len()) as f64,
+    })
+}
+
+/// The arm's radius around each chain segment, pixels: none for a thin
+/// arm, as given, or measured from pictures of the nodes.
+fn body_radii(body: &BodyWidth, nodes: &[Sample], progress: &dyn Progress) -> Result<Vec<f64>> {
+    Ok(match body {
         BodyWidth::Thin => Vec::new(),
         BodyWidth::Given(r) => r.clone(),
         BodyWidth::Measured(frames) => {
             progress.stage("measuring the arm's width from pictures of the nodes", 1);
-            let r = crate::body::measure_body_radii(&nodes, *frames)?;
+            let r = crate::body::measure_body_radii(nodes, *frames)?;
             progress.step();
             r
         }
-    };
+    })
+}
+
+/// The study's scenes, each with its judged bodies and the table: the
+/// empty one first, then the single-obstacle, the multi-obstacle scenes
+/// and the shelf.
+fn worlds(cfg: &StudyConfig, inputs: &Inputs, body_radii_px: &[f64]) -> Result<Vec<World>> {
     let table = if cfg.table_in_scenes {
         table_obstacles(
             body_radii_px.first().copied().unwrap_or(0.0) + cfg.margin_px.unwrap_or(0.0),
@@ -295,22 +341,22 @@ pub(crate) fn prepare(
     } else {
         Vec::new()
     };
-    let mut worlds = vec![World::load(
-        &inputs.scenes,
-        "empty",
-        &body_radii_px,
-        cfg.margin_px,
-        &table,
-    )?];
-    for name in SINGLES.iter().chain(&MULTIS).chain(&["shelf"]) {
-        worlds.push(World::load(
-            &inputs.scenes,
-            name,
-            &body_radii_px,
-            cfg.margin_px,
-            &table,
-        )?);
-    }
+    std::iter::once(&"empty")
+        .chain(SINGLES.iter().chain(&MULTIS).chain(&["shelf"]))
+        .map(|name| World::load(&inputs.scenes, name, body_radii_px, cfg.margin_px, &table))
+        .collect()
+}
+
+/// What [`draw`] drew.
+struct Drawn {
+    table2_pairs: Vec<(usize, usize)>,
+    trials: Vec<Trial>,
+    skipped: Vec<Skipped>,
+}
+
+/// Table II's pairs and the trials, seed by seed (a trial that cannot be
+/// drawn is recorded as skipped, with the reason).
+fn draw(cfg: &StudyConfig, setup: &Setup<'_>, worlds: &[World]) -> Result<Drawn> {
     let world_of = |name: &str| worlds.iter().position(|w| w.name == name).unwrap_or(0);
     let shelf = world_of("shelf");
     // Shelf trials start with the tool reaching into the shelf (the tip
@@ -329,13 +375,6 @@ pub(crate) fn prepare(
             .last()
             .is_some_and(|tip| tip[0] > front_px + 5.0)
     };
-
-    let setup = Setup {
-        nodes: &nodes,
-        roadmaps: &roadmaps,
-        learned: &learned,
-    };
-    // Table II's pairs and the trials, seed by seed.
     let mut table2_pairs = Vec::new();
     let mut trials = Vec::new();
     let mut skipped = Vec::new();
@@ -380,15 +419,7 @@ pub(crate) fn prepare(
         }
         add(Group::Shelf, shelf, &mut rng, &in_shelf)?;
     }
-
-    Ok(Prepared {
-        learned,
-        nodes,
-        roadmaps,
-        build_secs,
-        learned_exact,
-        body_radii_px,
-        worlds,
+    Ok(Drawn {
         table2_pairs,
         trials,
         skipped,
