@@ -10,8 +10,6 @@ use kspace_types::{DryRun, ImageState, Interruptible, KeypointCamera, Rig, Sampl
 use lazy_prm::{Endpoint, Roadmap};
 use servo_adaptive::ServoConfig;
 
-use kspace_types::{DetectingCamera, FrameSource, Observation};
-use kspace_vision::TorchDetector;
 use kspace_vision::{TrackedCamera, Tracker, TrackerConfig};
 
 use crate::common::AnyMetric;
@@ -54,10 +52,12 @@ pub fn run(a: &RunArgs) -> Result<()> {
             ..TrackerConfig::default()
         },
     )?;
-    let camera = if a.no_track {
-        Camera::Raw(Box::new(detecting))
+    // As the page's: the detector's keypoints as they come, or through
+    // the tracker.
+    let camera: Box<dyn KeypointCamera> = if a.no_track {
+        Box::new(detecting)
     } else {
-        Camera::Tracked(Box::new(TrackedCamera::new(detecting, tracker)?))
+        Box::new(TrackedCamera::new(detecting, tracker)?)
     };
     let size = camera.image_size_px();
     if size != scene.image_size {
@@ -90,35 +90,6 @@ pub fn run(a: &RunArgs) -> Result<()> {
     } else {
         let mut rig = Interruptible::new(Rig { robot, camera }, interrupt);
         plan.drive(&mut rig)
-    }
-}
-
-type Detecting = DetectingCamera<Box<dyn FrameSource>, TorchDetector>;
-
-/// The detector's keypoints as they come, or through the tracker.
-enum Camera {
-    Raw(Box<Detecting>),
-    Tracked(Box<TrackedCamera<Detecting>>),
-}
-
-impl KeypointCamera for Camera {
-    fn n_keypoints(&self) -> usize {
-        match self {
-            Self::Raw(c) => c.n_keypoints(),
-            Self::Tracked(c) => c.n_keypoints(),
-        }
-    }
-    fn image_size_px(&self) -> [u32; 2] {
-        match self {
-            Self::Raw(c) => c.image_size_px(),
-            Self::Tracked(c) => c.image_size_px(),
-        }
-    }
-    fn capture(&mut self) -> Result<Observation, kspace_types::DeviceError> {
-        match self {
-            Self::Raw(c) => c.capture(),
-            Self::Tracked(c) => c.capture(),
-        }
     }
 }
 
