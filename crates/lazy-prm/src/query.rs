@@ -606,35 +606,12 @@ impl<S: AsImageState + Clone> Roadmap<S> {
                     return Err(e);
                 }
             };
-            // Every node on the path was checked when the search expanded
-            // it. Check every unchecked edge of the path (not only up to
-            // the first collision): checks cost microseconds, searches
-            // more, so fewer searches win. Extra checks never change the
-            // answer: the path returned is still the shortest whose every
-            // part was checked.
-            let mut all_valid = true;
             changed.clear();
-            for (i, &key) in edges.iter().enumerate() {
-                let (a, b) = (vertices[i], vertices[i + 1]);
-                let node_bad = |v: usize| v < n && cache.nodes[v] == INVALID;
-                if ctx.status(cache, key) == VALID || node_bad(a) || node_bad(b) {
-                    continue;
-                }
-                checked += 1;
-                let free = checker
-                    .edge_free(ctx.state(a), ctx.state(b))
-                    .map_err(|e| PrmError::Checker(Box::new(e)))?;
-                ctx.set_status(cache, key, (a, b), if free { VALID } else { INVALID });
-                if !free {
-                    invalidated += 1;
-                    all_valid = false;
-                    changed.push(b);
-                    if matches!(key, EdgeKey::Real(_)) {
-                        // The reverse edge shares the verdict.
-                        changed.push(a);
-                    }
-                }
-            }
+            let (n_checked, n_invalid) =
+                ctx.check_path(cache, checker, &vertices, &edges, &mut changed)?;
+            checked += n_checked;
+            invalidated += n_invalid;
+            let all_valid = n_invalid == 0;
             for &v in &changed {
                 lpa.update(&ctx, cache, v)?;
             }

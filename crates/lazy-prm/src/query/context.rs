@@ -155,6 +155,46 @@ impl<'a, S> Ctx<'a, S> {
         }
     }
 
+    /// Checks the unchecked edges of a path the search found, every one
+    /// and not only up to the first collision: checks cost microseconds,
+    /// searches more, so fewer searches win. Extra checks never change
+    /// the answer: the path returned is still the shortest whose every
+    /// part was checked. (Every node on the path was checked when the
+    /// search expanded it.) The vertices whose in-edges changed go to
+    /// `changed`; returns the edges checked and the edges found blocked.
+    pub(super) fn check_path<C: EdgeChecker<S>>(
+        &mut self,
+        cache: &mut EdgeCache,
+        checker: &C,
+        vertices: &[usize],
+        edges: &[EdgeKey],
+        changed: &mut Vec<usize>,
+    ) -> Result<(usize, usize), PrmError> {
+        let n = self.n();
+        let (mut checked, mut invalidated) = (0, 0);
+        for (i, &key) in edges.iter().enumerate() {
+            let (a, b) = (vertices[i], vertices[i + 1]);
+            let node_bad = |v: usize| v < n && cache.nodes[v] == INVALID;
+            if self.status(cache, key) == VALID || node_bad(a) || node_bad(b) {
+                continue;
+            }
+            checked += 1;
+            let free = checker
+                .edge_free(self.state(a), self.state(b))
+                .map_err(|e| PrmError::Checker(Box::new(e)))?;
+            self.set_status(cache, key, (a, b), if free { VALID } else { INVALID });
+            if !free {
+                invalidated += 1;
+                changed.push(b);
+                if matches!(key, EdgeKey::Real(_)) {
+                    // The reverse edge shares the verdict.
+                    changed.push(a);
+                }
+            }
+        }
+        Ok((checked, invalidated))
+    }
+
     pub(super) fn for_each_out(&self, u: usize, mut f: impl FnMut(usize, f64, EdgeKey)) {
         if u == self.start_vertex() {
             for &(v, w) in &self.start_out {
