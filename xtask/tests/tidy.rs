@@ -368,3 +368,37 @@ fn every_member_uses_the_workspace_lints() {
         );
     }
 }
+
+/// The crates that are libraries for others to call: every member but
+/// the binary and the build scripts' helper (a build script fails by
+/// panicking with its message).
+const NOT_LIBRARIES: [&str; 2] = ["planner-app", "kspace-build"];
+
+#[test]
+fn every_library_crate_returns_its_own_typed_errors() {
+    let members: BTreeSet<String> = crates().into_iter().collect();
+    let mut checked = 0;
+    for pkg in metadata()["packages"].as_array().expect("packages") {
+        let name = pkg["name"].as_str().expect("a name");
+        if !members.contains(name) || pkg["source"].is_string() || NOT_LIBRARIES.contains(&name) {
+            continue;
+        }
+        let normal: BTreeSet<&str> = pkg["dependencies"]
+            .as_array()
+            .expect("dependencies")
+            .iter()
+            .filter(|d| d["kind"].is_null())
+            .filter_map(|d| d["name"].as_str())
+            .collect();
+        assert!(
+            !normal.contains("anyhow"),
+            "{name} is a library and depends on anyhow: give it a thiserror enum (anyhow belongs to the binary, xtask, tests and examples)"
+        );
+        assert!(
+            normal.contains("thiserror"),
+            "{name} is a library without thiserror: its errors should be a typed enum"
+        );
+        checked += 1;
+    }
+    assert!(checked >= 10, "only {checked} library crates found");
+}

@@ -2,7 +2,7 @@
 //! the dataset's poses, so the planner can keep the whole arm (not only
 //! the chain) clear of obstacles.
 
-use anyhow::{Result, bail};
+use crate::error::{Result, StudyError};
 
 use collision_polygon::body_radii_from_mask;
 use kspace_sim::panda::SimConfig;
@@ -29,7 +29,9 @@ pub fn full_q(q: &[f64]) -> [f64; 7] {
 /// For no nodes, nodes without joint angles, or broken built-in meshes.
 pub fn measure_body_radii(nodes: &[Sample], frames: usize) -> Result<Vec<f64>> {
     if nodes.is_empty() || frames == 0 {
-        bail!("measuring the arm's width needs nodes and at least one frame");
+        return Err(StudyError::Input(
+            "measuring the arm's width needs nodes and at least one frame".into(),
+        ));
     }
     let cfg = SimConfig::default();
     let renderer = Renderer::new(cfg.camera.clone(), RenderConfig::default())?;
@@ -38,7 +40,9 @@ pub fn measure_body_radii(nodes: &[Sample], frames: usize) -> Result<Vec<f64>> {
     let mut masks = Vec::new();
     for node in nodes.iter().step_by(step).take(frames) {
         let Some(q) = &node.joints_rad else {
-            bail!("measuring the arm's width needs the nodes' recorded joint angles");
+            return Err(StudyError::Input(
+                "measuring the arm's width needs the nodes' recorded joint angles".into(),
+            ));
         };
         masks.push((renderer.arm_silhouette(&full_q(q.as_slice())), &node.image));
     }

@@ -7,7 +7,7 @@
 
 use std::sync::OnceLock;
 
-use anyhow::{Result, anyhow};
+use crate::error::{Result, StudyError};
 use plotters::prelude::*;
 
 use servo_adaptive::RunLog;
@@ -38,7 +38,7 @@ fn font() -> Result<()> {
     if ok {
         Ok(())
     } else {
-        Err(anyhow!("the embedded chart font did not load"))
+        Err(StudyError::Chart("the embedded font did not load".into()))
     }
 }
 
@@ -58,16 +58,16 @@ struct Axes<'a> {
     y_desc: &'a str,
 }
 
-fn err(e: impl std::fmt::Display) -> anyhow::Error {
-    anyhow!("drawing the chart: {e}")
+fn err(e: impl std::fmt::Display) -> StudyError {
+    StudyError::Chart(e.to_string())
 }
 
 /// Refuses a chart smaller than 64 or larger than 8192 pixels a side.
 fn check_size(width: u32, height: u32) -> Result<()> {
     if !(64..=8192).contains(&width) || !(64..=8192).contains(&height) {
-        return Err(anyhow!(
+        return Err(StudyError::Input(format!(
             "a chart of {width}x{height} px: each side must lie in 64..=8192"
-        ));
+        )));
     }
     Ok(())
 }
@@ -151,8 +151,8 @@ const COLOURS: [RGBColor; 4] = [
 pub fn fig5(hist: &[(&str, Vec<usize>)], max_rad: f64, width: u32, height: u32) -> Result<Chart> {
     let n_bins = hist.iter().map(|(_, h)| h.len()).max().unwrap_or(0);
     if n_bins == 0 || !(max_rad.is_finite() && max_rad > 0.0) {
-        return Err(anyhow!(
-            "Fig. 5 needs at least one roadmap with bins over a positive range"
+        return Err(StudyError::Input(
+            "Fig. 5 needs at least one roadmap with bins over a positive range".into(),
         ));
     }
     let bin = max_rad / n_bins as f64;
@@ -212,7 +212,7 @@ pub fn run_error(log: &RunLog, title: &str, width: u32, height: u32) -> Result<C
     let error = pts(|s| s.error_px);
     let ee = pts(|s| s.ee_error_px);
     let Some(t1) = log.steps.last().map(|s| s.t_secs) else {
-        return Err(anyhow!("the run logged no steps"));
+        return Err(StudyError::Input("the run logged no steps".into()));
     };
     let top = error.iter().chain(&ee).map(|p| p.1).fold(1.0f64, f64::max) * 1.1;
     let mut lines: Vec<Line> = log
@@ -273,7 +273,9 @@ pub struct ScalePoint {
 pub fn scaling(points: &[ScalePoint], title: &str, width: u32, height: u32) -> Result<Chart> {
     font()?;
     if points.len() < 2 {
-        return Err(anyhow!("a scaling chart needs two sizes or more"));
+        return Err(StudyError::Input(
+            "a scaling chart needs two sizes or more".into(),
+        ));
     }
     let values = points.iter().flat_map(|p| {
         [
@@ -284,7 +286,9 @@ pub fn scaling(points: &[ScalePoint], title: &str, width: u32, height: u32) -> R
         ]
     });
     if values.clone().any(|v| !(v.is_finite() && v > 0.0)) {
-        return Err(anyhow!("every node count and time must be positive"));
+        return Err(StudyError::Input(
+            "every node count and time must be positive".into(),
+        ));
     }
     check_size(width, height)?;
     let (x_lo, x_hi) = bounds(points.iter().map(|p| p.nodes));

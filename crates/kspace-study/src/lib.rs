@@ -18,6 +18,7 @@
 
 pub mod body;
 pub mod charts;
+pub mod error;
 pub mod failure;
 pub mod paper;
 pub mod queries;
@@ -28,6 +29,7 @@ pub mod schemas;
 pub mod sim_run;
 pub mod stats;
 
+pub use error::StudyError;
 pub use failure::RunFailure;
 
 /// The README's examples, compiled and run as doctests.

@@ -29,7 +29,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use crate::error::{Result, StudyError};
 
 use crate::RunFailure;
 use crate::roadmaps::BuildOptions;
@@ -270,10 +270,15 @@ impl Progress for Quiet {
 #[tracing::instrument(name = "study", level = "info", skip_all)]
 pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Result<Study> {
     if cfg.seeds.is_empty() {
-        bail!("the study needs at least one seed");
+        return Err(StudyError::Config(
+            "the study needs at least one seed".into(),
+        ));
     }
     if !(1..=16).contains(&cfg.workers) {
-        bail!("workers {} must lie in 1..=16", cfg.workers);
+        return Err(StudyError::Config(format!(
+            "workers {} must lie in 1..=16",
+            cfg.workers
+        )));
     }
     let t_all = Instant::now();
     let ds = &inputs.dataset;
@@ -707,7 +712,7 @@ fn parallel<J: Sync, T: Send>(
             s.into_inner()
                 .ok()
                 .flatten()
-                .context("a run did not finish")?
+                .ok_or(StudyError::Unfinished)?
         })
         .collect()
 }
@@ -727,8 +732,12 @@ fn vision_runs(
 ) -> Result<VisionResults> {
     let n_kp = nodes.first().map_or(0, |n| n.image.n_keypoints());
     // Fail early on a detector that does not fit.
-    kspace_vision::TorchDetector::load(&v.detector, n_kp, [640, 480])
-        .with_context(|| format!("loading the keypoint detector {}", v.detector.display()))?;
+    kspace_vision::TorchDetector::load(&v.detector, n_kp, [640, 480]).map_err(|source| {
+        StudyError::Detector {
+            path: v.detector.clone(),
+            source,
+        }
+    })?;
     let picked: Vec<&Job> = jobs
         .iter()
         .filter(|j| {

@@ -3,7 +3,7 @@
 //! as the planner sees them: the arm's width, the margins, the table), and
 //! cluttered scenes with obstacles where the arm moves.
 
-use anyhow::Result;
+use crate::error::{Result, StudyError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -218,9 +218,9 @@ impl StudyQueries {
                 queries.truncate(queries.len() - found);
                 attempts += 1;
                 if attempts > 100 * n_scenes.max(1) {
-                    anyhow::bail!(
+                    return Err(StudyError::Config(format!(
                         "{n_obstacles} obstacles leave too few free poses for {pairs} pairs a scene"
-                    );
+                    )));
                 }
                 continue;
             }

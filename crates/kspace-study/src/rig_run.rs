@@ -4,7 +4,7 @@
 //! camera judges such a run. `planner-app run` and the page
 //! (`kspace-ui`) both drive their rigs through here.
 
-use anyhow::{Context, Result, bail};
+use crate::error::{Result, StudyError};
 
 use collision_polygon::PolygonChecker;
 use kspace_types::{ImageState, KeypointCamera, VelocityRobot};
@@ -30,15 +30,15 @@ pub fn first_complete<C: KeypointCamera + ?Sized>(
 ) -> Result<ImageState> {
     let mut last_missing = Vec::new();
     for _ in 0..frames {
-        let obs = camera.capture().context("reading the camera")?;
+        let obs = camera.capture().map_err(StudyError::Camera)?;
         if let Some(s) = obs.complete_state() {
             return Ok(s);
         }
         last_missing = obs.missing();
     }
-    bail!(
+    Err(StudyError::Input(format!(
         "in {frames} frames the detector never found every keypoint (last frame missed {last_missing:?}): check the camera's view and --min-confidence"
-    )
+    )))
 }
 
 /// How a run on a rig ended: its log, and why it stopped short if it did
@@ -76,7 +76,7 @@ pub fn follow_on_rig<R: VelocityRobot + KeypointCamera>(
     on_step: &mut dyn FnMut(&StepLog),
 ) -> Result<RigRun> {
     let Some(goal) = path.last() else {
-        bail!("the path is empty");
+        return Err(StudyError::Input("the path is empty".into()));
     };
     let mut rehearsed = None;
     let mut step = |s: &StepLog, _: &R| -> Result<(), ServoError> {

@@ -7,7 +7,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use anyhow::{Result, bail};
+use crate::error::{Result, StudyError};
 use serde::Serialize;
 
 use kspace_types::{KNearest, Metric, Sample};
@@ -50,7 +50,7 @@ impl MetricKind {
     /// # Errors
     /// A metric this build does not know.
     pub fn of(rm: &Roadmap<Sample>) -> Result<Self> {
-        rm.metric_name().parse().map_err(anyhow::Error::msg)
+        rm.metric_name().parse().map_err(StudyError::Input)
     }
 }
 
@@ -154,7 +154,9 @@ pub fn build_roadmap(
         nodes = kept.into_iter().map(|i| nodes[i].clone()).collect();
     }
     if kind == MetricKind::Joint && nodes.iter().any(|n| n.joints_rad.is_none()) {
-        bail!("the joint metric needs recorded joint angles, and these nodes have none");
+        return Err(StudyError::Input(
+            "the joint metric needs recorded joint angles, and these nodes have none".into(),
+        ));
     }
     let cfg = BuildConfig {
         k: opts.k,
@@ -179,12 +181,18 @@ pub fn build_roadmap(
                 knn @ (KnnKind::Auto | KnnKind::Exact | KnnKind::Fast | KnnKind::Screened),
             ) => {
                 let Some(learned) = learned else {
-                    bail!("the learned metric needs its model");
+                    return Err(StudyError::Input(
+                        "the learned metric needs its model".into(),
+                    ));
                 };
                 info.model_checksum = Some(learned.checksum());
                 (learned, learned_search(learned, knn, opts)?)
             }
-            (m, k) => bail!("the {k:?} search does not apply to the {m} metric"),
+            (m, k) => {
+                return Err(StudyError::Config(format!(
+                    "the {k:?} search does not apply to the {m} metric"
+                )));
+            }
         };
     let t = Instant::now();
     let mut roadmap = Roadmap::build(nodes, metric, search.as_ref(), cfg)?;
@@ -207,10 +215,10 @@ fn learned_search<'a>(
         KnnKind::Exact => Box::new(LearnedExactKnn(learned)),
         KnnKind::Screened => {
             if learned.inference() != Inference::Folded {
-                bail!(
+                return Err(StudyError::Input(format!(
                     "the screened search needs the model's folded weights ({}, written by model train); the exact search runs without them",
                     LearnedMetric::folded_path(learned.path()).display()
-                );
+                )));
             }
             Box::new(LearnedScreenedKnn::new(learned))
         }
@@ -250,19 +258,19 @@ impl AnyMetric {
             MetricKind::Joint => Ok(Self::Joint(JointMetric)),
             MetricKind::Learned => {
                 let Some(model) = model else {
-                    bail!(
-                        "this roadmap was built with the learned metric: pass its model with --model MODEL.pt"
-                    );
+                    return Err(StudyError::Input(
+                        "this roadmap was built with the learned metric: pass its model with --model MODEL.pt".into(),
+                    ));
                 };
                 let m = LearnedMetric::load(model, rm.n_keypoints())?;
                 if let Some(expected) = rm.info().model_checksum
                     && expected != m.checksum()
                 {
-                    bail!(
+                    return Err(StudyError::Input(format!(
                         "{} is not the model this roadmap was built with (checksum {:016x}, roadmap expects {expected:016x})",
                         model.display(),
                         m.checksum()
-                    );
+                    )));
                 }
                 Ok(Self::Learned(Box::new(m)))
             }
@@ -280,7 +288,7 @@ pub const LEARNED_INSERTION_CANDIDATES: usize = 512;
 /// ([`Roadmap::prepare_queries`]), so that it is as fast as the rest.
 pub fn load_roadmap(path: &Path) -> Result<Roadmap<Sample>> {
     let mut rm = Roadmap::<Sample>::load(path)?;
-    MetricKind::of(&rm).map_err(|e| e.context(format!("{}", path.display())))?;
+    MetricKind::of(&rm).map_err(|e| StudyError::Input(format!("{}: {e}", path.display())))?;
     if rm.metric_name() == MetricKind::Learned.name() {
         rm.set_insertion_candidates(Some(LEARNED_INSERTION_CANDIDATES));
     }

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
+use crate::error::{Result, StudyError};
 use serde::Serialize;
 
 use collision_polygon::{PolygonChecker, Scene};
@@ -304,7 +304,9 @@ pub fn simulate_with(
     opts: &SimRunOptions,
 ) -> Result<RunOutcome> {
     let Some(q0) = &start.joints_rad else {
-        bail!("the simulator must start at a roadmap node with recorded joint angles");
+        return Err(StudyError::Input(
+            "the simulator must start at a roadmap node with recorded joint angles".into(),
+        ));
     };
     let mut sim = SimPanda::new(opts.profile.apply(SimConfig {
         noise_px,
@@ -312,7 +314,7 @@ pub fn simulate_with(
         ..SimConfig::default()
     }))?;
     sim.set_moving_joints(q0.as_slice())
-        .context("placing the simulated arm at the start node")?;
+        .map_err(StudyError::Place)?;
     if let Some(judge) = &opts.judge {
         sim.record_trail();
         // The judged bodies are in the world: they hide what is behind
@@ -332,19 +334,19 @@ pub fn simulate_with(
     };
     if let Some(v) = &opts.vision {
         if opts.dry_run_secs.is_some() {
-            bail!(
-                "--dry-run with the rendered camera: leave out --dry-run, the simulator moves nothing real"
-            );
+            return Err(StudyError::Config(
+                "--dry-run with the rendered camera: leave out --dry-run, the simulator moves nothing real".into(),
+            ));
         }
         let n = sim.n_keypoints();
         let size = sim.image_size_px();
         let rendered = RenderedSim::new(sim, v.render.clone())?;
         let detector =
-            kspace_vision::TorchDetector::load(&v.detector, n, size).with_context(|| {
-                format!(
-                    "loading the keypoint detector for {n} keypoints on {}x{} frames",
-                    size[0], size[1]
-                )
+            kspace_vision::TorchDetector::load(&v.detector, n, size).map_err(|source| {
+                StudyError::Detector {
+                    path: v.detector.clone(),
+                    source,
+                }
             })?;
         let camera = DetectingCamera::new(rendered, detector, v.min_confidence);
         return match &v.track_states {
@@ -400,7 +402,10 @@ impl Drive<'_> {
         let result = match self.controller {
             Controller::Servo => follow_path(rig, self.path, self.cfg, &mut judge),
             Controller::Apf => {
-                let goal = self.path.last().context("empty path")?;
+                let goal = self
+                    .path
+                    .last()
+                    .ok_or_else(|| StudyError::Input("the path is empty".into()))?;
                 follow_apf(
                     rig,
                     goal,
@@ -580,8 +585,12 @@ impl Watch {
 /// each step in columns named `true_q{j}_rad` (ground truth, which the
 /// controller never saw), so outside tools can re-judge the run.
 pub fn write_csv(path: &Path, log: &RunLog, true_joints_rad: Option<&[Vec<f64>]>) -> Result<()> {
-    kspace_types::container::write_atomic(path, &csv_bytes(log, true_joints_rad)?)
-        .with_context(|| format!("cannot write {}", path.display()))
+    kspace_types::container::write_atomic(path, &csv_bytes(log, true_joints_rad)?).map_err(
+        |source| StudyError::Write {
+            path: path.to_owned(),
+            source,
+        },
+    )
 }
 
 /// The CSV [`write_csv`] writes, in memory (to send rather than save).
@@ -614,5 +623,6 @@ pub fn csv_bytes(log: &RunLog, true_joints_rad: Option<&[Vec<f64>]>) -> Result<V
         }
         csv.write_record(&row)?;
     }
-    csv.into_inner().map_err(|e| anyhow::anyhow!("{e}"))
+    csv.into_inner()
+        .map_err(|e| StudyError::Csv(e.into_error().into()))
 }

@@ -167,7 +167,8 @@ fn main() -> anyhow::Result<()> {
         let stop = kspace_types::Interrupt::new();
         let on_ctrl_c = stop.clone();
         ctrlc::set_handler(move || on_ctrl_c.trigger())?;
-        return server.run(&stop);
+        server.run(&stop)?;
+        return Ok(());
     }
     // The page's calls, without the page.
     let app = Arc::new(app);

@@ -15,6 +15,7 @@ use collision_polygon::{
 use hal_panda::kinematics::N_JOINTS;
 use kspace_sim::panda::render::Renderer;
 use kspace_sim::panda::{SimConfig, SimPanda};
+use kspace_study::StudyError;
 use kspace_study::rig_run::{RigOutcome, RigRun};
 use kspace_study::roadmaps::AnyMetric;
 use kspace_study::sim_run::{
@@ -29,6 +30,7 @@ use crate::api::{
     Control, Event, Goal, Info, Observed, Placed, Proposed, RoadmapInfo, Robot, RunConfirmation,
     RunSummary, SceneSaved, Started, State, Stopping,
 };
+use crate::error::PageError;
 use crate::rig::{Motion, RigConfig, RigWorker, RunJob};
 use crate::security::Confirmation;
 
@@ -259,24 +261,21 @@ impl App {
         scene: Option<Scene>,
         world: WorldConfig,
         devices: Devices,
-    ) -> anyhow::Result<Self> {
+    ) -> crate::Result<Self> {
         let n_keypoints = Self::check_roadmaps(&roadmaps, &world)?;
         let first = &roadmaps[0];
         let (eyes, image_size, seen_keypoints) = Self::eyes(devices, &world)?;
         if seen_keypoints != n_keypoints {
-            anyhow::bail!(
+            return Err(PageError::Setup(format!(
                 "the roadmaps have {n_keypoints} keypoints, the camera tracks {seen_keypoints}"
-            );
+            )));
         }
         let scene = scene.unwrap_or_else(|| Scene::empty(image_size));
         if scene.image_size != image_size {
-            anyhow::bail!(
+            return Err(PageError::Setup(format!(
                 "the scene is drawn on {}x{} images, the camera's are {}x{}",
-                scene.image_size[0],
-                scene.image_size[1],
-                image_size[0],
-                image_size[1]
-            );
+                scene.image_size[0], scene.image_size[1], image_size[0], image_size[1]
+            )));
         }
         let q0 = match &eyes {
             Eyes::Rig(_) => None,
@@ -294,7 +293,7 @@ impl App {
             .nodes()
             .first()
             .map(|n| n.image.clone())
-            .ok_or_else(|| anyhow::anyhow!("{} has no nodes", first.name))?;
+            .ok_or_else(|| PageError::Setup(format!("{} has no nodes", first.name)))?;
         let names = roadmaps.iter().map(|r| r.name.clone()).collect();
         let metric_names = roadmaps
             .iter()
@@ -335,47 +334,49 @@ impl App {
 
     /// The roadmaps' common keypoint count, checked against each other and
     /// the body radii.
-    fn check_roadmaps(roadmaps: &[LoadedRoadmap], world: &WorldConfig) -> anyhow::Result<usize> {
+    fn check_roadmaps(roadmaps: &[LoadedRoadmap], world: &WorldConfig) -> crate::Result<usize> {
         let Some(first) = roadmaps.first() else {
-            anyhow::bail!("the page needs at least one roadmap");
+            return Err(PageError::Setup(
+                "the page needs at least one roadmap".into(),
+            ));
         };
         let n_keypoints = first.roadmap.n_keypoints();
         if let Some(other) = roadmaps
             .iter()
             .find(|r| r.roadmap.n_keypoints() != n_keypoints)
         {
-            anyhow::bail!(
+            return Err(PageError::Setup(format!(
                 "{} has {} keypoints, {} has {n_keypoints}: the roadmaps must come from one camera and arm",
                 other.name,
                 other.roadmap.n_keypoints(),
                 first.name
-            );
+            )));
         }
         let radii = world.body_radii_px.len();
         if radii != 0 && radii + 1 != n_keypoints {
-            anyhow::bail!(
+            return Err(PageError::Setup(format!(
                 "{radii} body radii for a chain of {n_keypoints} keypoints: give one radius per segment ({}), or none",
                 n_keypoints - 1
-            );
+            )));
         }
         Ok(n_keypoints)
     }
 
     /// The moving joints of `first`'s node `start_node`, where the
     /// simulated arm starts.
-    fn start_joints(first: &LoadedRoadmap, start_node: usize) -> anyhow::Result<Vec<f64>> {
+    fn start_joints(first: &LoadedRoadmap, start_node: usize) -> crate::Result<Vec<f64>> {
         let Some(start) = first.roadmap.nodes().get(start_node) else {
-            anyhow::bail!(
+            return Err(PageError::Setup(format!(
                 "start node {start_node} does not exist ({} has {} nodes)",
                 first.name,
                 first.roadmap.n_nodes()
-            );
+            )));
         };
         let Some(q0) = &start.joints_rad else {
-            anyhow::bail!(
+            return Err(PageError::Setup(format!(
                 "node {start_node} of {} has no recorded joint angles to place the simulated arm at",
                 first.name
-            );
+            )));
         };
         Ok(q0.clone().into())
     }
@@ -383,14 +384,16 @@ impl App {
     /// What the camera sees first: the simulated arm placed at `q0`, or
     /// the rig's camera now (an arm it does not see whole is noted, not an
     /// error: the page waits for it).
-    fn first_look(&mut self, q0: Option<Vec<f64>>) -> anyhow::Result<()> {
+    fn first_look(&mut self, q0: Option<Vec<f64>>) -> crate::Result<()> {
         match q0 {
             Some(q0) => {
-                let (observed, q_rad) = self.look(&q0).map_err(|e| anyhow::anyhow!("{e}"))?;
+                let (observed, q_rad) = self
+                    .look(&q0)
+                    .map_err(|e| PageError::Setup(e.to_string()))?;
                 let inner = self
                     .inner
                     .get_mut()
-                    .map_err(|_| anyhow::anyhow!("poisoned"))?;
+                    .map_err(|_| PageError::Setup("the page's state is poisoned".into()))?;
                 inner.moving_q = q0;
                 inner.q_rad = q_rad;
                 inner.observed = observed;
@@ -400,7 +403,7 @@ impl App {
                 let inner = self
                     .inner
                     .get_mut()
-                    .map_err(|_| anyhow::anyhow!("poisoned"))?;
+                    .map_err(|_| PageError::Setup("the page's state is poisoned".into()))?;
                 match seen {
                     Some(Ok(observed)) => inner.observed = observed,
                     Some(Err(e)) => {
@@ -417,7 +420,7 @@ impl App {
     /// What the page sees through: the simulator's eyes (its camera and
     /// renderers, a detector when it sees through one) or a rig's worker;
     /// with the image size and the keypoints the camera tracks.
-    fn eyes(devices: Devices, world: &WorldConfig) -> anyhow::Result<(Eyes, [u32; 2], usize)> {
+    fn eyes(devices: Devices, world: &WorldConfig) -> crate::Result<(Eyes, [u32; 2], usize)> {
         Ok(match devices {
             Devices::Rig(cfg) => {
                 let (worker, size, n) = RigWorker::start(cfg)?;
@@ -434,11 +437,9 @@ impl App {
                 let vision = match sim {
                     Devices::SimulatorVision(v) => {
                         let d = TorchDetector::load(&v.detector, panda.n_keypoints(), size)
-                            .map_err(|e| {
-                                anyhow::anyhow!(
-                                    "loading the keypoint detector {}: {e}",
-                                    v.detector.display()
-                                )
+                            .map_err(|source| StudyError::Detector {
+                                path: v.detector.clone(),
+                                source,
                             })?;
                         Some((v, Mutex::new(d)))
                     }

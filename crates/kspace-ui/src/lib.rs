@@ -33,6 +33,7 @@
 
 pub mod api;
 pub mod app;
+pub mod error;
 mod http;
 pub mod rig;
 pub mod security;
@@ -41,9 +42,8 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 
-use anyhow::{Context, Result};
-
 pub use app::{App, Devices, GoalPick, LoadedRoadmap, UiError, WorldConfig};
+pub use error::{PageError, Result};
 use kspace_types::Interrupt;
 pub use rig::{Motion, RigConfig, RigDevices};
 
@@ -68,9 +68,9 @@ impl Server {
     /// When the address cannot be bound (in use, not local).
     pub fn bind(app: App, addr: SocketAddr) -> Result<Self> {
         let listener = std::net::TcpListener::bind(addr)
-            .with_context(|| format!("cannot listen on {addr}"))?;
-        listener.set_nonblocking(true)?;
-        let token = security::secret().map_err(anyhow::Error::msg)?;
+            .map_err(|source| PageError::Listen { addr, source })?;
+        listener.set_nonblocking(true).map_err(PageError::Server)?;
+        let token = security::secret().map_err(PageError::Token)?;
         Ok(Self {
             app: Arc::new(app),
             listener,
@@ -108,7 +108,7 @@ impl Server {
     /// # Errors
     /// When the socket has none (never, once bound).
     pub fn addr(&self) -> Result<SocketAddr> {
-        Ok(self.listener.local_addr()?)
+        self.listener.local_addr().map_err(PageError::Server)
     }
 
     /// The state behind the page.
@@ -127,7 +127,7 @@ impl Server {
             .worker_threads(2)
             .enable_all()
             .build()
-            .context("cannot start the server's runtime")?;
+            .map_err(PageError::Server)?;
         let app = Arc::clone(&self.app);
         let stop = shutdown.clone();
         let addr = self.addr()?;
@@ -136,7 +136,8 @@ impl Server {
             hosts: security::Hosts::new(addr.ip(), addr.port()),
         };
         rt.block_on(async move {
-            let listener = tokio::net::TcpListener::from_std(self.listener)?;
+            let listener =
+                tokio::net::TcpListener::from_std(self.listener).map_err(PageError::Server)?;
             let router = http::router(Arc::clone(&self.app), gate);
             let wait = async move {
                 while !stop.is_triggered() {
@@ -144,14 +145,14 @@ impl Server {
                 }
             };
             tokio::select! {
-                () = serve(listener, router) => Ok::<(), anyhow::Error>(()),
+                () = serve(listener, router) => Ok::<(), PageError>(()),
                 () = wait => Ok(()),
             }
         })?;
         // Dropping the runtime closes every page's connection.
         drop(rt);
         if !app.shutdown(Duration::from_secs(10)) {
-            anyhow::bail!("the run did not come to rest within 10 s of the shutdown");
+            return Err(PageError::NotAtRest);
         }
         Ok(())
     }

@@ -19,9 +19,12 @@ use collision_polygon::PolygonChecker;
 use kspace_study::rig_run::{RigRun, START_FRAMES, first_complete, follow_on_rig};
 use kspace_study::sim_run::Controller;
 use kspace_types::{
-    DryRun, ImageState, Interrupt, Interruptible, KeypointCamera, LatestFrame, Rig, VelocityRobot,
+    BoxError, DryRun, ImageState, Interrupt, Interruptible, KeypointCamera, LatestFrame, Rig,
+    VelocityRobot,
 };
 use servo_adaptive::{ServoConfig, StepLog};
+
+use crate::error::PageError;
 
 /// The devices the worker drives, as the opener makes them.
 pub struct RigDevices {
@@ -33,7 +36,7 @@ pub struct RigDevices {
 }
 
 /// Opens the devices, on the worker thread.
-pub type Opener = Box<dyn FnOnce() -> anyhow::Result<RigDevices> + Send>;
+pub type Opener = Box<dyn FnOnce() -> Result<RigDevices, BoxError> + Send>;
 
 /// Whether runs move a real arm.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -84,7 +87,7 @@ pub(crate) struct RunJob {
     pub on_step: Box<dyn FnMut(&StepLog) + Send>,
     /// Called with how the run ended and whether the robot was then
     /// stopped (its `stop` succeeded).
-    pub done: Box<dyn FnOnce(anyhow::Result<RigRun>, bool) + Send>,
+    pub done: Box<dyn FnOnce(crate::Result<RigRun>, bool) + Send>,
 }
 
 enum Job {
@@ -113,7 +116,7 @@ impl RigWorker {
     ///
     /// # Errors
     /// The devices cannot be opened (the opener's error).
-    pub fn start(cfg: RigConfig) -> anyhow::Result<(Self, [u32; 2], usize)> {
+    pub fn start(cfg: RigConfig) -> crate::Result<(Self, [u32; 2], usize)> {
         let (tx, rx) = mpsc::channel();
         let (ready_tx, ready_rx) = mpsc::channel();
         let seen = Arc::new(Mutex::new(Seen::default()));
@@ -134,14 +137,19 @@ impl RigWorker {
                 if let Err(e) = dev.robot.stop() {
                     tracing::error!("stopping the robot as the page closed: {e}");
                 }
-            })?;
+            })
+            .map_err(PageError::Server)?;
         let (size, n) = match ready_rx.recv() {
             Ok(Ok(v)) => v,
             Ok(Err(e)) => {
                 let _ = thread.join();
-                return Err(e.context(format!("opening {} and {}", cfg.robot, cfg.camera)));
+                return Err(PageError::Open {
+                    robot: cfg.robot,
+                    camera: cfg.camera,
+                    source: e,
+                });
             }
-            Err(_) => anyhow::bail!("the rig's thread ended while opening the devices"),
+            Err(_) => return Err(PageError::RigThread),
         };
         Ok((
             Self {
@@ -284,7 +292,7 @@ fn work(
                         .map(|s| (*s).to_owned())
                         .or_else(|| panic.downcast_ref::<String>().cloned())
                         .unwrap_or_default();
-                    Err(anyhow::anyhow!("the run panicked: {what}"))
+                    Err(PageError::Panicked(what))
                 });
                 // Zero velocity, whatever ended the run (the controller
                 // does so too; a second stop costs nothing).
@@ -292,11 +300,12 @@ fn work(
                 let at_rest = stopped.is_ok();
                 let result = match (result, stopped) {
                     (Ok(r), Ok(())) => Ok(r),
-                    (Ok(_), Err(e)) => Err(anyhow::anyhow!("stopping the robot failed: {e}")),
+                    (Ok(_), Err(e)) => Err(PageError::Stop(e)),
                     (Err(e), Ok(())) => Err(e),
-                    (Err(e), Err(s)) => {
-                        Err(e.context(format!("stopping the robot failed too: {s}")))
-                    }
+                    (Err(e), Err(s)) => Err(PageError::RunAndStop {
+                        run: Box::new(e),
+                        stop: s,
+                    }),
                 };
                 (job.done)(result, at_rest);
             }
@@ -304,7 +313,7 @@ fn work(
     }
 }
 
-fn drive(dev: &mut RigDevices, job: &mut RunJob, motion: Motion) -> anyhow::Result<RigRun> {
+fn drive(dev: &mut RigDevices, job: &mut RunJob, motion: Motion) -> crate::Result<RigRun> {
     let (robot, dry_run_secs): (Box<dyn VelocityRobot + '_>, _) = match motion {
         Motion::Real => (Box::new(&mut dev.robot), None),
         Motion::Rehearsal { secs } => (Box::new(DryRun::new(&mut dev.robot)), Some(secs)),
@@ -326,4 +335,5 @@ fn drive(dev: &mut RigDevices, job: &mut RunJob, motion: Motion) -> anyhow::Resu
         dry_run_secs,
         &mut |s| on_step(s),
     )
+    .map_err(PageError::from)
 }

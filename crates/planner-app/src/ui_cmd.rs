@@ -211,14 +211,17 @@ fn devices(a: &UiArgs, nodes: Vec<ImageState>, render: &RenderConfig) -> Result<
     let latest = LatestFrame::new();
     let tee = latest.clone();
     let devices = d.clone();
-    let open = Box::new(move || -> Result<RigDevices> {
-        let detecting = devices.keypoint_camera_teed(n, Some(tee))?;
-        let tracked = TrackedCamera::new(detecting, Tracker::new(&nodes, tracker)?)?;
-        let robot = open_robot(&devices.robot)?;
-        Ok(RigDevices {
-            robot,
-            camera: Box::new(tracked),
-        })
+    let open = Box::new(move || {
+        let open = || -> Result<RigDevices> {
+            let detecting = devices.keypoint_camera_teed(n, Some(tee))?;
+            let tracked = TrackedCamera::new(detecting, Tracker::new(&nodes, tracker)?)?;
+            let robot = open_robot(&devices.robot)?;
+            Ok(RigDevices {
+                robot,
+                camera: Box::new(tracked),
+            })
+        };
+        open().map_err(Into::into)
     });
     Ok(Devices::Rig(RigConfig {
         robot: match motion {

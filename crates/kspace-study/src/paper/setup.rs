@@ -28,7 +28,7 @@ impl World {
         table: &[collision_polygon::Obstacle],
     ) -> Result<Self> {
         let path = dir.join(format!("{name}.json"));
-        let mut scene = Scene::load(&path).with_context(|| format!("scene {}", path.display()))?;
+        let mut scene = Scene::load(&path)?;
         if let Some(m) = margin_px {
             scene.safety_margin_px = m;
             for o in &mut scene.obstacles {
@@ -132,12 +132,15 @@ impl Setup<'_> {
         // is the study's failure, not a trial's.
         let r = match r {
             Ok(p) => Ok(p),
-            Err(e) => Err(RunFailure::of_planner(e).with_context(|| {
-                format!(
-                    "planning on the {} roadmap from node {start} to node {goal}",
-                    kind.name()
-                )
-            })?),
+            Err(e) => Err(
+                RunFailure::of_planner(e).map_err(|source| StudyError::Planning {
+                    what: format!(
+                        "planning on the {} roadmap from node {start} to node {goal}",
+                        kind.name()
+                    ),
+                    source,
+                })?,
+            ),
         };
         Ok((r, secs))
     }
@@ -167,7 +170,9 @@ impl Setup<'_> {
                 continue;
             }
             let (Some(qs), Some(qg)) = (&nodes[s].joints_rad, &nodes[g].joints_rad) else {
-                bail!("the study needs a dataset with recorded joint angles");
+                return Err(StudyError::Input(
+                    "the study needs a dataset with recorded joint angles".into(),
+                ));
             };
             if qs.distance(qg).unwrap_or(0.0) < 1.0 {
                 continue;
@@ -191,10 +196,10 @@ impl Setup<'_> {
             }
             return Ok((s, g));
         }
-        bail!(
+        Err(StudyError::Config(format!(
             "found no suitable start/goal pair in scene {:?} in 200000 draws",
             world.name
-        )
+        )))
     }
 }
 
@@ -243,9 +248,9 @@ pub(crate) fn prepare(
     let learned = LearnedMetric::load(&inputs.model, ds.meta().n_keypoints)?;
     let nodes = ds.node_samples();
     if nodes.iter().any(|n| n.joints_rad.is_none()) {
-        bail!(
-            "the study needs a dataset with recorded joint angles (the joint-space roadmap and the judge's set-up)"
-        );
+        return Err(StudyError::Input(
+            "the study needs a dataset with recorded joint angles (the joint-space roadmap and the judge's set-up)".into(),
+        ));
     }
     cfg.servo
         .validate(nodes.first().map_or(0, |n| n.image.n_keypoints()))?;
@@ -401,7 +406,7 @@ fn draw(cfg: &StudyConfig, setup: &Setup<'_>, worlds: &[World]) -> Result<Drawn>
                         reason: e.to_string(),
                     }),
                 }
-                anyhow::Ok(())
+                Ok::<(), StudyError>(())
             };
         for _ in 0..cfg.free_trials {
             add(Group::ObstacleFree, 0, &mut rng, &|_| true)?;

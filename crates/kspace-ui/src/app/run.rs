@@ -174,7 +174,7 @@ impl App {
         });
         let app = Arc::clone(self);
         let stop = interrupt.clone();
-        let done = Box::new(move |r: anyhow::Result<RigRun>, at_rest: bool| {
+        let done = Box::new(move |r: crate::Result<RigRun>, at_rest: bool| {
             app.on_rig_end(r, stop.is_triggered(), at_rest);
         });
         w.run(RunJob {
@@ -202,7 +202,7 @@ impl App {
 
     /// A rig run ended and its robot was stopped (`at_rest`) or stopping
     /// failed.
-    pub(super) fn on_rig_end(&self, result: anyhow::Result<RigRun>, stopped: bool, at_rest: bool) {
+    pub(super) fn on_rig_end(&self, result: crate::Result<RigRun>, stopped: bool, at_rest: bool) {
         let Some(w) = self.rig() else {
             return;
         };
@@ -333,7 +333,7 @@ impl App {
 
     pub(super) fn on_run_end(
         &self,
-        result: anyhow::Result<kspace_study::sim_run::RunOutcome>,
+        result: Result<kspace_study::sim_run::RunOutcome, kspace_study::StudyError>,
         stopped: bool,
     ) {
         let moving: Vec<usize> = self.world.sim.moving_joints.clone();
