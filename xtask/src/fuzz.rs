@@ -130,22 +130,22 @@ pub fn main(root: &Path, args: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// Builds `planner-app` with the test profile and `features`, as `cargo
-/// test` leaves it, so nothing is compiled again.
+/// Builds `planner-app` as `cargo test --workspace` with `features`
+/// leaves it (the same build, so nothing is compiled again after it;
+/// `cargo build --package planner-app` resolves features without the rest
+/// of the workspace and its dev-dependencies, and builds it again).
 fn build_app(root: &Path, features: Option<&str>) -> Result<()> {
     let mut build = super::cargo();
-    build.current_dir(root).args([
-        "build",
-        "--quiet",
-        "--profile",
-        "test",
-        "--package",
-        "planner-app",
-    ]);
+    build
+        .current_dir(root)
+        .args(["test", "--no-run", "--quiet", "--workspace"]);
     if let Some(f) = features {
         build.args(["--features", f]);
     }
-    super::run_cmd(build, "cargo build --profile test --package planner-app")
+    super::run_cmd(
+        build,
+        "cargo test --no-run --workspace (the app as the tests build it)",
+    )
 }
 
 /// Builds `planner-app` ([`build_app`]) and runs the CLI fuzz for `secs`
@@ -160,7 +160,7 @@ pub fn run_cli(root: &Path, secs: u64, seed: Option<u64>, features: Option<&str>
     eprintln!(
         "xtask: CLI fuzz for {secs} s, seed {seed} (`cargo xtask fuzz cli --seed {seed}` repeats it)"
     );
-    let app = root.join("target/debug/planner-app");
+    let app = super::test_binary(root);
     let o = crate::fuzz_cli::run(root, &app, secs, seed)?;
     eprintln!(
         "xtask:   cli           {:>10} command lines, no finding ({} clear errors, {} past the 20 s limit)",
@@ -181,7 +181,7 @@ pub fn run_http(root: &Path, secs: u64, seed: Option<u64>, features: Option<&str
     eprintln!(
         "xtask: HTTP fuzz of the page for {secs} s, seed {seed} (`cargo xtask fuzz http --seed {seed}` repeats it)"
     );
-    let app = root.join("target/debug/planner-app");
+    let app = super::test_binary(root);
     let o = crate::fuzz_http::run(root, &app, secs, seed)?;
     eprintln!(
         "xtask:   http          {:>10} requests, no finding ({} answered 2xx, {} refused 4xx, {} closed unanswered)",

@@ -144,6 +144,14 @@ fn cargo() -> Command {
     Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()))
 }
 
+/// `planner-app` as `cargo test` builds it (the test profile, in the
+/// target folder: `$CARGO_TARGET_DIR` or `target/`).
+fn test_binary(root: &Path) -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map_or_else(|| root.join("target"), |dir| root.join(dir))
+        .join("debug/planner-app")
+}
+
 /// Runs a command, failing with its description when it fails.
 fn run_cmd(mut cmd: Command, what: &str) -> Result<()> {
     eprintln!("xtask: {what}");
@@ -306,19 +314,19 @@ fn franka_drive(root: &Path, python: &Path) -> Result<()> {
             std::thread::sleep(std::time::Duration::from_millis(200));
         }
         std::thread::sleep(std::time::Duration::from_millis(1500));
-        // The test profile: `cargo test` has just built this binary with
-        // it, so nothing is compiled again.
-        let mut app = cargo();
+        // `cargo test --workspace --features ...` has just built this
+        // binary, with the backends, for the command line's tests: running
+        // it saves a build (`cargo run --package planner-app` resolves
+        // features without the rest of the workspace and builds it again).
+        let bin = test_binary(root);
+        if !bin.is_file() {
+            bail!(
+                "{} is missing: `cargo test --workspace` should have built it",
+                bin.display()
+            );
+        }
+        let mut app = Command::new(&bin);
         app.current_dir(root).args([
-            "run",
-            "--quiet",
-            "--profile",
-            "test",
-            "--package",
-            "planner-app",
-            "--features",
-            FEATURES,
-            "--",
             "robot",
             "check",
             "--robot",
