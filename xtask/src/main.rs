@@ -176,8 +176,9 @@ fn planner_app(root: &Path, args: &[String]) -> Result<()> {
     run_cmd(app, &format!("planner-app {}", args.join(" ")))
 }
 
-/// The optional backends `cargo xtask test` builds, lints and tests too.
-const FEATURES: &str = "planner-app/franka,planner-app/realsense";
+/// The optional backends (and the soft arm in MuJoCo) `cargo xtask test`
+/// builds, lints and tests too.
+const FEATURES: &str = "planner-app/franka,planner-app/realsense,kspace-sim/softarm";
 
 /// Checks that cargo's builds will find librealsense2's pkg-config file:
 /// `.cargo/config.toml` points PKG_CONFIG_PATH there unless the caller set

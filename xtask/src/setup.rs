@@ -1,6 +1,7 @@
 //! Provides the native dependencies on a fresh machine: libtorch, built
-//! from the PyPI torch wheel (never downloaded from anywhere else), and
-//! OpenCV with libclang, from Debian.
+//! from the PyPI torch wheel (never downloaded from anywhere else),
+//! libmujoco from the PyPI mujoco wheel, and OpenCV with libclang, from
+//! Debian.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -119,7 +120,95 @@ fn apt_install(packages: &[&str], missing: &str) -> Result<()> {
 /// Everything the workspace needs to build and run.
 pub fn all(root: &Path) -> Result<PathBuf> {
     opencv()?;
+    mujoco(root)?;
     libtorch(root)
+}
+
+/// Downloads the binary wheels `specs` for CPython 3.11 on any of
+/// `platforms`, without their dependencies, into `wheels`.
+fn pip_download(wheels: &Path, specs: &[&str], platforms: &[&str], what: &str) -> Result<()> {
+    let mut pip = Command::new("python3");
+    pip.args([
+        "-m",
+        "pip",
+        "download",
+        "--quiet",
+        "--no-deps",
+        "--only-binary=:all:",
+        "--python-version",
+        "3.11",
+    ]);
+    for p in platforms {
+        pip.args(["--platform", p]);
+    }
+    pip.arg("-d").arg(wheels).args(specs);
+    run_cmd(pip, what)
+}
+
+/// The MuJoCo release the `mujoco-rs` bindings (5.0) are made for.
+const MUJOCO_VERSION: &str = "3.9.0";
+
+/// libmujoco for the soft arm, unpacked once from the PyPI wheel into
+/// `.cache/mujoco`: `lib/` (with the `libmujoco.so` link the bindings'
+/// build script looks for), `include/` and `plugin/` (the elasticity
+/// plugin among them). `MUJOCO_DYNAMIC_LINK_DIR` in `.cargo/config.toml`
+/// points at `lib/`.
+fn mujoco(root: &Path) -> Result<PathBuf> {
+    let dir = root.join(".cache/mujoco");
+    let lib = dir.join("lib/libmujoco.so");
+    if lib.exists() {
+        return Ok(dir);
+    }
+    let wheels = root.join(".cache/wheels");
+    std::fs::create_dir_all(&wheels)
+        .with_context(|| format!("cannot create {}", wheels.display()))?;
+    let wheel = format!("mujoco=={MUJOCO_VERSION}");
+    pip_download(
+        &wheels,
+        &[wheel.as_str()],
+        &["manylinux_2_28_x86_64"],
+        &format!("pip download {wheel} (about 7 MB)"),
+    )?;
+    let staging = dir.with_extension("partial");
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging)
+            .with_context(|| format!("cannot clear {}", staging.display()))?;
+    }
+    let script = r#"
+import glob, os, shutil, sys, zipfile
+wheels, out, version = sys.argv[1], sys.argv[2], sys.argv[3]
+path = sorted(glob.glob(os.path.join(wheels, 'mujoco-' + version + '-*.whl')))[-1]
+with zipfile.ZipFile(path) as z:
+    for name in z.namelist():
+        if name.endswith('/'):
+            continue
+        if name == 'mujoco/libmujoco.so.' + version:
+            target = 'lib/' + os.path.basename(name)
+        elif name.startswith('mujoco/include/') or name.startswith('mujoco/plugin/'):
+            target = name[len('mujoco/'):]
+        else:
+            continue
+        dest = os.path.join(out, target)
+        os.makedirs(os.path.dirname(dest), exist_ok=True)
+        with z.open(name) as src, open(dest, 'wb') as dst:
+            shutil.copyfileobj(src, dst)
+os.symlink('libmujoco.so.' + version, os.path.join(out, 'lib', 'libmujoco.so'))
+"#;
+    let mut extract = Command::new("python3");
+    extract
+        .arg("-c")
+        .arg(script)
+        .arg(&wheels)
+        .arg(&staging)
+        .arg(MUJOCO_VERSION);
+    run_cmd(extract, "extract libmujoco from the wheel")?;
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir)?;
+    }
+    std::fs::rename(&staging, &dir)
+        .with_context(|| format!("cannot move libmujoco into {}", dir.display()))?;
+    eprintln!("xtask: MuJoCo {MUJOCO_VERSION} ready in {}", dir.display());
+    Ok(dir)
 }
 
 fn opencv() -> Result<()> {
@@ -167,32 +256,14 @@ fn build_libtorch(root: &Path, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(&wheels)
         .with_context(|| format!("cannot create {}", wheels.display()))?;
     let torch = format!("torch=={TORCH_VERSION}");
-    let mut pip = Command::new("python3");
-    pip.args([
-        "-m",
-        "pip",
-        "download",
-        "--quiet",
-        "--no-deps",
-        "--only-binary=:all:",
-    ])
-    .args([
-        "--python-version",
-        "3.11",
-        "--platform",
-        "manylinux_2_28_x86_64",
-    ])
-    .args([
-        "--platform",
-        "manylinux_2_25_x86_64",
-        "--platform",
-        "manylinux_2_17_x86_64",
-    ])
-    .arg("-d")
-    .arg(&wheels)
-    .args([torch.as_str(), CUDA_RUNTIME, CUDA_CUPTI]);
-    run_cmd(
-        pip,
+    pip_download(
+        &wheels,
+        &[torch.as_str(), CUDA_RUNTIME, CUDA_CUPTI],
+        &[
+            "manylinux_2_28_x86_64",
+            "manylinux_2_25_x86_64",
+            "manylinux_2_17_x86_64",
+        ],
         &format!("pip download {torch} {CUDA_RUNTIME} {CUDA_CUPTI} (about 540 MB)"),
     )?;
 

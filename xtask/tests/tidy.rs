@@ -216,6 +216,9 @@ fn native_dependencies_stay_in_their_leaf_crates() {
     // OpenCV: the command line (recordings, drawings), and hal-panda
     // behind feature `recorded`.
     let opencv = ["planner-app"];
+    // MuJoCo: the soft arm, kspace-sim's feature `softarm`, on by default
+    // in the command line alone.
+    let mujoco = ["planner-app"];
     for krate in crates() {
         let tree = build_tree(&krate, &[]);
         assert_eq!(
@@ -229,6 +232,16 @@ fn native_dependencies_stay_in_their_leaf_crates() {
             opencv.contains(&krate.as_str()),
             "{krate}'s build {} OpenCV",
             if tree.contains("opencv") {
+                "has"
+            } else {
+                "lacks"
+            }
+        );
+        assert_eq!(
+            tree.contains("mujoco-rs"),
+            mujoco.contains(&krate.as_str()),
+            "{krate}'s default build {} MuJoCo (the soft arm sits behind kspace-sim's feature softarm, which the command line turns on)",
+            if tree.contains("mujoco-rs") {
                 "has"
             } else {
                 "lacks"
@@ -258,6 +271,16 @@ fn native_dependencies_stay_in_their_leaf_crates() {
             "hal-panda's {native} must be optional"
         );
     }
+    // MuJoCo: the soft arm, in kspace-sim alone, behind its feature.
+    assert!(
+        build_tree("kspace-sim", &["softarm"]).contains("mujoco-rs"),
+        "kspace-sim's feature softarm does not bring mujoco-rs"
+    );
+    let dep = manifest_dependency("kspace-sim", "mujoco-rs").expect("kspace-sim names mujoco-rs");
+    assert_eq!(
+        dep["optional"], true,
+        "kspace-sim's mujoco-rs must be optional"
+    );
     let xtask = build_tree("xtask", &[]);
     assert!(
         !xtask.contains("tch") && !xtask.contains("opencv"),

@@ -38,6 +38,20 @@ pub fn rpath_to_librealsense_with_feature() {
     }
 }
 
+/// With the building crate's feature `softarm` on, adds libmujoco's
+/// directory (`MUJOCO_DYNAMIC_LINK_DIR`, which `.cargo/config.toml` points
+/// at `cargo xtask setup`'s unpacked wheel) to the rpath of its final
+/// binaries.
+pub fn rpath_to_mujoco_with_feature() {
+    println!("cargo:rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
+    if std::env::var_os("CARGO_FEATURE_SOFTARM").is_none() {
+        return;
+    }
+    if let Some(dir) = std::env::var_os("MUJOCO_DYNAMIC_LINK_DIR") {
+        println!("cargo:rustc-link-arg=-Wl,-rpath,{}", dir.to_string_lossy());
+    }
+}
+
 /// pkg-config's `libdir` of `package`, if pkg-config knows it.
 fn pkg_config_libdir(package: &str) -> Option<String> {
     let out = Command::new("pkg-config")

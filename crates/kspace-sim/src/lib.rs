@@ -6,6 +6,8 @@
 //!   RealSense-like camera with profiles from `ideal` to `paper`, a
 //!   software renderer of its real meshes, and the 3-D judge of its link
 //!   shapes against obstacle bodies and the table.
+//! * [`softarm`] (feature `softarm`): a soft continuum arm in MuJoCo,
+//!   bent by tendon pairs, seen through its markers; no joint read-out.
 //!
 //! The planner and the servo see a simulator only through
 //! [`kspace_types::VelocityRobot`] and [`kspace_types::KeypointCamera`];
@@ -13,7 +15,10 @@
 //! `ground_truth` methods and [`panda::GroundTruth`], for benchmarks and
 //! scoring alone.
 
+mod noise;
 pub mod panda;
+#[cfg(feature = "softarm")]
+pub mod softarm;
 
 /// The README's examples, compiled and run as doctests.
 #[cfg(doctest)]

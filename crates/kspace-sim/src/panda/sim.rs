@@ -11,6 +11,8 @@ use kspace_types::{
 };
 
 use hal_panda::default_keypoints;
+
+use crate::noise::standard_normal;
 use hal_panda::kinematics::{self, N_FRAMES, N_JOINTS, Q_MAX_RAD, Q_MIN_RAD, QDOT_MAX_RAD_S};
 
 /// How the simulated arm responds to velocity targets.
@@ -746,14 +748,6 @@ impl KeypointCamera for SimPanda {
             keypoints_px,
         })
     }
-}
-
-/// A draw from the standard normal distribution (Box-Muller; `u1` in
-/// (0, 1] keeps the log finite).
-fn standard_normal(rng: &mut impl Rng) -> f64 {
-    let u1: f64 = 1.0 - rng.random::<f64>();
-    let u2: f64 = rng.random::<f64>();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 #[cfg(test)]

@@ -1,0 +1,7 @@
+//! Gives this crate's tests, benches and examples an rpath to libmujoco
+//! with feature `softarm`, so they run without LD_LIBRARY_PATH
+//! (crates/kspace-build).
+
+fn main() {
+    kspace_build::rpath_to_mujoco_with_feature();
+}
