@@ -1,4 +1,5 @@
-//! [`RobotSpec`]: which robot a command drives (`sim` or `franka:HOST`), and
+//! [`RobotSpec`]: which robot a command drives (`sim`, `softarm` or
+//! `franka:HOST`), and
 //! [`check_motion`]: a short out-and-back motion through the streaming
 //! interface that proves a robot moves, stops, and keeps its limits.
 
@@ -11,6 +12,9 @@ use kspace_types::{DeviceError, VelocityRobot};
 pub enum RobotSpec {
     /// The embedded simulated Panda.
     Sim,
+    /// The simulated soft continuum arm in MuJoCo, seen through its
+    /// markers (`kspace-sim`'s feature `softarm`).
+    SoftArm,
     /// A Franka arm at this host (optionally `HOST:PORT`), through
     /// feature `franka`.
     Franka(String),
@@ -22,9 +26,10 @@ impl std::str::FromStr for RobotSpec {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s.split_once(':') {
             None if s == "sim" => Ok(Self::Sim),
+            None if s == "softarm" => Ok(Self::SoftArm),
             Some(("franka", host)) if !host.is_empty() => Ok(Self::Franka(host.to_owned())),
             _ => Err(format!(
-                "unknown robot {s:?}: use `sim` or `franka:HOST` (for example franka:172.16.0.2)"
+                "unknown robot {s:?}: use `sim`, `softarm` or `franka:HOST` (for example franka:172.16.0.2)"
             )),
         }
     }
@@ -34,6 +39,7 @@ impl std::fmt::Display for RobotSpec {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Sim => f.write_str("sim"),
+            Self::SoftArm => f.write_str("softarm"),
             Self::Franka(host) => write!(f, "franka:{host}"),
         }
     }

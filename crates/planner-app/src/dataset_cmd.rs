@@ -78,6 +78,7 @@ pub struct CollectArgs {
     /// Sweep range of each commanded joint, rad, as `lo:hi,lo:hi,lo:hi`.
     /// Required on a real arm (start it inside them; keep the swept space
     /// clear); the simulator's default is each joint's range less 0.3 rad.
+    /// For the soft arm: each tendon input's range, m (default -0.027:0.027).
     #[arg(long, allow_hyphen_values = true)]
     sweep_ranges: Option<String>,
     /// Robot, camera and keypoint detector.
@@ -207,6 +208,9 @@ fn parse_ranges(s: &str) -> Result<Vec<[f64; 2]>> {
 pub fn collect_cmd(a: &CollectArgs) -> Result<()> {
     let ranges = a.sweep_ranges.as_deref().map(parse_ranges).transpose()?;
     a.devices.check_pairing(false)?;
+    if a.devices.robot == hal_panda::RobotSpec::SoftArm {
+        return collect_soft_arm(a, ranges);
+    }
     if !a.devices.is_sim() {
         if a.sim_profile != kspace_sim::panda::SimProfile::Limits {
             bail!(
@@ -229,21 +233,46 @@ pub fn collect_cmd(a: &CollectArgs) -> Result<()> {
     sim.sim.noise_px = a.noise_px;
     sim.sim.seed = a.seed;
     sim.sim = a.sim_profile.apply(sim.sim.clone());
+    override_sweep(a, &mut sim.collect, ranges);
+    collect_and_write(a, sim.collect.n_frames, "collecting", |p| sim.run(p))
+}
+
+/// The sweep with the command line's `--frames`, `--subsample` and
+/// `--sweep-ranges`.
+fn override_sweep(
+    a: &CollectArgs,
+    cfg: &mut sampler_dataset::CollectConfig,
+    ranges: Option<Vec<[f64; 2]>>,
+) {
     if let Some(f) = a.frames {
-        sim.collect.n_frames = f;
+        cfg.n_frames = f;
     }
     if let Some(s) = a.subsample {
-        sim.collect.subsample = s;
+        cfg.subsample = s;
     }
     if let Some(r) = ranges {
-        sim.collect.sweep_ranges_rad = r;
+        cfg.sweep_ranges_rad = r;
     }
-    let cfg = &sim.collect;
-    let pb = bar(cfg.n_frames as u64, "collecting");
+}
+
+/// Runs a simulated collection of `n_frames` under a progress bar and
+/// writes what it collected.
+fn collect_and_write(
+    a: &CollectArgs,
+    n_frames: usize,
+    label: &'static str,
+    run: impl FnOnce(
+        &mut dyn FnMut(usize, usize),
+    ) -> std::result::Result<
+        (Dataset, sampler_dataset::DropCounts),
+        sampler_dataset::DatasetError,
+    >,
+) -> Result<()> {
+    let pb = bar(n_frames as u64, label);
     let t = std::time::Instant::now();
-    let (ds, drops) = sim.run(|done, _| pb.set_position(done as u64))?;
+    let (ds, drops) = run(&mut |done, _| pb.set_position(done as u64))?;
     pb.finish_and_clear();
-    write_collected(a, &ds, &drops, cfg.n_frames, t.elapsed().as_secs_f64())
+    write_collected(a, &ds, &drops, n_frames, t.elapsed().as_secs_f64())
 }
 
 /// Collection on a real arm: joint turnarounds from its encoders (the
@@ -315,7 +344,37 @@ fn collect_on_devices(a: &CollectArgs, _: Vec<[f64; 2]>) -> Result<()> {
         hal_panda::RobotSpec::Franka(host) => bail!(
             "this planner-app was built without the Franka backend; rebuild with `--features franka` to reach {host}"
         ),
+        hal_panda::RobotSpec::SoftArm => bail!("the soft arm collects through its own sweep"),
     }
+}
+
+/// Collection on the simulated soft arm: the eq. 1 sweep of its tendon
+/// inputs (`--sweep-ranges` in m), turned around by dead reckoning (it
+/// has no encoders), its markers as keypoints.
+#[cfg(feature = "softarm")]
+fn collect_soft_arm(a: &CollectArgs, ranges: Option<Vec<[f64; 2]>>) -> Result<()> {
+    use kspace_sim::softarm::SoftArmCollect;
+    if a.sim_profile != kspace_sim::panda::SimProfile::Limits {
+        bail!(
+            "--sim-profile sets the simulated Panda's fidelity; the soft arm lags and errs by its physics"
+        );
+    }
+    let mut sim = if a.small {
+        SoftArmCollect::small()
+    } else {
+        SoftArmCollect::default()
+    };
+    sim.sim.noise_px = a.noise_px;
+    sim.sim.seed = a.seed;
+    override_sweep(a, &mut sim.collect, ranges);
+    collect_and_write(a, sim.collect.n_frames, "collecting on the soft arm", |p| {
+        sim.run(p)
+    })
+}
+
+#[cfg(not(feature = "softarm"))]
+fn collect_soft_arm(_: &CollectArgs, _: Option<Vec<[f64; 2]>>) -> Result<()> {
+    bail!("this planner-app was built without the soft arm; rebuild with `--features softarm`")
 }
 
 fn write_collected(

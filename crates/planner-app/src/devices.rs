@@ -18,7 +18,9 @@ use kspace_vision::TrackerConfig;
 /// The devices a command drives and watches.
 #[derive(Debug, Clone, Args)]
 pub struct DeviceArgs {
-    /// The robot: `sim` or `franka:HOST` (build with feature `franka`).
+    /// The robot: `sim` (the Panda), `softarm` (the soft arm in MuJoCo,
+    /// seen through its markers) or `franka:HOST` (build with feature
+    /// `franka`).
     #[arg(long, default_value = "sim")]
     pub robot: RobotSpec,
     /// The camera: `sim`, `realsense[:SERIAL]` (feature `realsense`),
@@ -72,6 +74,10 @@ impl DeviceArgs {
     /// the simulated arm, unless nothing moves (`rehearsal`).
     pub fn check_pairing(&self, rehearsal: bool) -> Result<()> {
         match (&self.robot, &self.camera) {
+            (RobotSpec::SoftArm, CameraSpec::Sim) => Ok(()),
+            (RobotSpec::SoftArm, c) => {
+                bail!("the soft arm is seen through its markers: use --camera sim (not {c})")
+            }
             (RobotSpec::Franka(_), CameraSpec::Sim | CameraSpec::SimRgb) => bail!(
                 "the simulated camera watches the simulated arm, not {}: name the camera that sees it (--camera realsense, ...)",
                 self.robot
@@ -82,6 +88,14 @@ impl DeviceArgs {
             ),
             _ => Ok(()),
         }
+    }
+
+    /// Refuses the soft arm for a command that does not drive it yet.
+    pub fn refuse_soft_arm(&self, command: &str) -> Result<()> {
+        if self.robot == RobotSpec::SoftArm {
+            bail!("{command} {SOFT_ARM_NOT_YET}");
+        }
+        Ok(())
     }
 
     /// Refuses a `--min-confidence` outside 0..1.
@@ -174,10 +188,14 @@ pub fn load_detector(model: &Path, n_keypoints: usize, size: [u32; 2]) -> Result
     })
 }
 
+/// What the commands that do not take `--robot softarm` yet say.
+pub const SOFT_ARM_NOT_YET: &str = "does not drive the soft arm yet: it goes through `dataset collect`, `robot check`, `model train`, `roadmap build` and `plan` so far (docs/softarm.md)";
+
 /// The robot `spec` names; the simulator at its default pose.
 pub fn open_robot(spec: &RobotSpec) -> Result<Box<dyn VelocityRobot>> {
     match spec {
         RobotSpec::Sim => Ok(Box::new(SimPanda::new(SimConfig::default())?)),
+        RobotSpec::SoftArm => bail!("this command {SOFT_ARM_NOT_YET}"),
         RobotSpec::Franka(host) => open_franka(host),
     }
 }

@@ -21,7 +21,8 @@ pub enum RobotCommand {
 
 #[derive(Debug, Args)]
 pub struct CheckArgs {
-    /// The robot: `sim` or `franka:HOST` (build with feature `franka`).
+    /// The robot: `sim`, `softarm` or `franka:HOST` (build with feature
+    /// `franka`).
     #[arg(long, default_value = "sim")]
     pub robot: RobotSpec,
     /// Also run a short test motion (each commanded joint at 10 % of its
@@ -59,27 +60,40 @@ fn print_robot(robot: &mut (impl VelocityRobot + JointReadout)) -> Result<()> {
     let q = robot
         .read_joints_rad()
         .context("reading the joint angles")?;
-    let fmt = |v: &[f64]| {
-        v.iter()
-            .map(|x| format!("{x:.4}"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    outln!("joint angles (rad): [{}]", fmt(&q));
+    outln!("joint angles (rad): [{}]", fmt_values(&q));
     let ids: Vec<String> = robot
         .joint_ids()
         .iter()
         .map(|j| (j + 1).to_string())
         .collect();
     outln!("commanded joints: {}", ids.join(", "));
-    let l = robot.limits();
-    outln!("velocity limits (rad/s): [{}]", fmt(l.velocity_rad_s()));
-    outln!(
-        "acceleration limits (rad/s^2): [{}]",
-        fmt(l.acceleration_rad_s2())
-    );
-    outln!("jerk limits (rad/s^3): [{}]", fmt(l.jerk_rad_s3()));
+    print_limits(&robot.limits(), "rad");
     Ok(())
+}
+
+/// `[a, b, c]` to 4 decimals.
+fn fmt_values(v: &[f64]) -> String {
+    v.iter()
+        .map(|x| format!("{x:.4}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The velocity, acceleration and jerk limits, in `unit` (rad, or m for
+/// the soft arm's tendon inputs) per second, s^2 and s^3.
+fn print_limits(l: &kspace_types::JointLimits, unit: &str) {
+    outln!(
+        "velocity limits ({unit}/s): [{}]",
+        fmt_values(l.velocity_rad_s())
+    );
+    outln!(
+        "acceleration limits ({unit}/s^2): [{}]",
+        fmt_values(l.acceleration_rad_s2())
+    );
+    outln!(
+        "jerk limits ({unit}/s^3): [{}]",
+        fmt_values(l.jerk_rad_s3())
+    );
 }
 
 fn motion(robot: &mut dyn VelocityRobot, speed: f64) -> Result<()> {
@@ -102,7 +116,10 @@ fn check(a: &CheckArgs) -> Result<()> {
         bail!("--keypoints {} must lie in 1..=64", a.keypoints);
     }
     let sim_camera = match (&a.robot, &a.camera) {
-        (RobotSpec::Sim, None | Some(CameraSpec::Sim)) => true,
+        (RobotSpec::Sim | RobotSpec::SoftArm, None | Some(CameraSpec::Sim)) => true,
+        (RobotSpec::SoftArm, Some(c)) => {
+            bail!("the soft arm is seen through its markers: use --camera sim (not {c})")
+        }
         (RobotSpec::Franka(_), Some(CameraSpec::Sim)) => bail!(
             "the simulated camera watches the simulated arm, not {}: name the camera that sees it",
             a.robot
@@ -148,8 +165,51 @@ fn check(a: &CheckArgs) -> Result<()> {
             }
             Ok(())
         }
+        RobotSpec::SoftArm => soft_arm(a),
         RobotSpec::Franka(host) => franka(host, a),
     }
+}
+
+/// `robot check --robot softarm`: the simulated soft arm's inputs and
+/// limits, one frame of its markers, and with `--motion` the test motion.
+#[cfg(feature = "softarm")]
+fn soft_arm(a: &CheckArgs) -> Result<()> {
+    use kspace_sim::softarm::{SoftArm, SoftArmSimConfig};
+    if a.save_frame.is_some() || a.detector.is_some() {
+        bail!(
+            "the soft arm's camera gives its markers, not pictures: leave out --save-frame and --detector"
+        );
+    }
+    let mut arm = SoftArm::new(SoftArmSimConfig::default())?;
+    let c = arm.config().arm.clone();
+    outln!(
+        "robot: simulated soft arm (MuJoCo), {} sections of {} segments, {:.2} m; no joint read-out",
+        c.sections,
+        c.segments_per_section,
+        c.length_m
+    );
+    outln!(
+        "commanded inputs: {} tendon displacements, each within +-{} m",
+        arm.n_joints(),
+        arm.config().range_m
+    );
+    print_limits(&arm.limits(), "m");
+    let obs = arm.capture()?;
+    outln!(
+        "one frame: {} markers, {} seen",
+        obs.keypoints_px.len(),
+        obs.keypoints_px.iter().flatten().count()
+    );
+    if a.motion {
+        // 10 % of each input's rate limit at most (`check_motion`).
+        motion(&mut arm, a.speed)?;
+    }
+    Ok(())
+}
+
+#[cfg(not(feature = "softarm"))]
+fn soft_arm(_: &CheckArgs) -> Result<()> {
+    bail!("this planner-app was built without the soft arm; rebuild with `--features softarm`")
 }
 
 /// Opens a camera that gives pictures, prints what it knows, grabs a frame

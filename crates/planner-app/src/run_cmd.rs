@@ -117,6 +117,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     {
         bail!("--dry-run-secs {} must lie in (0, 3600]", a.dry_run_secs);
     }
+    a.devices.refuse_soft_arm("run")?;
     a.devices.check_pairing(a.dry_run)?;
     if a.devices.is_sim() {
         crate::run_sim::run(a)

@@ -182,6 +182,7 @@ pub fn run(a: &UiArgs) -> Result<()> {
 /// `--detector`; the rig's devices are opened on the page's worker thread.
 fn devices(a: &UiArgs, nodes: Vec<ImageState>, render: &RenderConfig) -> Result<Devices> {
     let d: &DeviceArgs = &a.devices;
+    d.refuse_soft_arm("ui")?;
     d.check_min_confidence()?;
     let n = nodes.first().map_or(0, ImageState::n_keypoints);
     let tracker = TrackerConfig {
@@ -207,6 +208,7 @@ fn devices(a: &UiArgs, nodes: Vec<ImageState>, render: &RenderConfig) -> Result<
             secs: a.rehearse_secs,
         },
         RobotSpec::Franka(_) => Motion::Real,
+        RobotSpec::SoftArm => bail!("ui {}", crate::devices::SOFT_ARM_NOT_YET),
     };
     let latest = LatestFrame::new();
     let tee = latest.clone();

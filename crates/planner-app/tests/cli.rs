@@ -860,3 +860,117 @@ fn log_level_times_each_stage() {
     ]);
     assert!(e.contains("not a level"), "{e}");
 }
+
+/// The soft arm through collection, the learned distance, the image and
+/// learned roadmaps and a plan around an obstacle drawn beside its tip;
+/// its device check with the test motion; and the commands that do not
+/// drive it yet refusing it by name.
+#[test]
+fn the_soft_arm_collects_trains_builds_and_plans() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    let out = ok(&[
+        "dataset",
+        "collect",
+        "--robot",
+        "softarm",
+        "--small",
+        "--out",
+        &d("ds"),
+    ]);
+    assert!(out.contains("frames"), "{out}");
+    let info = ok(&["dataset", "info", &d("ds")]);
+    assert!(
+        info.contains("keypoints 7") && info.contains("joint angles (benchmark only): no"),
+        "{info}"
+    );
+    let e = fails(&[
+        "dataset",
+        "collect",
+        "--robot",
+        "softarm",
+        "--camera",
+        "sim-rgb",
+        "--out",
+        &d("x"),
+    ]);
+    assert!(e.contains("markers"), "{e}");
+    ok(&[
+        "model",
+        "train",
+        "--dataset",
+        &d("ds"),
+        "--out",
+        &d("m.pt"),
+        "--epochs",
+        "3",
+        "--max-pairs",
+        "3000",
+        "--threads",
+        "1",
+    ]);
+    for metric in ["image", "learned"] {
+        let rm = d(&format!("{metric}.kspr"));
+        ok(&[
+            "roadmap",
+            "build",
+            "--dataset",
+            &d("ds"),
+            "--metric",
+            metric,
+            "--model",
+            &d("m.pt"),
+            "--out",
+            &rm,
+        ]);
+        let out = ok(&[
+            "plan",
+            "--roadmap",
+            &rm,
+            "--model",
+            &d("m.pt"),
+            "--scene",
+            &scene("empty"),
+            "--start",
+            "0",
+            "--goal",
+            "300",
+            "--out",
+            &d("path.json"),
+        ]);
+        assert!(out.contains("waypoints"), "{metric}: {out}");
+    }
+    // The joint-space roadmap needs encoders the soft arm does not have.
+    let e = fails(&[
+        "roadmap",
+        "build",
+        "--dataset",
+        &d("ds"),
+        "--metric",
+        "joint",
+        "--out",
+        &d("j.kspr"),
+    ]);
+    assert!(e.contains("joint angles"), "{e}");
+    let out = ok(&["robot", "check", "--robot", "softarm", "--motion"]);
+    assert!(
+        out.contains("soft arm")
+            && out.contains("7 markers, 7 seen")
+            && out.contains("ended at rest"),
+        "{out}"
+    );
+    let e = fails(&[
+        "run",
+        "--robot",
+        "softarm",
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        &scene("empty"),
+        "--start",
+        "0",
+        "--goal",
+        "300",
+    ]);
+    assert!(e.contains("does not drive the soft arm yet"), "{e}");
+}
