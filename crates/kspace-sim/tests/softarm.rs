@@ -4,8 +4,12 @@
 //! velocity robot's contract.
 #![cfg(feature = "softarm")]
 
-use kspace_sim::softarm::{SoftArm, SoftArmCollect, SoftArmConfig, SoftArmSimConfig};
+use std::sync::Arc;
+
+use kspace_sim::panda::judge::Body;
+use kspace_sim::softarm::{SoftArm, SoftArmCollect, SoftArmConfig, SoftArmJudge, SoftArmSimConfig};
 use kspace_types::{DeviceError, KeypointCamera, VelocityRobot};
+use nalgebra::Point3;
 
 /// The bare beam: no gravity, no tendons, one bending stiffness.
 fn beam(ei: f64, segments_per_section: usize) -> SoftArmSimConfig {
@@ -244,10 +248,27 @@ fn the_sweep_collects_without_encoders() {
         "{} frames, {drops:?} dropped",
         frames.len()
     );
-    assert!(
-        frames.iter().all(|f| f.joints_rad.is_none()),
-        "no joint angles"
-    );
+    // The simulator writes the true inputs where a frame keeps joint
+    // angles (benchmark ground truth); the sweep turned around by dead
+    // reckoning of its commands, which the true inputs follow to within
+    // the stream's smoothing.
+    let start: Vec<f64> = SoftArmCollect::sweep_ranges(&SoftArmSimConfig::default())
+        .iter()
+        .map(|r| r[0])
+        .collect();
+    for f in frames {
+        let truth = f.joints_rad.as_ref().expect("true inputs").as_slice();
+        let commanded = f.commanded_rad.as_ref().expect("commanded").as_slice();
+        for k in 0..3 {
+            let dead_reckoned = start[k] + commanded[k];
+            assert!(
+                (truth[k] - dead_reckoned).abs() < 3e-3,
+                "input {k} at {} s: true {} m, dead reckoned {dead_reckoned} m",
+                f.t_secs,
+                truth[k]
+            );
+        }
+    }
     assert_eq!(ds.meta().n_keypoints, 7);
     // The tip covers the sweep: across more than 150 px.
     let xs: Vec<f64> = frames
@@ -259,4 +280,76 @@ fn the_sweep_collects_without_encoders() {
     assert!(span > 150.0, "the tip spans {span} px");
     // Deterministic.
     assert_eq!(run().0.checksum(), ds.checksum());
+}
+
+/// A box with corners `lo` and `hi`, m.
+fn block(name: &str, lo: [f64; 3], hi: [f64; 3]) -> Body {
+    let corners: Vec<Point3<f64>> = (0..8)
+        .map(|i| {
+            let pick = |k: usize| if i >> k & 1 == 0 { lo[k] } else { hi[k] };
+            Point3::new(pick(0), pick(1), pick(2))
+        })
+        .collect();
+    Body::from_points(name, &corners).expect("a box")
+}
+
+#[test]
+fn the_judge_measures_the_tube_against_bodies_and_the_table() {
+    let judge = SoftArmJudge::new(
+        vec![block("box", [0.1, -0.1, 0.3], [0.3, 0.1, 0.5])],
+        Some(0.0),
+    );
+    // A tube of radius 0.02 m hanging along x = 0 from z = 1 to z = 0.4:
+    // its lower piece passes the box's face 0.1 m away.
+    let c = judge.clearance(
+        &[[0.0, 0.0, 1.0], [0.0, 0.0, 0.7], [0.0, 0.0, 0.4]],
+        &[0.02],
+    );
+    assert!(
+        (c.distance_m - 0.08).abs() < 1e-6 && c.body == "box" && c.piece == 1,
+        "{c:?}"
+    );
+    // Down to 1 cm above the table, thicker than that: on the table.
+    let c = judge.clearance(&[[0.0, 0.0, 1.0], [-0.5, 0.0, 0.01]], &[0.02]);
+    assert!(c.distance_m == 0.0 && c.body == "table", "{c:?}");
+    // Through the box.
+    let c = judge.clearance(&[[0.0, 0.0, 0.45], [0.2, 0.0, 0.45]], &[0.01]);
+    assert!(c.distance_m == 0.0 && c.body == "box", "{c:?}");
+}
+
+#[test]
+fn a_watched_arm_reports_when_its_tube_first_touches_a_body() {
+    let mut arm = SoftArm::new(SoftArmSimConfig::default()).expect("an arm");
+    arm.place(&[0.0; 3], 3.0).expect("placed");
+    let tip = *arm.ground_truth().markers_m.last().expect("a tip");
+    // A box 8 cm to the +x side of the hanging tip.
+    let b = block(
+        "box",
+        [tip[0] + 0.08, -0.1, tip[2] - 0.1],
+        [tip[0] + 0.3, 0.1, tip[2] + 0.1],
+    );
+    arm.watch(Arc::new(SoftArmJudge::new(vec![b], Some(0.0))));
+    arm.advance(1.0).expect("holds");
+    let seen = arm.watched().expect("watched").clone();
+    assert!(seen.contact.is_none(), "{seen:?}");
+    let tip_r = *arm.tube_radii_m().last().expect("radii");
+    assert!(
+        (seen.min_clearance.distance_m - (0.08 - tip_r)).abs() < 0.01,
+        "{seen:?}"
+    );
+    assert!(
+        seen.checks >= 500,
+        "every 2 ms step checked: {}",
+        seen.checks
+    );
+    // Bending every section towards +x swings the tip into it.
+    let t0 = arm.time_secs();
+    for _ in 0..80 {
+        arm.command_velocity(&[0.01; 3], 0.05).expect("moves");
+    }
+    arm.stop().expect("stops");
+    let seen = arm.watched().expect("watched");
+    let contact = seen.contact.as_ref().expect("the tube touched the box");
+    assert!(contact.t_secs > t0 && contact.body == "box", "{contact:?}");
+    assert_eq!(seen.min_clearance.distance_m, 0.0);
 }

@@ -224,6 +224,14 @@ impl Body {
         &self.name
     }
 
+    /// The distance from `shape` at `pose` (in the world) to it, metres:
+    /// 0 when they touch or overlap.
+    pub fn distance_to(&self, pose: &Isometry3<f64>, shape: &dyn Shape) -> f64 {
+        // Convex shapes: GJK always answers; a refusal would be a parry
+        // bug, judged as touching (never as clear).
+        query::distance(pose, shape, &Isometry3::identity(), &self.hull).unwrap_or(0.0)
+    }
+
     /// Whether it hides `point` from an eye at `eye`: the sight line
     /// enters the solid more than `tolerance_m` before reaching the point
     /// (a point inside it is hidden too).

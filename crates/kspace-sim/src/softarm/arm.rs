@@ -1,6 +1,8 @@
 //! [`SoftArm`]: the simulated soft arm in MuJoCo, as a velocity-commanded
 //! robot and a marker camera, with its ground truth apart.
 
+use std::sync::Arc;
+
 use mujoco_rs::prelude::{MjData, MjModel, MjtObj};
 use nalgebra::{Point3, Vector3};
 use rand::SeedableRng;
@@ -13,6 +15,7 @@ use kspace_types::{
 };
 
 use super::SoftArmError;
+use super::judge::{SoftArmJudge, TubeWatch};
 use super::model::{SoftArmConfig, drive_names, marker_site, mjcf, segment_body};
 
 /// The simulated soft arm's set-up: the arm, the camera that watches its
@@ -89,6 +92,21 @@ pub struct SoftArmTruth {
     pub tensions_n: Vec<f64>,
 }
 
+/// The tube's radius at the start of each piece of its axis: the mount to
+/// the first hinge (half a segment), hinge to hinge, the last hinge to the
+/// tip.
+fn tube_radii(arm: &SoftArmConfig) -> Vec<f64> {
+    let n = arm.n_segments();
+    let start = |i: usize| {
+        if i == 0 {
+            0.0
+        } else {
+            (i as f64 - 0.5) / n as f64
+        }
+    };
+    (0..=n).map(|i| arm.radius_at(start(i))).collect()
+}
+
 /// Longest [`VelocityRobot::stop`] waits for the inputs to come to rest.
 const STOP_TIMEOUT_SECS: f64 = 5.0;
 
@@ -114,6 +132,10 @@ pub struct SoftArm {
     pending_secs: f64,
     /// The external load at the tip, N.
     tip_load_n: [f64; 3],
+    /// The judge checking every physics step, and what it saw.
+    watch: Option<(Arc<SoftArmJudge>, TubeWatch)>,
+    /// The tube's radius at the start of each piece of its axis, m.
+    tube_radii_m: Vec<f64>,
     rng: ChaCha8Rng,
 }
 
@@ -199,6 +221,7 @@ impl SoftArm {
             .map(|&[a, b]| [data.actuator_length()[a], data.actuator_length()[b]])
             .collect();
         let rng = ChaCha8Rng::seed_from_u64(config.seed);
+        let tube_radii_m = tube_radii(&config.arm);
         let mut arm = Self {
             data,
             stream,
@@ -211,6 +234,8 @@ impl SoftArm {
             bodies,
             pending_secs: 0.0,
             tip_load_n: [0.0; 3],
+            watch: None,
+            tube_radii_m,
             rng,
             config,
         };
@@ -272,14 +297,51 @@ impl SoftArm {
         Ok(())
     }
 
+    /// Judges the tube's true shape with `judge` from now on: the present
+    /// configuration, then every physics step's (benchmarks and scoring
+    /// alone). What it saw so far is dropped.
+    pub fn watch(&mut self, judge: Arc<SoftArmJudge>) {
+        self.data.kinematics();
+        let mut seen = TubeWatch::new();
+        seen.record(
+            self.data.time(),
+            judge.clearance(&self.axis(), &self.tube_radii_m),
+        );
+        self.watch = Some((judge, seen));
+    }
+
+    /// The actuator inputs now, m (ground truth, as
+    /// [`SoftArmTruth::inputs_m`]: for benchmarks and scoring alone).
+    pub fn inputs_m(&self) -> &[f64] {
+        &self.inputs_m
+    }
+
+    /// What the judge set by [`Self::watch`] has seen, if one is set.
+    pub fn watched(&self) -> Option<&TubeWatch> {
+        self.watch.as_ref().map(|(_, seen)| seen)
+    }
+
+    /// The tube's radius at the start of each piece of
+    /// [`SoftArmTruth::axis_m`], m (the larger end of a tapered piece).
+    pub fn tube_radii_m(&self) -> &[f64] {
+        &self.tube_radii_m
+    }
+
+    /// The tube's axis from the last kinematics: the mount, each hinge
+    /// and the tip.
+    fn axis(&self) -> Vec<[f64; 3]> {
+        let mut axis_m = vec![self.data.xpos()[self.mount]];
+        axis_m.extend(self.bodies.iter().map(|&b| self.data.xpos()[b]));
+        axis_m.push(self.data.site_xpos()[*self.markers.last().unwrap_or(&0)]);
+        axis_m
+    }
+
     /// The ground truth: for benchmarks and scoring alone.
     pub fn ground_truth(&mut self) -> SoftArmTruth {
         self.data.kinematics();
         let site = |k: usize| self.data.site_xpos()[k];
         let markers_m = self.markers.iter().map(|&k| site(k)).collect();
-        let mut axis_m = vec![self.data.xpos()[self.mount]];
-        axis_m.extend(self.bodies.iter().map(|&b| self.data.xpos()[b]));
-        axis_m.push(site(*self.markers.last().unwrap_or(&0)));
+        let axis_m = self.axis();
         let tensions_n = self
             .drives
             .iter()
@@ -325,6 +387,15 @@ impl SoftArm {
         self.set_drive_targets();
         self.apply_tip_load();
         self.data.step();
+        // The step computed its positions before integrating: the judge
+        // sees each step's configuration (the last one at the next step,
+        // or at `watch`'s next call).
+        if self.watch.is_some() {
+            let (axis, t) = (self.axis(), self.data.time());
+            if let Some((judge, seen)) = &mut self.watch {
+                seen.record(t, judge.clearance(&axis, &self.tube_radii_m));
+            }
+        }
     }
 
     /// The tip load as a force at the last segment's centre of mass and

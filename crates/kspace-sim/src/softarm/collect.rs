@@ -1,8 +1,16 @@
 //! [`SoftArmCollect`]: the eq. 1 sweep of the soft arm's actuator inputs,
 //! through the hardware-neutral [`sampler_dataset::collect`]: the inputs
 //! turn around by dead reckoning of the commanded motion (the arm has no
-//! encoders), and the frames carry no joint angles.
+//! encoders). The simulator then writes each kept frame's true inputs
+//! where a frame keeps joint angles, as benchmark ground truth (the
+//! actuator-space roadmap, placing a run's arm at a node), which nothing
+//! that plans or servos reads.
 
+use std::collections::HashMap;
+
+use kspace_types::{
+    DeviceError, JointLimits, JointVector, KeypointCamera, Observation, VelocityRobot,
+};
 use sampler_dataset::{CollectConfig, Dataset, DatasetError, DropCounts, RigRecord, collect};
 
 use super::{SoftArm, SoftArmSimConfig};
@@ -100,12 +108,87 @@ impl SoftArmCollect {
             .map_err(|e| config_err(format!("placing the arm at the sweep's start: {e}")))?;
         let record = RigRecord {
             description: format!(
-                "kspace-sim soft arm (MuJoCo) {}",
+                "kspace-sim soft arm (MuJoCo; joint angles: the true actuator inputs, benchmark only) {}",
                 serde_json::to_string(&self.sim).unwrap_or_default()
             ),
             camera: Some(self.sim.camera.clone()),
             keypoints: Vec::new(),
         };
-        collect(&mut arm, &start, &self.collect, &record, progress)
+        let mut seen = TrueInputs {
+            arm: &mut arm,
+            at: HashMap::new(),
+        };
+        let (dataset, drops) = collect(&mut seen, &start, &self.collect, &record, progress)?;
+        let at = seen.at;
+        Ok((with_true_inputs(dataset, &at)?, drops))
     }
+}
+
+/// The arm as the collection drives it, keeping its true inputs at each
+/// frame's capture time (the simulator's clock: the frames keep it).
+struct TrueInputs<'a> {
+    arm: &'a mut SoftArm,
+    at: HashMap<u64, Vec<f64>>,
+}
+
+impl VelocityRobot for TrueInputs<'_> {
+    fn n_joints(&self) -> usize {
+        self.arm.n_joints()
+    }
+    fn limits(&self) -> JointLimits {
+        self.arm.limits()
+    }
+    fn set_velocity_target(&mut self, qdot: &[f64]) -> Result<(), DeviceError> {
+        self.arm.set_velocity_target(qdot)
+    }
+    fn advance(&mut self, secs: f64) -> Result<(), DeviceError> {
+        self.arm.advance(secs)
+    }
+    fn stop(&mut self) -> Result<(), DeviceError> {
+        self.arm.stop()
+    }
+}
+
+impl KeypointCamera for TrueInputs<'_> {
+    fn n_keypoints(&self) -> usize {
+        self.arm.n_keypoints()
+    }
+    fn image_size_px(&self) -> [u32; 2] {
+        self.arm.image_size_px()
+    }
+    fn capture(&mut self) -> Result<Observation, DeviceError> {
+        let obs = self.arm.capture()?;
+        self.at
+            .insert(obs.t_secs.to_bits(), self.arm.ground_truth().inputs_m);
+        Ok(obs)
+    }
+}
+
+/// `dataset` with each frame's true inputs (looked up by its capture time)
+/// as its joint angles.
+fn with_true_inputs(
+    dataset: Dataset,
+    at: &HashMap<u64, Vec<f64>>,
+) -> Result<Dataset, DatasetError> {
+    let invalid = |reason: String| DatasetError::Invalid {
+        context: "collection".into(),
+        reason,
+    };
+    let mut frames = dataset.frames().to_vec();
+    for f in &mut frames {
+        let inputs = at.get(&f.t_secs.to_bits()).ok_or_else(|| {
+            invalid(format!(
+                "no true inputs were kept for the frame at {} s",
+                f.t_secs
+            ))
+        })?;
+        let inputs = JointVector::new(inputs.clone())
+            .map_err(|e| invalid(format!("the true inputs: {e}")))?;
+        f.joints_rad = Some(inputs);
+    }
+    Dataset::new(
+        dataset.meta().clone(),
+        frames,
+        dataset.node_frames().to_vec(),
+    )
 }

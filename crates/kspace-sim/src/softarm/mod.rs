@@ -15,17 +15,20 @@
 //! [`kspace_types::KeypointCamera`] that sees its coloured markers. It has
 //! no joint read-out: the arm has none to give. Its ground truth
 //! ([`SoftArm::ground_truth`]: the true shape, the tendons' pulls) is for
-//! benchmarks and scoring alone.
+//! benchmarks and scoring alone, and so is [`SoftArmJudge`], which checks
+//! the true shape against obstacle bodies at every physics step.
 //!
 //! MuJoCo 3.9.0 comes from the PyPI wheel (`cargo xtask setup` unpacks it
 //! into `.cache/mujoco`), through the `mujoco-rs` bindings.
 
 mod arm;
 mod collect;
+pub mod judge;
 pub mod model;
 
 pub use arm::{SoftArm, SoftArmSimConfig, SoftArmTruth, default_camera};
 pub use collect::{SWEEP_MARGIN_M, SoftArmCollect};
+pub use judge::{SoftArmJudge, TubeClearance, TubeContact, TubeWatch};
 pub use model::SoftArmConfig;
 
 /// Why a soft arm could not be built.
