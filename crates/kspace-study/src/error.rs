@@ -66,6 +66,15 @@ pub enum StudyError {
     /// The simulated arm could not be placed at the start node.
     #[error("placing the simulated arm at the start node")]
     Place(#[source] SimError),
+    /// The simulated soft arm could not be built (feature `softarm`).
+    #[cfg(feature = "softarm")]
+    #[error("building the simulated soft arm")]
+    SoftArm(#[source] kspace_sim::softarm::SoftArmError),
+    /// The simulated soft arm could not be placed at the start node's
+    /// inputs (feature `softarm`).
+    #[cfg(feature = "softarm")]
+    #[error("placing the simulated soft arm at the start node")]
+    PlaceSoftArm(#[source] DeviceError),
     /// The camera gave no frame.
     #[error("reading the camera")]
     Camera(#[source] DeviceError),

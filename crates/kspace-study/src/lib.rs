@@ -27,6 +27,8 @@ pub mod rig_run;
 pub mod roadmaps;
 pub mod schemas;
 pub mod sim_run;
+#[cfg(feature = "softarm")]
+pub mod softarm_run;
 pub mod stats;
 
 pub use error::StudyError;
@@ -36,3 +38,9 @@ pub use failure::RunFailure;
 #[cfg(doctest)]
 #[doc = include_str!("../README.md")]
 pub struct ReadmeDoctests;
+
+/// The worked example of `docs/your-arm.md` (a toy arm collected,
+/// planned around an obstacle and servoed), compiled and run as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../../../docs/your-arm.md")]
+pub struct YourArmDoctests;

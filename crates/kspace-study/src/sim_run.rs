@@ -258,7 +258,18 @@ pub const OBSTACLE_HALF_DEPTH_M: f64 = 0.3;
 /// # Errors
 /// When an obstacle makes no solid (a degenerate outline).
 pub fn judge_of(scene: &Scene) -> Result<Judge> {
-    let camera = SimConfig::default().camera;
+    let bodies = obstacle_bodies(scene, &SimConfig::default().camera)?;
+    Ok(Judge::new(bodies, Some(0.0))?)
+}
+
+/// The solids `camera` sees as `scene`'s bare obstacle outlines (each
+/// convex piece of each), within [`OBSTACLE_HALF_DEPTH_M`] of the depth of
+/// the world's origin, which lies in the arm's plane of motion (the
+/// Panda's base, the soft arm's mount line).
+///
+/// # Errors
+/// When an obstacle makes no solid (a degenerate outline).
+pub fn obstacle_bodies(scene: &Scene, camera: &kspace_types::CameraModel) -> Result<Vec<Body>> {
     let plane = camera.depth_of(&nalgebra::Point3::origin());
     let depth = [plane - OBSTACLE_HALF_DEPTH_M, plane + OBSTACLE_HALF_DEPTH_M];
     let mut bodies = Vec::new();
@@ -268,10 +279,10 @@ pub fn judge_of(scene: &Scene) -> Result<Judge> {
             .clone()
             .unwrap_or_else(|| format!("{} {}", o.shape.kind(), i + 1));
         for piece in o.shape.convex_pieces() {
-            bodies.push(Body::from_outline(&camera, &name, &piece, depth)?);
+            bodies.push(Body::from_outline(camera, &name, &piece, depth)?);
         }
     }
-    Ok(Judge::new(bodies, Some(0.0))?)
+    Ok(bodies)
 }
 
 /// The pixel path on the simulator: rendered frames, a detector, a tracker.

@@ -189,7 +189,7 @@ pub fn load_detector(model: &Path, n_keypoints: usize, size: [u32; 2]) -> Result
 }
 
 /// What the commands that do not take `--robot softarm` yet say.
-pub const SOFT_ARM_NOT_YET: &str = "does not drive the soft arm yet: it goes through `dataset collect`, `robot check`, `model train`, `roadmap build` and `plan` so far (docs/softarm.md)";
+pub const SOFT_ARM_NOT_YET: &str = "does not drive the soft arm yet: it goes through `dataset collect`, `robot check`, `model train`, `roadmap build`, `plan` and `run` so far (docs/softarm.md)";
 
 /// The robot `spec` names; the simulator at its default pose.
 pub fn open_robot(spec: &RobotSpec) -> Result<Box<dyn VelocityRobot>> {

@@ -37,6 +37,8 @@ mod robot_cmd;
 mod run_cmd;
 mod run_output;
 mod run_sim;
+#[cfg(feature = "softarm")]
+mod run_softarm;
 mod scene_cmd;
 mod ui_cmd;
 

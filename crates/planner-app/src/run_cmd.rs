@@ -1,5 +1,6 @@
 //! `planner-app run`: plan (or read a plan) and servo the arm: the
-//! simulated Panda by default (judged from its ground truth), or a real arm
+//! simulated Panda by default (judged from its ground truth), the simulated
+//! soft arm (`--robot softarm`, judged from its own), or a real arm
 //! watched by a real camera (`--robot`, `--camera`, `--detector`); with
 //! `--dry-run`, the camera, planner and controller run and the commands are
 //! logged, never sent.
@@ -36,9 +37,10 @@ pub struct RunArgs {
     /// Roadmap, scene, edge test.
     #[command(flatten)]
     pub query: QueryArgs,
-    /// Start node id (the simulator is placed at its recorded joints).
-    /// Required on the simulator; with a real camera the start is what it
-    /// sees now, and a node id given here is refused.
+    /// Start node id (the simulator is placed at its recorded joints, the
+    /// soft arm at its true inputs). Required on the simulators; with a
+    /// real camera the start is what it sees now, and a node id given here
+    /// is refused.
     #[arg(long)]
     pub start: Option<usize>,
     /// Goal node id.
@@ -117,11 +119,24 @@ pub fn run(a: &RunArgs) -> Result<()> {
     {
         bail!("--dry-run-secs {} must lie in (0, 3600]", a.dry_run_secs);
     }
-    a.devices.refuse_soft_arm("run")?;
     a.devices.check_pairing(a.dry_run)?;
+    if a.devices.robot == hal_panda::RobotSpec::SoftArm {
+        return soft_arm(a);
+    }
     if a.devices.is_sim() {
         crate::run_sim::run(a)
     } else {
         crate::rig_run::run(a)
     }
+}
+
+/// `run --robot softarm` ([`crate::run_softarm`]).
+#[cfg(feature = "softarm")]
+fn soft_arm(a: &RunArgs) -> Result<()> {
+    crate::run_softarm::run(a)
+}
+
+#[cfg(not(feature = "softarm"))]
+fn soft_arm(_: &RunArgs) -> Result<()> {
+    bail!("this planner-app was built without the soft arm; rebuild with `--features softarm`")
 }

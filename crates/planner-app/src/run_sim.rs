@@ -17,48 +17,7 @@ use crate::run_output::{dry_run_verdict, read_path, run_png, write_plot};
 /// Runs `a` (its devices the simulator's) to its verdict, the outputs
 /// written either way.
 pub fn run(a: &RunArgs) -> Result<()> {
-    let Some(start) = a.start else {
-        bail!("--start NODE is required on the simulator (it places the arm at that node)");
-    };
-    let Query { rm, scene, checker } = a.query.load()?;
-    for id in [start, a.goal] {
-        if id >= rm.n_nodes() {
-            bail!(
-                "node {id} does not exist (the roadmap has {} nodes)",
-                rm.n_nodes()
-            );
-        }
-    }
-    let path: Vec<ImageState> = match &a.path {
-        Some(p) => {
-            // A path file has at least one waypoint (PathFile checks it).
-            let path = read_path(p)?;
-            let goal = &rm.nodes()[a.goal].image;
-            let ends_at_goal = path
-                .last()
-                .and_then(|last| last.euclidean_px(goal))
-                .is_some_and(|d| d <= 1e-6);
-            if !ends_at_goal {
-                bail!(
-                    "{} does not end at goal node {}: its last state is not that node's (plan it with --goal {1}, or give the goal the path ends at)",
-                    p.display(),
-                    a.goal
-                );
-            }
-            path
-        }
-        None => {
-            let metric = a.query.metric(&rm)?;
-            let planned = rm.query(
-                &Endpoint::Node(start),
-                &Endpoint::Node(a.goal),
-                metric.as_dyn(),
-                &checker,
-                &mut rm.edge_cache(),
-            )?;
-            planned.states.into_iter().map(|s| s.image).collect()
-        }
-    };
+    let (start, Query { rm, scene, checker }, path) = start_and_path(a)?;
     let cfg = ServoConfig::default();
     let vision = vision(a, &rm)?;
     if let Some(v) = &vision {
@@ -114,6 +73,55 @@ pub fn run(a: &RunArgs) -> Result<()> {
     };
     write_sim_outputs(a, &rm, &scene, &path, &outcome)?;
     verdict
+}
+
+/// The start node (`--start`, required on a simulator: it places the arm
+/// there), the loaded query, and the path: read from `--path` (which must
+/// end at the goal) or planned from the start node to the goal.
+pub(crate) fn start_and_path(a: &RunArgs) -> Result<(usize, Query, Vec<ImageState>)> {
+    let Some(start) = a.start else {
+        bail!("--start NODE is required on the simulator (it places the arm at that node)");
+    };
+    let Query { rm, scene, checker } = a.query.load()?;
+    for id in [start, a.goal] {
+        if id >= rm.n_nodes() {
+            bail!(
+                "node {id} does not exist (the roadmap has {} nodes)",
+                rm.n_nodes()
+            );
+        }
+    }
+    let path: Vec<ImageState> = match &a.path {
+        Some(p) => {
+            // A path file has at least one waypoint (PathFile checks it).
+            let path = read_path(p)?;
+            let goal = &rm.nodes()[a.goal].image;
+            let ends_at_goal = path
+                .last()
+                .and_then(|last| last.euclidean_px(goal))
+                .is_some_and(|d| d <= 1e-6);
+            if !ends_at_goal {
+                bail!(
+                    "{} does not end at goal node {}: its last state is not that node's (plan it with --goal {1}, or give the goal the path ends at)",
+                    p.display(),
+                    a.goal
+                );
+            }
+            path
+        }
+        None => {
+            let metric = a.query.metric(&rm)?;
+            let planned = rm.query(
+                &Endpoint::Node(start),
+                &Endpoint::Node(a.goal),
+                metric.as_dyn(),
+                &checker,
+                &mut rm.edge_cache(),
+            )?;
+            planned.states.into_iter().map(|s| s.image).collect()
+        }
+    };
+    Ok((start, Query { rm, scene, checker }, path))
 }
 
 /// What a simulated run did, on standard output.

@@ -880,8 +880,10 @@ fn the_soft_arm_collects_trains_builds_and_plans() {
     ]);
     assert!(out.contains("frames"), "{out}");
     let info = ok(&["dataset", "info", &d("ds")]);
+    // The simulator keeps the true inputs where a frame keeps joint
+    // angles: benchmark ground truth.
     assert!(
-        info.contains("keypoints 7") && info.contains("joint angles (benchmark only): no"),
+        info.contains("keypoints 7") && info.contains("joint angles (benchmark only): yes"),
         "{info}"
     );
     let e = fails(&[
@@ -940,8 +942,8 @@ fn the_soft_arm_collects_trains_builds_and_plans() {
         ]);
         assert!(out.contains("waypoints"), "{metric}: {out}");
     }
-    // The joint-space roadmap needs encoders the soft arm does not have.
-    let e = fails(&[
+    // The actuator-space roadmap (benchmark only), on the true inputs.
+    ok(&[
         "roadmap",
         "build",
         "--dataset",
@@ -951,7 +953,6 @@ fn the_soft_arm_collects_trains_builds_and_plans() {
         "--out",
         &d("j.kspr"),
     ]);
-    assert!(e.contains("joint angles"), "{e}");
     let out = ok(&["robot", "check", "--robot", "softarm", "--motion"]);
     assert!(
         out.contains("soft arm")
@@ -959,6 +960,35 @@ fn the_soft_arm_collects_trains_builds_and_plans() {
             && out.contains("ended at rest"),
         "{out}"
     );
+    // Placed at node 0's true inputs, servoed along the image roadmap's
+    // plan, judged from the true tube.
+    let out = ok(&[
+        "run",
+        "--robot",
+        "softarm",
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        &scene("empty"),
+        "--start",
+        "0",
+        "--goal",
+        "300",
+        "--json",
+        &d("run.json"),
+        "--log",
+        &d("run.csv"),
+    ]);
+    assert!(
+        out.contains("success: reached the goal") && out.contains("judged at"),
+        "{out}"
+    );
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d("run.json")).expect("run.json"))
+            .expect("JSON");
+    assert_eq!(run["success"], true, "{run}");
+    assert_eq!(run["collided"], false, "{run}");
+    assert!(run["judged_steps"].as_u64().unwrap_or(0) > 1000, "{run}");
     let e = fails(&[
         "run",
         "--robot",
@@ -971,6 +1001,8 @@ fn the_soft_arm_collects_trains_builds_and_plans() {
         "0",
         "--goal",
         "300",
+        "--controller",
+        "apf",
     ]);
-    assert!(e.contains("does not drive the soft arm yet"), "{e}");
+    assert!(e.contains("adaptive servo alone"), "{e}");
 }
