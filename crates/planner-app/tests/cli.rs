@@ -897,6 +897,19 @@ fn the_soft_arm_collects_trains_builds_and_plans() {
         &d("x"),
     ]);
     assert!(e.contains("markers"), "{e}");
+    // Tendon inputs past the arm's range (0.03 m either way).
+    let e = fails(&[
+        "dataset",
+        "collect",
+        "--robot",
+        "softarm",
+        "--small",
+        "--sweep-ranges",
+        "-0.05:0.05,-0.02:0.02,-0.02:0.02",
+        "--out",
+        &d("x"),
+    ]);
+    assert!(e.contains("must lie within"), "{e}");
     ok(&[
         "model",
         "train",

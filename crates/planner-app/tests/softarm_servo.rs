@@ -9,22 +9,11 @@ use std::sync::Arc;
 use collision_polygon::{CheckMode, PolygonChecker, Scene};
 use kspace_sim::softarm::{SoftArm, SoftArmCollect, SoftArmJudge, SoftArmSimConfig};
 use kspace_study::sim_run::obstacle_bodies;
+use kspace_study::softarm_run::servo_config;
 use kspace_types::{ImageState, KeypointCamera};
 use lazy_prm::{BuildConfig, Endpoint, Roadmap};
 use metric_image::{ImageExactKnn, ImageMetric};
-use servo_adaptive::{ServoConfig, follow_path};
-
-/// The servo's settings for the soft arm: the middle to the tip markers
-/// as features, and the Panda's exploratory amplitude and top speed
-/// scaled to tendon inputs in metres.
-fn soft_arm_servo() -> ServoConfig {
-    ServoConfig {
-        feature_keypoints: vec![2, 3, 4, 5, 6],
-        init_amplitude_rad_s: 0.003,
-        max_speed_rad_s: 0.01,
-        ..ServoConfig::default()
-    }
-}
+use servo_adaptive::follow_path;
 
 /// The markers the camera sees with the arm settled at `inputs`, and its
 /// tip in the world.
@@ -50,7 +39,7 @@ fn the_adaptive_servo_drives_the_soft_arm_to_what_it_saw() {
         .map(|f| seen_at(&goal_inputs.map(|g| g * f)).0)
         .collect();
     let (_, goal_tip) = seen_at(&goal_inputs);
-    let cfg = soft_arm_servo();
+    let cfg = servo_config();
     let mut arm = SoftArm::new(SoftArmSimConfig {
         noise_px: 0.5,
         seed: 3,
@@ -138,7 +127,7 @@ fn the_soft_arm_plans_around_an_obstacle_and_servos_clear_of_it() {
     let start = path.states[0].joints_rad.as_ref().expect("true inputs");
     arm.place(start.as_slice(), 6.0).expect("placed");
     arm.watch(Arc::new(SoftArmJudge::new(bodies, Some(0.0))));
-    let log = follow_path(&mut arm, &waypoints, &soft_arm_servo(), |_, _| Ok(()))
+    let log = follow_path(&mut arm, &waypoints, &servo_config(), |_, _| Ok(()))
         .unwrap_or_else(|f| panic!("the servo failed: {f} after {} steps", f.log.steps.len()));
     assert_eq!(
         log.reached_secs.len(),
