@@ -15,7 +15,8 @@ use crate::run_cmd::{ControllerArg, RunArgs};
 use crate::run_output::write_plot;
 use crate::run_sim::start_and_path;
 
-/// Runs `a` on the soft arm to its verdict, the outputs written either way.
+/// Runs `a` on the soft arm to its verdict (the exit code), the outputs
+/// written either way.
 pub fn run(a: &RunArgs) -> Result<()> {
     if a.controller != ControllerArg::Servo {
         bail!("the soft arm runs the adaptive servo alone: leave out --controller");

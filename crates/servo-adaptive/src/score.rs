@@ -1,4 +1,4 @@
-//! The paper's control metrics, from a run's log (10 Hz samples).
+//! The paper's control metrics, from a run's log (its 10 Hz samples).
 //!
 //! The authors' scripts define them on the logged error; for a path of
 //! several waypoints we score the *remaining path error*
