@@ -43,7 +43,10 @@ pub struct RunOutcome {
     pub failure: Option<RunFailure>,
     /// The paper's metrics (meaningful for successes).
     pub metrics: servo_adaptive::score::ControlMetrics,
-    /// Final feature error, pixels.
+    /// Final feature error, pixels: the norm of the feature error (observed
+    /// minus target, over the servo's feature keypoints) at the last servo
+    /// step that measured one, whether the run ended at its goal or
+    /// stopped; NaN when no step did.
     pub final_error_px: f64,
     /// Waypoints reached / in the path.
     pub waypoints_reached: usize,
@@ -433,12 +436,7 @@ impl Drive<'_> {
             Ok(log) => (log, None),
             Err(f) => (f.log, Some(RunFailure::of_servo(f.error, w.halted.take()))),
         };
-        let final_error_px = log
-            .steps
-            .iter()
-            .rev()
-            .find(|s| !s.error.is_empty())
-            .map_or(f64::NAN, |s| s.error_px);
+        let final_error_px = final_error_px(&log);
         Ok(RunOutcome {
             success: failure.is_none() && log.succeeded() && !w.collided && !hit_joint_limit,
             failure,
@@ -589,6 +587,16 @@ impl Watch {
         }
         Ok(())
     }
+}
+
+/// A run's final feature error: the pixel error of the last servo step that
+/// measured one, or NaN when no step did (a run that never saw the arm).
+pub(crate) fn final_error_px(log: &RunLog) -> f64 {
+    log.steps
+        .iter()
+        .rev()
+        .find(|s| !s.error.is_empty())
+        .map_or(f64::NAN, |s| s.error_px)
 }
 
 /// Writes the error log as CSV: one row per step. `true_joints_rad`, when

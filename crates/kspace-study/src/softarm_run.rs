@@ -43,7 +43,8 @@ pub struct SoftArmRunOutcome {
     pub failure: Option<RunFailure>,
     /// The paper's metrics (meaningful for successes).
     pub metrics: score::ControlMetrics,
-    /// Final feature error as the servo saw it, pixels.
+    /// Final feature error as the servo saw it, pixels (as
+    /// [`crate::sim_run::RunOutcome::final_error_px`]).
     pub final_error_px: f64,
     /// The true markers' distance from the goal's at the end (the
     /// simulator's noise-free projection; RMS over the features), pixels.
@@ -129,12 +130,7 @@ pub fn simulate(
     };
     let seen = arm.watched().cloned();
     let collided = seen.as_ref().is_some_and(|w| w.contact.is_some());
-    let final_error_px = log
-        .steps
-        .iter()
-        .rev()
-        .find(|s| !s.error.is_empty())
-        .map_or(f64::NAN, |s| s.error_px);
+    let final_error_px = crate::sim_run::final_error_px(&log);
     let true_final_error_px = true_error_px(&truth.markers_m, goal, &sim, cfg);
     let mut executed_input_m = 0.0;
     let mut last = inputs.as_slice();

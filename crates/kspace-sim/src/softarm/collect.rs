@@ -159,7 +159,7 @@ impl KeypointCamera for TrueInputs<'_> {
     fn capture(&mut self) -> Result<Observation, DeviceError> {
         let obs = self.arm.capture()?;
         self.at
-            .insert(obs.t_secs.to_bits(), self.arm.ground_truth().inputs_m);
+            .insert(obs.t_secs.to_bits(), self.arm.inputs_m().to_vec());
         Ok(obs)
     }
 }

@@ -80,7 +80,9 @@ pub struct TrialRecord {
     /// The paper's control metrics, simulated seconds (none when nothing
     /// ran).
     pub control: Option<ControlMetrics>,
-    /// Final feature error, px.
+    /// Final feature error, px: the norm of the servo's feature error at
+    /// its last step that measured one, at the goal or where it stopped
+    /// (none when nothing ran).
     pub final_error_px: Option<f64>,
     /// Joint motion executed (ground truth), rad.
     pub executed_joint_rad: Option<f64>,
@@ -284,7 +286,8 @@ pub struct VisionRecord {
     pub collided: bool,
     /// Its least clearance, metres.
     pub min_clearance_m: f64,
-    /// Final feature error, px.
+    /// Final feature error, px: the norm of the servo's feature error at
+    /// its last step that measured one, at the goal or where it stopped.
     pub final_error_px: f64,
     /// Waypoints reached.
     pub waypoints_reached: usize,
