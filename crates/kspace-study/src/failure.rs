@@ -93,6 +93,7 @@ impl RunFailure {
             Self::Servo(e) => match e {
                 ServoError::LostTracking { .. } => "lost tracking of keypoints".into(),
                 ServoError::Diverged { .. } => "diverged at waypoint #".into(),
+                ServoError::RanAway { .. } => "ran away from waypoint #".into(),
                 ServoError::Timeout { .. } => "timed out at waypoint # after # s".into(),
                 ServoError::IllConditioned { .. } => "ill-conditioned Jacobian".into(),
                 ServoError::Device(m) => words_without_numbers(m),
@@ -210,6 +211,12 @@ mod tests {
                 error_px: 65.5,
                 best_px: 29.5,
                 secs: 2.0,
+            }),
+            RunFailure::Servo(ServoError::RanAway {
+                waypoint: 4,
+                error_px: 412.0,
+                best_px: 61.0,
+                secs: 1.0,
             }),
             RunFailure::Servo(ServoError::Timeout {
                 waypoint: 18,

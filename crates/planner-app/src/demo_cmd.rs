@@ -183,6 +183,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         workers: 2,
         jacobian_stride: servo_adaptive::ServoConfig::default().jacobian_stride,
         densify_px: servo_adaptive::ServoConfig::default().densify_px,
+        runaway_ratio: servo_adaptive::ServoConfig::default().runaway_ratio,
         sim_profile: kspace_sim::panda::SimProfile::Paper,
         no_track: false,
         thin_arm: false,

@@ -77,6 +77,12 @@ pub struct ExperimentArgs {
     /// would move farther than this (the servo's `densify_px`; 0: none).
     #[arg(long, default_value_t = ServoConfig::default().densify_px)]
     pub densify_px: f64,
+    /// Stop a run once its error has stayed above this many times its best
+    /// on the waypoint for the servo's `runaway_secs` (1 s): the servo's
+    /// `runaway_ratio`, for every run (0: no such stop, only the 15 s
+    /// divergence rule).
+    #[arg(long, default_value_t = ServoConfig::default().runaway_ratio)]
+    pub runaway_ratio: f64,
     /// The simulator's fidelity for every run: paper (lag, latency,
     /// detection errors, drift), limits or ideal (`run --help`).
     #[arg(long, default_value_t = kspace_sim::panda::SimProfile::Paper)]
@@ -164,6 +170,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
         servo: ServoConfig {
             jacobian_stride: a.jacobian_stride,
             densify_px: a.densify_px,
+            runaway_ratio: a.runaway_ratio,
             ..ServoConfig::default()
         },
         workers: a.workers,

@@ -34,6 +34,16 @@ pub struct ServoConfig {
     pub divergence_secs: f64,
     /// ...and is this many times its best on the waypoint.
     pub divergence_ratio: f64,
+    /// Stop at once when the error has stayed above this many times its
+    /// best on the target (or `waypoint_tolerance_px`, if larger) for
+    /// `runaway_secs`: an arm moving away from its target, as after a
+    /// Jacobian estimate has gone wrong, is stopped within that short
+    /// window, not after `divergence_secs`. 0: no such stop.
+    #[serde(default = "default_runaway_ratio")]
+    pub runaway_ratio: f64,
+    /// ...for this long, seconds.
+    #[serde(default = "default_runaway_secs")]
+    pub runaway_secs: f64,
     /// Most time per waypoint, seconds.
     pub waypoint_timeout_secs: f64,
     /// Most time for the whole path, seconds.
@@ -98,6 +108,17 @@ fn default_jacobian_stride() -> usize {
     3
 }
 
+/// Three times the best error: far past the rises of a servo that is only
+/// adapting its estimate.
+fn default_runaway_ratio() -> f64 {
+    3.0
+}
+
+/// One second: ten control periods at the default rate.
+fn default_runaway_secs() -> f64 {
+    1.0
+}
+
 fn default_max_dropout_frames() -> usize {
     5
 }
@@ -118,6 +139,8 @@ impl Default for ServoConfig {
             ridge: 1e-4,
             divergence_secs: 15.0,
             divergence_ratio: 1.5,
+            runaway_ratio: default_runaway_ratio(),
+            runaway_secs: default_runaway_secs(),
             waypoint_timeout_secs: 60.0,
             total_timeout_secs: 600.0,
             max_condition: 1e3,
@@ -171,10 +194,19 @@ impl ServoConfig {
             ("waypoint_timeout_secs", self.waypoint_timeout_secs),
             ("total_timeout_secs", self.total_timeout_secs),
             ("max_condition", self.max_condition),
+            ("runaway_secs", self.runaway_secs),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(format!("{name} = {v} must be positive"));
             }
+        }
+        if !(self.runaway_ratio == 0.0
+            || self.runaway_ratio.is_finite() && self.runaway_ratio > 1.0)
+        {
+            return bad(format!(
+                "runaway_ratio = {} must be 0 (off) or finite and above 1",
+                self.runaway_ratio
+            ));
         }
         if !(self.densify_px.is_finite() && self.densify_px >= 0.0) {
             return bad(format!(
@@ -226,5 +258,34 @@ impl ServoConfig {
             return bad("gains must be finite and non-empty".into());
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The run-away rule's settings: a ratio of 0 or above 1, a positive
+    /// window.
+    #[test]
+    fn run_away_settings_are_checked() {
+        let ok = ServoConfig::default();
+        ok.validate(9).expect("the defaults");
+        let off = ServoConfig {
+            runaway_ratio: 0.0,
+            ..ServoConfig::default()
+        };
+        off.validate(9).expect("0 turns the rule off");
+        for (ratio, secs) in [(0.5, 1.0), (1.0, 1.0), (f64::NAN, 1.0), (3.0, 0.0)] {
+            let cfg = ServoConfig {
+                runaway_ratio: ratio,
+                runaway_secs: secs,
+                ..ServoConfig::default()
+            };
+            let Err(ServoError::Invalid(m)) = cfg.validate(9) else {
+                panic!("{ratio} {secs} accepted");
+            };
+            assert!(m.starts_with("runaway_"), "{m}");
+        }
     }
 }

@@ -639,6 +639,49 @@ fn run_path<R: VelocityRobot + KeypointCamera>(
 mod tests {
     use super::*;
 
+    /// An error past three times its best (or the waypoint tolerance) for
+    /// a second is a run-away; a shorter excursion, or a smaller rise, is
+    /// the servo adapting; ratio 0 turns the rule off.
+    #[test]
+    fn an_error_that_stays_past_the_bound_runs_away() {
+        let cfg = ServoConfig::default();
+        let steps = |p: &mut Progress, from: usize, to: usize, e: f64, c: &ServoConfig| {
+            (from..to).try_for_each(|i| p.check(c, 0.1 * i as f64, e, 2))
+        };
+        let mut p = Progress::new(0.0);
+        p.check(&cfg, 0.0, 40.0, 2).expect("first");
+        // 2.5 times the best for 3 s; then 4 times for 0.9 s, back, again.
+        steps(&mut p, 1, 31, 100.0, &cfg).expect("below the bound");
+        steps(&mut p, 31, 40, 160.0, &cfg).expect("too short");
+        steps(&mut p, 40, 41, 100.0, &cfg).expect("back under");
+        let Err(ServoError::RanAway {
+            waypoint: 2,
+            best_px,
+            secs,
+            ..
+        }) = steps(&mut p, 41, 60, 160.0, &cfg)
+        else {
+            panic!("must run away");
+        };
+        assert_eq!(best_px, 40.0);
+        assert!((1.0..1.11).contains(&secs), "{secs}");
+        // The bound is at least three times the waypoint tolerance.
+        let mut p = Progress::new(0.0);
+        steps(&mut p, 0, 1, 5.0, &cfg).expect("first");
+        steps(&mut p, 1, 40, 70.0, &cfg).expect("under 75 px");
+        // Off: only the divergence rule, after its 15 s.
+        let off = ServoConfig {
+            runaway_ratio: 0.0,
+            ..ServoConfig::default()
+        };
+        let mut p = Progress::new(0.0);
+        steps(&mut p, 0, 1, 40.0, &off).expect("first");
+        let Err(ServoError::Diverged { secs, .. }) = steps(&mut p, 1, 200, 400.0, &off) else {
+            panic!("must diverge");
+        };
+        assert!(secs > off.divergence_secs);
+    }
+
     #[test]
     fn densify_inserts_straight_steps_and_keeps_the_waypoints() {
         // Two features' points; the second waypoint moves one by 50 px.
@@ -662,8 +705,10 @@ mod tests {
 }
 
 /// The stop rule both controllers share while they drive towards one
-/// target: no better error for `divergence_secs` while the error is
-/// `divergence_ratio` times the best is divergence; longer than
+/// target: an error above `runaway_ratio` times the best (or the waypoint
+/// tolerance, if larger) for `runaway_secs` is a run-away; no better error
+/// for `divergence_secs` while the error is `divergence_ratio` times the
+/// best is divergence; longer than
 /// `waypoint_timeout_secs` on the target, or past `total_timeout_secs`, is
 /// a timeout.
 #[derive(Debug, Clone, Copy)]
@@ -671,6 +716,8 @@ pub(crate) struct Progress {
     start_secs: f64,
     best_px: f64,
     best_secs: f64,
+    /// Since when the error has been past the run-away bound.
+    over_since: Option<f64>,
 }
 
 impl Progress {
@@ -680,6 +727,7 @@ impl Progress {
             start_secs: t_secs,
             best_px: f64::INFINITY,
             best_secs: t_secs,
+            over_since: None,
         }
     }
 
@@ -687,7 +735,8 @@ impl Progress {
     /// `waypoint`.
     ///
     /// # Errors
-    /// [`ServoError::Diverged`] or [`ServoError::Timeout`] by the rule.
+    /// [`ServoError::RanAway`], [`ServoError::Diverged`] or
+    /// [`ServoError::Timeout`] by the rule.
     pub(crate) fn check(
         &mut self,
         cfg: &ServoConfig,
@@ -697,6 +746,20 @@ impl Progress {
     ) -> Result<(), ServoError> {
         if error_px < self.best_px {
             (self.best_px, self.best_secs) = (error_px, t_secs);
+        }
+        let bound = cfg.runaway_ratio * self.best_px.max(cfg.waypoint_tolerance_px);
+        if cfg.runaway_ratio > 0.0 && error_px > bound {
+            let since = *self.over_since.get_or_insert(t_secs);
+            if t_secs - since >= cfg.runaway_secs {
+                return Err(ServoError::RanAway {
+                    waypoint,
+                    error_px,
+                    best_px: self.best_px,
+                    secs: t_secs - since,
+                });
+            }
+        } else {
+            self.over_since = None;
         }
         let since_best = t_secs - self.best_secs;
         if since_best > cfg.divergence_secs && error_px > cfg.divergence_ratio * self.best_px {

@@ -15,7 +15,10 @@
 //! # Safety
 //! Anything here that commands a robot stops it (zero velocity) on every
 //! exit path, panics included: lost keypoints, divergence, timeout, an
-//! ill-conditioned Jacobian, a device fault. Short keypoint dropouts and
+//! ill-conditioned Jacobian, a device fault. An arm moving away from its
+//! target (its error over `runaway_ratio` = 3 times its best for
+//! `runaway_secs` = 1 s) is stopped within that second, not after the
+//! 15 s divergence rule. Short keypoint dropouts and
 //! stale frames (up to `max_dropout_frames` in a row) hold the robot
 //! still instead of ending the run. Commands never exceed the configured speed
 //! or the robot's own limits (property-tested).
@@ -60,6 +63,22 @@ pub enum ServoError {
         /// Best error on this waypoint.
         best_px: f64,
         /// How long without improvement.
+        secs: f64,
+    },
+    /// The error rose far above its best on the target and stayed there
+    /// (the configuration's `runaway_ratio` and `runaway_secs`): the arm
+    /// was moving away from its target.
+    #[error(
+        "ran away from waypoint {waypoint}: error {error_px:.1} px against a best of {best_px:.1} px, for {secs:.1} s"
+    )]
+    RanAway {
+        /// Waypoint index.
+        waypoint: usize,
+        /// Current error.
+        error_px: f64,
+        /// Best error on this waypoint.
+        best_px: f64,
+        /// How long the error has been past the bound.
         secs: f64,
     },
     /// A waypoint or the whole path took too long.

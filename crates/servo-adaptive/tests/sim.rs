@@ -23,6 +23,8 @@ struct Recorder {
     last_t: f64,
     /// The last velocity target the rig was given (zeros after a stop).
     last_target: Vec<f64>,
+    /// How far the joints have moved (ground truth), summed over joints, rad.
+    travel_rad: f64,
 }
 
 impl Recorder {
@@ -37,6 +39,7 @@ impl Recorder {
             targets_in_blackout: vec![],
             last_t: 0.0,
             last_target: vec![],
+            travel_rad: 0.0,
         }
     }
 
@@ -85,7 +88,15 @@ impl VelocityRobot for Recorder {
         self.sim.set_velocity_target(q)
     }
     fn advance(&mut self, dt: f64) -> Result<(), DeviceError> {
-        self.sim.advance(dt)
+        let before = self.sim.ground_truth().moving_q_rad;
+        self.sim.advance(dt)?;
+        let after = self.sim.ground_truth().moving_q_rad;
+        self.travel_rad += before
+            .iter()
+            .zip(&after)
+            .map(|(a, b)| (b - a).abs())
+            .sum::<f64>();
+        Ok(())
     }
     fn stop(&mut self) -> Result<(), DeviceError> {
         self.stops += 1;
@@ -291,6 +302,46 @@ fn wrong_gain_sign_diverges_and_stops() {
         "{err}"
     );
     assert!(rig.at_rest());
+}
+
+/// With the gains' sign wrong the arm moves away from its goal: the
+/// run-away rule stops it a second after the error passes three times its
+/// best, long before the divergence rule would, and the arm travels less.
+#[test]
+fn an_arm_moving_away_is_stopped_within_the_run_away_window() {
+    let run = |runaway_ratio| {
+        let mut rig = Recorder::new(SimConfig::default());
+        let start = rig.sim.ground_truth().moving_q_rad;
+        let goal = target(&rig.sim, &[start[0] + 0.3, start[1] - 0.3, start[2]]);
+        let cfg = ServoConfig {
+            gains: vec![2.0],
+            runaway_ratio,
+            ..ServoConfig::default()
+        };
+        let err = follow_path(&mut rig, &[goal], &cfg, |_, _| Ok(())).expect_err("must fail");
+        assert!(rig.at_rest(), "{err}");
+        let secs = err.log.steps.last().map_or(0.0, |s| s.t_secs);
+        (err, rig.travel_rad, secs)
+    };
+    let (on, on_rad, on_secs) = run(ServoConfig::default().runaway_ratio);
+    let ServoError::RanAway {
+        error_px,
+        best_px,
+        secs,
+        ..
+    } = on.error
+    else {
+        panic!("stopped otherwise: {on}");
+    };
+    assert!((1.0..1.2).contains(&secs), "{on}");
+    assert!(error_px > 3.0 * best_px.max(25.0), "{on}");
+    let (off, off_rad, off_secs) = run(0.0);
+    assert!(!matches!(off.error, ServoError::RanAway { .. }), "{off}");
+    eprintln!(
+        "run-away rule on: {on} after {on_secs:.1} s, {on_rad:.2} rad travelled; \
+         off: {off} after {off_secs:.1} s, {off_rad:.2} rad"
+    );
+    assert!(on_secs < off_secs && on_rad < off_rad, "{on_rad} {off_rad}");
 }
 
 #[test]
