@@ -460,9 +460,15 @@ impl Tracker {
         }
     }
 
-    /// Marks the frame lost.
+    /// Marks the frame lost, and forgets the motion: the last points may
+    /// hold keypoints coasted off their truth, and a velocity taken from
+    /// them to the next frame's would send the next coast the other way
+    /// and farther, cycle after cycle (a study run's feature error grew to
+    /// 56,000 px so). The next frame starts the track afresh.
     fn lose(&mut self, z: &[Option<[f64; 2]>]) {
         self.since_lost = 0;
+        self.last = None;
+        self.velocity = None;
         self.count_unseen(z);
     }
 }
@@ -637,6 +643,46 @@ mod tests {
         o.keypoints_px[0] = Some([f64::NAN, 1.0]);
         assert!(t.update(&o).is_some());
         assert_eq!(t.quality().detected, 3);
+    }
+
+    /// The arm stops while its tip is hidden, so the tip coasts off its
+    /// truth until the frame is lost; then it is seen again, and hidden
+    /// again. Each later coast holds it where it was last seen: the
+    /// velocity is not taken from the drifted points across the lost
+    /// frame (which sent every coast back the other way and half as far
+    /// again as the last).
+    #[test]
+    fn a_lost_frame_forgets_the_motion_of_a_coasted_keypoint() {
+        let cfg = TrackerConfig {
+            max_fill_spread_px: 1e-9, // the tip is never filled: it coasts
+            ..cfg()
+        };
+        let mut t = Tracker::new(&manifold(), cfg).unwrap();
+        let dt = 0.1;
+        t.update(&obs(0.0, &arm(1.0, 0.4), &[])).unwrap();
+        let still = arm(1.05, 0.4);
+        t.update(&obs(dt, &still, &[])).unwrap();
+        let tip_error = |s: &ImageState| {
+            let (a, b) = (s.points().nth(3).unwrap(), still.points().nth(3).unwrap());
+            (a[0] - b[0]).hypot(a[1] - b[1])
+        };
+        let mut frame = 2;
+        let mut next = |t: &mut Tracker, hide: &[usize]| {
+            frame += 1;
+            t.update(&obs(dt * f64::from(frame), &still, hide))
+        };
+        let first: Vec<f64> = (0..3)
+            .map(|_| tip_error(&next(&mut t, &[3]).expect("coasts")))
+            .collect();
+        assert!(first[2] > 20.0, "the first coast drifts: {first:?}");
+        for cycle in 0..4 {
+            assert!(next(&mut t, &[3]).is_none(), "coasted past its limit");
+            assert!(tip_error(&next(&mut t, &[]).expect("seen")) < 1e-9);
+            for k in 0..3 {
+                let e = tip_error(&next(&mut t, &[3]).expect("coasts"));
+                assert!(e < 1e-9, "cycle {cycle}, coast {k}: {e:.1} px off");
+            }
+        }
     }
 
     #[test]
