@@ -369,6 +369,7 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
             learned_exact,
         },
         table2,
+        table5: table5(&records),
         cells,
         fig5_edge_joint_displacement: fig5,
         vision,
@@ -870,6 +871,47 @@ mod tests {
         assert_eq!(c.failures["goal not reached"], 2);
         assert_eq!(c.paths.paths, 3);
         assert!((c.paths.rad_per_1000_px - 2.0).abs() < 1e-12);
+    }
+
+    /// Table V parts the trials by the image roadmap's run: a trial's
+    /// every roadmap goes where its image record's success sends it; the
+    /// multi-obstacle trials and APF stay out.
+    #[test]
+    fn table5_parts_trials_by_the_image_roadmaps_outcome() {
+        let trial = |goal: usize, image_ok: bool, waypoints: usize| {
+            [Method::Joint, Method::Learned, Method::Image, Method::Apf].map(|m| {
+                let mut r = record(Group::ObstacleFree, m, true, m != Method::Image || image_ok);
+                r.goal = goal;
+                if let Some(p) = r.path.as_mut() {
+                    p.waypoints = waypoints;
+                }
+                r
+            })
+        };
+        let mut rs: Vec<TrialRecord> = [trial(1, true, 4), trial(2, true, 6), trial(3, false, 11)]
+            .into_iter()
+            .flatten()
+            .collect();
+        // The image roadmap found no path in one more failed trial.
+        let mut unplanned = trial(4, false, 20);
+        unplanned[2] = record(Group::ObstacleFree, Method::Image, false, false);
+        unplanned[2].goal = 4;
+        rs.extend(unplanned);
+        // A multi-obstacle trial is not Table V's.
+        let mut multi = record(Group::Multi, Method::Image, true, false);
+        multi.goal = 5;
+        rs.push(multi);
+        let t = table5(&rs);
+        assert_eq!((t.image_succeeded.trials, t.image_failed.trials), (2, 2));
+        let ok = &t.image_succeeded.paths;
+        assert_eq!(ok[&MetricKind::Learned].paths, 2);
+        assert!((ok[&MetricKind::Joint].waypoints - 5.0).abs() < 1e-12);
+        let failed = &t.image_failed.paths;
+        assert_eq!(failed[&MetricKind::Joint].paths, 2);
+        assert!((failed[&MetricKind::Joint].waypoints - 15.5).abs() < 1e-12);
+        // The image roadmap's own paths: only the one it planned.
+        assert_eq!(failed[&MetricKind::Image].paths, 1);
+        assert!((failed[&MetricKind::Image].waypoints - 11.0).abs() < 1e-12);
     }
 
     /// The drawn table: below row ~405 (the table top in the arm's plane),

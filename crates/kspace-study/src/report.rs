@@ -23,6 +23,9 @@ pub struct Reference {
     pub table3: BTreeMap<String, BTreeMap<String, BTreeMap<String, f64>>>,
     /// Tables IV-V: group -> roadmap -> measure -> value.
     pub table4_5: BTreeMap<String, BTreeMap<String, BTreeMap<String, f64>>>,
+    /// Table V: "image_succeeded" or "image_failed" -> roadmap -> measure
+    /// (Table III's, and "trials") -> value.
+    pub table5: BTreeMap<String, BTreeMap<String, BTreeMap<String, f64>>>,
     /// Table VI: method -> "planning"/"control" -> [successes, trials].
     pub table6: BTreeMap<String, BTreeMap<String, [u32; 2]>>,
     /// Table VII, as Table VI.
@@ -54,6 +57,10 @@ impl Reference {
             .get(kind.name())?
             .get(key)
             .copied()
+    }
+
+    fn t5(&self, part: &str, kind: MetricKind, key: &str) -> Option<f64> {
+        self.table5.get(part)?.get(kind.name())?.get(key).copied()
     }
 
     fn t45(&self, group: Group, kind: MetricKind, key: &str) -> Option<f64> {
@@ -131,6 +138,7 @@ pub fn markdown(study: &Study) -> String {
     table2(&mut out, study, &r);
     table3(&mut out, study, &r);
     tables_4_5(&mut out, study, &r);
+    table5(&mut out, study, &r);
     if let Some(v) = &study.vision {
         vision(&mut out, study, v);
     }
@@ -312,40 +320,7 @@ fn table3(out: &mut String, study: &Study, r: &Reference) {
         "\n## Table III: planned paths, {per} obstacle-free and {per_obst} single-obstacle trials\n\n\
          | | Joint (free) | Learned (free) | Image (free) | Joint (obst.) | Learned (obst.) | Image (obst.) |\n|---|---|---|---|---|---|---|\n"
     );
-    let rows3: [Row<crate::paper::PathMeans>; 6] = [
-        ("Avg. waypoints", "waypoints", 1, |p| p.waypoints),
-        (
-            "Avg. joint distance between waypoints (rad)",
-            "joint_between_waypoints_rad",
-            2,
-            |p| p.joint_between_waypoints_rad,
-        ),
-        (
-            "Avg. keypoint distance between waypoints (px)",
-            "px_between_waypoints",
-            1,
-            |p| p.px_between_waypoints,
-        ),
-        (
-            "Avg. joint distance over the path (rad)",
-            "joint_total_rad",
-            2,
-            |p| p.joint_total_rad,
-        ),
-        (
-            "Avg. keypoint distance over the path (px)",
-            "px_total",
-            1,
-            |p| p.px_total,
-        ),
-        (
-            "Joint distance per 1000 px (rad)",
-            "rad_per_1000_px",
-            2,
-            |p| p.rad_per_1000_px,
-        ),
-    ];
-    for (row, key, digits, f) in rows3 {
+    for (row, key, digits, f) in path_rows() {
         let _ = write!(out, "| {row} |");
         for g in groups {
             for k in MetricKind::ALL {
@@ -576,6 +551,76 @@ fn tables_6_7(out: &mut String, study: &Study, r: &Reference) {
     }
 }
 
+/// Table III's rows (and Table V's).
+fn path_rows() -> [Row<crate::paper::PathMeans>; 6] {
+    [
+        ("Avg. waypoints", "waypoints", 1, |p| p.waypoints),
+        (
+            "Avg. joint distance between waypoints (rad)",
+            "joint_between_waypoints_rad",
+            2,
+            |p| p.joint_between_waypoints_rad,
+        ),
+        (
+            "Avg. keypoint distance between waypoints (px)",
+            "px_between_waypoints",
+            1,
+            |p| p.px_between_waypoints,
+        ),
+        (
+            "Avg. joint distance over the path (rad)",
+            "joint_total_rad",
+            2,
+            |p| p.joint_total_rad,
+        ),
+        (
+            "Avg. keypoint distance over the path (px)",
+            "px_total",
+            1,
+            |p| p.px_total,
+        ),
+        (
+            "Joint distance per 1000 px (rad)",
+            "rad_per_1000_px",
+            2,
+            |p| p.rad_per_1000_px,
+        ),
+    ]
+}
+
+/// Table V: Table III's measures over the trials parted by the image
+/// roadmap's outcome.
+fn table5(out: &mut String, study: &Study, r: &Reference) {
+    let t = &study.table5;
+    let parts = [
+        ("image_succeeded", &t.image_succeeded),
+        ("image_failed", &t.image_failed),
+    ];
+    let _ = write!(
+        out,
+        "\n## Table V: planned paths by the image roadmap's outcome\n\n\
+         The obstacle-free and single-obstacle trials, parted by whether the image-space roadmap's run succeeded; each roadmap's paths in those trials.\n\n\
+         | | Joint (image succeeded) | Learned (image succeeded) | Image (image succeeded) | Joint (image failed) | Learned (image failed) | Image (image failed) |\n|---|---|---|---|---|---|---|\n| Trials |"
+    );
+    for (name, p) in parts {
+        for k in MetricKind::ALL {
+            let v = p.trials as f64;
+            let _ = write!(out, " {} |", with_ref(v, 0, r.t5(name, k, "trials")));
+        }
+    }
+    out.push('\n');
+    for (row, key, digits, f) in path_rows() {
+        let _ = write!(out, "| {row} |");
+        for (name, p) in parts {
+            for k in MetricKind::ALL {
+                let v = p.paths.get(&k).map_or(f64::NAN, f);
+                let _ = write!(out, " {} |", with_ref(v, digits, r.t5(name, k, key)));
+            }
+        }
+        out.push('\n');
+    }
+}
+
 /// A table row: its label, the reference's key, digits, and its value.
 type Row<T> = (&'static str, &'static str, usize, fn(&T) -> f64);
 
@@ -609,5 +654,11 @@ mod tests {
         assert_eq!(r.table4_5["obstacles"]["image"]["successes"], 5.0);
         assert_eq!(r.table6["apf"]["control"], [0, 4]);
         assert_eq!(r.table7["image"]["control"], [0, 1]);
+        for part in ["image_succeeded", "image_failed"] {
+            for k in ["joint", "learned", "image"] {
+                assert_eq!(r.table5[part][k].len(), 7, "{part} {k}");
+            }
+        }
+        assert_eq!(r.table5["image_failed"]["image"]["trials"], 8.0);
     }
 }

@@ -183,6 +183,59 @@ impl PathMeans {
     }
 }
 
+/// Table V: the obstacle-free and single-obstacle trials parted by
+/// whether the image-space roadmap's run succeeded, with each roadmap's
+/// path measures (Table III's) over the trials of each part.
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
+pub struct Table5 {
+    /// The trials in which the image roadmap's run succeeded.
+    pub image_succeeded: Table5Part,
+    /// The trials in which it failed (not planned, or the run failed).
+    pub image_failed: Table5Part,
+}
+
+/// One part of [`Table5`].
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
+pub struct Table5Part {
+    /// Trials in the part.
+    pub trials: usize,
+    /// Each roadmap's path measures over its planned paths in these trials.
+    pub paths: BTreeMap<MetricKind, PathMeans>,
+}
+
+/// Table V of `records`: a trial is its seed, scene, start and goal in the
+/// obstacle-free and single-obstacle groups; each part takes the trials
+/// by its image-roadmap record's success.
+pub fn table5(records: &[TrialRecord]) -> Table5 {
+    let in_scope = |r: &&TrialRecord| matches!(r.group, Group::ObstacleFree | Group::Obstacles);
+    let key = |r: &TrialRecord| (r.seed, r.group, r.scene.clone(), r.start, r.goal);
+    let image_ok: BTreeMap<_, bool> = records
+        .iter()
+        .filter(in_scope)
+        .filter(|r| r.method == Method::Image)
+        .map(|r| (key(r), r.success))
+        .collect();
+    let part = |ok: bool| Table5Part {
+        trials: image_ok.values().filter(|&&s| s == ok).count(),
+        paths: MetricKind::ALL
+            .into_iter()
+            .map(|k| {
+                let paths = records
+                    .iter()
+                    .filter(in_scope)
+                    .filter(|r| r.method.roadmap() == Some(k))
+                    .filter(|r| image_ok.get(&key(r)) == Some(&ok))
+                    .filter_map(|r| r.path.as_ref());
+                (k, PathMeans::of(paths))
+            })
+            .collect(),
+    };
+    Table5 {
+        image_succeeded: part(true),
+        image_failed: part(false),
+    }
+}
+
 /// One method in one group, over all seeds.
 #[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct Cell {
@@ -368,6 +421,8 @@ pub struct Study {
     pub table2: Table2,
     /// Tables III-VII: each method in each group.
     pub cells: Vec<Cell>,
+    /// Table V: the paths parted by the image roadmap's outcome.
+    pub table5: Table5,
     /// Fig. 5: per roadmap, edges by true joint displacement, 30 bins over
     /// [0, 1.5) rad.
     pub fig5_edge_joint_displacement: BTreeMap<MetricKind, Vec<usize>>,
