@@ -436,7 +436,7 @@ impl Drive<'_> {
             Ok(log) => (log, None),
             Err(f) => (f.log, Some(RunFailure::of_servo(f.error, w.halted.take()))),
         };
-        let final_error_px = final_error_px(&log);
+        let final_error_px = log.final_error_px();
         Ok(RunOutcome {
             success: failure.is_none() && log.succeeded() && !w.collided && !hit_joint_limit,
             failure,
@@ -587,16 +587,6 @@ impl Watch {
         }
         Ok(())
     }
-}
-
-/// A run's final feature error: the pixel error of the last servo step that
-/// measured one, or NaN when no step did (a run that never saw the arm).
-pub(crate) fn final_error_px(log: &RunLog) -> f64 {
-    log.steps
-        .iter()
-        .rev()
-        .find(|s| !s.error.is_empty())
-        .map_or(f64::NAN, |s| s.error_px)
 }
 
 /// Writes the error log as CSV: one row per step. `true_joints_rad`, when

@@ -130,7 +130,7 @@ pub fn simulate(
     };
     let seen = arm.watched().cloned();
     let collided = seen.as_ref().is_some_and(|w| w.contact.is_some());
-    let final_error_px = crate::sim_run::final_error_px(&log);
+    let final_error_px = log.final_error_px();
     let true_final_error_px = true_error_px(&truth.markers_m, goal, &sim, cfg);
     let mut executed_input_m = 0.0;
     let mut last = inputs.as_slice();

@@ -50,6 +50,17 @@ impl RunLog {
     pub fn succeeded(&self) -> bool {
         self.n_waypoints > 0 && self.reached_secs.len() == self.n_waypoints
     }
+
+    /// The final feature error, pixels: the norm of the feature error at
+    /// the last step that measured one (at the goal, or where the run
+    /// stopped); NaN when no step did (a run that never saw the arm).
+    pub fn final_error_px(&self) -> f64 {
+        self.steps
+            .iter()
+            .rev()
+            .find(|s| !s.error.is_empty())
+            .map_or(f64::NAN, |s| s.error_px)
+    }
 }
 
 /// A run that stopped early: why, and what it did until then. The robot

@@ -228,12 +228,11 @@ impl App {
                 } else {
                     outcome.failure.as_ref().map(ToString::to_string)
                 };
-                let last = run.log.steps.last();
                 let summary = RunSummary {
                     success: outcome.success && !stopped,
                     failure,
                     rehearsal: rehearsal.is_some(),
-                    final_error_px: last.and_then(|s| finite(s.error_px)),
+                    final_error_px: finite(run.log.final_error_px()),
                     waypoints_reached: Some(outcome.waypoints_reached),
                     waypoints: Some(outcome.waypoints),
                     execution_secs: Some(outcome.metrics.execution_secs),
@@ -243,7 +242,7 @@ impl App {
                 };
                 let csv = csv_bytes(&run.log, None).unwrap_or_default();
                 let json = serde_json::to_vec_pretty(&outcome).unwrap_or_default();
-                if let Some(s) = last {
+                if let Some(s) = run.log.steps.last() {
                     self.lock().observed = s.state.clone();
                 }
                 (summary.clone(), Some(Finished { summary, csv, json }))
