@@ -187,6 +187,11 @@ pub struct StudyConfig {
     /// where the base stands ([`table_obstacles`]). The judge knows the
     /// table either way.
     pub table_in_scenes: bool,
+    /// The learned roadmap's image-space neighbours a node, weighted by
+    /// the learned distance ([`BuildOptions::image_neighbours`]; `None`:
+    /// `k`, the image roadmap's edges kept as candidates; `Some(0)`: the
+    /// paper's roadmap, its learned k-nearest alone).
+    pub learned_image_neighbours: Option<usize>,
 }
 
 /// How wide the planner takes the arm around its keypoint chain.
@@ -221,6 +226,7 @@ impl Default for StudyConfig {
             margin_px: Some(10.0),
             envelope_slack_rad: Some(0.1),
             table_in_scenes: true,
+            learned_image_neighbours: None,
         }
     }
 }
@@ -355,6 +361,12 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
         margin_px: cfg.margin_px,
         envelope_slack_rad: cfg.envelope_slack_rad,
         table_in_scenes: cfg.table_in_scenes,
+        learned_image_neighbours: BuildOptions {
+            k: cfg.k,
+            image_neighbours: cfg.learned_image_neighbours,
+            ..BuildOptions::default()
+        }
+        .image_neighbours_for(MetricKind::Learned),
         dataset_checksum: format!("{:016x}", ds.checksum()),
         model_checksum: format!("{:016x}", learned.checksum()),
         secs: t_all.elapsed().as_secs_f64(),
@@ -420,6 +432,7 @@ fn build(
     kind: MetricKind,
     learned: &LearnedMetric,
     k: usize,
+    learned_image_neighbours: Option<usize>,
 ) -> Result<(Roadmap<Sample>, f64)> {
     let built = crate::roadmaps::build_roadmap(
         ds.node_samples(),
@@ -428,6 +441,7 @@ fn build(
         Some(learned),
         &BuildOptions {
             k,
+            image_neighbours: learned_image_neighbours,
             ..BuildOptions::default()
         },
     )?;

@@ -221,6 +221,13 @@ fn header(out: &mut String, study: &Study) {
             "; every scene also holds the table as drawn in the image (below its edge in the arm's plane, less a notch around the base)"
         } else {
             "; the planner was not told of the table"
+        } + &if m.learned_image_neighbours > 0 {
+            format!(
+                "; the learned roadmap joins each node to its {} nearest in image space as well as its learned k-nearest, every edge weighted by the learned distance",
+                m.learned_image_neighbours
+            )
+        } else {
+            "; the learned roadmap is its learned k-nearest alone (the paper's)".to_owned()
         }
     );
 }

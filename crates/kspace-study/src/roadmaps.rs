@@ -104,6 +104,23 @@ pub struct BuildOptions {
     /// Keep a node only when no node kept before it lies closer than this,
     /// pixels (image space), first.
     pub thin_px: Option<f64>,
+    /// Each node's nearest in image space also joined to it, weighted by
+    /// the roadmap's metric ([`BuildConfig::image_neighbours`]); `None`:
+    /// [`BuildOptions::image_neighbours_for`]'s default.
+    pub image_neighbours: Option<usize>,
+}
+
+impl BuildOptions {
+    /// The image-space neighbours a `kind` roadmap gets: those asked for,
+    /// else `k` for the learned roadmap (it then keeps the image roadmap's
+    /// edges as candidates, and connects in clutter wherever the image
+    /// roadmap does: `docs/experiments.md`) and none for the others.
+    pub fn image_neighbours_for(&self, kind: MetricKind) -> usize {
+        self.image_neighbours.unwrap_or(match kind {
+            MetricKind::Learned => self.k,
+            MetricKind::Joint | MetricKind::Image => 0,
+        })
+    }
 }
 
 impl Default for BuildOptions {
@@ -116,6 +133,7 @@ impl Default for BuildOptions {
             embedding_candidates: fast.0,
             image_candidates: fast.1,
             thin_px: None,
+            image_neighbours: None,
         }
     }
 }
@@ -162,6 +180,7 @@ pub fn build_roadmap(
         k: opts.k,
         bidirectional: true,
         landmarks: opts.landmarks,
+        image_neighbours: opts.image_neighbours_for(kind),
     };
     let mut info = RoadmapInfo {
         dataset_checksum,
@@ -222,9 +241,13 @@ fn learned_search<'a>(
             }
             Box::new(LearnedScreenedKnn::new(learned))
         }
+        // The image-space neighbours the roadmap joins are candidates too:
+        // scored in the search's one batch, and ranked with the rest.
         _ => Box::new(LearnedFastKnn {
             embedding_candidates: opts.embedding_candidates,
-            image_candidates: opts.image_candidates,
+            image_candidates: opts
+                .image_candidates
+                .max(opts.image_neighbours_for(MetricKind::Learned)),
             ..LearnedFastKnn::new(learned)
         }),
     })

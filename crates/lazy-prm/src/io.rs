@@ -322,6 +322,7 @@ mod tests {
                 k: 4,
                 bidirectional: true,
                 landmarks: 4,
+                image_neighbours: 0,
             },
         )
         .expect("builds")

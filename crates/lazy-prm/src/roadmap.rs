@@ -24,6 +24,13 @@ pub struct BuildConfig {
     /// 0: none, so queries under a metric that is not a true metric are
     /// Dijkstra searches).
     pub landmarks: usize,
+    /// Also join each node to this many of its nearest in image space,
+    /// those edges weighted by the roadmap's metric like the rest (0:
+    /// none). Under another metric than image space this keeps the image
+    /// roadmap's edges (at the same `k`) as candidates: the roadmap then
+    /// connects wherever the image roadmap does, and its searches still
+    /// prefer what its own metric calls short.
+    pub image_neighbours: usize,
 }
 
 /// Landmarks a roadmap gets by default.
@@ -68,6 +75,7 @@ impl Default for BuildConfig {
             k: 25,
             bidirectional: true,
             landmarks: DEFAULT_LANDMARKS,
+            image_neighbours: 0,
         }
     }
 }
@@ -464,13 +472,22 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         )
         .entered();
         let n_keypoints = check_build(&nodes, cfg)?;
-        let (neighbours, scored) = knn.k_nearest_scored(&nodes, cfg.k)?;
+        let (mut neighbours, scored) = knn.k_nearest_scored(&nodes, cfg.k)?;
         if neighbours.len() != nodes.len() {
             return Err(PrmError::Build(format!(
                 "neighbour search returned {} lists for {} nodes",
                 neighbours.len(),
                 nodes.len()
             )));
+        }
+        if cfg.image_neighbours > 0 {
+            add_image_neighbours(
+                &nodes,
+                &mut neighbours,
+                &scored,
+                metric,
+                cfg.image_neighbours,
+            )?;
         }
         let directed = !metric.is_symmetric();
         let mut edges = Edges::new(nodes.len(), cfg.k, metric.name());
@@ -514,6 +531,73 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         rm.image_index();
         Ok(rm)
     }
+}
+
+/// Adds to each node's neighbour list its `k` nearest in image space that
+/// the list lacks, weighted by `metric`: from the search's own scores where
+/// it kept them, the rest in one batched call.
+fn add_image_neighbours<S: AsImageState>(
+    nodes: &[S],
+    neighbours: &mut [Vec<(usize, f64)>],
+    scored: &[Vec<(usize, f64)>],
+    metric: &dyn Metric<S>,
+    k: usize,
+) -> Result<(), PrmError> {
+    let dim = nodes[0].image_state().as_flat().len();
+    let flat: Vec<f64> = nodes
+        .iter()
+        .flat_map(|n| n.image_state().as_flat().iter().copied())
+        .collect();
+    let tree = kspace_types::KdTree::new(flat, dim);
+    let k = k.min(nodes.len() - 1);
+    let nearest = |i: usize| tree.nearest(tree.row(i), k, Some(i));
+    // Two halves at once where a second thread can be had (the lists do
+    // not depend on it).
+    let (n, half) = (nodes.len(), nodes.len() / 2);
+    let by_image: Vec<Vec<(usize, f64)>> = std::thread::scope(|s| {
+        let other = std::thread::Builder::new()
+            .spawn_scoped(s, || (half..n).map(nearest).collect::<Vec<_>>());
+        let mut lists: Vec<_> = (0..half).map(nearest).collect();
+        match other.map(|h| h.join()) {
+            Ok(Ok(rest)) => lists.extend(rest),
+            _ => lists.extend((half..n).map(nearest)),
+        }
+        lists
+    });
+    // (from, to, score if the search kept one)
+    let mut wanted: Vec<(usize, usize, Option<f64>)> = Vec::new();
+    for ((i, list), near) in neighbours.iter().enumerate().zip(by_image) {
+        for (j, _) in near {
+            if list.iter().any(|p| p.0 == j) {
+                continue;
+            }
+            let known = scored.get(i).and_then(|row| {
+                row.binary_search_by_key(&j, |p| p.0)
+                    .ok()
+                    .map(|at| row[at].1)
+            });
+            wanted.push((i, j, known));
+        }
+    }
+    let unknown: Vec<(usize, usize)> = wanted
+        .iter()
+        .filter(|w| w.2.is_none())
+        .map(|w| (w.0, w.1))
+        .collect();
+    let d = metric.distances_of_pairs(nodes, &unknown)?;
+    if d.len() != unknown.len() {
+        return Err(PrmError::Build(format!(
+            "the metric returned {} distances for {} pairs",
+            d.len(),
+            unknown.len()
+        )));
+    }
+    let mut asked = d.into_iter();
+    for (i, j, known) in wanted {
+        let d = known.or_else(|| asked.next()).unwrap_or(f64::NAN);
+        neighbours[i].push((j, d));
+    }
+    Ok(())
 }
 
 /// Refuses what cannot be built (no nodes, a `k` the nodes cannot give,

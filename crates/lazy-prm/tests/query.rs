@@ -113,7 +113,7 @@ proptest! {
         repair_factor in prop::sample::select(vec![0usize, 1, usize::MAX]),
     ) {
         let nodes = grid_nodes(10);
-        let cfg = BuildConfig { k: 8, bidirectional: true, landmarks };
+        let cfg = BuildConfig { k: 8, bidirectional: true, landmarks, image_neighbours: 0 };
         let mut rm = if directed {
             Roadmap::build(nodes, &Uphill, &ExactKnn(Uphill), cfg).expect("builds")
         } else {
@@ -179,7 +179,7 @@ proptest! {
         let mut nodes = grid_nodes(12);
         nodes.extend(nodes[..30].to_vec());
         let state = on_node.map_or_else(|| arm([q.0, q.1]), |i| nodes[i].clone());
-        let cfg = BuildConfig { k, bidirectional: true, landmarks: 0 };
+        let cfg = BuildConfig { k, bidirectional: true, landmarks: 0, image_neighbours: 0 };
         let mut rm = if directed {
             Roadmap::build(nodes.clone(), &Uphill, &ExactKnn(Uphill), cfg).expect("builds")
         } else {
@@ -684,6 +684,7 @@ fn build_parameters_are_bounded_with_clear_errors() {
                 k,
                 bidirectional: true,
                 landmarks,
+                image_neighbours: 0,
             },
         )
         .map(|rm| rm.n_landmarks())
@@ -865,5 +866,127 @@ fn a_goal_walled_in_is_proved_blocked_from_its_own_side() {
             checks < 100,
             "{checks} node checks of {free_nodes} free nodes: the start's side was walked"
         );
+    }
+}
+
+/// An asymmetric joint-space metric: joint distance, with moves that raise
+/// the tip costing 50 % more. Its nearest nodes are not the image's.
+struct UphillJoints;
+
+impl Metric<Sample> for UphillJoints {
+    fn name(&self) -> &str {
+        "uphill-joints"
+    }
+    fn is_symmetric(&self) -> bool {
+        false
+    }
+    fn is_true_metric(&self) -> bool {
+        false
+    }
+    fn distance(&self, from: &Sample, to: &Sample) -> Result<f64, MetricError> {
+        let d = metric_image::JointMetric.distance(from, to)?;
+        let up = from.image.point(2)[1] > to.image.point(2)[1];
+        Ok(if up { 1.5 * d } else { d })
+    }
+}
+
+/// A roadmap under `metric` and its k-nearest, joined also to each node's
+/// `image_neighbours` nearest in image space.
+fn joined_roadmap(
+    nodes: Vec<Sample>,
+    metric: &dyn Metric<Sample>,
+    knn: &dyn kspace_types::KNearest<Sample>,
+    k: usize,
+    image_neighbours: usize,
+) -> Roadmap<Sample> {
+    let cfg = BuildConfig {
+        k,
+        bidirectional: true,
+        landmarks: 0,
+        image_neighbours,
+    };
+    Roadmap::build(nodes, metric, knn, cfg).expect("builds")
+}
+
+/// Joined to its image-space neighbours, a roadmap under another metric
+/// holds every edge of the image roadmap of the same `k`, each weighted
+/// by its own metric; without them it lacks some.
+#[test]
+fn image_neighbours_add_the_image_roadmaps_edges_weighted_by_the_roadmaps_metric() {
+    let k = 6;
+    let nodes = grid_nodes(10);
+    let image = image_roadmap(nodes.clone(), k);
+    let directed = UphillJoints;
+    let undirected = metric_image::JointMetric;
+    let cases: [(&dyn Metric<Sample>, &dyn kspace_types::KNearest<Sample>); 2] = [
+        (&directed, &ExactKnn(UphillJoints)),
+        (&undirected, &metric_image::JointExactKnn),
+    ];
+    for (metric, knn) in cases {
+        let own = joined_roadmap(nodes.clone(), metric, knn, k, 0);
+        let joined = joined_roadmap(nodes.clone(), metric, knn, k, k);
+        let edges = |rm: &Roadmap<Sample>| -> std::collections::HashMap<(usize, usize), f64> {
+            rm.edges().map(|(a, b, w)| ((a, b), w)).collect()
+        };
+        let (own, joined_edges) = (edges(&own), edges(&joined));
+        let missing = image
+            .edges()
+            .filter(|&(a, b, _)| !own.contains_key(&(a, b)))
+            .count();
+        assert!(
+            missing > 0,
+            "{}: its own k-nearest hold every image edge",
+            metric.name()
+        );
+        for (a, b, _) in image.edges() {
+            let w = joined_edges.get(&(a, b)).unwrap_or_else(|| {
+                panic!("{}: the image edge {a} -> {b} is missing", metric.name())
+            });
+            let want = metric.distance(&nodes[a], &nodes[b]).expect("same count");
+            assert!(
+                (w - want).abs() < 1e-12,
+                "{a} -> {b}: weight {w}, metric {want}"
+            );
+        }
+        // Its own edges stay.
+        assert!(own.keys().all(|e| joined_edges.contains_key(e)));
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// Joined to its image-space neighbours, a roadmap under another
+    /// metric plans wherever the image roadmap plans (the study's learned
+    /// roadmap in clutter), and its path is no longer under its own
+    /// metric than the image roadmap's path.
+    #[test]
+    fn a_roadmap_joined_to_image_neighbours_plans_wherever_the_image_roadmap_does(
+        obstacles in prop::collection::vec((100.0f64..540.0, 60.0f64..380.0), 1..8),
+        radius in 10.0f64..45.0,
+        start in 0usize..100,
+        goal in 0usize..100,
+    ) {
+        let k = 5;
+        let nodes = grid_nodes(10);
+        let image = image_roadmap(nodes.clone(), k);
+        let joined = joined_roadmap(nodes.clone(), &UphillJoints, &ExactKnn(UphillJoints), k, k);
+        let checker = circles(
+            &obstacles.iter().map(|&(x, y)| [x, y]).collect::<Vec<_>>(),
+            radius,
+            5.0,
+        );
+        let (s, g) = (Endpoint::Node(start), Endpoint::Node(goal));
+        let by_image = image.query(&s, &g, &ImageMetric, &checker, &mut image.edge_cache());
+        let by_joined = joined.query(&s, &g, &UphillJoints, &checker, &mut joined.edge_cache());
+        if let Ok(path) = &by_image {
+            let mine = by_joined.expect("the joined roadmap plans where the image one does");
+            let image_cost: f64 = path
+                .states
+                .windows(2)
+                .map(|w| UphillJoints.distance(&w[0], &w[1]).expect("same count"))
+                .sum();
+            prop_assert!(mine.cost <= image_cost + 1e-9);
+        }
     }
 }

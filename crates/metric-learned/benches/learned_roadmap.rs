@@ -68,6 +68,25 @@ fn bench(c: &mut Criterion) {
     let (nodes, metric) = setup();
     let mut g = c.benchmark_group("learned_2800_k25");
     g.sample_size(10);
+    // As the study builds it: joined to each node's 25 nearest in image
+    // space too, those among the search's candidates.
+    g.bench_function("build_fast_joined", |b| {
+        b.iter(|| {
+            Roadmap::build(
+                nodes.clone(),
+                &metric,
+                &LearnedFastKnn {
+                    image_candidates: 25,
+                    ..LearnedFastKnn::new(&metric)
+                },
+                BuildConfig {
+                    image_neighbours: 25,
+                    ..BuildConfig::default()
+                },
+            )
+            .expect("builds")
+        })
+    });
     g.bench_function("build_fast", |b| {
         b.iter(|| {
             Roadmap::build(

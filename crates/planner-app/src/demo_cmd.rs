@@ -190,6 +190,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         margin_px: None,
         no_envelope: false,
         no_table: false,
+        learned_image_neighbours: None,
     })?;
     outln!(
         "demo finished in {:.1} s; report: {}/report.md",

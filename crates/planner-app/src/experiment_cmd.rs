@@ -112,6 +112,12 @@ pub struct ExperimentArgs {
     /// a notch around the base; the judge knows the table either way).
     #[arg(long)]
     pub no_table: bool,
+    /// The learned roadmap's nearest nodes in image space joined to each
+    /// node beside its learned k-nearest, weighted by the learned
+    /// distance (default: k, so that it connects wherever the image
+    /// roadmap does; 0: the paper's roadmap, the learned k-nearest alone).
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=1000))]
+    pub learned_image_neighbours: Option<usize>,
 }
 
 /// Progress bars, one a stage.
@@ -190,6 +196,7 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
             (None, false) => StudyConfig::default().margin_px,
         },
         table_in_scenes: !a.no_table,
+        learned_image_neighbours: a.learned_image_neighbours,
         envelope_slack_rad: if a.no_envelope {
             None
         } else {

@@ -92,6 +92,12 @@ pub struct BuildArgs {
     /// large collections, whose queries slow down with their density.
     #[arg(long)]
     pub thin_px: Option<f64>,
+    /// Also join each node to this many of its nearest in image space,
+    /// weighted by the roadmap's metric (default: k for the learned
+    /// metric, so that its roadmap connects wherever the image roadmap
+    /// does; 0 for the others; 0 for the paper's learned roadmap).
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=1000))]
+    pub image_neighbours: Option<usize>,
     /// The roadmap file to write.
     #[arg(long)]
     pub out: PathBuf,
@@ -185,6 +191,7 @@ pub fn build(a: &BuildArgs) -> Result<(Roadmap<Sample>, f64)> {
             embedding_candidates: a.embedding_candidates,
             image_candidates: a.image_candidates,
             thin_px: a.thin_px,
+            image_neighbours: a.image_neighbours,
         },
     )?;
     if let (Some(before), Some(min_px)) = (built.thinned_from, a.thin_px) {

@@ -400,6 +400,10 @@ pub struct Meta {
     pub envelope_slack_rad: Option<f64>,
     /// The planner was told of the table.
     pub table_in_scenes: bool,
+    /// The learned roadmap's image-space neighbours a node, beside its
+    /// learned k-nearest (0: the paper's roadmap, the learned k-nearest
+    /// alone).
+    pub learned_image_neighbours: usize,
     /// The dataset's checksum.
     pub dataset_checksum: String,
     /// The model's checksum.

@@ -258,7 +258,7 @@ pub(crate) fn prepare(
     let mut roadmaps = Vec::new();
     let mut build_secs = BTreeMap::new();
     for kind in MetricKind::ALL {
-        let (rm, secs) = build(ds, kind, &learned, cfg.k)?;
+        let (rm, secs) = build(ds, kind, &learned, cfg.k, cfg.learned_image_neighbours)?;
         roadmaps.push((kind, rm));
         build_secs.insert(kind, secs);
         progress.step();
