@@ -1,7 +1,8 @@
 //! Charts as charts (plotters, drawn into an RGB buffer; the caller
 //! encodes it): Fig. 5's edge joint displacement per roadmap
-//! ([`fig5`]), a run's error over time ([`run_error`]) and roadmap build
-//! and query times against the node count ([`scaling`]). No OpenCV here.
+//! ([`fig5`]), a run's error over time ([`run_error`]), roadmap build
+//! and query times against the node count ([`scaling`]) and the
+//! ablation's differences ([`ablation`]). No OpenCV here.
 //!
 //! Text uses DejaVu Sans Mono, embedded (`assets/`, its licence beside it).
 
@@ -365,6 +366,130 @@ pub fn scaling(points: &[ScalePoint], title: &str, width: u32, height: u32) -> R
         }
         let lines = measured.into_iter().chain([reference]).collect();
         draw_lines(&mut chart, lines, SeriesLabelPosition::UpperLeft)?;
+        root.present().map_err(err)?;
+    }
+    Ok(Chart { width, height, rgb })
+}
+
+/// The ablation ([`crate::ablation`]): for each step (x, by index, named
+/// below the axis) the learned roadmap's success minus the image
+/// roadmap's, percentage points, a line a group and one over all trials,
+/// each point with its 95 % interval as a bar.
+///
+/// # Errors
+/// A size out of range, or no steps.
+pub fn ablation(ab: &crate::ablation::Ablation, width: u32, height: u32) -> Result<Chart> {
+    font()?;
+    check_size(width, height)?;
+    if ab.rows.is_empty() {
+        return Err(StudyError::Input("an ablation chart needs a step".into()));
+    }
+    let n_groups = ab.rows[0].groups.len();
+    // (label, per step: (value, low, high) in pp)
+    let mut series: Vec<(String, Vec<(f64, f64, f64)>)> = (0..n_groups)
+        .map(|g| {
+            let name = crate::ablation::group_name(ab.rows[0].groups[g].group);
+            (name.to_owned(), Vec::new())
+        })
+        .collect();
+    series.push(("all trials".into(), Vec::new()));
+    for r in &ab.rows {
+        let all = r
+            .groups
+            .iter()
+            .map(|g| &g.rates)
+            .chain(std::iter::once(&r.all));
+        for (c, s) in all.zip(&mut series) {
+            let d = &c.difference;
+            s.1.push((100.0 * d.value, 100.0 * d.low, 100.0 * d.high));
+        }
+    }
+    let reach = series
+        .iter()
+        .flat_map(|s| s.1.iter().flat_map(|p| [p.1.abs(), p.2.abs()]))
+        .filter(|v| v.is_finite())
+        .fold(5.0f64, f64::max)
+        * 1.1;
+    let names: Vec<String> = ab.rows.iter().map(|r| r.name.clone()).collect();
+    let n = names.len();
+    let mut rgb = vec![255u8; width as usize * height as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                "Learned minus image-space success, per step of the ablation",
+                (FONT, 17),
+            )
+            .margin(12)
+            .x_label_area_size(48)
+            .y_label_area_size(52)
+            .build_cartesian_2d(-0.5..(n as f64 - 0.5), -reach..reach)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_labels(n)
+            .x_label_formatter(&|x| {
+                let i = x.round();
+                if (x - i).abs() < 1e-6 && i >= 0.0 {
+                    names.get(i as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
+            })
+            .y_desc("learned - image success, percentage points")
+            .label_style((FONT, 11))
+            .axis_desc_style((FONT, 13))
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(
+                [(-0.5, 0.0), (n as f64 - 0.5, 0.0)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(err)?;
+        let mut lines = Vec::new();
+        for (k, (label, points)) in series.iter().enumerate() {
+            // The pooled line in black, the groups in the roadmaps' colours.
+            let colour = if k + 1 == series.len() {
+                BLACK
+            } else {
+                COLOURS[k % COLOURS.len()]
+            };
+            // Side by side within a step, so the bars do not hide each other.
+            let shift = (k as f64 - (series.len() - 1) as f64 / 2.0) * 0.08;
+            let at = |i: usize| i as f64 + shift;
+            chart
+                .draw_series(
+                    points
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, p)| p.0.is_finite())
+                        .map(|(i, p)| PathElement::new(vec![(at(i), p.1), (at(i), p.2)], colour)),
+                )
+                .map_err(err)?;
+            chart
+                .draw_series(
+                    points
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, p)| p.0.is_finite())
+                        .map(|(i, p)| Circle::new((at(i), p.0), 3, colour.filled())),
+                )
+                .map_err(err)?;
+            lines.push(Line {
+                label: Some(label.clone()),
+                colour,
+                width: if label == "all trials" { 2 } else { 1 },
+                points: points
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, p)| p.0.is_finite())
+                    .map(|(i, p)| (at(i), p.0))
+                    .collect(),
+            });
+        }
+        draw_lines(&mut chart, lines, SeriesLabelPosition::LowerLeft)?;
         root.present().map_err(err)?;
     }
     Ok(Chart { width, height, rgb })

@@ -8,7 +8,11 @@
 //!   ([`kspace_sim::panda::judge`]) at every 1 kHz tick.
 //! * [`rig_run`]: a run on a camera and robot other than the simulator's
 //!   own pair (a detector on pictures; a real arm or a rehearsal).
-//! * [`charts`]: Fig. 5 and a run's error over time, drawn with plotters.
+//! * [`ablation`]: the study from the paper's conditions to ours, one
+//!   change at a time, the learned and image roadmaps compared with
+//!   intervals.
+//! * [`charts`]: Fig. 5, a run's error over time and the ablation's
+//!   differences, drawn with plotters.
 //! * [`roadmaps`]: a roadmap and its metric, loaded for queries.
 //! * [`schemas`]: the JSON Schemas of `results.json` and a run's outcome.
 //! * [`stats`]: Wilson intervals, means and quantiles.
@@ -16,6 +20,7 @@
 //! The planner and the servo never see the simulator's truth; only the
 //! judge and the trial set-up (which pairs an obstacle really blocks) do.
 
+pub mod ablation;
 pub mod body;
 pub mod charts;
 pub mod error;

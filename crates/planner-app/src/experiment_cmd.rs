@@ -19,7 +19,10 @@ use crate::draw::Canvas;
 
 #[derive(Debug, Args)]
 pub struct ExperimentArgs {
-    /// Which study (only `paper`).
+    /// Which study: `paper` (the paper's tables), or `ablation` (the study
+    /// once a step from the paper's conditions to ours, one change at a
+    /// time, the learned and image roadmaps compared with intervals:
+    /// `ablation.md`, `ablation.json`, `ablation.png`).
     pub which: String,
     /// Output folder: report.md, results.json, figures, roadmaps.
     #[arg(long)]
@@ -154,18 +157,87 @@ impl Bars {
 }
 
 pub fn run(a: &ExperimentArgs) -> Result<()> {
-    if a.which != "paper" {
-        bail!(
-            "unknown experiment {:?}; the one available is `paper`",
-            a.which
-        );
-    }
+    let ablation = match a.which.as_str() {
+        "paper" => false,
+        "ablation" => true,
+        other => {
+            bail!("unknown experiment {other:?}; the ones available are `paper` and `ablation`")
+        }
+    };
     if a.seeds == 0 {
         bail!("--seeds must be at least 1");
     }
-    std::fs::create_dir_all(a.out.join("figures"))
-        .with_context(|| format!("cannot create {}", a.out.display()))?;
-    let cfg = StudyConfig {
+    if ablation && a.vision {
+        bail!(
+            "--vision does not apply to the ablation: it compares the roadmaps on exact keypoints"
+        );
+    }
+    let folder = if ablation {
+        a.out.clone()
+    } else {
+        a.out.join("figures")
+    };
+    std::fs::create_dir_all(&folder)
+        .with_context(|| format!("cannot create {}", folder.display()))?;
+    let cfg = study_config(a);
+    let inputs = Inputs {
+        dataset: Dataset::load(&a.dataset)?,
+        model: a.model.clone(),
+        scenes: a.scenes.clone(),
+    };
+    if ablation {
+        return run_ablation(a, &cfg, &inputs);
+    }
+    let bars = Bars(Mutex::new(None));
+    let study = paper::run(&cfg, &inputs, &bars);
+    bars.done();
+    let study = study?;
+    write_study(a, &study)
+}
+
+/// `experiment ablation`: the study once a step from the paper's
+/// conditions to `ours` ([`kspace_study::ablation`]); writes
+/// `ablation.md`, `ablation.json` and `ablation.png`.
+fn run_ablation(a: &ExperimentArgs, ours: &StudyConfig, inputs: &Inputs) -> Result<()> {
+    let steps = kspace_study::ablation::steps(ours);
+    let bars = Bars(Mutex::new(None));
+    let mut rows = Vec::with_capacity(steps.len());
+    for (i, step) in steps.iter().enumerate() {
+        eprintln!(
+            "ablation step {}/{}: {} ({})",
+            i + 1,
+            steps.len(),
+            step.name,
+            step.change
+        );
+        let ab = kspace_study::ablation::run(std::slice::from_ref(step), inputs, &bars);
+        bars.done();
+        rows.extend(ab?.rows);
+    }
+    let ab = kspace_study::ablation::Ablation {
+        seeds: ours.seeds.clone(),
+        rows,
+    };
+    kspace_types::container::write_atomic(
+        &a.out.join("ablation.json"),
+        serde_json::to_string_pretty(&ab)?.as_bytes(),
+    )?;
+    let chart = kspace_study::charts::ablation(&ab, 960, 540)?;
+    crate::draw::save_chart(&a.out.join("ablation.png"), &chart)?;
+    let report = kspace_study::ablation::report(&ab);
+    kspace_types::container::write_atomic(&a.out.join("ablation.md"), report.as_bytes())?;
+    outln!("{report}");
+    outln!(
+        "wrote {}/ablation.md, ablation.json and ablation.png ({} steps)",
+        a.out.display(),
+        ab.rows.len()
+    );
+    Ok(())
+}
+
+/// The study's settings from the command line.
+fn study_config(a: &ExperimentArgs) -> StudyConfig {
+    StudyConfig {
         seeds: (a.seed..a.seed.saturating_add(a.seeds)).collect(),
         table2_pairs: a.table2_pairs,
         free_trials: a.free_trials,
@@ -203,17 +275,11 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
             StudyConfig::default().envelope_slack_rad
         },
         ..StudyConfig::default()
-    };
-    let inputs = Inputs {
-        dataset: Dataset::load(&a.dataset)?,
-        model: a.model.clone(),
-        scenes: a.scenes.clone(),
-    };
-    let bars = Bars(Mutex::new(None));
-    let study = paper::run(&cfg, &inputs, &bars);
-    bars.done();
-    let study = study?;
+    }
+}
 
+/// Writes the study's roadmaps, figures, `results.json` and `report.md`.
+fn write_study(a: &ExperimentArgs, study: &paper::Study) -> Result<()> {
     for (_, rm) in &study.roadmaps {
         rm.save(&a.out.join(format!("roadmaps/{}.kspr", rm.metric_name())))?;
     }

@@ -803,6 +803,75 @@ fn train_then_the_paper_experiment_end_to_end() {
             .expect("report")
             .contains("(766.19)")
     );
+
+    // The ablation: the study once a step, a row each, its JSON as its
+    // schema says, its chart drawn; the vision runs refused.
+    let small = [
+        "--dataset",
+        &d("ds"),
+        "--model",
+        &d("m.pt"),
+        "--scenes",
+        &scenes,
+        "--seeds",
+        "1",
+        "--table2-pairs",
+        "2",
+        "--free-trials",
+        "2",
+        "--obstacle-trials",
+        "1",
+    ];
+    let e = fails(
+        &[
+            &["experiment", "ablation", "--out", &d("abl"), "--vision"][..],
+            &small,
+        ]
+        .concat(),
+    );
+    assert!(e.contains("--vision does not apply to the ablation"), "{e}");
+    let e = fails(&[&["experiment", "ablate", "--out", &d("abl")][..], &small].concat());
+    assert!(e.contains("`paper` and `ablation`"), "{e}");
+    let report = ok(&[&["experiment", "ablation", "--out", &d("abl")][..], &small].concat());
+    assert!(report.contains("## What the intervals say"), "{report}");
+    let ab: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d("abl/ablation.json")).expect("ablation.json"))
+            .expect("json");
+    let rows = ab["rows"].as_array().expect("rows");
+    let names: Vec<&str> = rows.iter().filter_map(|r| r["name"].as_str()).collect();
+    assert_eq!(names.first(), Some(&"authors"));
+    assert_eq!(names.len(), 10, "{names:?}");
+    for r in rows {
+        let all = &r["all"];
+        let (l, i) = (&all["learned"], &all["image"]);
+        assert_eq!(l["trials"], i["trials"], "{r}");
+        let diff = all["difference"]["value"].as_f64().expect("a difference");
+        let want = l["rate"].as_f64().expect("rate") - i["rate"].as_f64().expect("rate");
+        assert!((diff - want).abs() < 1e-12, "{r}");
+    }
+    let schema: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/schemas/ablation.schema.json"),
+        )
+        .expect("the schema"),
+    )
+    .expect("json");
+    let validator = jsonschema::validator_for(&schema).expect("a valid schema");
+    let errors: Vec<String> = validator
+        .iter_errors(&ab)
+        .take(5)
+        .map(|e| e.to_string())
+        .collect();
+    assert!(
+        errors.is_empty(),
+        "ablation.json against its schema: {errors:?}"
+    );
+    assert!(
+        std::fs::metadata(d("abl/ablation.png"))
+            .expect("the chart")
+            .len()
+            > 1000
+    );
 }
 
 /// `--log-level info` logs each pipeline stage as a span with its time;

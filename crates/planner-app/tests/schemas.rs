@@ -146,6 +146,12 @@ fn formats() -> Vec<(&'static str, schemars::Schema, Vec<Value>, &'static str)> 
             "",
         ),
         (
+            "ablation",
+            kspace_study::schemas::ablation_schema(),
+            vec![],
+            "",
+        ),
+        (
             "detector-report",
             schemars::schema_for!(kspace_vision::DetectorReport),
             vec![read(

@@ -1,0 +1,538 @@
+//! The ablation: the study run from the paper's conditions to ours, one
+//! change at a time ([`steps`]), each run's learned and image success per
+//! group with the difference and its interval ([`compare`]), the report
+//! ([`report`]) and its chart ([`crate::charts::ablation`]).
+//!
+//! The paper's conditions, as near as the simulator allows
+//! ([`authors`]): the keypoint chain of zero width with the scenes' own
+//! margins, no table drawn in the scenes, no joint envelope, raw
+//! keypoints (no tracker), Jacobian samples of one control period, no
+//! camera-delay compensation, the learned roadmap its learned k-nearest
+//! alone. Each later step adds one of ours, in the order they were added
+//! to the project, until the study's defaults; then the defaults again on
+//! the `limits` and `ideal` simulator profiles.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use crate::error::Result;
+use crate::paper::{BodyWidth, Group, Inputs, Method, Progress, Study, StudyConfig};
+use crate::stats::Rate;
+use kspace_sim::panda::SimProfile;
+
+/// One configuration of the ablation.
+#[derive(Debug, Clone)]
+pub struct Step {
+    /// A short name ("authors", "+ tracker", ...).
+    pub name: String,
+    /// What it changes from the step before.
+    pub change: String,
+    /// The study's settings.
+    pub config: StudyConfig,
+}
+
+/// The paper's conditions on the simulator, from the study's settings
+/// `ours` (seeds, trial counts, servo values and profile kept).
+pub fn authors(ours: &StudyConfig) -> StudyConfig {
+    let mut cfg = ours.clone();
+    cfg.body = BodyWidth::Thin;
+    cfg.margin_px = None;
+    cfg.table_in_scenes = false;
+    cfg.envelope_slack_rad = None;
+    cfg.tracked = false;
+    cfg.servo.jacobian_stride = 1;
+    cfg.servo.camera_delay_secs = Some(0.0);
+    cfg.learned_image_neighbours = Some(0);
+    cfg
+}
+
+/// From [`authors`] to `ours`, one change at a time, then `ours` on the
+/// `limits` and `ideal` profiles.
+pub fn steps(ours: &StudyConfig) -> Vec<Step> {
+    let mut cfg = authors(ours);
+    let mut out = vec![Step {
+        name: "authors".into(),
+        change: "the paper's conditions: a chain of zero width with the scenes' margins, no table drawn, no envelope, raw keypoints, Jacobian samples of one period, no delay compensation, the learned k-nearest alone".into(),
+        config: cfg.clone(),
+    }];
+    let changes: [(&str, &str, fn(&mut StudyConfig, &StudyConfig)); 7] = [
+        (
+            "+ tracker",
+            "keypoints through the tracker (strays rejected, misses filled)",
+            |c, o| {
+                c.tracked = o.tracked;
+            },
+        ),
+        (
+            "+ stride",
+            "each Jacobian sample spans 3 control periods",
+            |c, o| {
+                c.servo.jacobian_stride = o.servo.jacobian_stride;
+            },
+        ),
+        (
+            "+ delay",
+            "the camera's delay estimated and compensated",
+            |c, o| {
+                c.servo.camera_delay_secs = o.servo.camera_delay_secs;
+            },
+        ),
+        (
+            "+ width",
+            "the arm's measured width, obstacles grown 10 px beyond it",
+            |c, o| {
+                c.body = o.body.clone();
+                c.margin_px = o.margin_px;
+            },
+        ),
+        ("+ table", "the table drawn in every scene", |c, o| {
+            c.table_in_scenes = o.table_in_scenes;
+        }),
+        (
+            "+ envelope",
+            "the joints kept within the collection's range",
+            |c, o| {
+                c.envelope_slack_rad = o.envelope_slack_rad;
+            },
+        ),
+        (
+            "+ image edges",
+            "the learned roadmap joined to its image-space neighbours (ours, the study's defaults)",
+            |c, o| {
+                c.learned_image_neighbours = o.learned_image_neighbours;
+            },
+        ),
+    ];
+    for (name, change, apply) in changes {
+        apply(&mut cfg, ours);
+        out.push(Step {
+            name: name.into(),
+            change: change.into(),
+            config: cfg.clone(),
+        });
+    }
+    for profile in [SimProfile::Limits, SimProfile::Ideal] {
+        out.push(Step {
+            name: format!("{profile}"),
+            change: format!("ours on the `{profile}` simulator profile"),
+            config: StudyConfig {
+                profile,
+                ..ours.clone()
+            },
+        });
+    }
+    out
+}
+
+/// A difference of two rates with its 95 % interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
+pub struct Difference {
+    /// `a - b`.
+    pub value: f64,
+    /// The interval's lower end.
+    pub low: f64,
+    /// Its upper end.
+    pub high: f64,
+}
+
+/// The difference of two rates, `a - b`, with Newcombe's hybrid score
+/// interval (his method 10: from the two Wilson intervals). It treats the
+/// two as independent; the study's roadmaps share their trials, so for
+/// them it is wider than a paired interval, never narrower.
+pub fn difference(a: Rate, b: Rate) -> Difference {
+    let value = a.rate - b.rate;
+    Difference {
+        value,
+        low: value - ((a.rate - a.low).powi(2) + (b.high - b.rate).powi(2)).sqrt(),
+        high: value + ((a.high - a.rate).powi(2) + (b.rate - b.low).powi(2)).sqrt(),
+    }
+}
+
+/// The learned and image roadmaps' successes over some trials.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+pub struct Comparison {
+    /// The learned roadmap's successes.
+    pub learned: Rate,
+    /// The image roadmap's.
+    pub image: Rate,
+    /// Learned minus image.
+    pub difference: Difference,
+    /// The trials the learned roadmap found a path for.
+    pub learned_planned: usize,
+    /// The trials the image roadmap found a path for.
+    pub image_planned: usize,
+}
+
+impl Comparison {
+    /// The two rates and their difference, with the trials each planned.
+    pub fn of(learned: Rate, image: Rate, planned: (usize, usize)) -> Self {
+        Self {
+            learned,
+            image,
+            difference: difference(learned, image),
+            learned_planned: planned.0,
+            image_planned: planned.1,
+        }
+    }
+}
+
+/// One group's comparison.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+pub struct GroupComparison {
+    /// The group.
+    pub group: Group,
+    /// Its trials' successes.
+    #[serde(flatten)]
+    pub rates: Comparison,
+}
+
+/// The learned and image roadmaps' successes in each group of `study`,
+/// and over all its trials.
+pub fn compare(study: &Study) -> (Vec<GroupComparison>, Comparison) {
+    let rate = |group: Group, method: Method| {
+        study
+            .cell(group, method)
+            .map_or(Rate::wilson(0, 0), |c| c.control)
+    };
+    let planned = |group: Group, method: Method| {
+        study
+            .cell(group, method)
+            .map_or(0, |c| c.planning.successes)
+    };
+    let groups: Vec<GroupComparison> = Group::ALL
+        .into_iter()
+        .map(|group| GroupComparison {
+            group,
+            rates: Comparison::of(
+                rate(group, Method::Learned),
+                rate(group, Method::Image),
+                (
+                    planned(group, Method::Learned),
+                    planned(group, Method::Image),
+                ),
+            ),
+        })
+        .collect();
+    let pooled = |pick: fn(&Comparison) -> Rate| {
+        let (s, t) = groups
+            .iter()
+            .map(|g| pick(&g.rates))
+            .fold((0, 0), |(s, t), r| (s + r.successes, t + r.trials));
+        Rate::wilson(s, t)
+    };
+    let all = Comparison::of(
+        pooled(|c| c.learned),
+        pooled(|c| c.image),
+        (
+            groups.iter().map(|g| g.rates.learned_planned).sum(),
+            groups.iter().map(|g| g.rates.image_planned).sum(),
+        ),
+    );
+    (groups, all)
+}
+
+/// One step's results.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+pub struct AblationRow {
+    /// The step's name.
+    pub name: String,
+    /// What it changed.
+    pub change: String,
+    /// The simulator profile.
+    pub sim_profile: String,
+    /// Per group.
+    pub groups: Vec<GroupComparison>,
+    /// Over all the groups' trials.
+    pub all: Comparison,
+    /// Its study's wall time, seconds.
+    pub secs: f64,
+}
+
+/// The ablation's results: `ablation.json`.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+pub struct Ablation {
+    /// The seeds every step ran.
+    pub seeds: Vec<u64>,
+    /// The steps, in order.
+    pub rows: Vec<AblationRow>,
+}
+
+/// Runs the study once a step.
+///
+/// # Errors
+/// The study's.
+pub fn run(steps: &[Step], inputs: &Inputs, progress: &dyn Progress) -> Result<Ablation> {
+    let mut rows = Vec::with_capacity(steps.len());
+    for step in steps {
+        tracing::info!(step = %step.name, "ablation step");
+        let study = crate::paper::run(&step.config, inputs, progress)?;
+        let (groups, all) = compare(&study);
+        rows.push(AblationRow {
+            name: step.name.clone(),
+            change: step.change.clone(),
+            sim_profile: step.config.profile.to_string(),
+            groups,
+            all,
+            secs: study.meta.secs,
+        });
+    }
+    Ok(Ablation {
+        seeds: steps
+            .first()
+            .map_or_else(Vec::new, |s| s.config.seeds.clone()),
+        rows,
+    })
+}
+
+/// The group as the ablation's report names it.
+pub(crate) fn group_name(g: Group) -> &'static str {
+    match g {
+        Group::ObstacleFree => "obstacle-free",
+        Group::Obstacles => "one obstacle",
+        Group::Multi => "multi-obstacle",
+        Group::Shelf => "shelf",
+    }
+}
+
+/// Whether the interval lies above zero at the precision the report
+/// shows (0.1 percentage points).
+fn above_zero(d: &Difference) -> bool {
+    d.low >= 0.0005
+}
+
+/// Whether it lies below zero at that precision.
+fn below_zero(d: &Difference) -> bool {
+    d.high <= -0.0005
+}
+
+/// "+3.1 pp (-1.0 to +7.2)".
+fn describe(d: &Difference) -> String {
+    format!(
+        "{:+.1} pp ({:+.1} to {:+.1})",
+        100.0 * d.value,
+        100.0 * d.low,
+        100.0 * d.high
+    )
+}
+
+/// The ablation as Markdown: a table a group, and what the intervals say.
+pub fn report(ab: &Ablation) -> String {
+    let mut out = String::from("# The ablation: from the paper's conditions to ours\n\n");
+    out.push_str(&format!(
+        "Seeds {}; each row is the whole study under that row's settings, each adding one change to the row above (the last two: ours on other simulator profiles). Success of the learned and image roadmaps with 95 % Wilson intervals; the difference (learned minus image, percentage points) with Newcombe's hybrid score interval, which treats the two as independent (they share their trials, so it is conservative). Chart: `ablation.png`.\n\n",
+        ab.seeds
+            .iter()
+            .map(u64::to_string)
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    out.push_str("| step | change | profile | all: learned | all: image | all: difference | planned, learned / image |\n|---|---|---|---|---|---|---|\n");
+    for r in &ab.rows {
+        out.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} / {} |\n",
+            r.name,
+            r.change,
+            r.sim_profile,
+            r.all.learned.describe(),
+            r.all.image.describe(),
+            describe(&r.all.difference),
+            r.all.learned_planned,
+            r.all.image_planned
+        ));
+    }
+    let mut by_group: BTreeMap<Group, Vec<(&AblationRow, &Comparison)>> = BTreeMap::new();
+    for r in &ab.rows {
+        for g in &r.groups {
+            by_group.entry(g.group).or_default().push((r, &g.rates));
+        }
+    }
+    for (group, rows) in by_group {
+        out.push_str(&format!(
+            "\n## {}\n\n| step | learned | image | difference | planned, learned / image |\n|---|---|---|---|---|\n",
+            group_name(group)
+        ));
+        for (r, g) in rows {
+            out.push_str(&format!(
+                "| {} | {} | {} | {} | {} / {} |\n",
+                r.name,
+                g.learned.describe(),
+                g.image.describe(),
+                describe(&g.difference),
+                g.learned_planned,
+                g.image_planned
+            ));
+        }
+    }
+    out.push_str("\n## What the intervals say\n\n");
+    let mut favoured: Vec<String> = Vec::new();
+    for r in &ab.rows {
+        if above_zero(&r.all.difference) {
+            favoured.push(format!("{} (all trials)", r.name));
+        }
+        for g in r.groups.iter().filter(|g| above_zero(&g.rates.difference)) {
+            favoured.push(format!("{} ({})", r.name, group_name(g.group)));
+        }
+    }
+    if favoured.is_empty() {
+        out.push_str("In no row and no group does the interval of the difference lie above zero: under none of these conditions does the study show the learned roadmap succeeding more often than the image roadmap with 95 % confidence.\n");
+    } else {
+        out.push_str(&format!(
+            "The interval of the difference lies above zero (the learned roadmap succeeds more often with 95 % confidence) in: {}.\n",
+            favoured.join("; ")
+        ));
+    }
+    let against: Vec<String> = ab
+        .rows
+        .iter()
+        .flat_map(|r| {
+            r.groups
+                .iter()
+                .filter(|g| below_zero(&g.rates.difference))
+                .map(move |g| format!("{} ({})", r.name, group_name(g.group)))
+        })
+        .collect();
+    if !against.is_empty() {
+        out.push_str(&format!(
+            "It lies below zero (the image roadmap succeeds more often) in: {}.\n",
+            against.join("; ")
+        ));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_difference_interval_matches_newcombes_example() {
+        // Newcombe (1998), Table II, example (a): 56/70 against 48/80,
+        // method 10: 0.0524 to 0.3339.
+        let d = difference(Rate::wilson(56, 70), Rate::wilson(48, 80));
+        assert!((d.value - 0.2).abs() < 1e-12);
+        assert!((d.low - 0.0524).abs() < 5e-4, "{}", d.low);
+        assert!((d.high - 0.3339).abs() < 5e-4, "{}", d.high);
+    }
+
+    fn row(name: &str, groups: &[(Group, (usize, usize), (usize, usize))]) -> AblationRow {
+        let groups: Vec<GroupComparison> = groups
+            .iter()
+            .map(|&(group, l, i)| GroupComparison {
+                group,
+                rates: Comparison::of(Rate::wilson(l.0, l.1), Rate::wilson(i.0, i.1), (l.1, i.1)),
+            })
+            .collect();
+        let (l, i) = groups.iter().fold(((0, 0), (0, 0)), |(l, i), g| {
+            (
+                (
+                    l.0 + g.rates.learned.successes,
+                    l.1 + g.rates.learned.trials,
+                ),
+                (i.0 + g.rates.image.successes, i.1 + g.rates.image.trials),
+            )
+        });
+        AblationRow {
+            name: name.into(),
+            change: "a change".into(),
+            sim_profile: "paper".into(),
+            all: Comparison::of(Rate::wilson(l.0, l.1), Rate::wilson(i.0, i.1), (l.1, i.1)),
+            groups,
+            secs: 1.0,
+        }
+    }
+
+    #[test]
+    fn the_report_says_where_the_difference_is_sure_and_where_it_is_not() {
+        let even = row(
+            "even",
+            &[
+                (Group::ObstacleFree, (50, 60), (48, 60)),
+                (Group::Multi, (5, 10), (6, 10)),
+            ],
+        );
+        let ab = Ablation {
+            seeds: vec![7, 8],
+            rows: vec![even.clone()],
+        };
+        let text = report(&ab);
+        assert!(text.contains("In no row and no group"), "{text}");
+        assert!(
+            text.contains("| even | 50/60 (83 %, 72-91 %) | 48/60"),
+            "{text}"
+        );
+        let apart = row(
+            "apart",
+            &[
+                (Group::ObstacleFree, (58, 60), (30, 60)),
+                (Group::Multi, (1, 10), (9, 10)),
+            ],
+        );
+        let text = report(&Ablation {
+            seeds: vec![7],
+            rows: vec![even, apart],
+        });
+        assert!(text.contains("lies above zero (the learned roadmap succeeds more often with 95 % confidence) in: apart (all trials); apart (obstacle-free)."), "{text}");
+        assert!(
+            text.contains(
+                "below zero (the image roadmap succeeds more often) in: apart (multi-obstacle)."
+            ),
+            "{text}"
+        );
+        let chart = crate::charts::ablation(
+            &Ablation {
+                seeds: vec![7],
+                rows: vec![row("a", &[(Group::Shelf, (1, 2), (2, 2))])],
+            },
+            320,
+            200,
+        )
+        .expect("draws");
+        assert!(chart.rgb.iter().any(|&v| v < 128));
+        assert!(
+            crate::charts::ablation(
+                &Ablation {
+                    seeds: vec![],
+                    rows: vec![]
+                },
+                320,
+                200
+            )
+            .is_err()
+        );
+    }
+
+    #[test]
+    fn the_steps_go_from_the_authors_conditions_to_ours_one_change_at_a_time() {
+        let ours = StudyConfig::default();
+        let steps = steps(&ours);
+        assert_eq!(steps.len(), 10);
+        let first = &steps[0].config;
+        assert_eq!(first.body, BodyWidth::Thin);
+        assert!(!first.tracked && !first.table_in_scenes);
+        assert_eq!(first.learned_image_neighbours, Some(0));
+        assert_eq!(first.servo.jacobian_stride, 1);
+        // The last of the chain is ours, whatever the order of the changes.
+        let last = &steps[7].config;
+        assert_eq!(format!("{last:?}"), format!("{ours:?}"));
+        // Each step differs from the one before in one respect.
+        let fingerprint = |c: &StudyConfig| {
+            [
+                c.tracked.to_string(),
+                c.servo.jacobian_stride.to_string(),
+                format!("{:?}", c.servo.camera_delay_secs),
+                format!("{:?}{:?}", c.body, c.margin_px),
+                c.table_in_scenes.to_string(),
+                format!("{:?}", c.envelope_slack_rad),
+                format!("{:?}", c.learned_image_neighbours),
+            ]
+        };
+        for w in steps[..8].windows(2) {
+            let (a, b) = (fingerprint(&w[0].config), fingerprint(&w[1].config));
+            let changed = a.iter().zip(&b).filter(|(x, y)| x != y).count();
+            assert_eq!(changed, 1, "{} -> {}", w[0].name, w[1].name);
+        }
+        assert_eq!(steps[8].config.profile, SimProfile::Limits);
+        assert_eq!(steps[9].config.profile, SimProfile::Ideal);
+    }
+}
