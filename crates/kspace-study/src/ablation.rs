@@ -47,6 +47,9 @@ pub fn authors(ours: &StudyConfig) -> StudyConfig {
     cfg
 }
 
+/// One step's change: takes `ours`'s setting into the config.
+type Apply = fn(&mut StudyConfig, &StudyConfig);
+
 /// From [`authors`] to `ours`, one change at a time, then `ours` on the
 /// `limits` and `ideal` profiles.
 pub fn steps(ours: &StudyConfig) -> Vec<Step> {
@@ -56,7 +59,7 @@ pub fn steps(ours: &StudyConfig) -> Vec<Step> {
         change: "the paper's conditions: a chain of zero width with the scenes' margins, no table drawn, no envelope, raw keypoints, Jacobian samples of one period, no delay compensation, the learned k-nearest alone".into(),
         config: cfg.clone(),
     }];
-    let changes: [(&str, &str, fn(&mut StudyConfig, &StudyConfig)); 7] = [
+    let changes: [(&str, &str, Apply); 7] = [
         (
             "+ tracker",
             "keypoints through the tracker (strays rejected, misses filled)",
@@ -415,7 +418,10 @@ mod tests {
         assert!((d.high - 0.3339).abs() < 5e-4, "{}", d.high);
     }
 
-    fn row(name: &str, groups: &[(Group, (usize, usize), (usize, usize))]) -> AblationRow {
+    /// A group with its learned and image (successes, trials).
+    type Counts = (Group, (usize, usize), (usize, usize));
+
+    fn row(name: &str, groups: &[Counts]) -> AblationRow {
         let groups: Vec<GroupComparison> = groups
             .iter()
             .map(|&(group, l, i)| GroupComparison {

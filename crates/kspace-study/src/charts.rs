@@ -386,7 +386,8 @@ pub fn ablation(ab: &crate::ablation::Ablation, width: u32, height: u32) -> Resu
     }
     let n_groups = ab.rows[0].groups.len();
     // (label, per step: (value, low, high) in pp)
-    let mut series: Vec<(String, Vec<(f64, f64, f64)>)> = (0..n_groups)
+    type Series = (String, Vec<(f64, f64, f64)>);
+    let mut series: Vec<Series> = (0..n_groups)
         .map(|g| {
             let name = crate::ablation::group_name(ab.rows[0].groups[g].group);
             (name.to_owned(), Vec::new())

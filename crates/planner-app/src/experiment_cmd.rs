@@ -306,9 +306,9 @@ fn write_study(a: &ExperimentArgs, study: &paper::Study) -> Result<()> {
     }
     kspace_types::container::write_atomic(
         &a.out.join("results.json"),
-        serde_json::to_string_pretty(&study)?.as_bytes(),
+        serde_json::to_string_pretty(study)?.as_bytes(),
     )?;
-    let report = kspace_study::report::markdown(&study);
+    let report = kspace_study::report::markdown(study);
     kspace_types::container::write_atomic(&a.out.join("report.md"), report.as_bytes())?;
     outln!("{report}");
     outln!(
