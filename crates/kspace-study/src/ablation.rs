@@ -9,8 +9,9 @@
 //! keypoints (no tracker), Jacobian samples of one control period, no
 //! camera-delay compensation, the learned roadmap its learned k-nearest
 //! alone. Each later step adds one of ours, in the order they were added
-//! to the project, until the study's defaults; then the defaults again on
-//! the `limits` and `ideal` simulator profiles.
+//! to the project, until the study's defaults; then the defaults and the
+//! paper's conditions again on the `limits` and `ideal` simulator
+//! profiles.
 
 use std::collections::BTreeMap;
 
@@ -47,11 +48,63 @@ pub fn authors(ours: &StudyConfig) -> StudyConfig {
     cfg
 }
 
+/// Which conditions a study's settings are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Protocol {
+    /// The paper's conditions as near as the simulator allows ([`authors`]).
+    Authors,
+    /// The study's defaults.
+    Ours,
+    /// Neither: some of one and some of the other (an ablation's middle
+    /// steps, or options given one by one).
+    Mixed,
+}
+
+impl Protocol {
+    /// The protocol of `cfg`, judged on the settings the two differ in
+    /// (the seeds, trial counts and simulator profile aside).
+    pub fn of(cfg: &StudyConfig) -> Self {
+        let ours = StudyConfig::default();
+        let key = |c: &StudyConfig| {
+            format!(
+                "{:?} {:?} {} {:?} {} {} {:?} {:?}",
+                c.body,
+                c.margin_px,
+                c.table_in_scenes,
+                c.envelope_slack_rad,
+                c.tracked,
+                c.servo.jacobian_stride,
+                c.servo.camera_delay_secs,
+                c.learned_image_neighbours
+            )
+        };
+        let k = key(cfg);
+        if k == key(&authors(&ours)) {
+            Self::Authors
+        } else if k == key(&ours) {
+            Self::Ours
+        } else {
+            Self::Mixed
+        }
+    }
+}
+
+impl std::fmt::Display for Protocol {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Authors => "authors",
+            Self::Ours => "ours",
+            Self::Mixed => "mixed",
+        })
+    }
+}
+
 /// One step's change: takes `ours`'s setting into the config.
 type Apply = fn(&mut StudyConfig, &StudyConfig);
 
-/// From [`authors`] to `ours`, one change at a time, then `ours` on the
-/// `limits` and `ideal` profiles.
+/// From [`authors`] to `ours`, one change at a time, then `ours` and
+/// [`authors`] on the `limits` and `ideal` profiles.
 pub fn steps(ours: &StudyConfig) -> Vec<Step> {
     let mut cfg = authors(ours);
     let mut out = vec![Step {
@@ -122,6 +175,16 @@ pub fn steps(ours: &StudyConfig) -> Vec<Step> {
             config: StudyConfig {
                 profile,
                 ..ours.clone()
+            },
+        });
+    }
+    for profile in [SimProfile::Limits, SimProfile::Ideal] {
+        out.push(Step {
+            name: format!("authors, {profile}"),
+            change: format!("the paper's conditions on the `{profile}` simulator profile"),
+            config: StudyConfig {
+                profile,
+                ..authors(ours)
             },
         });
     }
@@ -323,7 +386,7 @@ fn describe(d: &Difference) -> String {
 pub fn report(ab: &Ablation) -> String {
     let mut out = String::from("# The ablation: from the paper's conditions to ours\n\n");
     out.push_str(&format!(
-        "Seeds {}; each row is the whole study under that row's settings, each adding one change to the row above (the last two: ours on other simulator profiles). Success of the learned and image roadmaps with 95 % Wilson intervals; the difference (learned minus image, percentage points) with Newcombe's hybrid score interval, which treats the two as independent (they share their trials, so it is conservative). Chart: `ablation.png`.\n\n",
+        "Seeds {}; each row is the whole study under that row's settings, each adding one change to the row above up to ours; then ours and the authors' conditions on the other simulator profiles. Success of the learned and image roadmaps with 95 % Wilson intervals; the difference (learned minus image, percentage points) with Newcombe's hybrid score interval, which treats the two as independent (they share their trials, so it is conservative). Chart: `ablation.png`.\n\n",
         ab.seeds
             .iter()
             .map(u64::to_string)
@@ -512,7 +575,7 @@ mod tests {
     fn the_steps_go_from_the_authors_conditions_to_ours_one_change_at_a_time() {
         let ours = StudyConfig::default();
         let steps = steps(&ours);
-        assert_eq!(steps.len(), 10);
+        assert_eq!(steps.len(), 12);
         let first = &steps[0].config;
         assert_eq!(first.body, BodyWidth::Thin);
         assert!(!first.tracked && !first.table_in_scenes);
@@ -538,7 +601,21 @@ mod tests {
             let changed = a.iter().zip(&b).filter(|(x, y)| x != y).count();
             assert_eq!(changed, 1, "{} -> {}", w[0].name, w[1].name);
         }
+        assert_eq!(Protocol::of(first), Protocol::Authors);
+        assert_eq!(Protocol::of(last), Protocol::Ours);
+        assert!(
+            steps[1..7]
+                .iter()
+                .all(|s| Protocol::of(&s.config) == Protocol::Mixed)
+        );
         assert_eq!(steps[8].config.profile, SimProfile::Limits);
         assert_eq!(steps[9].config.profile, SimProfile::Ideal);
+        for (s, profile) in steps[10..]
+            .iter()
+            .zip([SimProfile::Limits, SimProfile::Ideal])
+        {
+            assert_eq!(s.config.profile, profile);
+            assert_eq!(Protocol::of(&s.config), Protocol::Authors);
+        }
     }
 }

@@ -361,6 +361,9 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
         margin_px: cfg.margin_px,
         envelope_slack_rad: cfg.envelope_slack_rad,
         table_in_scenes: cfg.table_in_scenes,
+        protocol: crate::ablation::Protocol::of(cfg),
+        jacobian_stride: cfg.servo.jacobian_stride,
+        camera_delay_secs: cfg.servo.camera_delay_secs,
         learned_image_neighbours: BuildOptions {
             k: cfg.k,
             image_neighbours: cfg.learned_image_neighbours,

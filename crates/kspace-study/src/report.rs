@@ -170,7 +170,7 @@ fn header(out: &mut String, study: &Study) {
         out,
         "# The paper's study on the simulated Panda\n\n\
          {} seeds ({}), {} roadmap nodes, k = {}, simulator profile `{}`, keypoint noise {} px{}, \
-         {} simulated runs; dataset {}, model {}; {} s in all.\n\n\
+         {} simulated runs; dataset {}, model {}; {} s in all. Protocol: {}.\n\n\
          The planner took the arm as {}.\n\n\
          Every run is judged from the simulator's ground truth: the goal reached, joints within \
          their limits, and no contact of the arm's link hulls (franka-description's meshes) with an \
@@ -197,6 +197,18 @@ fn header(out: &mut String, study: &Study) {
         m.dataset_checksum,
         m.model_checksum,
         num(m.secs, 0),
+        match m.protocol {
+            crate::ablation::Protocol::Authors => "`authors`, the paper's conditions as near as the simulator allows (`docs/experiments.md`)".to_owned(),
+            crate::ablation::Protocol::Ours => "`ours`, the study's defaults".to_owned(),
+            crate::ablation::Protocol::Mixed => format!(
+                "`mixed` (some of the paper's conditions, some of ours: Jacobian samples of {} period(s), {})",
+                m.jacobian_stride,
+                match m.camera_delay_secs {
+                    None => "the camera's delay estimated and compensated".to_owned(),
+                    Some(d) => format!("a camera delay of {d} s taken"),
+                }
+            ),
+        },
         if m.body_radii_px.is_empty() {
             "a chain of zero width (only the scenes' margins keep its links off the obstacles)"
                 .to_owned()

@@ -191,6 +191,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         no_envelope: false,
         no_table: false,
         learned_image_neighbours: None,
+        protocol: experiment_cmd::ProtocolArg::Ours,
     })?;
     outln!(
         "demo finished in {:.1} s; report: {}/report.md",

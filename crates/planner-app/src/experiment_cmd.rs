@@ -121,6 +121,23 @@ pub struct ExperimentArgs {
     /// roadmap does; 0: the paper's roadmap, the learned k-nearest alone).
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=1000))]
     pub learned_image_neighbours: Option<usize>,
+    /// `ours` (the default): the settings above. `authors`: the paper's
+    /// conditions as near as the simulator allows, whatever the options
+    /// for them say: a chain of zero width with the scenes' margins, no
+    /// table drawn, no joint envelope, raw keypoints, Jacobian samples of
+    /// one period, no camera-delay compensation, the learned k-nearest
+    /// alone (docs/experiments.md).
+    #[arg(long, value_enum, default_value_t = ProtocolArg::Ours)]
+    pub protocol: ProtocolArg,
+}
+
+/// `--protocol`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProtocolArg {
+    /// The study's defaults, changed by the options.
+    Ours,
+    /// The paper's conditions.
+    Authors,
 }
 
 /// Progress bars, one a stage.
@@ -166,6 +183,11 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     };
     if a.seeds == 0 {
         bail!("--seeds must be at least 1");
+    }
+    if ablation && a.protocol == ProtocolArg::Authors {
+        bail!(
+            "--protocol does not apply to the ablation: it starts from the authors' conditions and ends at ours"
+        );
     }
     if ablation && a.vision {
         bail!(
@@ -222,7 +244,7 @@ fn run_ablation(a: &ExperimentArgs, ours: &StudyConfig, inputs: &Inputs) -> Resu
         &a.out.join("ablation.json"),
         serde_json::to_string_pretty(&ab)?.as_bytes(),
     )?;
-    let chart = kspace_study::charts::ablation(&ab, 960, 540)?;
+    let chart = kspace_study::charts::ablation(&ab, 1280, 560)?;
     crate::draw::save_chart(&a.out.join("ablation.png"), &chart)?;
     let report = kspace_study::ablation::report(&ab);
     kspace_types::container::write_atomic(&a.out.join("ablation.md"), report.as_bytes())?;
@@ -237,6 +259,15 @@ fn run_ablation(a: &ExperimentArgs, ours: &StudyConfig, inputs: &Inputs) -> Resu
 
 /// The study's settings from the command line.
 fn study_config(a: &ExperimentArgs) -> StudyConfig {
+    let cfg = options_config(a);
+    match a.protocol {
+        ProtocolArg::Ours => cfg,
+        ProtocolArg::Authors => kspace_study::ablation::authors(&cfg),
+    }
+}
+
+/// The study's settings as the options give them.
+fn options_config(a: &ExperimentArgs) -> StudyConfig {
     StudyConfig {
         seeds: (a.seed..a.seed.saturating_add(a.seeds)).collect(),
         table2_pairs: a.table2_pairs,

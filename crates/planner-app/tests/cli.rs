@@ -727,6 +727,7 @@ fn train_then_the_paper_experiment_end_to_end() {
         "10",
     ]);
     assert!(report.contains("Table VII"), "{report}");
+    assert!(report.contains("Protocol: `ours`"), "{report}");
     let r: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d("exp/results.json")).expect("results"))
             .expect("json");
@@ -830,6 +831,24 @@ fn train_then_the_paper_experiment_end_to_end() {
         .concat(),
     );
     assert!(e.contains("--vision does not apply to the ablation"), "{e}");
+    let e = fails(
+        &[
+            &[
+                "experiment",
+                "ablation",
+                "--out",
+                &d("abl"),
+                "--protocol",
+                "authors",
+            ][..],
+            &small,
+        ]
+        .concat(),
+    );
+    assert!(
+        e.contains("--protocol does not apply to the ablation"),
+        "{e}"
+    );
     let e = fails(&[&["experiment", "ablate", "--out", &d("abl")][..], &small].concat());
     assert!(e.contains("`paper` and `ablation`"), "{e}");
     let report = ok(&[&["experiment", "ablation", "--out", &d("abl")][..], &small].concat());
@@ -840,7 +859,7 @@ fn train_then_the_paper_experiment_end_to_end() {
     let rows = ab["rows"].as_array().expect("rows");
     let names: Vec<&str> = rows.iter().filter_map(|r| r["name"].as_str()).collect();
     assert_eq!(names.first(), Some(&"authors"));
-    assert_eq!(names.len(), 10, "{names:?}");
+    assert_eq!(names.len(), 12, "{names:?}");
     for r in rows {
         let all = &r["all"];
         let (l, i) = (&all["learned"], &all["image"]);

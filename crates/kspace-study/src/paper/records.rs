@@ -400,6 +400,14 @@ pub struct Meta {
     pub envelope_slack_rad: Option<f64>,
     /// The planner was told of the table.
     pub table_in_scenes: bool,
+    /// The conditions: the paper's (`authors`), the study's defaults
+    /// (`ours`), or some of each (`mixed`).
+    pub protocol: crate::ablation::Protocol,
+    /// Control periods each Jacobian sample spanned.
+    pub jacobian_stride: usize,
+    /// The servo's camera delay: `None` estimated and compensated, else
+    /// the delay it took (0: none compensated).
+    pub camera_delay_secs: Option<f64>,
     /// The learned roadmap's image-space neighbours a node, beside its
     /// learned k-nearest (0: the paper's roadmap, the learned k-nearest
     /// alone).
