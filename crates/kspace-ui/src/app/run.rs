@@ -165,8 +165,14 @@ impl App {
         let on_step = Box::new(move |step: &StepLog| {
             if rehearsal {
                 let due = Duration::from_secs_f64((step.t_secs / speed).max(0.0));
-                while !pace.is_triggered() && t0.elapsed() < due {
-                    std::thread::sleep((due - t0.elapsed()).min(Duration::from_millis(20)));
+                // The time left read once a turn: read twice, the second
+                // can be past `due` (a subtraction that panicked).
+                loop {
+                    let left = due.saturating_sub(t0.elapsed());
+                    if pace.is_triggered() || left.is_zero() {
+                        break;
+                    }
+                    std::thread::sleep(left.min(Duration::from_millis(20)));
                 }
             }
             app.lock().qdot_rad_s = step.qdot_rad_s.clone();
