@@ -579,10 +579,31 @@ fn add_image_neighbours<S: AsImageState>(
             wanted.push((i, j, known));
         }
     }
-    let unknown: Vec<(usize, usize)> = wanted
+    let pairs: Vec<(usize, usize)> = wanted.iter().map(|w| (w.0, w.1)).collect();
+    let known: Vec<Option<f64>> = wanted.iter().map(|w| w.2).collect();
+    let d = distances_filled(nodes, metric, &pairs, &known)?;
+    for ((i, j), d) in pairs.into_iter().zip(d) {
+        neighbours[i].push((j, d));
+    }
+    Ok(())
+}
+
+/// The distance of each pair: `known`'s where it has one, the rest from
+/// `metric` in one batched call.
+///
+/// # Errors
+/// The metric's, and a metric that returns another count of distances.
+fn distances_filled<S>(
+    nodes: &[S],
+    metric: &dyn Metric<S>,
+    pairs: &[(usize, usize)],
+    known: &[Option<f64>],
+) -> Result<Vec<f64>, PrmError> {
+    let unknown: Vec<(usize, usize)> = pairs
         .iter()
-        .filter(|w| w.2.is_none())
-        .map(|w| (w.0, w.1))
+        .zip(known)
+        .filter(|(_, k)| k.is_none())
+        .map(|(&p, _)| p)
         .collect();
     let d = metric.distances_of_pairs(nodes, &unknown)?;
     if d.len() != unknown.len() {
@@ -593,11 +614,10 @@ fn add_image_neighbours<S: AsImageState>(
         )));
     }
     let mut asked = d.into_iter();
-    for (i, j, known) in wanted {
-        let d = known.or_else(|| asked.next()).unwrap_or(f64::NAN);
-        neighbours[i].push((j, d));
-    }
-    Ok(())
+    Ok(known
+        .iter()
+        .map(|k| k.or_else(|| asked.next()).unwrap_or(f64::NAN))
+        .collect())
 }
 
 /// Refuses what cannot be built (no nodes, a `k` the nodes cannot give,
@@ -717,23 +737,9 @@ impl<'m> Edges<'m> {
                 Some(row[at].1)
             })
             .collect();
-        let unknown: Vec<(usize, usize)> = wanted
-            .iter()
-            .zip(&known)
-            .filter(|(_, k)| k.is_none())
-            .map(|(&p, _)| p)
-            .collect();
-        let d = metric.distances_of_pairs(nodes, &unknown)?;
-        if d.len() != unknown.len() {
-            return Err(PrmError::Build(format!(
-                "the metric returned {} distances for {} pairs",
-                d.len(),
-                unknown.len()
-            )));
-        }
-        let mut asked = d.into_iter();
-        for (&(j, i), k) in wanted.iter().zip(known) {
-            self.add(j, i, k.or_else(|| asked.next()).unwrap_or(f64::NAN))?;
+        let d = distances_filled(nodes, metric, &wanted, &known)?;
+        for (&(j, i), d) in wanted.iter().zip(d) {
+            self.add(j, i, d)?;
         }
         Ok(())
     }
