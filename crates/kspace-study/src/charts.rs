@@ -459,35 +459,32 @@ pub fn ablation(ab: &crate::ablation::Ablation, width: u32, height: u32) -> Resu
             };
             // Side by side within a step, so the bars do not hide each other.
             let shift = (k as f64 - (series.len() - 1) as f64 / 2.0) * 0.08;
-            let at = |i: usize| i as f64 + shift;
+            // (x, (value, low, high)) of the steps with a difference.
+            let drawn: Vec<(f64, (f64, f64, f64))> = points
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| p.0.is_finite())
+                .map(|(i, &p)| (i as f64 + shift, p))
+                .collect();
             chart
                 .draw_series(
-                    points
+                    drawn
                         .iter()
-                        .enumerate()
-                        .filter(|(_, p)| p.0.is_finite())
-                        .map(|(i, p)| PathElement::new(vec![(at(i), p.1), (at(i), p.2)], colour)),
+                        .map(|&(x, p)| PathElement::new(vec![(x, p.1), (x, p.2)], colour)),
                 )
                 .map_err(err)?;
             chart
                 .draw_series(
-                    points
+                    drawn
                         .iter()
-                        .enumerate()
-                        .filter(|(_, p)| p.0.is_finite())
-                        .map(|(i, p)| Circle::new((at(i), p.0), 3, colour.filled())),
+                        .map(|&(x, p)| Circle::new((x, p.0), 3, colour.filled())),
                 )
                 .map_err(err)?;
             lines.push(Line {
                 label: Some(label.clone()),
                 colour,
                 width: if label == "all trials" { 2 } else { 1 },
-                points: points
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, p)| p.0.is_finite())
-                    .map(|(i, p)| (at(i), p.0))
-                    .collect(),
+                points: drawn.iter().map(|&(x, p)| (x, p.0)).collect(),
             });
         }
         draw_lines(&mut chart, lines, SeriesLabelPosition::LowerLeft)?;
