@@ -735,23 +735,7 @@ fn train_then_the_paper_experiment_end_to_end() {
         assert!(!r[key].is_null(), "results.json lacks {key}");
     }
     // It is what its published schema says.
-    let schema: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/schemas/results.schema.json"),
-        )
-        .expect("the schema"),
-    )
-    .expect("json");
-    let validator = jsonschema::validator_for(&schema).expect("a valid schema");
-    let errors: Vec<String> = validator
-        .iter_errors(&r)
-        .take(5)
-        .map(|e| e.to_string())
-        .collect();
-    assert!(
-        errors.is_empty(),
-        "results.json against its schema: {errors:?}"
-    );
+    assert_matches_schema(&r, "results");
     assert_eq!(r["meta"]["seeds"], serde_json::json!([7, 8]));
     assert_eq!(r["table2"]["pairs"], 20);
     // One record per trial and method: per seed 16 + 10 trials on three
@@ -868,28 +852,30 @@ fn train_then_the_paper_experiment_end_to_end() {
         let want = l["rate"].as_f64().expect("rate") - i["rate"].as_f64().expect("rate");
         assert!((diff - want).abs() < 1e-12, "{r}");
     }
-    let schema: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/schemas/ablation.schema.json"),
-        )
-        .expect("the schema"),
-    )
-    .expect("json");
-    let validator = jsonschema::validator_for(&schema).expect("a valid schema");
-    let errors: Vec<String> = validator
-        .iter_errors(&ab)
-        .take(5)
-        .map(|e| e.to_string())
-        .collect();
-    assert!(
-        errors.is_empty(),
-        "ablation.json against its schema: {errors:?}"
-    );
+    assert_matches_schema(&ab, "ablation");
     assert!(
         std::fs::metadata(d("abl/ablation.png"))
             .expect("the chart")
             .len()
             > 1000
+    );
+}
+
+/// `value` is what `docs/schemas/NAME.schema.json` says.
+fn assert_matches_schema(value: &serde_json::Value, name: &str) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(format!("../../docs/schemas/{name}.schema.json"));
+    let schema: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).expect("the schema")).expect("json");
+    let validator = jsonschema::validator_for(&schema).expect("a valid schema");
+    let errors: Vec<String> = validator
+        .iter_errors(value)
+        .take(5)
+        .map(|e| e.to_string())
+        .collect();
+    assert!(
+        errors.is_empty(),
+        "{name}.json against its schema: {errors:?}"
     );
 }
 
