@@ -168,25 +168,21 @@ pub fn steps(ours: &StudyConfig) -> Vec<Step> {
             config: cfg.clone(),
         });
     }
-    for profile in [SimProfile::Limits, SimProfile::Ideal] {
-        out.push(Step {
-            name: format!("{profile}"),
-            change: format!("ours on the `{profile}` simulator profile"),
-            config: StudyConfig {
-                profile,
-                ..ours.clone()
-            },
-        });
-    }
-    for profile in [SimProfile::Limits, SimProfile::Ideal] {
-        out.push(Step {
-            name: format!("authors, {profile}"),
-            change: format!("the paper's conditions on the `{profile}` simulator profile"),
-            config: StudyConfig {
-                profile,
-                ..authors(ours)
-            },
-        });
+    let bases = [
+        ("", "ours", ours.clone()),
+        ("authors, ", "the paper's conditions", authors(ours)),
+    ];
+    for (prefix, what, base) in bases {
+        for profile in [SimProfile::Limits, SimProfile::Ideal] {
+            out.push(Step {
+                name: format!("{prefix}{profile}"),
+                change: format!("{what} on the `{profile}` simulator profile"),
+                config: StudyConfig {
+                    profile,
+                    ..base.clone()
+                },
+            });
+        }
     }
     out
 }
@@ -204,8 +200,9 @@ pub struct Difference {
 
 /// The difference of two rates, `a - b`, with Newcombe's hybrid score
 /// interval (his method 10: from the two Wilson intervals). It treats the
-/// two as independent; the study's roadmaps share their trials, so for
-/// them it is wider than a paired interval, never narrower.
+/// two as independent; the study's roadmaps share their trials, whose
+/// outcomes go together, so for them it is wider than a paired interval
+/// would typically be.
 pub fn difference(a: Rate, b: Rate) -> Difference {
     let value = a.rate - b.rate;
     Difference {
@@ -256,28 +253,22 @@ pub struct GroupComparison {
 /// The learned and image roadmaps' successes in each group of `study`,
 /// and over all its trials.
 pub fn compare(study: &Study) -> (Vec<GroupComparison>, Comparison) {
-    let rate = |group: Group, method: Method| {
+    // A method's successes and the trials it planned, in one group.
+    let of = |group: Group, method: Method| {
         study
             .cell(group, method)
-            .map_or(Rate::wilson(0, 0), |c| c.control)
-    };
-    let planned = |group: Group, method: Method| {
-        study
-            .cell(group, method)
-            .map_or(0, |c| c.planning.successes)
+            .map_or((Rate::wilson(0, 0), 0), |c| {
+                (c.control, c.planning.successes)
+            })
     };
     let groups: Vec<GroupComparison> = Group::ALL
         .into_iter()
-        .map(|group| GroupComparison {
-            group,
-            rates: Comparison::of(
-                rate(group, Method::Learned),
-                rate(group, Method::Image),
-                (
-                    planned(group, Method::Learned),
-                    planned(group, Method::Image),
-                ),
-            ),
+        .map(|group| {
+            let (learned, image) = (of(group, Method::Learned), of(group, Method::Image));
+            GroupComparison {
+                group,
+                rates: Comparison::of(learned.0, image.0, (learned.1, image.1)),
+            }
         })
         .collect();
     let pooled = |pick: fn(&Comparison) -> Rate| {
