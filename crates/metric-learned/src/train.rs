@@ -735,19 +735,34 @@ fn export(
 /// [`kspace_types::container::write_atomic_with`] (parent folders made, a
 /// unique temporary, a rename, only over a regular file).
 ///
+/// The archive is written as `model.pt` in a folder of its own and moved
+/// onto the temporary: libtorch names the archive's top folder after the
+/// file it writes, so writing the temporary itself put its random name in
+/// the bytes, and the same weights gave another checksum each time.
+///
 /// # Errors
 /// [`LearnedError::Write`] naming `out`.
 pub fn save_module(module: &tch::CModule, out: &Path) -> Result<(), LearnedError> {
     kspace_types::container::write_atomic_with(out, |tmp| {
+        let dir = tmp.parent().unwrap_or_else(|| Path::new("."));
+        let folder = tempfile::Builder::new()
+            .prefix(".kspace-model.")
+            .tempdir_in(dir)?;
+        let fixed = folder.path().join(ARCHIVE_NAME);
         module
-            .save(tmp)
-            .map_err(|e| std::io::Error::other(e.to_string()))
+            .save(&fixed)
+            .map_err(|e| std::io::Error::other(e.to_string()))?;
+        std::fs::rename(&fixed, tmp)
     })
     .map_err(|e| LearnedError::Write {
         path: out.to_owned(),
         reason: e.to_string(),
     })
 }
+
+/// The file name a TorchScript archive is written under (its top folder
+/// inside is `model`, whatever the model file is called).
+const ARCHIVE_NAME: &str = "model.pt";
 
 #[cfg(test)]
 mod split_tests {

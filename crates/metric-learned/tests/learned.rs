@@ -328,6 +328,30 @@ fn tiny_model(model: &Path, hidden: usize) -> (Dataset, TrainConfig, metric_lear
     (ds, cfg, report)
 }
 
+/// The same data, settings and seed on the same machine give the same
+/// bytes, whatever the file is called: the model's checksum (on its card,
+/// and in the folded weights' header) names the training, not the write.
+#[test]
+fn training_twice_writes_the_same_bytes() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (a, b) = (
+        dir.path().join("first.pt"),
+        dir.path().join("sub/second.pt"),
+    );
+    tiny_model(&a, 32);
+    tiny_model(&b, 32);
+    let (ba, bb) = (
+        std::fs::read(&a).expect("reads"),
+        std::fs::read(&b).expect("reads"),
+    );
+    assert!(ba == bb, "two trainings wrote different model files");
+    let folded = |p: &Path| std::fs::read(p.with_extension("folded.ot")).expect("folded weights");
+    assert!(
+        folded(&a) == folded(&b),
+        "two trainings wrote different folded weights"
+    );
+}
+
 /// Byte offset of the f32 in the middle of the largest entry of a zip
 /// archive (a TorchScript file's biggest weight tensor), from its central directory
 /// (the local headers of libtorch's archives leave sizes to descriptors).
