@@ -33,7 +33,7 @@ pub use metric::{
 };
 pub use train::{
     EpochInfo, MODEL_CARD_FORMAT, ModelCard, SplitBy, TrainConfig, TrainReport, TrainingSet,
-    save_module, train,
+    cpu_kernels, save_module, train,
 };
 
 /// Work in libtorch with a deadline.
@@ -45,6 +45,43 @@ pub mod probe {
 /// machine more threads make timing outliers, not speed).
 pub fn set_threads(n: usize) {
     tch::set_num_threads(i32::try_from(n.max(1)).unwrap_or(1));
+}
+
+/// The CPU kernels [`pin_cpu_kernels`] pins, as the variables libtorch
+/// (`ATEN_CPU_CAPABILITY`) and its MKL (`MKL_CBWR`) read them.
+pub const PINNED_KERNELS: [(&str, &str); 2] =
+    [("ATEN_CPU_CAPABILITY", "avx2"), ("MKL_CBWR", "AVX2")];
+
+/// Pins libtorch's CPU kernels to the AVX2 ones on an x86-64 machine that
+/// has AVX2 and FMA, leaving a variable the user has set as it is; returns
+/// the variables it set.
+///
+/// libtorch and MKL choose their kernels by the processor (AVX2 or
+/// AVX-512), and the kernels round differently, so without this the same
+/// training on two machines of the same kind but other processors gives
+/// two models. With it, and a fixed thread count, training is the same on
+/// any such machine; on one with AVX-512 the network runs somewhat slower.
+///
+/// # Safety of the call
+/// Call it first thing in `main`, before any thread starts and before
+/// libtorch runs anything (both read the variables once, at their first
+/// use).
+// Setting a variable is `unsafe` since the environment is shared with
+// every thread; at the start of `main` there is no other thread.
+#[allow(unsafe_code)]
+pub fn pin_cpu_kernels() -> Vec<(&'static str, &'static str)> {
+    let mut set = Vec::new();
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        for (name, value) in PINNED_KERNELS {
+            if std::env::var_os(name).is_none() {
+                // SAFETY: see above; the caller runs before any other thread.
+                unsafe { std::env::set_var(name, value) };
+                set.push((name, value));
+            }
+        }
+    }
+    set
 }
 
 /// The README's examples, compiled and run as doctests.

@@ -141,11 +141,15 @@ fn init_logging(level: Option<&str>) -> Result<(), String> {
 }
 
 fn main() {
+    // Before anything else runs (no thread yet, libtorch untouched): the
+    // same model from the same training on any x86-64 machine.
+    let pinned = metric_learned::pin_cpu_kernels();
     let cli = Cli::parse();
     if let Err(e) = init_logging(cli.log_level.as_deref()) {
         eprintln!("error: {e}");
         std::process::exit(2);
     }
+    tracing::debug!(?pinned, "CPU kernels pinned (the variables set)");
     common::set_only_prints(cli.command.only_prints());
     let result = match cli.command {
         Command::Dataset(c) => dataset_cmd::run(c),

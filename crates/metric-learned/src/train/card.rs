@@ -29,6 +29,30 @@ pub struct ModelCard {
     pub labels: sampler_dataset::Labels,
     /// Results.
     pub report: TrainReport,
+    /// libtorch's threads in training: another count sums in another
+    /// order and trains another model (0 on a card from before it was
+    /// written down).
+    #[serde(default)]
+    pub threads: usize,
+    /// The CPU kernels of the training ([`cpu_kernels`]; empty on a card
+    /// from before it was written down).
+    #[serde(default)]
+    pub cpu_kernels: String,
+}
+
+/// The CPU kernels this process runs, as `ATEN_CPU_CAPABILITY` and
+/// `MKL_CBWR` say ([`crate::pin_cpu_kernels`]): "aten=avx2 mkl=AVX2", a
+/// part `unset` where the processor chooses.
+pub fn cpu_kernels() -> String {
+    crate::PINNED_KERNELS
+        .iter()
+        .zip(["aten", "mkl"])
+        .map(|((var, _), short)| {
+            let v = std::env::var(var).unwrap_or_else(|_| "unset".into());
+            format!("{short}={v}")
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// How a training set was split into training, validation and test pairs.
@@ -137,6 +161,8 @@ impl ModelCard {
             config,
             labels: sampler_dataset::Labels::Commanded,
             report,
+            threads: usize::try_from(tch::get_num_threads()).unwrap_or(0),
+            cpu_kernels: cpu_kernels(),
         }
     }
 
