@@ -45,6 +45,7 @@ pub fn authors(ours: &StudyConfig) -> StudyConfig {
     cfg.servo.jacobian_stride = 1;
     cfg.servo.camera_delay_secs = Some(0.0);
     cfg.learned_image_neighbours = Some(0);
+    cfg.multi_starts = crate::paper::MultiStarts::BetweenObstacles;
     cfg
 }
 
@@ -68,7 +69,7 @@ impl Protocol {
         let ours = StudyConfig::default();
         let key = |c: &StudyConfig| {
             format!(
-                "{:?} {:?} {} {:?} {} {} {:?} {:?}",
+                "{:?} {:?} {} {:?} {} {} {:?} {:?} {:?}",
                 c.body,
                 c.margin_px,
                 c.table_in_scenes,
@@ -76,7 +77,8 @@ impl Protocol {
                 c.tracked,
                 c.servo.jacobian_stride,
                 c.servo.camera_delay_secs,
-                c.learned_image_neighbours
+                c.learned_image_neighbours,
+                c.multi_starts
             )
         };
         let k = key(cfg);
@@ -109,10 +111,17 @@ pub fn steps(ours: &StudyConfig) -> Vec<Step> {
     let mut cfg = authors(ours);
     let mut out = vec![Step {
         name: "authors".into(),
-        change: "the paper's conditions: a chain of zero width with the scenes' margins, no table drawn, no envelope, raw keypoints, Jacobian samples of one period, no delay compensation, the learned k-nearest alone".into(),
+        change: "the paper's conditions: a chain of zero width with the scenes' margins, no table drawn, no envelope, raw keypoints, Jacobian samples of one period, no delay compensation, the learned k-nearest alone, Table VI's starts between the obstacles".into(),
         config: cfg.clone(),
     }];
-    let changes: [(&str, &str, Apply); 7] = [
+    let changes: [(&str, &str, Apply); 8] = [
+        (
+            "+ any start",
+            "Table VI's trials start anywhere free, not between the obstacles",
+            |c, o| {
+                c.multi_starts = o.multi_starts;
+            },
+        ),
         (
             "+ tracker",
             "keypoints through the tracker (strays rejected, misses filled)",
@@ -566,14 +575,18 @@ mod tests {
     fn the_steps_go_from_the_authors_conditions_to_ours_one_change_at_a_time() {
         let ours = StudyConfig::default();
         let steps = steps(&ours);
-        assert_eq!(steps.len(), 12);
+        assert_eq!(steps.len(), 13);
         let first = &steps[0].config;
         assert_eq!(first.body, BodyWidth::Thin);
         assert!(!first.tracked && !first.table_in_scenes);
         assert_eq!(first.learned_image_neighbours, Some(0));
         assert_eq!(first.servo.jacobian_stride, 1);
+        assert_eq!(
+            first.multi_starts,
+            crate::paper::MultiStarts::BetweenObstacles
+        );
         // The last of the chain is ours, whatever the order of the changes.
-        let last = &steps[7].config;
+        let last = &steps[8].config;
         assert_eq!(format!("{last:?}"), format!("{ours:?}"));
         // Each step differs from the one before in one respect.
         let fingerprint = |c: &StudyConfig| {
@@ -585,9 +598,10 @@ mod tests {
                 c.table_in_scenes.to_string(),
                 format!("{:?}", c.envelope_slack_rad),
                 format!("{:?}", c.learned_image_neighbours),
+                format!("{:?}", c.multi_starts),
             ]
         };
-        for w in steps[..8].windows(2) {
+        for w in steps[..9].windows(2) {
             let (a, b) = (fingerprint(&w[0].config), fingerprint(&w[1].config));
             let changed = a.iter().zip(&b).filter(|(x, y)| x != y).count();
             assert_eq!(changed, 1, "{} -> {}", w[0].name, w[1].name);
@@ -595,13 +609,13 @@ mod tests {
         assert_eq!(Protocol::of(first), Protocol::Authors);
         assert_eq!(Protocol::of(last), Protocol::Ours);
         assert!(
-            steps[1..7]
+            steps[1..8]
                 .iter()
                 .all(|s| Protocol::of(&s.config) == Protocol::Mixed)
         );
-        assert_eq!(steps[8].config.profile, SimProfile::Limits);
-        assert_eq!(steps[9].config.profile, SimProfile::Ideal);
-        for (s, profile) in steps[10..]
+        assert_eq!(steps[9].config.profile, SimProfile::Limits);
+        assert_eq!(steps[10].config.profile, SimProfile::Ideal);
+        for (s, profile) in steps[11..]
             .iter()
             .zip([SimProfile::Limits, SimProfile::Ideal])
         {

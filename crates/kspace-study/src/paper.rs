@@ -192,6 +192,23 @@ pub struct StudyConfig {
     /// `k`, the image roadmap's edges kept as candidates; `Some(0)`: the
     /// paper's roadmap, its learned k-nearest alone).
     pub learned_image_neighbours: Option<usize>,
+    /// Where Table VI's trials start.
+    pub multi_starts: MultiStarts,
+}
+
+/// Where the multi-obstacle trials (Table VI) start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum MultiStarts {
+    /// Anywhere free (ours): the pair drawn as the single-obstacle trials'.
+    #[default]
+    Anywhere,
+    /// With the tool between two of the scene's obstacles, as the paper
+    /// starts them ("the robot started between closely spaced
+    /// obstacles"): the tip keypoint projects onto the middle three fifths
+    /// of the segment joining two obstacles' centres, at most a third of
+    /// its length off it.
+    BetweenObstacles,
 }
 
 /// How wide the planner takes the arm around its keypoint chain.
@@ -227,6 +244,7 @@ impl Default for StudyConfig {
             envelope_slack_rad: Some(0.1),
             table_in_scenes: true,
             learned_image_neighbours: None,
+            multi_starts: MultiStarts::Anywhere,
         }
     }
 }
@@ -370,6 +388,7 @@ pub fn run(cfg: &StudyConfig, inputs: &Inputs, progress: &dyn Progress) -> Resul
             ..BuildOptions::default()
         }
         .image_neighbours_for(MetricKind::Learned),
+        multi_starts: cfg.multi_starts,
         dataset_checksum: format!("{:016x}", ds.checksum()),
         model_checksum: format!("{:016x}", learned.checksum()),
         secs: t_all.elapsed().as_secs_f64(),

@@ -240,6 +240,11 @@ fn header(out: &mut String, study: &Study) {
             )
         } else {
             "; the learned roadmap is its learned k-nearest alone (the paper's)".to_owned()
+        } + match m.multi_starts {
+            crate::paper::MultiStarts::Anywhere => "; Table VI's trials start anywhere free",
+            crate::paper::MultiStarts::BetweenObstacles => {
+                "; Table VI's trials start with the tool between two of the scene's obstacles (as the paper's)"
+            }
         }
     );
 }

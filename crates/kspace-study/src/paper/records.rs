@@ -412,6 +412,8 @@ pub struct Meta {
     /// learned k-nearest (0: the paper's roadmap, the learned k-nearest
     /// alone).
     pub learned_image_neighbours: usize,
+    /// Where Table VI's trials started.
+    pub multi_starts: crate::paper::MultiStarts,
     /// The dataset's checksum.
     pub dataset_checksum: String,
     /// The model's checksum.

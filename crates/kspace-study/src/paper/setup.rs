@@ -14,7 +14,11 @@ pub(super) fn joint_dist(a: &Sample, b: &Sample) -> f64 {
 /// A scene with its image-space checker and its 3-D judge.
 pub(crate) struct World {
     pub(crate) name: String,
+    /// The scene the planner sees: its own obstacles first, then the
+    /// table's where it is drawn.
     pub(crate) scene: Scene,
+    /// How many of `scene`'s obstacles are its own.
+    pub(crate) own_obstacles: usize,
     pub(crate) checker: PolygonChecker,
     pub(crate) judge: Arc<Judge>,
 }
@@ -37,12 +41,14 @@ impl World {
         }
         // The judge has the real table; the planner, the one drawn.
         let judge = Arc::new(judge_of(&scene)?);
+        let own_obstacles = scene.obstacles.len();
         scene.obstacles.extend(table.iter().cloned());
         let checker = PolygonChecker::new(&scene, CheckMode::Swept)?
             .with_body_radii(body_radii_px.to_vec())?;
         Ok(Self {
             name: name.to_owned(),
             scene,
+            own_obstacles,
             checker,
             judge,
         })
@@ -352,6 +358,42 @@ fn worlds(cfg: &StudyConfig, inputs: &Inputs, body_radii_px: &[f64]) -> Result<V
         .collect()
 }
 
+/// The centres of a world's own obstacles (not the table drawn into it):
+/// a disc's centre, a polygon's mean corner.
+fn obstacle_centres(world: &World) -> Vec<[f64; 2]> {
+    world.scene.obstacles[..world.own_obstacles]
+        .iter()
+        .map(|o| match &o.shape {
+            collision_polygon::Shape::Circle { center, .. } => *center,
+            shape => {
+                let corners = shape.outline().unwrap_or_default();
+                let n = corners.len().max(1) as f64;
+                corners
+                    .iter()
+                    .fold([0.0, 0.0], |c, p| [c[0] + p[0] / n, c[1] + p[1] / n])
+            }
+        })
+        .collect()
+}
+
+/// Whether `p` lies between two of `centres` ([`MultiStarts::BetweenObstacles`]):
+/// it projects onto the middle three fifths of the segment joining them, at
+/// most a third of the segment's length off it.
+pub(crate) fn between(p: [f64; 2], centres: &[[f64; 2]]) -> bool {
+    centres.iter().enumerate().any(|(i, a)| {
+        centres[i + 1..].iter().any(|b| {
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let len2 = dx * dx + dy * dy;
+            if len2 <= 0.0 {
+                return false;
+            }
+            let t = ((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2;
+            let off = ((p[0] - a[0]) * dy - (p[1] - a[1]) * dx).abs() / len2.sqrt();
+            (0.2..=0.8).contains(&t) && off <= len2.sqrt() / 3.0
+        })
+    })
+}
+
 /// What [`draw`] drew.
 struct Drawn {
     table2_pairs: Vec<(usize, usize)>,
@@ -420,7 +462,19 @@ fn draw(cfg: &StudyConfig, setup: &Setup<'_>, worlds: &[World]) -> Result<Drawn>
             )?;
         }
         for name in MULTIS {
-            add(Group::Multi, world_of(name), &mut rng, &|_| true)?;
+            let world = world_of(name);
+            match cfg.multi_starts {
+                MultiStarts::Anywhere => add(Group::Multi, world, &mut rng, &|_| true)?,
+                MultiStarts::BetweenObstacles => {
+                    let centres = obstacle_centres(&worlds[world]);
+                    add(Group::Multi, world, &mut rng, &|n: &Sample| {
+                        n.image
+                            .points()
+                            .last()
+                            .is_some_and(|tip| between(tip, &centres))
+                    })?;
+                }
+            }
         }
         add(Group::Shelf, shelf, &mut rng, &in_shelf)?;
     }
@@ -429,4 +483,28 @@ fn draw(cfg: &StudyConfig, setup: &Setup<'_>, worlds: &[World]) -> Result<Drawn>
         trials,
         skipped,
     })
+}
+
+#[cfg(test)]
+mod between_tests {
+    use super::between;
+
+    /// Between two centres means near the middle of the segment joining
+    /// them: not beyond either end, not far to its side, not with one
+    /// obstacle alone.
+    #[test]
+    fn a_point_is_between_two_centres_near_the_middle_of_their_segment() {
+        let c = [[100.0, 100.0], [300.0, 100.0]];
+        assert!(between([200.0, 100.0], &c));
+        assert!(between([150.0, 160.0], &c));
+        assert!(!between([120.0, 100.0], &c), "near an end");
+        assert!(!between([200.0, 180.0], &c), "too far off the segment");
+        assert!(!between([400.0, 100.0], &c), "beyond an end");
+        assert!(!between([200.0, 100.0], &c[..1]), "one obstacle");
+        let three = [[100.0, 100.0], [300.0, 100.0], [200.0, 400.0]];
+        assert!(
+            between([250.0, 250.0], &three),
+            "between the second and third"
+        );
+    }
 }
