@@ -11,6 +11,8 @@
 //! * [`ablation`]: the study from the paper's conditions to ours, one
 //!   change at a time, the learned and image roadmaps compared with
 //!   intervals.
+//! * [`spread`]: the study once a training seed of the learned distance,
+//!   each figure's range over the trainings.
 //! * [`charts`]: Fig. 5, a run's error over time and the ablation's
 //!   differences, drawn with plotters.
 //! * [`roadmaps`]: a roadmap and its metric, loaded for queries.
@@ -34,6 +36,7 @@ pub mod schemas;
 pub mod sim_run;
 #[cfg(feature = "softarm")]
 pub mod softarm_run;
+pub mod spread;
 pub mod stats;
 
 pub use error::StudyError;

@@ -1,5 +1,5 @@
 //! The JSON Schemas of the study's outputs: `results.json`
-//! ([`results_schema`]), `ablation.json` ([`ablation_schema`]) and one run's outcome (`planner-app run --json`,
+//! ([`results_schema`]), `ablation.json` ([`ablation_schema`]), `spread.json` ([`spread_schema`]) and one run's outcome (`planner-app run --json`,
 //! [`run_outcome_schema`]). Published in `docs/schemas/`.
 //!
 //! serde_json writes a NaN (a figure with nothing to measure: the mean
@@ -17,6 +17,11 @@ pub fn results_schema() -> Schema {
 /// The schema of `ablation.json` ([`crate::ablation::Ablation`]).
 pub fn ablation_schema() -> Schema {
     nullable_numbers(schemars::schema_for!(crate::ablation::Ablation))
+}
+
+/// The schema of `spread.json` ([`crate::spread::Spread`]).
+pub fn spread_schema() -> Schema {
+    nullable_numbers(schemars::schema_for!(crate::spread::Spread))
 }
 
 /// The schema of a run's outcome ([`crate::sim_run::RunOutcome`]).

@@ -7,7 +7,6 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use metric_learned::{Inference, LearnedMetric, ModelCard};
 use sampler_dataset::Dataset;
 
 use crate::dataset_cmd::{CollectArgs, collect_cmd};
@@ -125,37 +124,16 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     };
     eprintln!("[2/{steps}] learned distance");
     let checksum = format!("{:016x}", ds.checksum());
-    let card = ModelCard::read(&ModelCard::path_for(&model)).ok();
-    if !a.retrain
-        && model.exists()
-        && card.as_ref().is_some_and(|c| {
-            // Cards from before the split by frame blocks scored the model
-            // on pairs whose frames it had trained on: retrain.
-            c.dataset_checksum == checksum
-                && c.report.split_by.by_frames()
-                && c.labels == sampler_dataset::Labels::Commanded
-        })
-        // A model without usable folded weights (from before them) runs
-        // slower and cannot screen: retrain.
-        && LearnedMetric::load(&model, ds.meta().n_keypoints)
-            .is_ok_and(|m| m.inference() == Inference::Folded)
-    {
+    let training = TrainArgs {
+        epochs: a.epochs,
+        batch_size: a.batch_size,
+        max_pairs: a.max_pairs,
+        ..TrainArgs::demo(dataset.clone(), model.clone(), 42)
+    };
+    if !a.retrain && model_cmd::trained(&training, &checksum, ds.meta().n_keypoints) {
         eprintln!("reusing {} (trained on this dataset)", model.display());
     } else {
-        model_cmd::train(&TrainArgs {
-            dataset: dataset.clone(),
-            out: model.clone(),
-            epochs: a.epochs,
-            batch_size: a.batch_size,
-            lr: 0.005,
-            patience: 10,
-            seed: 42,
-            max_pairs: a.max_pairs,
-            chains_per_frame: 3,
-            max_chain_steps: 20_000,
-            threads: None,
-            labels: sampler_dataset::Labels::Commanded,
-        })?;
+        model_cmd::train(&training)?;
     }
     let detector = if a.no_vision {
         PathBuf::from(SHIPPED_DETECTOR)
@@ -192,6 +170,8 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         no_table: false,
         learned_image_neighbours: None,
         protocol: experiment_cmd::ProtocolArg::Ours,
+        multi_starts: experiment_cmd::MultiStartsArg::Anywhere,
+        training_seeds: 5,
     })?;
     outln!(
         "demo finished in {:.1} s; report: {}/report.md",

@@ -19,10 +19,12 @@ use crate::draw::Canvas;
 
 #[derive(Debug, Args)]
 pub struct ExperimentArgs {
-    /// Which study: `paper` (the paper's tables), or `ablation` (the study
+    /// Which study: `paper` (the paper's tables), `ablation` (the study
     /// once a step from the paper's conditions to ours, one change at a
     /// time, the learned and image roadmaps compared with intervals:
-    /// `ablation.md`, `ablation.json`, `ablation.png`).
+    /// `ablation.md`, `ablation.json`, `ablation.png`), or `spread` (the
+    /// study once a training seed of the learned distance, each trained as
+    /// the demo trains into OUT/models/: `spread.md`, `spread.json`).
     pub which: String,
     /// Output folder: report.md, results.json, figures, roadmaps.
     #[arg(long)]
@@ -126,9 +128,36 @@ pub struct ExperimentArgs {
     /// for them say: a chain of zero width with the scenes' margins, no
     /// table drawn, no joint envelope, raw keypoints, Jacobian samples of
     /// one period, no camera-delay compensation, the learned k-nearest
-    /// alone (docs/experiments.md).
+    /// alone, Table VI's starts between the obstacles (docs/experiments.md).
     #[arg(long, value_enum, default_value_t = ProtocolArg::Ours)]
     pub protocol: ProtocolArg,
+    /// Where Table VI's trials start: `anywhere` free (the default), or
+    /// `between-obstacles` (the tool between two of the scene's
+    /// obstacles, as the paper starts them; `--protocol authors` sets it).
+    #[arg(long, value_enum, default_value_t = MultiStartsArg::Anywhere)]
+    pub multi_starts: MultiStartsArg,
+    /// `spread`: the trainings, with seeds 42, 43, ... (`--model` is not
+    /// used: each model is trained, or reused when its card says it is
+    /// that training of this dataset).
+    #[arg(long, default_value_t = 5, value_parser = crate::common::count_u64(crate::common::bounds::SEEDS))]
+    pub training_seeds: u64,
+}
+
+/// `--multi-starts`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MultiStartsArg {
+    /// Anywhere free.
+    Anywhere,
+    /// The tool between two obstacles.
+    BetweenObstacles,
+}
+
+/// The experiments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Which {
+    Paper,
+    Ablation,
+    Spread,
 }
 
 /// `--protocol`.
@@ -174,13 +203,17 @@ impl Bars {
 }
 
 pub fn run(a: &ExperimentArgs) -> Result<()> {
-    let ablation = match a.which.as_str() {
-        "paper" => false,
-        "ablation" => true,
+    let which = match a.which.as_str() {
+        "paper" => Which::Paper,
+        "ablation" => Which::Ablation,
+        "spread" => Which::Spread,
         other => {
-            bail!("unknown experiment {other:?}; the ones available are `paper` and `ablation`")
+            bail!(
+                "unknown experiment {other:?}; the ones available are `paper`, `ablation` and `spread`"
+            )
         }
     };
+    let ablation = which == Which::Ablation;
     if a.seeds == 0 {
         bail!("--seeds must be at least 1");
     }
@@ -189,12 +222,13 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
             "--protocol does not apply to the ablation: it starts from the authors' conditions and ends at ours"
         );
     }
-    if ablation && a.vision {
+    if which != Which::Paper && a.vision {
         bail!(
-            "--vision does not apply to the ablation: it compares the roadmaps on exact keypoints"
+            "--vision does not apply to the {}: it compares the roadmaps on exact keypoints",
+            if ablation { "ablation" } else { "spread" }
         );
     }
-    let folder = if ablation {
+    let folder = if which != Which::Paper {
         a.out.clone()
     } else {
         a.out.join("figures")
@@ -207,8 +241,10 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
         model: a.model.clone(),
         scenes: a.scenes.clone(),
     };
-    if ablation {
-        return run_ablation(a, &cfg, &inputs);
+    match which {
+        Which::Ablation => return run_ablation(a, &cfg, &inputs),
+        Which::Spread => return run_spread(a, &cfg, inputs),
+        Which::Paper => {}
     }
     let bars = Bars(Mutex::new(None));
     let study = paper::run(&cfg, &inputs, &bars);
@@ -257,6 +293,60 @@ fn run_ablation(a: &ExperimentArgs, ours: &StudyConfig, inputs: &Inputs) -> Resu
     Ok(())
 }
 
+/// `experiment spread`: the study once a training seed
+/// ([`kspace_study::spread`]); writes `spread.md` and `spread.json`.
+fn run_spread(a: &ExperimentArgs, cfg: &StudyConfig, mut inputs: Inputs) -> Result<()> {
+    let checksum = format!("{:016x}", inputs.dataset.checksum());
+    let n_keypoints = inputs.dataset.meta().n_keypoints;
+    let bars = Bars(Mutex::new(None));
+    let mut rows = Vec::new();
+    for (i, seed) in (42..42 + a.training_seeds).enumerate() {
+        let training = crate::model_cmd::TrainArgs::demo(
+            a.dataset.clone(),
+            a.out.join(format!("models/seed-{seed}.pt")),
+            seed,
+        );
+        eprintln!(
+            "training {}/{}: seed {seed} into {}",
+            i + 1,
+            a.training_seeds,
+            training.out.display()
+        );
+        let card = if crate::model_cmd::trained(&training, &checksum, n_keypoints) {
+            eprintln!(
+                "reusing {} (this training of this dataset)",
+                training.out.display()
+            );
+            metric_learned::ModelCard::read(&metric_learned::ModelCard::path_for(&training.out))?
+        } else {
+            crate::model_cmd::train(&training)?
+        };
+        inputs.model.clone_from(&training.out);
+        let study = paper::run(cfg, &inputs, &bars);
+        bars.done();
+        rows.push(kspace_study::spread::SpreadRow::of(
+            seed,
+            &card.model_checksum,
+            card.report.best_val_loss,
+            &study?,
+        ));
+    }
+    let spread = kspace_study::spread::Spread::new(cfg.seeds.clone(), rows);
+    kspace_types::container::write_atomic(
+        &a.out.join("spread.json"),
+        serde_json::to_string_pretty(&spread)?.as_bytes(),
+    )?;
+    let report = kspace_study::spread::report(&spread);
+    kspace_types::container::write_atomic(&a.out.join("spread.md"), report.as_bytes())?;
+    outln!("{report}");
+    outln!(
+        "wrote {}/spread.md and spread.json ({} trainings)",
+        a.out.display(),
+        spread.rows.len()
+    );
+    Ok(())
+}
+
 /// The study's settings from the command line.
 fn study_config(a: &ExperimentArgs) -> StudyConfig {
     let cfg = options_config(a);
@@ -300,6 +390,10 @@ fn options_config(a: &ExperimentArgs) -> StudyConfig {
         },
         table_in_scenes: !a.no_table,
         learned_image_neighbours: a.learned_image_neighbours,
+        multi_starts: match a.multi_starts {
+            MultiStartsArg::Anywhere => paper::MultiStarts::Anywhere,
+            MultiStartsArg::BetweenObstacles => paper::MultiStarts::BetweenObstacles,
+        },
         envelope_slack_rad: if a.no_envelope {
             None
         } else {

@@ -57,15 +57,57 @@ pub struct TrainArgs {
     /// Longest chain, frame periods (lengths are drawn log-uniformly).
     #[arg(long, default_value_t = 20_000, value_parser = crate::common::count(crate::common::bounds::CHAIN_STEPS))]
     pub max_chain_steps: usize,
-    /// libtorch threads (default: all cores).
-    #[arg(long, value_parser = crate::common::threads)]
-    pub threads: Option<usize>,
+    /// libtorch threads. The default, 2 whatever the machine's cores, keeps
+    /// the model the same on any machine: libtorch splits its sums by
+    /// thread, so another count trains another model (more threads train
+    /// faster).
+    #[arg(long, default_value_t = TRAIN_THREADS, value_parser = crate::common::threads)]
+    pub threads: usize,
     /// Training labels: `commanded` (the commanded velocities, as the
     /// authors train; all an arm without encoders has) or `executed` (the
     /// joint angles read during collection: no label noise from the arm's
     /// lag, rate limits or drift).
     #[arg(long, default_value = "commanded")]
     pub labels: sampler_dataset::Labels,
+}
+
+/// Training's default libtorch threads ([`TrainArgs::threads`]).
+pub const TRAIN_THREADS: usize = 2;
+
+impl TrainArgs {
+    /// The demo's training of `dataset` into `out` with `seed` (60,000
+    /// pairs, at most 60 epochs of batches of 128, patience 10): about a
+    /// minute on 2 cores.
+    pub fn demo(dataset: PathBuf, out: PathBuf, seed: u64) -> Self {
+        Self {
+            dataset,
+            out,
+            epochs: 60,
+            batch_size: 128,
+            lr: 0.005,
+            patience: 10,
+            seed,
+            max_pairs: 60_000,
+            chains_per_frame: 3,
+            max_chain_steps: 20_000,
+            threads: TRAIN_THREADS,
+            labels: sampler_dataset::Labels::Commanded,
+        }
+    }
+
+    /// Whether `card` is of a model this training would make from a
+    /// dataset of checksum `dataset_checksum` (`{:016x}`).
+    pub fn made(&self, card: &ModelCard, dataset_checksum: &str) -> bool {
+        card.dataset_checksum == dataset_checksum
+            && card.report.split_by.by_frames()
+            && card.labels == self.labels
+            && card.config.seed == self.seed
+            && card.config.epochs == self.epochs
+            && card.config.batch_size == self.batch_size
+            && card.config.patience == self.patience
+            && card.threads == self.threads
+            && card.cpu_kernels == metric_learned::cpu_kernels()
+    }
 }
 
 pub fn run(cmd: ModelCommand) -> Result<()> {
@@ -95,11 +137,19 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
                     ModelCard::path_for(&model).display()
                 );
                 outln!(
-                    "dataset {}  epochs {} (best {})",
+                    "dataset {}  epochs {} (best {})  seed {}",
                     c.dataset_checksum,
                     c.report.epochs_run,
-                    c.report.best_epoch
+                    c.report.best_epoch,
+                    c.config.seed
                 );
+                if c.threads > 0 {
+                    outln!(
+                        "trained with {} libtorch threads, CPU kernels {}",
+                        c.threads,
+                        c.cpu_kernels
+                    );
+                }
                 for (j, s) in c.report.test.iter().enumerate() {
                     outln!(
                         "  joint {j}: RMSE {:.4} rad  MAE {:.4} rad  R^2 {:.4}",
@@ -117,6 +167,18 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// Whether `a.out` holds a model that `a` would train from a dataset of
+/// checksum `dataset_checksum` (its card says so, and the model loads with
+/// its folded weights for states of `n_keypoints`): training again would
+/// only make the same file.
+pub fn trained(a: &TrainArgs, dataset_checksum: &str, n_keypoints: usize) -> bool {
+    a.out.exists()
+        && ModelCard::read(&ModelCard::path_for(&a.out)).is_ok_and(|c| a.made(&c, dataset_checksum))
+        // A model without usable folded weights (from before them) runs
+        // slower and cannot screen.
+        && LearnedMetric::load(&a.out, n_keypoints).is_ok_and(|m| m.inference() == Inference::Folded)
 }
 
 /// Trains and writes the model and its card; returns the card.
@@ -159,10 +221,7 @@ pub fn train(a: &TrainArgs) -> Result<ModelCard> {
         seed: a.seed,
         ..TrainConfig::default()
     };
-    metric_learned::set_threads(
-        a.threads
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
-    );
+    metric_learned::set_threads(a.threads);
     eprintln!(
         "training on {} pairs ({} keypoints, {} joints)",
         set.len(),

@@ -834,7 +834,7 @@ fn train_then_the_paper_experiment_end_to_end() {
         "{e}"
     );
     let e = fails(&[&["experiment", "ablate", "--out", &d("abl")][..], &small].concat());
-    assert!(e.contains("`paper` and `ablation`"), "{e}");
+    assert!(e.contains("`paper`, `ablation` and `spread`"), "{e}");
     let report = ok(&[&["experiment", "ablation", "--out", &d("abl")][..], &small].concat());
     assert!(report.contains("## What the intervals say"), "{report}");
     let ab: serde_json::Value =
@@ -843,7 +843,7 @@ fn train_then_the_paper_experiment_end_to_end() {
     let rows = ab["rows"].as_array().expect("rows");
     let names: Vec<&str> = rows.iter().filter_map(|r| r["name"].as_str()).collect();
     assert_eq!(names.first(), Some(&"authors"));
-    assert_eq!(names.len(), 12, "{names:?}");
+    assert_eq!(names.len(), 13, "{names:?}");
     for r in rows {
         let all = &r["all"];
         let (l, i) = (&all["learned"], &all["image"]);
@@ -858,6 +858,65 @@ fn train_then_the_paper_experiment_end_to_end() {
             .expect("the chart")
             .len()
             > 1000
+    );
+
+    // The spread: two trainings, each its own model, the roadmaps that do
+    // not depend on the model the same in both; run again, it reuses them.
+    let spread = [
+        &[
+            "experiment",
+            "spread",
+            "--out",
+            &d("spread"),
+            "--training-seeds",
+            "2",
+        ][..],
+        &small,
+    ]
+    .concat();
+    let report = ok(&spread);
+    assert!(
+        report.contains("| figure | of | seed 42 | seed 43 |"),
+        "{report}"
+    );
+    let sp: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d("spread/spread.json")).expect("spread.json"))
+            .expect("json");
+    assert_matches_schema(&sp, "spread");
+    let rows = sp["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 2);
+    assert_ne!(rows[0]["model_checksum"], rows[1]["model_checksum"]);
+    let figure = |name: &str| {
+        sp["figures"]
+            .as_array()
+            .expect("figures")
+            .iter()
+            .find(|f| f["figure"] == name)
+            .unwrap_or_else(|| panic!("no figure {name}: {sp}"))
+            .clone()
+    };
+    for name in [
+        "Tables IV-V: image successes",
+        "Tables IV-V: joint-space successes",
+    ] {
+        assert_eq!(figure(name)["sd"], 0.0, "{name} moved with the model: {sp}");
+    }
+    let learned = figure("Tables IV-V: learned successes");
+    assert_eq!(learned["values"].as_array().map(Vec::len), Some(2));
+    assert!(
+        learned["min"].as_f64() <= learned["max"].as_f64(),
+        "{learned}"
+    );
+    let again = app(&spread);
+    assert!(again.status.success());
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert_eq!(stderr.matches("reusing").count(), 2, "{stderr}");
+    let sp2: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d("spread/spread.json")).expect("spread.json"))
+            .expect("json");
+    assert_eq!(
+        sp2["figures"], sp["figures"],
+        "the same models gave other figures"
     );
 }
 

@@ -151,6 +151,7 @@ fn formats() -> Vec<(&'static str, schemars::Schema, Vec<Value>, &'static str)> 
             vec![],
             "",
         ),
+        ("spread", kspace_study::schemas::spread_schema(), vec![], ""),
         (
             "detector-report",
             schemars::schema_for!(kspace_vision::DetectorReport),
