@@ -862,12 +862,13 @@ fn train_then_the_paper_experiment_end_to_end() {
 
     // The spread: two trainings, each its own model, the roadmaps that do
     // not depend on the model the same in both; run again, it reuses them.
+    let spread_out = d("spread");
     let spread = [
         &[
             "experiment",
             "spread",
             "--out",
-            &d("spread"),
+            &spread_out,
             "--training-seeds",
             "2",
         ][..],
