@@ -1,6 +1,7 @@
 //! The ablation: the study run from the paper's conditions to ours, one
 //! change at a time ([`steps`]), each run's learned and image success per
-//! group with the difference and its interval ([`compare`]), the report
+//! group with the difference and its interval for paired outcomes
+//! ([`compare`], [`paired_difference`]), the report
 //! ([`report`]) and its chart ([`crate::charts::ablation`]).
 //!
 //! The paper's conditions, as near as the simulator allows
@@ -221,6 +222,69 @@ pub fn difference(a: Rate, b: Rate) -> Difference {
     }
 }
 
+/// The two roadmaps' outcomes on the same trials, trial by trial.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, schemars::JsonSchema)]
+pub struct Paired {
+    /// Trials both succeeded in.
+    pub both: usize,
+    /// Trials only the learned roadmap succeeded in.
+    pub learned_only: usize,
+    /// Trials only the image roadmap succeeded in.
+    pub image_only: usize,
+    /// Trials neither succeeded in.
+    pub neither: usize,
+}
+
+impl Paired {
+    /// The trials.
+    pub fn trials(&self) -> usize {
+        self.both + self.learned_only + self.image_only + self.neither
+    }
+}
+
+/// The difference of two rates measured on the same trials, learned minus
+/// image, with Newcombe's interval for paired data (his 1998 paper on
+/// paired proportions, method 10: the two Wilson intervals squared and
+/// added less twice their correlation, the phi coefficient of the 2x2
+/// table with his continuity correction, as Altman et al.'s *Statistics
+/// with Confidence* works it). Where the outcomes go together it is
+/// narrower than [`difference`]; with phi 0 the two are the same. `None`
+/// for no trials.
+pub fn paired_difference(p: Paired) -> Option<Difference> {
+    let n = p.trials();
+    if n == 0 {
+        return None;
+    }
+    let (l, i) = (p.both + p.learned_only, p.both + p.image_only);
+    let (r1, r2) = (Rate::wilson(l, n), Rate::wilson(i, n));
+    let margins = [l, n - l, i, n - i].map(|m| m as f64);
+    let a_d_less_b_c =
+        p.both as f64 * p.neither as f64 - p.learned_only as f64 * p.image_only as f64;
+    let half = n as f64 / 2.0;
+    let corrected = if a_d_less_b_c > half {
+        a_d_less_b_c - half
+    } else if a_d_less_b_c < 0.0 {
+        a_d_less_b_c
+    } else {
+        0.0
+    };
+    let denominator = margins.iter().product::<f64>().sqrt();
+    let phi = if denominator > 0.0 {
+        corrected / denominator
+    } else {
+        0.0
+    };
+    let value = r1.rate - r2.rate;
+    let (dl1, du1) = (r1.rate - r1.low, r1.high - r1.rate);
+    let (dl2, du2) = (r2.rate - r2.low, r2.high - r2.rate);
+    let spread = |x: f64, y: f64| (x * x - 2.0 * phi * x * y + y * y).max(0.0).sqrt();
+    Some(Difference {
+        value,
+        low: (value - spread(dl1, du2)).max(-1.0),
+        high: (value + spread(dl2, du1)).min(1.0),
+    })
+}
+
 /// The learned and image roadmaps' successes over some trials.
 #[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct Comparison {
@@ -228,8 +292,14 @@ pub struct Comparison {
     pub learned: Rate,
     /// The image roadmap's.
     pub image: Rate,
-    /// Learned minus image.
+    /// Learned minus image, with the interval for independent samples
+    /// ([`difference`]).
     pub difference: Difference,
+    /// The outcomes trial by trial, where the two ran the same trials.
+    pub paired: Option<Paired>,
+    /// Learned minus image with the interval for paired outcomes
+    /// ([`paired_difference`]), where they are known.
+    pub paired_difference: Option<Difference>,
     /// The trials the learned roadmap found a path for.
     pub learned_planned: usize,
     /// The trials the image roadmap found a path for.
@@ -243,10 +313,63 @@ impl Comparison {
             learned,
             image,
             difference: difference(learned, image),
+            paired: None,
+            paired_difference: None,
             learned_planned: planned.0,
             image_planned: planned.1,
         }
     }
+
+    /// With the outcomes trial by trial, and so the paired interval.
+    pub fn with_pairs(self, pairs: Paired) -> Self {
+        Self {
+            paired: Some(pairs),
+            paired_difference: paired_difference(pairs),
+            ..self
+        }
+    }
+
+    /// The difference the report shows: the paired one where the
+    /// outcomes are paired, else the one for independent samples.
+    pub fn shown_difference(&self) -> &Difference {
+        self.paired_difference.as_ref().unwrap_or(&self.difference)
+    }
+}
+
+/// The learned and image roadmaps' outcomes of `study`'s trials in the
+/// groups `which`, paired trial by trial (the same seed, scene, start and
+/// goal, in order).
+fn pairs_of(study: &Study, which: &[Group]) -> Paired {
+    type Key<'a> = (u64, &'a str, usize, usize);
+    fn key(t: &crate::paper::TrialRecord) -> Key<'_> {
+        (t.seed, t.scene.as_str(), t.start, t.goal)
+    }
+    let mut learned: BTreeMap<Key<'_>, std::collections::VecDeque<bool>> = BTreeMap::new();
+    let in_groups = |t: &&crate::paper::TrialRecord| which.contains(&t.group);
+    for t in study.trials.iter().filter(in_groups) {
+        if t.method == Method::Learned {
+            learned.entry(key(t)).or_default().push_back(t.success);
+        }
+    }
+    let mut p = Paired::default();
+    for t in study.trials.iter().filter(in_groups) {
+        if t.method != Method::Image {
+            continue;
+        }
+        let Some(l) = learned
+            .get_mut(&key(t))
+            .and_then(std::collections::VecDeque::pop_front)
+        else {
+            continue;
+        };
+        match (l, t.success) {
+            (true, true) => p.both += 1,
+            (true, false) => p.learned_only += 1,
+            (false, true) => p.image_only += 1,
+            (false, false) => p.neither += 1,
+        }
+    }
+    p
 }
 
 /// One group's comparison.
@@ -276,7 +399,8 @@ pub fn compare(study: &Study) -> (Vec<GroupComparison>, Comparison) {
             let (learned, image) = (of(group, Method::Learned), of(group, Method::Image));
             GroupComparison {
                 group,
-                rates: Comparison::of(learned.0, image.0, (learned.1, image.1)),
+                rates: Comparison::of(learned.0, image.0, (learned.1, image.1))
+                    .with_pairs(pairs_of(study, &[group])),
             }
         })
         .collect();
@@ -294,7 +418,8 @@ pub fn compare(study: &Study) -> (Vec<GroupComparison>, Comparison) {
             groups.iter().map(|g| g.rates.learned_planned).sum(),
             groups.iter().map(|g| g.rates.image_planned).sum(),
         ),
-    );
+    )
+    .with_pairs(pairs_of(study, &Group::ALL));
     (groups, all)
 }
 
@@ -386,7 +511,7 @@ fn describe(d: &Difference) -> String {
 pub fn report(ab: &Ablation) -> String {
     let mut out = String::from("# The ablation: from the paper's conditions to ours\n\n");
     out.push_str(&format!(
-        "Seeds {}; each row is the whole study under that row's settings, each adding one change to the row above up to ours; then ours and the authors' conditions on the other simulator profiles. Success of the learned and image roadmaps with 95 % Wilson intervals; the difference (learned minus image, percentage points) with Newcombe's hybrid score interval, which treats the two as independent (they share their trials, so it is conservative). Chart: `ablation.png`.\n\n",
+        "Seeds {}; each row is the whole study under that row's settings, each adding one change to the row above up to ours; then ours and the authors' conditions on the other simulator profiles. Success of the learned and image roadmaps with 95 % Wilson intervals; the difference (learned minus image, percentage points) with Newcombe's interval for paired outcomes (the two roadmaps run the same trials; `ablation.json` also keeps the interval for independent samples, `difference`). Chart: `ablation.png`.\n\n",
         ab.seeds
             .iter()
             .map(u64::to_string)
@@ -402,7 +527,7 @@ pub fn report(ab: &Ablation) -> String {
             r.sim_profile,
             r.all.learned.describe(),
             r.all.image.describe(),
-            describe(&r.all.difference),
+            describe(r.all.shown_difference()),
             r.all.learned_planned,
             r.all.image_planned
         ));
@@ -424,7 +549,7 @@ pub fn report(ab: &Ablation) -> String {
                 r.name,
                 g.learned.describe(),
                 g.image.describe(),
-                describe(&g.difference),
+                describe(g.shown_difference()),
                 g.learned_planned,
                 g.image_planned
             ));
@@ -433,10 +558,14 @@ pub fn report(ab: &Ablation) -> String {
     out.push_str("\n## What the intervals say\n\n");
     let mut favoured: Vec<String> = Vec::new();
     for r in &ab.rows {
-        if above_zero(&r.all.difference) {
+        if above_zero(r.all.shown_difference()) {
             favoured.push(format!("{} (all trials)", r.name));
         }
-        for g in r.groups.iter().filter(|g| above_zero(&g.rates.difference)) {
+        for g in r
+            .groups
+            .iter()
+            .filter(|g| above_zero(g.rates.shown_difference()))
+        {
             favoured.push(format!("{} ({})", r.name, group_name(g.group)));
         }
     }
@@ -454,7 +583,7 @@ pub fn report(ab: &Ablation) -> String {
         .flat_map(|r| {
             r.groups
                 .iter()
-                .filter(|g| below_zero(&g.rates.difference))
+                .filter(|g| below_zero(g.rates.shown_difference()))
                 .map(move |g| format!("{} ({})", r.name, group_name(g.group)))
         })
         .collect();
@@ -479,6 +608,55 @@ mod tests {
         assert!((d.value - 0.2).abs() < 1e-12);
         assert!((d.low - 0.0524).abs() < 5e-4, "{}", d.low);
         assert!((d.high - 0.3339).abs() < 5e-4, "{}", d.high);
+    }
+
+    /// With phi 0 the paired interval is the independent one; where the
+    /// outcomes go together it is narrower; swapping the roadmaps negates
+    /// it; agreement on every trial gives 0 inside a narrow interval.
+    #[test]
+    fn the_paired_interval_narrows_with_agreement_and_is_antisymmetric() {
+        let p = |both, learned_only, image_only, neither| Paired {
+            both,
+            learned_only,
+            image_only,
+            neither,
+        };
+        let independent = |q: Paired| {
+            let n = q.trials();
+            difference(
+                Rate::wilson(q.both + q.learned_only, n),
+                Rate::wilson(q.both + q.image_only, n),
+            )
+        };
+        // ad - bc = 25 - 25 = 0: phi 0.
+        let zero_phi = p(5, 5, 5, 5);
+        let (a, b) = (
+            paired_difference(zero_phi).expect("trials"),
+            independent(zero_phi),
+        );
+        assert!((a.low - b.low).abs() < 1e-12 && (a.high - b.high).abs() < 1e-12);
+        // Mostly agreeing: 280 both, 10 learned only, 4 image only, 16 neither.
+        let agree = p(280, 10, 4, 16);
+        let (a, b) = (
+            paired_difference(agree).expect("trials"),
+            independent(agree),
+        );
+        assert!((a.value - 6.0 / 310.0).abs() < 1e-12);
+        assert!(a.low > b.low && a.high < b.high, "{a:?} not inside {b:?}");
+        assert!(a.low <= a.value && a.value <= a.high);
+        let swapped = paired_difference(p(280, 4, 10, 16)).expect("trials");
+        assert!((swapped.low + a.high).abs() < 1e-12 && (swapped.high + a.low).abs() < 1e-12);
+        let same = paired_difference(p(290, 0, 0, 20)).expect("trials");
+        assert_eq!(same.value, 0.0);
+        assert!(same.low < 0.0 && same.high > 0.0);
+        assert!(
+            same.high - same.low
+                < independent(p(290, 0, 0, 20)).high - independent(p(290, 0, 0, 20)).low
+        );
+        assert!(paired_difference(Paired::default()).is_none());
+        // Everything one way stays within [-1, 1].
+        let all = paired_difference(p(0, 7, 0, 0)).expect("trials");
+        assert!(all.high <= 1.0 && all.low >= -1.0 && all.value == 1.0);
     }
 
     /// A group with its learned and image (successes, trials).

@@ -401,7 +401,7 @@ pub fn ablation(ab: &crate::ablation::Ablation, width: u32, height: u32) -> Resu
             .map(|g| &g.rates)
             .chain(std::iter::once(&r.all));
         for (c, s) in all.zip(&mut series) {
-            let d = &c.difference;
+            let d = c.shown_difference();
             s.1.push((100.0 * d.value, 100.0 * d.low, 100.0 * d.high));
         }
     }

@@ -851,6 +851,28 @@ fn train_then_the_paper_experiment_end_to_end() {
         let diff = all["difference"]["value"].as_f64().expect("a difference");
         let want = l["rate"].as_f64().expect("rate") - i["rate"].as_f64().expect("rate");
         assert!((diff - want).abs() < 1e-12, "{r}");
+        // Every trial paired: the table's counts are the rates' counts.
+        let p = &all["paired"];
+        let count = |k: &str| p[k].as_u64().expect("a count");
+        assert_eq!(
+            count("both") + count("learned_only") + count("image_only") + count("neither"),
+            l["trials"].as_u64().expect("trials"),
+            "{r}"
+        );
+        assert_eq!(
+            count("both") + count("learned_only"),
+            l["successes"].as_u64().expect("successes"),
+            "{r}"
+        );
+        assert_eq!(
+            count("both") + count("image_only"),
+            i["successes"].as_u64().expect("successes"),
+            "{r}"
+        );
+        let paired = all["paired_difference"]["value"]
+            .as_f64()
+            .expect("a paired difference");
+        assert!((paired - want).abs() < 1e-12, "{r}");
     }
     assert_matches_schema(&ab, "ablation");
     assert!(
