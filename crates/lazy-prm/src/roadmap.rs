@@ -472,7 +472,10 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         )
         .entered();
         let n_keypoints = check_build(&nodes, cfg)?;
-        let (mut neighbours, scored) = knn.k_nearest_scored(&nodes, cfg.k)?;
+        let (mut neighbours, scored) = {
+            let _span = tracing::debug_span!("k_nearest").entered();
+            knn.k_nearest_scored(&nodes, cfg.k)?
+        };
         if neighbours.len() != nodes.len() {
             return Err(PrmError::Build(format!(
                 "neighbour search returned {} lists for {} nodes",
@@ -481,6 +484,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             )));
         }
         if cfg.image_neighbours > 0 {
+            let _span = tracing::debug_span!("image_neighbours").entered();
             add_image_neighbours(
                 &nodes,
                 &mut neighbours,
@@ -505,6 +509,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             }
         }
         if directed && cfg.bidirectional {
+            let _span = tracing::debug_span!("reverse_edges").entered();
             edges.add_reverses(&nodes, &neighbours, &scored, metric)?;
         }
         let mut rm = Self {
@@ -527,6 +532,7 @@ impl<S: AsImageState + Clone> Roadmap<S> {
         // The searches' copy now, while the rows are fresh, and the image
         // index of state endpoints' joins: a built roadmap's first query
         // pays nothing extra (a loaded one's does).
+        let _span = tracing::debug_span!("query_views").entered();
         rm.search_view();
         rm.image_index();
         Ok(rm)
