@@ -130,7 +130,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         max_pairs: a.max_pairs,
         ..TrainArgs::demo(dataset.clone(), model.clone(), 42)
     };
-    if !a.retrain && model_cmd::trained(&training, &checksum, ds.meta().n_keypoints) {
+    if !a.retrain && model_cmd::trained(&training, &checksum, ds.meta().n_keypoints).is_some() {
         eprintln!("reusing {} (trained on this dataset)", model.display());
     } else {
         model_cmd::train(&training)?;

@@ -276,15 +276,10 @@ fn run_ablation(a: &ExperimentArgs, ours: &StudyConfig, inputs: &Inputs) -> Resu
         seeds: ours.seeds.clone(),
         rows,
     };
-    kspace_types::container::write_atomic(
-        &a.out.join("ablation.json"),
-        serde_json::to_string_pretty(&ab)?.as_bytes(),
-    )?;
     let chart = kspace_study::charts::ablation(&ab, 1280, 560)?;
     crate::draw::save_chart(&a.out.join("ablation.png"), &chart)?;
     let report = kspace_study::ablation::report(&ab);
-    kspace_types::container::write_atomic(&a.out.join("ablation.md"), report.as_bytes())?;
-    outln!("{report}");
+    write_results(&a.out, "ablation.json", &ab, "ablation.md", &report)?;
     outln!(
         "wrote {}/ablation.md, ablation.json and ablation.png ({} steps)",
         a.out.display(),
@@ -312,12 +307,13 @@ fn run_spread(a: &ExperimentArgs, cfg: &StudyConfig, mut inputs: Inputs) -> Resu
             a.training_seeds,
             training.out.display()
         );
-        let card = if crate::model_cmd::trained(&training, &checksum, n_keypoints) {
+        let card = if let Some(card) = crate::model_cmd::trained(&training, &checksum, n_keypoints)
+        {
             eprintln!(
                 "reusing {} (this training of this dataset)",
                 training.out.display()
             );
-            metric_learned::ModelCard::read(&metric_learned::ModelCard::path_for(&training.out))?
+            card
         } else {
             crate::model_cmd::train(&training)?
         };
@@ -332,18 +328,31 @@ fn run_spread(a: &ExperimentArgs, cfg: &StudyConfig, mut inputs: Inputs) -> Resu
         ));
     }
     let spread = kspace_study::spread::Spread::new(cfg.seeds.clone(), rows);
-    kspace_types::container::write_atomic(
-        &a.out.join("spread.json"),
-        serde_json::to_string_pretty(&spread)?.as_bytes(),
-    )?;
     let report = kspace_study::spread::report(&spread);
-    kspace_types::container::write_atomic(&a.out.join("spread.md"), report.as_bytes())?;
-    outln!("{report}");
+    write_results(&a.out, "spread.json", &spread, "spread.md", &report)?;
     outln!(
         "wrote {}/spread.md and spread.json ({} trainings)",
         a.out.display(),
         spread.rows.len()
     );
+    Ok(())
+}
+
+/// Writes `value` as `dir/json` and `report` as `dir/markdown`, and prints
+/// the report.
+fn write_results(
+    dir: &Path,
+    json: &str,
+    value: &impl serde::Serialize,
+    markdown: &str,
+    report: &str,
+) -> Result<()> {
+    kspace_types::container::write_atomic(
+        &dir.join(json),
+        serde_json::to_string_pretty(value)?.as_bytes(),
+    )?;
+    kspace_types::container::write_atomic(&dir.join(markdown), report.as_bytes())?;
+    outln!("{report}");
     Ok(())
 }
 
@@ -429,13 +438,8 @@ fn write_study(a: &ExperimentArgs, study: &paper::Study) -> Result<()> {
             &f.name,
         )?;
     }
-    kspace_types::container::write_atomic(
-        &a.out.join("results.json"),
-        serde_json::to_string_pretty(study)?.as_bytes(),
-    )?;
     let report = kspace_study::report::markdown(study);
-    kspace_types::container::write_atomic(&a.out.join("report.md"), report.as_bytes())?;
-    outln!("{report}");
+    write_results(&a.out, "results.json", study, "report.md", &report)?;
     outln!(
         "wrote {}/report.md and results.json ({} trial records) in {:.1} s",
         a.out.display(),

@@ -169,16 +169,21 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
     }
 }
 
-/// Whether `a.out` holds a model that `a` would train from a dataset of
-/// checksum `dataset_checksum` (its card says so, and the model loads with
-/// its folded weights for states of `n_keypoints`): training again would
-/// only make the same file.
-pub fn trained(a: &TrainArgs, dataset_checksum: &str, n_keypoints: usize) -> bool {
-    a.out.exists()
-        && ModelCard::read(&ModelCard::path_for(&a.out)).is_ok_and(|c| a.made(&c, dataset_checksum))
-        // A model without usable folded weights (from before them) runs
-        // slower and cannot screen.
-        && LearnedMetric::load(&a.out, n_keypoints).is_ok_and(|m| m.inference() == Inference::Folded)
+/// The card of the model at `a.out` when it is one that `a` would train
+/// from a dataset of checksum `dataset_checksum` (its card says so, and the
+/// model loads with its folded weights for states of `n_keypoints`):
+/// training again would only make the same file.
+pub fn trained(a: &TrainArgs, dataset_checksum: &str, n_keypoints: usize) -> Option<ModelCard> {
+    if !a.out.exists() {
+        return None;
+    }
+    let card = ModelCard::read(&ModelCard::path_for(&a.out)).ok()?;
+    // A model without usable folded weights (from before them) runs
+    // slower and cannot screen.
+    let usable = a.made(&card, dataset_checksum)
+        && LearnedMetric::load(&a.out, n_keypoints)
+            .is_ok_and(|m| m.inference() == Inference::Folded);
+    usable.then_some(card)
 }
 
 /// Trains and writes the model and its card; returns the card.
