@@ -454,6 +454,7 @@ pub fn train_detector(
 ) -> Result<DetectorReport, VisionError> {
     let _span = tracing::info_span!("detector_train", images = images.len()).entered();
     let (w, h) = check_inputs(images, n_keypoints, cfg)?;
+    let _rng = metric_learned::torch_rng_guard();
     tch::manual_seed(cfg.seed as i64);
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let (val, mut train) = split_with(&mut rng, images.len(), cfg.val_fraction);

@@ -47,6 +47,24 @@ pub fn set_threads(n: usize) {
     tch::set_num_threads(i32::try_from(n.max(1)).unwrap_or(1));
 }
 
+/// Holds libtorch's random generator for one seeded piece of work.
+///
+/// libtorch has one generator for the whole process: weight initialisation
+/// and dropout draw from it after `tch::manual_seed`. Two trainings on two
+/// threads of one process (tests run so, and a host that trains in the
+/// background could) take turns drawing from it, and each then gets weights
+/// that depend on the other's timing. [`train()`] and the keypoint
+/// detector's training hold this guard from their seed to their last draw,
+/// so one seed gives one model whatever else the process does.
+pub fn torch_rng_guard() -> std::sync::MutexGuard<'static, ()> {
+    static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    // A training that panicked leaves nothing to repair: the next one seeds
+    // the generator again.
+    TORCH_RNG
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 /// The CPU kernels [`pin_cpu_kernels`] pins, as the variables libtorch
 /// (`ATEN_CPU_CAPABILITY`) and its MKL (`MKL_CBWR`) read them.
 pub const PINNED_KERNELS: [(&str, &str); 2] =

@@ -428,6 +428,7 @@ pub fn train(
     set.validate()?;
     check_config(cfg)?;
     let t0 = Instant::now();
+    let _rng = crate::torch_rng_guard();
     tch::manual_seed(cfg.seed as i64);
     let n = set.len();
     let (n_in, n_out) = (4 * set.n_keypoints, set.n_joints);

@@ -297,7 +297,7 @@ fn missing_and_wrong_width_models_are_clear_errors() {
     );
 
     let model = dir.path().join("tiny.pt");
-    tiny_model(&model, 16);
+    tiny_model(&model, &[16]);
     let err = LearnedMetric::load(&model, 5)
         .expect_err("must fail")
         .to_string();
@@ -311,9 +311,12 @@ fn missing_and_wrong_width_models_are_clear_errors() {
     assert!(err.contains("2 to 4096"), "{err}");
 }
 
-/// Trains a one-epoch model of one hidden layer on 600 simulated frames
-/// into `model`; returns the dataset, the settings and the report.
-fn tiny_model(model: &Path, hidden: usize) -> (Dataset, TrainConfig, metric_learned::TrainReport) {
+/// Trains a one-epoch model of the given hidden layers on 600 simulated
+/// frames into `model`; returns the dataset, the settings and the report.
+fn tiny_model(
+    model: &Path,
+    hidden: &[usize],
+) -> (Dataset, TrainConfig, metric_learned::TrainReport) {
     metric_learned::set_threads(1);
     let mut sim = kspace_sim::panda::SimCollect::small();
     sim.collect.n_frames = 600;
@@ -321,7 +324,7 @@ fn tiny_model(model: &Path, hidden: usize) -> (Dataset, TrainConfig, metric_lear
     let cfg = TrainConfig {
         epochs: 1,
         batch_size: 64,
-        hidden: vec![hidden],
+        hidden: hidden.to_vec(),
         ..TrainConfig::default()
     };
     let report = train(&training_set(&ds, 2_000), &cfg, model, |_| {}).expect("trains");
@@ -329,27 +332,40 @@ fn tiny_model(model: &Path, hidden: usize) -> (Dataset, TrainConfig, metric_lear
 }
 
 /// The same data, settings and seed on the same machine give the same
-/// bytes, whatever the file is called: the model's checksum (on its card,
-/// and in the folded weights' header) names the training, not the write.
+/// bytes, whatever the file is called and whatever else the process
+/// trains meanwhile: the model's checksum (on its card, and in the folded
+/// weights' header) names the training, not the write. Two hidden layers,
+/// so that dropout draws from libtorch's one generator every batch: two
+/// trainings at once that did not take turns would get each other's draws.
 #[test]
 fn training_twice_writes_the_same_bytes() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let (a, b) = (
+    let paths = [
         dir.path().join("first.pt"),
         dir.path().join("sub/second.pt"),
-    );
-    tiny_model(&a, 32);
-    tiny_model(&b, 32);
-    let (ba, bb) = (
-        std::fs::read(&a).expect("reads"),
-        std::fs::read(&b).expect("reads"),
-    );
-    assert!(ba == bb, "two trainings wrote different model files");
-    let folded = |p: &Path| std::fs::read(p.with_extension("folded.ot")).expect("folded weights");
-    assert!(
-        folded(&a) == folded(&b),
-        "two trainings wrote different folded weights"
-    );
+        dir.path().join("third.pt"),
+    ];
+    const HIDDEN: [usize; 2] = [32, 16];
+    tiny_model(&paths[0], &HIDDEN);
+    std::thread::scope(|s| {
+        for p in &paths[1..] {
+            s.spawn(|| tiny_model(p, &HIDDEN));
+        }
+    });
+    let read = |p: &Path| std::fs::read(p).expect("reads");
+    let folded = |p: &Path| read(&p.with_extension("folded.ot"));
+    for p in &paths[1..] {
+        assert!(
+            read(&paths[0]) == read(p),
+            "{} differs from the first training's model file",
+            p.display()
+        );
+        assert!(
+            folded(&paths[0]) == folded(p),
+            "{} differs from the first training's folded weights",
+            p.display()
+        );
+    }
 }
 
 /// Byte offset of the f32 in the middle of the largest entry of a zip
@@ -380,7 +396,7 @@ fn middle_of_largest_entry(zip: &[u8]) -> usize {
 fn models_are_verified_against_their_cards() {
     let dir = tempfile::tempdir().expect("tempdir");
     let model = dir.path().join("tiny.pt");
-    let (ds, cfg, report) = tiny_model(&model, 64);
+    let (ds, cfg, report) = tiny_model(&model, &[64]);
     let bare = LearnedMetric::load(&model, 9).expect("loads without a card");
     assert!(bare.card().is_none());
     let require = LoadOptions {
