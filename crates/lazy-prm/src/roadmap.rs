@@ -528,7 +528,10 @@ impl<S: AsImageState + Clone> Roadmap<S> {
             repair_factor: crate::query::DEFAULT_REPAIR_FACTOR,
             landmarks: None,
         };
-        rm.set_landmarks(cfg.landmarks);
+        {
+            let _span = tracing::debug_span!("landmarks", count = cfg.landmarks).entered();
+            rm.set_landmarks(cfg.landmarks);
+        }
         // The searches' copy now, while the rows are fresh, and the image
         // index of state endpoints' joins: a built roadmap's first query
         // pays nothing extra (a loaded one's does).

@@ -64,6 +64,9 @@ fn setup() -> (Vec<Sample>, LearnedMetric) {
 }
 
 fn bench(c: &mut Criterion) {
+    // The kernels `planner-app` runs (before libtorch's first use; criterion
+    // has started no thread yet).
+    metric_learned::pin_cpu_kernels();
     metric_learned::set_threads(2);
     let (nodes, metric) = setup();
     let mut g = c.benchmark_group("learned_2800_k25");
