@@ -53,6 +53,9 @@ pub enum VisionError {
     /// A tracker setting out of range.
     #[error("tracker setting {0}")]
     Config(String),
+    /// A marker detector setting out of range.
+    #[error("marker detector: {0}")]
+    Markers(String),
 }
 
 impl From<tch::TchError> for VisionError {

@@ -8,6 +8,10 @@
 //! * [`train_detector`]: the project's heatmap networks ([`DetectorNet`])
 //!   and their training on labelled images, with the [`Recipe`] and
 //!   [`DetectorReport`] files beside a trained model.
+//! * [`markers::MarkerDetector`] (feature `markers`, on by default): a
+//!   [`kspace_types::KeypointDetector`] for an arm wearing coloured markers,
+//!   with OpenCV's colour thresholds and connected components; no model and
+//!   no training.
 //! * [`Tracker`], [`TrackedCamera`]: keypoint tracking with outlier
 //!   rejection, occluded keypoints filled from the dataset's states.
 //!
@@ -17,6 +21,8 @@ pub mod chain;
 pub mod detector;
 pub mod detector_train;
 mod error;
+#[cfg(feature = "markers")]
+pub mod markers;
 pub mod track;
 
 pub use chain::KeypointChain;
