@@ -218,7 +218,9 @@ fn opencv() -> Result<()> {
         .is_ok_and(|s| s.success());
     let have_clang = Path::new("/usr/lib/llvm-14/lib/libclang.so").exists()
         || Command::new("sh")
-            .args(["-c", "ls /usr/lib/llvm-*/lib/libclang*.so* >/dev/null 2>&1"])
+            // libclang.so itself: libclang-cpp (which other packages
+            // bring) is not what the opencv crate's bindgen loads.
+            .args(["-c", "ls /usr/lib/llvm-*/lib/libclang.so* >/dev/null 2>&1"])
             .status()
             .is_ok_and(|s| s.success());
     if have_opencv && have_clang {
