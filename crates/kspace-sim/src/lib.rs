@@ -17,6 +17,7 @@
 
 mod noise;
 pub mod panda;
+mod raster;
 #[cfg(feature = "softarm")]
 pub mod softarm;
 

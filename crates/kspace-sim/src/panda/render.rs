@@ -376,13 +376,8 @@ impl Renderer {
         let h = self.camera.intrinsics().height as usize;
         let mut rng =
             ChaCha8Rng::seed_from_u64(self.config.seed ^ seq.wrapping_mul(0x9e37_79b9_7f4a_7c15));
-        let gain = 1.0 + self.config.lighting_jitter * (2.0 * rng.random::<f64>() - 1.0);
-        let light = Vector3::new(
-            -0.4 + 0.2 * rng.random::<f64>(),
-            -0.5,
-            -0.8 + 0.2 * rng.random::<f64>(),
-        )
-        .normalize();
+        let (gain, light) =
+            crate::raster::lighting(&mut rng, self.config.lighting_jitter, [-0.4, -0.5, -0.8]);
         let n = self.config.blur_samples.max(1);
         let mut depth = Vec::new();
         let mut rgb: Vec<u8> = Vec::new();
@@ -413,26 +408,7 @@ impl Renderer {
                 .map(|&v| (f64::from(v) / n as f64).round() as u8)
                 .collect();
         }
-        let sigma = self.config.noise_levels;
-        if sigma > 0.0 {
-            // Near-Gaussian noise: the sum of four uniform bytes (sd 147.8),
-            // two channel values per 64-bit SplitMix64 draw.
-            let mut state = rng.random::<u64>();
-            let scale = sigma / 147.8;
-            for pair in rgb.chunks_mut(2) {
-                state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-                let mut z = state;
-                z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-                z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-                z ^= z >> 31;
-                let b = z.to_le_bytes();
-                for (k, v) in pair.iter_mut().enumerate() {
-                    let sum: i32 = b[4 * k..4 * k + 4].iter().map(|&x| i32::from(x)).sum();
-                    let noise = f64::from(sum - 510) * scale;
-                    *v = (f64::from(*v) + noise).round().clamp(0.0, 255.0) as u8;
-                }
-            }
-        }
+        crate::raster::add_noise(&mut rgb, self.config.noise_levels, &mut rng);
         let frame = Frame::new(seq, t_secs, w as u32, h as u32, rgb)
             .expect("the buffer matches the camera");
         (frame, depth)
@@ -473,18 +449,11 @@ impl Renderer {
             .as_ref()
             .map_or((out_w, out_h, intr.cx, intr.cy), |l| (l.w, l.h, l.cx, l.cy));
         let mut img = vec![0u8; w * h * 3];
-        // Background: a vertical grey-blue gradient.
-        for (y, row) in img.chunks_mut(w * 3).enumerate() {
-            let f = y as f64 / h as f64;
-            let c = [150.0 - 40.0 * f, 160.0 - 40.0 * f, 175.0 - 30.0 * f].map(|v| v.round() as u8);
-            for px in row.chunks_mut(3) {
-                px.copy_from_slice(&c);
-            }
-        }
+        crate::raster::backdrop(&mut img, w, h);
         let mut zbuf = vec![f64::INFINITY; w * h];
         let cam = *self.camera.camera_from_world();
         let light = (cam.fixed_view::<3, 3>(0, 0) * light_world).normalize();
-        let mut raster = Raster {
+        let mut raster = crate::raster::Raster {
             img: &mut img,
             zbuf: &mut zbuf,
             w,
@@ -497,41 +466,10 @@ impl Renderer {
             gain,
         };
         if self.config.table {
-            let table = [
-                Point3::new(-0.7, -0.9, 0.0),
-                Point3::new(1.5, -0.9, 0.0),
-                Point3::new(1.5, 0.9, 0.0),
-                Point3::new(-0.7, 0.9, 0.0),
-            ];
-            let colour = [0.55, 0.42, 0.30];
-            raster.tri(&cam, &[table[0], table[1], table[2]], colour);
-            raster.tri(&cam, &[table[0], table[2], table[3]], colour);
+            raster.table(&cam);
         }
         for b in &self.config.boxes {
-            let c = Vector3::from(b.center_m);
-            let e = Vector3::from(b.half_extents_m);
-            let corner = |i: usize| {
-                Point3::from(
-                    c + Vector3::new(
-                        if i & 1 == 0 { -e.x } else { e.x },
-                        if i & 2 == 0 { -e.y } else { e.y },
-                        if i & 4 == 0 { -e.z } else { e.z },
-                    ),
-                )
-            };
-            let colour = b.rgb.map(|v| f64::from(v) / 255.0);
-            for face in [
-                [0, 1, 3, 2],
-                [4, 5, 7, 6],
-                [0, 1, 5, 4],
-                [2, 3, 7, 6],
-                [0, 2, 6, 4],
-                [1, 3, 7, 5],
-            ] {
-                let p = face.map(corner);
-                raster.tri(&cam, &[p[0], p[1], p[2]], colour);
-                raster.tri(&cam, &[p[0], p[2], p[3]], colour);
-            }
+            raster.world_box(&cam, b.center_m, b.half_extents_m, b.rgb);
         }
         let frames = frames_in_world(q);
         for m in self.meshes.iter() {
@@ -543,85 +481,6 @@ impl Renderer {
         match &self.lens {
             Some(lens) => lens.resample(&img, &zbuf, out_w, out_h),
             None => (img, zbuf),
-        }
-    }
-}
-
-/// The rasteriser's state for one image.
-struct Raster<'a> {
-    img: &'a mut [u8],
-    zbuf: &'a mut [f64],
-    w: usize,
-    h: usize,
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    light: Vector3<f64>,
-    gain: f64,
-}
-
-impl Raster<'_> {
-    fn tri(&mut self, cam: &Matrix4<f64>, p: &[Point3<f64>; 3], colour: [f64; 3]) {
-        self.tri_in(cam, p, colour);
-    }
-
-    /// Draws triangle `p` (in a frame `t` maps into the camera frame).
-    fn tri_in(&mut self, t: &Matrix4<f64>, p: &[Point3<f64>; 3], colour: [f64; 3]) {
-        let c = p.map(|v| t.transform_point(&v));
-        if c.iter().any(|v| v.z < 0.05) {
-            return; // behind or at the camera: the scene never needs clipping
-        }
-        let n = (c[1] - c[0]).cross(&(c[2] - c[0]));
-        let norm = n.norm();
-        if norm == 0.0 {
-            return;
-        }
-        let mut n = n / norm;
-        let centroid = (c[0].coords + c[1].coords + c[2].coords) / 3.0;
-        if n.dot(&centroid) > 0.0 {
-            n = -n; // two-sided: face the camera
-        }
-        let shade = self.gain * (0.35 + 0.65 * (-n.dot(&self.light)).max(0.0));
-        let rgb = colour.map(|v| (v * shade * 255.0).round().clamp(0.0, 255.0) as u8);
-        let s: [[f64; 3]; 3] = c.map(|v| {
-            [
-                self.fx * v.x / v.z + self.cx,
-                self.fy * v.y / v.z + self.cy,
-                v.z,
-            ]
-        });
-        let (min_x, max_x) = pixel_span(s.iter().map(|v| v[0]), self.w);
-        let (min_y, max_y) = pixel_span(s.iter().map(|v| v[1]), self.h);
-        if min_x > max_x || min_y > max_y {
-            return;
-        }
-        let edge = |a: [f64; 3], b: [f64; 3], x: f64, y: f64| {
-            (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0])
-        };
-        let area = edge(s[0], s[1], s[2][0], s[2][1]);
-        if area.abs() < 1e-12 {
-            return;
-        }
-        // Perspective-correct depth: interpolate 1/z.
-        let iz = s.map(|v| 1.0 / v[2]);
-        for y in min_y as usize..=max_y as usize {
-            let py = y as f64 + 0.5;
-            for x in min_x as usize..=max_x as usize {
-                let px = x as f64 + 0.5;
-                let w0 = edge(s[1], s[2], px, py) / area;
-                let w1 = edge(s[2], s[0], px, py) / area;
-                let w2 = 1.0 - w0 - w1;
-                if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
-                    continue;
-                }
-                let z = 1.0 / (w0 * iz[0] + w1 * iz[1] + w2 * iz[2]);
-                let i = y * self.w + x;
-                if z < self.zbuf[i] {
-                    self.zbuf[i] = z;
-                    self.img[i * 3..i * 3 + 3].copy_from_slice(&rgb);
-                }
-            }
         }
     }
 }
@@ -885,17 +744,4 @@ pub fn fingerprint(
         }
     }
     Ok(h.finish())
-}
-/// The whole pixels `coords` span, clipped to `0..size`.
-fn pixel_span(coords: impl Iterator<Item = f64> + Clone, size: usize) -> (f64, f64) {
-    let min = coords
-        .clone()
-        .fold(f64::INFINITY, f64::min)
-        .floor()
-        .max(0.0);
-    let max = coords
-        .fold(f64::NEG_INFINITY, f64::max)
-        .ceil()
-        .min(size as f64 - 1.0);
-    (min, max)
 }
