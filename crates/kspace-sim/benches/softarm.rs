@@ -1,7 +1,8 @@
 //! The soft arm's speed: one simulated second of a moving command (500
 //! physics steps of 2 ms, the markers seen at 30 Hz), bare and with the
 //! 3-D judge at every step. Real time is 1 s, so the factor faster than
-//! real time is 1 s over the measured time.
+//! real time is 1 s over the measured time. And one rendered 640x480
+//! frame of the arm with its marker bands (noise and lighting on).
 
 #![allow(missing_docs)] // criterion's macros generate undocumented items
 
@@ -10,7 +11,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use std::sync::Arc;
 
 use kspace_sim::panda::judge::Body;
-use kspace_sim::softarm::{SoftArm, SoftArmJudge, SoftArmSimConfig};
+use kspace_sim::softarm::{SoftArm, SoftArmJudge, SoftArmLook, SoftArmRenderer, SoftArmSimConfig};
 use kspace_types::{KeypointCamera, VelocityRobot};
 use nalgebra::Point3;
 
@@ -51,9 +52,24 @@ fn one_judged_second(c: &mut Criterion) {
     });
 }
 
+/// One rendered frame of the settled arm.
+fn one_rendered_frame(c: &mut Criterion) {
+    let mut arm = SoftArm::new(SoftArmSimConfig::default()).expect("the default arm");
+    arm.place(&[0.02, -0.01, 0.015], 2.0).expect("a placement");
+    let truth = arm.ground_truth();
+    let renderer = SoftArmRenderer::new(&arm, SoftArmLook::default()).expect("a renderer");
+    let mut seq = 0u64;
+    c.bench_function("softarm: one rendered 640x480 frame", |b| {
+        b.iter(|| {
+            seq += 1;
+            std::hint::black_box(renderer.render(seq, &truth))
+        });
+    });
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(20);
-    targets = one_simulated_second, one_judged_second
+    targets = one_simulated_second, one_judged_second, one_rendered_frame
 }
 criterion_main!(benches);

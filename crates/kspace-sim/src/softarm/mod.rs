@@ -9,6 +9,10 @@
 //! before it; they only pull (a tendon whose target is longer than it goes
 //! slack), slide with Coulomb friction, and their drives lag the command.
 //!
+//! [`SoftArmRenderer`] draws it as a camera sees it (a tapered tube with
+//! a coloured band at each marker), for the marker detector and the
+//! heatmap detector; [`RenderedSoftArm`] is the arm and that camera.
+//!
 //! [`SoftArm`] is a [`kspace_types::VelocityRobot`] whose joints are its
 //! actuator inputs (a tendon displacement per section, m, rate-, range-
 //! and jerk-limited through [`kspace_types::VelocityStream`]) and a
@@ -25,11 +29,13 @@ mod arm;
 mod collect;
 pub mod judge;
 pub mod model;
+pub mod render;
 
 pub use arm::{SoftArm, SoftArmSimConfig, SoftArmTruth, default_camera};
 pub use collect::{SWEEP_MARGIN_M, SoftArmCollect};
 pub use judge::{SoftArmJudge, TubeClearance, TubeContact, TubeWatch};
 pub use model::SoftArmConfig;
+pub use render::{RenderedSoftArm, SoftArmLook, SoftArmRenderer};
 
 /// Why a soft arm could not be built.
 #[derive(Debug, thiserror::Error)]
