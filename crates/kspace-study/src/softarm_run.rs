@@ -11,8 +11,11 @@ use std::sync::Arc;
 use serde::Serialize;
 
 use collision_polygon::Scene;
-use kspace_sim::softarm::{SoftArm, SoftArmJudge, SoftArmSimConfig};
-use kspace_types::{ImageState, Interrupt, Sample};
+use kspace_sim::softarm::{RenderedSoftArm, SoftArm, SoftArmJudge, SoftArmLook, SoftArmSimConfig};
+use kspace_types::{
+    DetectingCamera, ImageState, Interrupt, KeypointCamera, KeypointDetector, Sample, VelocityRobot,
+};
+use kspace_vision::{TrackedCamera, Tracker, TrackerConfig};
 use servo_adaptive::{RunLog, ServoConfig, ServoError, follow_path, score};
 
 use crate::RunFailure;
@@ -74,15 +77,78 @@ pub struct SoftArmRunOutcome {
     pub true_inputs_m: Vec<Vec<f64>>,
 }
 
+/// Seeing the soft arm through its rendered camera ([`RenderedSoftArm`])
+/// and a keypoint detector (the marker detector, or a heatmap model),
+/// instead of its exact markers.
+pub struct SoftArmVision {
+    /// How the pictures look.
+    pub look: SoftArmLook,
+    /// The detector, for the arm's markers in order.
+    pub detector: Box<dyn KeypointDetector + Send>,
+    /// Detections below this confidence count as missing.
+    pub min_confidence: f64,
+    /// Track the detections across frames against these states (the
+    /// roadmap's), filling a marker the detector missed; `None`: no
+    /// tracker.
+    pub track_states: Option<Vec<ImageState>>,
+    /// The tracker's settings.
+    pub tracker: TrackerConfig,
+}
+
+impl std::fmt::Debug for SoftArmVision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SoftArmVision")
+            .field("look", &self.look)
+            .field("min_confidence", &self.min_confidence)
+            .field("tracked", &self.track_states.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
+/// The simulated soft arm inside whatever camera and wrappers see it, for
+/// the run's ground truth.
+trait ArmAccess {
+    fn arm(&self) -> &SoftArm;
+    fn arm_mut(&mut self) -> &mut SoftArm;
+}
+
+impl ArmAccess for SoftArm {
+    fn arm(&self) -> &SoftArm {
+        self
+    }
+    fn arm_mut(&mut self) -> &mut SoftArm {
+        self
+    }
+}
+
+impl<D: KeypointDetector> ArmAccess for DetectingCamera<RenderedSoftArm, D> {
+    fn arm(&self) -> &SoftArm {
+        self.source().arm()
+    }
+    fn arm_mut(&mut self) -> &mut SoftArm {
+        self.source_mut().arm_mut()
+    }
+}
+
+impl<C: ArmAccess + KeypointCamera> ArmAccess for TrackedCamera<C> {
+    fn arm(&self) -> &SoftArm {
+        self.camera().arm()
+    }
+    fn arm_mut(&mut self) -> &mut SoftArm {
+        self.camera_mut().arm_mut()
+    }
+}
+
 /// Runs the adaptive servo on a fresh soft arm placed at `start`'s true
 /// inputs (its recorded joint angles: the simulated collection writes the
 /// true inputs there) and settled for 6 s, along `path`, judged against
-/// `scene`'s obstacles.
+/// `scene`'s obstacles; seen through its exact markers, or through
+/// `vision`'s rendered camera and detector.
 ///
 /// # Errors
 /// [`StudyError::Input`] for a start without true inputs or an empty
-/// path; the arm's and the judge's set-up errors. A run that fails is an
-/// outcome, not an error.
+/// path; the arm's, the renderer's, the tracker's and the judge's set-up
+/// errors. A run that fails is an outcome, not an error.
 pub fn simulate(
     start: &Sample,
     path: &[ImageState],
@@ -90,6 +156,22 @@ pub fn simulate(
     sim: SoftArmSimConfig,
     cfg: &ServoConfig,
     interrupt: Option<Interrupt>,
+) -> Result<SoftArmRunOutcome> {
+    simulate_seen(start, path, scene, sim, cfg, interrupt, None)
+}
+
+/// [`simulate`], seen through `vision` when given.
+///
+/// # Errors
+/// As [`simulate`].
+pub fn simulate_seen(
+    start: &Sample,
+    path: &[ImageState],
+    scene: &Scene,
+    sim: SoftArmSimConfig,
+    cfg: &ServoConfig,
+    interrupt: Option<Interrupt>,
+    vision: Option<SoftArmVision>,
 ) -> Result<SoftArmRunOutcome> {
     let Some(inputs) = &start.joints_rad else {
         return Err(StudyError::Input(
@@ -105,9 +187,60 @@ pub fn simulate(
         .map_err(StudyError::PlaceSoftArm)?;
     arm.watch(Arc::new(SoftArmJudge::new(bodies, Some(0.0))));
     let interrupt = interrupt.unwrap_or_default();
+    let Some(v) = vision else {
+        return drive(
+            &mut arm,
+            inputs.as_slice(),
+            goal,
+            path,
+            &sim,
+            cfg,
+            &interrupt,
+        );
+    };
+    let rendered = RenderedSoftArm::new(arm, v.look).map_err(StudyError::SoftArm)?;
+    let mut camera = DetectingCamera::new(rendered, v.detector, v.min_confidence);
+    match &v.track_states {
+        Some(states) => {
+            let tracker = Tracker::new(states, v.tracker)?;
+            let mut tracked = TrackedCamera::new(camera, tracker)?;
+            drive(
+                &mut tracked,
+                inputs.as_slice(),
+                goal,
+                path,
+                &sim,
+                cfg,
+                &interrupt,
+            )
+        }
+        None => drive(
+            &mut camera,
+            inputs.as_slice(),
+            goal,
+            path,
+            &sim,
+            cfg,
+            &interrupt,
+        ),
+    }
+}
+
+/// Servos `rig` (the placed, watched arm inside its camera) along `path`
+/// and scores the run from the arm's ground truth.
+fn drive<R: VelocityRobot + KeypointCamera + ArmAccess>(
+    rig: &mut R,
+    inputs: &[f64],
+    goal: &ImageState,
+    path: &[ImageState],
+    sim: &SoftArmSimConfig,
+    cfg: &ServoConfig,
+    interrupt: &Interrupt,
+) -> Result<SoftArmRunOutcome> {
     let mut true_inputs = Vec::new();
     let mut halted = None;
-    let result = follow_path(&mut arm, path, cfg, |_, arm| {
+    let result = follow_path(rig, path, cfg, |_, rig| {
+        let arm = rig.arm();
         true_inputs.push(arm.inputs_m().to_vec());
         if interrupt.is_triggered() {
             return Err(ServoError::Interrupted);
@@ -123,17 +256,17 @@ pub fn simulate(
         }
         Ok(())
     });
-    let truth = arm.ground_truth();
+    let truth = rig.arm_mut().ground_truth();
     let (log, failure) = match result {
         Ok(log) => (log, None),
         Err(f) => (f.log, Some(RunFailure::of_servo(f.error, halted))),
     };
-    let seen = arm.watched().cloned();
+    let seen = rig.arm().watched().cloned();
     let collided = seen.as_ref().is_some_and(|w| w.contact.is_some());
     let final_error_px = log.final_error_px();
-    let true_final_error_px = true_error_px(&truth.markers_m, goal, &sim, cfg);
+    let true_final_error_px = true_error_px(&truth.markers_m, goal, sim, cfg);
     let mut executed_input_m = 0.0;
-    let mut last = inputs.as_slice();
+    let mut last = inputs;
     for now in &true_inputs {
         executed_input_m += last
             .iter()
