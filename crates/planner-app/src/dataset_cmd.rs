@@ -354,6 +354,11 @@ fn collect_on_devices(a: &CollectArgs, _: Vec<[f64; 2]>) -> Result<()> {
 #[cfg(feature = "softarm")]
 fn collect_soft_arm(a: &CollectArgs, ranges: Option<Vec<[f64; 2]>>) -> Result<()> {
     use kspace_sim::softarm::SoftArmCollect;
+    if a.devices.camera != hal_panda::CameraSpec::Sim {
+        bail!(
+            "the soft arm collects through its exact markers (--camera sim): its rendered camera (sim-rgb) is for `run` and `robot check` so far"
+        );
+    }
     if a.sim_profile != kspace_sim::panda::SimProfile::Limits {
         bail!(
             "--sim-profile sets the simulated Panda's fidelity; the soft arm lags and errs by its physics"

@@ -10,10 +10,12 @@ use kspace_sim::panda::render::RenderConfig;
 use kspace_sim::panda::{SimConfig, SimPanda};
 use kspace_study::sim_run::Vision;
 use kspace_types::{
-    DetectingCamera, FrameSource, ImageState, LatestFrame, TeeFrames, VelocityRobot,
+    DetectingCamera, FrameSource, ImageState, KeypointDetector, LatestFrame, TeeFrames,
+    VelocityRobot,
 };
 use kspace_vision::TorchDetector;
 use kspace_vision::TrackerConfig;
+use kspace_vision::markers::{MarkerConfig, MarkerDetector};
 
 /// The devices a command drives and watches.
 #[derive(Debug, Clone, Args)]
@@ -29,7 +31,9 @@ pub struct DeviceArgs {
     #[arg(long, default_value = "sim")]
     pub camera: CameraSpec,
     /// The keypoint detector for a camera that gives pictures: a
-    /// TorchScript heatmap model (docs/detector.md).
+    /// TorchScript heatmap model (docs/detector.md), or a marker
+    /// detector's settings, FILE.json (an arm wearing coloured markers;
+    /// docs/your-arm.md).
     #[arg(long)]
     pub detector: Option<PathBuf>,
     /// Detections below this confidence count as missing keypoints (the
@@ -74,10 +78,10 @@ impl DeviceArgs {
     /// the simulated arm, unless nothing moves (`rehearsal`).
     pub fn check_pairing(&self, rehearsal: bool) -> Result<()> {
         match (&self.robot, &self.camera) {
-            (RobotSpec::SoftArm, CameraSpec::Sim) => Ok(()),
-            (RobotSpec::SoftArm, c) => {
-                bail!("the soft arm is seen through its markers: use --camera sim (not {c})")
-            }
+            (RobotSpec::SoftArm, CameraSpec::Sim | CameraSpec::SimRgb) => Ok(()),
+            (RobotSpec::SoftArm, c) => bail!(
+                "the simulated soft arm is seen by its own cameras: --camera sim (its exact markers) or sim-rgb (its rendered pictures), not {c}"
+            ),
             (RobotSpec::Franka(_), CameraSpec::Sim | CameraSpec::SimRgb) => bail!(
                 "the simulated camera watches the simulated arm, not {}: name the camera that sees it (--camera realsense, ...)",
                 self.robot
@@ -104,10 +108,7 @@ impl DeviceArgs {
     }
 
     /// A camera that gives pictures, joined to its keypoint detector.
-    pub fn keypoint_camera(
-        &self,
-        n_keypoints: usize,
-    ) -> Result<DetectingCamera<Box<dyn FrameSource>, TorchDetector>> {
+    pub fn keypoint_camera(&self, n_keypoints: usize) -> Result<PictureCamera> {
         self.keypoint_camera_teed(n_keypoints, None)
     }
 
@@ -117,7 +118,7 @@ impl DeviceArgs {
         &self,
         n_keypoints: usize,
         tee: Option<LatestFrame>,
-    ) -> Result<DetectingCamera<Box<dyn FrameSource>, TorchDetector>> {
+    ) -> Result<PictureCamera> {
         self.check_min_confidence()?;
         let Some(model) = &self.detector else {
             bail!(
@@ -131,7 +132,7 @@ impl DeviceArgs {
             None => source,
         };
         let size = source.info().image_size_px;
-        let detector = load_detector(model, n_keypoints, size)?;
+        let detector = open_detector(model, n_keypoints, size)?;
         Ok(DetectingCamera::new(source, detector, self.min_confidence))
     }
 
@@ -154,6 +155,12 @@ impl DeviceArgs {
                 "--camera sim-rgb gives pictures: pass the keypoint detector with --detector MODEL.pt (`planner-app detector train`)"
             );
         };
+        if self.robot == RobotSpec::Sim && is_marker_settings(detector) {
+            bail!(
+                "--camera sim-rgb renders the Panda, which wears no markers: pass its heatmap detector with --detector MODEL.pt, not {}",
+                detector.display()
+            );
+        }
         Ok(Some(Vision {
             detector: detector.clone(),
             min_confidence: self.min_confidence,
@@ -178,7 +185,43 @@ pub fn open_frames(spec: &CameraSpec) -> Result<Box<dyn FrameSource>> {
         .with_context(|| format!("opening camera {spec}"))
 }
 
-/// Loads a detector for `n_keypoints` keypoints on `size` frames.
+/// A camera that gives pictures, joined to the detector `--detector`
+/// names.
+pub type PictureCamera = DetectingCamera<Box<dyn FrameSource>, Box<dyn KeypointDetector + Send>>;
+
+/// Whether `path` names a marker detector's settings (`.json`) rather
+/// than a TorchScript model.
+pub fn is_marker_settings(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("json"))
+}
+
+/// Opens the detector `path` names for `n_keypoints` keypoints on `size`
+/// frames: a marker detector from its settings (`.json`), else a
+/// TorchScript heatmap model.
+pub fn open_detector(
+    path: &Path,
+    n_keypoints: usize,
+    size: [u32; 2],
+) -> Result<Box<dyn KeypointDetector + Send>> {
+    if !is_marker_settings(path) {
+        return Ok(Box::new(load_detector(path, n_keypoints, size)?));
+    }
+    let cfg = MarkerConfig::load(path)?;
+    if cfg.keypoints.len() != n_keypoints {
+        bail!(
+            "{} describes {} markers, but the arm has {n_keypoints} keypoints: give one colour a keypoint, in order from the base",
+            path.display(),
+            cfg.keypoints.len()
+        );
+    }
+    let d = MarkerDetector::new(cfg)
+        .with_context(|| format!("the marker detector of {}", path.display()))?;
+    Ok(Box::new(d))
+}
+
+/// Loads a TorchScript detector for `n_keypoints` keypoints on `size`
+/// frames.
 pub fn load_detector(model: &Path, n_keypoints: usize, size: [u32; 2]) -> Result<TorchDetector> {
     TorchDetector::load(model, n_keypoints, size).with_context(|| {
         format!(

@@ -38,7 +38,8 @@ pub struct CheckArgs {
     /// robot, none with a real one.
     #[arg(long)]
     pub camera: Option<CameraSpec>,
-    /// Run this keypoint detector (TorchScript heatmap model) on the frame.
+    /// Run this keypoint detector on the frame: a TorchScript heatmap
+    /// model, or colour-marker settings (FILE.json, see docs/your-arm.md).
     #[arg(long)]
     pub detector: Option<PathBuf>,
     /// Keypoints the detector reports.
@@ -117,9 +118,10 @@ fn check(a: &CheckArgs) -> Result<()> {
     }
     let sim_camera = match (&a.robot, &a.camera) {
         (RobotSpec::Sim | RobotSpec::SoftArm, None | Some(CameraSpec::Sim)) => true,
-        (RobotSpec::SoftArm, Some(c)) => {
-            bail!("the soft arm is seen through its markers: use --camera sim (not {c})")
-        }
+        (RobotSpec::SoftArm, Some(CameraSpec::SimRgb)) => false,
+        (RobotSpec::SoftArm, Some(c)) => bail!(
+            "the simulated soft arm is seen by its own cameras: --camera sim (its exact markers) or sim-rgb (its rendered pictures), not {c}"
+        ),
         (RobotSpec::Franka(_), Some(CameraSpec::Sim)) => bail!(
             "the simulated camera watches the simulated arm, not {}: name the camera that sees it",
             a.robot
@@ -128,6 +130,9 @@ fn check(a: &CheckArgs) -> Result<()> {
     };
     if let Some(p) = &a.save_frame {
         crate::common::refuse_overwriting_inputs(&[a.detector.as_deref()], &[Some(p)])?;
+    }
+    if a.robot == RobotSpec::SoftArm {
+        return soft_arm(a);
     }
     // The camera first, so a camera problem shows before the arm moves.
     if let Some(c) = a.camera.as_ref().filter(|c| c.gives_frames()) {
@@ -174,13 +179,25 @@ fn check(a: &CheckArgs) -> Result<()> {
 /// limits, one frame of its markers, and with `--motion` the test motion.
 #[cfg(feature = "softarm")]
 fn soft_arm(a: &CheckArgs) -> Result<()> {
-    use kspace_sim::softarm::{SoftArm, SoftArmSimConfig};
-    if a.save_frame.is_some() || a.detector.is_some() {
-        bail!(
-            "the soft arm's camera gives its markers, not pictures: leave out --save-frame and --detector"
-        );
-    }
+    use kspace_sim::softarm::{RenderedSoftArm, SoftArm, SoftArmLook, SoftArmSimConfig};
     let mut arm = SoftArm::new(SoftArmSimConfig::default())?;
+    // The rendered camera first (with --camera sim-rgb, or to save a frame
+    // or run a detector), so a camera problem shows before the arm moves.
+    if a.camera == Some(CameraSpec::SimRgb) || a.save_frame.is_some() || a.detector.is_some() {
+        let n = arm.config().arm.n_markers();
+        let exact = arm.capture()?;
+        let mut rendered = RenderedSoftArm::new(arm, SoftArmLook::default())?;
+        let found = check_frames(&mut rendered, a, n)?;
+        for (k, (det, want)) in found.iter().zip(&exact.keypoints_px).enumerate() {
+            if let (Some(d), Some(w)) = (det, want) {
+                outln!(
+                    "marker {k}: {:.2} px from the simulator's own",
+                    (d.px[0] - w[0]).hypot(d.px[1] - w[1])
+                );
+            }
+        }
+        arm = SoftArm::new(SoftArmSimConfig::default())?;
+    }
     let c = arm.config().arm.clone();
     outln!(
         "robot: simulated soft arm (MuJoCo), {} sections of {} segments, {:.2} m; no joint read-out",
@@ -216,6 +233,17 @@ fn soft_arm(_: &CheckArgs) -> Result<()> {
 /// (saving it with --save-frame) and runs --detector on it.
 fn frame_camera(spec: &CameraSpec, a: &CheckArgs) -> Result<()> {
     let mut source = crate::devices::open_frames(spec)?;
+    check_frames(&mut source, a, a.keypoints).map(drop)
+}
+
+/// Prints what `source` knows, grabs a frame (saving it with
+/// --save-frame) and runs --detector on it for `n_keypoints` keypoints,
+/// returning what it found (nothing without --detector).
+fn check_frames(
+    source: &mut dyn FrameSource,
+    a: &CheckArgs,
+    n_keypoints: usize,
+) -> Result<Vec<Option<kspace_types::Detection>>> {
     let info = source.info();
     outln!("camera: {}", info.description);
     outln!(
@@ -252,24 +280,25 @@ fn frame_camera(spec: &CameraSpec, a: &CheckArgs) -> Result<()> {
         crate::draw::write_image(p, &mat)?;
         outln!("wrote {}", p.display());
     }
-    if let Some(model) = &a.detector {
-        let mut d = crate::devices::load_detector(model, a.keypoints, info.image_size_px)?;
-        let found = d
-            .detect(&frame)
-            .map_err(|e| anyhow::anyhow!("keypoint detector: {e}"))?;
-        for (k, det) in found.iter().enumerate() {
-            match det {
-                Some(det) => outln!(
-                    "keypoint {k}: ({:.1}, {:.1}) confidence {:.2}",
-                    det.px[0],
-                    det.px[1],
-                    det.confidence
-                ),
-                None => outln!("keypoint {k}: not found"),
-            }
+    let Some(model) = &a.detector else {
+        return Ok(Vec::new());
+    };
+    let mut d = crate::devices::open_detector(model, n_keypoints, info.image_size_px)?;
+    let found = d
+        .detect(&frame)
+        .map_err(|e| anyhow::anyhow!("keypoint detector: {e}"))?;
+    for (k, det) in found.iter().enumerate() {
+        match det {
+            Some(det) => outln!(
+                "keypoint {k}: ({:.1}, {:.1}) confidence {:.2}",
+                det.px[0],
+                det.px[1],
+                det.confidence
+            ),
+            None => outln!("keypoint {k}: not found"),
         }
     }
-    Ok(())
+    Ok(found)
 }
 
 #[cfg(feature = "franka")]

@@ -4,11 +4,13 @@
 //! (its true tube against the obstacle bodies at every physics step), the
 //! outputs written.
 
+use std::path::Path;
+
 use anyhow::{Context, Result, bail};
 
 use kspace_sim::softarm::SoftArmSimConfig;
 use kspace_study::sim_run::write_csv;
-use kspace_study::softarm_run::{SoftArmRunOutcome, servo_config, simulate};
+use kspace_study::softarm_run::{SoftArmRunOutcome, SoftArmVision, servo_config, simulate_seen};
 
 use crate::plan_cmd::Query;
 use crate::run_cmd::{ControllerArg, RunArgs};
@@ -40,13 +42,25 @@ pub fn run(a: &RunArgs) -> Result<()> {
             sim.arm.n_markers()
         );
     }
-    let outcome = simulate(
+    let vision = soft_arm_vision(a, &rm, &sim)?;
+    if vision.is_some() {
+        outln!(
+            "seeing through the rendered camera: detector {}",
+            a.devices
+                .detector
+                .as_deref()
+                .unwrap_or(Path::new("?"))
+                .display()
+        );
+    }
+    let outcome = simulate_seen(
         &rm.nodes()[start],
         &path,
         &scene,
         sim,
         &servo_config(),
         Some(crate::common::interrupt()),
+        vision,
     )?;
     if crate::common::was_interrupted() {
         bail!(
@@ -61,6 +75,48 @@ pub fn run(a: &RunArgs) -> Result<()> {
         None if outcome.collided => bail!("the run failed: the tube touched an obstacle"),
         None => Ok(()),
     }
+}
+
+/// With `--camera sim-rgb`, the rendered camera and the detector that
+/// `--detector` names (the marker settings of
+/// `fixtures/softarm/markers.json`, or a heatmap model), tracked against
+/// the roadmap's states unless `--no-track`.
+fn soft_arm_vision(
+    a: &RunArgs,
+    rm: &lazy_prm::Roadmap<kspace_types::Sample>,
+    sim: &SoftArmSimConfig,
+) -> Result<Option<SoftArmVision>> {
+    if a.devices.camera != hal_panda::CameraSpec::SimRgb {
+        if let Some(d) = &a.devices.detector {
+            bail!(
+                "--detector {} reads pictures, and --camera sim gives the soft arm's exact markers: add --camera sim-rgb",
+                d.display()
+            );
+        }
+        return Ok(None);
+    }
+    a.devices.check_min_confidence()?;
+    let Some(path) = &a.devices.detector else {
+        bail!(
+            "--camera sim-rgb gives pictures of the soft arm: pass its marker settings with --detector fixtures/softarm/markers.json (or a heatmap model)"
+        );
+    };
+    let i = sim.camera.intrinsics();
+    let detector = crate::devices::open_detector(path, sim.arm.n_markers(), [i.width, i.height])?;
+    Ok(Some(SoftArmVision {
+        look: kspace_sim::softarm::SoftArmLook {
+            seed: a.seed,
+            ..kspace_sim::softarm::SoftArmLook::default()
+        },
+        detector,
+        min_confidence: a.devices.min_confidence,
+        track_states: (!a.no_track).then(|| rm.nodes().iter().map(|n| n.image.clone()).collect()),
+        tracker: kspace_vision::TrackerConfig {
+            alpha: a.track_alpha,
+            min_seen: a.min_seen.min(rm.n_keypoints()),
+            ..kspace_vision::TrackerConfig::default()
+        },
+    }))
 }
 
 /// What the run did, on standard output.

@@ -77,7 +77,7 @@ fn detect(a: &DetectArgs) -> Result<()> {
     let chain: Option<Vec<[f64; 2]>> = match &a.detector {
         Some(m) => {
             let mut d =
-                crate::devices::load_detector(m, a.keypoints, [frame.width(), frame.height()])?;
+                crate::devices::open_detector(m, a.keypoints, [frame.width(), frame.height()])?;
             let found = d
                 .detect(&frame)
                 .map_err(|e| anyhow::anyhow!("keypoint detector: {e}"))?;

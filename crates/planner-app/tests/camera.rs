@@ -804,3 +804,134 @@ fn detector_make_reuses_a_model_while_its_recipe_matches() {
         "fixtures/detector/panda-sim.chain.json does not belong to the shipped model: fit it again (fixtures/detector/README.md)"
     );
 }
+
+/// Fully saturated, full-value RGB of `hue_deg`.
+fn hue_rgb(hue_deg: f64) -> [u8; 3] {
+    let h = hue_deg.rem_euclid(360.0) / 60.0;
+    let x = 1.0 - (h % 2.0 - 1.0).abs();
+    let (r, g, b) = match h as u32 {
+        0 => (1.0, x, 0.0),
+        1 => (x, 1.0, 0.0),
+        2 => (0.0, 1.0, x),
+        3 => (0.0, x, 1.0),
+        4 => (x, 0.0, 1.0),
+        _ => (1.0, 0.0, x),
+    };
+    [r, g, b].map(|v: f64| (v * 255.0).round() as u8)
+}
+
+/// Marker k's hue: nine hues 40 degrees apart.
+fn marker_hue(k: usize) -> f64 {
+    40.0 * k as f64
+}
+
+/// Dots of radius 3 px at `points`, keypoint k in hue `marker_hue(k)`, on
+/// a grey background.
+fn draw_markers(points: &[[f64; 2]]) -> Frame {
+    let mut rgb = vec![90u8; (W * H * 3) as usize];
+    for (k, p) in points.iter().enumerate() {
+        let c = hue_rgb(marker_hue(k));
+        let (cx, cy) = (p[0].round() as i64, p[1].round() as i64);
+        for y in cy - 3..=cy + 3 {
+            for x in cx - 3..=cx + 3 {
+                if (x - cx).pow(2) + (y - cy).pow(2) <= 9 {
+                    let i = ((y as u32 * W + x as u32) * 3) as usize;
+                    rgb[i..i + 3].copy_from_slice(&c);
+                }
+            }
+        }
+    }
+    Frame::new(0, 0.0, W, H, rgb).unwrap()
+}
+
+/// Marker settings for the first `n` hues, each +-15 degrees.
+fn marker_settings(path: &Path, n: usize) {
+    let keypoints: Vec<serde_json::Value> = (0..n)
+        .map(|k| {
+            let h = marker_hue(k);
+            serde_json::json!({
+                "hue_deg": [(h - 15.0).rem_euclid(360.0), h + 15.0],
+                "min_saturation": 0.5,
+                "min_value": 0.5,
+            })
+        })
+        .collect();
+    let json = serde_json::json!({ "keypoints": keypoints });
+    std::fs::write(path, serde_json::to_string_pretty(&json).unwrap()).unwrap();
+}
+
+/// Parses `robot check`'s "keypoint k: (x, y) confidence c" lines.
+fn checked_keypoints(out: &str) -> Vec<[f64; 2]> {
+    out.lines()
+        .filter_map(|l| l.strip_prefix("keypoint "))
+        .map(|l| {
+            let (_, rest) = l.split_once(": (").expect("a found keypoint");
+            let (xy, _) = rest.split_once(')').unwrap();
+            let (x, y) = xy.split_once(", ").unwrap();
+            [x.parse().unwrap(), y.parse().unwrap()]
+        })
+        .collect()
+}
+
+#[test]
+fn an_arm_wearing_colour_markers_is_seen_and_planned_for_with_a_settings_file() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    let rm = Roadmap::<Sample>::load(&support::small_image_roadmap(dir.path())).unwrap();
+    let node = spread_node(&rm);
+    let points: Vec<[f64; 2]> = rm.nodes()[node].image.points().collect();
+    write_frames(&dir.path().join("frames"), &draw_markers(&points), 60);
+    marker_settings(&dir.path().join("markers.json"), points.len());
+    let camera = format!("frames:{}", d("frames"));
+    let markers = d("markers.json");
+
+    // `robot check` reports each marker where it was drawn.
+    let out = ok(&[
+        "robot",
+        "check",
+        "--camera",
+        &camera,
+        "--detector",
+        &markers,
+    ]);
+    let seen = checked_keypoints(&out);
+    assert_eq!(seen.len(), points.len(), "{out}");
+    for (k, (s, p)) in seen.iter().zip(&points).enumerate() {
+        let err = (s[0] - p[0]).hypot(s[1] - p[1]);
+        assert!(err < 0.8, "keypoint {k}: seen {s:?}, drawn {p:?}\n{out}");
+    }
+
+    // A dry run plans from the markers it sees.
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/scenes/rectangle.json");
+    let goal = ((node + rm.n_nodes() / 2) % rm.n_nodes()).to_string();
+    let out = ok(&[
+        "run",
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        scene.to_str().unwrap(),
+        "--goal",
+        &goal,
+        "--camera",
+        &camera,
+        "--detector",
+        &markers,
+        "--dry-run",
+        "--dry-run-secs",
+        "1",
+    ]);
+    assert!(out.contains("planned"), "{out}");
+
+    // Settings for eight markers on a nine-keypoint arm: refused.
+    marker_settings(&dir.path().join("eight.json"), 8);
+    let e = fails(&[
+        "robot",
+        "check",
+        "--camera",
+        &camera,
+        "--detector",
+        &d("eight.json"),
+    ]);
+    assert!(e.contains("describes 8 markers"), "{e}");
+}
