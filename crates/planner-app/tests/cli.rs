@@ -1129,35 +1129,86 @@ fn the_soft_arm_collects_trains_builds_and_plans() {
             && out.contains("ended at rest"),
         "{out}"
     );
-    // Placed at node 0's true inputs, servoed along the image roadmap's
-    // plan, judged from the true tube.
+    // Its rendered camera, its bands found by the marker detector with
+    // the fixture's settings: each near the simulator's exact marker.
+    let markers = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fixtures/softarm/markers.json")
+        .display()
+        .to_string();
     let out = ok(&[
-        "run",
+        "robot",
+        "check",
         "--robot",
         "softarm",
-        "--roadmap",
-        &d("image.kspr"),
-        "--scene",
-        &scene("empty"),
-        "--start",
-        "0",
-        "--goal",
-        "300",
-        "--json",
-        &d("run.json"),
-        "--log",
-        &d("run.csv"),
+        "--camera",
+        "sim-rgb",
+        "--detector",
+        &markers,
+        "--save-frame",
+        &d("arm.png"),
     ]);
+    let off: Vec<f64> = out
+        .lines()
+        .filter_map(|l| {
+            l.split_once(": ")?
+                .1
+                .strip_suffix(" px from the simulator's own")
+        })
+        .map(|v| v.parse().expect("a distance"))
+        .collect();
     assert!(
-        out.contains("success: reached the goal") && out.contains("judged at"),
+        out.contains("simulated soft arm, rendered")
+            && off.len() == 7
+            && off.iter().all(|&v| v < 3.0)
+            && std::path::Path::new(&d("arm.png")).is_file(),
         "{out}"
     );
-    let run: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d("run.json")).expect("run.json"))
-            .expect("JSON");
-    assert_eq!(run["success"], true, "{run}");
-    assert_eq!(run["collided"], false, "{run}");
-    assert!(run["judged_steps"].as_u64().unwrap_or(0) > 1000, "{run}");
+    // Placed at node 0's true inputs, servoed along the image roadmap's
+    // plan, judged from the true tube: through its exact markers, then
+    // through its rendered camera and the marker detector (another pair:
+    // 0 to 300 runs away at its last waypoint through the rendered camera,
+    // one of the failures docs/softarm.md's trials count).
+    for (camera, start, goal) in [("sim", "0", "300"), ("sim-rgb", "50", "350")] {
+        let detector: &[&str] = if camera == "sim" {
+            &[]
+        } else {
+            &["--detector", &markers]
+        };
+        let out = ok(&[
+            &["run", "--robot", "softarm", "--camera", camera],
+            detector,
+            &[
+                "--roadmap",
+                &d("image.kspr"),
+                "--scene",
+                &scene("empty"),
+                "--start",
+                start,
+                "--goal",
+                goal,
+                "--json",
+                &d("run.json"),
+                "--log",
+                &d("run.csv"),
+            ],
+        ]
+        .concat());
+        assert!(
+            out.contains("success: reached the goal") && out.contains("judged at"),
+            "{camera}: {out}"
+        );
+        assert_eq!(
+            out.contains("seeing through the rendered camera"),
+            camera == "sim-rgb",
+            "{out}"
+        );
+        let run: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d("run.json")).expect("run.json"))
+                .expect("JSON");
+        assert_eq!(run["success"], true, "{camera}: {run}");
+        assert_eq!(run["collided"], false, "{camera}: {run}");
+        assert!(run["judged_steps"].as_u64().unwrap_or(0) > 1000, "{run}");
+    }
     let e = fails(&[
         "run",
         "--robot",
@@ -1174,4 +1225,20 @@ fn the_soft_arm_collects_trains_builds_and_plans() {
         "apf",
     ]);
     assert!(e.contains("adaptive servo alone"), "{e}");
+    let e = fails(&[
+        "run",
+        "--robot",
+        "softarm",
+        "--detector",
+        &markers,
+        "--roadmap",
+        &d("image.kspr"),
+        "--scene",
+        &scene("empty"),
+        "--start",
+        "0",
+        "--goal",
+        "300",
+    ]);
+    assert!(e.contains("add --camera sim-rgb"), "{e}");
 }
