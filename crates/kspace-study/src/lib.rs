@@ -36,6 +36,8 @@ pub mod schemas;
 pub mod sim_run;
 #[cfg(feature = "softarm")]
 pub mod softarm_run;
+#[cfg(feature = "softarm")]
+pub mod softarm_study;
 pub mod spread;
 pub mod stats;
 

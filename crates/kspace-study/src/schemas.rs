@@ -1,5 +1,6 @@
 //! The JSON Schemas of the study's outputs: `results.json`
-//! ([`results_schema`]), `ablation.json` ([`ablation_schema`]), `spread.json` ([`spread_schema`]) and one run's outcome (`planner-app run --json`,
+//! ([`results_schema`]), `ablation.json` ([`ablation_schema`]), `spread.json` ([`spread_schema`]), the soft arm's `softarm.json`
+//! (`softarm_study_schema`, feature `softarm`) and one run's outcome (`planner-app run --json`,
 //! [`run_outcome_schema`]). Published in `docs/schemas/`.
 //!
 //! serde_json writes a NaN (a figure with nothing to measure: the mean
@@ -22,6 +23,13 @@ pub fn ablation_schema() -> Schema {
 /// The schema of `spread.json` ([`crate::spread::Spread`]).
 pub fn spread_schema() -> Schema {
     nullable_numbers(schemars::schema_for!(crate::spread::Spread))
+}
+
+/// The schema of the soft arm's study, `softarm.json`
+/// ([`crate::softarm_study::SoftArmStudy`]).
+#[cfg(feature = "softarm")]
+pub fn softarm_study_schema() -> Schema {
+    nullable_numbers(schemars::schema_for!(crate::softarm_study::SoftArmStudy))
 }
 
 /// The schema of a run's outcome ([`crate::sim_run::RunOutcome`]).

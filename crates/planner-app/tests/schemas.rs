@@ -96,7 +96,7 @@ fn formats() -> Vec<(&'static str, schemars::Schema, Vec<Value>, &'static str)> 
         .map(|e| read(&e.expect("entry").path()))
         .collect();
     let seed = |p: &str| read(&root().join("fuzz/seeds").join(p));
-    vec![
+    let mut formats = vec![
         (
             "scene",
             schemars::schema_for!(collision_polygon::Scene),
@@ -180,7 +180,15 @@ fn formats() -> Vec<(&'static str, schemars::Schema, Vec<Value>, &'static str)> 
             vec![detections()],
             "keypoints",
         ),
-    ]
+    ];
+    #[cfg(feature = "softarm")]
+    formats.push((
+        "softarm-study",
+        kspace_study::schemas::softarm_study_schema(),
+        vec![],
+        "",
+    ));
+    formats
 }
 
 #[test]
