@@ -172,6 +172,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         protocol: experiment_cmd::ProtocolArg::Ours,
         multi_starts: experiment_cmd::MultiStartsArg::Anywhere,
         training_seeds: 5,
+        softarm_pairs: 10,
     })?;
     outln!(
         "demo finished in {:.1} s; report: {}/report.md",

@@ -22,9 +22,12 @@ pub struct ExperimentArgs {
     /// Which study: `paper` (the paper's tables), `ablation` (the study
     /// once a step from the paper's conditions to ours, one change at a
     /// time, the learned and image roadmaps compared with intervals:
-    /// `ablation.md`, `ablation.json`, `ablation.png`), or `spread` (the
+    /// `ablation.md`, `ablation.json`, `ablation.png`), `spread` (the
     /// study once a training seed of the learned distance, each trained as
-    /// the demo trains into OUT/models/: `spread.md`, `spread.json`).
+    /// the demo trains into OUT/models/: `spread.md`, `spread.json`), or
+    /// `softarm` (Tables I and II on the soft arm, from a soft-arm
+    /// `--dataset` and its `--model`: `softarm.md`, `softarm.json`;
+    /// docs/softarm.md).
     pub which: String,
     /// Output folder: report.md, results.json, figures, roadmaps.
     #[arg(long)]
@@ -136,6 +139,11 @@ pub struct ExperimentArgs {
     /// obstacles, as the paper starts them; `--protocol authors` sets it).
     #[arg(long, value_enum, default_value_t = MultiStartsArg::Anywhere)]
     pub multi_starts: MultiStartsArg,
+    /// `softarm`: start and goal pairs each seed draws, each tried
+    /// obstacle-free and with one disc between the tips (10 pairs x 10
+    /// seeds: 200 trials a roadmap).
+    #[arg(long, default_value_t = 10, value_parser = crate::common::count(crate::common::bounds::TRIALS))]
+    pub softarm_pairs: usize,
     /// `spread`: the trainings, with seeds 42, 43, ... (`--model` is not
     /// used: each model is trained, or reused when its card says it is
     /// that training of this dataset).
@@ -207,9 +215,10 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
         "paper" => Which::Paper,
         "ablation" => Which::Ablation,
         "spread" => Which::Spread,
+        "softarm" => return run_softarm(a),
         other => {
             bail!(
-                "unknown experiment {other:?}; the ones available are `paper`, `ablation` and `spread`"
+                "unknown experiment {other:?}; the ones available are `paper`, `ablation`, `spread` and `softarm`"
             )
         }
     };
@@ -251,6 +260,57 @@ pub fn run(a: &ExperimentArgs) -> Result<()> {
     bars.done();
     let study = study?;
     write_study(a, &study)
+}
+
+/// `experiment softarm`: the study on the simulated soft arm
+/// ([`kspace_study::softarm_study`]) on `--dataset` (a soft-arm
+/// collection) with `--model` as its learned distance; writes
+/// `softarm.md` and `softarm.json`.
+#[cfg(feature = "softarm")]
+fn run_softarm(a: &ExperimentArgs) -> Result<()> {
+    use kspace_study::softarm_study::{self, SoftArmStudyConfig};
+    if a.vision || a.protocol != ProtocolArg::Ours {
+        bail!(
+            "--vision and --protocol are the Panda study's: the soft arm's study servos on its exact markers"
+        );
+    }
+    if a.seeds == 0 {
+        bail!("--seeds must be at least 1");
+    }
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    let ds = Dataset::load(&a.dataset)?;
+    let learned = metric_learned::LearnedMetric::load(&a.model, ds.meta().n_keypoints)
+        .with_context(|| format!("the learned distance {}", a.model.display()))?;
+    let cfg = SoftArmStudyConfig {
+        seeds: (a.seed..a.seed.saturating_add(a.seeds)).collect(),
+        pairs_per_seed: a.softarm_pairs,
+        noise_px: a.noise_px,
+        ..SoftArmStudyConfig::default()
+    };
+    let bars = Bars(Mutex::new(None));
+    let study = softarm_study::run_on_dataset(
+        &ds,
+        Some(&learned),
+        &kspace_sim::softarm::SoftArmSimConfig::default(),
+        &cfg,
+        &bars,
+        Some(crate::common::interrupt()),
+    );
+    bars.done();
+    let study = study?;
+    write_results(
+        &a.out,
+        "softarm.json",
+        &study,
+        "softarm.md",
+        &study.markdown(),
+    )
+}
+
+#[cfg(not(feature = "softarm"))]
+fn run_softarm(_: &ExperimentArgs) -> Result<()> {
+    bail!("this planner-app was built without the soft arm; rebuild with `--features softarm`")
 }
 
 /// `experiment ablation`: the study once a step from the paper's

@@ -1241,4 +1241,53 @@ fn the_soft_arm_collects_trains_builds_and_plans() {
         "300",
     ]);
     assert!(e.contains("add --camera sim-rgb"), "{e}");
+    // The study on it, at its smallest: one pair, both groups, the three
+    // roadmaps, typed records and the tables from them.
+    let out = ok(&[
+        "experiment",
+        "softarm",
+        "--dataset",
+        &d("ds"),
+        "--model",
+        &d("m.pt"),
+        "--out",
+        &d("study"),
+        "--seeds",
+        "1",
+        "--softarm-pairs",
+        "1",
+    ]);
+    assert!(out.contains("Table I") && out.contains("Table II"), "{out}");
+    let study: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d("study/softarm.json")).expect("json"))
+            .expect("JSON");
+    let trials = study["trials"].as_array().expect("trials");
+    assert_eq!(trials.len(), 6, "{study}");
+    assert_eq!(
+        study["success"].as_array().map(Vec::len),
+        Some(6),
+        "{study}"
+    );
+    for t in trials {
+        assert!(
+            t["planned"].is_boolean() && t["success"].is_boolean(),
+            "{t}"
+        );
+        let single = t["group"] == "single_obstacle";
+        assert_eq!(t["obstacle"].is_array(), single, "{t}");
+    }
+    assert!(std::path::Path::new(&d("study/softarm.md")).is_file());
+    assert_matches_schema(&study, "softarm-study");
+    // The learned distance is required, and named when it is missing.
+    let e = fails(&[
+        "experiment",
+        "softarm",
+        "--dataset",
+        &d("ds"),
+        "--model",
+        &d("none.pt"),
+        "--out",
+        &d("study2"),
+    ]);
+    assert!(e.contains("none.pt"), "{e}");
 }
