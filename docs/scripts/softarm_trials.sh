@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The soft arm's first trials (docs/softarm.md): the small sweep, the image
 # and actuator-space roadmaps, 40 fixed start/goal pairs past the ball of
-# fixtures/scenes/circle.json, each run judged from the true tube.
+# fixtures/scenes/circle.json, each run judged from the true tube; and the
+# image roadmap's runs again seen through the rendered camera and the
+# marker detector (fixtures/softarm/markers.json).
 #
 #   bash docs/scripts/softarm_trials.sh [PLANNER_APP] [WORK_DIR]
 #
@@ -17,23 +19,28 @@ mkdir -p "$work" && cd "$work"
 for rm in image joint; do
     "$app" roadmap build --dataset ds --metric "$rm" --out "$rm.kspr" >/dev/null 2>&1
 done
-for rm in image joint; do
+for run in image joint image-rgb; do
+    rm="${run%-rgb}"
+    seen=()
+    if [ "$run" = image-rgb ]; then
+        seen=(--camera sim-rgb --detector "$root/fixtures/softarm/markers.json")
+    fi
     for i in $(seq 1 40); do
         s=$(( (i * 7919) % 500 ))
         g=$(( (i * 104729 + 13) % 500 ))
         # A failed run exits non-zero; its outcome is in the JSON, and a
         # query that found no path writes none.
-        "$app" run --robot softarm --roadmap "$rm.kspr" --scene "$scene" \
-            --start "$s" --goal "$g" --seed "$i" --json "run-$rm-$i.json" >/dev/null 2>&1 || true
+        "$app" run --robot softarm "${seen[@]}" --roadmap "$rm.kspr" --scene "$scene" \
+            --start "$s" --goal "$g" --seed "$i" --json "run-$run-$i.json" >/dev/null 2>&1 || true
     done
 done
 python3 - <<'PY'
 import glob, json, statistics as st
-for rm in ["image", "joint"]:
-    runs = [json.load(open(f)) for f in glob.glob(f"run-{rm}-*.json")]
+for rm in ["image", "joint", "image-rgb"]:
+    runs = [json.load(open(f)) for f in glob.glob(f"run-{rm}-[0-9]*.json")]
     ok = [r for r in runs if r["success"]]
     print(
-        f"{rm:6} 40 pairs: {len(runs)} planned, {len(ok)} reached the goal, "
+        f"{rm:9} 40 pairs: {len(runs)} planned, {len(ok)} reached the goal, "
         f"{sum(r['collided'] for r in runs)} true collisions; "
         f"median execution {st.median(r['metrics']['execution_secs'] for r in ok):.1f} s, "
         f"input motion {1000 * st.median(r['executed_input_m'] for r in ok):.0f} mm, "
