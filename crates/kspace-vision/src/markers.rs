@@ -155,14 +155,15 @@ impl MarkerConfig {
         {
             return bad(format!("base_px {b:?} is not finite"));
         }
-        if !(self.max_step_px > 0.0) {
+        if self.max_step_px.is_nan() || self.max_step_px <= 0.0 {
             return bad(format!(
                 "max_step_px {} must be above 0 (and not NaN)",
                 self.max_step_px
             ));
         }
-        if !(self.min_area_px >= 1.0 && self.max_area_px >= self.min_area_px)
-            || !self.max_area_px.is_finite()
+        if !(self.min_area_px >= 1.0
+            && self.max_area_px >= self.min_area_px
+            && self.max_area_px.is_finite())
         {
             return bad(format!(
                 "marker areas {} to {} px: need 1 <= min_area_px <= max_area_px, finite",
