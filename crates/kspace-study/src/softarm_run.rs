@@ -23,13 +23,15 @@ use crate::error::{Result, StudyError};
 use crate::sim_run::obstacle_bodies;
 
 /// The servo's settings for the soft arm: the middle to the tip markers
-/// as features (the mount's barely move), and the Panda's exploratory
-/// amplitude and top speed scaled to tendon inputs in metres (0.003 and
-/// 0.01 m/s).
+/// as features (the mount's barely move), an exploratory amplitude that
+/// moves each input past its drive's play (0.008 m/s: 2-5 mm peak to peak
+/// against 1.5 mm of play; at 0.003 m/s the start's motions stayed
+/// inside it, and 13-16 % of the study's obstacle-free runs set off the
+/// wrong way), and a top speed of 0.01 m/s.
 pub fn servo_config() -> ServoConfig {
     ServoConfig {
         feature_keypoints: vec![2, 3, 4, 5, 6],
-        init_amplitude_rad_s: 0.003,
+        init_amplitude_rad_s: 0.008,
         max_speed_rad_s: 0.01,
         ..ServoConfig::default()
     }
