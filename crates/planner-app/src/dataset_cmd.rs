@@ -118,6 +118,17 @@ impl CollectArgs {
             devices: DeviceArgs::default(),
         }
     }
+
+    /// The soft arm's default sweep, writing to `out`.
+    pub fn soft_arm(out: PathBuf) -> Self {
+        Self {
+            devices: DeviceArgs {
+                robot: hal_panda::RobotSpec::SoftArm,
+                ..DeviceArgs::default()
+            },
+            ..Self::defaults(out)
+        }
+    }
 }
 
 pub fn run(cmd: DatasetCommand) -> Result<()> {

@@ -40,6 +40,13 @@ pub struct DemoArgs {
     /// Leave out the vision runs (the rendered camera and the detector).
     #[arg(long)]
     pub no_vision: bool,
+    /// Leave out the soft arm's section (its collection, learned distance
+    /// and a short study: about 3 minutes).
+    #[arg(long)]
+    pub no_softarm: bool,
+    /// Run the soft arm's section alone.
+    #[arg(long, conflicts_with = "no_softarm")]
+    pub softarm_only: bool,
     /// The keypoint detector for the vision runs (default: the shipped
     /// one while its recipe matches the renderer, else one trained into
     /// DATA/detector.pt, once).
@@ -88,9 +95,25 @@ fn collected_with(ds: &Dataset, wanted: &sampler_dataset::CollectConfig) -> bool
 
 pub fn run(a: &DemoArgs) -> Result<()> {
     let t = Instant::now();
+    if a.softarm_only {
+        if !cfg!(feature = "softarm") {
+            anyhow::bail!(
+                "this planner-app was built without the soft arm; rebuild with `--features softarm`"
+            );
+        }
+        eprintln!("[1/1] the soft arm: collection, learned distance, study");
+        soft_arm_section(a)?;
+        outln!(
+            "the soft arm's section finished in {:.1} s; report: {}/softarm/softarm.md",
+            t.elapsed().as_secs_f64(),
+            a.out.display()
+        );
+        return Ok(());
+    }
     let dataset = a.data.join("dataset");
     let model = a.data.join("model.pt");
-    let steps = if a.no_vision { 3 } else { 4 };
+    let soft_arm = cfg!(feature = "softarm") && !a.no_softarm;
+    let steps = 3 + usize::from(!a.no_vision) + usize::from(soft_arm);
     eprintln!("[1/{steps}] dataset");
     let wanted = kspace_sim::panda::SimCollect::default().collect;
     let ds = match Dataset::load(&dataset) {
@@ -141,12 +164,38 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         eprintln!("[3/{steps}] keypoint detector");
         detector_for(&a.data, a.detector.as_ref())?
     };
-    eprintln!("[{steps}/{steps}] roadmaps, planning and control experiments");
+    let paper_step = if soft_arm { steps - 1 } else { steps };
+    eprintln!("[{paper_step}/{steps}] roadmaps, planning and control experiments");
     experiment_cmd::run(&ExperimentArgs {
-        which: "paper".into(),
-        out: a.out.clone(),
         dataset,
         model,
+        detector,
+        ..demo_experiment(a)
+    })?;
+    if soft_arm {
+        eprintln!("[{steps}/{steps}] the soft arm: collection, learned distance, study");
+        soft_arm_section(a)?;
+    }
+    outln!(
+        "demo finished in {:.1} s; report: {}/report.md{}",
+        t.elapsed().as_secs_f64(),
+        a.out.display(),
+        if soft_arm {
+            format!(", the soft arm's: {}/softarm/softarm.md", a.out.display())
+        } else {
+            String::new()
+        }
+    );
+    Ok(())
+}
+
+/// The paper's study as the demo runs it.
+fn demo_experiment(a: &DemoArgs) -> ExperimentArgs {
+    ExperimentArgs {
+        which: "paper".into(),
+        out: a.out.clone(),
+        dataset: a.data.join("dataset"),
+        model: a.data.join("model.pt"),
         scenes: PathBuf::from("fixtures/scenes"),
         seed: 7,
         seeds: 10,
@@ -156,7 +205,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         noise_px: 0.5,
         exact_learned: a.exact_learned,
         vision: !a.no_vision,
-        detector,
+        detector: PathBuf::from(SHIPPED_DETECTOR),
         min_confidence: crate::devices::DEFAULT_MIN_CONFIDENCE,
         workers: 2,
         jacobian_stride: servo_adaptive::ServoConfig::default().jacobian_stride,
@@ -173,11 +222,59 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         multi_starts: experiment_cmd::MultiStartsArg::Anywhere,
         training_seeds: 5,
         softarm_pairs: 10,
-    })?;
-    outln!(
-        "demo finished in {:.1} s; report: {}/report.md",
-        t.elapsed().as_secs_f64(),
-        a.out.display()
-    );
+        softarm_disc_px: 8.0,
+    }
+}
+
+/// The soft arm's section: its default sweep into DATA/softarm/dataset
+/// and its learned distance into DATA/softarm/model.pt (each reused when
+/// its inputs are unchanged), then its study at one pair a seed (20
+/// trials a roadmap; `experiment softarm` runs 10 pairs) into OUT/softarm.
+#[cfg(feature = "softarm")]
+fn soft_arm_section(a: &DemoArgs) -> Result<()> {
+    let dir = a.data.join("softarm");
+    let dataset = dir.join("dataset");
+    let model = dir.join("model.pt");
+    let wanted = kspace_sim::softarm::SoftArmCollect::default().collect;
+    let ds = match Dataset::load(&dataset) {
+        Ok(ds) if collected_with(&ds, &wanted) => {
+            eprintln!(
+                "reusing {} ({} frames)",
+                dataset.display(),
+                ds.frames().len()
+            );
+            ds
+        }
+        _ => {
+            collect_cmd(&CollectArgs::soft_arm(dataset.clone()))?;
+            Dataset::load(&dataset)?
+        }
+    };
+    let checksum = format!("{:016x}", ds.checksum());
+    let training = TrainArgs {
+        epochs: a.epochs,
+        batch_size: a.batch_size,
+        max_pairs: a.max_pairs,
+        ..TrainArgs::demo(dataset.clone(), model.clone(), 42)
+    };
+    if !a.retrain && model_cmd::trained(&training, &checksum, ds.meta().n_keypoints).is_some() {
+        eprintln!("reusing {} (trained on this dataset)", model.display());
+    } else {
+        model_cmd::train(&training)?;
+    }
+    experiment_cmd::run(&ExperimentArgs {
+        which: "softarm".into(),
+        out: a.out.join("softarm"),
+        dataset,
+        model,
+        seeds: 10,
+        softarm_pairs: 1,
+        vision: false,
+        ..demo_experiment(a)
+    })
+}
+
+#[cfg(not(feature = "softarm"))]
+fn soft_arm_section(_: &DemoArgs) -> Result<()> {
     Ok(())
 }

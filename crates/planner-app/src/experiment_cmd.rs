@@ -144,6 +144,10 @@ pub struct ExperimentArgs {
     /// seeds: 200 trials a roadmap).
     #[arg(long, default_value_t = 10, value_parser = crate::common::count(crate::common::bounds::TRIALS))]
     pub softarm_pairs: usize,
+    /// `softarm`: the single-obstacle trials' disc radius, pixels (its
+    /// margin: `--margin-px`, default 12).
+    #[arg(long, default_value_t = 8.0)]
+    pub softarm_disc_px: f64,
     /// `spread`: the trainings, with seeds 42, 43, ... (`--model` is not
     /// used: each model is trained, or reused when its card says it is
     /// that training of this dataset).
@@ -286,6 +290,10 @@ fn run_softarm(a: &ExperimentArgs) -> Result<()> {
         seeds: (a.seed..a.seed.saturating_add(a.seeds)).collect(),
         pairs_per_seed: a.softarm_pairs,
         noise_px: a.noise_px,
+        obstacle_radius_px: a.softarm_disc_px,
+        margin_px: a
+            .margin_px
+            .unwrap_or(SoftArmStudyConfig::default().margin_px),
         ..SoftArmStudyConfig::default()
     };
     let bars = Bars(Mutex::new(None));
