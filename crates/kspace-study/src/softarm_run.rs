@@ -24,10 +24,11 @@ use crate::sim_run::obstacle_bodies;
 
 /// The servo's settings for the soft arm: the middle to the tip markers
 /// as features (the mount's barely move), an exploratory amplitude that
-/// moves each input past its drive's play (0.008 m/s: 2-5 mm peak to peak
-/// against 1.5 mm of play; at 0.003 m/s the start's motions stayed
-/// inside it, and 13-16 % of the study's obstacle-free runs set off the
-/// wrong way), and a top speed of 0.01 m/s.
+/// moves each input well past its drive's play (0.008 m/s: 3.1 to 6.6 mm
+/// peak to peak over the start's sine periods of 1.2 to 2.6 s, against
+/// 1.5 mm of play; at 0.003 m/s, 1.1 to 2.5 mm, the first input's inside
+/// it, and 13-16 % of the study's obstacle-free runs set off the wrong
+/// way), and a top speed of 0.01 m/s.
 pub fn servo_config() -> ServoConfig {
     ServoConfig {
         feature_keypoints: vec![2, 3, 4, 5, 6],
