@@ -834,7 +834,10 @@ fn train_then_the_paper_experiment_end_to_end() {
         "{e}"
     );
     let e = fails(&[&["experiment", "ablate", "--out", &d("abl")][..], &small].concat());
-    assert!(e.contains("`paper`, `ablation` and `spread`"), "{e}");
+    assert!(
+        e.contains("`paper`, `ablation`, `spread` and `softarm`"),
+        "{e}"
+    );
     let report = ok(&[&["experiment", "ablation", "--out", &d("abl")][..], &small].concat());
     assert!(report.contains("## What the intervals say"), "{report}");
     let ab: serde_json::Value =
