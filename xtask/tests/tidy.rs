@@ -213,9 +213,10 @@ fn native_dependencies_stay_in_their_leaf_crates() {
         "kspace-ui",
         "planner-app",
     ];
-    // OpenCV: the command line (recordings, drawings), and hal-panda
-    // behind feature `recorded`.
-    let opencv = ["planner-app"];
+    // OpenCV: the command line (recordings, drawings), hal-panda behind
+    // feature `recorded`, and the colour-marker detector (kspace-vision's
+    // feature `markers`, on by default) with what uses kspace-vision.
+    let opencv = ["kspace-vision", "kspace-study", "kspace-ui", "planner-app"];
     // MuJoCo: the soft arm, kspace-sim's feature `softarm`, on by default
     // in the command line alone.
     let mujoco = ["planner-app"];
