@@ -382,10 +382,16 @@ impl RenderedSoftArm {
     /// ground truth [`SoftArmRenderer::visible_markers`] gives).
     pub fn render_now(&mut self) -> (Frame, Vec<Option<[f64; 2]>>) {
         let truth = self.arm.ground_truth();
-        let (frame, depth) = self.renderer.render(self.seq, &truth);
-        self.seq += 1;
+        let (frame, depth) = self.render(&truth);
         let seen = self.renderer.visible_markers(&depth, &truth);
         (frame, seen)
+    }
+
+    /// The next picture of `truth`, and its depth.
+    fn render(&mut self, truth: &SoftArmTruth) -> (Frame, Vec<f64>) {
+        let out = self.renderer.render(self.seq, truth);
+        self.seq += 1;
+        out
     }
 }
 
@@ -405,7 +411,10 @@ impl FrameSource for RenderedSoftArm {
     }
 
     fn next_frame(&mut self) -> Result<Option<Frame>, DeviceError> {
-        Ok(Some(self.render_now().0))
+        // The camera's picture alone: which markers show is the
+        // detector's to find.
+        let truth = self.arm.ground_truth();
+        Ok(Some(self.render(&truth).0))
     }
 }
 
