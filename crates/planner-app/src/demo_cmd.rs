@@ -93,6 +93,69 @@ fn collected_with(ds: &Dataset, wanted: &sampler_dataset::CollectConfig) -> bool
     )
 }
 
+/// The dataset at `dataset` when it was collected with `wanted`; else a
+/// fresh collection with `collect` (a dataset of another sweep, an older
+/// default or the user's, is first moved to `<dataset>.previous`).
+fn dataset_for(
+    dataset: &std::path::Path,
+    wanted: &sampler_dataset::CollectConfig,
+    collect: &CollectArgs,
+) -> Result<Dataset> {
+    match Dataset::load(dataset) {
+        Ok(ds) if collected_with(&ds, wanted) => {
+            eprintln!(
+                "reusing {} ({} frames)",
+                dataset.display(),
+                ds.frames().len()
+            );
+            return Ok(ds);
+        }
+        Ok(_) => {
+            let mut aside = dataset.as_os_str().to_owned();
+            aside.push(".previous");
+            let aside = PathBuf::from(aside);
+            if aside.exists() {
+                std::fs::remove_dir_all(&aside)
+                    .with_context(|| format!("cannot remove {}", aside.display()))?;
+            }
+            std::fs::rename(dataset, &aside)
+                .with_context(|| format!("cannot move {} aside", dataset.display()))?;
+            eprintln!(
+                "{} was collected with other settings than the demo's: moved to {}; collecting anew",
+                dataset.display(),
+                aside.display()
+            );
+        }
+        Err(_) => {}
+    }
+    collect_cmd(collect)?;
+    Ok(Dataset::load(dataset)?)
+}
+
+/// Trains the demo's learned distance of `ds` into `model`, unless
+/// `model` was trained on this dataset with these settings (and no
+/// `--retrain`).
+fn model_for(
+    a: &DemoArgs,
+    ds: &Dataset,
+    dataset: &std::path::Path,
+    model: &std::path::Path,
+) -> Result<()> {
+    let checksum = format!("{:016x}", ds.checksum());
+    let training = TrainArgs {
+        epochs: a.epochs,
+        batch_size: a.batch_size,
+        max_pairs: a.max_pairs,
+        ..TrainArgs::demo(dataset.to_path_buf(), model.to_path_buf(), 42)
+    };
+    if !a.retrain && model_cmd::trained(&training, &checksum, ds.meta().n_keypoints).is_some() {
+        eprintln!("reusing {} (trained on this dataset)", model.display());
+        Ok(())
+    } else {
+        model_cmd::train(&training).map(drop)
+    }
+}
+
 pub fn run(a: &DemoArgs) -> Result<()> {
     let t = Instant::now();
     if a.softarm_only {
@@ -115,49 +178,13 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let soft_arm = cfg!(feature = "softarm") && !a.no_softarm;
     let steps = 3 + usize::from(!a.no_vision) + usize::from(soft_arm);
     eprintln!("[1/{steps}] dataset");
-    let wanted = kspace_sim::panda::SimCollect::default().collect;
-    let ds = match Dataset::load(&dataset) {
-        Ok(ds) if collected_with(&ds, &wanted) => {
-            eprintln!(
-                "reusing {} ({} frames)",
-                dataset.display(),
-                ds.frames().len()
-            );
-            ds
-        }
-        found => {
-            if found.is_ok() {
-                // Another sweep (an older default, or the user's): kept aside.
-                let aside = a.data.join("dataset.previous");
-                if aside.exists() {
-                    std::fs::remove_dir_all(&aside)
-                        .with_context(|| format!("cannot remove {}", aside.display()))?;
-                }
-                std::fs::rename(&dataset, &aside)
-                    .with_context(|| format!("cannot move {} aside", dataset.display()))?;
-                eprintln!(
-                    "{} was collected with other settings than the demo's: moved to {}; collecting anew",
-                    dataset.display(),
-                    aside.display()
-                );
-            }
-            collect_cmd(&CollectArgs::defaults(dataset.clone()))?;
-            Dataset::load(&dataset)?
-        }
-    };
+    let ds = dataset_for(
+        &dataset,
+        &kspace_sim::panda::SimCollect::default().collect,
+        &CollectArgs::defaults(dataset.clone()),
+    )?;
     eprintln!("[2/{steps}] learned distance");
-    let checksum = format!("{:016x}", ds.checksum());
-    let training = TrainArgs {
-        epochs: a.epochs,
-        batch_size: a.batch_size,
-        max_pairs: a.max_pairs,
-        ..TrainArgs::demo(dataset.clone(), model.clone(), 42)
-    };
-    if !a.retrain && model_cmd::trained(&training, &checksum, ds.meta().n_keypoints).is_some() {
-        eprintln!("reusing {} (trained on this dataset)", model.display());
-    } else {
-        model_cmd::train(&training)?;
-    }
+    model_for(a, &ds, &dataset, &model)?;
     let detector = if a.no_vision {
         PathBuf::from(SHIPPED_DETECTOR)
     } else {
@@ -235,33 +262,12 @@ fn soft_arm_section(a: &DemoArgs) -> Result<()> {
     let dir = a.data.join("softarm");
     let dataset = dir.join("dataset");
     let model = dir.join("model.pt");
-    let wanted = kspace_sim::softarm::SoftArmCollect::default().collect;
-    let ds = match Dataset::load(&dataset) {
-        Ok(ds) if collected_with(&ds, &wanted) => {
-            eprintln!(
-                "reusing {} ({} frames)",
-                dataset.display(),
-                ds.frames().len()
-            );
-            ds
-        }
-        _ => {
-            collect_cmd(&CollectArgs::soft_arm(dataset.clone()))?;
-            Dataset::load(&dataset)?
-        }
-    };
-    let checksum = format!("{:016x}", ds.checksum());
-    let training = TrainArgs {
-        epochs: a.epochs,
-        batch_size: a.batch_size,
-        max_pairs: a.max_pairs,
-        ..TrainArgs::demo(dataset.clone(), model.clone(), 42)
-    };
-    if !a.retrain && model_cmd::trained(&training, &checksum, ds.meta().n_keypoints).is_some() {
-        eprintln!("reusing {} (trained on this dataset)", model.display());
-    } else {
-        model_cmd::train(&training)?;
-    }
+    let ds = dataset_for(
+        &dataset,
+        &kspace_sim::softarm::SoftArmCollect::default().collect,
+        &CollectArgs::soft_arm(dataset.clone()),
+    )?;
+    model_for(a, &ds, &dataset, &model)?;
     experiment_cmd::run(&ExperimentArgs {
         which: "softarm".into(),
         out: a.out.join("softarm"),
