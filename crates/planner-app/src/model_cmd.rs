@@ -19,9 +19,10 @@ pub enum ModelCommand {
     Info {
         /// The TorchScript model.
         model: PathBuf,
-        /// Keypoints per state it should take (2 to 4096).
-        #[arg(long, default_value_t = 9, value_parser = crate::common::parse_keypoints)]
-        keypoints: usize,
+        /// Keypoints per state it should take (2 to 4096; default: its
+        /// card's count, or the Panda's 9 without a card).
+        #[arg(long, value_parser = crate::common::parse_keypoints)]
+        keypoints: Option<usize>,
     },
 }
 
@@ -114,6 +115,12 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
     match cmd {
         ModelCommand::Train(a) => train(&a).map(|_| ()),
         ModelCommand::Info { model, keypoints } => {
+            let card = ModelCard::path_for(&model);
+            let keypoints = match keypoints {
+                Some(n) => n,
+                None if card.exists() => ModelCard::read(&card)?.n_keypoints,
+                None => 9,
+            };
             let m = LearnedMetric::load(&model, keypoints)?;
             outln!(
                 "{}: takes [B, {}] (two states of {keypoints} keypoints), returns [B, {}] joint displacements; checksum {:016x}",

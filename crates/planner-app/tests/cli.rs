@@ -1083,6 +1083,9 @@ fn the_soft_arm_collects_trains_builds_and_plans() {
         "--threads",
         "1",
     ]);
+    // `model info` takes the keypoint count from the model's card.
+    let info = ok(&["model", "info", &d("m.pt")]);
+    assert!(info.contains("two states of 7 keypoints"), "{info}");
     for metric in ["image", "learned"] {
         let rm = d(&format!("{metric}.kspr"));
         ok(&[
