@@ -34,6 +34,7 @@ pub fn servo_config() -> ServoConfig {
         feature_keypoints: vec![2, 3, 4, 5, 6],
         init_amplitude_rad_s: 0.008,
         max_speed_rad_s: 0.01,
+        densify_px: 10.0,
         ..ServoConfig::default()
     }
 }

@@ -1,9 +1,11 @@
 //! The study on the soft arm (feature `softarm`): the paper's Tables I and
 //! II on the second embodiment. Each seed draws start and goal nodes; each
 //! pair is tried obstacle-free and with one disc where the tip would pass
-//! moving the inputs straight from the start's to the goal's; each trial is planned on every roadmap (image,
-//! learned, actuator space) and servoed on a fresh simulated arm
-//! ([`crate::softarm_run::simulate`]), judged from its true tube.
+//! moving the inputs straight from the start's to the goal's, kept where
+//! the disc leaves a way round in the data ([`WayRound`]); each trial is
+//! planned on every roadmap (image, learned, actuator space) and servoed
+//! on a fresh simulated arm ([`crate::softarm_run::simulate`]), judged
+//! from its true tube.
 //!
 //! Every trial is a typed record ([`SoftArmTrial`]); the tables are
 //! computed from them: Table I, each roadmap's success per group with a
@@ -17,7 +19,7 @@ use serde::Serialize;
 
 use collision_polygon::{CheckMode, Obstacle, PolygonChecker, Scene, Shape};
 use kspace_sim::softarm::SoftArmSimConfig;
-use kspace_types::{Interrupt, Metric, Sample};
+use kspace_types::{EdgeChecker, Interrupt, Metric, Sample};
 use lazy_prm::{Endpoint, PrmError, Roadmap};
 
 use metric_image::{ImageMetric, JointMetric};
@@ -42,10 +44,25 @@ pub struct SoftArmStudyConfig {
     pub min_tip_travel_px: f64,
     /// The disc's radius, pixels.
     pub obstacle_radius_px: f64,
-    /// The scenes' safety margin, pixels.
+    /// The scenes' safety margin, pixels. The keypoints lie on the tube's
+    /// axis, so the margin holds the tube's half width (6 to 11 px, tip to
+    /// mount) as well as the servo's tracking error: the default is 20.
     pub margin_px: f64,
     /// Gaussian noise on each marker coordinate, pixels.
     pub noise_px: f64,
+    /// Keep only the pairs whose disc leaves a way round in the data: a
+    /// chain of edges from the start to the goal clear of the inflated
+    /// disc, in the image-space roadmap of the same nodes at four times
+    /// the neighbours ([`WayRound`]). The paper ran its obstacle trials
+    /// on problems it had planned; a disc that no edge of the data gets
+    /// past is a wall, not a trial. Pairs drawn and dropped are counted
+    /// in [`SoftArmStudy::pairs_without_way_round`].
+    pub way_round_only: bool,
+    /// Neighbours per node in the compared roadmaps. The default, 100, is
+    /// four times the paper's 25: at 25 not even the actuator-space
+    /// roadmap gets round the disc (1 or 2 of 100 trials planned), at
+    /// 100 it plans 90 (`docs/softarm.md`).
+    pub roadmap_k: usize,
 }
 
 impl Default for SoftArmStudyConfig {
@@ -56,8 +73,10 @@ impl Default for SoftArmStudyConfig {
             pairs_per_seed: 10,
             min_tip_travel_px: 120.0,
             obstacle_radius_px: 8.0,
-            margin_px: 12.0,
+            margin_px: 20.0,
             noise_px: 0.5,
+            way_round_only: true,
+            roadmap_k: 100,
         }
     }
 }
@@ -71,6 +90,12 @@ impl SoftArmStudyConfig {
         let bad = |m: String| Err(StudyError::Config(m));
         if self.seeds.is_empty() || self.pairs_per_seed == 0 {
             return bad("the soft-arm study needs at least one seed and one pair a seed".into());
+        }
+        if !(1..=1000).contains(&self.roadmap_k) {
+            return bad(format!(
+                "roadmap_k is {}; it must lie within 1..=1000",
+                self.roadmap_k
+            ));
         }
         for (name, v) in [
             ("min_tip_travel_px", self.min_tip_travel_px),
@@ -201,6 +226,9 @@ pub struct SoftArmStudy {
     pub config: SoftArmStudyConfig,
     /// Nodes in the roadmaps.
     pub nodes: usize,
+    /// Pairs drawn and dropped because their disc left no way round in the
+    /// data (with [`SoftArmStudyConfig::way_round_only`]).
+    pub pairs_without_way_round: usize,
     /// Every trial on every roadmap.
     pub trials: Vec<SoftArmTrial>,
     /// Table I.
@@ -272,23 +300,110 @@ fn input_motion(states: &[Sample]) -> f64 {
         .sum()
 }
 
+/// The judge of whether a disc leaves a way round: the image-space
+/// roadmap of the study's nodes at [`WAY_ROUND_FACTOR`] times the compared
+/// roadmaps' neighbours. It holds the image roadmap's edges and many more, so
+/// where it finds no way none of the compared roadmaps is likely to; it is
+/// none of them (a filter built from their edges would keep just the pairs
+/// they plan). Denser graphs of the data judge worse, not better: on every
+/// recorded frame (four times the nodes) a frame's 25 nearest lie along
+/// its own sweep, and 98 % of drawn discs walled it off.
+pub struct WayRound {
+    roadmap: Roadmap<Sample>,
+}
+
+/// The way-round judge's neighbours per node over the compared roadmaps'.
+pub const WAY_ROUND_FACTOR: usize = 4;
+
+impl WayRound {
+    /// Built on the nodes of `ds`, `k` neighbours a node.
+    ///
+    /// # Errors
+    /// The build's.
+    pub fn of(ds: &Dataset, k: usize) -> Result<Self> {
+        let built = build_roadmap(
+            ds.node_samples(),
+            Some(ds.checksum()),
+            MetricKind::Image,
+            None,
+            &BuildOptions {
+                k,
+                ..BuildOptions::default()
+            },
+        )?;
+        Ok(Self {
+            roadmap: built.roadmap,
+        })
+    }
+
+    /// Whether the disc of `checker` leaves a way from node `start` to node
+    /// `goal`.
+    fn between(&self, start: usize, goal: usize, checker: &PolygonChecker) -> Result<bool> {
+        if start.max(goal) >= self.roadmap.n_nodes() {
+            return Err(StudyError::Config(
+                "the way-round judge was built on other nodes than the roadmaps".into(),
+            ));
+        }
+        way_round(&self.roadmap, start, goal, checker)
+    }
+}
+
+/// Whether `roadmap` holds a chain of edges from `start` to `goal` that
+/// `checker` passes: a breadth-first search that checks each edge it would
+/// take.
+fn way_round(
+    roadmap: &Roadmap<Sample>,
+    start: usize,
+    goal: usize,
+    checker: &PolygonChecker,
+) -> Result<bool> {
+    let nodes = roadmap.nodes();
+    let free = |i: usize| checker.state_free(&nodes[i].image);
+    if !free(start)? || !free(goal)? {
+        return Ok(false);
+    }
+    let mut seen = vec![false; nodes.len()];
+    seen[start] = true;
+    let mut queue = std::collections::VecDeque::from([start]);
+    while let Some(at) = queue.pop_front() {
+        if at == goal {
+            return Ok(true);
+        }
+        for (to, _) in roadmap.out_edges(at) {
+            if !seen[to] && checker.edge_free(&nodes[at].image, &nodes[to].image)? {
+                seen[to] = true;
+                queue.push_back(to);
+            }
+        }
+    }
+    Ok(false)
+}
+
 /// Draws a seed's pairs: start and goal nodes whose tip markers lie at
 /// least `min_tip_travel_px` apart, both clear of the pair's disc
-/// ([`disc_at`]), with the disc's centre.
+/// ([`disc_at`]), and, given `judge`, a way round the disc
+/// ([`WayRound`]); with each its disc's centre, and the pairs dropped for
+/// want of a way round.
 fn draw_pairs(
     nodes: &[Sample],
+    judge: Option<&WayRound>,
     seed: u64,
     cfg: &SoftArmStudyConfig,
-) -> Result<Vec<(usize, usize, [f64; 2])>> {
+) -> Result<(Vec<(usize, usize, [f64; 2])>, usize)> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut pairs = Vec::with_capacity(cfg.pairs_per_seed);
-    let mut tries = 0;
+    let (mut tries, mut walled) = (0, 0);
     while pairs.len() < cfg.pairs_per_seed {
         tries += 1;
-        if tries > 10_000 * cfg.pairs_per_seed {
+        if tries > 10_000 * cfg.pairs_per_seed || nodes.is_empty() {
             return Err(StudyError::Config(format!(
-                "no start and goal {} px apart with both clear of the disc between them: the dataset's tips span too little",
-                cfg.min_tip_travel_px
+                "no start and goal {} px apart with both clear of the disc between them{}: the dataset's tips span too little",
+                cfg.min_tip_travel_px,
+                if judge.is_some() {
+                    " and a way round it"
+                } else {
+                    ""
+                }
             )));
         }
         let (s, g) = (
@@ -305,26 +420,42 @@ fn draw_pairs(
         if checker.state_hits(&nodes[s].image, 0.0) || checker.state_hits(&nodes[g].image, 0.0) {
             continue;
         }
+        if let Some(j) = judge
+            && !j.between(s, g, &checker)?
+        {
+            walled += 1;
+            continue;
+        }
         pairs.push((s, g, disc));
     }
-    Ok(pairs)
+    Ok((pairs, walled))
 }
 
 /// Runs the study on `roadmaps` (one to three, the same nodes) with the
-/// soft arm of `sim` (its noise and seed set a trial at a time).
+/// soft arm of `sim` (its noise and seed set a trial at a time); `judge`
+/// keeps the pairs whose disc leaves a way round (required with
+/// [`SoftArmStudyConfig::way_round_only`]).
 ///
 /// # Errors
 /// [`StudyError::Config`] for a bad configuration, no roadmap, roadmaps
-/// with other nodes or nodes without true inputs; a planner or set-up
-/// error other than "no path" (which is a trial's outcome).
+/// with other nodes or nodes without true inputs, no judge with
+/// `way_round_only`; a planner or set-up error other than "no path"
+/// (which is a trial's outcome).
 pub fn run(
     roadmaps: &[StudyRoadmap<'_>],
+    judge: Option<&WayRound>,
     sim: &SoftArmSimConfig,
     cfg: &SoftArmStudyConfig,
     progress: &dyn Progress,
     interrupt: Option<Interrupt>,
 ) -> Result<SoftArmStudy> {
     cfg.validate()?;
+    let judge = judge.filter(|_| cfg.way_round_only);
+    if cfg.way_round_only && judge.is_none() {
+        return Err(StudyError::Config(
+            "way_round_only needs the judge of the dataset's frames (WayRound::of)".into(),
+        ));
+    }
     let Some(first) = roadmaps.first() else {
         return Err(StudyError::Config(
             "the soft-arm study needs a roadmap".into(),
@@ -358,8 +489,11 @@ pub fn run(
     progress.stage("soft-arm trials", n_trials);
     let interrupt = interrupt.unwrap_or_default();
     let mut trials = Vec::with_capacity(n_trials);
+    let mut pairs_without_way_round = 0;
     for &seed in &cfg.seeds {
-        for (pair, (start, goal, disc)) in draw_pairs(nodes, seed, cfg)?.into_iter().enumerate() {
+        let (pairs, walled) = draw_pairs(nodes, judge, seed, cfg)?;
+        pairs_without_way_round += walled;
+        for (pair, (start, goal, disc)) in pairs.into_iter().enumerate() {
             for group in SoftArmGroup::ALL {
                 let scene = scene_of(group, disc, cfg);
                 let checker = PolygonChecker::new(&scene, CheckMode::Swept)?;
@@ -445,6 +579,7 @@ pub fn run(
     Ok(SoftArmStudy {
         config: cfg.clone(),
         nodes: nodes.len(),
+        pairs_without_way_round,
         trials,
         success,
         paths,
@@ -453,6 +588,7 @@ pub fn run(
 
 /// Builds the image, the actuator-space (benchmark) and, given `learned`,
 /// the learned roadmap of `ds` (k = 25, as `roadmap build` does), and
+/// the way-round judge on all its frames (with `way_round_only`), and
 /// runs the study on them.
 ///
 /// # Errors
@@ -470,7 +606,10 @@ pub fn run_on_dataset(
         .into_iter()
         .filter(|k| *k != MetricKind::Learned || learned.is_some())
         .collect();
-    progress.stage("building the soft arm's roadmaps", kinds.len());
+    progress.stage(
+        "building the soft arm's roadmaps",
+        kinds.len() + usize::from(cfg.way_round_only),
+    );
     let mut built = Vec::with_capacity(kinds.len());
     for &kind in &kinds {
         let b = build_roadmap(
@@ -478,7 +617,10 @@ pub fn run_on_dataset(
             Some(ds.checksum()),
             kind,
             learned,
-            &BuildOptions::default(),
+            &BuildOptions {
+                k: cfg.roadmap_k,
+                ..BuildOptions::default()
+            },
         )?;
         built.push((kind, b.roadmap));
         progress.step();
@@ -495,7 +637,14 @@ pub fn run_on_dataset(
             },
         })
         .collect();
-    run(&roadmaps, sim, cfg, progress, interrupt)
+    let judge = if cfg.way_round_only {
+        let j = WayRound::of(ds, WAY_ROUND_FACTOR * cfg.roadmap_k)?;
+        progress.step();
+        Some(j)
+    } else {
+        None
+    };
+    run(&roadmaps, judge.as_ref(), sim, cfg, progress, interrupt)
 }
 
 /// Table I from the records.
@@ -579,15 +728,23 @@ impl SoftArmStudy {
         let c = &self.config;
         let _ = writeln!(
             md,
-            "# The soft arm's study\n\n{} seeds ({:?}) x {} pairs, each obstacle-free and with one disc of {} px (margin {} px) where the tip passes moving the inputs straight from start to goal; {} nodes; marker noise {} px.\n",
+            "# The soft arm's study\n\n{} seeds ({:?}) x {} pairs, each obstacle-free and with one disc of {} px (margin {} px) where the tip passes moving the inputs straight from start to goal; {} nodes, k = {}; marker noise {} px.\n",
             c.seeds.len(),
             c.seeds,
             c.pairs_per_seed,
             c.obstacle_radius_px,
             c.margin_px,
             self.nodes,
+            c.roadmap_k,
             c.noise_px
         );
+        if c.way_round_only {
+            let _ = writeln!(
+                md,
+                "Pairs kept where the disc leaves a way round in the data (a chain of edges clear of the inflated disc in the image-space roadmap of the same nodes at {} times their k, none of the roadmaps compared); {} drawn pairs had none and were drawn again.\n",
+                WAY_ROUND_FACTOR, self.pairs_without_way_round
+            );
+        }
         let _ = writeln!(
             md,
             "## Table I: reached the goal with no contact (95 % Wilson interval)\n\n| roadmap | group | planned | success | true collisions |\n|---|---|---|---|---|"
@@ -652,6 +809,83 @@ mod tests {
             true_final_error_px: 1.0,
             min_clearance_m: 0.01,
         }
+    }
+
+    #[test]
+    fn a_config_out_of_range_is_refused_naming_the_value() {
+        assert!(SoftArmStudyConfig::default().validate().is_ok());
+        for (cfg, name) in [
+            (
+                SoftArmStudyConfig {
+                    roadmap_k: 0,
+                    ..SoftArmStudyConfig::default()
+                },
+                "roadmap_k",
+            ),
+            (
+                SoftArmStudyConfig {
+                    margin_px: f64::NAN,
+                    ..SoftArmStudyConfig::default()
+                },
+                "margin_px",
+            ),
+            (
+                SoftArmStudyConfig {
+                    seeds: Vec::new(),
+                    ..SoftArmStudyConfig::default()
+                },
+                "seed",
+            ),
+        ] {
+            let e = cfg.validate().expect_err(name).to_string();
+            assert!(e.contains(name), "{e}");
+        }
+    }
+
+    /// A two-keypoint arm hanging from (320, 0): a disc under its base
+    /// blocks the swing from one side to the other, and a short pose whose
+    /// tip stays above the disc gets round it; a disc that also covers that
+    /// pose's tip is a wall.
+    #[test]
+    fn a_way_round_is_a_chain_of_edges_each_clear_of_the_disc() {
+        let node = |tip: [f64; 2], q: f64| Sample {
+            image: kspace_types::ImageState::new(&[[320.0, 0.0], tip]).expect("state"),
+            joints_rad: Some(kspace_types::JointVector::new(vec![q]).expect("q")),
+        };
+        let nodes = vec![
+            node([200.0, 300.0], -1.0),
+            node([440.0, 300.0], 1.0),
+            node([320.0, 200.0], 0.0),
+        ];
+        let built = build_roadmap(
+            nodes,
+            None,
+            MetricKind::Image,
+            None,
+            &BuildOptions {
+                k: 2,
+                ..BuildOptions::default()
+            },
+        )
+        .expect("roadmap");
+        let checker = |radius: f64| {
+            let cfg = SoftArmStudyConfig {
+                obstacle_radius_px: radius,
+                margin_px: 5.0,
+                ..SoftArmStudyConfig::default()
+            };
+            let scene = scene_of(SoftArmGroup::SingleObstacle, [320.0, 260.0], &cfg);
+            PolygonChecker::new(&scene, CheckMode::Swept).expect("checker")
+        };
+        let small = checker(10.0);
+        let nodes = built.roadmap.nodes();
+        assert!(
+            !small
+                .edge_free(&nodes[0].image, &nodes[1].image)
+                .expect("edge")
+        );
+        assert!(way_round(&built.roadmap, 0, 1, &small).expect("search"));
+        assert!(!way_round(&built.roadmap, 0, 1, &checker(70.0)).expect("search"));
     }
 
     #[test]

@@ -250,6 +250,8 @@ fn demo_experiment(a: &DemoArgs) -> ExperimentArgs {
         training_seeds: 5,
         softarm_pairs: 10,
         softarm_disc_px: 8.0,
+        softarm_any_disc: false,
+        softarm_k: None,
     }
 }
 

@@ -145,9 +145,17 @@ pub struct ExperimentArgs {
     #[arg(long, default_value_t = 10, value_parser = crate::common::count(crate::common::bounds::TRIALS))]
     pub softarm_pairs: usize,
     /// `softarm`: the single-obstacle trials' disc radius, pixels (its
-    /// margin: `--margin-px`, default 12).
+    /// margin: `--margin-px`, default 20).
     #[arg(long, default_value_t = 8.0)]
     pub softarm_disc_px: f64,
+    /// `softarm`: keep pairs whose disc leaves no way round in the data
+    /// (by default they are drawn again, and counted).
+    #[arg(long)]
+    pub softarm_any_disc: bool,
+    /// `softarm`: neighbours per node in the compared roadmaps (default
+    /// 100; the paper's 25 leaves no roadmap a way round the disc).
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1000))]
+    pub softarm_k: Option<usize>,
     /// `spread`: the trainings, with seeds 42, 43, ... (`--model` is not
     /// used: each model is trained, or reused when its card says it is
     /// that training of this dataset).
@@ -294,6 +302,10 @@ fn run_softarm(a: &ExperimentArgs) -> Result<()> {
         margin_px: a
             .margin_px
             .unwrap_or(SoftArmStudyConfig::default().margin_px),
+        way_round_only: !a.softarm_any_disc,
+        roadmap_k: a
+            .softarm_k
+            .unwrap_or(SoftArmStudyConfig::default().roadmap_k),
         ..SoftArmStudyConfig::default()
     };
     let bars = Bars(Mutex::new(None));

@@ -1282,6 +1282,10 @@ fn the_soft_arm_collects_trains_builds_and_plans() {
         let single = t["group"] == "single_obstacle";
         assert_eq!(t["obstacle"].is_array(), single, "{t}");
     }
+    // Its pair was kept where the way-round judge gets past the disc, and
+    // the pairs drawn and dropped are counted.
+    assert!(study["pairs_without_way_round"].is_u64(), "{study}");
+    assert!(out.contains("drawn again"), "{out}");
     assert!(std::path::Path::new(&d("study/softarm.md")).is_file());
     assert_matches_schema(&study, "softarm-study");
     // The learned distance is required, and named when it is missing.
