@@ -379,6 +379,9 @@ fn way_round(
     Ok(false)
 }
 
+/// A drawn pair: start node, goal node, the disc's centre (pixels).
+type Pair = (usize, usize, [f64; 2]);
+
 /// Draws a seed's pairs: start and goal nodes whose tip markers lie at
 /// least `min_tip_travel_px` apart, both clear of the pair's disc
 /// ([`disc_at`]), and, given `judge`, a way round the disc
@@ -389,7 +392,7 @@ fn draw_pairs(
     judge: Option<&WayRound>,
     seed: u64,
     cfg: &SoftArmStudyConfig,
-) -> Result<(Vec<(usize, usize, [f64; 2])>, usize)> {
+) -> Result<(Vec<Pair>, usize)> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut pairs = Vec::with_capacity(cfg.pairs_per_seed);
     let (mut tries, mut walled) = (0, 0);
