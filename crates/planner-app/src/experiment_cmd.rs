@@ -153,7 +153,7 @@ pub struct ExperimentArgs {
     #[arg(long)]
     pub softarm_any_disc: bool,
     /// `softarm`: neighbours per node in the compared roadmaps (default
-    /// 100; the paper's 25 leaves no roadmap a way round the disc).
+    /// 100; at the paper's 25 the roadmaps seldom get round the disc).
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1000))]
     pub softarm_k: Option<usize>,
     /// `spread`: the trainings, with seeds 42, 43, ... (`--model` is not
