@@ -302,8 +302,9 @@ fn input_motion(states: &[Sample]) -> f64 {
 
 /// The judge of whether a disc leaves a way round: the image-space
 /// roadmap of the study's nodes at [`WAY_ROUND_FACTOR`] times the compared
-/// roadmaps' neighbours. It holds the image roadmap's edges and many more, so
-/// where it finds no way none of the compared roadmaps is likely to; it is
+/// roadmaps' neighbours. Its k-nearest take in the image roadmap's and many
+/// more, so where it finds no way none of the compared roadmaps is likely
+/// to; it is
 /// none of them (a filter built from their edges would keep just the pairs
 /// they plan). Denser graphs of the data judge worse, not better: on every
 /// recorded frame (four times the nodes) a frame's 25 nearest lie along
@@ -456,7 +457,7 @@ pub fn run(
     let judge = judge.filter(|_| cfg.way_round_only);
     if cfg.way_round_only && judge.is_none() {
         return Err(StudyError::Config(
-            "way_round_only needs the judge of the dataset's frames (WayRound::of)".into(),
+            "way_round_only needs the way-round judge of the roadmaps' nodes (WayRound::of)".into(),
         ));
     }
     let Some(first) = roadmaps.first() else {
@@ -474,6 +475,13 @@ pub fn run(
                 r.kind, first.kind
             )));
         }
+    }
+    if let Some(j) = judge
+        && j.roadmap.info().dataset_checksum != first.roadmap.info().dataset_checksum
+    {
+        return Err(StudyError::Config(
+            "the way-round judge was built on another dataset than the roadmaps".into(),
+        ));
     }
     if nodes.iter().any(|n| n.joints_rad.is_none()) {
         return Err(StudyError::Config(
@@ -590,9 +598,10 @@ pub fn run(
 }
 
 /// Builds the image, the actuator-space (benchmark) and, given `learned`,
-/// the learned roadmap of `ds` (k = 25, as `roadmap build` does), and
-/// the way-round judge on all its frames (with `way_round_only`), and
-/// runs the study on them.
+/// the learned roadmap of `ds` (`roadmap_k` neighbours a node; the
+/// learned one also joined to its image-space nearest, as `roadmap build`
+/// does), and the way-round judge on the same nodes (with
+/// `way_round_only`), and runs the study on them.
 ///
 /// # Errors
 /// As [`run`], and the builds' errors.
