@@ -121,9 +121,20 @@ fn draw(points: &[[f64; 2]]) -> Frame {
 
 /// As [`draw`], without the keypoints in `hide` (occluded).
 fn draw_hiding(points: &[[f64; 2]], hide: &[usize]) -> Frame {
-    let mut rgb = vec![0u8; (W * H * 3) as usize];
+    dots(points, hide, 0, |k| PALETTE[k].map(|v| (v * 255.0) as u8))
+}
+
+/// Dots of radius 3 px at `points` but those in `hide`, keypoint k in
+/// `colour(k)`, on a background of grey level `background`.
+fn dots(
+    points: &[[f64; 2]],
+    hide: &[usize],
+    background: u8,
+    colour: impl Fn(usize) -> [u8; 3],
+) -> Frame {
+    let mut rgb = vec![background; (W * H * 3) as usize];
     for (k, p) in points.iter().enumerate().filter(|(k, _)| !hide.contains(k)) {
-        let c = PALETTE[k].map(|v| (v * 255.0) as u8);
+        let c = colour(k);
         let (cx, cy) = (p[0].round() as i64, p[1].round() as i64);
         for y in cy - 3..=cy + 3 {
             for x in cx - 3..=cx + 3 {
@@ -828,20 +839,7 @@ fn marker_hue(k: usize) -> f64 {
 /// Dots of radius 3 px at `points`, keypoint k in hue `marker_hue(k)`, on
 /// a grey background.
 fn draw_markers(points: &[[f64; 2]]) -> Frame {
-    let mut rgb = vec![90u8; (W * H * 3) as usize];
-    for (k, p) in points.iter().enumerate() {
-        let c = hue_rgb(marker_hue(k));
-        let (cx, cy) = (p[0].round() as i64, p[1].round() as i64);
-        for y in cy - 3..=cy + 3 {
-            for x in cx - 3..=cx + 3 {
-                if (x - cx).pow(2) + (y - cy).pow(2) <= 9 {
-                    let i = ((y as u32 * W + x as u32) * 3) as usize;
-                    rgb[i..i + 3].copy_from_slice(&c);
-                }
-            }
-        }
-    }
-    Frame::new(0, 0.0, W, H, rgb).unwrap()
+    dots(points, &[], 90, |k| hue_rgb(marker_hue(k)))
 }
 
 /// Marker settings for the first `n` hues, each +-15 degrees.
