@@ -36,6 +36,41 @@ pub struct TrainingSet {
 }
 
 impl TrainingSet {
+    /// The training pairs of `ds` under `pairs` (consecutive frames and
+    /// chains, labelled as `pairs.labels` says), at most `max_pairs` of
+    /// them taken evenly through the recording (0: all).
+    ///
+    /// # Errors
+    /// [`LearnedError::Training`] when the dataset yields no pairs or its
+    /// frames lack the labels asked for.
+    pub fn from_dataset(
+        ds: &sampler_dataset::Dataset,
+        pairs: &sampler_dataset::PairConfig,
+        max_pairs: usize,
+    ) -> Result<Self, LearnedError> {
+        let mut found = sampler_dataset::training_pairs(ds, pairs)
+            .map_err(|e| LearnedError::Training(e.to_string()))?;
+        if max_pairs > 0 && found.len() > max_pairs {
+            let step = found.len() as f64 / max_pairs as f64;
+            found = (0..max_pairs)
+                .map(|i| found[(i as f64 * step) as usize].clone())
+                .collect();
+        }
+        if found.is_empty() {
+            return Err(LearnedError::Training(
+                "the dataset gives no training pairs".into(),
+            ));
+        }
+        let (inputs, targets) = sampler_dataset::flatten_pairs(ds, &found);
+        Ok(Self {
+            n_keypoints: ds.meta().n_keypoints,
+            n_joints: ds.meta().moving_joints.len(),
+            inputs,
+            targets,
+            frames: found.iter().map(|p| [p.from, p.to]).collect(),
+        })
+    }
+
     /// Number of pairs.
     pub fn len(&self) -> usize {
         self.targets.len() / self.n_joints.max(1)

@@ -2,11 +2,11 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 
 use metric_learned::{Inference, LearnedMetric, ModelCard, TrainConfig, TrainingSet};
-use sampler_dataset::{Dataset, PairConfig, flatten_pairs, training_pairs};
+use sampler_dataset::{Dataset, PairConfig};
 
 use crate::common::bar;
 
@@ -207,24 +207,8 @@ pub fn train(a: &TrainArgs) -> Result<ModelCard> {
         labels: a.labels,
         ..PairConfig::default()
     };
-    let mut pairs = training_pairs(&ds, &pair_cfg)?;
-    if a.max_pairs > 0 && pairs.len() > a.max_pairs {
-        let step = pairs.len() as f64 / a.max_pairs as f64;
-        pairs = (0..a.max_pairs)
-            .map(|i| pairs[(i as f64 * step) as usize].clone())
-            .collect();
-    }
-    if pairs.is_empty() {
-        bail!("{}: no training pairs", a.dataset.display());
-    }
-    let (inputs, targets) = flatten_pairs(&ds, &pairs);
-    let set = TrainingSet {
-        n_keypoints: ds.meta().n_keypoints,
-        n_joints: ds.meta().moving_joints.len(),
-        inputs,
-        targets,
-        frames: pairs.iter().map(|p| [p.from, p.to]).collect(),
-    };
+    let set = TrainingSet::from_dataset(&ds, &pair_cfg, a.max_pairs)
+        .with_context(|| a.dataset.display().to_string())?;
     let cfg = TrainConfig {
         epochs: a.epochs,
         batch_size: a.batch_size,
