@@ -1,0 +1,11 @@
+"""Simulated arms and cameras, for users without hardware.
+
+``Panda`` is the simulated Franka Panda (joints 2, 4 and 6 commanded) with
+a simulated RealSense-like camera: it speaks the robot protocol and is its
+own camera, so ``kspace.run(plan, arm, arm)`` drives it. Its ``true_*``
+methods are ground truth, for benchmarks and scoring only.
+"""
+
+from ._native import Panda
+
+__all__ = ["Panda"]
