@@ -10,7 +10,8 @@
 //! cargo xtask collect [ARGS]        collect a dataset on the simulator (planner-app dataset collect)
 //! cargo xtask train [ARGS]          train the learned distance (planner-app model train)
 //! cargo xtask train-detector [ARGS] render labelled images, train the keypoint detector
-//! cargo xtask test                  every test (franka-sim and the browser included)
+//! cargo xtask wheel [--debug]       the Python package's wheel (maturin) into target/wheels
+//! cargo xtask test                  every test (franka-sim, the browser and the Python package included)
 //! cargo xtask lint                  fmt check, clippy -D warnings (with and without the backends)
 //! cargo xtask fuzz [--secs N] [T..]  fuzz every loader (or the targets named) N s each; --ci: CI's short run
 //! cargo xtask demo [--out DIR]      the whole pipeline on the simulator, with the report
@@ -39,8 +40,11 @@ commands:
   train-detector
              render labelled images of the simulated arm and train the keypoint detector, unless
              its recipe is unchanged; args go to `planner-app detector make` (default: --out data/detector.pt)
+  wheel      [--debug] build the Python package `kspace` (crates/kspace-py, maturin) into
+             target/wheels; --debug: the dev profile (faster to build, slower to run)
   test       every test of the workspace, the Franka backend's against franka-sim and the
-             page's in headless Chromium (neither may skip), and a motion through robot check
+             page's in headless Chromium (neither may skip), a motion through robot check,
+             and the Python package's pytest suite against a wheel it builds
   lint       rustfmt check, clippy with warnings denied (with and without features franka and
              realsense)
   fuzz       [--secs N] [--seed S] [TARGET...] fuzz every loader with libFuzzer, N seconds a
@@ -106,6 +110,15 @@ fn run() -> Result<()> {
             app.extend(rest);
             planner_app(&root, &app)
         }
+        "wheel" => {
+            let debug = rest.iter().any(|a| a == "--debug");
+            if let Some(other) = rest.iter().find(|a| *a != "--debug") {
+                bail!("wheel takes only --debug, not {other:?}");
+            }
+            let whl = wheel(&root, !debug)?;
+            println!("{}", whl.display());
+            Ok(())
+        }
         "test" => test(&root),
         "lint" => lint(&root),
         "fuzz" => {
@@ -147,9 +160,7 @@ fn cargo() -> Command {
 /// `planner-app` as `cargo test` builds it (the test profile, in the
 /// target folder: `$CARGO_TARGET_DIR` or `target/`).
 fn test_binary(root: &Path) -> PathBuf {
-    std::env::var_os("CARGO_TARGET_DIR")
-        .map_or_else(|| root.join("target"), |dir| root.join(dir))
-        .join("debug/planner-app")
+    target_dir(root).join("debug/planner-app")
 }
 
 /// Runs a command, failing with its description when it fails.
@@ -267,7 +278,78 @@ fn test(root: &Path) -> Result<()> {
             "cargo test --workspace --features {FEATURES} (franka-sim for the Franka backend, headless Chromium for the page; no RealSense camera here)"
         ),
     )?;
+    python_tests(root)?;
     franka_drive(root, &franka_python)
+}
+
+/// The target folder: `$CARGO_TARGET_DIR` or `target/`.
+fn target_dir(root: &Path) -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root.join("target"), |dir| root.join(dir))
+}
+
+/// Builds the Python package's wheel with maturin into `target/wheels`
+/// (release, or the dev profile) and returns its path. The wheel links
+/// the system's OpenCV and loads libtorch from the `torch` wheel beside it
+/// (else from `$LIBTORCH`), so it is tagged `linux`, not `manylinux`, and
+/// nothing is bundled into it.
+fn wheel(root: &Path, release: bool) -> Result<PathBuf> {
+    setup::all(root)?;
+    let python = setup::python_tools(root)?;
+    let out = target_dir(root).join("wheels");
+    let ours = |p: &Path| {
+        p.file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(|n| n.starts_with("kspace-") && n.ends_with(".whl"))
+    };
+    if let Ok(entries) = std::fs::read_dir(&out) {
+        for e in entries.flatten() {
+            if ours(&e.path()) {
+                std::fs::remove_file(e.path())
+                    .with_context(|| format!("cannot remove {}", e.path().display()))?;
+            }
+        }
+    }
+    let mut build = Command::new(python.with_file_name("maturin"));
+    build
+        .current_dir(root)
+        .args(["build", "--quiet", "-m", "crates/kspace-py/Cargo.toml"])
+        .args(["--compatibility", "linux", "--auditwheel", "skip", "-o"])
+        .arg(&out);
+    if release {
+        build.arg("--release");
+    }
+    run_cmd(
+        build,
+        &format!(
+            "maturin build{} -m crates/kspace-py/Cargo.toml",
+            if release { " --release" } else { "" }
+        ),
+    )?;
+    std::fs::read_dir(&out)
+        .with_context(|| format!("cannot read {}", out.display()))?
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| ours(p))
+        .with_context(|| format!("maturin wrote no kspace wheel into {}", out.display()))
+}
+
+/// Installs a freshly built wheel (dev profile) into `.cache/kspace-py`
+/// and runs the package's pytest suite.
+fn python_tests(root: &Path) -> Result<()> {
+    let whl = wheel(root, false)?;
+    let python = setup::python_tools(root)?;
+    let mut install = Command::new(&python);
+    install
+        .args(["-m", "pip", "install", "-q", "--disable-pip-version-check"])
+        .args(["--force-reinstall", "--no-deps"])
+        .arg(&whl);
+    run_cmd(install, &format!("pip install {}", whl.display()))?;
+    let mut pytest = Command::new(&python);
+    pytest
+        .current_dir(root)
+        .args(["-m", "pytest", "-q", "-p", "no:cacheprovider"])
+        .arg("crates/kspace-py/tests");
+    run_cmd(pytest, "pytest crates/kspace-py/tests (the Python package)")
 }
 
 /// `cargo xtask lint`: rustfmt's check and clippy with warnings denied,

@@ -39,25 +39,7 @@ pub fn franka_sim(root: &Path) -> Result<PathBuf> {
     if works(&python) {
         return Ok(python);
     }
-    let has_venv = Command::new("python3")
-        .args(["-c", "import ensurepip, venv"])
-        .stderr(std::process::Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if !has_venv {
-        let mut install = Command::new("apt-get");
-        install.env("DEBIAN_FRONTEND", "noninteractive").args([
-            "install",
-            "-y",
-            "-qq",
-            "--no-install-recommends",
-            "python3-venv",
-        ]);
-        run_cmd(install, "apt-get install python3-venv")?;
-    }
-    let mut mk = Command::new("python3");
-    mk.arg("-m").arg("venv").arg("--clear").arg(&venv);
-    run_cmd(mk, &format!("python3 -m venv {}", venv.display()))?;
+    python_venv(&venv)?;
     let mut pip = Command::new(&python);
     pip.args([
         "-m",
@@ -78,6 +60,68 @@ pub fn franka_sim(root: &Path) -> Result<PathBuf> {
         );
     }
     Ok(python)
+}
+
+/// What the Python package's build and tests take from PyPI (pinned).
+const PY_TOOLS: [&str; 3] = ["maturin==1.16.0", "pytest==9.2.0", "numpy==2.4.6"];
+
+/// A virtual environment with maturin, pytest and NumPy for the Python
+/// package (`cargo xtask wheel`, its tests in `cargo xtask test`), made in
+/// `.cache/kspace-py` once; returns its Python.
+pub fn python_tools(root: &Path) -> Result<PathBuf> {
+    let venv = root.join(".cache/kspace-py");
+    let python = venv.join("bin/python");
+    let works = |p: &Path| {
+        Command::new(p)
+            .args(["-c", "import maturin, pytest, numpy"])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    if works(&python) {
+        return Ok(python);
+    }
+    python_venv(&venv)?;
+    let mut pip = Command::new(&python);
+    pip.args(["-m", "pip", "install", "-q", "--disable-pip-version-check"])
+        .args(PY_TOOLS);
+    run_cmd(
+        pip,
+        &format!("pip install {} (about 30 MB)", PY_TOOLS.join(" ")),
+    )?;
+    if !works(&python) {
+        bail!(
+            "{} installed into {} but do not import",
+            PY_TOOLS.join(" "),
+            venv.display()
+        );
+    }
+    Ok(python)
+}
+
+/// Makes (or empties) a virtual environment at `venv`, installing
+/// Debian's python3-venv first where the interpreter lacks it.
+fn python_venv(venv: &Path) -> Result<()> {
+    let has_venv = Command::new("python3")
+        .args(["-c", "import ensurepip, venv"])
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !has_venv {
+        let mut install = Command::new("apt-get");
+        install.env("DEBIAN_FRONTEND", "noninteractive").args([
+            "install",
+            "-y",
+            "-qq",
+            "--no-install-recommends",
+            "python3-venv",
+        ]);
+        run_cmd(install, "apt-get install python3-venv")?;
+    }
+    let mut mk = Command::new("python3");
+    mk.arg("-m").arg("venv").arg("--clear").arg(venv);
+    run_cmd(mk, &format!("python3 -m venv {}", venv.display()))
 }
 
 /// Debian's Chromium and ChromeDriver for the page's browser test

@@ -124,7 +124,7 @@ const LAYERS: [(&[&str], &str); 8] = [
     (&["kspace-sim"], "the simulators"),
     (&["kspace-study"], "the study"),
     (&["kspace-ui"], "the page"),
-    (&["planner-app"], "the command line"),
+    (&["planner-app", "kspace-py"], "the front ends"),
 ];
 
 fn layer_of(krate: &str) -> Option<usize> {
@@ -212,11 +212,18 @@ fn native_dependencies_stay_in_their_leaf_crates() {
         "kspace-study",
         "kspace-ui",
         "planner-app",
+        "kspace-py",
     ];
     // OpenCV: the command line (recordings, drawings), hal-panda behind
     // feature `recorded`, and the colour-marker detector (kspace-vision's
     // feature `markers`, on by default) with what uses kspace-vision.
-    let opencv = ["kspace-vision", "kspace-study", "kspace-ui", "planner-app"];
+    let opencv = [
+        "kspace-vision",
+        "kspace-study",
+        "kspace-ui",
+        "planner-app",
+        "kspace-py",
+    ];
     // MuJoCo: the soft arm, kspace-sim's feature `softarm`, on by default
     // in the command line alone.
     let mujoco = ["planner-app"];
@@ -394,9 +401,10 @@ fn every_member_uses_the_workspace_lints() {
 }
 
 /// The crates that are libraries for others to call: every member but
-/// the binary and the build scripts' helper (a build script fails by
-/// panicking with its message).
-const NOT_LIBRARIES: [&str; 2] = ["planner-app", "kspace-build"];
+/// the binary, the build scripts' helper (a build script fails by
+/// panicking with its message) and the Python extension (its errors are
+/// Python exceptions).
+const NOT_LIBRARIES: [&str; 3] = ["planner-app", "kspace-build", "kspace-py"];
 
 #[test]
 fn every_library_crate_returns_its_own_typed_errors() {
