@@ -15,7 +15,6 @@ use kspace_types::{
 };
 use kspace_vision::TorchDetector;
 use kspace_vision::TrackerConfig;
-use kspace_vision::markers::{MarkerConfig, MarkerDetector};
 
 /// The devices a command drives and watches.
 #[derive(Debug, Clone, Args)]
@@ -189,12 +188,7 @@ pub fn open_frames(spec: &CameraSpec) -> Result<Box<dyn FrameSource>> {
 /// names.
 pub type PictureCamera = DetectingCamera<Box<dyn FrameSource>, Box<dyn KeypointDetector + Send>>;
 
-/// Whether `path` names a marker detector's settings (`.json`) rather
-/// than a TorchScript model.
-pub fn is_marker_settings(path: &Path) -> bool {
-    path.extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("json"))
-}
+pub use kspace_vision::is_marker_settings;
 
 /// Opens the detector `path` names for `n_keypoints` keypoints on `size`
 /// frames: a marker detector from its settings (`.json`), else a
@@ -204,20 +198,12 @@ pub fn open_detector(
     n_keypoints: usize,
     size: [u32; 2],
 ) -> Result<Box<dyn KeypointDetector + Send>> {
-    if !is_marker_settings(path) {
-        return Ok(Box::new(load_detector(path, n_keypoints, size)?));
-    }
-    let cfg = MarkerConfig::load(path)?;
-    if cfg.keypoints.len() != n_keypoints {
-        bail!(
-            "{} describes {} markers, but the arm has {n_keypoints} keypoints: give one colour a keypoint, in order from the base",
-            path.display(),
-            cfg.keypoints.len()
-        );
-    }
-    let d = MarkerDetector::new(cfg)
-        .with_context(|| format!("the marker detector of {}", path.display()))?;
-    Ok(Box::new(d))
+    kspace_vision::open_detector(path, n_keypoints, size).with_context(|| {
+        format!(
+            "loading the keypoint detector for {n_keypoints} keypoints on {}x{} frames",
+            size[0], size[1]
+        )
+    })
 }
 
 /// Loads a TorchScript detector for `n_keypoints` keypoints on `size`
