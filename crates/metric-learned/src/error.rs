@@ -36,6 +36,13 @@ pub enum LearnedError {
     /// Bad training data or configuration.
     #[error("cannot train: {0}")]
     Training(String),
+    /// The caller stopped training (Ctrl-C) after this epoch; nothing
+    /// was written.
+    #[error("training interrupted after epoch {epoch}: no model written")]
+    Interrupted {
+        /// The last epoch run.
+        epoch: usize,
+    },
     /// Writing an output failed.
     #[error("{path}: {reason}")]
     Write {

@@ -33,7 +33,7 @@ pub use metric::{
 };
 pub use train::{
     EpochInfo, MODEL_CARD_FORMAT, ModelCard, SplitBy, TrainConfig, TrainReport, TrainingSet,
-    cpu_kernels, save_module, train,
+    cpu_kernels, save_module, train, train_until,
 };
 
 /// Work in libtorch with a deadline.

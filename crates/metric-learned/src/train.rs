@@ -457,7 +457,24 @@ pub fn train(
     set: &TrainingSet,
     cfg: &TrainConfig,
     out: &Path,
-    on_epoch: impl FnMut(&EpochInfo),
+    mut on_epoch: impl FnMut(&EpochInfo),
+) -> Result<TrainReport, LearnedError> {
+    train_until(set, cfg, out, |e| {
+        on_epoch(e);
+        std::ops::ControlFlow::Continue(())
+    })
+}
+
+/// As [`train`], and `on_epoch` may end training after any epoch by
+/// returning `Break` (a user's Ctrl-C): then nothing is written.
+///
+/// # Errors
+/// As [`train`], and [`LearnedError::Interrupted`] when stopped.
+pub fn train_until(
+    set: &TrainingSet,
+    cfg: &TrainConfig,
+    out: &Path,
+    on_epoch: impl FnMut(&EpochInfo) -> std::ops::ControlFlow<()>,
 ) -> Result<TrainReport, LearnedError> {
     let _span = tracing::info_span!("train", pairs = set.len(), epochs = cfg.epochs).entered();
     set.validate()?;
@@ -615,7 +632,7 @@ fn fit(
     (x_train, y_train_n): (&Tensor, &Tensor),
     (x_val, y_val_n): (&Tensor, &Tensor),
     rng: &mut ChaCha8Rng,
-    mut on_epoch: impl FnMut(&EpochInfo),
+    mut on_epoch: impl FnMut(&EpochInfo) -> std::ops::ControlFlow<()>,
 ) -> Result<Fit, LearnedError> {
     let mut opt = nn::Adam::default().build(vs, cfg.learning_rate)?;
     let mut best_val = f64::INFINITY;
@@ -667,12 +684,15 @@ fn fit(
                 .map(|(k, v)| (k, v.detach().copy()))
                 .collect();
         }
-        on_epoch(&EpochInfo {
+        let flow = on_epoch(&EpochInfo {
             epoch,
             epochs: cfg.epochs,
             loss: loss.clone(),
             best_val,
         });
+        if flow.is_break() {
+            return Err(LearnedError::Interrupted { epoch });
+        }
         history.push(loss);
         if epoch - best_epoch >= cfg.patience {
             break;
