@@ -255,7 +255,8 @@ impl Model {
 /// Trains the learned distance on `dataset`'s consecutive and chained
 /// pairs, writes the TorchScript model to `out` with its card beside it,
 /// and returns it loaded. `progress(epoch, epochs, val_loss)` is called
-/// after every epoch; Ctrl-C stops training at the next epoch.
+/// after every epoch; Ctrl-C (or an exception from `progress`) stops
+/// training after the epoch under way, and nothing is written.
 #[pyfunction]
 #[pyo3(signature = (dataset, out, *, epochs = 60, batch_size = 256, learning_rate = 1e-3, patience = 15, seed = 0, max_pairs = 0, chains_per_frame = 3, progress = None))]
 #[allow(clippy::too_many_arguments)]
@@ -289,26 +290,25 @@ pub fn train(
     let mut interrupted: Option<PyErr> = None;
     let result = py.detach(|| {
         let set = TrainingSet::from_dataset(ds, &pairs, max_pairs)?;
-        metric_learned::train(&set, &cfg, &out, |e| {
-            if interrupted.is_some() {
-                return;
-            }
+        metric_learned::train_until(&set, &cfg, &out, |e| {
             Python::attach(|py| {
-                if let Err(e) = py.check_signals() {
-                    interrupted = Some(e);
-                    return;
+                let outcome = py.check_signals().and_then(|()| match &progress {
+                    Some(cb) => cb.call1(py, (e.epoch, epochs, e.loss.val)).map(|_| ()),
+                    None => Ok(()),
+                });
+                match outcome {
+                    Ok(()) => std::ops::ControlFlow::Continue(()),
+                    Err(e) => {
+                        interrupted = Some(e);
+                        std::ops::ControlFlow::Break(())
+                    }
                 }
-                if let Some(cb) = &progress
-                    && let Err(e) = cb.call1(py, (e.epoch, epochs, e.loss.val))
-                {
-                    interrupted = Some(e);
-                }
-            });
+            })
         })
     });
     if let Some(e) = interrupted {
-        // Training ran to its end before the interrupt could land: the
-        // files it wrote are complete, but the caller asked to stop.
+        // Ctrl-C or the progress callback's exception, after an epoch:
+        // nothing was written.
         return Err(e);
     }
     let report = result.map_err(err)?;

@@ -2,7 +2,8 @@
 //! pure-Python package `kspace` (in `python/kspace`) re-exports.
 //!
 //! What it covers: datasets (load, info, export, collect from a robot and
-//! camera written in Python), the learned distance (train, load), roadmaps
+//! camera written in Python), keypoint detectors for cameras that give
+//! pictures, the learned distance (train, load), roadmaps
 //! (build, load, save), planning (typed results, states as NumPy arrays),
 //! servoing a Python robot behind the Rust safety layer, and the simulated
 //! Panda. Errors arrive as Python exceptions carrying the Rust message;
@@ -21,6 +22,7 @@ mod plan;
 mod rig;
 mod run;
 mod sim;
+mod vision;
 
 /// The extension module.
 #[pymodule]
@@ -37,6 +39,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<plan::Plan>()?;
     m.add_class::<run::RunResult>()?;
     m.add_class::<sim::Panda>()?;
+    m.add_class::<vision::Detector>()?;
     m.add_function(wrap_pyfunction!(data::collect, m)?)?;
     m.add_function(wrap_pyfunction!(data::train, m)?)?;
     m.add_function(wrap_pyfunction!(run::run, m)?)?;

@@ -144,6 +144,20 @@ def test_simulator_round_trip(dataset, tmp_path):
     assert json.loads((tmp_path / "path.json").read_text())["metric"] == "image"
 
 
+def test_ctrl_c_stops_training_and_writes_nothing(dataset, tmp_path):
+    epochs = []
+
+    def progress(epoch, n_epochs, val_loss):
+        epochs.append(epoch)
+        if epoch == 2:
+            signal.raise_signal(signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt):
+        kspace.train(dataset, tmp_path / "model.pt", epochs=50, max_pairs=2000, progress=progress)
+    assert epochs == [1, 2]
+    assert not (tmp_path / "model.pt").exists()
+
+
 def test_python_robot_that_raises_is_stopped_at_zero_velocity(dataset):
     rm = kspace.Roadmap.build(dataset, "image", k=10)
     robot = Recorder(raise_at=20)
@@ -225,6 +239,34 @@ def test_over_limit_commands_never_reach_the_robot(dataset):
             v_max=50.0,
         )
     assert all(np.all(np.abs(q) <= np.array(robot.limits())) for q in robot.sent)
+
+
+def test_a_marker_detector_finds_painted_markers_in_order():
+    import colorsys
+
+    settings = json.loads((ROOT / "fixtures/softarm/markers.json").read_text())
+    hues = [((lo + ((hi - lo) % 360) / 2) % 360) / 360 for lo, hi in (k["hue_deg"] for k in settings["keypoints"])]
+    image = np.full((480, 640, 3), 40, dtype=np.uint8)
+    yy, xx = np.mgrid[0:480, 0:640]
+    centres = [(120.0 + 60.0 * i, 300.0 - 15.0 * i) for i in range(len(hues))]
+    for (cx, cy), h in zip(centres, hues):
+        r, g, b = colorsys.hsv_to_rgb(h, 1.0, 1.0)
+        image[(xx - cx) ** 2 + (yy - cy) ** 2 <= 36] = [int(255 * r), int(255 * g), int(255 * b)]
+    detector = kspace.Detector(ROOT / "fixtures/softarm/markers.json", len(hues))
+    found = detector.detect(image)
+    assert found.shape == (len(hues), 2)
+    assert np.allclose(found, centres, atol=1.0)
+    # A marker painted over reads as not seen.
+    cx, cy = centres[3]
+    image[(xx - cx) ** 2 + (yy - cy) ** 2 <= 36] = 40
+    found = detector.detect(image)
+    assert np.isnan(found[3]).all() and not np.isnan(found[2]).any()
+    with pytest.raises(ValueError, match=r"expected shape \(480, 640, 3\)"):
+        detector.detect(np.zeros((10, 10, 3), dtype=np.uint8))
+    with pytest.raises(kspace.KspaceError, match="describes 7 markers"):
+        kspace.Detector(ROOT / "fixtures/softarm/markers.json", 9)
+    with pytest.raises(kspace.KspaceError):
+        kspace.Detector(ROOT / "fixtures/scenes/circle.json", 7)
 
 
 def test_no_path_has_a_typed_reason(dataset):

@@ -20,6 +20,7 @@ optionally ``advance(dt)``); a camera is any callable returning an
 
 from ._native import (
     Dataset,
+    Detector,
     KspaceError,
     Model,
     NoPathError,
@@ -37,6 +38,7 @@ from . import sim
 
 __all__ = [
     "Dataset",
+    "Detector",
     "KspaceError",
     "Model",
     "NoPathError",

@@ -72,6 +72,22 @@ class Dataset:
         """(n_frames, n_joints) ground-truth joint angles (benchmarks), or None."""
     def __len__(self) -> int: ...
 
+class Detector:
+    """Keypoints from an RGB picture: marker settings (.json) or a TorchScript model (.pt)."""
+
+    def __init__(
+        self,
+        path: _Path,
+        n_keypoints: int,
+        *,
+        image_size: tuple[int, int] = (640, 480),
+        min_confidence: float = 0.25,
+    ) -> None: ...
+    @property
+    def n_keypoints(self) -> int: ...
+    def detect(self, image: npt.NDArray[np.uint8]) -> _Array:
+        """(n_keypoints, 2) pixels, NaN rows for keypoints not found."""
+
 class Model:
     """A trained learned distance (TorchScript) with its model card."""
 
