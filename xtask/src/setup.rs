@@ -26,11 +26,22 @@ const FRANKA_SIM: &str = "franka-sim==1.1.7";
 /// (made once): the server the Franka backend's tests drive. Returns its
 /// Python.
 pub fn franka_sim(root: &Path) -> Result<PathBuf> {
-    let venv = root.join(".cache/franka-sim");
+    python_env(
+        &root.join(".cache/franka-sim"),
+        "franka_sim, mujoco",
+        &[FRANKA_SIM],
+        "MuJoCo physics, about 60 MB",
+    )
+}
+
+/// A virtual environment at `venv` whose Python imports `imports`: made
+/// and filled with `packages` from PyPI when it does not (once); returns
+/// its Python.
+fn python_env(venv: &Path, imports: &str, packages: &[&str], size: &str) -> Result<PathBuf> {
     let python = venv.join("bin/python");
     let works = |p: &Path| {
         Command::new(p)
-            .args(["-c", "import franka_sim, mujoco"])
+            .args(["-c", &format!("import {imports}")])
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
             .status()
@@ -39,23 +50,15 @@ pub fn franka_sim(root: &Path) -> Result<PathBuf> {
     if works(&python) {
         return Ok(python);
     }
-    python_venv(&venv)?;
+    python_venv(venv)?;
     let mut pip = Command::new(&python);
-    pip.args([
-        "-m",
-        "pip",
-        "install",
-        "-q",
-        "--disable-pip-version-check",
-        FRANKA_SIM,
-    ]);
-    run_cmd(
-        pip,
-        &format!("pip install {FRANKA_SIM} (MuJoCo physics, about 60 MB)"),
-    )?;
+    pip.args(["-m", "pip", "install", "-q", "--disable-pip-version-check"])
+        .args(packages);
+    run_cmd(pip, &format!("pip install {} ({size})", packages.join(" ")))?;
     if !works(&python) {
         bail!(
-            "{FRANKA_SIM} installed into {} but does not import",
+            "{} installed into {} but `import {imports}` fails",
+            packages.join(" "),
             venv.display()
         );
     }
@@ -69,35 +72,12 @@ const PY_TOOLS: [&str; 3] = ["maturin==1.16.0", "pytest==9.2.0", "numpy==2.4.6"]
 /// package (`cargo xtask wheel`, its tests in `cargo xtask test`), made in
 /// `.cache/kspace-py` once; returns its Python.
 pub fn python_tools(root: &Path) -> Result<PathBuf> {
-    let venv = root.join(".cache/kspace-py");
-    let python = venv.join("bin/python");
-    let works = |p: &Path| {
-        Command::new(p)
-            .args(["-c", "import maturin, pytest, numpy"])
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
-            .status()
-            .is_ok_and(|s| s.success())
-    };
-    if works(&python) {
-        return Ok(python);
-    }
-    python_venv(&venv)?;
-    let mut pip = Command::new(&python);
-    pip.args(["-m", "pip", "install", "-q", "--disable-pip-version-check"])
-        .args(PY_TOOLS);
-    run_cmd(
-        pip,
-        &format!("pip install {} (about 30 MB)", PY_TOOLS.join(" ")),
-    )?;
-    if !works(&python) {
-        bail!(
-            "{} installed into {} but do not import",
-            PY_TOOLS.join(" "),
-            venv.display()
-        );
-    }
-    Ok(python)
+    python_env(
+        &root.join(".cache/kspace-py"),
+        "maturin, pytest, numpy",
+        &PY_TOOLS,
+        "about 30 MB",
+    )
 }
 
 /// Makes (or empties) a virtual environment at `venv`, installing

@@ -11,7 +11,7 @@ use sampler_dataset::{CollectConfig, Dataset as RsDataset, DatasetSummary, PairC
 
 use crate::array::{rows_to_py, state_from_py, states_to_py, vector_from_py};
 use crate::errors::{err, value_error};
-use crate::rig::{PyRig, RigOptions, keep_first};
+use crate::rig::{PyRig, keep_first};
 
 /// `value` (anything serde writes) as the Python object `json.loads`
 /// makes of it.
@@ -116,25 +116,13 @@ impl Dataset {
     /// The commanded joint velocities of every frame, `(n_frames,
     /// n_joints)` rad/s, or `None` when the dataset has none.
     fn velocities<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray2<f64>>> {
-        let rows: Option<Vec<Vec<f64>>> = self
-            .inner
-            .frames()
-            .iter()
-            .map(|f| f.velocities_rad_s.clone().map(Vec::from))
-            .collect();
-        rows.map(|r| rows_to_py(py, &r, self.inner.meta().moving_joints.len()))
+        self.per_frame(py, |f| f.velocities_rad_s.as_ref())
     }
 
     /// Ground-truth joint angles of every frame (benchmarks only), or
     /// `None` when they were not recorded.
     fn joints<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray2<f64>>> {
-        let rows: Option<Vec<Vec<f64>>> = self
-            .inner
-            .frames()
-            .iter()
-            .map(|f| f.joints_rad.clone().map(Vec::from))
-            .collect();
-        rows.map(|r| rows_to_py(py, &r, self.inner.meta().moving_joints.len()))
+        self.per_frame(py, |f| f.joints_rad.as_ref())
     }
 
     fn __len__(&self) -> usize {
@@ -150,6 +138,24 @@ impl Dataset {
             self.inner.meta().moving_joints.len(),
             self.inner.checksum()
         )
+    }
+}
+
+impl Dataset {
+    /// One joint vector a frame as an `(n_frames, n_joints)` array, or
+    /// `None` when a frame lacks it.
+    fn per_frame<'py>(
+        &self,
+        py: Python<'py>,
+        of: impl Fn(&sampler_dataset::Frame) -> Option<&kspace_types::JointVector>,
+    ) -> Option<Bound<'py, PyArray2<f64>>> {
+        let rows: Option<Vec<Vec<f64>>> = self
+            .inner
+            .frames()
+            .iter()
+            .map(|f| of(f).map(|v| v.as_slice().to_vec()))
+            .collect();
+        rows.map(|r| rows_to_py(py, &r, self.inner.meta().moving_joints.len()))
     }
 }
 
@@ -364,15 +370,7 @@ pub fn collect(
         table_from_keypoint: 0,
         subsample,
     };
-    let mut rig = PyRig::new(
-        py,
-        robot,
-        camera,
-        RigOptions {
-            image_size_px: [image_size.0, image_size.1],
-            watchdog_secs,
-        },
-    )?;
+    let mut rig = PyRig::new(py, robot, camera, image_size, watchdog_secs)?;
     let record = RigRecord {
         description,
         camera: None,

@@ -27,16 +27,6 @@ use kspace_types::{DeviceError, JointLimits, KeypointCamera, Observation, Veloci
 
 use crate::errors::{RobotError, value_error};
 
-/// What a rig needs beyond its two objects.
-#[derive(Debug, Clone, Copy)]
-pub struct RigOptions {
-    /// The camera's image size, pixels.
-    pub image_size_px: [u32; 2],
-    /// Wall time without a call reaching the robot after which the
-    /// watchdog stops it, seconds; `None`: no watchdog.
-    pub watchdog_secs: Option<f64>,
-}
-
 /// A Python exception (or Ctrl-C) waiting to be raised once the robot is
 /// at rest: the first one wins.
 pub type Pending = Arc<Mutex<Option<PyErr>>>;
@@ -76,8 +66,11 @@ pub struct PyRig {
 }
 
 impl PyRig {
-    /// Wraps `robot` and `camera`: reads the robot's limits and counts the
-    /// camera's keypoints from one frame (which must see the arm whole).
+    /// Wraps `robot` and `camera` (pictures of `image_size` pixels, width
+    /// and height): reads the robot's limits and counts the camera's
+    /// keypoints from one frame (which must see the arm). The watchdog
+    /// stops the robot after `watchdog_secs` of wall time without a call
+    /// reaching it; `None`: no watchdog.
     ///
     /// # Errors
     /// `TypeError` for an object that lacks the protocol's methods,
@@ -87,7 +80,8 @@ impl PyRig {
         py: Python<'_>,
         robot: Py<PyAny>,
         camera: Py<PyAny>,
-        options: RigOptions,
+        image_size: (u32, u32),
+        watchdog_secs: Option<f64>,
     ) -> PyResult<Self> {
         for method in ["limits", "send", "stop"] {
             if !robot.bind(py).hasattr(method)? {
@@ -101,7 +95,7 @@ impl PyRig {
                 "the camera must be a callable returning an (n_keypoints, 2) array of pixels",
             ));
         }
-        if let Some(s) = options.watchdog_secs
+        if let Some(s) = watchdog_secs
             && !(s.is_finite() && s > 0.0)
         {
             return Err(value_error(format!(
@@ -121,22 +115,21 @@ impl PyRig {
             tripped: AtomicBool::new(false),
             done: AtomicBool::new(false),
         });
-        let watchdog = options
-            .watchdog_secs
-            .map(|secs| spawn_watchdog(robot.clone_ref(py), Arc::clone(&watch), secs));
+        let watchdog =
+            watchdog_secs.map(|secs| spawn_watchdog(robot.clone_ref(py), Arc::clone(&watch), secs));
         Ok(Self {
             robot,
             camera,
             limits,
             has_advance,
             n_keypoints: first.len(),
-            image_size_px: options.image_size_px,
+            image_size_px: [image_size.0, image_size.1],
             clock_secs: 0.0,
             frames: 0,
             pending: Arc::new(Mutex::new(None)),
             watch,
             watchdog,
-            watchdog_secs: options.watchdog_secs,
+            watchdog_secs,
         })
     }
 

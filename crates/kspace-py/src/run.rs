@@ -11,7 +11,7 @@ use servo_adaptive::{RunLog, ServoConfig, ServoError, StepLog};
 use crate::array::{rows_to_py, states_to_py};
 use crate::errors::{err, value_error};
 use crate::plan::Plan;
-use crate::rig::{PyRig, RigOptions, keep_first};
+use crate::rig::{PyRig, keep_first};
 
 /// How a run ended, and every control step.
 #[pyclass(module = "kspace", frozen)]
@@ -182,15 +182,7 @@ pub fn run(
             "feature keypoint {k} does not exist: the path's states have {n_keypoints}"
         )));
     }
-    let mut rig = PyRig::new(
-        py,
-        robot,
-        camera,
-        RigOptions {
-            image_size_px: [image_size.0, image_size.1],
-            watchdog_secs,
-        },
-    )?;
+    let mut rig = PyRig::new(py, robot, camera, image_size, watchdog_secs)?;
     if kspace_types::KeypointCamera::n_keypoints(&rig) != n_keypoints {
         rig.finish(py)?;
         return Err(value_error(format!(
