@@ -225,8 +225,8 @@ fn native_dependencies_stay_in_their_leaf_crates() {
         "kspace-py",
     ];
     // MuJoCo: the soft arm, kspace-sim's feature `softarm`, on by default
-    // in the command line alone.
-    let mujoco = ["planner-app"];
+    // in the command line and the Python package alone.
+    let mujoco = ["planner-app", "kspace-py"];
     for krate in crates() {
         let tree = build_tree(&krate, &[]);
         assert_eq!(
@@ -248,7 +248,7 @@ fn native_dependencies_stay_in_their_leaf_crates() {
         assert_eq!(
             tree.contains("mujoco-rs"),
             mujoco.contains(&krate.as_str()),
-            "{krate}'s default build {} MuJoCo (the soft arm sits behind kspace-sim's feature softarm, which the command line turns on)",
+            "{krate}'s default build {} MuJoCo (the soft arm sits behind kspace-sim's feature softarm, which the command line and the Python package turn on)",
             if tree.contains("mujoco-rs") {
                 "has"
             } else {

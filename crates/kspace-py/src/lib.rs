@@ -39,6 +39,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<plan::Plan>()?;
     m.add_class::<run::RunResult>()?;
     m.add_class::<sim::Panda>()?;
+    m.add_class::<sim::SoftArm>()?;
     m.add_class::<vision::Detector>()?;
     m.add_function(wrap_pyfunction!(data::collect, m)?)?;
     m.add_function(wrap_pyfunction!(data::train, m)?)?;

@@ -140,7 +140,8 @@ fn servo_config(py: Python<'_>, overrides: Option<&Bound<'_, PyDict>>) -> PyResu
 /// `limits()`, `send(qdot)`, `stop()` and perhaps `advance(dt)`; a camera
 /// callable returning `(n_keypoints, 2)` pixels, NaN where unseen).
 /// `feature_keypoints` picks the keypoints the servo drives (default:
-/// all); `servo` overrides any controller setting (`{"rate_hz": 15}`).
+/// `servo`'s `feature_keypoints` if it names them, else all); `servo`
+/// overrides any controller setting (`{"rate_hz": 15}`).
 /// `on_step(t_secs, waypoint, error_px)` is called after every step.
 ///
 /// The robot is stopped on every exit path. A Python exception from the
@@ -172,11 +173,17 @@ pub fn run(
         return Err(value_error("the path is empty"));
     };
     let n_keypoints = first.n_keypoints();
-    let mut cfg = servo_config(py, servo)?;
-    cfg.feature_keypoints = match feature_keypoints {
-        Some(f) => f,
-        None => (0..n_keypoints).collect(),
+    let servo_names_features = match servo {
+        Some(d) => d.contains("feature_keypoints")?,
+        None => false,
     };
+    let mut cfg = servo_config(py, servo)?;
+    match feature_keypoints {
+        Some(f) => cfg.feature_keypoints = f,
+        // `servo`'s own list stands; else every keypoint.
+        None if servo_names_features => {}
+        None => cfg.feature_keypoints = (0..n_keypoints).collect(),
+    }
     if let Some(&k) = cfg.feature_keypoints.iter().find(|&&k| k >= n_keypoints) {
         return Err(value_error(format!(
             "feature keypoint {k} does not exist: the path's states have {n_keypoints}"

@@ -150,3 +150,154 @@ impl Panda {
         ))
     }
 }
+
+/// The simulated soft continuum arm in MuJoCo: three tendon-driven
+/// sections (each input a tendon displacement, m), no joint read-out, seen
+/// through its markers by a 640x480 camera (calling it returns the markers
+/// seen now). The arm of `docs/softarm.md`.
+#[pyclass(module = "kspace.sim", frozen)]
+pub struct SoftArm {
+    inner: Mutex<kspace_sim::softarm::SoftArm>,
+}
+
+impl SoftArm {
+    fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, kspace_sim::softarm::SoftArm>> {
+        self.inner
+            .lock()
+            .map_err(|_| err("the simulator's lock is poisoned"))
+    }
+}
+
+#[pymethods]
+impl SoftArm {
+    /// A soft arm hanging at rest (inputs zero). `noise_px` is the
+    /// markers' Gaussian pixel noise, drawn from `seed`.
+    #[new]
+    #[pyo3(signature = (*, seed = 0, noise_px = 0.0))]
+    fn new(py: Python<'_>, seed: u64, noise_px: f64) -> PyResult<Self> {
+        if !(noise_px.is_finite() && noise_px >= 0.0) {
+            return Err(value_error(format!(
+                "noise_px must be finite and non-negative, got {noise_px}"
+            )));
+        }
+        let config = kspace_sim::softarm::SoftArmSimConfig {
+            seed,
+            noise_px,
+            ..kspace_sim::softarm::SoftArmSimConfig::default()
+        };
+        let arm = py
+            .detach(|| kspace_sim::softarm::SoftArm::new(config))
+            .map_err(err)?;
+        Ok(Self {
+            inner: Mutex::new(arm),
+        })
+    }
+
+    /// Actuator inputs (one tendon a section).
+    #[getter]
+    fn n_joints(&self) -> PyResult<usize> {
+        Ok(self.lock()?.n_joints())
+    }
+
+    /// Markers its camera tracks.
+    #[getter]
+    fn n_keypoints(&self) -> PyResult<usize> {
+        Ok(KeypointCamera::n_keypoints(&*self.lock()?))
+    }
+
+    /// Seconds on its clock.
+    #[getter]
+    fn time_secs(&self) -> PyResult<f64> {
+        Ok(self.lock()?.time_secs())
+    }
+
+    /// The largest |rate| of each input, m/s.
+    fn limits(&self) -> PyResult<Vec<f64>> {
+        Ok(self.lock()?.velocity_limits_rad_s())
+    }
+
+    /// Sets the inputs' rate target, m/s.
+    fn send(&self, qdot: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut arm = self.lock()?;
+        let qdot = vector_from_py(qdot, Some(arm.n_joints()), "qdot")?;
+        arm.set_velocity_target(&qdot)
+            .map_err(|e| robot_error(e.to_string()))
+    }
+
+    /// Runs the physics for `dt` seconds.
+    fn advance(&self, py: Python<'_>, dt: f64) -> PyResult<()> {
+        py.detach(|| {
+            self.lock()?
+                .advance(dt)
+                .map_err(|e| robot_error(e.to_string()))
+        })
+    }
+
+    /// Brings the inputs to rest (the tube may still sway).
+    fn stop(&self, py: Python<'_>) -> PyResult<()> {
+        py.detach(|| self.lock()?.stop().map_err(|e| robot_error(e.to_string())))
+    }
+
+    /// The markers its camera sees now, `(n_keypoints, 2)` pixels, NaN
+    /// rows for those out of view.
+    fn __call__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let obs = self
+            .lock()?
+            .capture()
+            .map_err(|e| robot_error(e.to_string()))?;
+        let rows: Vec<Vec<f64>> = obs
+            .keypoints_px
+            .iter()
+            .map(|p| p.map_or(vec![f64::NAN, f64::NAN], |p| p.to_vec()))
+            .collect();
+        Ok(crate::array::rows_to_py(py, &rows, 2))
+    }
+
+    /// The inputs as commanded, m: ground truth for benchmarks (the arm
+    /// has no read-out; collection reckons them from the commands).
+    fn true_inputs(&self) -> PyResult<Vec<f64>> {
+        Ok(self.lock()?.inputs_m().to_vec())
+    }
+
+    /// Places the inputs at `inputs` (m) at once and lets the arm settle
+    /// for `settle_secs`: benchmark set-up only.
+    #[pyo3(signature = (inputs, settle_secs = 2.0))]
+    fn place(&self, py: Python<'_>, inputs: &Bound<'_, PyAny>, settle_secs: f64) -> PyResult<()> {
+        let n = self.lock()?.n_joints();
+        let inputs = vector_from_py(inputs, Some(n), "inputs")?;
+        py.detach(|| {
+            self.lock()?
+                .place(&inputs, settle_secs)
+                .map_err(|e| robot_error(e.to_string()))
+        })
+    }
+
+    /// The collection sweep's range of each input, m: its range less a
+    /// margin at both ends.
+    fn sweep_ranges(&self) -> PyResult<Vec<(f64, f64)>> {
+        let arm = self.lock()?;
+        Ok(
+            kspace_sim::softarm::SoftArmCollect::sweep_ranges(arm.config())
+                .into_iter()
+                .map(|r| (r[0], r[1]))
+                .collect(),
+        )
+    }
+
+    /// The servo settings the soft arm's study uses (features: markers 2
+    /// to 6; slow exploration; long edges densified), for `kspace.run`'s
+    /// `servo=` (its `feature_keypoints` included).
+    fn servo_settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        crate::data::to_python(py, &kspace_study::softarm_run::servo_config())
+    }
+
+    fn __repr__(&self) -> PyResult<String> {
+        let arm = self.lock()?;
+        Ok(format!(
+            "SoftArm({} sections, {} markers, t = {:.3} s)",
+            arm.n_joints(),
+            KeypointCamera::n_keypoints(&*arm),
+            arm.time_secs()
+        ))
+    }
+}

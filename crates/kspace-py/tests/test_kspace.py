@@ -158,6 +158,33 @@ def test_ctrl_c_stops_training_and_writes_nothing(dataset, tmp_path):
     assert not (tmp_path / "model.pt").exists()
 
 
+def test_soft_arm_round_trip():
+    """The soft arm in MuJoCo: swept with no read-out, planned in image
+    space, servoed to a goal with the study's settings."""
+    arm = kspace.sim.SoftArm(seed=0)
+    assert arm.n_joints == 3 and arm.n_keypoints == 7
+    ranges = arm.sweep_ranges()
+    arm.place([lo for lo, _ in ranges])
+    ds = kspace.collect(arm, arm, start=arm.true_inputs(), ranges=ranges,
+                        res=[300, 30, 5], n_frames=1500, subsample=3, v_max=0.01)
+    assert ds.n_keypoints == 7 and ds.joints() is None
+    rm = kspace.Roadmap.build(ds, "image", k=25)
+    states = ds.states()
+    start = arm()
+    # A goal at the median distance from the start.
+    far = np.linalg.norm(states[:, -1] - start[-1], axis=1)
+    goal = int(np.argsort(far)[len(far) // 2])
+    plan = rm.plan(start, goal, kspace.Scene.empty())
+    servo = arm.servo_settings()
+    assert servo["feature_keypoints"] == [2, 3, 4, 5, 6]
+    result = kspace.run(plan, arm, arm, servo=servo)
+    assert result.success, result.failure
+    assert result.waypoints_reached == len(plan) >= 3
+    assert np.linalg.norm(arm()[-1] - plan.states[-1][-1]) < 15.0
+    with pytest.raises(kspace.RobotError, match="outside"):
+        arm.place([1.0, 0.0, 0.0])
+
+
 def test_python_robot_that_raises_is_stopped_at_zero_velocity(dataset):
     rm = kspace.Roadmap.build(dataset, "image", k=10)
     robot = Recorder(raise_at=20)

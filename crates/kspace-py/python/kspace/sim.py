@@ -4,8 +4,12 @@
 a simulated RealSense-like camera: it speaks the robot protocol and is its
 own camera, so ``kspace.run(plan, arm, arm)`` drives it. Its ``true_*``
 methods are ground truth, for benchmarks and scoring only.
+
+``SoftArm`` is the soft continuum arm in MuJoCo (three tendon-driven
+sections, inputs in metres, no joint read-out), seen through its markers;
+``docs/softarm.md``.
 """
 
-from ._native import Panda
+from ._native import Panda, SoftArm
 
-__all__ = ["Panda"]
+__all__ = ["Panda", "SoftArm"]
