@@ -434,3 +434,26 @@ fn every_library_crate_returns_its_own_typed_errors() {
     }
     assert!(checked >= 10, "only {checked} library crates found");
 }
+
+/// The value of `const NAME: &str = "...";` in `text`.
+fn str_const(text: &str, name: &str) -> Option<String> {
+    let line = text
+        .lines()
+        .find(|l| l.starts_with(&format!("const {name}: &str = ")))?;
+    Some(line.split('"').nth(1)?.to_owned())
+}
+
+#[test]
+fn the_python_package_pins_the_libtorch_and_libmujoco_it_is_built_against() {
+    let setup = std::fs::read_to_string(root().join("xtask/src/setup.rs")).expect("setup.rs");
+    let pyproject = std::fs::read_to_string(root().join("crates/kspace-py/pyproject.toml"))
+        .expect("crates/kspace-py/pyproject.toml");
+    for (name, package) in [("TORCH_VERSION", "torch"), ("MUJOCO_VERSION", "mujoco")] {
+        let version = str_const(&setup, name).unwrap_or_else(|| panic!("setup.rs has no {name}"));
+        let pin = format!("\"{package}=={version}\"");
+        assert!(
+            pyproject.contains(&pin),
+            "crates/kspace-py/pyproject.toml does not pin {pin}: the wheel loads the {package} it was built against (setup.rs {name} = {version})"
+        );
+    }
+}
