@@ -16,19 +16,69 @@ use crate::array::vector_from_py;
 use crate::errors::{err, value_error};
 use crate::rig::robot_error;
 
+/// A simulated arm behind a lock, with the robot protocol's methods and
+/// the camera's call that `Panda` and `SoftArm` share.
+struct Sim<T>(Mutex<T>);
+
+impl<T: VelocityRobot + KeypointCamera + Send> Sim<T> {
+    fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, T>> {
+        self.0
+            .lock()
+            .map_err(|_| err("the simulator's lock is poisoned"))
+    }
+
+    fn n_joints(&self) -> PyResult<usize> {
+        Ok(self.lock()?.n_joints())
+    }
+
+    fn n_keypoints(&self) -> PyResult<usize> {
+        Ok(KeypointCamera::n_keypoints(&*self.lock()?))
+    }
+
+    fn limits(&self) -> PyResult<Vec<f64>> {
+        Ok(self.lock()?.velocity_limits_rad_s())
+    }
+
+    fn send(&self, qdot: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut sim = self.lock()?;
+        let qdot = vector_from_py(qdot, Some(sim.n_joints()), "qdot")?;
+        sim.set_velocity_target(&qdot)
+            .map_err(|e| robot_error(e.to_string()))
+    }
+
+    fn advance(&self, py: Python<'_>, dt: f64) -> PyResult<()> {
+        py.detach(|| {
+            self.lock()?
+                .advance(dt)
+                .map_err(|e| robot_error(e.to_string()))
+        })
+    }
+
+    fn stop(&self, py: Python<'_>) -> PyResult<()> {
+        py.detach(|| self.lock()?.stop().map_err(|e| robot_error(e.to_string())))
+    }
+
+    /// What the camera sees now: `(n_keypoints, 2)` pixels, NaN rows for
+    /// keypoints not seen.
+    fn observe<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let obs = self
+            .lock()?
+            .capture()
+            .map_err(|e| robot_error(e.to_string()))?;
+        let rows: Vec<Vec<f64>> = obs
+            .keypoints_px
+            .iter()
+            .map(|p| p.map_or(vec![f64::NAN, f64::NAN], |p| p.to_vec()))
+            .collect();
+        Ok(crate::array::rows_to_py(py, &rows, 2))
+    }
+}
+
 /// The simulated Panda (its planar joints 2, 4 and 6 commanded) with a
 /// simulated RealSense-like camera (640x480) and keypoint tracker.
 #[pyclass(module = "kspace.sim", frozen)]
 pub struct Panda {
-    inner: Mutex<SimPanda>,
-}
-
-impl Panda {
-    fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, SimPanda>> {
-        self.inner
-            .lock()
-            .map_err(|_| err("the simulator's lock is poisoned"))
-    }
+    inner: Sim<SimPanda>,
 }
 
 #[pymethods]
@@ -46,86 +96,70 @@ impl Panda {
         });
         let sim = SimPanda::new(config).map_err(err)?;
         Ok(Self {
-            inner: Mutex::new(sim),
+            inner: Sim(Mutex::new(sim)),
         })
     }
 
     /// Commanded joints.
     #[getter]
     fn n_joints(&self) -> PyResult<usize> {
-        Ok(self.lock()?.n_joints())
+        self.inner.n_joints()
     }
 
     /// Keypoints its camera tracks.
     #[getter]
     fn n_keypoints(&self) -> PyResult<usize> {
-        Ok(KeypointCamera::n_keypoints(&*self.lock()?))
+        self.inner.n_keypoints()
     }
 
     /// Seconds on its clock.
     #[getter]
     fn time_secs(&self) -> PyResult<f64> {
-        Ok(self.lock()?.ground_truth().t_secs)
+        Ok(self.inner.lock()?.ground_truth().t_secs)
     }
 
     /// The largest |velocity| of each commanded joint, rad/s.
     fn limits(&self) -> PyResult<Vec<f64>> {
-        Ok(self.lock()?.velocity_limits_rad_s())
+        self.inner.limits()
     }
 
     /// Sets the velocity target, rad/s, its 1 kHz loop tracks.
     fn send(&self, qdot: &Bound<'_, PyAny>) -> PyResult<()> {
-        let mut sim = self.lock()?;
-        let qdot = vector_from_py(qdot, Some(sim.n_joints()), "qdot")?;
-        sim.set_velocity_target(&qdot)
-            .map_err(|e| robot_error(e.to_string()))
+        self.inner.send(qdot)
     }
 
     /// Runs its loop for `dt` seconds.
     fn advance(&self, py: Python<'_>, dt: f64) -> PyResult<()> {
-        py.detach(|| {
-            self.lock()?
-                .advance(dt)
-                .map_err(|e| robot_error(e.to_string()))
-        })
+        self.inner.advance(py, dt)
     }
 
     /// Brings the arm to rest within its limits.
     fn stop(&self, py: Python<'_>) -> PyResult<()> {
-        py.detach(|| self.lock()?.stop().map_err(|e| robot_error(e.to_string())))
+        self.inner.stop(py)
     }
 
     /// The keypoints its camera sees now, `(n_keypoints, 2)` pixels, NaN
     /// rows for those it missed: the camera side of the protocol.
     fn __call__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let obs = self
-            .lock()?
-            .capture()
-            .map_err(|e| robot_error(e.to_string()))?;
-        let rows: Vec<Vec<f64>> = obs
-            .keypoints_px
-            .iter()
-            .map(|p| p.map_or(vec![f64::NAN, f64::NAN], |p| p.to_vec()))
-            .collect();
-        Ok(crate::array::rows_to_py(py, &rows, 2))
+        self.inner.observe(py)
     }
 
     /// The commanded joints' true angles, rad: ground truth, for
     /// benchmarks and scoring only (the planner and the servo never read
     /// it).
     fn true_joints(&self) -> PyResult<Vec<f64>> {
-        Ok(self.lock()?.ground_truth().moving_q_rad)
+        Ok(self.inner.lock()?.ground_truth().moving_q_rad)
     }
 
     /// The commanded joints' true velocities, rad/s (ground truth).
     fn true_velocities(&self) -> PyResult<Vec<f64>> {
-        Ok(self.lock()?.ground_truth().moving_qdot_rad_s)
+        Ok(self.inner.lock()?.ground_truth().moving_qdot_rad_s)
     }
 
     /// Places the commanded joints at `q` (rad), at rest: benchmark set-up
     /// only.
     fn set_joints(&self, q: &Bound<'_, PyAny>) -> PyResult<()> {
-        let mut sim = self.lock()?;
+        let mut sim = self.inner.lock()?;
         let q = vector_from_py(q, Some(sim.n_joints()), "q")?;
         sim.set_moving_joints(&q).map_err(err)
     }
@@ -133,7 +167,7 @@ impl Panda {
     /// The collection sweep's range of each commanded joint, rad: each
     /// joint's range less a margin at both ends.
     fn sweep_ranges(&self) -> PyResult<Vec<(f64, f64)>> {
-        let joints = self.lock()?.joint_ids();
+        let joints = self.inner.lock()?.joint_ids();
         Ok(kspace_sim::panda::sweep_ranges(&joints)
             .into_iter()
             .map(|r| (r[0], r[1]))
@@ -141,7 +175,7 @@ impl Panda {
     }
 
     fn __repr__(&self) -> PyResult<String> {
-        let sim = self.lock()?;
+        let sim = self.inner.lock()?;
         Ok(format!(
             "Panda(joints {:?}, {} keypoints, t = {:.3} s)",
             sim.joint_ids().iter().map(|j| j + 1).collect::<Vec<_>>(),
@@ -157,15 +191,7 @@ impl Panda {
 /// seen now). The arm of `docs/softarm.md`.
 #[pyclass(module = "kspace.sim", frozen)]
 pub struct SoftArm {
-    inner: Mutex<kspace_sim::softarm::SoftArm>,
-}
-
-impl SoftArm {
-    fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, kspace_sim::softarm::SoftArm>> {
-        self.inner
-            .lock()
-            .map_err(|_| err("the simulator's lock is poisoned"))
-    }
+    inner: Sim<kspace_sim::softarm::SoftArm>,
 }
 
 #[pymethods]
@@ -189,84 +215,69 @@ impl SoftArm {
             .detach(|| kspace_sim::softarm::SoftArm::new(config))
             .map_err(err)?;
         Ok(Self {
-            inner: Mutex::new(arm),
+            inner: Sim(Mutex::new(arm)),
         })
     }
 
     /// Actuator inputs (one tendon a section).
     #[getter]
     fn n_joints(&self) -> PyResult<usize> {
-        Ok(self.lock()?.n_joints())
+        self.inner.n_joints()
     }
 
     /// Markers its camera tracks.
     #[getter]
     fn n_keypoints(&self) -> PyResult<usize> {
-        Ok(KeypointCamera::n_keypoints(&*self.lock()?))
+        self.inner.n_keypoints()
     }
 
     /// Seconds on its clock.
     #[getter]
     fn time_secs(&self) -> PyResult<f64> {
-        Ok(self.lock()?.time_secs())
+        Ok(self.inner.lock()?.time_secs())
     }
 
     /// The largest |rate| of each input, m/s.
     fn limits(&self) -> PyResult<Vec<f64>> {
-        Ok(self.lock()?.velocity_limits_rad_s())
+        self.inner.limits()
     }
 
     /// Sets the inputs' rate target, m/s.
     fn send(&self, qdot: &Bound<'_, PyAny>) -> PyResult<()> {
-        let mut arm = self.lock()?;
-        let qdot = vector_from_py(qdot, Some(arm.n_joints()), "qdot")?;
-        arm.set_velocity_target(&qdot)
-            .map_err(|e| robot_error(e.to_string()))
+        self.inner.send(qdot)
     }
 
     /// Runs the physics for `dt` seconds.
     fn advance(&self, py: Python<'_>, dt: f64) -> PyResult<()> {
-        py.detach(|| {
-            self.lock()?
-                .advance(dt)
-                .map_err(|e| robot_error(e.to_string()))
-        })
+        self.inner.advance(py, dt)
     }
 
     /// Brings the inputs to rest (the tube may still sway).
     fn stop(&self, py: Python<'_>) -> PyResult<()> {
-        py.detach(|| self.lock()?.stop().map_err(|e| robot_error(e.to_string())))
+        self.inner.stop(py)
     }
 
     /// The markers its camera sees now, `(n_keypoints, 2)` pixels, NaN
     /// rows for those out of view.
     fn __call__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let obs = self
-            .lock()?
-            .capture()
-            .map_err(|e| robot_error(e.to_string()))?;
-        let rows: Vec<Vec<f64>> = obs
-            .keypoints_px
-            .iter()
-            .map(|p| p.map_or(vec![f64::NAN, f64::NAN], |p| p.to_vec()))
-            .collect();
-        Ok(crate::array::rows_to_py(py, &rows, 2))
+        self.inner.observe(py)
     }
 
     /// The inputs as commanded, m: ground truth for benchmarks (the arm
     /// has no read-out; collection reckons them from the commands).
     fn true_inputs(&self) -> PyResult<Vec<f64>> {
-        Ok(self.lock()?.inputs_m().to_vec())
+        Ok(self.inner.lock()?.inputs_m().to_vec())
     }
 
     /// Places the inputs at `inputs` (m) at once and lets the arm settle
     /// for `settle_secs`: benchmark set-up only.
     #[pyo3(signature = (inputs, settle_secs = 2.0))]
     fn place(&self, py: Python<'_>, inputs: &Bound<'_, PyAny>, settle_secs: f64) -> PyResult<()> {
-        let n = self.lock()?.n_joints();
+        let n = self.inner.lock()?.n_joints();
         let inputs = vector_from_py(inputs, Some(n), "inputs")?;
         py.detach(|| {
-            self.lock()?
+            self.inner
+                .lock()?
                 .place(&inputs, settle_secs)
                 .map_err(|e| robot_error(e.to_string()))
         })
@@ -275,7 +286,7 @@ impl SoftArm {
     /// The collection sweep's range of each input, m: its range less a
     /// margin at both ends.
     fn sweep_ranges(&self) -> PyResult<Vec<(f64, f64)>> {
-        let arm = self.lock()?;
+        let arm = self.inner.lock()?;
         Ok(
             kspace_sim::softarm::SoftArmCollect::sweep_ranges(arm.config())
                 .into_iter()
@@ -292,7 +303,7 @@ impl SoftArm {
     }
 
     fn __repr__(&self) -> PyResult<String> {
-        let arm = self.lock()?;
+        let arm = self.inner.lock()?;
         Ok(format!(
             "SoftArm({} sections, {} markers, t = {:.3} s)",
             arm.n_joints(),
